@@ -1,0 +1,40 @@
+# Quick start: `make demo` and `make test`. Both create or refresh the local
+# virtual environment .venv, install the project into it, build the FMUs into
+# build/ and then run.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+FMU_SOURCES := $(shell find fmu_src -name '*.py' -not -path '*/__pycache__/*')
+FMUS   := build/.fmus-built
+OUT    ?= results
+
+.PHONY: all venv build demo test clean distclean
+
+all: build
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	@touch $(STAMP)
+
+build: $(FMUS)
+
+$(FMUS): $(STAMP) $(FMU_SOURCES)
+	$(PY) -m fmubuild --out build
+	@touch $(FMUS)
+
+demo: build
+	$(PY) -m cosim demo --out $(OUT)
+
+test: build
+	$(PY) -m pytest
+
+clean:
+	rm -rf build/*.fmu build/*.ssp build/.fmus-built $(OUT)
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,207 @@
+"""One FMU instance in a co-simulation: a thin layer over fmpy's FMU2Slave.
+
+Adds what a master needs and fmpy leaves to its caller: variables by name,
+start values checked against the model description, the instance's log kept
+so that a failed FMI call is reported as one line naming the instance and
+the FMU's own message.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import fmpy
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+class CosimError(RuntimeError):
+    """A co-simulation that cannot go on; the message is one line for the user."""
+
+
+@dataclass
+class LogRecord:
+    """One message an FMU logged."""
+
+    status: int
+    category: str
+    message: str
+
+    @property
+    def label(self) -> str:
+        return _STATUS[self.status] if 0 <= self.status < len(_STATUS) else str(self.status)
+
+
+@dataclass
+class FmuComponent:
+    """An instantiated FMU.
+
+    Create with :meth:`load`; call :meth:`initialize` once the parameters are
+    set, then :meth:`do_step`; always :meth:`close` (or use as a context
+    manager).
+    """
+
+    name: str
+    path: Path
+    model_description: object
+    slave: FMU2Slave
+    unzip_dir: Path
+    variables: dict = field(default_factory=dict)
+    log: list[LogRecord] = field(default_factory=list)
+    _callbacks: object = None
+    _closed: bool = False
+
+    @classmethod
+    def load(cls, path: str | Path, name: str) -> "FmuComponent":
+        """Extract and instantiate the FMU at ``path`` as instance ``name``."""
+        path = Path(path)
+        if not path.is_file():
+            raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
+        try:
+            model_description = read_model_description(str(path))
+            unzip_dir = Path(fmpy.extract(str(path)))
+        except (zipfile.BadZipFile, OSError, ValueError, KeyError) as error:
+            raise CosimError(f"{name}: {path} is not a valid FMU ({error})") from None
+        except Exception as error:  # fmpy raises plain exceptions for bad XML
+            raise CosimError(f"{name}: {path} is not a valid FMU ({error})") from None
+        if model_description.coSimulation is None:
+            shutil.rmtree(unzip_dir, ignore_errors=True)
+            raise CosimError(f"{name}: {path} has no co-simulation interface")
+        slave = FMU2Slave(guid=model_description.guid,
+                          unzipDirectory=str(unzip_dir),
+                          modelIdentifier=model_description.coSimulation.modelIdentifier,
+                          instanceName=name)
+        component = cls(name=name, path=path, model_description=model_description,
+                        slave=slave, unzip_dir=unzip_dir,
+                        variables={v.name: v for v in model_description.modelVariables})
+        component._instantiate()
+        return component
+
+    # -- lifecycle ----------------------------------------------------------
+    def _instantiate(self) -> None:
+        def logger(_env, _instance, status, category, message):
+            self.log.append(LogRecord(status, (category or b"").decode("utf-8", "replace"),
+                                      (message or b"").decode("utf-8", "replace")))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(callbacks))
+        except Exception:  # the proxy only formats varargs; messages still arrive
+            pass
+        self._callbacks = callbacks  # keep the ctypes callbacks alive
+        self._call("instantiate", lambda: self.slave.instantiate(callbacks=callbacks,
+                                                                 loggingOn=True))
+
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
+                   parameters: dict | None = None) -> None:
+        """Set up the experiment, apply ``parameters`` (name -> value), initialize."""
+        self._call("setupExperiment",
+                   lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time))
+        self._call("enterInitializationMode", self.slave.enterInitializationMode)
+        for name, value in (parameters or {}).items():
+            self.set(name, value)
+        self._call("exitInitializationMode", self.slave.exitInitializationMode)
+
+    def close(self) -> None:
+        """Terminate, free the instance and remove the extracted files."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            try:
+                self.slave.terminate()
+            except Exception:
+                pass  # an instance in error state may refuse; freeing still works
+            self.slave.freeInstance()
+        finally:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- variables ----------------------------------------------------------
+    def variable(self, name: str):
+        """The model-description variable ``name``, or a CosimError."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise CosimError(f"{self.name}: {self.path.name} has no variable {name!r}") from None
+
+    def value_references(self, names) -> list[int]:
+        """Value references of ``names`` (all must be Real)."""
+        refs = []
+        for name in names:
+            var = self.variable(name)
+            if var.type != "Real":
+                raise CosimError(f"{self.name}.{name} is {var.type}, expected Real")
+            refs.append(var.valueReference)
+        return refs
+
+    def set(self, name: str, value) -> None:
+        """Set one variable by name, converting to its FMI type."""
+        var = self.variable(name)
+        vr = [var.valueReference]
+        if var.type == "Real":
+            self._call(f"setReal({name})", lambda: self.slave.setReal(vr, [float(value)]))
+        elif var.type in ("Integer", "Enumeration"):
+            if float(value) != int(value):
+                raise CosimError(f"{self.name}.{name} = {value!r}: must be an integer")
+            self._call(f"setInteger({name})", lambda: self.slave.setInteger(vr, [int(value)]))
+        elif var.type == "Boolean":
+            self._call(f"setBoolean({name})", lambda: self.slave.setBoolean(vr, [bool(value)]))
+        else:
+            self._call(f"setString({name})", lambda: self.slave.setString(vr, [str(value)]))
+
+    def get(self, name: str):
+        """Read one variable by name."""
+        var = self.variable(name)
+        vr = [var.valueReference]
+        getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+                  "Enumeration": self.slave.getInteger, "Boolean": self.slave.getBoolean,
+                  "String": self.slave.getString}[var.type]
+        return self._call(f"get({name})", lambda: getter(vr))[0]
+
+    def get_reals(self, refs: list[int]) -> list[float]:
+        """Read Real variables by value reference."""
+        return self._call("getReal", lambda: self.slave.getReal(refs))
+
+    def set_reals(self, refs: list[int], values: list[float]) -> None:
+        """Write Real variables by value reference."""
+        self._call("setReal", lambda: self.slave.setReal(refs, values))
+
+    def do_step(self, time: float, step_size: float) -> None:
+        """Advance from ``time`` by ``step_size``."""
+        self._call(f"doStep(t={time:.9g} s)", lambda: self.slave.doStep(time, step_size))
+
+    # -- errors -------------------------------------------------------------
+    def _call(self, what: str, function):
+        first = len(self.log)
+        try:
+            return function()
+        except FMICallException as error:
+            raise CosimError(self._error_line(what, error, self.log[first:])) from None
+
+    def _error_line(self, what: str, error: Exception, records: list[LogRecord]) -> str:
+        errors = [r for r in records if r.status >= 3]
+        # pythonfmu adds a generic "Fatal py exception" line after the slave's own
+        # message; the first error-level message is the one that says why.
+        reason = errors[0].message if errors else str(error)
+        reason = " ".join(reason.split())
+        if reason.startswith(f"{self.name}: "):
+            reason = reason[len(self.name) + 2:]
+        return f"{self.name}: {what} failed: {reason}"

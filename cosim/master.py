@@ -1,0 +1,238 @@
+"""A fixed-step Gauss-Seidel co-simulation master on fmpy.
+
+Algorithm
+---------
+Components are stepped in a stated order with a fixed communication step h.
+Communication points are t_k = t0 + k h (computed, never accumulated). At
+step k each component in turn
+
+1. reads its inputs from the latest outputs of its sources: outputs at
+   t_{k+1} for sources earlier in the order, at t_k for sources later in it;
+2. advances from t_k to t_{k+1} with those inputs held constant;
+3. publishes its outputs at t_{k+1}.
+
+With the plant first and the operator and controllers after it, the plant
+holds the operator's command and the controllers' forces at t_k over the
+step (a zero-order hold, exact for a piecewise-constant command that switches
+on the grid), and each controller sees the plant's outputs at t_{k+1}, the
+freshest there are. Before the first step one pass in the same order sets
+every input from the initial outputs, so that the outputs recorded at t0
+(including direct feedthrough, such as accelerations) are consistent.
+
+Recorded outputs at t_{k+1} are those after the step, with the inputs held
+during it: an output with direct feedthrough (an acceleration) is the left
+limit at t_{k+1}.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .fmu import CosimError, FmuComponent
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """One FMU instance: its name, its FMU file and its parameter values."""
+
+    name: str
+    fmu: Path
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``source`` output feeds ``target`` input, both ``instance.variable``."""
+
+    source: str
+    target: str
+
+    def split(self) -> tuple[tuple[str, str], tuple[str, str]]:
+        return _split(self.source), _split(self.target)
+
+
+def _split(qualified: str) -> tuple[str, str]:
+    instance, dot, variable = qualified.partition(".")
+    if not dot or not instance or not variable:
+        raise CosimError(f"connection end {qualified!r}: expected 'instance.variable'")
+    return instance, variable
+
+
+@dataclass(frozen=True)
+class System:
+    """Components in Gauss-Seidel order and the connections between them."""
+
+    components: tuple[ComponentSpec, ...]
+    connections: tuple[Connection, ...] = ()
+
+
+@dataclass
+class Result:
+    """Recorded outputs: ``time`` and one column per ``instance.variable``."""
+
+    time: np.ndarray
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        try:
+            return self.columns[name]
+        except KeyError:
+            raise KeyError(f"no recorded column {name!r}; have {sorted(self.columns)}") from None
+
+    def to_csv(self, path: str | Path, columns: list[str] | None = None) -> Path:
+        """Write a CSV whose header gives each column's unit, e.g. ``time [s]``."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        names = list(self.columns) if columns is None else list(columns)
+        with path.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
+            data = np.column_stack([self.time] + [self.columns[n] for n in names])
+            for row in data:
+                writer.writerow([repr(float(x)) for x in row])
+        return path
+
+
+def communication_points(start_time: float, stop_time: float, step_size: float) -> np.ndarray:
+    """t_k = t0 + k h for k = 0..n, with n h = stop - start (to 1e-9 relative)."""
+    for name, value in (("start_time", start_time), ("stop_time", stop_time),
+                        ("step_size", step_size)):
+        if not math.isfinite(value):
+            raise CosimError(f"{name} = {value!r}: must be finite")
+    if step_size <= 0.0:
+        raise CosimError(f"step_size = {step_size!r} s: must be > 0")
+    span = stop_time - start_time
+    if span <= 0.0:
+        raise CosimError(f"stop_time = {stop_time!r} s: must be after start_time = {start_time!r} s")
+    n = round(span / step_size)
+    if n < 1 or abs(n * step_size - span) > 1e-9 * max(1.0, abs(span)):
+        raise CosimError(f"stop_time - start_time = {span!r} s is not a whole number of "
+                         f"steps of {step_size!r} s")
+    return start_time + np.arange(n + 1) * step_size
+
+
+def cosimulate(system: System, step_size: float, stop_time: float, start_time: float = 0.0,
+               record: list[str] | None = None) -> Result:
+    """Run ``system`` and return the recorded outputs.
+
+    Parameters
+    ----------
+    system : System
+        Components in Gauss-Seidel order, and connections.
+    step_size : float
+        Communication step h, s.
+    stop_time, start_time : float
+        s; stop - start must be a whole number of steps.
+    record : list of str, optional
+        ``instance.variable`` names to record; default: every output.
+
+    Raises
+    ------
+    CosimError
+        With one line naming the instance and the reason, for a missing FMU,
+        a bad connection or an FMU that reports an error.
+    """
+    times = communication_points(start_time, stop_time, step_size)
+    components: dict[str, FmuComponent] = {}
+    try:
+        for spec in system.components:
+            if spec.name in components:
+                raise CosimError(f"component name {spec.name!r} is used twice")
+            components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
+        plan = _Plan(system, components, record)
+        for spec in system.components:
+            components[spec.name].initialize(start_time, stop_time, spec.parameters)
+        data = np.empty((len(times), len(plan.recorded)))
+        latest = {name: plan.read(name) for name in components}
+        for name in components:  # consistent initial outputs (see module docstring)
+            plan.write_inputs(name, latest)
+            latest[name] = plan.read(name)
+        data[0] = plan.row(latest)
+        for k in range(len(times) - 1):
+            t = times[k]
+            for name, component in components.items():
+                plan.write_inputs(name, latest)
+                component.do_step(t, step_size)
+                latest[name] = plan.read(name)
+            data[k + 1] = plan.row(latest)
+    finally:
+        for component in components.values():
+            component.close()
+    columns = {f"{c}.{v}": data[:, i] for i, (c, v) in enumerate(plan.recorded)}
+    return Result(times, columns, plan.units)
+
+
+class _Plan:
+    """Value references resolved once: what each component reads and writes."""
+
+    def __init__(self, system: System, components: dict[str, FmuComponent], record):
+        self.components = components
+        if record is None:
+            recorded = [(name, v.name) for name, c in components.items()
+                        for v in c.model_description.modelVariables if v.causality == "output"]
+        else:
+            recorded = [_split(r) for r in record]
+        self.recorded = recorded
+        needed: dict[str, list[str]] = {name: [] for name in components}
+        self.inputs: dict[str, list[tuple[str, str]]] = {name: [] for name in components}
+        self.input_refs: dict[str, list[int]] = {name: [] for name in components}
+        seen_targets = set()
+        for conn in system.connections:
+            (src, out), (dst, inp) = conn.split()
+            for inst in (src, dst):
+                if inst not in components:
+                    raise CosimError(f"connection {conn.source} -> {conn.target}: "
+                                     f"no component {inst!r}")
+            src_var = components[src].variable(out)
+            dst_var = components[dst].variable(inp)
+            if src_var.causality != "output":
+                raise CosimError(f"connection source {conn.source} is not an output")
+            if dst_var.causality != "input":
+                raise CosimError(f"connection target {conn.target} is not an input")
+            if src_var.type != dst_var.type:
+                raise CosimError(f"connection {conn.source} -> {conn.target}: type "
+                                 f"{src_var.type} does not match {dst_var.type}")
+            if (src_var.unit or "") != (dst_var.unit or ""):
+                raise CosimError(f"connection {conn.source} -> {conn.target}: unit "
+                                 f"{src_var.unit!r} does not match {dst_var.unit!r}")
+            if conn.target in seen_targets:
+                raise CosimError(f"input {conn.target} is connected twice")
+            seen_targets.add(conn.target)
+            self.inputs[dst].append((src, out))
+            self.input_refs[dst].extend(components[dst].value_references([inp]))
+        for inst, var in recorded:
+            if inst not in components:
+                raise CosimError(f"recorded variable {inst}.{var}: no component {inst!r}")
+            components[inst].variable(var)
+        for dst, sources in self.inputs.items():
+            for src, out in sources:
+                needed[src].append(out)
+        for inst, var in recorded:
+            needed[inst].append(var)
+        self.read_names = {name: list(dict.fromkeys(vars_)) for name, vars_ in needed.items()}
+        self.read_refs = {name: components[name].value_references(vars_)
+                          for name, vars_ in self.read_names.items()}
+        self.position = {name: {v: i for i, v in enumerate(vars_)}
+                         for name, vars_ in self.read_names.items()}
+        self.units = {f"{c}.{v}": (components[c].variable(v).unit or "") for c, v in recorded}
+
+    def read(self, name: str) -> list[float]:
+        refs = self.read_refs[name]
+        return self.components[name].get_reals(refs) if refs else []
+
+    def write_inputs(self, name: str, latest: dict[str, list[float]]) -> None:
+        refs = self.input_refs[name]
+        if refs:
+            values = [latest[src][self.position[src][out]] for src, out in self.inputs[name]]
+            self.components[name].set_reals(refs, values)
+
+    def row(self, latest: dict[str, list[float]]) -> list[float]:
+        return [latest[c][self.position[c][v]] for c, v in self.recorded]

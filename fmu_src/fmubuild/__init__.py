@@ -1,0 +1,188 @@
+"""Build the project's FMUs into ``build/``.
+
+``python -m fmubuild --out build`` builds every FMU with pythonfmu, then
+replaces pythonfmu's model description with a complete one written from
+:mod:`mastsway.interfaces`:
+
+* a unit on every Real variable and UnitDefinitions with SI base-unit
+  exponents (pythonfmu writes no units);
+* a description on every variable, min and max where physics demands them;
+* a DefaultExperiment;
+* a correct ModelStructure: Outputs with their direct input dependencies
+  and the InitialUnknowns that FMI 2.0 requires (pythonfmu 0.7 omits them).
+
+Each FMU bundles the physics package :mod:`mastsway` and the slave glue
+:mod:`mastsway_fmi` in its resources, so it needs nothing from this
+repository at run time, only a Python with numpy and scipy (README).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from mastsway.interfaces import UNITS, FmuInterface, all_interfaces
+
+SRC = Path(__file__).resolve().parent.parent
+#: Packages copied into every FMU's resources folder.
+BUNDLED_PACKAGES = (SRC / "mastsway", SRC / "mastsway_fmi")
+
+
+@dataclass(frozen=True)
+class FmuSource:
+    """Where one FMU's slave lives."""
+
+    model_identifier: str
+    script: Path
+
+
+#: Every FMU the project builds: model identifier -> slave script.
+FMU_SOURCES = (
+    FmuSource("LumpedPlant", SRC / "lumped_plant" / "mastsway_lumped_plant.py"),
+    FmuSource("Operator", SRC / "operator" / "mastsway_operator.py"),
+)
+
+_BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def build_all(out_dir: Path) -> list[Path]:
+    """Build every FMU into ``out_dir``; return the paths written."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    interfaces = all_interfaces()
+    return [build_one(source, interfaces[source.model_identifier], out_dir)
+            for source in FMU_SOURCES]
+
+
+def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path) -> Path:
+    """Build one FMU with pythonfmu, then write its complete model description."""
+    from pythonfmu import FmuBuilder  # build-time dependency only
+
+    with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
+        raw = FmuBuilder.build_FMU(
+            source.script,
+            dest=Path(tmp),
+            project_files=[str(p) for p in BUNDLED_PACKAGES],
+        )
+        raw = Path(raw)
+        if raw.stem != interface.model_identifier:
+            raise RuntimeError(f"{source.script.name} built {raw.name}, expected "
+                               f"{interface.model_identifier}.fmu")
+        target = out_dir / raw.name
+        _rewrite_model_description(raw, target, interface)
+    return target
+
+
+def _rewrite_model_description(raw: Path, target: Path, interface: FmuInterface) -> None:
+    with zipfile.ZipFile(raw) as zin:
+        generated = ET.fromstring(zin.read("modelDescription.xml"))
+        _check_matches_interface(generated, interface)
+        xml = model_description_xml(interface, generated)
+        tmp_target = target.with_suffix(".fmu.part")
+        with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                if item.filename == "modelDescription.xml":
+                    continue
+                zout.writestr(item, zin.read(item.filename))
+            zout.writestr("modelDescription.xml", xml)
+    shutil.move(tmp_target, target)
+
+
+def _check_matches_interface(generated: ET.Element, interface: FmuInterface) -> None:
+    """pythonfmu's value references must be the interface order."""
+    names = [sv.get("name") for sv in generated.iter("ScalarVariable")]
+    refs = [int(sv.get("valueReference")) for sv in generated.iter("ScalarVariable")]
+    expected = [v.name for v in interface.variables]
+    if names != expected or refs != list(range(len(expected))):
+        raise RuntimeError(f"{interface.model_identifier}: slave variables {names} do not match "
+                           f"the interface {expected}")
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    return repr(float(value))  # shortest repr that round-trips a double
+
+
+def model_description_xml(interface: FmuInterface, generated: ET.Element) -> bytes:
+    """The complete modelDescription.xml for ``interface``.
+
+    ``generated`` is pythonfmu's description, from which the GUID, the
+    generation stamp and the CoSimulation capabilities are kept.
+    """
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": interface.model_identifier,
+        "guid": generated.get("guid"),
+        "description": interface.description,
+        "author": generated.get("author", ""),
+        "version": generated.get("version", ""),
+        "license": generated.get("license", ""),
+        "generationTool": f"{generated.get('generationTool')} + mastsway fmubuild",
+        "generationDateAndTime": generated.get("generationDateAndTime"),
+        "variableNamingConvention": "structured",
+    })
+    cosim = dict(generated.find("CoSimulation").attrib)
+    ET.SubElement(root, "CoSimulation", cosim)
+
+    used_units = sorted({v.unit for v in interface.variables if v.type == "Real"})
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in used_units:
+        unit = ET.SubElement(units, "Unit", {"name": name})
+        exponents = UNITS[name]
+        ET.SubElement(unit, "BaseUnit",
+                      {k: str(exponents[k]) for k in _BASE_UNIT_ORDER if k in exponents})
+
+    categories = generated.find("LogCategories")
+    if categories is not None:
+        root.append(categories)
+
+    start, stop, step = interface.default_experiment
+    ET.SubElement(root, "DefaultExperiment",
+                  {"startTime": _fmt(start), "stopTime": _fmt(stop), "stepSize": _fmt(step)})
+
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, var in enumerate(interface.variables):
+        attrs = {"name": var.name, "valueReference": str(vr), "description": var.description,
+                 "causality": var.causality, "variability": var.effective_variability}
+        if var.causality == "calculatedParameter":
+            attrs["initial"] = "calculated"
+        sv = ET.SubElement(variables, "ScalarVariable", attrs)
+        type_attrs = {}
+        if var.type == "Real":
+            type_attrs["unit"] = var.unit
+        if var.min is not None:
+            type_attrs["min"] = _fmt(var.min)
+        if var.max is not None:
+            type_attrs["max"] = _fmt(var.max)
+        if var.start is not None:
+            type_attrs["start"] = _fmt(var.start)
+        ET.SubElement(sv, var.type, type_attrs)
+
+    index = {v.name: i + 1 for i, v in enumerate(interface.variables)}  # 1-based, as FMI
+    parameters = [index[v.name] for v in interface.variables if v.causality == "parameter"]
+    structure = ET.SubElement(root, "ModelStructure")
+    outputs = ET.SubElement(structure, "Outputs")
+    for name in interface.names("output"):
+        deps = sorted(index[d] for d in interface.feedthrough.get(name, ()))
+        ET.SubElement(outputs, "Unknown", _unknown(index[name], deps))
+    initial = ET.SubElement(structure, "InitialUnknowns")
+    for var in interface.variables:
+        if var.causality in {"output", "calculatedParameter"}:
+            deps = sorted(parameters + [index[d] for d in interface.feedthrough.get(var.name, ())])
+            ET.SubElement(initial, "Unknown", _unknown(index[var.name], deps))
+
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _unknown(index: int, dependencies: list[int]) -> dict[str, str]:
+    return {"index": str(index),
+            "dependencies": " ".join(str(d) for d in dependencies),
+            "dependenciesKind": " ".join("dependent" for _ in dependencies)}

@@ -1,0 +1,108 @@
+"""FMU slave ``LumpedPlant``: the lumped two-mass reach truck.
+
+Thin by design: the equations live in :mod:`mastsway.lumped` (see this
+folder's README.md); this class maps FMI variables to them and integrates
+with the exact zero-order-hold propagator, whose matrix exponential is
+computed once per step size and parameter set.
+"""
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+
+from mastsway.interfaces import MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING
+from mastsway.interfaces import lumped_plant_interface
+from mastsway.lumped import (INPUTS, OUTPUTS, LumpedMast, ZohPropagator, drive_mode_from_value,
+                             mechanical_energy, momentum, state_space, sway_mode)
+from mastsway.parameters import ParameterError, TruckParameters
+from mastsway_fmi import check_inputs_finite, check_step_size, declare, fail
+
+INTERFACE = lumped_plant_interface()
+_INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
+
+
+class LumpedPlant(Fmi2Slave):
+    """Reach-truck mast sway, lumped two-mass model."""
+
+    author = "mastsway developers"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = INTERFACE.description
+        self._inputs = np.zeros(len(INPUTS))
+        getters = {name: self._output_getter(i) for i, name in enumerate(OUTPUTS)}
+        getters["mechanical_energy"] = lambda: mechanical_energy(self._mast, self._state)
+        getters["momentum"] = lambda: momentum(self._mast, self._state)
+        getters["lumped_tractor_mass"] = lambda: self._mast.tractor_mass
+        getters["tip_mass"] = lambda: self._mast.tip_mass
+        getters["mast_stiffness"] = lambda: self._mast.stiffness
+        getters["mast_damping"] = lambda: self._mast.damping
+        getters["sway_frequency"] = lambda: self._sway[0] / (2.0 * np.pi)
+        getters["sway_damping_ratio"] = lambda: self._sway[1]
+        declare(self, INTERFACE, getters, on_set=self._on_set)
+        self._configure()
+
+    # -- FMI callbacks -------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except ParameterError as error:
+            fail(self, str(error))
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        check_inputs_finite(self, INPUTS, self._inputs)
+        self._state = self._propagator.step(self._state, self._inputs, step_size)
+        self._outputs = None
+        return True
+
+    # -- internals -----------------------------------------------------------
+    def _configure(self):
+        """Build the model from the parameters; reset the state to its start."""
+        truck = TruckParameters(
+            tractor_mass=self.tractor_mass,
+            payload_mass=self.payload_mass,
+            carriage_mass=self.carriage_mass,
+            mast_mass=self.mast_mass,
+            mast_tip_mass_fraction=self.mast_tip_mass_fraction,
+            natural_frequency=self.natural_frequency,
+            damping_ratio=self.damping_ratio,
+        )
+        drive_mode = drive_mode_from_value(self.drive_mode)
+        if self.mast_parameter_source == MAST_FROM_MEASURED_FREQUENCY:
+            mast = LumpedMast.from_truck(truck)
+        elif self.mast_parameter_source == MAST_FROM_STIFFNESS_AND_DAMPING:
+            mast = LumpedMast(truck.lumped_tractor_mass, truck.tip_mass,
+                              self.stiffness, self.damping)
+        else:
+            raise ParameterError(
+                f"mast_parameter_source = {self.mast_parameter_source!r}: must be "
+                f"{MAST_FROM_MEASURED_FREQUENCY} (natural_frequency, damping_ratio) or "
+                f"{MAST_FROM_STIFFNESS_AND_DAMPING} (stiffness, damping)")
+        initial = [0.0, self.initial_tractor_velocity, self.initial_deflection,
+                   self.initial_deflection_rate]
+        names = ("initial_tractor_velocity", "initial_deflection", "initial_deflection_rate")
+        for name, value in zip(names, initial[1:]):
+            if not np.isfinite(value):
+                raise ParameterError(f"{name} = {value!r}: must be a finite number")
+        model = state_space(mast, drive_mode)
+        self._mast = mast
+        self._sway = sway_mode(mast, drive_mode)
+        self._model = model
+        self._propagator = ZohPropagator(model.A, model.B)
+        self._state = np.array(initial, dtype=float)
+        self._outputs = None
+
+    def _on_set(self, name, value):
+        index = _INPUT_INDEX.get(name)
+        if index is not None:
+            self._inputs[index] = value
+            self._outputs = None
+
+    def _output_getter(self, index):
+        def getter():
+            if self._outputs is None:
+                self._outputs = self._model.C @ self._state + self._model.D @ self._inputs
+            return float(self._outputs[index])
+        return getter

@@ -1,0 +1,276 @@
+"""FMU interfaces as plain data: the stable contract with importing tools.
+
+Each FMU's variables (name, causality, type, unit, description, start, min,
+max) are declared here once. The FMU slave classes register exactly these
+variables, the build step writes units, descriptions and the model structure
+from them, README's variable tables are checked against them, and the
+co-simulation masters connect FMUs by these names. Start values come from
+:class:`mastsway.parameters.TruckParameters` and
+:class:`mastsway.manoeuvre.Manoeuvre`, the one parameter source.
+
+Renaming or re-uniting a variable here is an interface change for every user:
+add new variables instead, and keep the old ones working.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .lumped import DriveMode, LumpedMast, state_space
+from .manoeuvre import Manoeuvre
+from .parameters import TruckParameters
+from .stiffness import identified_damping, identified_stiffness
+
+#: SI units used by the FMUs: name -> exponents of the SI base units
+#: (kg, m, s, A, K, mol, cd, rad), as FMI 2.0's BaseUnit element takes them.
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "kg.m/s": {"kg": 1, "m": 1, "s": -1},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable.
+
+    ``variability`` defaults to ``fixed`` for parameters and calculated
+    parameters, ``continuous`` for Real inputs and outputs and ``discrete``
+    for Integer ones.
+    """
+
+    name: str
+    causality: str
+    unit: str
+    description: str
+    type: str = "Real"
+    start: float | int | None = None
+    min: float | int | None = None
+    max: float | int | None = None
+    variability: str | None = None
+
+    def __post_init__(self):
+        if self.causality not in {"parameter", "calculatedParameter", "input", "output"}:
+            raise ValueError(f"{self.name}: unknown causality {self.causality!r}")
+        if self.type not in {"Real", "Integer"}:
+            raise ValueError(f"{self.name}: unknown type {self.type!r}")
+        if self.unit not in UNITS:
+            raise ValueError(f"{self.name}: unit {self.unit!r} is not in UNITS")
+        if self.causality in {"parameter", "input"} and self.start is None:
+            raise ValueError(f"{self.name}: a {self.causality} needs a start value")
+
+    @property
+    def effective_variability(self) -> str:
+        """The variability written to the model description."""
+        if self.variability is not None:
+            return self.variability
+        if self.causality in {"parameter", "calculatedParameter"}:
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+
+@dataclass(frozen=True)
+class FmuInterface:
+    """The variables and metadata of one FMU.
+
+    Parameters
+    ----------
+    model_identifier : str
+        FMI model identifier, also the FMU's file name stem and the name of the
+        slave class.
+    description : str
+        One sentence for the model description.
+    variables : tuple of Variable
+        In value-reference order.
+    feedthrough : dict
+        Output name -> names of the inputs it depends on directly (within the
+        same communication point). Outputs not listed have none.
+    default_experiment : tuple
+        (start time s, stop time s, communication step s).
+    """
+
+    model_identifier: str
+    description: str
+    variables: tuple[Variable, ...]
+    feedthrough: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    default_experiment: tuple[float, float, float] = (0.0, 20.0, 1e-3)
+
+    def __post_init__(self):
+        names = [v.name for v in self.variables]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{self.model_identifier}: duplicate variable names")
+        inputs = {v.name for v in self.variables if v.causality == "input"}
+        for out, deps in self.feedthrough.items():
+            if out not in names or not set(deps) <= inputs:
+                raise ValueError(f"{self.model_identifier}: bad feedthrough entry {out}")
+
+    def __getitem__(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(f"{self.model_identifier} has no variable {name!r}")
+
+    def names(self, causality: str) -> tuple[str, ...]:
+        """Names of the variables with ``causality``, in order."""
+        return tuple(v.name for v in self.variables if v.causality == causality)
+
+    def start_values(self) -> dict[str, float | int]:
+        """Start values of parameters and inputs."""
+        return {v.name: v.start for v in self.variables if v.start is not None}
+
+
+def _p(name, unit, description, start, type="Real", min=None, max=None):
+    return Variable(name, "parameter", unit, description, type=type, start=start, min=min, max=max)
+
+
+def _cp(name, unit, description):
+    return Variable(name, "calculatedParameter", unit, description)
+
+
+def _in(name, unit, description):
+    return Variable(name, "input", unit, description, start=0.0)
+
+
+def _out(name, unit, description):
+    return Variable(name, "output", unit, description)
+
+
+#: Values of the plant parameter ``mast_parameter_source``.
+MAST_FROM_MEASURED_FREQUENCY = 0
+MAST_FROM_STIFFNESS_AND_DAMPING = 1
+
+
+def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the lumped two-mass plant FMU ``LumpedPlant``."""
+    truck = TruckParameters() if truck is None else truck
+    k0 = identified_stiffness(truck.tip_mass, truck.natural_frequency)
+    c0 = identified_damping(truck.tip_mass, truck.natural_frequency, truck.damping_ratio)
+    variables = (
+        _p("drive_mode", "1",
+           "How the drive acts: 0 = force on the tractor (input drive_force), "
+           "1 = prescribed tractor acceleration (input drive_acceleration, base excitation)",
+           int(DriveMode.ACCELERATION), type="Integer", min=0, max=1),
+        _p("mast_parameter_source", "1",
+           "Where k and c come from: 0 = identified from natural_frequency and damping_ratio "
+           "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and damping",
+           MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=1),
+        _p("tractor_mass", "kg", "Tractor mass (seed Table A1: 4000 lb)", truck.tractor_mass,
+           min=0.0),
+        _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
+           min=0.0),
+        _p("carriage_mass", "kg",
+           "Carriage mass (seed Table A1: 1088 lb, plus 115 kg as in the seed's script)",
+           truck.carriage_mass, min=0.0),
+        _p("mast_mass", "kg", "Mast mass (seed Table A1: 765 lb)", truck.mast_mass, min=0.0),
+        _p("mast_tip_mass_fraction", "1",
+           "Fraction of the mast mass lumped at the tip; the rest moves with the tractor "
+           "(seed: 1/3; Rayleigh: 33/140)", truck.mast_tip_mass_fraction, min=0.0, max=1.0),
+        _p("natural_frequency", "Hz",
+           "Measured clamped-base (braked truck) sway frequency, used when mast_parameter_source = 0",
+           truck.natural_frequency, min=0.0),
+        _p("damping_ratio", "1", "Measured damping ratio, used when mast_parameter_source = 0",
+           truck.damping_ratio, min=0.0),
+        _p("stiffness", "N/m", "Mast stiffness k, used when mast_parameter_source = 1", k0,
+           min=0.0),
+        _p("damping", "N.s/m", "Mast damping c, used when mast_parameter_source = 1", c0,
+           min=0.0),
+        _p("initial_deflection", "m", "Deflection x_tip - x_tractor at the start time", 0.0),
+        _p("initial_deflection_rate", "m/s", "Deflection rate at the start time", 0.0),
+        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0),
+        _in("drive_force", "N", "Traction drive force on the tractor (drive_mode = 0)"),
+        _in("drive_acceleration", "m/s2", "Prescribed tractor acceleration (drive_mode = 1)"),
+        _in("tractor_control_force", "N",
+            "Controller force on the tractor through the drive, e.g. the electronic dashpot "
+            "(in drive_mode = 1 it adds tractor_control_force / m_t to the acceleration)"),
+        _in("tip_force", "N", "External force on the mast tip, e.g. a proof-mass actuator"),
+        _out("tractor_position", "m", "Tractor position x_t"),
+        _out("tractor_velocity", "m/s", "Tractor velocity"),
+        _out("tractor_acceleration", "m/s2", "Tractor acceleration (with the inputs now held)"),
+        _out("tip_position", "m", "Mast-tip position x_tip (effective tip mass)"),
+        _out("tip_velocity", "m/s", "Mast-tip velocity"),
+        _out("tip_acceleration", "m/s2", "Mast-tip acceleration (with the inputs now held)"),
+        _out("deflection", "m", "Mast deflection y = x_tip - x_tractor (negative: tip behind)"),
+        _out("deflection_rate", "m/s", "Rate of the mast deflection"),
+        _out("drive_force_applied", "N",
+             "Force the traction drive applies to the tractor (in drive_mode = 1, the force needed "
+             "to hold the prescribed acceleration)"),
+        _out("mechanical_energy", "J", "Kinetic energy of both masses plus strain energy of the mast"),
+        _out("momentum", "kg.m/s", "Linear momentum of the truck"),
+        _cp("lumped_tractor_mass", "kg", "Mass moving with the tractor: tractor + (1 - f) mast"),
+        _cp("tip_mass", "kg", "Effective tip mass: payload + carriage + f mast"),
+        _cp("mast_stiffness", "N/m", "Mast stiffness k in use"),
+        _cp("mast_damping", "N.s/m", "Mast damping c in use"),
+        _cp("sway_frequency", "Hz", "Undamped sway frequency of the model in the chosen drive mode"),
+        _cp("sway_damping_ratio", "1", "Damping ratio of the sway mode in the chosen drive mode"),
+    )
+    return FmuInterface(
+        model_identifier="LumpedPlant",
+        description="Reach-truck mast sway: lumped two-mass model (tractor and mast tip), "
+                    "exact zero-order-hold integration",
+        variables=variables,
+        feedthrough=_lumped_feedthrough(truck),
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+def _lumped_feedthrough(truck: TruckParameters) -> dict[str, tuple[str, ...]]:
+    """Direct input-to-output dependencies, read off the D matrix of both modes."""
+    mast = LumpedMast.from_truck(truck)
+    feed: dict[str, set[str]] = {}
+    for mode in DriveMode:
+        ss = state_space(mast, mode)
+        for i, out in enumerate(ss.outputs):
+            for j, inp in enumerate(ss.inputs):
+                if ss.D[i, j] != 0.0:
+                    feed.setdefault(out, set()).add(inp)
+    # Energy and momentum are functions of the state only.
+    return {out: tuple(i for i in ss.inputs if i in deps) for out, deps in feed.items()}
+
+
+def operator_interface(manoeuvre: Manoeuvre | None = None,
+                       truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the operator FMU ``Operator`` (the driver's command)."""
+    m = Manoeuvre() if manoeuvre is None else manoeuvre
+    truck = TruckParameters() if truck is None else truck
+    variables = (
+        _p("acceleration", "m/s2", "Acceleration during the first phase (seed: 0.5)",
+           m.acceleration),
+        _p("acceleration_start", "s", "Start of the acceleration phase (seed: 0)",
+           m.acceleration_start),
+        _p("acceleration_duration", "s", "Length of the acceleration phase (seed: 2)",
+           m.acceleration_duration, min=0.0),
+        _p("deceleration", "m/s2", "Deceleration while braking, positive (seed: 0.5)",
+           m.deceleration),
+        _p("braking_start", "s", "Start of braking (seed: 5.49)", m.braking_start),
+        _p("braking_duration", "s", "Length of braking (seed: 2)", m.braking_duration, min=0.0),
+        _p("vehicle_mass", "kg",
+           "Mass the drive force accelerates: drive_force = vehicle_mass * drive_acceleration "
+           "(default: the whole truck with its load)", truck.total_mass, min=0.0),
+        _out("drive_acceleration", "m/s2", "Commanded tractor acceleration"),
+        _out("drive_force", "N", "Drive force that gives the whole truck the commanded acceleration"),
+        _out("reference_velocity", "m/s", "Velocity of a rigid truck following the command"),
+    )
+    return FmuInterface(
+        model_identifier="Operator",
+        description="The operator's drive command: accelerate, coast, brake, stand "
+                    "(default: the seed's manoeuvre)",
+        variables=variables,
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+#: All FMU interfaces by model identifier (extended by later FMUs).
+def all_interfaces() -> dict[str, FmuInterface]:
+    """Every FMU interface the project builds, by model identifier."""
+    interfaces = (lumped_plant_interface(), operator_interface())
+    return {i.model_identifier: i for i in interfaces}
+

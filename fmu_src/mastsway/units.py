@@ -1,0 +1,55 @@
+"""Unit conversions to SI.
+
+Everything inside :mod:`mastsway` is SI (kg, m, s, N, Pa, rad/s). Values that
+the seed document gives in US units enter through these helpers, so that every
+conversion factor is written once.
+
+The pound factor is the seed script's ``0.45359`` kg/lb rather than the exact
+international value 0.45359237 kg/lb: the relative difference (5e-6) is far
+below the three significant figures of the seed's Table 1, and keeping the
+seed's factor lets its figures be reproduced digit for digit.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: kilograms per pound (avoirdupois), the factor used by the seed's script
+KG_PER_LB: float = 0.45359
+#: metres per inch (exact by definition)
+M_PER_IN: float = 0.0254
+
+
+def lb_to_kg(mass_lb: float) -> float:
+    """Convert a mass in pounds to kilograms (seed factor 0.45359 kg/lb)."""
+    return mass_lb * KG_PER_LB
+
+
+def kg_to_lb(mass_kg: float) -> float:
+    """Convert a mass in kilograms to pounds (seed factor 0.45359 kg/lb)."""
+    return mass_kg / KG_PER_LB
+
+
+def in_to_m(length_in: float) -> float:
+    """Convert a length in inches to metres."""
+    return length_in * M_PER_IN
+
+
+def m_to_in(length_m: float) -> float:
+    """Convert a length in metres to inches."""
+    return length_m / M_PER_IN
+
+
+def in4_to_m4(second_moment_in4: float) -> float:
+    """Convert a second moment of area from in^4 to m^4."""
+    return second_moment_in4 * M_PER_IN**4
+
+
+def hz_to_rad_per_s(frequency_hz: float) -> float:
+    """Convert a frequency in Hz to an angular frequency in rad/s (w = 2 pi f)."""
+    return 2.0 * math.pi * frequency_hz
+
+
+def rad_per_s_to_hz(angular_frequency: float) -> float:
+    """Convert an angular frequency in rad/s to a frequency in Hz (f = w / 2 pi)."""
+    return angular_frequency / (2.0 * math.pi)

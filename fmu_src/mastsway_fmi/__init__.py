@@ -1,0 +1,94 @@
+"""Glue between :mod:`mastsway.interfaces` and pythonfmu slaves.
+
+Bundled into every FMU next to :mod:`mastsway`. The slave classes stay thin:
+they declare their variables from the interface data with :func:`declare`,
+keep the physics in :mod:`mastsway`, and report bad input with :func:`fail`.
+
+pythonfmu 0.7's binary turns every Python exception into fmi2Fatal after
+logging "Fatal py exception encountered"; :func:`fail` logs the readable
+reason first, with status fmi2Error, so the importing tool's log names the bad
+variable and value.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from mastsway.interfaces import FmuInterface
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "calculatedParameter": Fmi2Causality.calculatedParameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+}
+_VARIABILITY = {
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+    "discrete": Fmi2Variability.discrete,
+    "continuous": Fmi2Variability.continuous,
+}
+
+
+class FmuInputError(RuntimeError):
+    """Raised by a slave after logging why its input cannot be used."""
+
+
+def declare(slave, interface: FmuInterface,
+            getters: dict[str, Callable[[], float]],
+            on_set: Callable[[str, float], None] | None = None) -> None:
+    """Register every variable of ``interface`` on ``slave``, in order.
+
+    Parameters and inputs become attributes of ``slave`` holding their start
+    values; setting one through FMI also calls ``on_set(name, value)``.
+    Outputs and calculated parameters are read through ``getters[name]``.
+    Value references are the positions in ``interface.variables``.
+    """
+    for var in interface.variables:
+        kind = Real if var.type == "Real" else Integer
+        kwargs = dict(causality=_CAUSALITY[var.causality],
+                      variability=_VARIABILITY[var.effective_variability],
+                      description=var.description)
+        if var.causality in {"parameter", "input"}:
+            setattr(slave, var.name, var.start)
+            kwargs["getter"] = _attribute_getter(slave, var.name)
+            kwargs["setter"] = _attribute_setter(slave, var.name, on_set)
+            scalar = kind(var.name, start=var.start, **kwargs)
+        else:
+            scalar = kind(var.name, getter=getters[var.name], **kwargs)
+        slave.register_variable(scalar, nested=False)
+
+
+def _attribute_getter(slave, name):
+    return lambda: getattr(slave, name)
+
+
+def _attribute_setter(slave, name, on_set):
+    def setter(value):
+        setattr(slave, name, value)
+        if on_set is not None:
+            on_set(name, value)
+    return setter
+
+
+def fail(slave, message: str) -> None:
+    """Log ``message`` as an fmi2Error and abort the current FMI call."""
+    slave.log(f"{slave.instance_name}: {message}", Fmi2Status.error)
+    raise FmuInputError(message)
+
+
+def check_step_size(slave, step_size: float) -> None:
+    """Refuse a communication step that is not finite and positive."""
+    if not (math.isfinite(step_size) and step_size > 0.0):
+        fail(slave, f"communication step size = {step_size!r} s: must be finite and > 0")
+
+
+def check_inputs_finite(slave, names: tuple[str, ...], values) -> None:
+    """Refuse inputs that are NaN or infinite, naming the first bad one."""
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            fail(slave, f"input {name} = {value!r}: must be finite")

@@ -1,0 +1,56 @@
+"""FMU slave ``Operator``: the driver's accelerate-coast-brake command.
+
+The profile is :class:`mastsway.manoeuvre.Manoeuvre` (see this folder's
+README.md). The outputs at a communication point t are the command at t,
+held by the plant over the next step; switching times are resolved to 1 ns so
+that a master's t0 + k h lands on them.
+"""
+
+from pythonfmu import Fmi2Slave
+
+from mastsway.interfaces import operator_interface
+from mastsway.manoeuvre import Manoeuvre
+from mastsway.parameters import ParameterError, check_positive
+from mastsway_fmi import check_step_size, declare, fail
+
+INTERFACE = operator_interface()
+_PROFILE_PARAMETERS = ("acceleration", "acceleration_start", "acceleration_duration",
+                       "deceleration", "braking_start", "braking_duration")
+
+
+class Operator(Fmi2Slave):
+    """The operator's drive command as a component with parameters."""
+
+    author = "mastsway developers"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = INTERFACE.description
+        self._time = 0.0
+        getters = {
+            "drive_acceleration": lambda: self._manoeuvre.acceleration_at(self._time),
+            "drive_force": lambda: self.vehicle_mass * self._manoeuvre.acceleration_at(self._time),
+            "reference_velocity": lambda: self._manoeuvre.velocity_at(self._time),
+        }
+        declare(self, INTERFACE, getters)
+        self._configure()
+
+    def setup_experiment(self, start_time, *args, **kwargs):
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except ParameterError as error:
+            fail(self, str(error))
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        self._time = current_time + step_size
+        return True
+
+    def _configure(self):
+        self._manoeuvre = Manoeuvre(**{name: getattr(self, name) for name in _PROFILE_PARAMETERS})
+        check_positive("vehicle_mass", self.vehicle_mass, "kg")
