@@ -58,6 +58,8 @@ class FmuComponent:
     log: list[LogRecord] = field(default_factory=list)
     _callbacks: object = None
     _closed: bool = False
+    _initialized: bool = False
+    _failed: bool = False
 
     @classmethod
     def load(cls, path: str | Path, name: str) -> "FmuComponent":
@@ -113,6 +115,7 @@ class FmuComponent:
         for name, value in (parameters or {}).items():
             self.set(name, value)
         self._call("exitInitializationMode", self.slave.exitInitializationMode)
+        self._initialized = True
 
     def close(self) -> None:
         """Terminate, free the instance and remove the extracted files."""
@@ -120,10 +123,11 @@ class FmuComponent:
             return
         self._closed = True
         try:
-            try:
-                self.slave.terminate()
-            except Exception:
-                pass  # an instance in error state may refuse; freeing still works
+            if self._initialized and not self._failed:
+                try:
+                    self.slave.terminate()
+                except FMICallException:
+                    pass  # freeing still works
             self.slave.freeInstance()
         finally:
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
@@ -194,14 +198,12 @@ class FmuComponent:
         try:
             return function()
         except FMICallException as error:
+            self._failed = True
             raise CosimError(self._error_line(what, error, self.log[first:])) from None
 
     def _error_line(self, what: str, error: Exception, records: list[LogRecord]) -> str:
         errors = [r for r in records if r.status >= 3]
-        # pythonfmu adds a generic "Fatal py exception" line after the slave's own
-        # message; the first error-level message is the one that says why.
+        # The first error-level message is the one that says why.
         reason = errors[0].message if errors else str(error)
         reason = " ".join(reason.split())
-        if reason.startswith(f"{self.name}: "):
-            reason = reason[len(self.name) + 2:]
         return f"{self.name}: {what} failed: {reason}"

@@ -19,11 +19,13 @@ class Metrics:
     ----------
     peak_deflection : float
         max |y| over the whole run, m.
-    residual_amplitude : float
-        max |y| after the manoeuvre ends, m: the residual sway.
-    settling_time : float
+    residual_amplitude : float or None
+        max |y| after the manoeuvre ends, m: the residual sway. ``None`` if
+        the run stops before the manoeuvre ends.
+    settling_time : float or None
         Time after the manoeuvre ends until |y| stays within 5% of
-        ``peak_deflection``, s; ``inf`` if it never does within the run.
+        ``peak_deflection``, s; ``inf`` if it never does within the run,
+        ``None`` if the run stops before the manoeuvre ends.
     peak_controller_force : float or None
         max |controller force|, N.
     peak_stroke : float or None
@@ -31,8 +33,8 @@ class Metrics:
     """
 
     peak_deflection: float
-    residual_amplitude: float
-    settling_time: float
+    residual_amplitude: float | None
+    settling_time: float | None
     peak_controller_force: float | None = None
     peak_stroke: float | None = None
 
@@ -63,12 +65,12 @@ def compute_metrics(time: np.ndarray, deflection: np.ndarray, manoeuvre_end: flo
     if not np.all(np.isfinite(y)):
         raise ValueError("deflection contains NaN or infinity")
     after = time >= manoeuvre_end - 1e-9
-    if not np.any(after):
-        raise ValueError(f"manoeuvre_end = {manoeuvre_end!r} s is after the last sample")
     peak = float(y.max())
-    residual = float(y[after].max())
+    residual = float(y[after].max()) if np.any(after) else None
     outside = np.nonzero(after & (y > band * peak))[0]
-    if outside.size == 0:
+    if residual is None:
+        settling = None
+    elif outside.size == 0:
         settling = 0.0
     elif outside[-1] == time.size - 1:
         settling = float("inf")
@@ -77,7 +79,7 @@ def compute_metrics(time: np.ndarray, deflection: np.ndarray, manoeuvre_end: flo
     return Metrics(
         peak_deflection=peak,
         residual_amplitude=residual,
-        settling_time=max(settling, 0.0),
+        settling_time=None if settling is None else max(settling, 0.0),
         peak_controller_force=None if controller_force is None
         else float(np.max(np.abs(controller_force))),
         peak_stroke=None if stroke is None else float(np.max(np.abs(stroke))),

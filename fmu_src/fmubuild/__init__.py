@@ -19,6 +19,9 @@ repository at run time, only a Python with numpy and scipy (README).
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
+import sysconfig
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -30,6 +33,8 @@ from mastsway.interfaces import UNITS, FmuInterface, all_interfaces
 SRC = Path(__file__).resolve().parent.parent
 #: Packages copied into every FMU's resources folder.
 BUNDLED_PACKAGES = (SRC / "mastsway", SRC / "mastsway_fmi")
+#: The FMI runtime (C) that replaces pythonfmu's binary, see fmu_src/fmi_runtime/README.md.
+RUNTIME_SOURCE = SRC / "fmi_runtime" / "mastsway_fmi2.c"
 
 
 @dataclass(frozen=True)
@@ -54,12 +59,40 @@ def build_all(out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     interfaces = all_interfaces()
-    return [build_one(source, interfaces[source.model_identifier], out_dir)
-            for source in FMU_SOURCES]
+    with tempfile.TemporaryDirectory(prefix="fmubuild_runtime_") as tmp:
+        runtime = compile_runtime(Path(tmp) / "mastsway_fmi2.so")
+        return [build_one(source, interfaces[source.model_identifier], out_dir, runtime)
+                for source in FMU_SOURCES]
 
 
-def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path) -> Path:
-    """Build one FMU with pythonfmu, then write its complete model description."""
+def compile_runtime(target: Path) -> Path:
+    """Compile the FMI runtime against the running Python's shared libpython.
+
+    The FMUs then run in this Python (in-process, e.g. fmpy) or, in any other
+    host, start this Python themselves (README, "Loading the FMUs elsewhere").
+    """
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        raise RuntimeError(f"{sys.executable} has no shared libpython (built without "
+                           "--enable-shared); the FMU runtime needs one to link against")
+    include = sysconfig.get_config_var("INCLUDEPY")
+    libdir = sysconfig.get_config_var("LIBDIR")
+    library = f"python{sysconfig.get_config_var('LDVERSION')}"
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise RuntimeError("no C compiler (cc or gcc) found; install build-essential")
+    command = [compiler, "-O2", "-std=c11", "-D_GNU_SOURCE", "-Wall", "-Werror", "-shared", "-fPIC",
+               "-fvisibility=hidden", f"-I{include}", str(RUNTIME_SOURCE), "-o", str(target),
+               f"-L{libdir}", f"-l{library}", f"-Wl,-rpath,{libdir}", "-ldl", "-lpthread", "-lm"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling the FMI runtime failed:\n{' '.join(command)}\n"
+                           f"{done.stderr}")
+    return target
+
+
+def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path,
+              runtime: Path) -> Path:
+    """Build one FMU with pythonfmu, put in the runtime, write the model description."""
     from pythonfmu import FmuBuilder  # build-time dependency only
 
     with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
@@ -73,11 +106,13 @@ def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path) -> Path
             raise RuntimeError(f"{source.script.name} built {raw.name}, expected "
                                f"{interface.model_identifier}.fmu")
         target = out_dir / raw.name
-        _rewrite_model_description(raw, target, interface)
+        _assemble(raw, target, interface, runtime)
     return target
 
 
-def _rewrite_model_description(raw: Path, target: Path, interface: FmuInterface) -> None:
+def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -> None:
+    """Copy pythonfmu's FMU, swapping in the runtime and the full model description."""
+    identifier = interface.model_identifier
     with zipfile.ZipFile(raw) as zin:
         generated = ET.fromstring(zin.read("modelDescription.xml"))
         _check_matches_interface(generated, interface)
@@ -85,9 +120,14 @@ def _rewrite_model_description(raw: Path, target: Path, interface: FmuInterface)
         tmp_target = target.with_suffix(".fmu.part")
         with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():
-                if item.filename == "modelDescription.xml":
+                # pythonfmu's binaries are replaced by the runtime (linux64 only).
+                if item.filename == "modelDescription.xml" or item.filename.startswith("binaries/"):
                     continue
                 zout.writestr(item, zin.read(item.filename))
+            zout.write(runtime, f"binaries/linux64/{identifier}.so")
+            zout.writestr("resources/slaveclass.txt", identifier + "\n")
+            # The Python environment that the runtime starts in a non-Python host.
+            zout.writestr("resources/mastsway_python.txt", sys.executable + "\n")
             zout.writestr("modelDescription.xml", xml)
     shutil.move(tmp_target, target)
 

@@ -14,7 +14,7 @@ from mastsway.interfaces import lumped_plant_interface
 from mastsway.lumped import (INPUTS, OUTPUTS, LumpedMast, ZohPropagator, drive_mode_from_value,
                              mechanical_energy, momentum, state_space, sway_mode)
 from mastsway.parameters import ParameterError, TruckParameters
-from mastsway_fmi import check_inputs_finite, check_step_size, declare, fail
+from mastsway_fmi import check_inputs_finite, check_step_size, declare, fail, lock_parameters
 
 INTERFACE = lumped_plant_interface()
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -49,6 +49,7 @@ class LumpedPlant(Fmi2Slave):
             self._configure()
         except ParameterError as error:
             fail(self, str(error))
+        lock_parameters(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)

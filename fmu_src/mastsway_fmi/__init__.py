@@ -4,10 +4,10 @@ Bundled into every FMU next to :mod:`mastsway`. The slave classes stay thin:
 they declare their variables from the interface data with :func:`declare`,
 keep the physics in :mod:`mastsway`, and report bad input with :func:`fail`.
 
-pythonfmu 0.7's binary turns every Python exception into fmi2Fatal after
-logging "Fatal py exception encountered"; :func:`fail` logs the readable
-reason first, with status fmi2Error, so the importing tool's log names the bad
-variable and value.
+The FMI runtime (fmu_src/fmi_runtime) turns a Python exception into
+fmi2Error; :func:`fail` logs the readable reason first, with status
+fmi2Error, so the importing tool's log names the bad variable and value, and
+the runtime does not add a second message.
 """
 
 from __future__ import annotations
@@ -45,6 +45,8 @@ def declare(slave, interface: FmuInterface,
 
     Parameters and inputs become attributes of ``slave`` holding their start
     values; setting one through FMI also calls ``on_set(name, value)``.
+    Fixed parameters are refused once :func:`lock_parameters` has been
+    called (at the end of initialization), as FMI 2.0 requires.
     Outputs and calculated parameters are read through ``getters[name]``.
     Value references are the positions in ``interface.variables``.
     """
@@ -55,8 +57,9 @@ def declare(slave, interface: FmuInterface,
                       description=var.description)
         if var.causality in {"parameter", "input"}:
             setattr(slave, var.name, var.start)
+            fixed = var.effective_variability == "fixed"
             kwargs["getter"] = _attribute_getter(slave, var.name)
-            kwargs["setter"] = _attribute_setter(slave, var.name, on_set)
+            kwargs["setter"] = _attribute_setter(slave, var.name, on_set, fixed)
             scalar = kind(var.name, start=var.start, **kwargs)
         else:
             scalar = kind(var.name, getter=getters[var.name], **kwargs)
@@ -67,17 +70,24 @@ def _attribute_getter(slave, name):
     return lambda: getattr(slave, name)
 
 
-def _attribute_setter(slave, name, on_set):
+def _attribute_setter(slave, name, on_set, fixed):
     def setter(value):
+        if fixed and getattr(slave, "_parameters_locked", False):
+            fail(slave, f"parameter {name} is fixed: it cannot change after initialization")
         setattr(slave, name, value)
         if on_set is not None:
             on_set(name, value)
     return setter
 
 
+def lock_parameters(slave) -> None:
+    """Refuse later changes of fixed parameters (call when initialization ends)."""
+    slave._parameters_locked = True
+
+
 def fail(slave, message: str) -> None:
     """Log ``message`` as an fmi2Error and abort the current FMI call."""
-    slave.log(f"{slave.instance_name}: {message}", Fmi2Status.error)
+    slave.log(message, Fmi2Status.error)
     raise FmuInputError(message)
 
 
@@ -91,4 +101,4 @@ def check_inputs_finite(slave, names: tuple[str, ...], values) -> None:
     """Refuse inputs that are NaN or infinite, naming the first bad one."""
     for name, value in zip(names, values):
         if not math.isfinite(value):
-            fail(slave, f"input {name} = {value!r}: must be finite")
+            fail(slave, f"input {name} = {float(value)!r}: must be finite")

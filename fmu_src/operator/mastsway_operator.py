@@ -11,7 +11,7 @@ from pythonfmu import Fmi2Slave
 from mastsway.interfaces import operator_interface
 from mastsway.manoeuvre import Manoeuvre
 from mastsway.parameters import ParameterError, check_positive
-from mastsway_fmi import check_step_size, declare, fail
+from mastsway_fmi import check_step_size, declare, fail, lock_parameters
 
 INTERFACE = operator_interface()
 _PROFILE_PARAMETERS = ("acceleration", "acceleration_start", "acceleration_duration",
@@ -45,6 +45,7 @@ class Operator(Fmi2Slave):
             self._configure()
         except ParameterError as error:
             fail(self, str(error))
+        lock_parameters(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)

@@ -1,0 +1,858 @@
+/*
+ * mastsway FMI 2.0 co-simulation runtime for Python slaves.
+ *
+ * The binary of every mastsway FMU (binaries/linux64/<modelIdentifier>.so).
+ * It replaces the binary that pythonfmu ships, keeping pythonfmu's Python API
+ * (Fmi2Slave: register_variable, get_real, set_real, do_step, log queue), and
+ * fixes what that binary cannot do (see README.md in this folder):
+ *
+ *  - A Python exception never frees the slave twice: it is logged with its
+ *    message and the call returns fmi2Error (pythonfmu 0.7: fmi2Fatal and a
+ *    later crash of the host).
+ *  - FMI 2.0's calling sequence is enforced: a call in the wrong state is
+ *    refused with fmi2Error and a log message.
+ *  - libpython is a dependency of this library and is promoted to the global
+ *    symbol scope, so a host that is not a Python process can load the FMU
+ *    and Python's extension modules (numpy, scipy) find the C API.
+ *  - In such a host the interpreter is started with the Python environment
+ *    the FMU was built with (resources/mastsway_python.txt, or the
+ *    environment variable MASTSWAY_FMU_PYTHON), so numpy and scipy are found.
+ *
+ * The FMI types below are declared from the FMI 2.0 standard's definitions.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <dlfcn.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+/* ---- FMI 2.0 types ------------------------------------------------------ */
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+typedef enum {
+    fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated
+} fmi2StatusKind;
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status,
+                                   fmi2String, fmi2String, ...);
+typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void *);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+#define EXPORT __attribute__((visibility("default")))
+
+/* ---- instance state ----------------------------------------------------- */
+enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INIT = 1 << 1,
+    ST_STEP = 1 << 2,
+    ST_TERMINATED = 1 << 3,
+    ST_ERROR = 1 << 4,
+    ST_FATAL = 1 << 5,
+};
+#define ST_ANY_BUT_FATAL (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
+
+typedef struct {
+    char *name;
+    char *resources;
+    fmi2CallbackFunctions cb;
+    int logging_on;
+    int visible;
+    int state;
+    double last_time;
+    PyObject *cls;
+    PyObject *inst;
+    char **strings; /* buffers returned by fmi2GetString, valid until the next call */
+    size_t n_strings;
+} Comp;
+
+static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
+static int python_ready = 0;
+
+/* ---- logging ------------------------------------------------------------ */
+static void log_text(Comp *c, fmi2Status status, const char *category, const char *text) {
+    if (c == NULL || c->cb.logger == NULL) return;
+    /* Messages below warning only with debug logging on; problems always. */
+    if (status < fmi2Warning && !c->logging_on) return;
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", text);
+}
+
+static void log_fmt(Comp *c, fmi2Status status, const char *fmt, ...) {
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    log_text(c, status, status >= fmi2Error ? "logStatusError" : "logAll", buf);
+}
+
+static const char *state_name(int state) {
+    switch (state) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initialization mode";
+    case ST_STEP: return "step mode";
+    case ST_TERMINATED: return "terminated";
+    case ST_ERROR: return "error";
+    default: return "fatal";
+    }
+}
+
+/* Refuse a call that FMI 2.0 does not allow in the current state. */
+static int allowed(Comp *c, const char *function, int states) {
+    if (c == NULL) return 0;
+    if (c->state & states) return 1;
+    log_fmt(c, fmi2Error, "%s: not allowed in state '%s'", function, state_name(c->state));
+    return 0;
+}
+
+/* Forward the slave's queued log messages (pythonfmu's LogMsg objects).
+ * Returns how many were at error level or above. Call with the GIL held and
+ * no Python exception pending. */
+static int drain_log(Comp *c) {
+    int errors = 0;
+    PyObject *queue = PyObject_GetAttrString(c->inst, "log_queue");
+    if (queue == NULL || !PyList_Check(queue)) {
+        PyErr_Clear();
+        Py_XDECREF(queue);
+        return 0;
+    }
+    Py_ssize_t n = PyList_Size(queue);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *m = PyList_GetItem(queue, i); /* borrowed */
+        PyObject *st = PyObject_GetAttrString(m, "status");
+        PyObject *cat = PyObject_GetAttrString(m, "category");
+        PyObject *msg = PyObject_GetAttrString(m, "msg");
+        long status = st ? PyLong_AsLong(st) : (long)fmi2Error;
+        if (PyErr_Occurred()) {
+            PyErr_Clear();
+            status = fmi2Error;
+        }
+        const char *category = (cat && PyUnicode_Check(cat)) ? PyUnicode_AsUTF8(cat) : "logAll";
+        PyObject *msg_str = msg ? PyObject_Str(msg) : NULL;
+        const char *text = msg_str ? PyUnicode_AsUTF8(msg_str) : NULL;
+        if (text == NULL) {
+            PyErr_Clear();
+            text = "(unreadable log message)";
+        }
+        if (status < fmi2OK || status > fmi2Pending) status = fmi2Error;
+        if (status >= fmi2Error) errors++;
+        log_text(c, (fmi2Status)status, category ? category : "logAll", text);
+        Py_XDECREF(msg_str);
+        Py_XDECREF(st);
+        Py_XDECREF(cat);
+        Py_XDECREF(msg);
+    }
+    PyList_SetSlice(queue, 0, n, NULL);
+    Py_DECREF(queue);
+    PyErr_Clear();
+    return errors;
+}
+
+/* Finish a Python call: forward logs; on an exception log it (unless the
+ * slave already said why) and enter the error state. GIL held. */
+static fmi2Status finish(Comp *c, PyObject *result, const char *function) {
+    PyObject *type = NULL, *value = NULL, *tb = NULL;
+    if (result == NULL) PyErr_Fetch(&type, &value, &tb);
+    int errors = drain_log(c);
+    if (result != NULL) return fmi2OK;
+    if (errors == 0) {
+        PyErr_NormalizeException(&type, &value, &tb);
+        PyObject *text = value ? PyObject_Str(value) : NULL;
+        const char *msg = text ? PyUnicode_AsUTF8(text) : NULL;
+        const char *tname = type ? ((PyTypeObject *)type)->tp_name : "exception";
+        log_fmt(c, fmi2Error, "%s: %s: %s", function, tname, msg ? msg : "(no message)");
+        Py_XDECREF(text);
+        PyErr_Clear();
+    }
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+    c->state = ST_ERROR;
+    return fmi2Error;
+}
+
+/* ---- Python start-up ---------------------------------------------------- */
+static char *read_first_line(const char *dir, const char *file) {
+    size_t n = strlen(dir) + strlen(file) + 2;
+    char *path = malloc(n);
+    if (path == NULL) return NULL;
+    snprintf(path, n, "%s/%s", dir, file);
+    FILE *f = fopen(path, "r");
+    free(path);
+    if (f == NULL) return NULL;
+    char buf[4096];
+    char *line = fgets(buf, sizeof buf, f);
+    fclose(f);
+    if (line == NULL) return NULL;
+    buf[strcspn(buf, "\r\n")] = '\0';
+    return strdup(buf);
+}
+
+/* Start Python if the host is not a Python process. Returns 0 on success,
+ * else writes a reason to err. */
+static int ensure_python(const char *resources, char *err, size_t n_err) {
+    int rc = 0;
+    pthread_mutex_lock(&python_lock);
+    if (python_ready) goto done;
+    /* libpython is loaded as this library's dependency, with local scope;
+     * extension modules (numpy...) need its symbols in the global scope. */
+    Dl_info info;
+    if (dladdr((void *)&Py_IsInitialized, &info) && info.dli_fname != NULL) {
+        dlopen(info.dli_fname, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD);
+    }
+    if (!Py_IsInitialized()) {
+        char *exe = NULL;
+        const char *env = getenv("MASTSWAY_FMU_PYTHON");
+        exe = (env != NULL && env[0] != '\0') ? strdup(env)
+                                              : read_first_line(resources, "mastsway_python.txt");
+        if (exe != NULL && access(exe, X_OK) != 0) {
+            snprintf(err, n_err, "the Python environment '%s' of this FMU does not exist; set "
+                     "MASTSWAY_FMU_PYTHON to a python that has numpy and scipy", exe);
+            free(exe);
+            rc = -1;
+            goto done;
+        }
+        PyConfig config;
+        PyConfig_InitPythonConfig(&config);
+        config.install_signal_handlers = 0; /* the host owns the signals */
+        config.parse_argv = 0;
+        PyStatus status = PyStatus_Ok();
+        if (exe != NULL) status = PyConfig_SetBytesString(&config, &config.program_name, exe);
+        if (!PyStatus_Exception(status)) status = Py_InitializeFromConfig(&config);
+        PyConfig_Clear(&config);
+        if (PyStatus_Exception(status)) {
+            snprintf(err, n_err, "cannot start Python (%s) with program name '%s'",
+                     status.err_msg ? status.err_msg : "unknown error", exe ? exe : "(default)");
+            free(exe);
+            rc = -1;
+            goto done;
+        }
+        free(exe);
+        PyEval_SaveThread(); /* release the GIL; every call takes it with PyGILState */
+    }
+    python_ready = 1;
+done:
+    pthread_mutex_unlock(&python_lock);
+    return rc;
+}
+
+/* Create the slave object: cls(instance_name=..., resources=..., visible=...). */
+static PyObject *new_instance(Comp *c) {
+    PyObject *args = PyTuple_New(0);
+    PyObject *kwargs = Py_BuildValue("{s:s,s:s,s:O}", "instance_name", c->name, "resources",
+                                     c->resources, "visible", c->visible ? Py_True : Py_False);
+    PyObject *inst = (args && kwargs) ? PyObject_Call(c->cls, args, kwargs) : NULL;
+    Py_XDECREF(args);
+    Py_XDECREF(kwargs);
+    return inst;
+}
+
+static char *uri_to_path(const char *uri) {
+    const char *p = uri;
+    if (strncmp(p, "file://", 7) == 0) {
+        p += 7;
+        if (strncmp(p, "localhost/", 10) == 0) p += 9;
+    } else if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+    }
+    char *out = malloc(strlen(p) + 1);
+    if (out == NULL) return NULL;
+    char *o = out;
+    for (; *p; p++) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            *o++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = '\0';
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/') out[--n] = '\0';
+    return out;
+}
+
+static void free_strings(Comp *c) {
+    for (size_t i = 0; i < c->n_strings; i++) free(c->strings[i]);
+    free(c->strings);
+    c->strings = NULL;
+    c->n_strings = 0;
+}
+
+static void free_comp(Comp *c) {
+    if (c == NULL) return;
+    free_strings(c);
+    free(c->name);
+    free(c->resources);
+    free(c);
+}
+
+/* ---- FMI 2.0 API -------------------------------------------------------- */
+EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                     fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                     const fmi2CallbackFunctions *functions,
+                                     fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)fmuGUID;
+    if (functions == NULL) return NULL;
+    Comp *c = calloc(1, sizeof(Comp));
+    if (c == NULL) return NULL;
+    c->cb = *functions;
+    c->name = strdup(instanceName ? instanceName : "");
+    c->logging_on = loggingOn;
+    c->visible = visible;
+    c->state = ST_INSTANTIATED;
+    if (fmuType != fmi2CoSimulation) {
+        log_fmt(c, fmi2Error, "fmi2Instantiate: only co-simulation is supported");
+        free_comp(c);
+        return NULL;
+    }
+    if (fmuResourceLocation == NULL) {
+        log_fmt(c, fmi2Error, "fmi2Instantiate: no resource location given");
+        free_comp(c);
+        return NULL;
+    }
+    c->resources = uri_to_path(fmuResourceLocation);
+    char err[1200] = "";
+    if (c->resources == NULL || ensure_python(c->resources, err, sizeof err) != 0) {
+        log_fmt(c, fmi2Fatal, "fmi2Instantiate: %s", err[0] ? err : "out of memory");
+        free_comp(c);
+        return NULL;
+    }
+    char *module_name = read_first_line(c->resources, "slavemodule.txt");
+    char *class_name = read_first_line(c->resources, "slaveclass.txt");
+    if (module_name == NULL || class_name == NULL) {
+        log_fmt(c, fmi2Error, "fmi2Instantiate: resources/slavemodule.txt or slaveclass.txt "
+                              "missing in '%s'", c->resources);
+        free(module_name);
+        free(class_name);
+        free_comp(c);
+        return NULL;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    int ok = 0;
+    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
+    PyObject *res = PyUnicode_FromString(c->resources);
+    if (sys_path && res && PySequence_Contains(sys_path, res) == 0) PyList_Insert(sys_path, 0, res);
+    Py_XDECREF(res);
+    PyObject *module = PyImport_ImportModule(module_name);
+    if (module != NULL) c->cls = PyObject_GetAttrString(module, class_name);
+    Py_XDECREF(module);
+    if (c->cls != NULL) c->inst = new_instance(c);
+    if (c->inst != NULL) {
+        ok = 1;
+        drain_log(c);
+    } else {
+        PyObject *type, *value, *tb;
+        PyErr_Fetch(&type, &value, &tb);
+        PyErr_NormalizeException(&type, &value, &tb);
+        PyObject *text = value ? PyObject_Str(value) : NULL;
+        const char *msg = text ? PyUnicode_AsUTF8(text) : NULL;
+        log_fmt(c, fmi2Error, "fmi2Instantiate: cannot create %s.%s: %s", module_name,
+                class_name, msg ? msg : "unknown error");
+        Py_XDECREF(text);
+        Py_XDECREF(type);
+        Py_XDECREF(value);
+        Py_XDECREF(tb);
+        PyErr_Clear();
+        Py_CLEAR(c->cls);
+    }
+    PyGILState_Release(gil);
+    free(module_name);
+    free(class_name);
+    if (!ok) {
+        free_comp(c);
+        return NULL;
+    }
+    return c;
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component comp) {
+    Comp *c = (Comp *)comp;
+    if (c == NULL) return;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    Py_CLEAR(c->inst);
+    Py_CLEAR(c->cls);
+    PyGILState_Release(gil);
+    free_comp(c);
+}
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn,
+                                      size_t nCategories, const fmi2String categories[]) {
+    (void)nCategories;
+    (void)categories;
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SetDebugLogging", ST_ANY_BUT_FATAL)) return fmi2Error;
+    c->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                                      fmi2Real tolerance, fmi2Real startTime,
+                                      fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(startTime)) {
+        log_fmt(c, fmi2Error, "fmi2SetupExperiment: start time %g is not finite", startTime);
+        c->state = ST_ERROR;
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *stop = stopTimeDefined ? PyFloat_FromDouble(stopTime) : (Py_INCREF(Py_None), Py_None);
+    PyObject *tol = toleranceDefined ? PyFloat_FromDouble(tolerance) : (Py_INCREF(Py_None), Py_None);
+    PyObject *r = PyObject_CallMethod(c->inst, "setup_experiment", "dOO", startTime, stop, tol);
+    Py_XDECREF(stop);
+    Py_XDECREF(tol);
+    fmi2Status st = finish(c, r, "fmi2SetupExperiment");
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    if (st == fmi2OK) c->last_time = startTime;
+    return st;
+}
+
+static fmi2Status call_method(Comp *c, const char *method, const char *function) {
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(c->inst, method, NULL);
+    fmi2Status st = finish(c, r, function);
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    fmi2Status st = call_method(c, "enter_initialization_mode", "fmi2EnterInitializationMode");
+    if (st == fmi2OK) c->state = ST_INIT;
+    return st;
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
+    fmi2Status st = call_method(c, "exit_initialization_mode", "fmi2ExitInitializationMode");
+    if (st == fmi2OK) c->state = ST_STEP;
+    return st;
+}
+
+EXPORT fmi2Status fmi2Terminate(fmi2Component comp) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2Terminate", ST_STEP)) return fmi2Error;
+    fmi2Status st = call_method(c, "terminate", "fmi2Terminate");
+    if (st == fmi2OK) c->state = ST_TERMINATED;
+    return st;
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2Reset", ST_ANY_BUT_FATAL)) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *inst = new_instance(c);
+    fmi2Status st;
+    if (inst == NULL) {
+        st = finish(c, NULL, "fmi2Reset"); /* old instance kept for its log */
+    } else {
+        Py_SETREF(c->inst, inst);
+        drain_log(c);
+        c->state = ST_INSTANTIATED;
+        c->last_time = 0.0;
+        st = fmi2OK;
+    }
+    PyGILState_Release(gil);
+    return st;
+}
+
+/* ---- get and set -------------------------------------------------------- */
+#define GET_STATES (ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
+#define SET_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP)
+
+static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
+    PyObject *list = PyList_New((Py_ssize_t)nvr);
+    if (list == NULL) return NULL;
+    for (size_t i = 0; i < nvr; i++) PyList_SET_ITEM(list, i, PyLong_FromUnsignedLong(vr[i]));
+    return list;
+}
+
+typedef enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING } VarType;
+static const char *getter_name[] = {"get_real", "get_integer", "get_boolean", "get_string"};
+static const char *setter_name[] = {"set_real", "set_integer", "set_boolean", "set_string"};
+
+static fmi2Status get_values(Comp *c, const char *function, VarType type,
+                             const fmi2ValueReference vr[], size_t nvr, void *out) {
+    if (!allowed(c, function, GET_STATES)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (vr == NULL || out == NULL) {
+        log_fmt(c, fmi2Error, "%s: null array", function);
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *refs = vr_list(vr, nvr);
+    PyObject *r = refs ? PyObject_CallMethod(c->inst, getter_name[type], "O", refs) : NULL;
+    Py_XDECREF(refs);
+    fmi2Status st = finish(c, r, function);
+    if (st == fmi2OK) {
+        PyObject *seq = PySequence_Fast(r, "getter must return a list");
+        if (seq == NULL || (size_t)PySequence_Fast_GET_SIZE(seq) != nvr) {
+            PyErr_Clear();
+            log_fmt(c, fmi2Error, "%s: slave returned a wrong number of values", function);
+            c->state = ST_ERROR;
+            st = fmi2Error;
+        } else {
+            if (type == T_STRING) free_strings(c);
+            if (type == T_STRING) c->strings = calloc(nvr, sizeof(char *));
+            for (size_t i = 0; i < nvr && st == fmi2OK; i++) {
+                PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
+                switch (type) {
+                case T_REAL: ((fmi2Real *)out)[i] = PyFloat_AsDouble(item); break;
+                case T_INTEGER: ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item); break;
+                case T_BOOLEAN: ((fmi2Boolean *)out)[i] = PyObject_IsTrue(item) == 1; break;
+                case T_STRING: {
+                    const char *s = PyUnicode_Check(item) ? PyUnicode_AsUTF8(item) : NULL;
+                    c->strings[i] = strdup(s ? s : "");
+                    c->n_strings = i + 1;
+                    ((fmi2String *)out)[i] = c->strings[i];
+                    break;
+                }
+                }
+                if (PyErr_Occurred()) {
+                    PyErr_Clear();
+                    log_fmt(c, fmi2Error, "%s: value reference %u has the wrong type", function,
+                            vr[i]);
+                    c->state = ST_ERROR;
+                    st = fmi2Error;
+                }
+            }
+        }
+        Py_XDECREF(seq);
+    }
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    return st;
+}
+
+static fmi2Status set_values(Comp *c, const char *function, VarType type,
+                             const fmi2ValueReference vr[], size_t nvr, const void *in) {
+    if (!allowed(c, function, SET_STATES)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (vr == NULL || in == NULL) {
+        log_fmt(c, fmi2Error, "%s: null array", function);
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *refs = vr_list(vr, nvr);
+    PyObject *values = PyList_New((Py_ssize_t)nvr);
+    for (size_t i = 0; values != NULL && i < nvr; i++) {
+        PyObject *v = NULL;
+        switch (type) {
+        case T_REAL: v = PyFloat_FromDouble(((const fmi2Real *)in)[i]); break;
+        case T_INTEGER: v = PyLong_FromLong(((const fmi2Integer *)in)[i]); break;
+        case T_BOOLEAN: v = PyBool_FromLong(((const fmi2Boolean *)in)[i]); break;
+        case T_STRING: {
+            const char *s = ((const fmi2String *)in)[i];
+            v = PyUnicode_DecodeUTF8(s ? s : "", (Py_ssize_t)strlen(s ? s : ""), "replace");
+            break;
+        }
+        }
+        PyList_SET_ITEM(values, i, v);
+    }
+    PyObject *r = (refs && values)
+                      ? PyObject_CallMethod(c->inst, setter_name[type], "OO", refs, values)
+                      : NULL;
+    Py_XDECREF(refs);
+    Py_XDECREF(values);
+    fmi2Status st = finish(c, r, function);
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                              fmi2Real value[]) {
+    return get_values((Comp *)c, "fmi2GetReal", T_REAL, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                 fmi2Integer value[]) {
+    return get_values((Comp *)c, "fmi2GetInteger", T_INTEGER, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                 fmi2Boolean value[]) {
+    return get_values((Comp *)c, "fmi2GetBoolean", T_BOOLEAN, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                fmi2String value[]) {
+    return get_values((Comp *)c, "fmi2GetString", T_STRING, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                              const fmi2Real value[]) {
+    return set_values((Comp *)c, "fmi2SetReal", T_REAL, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                 const fmi2Integer value[]) {
+    return set_values((Comp *)c, "fmi2SetInteger", T_INTEGER, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                 const fmi2Boolean value[]) {
+    return set_values((Comp *)c, "fmi2SetBoolean", T_BOOLEAN, vr, nvr, value);
+}
+EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                const fmi2String value[]) {
+    return set_values((Comp *)c, "fmi2SetString", T_STRING, vr, nvr, value);
+}
+
+/* ---- FMU state ---------------------------------------------------------- */
+#define STATE_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
+
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2GetFMUstate", STATE_STATES)) return fmi2Error;
+    if (state == NULL) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(c->inst, "_get_fmu_state", NULL);
+    fmi2Status st = finish(c, r, "fmi2GetFMUstate");
+    if (st == fmi2OK) {
+        Py_XDECREF((PyObject *)*state);
+        *state = r;
+    }
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SetFMUstate", STATE_STATES)) return fmi2Error;
+    if (state == NULL) {
+        log_fmt(c, fmi2Error, "fmi2SetFMUstate: null state");
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(c->inst, "_set_fmu_state", "O", (PyObject *)state);
+    fmi2Status st = finish(c, r, "fmi2SetFMUstate");
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    Comp *c = (Comp *)comp;
+    if (c == NULL || state == NULL) return fmi2Error;
+    if (*state == NULL) return fmi2OK;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    Py_DECREF((PyObject *)*state);
+    PyGILState_Release(gil);
+    *state = NULL;
+    return fmi2OK;
+}
+
+static PyObject *state_bytes(Comp *c, fmi2FMUstate state, const char *function) {
+    PyObject *r = PyObject_CallMethod(c->cls, "_fmu_state_to_bytes", "O", (PyObject *)state);
+    if (r != NULL && !PyBytes_Check(r)) {
+        Py_DECREF(r);
+        PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes must return bytes");
+        r = NULL;
+    }
+    if (finish(c, r, function) != fmi2OK) return NULL;
+    return r;
+}
+
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state,
+                                             size_t *size) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SerializedFMUstateSize", STATE_STATES)) return fmi2Error;
+    if (state == NULL || size == NULL) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *b = state_bytes(c, state, "fmi2SerializedFMUstateSize");
+    if (b != NULL) *size = (size_t)PyBytes_GET_SIZE(b);
+    Py_XDECREF(b);
+    PyGILState_Release(gil);
+    return b != NULL ? fmi2OK : fmi2Error;
+}
+
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state,
+                                        fmi2Byte serializedState[], size_t size) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SerializeFMUstate", STATE_STATES)) return fmi2Error;
+    if (state == NULL || serializedState == NULL) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *b = state_bytes(c, state, "fmi2SerializeFMUstate");
+    fmi2Status st = fmi2Error;
+    if (b != NULL) {
+        if ((size_t)PyBytes_GET_SIZE(b) != size) {
+            log_fmt(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, state needs %zd",
+                    size, PyBytes_GET_SIZE(b));
+        } else {
+            memcpy(serializedState, PyBytes_AS_STRING(b), size);
+            st = fmi2OK;
+        }
+    }
+    Py_XDECREF(b);
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
+                                          size_t size, fmi2FMUstate *state) {
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2DeSerializeFMUstate", STATE_STATES)) return fmi2Error;
+    if (serializedState == NULL || state == NULL) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *b = PyBytes_FromStringAndSize(serializedState, (Py_ssize_t)size);
+    PyObject *r = b ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "O", b) : NULL;
+    Py_XDECREF(b);
+    fmi2Status st = finish(c, r, "fmi2DeSerializeFMUstate");
+    if (st == fmi2OK) {
+        Py_XDECREF((PyObject *)*state);
+        *state = r;
+    }
+    PyGILState_Release(gil);
+    return st;
+}
+
+/* ---- co-simulation ------------------------------------------------------ */
+EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
+                             fmi2Real communicationStepSize,
+                             fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2DoStep", ST_STEP)) return fmi2Error;
+    if (!isfinite(currentCommunicationPoint) || !isfinite(communicationStepSize) ||
+        !(communicationStepSize > 0.0)) {
+        log_fmt(c, fmi2Error, "fmi2DoStep: communication step size = %.17g s at t = %.17g s: "
+                              "must be finite and > 0",
+                communicationStepSize, currentCommunicationPoint);
+        c->state = ST_ERROR;
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(c->inst, "do_step", "dd", currentCommunicationPoint,
+                                      communicationStepSize);
+    fmi2Status st = finish(c, r, "fmi2DoStep");
+    if (st == fmi2OK) {
+        int done = PyObject_IsTrue(r);
+        if (done == 1) {
+            c->last_time = currentCommunicationPoint + communicationStepSize;
+        } else {
+            PyErr_Clear();
+            log_fmt(c, fmi2Discard, "fmi2DoStep: the slave could not complete the step");
+            st = fmi2Discard;
+        }
+    }
+    Py_XDECREF(r);
+    PyGILState_Release(gil);
+    return st;
+}
+
+EXPORT fmi2Status fmi2CancelStep(fmi2Component comp) {
+    log_fmt((Comp *)comp, fmi2Error, "fmi2CancelStep: steps are never asynchronous here");
+    return fmi2Error;
+}
+
+EXPORT fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s;
+    (void)value;
+    log_fmt((Comp *)comp, fmi2Discard, "fmi2GetStatus: no asynchronous step to report");
+    return fmi2Discard;
+}
+
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    Comp *c = (Comp *)comp;
+    if (c == NULL || value == NULL) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) {
+        *value = c->last_time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s,
+                                       fmi2Integer *value) {
+    (void)comp;
+    (void)s;
+    (void)value;
+    return fmi2Discard;
+}
+
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
+                                       fmi2Boolean *value) {
+    if (comp == NULL || value == NULL) return fmi2Error;
+    if (s == fmi2Terminated) {
+        *value = 0;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s,
+                                      fmi2String *value) {
+    (void)comp;
+    (void)s;
+    (void)value;
+    return fmi2Discard;
+}
+
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                              size_t nvr, const fmi2Integer order[],
+                                              const fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    log_fmt((Comp *)comp, fmi2Error, "fmi2SetRealInputDerivatives: not supported "
+                                     "(canInterpolateInputs = false)");
+    return fmi2Error;
+}
+
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp,
+                                               const fmi2ValueReference vr[], size_t nvr,
+                                               const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    log_fmt((Comp *)comp, fmi2Error, "fmi2GetRealOutputDerivatives: not supported "
+                                     "(maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
+                                               const fmi2ValueReference vUnknown_ref[],
+                                               size_t nUnknown,
+                                               const fmi2ValueReference vKnown_ref[],
+                                               size_t nKnown, const fmi2Real dvKnown[],
+                                               fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
+    log_fmt((Comp *)comp, fmi2Error, "fmi2GetDirectionalDerivative: not supported "
+                                     "(providesDirectionalDerivative = false)");
+    return fmi2Error;
+}

@@ -1,0 +1,118 @@
+"""Bad parameters are refused at initialization with a message naming them.
+
+Each case sets one parameter through fmpy, then expects exitInitialization
+to fail with a log message that names the parameter and its value. The
+co-simulation master turns that into one CosimError line.
+
+The status is fmi2Error (the project's FMI runtime; pythonfmu 0.7's own
+binary returned fmi2Fatal and then crashed the host process), and the
+instance can still be freed or reset.
+"""
+
+import math
+
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from cosim.fmu import CosimError, FmuComponent
+
+NAN, INF = float("nan"), float("inf")
+
+PLANT_CASES = [
+    ("tractor_mass", 0.0), ("tractor_mass", -1814.0), ("tractor_mass", NAN),
+    ("tractor_mass", INF), ("payload_mass", -1.0), ("carriage_mass", NAN),
+    ("mast_mass", -INF), ("mast_tip_mass_fraction", 1.5), ("mast_tip_mass_fraction", -0.1),
+    ("natural_frequency", 0.0), ("natural_frequency", -0.58), ("natural_frequency", NAN),
+    ("damping_ratio", -0.01), ("damping_ratio", INF),
+    ("initial_deflection", NAN), ("initial_deflection_rate", INF),
+    ("initial_tractor_velocity", NAN),
+    ("drive_mode", 2), ("drive_mode", -1), ("mast_parameter_source", 5),
+]
+DIRECT_CASES = [("stiffness", 0.0), ("stiffness", -1.0), ("stiffness", NAN),
+                ("damping", -245.0), ("damping", INF)]
+OPERATOR_CASES = [
+    ("vehicle_mass", 0.0), ("vehicle_mass", NAN), ("acceleration", INF),
+    ("acceleration_duration", -2.0), ("braking_duration", NAN), ("deceleration", NAN),
+    ("braking_start", 1.0),  # before the acceleration phase ends at 2 s
+]
+
+
+def _value_text(value):
+    return "nan" if isinstance(value, float) and math.isnan(value) else repr(value)
+
+
+def _expect_refusal(fmu, name, value, extra=None):
+    component = FmuComponent.load(fmu, "dut")
+    try:
+        with pytest.raises(CosimError) as info:
+            component.initialize(0.0, 10.0, {**(extra or {}), name: value})
+        line = str(info.value)
+        errors = [r for r in component.log if r.status >= 3]
+    finally:
+        component.close()
+    assert "\n" not in line
+    assert line.startswith("dut: exitInitializationMode failed: ")
+    assert f"{name} = {_value_text(value)}" in line
+    # The FMU's own log, at error level, names the parameter and value.
+    assert errors and errors[0].label == "ERROR"
+    assert f"{name} = {_value_text(value)}" in errors[0].message
+
+
+@pytest.mark.parametrize("name,value", PLANT_CASES)
+def test_plant_refuses_bad_parameter(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["LumpedPlant"], name, value)
+
+
+@pytest.mark.parametrize("name,value", DIRECT_CASES)
+def test_plant_refuses_bad_stiffness_or_damping(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["LumpedPlant"], name, value, {"mast_parameter_source": 1})
+
+
+@pytest.mark.parametrize("name,value", OPERATOR_CASES)
+def test_operator_refuses_bad_parameter(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["Operator"], name, value)
+
+
+def test_status_is_fmi2error_and_the_instance_survives(fmu_paths):
+    # Through fmpy's raw API: the call returns fmi2Error (3); the instance is then
+    # in the error state, and fmi2Reset brings it back to a usable start.
+    component = FmuComponent.load(fmu_paths["LumpedPlant"], "raw")
+    try:
+        component.slave.setupExperiment(startTime=0.0)
+        component.slave.enterInitializationMode()
+        component.slave.setReal([component.variable("tractor_mass").valueReference], [-5.0])
+        with pytest.raises(FMICallException) as info:
+            component.slave.exitInitializationMode()
+        assert info.value.status == 3
+        # Stepping an instance in the error state is refused, not crashed.
+        with pytest.raises(FMICallException):
+            component.slave.doStep(0.0, 1e-3)
+        component.slave.reset()
+        component.slave.setupExperiment(startTime=0.0)
+        component.slave.enterInitializationMode()
+        component.slave.exitInitializationMode()
+        component.slave.doStep(0.0, 1e-3)
+    finally:
+        component.close()
+
+
+def test_valid_parameters_initialize(fmu_paths):
+    with FmuComponent.load(fmu_paths["LumpedPlant"], "ok") as plant:
+        plant.initialize(0.0, 10.0, {"payload_mass": 0.0, "mast_tip_mass_fraction": 33 / 140})
+        assert plant.get("tip_mass") > 0
+
+
+def test_nonpositive_step_is_refused(fmu_paths):
+    for step in (0.0, -1e-3):
+        with FmuComponent.load(fmu_paths["LumpedPlant"], "plant") as plant:
+            plant.initialize()
+            with pytest.raises(CosimError, match="communication step size"):
+                plant.do_step(0.0, step)
+
+
+def test_nonfinite_input_is_refused(fmu_paths):
+    with FmuComponent.load(fmu_paths["LumpedPlant"], "plant") as plant:
+        plant.initialize()
+        plant.set("tip_force", NAN)
+        with pytest.raises(CosimError, match="input tip_force = nan"):
+            plant.do_step(0.0, 1e-3)

@@ -1,0 +1,77 @@
+"""The FMUs run in a host that is not a Python process.
+
+A small C program (tests/hosts/fmi2_c_host.c) loads the plant's binary with
+dlopen, in a clean environment (no PYTHONPATH, no PYTHONHOME, no virtual
+environment activated), and drives it. The FMI runtime must start the
+Python environment the FMU was built with and find numpy and scipy there.
+Reference: the same steps through fmpy in this process, bit for bit.
+"""
+
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.fmu import FmuComponent
+
+HOST_SOURCE = Path(__file__).parent / "hosts" / "fmi2_c_host.c"
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    assert compiler, "a C compiler is required (the FMU build needs one too)"
+    exe = tmp_path_factory.mktemp("host") / "fmi2_c_host"
+    subprocess.run([compiler, "-O1", "-o", str(exe), str(HOST_SOURCE), "-ldl"], check=True)
+    return exe
+
+
+def run_in_c_host(c_host, fmu: Path, tmp_path: Path, steps: int, h: float,
+                  input_name: str, value: float, output_name: str, extra_env=None):
+    unzip = tmp_path / fmu.stem
+    zipfile.ZipFile(fmu).extractall(unzip)
+    with FmuComponent.load(fmu, "md") as probe:
+        in_vr = probe.variable(input_name).valueReference
+        out_vr = probe.variable(output_name).valueReference
+    binary = unzip / "binaries" / "linux64" / f"{fmu.stem}.so"
+    env = {"PATH": "/usr/bin:/bin", **(extra_env or {})}
+    return subprocess.run([str(c_host), str(binary), (unzip / "resources").as_uri(), str(steps),
+                           repr(h), str(in_vr), repr(value), str(out_vr)],
+                          capture_output=True, text=True, env=env, timeout=120)
+
+
+def test_plant_runs_in_a_c_host_and_matches_fmpy(c_host, fmu_paths, tmp_path):
+    done = run_in_c_host(c_host, fmu_paths["LumpedPlant"], tmp_path, 1000, 1e-3,
+                         "drive_acceleration", 0.5, "deflection")
+    assert done.returncode == 0, done.stdout + done.stderr
+    value = float(done.stdout.split("output ")[1])
+    with FmuComponent.load(fmu_paths["LumpedPlant"], "p") as plant:
+        plant.initialize()
+        plant.set("drive_acceleration", 0.5)
+        for k in range(1000):
+            plant.do_step(k * 1e-3, 1e-3)
+        expected = plant.get("deflection")
+    assert value == expected  # same code, same arithmetic: bit-identical
+    assert abs(value) > 0.01
+
+
+def test_error_reaches_the_c_host_log(c_host, fmu_paths, tmp_path):
+    # A NaN input is refused at the step with fmi2Error and a message, not a crash.
+    done = run_in_c_host(c_host, fmu_paths["LumpedPlant"], tmp_path, 10, 1e-3,
+                         "tip_force", float("nan"), "deflection")
+    assert done.returncode == 1
+    assert "status 3" in done.stdout
+    assert "input tip_force = nan: must be finite" in done.stdout
+
+
+def test_wrong_python_is_a_clear_error(c_host, fmu_paths, tmp_path):
+    done = run_in_c_host(c_host, fmu_paths["Operator"], tmp_path, 1, 1e-3,
+                         "acceleration", 0.0, "drive_force",
+                         extra_env={"MASTSWAY_FMU_PYTHON": str(tmp_path / "no" / "python")})
+    assert done.returncode == 1
+    assert "instantiate failed" in done.stdout
+    # The reason was logged before giving up, naming the missing environment.
+    assert "does not exist; set MASTSWAY_FMU_PYTHON" in done.stdout
