@@ -2,26 +2,33 @@
 
 Examples
 --------
-``python -m cosim run --drive-mode acceleration --step 1e-3 --stop 20 --out results``
-    Operator and plant; writes ``results/<run>.csv`` and ``<run>.png`` and
-    prints the figures of merit (``--json`` for scripts).
+``python -m cosim list``
+    The variants and what they hold.
+``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
+    Co-simulate one variant; write ``results/<variant>.csv`` and ``.png``;
+    print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
+    overrides a parameter; ``--drive-mode force`` is ``--set plant.drive_mode=0``.
+``python -m cosim analyze --out results``
+    Linear analysis: poles and sway damping of every variant, the dashpot's
+    root locus and its best gain with an 80 ms drive lag.
 ``python -m cosim demo --out results``
-    What ``make demo`` runs: both drive modes, one CSV each, one plot.
+    What ``make demo`` runs: every variant under the seed manoeuvre, a table,
+    one CSV each and one comparison figure.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from mastsway.lumped import DriveMode
-from mastsway.manoeuvre import Manoeuvre
 
 from .fmu import CosimError
 from .plotting import plot_deflection
-from .scenarios import DEFAULT_BUILD_DIR, run_open_loop
+from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
 
 
 def _drive_mode(text: str) -> DriveMode:
@@ -33,66 +40,160 @@ def _drive_mode(text: str) -> DriveMode:
         ) from None
 
 
+def _assignment(text: str) -> tuple[str, float]:
+    key, eq, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = None
+    if not eq or number is None or "." not in key:
+        raise argparse.ArgumentTypeError(f"--set {text!r}: expected instance.parameter=number")
+    return key, (int(number) if number.is_integer() and "." not in value and "e" not in value
+                 else number)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--step", type=float, default=1e-3, help="communication step, s")
+    p.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    p.add_argument("--drive-mode", type=_drive_mode, default=None,
+                   help="acceleration (plant default) or force")
+    p.add_argument("--set", type=_assignment, action="append", default=[], metavar="X.P=V",
+                   help="override a parameter, e.g. plant.payload_mass=0 (repeatable)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m cosim", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-
-    run = sub.add_parser("run", help="co-simulate operator and plant")
-    run.add_argument("--drive-mode", type=_drive_mode, default=DriveMode.ACCELERATION,
-                     help="acceleration (prescribed tractor acceleration, default) or force")
-    run.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    run.add_argument("--stop", type=float, default=20.0, help="stop time, s")
-    run.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    run.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    sub.add_parser("list", help="list the variants")
+    run = sub.add_parser("run", help="co-simulate one variant")
+    run.add_argument("--variant", default="open_loop",
+                     help=f"one of {', '.join(variant_names())}, or a .toml file")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
-
+    _common(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
-    demo.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    demo.add_argument("--stop", type=float, default=20.0, help="stop time, s")
-    demo.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    demo.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    _common(demo)
+    analyze = sub.add_parser("analyze", help="linear analysis with python-control")
+    analyze.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    analyze.add_argument("--lag", type=float, default=0.08, help="drive lag for the best "
+                         "dashpot gain, s")
+    analyze.add_argument("--json", action="store_true", help="print the results as JSON")
     return parser
 
 
-def _write(run, out: Path) -> tuple[Path, Path]:
+def _overrides(args) -> dict:
+    overrides = dict(args.set)
+    if args.drive_mode is not None:
+        overrides["plant.drive_mode"] = int(args.drive_mode)
+    return overrides
+
+
+def _fmt(value, scale=1.0, digits=2) -> str:
+    if value is None:
+        return "-"
+    if math.isinf(value):
+        return "> run"
+    return f"{scale * value:.{digits}f}"
+
+
+def metrics_table(runs, damping: dict | None = None) -> str:
+    """The demo's table: one row per run (mm, s, N)."""
+    head = (f"{'variant':<14} {'peak defl. [mm]':>15} {'residual [mm]':>13} "
+            f"{'settling [s]':>12} {'peak force [N]':>14} {'peak stroke [mm]':>16}")
+    if damping is not None:
+        head += f" {'sway zeta':>9}"
+    lines = [head]
+    for run in runs:
+        m = run.metrics
+        line = (f"{run.name:<14} {_fmt(m.peak_deflection, 1e3):>15} "
+                f"{_fmt(m.residual_amplitude, 1e3):>13} {_fmt(m.settling_time):>12} "
+                f"{_fmt(m.peak_controller_force, 1, 0):>14} {_fmt(m.peak_stroke, 1e3, 1):>16}")
+        if damping is not None:
+            line += f" {damping[run.name]:>9.3f}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _write(run, out: Path, manoeuvre) -> tuple[Path, Path]:
     csv_path = run.result.to_csv(out / f"{run.name}.csv")
     png_path = plot_deflection([run], out / f"{run.name}.png",
-                               title=f"Mast deflection, {run.name}", manoeuvre=Manoeuvre())
+                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre)
     return csv_path, png_path
 
 
-def _table(runs) -> str:
-    lines = [f"{'run':<28} {'peak deflection [mm]':>21} {'residual sway [mm]':>19}"]
-    for run in runs:
-        m = run.metrics
-        lines.append(f"{run.name:<28} {1e3 * m.peak_deflection:>21.2f} "
-                     f"{1e3 * m.residual_amplitude:>19.2f}")
-    return "\n".join(lines)
+def _analyze(args) -> dict:
+    from mastsway.configure import plant_from_parameters
+
+    from .analysis import best_dashpot_gain, dashpot_root_locus, linear_variant
+
+    report = {"variants": {}}
+    for name in variant_names():
+        lv = linear_variant(name)
+        poles = lv.poles()
+        report["variants"][name] = {
+            "sway_damping_ratio": lv.sway_damping(),
+            "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=abs)],
+        }
+    mast, mode, _ = plant_from_parameters({})
+    gain, zeta = best_dashpot_gain(mast, mode, args.lag)
+    report["dashpot_best_gain"] = {"lag_time_constant": args.lag, "gain": gain,
+                                   "sway_damping_ratio": zeta}
+    report["root_locus"] = [str(dashpot_root_locus(mast, mode, args.out / "root_locus.png")),
+                            str(dashpot_root_locus(mast, mode, args.out / "root_locus_lag.png",
+                                                   lag=args.lag))]
+    return report
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        if args.command == "run":
-            run = run_open_loop(args.step, args.stop, args.drive_mode, args.build)
-            csv_path, png_path = _write(run, args.out)
+        if args.command == "list":
+            for name in variant_names():
+                v = load_variant(name)
+                parts = ", ".join(f"{n} ({m})" for n, m, _ in v.components)
+                print(f"{name:<12} {v.description}\n{'':<12} components: {parts}")
+        elif args.command == "run":
+            variant = load_variant(args.variant)
+            run = run_variant(variant, args.step, args.stop, args.build, _overrides(args))
+            csv_path, png_path = _write(run, args.out, variant.manoeuvre(_overrides(args)))
             if args.json:
-                print(json.dumps({"run": run.name, **run.metrics.as_dict()}, indent=2))
+                print(json.dumps({"variant": run.name, "step_size": args.step,
+                                  "stop_time": args.stop, **run.metrics.as_dict()}, indent=2))
             else:
-                print(_table([run]))
+                print(metrics_table([run]))
                 print(f"wrote {csv_path} and {png_path}")
+        elif args.command == "analyze":
+            report = _analyze(args)
+            if args.json:
+                print(json.dumps(report, indent=2))
+            else:
+                for name, entry in report["variants"].items():
+                    print(f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}")
+                best = report["dashpot_best_gain"]
+                print(f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
+                      f"{best['gain']:.0f} N s/m gives sway damping ratio "
+                      f"{best['sway_damping_ratio']:.3f}")
+                print("wrote " + " and ".join(report["root_locus"]))
         else:
-            runs = [run_open_loop(args.step, args.stop, mode, args.build)
-                    for mode in (DriveMode.ACCELERATION, DriveMode.FORCE)]
+            from .analysis import linear_variant
+            overrides = _overrides(args)
+            runs = [run_variant(name, args.step, args.stop, args.build, overrides)
+                    for name in ("open_loop", "dashpot", "pma_passive", "pma_active")]
+            damping = {run.name: linear_variant(run.name, overrides).sway_damping()
+                       for run in runs}
             for run in runs:
                 run.result.to_csv(args.out / f"{run.name}.csv")
+            manoeuvre = load_variant("open_loop").manoeuvre(overrides)
             png = plot_deflection(runs, args.out / "deflection.png",
-                                  title="Seed manoeuvre, open loop: mast deflection",
-                                  manoeuvre=Manoeuvre())
-            print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking 5.49-7.49 s), "
-                  f"step {args.step:g} s, {args.stop:g} s; residual sway = max |y| after 7.49 s")
-            print(_table(runs))
+                                  title="Seed manoeuvre: mast deflection of every variant",
+                                  manoeuvre=manoeuvre)
+            print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
+                  f"{manoeuvre.braking_end:g} s), step {args.step:g} s, {args.stop:g} s; "
+                  f"residual = max |y| after {manoeuvre.braking_end:g} s; settling to 5% of "
+                  f"the peak, counted from {manoeuvre.braking_end:g} s")
+            print(metrics_table(runs, damping))
             print(f"wrote {', '.join(str(args.out / f'{r.name}.csv') for r in runs)} and {png}")
     except CosimError as error:
         print(f"error: {error}", file=sys.stderr)

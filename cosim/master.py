@@ -132,7 +132,7 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
     stop_time, start_time : float
         s; stop - start must be a whole number of steps.
     record : list of str, optional
-        ``instance.variable`` names to record; default: every output.
+        ``instance.variable`` names to record; default: every Real output.
 
     Raises
     ------
@@ -177,7 +177,8 @@ class _Plan:
         self.components = components
         if record is None:
             recorded = [(name, v.name) for name, c in components.items()
-                        for v in c.model_description.modelVariables if v.causality == "output"]
+                        for v in c.model_description.modelVariables
+                        if v.causality == "output" and v.type == "Real"]
         else:
             recorded = [_split(r) for r in record]
         self.recorded = recorded

@@ -49,6 +49,8 @@ class FmuSource:
 FMU_SOURCES = (
     FmuSource("LumpedPlant", SRC / "lumped_plant" / "mastsway_lumped_plant.py"),
     FmuSource("Operator", SRC / "operator" / "mastsway_operator.py"),
+    FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py"),
+    FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

@@ -9,12 +9,13 @@ computed once per step size and parameter set.
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from mastsway.interfaces import MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING
+from mastsway.configure import plant_from_parameters
 from mastsway.interfaces import lumped_plant_interface
-from mastsway.lumped import (INPUTS, OUTPUTS, LumpedMast, ZohPropagator, drive_mode_from_value,
-                             mechanical_energy, momentum, state_space, sway_mode)
-from mastsway.parameters import ParameterError, TruckParameters
-from mastsway_fmi import check_inputs_finite, check_step_size, declare, fail, lock_parameters
+from mastsway.lumped import (INPUTS, OUTPUTS, ZohPropagator, mechanical_energy, momentum,
+                             state_space, sway_mode)
+from mastsway.parameters import ParameterError
+from mastsway_fmi import (check_inputs_finite, check_step_size, declare, fail, lock_parameters,
+                          parameter_values)
 
 INTERFACE = lumped_plant_interface()
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -61,38 +62,13 @@ class LumpedPlant(Fmi2Slave):
     # -- internals -----------------------------------------------------------
     def _configure(self):
         """Build the model from the parameters; reset the state to its start."""
-        truck = TruckParameters(
-            tractor_mass=self.tractor_mass,
-            payload_mass=self.payload_mass,
-            carriage_mass=self.carriage_mass,
-            mast_mass=self.mast_mass,
-            mast_tip_mass_fraction=self.mast_tip_mass_fraction,
-            natural_frequency=self.natural_frequency,
-            damping_ratio=self.damping_ratio,
-        )
-        drive_mode = drive_mode_from_value(self.drive_mode)
-        if self.mast_parameter_source == MAST_FROM_MEASURED_FREQUENCY:
-            mast = LumpedMast.from_truck(truck)
-        elif self.mast_parameter_source == MAST_FROM_STIFFNESS_AND_DAMPING:
-            mast = LumpedMast(truck.lumped_tractor_mass, truck.tip_mass,
-                              self.stiffness, self.damping)
-        else:
-            raise ParameterError(
-                f"mast_parameter_source = {self.mast_parameter_source!r}: must be "
-                f"{MAST_FROM_MEASURED_FREQUENCY} (natural_frequency, damping_ratio) or "
-                f"{MAST_FROM_STIFFNESS_AND_DAMPING} (stiffness, damping)")
-        initial = [0.0, self.initial_tractor_velocity, self.initial_deflection,
-                   self.initial_deflection_rate]
-        names = ("initial_tractor_velocity", "initial_deflection", "initial_deflection_rate")
-        for name, value in zip(names, initial[1:]):
-            if not np.isfinite(value):
-                raise ParameterError(f"{name} = {value!r}: must be a finite number")
+        mast, drive_mode, initial = plant_from_parameters(parameter_values(self, INTERFACE))
         model = state_space(mast, drive_mode)
         self._mast = mast
         self._sway = sway_mode(mast, drive_mode)
         self._model = model
         self._propagator = ZohPropagator(model.A, model.B)
-        self._state = np.array(initial, dtype=float)
+        self._state = initial
         self._outputs = None
 
     def _on_set(self, name, value):

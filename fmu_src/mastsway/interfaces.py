@@ -16,9 +16,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .dashpot import Dashpot
 from .lumped import DriveMode, LumpedMast, state_space
 from .manoeuvre import Manoeuvre
 from .parameters import TruckParameters
+from .proof_mass import (ControlMode, ProofMass, TuningRule, lqr_gains, target_mode,
+                         tuned_spring_and_damper)
 from .stiffness import identified_damping, identified_stiffness
 
 #: SI units used by the FMUs: name -> exponents of the SI base units
@@ -268,9 +271,119 @@ def operator_interface(manoeuvre: Manoeuvre | None = None,
     )
 
 
-#: All FMU interfaces by model identifier (extended by later FMUs).
+def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
+    """Interface of the electronic-dashpot controller FMU ``Dashpot``."""
+    d = Dashpot() if dashpot is None else dashpot
+    variables = (
+        _p("gain", "N.s/m",
+           "Dashpot gain g: force g (tip_velocity - tractor_velocity) on the tractor; g > 0 adds "
+           "damping (default: the seed's 5000 N s/m with the corrected sign)", d.gain),
+        _p("force_limit", "N", "Largest force the drive may add, magnitude", d.force_limit,
+           min=0.0),
+        _p("lag_time_constant", "s", "First-order lag of the traction drive; 0 = ideal drive",
+           d.lag_time_constant, min=0.0),
+        _p("initial_force", "N", "Drive force at the start time (only with a lag)", 0.0),
+        _in("tractor_velocity", "m/s", "Measured tractor velocity"),
+        _in("tip_velocity", "m/s", "Measured mast-tip velocity"),
+        _out("tractor_control_force", "N",
+             "Force the drive adds on the tractor (connect to the plant's tractor_control_force)"),
+        _out("force_command", "N", "Saturated command g (v_tip - v_tractor), before the drive lag"),
+    )
+    return FmuInterface(
+        model_identifier="Dashpot",
+        description="Electronic dashpot: sway damping through the traction drive, with force "
+                    "limit and drive lag",
+        variables=variables,
+        feedthrough={"tractor_control_force": ("tractor_velocity", "tip_velocity"),
+                     "force_command": ("tractor_velocity", "tip_velocity")},
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+#: Default proof mass, kg: 5% of the default tip mass (mass ratio 0.05), rounded.
+DEFAULT_PROOF_MASS = 70.0
+
+
+def default_proof_mass(truck: TruckParameters | None = None) -> tuple[ProofMass, float, float]:
+    """The default actuator for the default plant: (pma, target Hz, modal mass kg).
+
+    Tuned to the plant's sway mode in the plant's default drive mode by the
+    equal-modal-damping rule; LQR gains for that plant (weights:
+    :class:`mastsway.proof_mass.LqrWeights`).
+    """
+    truck = TruckParameters() if truck is None else truck
+    mast = LumpedMast.from_truck(truck)
+    mode = DriveMode.ACCELERATION
+    f0, modal = target_mode(mast, mode)
+    kp, cp = tuned_spring_and_damper(TuningRule.EQUAL_MODAL_DAMPING, DEFAULT_PROOF_MASS, modal, f0)
+    passive = ProofMass(DEFAULT_PROOF_MASS, kp, cp)
+    gains = lqr_gains(mast, mode, passive)
+    return ProofMass(DEFAULT_PROOF_MASS, kp, cp, state_gains=gains), f0, modal
+
+
+def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the proof-mass actuator FMU ``ProofMassActuator``."""
+    pma, f0, modal = default_proof_mass(truck)
+    g = pma.state_gains
+    variables = (
+        _p("proof_mass", "kg", "Proof mass m_p (default: 5% of the tip mass)", pma.mass, min=0.0),
+        _p("tuning_rule", "1",
+           "How k_p and c_p are chosen: 0 = spring_stiffness and damper_coefficient as given, "
+           "1 = Den Hartog, 2 = Warburton, 3 = equal modal damping (tuned to target_frequency "
+           "and target_modal_mass)", int(TuningRule.EQUAL_MODAL_DAMPING), type="Integer",
+           min=0, max=3),
+        _p("target_frequency", "Hz", "Frequency of the sway mode the absorber is tuned to", f0,
+           min=0.0),
+        _p("target_modal_mass", "kg",
+           "Modal mass of that mode at the tip (m_tip with the tractor held)", modal, min=0.0),
+        _p("spring_stiffness", "N/m", "k_p between tip and proof mass, used when tuning_rule = 0",
+           pma.stiffness, min=0.0),
+        _p("damper_coefficient", "N.s/m", "c_p between tip and proof mass, used when "
+           "tuning_rule = 0", pma.damping, min=0.0),
+        _p("control_mode", "1",
+           "Force generator: 0 = passive (F_g = 0), 1 = velocity feedback F_g = -velocity_gain "
+           "deflection_rate, 2 = full-state feedback F_g = -(gains . (y, y', s, s'))",
+           int(ControlMode.PASSIVE), type="Integer", min=0, max=2),
+        _p("velocity_gain", "N.s/m", "Gain of the velocity feedback (control_mode = 1)", 0.0),
+        _p("gain_deflection", "N/m", "Full-state gain on the deflection y (default: LQR)", g[0]),
+        _p("gain_deflection_rate", "N.s/m", "Full-state gain on the deflection rate (LQR)", g[1]),
+        _p("gain_stroke", "N/m", "Full-state gain on the stroke s (LQR)", g[2]),
+        _p("gain_stroke_rate", "N.s/m", "Full-state gain on the stroke rate (LQR)", g[3]),
+        _p("force_limit", "N", "Largest force generator magnitude", pma.force_limit, min=0.0),
+        _p("stroke_limit", "m", "End stops at stroke = +-stroke_limit", pma.stroke_limit,
+           min=0.0),
+        _p("restitution", "1", "Coefficient of restitution of the end stops (0 = dead stop)",
+           pma.restitution, min=0.0, max=1.0),
+        _p("initial_stroke", "m", "Stroke x_p - x_tip at the start time", 0.0),
+        _p("initial_stroke_rate", "m/s", "Stroke rate at the start time", 0.0),
+        _in("tip_acceleration", "m/s2", "Mast-tip acceleration (from the plant)"),
+        _in("deflection", "m", "Mast deflection x_tip - x_tractor (feedback)"),
+        _in("deflection_rate", "m/s", "Mast deflection rate (feedback)"),
+        _out("tip_force", "N", "Force of the actuator on the mast tip (connect to the plant's "
+             "tip_force)"),
+        _out("stroke", "m", "Proof-mass stroke x_p - x_tip"),
+        _out("stroke_rate", "m/s", "Proof-mass stroke rate"),
+        _out("generator_force", "N", "Force generator F_g (on the tip; its reaction on the proof "
+             "mass)"),
+        Variable("end_stop_impacts", "output", "1", "Number of end-stop impacts so far",
+                 type="Integer"),
+        _cp("tuned_stiffness", "N/m", "k_p in use"),
+        _cp("tuned_damping", "N.s/m", "c_p in use"),
+    )
+    return FmuInterface(
+        model_identifier="ProofMassActuator",
+        description="Proof-mass actuator at the mast tip: tuned-mass damper or active control, "
+                    "with force limit and end stops",
+        variables=variables,
+        feedthrough={"tip_force": ("tip_acceleration", "deflection", "deflection_rate"),
+                     "generator_force": ("deflection", "deflection_rate")},
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
 def all_interfaces() -> dict[str, FmuInterface]:
     """Every FMU interface the project builds, by model identifier."""
-    interfaces = (lumped_plant_interface(), operator_interface())
+    interfaces = (lumped_plant_interface(), operator_interface(), dashpot_interface(),
+                  proof_mass_interface())
     return {i.model_identifier: i for i in interfaces}
 

@@ -80,6 +80,11 @@ def _attribute_setter(slave, name, on_set, fixed):
     return setter
 
 
+def parameter_values(slave, interface: FmuInterface) -> dict:
+    """The slave's current parameter values, by name."""
+    return {name: getattr(slave, name) for name in interface.names("parameter")}
+
+
 def lock_parameters(slave) -> None:
     """Refuse later changes of fixed parameters (call when initialization ends)."""
     slave._parameters_locked = True

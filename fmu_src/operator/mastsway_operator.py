@@ -8,14 +8,12 @@ that a master's t0 + k h lands on them.
 
 from pythonfmu import Fmi2Slave
 
+from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
-from mastsway.manoeuvre import Manoeuvre
-from mastsway.parameters import ParameterError, check_positive
-from mastsway_fmi import check_step_size, declare, fail, lock_parameters
+from mastsway.parameters import ParameterError
+from mastsway_fmi import check_step_size, declare, fail, lock_parameters, parameter_values
 
 INTERFACE = operator_interface()
-_PROFILE_PARAMETERS = ("acceleration", "acceleration_start", "acceleration_duration",
-                       "deceleration", "braking_start", "braking_duration")
 
 
 class Operator(Fmi2Slave):
@@ -31,7 +29,7 @@ class Operator(Fmi2Slave):
         self._time = 0.0
         getters = {
             "drive_acceleration": lambda: self._manoeuvre.acceleration_at(self._time),
-            "drive_force": lambda: self.vehicle_mass * self._manoeuvre.acceleration_at(self._time),
+            "drive_force": lambda: self._vehicle_mass * self._manoeuvre.acceleration_at(self._time),
             "reference_velocity": lambda: self._manoeuvre.velocity_at(self._time),
         }
         declare(self, INTERFACE, getters)
@@ -53,5 +51,5 @@ class Operator(Fmi2Slave):
         return True
 
     def _configure(self):
-        self._manoeuvre = Manoeuvre(**{name: getattr(self, name) for name in _PROFILE_PARAMETERS})
-        check_positive("vehicle_mass", self.vehicle_mass, "kg")
+        self._manoeuvre, self._vehicle_mass = operator_from_parameters(
+            parameter_values(self, INTERFACE))

@@ -1,0 +1,192 @@
+"""Linear analysis of the variants with python-control.
+
+For each variant the closed loop is assembled in continuous time from the
+same physics functions the FMUs use (limits inactive), with the parameters
+the variant gives its FMUs (:mod:`mastsway.configure`). That model gives the
+poles and the sway damping, and it is the monolithic reference the
+co-simulations are checked against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import control
+import numpy as np
+import scipy.optimize
+
+from mastsway import dashpot as dashpot_physics
+from mastsway import proof_mass as pma_physics
+from mastsway.configure import (dashpot_from_parameters, operator_from_parameters,
+                                plant_from_parameters, proof_mass_from_parameters)
+from mastsway.dashpot import Dashpot
+from mastsway.lumped import DriveMode, LumpedMast, StateSpace, state_space
+
+from .variants import Variant, load_variant
+
+
+@dataclass
+class LinearVariant:
+    """A variant's closed loop as a linear model, with what drives it."""
+
+    name: str
+    model: StateSpace
+    mast: LumpedMast
+    drive_mode: DriveMode
+    initial_state: np.ndarray
+    manoeuvre: object
+    vehicle_mass: float
+
+    def control_system(self, output: str = "deflection") -> control.StateSpace:
+        """SISO python-control system from the active drive input to ``output``."""
+        inp = "drive_force" if self.drive_mode is DriveMode.FORCE else "drive_acceleration"
+        i, j = self.model.output_index(output), self.model.input_index(inp)
+        return control.ss(self.model.A, self.model.B[:, [j]], self.model.C[[i]],
+                          self.model.D[[i]][:, [j]])
+
+    def poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.model.A)
+
+    def sway_damping(self) -> float:
+        """Smallest damping ratio among the oscillatory poles (the sway mode)."""
+        return sway_damping_of(self.poles())
+
+    def response(self, times: np.ndarray, output: str = "deflection") -> np.ndarray:
+        """Exact response to the operator's manoeuvre and the initial state.
+
+        Superposes python-control step responses at the switching times (exact
+        for a piecewise-constant input) and the initial-condition response.
+        """
+        times = np.asarray(times, dtype=float)
+        scale = self.vehicle_mass if self.drive_mode is DriveMode.FORCE else 1.0
+        system = self.control_system(output)
+        y = np.zeros_like(times)
+        for t_i, da in self.manoeuvre.steps():
+            if da == 0.0:
+                continue
+            mask = times >= t_i - 1e-9
+            shifted = np.maximum(times[mask] - t_i, 0.0)
+            y[mask] += scale * da * np.asarray(control.step_response(system, T=shifted).outputs
+                                               ).reshape(-1)
+        x0 = np.zeros(self.model.A.shape[0])
+        x0[:len(self.initial_state)] = self.initial_state
+        if np.any(x0):
+            y += np.asarray(control.initial_response(system, T=times - times[0], X0=x0).outputs
+                            ).reshape(-1)
+        return y
+
+
+def sway_damping_of(poles: np.ndarray) -> float:
+    """Smallest damping ratio among the poles with an imaginary part."""
+    oscillatory = poles[np.abs(poles.imag) > 1e-9]
+    if oscillatory.size == 0:
+        return 1.0
+    return float(np.min(-oscillatory.real / np.abs(oscillatory)))
+
+
+def _parameters(variant: Variant, model: str, overrides: dict | None) -> dict:
+    for name, identifier, params in variant.components:
+        if identifier == model:
+            merged = dict(params)
+            for key, value in (overrides or {}).items():
+                if key.startswith(f"{name}."):
+                    merged[key.split(".", 1)[1]] = value
+            return merged
+    return {}
+
+
+def linear_variant(variant: str | Variant, overrides: dict | None = None) -> LinearVariant:
+    """The closed loop of a variant (plant with the controller it holds)."""
+    variant = load_variant(variant) if not isinstance(variant, Variant) else variant
+    identifiers = {identifier for _, identifier, _ in variant.components}
+    mast, drive_mode, initial = plant_from_parameters(_parameters(variant, "LumpedPlant",
+                                                                  overrides))
+    manoeuvre, vehicle_mass = operator_from_parameters(_parameters(variant, "Operator",
+                                                                   overrides))
+    if "Dashpot" in identifiers:
+        dashpot, _ = dashpot_from_parameters(_parameters(variant, "Dashpot", overrides))
+        model = dashpot_physics.closed_loop(mast, drive_mode, dashpot)
+    elif "ProofMassActuator" in identifiers:
+        pma, stroke0 = proof_mass_from_parameters(_parameters(variant, "ProofMassActuator",
+                                                              overrides))
+        model = pma_physics.closed_loop(mast, drive_mode, pma)
+        initial = np.concatenate([initial, stroke0])
+    else:
+        model = state_space(mast, drive_mode)
+    return LinearVariant(variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass)
+
+
+def dashpot_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float,
+                         lag: float = 0.0) -> float:
+    """Sway damping ratio of plant + dashpot with gain g and drive lag tau."""
+    model = dashpot_physics.closed_loop(mast, drive_mode, Dashpot(gain, 1e9, lag))
+    return sway_damping_of(np.linalg.eigvals(model.A))
+
+
+def best_dashpot_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float,
+                      upper: float = 2e5) -> tuple[float, float]:
+    """Gain that maximizes the sway damping ratio with drive lag ``lag``.
+
+    A coarse logarithmic scan brackets the maximum, then a bounded scalar
+    search refines it. Returns (gain N s/m, damping ratio).
+    """
+    gains = np.geomspace(10.0, upper, 200)
+    zetas = [dashpot_sway_damping(mast, drive_mode, g, lag) for g in gains]
+    k = int(np.argmax(zetas))
+    lo, hi = gains[max(k - 1, 0)], gains[min(k + 1, len(gains) - 1)]
+    best = scipy.optimize.minimize_scalar(lambda g: -dashpot_sway_damping(mast, drive_mode, g, lag),
+                                          bounds=(lo, hi), method="bounded",
+                                          options={"xatol": 1e-3})
+    return float(best.x), float(-best.fun)
+
+
+def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path,
+                       lag: float = 0.0, gains: np.ndarray | None = None) -> Path:
+    """Root locus of the sway poles over the dashpot gain (python-control).
+
+    The loop F_c = g y' is positive feedback of y' in python-control's
+    convention (u = -k y), so the locus is drawn for L(s) = -G(s), G from
+    F_c to y'.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plant = dashpot_physics.closed_loop(mast, drive_mode, Dashpot(0.0, 1e9, lag))
+    i_u = plant.states.index("tractor_control_force") if lag > 0 else None
+    if lag > 0:
+        # With a lag the controller's input is the lag's command: b = e_F / tau.
+        B = np.zeros((plant.A.shape[0], 1))
+        B[i_u, 0] = 1.0 / lag
+    else:
+        full = state_space(mast, drive_mode)
+        B = full.B[:, [full.input_index("tractor_control_force")]]
+    c = np.zeros((1, plant.A.shape[0]))
+    c[0, plant.states.index("deflection_rate")] = 1.0
+    loop = -control.ss(plant.A, B, c, [[0.0]])
+    gains = np.geomspace(1.0, 1e5, 400) if gains is None else gains
+    data = control.root_locus_map(loop, gains)
+    loci = np.asarray(data.loci)
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    for branch in range(loci.shape[1]):
+        ax.plot(loci[:, branch].real, loci[:, branch].imag, lw=1.2)
+    poles = np.linalg.eigvals(plant.A)
+    ax.plot(poles.real, poles.imag, "kx", label="open loop (g = 0)")
+    for g in (5000.0,):
+        cl = np.linalg.eigvals(plant.A + g * B @ c)
+        ax.plot(cl.real, cl.imag, "o", mfc="none", label=f"g = {g:g} N s/m")
+    ax.axvline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("real part [1/s]")
+    ax.set_ylabel("imaginary part [rad/s]")
+    title = f"Dashpot root locus, {drive_mode.name.lower()} mode"
+    ax.set_title(title + (f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"))
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize="small")
+    ax.set_xlim(-max(12.0, 1.15 / lag) if lag > 0 else -12.0, 1.0)
+    ax.set_ylim(-12, 12)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

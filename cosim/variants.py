@@ -1,0 +1,121 @@
+"""Variants: which FMUs, with which parameters, connected how, as data.
+
+A variant is a TOML file in ``cosim/variants/`` (see ``open_loop.toml``):
+components in Gauss-Seidel order (``name``, ``fmu`` model identifier,
+optional ``parameters``), ``connections`` (``from`` output, ``to`` input, as
+``instance.variable``) and the signals the metrics read. Adding a variant is
+adding a file; no Python changes.
+
+Parameter overrides (``{"plant.payload_mass": 0.0}``) apply on top of the
+file's values, which apply on top of the FMUs' defaults (the parameter
+source).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mastsway.manoeuvre import Manoeuvre
+
+from .fmu import CosimError
+from .master import ComponentSpec, Connection, Result, System, cosimulate
+from .metrics import Metrics, compute_metrics
+
+VARIANT_DIR = Path(__file__).resolve().parent / "variants"
+#: Where ``make build`` puts the FMUs.
+DEFAULT_BUILD_DIR = Path(__file__).resolve().parent.parent / "build"
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A variant read from its TOML file."""
+
+    name: str
+    description: str
+    components: tuple[tuple[str, str, dict], ...]  # (instance, model identifier, parameters)
+    connections: tuple[Connection, ...]
+    metrics: dict[str, str] = field(default_factory=dict)
+
+    def system(self, build_dir: str | Path = DEFAULT_BUILD_DIR,
+               overrides: dict[str, float] | None = None) -> System:
+        """The runnable system: FMU paths in ``build_dir``, parameters merged."""
+        build_dir = Path(build_dir)
+        params = {name: dict(p) for name, _, p in self.components}
+        for key, value in (overrides or {}).items():
+            instance, dot, variable = key.partition(".")
+            if not dot or instance not in params:
+                raise CosimError(f"parameter override {key!r}: expected <instance>.<parameter> "
+                                 f"with instance one of {', '.join(params)}")
+            params[instance][variable] = value
+        return System(
+            components=tuple(ComponentSpec(name, build_dir / f"{model}.fmu", params[name])
+                             for name, model, _ in self.components),
+            connections=self.connections,
+        )
+
+    def manoeuvre(self, overrides: dict[str, float] | None = None) -> Manoeuvre:
+        """The operator's manoeuvre in this variant (for the metrics' end time)."""
+        for name, model, params in self.components:
+            if model == "Operator":
+                merged = dict(params)
+                for key, value in (overrides or {}).items():
+                    if key.startswith(f"{name}."):
+                        merged[key.split(".", 1)[1]] = value
+                fields = Manoeuvre.__dataclass_fields__
+                return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
+        return Manoeuvre()
+
+
+def variant_names() -> list[str]:
+    """Names of the variants shipped in ``cosim/variants``."""
+    return sorted(p.stem for p in VARIANT_DIR.glob("*.toml"))
+
+
+def load_variant(name_or_path: str | Path) -> Variant:
+    """Read a variant by name (``dashpot``) or from a TOML file path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = VARIANT_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            raise CosimError(f"unknown variant {name_or_path!r}; known: "
+                             f"{', '.join(variant_names())}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise CosimError(f"variant file {path}: {error}") from None
+    try:
+        components = tuple((c["name"], c["fmu"], dict(c.get("parameters", {})))
+                           for c in data["components"])
+        connections = tuple(Connection(c["from"], c["to"]) for c in data.get("connections", ()))
+    except (KeyError, TypeError) as error:
+        raise CosimError(f"variant file {path}: missing or malformed entry {error}") from None
+    return Variant(path.stem, data.get("description", ""), components, connections,
+                   dict(data.get("metrics", {"deflection": "plant.deflection"})))
+
+
+@dataclass
+class Run:
+    """A finished run: its recorded outputs and its figures of merit."""
+
+    name: str
+    result: Result
+    metrics: Metrics
+
+
+def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: float = 30.0,
+                build_dir: str | Path = DEFAULT_BUILD_DIR,
+                overrides: dict[str, float] | None = None, name: str | None = None) -> Run:
+    """Co-simulate a variant and compute its metrics."""
+    variant = load_variant(variant) if not isinstance(variant, Variant) else variant
+    result = cosimulate(variant.system(build_dir, overrides), step_size=step_size,
+                        stop_time=stop_time)
+    signals = variant.metrics
+    metrics = compute_metrics(
+        result.time, result[signals.get("deflection", "plant.deflection")],
+        variant.manoeuvre(overrides).braking_end,
+        controller_force=result[signals["controller_force"]] if "controller_force" in signals
+        else None,
+        stroke=result[signals["stroke"]] if "stroke" in signals else None)
+    return Run(name or variant.name, result, metrics)

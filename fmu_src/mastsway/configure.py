@@ -1,0 +1,105 @@
+"""FMU parameter values -> physics objects, the one mapping used everywhere.
+
+The FMU slaves call these with their parameter values; the linear analysis
+and the tests call them with a variant's parameters, so a co-simulation and
+its monolithic reference can never be configured differently. Missing
+values take the interface's start values (the parameter source).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .dashpot import Dashpot
+from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING,
+                         dashpot_interface, lumped_plant_interface, operator_interface,
+                         proof_mass_interface)
+from .lumped import DriveMode, LumpedMast, drive_mode_from_value
+from .manoeuvre import Manoeuvre
+from .parameters import ParameterError, TruckParameters, check_finite, check_positive
+from .proof_mass import ControlMode, ProofMass, TuningRule, enum_from_value, \
+    tuned_spring_and_damper
+
+_DEFAULTS: dict[str, dict] = {}
+
+
+def _values(kind: str, interface_factory, given: Mapping) -> dict:
+    defaults = _DEFAULTS.get(kind)
+    if defaults is None:
+        interface = interface_factory()
+        defaults = _DEFAULTS[kind] = {v.name: v.start for v in interface.variables
+                                      if v.causality == "parameter"}
+    unknown = set(given) - set(defaults)
+    if unknown:
+        raise ParameterError(f"unknown {kind} parameter(s): {', '.join(sorted(unknown))}")
+    return {**defaults, **given}
+
+
+def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.ndarray]:
+    """(model, drive mode, initial state x_t, v_t, y, y') of ``LumpedPlant``."""
+    p = _values("LumpedPlant", lumped_plant_interface, given)
+    truck = TruckParameters(
+        tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
+        carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"],
+        mast_tip_mass_fraction=p["mast_tip_mass_fraction"],
+        natural_frequency=p["natural_frequency"], damping_ratio=p["damping_ratio"])
+    drive_mode = drive_mode_from_value(p["drive_mode"])
+    source = p["mast_parameter_source"]
+    if source == MAST_FROM_MEASURED_FREQUENCY:
+        mast = LumpedMast.from_truck(truck)
+    elif source == MAST_FROM_STIFFNESS_AND_DAMPING:
+        mast = LumpedMast(truck.lumped_tractor_mass, truck.tip_mass, p["stiffness"], p["damping"])
+    else:
+        raise ParameterError(
+            f"mast_parameter_source = {source!r}: must be {MAST_FROM_MEASURED_FREQUENCY} "
+            f"(natural_frequency, damping_ratio) or {MAST_FROM_STIFFNESS_AND_DAMPING} "
+            "(stiffness, damping)")
+    initial = np.array([0.0,
+                        check_finite("initial_tractor_velocity", p["initial_tractor_velocity"],
+                                     "m/s"),
+                        check_finite("initial_deflection", p["initial_deflection"], "m"),
+                        check_finite("initial_deflection_rate", p["initial_deflection_rate"],
+                                     "m/s")])
+    return mast, drive_mode, initial
+
+
+def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre, float]:
+    """(manoeuvre, vehicle mass kg) of ``Operator``."""
+    p = _values("Operator", operator_interface, given)
+    vehicle_mass = check_positive("vehicle_mass", p.pop("vehicle_mass"), "kg")
+    return Manoeuvre(**p), vehicle_mass
+
+
+def dashpot_from_parameters(given: Mapping) -> tuple[Dashpot, float]:
+    """(dashpot, initial drive force N) of ``Dashpot``."""
+    p = _values("Dashpot", dashpot_interface, given)
+    dashpot = Dashpot(p["gain"], p["force_limit"], p["lag_time_constant"])
+    f0 = check_finite("initial_force", p["initial_force"], "N")
+    return dashpot, min(max(f0, -dashpot.force_limit), dashpot.force_limit)
+
+
+def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
+    """(actuator, initial stroke and stroke rate) of ``ProofMassActuator``."""
+    p = _values("ProofMassActuator", proof_mass_interface, given)
+    rule = enum_from_value(TuningRule, "tuning_rule", p["tuning_rule"])
+    if rule is TuningRule.GIVEN:
+        kp, cp = p["spring_stiffness"], p["damper_coefficient"]
+    else:
+        kp, cp = tuned_spring_and_damper(rule, p["proof_mass"], p["target_modal_mass"],
+                                         p["target_frequency"])
+    pma = ProofMass(
+        mass=p["proof_mass"], stiffness=kp, damping=cp,
+        control_mode=enum_from_value(ControlMode, "control_mode", p["control_mode"]),
+        velocity_gain=p["velocity_gain"],
+        state_gains=(p["gain_deflection"], p["gain_deflection_rate"], p["gain_stroke"],
+                     p["gain_stroke_rate"]),
+        force_limit=p["force_limit"], stroke_limit=p["stroke_limit"],
+        restitution=p["restitution"])
+    s0 = check_finite("initial_stroke", p["initial_stroke"], "m")
+    v0 = check_finite("initial_stroke_rate", p["initial_stroke_rate"], "m/s")
+    if abs(s0) > pma.stroke_limit:
+        raise ParameterError(f"initial_stroke = {s0!r} m: beyond stroke_limit = "
+                             f"{pma.stroke_limit!r} m")
+    return pma, np.array([s0, v0])

@@ -1,0 +1,128 @@
+"""The electronic dashpot: sway damping through the traction drive.
+
+The controller measures the tractor and mast-tip velocities and commands the
+drive to add the force
+
+.. math:: F_c = g\\,(v_{tip} - v_t) = g\\,\\dot y
+
+on the tractor, limited to |F_c| <= F_max and delayed by the drive's
+first-order lag tau (tau F_c' + F_c = F_cmd).
+
+Sign (physics notes, item 1): in the relative coordinate of
+:mod:`mastsway.lumped`, ``y'' = ... - a_t``, and F_c raises a_t by F_c / m_t in
+both drive modes, so the ideal closed loop is
+
+.. math:: \\ddot y + \\left(2\\zeta\\omega + \\frac{g}{m_t}\\right)\\dot y + \\omega^2 y = \\ldots
+
+and g > 0 *adds* damping: zeta_cl = zeta + g / (2 m_t omega). The seed's
+F_g = -k_v (v_m - v_t) is g < 0, which removes damping and makes the sway
+unstable once |g| / m_t exceeds 2 zeta omega. The seed's default gain
+k_v = 5000 N s/m, with the corrected sign, is this module's default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lumped import DriveMode, LumpedMast, StateSpace, state_space, sway_mode
+from .parameters import check_finite, check_nonnegative, check_positive
+
+#: Default gain: the seed's k_v = 5000 N s/m (its script), with the damping sign.
+DEFAULT_GAIN = 5000.0
+#: Default force limit, N: 5 kN, about 0.15 g on the 3.45 t truck, a drive's
+#: short-time traction reserve; the seed's manoeuvre needs at most about 1 kN.
+DEFAULT_FORCE_LIMIT = 5000.0
+
+
+@dataclass(frozen=True)
+class Dashpot:
+    """Parameters of the electronic dashpot.
+
+    Parameters
+    ----------
+    gain : float
+        g, N s/m. Positive adds damping; negative is the seed's sign.
+    force_limit : float
+        F_max > 0, N: the drive's force is limited to +-F_max.
+    lag_time_constant : float
+        tau >= 0, s: first-order drive lag; 0 is an ideal drive.
+    """
+
+    gain: float = DEFAULT_GAIN
+    force_limit: float = DEFAULT_FORCE_LIMIT
+    lag_time_constant: float = 0.0
+
+    def __post_init__(self):
+        check_finite("gain", self.gain, "N.s/m")
+        check_positive("force_limit", self.force_limit, "N")
+        check_nonnegative("lag_time_constant", self.lag_time_constant, "s")
+
+    def command(self, tractor_velocity: float, tip_velocity: float) -> float:
+        """Saturated force command g (v_tip - v_t), N."""
+        raw = self.gain * (tip_velocity - tractor_velocity)
+        return min(max(raw, -self.force_limit), self.force_limit)
+
+    def lag_step(self, force: float, command: float, step_size: float) -> float:
+        """Drive force after ``step_size`` with ``command`` held: exact for the lag.
+
+        .. math:: F(t+h) = F_{cmd} + (F(t) - F_{cmd})\\, e^{-h/\\tau}
+
+        Both F(t) and F_cmd lie within the limits, so the result does too.
+        """
+        if self.lag_time_constant == 0.0:
+            return command
+        return command + (force - command) * math.exp(-step_size / self.lag_time_constant)
+
+
+def ideal_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float) -> float:
+    """Damping ratio of the sway mode with an ideal dashpot (no lag, no limit).
+
+    .. math:: \\zeta_{cl} = \\zeta + \\frac{g}{2 m_t \\omega}
+
+    with omega and zeta of :func:`mastsway.lumped.sway_mode` (the dashpot does
+    not change the stiffness term).
+    """
+    omega, zeta = sway_mode(mast, drive_mode)
+    return zeta + gain / (2.0 * mast.tractor_mass * omega)
+
+
+def closed_loop(mast: LumpedMast, drive_mode: DriveMode, dashpot: Dashpot) -> StateSpace:
+    """Linear closed loop plant + dashpot, limits inactive.
+
+    States: the plant's (x_t, v_t, y, y') and, with a lag, the drive force F_c.
+    Inputs: the plant's inputs except ``tractor_control_force``. Outputs: the
+    plant's outputs and ``tractor_control_force``.
+    """
+    plant = state_space(mast, drive_mode)
+    i_c = plant.input_index("tractor_control_force")
+    keep = [j for j in range(len(plant.inputs)) if j != i_c]
+    b_c = plant.B[:, i_c]
+    d_c = plant.D[:, i_c]
+    # F_cmd = g y' = g * (row selecting y' from the state)
+    k_row = np.zeros(4)
+    k_row[plant.states.index("deflection_rate")] = dashpot.gain
+    if dashpot.lag_time_constant == 0.0:
+        A = plant.A + np.outer(b_c, k_row)
+        B = plant.B[:, keep]
+        C = np.vstack([plant.C + np.outer(d_c, k_row), k_row])
+        D = np.vstack([plant.D[:, keep], np.zeros(len(keep))])
+        states = plant.states
+    else:
+        tau = dashpot.lag_time_constant
+        A = np.zeros((5, 5))
+        A[:4, :4] = plant.A
+        A[:4, 4] = b_c
+        A[4, :4] = k_row / tau
+        A[4, 4] = -1.0 / tau
+        B = np.vstack([plant.B[:, keep], np.zeros(len(keep))])
+        C = np.zeros((len(plant.outputs) + 1, 5))
+        C[:-1, :4] = plant.C
+        C[:-1, 4] = d_c
+        C[-1, 4] = 1.0
+        D = np.vstack([plant.D[:, keep], np.zeros(len(keep))])
+        states = plant.states + ("tractor_control_force",)
+    inputs = tuple(plant.inputs[j] for j in keep)
+    return StateSpace(A, B, C, D, states, inputs, plant.outputs + ("tractor_control_force",))

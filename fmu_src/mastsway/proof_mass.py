@@ -1,0 +1,413 @@
+"""Proof-mass actuator at the mast tip: tuned-mass damper and active control.
+
+A proof mass m_p rides on the mast tip on a spring k_p and damper c_p; a
+force generator F_g acts between tip and proof mass. With the stroke
+s = x_p - x_tip, free-body diagrams (physics notes, item 6) give
+
+.. math::
+
+    m_p \\ddot x_p = -k_p s - c_p \\dot s - F_g
+
+    F_{tip} = k_p s + c_p \\dot s + F_g
+
+so F_g pushes the tip forward and the proof mass back (the seed's 6-state
+model has the wrong sign on (c_m + c_p)/m_m and divides F_g by the wrong
+mass). In the stroke coordinate, with the tip acceleration a_tip,
+
+.. math:: \\ddot s = -\\frac{k_p s + c_p \\dot s + F_g}{m_p} - a_{tip}.
+
+Tuning rules (mass ratio mu = m_p / M, target mode omega_0 and modal mass M):
+
+=====================  ==========================================  ===========================================
+rule                   absorber frequency omega_a / omega_0        absorber damping ratio zeta_a
+=====================  ==========================================  ===========================================
+Den Hartog             1 / (1 + mu)                                sqrt(3 mu / (8 (1 + mu)^3))
+Warburton              sqrt(1 - mu/2) / (1 + mu)                   sqrt(3 mu / (8 (1 + mu)(1 - mu/2)))
+equal modal damping    1 / (1 + mu)                                sqrt(mu / (1 + mu))
+=====================  ==========================================  ===========================================
+
+Den Hartog minimizes the peak response to a harmonic force on the main mass,
+Warburton the peak relative response to harmonic base acceleration (the
+truck accelerating), and equal modal damping makes both modes coincide with
+damping ratio exactly sqrt(mu)/2 for an undamped main system: the fastest
+transient decay. For f = 1/(1 + mu) and zeta_a below the equal-damping value
+both modes have the same damping ratio zeta with
+4 f zeta^4 - (1 + 3 f) zeta^2 + zeta_a^2 = 0 (:func:`tuned_modal_damping`).
+
+Limits: F_g is saturated to +-F_max; the stroke is held within +-L by end
+stops, modelled as an impact with coefficient of restitution e in [0, 1]
+(e = 0: the proof mass stops dead) and, while the net force presses the proof
+mass against a stop, as the proof mass locked to the tip. Impacts only ever
+remove relative kinetic energy, and a locked proof mass does no work, so the
+limits never create energy.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .lumped import DriveMode, LumpedMast, StateSpace, state_space, sway_mode, zoh_discretize
+from .parameters import ParameterError, check_finite, check_fraction, check_nonnegative, \
+    check_positive
+
+
+class TuningRule(enum.IntEnum):
+    """How k_p and c_p are chosen (FMU parameter ``tuning_rule``)."""
+
+    GIVEN = 0
+    DEN_HARTOG = 1
+    WARBURTON = 2
+    EQUAL_MODAL_DAMPING = 3
+
+
+class ControlMode(enum.IntEnum):
+    """What drives the force generator (FMU parameter ``control_mode``)."""
+
+    PASSIVE = 0
+    VELOCITY_FEEDBACK = 1
+    FULL_STATE = 2
+
+
+def enum_from_value(enum_type, name: str, value):
+    """Convert an FMU parameter value to ``enum_type`` or raise ParameterError."""
+    try:
+        return enum_type(int(value))
+    except (TypeError, ValueError, OverflowError):
+        allowed = ", ".join(f"{m.value} ({m.name.lower()})" for m in enum_type)
+        raise ParameterError(f"{name} = {value!r}: must be one of {allowed}") from None
+
+
+def tuning(rule: TuningRule, mass_ratio: float) -> tuple[float, float]:
+    """(omega_a / omega_0, zeta_a) of a tuning rule for mass ratio mu."""
+    mu = check_positive("mass_ratio", mass_ratio)
+    rule = TuningRule(rule)
+    if rule is TuningRule.DEN_HARTOG:
+        return 1.0 / (1.0 + mu), math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) ** 3))
+    if rule is TuningRule.WARBURTON:
+        if mu >= 2.0:
+            raise ParameterError(f"mass_ratio = {mu!r}: Warburton's rule needs mu < 2")
+        return (math.sqrt(1.0 - mu / 2.0) / (1.0 + mu),
+                math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) * (1.0 - mu / 2.0))))
+    if rule is TuningRule.EQUAL_MODAL_DAMPING:
+        return 1.0 / (1.0 + mu), math.sqrt(mu / (1.0 + mu))
+    raise ValueError("TuningRule.GIVEN has no formula")
+
+
+def tuned_spring_and_damper(rule: TuningRule, proof_mass: float, modal_mass: float,
+                            target_frequency: float) -> tuple[float, float]:
+    """k_p (N/m) and c_p (N s/m) from a tuning rule.
+
+    k_p = m_p omega_a^2, c_p = 2 m_p zeta_a omega_a, omega_a = f omega_0.
+    """
+    check_positive("proof_mass", proof_mass, "kg")
+    check_positive("target_modal_mass", modal_mass, "kg")
+    check_positive("target_frequency", target_frequency, "Hz")
+    f, zeta_a = tuning(rule, proof_mass / modal_mass)
+    omega_a = f * 2.0 * math.pi * target_frequency
+    return proof_mass * omega_a**2, 2.0 * proof_mass * zeta_a * omega_a
+
+
+def tuned_modal_damping(mass_ratio: float, absorber_damping_ratio: float) -> float:
+    """Damping ratio of both modes for f = 1/(1+mu), undamped main system.
+
+    Exact root of 4 f zeta^4 - (1 + 3 f) zeta^2 + zeta_a^2 = 0 (the smaller
+    one), valid up to the equal-modal-damping value zeta_a^2 = mu/(1+mu),
+    where it is sqrt(mu)/2.
+    """
+    f = 1.0 / (1.0 + mass_ratio)
+    disc = (1.0 + 3.0 * f) ** 2 - 16.0 * f * absorber_damping_ratio**2
+    if disc < -1e-12:
+        raise ValueError("absorber damping above the equal-modal-damping value")
+    return math.sqrt(((1.0 + 3.0 * f) - math.sqrt(max(disc, 0.0))) / (8.0 * f))
+
+
+def target_mode(mast: LumpedMast, drive_mode: DriveMode) -> tuple[float, float]:
+    """Frequency (Hz) and modal mass at the tip (kg) of the plant's sway mode.
+
+    Acceleration mode (clamped base): omega^2 = k/m_tip, modal mass m_tip.
+    Force mode (free truck): the tractor moves -m_tip/m_t per unit of tip
+    motion, so the modal mass at the tip is m_tip (1 + m_tip/m_t).
+    """
+    omega, _ = sway_mode(mast, drive_mode)
+    if DriveMode(drive_mode) is DriveMode.ACCELERATION:
+        modal = mast.tip_mass
+    else:
+        modal = mast.tip_mass * (1.0 + mast.tip_mass / mast.tractor_mass)
+    return omega / (2.0 * math.pi), modal
+
+
+@dataclass(frozen=True)
+class ProofMass:
+    """The proof-mass actuator's hardware and controller.
+
+    Parameters
+    ----------
+    mass : float
+        m_p, kg.
+    stiffness, damping : float
+        k_p (N/m) and c_p (N s/m) between tip and proof mass.
+    control_mode : ControlMode
+        Passive, velocity feedback F_g = -g_v y', or full state
+        F_g = -(K_y y + K_y' y' + K_s s + K_s' s').
+    velocity_gain : float
+        g_v, N s/m.
+    state_gains : tuple of 4 float
+        (K_y N/m, K_y' N s/m, K_s N/m, K_s' N s/m).
+    force_limit : float
+        F_max > 0, N.
+    stroke_limit : float
+        L > 0, m: |s| <= L.
+    restitution : float
+        e in [0, 1] of the end stops.
+    """
+
+    mass: float
+    stiffness: float
+    damping: float
+    control_mode: ControlMode = ControlMode.PASSIVE
+    velocity_gain: float = 0.0
+    state_gains: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    force_limit: float = 1000.0
+    stroke_limit: float = 0.25
+    restitution: float = 0.0
+
+    def __post_init__(self):
+        check_positive("proof_mass", self.mass, "kg")
+        check_nonnegative("spring_stiffness", self.stiffness, "N/m")
+        check_nonnegative("damper_coefficient", self.damping, "N.s/m")
+        enum_from_value(ControlMode, "control_mode", self.control_mode)
+        check_finite("velocity_gain", self.velocity_gain, "N.s/m")
+        names = ("gain_deflection", "gain_deflection_rate", "gain_stroke", "gain_stroke_rate")
+        if len(self.state_gains) != 4:
+            raise ParameterError(f"state_gains = {self.state_gains!r}: need 4 gains")
+        for name, g in zip(names, self.state_gains):
+            check_finite(name, g)
+        check_positive("force_limit", self.force_limit, "N")
+        check_positive("stroke_limit", self.stroke_limit, "m")
+        check_fraction("restitution", self.restitution)
+
+    def generator_force(self, deflection: float, deflection_rate: float, stroke: float,
+                        stroke_rate: float) -> float:
+        """F_g from the control law, saturated to +-force_limit, N."""
+        mode = ControlMode(self.control_mode)
+        if mode is ControlMode.PASSIVE:
+            return 0.0
+        if mode is ControlMode.VELOCITY_FEEDBACK:
+            raw = -self.velocity_gain * deflection_rate
+        else:
+            k = self.state_gains
+            raw = -(k[0] * deflection + k[1] * deflection_rate + k[2] * stroke + k[3] * stroke_rate)
+        return min(max(raw, -self.force_limit), self.force_limit)
+
+    def feedback_row(self) -> np.ndarray:
+        """F_g = row @ (y, y', s, s') for the linear analysis (limits inactive)."""
+        mode = ControlMode(self.control_mode)
+        if mode is ControlMode.PASSIVE:
+            return np.zeros(4)
+        if mode is ControlMode.VELOCITY_FEEDBACK:
+            return np.array([0.0, -self.velocity_gain, 0.0, 0.0])
+        return -np.asarray(self.state_gains, dtype=float)
+
+
+class StrokeIntegrator:
+    """Exact stroke dynamics over a communication step, with end stops.
+
+    The tip acceleration and F_g are held over the step. Free motion uses the
+    exact ZOH map; an impact is located by bisection on the exact solution
+    (to 1e-12 of the step), then handled as described in the module
+    docstring.
+    """
+
+    MAX_IMPACTS_PER_STEP = 16
+
+    def __init__(self, pma: ProofMass):
+        self.pma = pma
+        m, k, c = pma.mass, pma.stiffness, pma.damping
+        self.A = np.array([[0.0, 1.0], [-k / m, -c / m]])
+        self.B = np.array([[0.0, 0.0], [-1.0, -1.0 / m]])  # inputs (a_tip, F_g)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.locked = 0  # +1 at the upper stop, -1 at the lower, 0 free
+        self.impacts = 0
+
+    def _map(self, h: float):
+        hit = self._cache.get(h)
+        if hit is None:
+            if len(self._cache) > 64:
+                self._cache.clear()
+            hit = self._cache[h] = zoh_discretize(self.A, self.B, h)
+        return hit
+
+    def _free(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        phi, gamma = self._map(h)
+        return phi @ x + gamma @ u
+
+    def stop_reaction(self, stroke: float, a_tip: float, f_g: float) -> float:
+        """Force the stop must exert on a locked proof mass, N (R = m_p a_tip + k_p s + F_g)."""
+        return self.pma.mass * a_tip + self.pma.stiffness * stroke + f_g
+
+    def step(self, x: np.ndarray, a_tip: float, f_g: float, h: float) -> np.ndarray:
+        """Advance (s, s') by h with a_tip and F_g held."""
+        L = self.pma.stroke_limit
+        u = np.array([a_tip, f_g])
+        remaining = h
+        x = np.array(x, dtype=float)
+        for _ in range(self.MAX_IMPACTS_PER_STEP):
+            if self.locked:
+                # Stay on the stop while it pushes (R has the sign opposite to the stop).
+                if self.locked * self.stop_reaction(self.locked * L, a_tip, f_g) <= 0.0:
+                    return np.array([self.locked * L, 0.0])
+                self.locked = 0
+            end = self._free(x, u, remaining)
+            if abs(end[0]) <= L:
+                return end
+            # Locate the first crossing of |s| = L within (0, remaining].
+            side = 1.0 if end[0] > 0 else -1.0
+            lo, hi = 0.0, remaining
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if side * self._free(x, u, mid)[0] > L:
+                    hi = mid
+                else:
+                    lo = mid
+                if hi - lo <= 1e-12 * h:
+                    break
+            at = self._free(x, u, hi)
+            self.impacts += 1
+            rebound = -self.pma.restitution * at[1]
+            x = np.array([side * L, rebound])
+            remaining -= hi
+            if rebound == 0.0 or side * rebound >= 0.0:
+                self.locked = int(side)
+            if remaining <= 1e-12 * h:
+                return x if not self.locked else np.array([side * L, 0.0])
+        # Too many impacts in one step (chatter): rest on the stop.
+        self.locked = int(np.sign(x[0])) or 1
+        return np.array([self.locked * L, 0.0])
+
+    def tip_force(self, x: np.ndarray, a_tip: float, f_g: float) -> float:
+        """Force on the mast tip, N: k_p s + c_p s' + F_g, or -m_p a_tip when locked."""
+        if self.locked:
+            return -self.pma.mass * a_tip
+        return self.pma.stiffness * x[0] + self.pma.damping * x[1] + f_g
+
+
+# --- linear analysis and LQR design ---------------------------------------
+SWAY_STATES = ("deflection", "deflection_rate", "stroke", "stroke_rate")
+
+
+def sway_model(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass) -> StateSpace:
+    """Sway subsystem with the proof mass, input F_g, open loop in F_g.
+
+    States (y, y', s, s'); the rigid-body states drop out (the sway rows of
+    the plant do not depend on them). Outputs: the states and F_tip.
+    """
+    plant = state_space(mast, drive_mode)
+    iy, iyd = plant.states.index("deflection"), plant.states.index("deflection_rate")
+    i_tip = plant.input_index("tip_force")
+    # y'' row and tip acceleration row, restricted to (y, y') and F_tip.
+    ydd = plant.A[iyd, [iy, iyd]], plant.B[iyd, i_tip]
+    a_row = plant.output_index("tip_acceleration")
+    atip = plant.C[a_row, [iy, iyd]], plant.D[a_row, i_tip]
+    m, kp, cp = pma.mass, pma.stiffness, pma.damping
+    # F_tip = kp s + cp s' + F_g
+    ftip = np.array([0.0, 0.0, kp, cp]), 1.0
+    A = np.zeros((4, 4))
+    B = np.zeros((4, 1))
+    A[0, 1] = 1.0
+    A[1, :2] = ydd[0]
+    A[1] += ydd[1] * ftip[0]
+    B[1, 0] = ydd[1] * ftip[1]
+    A[2, 3] = 1.0
+    # s'' = -(F_tip)/m - a_tip, a_tip = atip_x @ (y, y') + atip_u F_tip
+    a_x = np.concatenate([atip[0], [0.0, 0.0]]) + atip[1] * ftip[0]
+    a_u = atip[1] * ftip[1]
+    A[3] = -ftip[0] / m - a_x
+    B[3, 0] = -ftip[1] / m - a_u
+    C = np.vstack([np.eye(4), ftip[0]])
+    D = np.array([[0.0], [0.0], [0.0], [0.0], [ftip[1]]])
+    return StateSpace(A, B, C, D, SWAY_STATES, ("generator_force",), SWAY_STATES + ("tip_force",))
+
+
+@dataclass(frozen=True)
+class LqrWeights:
+    """Weights of J = integral of (y/y_ref)^2 + (s/s_ref)^2 + (F_g/F_ref)^2 dt.
+
+    Bryson's rule: each term is one when its variable reaches its scale.
+    Defaults: 10 mm of sway, 0.05 m of stroke, 500 N of generator force, which
+    keep the seed manoeuvre within 0.19 m of stroke and 210 N (README).
+    """
+
+    deflection_scale: float = 0.01
+    stroke_scale: float = 0.05
+    force_scale: float = 500.0
+
+
+def lqr_gains(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass,
+              weights: LqrWeights = LqrWeights()) -> tuple[float, float, float, float]:
+    """Full-state LQR gains K (F_g = -K x, x = (y, y', s, s')).
+
+    Solves the continuous algebraic Riccati equation with scipy (the tests
+    check the result against python-control's ``lqr``).
+    """
+    model = sway_model(mast, drive_mode, pma)
+    Q = np.diag([1.0 / weights.deflection_scale**2, 0.0, 1.0 / weights.stroke_scale**2, 0.0])
+    R = np.array([[1.0 / weights.force_scale**2]])
+    P = scipy.linalg.solve_continuous_are(model.A, model.B, Q, R)
+    K = np.linalg.solve(R, model.B.T @ P).ravel()
+    return tuple(float(k) for k in K)
+
+
+def closed_loop_sway(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass) -> np.ndarray:
+    """State matrix of the sway subsystem with the control law closed (limits inactive)."""
+    model = sway_model(mast, drive_mode, pma)
+    return model.A + model.B @ pma.feedback_row()[None, :]
+
+
+def closed_loop(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass) -> StateSpace:
+    """Linear closed loop plant + proof-mass actuator, limits inactive.
+
+    States: the plant's (x_t, v_t, y, y') and (s, s'). Inputs: the plant's
+    inputs except ``tip_force``. Outputs: the plant's outputs, then stroke,
+    stroke rate, generator force and tip force.
+    """
+    plant = state_space(mast, drive_mode)
+    i_tip = plant.input_index("tip_force")
+    keep = [j for j in range(len(plant.inputs)) if j != i_tip]
+    iy, iyd = plant.states.index("deflection"), plant.states.index("deflection_rate")
+    n = len(plant.states)
+    # Generator force and tip force as rows over the full state (z, s, s').
+    g_row = np.zeros(n + 2)
+    fb = pma.feedback_row()
+    g_row[iy], g_row[iyd], g_row[n], g_row[n + 1] = fb
+    ftip_row = g_row.copy()
+    ftip_row[n] += pma.stiffness
+    ftip_row[n + 1] += pma.damping
+    b_tip = plant.B[:, i_tip]
+    d_tip = plant.D[:, i_tip]
+    A = np.zeros((n + 2, n + 2))
+    A[:n, :n] = plant.A
+    A[:n] += np.outer(b_tip, ftip_row)
+    A[n, n + 1] = 1.0
+    a_row = plant.output_index("tip_acceleration")
+    a_tip_row = np.concatenate([plant.C[a_row], [0.0, 0.0]]) + plant.D[a_row, i_tip] * ftip_row
+    A[n + 1] = -ftip_row / pma.mass - a_tip_row
+    B = np.zeros((n + 2, len(keep)))
+    B[:n] = plant.B[:, keep]
+    B[n + 1] = -plant.D[a_row, keep]
+    C = np.zeros((len(plant.outputs) + 4, n + 2))
+    C[:len(plant.outputs), :n] = plant.C
+    C[:len(plant.outputs)] += np.outer(d_tip, ftip_row)
+    C[-4, n] = 1.0
+    C[-3, n + 1] = 1.0
+    C[-2] = g_row
+    C[-1] = ftip_row
+    D = np.zeros((len(plant.outputs) + 4, len(keep)))
+    D[:len(plant.outputs)] = plant.D[:, keep]
+    outputs = plant.outputs + ("stroke", "stroke_rate", "generator_force", "tip_force")
+    return StateSpace(A, B, C, D, plant.states + ("stroke", "stroke_rate"),
+                      tuple(plant.inputs[j] for j in keep), outputs)
