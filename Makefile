@@ -29,6 +29,7 @@ $(FMUS): $(STAMP) $(FMU_SOURCES)
 
 demo: build
 	$(PY) -m cosim demo --out $(OUT)
+	$(PY) -m cosim analyze --out $(OUT)
 
 test: build
 	$(PY) -m pytest

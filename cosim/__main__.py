@@ -11,6 +11,10 @@ Examples
 ``python -m cosim analyze --out results``
     Linear analysis: poles and sway damping of every variant, the dashpot's
     root locus and its best gain with an 80 ms drive lag.
+``python -m cosim convergence``
+    Co-simulation error of every variant against its monolithic linear model
+    at 1 ms and 10 ms, with the first-order hold (default) and plain
+    Gauss-Seidel, and the measured order of convergence.
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -80,7 +84,37 @@ def _parser() -> argparse.ArgumentParser:
     analyze.add_argument("--lag", type=float, default=0.08, help="drive lag for the best "
                          "dashpot gain, s")
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
+    conv = sub.add_parser("convergence", help="co-simulation error against the linear model")
+    conv.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    conv.add_argument("--stop", type=float, default=30.0, help="stop time, s")
     return parser
+
+
+def _convergence(args) -> None:
+    import numpy as np
+
+    from .analysis import linear_variant
+
+    print("max |deflection error| / peak deflection, seed manoeuvre, "
+          f"{args.stop:g} s; order = log10(e(10 ms) / e(1 ms))")
+    print(f"{'variant':<34} {'master':<22} {'h = 1 ms':>9} {'h = 10 ms':>10} {'order':>6}")
+    cases = [("open_loop", {}), ("dashpot", {}),
+             ("dashpot", {"controller.lag_time_constant": 0.08}),
+             ("pma_passive", {}), ("pma_active", {})]
+    for variant, overrides in cases:
+        label = variant + ("" if not overrides else " (80 ms drive lag)")
+        for ramp, master in ((True, "first-order hold"), (False, "plain Gauss-Seidel")):
+            errors = []
+            for h in (1e-3, 1e-2):
+                run = run_variant(variant, h, args.stop, args.build, overrides,
+                                  input_extrapolation=ramp)
+                ref = linear_variant(variant, overrides).response(run.result.time)
+                errors.append(np.max(np.abs(run.result["plant.deflection"] - ref))
+                              / np.max(np.abs(ref)))
+            order = (f"{math.log10(errors[1] / errors[0]):.2f}" if errors[0] > 1e-12
+                     else "exact")
+            print(f"{label:<34} {master:<22} {errors[0]:>9.1e} {errors[1]:>10.1e} "
+                  f"{order:>6}")
 
 
 def _overrides(args) -> dict:
@@ -128,14 +162,25 @@ def _analyze(args) -> dict:
 
     from .analysis import best_dashpot_gain, dashpot_root_locus, linear_variant
 
+    import numpy as np
+
     report = {"variants": {}}
+    times = np.arange(0, 30001) * 1e-3
+    open_zeta = linear_variant("open_loop").sway_damping()
     for name in variant_names():
         lv = linear_variant(name)
         poles = lv.poles()
-        report["variants"][name] = {
+        entry = {
             "sway_damping_ratio": lv.sway_damping(),
             "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=abs)],
         }
+        if "stroke" in lv.model.outputs:
+            # Seed manoeuvre, limits inactive: added damping per metre of peak stroke.
+            stroke = float(np.max(np.abs(lv.response(times, "stroke"))))
+            entry["peak_stroke"] = stroke
+            entry["added_damping_per_metre_of_stroke"] = (entry["sway_damping_ratio"]
+                                                          - open_zeta) / stroke
+        report["variants"][name] = entry
     mast, mode, _ = plant_from_parameters({})
     gain, zeta = best_dashpot_gain(mast, mode, args.lag)
     report["dashpot_best_gain"] = {"lag_time_constant": args.lag, "gain": gain,
@@ -164,13 +209,20 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(metrics_table([run]))
                 print(f"wrote {csv_path} and {png_path}")
+        elif args.command == "convergence":
+            _convergence(args)
         elif args.command == "analyze":
             report = _analyze(args)
             if args.json:
                 print(json.dumps(report, indent=2))
             else:
                 for name, entry in report["variants"].items():
-                    print(f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}")
+                    line = f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}"
+                    if "peak_stroke" in entry:
+                        line += (f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
+                                 f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
+                                 "per metre of stroke")
+                    print(line)
                 best = report["dashpot_best_gain"]
                 print(f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
                       f"{best['gain']:.0f} N s/m gives sway damping ratio "

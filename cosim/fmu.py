@@ -188,6 +188,15 @@ class FmuComponent:
         """Write Real variables by value reference."""
         self._call("setReal", lambda: self.slave.setReal(refs, values))
 
+    def set_input_derivatives(self, refs: list[int], rates: list[float]) -> None:
+        """First derivatives of Real inputs for the next step (canInterpolateInputs)."""
+        self._call("setRealInputDerivatives",
+                   lambda: self.slave.setRealInputDerivatives(refs, [1] * len(refs), rates))
+
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        return bool(self.model_description.coSimulation.canInterpolateInputs)
+
     def do_step(self, time: float, step_size: float) -> None:
         """Advance from ``time`` by ``step_size``."""
         self._call(f"doStep(t={time:.9g} s)", lambda: self.slave.doStep(time, step_size))

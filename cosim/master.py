@@ -22,6 +22,16 @@ every input from the initial outputs, so that the outputs recorded at t0
 Recorded outputs at t_{k+1} are those after the step, with the inputs held
 during it: an output with direct feedthrough (an acceleration) is the left
 limit at t_{k+1}.
+
+First-order hold (option ``input_extrapolation``, off by default so that the
+algorithm is plain Gauss-Seidel, as in libcosim and ecos): an FMU that
+declares canInterpolateInputs gets each input fed by a *continuous* output as
+a ramp over the step, u(t_k + s) = u(t_k) + r s, through fmi2SetRealInput-
+Derivatives: r = (u(t_{k+1}) - u(t_k)) / h, an interpolation, when the source
+has already stepped (earlier in the order), else r = (u(t_k) - u(t_{k-1})) / h,
+an extrapolation (r = 0 in the first step). The coupling error becomes second
+order in h. Outputs of discrete variability (a piecewise-constant command) are
+never ramped, so the exact zero-order hold of the operator's command is kept.
 """
 
 from __future__ import annotations
@@ -120,7 +130,7 @@ def communication_points(start_time: float, stop_time: float, step_size: float) 
 
 
 def cosimulate(system: System, step_size: float, stop_time: float, start_time: float = 0.0,
-               record: list[str] | None = None) -> Result:
+               record: list[str] | None = None, input_extrapolation: bool = False) -> Result:
     """Run ``system`` and return the recorded outputs.
 
     Parameters
@@ -133,6 +143,9 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         s; stop - start must be a whole number of steps.
     record : list of str, optional
         ``instance.variable`` names to record; default: every Real output.
+    input_extrapolation : bool
+        Ramp continuous inputs of FMUs that can interpolate them (see the
+        module docstring).
 
     Raises
     ------
@@ -147,7 +160,7 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             if spec.name in components:
                 raise CosimError(f"component name {spec.name!r} is used twice")
             components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
-        plan = _Plan(system, components, record)
+        plan = _Plan(system, components, record, input_extrapolation)
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)
         data = np.empty((len(times), len(plan.recorded)))
@@ -156,13 +169,16 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             plan.write_inputs(name, latest)
             latest[name] = plan.read(name)
         data[0] = plan.row(latest)
+        older = None  # outputs at t_{k-1}
         for k in range(len(times) - 1):
             t = times[k]
+            start = dict(latest)  # outputs at t_k
             for name, component in components.items():
-                plan.write_inputs(name, latest)
+                plan.write_inputs(name, latest, step_size, start, older)
                 component.do_step(t, step_size)
                 latest[name] = plan.read(name)
             data[k + 1] = plan.row(latest)
+            older = start
     finally:
         for component in components.values():
             component.close()
@@ -173,8 +189,12 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
 class _Plan:
     """Value references resolved once: what each component reads and writes."""
 
-    def __init__(self, system: System, components: dict[str, FmuComponent], record):
+    def __init__(self, system: System, components: dict[str, FmuComponent], record,
+                 input_extrapolation: bool = False):
         self.components = components
+        # Per target: positions (in its input list) of inputs to extrapolate.
+        self.ramped: dict[str, list[int]] = {name: [] for name in components}
+        self.order = {name: i for i, name in enumerate(components)}
         if record is None:
             recorded = [(name, v.name) for name, c in components.items()
                         for v in c.model_description.modelVariables
@@ -207,6 +227,9 @@ class _Plan:
             if conn.target in seen_targets:
                 raise CosimError(f"input {conn.target} is connected twice")
             seen_targets.add(conn.target)
+            if (input_extrapolation and components[dst].can_interpolate_inputs
+                    and src_var.variability == "continuous" and src_var.type == "Real"):
+                self.ramped[dst].append(len(self.inputs[dst]))
             self.inputs[dst].append((src, out))
             self.input_refs[dst].extend(components[dst].value_references([inp]))
         for inst, var in recorded:
@@ -229,11 +252,31 @@ class _Plan:
         refs = self.read_refs[name]
         return self.components[name].get_reals(refs) if refs else []
 
-    def write_inputs(self, name: str, latest: dict[str, list[float]]) -> None:
+    def write_inputs(self, name: str, latest: dict[str, list[float]],
+                     step_size: float | None = None, start: dict | None = None,
+                     older: dict | None = None) -> None:
+        """Set ``name``'s inputs from its sources' latest outputs.
+
+        With ``start`` (outputs at t_k) the ramped inputs get their value at
+        t_k and a rate (module docstring); ``older`` holds the outputs at t_{k-1}.
+        """
         refs = self.input_refs[name]
-        if refs:
-            values = [latest[src][self.position[src][out]] for src, out in self.inputs[name]]
-            self.components[name].set_reals(refs, values)
+        if not refs:
+            return
+        values = [latest[src][self.position[src][out]] for src, out in self.inputs[name]]
+        ramped = self.ramped[name] if start is not None else []
+        rates = []
+        for i in ramped:
+            src, out = self.inputs[name][i]
+            j = self.position[src][out]
+            if self.order[src] < self.order[name]:  # stepped already: interpolate
+                values[i], end = start[src][j], latest[src][j]
+                rates.append((end - values[i]) / step_size)
+            else:  # not yet stepped: extrapolate from the last step
+                rates.append(0.0 if older is None else (values[i] - older[src][j]) / step_size)
+        self.components[name].set_reals(refs, values)
+        if ramped:
+            self.components[name].set_input_derivatives([refs[i] for i in ramped], rates)
 
     def row(self, latest: dict[str, list[float]]) -> list[float]:
         return [latest[c][self.position[c][v]] for c, v in self.recorded]

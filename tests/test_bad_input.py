@@ -37,6 +37,16 @@ OPERATOR_CASES = [
 ]
 
 
+DASHPOT_CASES = [("gain", NAN), ("gain", INF), ("force_limit", 0.0), ("force_limit", -5.0),
+                 ("lag_time_constant", -0.08), ("initial_force", NAN)]
+ACTUATOR_CASES = [
+    ("proof_mass", 0.0), ("proof_mass", NAN), ("tuning_rule", 7), ("control_mode", 3),
+    ("target_frequency", 0.0), ("target_modal_mass", -1.0), ("stroke_limit", 0.0),
+    ("force_limit", INF), ("restitution", 1.5), ("velocity_gain", NAN),
+    ("gain_stroke", INF), ("initial_stroke", 0.5),
+]
+
+
 def _value_text(value):
     return "nan" if isinstance(value, float) and math.isnan(value) else repr(value)
 
@@ -71,6 +81,21 @@ def test_plant_refuses_bad_stiffness_or_damping(fmu_paths, name, value):
 @pytest.mark.parametrize("name,value", OPERATOR_CASES)
 def test_operator_refuses_bad_parameter(fmu_paths, name, value):
     _expect_refusal(fmu_paths["Operator"], name, value)
+
+
+@pytest.mark.parametrize("name,value", DASHPOT_CASES)
+def test_dashpot_refuses_bad_parameter(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["Dashpot"], name, value)
+
+
+@pytest.mark.parametrize("name,value", ACTUATOR_CASES)
+def test_actuator_refuses_bad_parameter(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["ProofMassActuator"], name, value)
+
+
+def test_actuator_refuses_bad_given_spring(fmu_paths):
+    _expect_refusal(fmu_paths["ProofMassActuator"], "spring_stiffness", -1.0,
+                    {"tuning_rule": 0})
 
 
 def test_status_is_fmi2error_and_the_instance_survives(fmu_paths):

@@ -17,15 +17,15 @@ def run_cli(*args, cwd=None):
 
 
 def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
-    done = run_cli("run", "--drive-mode", "force", "--step", "1e-2", "--stop", "20",
-                   "--build", str(build_dir), "--out", str(tmp_path), "--json")
+    done = run_cli("run", "--variant", "open_loop", "--drive-mode", "force", "--step", "1e-2",
+                   "--stop", "20", "--build", str(build_dir), "--out", str(tmp_path), "--json")
     assert done.returncode == 0, done.stderr
     metrics = json.loads(done.stdout)
-    assert metrics["run"] == "open_loop_force"
+    assert metrics["variant"] == "open_loop"
     assert 0.05 < metrics["peak_deflection"] < 0.1
     assert 0.0 < metrics["residual_amplitude"] <= metrics["peak_deflection"]
-    csv_path = tmp_path / "open_loop_force.csv"
-    assert (tmp_path / "open_loop_force.png").stat().st_size > 10_000
+    csv_path = tmp_path / "open_loop.csv"
+    assert (tmp_path / "open_loop.png").stat().st_size > 10_000
     with csv_path.open() as f:
         header = next(csv.reader(f))
         rows = list(csv.reader(f))
@@ -39,10 +39,43 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
 def test_demo_prints_figures_and_writes_csv_and_png(build_dir, tmp_path):
     done = run_cli("demo", "--step", "1e-2", "--build", str(build_dir), "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
-    assert "peak deflection [mm]" in done.stdout and "residual sway [mm]" in done.stdout
-    assert "open_loop_acceleration" in done.stdout and "open_loop_force" in done.stdout
-    for name in ("open_loop_acceleration.csv", "open_loop_force.csv", "deflection.png"):
-        assert (tmp_path / name).stat().st_size > 1000, name
+    assert "peak defl. [mm]" in done.stdout and "residual [mm]" in done.stdout
+    variants = ("open_loop", "dashpot", "pma_passive", "pma_active")
+    for name in variants:
+        assert name in done.stdout
+        assert (tmp_path / f"{name}.csv").stat().st_size > 1000, name
+    assert (tmp_path / "deflection.png").stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("variant", ["dashpot", "pma_active"])
+def test_run_variant_json(build_dir, tmp_path, variant):
+    done = run_cli("run", "--variant", variant, "--step", "1e-2", "--stop", "10", "--build",
+                   str(build_dir), "--out", str(tmp_path), "--json")
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads(done.stdout)
+    assert metrics["peak_controller_force"] > 0
+    assert (metrics["peak_stroke"] is not None) == (variant == "pma_active")
+
+
+def test_analyze_reports_damping_and_best_gain(tmp_path):
+    done = run_cli("analyze", "--out", str(tmp_path), "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    zeta = {name: v["sway_damping_ratio"] for name, v in report["variants"].items()}
+    assert zeta["open_loop"] == pytest.approx(0.0239, rel=1e-9)  # Table A1's zeta, clamped mode
+    assert zeta["dashpot"] > zeta["pma_active"] > zeta["open_loop"]
+    assert report["variants"]["pma_passive"]["added_damping_per_metre_of_stroke"] > 0
+    assert report["dashpot_best_gain"]["lag_time_constant"] == 0.08
+    assert (tmp_path / "root_locus_lag.png").stat().st_size > 20_000
+
+
+def test_unknown_variant_and_bad_override(build_dir, tmp_path):
+    done = run_cli("run", "--variant", "nope", "--build", str(build_dir), "--out", str(tmp_path))
+    assert done.returncode == 1 and "unknown variant 'nope'" in done.stderr
+    done = run_cli("run", "--set", "plant.no_such_parameter=1", "--step", "1e-2", "--stop", "1",
+                   "--build", str(build_dir), "--out", str(tmp_path))
+    assert done.returncode == 1
+    assert "no_such_parameter" in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
 def test_missing_fmu_is_one_line_and_nonzero_exit(tmp_path):

@@ -8,14 +8,15 @@ command held.
 
 import math
 
+import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from mastsway.configure import dashpot_from_parameters
 from mastsway.interfaces import dashpot_interface
 from mastsway.parameters import ParameterError
-from mastsway_fmi import (check_inputs_finite, check_step_size, declare, fail, lock_parameters,
-                          parameter_values)
+from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
+                          fail, lock_parameters, parameter_values, store_input_rates)
 
 INTERFACE = dashpot_interface()
 _INPUTS = ("tractor_velocity", "tip_velocity")
@@ -34,6 +35,7 @@ class Dashpot(Fmi2Slave):
         getters = {"tractor_control_force": self._output_force,
                    "force_command": self._command}
         declare(self, INTERFACE, getters)
+        self._input_rates = np.zeros(len(_INPUTS))
         self._configure()
 
     def exit_initialization_mode(self):
@@ -48,9 +50,20 @@ class Dashpot(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
-        check_inputs_finite(self, _INPUTS, (self.tractor_velocity, self.tip_velocity))
-        self._force = self._law.lag_step(self._force, self._command(), step_size)
+        inputs = np.array([self.tractor_velocity, self.tip_velocity])
+        check_inputs_finite(self, _INPUTS, inputs)
+        rates = self._input_rates
+        start = self._command()
+        if rates.any():
+            advance_ramped_inputs(self, _INPUTS, inputs, rates, step_size)
+            self._input_rates = np.zeros(len(_INPUTS))
+        # With ramped inputs the command ramps from its value at the start to the end.
+        self._force = self._law.lag_step(self._force, start, step_size, self._command())
         return True
+
+    def set_real_input_derivatives(self, vrs, orders, values):
+        """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
+        store_input_rates(self, _INPUTS, self._input_rates, vrs, orders, values)
 
     def _configure(self):
         self._law, self._force = dashpot_from_parameters(parameter_values(self, INTERFACE))

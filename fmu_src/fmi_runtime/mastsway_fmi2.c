@@ -819,13 +819,39 @@ EXPORT fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
                                               size_t nvr, const fmi2Integer order[],
                                               const fmi2Real value[]) {
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    log_fmt((Comp *)comp, fmi2Error, "fmi2SetRealInputDerivatives: not supported "
-                                     "(canInterpolateInputs = false)");
-    return fmi2Error;
+    Comp *c = (Comp *)comp;
+    if (!allowed(c, "fmi2SetRealInputDerivatives", ST_INIT | ST_STEP)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (vr == NULL || order == NULL || value == NULL) {
+        log_fmt(c, fmi2Error, "fmi2SetRealInputDerivatives: null array");
+        return fmi2Error;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    fmi2Status st;
+    if (!PyObject_HasAttrString(c->inst, "set_real_input_derivatives")) {
+        log_fmt(c, fmi2Error, "fmi2SetRealInputDerivatives: not supported by this FMU "
+                              "(canInterpolateInputs = false)");
+        st = fmi2Error;
+    } else {
+        PyObject *refs = vr_list(vr, nvr);
+        PyObject *orders = PyList_New((Py_ssize_t)nvr);
+        PyObject *values = PyList_New((Py_ssize_t)nvr);
+        for (size_t i = 0; orders && values && i < nvr; i++) {
+            PyList_SET_ITEM(orders, i, PyLong_FromLong(order[i]));
+            PyList_SET_ITEM(values, i, PyFloat_FromDouble(value[i]));
+        }
+        PyObject *r = (refs && orders && values)
+                          ? PyObject_CallMethod(c->inst, "set_real_input_derivatives", "OOO",
+                                                refs, orders, values)
+                          : NULL;
+        Py_XDECREF(refs);
+        Py_XDECREF(orders);
+        Py_XDECREF(values);
+        st = finish(c, r, "fmi2SetRealInputDerivatives");
+        Py_XDECREF(r);
+    }
+    PyGILState_Release(gil);
+    return st;
 }
 
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp,

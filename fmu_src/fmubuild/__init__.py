@@ -171,6 +171,7 @@ def model_description_xml(interface: FmuInterface, generated: ET.Element) -> byt
         "variableNamingConvention": "structured",
     })
     cosim = dict(generated.find("CoSimulation").attrib)
+    cosim["canInterpolateInputs"] = "true" if interface.can_interpolate_inputs else "false"
     ET.SubElement(root, "CoSimulation", cosim)
 
     used_units = sorted({v.unit for v in interface.variables if v.type == "Real"})

@@ -14,8 +14,8 @@ from mastsway.interfaces import lumped_plant_interface
 from mastsway.lumped import (INPUTS, OUTPUTS, ZohPropagator, mechanical_energy, momentum,
                              state_space, sway_mode)
 from mastsway.parameters import ParameterError
-from mastsway_fmi import (check_inputs_finite, check_step_size, declare, fail, lock_parameters,
-                          parameter_values)
+from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
+                          fail, lock_parameters, parameter_values, store_input_rates)
 
 INTERFACE = lumped_plant_interface()
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -32,6 +32,7 @@ class LumpedPlant(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = INTERFACE.description
         self._inputs = np.zeros(len(INPUTS))
+        self._input_rates = np.zeros(len(INPUTS))
         getters = {name: self._output_getter(i) for i, name in enumerate(OUTPUTS)}
         getters["mechanical_energy"] = lambda: mechanical_energy(self._mast, self._state)
         getters["momentum"] = lambda: momentum(self._mast, self._state)
@@ -55,9 +56,19 @@ class LumpedPlant(Fmi2Slave):
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         check_inputs_finite(self, INPUTS, self._inputs)
-        self._state = self._propagator.step(self._state, self._inputs, step_size)
+        rates = self._input_rates
+        self._state = self._propagator.step(self._state, self._inputs, step_size,
+                                            rates if rates.any() else None)
+        if rates.any():
+            advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
+            self._inputs = self._inputs + rates * step_size
+            self._input_rates = np.zeros(len(INPUTS))
         self._outputs = None
         return True
+
+    def set_real_input_derivatives(self, vrs, orders, values):
+        """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
+        store_input_rates(self, INPUTS, self._input_rates, vrs, orders, values)
 
     # -- internals -----------------------------------------------------------
     def _configure(self):

@@ -65,16 +65,30 @@ class Dashpot:
         raw = self.gain * (tip_velocity - tractor_velocity)
         return min(max(raw, -self.force_limit), self.force_limit)
 
-    def lag_step(self, force: float, command: float, step_size: float) -> float:
-        """Drive force after ``step_size`` with ``command`` held: exact for the lag.
+    def lag_step(self, force: float, command: float, step_size: float,
+                 command_end: float | None = None) -> float:
+        """Drive force after ``step_size``, exact for the lag.
+
+        With the command held (``command_end`` None):
 
         .. math:: F(t+h) = F_{cmd} + (F(t) - F_{cmd})\\, e^{-h/\\tau}
 
-        Both F(t) and F_cmd lie within the limits, so the result does too.
+        With the command ramping linearly from ``command`` (c0) to
+        ``command_end`` (rate c1 = (c_end - c0) / h):
+
+        .. math:: F(t+h) = c_0 + c_1 (h - \\tau) + (F(t) - c_0 + c_1 \\tau)\\, e^{-h/\\tau}
+
+        F(t) and the commands lie within the limits, so the result does too
+        (clipped against rounding).
         """
+        end = command if command_end is None else command_end
         if self.lag_time_constant == 0.0:
-            return command
-        return command + (force - command) * math.exp(-step_size / self.lag_time_constant)
+            return end
+        tau, h = self.lag_time_constant, step_size
+        decay = math.exp(-h / tau)
+        rate = (end - command) / h
+        value = command + rate * (h - tau) + (force - command + rate * tau) * decay
+        return min(max(value, -self.force_limit), self.force_limit)
 
 
 def ideal_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float) -> float:

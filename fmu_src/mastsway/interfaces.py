@@ -99,6 +99,9 @@ class FmuInterface:
         same communication point). Outputs not listed have none.
     default_experiment : tuple
         (start time s, stop time s, communication step s).
+    can_interpolate_inputs : bool
+        The FMU accepts first input derivatives (fmi2SetRealInputDerivatives)
+        and integrates linearly varying inputs exactly.
     """
 
     model_identifier: str
@@ -106,6 +109,7 @@ class FmuInterface:
     variables: tuple[Variable, ...]
     feedthrough: dict[str, tuple[str, ...]] = field(default_factory=dict)
     default_experiment: tuple[float, float, float] = (0.0, 20.0, 1e-3)
+    can_interpolate_inputs: bool = False
 
     def __post_init__(self):
         names = [v.name for v in self.variables]
@@ -222,6 +226,7 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         variables=variables,
         feedthrough=_lumped_feedthrough(truck),
         default_experiment=(0.0, 20.0, 1e-3),
+        can_interpolate_inputs=True,
     )
 
 
@@ -258,8 +263,10 @@ def operator_interface(manoeuvre: Manoeuvre | None = None,
         _p("vehicle_mass", "kg",
            "Mass the drive force accelerates: drive_force = vehicle_mass * drive_acceleration "
            "(default: the whole truck with its load)", truck.total_mass, min=0.0),
-        _out("drive_acceleration", "m/s2", "Commanded tractor acceleration"),
-        _out("drive_force", "N", "Drive force that gives the whole truck the commanded acceleration"),
+        Variable("drive_acceleration", "output", "m/s2",
+                 "Commanded tractor acceleration (piecewise constant)", variability="discrete"),
+        Variable("drive_force", "output", "N", "Drive force that gives the whole truck the "
+                 "commanded acceleration (piecewise constant)", variability="discrete"),
         _out("reference_velocity", "m/s", "Velocity of a rigid truck following the command"),
     )
     return FmuInterface(
@@ -297,6 +304,7 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
         feedthrough={"tractor_control_force": ("tractor_velocity", "tip_velocity"),
                      "force_command": ("tractor_velocity", "tip_velocity")},
         default_experiment=(0.0, 20.0, 1e-3),
+        can_interpolate_inputs=True,
     )
 
 
@@ -378,6 +386,7 @@ def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
         feedthrough={"tip_force": ("tip_acceleration", "deflection", "deflection_rate"),
                      "generator_force": ("deflection", "deflection_rate")},
         default_experiment=(0.0, 20.0, 1e-3),
+        can_interpolate_inputs=True,
     )
 
 

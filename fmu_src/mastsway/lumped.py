@@ -236,13 +236,37 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, step_size: float) -> tuple[np.n
     return exp_block[:n, :n], exp_block[:n, n:]
 
 
+def foh_discretize(A: np.ndarray, B: np.ndarray, step_size: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Exact discretization for inputs that vary linearly over a step.
+
+    With u(t + s) = u0 + u1 s for 0 <= s <= h,
+
+    .. math:: x(t + h) = \Phi x(t) + \Gamma_0 u_0 + \Gamma_1 u_1,
+
+    all three read from the exponential of [[A, B, 0], [0, 0, I], [0, 0, 0]] h
+    (the input and its rate appended as states). Gamma_0 is the ZOH matrix.
+    """
+    h = float(step_size)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"step_size = {step_size!r}: must be a finite number > 0")
+    n, m = B.shape
+    block = np.zeros((n + 2 * m, n + 2 * m))
+    block[:n, :n] = A * h
+    block[:n, n:n + m] = B * h
+    block[n:n + m, n + m:] = np.eye(m) * h
+    e = scipy.linalg.expm(block)
+    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
+
+
 class ZohPropagator:
-    """Per-step-size cache of the exact ZOH matrices of one linear model.
+    """Per-step-size cache of the exact discrete maps of one linear model.
 
     A co-simulation master calls :meth:`step` every communication step; the
     matrix exponential is computed once per distinct step size and kept (a
     small least-recently-used cache, so variable step sizes work without
-    unbounded memory).
+    unbounded memory). Inputs are held over the step, or, when input rates
+    are given (FMI's fmi2SetRealInputDerivatives), vary linearly over it.
     """
 
     def __init__(self, A: np.ndarray, B: np.ndarray, cache_size: int = 8):
@@ -251,23 +275,26 @@ class ZohPropagator:
         self._cache: OrderedDict[float, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._cache_size = cache_size
 
-    def matrices(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Phi, Gamma) for ``step_size``, from the cache when possible."""
+    def matrices(self, step_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Gamma_0, Gamma_1) for ``step_size``, from the cache when possible."""
         key = float(step_size)
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        hit = zoh_discretize(self._A, self._B, key)
+        phi, gamma0, gamma1 = foh_discretize(self._A, self._B, key)
+        hit = (phi, gamma0, gamma1)
         self._cache[key] = hit
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return hit
 
-    def step(self, state: np.ndarray, inputs: np.ndarray, step_size: float) -> np.ndarray:
-        """State after ``step_size`` with ``inputs`` held constant."""
-        phi, gamma = self.matrices(step_size)
-        return phi @ state + gamma @ inputs
+    def step(self, state: np.ndarray, inputs: np.ndarray, step_size: float,
+             input_rates: np.ndarray | None = None) -> np.ndarray:
+        """State after ``step_size``: ``inputs`` held, or ramping at ``input_rates``."""
+        phi, gamma0, gamma1 = self.matrices(step_size)
+        x = phi @ state + gamma0 @ inputs
+        return x if input_rates is None else x + gamma1 @ input_rates
 
 
 def mechanical_energy(mast: LumpedMast, state: np.ndarray) -> float:

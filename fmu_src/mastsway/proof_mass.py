@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .lumped import DriveMode, LumpedMast, StateSpace, state_space, sway_mode, zoh_discretize
+from .lumped import DriveMode, LumpedMast, StateSpace, foh_discretize, state_space, sway_mode
 from .parameters import ParameterError, check_finite, check_fraction, check_nonnegative, \
     check_positive
 
@@ -215,54 +215,105 @@ class ProofMass:
 
 
 class StrokeIntegrator:
-    """Exact stroke dynamics over a communication step, with end stops.
+    r"""Stroke dynamics over a communication step, with force limit and end stops.
 
-    The tip acceleration and F_g are held over the step. Free motion uses the
-    exact ZOH map; an impact is located by bisection on the exact solution
-    (to 1e-12 of the step), then handled as described in the module
-    docstring.
+    The inputs u = (a_tip, y, y') are held over the step, or ramp at given
+    rates (first-order hold, FMI input derivatives). While the generator
+    force stays within its limit, the control law acts continuously within
+    the step and the step is integrated exactly:
+
+    .. math::
+
+        \ddot s = -\frac{(k_p + K_s) s + (c_p + K_{\dot s}) \dot s + K_y y
+                   + K_{\dot y} \dot y}{m_p} - a_{tip}
+
+    (F_g = -(K_y y + K_y' y' + K_s s + K_s' s')). If the force would exceed
+    its limit within the step, the step is split into
+    :attr:`SATURATED_SUBSTEPS` substeps with the saturated force held over
+    each. An end-stop impact is located by bisection on the exact solution
+    (to 1e-12 of the step) and handled as described in the module docstring.
     """
 
     MAX_IMPACTS_PER_STEP = 16
+    SATURATED_SUBSTEPS = 16
 
     def __init__(self, pma: ProofMass):
         self.pma = pma
         m, k, c = pma.mass, pma.stiffness, pma.damping
-        self.A = np.array([[0.0, 1.0], [-k / m, -c / m]])
-        self.B = np.array([[0.0, 0.0], [-1.0, -1.0 / m]])  # inputs (a_tip, F_g)
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        fb = pma.feedback_row()  # F_g = fb @ (y, y', s, s') before saturation
+        self._feedback = fb
+        # Unsaturated law closed inside: inputs (a_tip, y, y').
+        self._linear = (np.array([[0.0, 1.0], [-(k + fb[2]) / m, -(c + fb[3]) / m]]),
+                        np.array([[0.0, 0.0, 0.0], [-1.0, -fb[0] / m, -fb[1] / m]]))
+        # Force held: inputs (a_tip, F_g).
+        self._held = (np.array([[0.0, 1.0], [-k / m, -c / m]]),
+                      np.array([[0.0, 0.0], [-1.0, -1.0 / m]]))
+        self._cache: dict[tuple[int, float], tuple[np.ndarray, ...]] = {}
         self.locked = 0  # +1 at the upper stop, -1 at the lower, 0 free
         self.impacts = 0
 
-    def _map(self, h: float):
-        hit = self._cache.get(h)
-        if hit is None:
-            if len(self._cache) > 64:
-                self._cache.clear()
-            hit = self._cache[h] = zoh_discretize(self.A, self.B, h)
-        return hit
+    def raw_force(self, x, deflection: float, deflection_rate: float) -> float:
+        """F_g of the control law before saturation, N."""
+        fb = self._feedback
+        return fb[0] * deflection + fb[1] * deflection_rate + fb[2] * x[0] + fb[3] * x[1]
 
-    def _free(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
-        phi, gamma = self._map(h)
-        return phi @ x + gamma @ u
+    def force(self, x, deflection: float, deflection_rate: float) -> float:
+        """F_g after saturation, N."""
+        limit = self.pma.force_limit
+        return min(max(self.raw_force(x, deflection, deflection_rate), -limit), limit)
+
+    def _propagate(self, system, x, u0, u1, tau, cache=True):
+        key = (id(system), tau)
+        maps = self._cache.get(key) if cache else None
+        if maps is None:
+            maps = foh_discretize(system[0], system[1], tau)
+            if cache:
+                if len(self._cache) > 64:
+                    self._cache.clear()
+                self._cache[key] = maps
+        return maps[0] @ x + maps[1] @ u0 + maps[2] @ u1
 
     def stop_reaction(self, stroke: float, a_tip: float, f_g: float) -> float:
-        """Force the stop must exert on a locked proof mass, N (R = m_p a_tip + k_p s + F_g)."""
+        """Force the stop exerts on a locked proof mass, N (R = m_p a_tip + k_p s + F_g)."""
         return self.pma.mass * a_tip + self.pma.stiffness * stroke + f_g
 
-    def step(self, x: np.ndarray, a_tip: float, f_g: float, h: float) -> np.ndarray:
-        """Advance (s, s') by h with a_tip and F_g held."""
-        L = self.pma.stroke_limit
-        u = np.array([a_tip, f_g])
-        remaining = h
+    def step(self, x, inputs, h: float, rates=None) -> np.ndarray:
+        """Advance (s, s') by h; ``inputs`` = (a_tip, y, y') at the start, ``rates`` theirs."""
+        limit = self.pma.force_limit
         x = np.array(x, dtype=float)
+        u0 = np.asarray(inputs, dtype=float)
+        u1 = np.zeros(3) if rates is None else np.asarray(rates, dtype=float)
+        if not self.locked and abs(self.raw_force(x, u0[1], u0[2])) <= limit:
+            saved = (self.locked, self.impacts)
+            end = self._advance(self._linear, x, u0, u1, h, h)
+            u_end = u0 + u1 * h
+            if self.locked or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit:
+                return end
+            self.locked, self.impacts = saved  # the force saturates within the step: redo
+        sub = h / self.SATURATED_SUBSTEPS
+        for i in range(self.SATURATED_SUBSTEPS):
+            u = u0 + u1 * (i * sub)
+            f_g = self.force(x, u[1], u[2])
+            x = self._advance(self._held, x, np.array([u[0], f_g]), np.array([u1[0], 0.0]),
+                              sub, h, f_g)
+        return x
+
+    def _advance(self, system, x, u0, u1, h, full_step, f_g=None):
+        """Free motion under ``system`` for h (inputs u0 + u1 t), with end stops."""
+        L = self.pma.stroke_limit
+        remaining = h
         for _ in range(self.MAX_IMPACTS_PER_STEP):
             if self.locked:
+                s_stop = self.locked * L
+                if f_g is None:  # linear system: inputs (a_tip, y, y')
+                    a_tip, force = u0[0], self.force((s_stop, 0.0), u0[1], u0[2])
+                else:
+                    a_tip, force = u0[0], f_g
                 # Stay on the stop while it pushes (R has the sign opposite to the stop).
-                if self.locked * self.stop_reaction(self.locked * L, a_tip, f_g) <= 0.0:
-                    return np.array([self.locked * L, 0.0])
+                if self.locked * self.stop_reaction(s_stop, a_tip, force) <= 0.0:
+                    return np.array([s_stop, 0.0])
                 self.locked = 0
-            end = self._free(x, u, remaining)
+            end = self._propagate(system, x, u0, u1, remaining, cache=remaining == h)
             if abs(end[0]) <= L:
                 return end
             # Locate the first crossing of |s| = L within (0, remaining].
@@ -270,30 +321,32 @@ class StrokeIntegrator:
             lo, hi = 0.0, remaining
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                if side * self._free(x, u, mid)[0] > L:
+                if side * self._propagate(system, x, u0, u1, mid, cache=False)[0] > L:
                     hi = mid
                 else:
                     lo = mid
-                if hi - lo <= 1e-12 * h:
+                if hi - lo <= 1e-12 * full_step:
                     break
-            at = self._free(x, u, hi)
+            at = self._propagate(system, x, u0, u1, hi, cache=False)
             self.impacts += 1
             rebound = -self.pma.restitution * at[1]
             x = np.array([side * L, rebound])
+            u0 = u0 + u1 * hi
             remaining -= hi
-            if rebound == 0.0 or side * rebound >= 0.0:
+            if side * rebound >= 0.0:
                 self.locked = int(side)
-            if remaining <= 1e-12 * h:
+            if remaining <= 1e-12 * full_step:
                 return x if not self.locked else np.array([side * L, 0.0])
         # Too many impacts in one step (chatter): rest on the stop.
         self.locked = int(np.sign(x[0])) or 1
         return np.array([self.locked * L, 0.0])
 
-    def tip_force(self, x: np.ndarray, a_tip: float, f_g: float) -> float:
+    def tip_force(self, x, a_tip: float, deflection: float, deflection_rate: float) -> float:
         """Force on the mast tip, N: k_p s + c_p s' + F_g, or -m_p a_tip when locked."""
         if self.locked:
             return -self.pma.mass * a_tip
-        return self.pma.stiffness * x[0] + self.pma.damping * x[1] + f_g
+        return (self.pma.stiffness * x[0] + self.pma.damping * x[1]
+                + self.force(x, deflection, deflection_rate))
 
 
 # --- linear analysis and LQR design ---------------------------------------

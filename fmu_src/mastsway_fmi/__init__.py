@@ -107,3 +107,27 @@ def check_inputs_finite(slave, names: tuple[str, ...], values) -> None:
     for name, value in zip(names, values):
         if not math.isfinite(value):
             fail(slave, f"input {name} = {float(value)!r}: must be finite")
+
+
+def store_input_rates(slave, input_names: tuple[str, ...], rates, vrs, orders, values) -> None:
+    """Validate fmi2SetRealInputDerivatives arguments into ``rates`` (by input order)."""
+    for vr, order, value in zip(vrs, orders, values):
+        name = slave.vars[vr].name
+        if name not in input_names:
+            fail(slave, f"{name} is not an input: it has no input derivative")
+        if order != 1:
+            fail(slave, f"input derivative of order {order} for {name}: only order 1 is "
+                        "supported")
+        if not math.isfinite(value):
+            fail(slave, f"input derivative of {name} = {value!r}: must be finite")
+        rates[input_names.index(name)] = value
+
+
+def advance_ramped_inputs(slave, input_names: tuple[str, ...], values, rates,
+                          step_size: float) -> None:
+    """After a step with ramped inputs, their values are those at the step's end.
+
+    FMI input derivatives apply to one step; the caller then zeroes ``rates``.
+    """
+    for name, value, rate in zip(input_names, values, rates):
+        setattr(slave, name, float(value + rate * step_size))

@@ -1,22 +1,23 @@
 """FMU slave ``ProofMassActuator``: proof mass, spring, damper and force
 generator at the mast tip, integrated inside the FMU.
 
-Physics: :mod:`mastsway.proof_mass` (README.md here). Each step holds the tip
-acceleration and the generator force (computed from the feedback inputs and
-the stroke at the start of the step) and advances the stroke exactly, with
-the end stops.
+Physics: :mod:`mastsway.proof_mass` (README.md here). Each step holds the
+inputs (tip acceleration, deflection and its rate) and advances the stroke
+with :class:`mastsway.proof_mass.StrokeIntegrator`: exactly while the
+generator force is within its limit, with the end stops.
 """
 
 import math
 
+import numpy as np
 from pythonfmu import Fmi2Slave
 
 from mastsway.configure import proof_mass_from_parameters
 from mastsway.interfaces import proof_mass_interface
 from mastsway.parameters import ParameterError
 from mastsway.proof_mass import StrokeIntegrator
-from mastsway_fmi import (check_inputs_finite, check_step_size, declare, fail, lock_parameters,
-                          parameter_values)
+from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
+                          fail, lock_parameters, parameter_values, store_input_rates)
 
 INTERFACE = proof_mass_interface()
 _INPUTS = ("tip_acceleration", "deflection", "deflection_rate")
@@ -33,8 +34,8 @@ class ProofMassActuator(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = INTERFACE.description
         getters = {
-            "tip_force": lambda: self._integrator.tip_force(self._x, self.tip_acceleration,
-                                                            self._generator()),
+            "tip_force": lambda: self._integrator.tip_force(
+                self._x, self.tip_acceleration, self.deflection, self.deflection_rate),
             "stroke": lambda: float(self._x[0]),
             "stroke_rate": lambda: float(self._x[1]),
             "generator_force": self._generator,
@@ -43,6 +44,7 @@ class ProofMassActuator(Fmi2Slave):
             "tuned_damping": lambda: self._pma.damping,
         }
         declare(self, INTERFACE, getters)
+        self._input_rates = np.zeros(len(_INPUTS))
         self._configure()
 
     def exit_initialization_mode(self):
@@ -56,15 +58,26 @@ class ProofMassActuator(Fmi2Slave):
         check_step_size(self, step_size)
         check_inputs_finite(self, _INPUTS, (self.tip_acceleration, self.deflection,
                                             self.deflection_rate))
-        self._x = self._integrator.step(self._x, self.tip_acceleration, self._generator(),
-                                        step_size)
+        inputs = np.array([self.tip_acceleration, self.deflection, self.deflection_rate])
+        rates = self._input_rates
+        self._x = self._integrator.step(self._x, inputs, step_size, rates)
+        if rates.any():
+            advance_ramped_inputs(self, _INPUTS, inputs, rates, step_size)
+            self._input_rates = np.zeros(len(_INPUTS))
         return True
+
+    def set_real_input_derivatives(self, vrs, orders, values):
+        """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
+        store_input_rates(self, _INPUTS, self._input_rates, vrs, orders, values)
 
     def _configure(self):
         self._pma, self._x = proof_mass_from_parameters(parameter_values(self, INTERFACE))
         self._integrator = StrokeIntegrator(self._pma)
 
     def _generator(self):
-        value = self._pma.generator_force(self.deflection, self.deflection_rate,
-                                          self._x[0], self._x[1])
+        if self._integrator.locked:
+            x = (self._integrator.locked * self._pma.stroke_limit, 0.0)
+        else:
+            x = self._x
+        value = self._integrator.force(x, self.deflection, self.deflection_rate)
         return value if math.isfinite(value) else 0.0

@@ -1,0 +1,118 @@
+"""The electronic dashpot: sign, damping, lag, limits.
+
+References: the closed-form damping of the ideal loop,
+zeta_cl = zeta + g / (2 m_t omega) (mastsway.dashpot, derived from Newton's
+laws in the relative coordinate); python-control poles; the logarithmic
+decrement of the co-simulated free decay (the seed's identification method).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cosim.analysis import best_dashpot_gain, dashpot_root_locus, dashpot_sway_damping, \
+    linear_variant
+from cosim.variants import run_variant
+from mastsway.dashpot import Dashpot, closed_loop, ideal_sway_damping
+from mastsway.lumped import DriveMode, LumpedMast
+from mastsway.parameters import ParameterError, TruckParameters
+
+MAST = LumpedMast.from_truck(TruckParameters())
+FREE_DECAY = {"operator.acceleration": 0.0, "operator.deceleration": 0.0,
+              "plant.initial_deflection": 0.05}
+
+
+def log_decrement_damping(t, y):
+    """Damping ratio from successive extrema of a free decay (half-period decrement)."""
+    i = np.nonzero((np.abs(y[1:-1]) >= np.abs(y[:-2])) & (np.abs(y[1:-1]) > np.abs(y[2:])))[0] + 1
+    peaks = np.abs(y[i])
+    if abs(y[0]) >= abs(y[1]):
+        peaks = np.concatenate([[abs(y[0])], peaks])
+    delta = np.log(peaks[0] / peaks[1])  # half a period: delta = pi zeta / sqrt(1 - zeta^2)
+    return delta / math.sqrt(math.pi**2 + delta**2)
+
+
+def sway_poles(model):
+    poles = np.linalg.eigvals(model.A)
+    return poles[np.abs(poles) > 1e-9]
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+def test_corrected_sign_is_stable_and_matches_closed_form(drive_mode):
+    poles = sway_poles(closed_loop(MAST, drive_mode, Dashpot(5000.0)))
+    assert np.all(poles.real < 0)
+    zeta = -poles[0].real / abs(poles[0])
+    assert zeta == pytest.approx(ideal_sway_damping(MAST, drive_mode, 5000.0), rel=1e-10)
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+def test_seeds_sign_is_unstable(drive_mode):
+    # The seed: F_g = -k_v (v_m - v_t) with k_v = 5000 N s/m, i.e. g = -5000.
+    poles = sway_poles(closed_loop(MAST, drive_mode, Dashpot(-5000.0)))
+    assert np.max(poles.real) > 0
+    assert ideal_sway_damping(MAST, drive_mode, -5000.0) < 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(gain=st.floats(min_value=1e-3, max_value=1e7),
+       drive_mode=st.sampled_from(list(DriveMode)))
+def test_stable_for_every_positive_gain(gain, drive_mode):
+    poles = sway_poles(closed_loop(MAST, drive_mode, Dashpot(gain)))
+    assert np.all(poles.real < 0)
+
+
+def test_seeds_sign_grows_in_cosimulation(build_dir):
+    # Saturation at the force limit bounds the growth; before that it grows.
+    run = run_variant("dashpot", 1e-3, 10.0, build_dir, {**FREE_DECAY, "controller.gain": -5000.0})
+    y = run.result["plant.deflection"]
+    assert np.max(np.abs(y[run.result.time > 8.0])) > 2 * 0.05
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+def test_damping_from_poles_equals_cosimulated_free_decay(build_dir, drive_mode):
+    overrides = {**FREE_DECAY, "plant.drive_mode": int(drive_mode)}
+    run = run_variant("dashpot", 1e-3, 10.0, build_dir, overrides)
+    measured = log_decrement_damping(run.result.time, run.result["plant.deflection"])
+    from_poles = linear_variant("dashpot", overrides).sway_damping()
+    assert measured == pytest.approx(from_poles, rel=0.02)
+    assert from_poles > 0.25  # far from the open loop's 0.024
+
+
+def test_best_gain_with_80ms_drive_lag():
+    mode = DriveMode.ACCELERATION
+    gain, zeta = best_dashpot_gain(MAST, mode, 0.08)
+    # A true interior maximum of the sway damping over the gain.
+    for factor in (0.8, 0.95, 1.05, 1.25):
+        assert dashpot_sway_damping(MAST, mode, factor * gain, 0.08) < zeta
+    # The lag costs damping relative to an ideal drive at the same gain.
+    assert zeta < dashpot_sway_damping(MAST, mode, gain, 0.0)
+    print(f"80 ms lag: best gain {gain:.0f} N s/m, sway damping {zeta:.3f}")
+
+
+def test_lag_and_limit(build_dir):
+    d = Dashpot(5000.0, force_limit=100.0, lag_time_constant=0.08)
+    assert d.command(0.0, 1.0) == 100.0 and d.command(0.0, -1.0) == -100.0
+    # Exact first-order lag: after one time constant, 1 - 1/e of the way.
+    assert d.lag_step(0.0, 100.0, 0.08) == pytest.approx(100.0 * (1 - math.exp(-1.0)))
+    run = run_variant("dashpot", 1e-3, 10.0, build_dir, {"controller.force_limit": 100.0,
+                                                         "controller.lag_time_constant": 0.08})
+    force = run.result["controller.tractor_control_force"]
+    assert np.max(np.abs(force)) <= 100.0
+    assert np.max(np.abs(force)) > 99.9  # the limit was reached (the lag approaches it)
+
+
+@pytest.mark.parametrize("kwargs,name", [({"gain": float("nan")}, "gain"),
+                                         ({"force_limit": 0.0}, "force_limit"),
+                                         ({"lag_time_constant": -0.01}, "lag_time_constant")])
+def test_bad_dashpot_parameters(kwargs, name):
+    with pytest.raises(ParameterError, match=rf"^{name} = "):
+        Dashpot(**kwargs)
+
+
+def test_root_locus_plot(tmp_path):
+    for lag in (0.0, 0.08):
+        path = dashpot_root_locus(MAST, DriveMode.ACCELERATION, tmp_path / f"rl{lag}.png", lag)
+        assert path.stat().st_size > 20_000
