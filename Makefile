@@ -23,8 +23,11 @@ $(STAMP): pyproject.toml
 
 build: $(FMUS)
 
-$(FMUS): $(STAMP) $(FMU_SOURCES)
+VARIANTS := $(wildcard cosim/variants/*.toml) cosim/ssp.py
+
+$(FMUS): $(STAMP) $(FMU_SOURCES) $(VARIANTS)
 	$(PY) -m fmubuild --out build
+	$(PY) -m cosim.ssp --build build
 	@touch $(FMUS)
 
 demo: build

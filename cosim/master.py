@@ -19,6 +19,10 @@ freshest there are. Before the first step one pass in the same order sets
 every input from the initial outputs, so that the outputs recorded at t0
 (including direct feedthrough, such as accelerations) are consistent.
 
+With ``algorithm="jacobi"`` every component instead reads its inputs from the
+outputs at t_k, whatever the order: the fixed-step algorithm of libcosim and
+ecos, one step of delay on every connection from an earlier component.
+
 Recorded outputs at t_{k+1} are those after the step, with the inputs held
 during it: an output with direct feedthrough (an acceleration) is the left
 limit at t_{k+1}.
@@ -57,10 +61,16 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class Connection:
-    """``source`` output feeds ``target`` input, both ``instance.variable``."""
+    """``source`` output feeds ``target`` input, both ``instance.variable``.
+
+    The input receives ``factor * output + offset`` (SSP's linear
+    transformation; identity by default).
+    """
 
     source: str
     target: str
+    factor: float = 1.0
+    offset: float = 0.0
 
     def split(self) -> tuple[tuple[str, str], tuple[str, str]]:
         return _split(self.source), _split(self.target)
@@ -129,8 +139,12 @@ def communication_points(start_time: float, stop_time: float, step_size: float) 
     return start_time + np.arange(n + 1) * step_size
 
 
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
 def cosimulate(system: System, step_size: float, stop_time: float, start_time: float = 0.0,
-               record: list[str] | None = None, input_extrapolation: bool = False) -> Result:
+               record: list[str] | None = None, input_extrapolation: bool = False,
+               algorithm: str = "gauss-seidel") -> Result:
     """Run ``system`` and return the recorded outputs.
 
     Parameters
@@ -146,6 +160,8 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
     input_extrapolation : bool
         Ramp continuous inputs of FMUs that can interpolate them (see the
         module docstring).
+    algorithm : str
+        ``"gauss-seidel"`` (default) or ``"jacobi"``.
 
     Raises
     ------
@@ -154,6 +170,9 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         a bad connection or an FMU that reports an error.
     """
     times = communication_points(start_time, stop_time, step_size)
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"algorithm {algorithm!r}: choose from {', '.join(ALGORITHMS)}")
+    jacobi = algorithm == "jacobi"
     components: dict[str, FmuComponent] = {}
     try:
         for spec in system.components:
@@ -174,7 +193,8 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             t = times[k]
             start = dict(latest)  # outputs at t_k
             for name, component in components.items():
-                plan.write_inputs(name, latest, step_size, start, older)
+                plan.write_inputs(name, start if jacobi else latest, step_size,
+                                  None if jacobi else start, older)
                 component.do_step(t, step_size)
                 latest[name] = plan.read(name)
             data[k + 1] = plan.row(latest)
@@ -205,6 +225,7 @@ class _Plan:
         needed: dict[str, list[str]] = {name: [] for name in components}
         self.inputs: dict[str, list[tuple[str, str]]] = {name: [] for name in components}
         self.input_refs: dict[str, list[int]] = {name: [] for name in components}
+        self.transforms: dict[str, list[tuple[float, float]]] = {name: [] for name in components}
         seen_targets = set()
         for conn in system.connections:
             (src, out), (dst, inp) = conn.split()
@@ -221,7 +242,8 @@ class _Plan:
             if src_var.type != dst_var.type:
                 raise CosimError(f"connection {conn.source} -> {conn.target}: type "
                                  f"{src_var.type} does not match {dst_var.type}")
-            if (src_var.unit or "") != (dst_var.unit or ""):
+            transformed = conn.factor != 1.0 or conn.offset != 0.0
+            if (src_var.unit or "") != (dst_var.unit or "") and not transformed:
                 raise CosimError(f"connection {conn.source} -> {conn.target}: unit "
                                  f"{src_var.unit!r} does not match {dst_var.unit!r}")
             if conn.target in seen_targets:
@@ -231,6 +253,7 @@ class _Plan:
                     and src_var.variability == "continuous" and src_var.type == "Real"):
                 self.ramped[dst].append(len(self.inputs[dst]))
             self.inputs[dst].append((src, out))
+            self.transforms[dst].append((conn.factor, conn.offset))
             self.input_refs[dst].extend(components[dst].value_references([inp]))
         for inst, var in recorded:
             if inst not in components:
@@ -263,19 +286,25 @@ class _Plan:
         refs = self.input_refs[name]
         if not refs:
             return
-        values = [latest[src][self.position[src][out]] for src, out in self.inputs[name]]
-        ramped = self.ramped[name] if start is not None else []
+        values = [f * latest[src][self.position[src][out]] + o
+                  for (src, out), (f, o) in zip(self.inputs[name], self.transforms[name])]
+        ramped = self.ramped[name]
         rates = []
         for i in ramped:
             src, out = self.inputs[name][i]
             j = self.position[src][out]
-            if self.order[src] < self.order[name]:  # stepped already: interpolate
-                values[i], end = start[src][j], latest[src][j]
-                rates.append((end - values[i]) / step_size)
-            else:  # not yet stepped: extrapolate from the last step
-                rates.append(0.0 if older is None else (values[i] - older[src][j]) / step_size)
+            factor = self.transforms[name][i][0]
+            if start is not None and self.order[src] < self.order[name]:
+                # stepped already: interpolate between t_k and t_{k+1}
+                values[i] = factor * start[src][j] + self.transforms[name][i][1]
+                rates.append(factor * (latest[src][j] - start[src][j]) / step_size)
+            elif older is not None and step_size is not None:
+                # not yet stepped: extrapolate from the last step
+                rates.append(factor * (latest[src][j] - older[src][j]) / step_size)
+            else:
+                rates.append(0.0)
         self.components[name].set_reals(refs, values)
-        if ramped:
+        if ramped and step_size is not None:
             self.components[name].set_input_derivatives([refs[i] for i in ramped], rates)
 
     def row(self, latest: dict[str, list[float]]) -> list[float]:

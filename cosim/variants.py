@@ -88,7 +88,9 @@ def load_variant(name_or_path: str | Path) -> Variant:
     try:
         components = tuple((c["name"], c["fmu"], dict(c.get("parameters", {})))
                            for c in data["components"])
-        connections = tuple(Connection(c["from"], c["to"]) for c in data.get("connections", ()))
+        connections = tuple(Connection(c["from"], c["to"], float(c.get("factor", 1.0)),
+                                       float(c.get("offset", 0.0)))
+                            for c in data.get("connections", ()))
     except (KeyError, TypeError) as error:
         raise CosimError(f"variant file {path}: missing or malformed entry {error}") from None
     return Variant(path.stem, data.get("description", ""), components, connections,

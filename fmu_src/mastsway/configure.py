@@ -14,11 +14,12 @@ import numpy as np
 
 from .dashpot import Dashpot
 from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING,
-                         dashpot_interface, lumped_plant_interface, operator_interface,
-                         proof_mass_interface)
+                         dashpot_interface, default_proof_mass, lumped_plant_interface,
+                         operator_interface, proof_mass_interface)
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
-from .parameters import ParameterError, TruckParameters, check_finite, check_positive
+from .parameters import (TABLE_A2, OperatingPoint, ParameterError, TruckParameters, check_finite,
+                         check_positive)
 from .proof_mass import ControlMode, ProofMass, TuningRule, enum_from_value, \
     tuned_spring_and_damper
 
@@ -103,3 +104,36 @@ def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
         raise ParameterError(f"initial_stroke = {s0!r} m: beyond stroke_limit = "
                              f"{pma.stroke_limit!r} m")
     return pma, np.array([s0, v0])
+
+
+def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str, dict]:
+    """FMU parameter values that follow an operating point, by model identifier.
+
+    ``point`` None is the seed default (Table A1 and script). For a Table A2
+    row: the load on the forks and the measured f_n and zeta (plant), the
+    truck's total mass (operator), and for the proof-mass actuator the
+    clamped sway mode it is tuned to and LQR gains designed for that plant
+    (:func:`mastsway.interfaces.default_proof_mass`). The dashpot's gain does
+    not follow the operating point.
+    """
+    truck = TruckParameters() if point is None else point.truck()
+    pma, f0, modal = default_proof_mass(truck)
+    gains = pma.state_gains
+    return {
+        "LumpedPlant": {"payload_mass": truck.payload_mass,
+                        "natural_frequency": truck.natural_frequency,
+                        "damping_ratio": truck.damping_ratio},
+        "Operator": {"vehicle_mass": truck.total_mass},
+        "Dashpot": {},
+        "ProofMassActuator": {"target_frequency": f0, "target_modal_mass": modal,
+                              "gain_deflection": gains[0], "gain_deflection_rate": gains[1],
+                              "gain_stroke": gains[2], "gain_stroke_rate": gains[3]},
+    }
+
+
+def parameter_sets() -> dict[str, dict[str, dict]]:
+    """Every named parameter set: ``seed_default`` and one per Table A2 row."""
+    sets = {"seed_default": operating_point_parameters(None)}
+    for point in TABLE_A2:
+        sets[point.name] = operating_point_parameters(point)
+    return sets

@@ -1,0 +1,185 @@
+"""One SSP variant and parameter set in three engines, side by side.
+
+* ``fmpy``: our master (:mod:`cosim.master`), Gauss-Seidel or Jacobi;
+* ``libcosim``: the Open Simulation Platform's engine, through libcosimpy
+  (``CosimExecution.from_ssp_file``; time in integer nanoseconds; it applies
+  each component's first parameter binding, so another set is applied here
+  as initial values through its API);
+* ``ecos``: through ecospy (``EcosSimulation(ssp_path=...)``; it applies a
+  parameter set only when named, so the set is always named). ecospy's
+  library needs Debian's ``libtbb12``.
+
+Both other engines run a fixed-step Jacobi algorithm: all components step
+from t_k with the inputs of t_k. Our master with ``algorithm="jacobi"`` and no
+input extrapolation is the same algorithm, and must agree to rounding.
+
+Command line::
+
+    python -m cosim.engines build/dashpot.ssp --parameters h300in_load750lb \\
+        --step 1e-3 --stop 30 --out results/engines_dashpot.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .fmu import CosimError
+from .master import cosimulate
+from .ssp import DEFAULT_SET, load_system
+
+ENGINES = ("fmpy", "fmpy_jacobi", "libcosim", "ecos")
+
+
+def _steps(step_size: float, stop_time: float) -> int:
+    n = round(stop_time / step_size)
+    if n < 1 or abs(n * step_size - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise CosimError(f"stop time {stop_time!r} s is not a whole number of {step_size!r} s "
+                         "steps")
+    return n
+
+
+def run_fmpy(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
+             signals: list[str], algorithm: str = "gauss-seidel") -> np.ndarray:
+    """Our master on the SSP: plain (zero-order hold) coupling, like the others."""
+    system = load_system(ssp, parameter_set=parameter_set)
+    try:
+        result = cosimulate(system.system, step_size, stop_time, record=signals,
+                            algorithm=algorithm)
+    finally:
+        system.close()
+    return np.column_stack([result[s] for s in signals])
+
+
+def _set_values(ssp: Path, parameter_set: str) -> dict[str, dict]:
+    system = load_system(ssp, parameter_set=parameter_set)
+    system.close()
+    return {c.name: c.parameters for c in system.system.components}
+
+
+def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
+                 signals: list[str]) -> np.ndarray:
+    """libcosim on the SSP; the set is applied as initial values unless it is the first."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    n = _steps(step_size, stop_time)
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(step_size * 1e9))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    refs = {name: {v.name.decode(): (v.reference, v.type) for v in execution.slave_variables(i)}
+            for name, i in index.items()}
+    if parameter_set != DEFAULT_SET:
+        for component, values in _set_values(ssp, parameter_set).items():
+            for name, value in values.items():
+                ref, kind = refs[component][name]
+                if kind == CosimVariableType.REAL.value:
+                    execution.real_initial_value(index[component], ref, float(value))
+                else:
+                    execution.integer_initial_value(index[component], ref, int(value))
+    wanted = [(index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]][0])
+              for s in signals]
+    data = np.empty((n + 1, len(signals)))
+    data[0] = np.nan  # libcosim initializes on its first step; t0 is not observed
+    for k in range(1, n + 1):
+        if not execution.step():
+            raise CosimError(f"libcosim: step {k} failed")
+        data[k] = [observer.last_real_values(i, [r])[0] for i, r in wanted]
+    del execution
+    return data
+
+
+def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
+             signals: list[str]) -> np.ndarray:
+    """ecos on the SSP, with the parameter set named."""
+    from ecospy import EcosSimulation
+
+    n = _steps(step_size, stop_time)
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=step_size)
+    try:
+        if not sim.init(parameter_set=parameter_set):
+            raise CosimError(f"ecos: initialization with parameter set {parameter_set!r} failed")
+        ids = [s.replace(".", "::", 1) for s in signals]
+        data = np.empty((n + 1, len(signals)))
+        data[0] = [sim.get_real(i) for i in ids]
+        for k in range(1, n + 1):
+            sim.step(1)
+            data[k] = [sim.get_real(i) for i in ids]
+        sim.terminate()
+    finally:
+        sim.free()
+    return data
+
+
+def run_engines(ssp: str | Path, parameter_set: str = DEFAULT_SET, step_size: float = 1e-3,
+                stop_time: float = 30.0, signals: list[str] | None = None,
+                engines=ENGINES) -> dict[str, np.ndarray]:
+    """Run the SSP in each engine; arrays of shape (steps + 1, signals)."""
+    ssp = Path(ssp)
+    signals = ["plant.deflection"] if signals is None else signals
+    out = {}
+    for engine in engines:
+        if engine == "fmpy":
+            out[engine] = run_fmpy(ssp, parameter_set, step_size, stop_time, signals)
+        elif engine == "fmpy_jacobi":
+            out[engine] = run_fmpy(ssp, parameter_set, step_size, stop_time, signals, "jacobi")
+        elif engine == "libcosim":
+            out[engine] = run_libcosim(ssp, parameter_set, step_size, stop_time, signals)
+        elif engine == "ecos":
+            out[engine] = run_ecos(ssp, parameter_set, step_size, stop_time, signals)
+        else:
+            raise CosimError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    return out
+
+
+def write_side_by_side(path: Path, results: dict[str, np.ndarray], signals: list[str],
+                       step_size: float) -> Path:
+    """CSV: time, then each signal in each engine (units from the plant: m)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = next(iter(results.values())).shape[0]
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time [s]"] + [f"{e}:{s}" for s in signals for e in results])
+        for k in range(n):
+            row = [repr(k * step_size)]
+            for j in range(len(signals)):
+                row += [repr(float(results[e][k, j])) for e in results]
+            writer.writerow(row)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cosim.engines", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("ssp", type=Path, help="an SSP archive from build/")
+    parser.add_argument("--parameters", default=DEFAULT_SET, help="parameter set name")
+    parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
+    parser.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    parser.add_argument("--out", type=Path, default=None, help="CSV to write")
+    args = parser.parse_args(argv)
+    try:
+        results = run_engines(args.ssp, args.parameters, args.step, args.stop)
+    except CosimError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    reference = results["fmpy_jacobi"][1:, 0]
+    print(f"{args.ssp.name}, parameter set {args.parameters}, step {args.step:g} s, "
+          f"{args.stop:g} s: max |deflection difference| against fmpy (Jacobi)")
+    for engine, data in results.items():
+        print(f"  {engine:<12} {np.max(np.abs(data[1:, 0] - reference)):.3e} m")
+    out = args.out or Path("results") / f"engines_{args.ssp.stem}_{args.parameters}.csv"
+    print(f"wrote {write_side_by_side(out, results, ['plant.deflection'], args.step)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
