@@ -2,8 +2,12 @@
 
 Examples
 --------
-``python -m cosim list``
-    The variants and what they hold.
+``python -m cosim list [build/variants.ssp]``
+    The variants and what they hold; with an SSP archive, its variants,
+    components, connections and parameter sets.
+``python -m cosim run build/dashpot.ssp --parameters h300in_load750lb --step 1e-3 --stop 30``
+    Run an SSP archive (``--system NAME`` picks a variant SSD of an archive
+    holding several); the parameter set defaults to the first binding.
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
     Co-simulate one variant; write ``results/<variant>.csv`` and ``.png``;
     print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
@@ -57,8 +61,10 @@ def _assignment(text: str) -> tuple[str, float]:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    p.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    p.add_argument("--step", type=float, default=None, help="communication step, s "
+                   "(default 1e-3, or the SSP's)")
+    p.add_argument("--stop", type=float, default=None, help="stop time, s (default 30, or the "
+                   "SSP's)")
     p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     p.add_argument("--drive-mode", type=_drive_mode, default=None,
@@ -71,10 +77,18 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m cosim", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the variants")
-    run = sub.add_parser("run", help="co-simulate one variant")
+    listing = sub.add_parser("list", help="list the variants, or an SSP archive's content")
+    listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive")
+    run = sub.add_parser("run", help="co-simulate one variant or SSP archive")
+    run.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive to run instead of "
+                     "--variant")
     run.add_argument("--variant", default="open_loop",
                      help=f"one of {', '.join(variant_names())}, or a .toml file")
+    run.add_argument("--system", default=None, help="variant SSD inside the archive")
+    run.add_argument("--parameters", default=None, help="parameter set of the archive")
+    run.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
+    run.add_argument("--zero-order-hold", action="store_true",
+                     help="plain coupling: no input ramps (as libcosim and ecos)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     _common(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
@@ -193,19 +207,39 @@ def _analyze(args) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
+        args.step = 1e-3 if args.step is None else args.step
+        args.stop = 30.0 if args.stop is None else args.stop
     try:
         if args.command == "list":
+            if args.ssp is not None:
+                from .ssp import describe
+                print(describe(args.ssp))
+                return 0
             for name in variant_names():
                 v = load_variant(name)
                 parts = ", ".join(f"{n} ({m})" for n, m, _ in v.components)
                 print(f"{name:<12} {v.description}\n{'':<12} components: {parts}")
         elif args.command == "run":
-            variant = load_variant(args.variant)
-            run = run_variant(variant, args.step, args.stop, args.build, _overrides(args))
-            csv_path, png_path = _write(run, args.out, variant.manoeuvre(_overrides(args)))
+            if args.ssp is not None:
+                from .ssp import run_ssp
+                if args.set or args.drive_mode is not None:
+                    raise CosimError("--set and --drive-mode apply to --variant runs; an SSP "
+                                     "archive takes its values from --parameters")
+                run = run_ssp(args.ssp, args.system, args.parameters, args.step, args.stop,
+                              not args.zero_order_hold, args.algorithm)
+                manoeuvre = load_variant("open_loop").manoeuvre()
+            else:
+                variant = load_variant(args.variant)
+                run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
+                                  input_extrapolation=not args.zero_order_hold,
+                                  algorithm=args.algorithm)
+                manoeuvre = variant.manoeuvre(_overrides(args))
+            csv_path, png_path = _write(run, args.out, manoeuvre)
             if args.json:
-                print(json.dumps({"variant": run.name, "step_size": args.step,
-                                  "stop_time": args.stop, **run.metrics.as_dict()}, indent=2))
+                print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
+                                  "stop_time": float(run.result.time[-1]),
+                                  **run.metrics.as_dict()}, indent=2))
             else:
                 print(metrics_table([run]))
                 print(f"wrote {csv_path} and {png_path}")

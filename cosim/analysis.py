@@ -190,3 +190,89 @@ def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+# --- plant and controllers as separate LTI blocks, joined by python-control ---------
+def _plant_block(mast: LumpedMast, drive_mode: DriveMode) -> control.StateSpace:
+    ss = state_space(mast, drive_mode)
+    return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=list(ss.inputs), outputs=list(ss.outputs),
+                      name="plant")
+
+
+def _controller_block(variant: Variant, overrides: dict | None):
+    """The controller of a variant as an LTI block (limits inactive), its input names."""
+    identifiers = {identifier for _, identifier, _ in variant.components}
+    if "Dashpot" in identifiers:
+        d, _ = dashpot_from_parameters(_parameters(variant, "Dashpot", overrides))
+        inputs = ["tractor_velocity", "tip_velocity"]
+        row = np.array([[-d.gain, d.gain]])
+        if d.lag_time_constant == 0.0:
+            block = control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), row)
+        else:
+            tau = d.lag_time_constant
+            block = control.ss([[-1.0 / tau]], row / tau, [[1.0]], [[0.0, 0.0]])
+        return block, inputs, "tractor_control_force"
+    if "ProofMassActuator" in identifiers:
+        pma, _ = proof_mass_from_parameters(_parameters(variant, "ProofMassActuator", overrides))
+        integrator = pma_physics.StrokeIntegrator(pma)
+        A, B = integrator._linear
+        fb = pma.feedback_row()
+        C = np.array([[pma.stiffness + fb[2], pma.damping + fb[3]]])
+        D = np.array([[0.0, fb[0], fb[1]]])
+        return (control.ss(A, B, C, D), ["tip_acceleration", "deflection", "deflection_rate"],
+                "tip_force")
+    return None, [], None
+
+
+def interconnected(variant: str | Variant, overrides: dict | None = None
+                   ) -> control.InterconnectedSystem | None:
+    """Plant and controller joined by python-control's ``interconnect``.
+
+    The controller reads ``<signal>_measured = <signal> + d_<signal>``, so the
+    system's inputs are the perturbations d of the controller's inputs and its
+    output is the deflection. An assembly independent of the hand-built
+    closed loops of :mod:`mastsway.dashpot` and :mod:`mastsway.proof_mass`.
+    """
+    variant = load_variant(variant) if not isinstance(variant, Variant) else variant
+    mast, drive_mode, _ = plant_from_parameters(_parameters(variant, "LumpedPlant", overrides))
+    block, inputs, output = _controller_block(variant, overrides)
+    if block is None:
+        return None
+    controller = control.ss(block.A, block.B, block.C, block.D,
+                            inputs=[f"{s}_measured" for s in inputs], outputs=[output],
+                            name="controller")
+    sums = [control.summing_junction(inputs=[s, f"d_{s}"], output=f"{s}_measured",
+                                     name=f"sum_{s}") for s in inputs]
+    return control.interconnect([_plant_block(mast, drive_mode), controller, *sums],
+                                inplist=[f"d_{s}" for s in inputs], outlist=["deflection"],
+                                check_unused=False)
+
+
+def jacobi_delay_bound(variant: str | Variant, result, overrides: dict | None = None,
+                       margin: float = 1.5) -> float:
+    """Bound on |deflection(Jacobi) - deflection(Gauss-Seidel)|, m.
+
+    With the plant first, Gauss-Seidel and Jacobi differ only in what the
+    controller reads: the plant's outputs at t_{k+1} or at t_k, i.e. a
+    perturbation d_j of each controller input u_j with
+    |d_j| <= max_k |u_j(t_{k+1}) - u_j(t_k)|. Through the linear closed loop
+    the deflection then changes by at most
+    sum_j ||g_j||_1 max|d_j|, g_j the impulse response from d_j to the
+    deflection (:func:`interconnected`). ``result`` is the Gauss-Seidel run
+    (it must record the controller's inputs); ``margin`` covers the neglected
+    O(h^2) terms.
+    """
+    variant = load_variant(variant) if not isinstance(variant, Variant) else variant
+    system = interconnected(variant, overrides)
+    if system is None:
+        return 0.0
+    _, inputs, _ = _controller_block(variant, overrides)
+    times = np.linspace(0.0, 120.0, 120001)
+    bound = 0.0
+    for j, name in enumerate(inputs):
+        response = control.impulse_response(system, T=times, input=j)
+        g = np.asarray(response.outputs).reshape(-1)
+        l1 = float(np.trapezoid(np.abs(g), times))
+        signal = np.asarray(result[f"plant.{name}"])
+        bound += l1 * float(np.max(np.abs(np.diff(signal))))
+    return margin * bound

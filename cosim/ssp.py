@@ -47,7 +47,7 @@ from mastsway.configure import parameter_sets
 from mastsway.interfaces import UNITS
 
 from .fmu import CosimError
-from .master import ComponentSpec, Connection, System
+from .master import ComponentSpec, Connection, System, cosimulate
 from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
 
 NS = {
@@ -454,3 +454,64 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+#: Signals the metrics read, by the model identifier of the component holding them.
+_METRIC_SIGNALS = {"Dashpot": {"controller_force": "tractor_control_force"},
+                   "ProofMassActuator": {"controller_force": "generator_force",
+                                         "stroke": "stroke"}}
+
+
+def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str | None = None,
+            step_size: float | None = None, stop_time: float | None = None,
+            input_extrapolation: bool = True, algorithm: str = "gauss-seidel"):
+    """Run one SSD of an archive with one parameter set; a :class:`cosim.variants.Run`.
+
+    Step and stop time default to the SSD's DefaultExperiment.
+    """
+    from mastsway.configure import operator_from_parameters
+
+    from .metrics import compute_metrics
+    from .variants import Run
+
+    loaded = load_system(ssp_path, system, parameter_set)
+    try:
+        step = step_size if step_size is not None else (loaded.step_size or DEFAULT_STEP)
+        stop = stop_time if stop_time is not None else (loaded.stop_time or DEFAULT_STOP)
+        result = cosimulate(loaded.system, step, stop, input_extrapolation=input_extrapolation,
+                            algorithm=algorithm)
+    finally:
+        loaded.close()
+    signals, manoeuvre = {}, None
+    for spec in loaded.system.components:
+        model = spec.fmu.stem
+        if model == "Operator":
+            manoeuvre, _ = operator_from_parameters(spec.parameters)
+        for key, variable in _METRIC_SIGNALS.get(model, {}).items():
+            signals[key] = result[f"{spec.name}.{variable}"]
+    if manoeuvre is None:
+        from mastsway.manoeuvre import Manoeuvre
+        manoeuvre = Manoeuvre()
+    metrics = compute_metrics(result.time, result["plant.deflection"], manoeuvre.braking_end,
+                              controller_force=signals.get("controller_force"),
+                              stroke=signals.get("stroke"))
+    return Run(loaded.name, result, metrics)
+
+
+def describe(ssp_path: str | Path) -> str:
+    """Text listing of an archive: its variants, components, connections, sets."""
+    lines = []
+    for name in archive_variants(Path(ssp_path)):
+        loaded = load_system(ssp_path, None if name == "SystemStructure" else name)
+        loaded.close()
+        title = f"{name}.ssd" + (f" (variant {loaded.name})" if name == "SystemStructure" else "")
+        lines.append(title)
+        for c in loaded.system.components:
+            lines.append(f"  component {c.name}: {c.fmu.name}")
+        for c in loaded.system.connections:
+            lines.append(f"  connection {c.source} -> {c.target}")
+        lines.append(f"  parameter sets: {', '.join(loaded.parameter_sets)}")
+        if loaded.step_size:
+            lines.append(f"  default experiment: step {loaded.step_size:g} s, stop "
+                         f"{loaded.stop_time:g} s")
+    return "\n".join(lines)

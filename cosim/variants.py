@@ -109,7 +109,7 @@ class Run:
 def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: float = 30.0,
                 build_dir: str | Path = DEFAULT_BUILD_DIR,
                 overrides: dict[str, float] | None = None, name: str | None = None,
-                input_extrapolation: bool = True) -> Run:
+                input_extrapolation: bool = True, algorithm: str = "gauss-seidel") -> Run:
     """Co-simulate a variant and compute its metrics.
 
     ``input_extrapolation`` (default on here) ramps the controller forces
@@ -118,7 +118,8 @@ def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: floa
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
     result = cosimulate(variant.system(build_dir, overrides), step_size=step_size,
-                        stop_time=stop_time, input_extrapolation=input_extrapolation)
+                        stop_time=stop_time, input_extrapolation=input_extrapolation,
+                        algorithm=algorithm)
     signals = variant.metrics
     metrics = compute_metrics(
         result.time, result[signals.get("deflection", "plant.deflection")],

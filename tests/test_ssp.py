@@ -1,0 +1,216 @@
+"""The variants as SSP 1.0 archives: schema-valid, readable the same way by
+three engines, and refused with one clear line when broken.
+
+References: the SSP 1.0 XSD schemas that fmpy ships (validation); libcosim
+(libcosimpy) and ecos (ecospy), two independent engines, for the results.
+Our master's Jacobi mode is their algorithm, so they must agree to rounding
+(1e-9 m). Our default Gauss-Seidel differs from Jacobi by one step of delay on
+the plant-to-controller connections; the bound for that is derived in
+cosim.analysis.jacobi_delay_bound and checked here.
+"""
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from cosim.analysis import jacobi_delay_bound
+from cosim.engines import run_ecos, run_fmpy, run_libcosim
+from cosim.fmu import CosimError
+from cosim.master import cosimulate
+from cosim.ssp import NS, archive_variants, load_system, validate_ssd, validate_ssv, write_all
+from cosim.variants import run_variant, variant_names
+from mastsway.configure import parameter_sets
+from mastsway.parameters import TABLE_A2
+
+SETS = ["seed_default", "h300in_load750lb", "h180in_load3000lb"]
+SIGNALS = ["plant.deflection", "plant.tractor_velocity", "plant.tip_velocity",
+           "plant.tip_acceleration", "plant.deflection_rate"]
+
+
+@pytest.fixture(scope="module")
+def archives(build_dir):
+    return {p.stem: p for p in write_all(build_dir)}
+
+
+def test_an_archive_per_variant_and_one_with_all(archives):
+    assert set(archives) == set(variant_names()) | {"variants"}
+    assert archive_variants(archives["variants"]) == ["SystemStructure"] + sorted(variant_names())
+    for name in variant_names():
+        assert load_system(archives["variants"], name).name == name
+
+
+def test_every_ssd_and_ssv_passes_the_schema(archives):
+    count = 0
+    for path in archives.values():
+        with zipfile.ZipFile(path) as z:
+            for member in z.namelist():
+                if member.endswith(".ssd"):
+                    validate_ssd(etree.fromstring(z.read(member)))
+                    count += 1
+                elif member.endswith(".ssv"):
+                    validate_ssv(etree.fromstring(z.read(member)))
+                    count += 1
+    assert count > 100
+
+
+def test_schema_validation_rejects_a_broken_ssd(archives):
+    root = etree.fromstring(zipfile.ZipFile(archives["dashpot"]).read("SystemStructure.ssd"))
+    root.find("ssd:System", NS).tag = "{%s}Sys" % NS["ssd"]
+    with pytest.raises(CosimError, match="SSP 1.0 schema"):
+        validate_ssd(root)
+
+
+def test_written_the_way_every_engine_reads(archives):
+    text = zipfile.ZipFile(archives["pma_active"]).read("SystemStructure.ssd").decode()
+    for prefix in ("ssd", "ssc", "ssv"):
+        assert f'xmlns:{prefix}="{NS[prefix]}"' in text
+    root = etree.fromstring(text.encode())
+    units = {u.get("name") for u in root.findall("ssd:Units/ssc:Unit", NS)}
+    for connector in root.iter("{%s}Connector" % NS["ssd"]):
+        typed = list(connector)
+        assert len(typed) == 1 and etree.QName(typed[0]).localname == "Real"
+        assert typed[0].get("unit") in units
+    fixed = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/"
+                      "osp:FixedStepAlgorithm", NS)
+    assert float(fixed.get("baseStepSize")) == 1e-3
+    assert len(root.findall("ssd:System/ssd:Elements/ssd:Component", NS)) == 3
+
+
+def test_parameter_sets_are_the_seed_default_and_table_a2(archives):
+    loaded = load_system(archives["dashpot"])
+    loaded.close()
+    assert loaded.parameter_sets == ["seed_default"] + [p.name for p in TABLE_A2]
+    ssv = etree.fromstring(zipfile.ZipFile(archives["dashpot"]).read(
+        "parameters/dashpot/h180in_load3000lb/plant.ssv"))
+    values = {p.get("name"): p[0] for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
+    assert float(values["natural_frequency"].get("value")) == 1.2750  # Table A2
+    assert values["payload_mass"].get("unit") == "kg"
+    assert float(values["payload_mass"].get("value")) == pytest.approx(3000 * 0.45359)
+
+
+def test_ssp_run_equals_the_variant_run(archives, build_dir):
+    # The archive's first set is the parameter source's default: same as the TOML variant.
+    loaded = load_system(archives["pma_active"])
+    try:
+        from_ssp = cosimulate(loaded.system, 1e-2, 10.0, input_extrapolation=True)
+    finally:
+        loaded.close()
+    from_toml = run_variant("pma_active", 1e-2, 10.0, build_dir).result
+    assert np.array_equal(from_ssp["plant.deflection"], from_toml["plant.deflection"])
+
+
+def test_a_parameter_set_changes_the_plant(archives):
+    loaded = load_system(archives["open_loop"], parameter_set="h180in_load0lb")
+    loaded.close()
+    plant = loaded.system.components[0].parameters
+    expected = parameter_sets()["h180in_load0lb"]["LumpedPlant"]
+    assert plant == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("variant", sorted(variant_names()))
+@pytest.mark.parametrize("parameter_set", SETS)
+def test_three_engines_agree(archives, variant, parameter_set):
+    ssp, h, stop = archives[variant], 1e-3, 10.0
+    jacobi = run_fmpy(ssp, parameter_set, h, stop, SIGNALS, algorithm="jacobi")[:, 0]
+    libcosim = run_libcosim(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
+    ecos = run_ecos(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
+    # Same algorithm (fixed-step Jacobi): equal to rounding. libcosim does not show t0.
+    assert np.max(np.abs(libcosim[1:] - jacobi[1:])) < 1e-9
+    assert np.max(np.abs(ecos - jacobi)) < 1e-9
+    # Our Gauss-Seidel: one step less delay on the controller's inputs.
+    loaded = load_system(ssp, parameter_set=parameter_set)
+    try:
+        gs = cosimulate(loaded.system, h, stop)
+    finally:
+        loaded.close()
+    difference = np.max(np.abs(gs["plant.deflection"] - jacobi))
+    overrides = {f"{c.name}.{k}": v for c in loaded.system.components
+                 for k, v in c.parameters.items()}
+    bound = jacobi_delay_bound(variant, gs, overrides)
+    print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")
+    if variant == "open_loop":
+        assert difference < 1e-9  # the plant is first: nothing to delay
+    else:
+        assert 1e-9 < difference <= bound
+
+
+def broken_copy(source: Path, tmp_path: Path, edit) -> Path:
+    """Copy an archive, letting ``edit(workdir)`` change its files."""
+    work = tmp_path / "unpacked"
+    with zipfile.ZipFile(source) as z:
+        z.extractall(work)
+    edit(work)
+    target = tmp_path / "broken.ssp"
+    with zipfile.ZipFile(target, "w") as z:
+        for f in sorted(work.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(work).as_posix())
+    shutil.rmtree(work)
+    return target
+
+
+def replace_in(path: Path, old: str, new: str):
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+
+
+BROKEN = {
+    "missing FMU": (lambda w: (w / "resources" / "Dashpot.fmu").unlink(),
+                    "component controller: FMU resources/Dashpot.fmu is missing"),
+    "unknown variable": (lambda w: replace_in(w / "SystemStructure.ssd",
+                                              'endConnector="tractor_control_force"',
+                                              'endConnector="no_such_input"'),
+                         "has no connector 'no_such_input'"),
+    "type mismatch": (lambda w: replace_in(w / "SystemStructure.ssd",
+                                           '<ssd:Connector name="tip_velocity" kind="input">\n'
+                                           '            <ssc:Real unit="m/s"/>',
+                                           '<ssd:Connector name="tip_velocity" kind="input">\n'
+                                           '            <ssc:Integer/>'),
+                      "connector tip_velocity is Integer but the FMU's variable is Real"),
+    "unit mismatch": (lambda w: replace_in(w / "SystemStructure.ssd",
+                                           '<ssd:Connector name="tip_velocity" kind="input">\n'
+                                           '            <ssc:Real unit="m/s"/>',
+                                           '<ssd:Connector name="tip_velocity" kind="input">\n'
+                                           '            <ssc:Real unit="m"/>'),
+                      "connector tip_velocity has unit m but the FMU's variable has m/s"),
+    "unknown parameter": (lambda w: replace_in(
+        w / "parameters" / "dashpot" / "seed_default" / "plant.ssv",
+        'name="payload_mass"', 'name="paylod_mass"'), "unknown parameter 'paylod_mass'"),
+}
+
+
+@pytest.mark.parametrize("case", list(BROKEN))
+def test_broken_archives_fail_before_simulating(archives, tmp_path, case):
+    edit, message = BROKEN[case]
+    broken = broken_copy(archives["dashpot"], tmp_path, edit)
+    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(broken), "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), done.stderr
+    assert message in lines[0]
+    assert not (tmp_path / "out").exists()  # nothing was simulated or written
+
+
+def test_corrupt_archive(tmp_path):
+    bad = tmp_path / "bad.ssp"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(CosimError, match="not a valid SSP archive"):
+        load_system(bad)
+
+
+def test_list_shows_variants_components_connections_and_sets(archives):
+    done = subprocess.run([sys.executable, "-m", "cosim", "list", str(archives["variants"])],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for text in ("pma_active.ssd", "component actuator: ProofMassActuator.fmu",
+                 "connection actuator.tip_force -> plant.tip_force",
+                 "parameter sets: seed_default, h360in_load0lb"):
+        assert text in done.stdout
