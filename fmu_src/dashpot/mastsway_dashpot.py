@@ -16,7 +16,8 @@ from mastsway.configure import dashpot_from_parameters
 from mastsway.interfaces import dashpot_interface
 from mastsway.parameters import ParameterError
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
-                          fail, lock_parameters, parameter_values, store_input_rates)
+                          fail, finite_or_fail, lock_parameters, parameter_values, restore,
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
 
 INTERFACE = dashpot_interface()
 _INPUTS = ("tractor_velocity", "tip_velocity")
@@ -58,12 +59,31 @@ class Dashpot(Fmi2Slave):
             advance_ramped_inputs(self, _INPUTS, inputs, rates, step_size)
             self._input_rates = np.zeros(len(_INPUTS))
         # With ramped inputs the command ramps from its value at the start to the end.
-        self._force = self._law.lag_step(self._force, start, step_size, self._command())
+        force = self._law.lag_step(self._force, start, step_size, self._command())
+        finite_or_fail(self, "the drive force", [force])
+        self._force = force
         return True
 
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
         store_input_rates(self, _INPUTS, self._input_rates, vrs, orders, values)
+
+    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
+    def _get_fmu_state(self):
+        return snapshot(self, INTERFACE)
+
+    def _set_fmu_state(self, state):
+        restore(self, INTERFACE, state)
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+
+    def _dynamic_state(self):
+        return {"force": self._force, "rates": self._input_rates.tolist()}
+
+    def _restore_dynamic(self, dynamic):
+        self._force = float(dynamic["force"])
+        self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
         self._law, self._force = dashpot_from_parameters(parameter_values(self, INTERFACE))

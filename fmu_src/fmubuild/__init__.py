@@ -172,6 +172,9 @@ def model_description_xml(interface: FmuInterface, generated: ET.Element) -> byt
     })
     cosim = dict(generated.find("CoSimulation").attrib)
     cosim["canInterpolateInputs"] = "true" if interface.can_interpolate_inputs else "false"
+    # Every slave saves its whole state (mastsway_fmi.snapshot).
+    cosim["canGetAndSetFMUstate"] = "true"
+    cosim["canSerializeFMUstate"] = "true"
     ET.SubElement(root, "CoSimulation", cosim)
 
     used_units = sorted({v.unit for v in interface.variables if v.type == "Real"})

@@ -15,7 +15,8 @@ from mastsway.lumped import (INPUTS, OUTPUTS, ZohPropagator, mechanical_energy, 
                              state_space, sway_mode)
 from mastsway.parameters import ParameterError
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
-                          fail, lock_parameters, parameter_values, store_input_rates)
+                          fail, finite_or_fail, lock_parameters, parameter_values, restore,
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
 
 INTERFACE = lumped_plant_interface()
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -57,8 +58,10 @@ class LumpedPlant(Fmi2Slave):
         check_step_size(self, step_size)
         check_inputs_finite(self, INPUTS, self._inputs)
         rates = self._input_rates
-        self._state = self._propagator.step(self._state, self._inputs, step_size,
-                                            rates if rates.any() else None)
+        new_state = self._propagator.step(self._state, self._inputs, step_size,
+                                          rates if rates.any() else None)
+        finite_or_fail(self, "the plant state", new_state)
+        self._state = new_state
         if rates.any():
             advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
             self._inputs = self._inputs + rates * step_size
@@ -69,6 +72,25 @@ class LumpedPlant(Fmi2Slave):
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
         store_input_rates(self, INPUTS, self._input_rates, vrs, orders, values)
+
+    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
+    def _get_fmu_state(self):
+        return snapshot(self, INTERFACE)
+
+    def _set_fmu_state(self, state):
+        restore(self, INTERFACE, state)
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+
+    def _dynamic_state(self):
+        return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
+
+    def _restore_dynamic(self, dynamic):
+        self._state = np.array(dynamic["state"], dtype=float)
+        self._input_rates = np.array(dynamic["rates"], dtype=float)
+        self._inputs = np.array([float(getattr(self, name)) for name in INPUTS])
+        self._outputs = None
 
     # -- internals -----------------------------------------------------------
     def _configure(self):

@@ -12,6 +12,7 @@ the runtime does not add a second message.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 
@@ -131,3 +132,53 @@ def advance_ramped_inputs(slave, input_names: tuple[str, ...], values, rates,
     """
     for name, value, rate in zip(input_names, values, rates):
         setattr(slave, name, float(value + rate * step_size))
+
+
+# --- FMU state ---------------------------------------------------------------------
+# A slave's whole state is: its parameter and input values, whether the fixed
+# parameters are locked, and its dynamic state (integrator state, lag states,
+# input rates, end-stop contact, ...), which the slave gives as plain numbers
+# with _dynamic_state() and takes back with _restore_dynamic(). Everything
+# derived from parameters (state-space matrices, cached matrix exponentials)
+# is rebuilt from them by the slave's _configure(), deterministically, so a
+# restored FMU continues bit for bit.
+
+def snapshot(slave, interface: FmuInterface) -> dict:
+    """The slave's complete state as JSON-compatible data."""
+    values = {v.name: getattr(slave, v.name) for v in interface.variables
+              if v.causality in ("parameter", "input")}
+    return {"values": values, "locked": bool(getattr(slave, "_parameters_locked", False)),
+            "dynamic": slave._dynamic_state()}
+
+
+def restore(slave, interface: FmuInterface, state: dict) -> None:
+    """Restore a :func:`snapshot` (bypassing the parameter lock)."""
+    try:
+        values, locked, dynamic = state["values"], state["locked"], state["dynamic"]
+    except (KeyError, TypeError):
+        fail(slave, "FMU state is not one this FMU produced")
+    known = {v.name for v in interface.variables if v.causality in ("parameter", "input")}
+    if set(values) != known:
+        fail(slave, "FMU state belongs to a different FMU or version")
+    for name, value in values.items():
+        setattr(slave, name, value)
+    slave._configure()
+    slave._restore_dynamic(dynamic)
+    slave._parameters_locked = locked
+
+
+def state_to_bytes(state: dict) -> bytes:
+    """Serialize a snapshot (JSON: floats round-trip exactly)."""
+    return json.dumps(state, allow_nan=False).encode("utf-8")
+
+
+def state_from_bytes(data: bytes) -> dict:
+    """Deserialize a snapshot."""
+    return json.loads(data.decode("utf-8"))
+
+
+def finite_or_fail(slave, what: str, values) -> None:
+    """Refuse a result that is not finite (the state is then not updated)."""
+    for value in values:
+        if not math.isfinite(value):
+            fail(slave, f"{what} became non-finite; the step was not taken")

@@ -11,7 +11,8 @@ from pythonfmu import Fmi2Slave
 from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
 from mastsway.parameters import ParameterError
-from mastsway_fmi import check_step_size, declare, fail, lock_parameters, parameter_values
+from mastsway_fmi import (check_step_size, declare, fail, lock_parameters, parameter_values,
+                          restore, snapshot, state_from_bytes, state_to_bytes)
 
 INTERFACE = operator_interface()
 
@@ -49,6 +50,22 @@ class Operator(Fmi2Slave):
         check_step_size(self, step_size)
         self._time = current_time + step_size
         return True
+
+    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
+    def _get_fmu_state(self):
+        return snapshot(self, INTERFACE)
+
+    def _set_fmu_state(self, state):
+        restore(self, INTERFACE, state)
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+
+    def _dynamic_state(self):
+        return {"time": self._time}
+
+    def _restore_dynamic(self, dynamic):
+        self._time = float(dynamic["time"])
 
     def _configure(self):
         self._manoeuvre, self._vehicle_mass = operator_from_parameters(

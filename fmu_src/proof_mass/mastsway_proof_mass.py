@@ -17,7 +17,8 @@ from mastsway.interfaces import proof_mass_interface
 from mastsway.parameters import ParameterError
 from mastsway.proof_mass import StrokeIntegrator
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
-                          fail, lock_parameters, parameter_values, store_input_rates)
+                          fail, finite_or_fail, lock_parameters, parameter_values, restore,
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
 
 INTERFACE = proof_mass_interface()
 _INPUTS = ("tip_acceleration", "deflection", "deflection_rate")
@@ -60,7 +61,9 @@ class ProofMassActuator(Fmi2Slave):
                                             self.deflection_rate))
         inputs = np.array([self.tip_acceleration, self.deflection, self.deflection_rate])
         rates = self._input_rates
-        self._x = self._integrator.step(self._x, inputs, step_size, rates)
+        x = self._integrator.step(self._x, inputs, step_size, rates)
+        finite_or_fail(self, "the proof-mass stroke", x)
+        self._x = x
         if rates.any():
             advance_ramped_inputs(self, _INPUTS, inputs, rates, step_size)
             self._input_rates = np.zeros(len(_INPUTS))
@@ -69,6 +72,26 @@ class ProofMassActuator(Fmi2Slave):
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
         store_input_rates(self, _INPUTS, self._input_rates, vrs, orders, values)
+
+    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
+    def _get_fmu_state(self):
+        return snapshot(self, INTERFACE)
+
+    def _set_fmu_state(self, state):
+        restore(self, INTERFACE, state)
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+
+    def _dynamic_state(self):
+        return {"x": [float(v) for v in self._x], "locked": self._integrator.locked,
+                "impacts": self._integrator.impacts, "rates": self._input_rates.tolist()}
+
+    def _restore_dynamic(self, dynamic):
+        self._x = np.array(dynamic["x"], dtype=float)
+        self._integrator.locked = int(dynamic["locked"])
+        self._integrator.impacts = int(dynamic["impacts"])
+        self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
         self._pma, self._x = proof_mass_from_parameters(parameter_values(self, INTERFACE))
