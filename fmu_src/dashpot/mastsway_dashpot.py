@@ -17,7 +17,8 @@ from mastsway.interfaces import dashpot_interface
 from mastsway.parameters import ParameterError
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
                           fail, finite_or_fail, lock_parameters, parameter_values, restore,
-                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates, start_trace,
+                          stop_trace, trace)
 
 INTERFACE = dashpot_interface()
 _INPUTS = ("tractor_velocity", "tip_velocity")
@@ -48,6 +49,10 @@ class Dashpot(Fmi2Slave):
             self.log(f"gain = {self.gain!r} N.s/m < 0: the seed's sign, which removes damping",
                      Fmi2Status.warning)
         lock_parameters(self)
+        start_trace(self, INTERFACE)
+
+    def terminate(self):
+        stop_trace(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -62,6 +67,7 @@ class Dashpot(Fmi2Slave):
         force = self._law.lag_step(self._force, start, step_size, self._command())
         finite_or_fail(self, "the drive force", [force])
         self._force = force
+        trace(self, current_time + step_size)
         return True
 
     def set_real_input_derivatives(self, vrs, orders, values):

@@ -16,7 +16,8 @@ from mastsway.lumped import (INPUTS, OUTPUTS, ZohPropagator, mechanical_energy, 
 from mastsway.parameters import ParameterError
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
                           fail, finite_or_fail, lock_parameters, parameter_values, restore,
-                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates, start_trace,
+                          stop_trace, trace)
 
 INTERFACE = lumped_plant_interface()
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -53,6 +54,10 @@ class LumpedPlant(Fmi2Slave):
         except ParameterError as error:
             fail(self, str(error))
         lock_parameters(self)
+        start_trace(self, INTERFACE)
+
+    def terminate(self):
+        stop_trace(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -67,6 +72,7 @@ class LumpedPlant(Fmi2Slave):
             self._inputs = self._inputs + rates * step_size
             self._input_rates = np.zeros(len(INPUTS))
         self._outputs = None
+        trace(self, current_time + step_size)
         return True
 
     def set_real_input_derivatives(self, vrs, orders, values):

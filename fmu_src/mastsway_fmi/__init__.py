@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 from collections.abc import Callable
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
@@ -182,3 +184,46 @@ def finite_or_fail(slave, what: str, values) -> None:
     for value in values:
         if not math.isfinite(value):
             fail(slave, f"{what} became non-finite; the step was not taken")
+
+
+# --- tracing -----------------------------------------------------------------------
+#: Environment variable naming a folder: each FMU instance then writes its Real
+#: outputs after every step to <folder>/<instance name>.csv (characters other
+#: than letters, digits, '_', '.', '-' replaced by '_'), with full precision
+#: (hosts such as the ecos command line log CSV with six decimals only).
+TRACE_VARIABLE = "MASTSWAY_FMU_TRACE"
+
+
+def start_trace(slave, interface: FmuInterface) -> None:
+    """Open the trace file if tracing is asked for (call when initialization ends)."""
+    folder = os.environ.get(TRACE_VARIABLE)
+    slave._trace = None
+    if not folder:
+        return
+    names = [v.name for v in interface.variables if v.causality == "output" and v.type == "Real"]
+    refs = [i for i, v in enumerate(interface.variables) if v.name in names]
+    try:
+        os.makedirs(folder, exist_ok=True)
+        # Instance names may be paths (ecos passes the FMU's): flatten to a file name.
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", slave.instance_name).strip("_") or "instance"
+        handle = open(os.path.join(folder, f"{stem}.csv"), "w")
+    except OSError as error:
+        fail(slave, f"cannot write the trace asked for by {TRACE_VARIABLE}: {error}")
+    handle.write(",".join(["time"] + names) + "\n")
+    slave._trace = (handle, refs)
+
+
+def trace(slave, time: float) -> None:
+    """Append the outputs at ``time`` to the trace, if one is open."""
+    if getattr(slave, "_trace", None) is None:
+        return
+    handle, refs = slave._trace
+    values = slave.get_real(refs)
+    handle.write(",".join(repr(float(x)) for x in [time] + values) + "\n")
+
+
+def stop_trace(slave) -> None:
+    """Close the trace (terminate)."""
+    if getattr(slave, "_trace", None) is not None:
+        slave._trace[0].close()
+        slave._trace = None

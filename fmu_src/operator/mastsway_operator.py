@@ -12,7 +12,8 @@ from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
 from mastsway.parameters import ParameterError
 from mastsway_fmi import (check_step_size, declare, fail, lock_parameters, parameter_values,
-                          restore, snapshot, state_from_bytes, state_to_bytes)
+                          restore, snapshot, state_from_bytes, state_to_bytes, start_trace,
+                          stop_trace, trace)
 
 INTERFACE = operator_interface()
 
@@ -45,10 +46,15 @@ class Operator(Fmi2Slave):
         except ParameterError as error:
             fail(self, str(error))
         lock_parameters(self)
+        start_trace(self, INTERFACE)
+
+    def terminate(self):
+        stop_trace(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         self._time = current_time + step_size
+        trace(self, current_time + step_size)
         return True
 
     # -- FMU state (mastsway_fmi.snapshot) -------------------------------------

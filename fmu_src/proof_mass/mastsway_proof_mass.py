@@ -18,7 +18,8 @@ from mastsway.parameters import ParameterError
 from mastsway.proof_mass import StrokeIntegrator
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare,
                           fail, finite_or_fail, lock_parameters, parameter_values, restore,
-                          snapshot, state_from_bytes, state_to_bytes, store_input_rates)
+                          snapshot, state_from_bytes, state_to_bytes, store_input_rates, start_trace,
+                          stop_trace, trace)
 
 INTERFACE = proof_mass_interface()
 _INPUTS = ("tip_acceleration", "deflection", "deflection_rate")
@@ -54,6 +55,10 @@ class ProofMassActuator(Fmi2Slave):
         except ParameterError as error:
             fail(self, str(error))
         lock_parameters(self)
+        start_trace(self, INTERFACE)
+
+    def terminate(self):
+        stop_trace(self)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -67,6 +72,7 @@ class ProofMassActuator(Fmi2Slave):
         if rates.any():
             advance_ramped_inputs(self, _INPUTS, inputs, rates, step_size)
             self._input_rates = np.zeros(len(_INPUTS))
+        trace(self, current_time + step_size)
         return True
 
     def set_real_input_derivatives(self, vrs, orders, values):

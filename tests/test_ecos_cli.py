@@ -1,0 +1,72 @@
+"""Every variant runs in the ``ecos`` command-line program: a C++ process with
+no Python in it until our FMUs' runtime starts one.
+
+The program ships in the ecospy wheel without its execute bit; the test
+copies it and sets the bit. It runs with an empty environment (only PATH):
+no PYTHONPATH, PYTHONHOME or LD_PRELOAD. ecos's own CSV has six decimals
+(std::to_string), a resolution of 1e-6 m, so the deflection history is also
+read from the FMU's trace (MASTSWAY_FMU_TRACE, README), written with full
+precision by the plant as ecos drives it, and compared within 1e-9 m.
+Reference: our master with ecos's algorithm (Jacobi, zero-order hold).
+"""
+
+import csv
+import os
+import shutil
+import stat
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ecospy
+from cosim.engines import run_fmpy
+from cosim.ssp import write_all
+from cosim.variants import variant_names
+
+
+
+@pytest.fixture(scope="module")
+def ecos_program(tmp_path_factory):
+    source = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    target = tmp_path_factory.mktemp("ecos") / "ecos"
+    shutil.copy(source, target)
+    target.chmod(target.stat().st_mode | stat.S_IXUSR)
+    return target
+
+
+@pytest.fixture(scope="module")
+def archives(build_dir):
+    return {p.stem: p for p in write_all(build_dir)}
+
+
+@pytest.mark.parametrize("variant", sorted(variant_names()))
+def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, variant):
+    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+           "MASTSWAY_FMU_TRACE": str(tmp_path / "trace")}
+    done = subprocess.run(
+        [str(ecos_program), "simulate", "--path", str(archives[variant]), "--stopTime", "10",
+         "--stepSize", "0.001", "--parameterSet", "h300in_load750lb", "-l", "warn"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    ours = run_fmpy(archives[variant], "h300in_load750lb", 1e-3, 10.0, ["plant.deflection"],
+                    algorithm="jacobi")[:, 0]
+    # ecos's CSV: every step, six decimals.
+    with (tmp_path / f"{variant}.csv").open() as f:
+        reader = csv.reader(f)
+        header = [h.strip() for h in next(reader)]
+        rows = np.array([[float(x) for x in row] for row in reader])
+    assert rows.shape[0] == ours.shape[0] == 10001
+    assert np.allclose(rows[:, header.index("time")], np.arange(10001) * 1e-3, atol=1e-9)
+    assert np.max(np.abs(rows[:, header.index("plant::deflection[REAL]")] - ours)) <= 5.1e-7
+    # The plant's full-precision trace under ecos: after each of the 10000 steps.
+    # ecos names instances by their FMU's path: the trace file name says LumpedPlant.
+    (trace_file,) = (tmp_path / "trace").glob("*LumpedPlant*.csv")
+    with trace_file.open() as f:
+        reader = csv.reader(f)
+        names = next(reader)
+        trace = np.array([[float(x) for x in row] for row in reader])
+    assert trace.shape[0] == 10000
+    assert np.max(np.abs(trace[:, names.index("deflection")] - ours[1:])) < 1e-9
+    assert np.max(np.abs(ours)) > 0.01
