@@ -8,9 +8,10 @@ the FMU's own message.
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import zipfile
-from ctypes import byref
+from ctypes import byref, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,23 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+# fmpy's logger proxy (which formats the FMU's printf-style messages) keeps ONE
+# Python callback for the whole process. So every instance registers the same
+# callback, and messages are routed to their instance by the componentEnvironment
+# pointer, which the FMU passes back unchanged: a key into this table.
+_LOGS: dict[int, list] = {}
+_KEYS = itertools.count(1)
+
+
+def _route(environment, _instance, status, category, message):
+    log = _LOGS.get(environment or 0)
+    if log is not None:
+        log.append(LogRecord(status, (category or b"").decode("utf-8", "replace"),
+                             (message or b"").decode("utf-8", "replace")))
+
+
+_ROUTER = fmi2CallbackLoggerTYPE(_route)
 
 
 class CosimError(RuntimeError):
@@ -57,6 +75,7 @@ class FmuComponent:
     variables: dict = field(default_factory=dict)
     log: list[LogRecord] = field(default_factory=list)
     _callbacks: object = None
+    _log_key: int = 0
     _closed: bool = False
     _initialized: bool = False
     _failed: bool = False
@@ -89,12 +108,11 @@ class FmuComponent:
 
     # -- lifecycle ----------------------------------------------------------
     def _instantiate(self) -> None:
-        def logger(_env, _instance, status, category, message):
-            self.log.append(LogRecord(status, (category or b"").decode("utf-8", "replace"),
-                                      (message or b"").decode("utf-8", "replace")))
-
+        self._log_key = next(_KEYS)
+        _LOGS[self._log_key] = self.log
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _ROUTER
+        callbacks.componentEnvironment = c_void_p(self._log_key)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
         try:
@@ -117,6 +135,13 @@ class FmuComponent:
         self._call("exitInitializationMode", self.slave.exitInitializationMode)
         self._initialized = True
 
+    def reset(self) -> None:
+        """fmi2Reset: back to the state after instantiation (also from an error)."""
+        self._call("reset", self.slave.reset)
+        self._initialized = False
+        self._failed = False
+        self.log.clear()
+
     def close(self) -> None:
         """Terminate, free the instance and remove the extracted files."""
         if self._closed:
@@ -130,6 +155,7 @@ class FmuComponent:
                     pass  # freeing still works
             self.slave.freeInstance()
         finally:
+            _LOGS.pop(self._log_key, None)
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
     def __enter__(self):

@@ -141,3 +141,14 @@ def test_nonfinite_input_is_refused(fmu_paths):
         plant.set("tip_force", NAN)
         with pytest.raises(CosimError, match="input tip_force = nan"):
             plant.do_step(0.0, 1e-3)
+
+
+def test_error_in_a_system_names_the_failing_instance(fmu_paths):
+    # Messages of several FMUs in one process reach the right instance's log.
+    from cosim.variants import run_variant
+    with pytest.raises(CosimError) as info:
+        run_variant("pma_active", 1e-3, 1.0, fmu_paths["LumpedPlant"].parent,
+                    {"actuator.stroke_limit": -0.1})
+    line = str(info.value)
+    assert line.startswith("actuator: exitInitializationMode failed: ")
+    assert "stroke_limit = -0.1 m" in line
