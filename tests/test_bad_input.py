@@ -152,3 +152,32 @@ def test_error_in_a_system_names_the_failing_instance(fmu_paths):
     line = str(info.value)
     assert line.startswith("actuator: exitInitializationMode failed: ")
     assert "stroke_limit = -0.1 m" in line
+
+
+def test_calls_in_the_wrong_state_are_refused(fmu_paths):
+    # FMI 2.0's state machine (section 4.2.4): each call below is not allowed where it is made.
+    component = FmuComponent.load(fmu_paths["LumpedPlant"], "seq")
+    s = component.slave
+    vr = [component.variable("deflection").valueReference]
+    try:
+        refused = []
+        for name, call in [
+            ("doStep before initialization", lambda: s.doStep(0.0, 1e-3)),
+            ("exitInitializationMode before enterInitializationMode", s.exitInitializationMode),
+            ("getReal before initialization", lambda: s.getReal(vr)),
+        ]:
+            with pytest.raises(FMICallException) as info:
+                call()
+            assert info.value.status == 3, name
+            refused.append(component.log[-1].message)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            s.setupExperiment(startTime=0.0)  # only before initialization
+        s.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            s.enterInitializationMode()  # initialization is over
+        s.doStep(0.0, 1e-3)  # and the instance still works
+    finally:
+        component.close()
+    assert all("not allowed in state" in m for m in refused)
