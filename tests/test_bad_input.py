@@ -47,6 +47,14 @@ ACTUATOR_CASES = [
 ]
 
 
+CONTINUOUS_CASES = [
+    ("n_modes", 0), ("n_modes", 9), ("fork_height", 0.0), ("fork_height", 20.0),
+    ("fork_height", NAN), ("root_stiffness", 0.0), ("root_stiffness", NAN),
+    ("damping_ratio", -0.1), ("tractor_mass", -1.0), ("mast_mass", INF),
+    ("carriage_rotary_inertia", -1.0), ("initial_deflection", NAN), ("drive_mode", 3),
+]
+
+
 def _value_text(value):
     return "nan" if isinstance(value, float) and math.isnan(value) else repr(value)
 
@@ -81,6 +89,11 @@ def test_plant_refuses_bad_stiffness_or_damping(fmu_paths, name, value):
 @pytest.mark.parametrize("name,value", OPERATOR_CASES)
 def test_operator_refuses_bad_parameter(fmu_paths, name, value):
     _expect_refusal(fmu_paths["Operator"], name, value)
+
+
+@pytest.mark.parametrize("name,value", CONTINUOUS_CASES)
+def test_continuous_plant_refuses_bad_parameter(fmu_paths, name, value):
+    _expect_refusal(fmu_paths["ContinuousPlant"], name, value)
 
 
 @pytest.mark.parametrize("name,value", DASHPOT_CASES)

@@ -243,3 +243,56 @@ def test_actuator_refuses_invalid_parameters(instances, name, value):
         value = float("nan")  # negative gains are valid
     with pytest.raises(CosimError, match=rf"{name} = "):
         pma.initialize(0.0, None, {name: value})
+
+
+# --- continuous plant ---------------------------------------------------------------
+continuous_parameters = st.fixed_dictionaries({
+    "drive_mode": st.sampled_from([0, 1]), "tractor_mass": finite(100.0, 1e5),
+    "payload_mass": finite(0.0, 5e3), "carriage_mass": finite(0.0, 3e3),
+    "mast_mass": finite(10.0, 2e3), "fork_height": finite(0.5, 9.14),
+    "carriage_rotary_inertia": finite(0.0, 1e3), "root_stiffness": finite(1e4, 1e9),
+    "damping_ratio": finite(0.0, 0.5), "n_modes": st.integers(1, 8),
+    "initial_deflection": finite(-0.5, 0.5), "initial_tractor_velocity": finite(-5.0, 5.0),
+})
+CONTINUOUS_VALID = settings(max_examples=1000, deadline=10000, derandomize=True,
+                            suppress_health_check=[HealthCheck.too_slow,
+                                                   HealthCheck.data_too_large])
+
+
+@CONTINUOUS_VALID
+@given(parameters=continuous_parameters, h=STEPS,
+       inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
+def test_continuous_plant_outputs_are_finite_and_energy_balances(instances, parameters, h,
+                                                                 inputs):
+    plant = instances["ContinuousPlant"]
+    fresh(plant, parameters)
+    start = plant.get_reals(plant.value_references(PLANT_OUT))
+    rows = run_steps(plant, inputs, h, PLANT_OUT)
+    assert np.all(np.isfinite(rows))
+    if parameters["drive_mode"] != 0:
+        return
+    col = {n: i for i, n in enumerate(PLANT_OUT)}
+    previous = np.array(start)
+    for u, row in zip(inputs, rows):
+        work = ((u["drive_force"] + u["tractor_control_force"])
+                * (row[col["tractor_position"]] - previous[col["tractor_position"]])
+                + u["tip_force"] * (row[col["tip_position"]] - previous[col["tip_position"]]))
+        change = row[col["mechanical_energy"]] - previous[col["mechanical_energy"]]
+        scale = max(abs(row[col["mechanical_energy"]]), abs(previous[col["mechanical_energy"]]),
+                    abs(work), 1e-6)
+        assert change <= work + 1e-6 * scale
+        if parameters["damping_ratio"] == 0.0:
+            assert change == pytest.approx(work, rel=1e-5, abs=1e-6 * scale)
+        previous = row
+
+
+@INVALID
+@given(name=st.sampled_from(["fork_height", "root_stiffness", "damping_ratio", "mast_mass"]),
+       value=st.one_of(BAD_NUMBERS, finite(-1e6, -1e-6)))
+def test_continuous_plant_refuses_invalid_parameters(instances, name, value):
+    plant = instances["ContinuousPlant"]
+    plant.reset()
+    if name == "root_stiffness" and value == float("inf"):
+        value = float("nan")  # an infinite root stiffness is valid: a clamped root
+    with pytest.raises(CosimError, match=rf"{name} = "):
+        plant.initialize(0.0, None, {name: value})

@@ -51,6 +51,7 @@ FMU_SOURCES = (
     FmuSource("Operator", SRC / "operator" / "mastsway_operator.py"),
     FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py"),
     FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py"),
+    FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

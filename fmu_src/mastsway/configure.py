@@ -19,7 +19,7 @@ from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_D
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
 from .parameters import (TABLE_A2, OperatingPoint, ParameterError, TruckParameters, check_finite,
-                         check_positive)
+                         check_nonnegative, check_positive)
 from .proof_mass import ControlMode, ProofMass, TuningRule, enum_from_value, \
     tuned_spring_and_damper
 
@@ -137,3 +137,31 @@ def parameter_sets() -> dict[str, dict[str, dict]]:
     for point in TABLE_A2:
         sets[point.name] = operating_point_parameters(point)
     return sets
+
+
+def continuous_plant_from_parameters(given: Mapping):
+    """(mast, drive mode, initial state) of ``ContinuousPlant``."""
+    from .continuous import reach_truck_mast, state_space as _unused  # noqa: F401
+    from .continuous import cantilever_modes
+    from .interfaces import continuous_plant_interface
+
+    p = _values("ContinuousPlant", continuous_plant_interface, given)
+    truck = TruckParameters(tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
+                            carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"])
+    if float(p["n_modes"]) != int(p["n_modes"]):
+        raise ParameterError(f"n_modes = {p['n_modes']!r}: must be an integer")
+    mast = reach_truck_mast(p["fork_height"], p["payload_mass"], truck,
+                            root_stiffness=p["root_stiffness"],
+                            damping_ratio=check_nonnegative("damping_ratio", p["damping_ratio"]),
+                            n_modes=int(p["n_modes"]),
+                            carriage_rotary_inertia=p["carriage_rotary_inertia"])
+    drive_mode = drive_mode_from_value(p["drive_mode"])
+    y0 = check_finite("initial_deflection", p["initial_deflection"], "m")
+    v0 = check_finite("initial_tractor_velocity", p["initial_tractor_velocity"], "m/s")
+    ne = mast.n_modes + (0 if mast.clamped_root else 1)
+    state = np.zeros(2 + 2 * ne)
+    state[1] = v0
+    # Mode 1 shape: phi_1(1) = 2 at the tip.
+    phi_tip = float(cantilever_modes(1, np.array([1.0]))[0][0, 0])
+    state[2 + ne - mast.n_modes] = y0 / phi_tip
+    return mast, drive_mode, state

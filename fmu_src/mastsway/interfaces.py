@@ -37,6 +37,8 @@ UNITS: dict[str, dict[str, int]] = {
     "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "kg.m2": {"kg": 1, "m": 2},
     "J": {"kg": 1, "m": 2, "s": -2},
     "kg.m/s": {"kg": 1, "m": 1, "s": -1},
 }
@@ -218,6 +220,7 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         _cp("mast_damping", "N.s/m", "Mast damping c in use"),
         _cp("sway_frequency", "Hz", "Undamped sway frequency of the model in the chosen drive mode"),
         _cp("sway_damping_ratio", "1", "Damping ratio of the sway mode in the chosen drive mode"),
+        *_carriage_outputs(),
     )
     return FmuInterface(
         model_identifier="LumpedPlant",
@@ -227,6 +230,16 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         feedthrough=_lumped_feedthrough(truck),
         default_experiment=(0.0, 20.0, 1e-3),
         can_interpolate_inputs=True,
+    )
+
+
+def _carriage_outputs() -> tuple[Variable, ...]:
+    return (
+        _out("carriage_position", "m", "Position of the carriage (with the payload)"),
+        _out("carriage_velocity", "m/s", "Velocity of the carriage"),
+        _out("carriage_acceleration", "m/s2", "Acceleration of the carriage (with the inputs "
+             "now held)"),
+        _out("carriage_deflection", "m", "Deflection at the carriage: x_carriage - x_tractor"),
     )
 
 
@@ -390,9 +403,90 @@ def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
     )
 
 
+def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the continuous (Euler-Bernoulli) plant FMU ``ContinuousPlant``.
+
+    The lumped plant's inputs and outputs (``tip`` is the mast tip), plus the
+    carriage's motion, the root rotation and the first modal coordinates.
+    """
+    from .continuous import (MAX_MODES, N_MODAL_OUTPUTS, calibrate_root_stiffness,
+                             continuous_outputs, reach_truck_mast, state_space as cont_ss)
+    from .parameters import SEED_DEFAULT_CONDITION
+
+    truck = TruckParameters() if truck is None else truck
+    k_root = calibrate_root_stiffness(SEED_DEFAULT_CONDITION, truck)
+    lumped = lumped_plant_interface(truck)
+    keep_inputs = [v for v in lumped.variables if v.causality == "input"]
+    described = {v.name: v for v in lumped.variables if v.causality == "output"}
+    extra_out = {
+        "root_rotation": _out("root_rotation", "1", "Rotation of the mast at its root spring, "
+                              "rad (as a ratio)"),
+        **{f"modal_coordinate_{i}": _out(f"modal_coordinate_{i}", "m",
+                                         f"Bending coordinate q_{i} of cantilever mode {i} "
+                                         "(0 when n_modes < {i})".replace("{i}", str(i)))
+           for i in range(1, N_MODAL_OUTPUTS + 1)},
+    }
+    outputs = []
+    for name in continuous_outputs():
+        base = described.get(name) or extra_out[name]
+        if name.startswith("tip_"):
+            base = Variable(name, "output", base.unit, base.description.replace(
+                "Mast-tip", "Mast tip (top of the mast)").replace(" (effective tip mass)", ""))
+        outputs.append(base)
+    variables = (
+        lumped["drive_mode"],
+        _p("tractor_mass", "kg", "Tractor mass, without the mast (seed Table A1: 4000 lb)",
+           truck.tractor_mass, min=0.0),
+        _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
+           min=0.0),
+        _p("carriage_mass", "kg", "Carriage mass (Table A1's 1088 lb plus the script's 115 kg)",
+           truck.carriage_mass, min=0.0),
+        _p("mast_mass", "kg", "Mast mass, spread over its height (Table A1: 765 lb)",
+           truck.mast_mass, min=0.0),
+        _p("fork_height", "m", "Fork height; the mast extends to 6 in above it (Table A2: "
+           "180 to 360 in)", SEED_DEFAULT_CONDITION.fork_height, min=0.0),
+        _p("carriage_rotary_inertia", "kg.m2", "Rotary inertia of payload and carriage about "
+           "the horizontal axis through them", 0.0, min=0.0),
+        _p("root_stiffness", "N.m/rad", "Rotational spring at the mast root (loading legs, "
+           "rollers); default: calibrated to the seed default's 0.5812 Hz", k_root, min=0.0),
+        _p("damping_ratio", "1", "Modal damping ratio of every bending mode (seed: 0.0239)",
+           truck.damping_ratio, min=0.0),
+        _p("n_modes", "1", f"Number of cantilever modes in the Ritz basis (1 to {MAX_MODES})", 4,
+           type="Integer", min=1, max=MAX_MODES),
+        _p("initial_deflection", "m", "Tip deflection at the start time, in the shape of "
+           "mode 1", 0.0),
+        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0),
+        *keep_inputs,
+        *outputs,
+        _out("mechanical_energy", "J", "Kinetic energy of tractor, mast and carriage plus "
+             "strain energy"),
+        _out("momentum", "kg.m/s", "Linear momentum of the truck"),
+        _cp("sway_frequency", "Hz", "First natural frequency in the chosen drive mode"),
+        _cp("mast_height", "m", "Height of the extended mast"),
+    )
+    feed: dict[str, set[str]] = {}
+    mast = reach_truck_mast(SEED_DEFAULT_CONDITION.fork_height, truck.payload_mass, truck,
+                            k_root, truck.damping_ratio)
+    for mode in DriveMode:
+        ss = cont_ss(mast, mode)
+        for i, out in enumerate(ss.outputs):
+            for j, inp in enumerate(ss.inputs):
+                if abs(ss.D[i, j]) > 0.0:
+                    feed.setdefault(out, set()).add(inp)
+    return FmuInterface(
+        model_identifier="ContinuousPlant",
+        description="Reach-truck mast sway: continuous Euler-Bernoulli mast (assumed modes, "
+                    "stepped telescopes, root spring), exact zero-order-hold integration",
+        variables=variables,
+        feedthrough={o: tuple(i for i in ss.inputs if i in d) for o, d in feed.items()},
+        default_experiment=(0.0, 20.0, 1e-3),
+        can_interpolate_inputs=True,
+    )
+
+
 def all_interfaces() -> dict[str, FmuInterface]:
     """Every FMU interface the project builds, by model identifier."""
     interfaces = (lumped_plant_interface(), operator_interface(), dashpot_interface(),
-                  proof_mass_interface())
+                  proof_mass_interface(), continuous_plant_interface())
     return {i.model_identifier: i for i in interfaces}
 

@@ -87,6 +87,12 @@ OUTPUTS = (
     "deflection",
     "deflection_rate",
     "drive_force_applied",
+    # The carriage is the lumped tip mass: same motion (the continuous plant
+    # tells them apart; both plants have both).
+    "carriage_position",
+    "carriage_velocity",
+    "carriage_acceleration",
+    "carriage_deflection",
 )
 
 
@@ -209,9 +215,10 @@ def state_space(mast: LumpedMast, drive_mode: DriveMode) -> StateSpace:
     A[3], B[3] = yx, yu
 
     e = np.eye(4)
-    C = np.vstack([e[0], e[1], ax, e[0] + e[2], e[1] + e[3], ax + yx, e[2], e[3], fx])
-    D = np.vstack([np.zeros(4), np.zeros(4), au, np.zeros(4), np.zeros(4), au + yu,
-                   np.zeros(4), np.zeros(4), fu])
+    C = np.vstack([e[0], e[1], ax, e[0] + e[2], e[1] + e[3], ax + yx, e[2], e[3], fx,
+                   e[0] + e[2], e[1] + e[3], ax + yx, e[2]])
+    z = np.zeros(4)
+    D = np.vstack([z, z, au, z, z, au + yu, z, z, fu, z, z, au + yu, z])
     return StateSpace(A, B, C, D, STATES, INPUTS, OUTPUTS)
 
 

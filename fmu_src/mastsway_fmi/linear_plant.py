@@ -1,0 +1,132 @@
+"""Base of the plant slaves: a linear model integrated exactly per step.
+
+A subclass names its interface (``INTERFACE``), and implements
+``_build(parameters)`` returning the state-space model (its outputs named as
+the interface's outputs, its inputs the plant inputs), the initial state and
+a dict of extra getters (energy, momentum, calculated parameters). The base
+holds the inputs and their ramps, steps with the exact zero-order-hold or
+first-order-hold map (matrix exponentials cached per step size), computes the
+outputs on demand, checks everything FMI requires, and saves and restores
+its state.
+
+The subclass must not import this class under the name of its own class:
+pythonfmu's builder takes the class with the longest inheritance chain in the
+slave's module, which is the subclass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+
+from mastsway.lumped import INPUTS, ZohPropagator
+from mastsway.parameters import ParameterError
+
+from . import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare, fail,
+               finite_or_fail, lock_parameters, parameter_values, restore, snapshot,
+               start_trace, state_from_bytes, state_to_bytes, stop_trace, store_input_rates,
+               trace)
+
+_INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
+
+
+class LinearPlantSlave(Fmi2Slave):
+    """Common FMI behaviour of the plant FMUs (see the module docstring)."""
+
+    INTERFACE = None  # set by the subclass
+    author = "mastsway developers"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = self.INTERFACE.description
+        self._inputs = np.zeros(len(INPUTS))
+        self._input_rates = np.zeros(len(INPUTS))
+        self._extra = {}
+        outputs = [v.name for v in self.INTERFACE.variables
+                   if v.causality in ("output", "calculatedParameter")]
+        getters = {name: self._getter(name) for name in outputs}
+        declare(self, self.INTERFACE, getters, on_set=self._on_set)
+        self._configure()
+
+    # -- FMI callbacks -------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except ParameterError as error:
+            fail(self, str(error))
+        lock_parameters(self)
+        start_trace(self, self.INTERFACE)
+
+    def terminate(self):
+        stop_trace(self)
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        check_inputs_finite(self, INPUTS, self._inputs)
+        rates = self._input_rates
+        new_state = self._propagator.step(self._state, self._inputs, step_size,
+                                          rates if rates.any() else None)
+        finite_or_fail(self, "the plant state", new_state)
+        self._state = new_state
+        if rates.any():
+            advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
+            self._inputs = self._inputs + rates * step_size
+            self._input_rates = np.zeros(len(INPUTS))
+        self._outputs = None
+        trace(self, current_time + step_size)
+        return True
+
+    def set_real_input_derivatives(self, vrs, orders, values):
+        """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
+        store_input_rates(self, INPUTS, self._input_rates, vrs, orders, values)
+
+    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
+    def _get_fmu_state(self):
+        return snapshot(self, self.INTERFACE)
+
+    def _set_fmu_state(self, state):
+        restore(self, self.INTERFACE, state)
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
+
+    def _dynamic_state(self):
+        return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
+
+    def _restore_dynamic(self, dynamic):
+        self._state = np.array(dynamic["state"], dtype=float)
+        self._input_rates = np.array(dynamic["rates"], dtype=float)
+        self._inputs = np.array([float(getattr(self, name)) for name in INPUTS])
+        self._outputs = None
+
+    # -- internals -----------------------------------------------------------
+    def _build(self, parameters):  # pragma: no cover - the subclasses define it
+        raise NotImplementedError
+
+    def _configure(self):
+        """Build the model from the parameters; reset the state to its start."""
+        model, initial, extra = self._build(parameter_values(self, self.INTERFACE))
+        self._model = model
+        self._rows = {name: i for i, name in enumerate(model.outputs)}
+        self._extra = extra
+        self._propagator = ZohPropagator(model.A, model.B)
+        self._state = np.array(initial, dtype=float)
+        self._outputs = None
+
+    def _on_set(self, name, value):
+        index = _INPUT_INDEX.get(name)
+        if index is not None:
+            self._inputs[index] = value
+            self._outputs = None
+
+    def _getter(self, name):
+        def getter():
+            extra = self._extra.get(name)
+            if extra is not None:
+                return float(extra(self._state))
+            if self._outputs is None:
+                self._outputs = self._model.C @ self._state + self._model.D @ self._inputs
+            return float(self._outputs[self._rows[name]])
+        return getter

@@ -1,0 +1,107 @@
+"""The continuous (assumed-modes) mast model: work in progress for issue 6.
+
+References: the exact frequencies of a uniform cantilever, beta_n L from
+cosh x cos x + 1 = 0, and of a cantilever with a tip mass ratio mu, from
+1 + cos x cosh x + mu x (cos x sinh x - sin x cosh x) = 0; both equations are
+solved here with scipy, not taken from a table. Tolerance 0.1% (the issue's).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from mastsway.continuous import (ContinuousMast, BeamSection, cantilever_modes, cantilever_root,
+                                 calibrate_root_stiffness, reach_truck_mast, uniform_cantilever)
+from mastsway.parameters import SEED_DEFAULT_CONDITION, TABLE_A2, ParameterError
+
+EI, RHO_A, L = 2.0e6, 30.0, 8.0  # a steel mast-like beam, SI
+
+
+def omega_scale():
+    return math.sqrt(EI / (RHO_A * L**4))
+
+
+def test_cantilever_roots_are_the_textbook_values():
+    # physics notes, item 7: 1.8751, 4.6941, 7.8548, 10.9955
+    assert [round(cantilever_root(n), 4) for n in range(1, 5)] == [1.8751, 4.6941, 7.8548,
+                                                                   10.9955]
+    for n in range(1, 9):
+        x = cantilever_root(n)
+        assert abs(math.cosh(x) * math.cos(x) + 1.0) < 1e-9 * math.cosh(x)
+
+
+def test_mode_shapes_are_normalized_and_satisfy_the_boundary_conditions():
+    xi = np.linspace(0.0, 1.0, 40001)
+    phi, d1, d2 = cantilever_modes(8, xi)
+    assert np.trapezoid(phi**2, xi) == pytest.approx(np.ones(8), rel=1e-6)
+    assert np.allclose(phi[:, 0], 0.0, atol=1e-12) and np.allclose(d1[:, 0], 0.0, atol=1e-9)
+    # free end: no moment (phi'' = 0) and no shear (phi''' = 0, checked via d2's slope)
+    assert np.allclose(d2[:, -1], 0.0, atol=1e-6 * np.max(np.abs(d2)))
+    assert np.allclose(np.abs(phi[:, -1]), 2.0, atol=1e-9)
+
+
+def test_uniform_cantilever_first_four_frequencies():
+    # With the cantilever modes as the Ritz basis, N = 4 reproduces the first four
+    # exactly (the basis holds the exact modes).
+    f = uniform_cantilever(L, EI, RHO_A, n_modes=4).clamped_frequencies()
+    exact = [cantilever_root(n) ** 2 * omega_scale() / (2 * math.pi) for n in range(1, 5)]
+    assert f == pytest.approx(exact, rel=1e-3)
+    assert f == pytest.approx(exact, rel=1e-9)  # in fact to rounding
+
+
+def exact_tip_mass_root(mu):
+    """First root of the frequency equation of a cantilever with a tip mass."""
+    g = lambda x: (1 + math.cos(x) * math.cosh(x)
+                   + mu * x * (math.cos(x) * math.sinh(x) - math.sin(x) * math.cosh(x)))
+    xs = np.linspace(1e-3, cantilever_root(1), 4000)
+    k = next(i for i in range(len(xs) - 1) if g(xs[i]) * g(xs[i + 1]) < 0)
+    return scipy.optimize.brentq(g, xs[k], xs[k + 1], xtol=1e-14)
+
+
+@pytest.mark.parametrize("mu", [0.5, 1.0, 2.0, 5.0, 10.0])
+@pytest.mark.parametrize("n_modes", [3, 4, 8])
+def test_tip_mass_first_frequency(mu, n_modes):
+    x = exact_tip_mass_root(mu)
+    exact = x**2 * omega_scale() / (2 * math.pi)
+    mast = uniform_cantilever(L, EI, RHO_A, tip_mass=mu * RHO_A * L, n_modes=n_modes)
+    f1 = mast.clamped_frequencies()[0]
+    assert f1 == pytest.approx(exact, rel=1e-3)
+    assert f1 >= exact * (1 - 1e-12)  # Rayleigh-Ritz converges from above
+
+
+def test_rigid_body_and_mass_bookkeeping():
+    mast = reach_truck_mast(SEED_DEFAULT_CONDITION.fork_height, SEED_DEFAULT_CONDITION.load,
+                            root_stiffness=5e6)
+    M, C, K = mast.matrices()
+    total = (mast.tractor_mass + mast.carriage_mass
+             + sum(s.mass_per_length * (s.end - s.start) for s in mast.sections))
+    assert M[0, 0] == pytest.approx(total, rel=1e-12)  # the truck moves as a whole
+    assert np.allclose(K[0], 0.0) and np.allclose(C, 0.0)
+    assert np.allclose(M, M.T) and np.allclose(K, K.T)
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+
+
+def test_root_spring_softens_and_calibration_hits_the_measured_frequency():
+    point = SEED_DEFAULT_CONDITION
+    clamped = reach_truck_mast(point.fork_height, point.load).clamped_frequencies()[0]
+    soft = reach_truck_mast(point.fork_height, point.load, root_stiffness=1e6)
+    assert soft.clamped_frequencies()[0] < clamped
+    k = calibrate_root_stiffness(point)
+    f1 = reach_truck_mast(point.fork_height, point.load, root_stiffness=k).clamped_frequencies()[0]
+    assert f1 == pytest.approx(point.natural_frequency, rel=1e-9)
+
+
+def test_every_table_a2_row_calibrates():
+    values = [calibrate_root_stiffness(p) for p in TABLE_A2]
+    assert all(1e5 < k < 1e8 for k in values)
+
+
+def test_bad_beams_are_refused():
+    with pytest.raises(ParameterError, match="n_modes = 9"):
+        uniform_cantilever(L, EI, RHO_A, n_modes=9)
+    with pytest.raises(ParameterError, match="fork_height"):
+        ContinuousMast((BeamSection(0.0, L, EI, RHO_A),), 1000.0, 100.0, fork_height=L + 1.0)
+    with pytest.raises(ParameterError, match="bending_stiffness"):
+        BeamSection(0.0, L, -EI, RHO_A)
