@@ -19,6 +19,12 @@ Examples
     Co-simulation error of every variant against its monolithic linear model
     at 1 ms and 10 ms, with the first-order hold (default) and plain
     Gauss-Seidel, and the measured order of convergence.
+``python -m cosim continuous``
+    The continuous mast model: root-stiffness calibration per Table A2 row and
+    convergence of the first three frequencies with the number of modes.
+``python -m cosim compare-plants --out results``
+    Every variant with the lumped and the continuous plant at three Table A2
+    conditions: a table and ``results/plant_comparison.png``.
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -89,6 +95,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
     run.add_argument("--zero-order-hold", action="store_true",
                      help="plain coupling: no input ramps (as libcosim and ecos)")
+    run.add_argument("--plant", default="LumpedPlant", choices=["LumpedPlant", "ContinuousPlant"],
+                     help="plant FMU of the variant (the controllers stay as they are)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     _common(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
@@ -98,6 +106,12 @@ def _parser() -> argparse.ArgumentParser:
     analyze.add_argument("--lag", type=float, default=0.08, help="drive lag for the best "
                          "dashpot gain, s")
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
+    sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
+    cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
+    cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    cmp_.add_argument("--step", type=float, default=1e-3, help="communication step, s")
+    cmp_.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    cmp_.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     conv = sub.add_parser("convergence", help="co-simulation error against the linear model")
     conv.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     conv.add_argument("--stop", type=float, default=30.0, help="stop time, s")
@@ -230,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                               not args.zero_order_hold, args.algorithm)
                 manoeuvre = load_variant("open_loop").manoeuvre()
             else:
-                variant = load_variant(args.variant)
+                variant = load_variant(args.variant).with_plant(args.plant)
                 run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
                                   input_extrapolation=not args.zero_order_hold,
                                   algorithm=args.algorithm)
@@ -245,6 +259,16 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {csv_path} and {png_path}")
         elif args.command == "convergence":
             _convergence(args)
+        elif args.command == "continuous":
+            from .plant_report import calibration_table, convergence_table
+            print(calibration_table())
+            print()
+            print(convergence_table())
+        elif args.command == "compare-plants":
+            from .plant_report import compare_plants
+            table, png = compare_plants(args.out, args.step, args.stop, args.build)
+            print(table)
+            print(f"wrote {png}")
         elif args.command == "analyze":
             report = _analyze(args)
             if args.json:

@@ -193,8 +193,19 @@ def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path
 
 
 # --- plant and controllers as separate LTI blocks, joined by python-control ---------
-def _plant_block(mast: LumpedMast, drive_mode: DriveMode) -> control.StateSpace:
-    ss = state_space(mast, drive_mode)
+def _plant_block(variant: Variant, overrides: dict | None) -> control.StateSpace:
+    """The variant's plant (lumped or continuous) as a named LTI block."""
+    identifiers = {identifier for _, identifier, _ in variant.components}
+    if "ContinuousPlant" in identifiers:
+        from mastsway import continuous
+        from mastsway.configure import continuous_plant_from_parameters
+        mast, drive_mode, _ = continuous_plant_from_parameters(
+            _parameters(variant, "ContinuousPlant", overrides))
+        ss = continuous.state_space(mast, drive_mode)
+    else:
+        mast, drive_mode, _ = plant_from_parameters(_parameters(variant, "LumpedPlant",
+                                                                overrides))
+        ss = state_space(mast, drive_mode)
     return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=list(ss.inputs), outputs=list(ss.outputs),
                       name="plant")
 
@@ -234,7 +245,6 @@ def interconnected(variant: str | Variant, overrides: dict | None = None
     closed loops of :mod:`mastsway.dashpot` and :mod:`mastsway.proof_mass`.
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
-    mast, drive_mode, _ = plant_from_parameters(_parameters(variant, "LumpedPlant", overrides))
     block, inputs, output = _controller_block(variant, overrides)
     if block is None:
         return None
@@ -243,7 +253,7 @@ def interconnected(variant: str | Variant, overrides: dict | None = None
                             name="controller")
     sums = [control.summing_junction(inputs=[s, f"d_{s}"], output=f"{s}_measured",
                                      name=f"sum_{s}") for s in inputs]
-    return control.interconnect([_plant_block(mast, drive_mode), controller, *sums],
+    return control.interconnect([_plant_block(variant, overrides), controller, *sums],
                                 inplist=[f"d_{s}" for s in inputs], outlist=["deflection"],
                                 check_unused=False)
 

@@ -2,7 +2,9 @@
 
 Writing (``python -m cosim.ssp --build build``): for each variant TOML in
 ``cosim/variants`` an archive ``build/<variant>.ssp`` whose
-``SystemStructure.ssd`` is that variant, holding its FMUs in ``resources/``;
+``SystemStructure.ssd`` is that variant, holding its FMUs in ``resources/``,
+and its twin ``build/<variant>_continuous.ssp`` with the continuous plant
+swapped in;
 and ``build/variants.ssp`` holding every variant as an additional
 ``<variant>.ssd`` (``SystemStructure.ssd`` is ``open_loop``), the way SSP
 provides for tools that support variants. Every archive carries the named
@@ -218,6 +220,8 @@ def write_all(build_dir: Path = DEFAULT_BUILD_DIR) -> list[Path]:
     build_dir = Path(build_dir)
     variants = [load_variant(n) for n in variant_names()]
     variants.sort(key=lambda v: (v.name != "open_loop", v.name))
+    # Every variant also with the continuous plant swapped in (same controllers).
+    variants += [v.with_plant("ContinuousPlant") for v in list(variants)]
     paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir) for v in variants]
     paths.append(write_archive(build_dir / "variants.ssp", variants, build_dir))
     return paths

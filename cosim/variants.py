@@ -24,6 +24,8 @@ from .master import ComponentSpec, Connection, Result, System, cosimulate
 from .metrics import Metrics, compute_metrics
 
 VARIANT_DIR = Path(__file__).resolve().parent / "variants"
+#: Plant FMUs that can stand in for one another, with a short name for variants.
+PLANTS = {"LumpedPlant": "lumped", "ContinuousPlant": "continuous"}
 #: Where ``make build`` puts the FMUs.
 DEFAULT_BUILD_DIR = Path(__file__).resolve().parent.parent / "build"
 
@@ -37,6 +39,29 @@ class Variant:
     components: tuple[tuple[str, str, dict], ...]  # (instance, model identifier, parameters)
     connections: tuple[Connection, ...]
     metrics: dict[str, str] = field(default_factory=dict)
+
+    def with_plant(self, model: str) -> "Variant":
+        """The same variant with its plant FMU swapped (e.g. ``ContinuousPlant``).
+
+        Plants share their inputs and outputs, so the controllers and the
+        connections stay as they are.
+        """
+        if model not in PLANTS:
+            raise CosimError(f"plant {model!r}: choose from {', '.join(PLANTS)}")
+        components = tuple((n, model if m in PLANTS else m, p) for n, m, p in self.components)
+        suffix = "" if model == "LumpedPlant" else "_" + PLANTS[model]
+        return Variant(self.name + suffix, self.description, components, self.connections,
+                       self.metrics)
+
+    def condition(self, set_name: str) -> dict[str, float]:
+        """Overrides that put this variant at a named parameter set (Table A2 row)."""
+        from mastsway.configure import parameter_sets
+
+        sets = parameter_sets()
+        if set_name not in sets:
+            raise CosimError(f"parameter set {set_name!r}: choose from {', '.join(sets)}")
+        return {f"{name}.{k}": v for name, model, _ in self.components
+                for k, v in sets[set_name].get(model, {}).items()}
 
     def system(self, build_dir: str | Path = DEFAULT_BUILD_DIR,
                overrides: dict[str, float] | None = None) -> System:

@@ -38,11 +38,27 @@ def archives(build_dir):
     return {p.stem: p for p in write_all(build_dir)}
 
 
+CONTINUOUS = [f"{v}_continuous" for v in variant_names()]
+
+
 def test_an_archive_per_variant_and_one_with_all(archives):
-    assert set(archives) == set(variant_names()) | {"variants"}
-    assert archive_variants(archives["variants"]) == ["SystemStructure"] + sorted(variant_names())
-    for name in variant_names():
-        assert load_system(archives["variants"], name).name == name
+    assert set(archives) == set(variant_names()) | set(CONTINUOUS) | {"variants"}
+    assert archive_variants(archives["variants"]) == ["SystemStructure"] + sorted(
+        variant_names() + CONTINUOUS)
+    for name in variant_names() + CONTINUOUS:
+        loaded = load_system(archives["variants"], name)
+        loaded.close()
+        assert loaded.name == name
+
+
+def test_continuous_twin_swaps_only_the_plant(archives):
+    lumped, continuous = (load_system(archives[n]) for n in ("pma_active", "pma_active_continuous"))
+    lumped.close()
+    continuous.close()
+    assert [c.fmu.name for c in continuous.system.components] == \
+        ["ContinuousPlant.fmu", "Operator.fmu", "ProofMassActuator.fmu"]
+    assert continuous.system.connections == lumped.system.connections
+    assert continuous.system.components[2].parameters == lumped.system.components[2].parameters
 
 
 def test_every_ssd_and_ssv_passes_the_schema(archives):
@@ -113,7 +129,8 @@ def test_a_parameter_set_changes_the_plant(archives):
     assert plant == pytest.approx(expected)
 
 
-@pytest.mark.parametrize("variant", sorted(variant_names()))
+@pytest.mark.parametrize("variant", sorted(variant_names()) + ["dashpot_continuous",
+                                                              "pma_active_continuous"])
 @pytest.mark.parametrize("parameter_set", SETS)
 def test_three_engines_agree(archives, variant, parameter_set):
     ssp, h, stop = archives[variant], 1e-3, 10.0
@@ -132,10 +149,18 @@ def test_three_engines_agree(archives, variant, parameter_set):
     difference = np.max(np.abs(gs["plant.deflection"] - jacobi))
     overrides = {f"{c.name}.{k}": v for c in loaded.system.components
                  for k, v in c.parameters.items()}
-    bound = jacobi_delay_bound(variant, gs, overrides)
+    base = variant.replace("_continuous", "")
+    if base != variant:
+        from cosim.variants import load_variant
+        variant_obj = load_variant(base).with_plant("ContinuousPlant")
+    else:
+        variant_obj = variant
+    bound = jacobi_delay_bound(variant_obj, gs, overrides)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")
     if variant == "open_loop":
         assert difference < 1e-9  # the plant is first: nothing to delay
+    elif bound == 0.0:
+        pytest.fail("no bound for a variant with a controller")
     else:
         assert 1e-9 < difference <= bound
 

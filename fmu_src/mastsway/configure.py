@@ -110,19 +110,28 @@ def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str,
     """FMU parameter values that follow an operating point, by model identifier.
 
     ``point`` None is the seed default (Table A1 and script). For a Table A2
-    row: the load on the forks and the measured f_n and zeta (plant), the
+    row: the load on the forks and the measured f_n and zeta (lumped plant);
+    the load, the fork height and the root stiffness calibrated to f_n
+    (continuous plant); the
     truck's total mass (operator), and for the proof-mass actuator the
     clamped sway mode it is tuned to and LQR gains designed for that plant
     (:func:`mastsway.interfaces.default_proof_mass`). The dashpot's gain does
     not follow the operating point.
     """
+    from .continuous import calibrate_root_stiffness
+    from .parameters import SEED_DEFAULT_CONDITION
+
     truck = TruckParameters() if point is None else point.truck()
     pma, f0, modal = default_proof_mass(truck)
     gains = pma.state_gains
+    where = SEED_DEFAULT_CONDITION if point is None else point
     return {
         "LumpedPlant": {"payload_mass": truck.payload_mass,
                         "natural_frequency": truck.natural_frequency,
                         "damping_ratio": truck.damping_ratio},
+        "ContinuousPlant": {"payload_mass": truck.payload_mass, "fork_height": where.fork_height,
+                            "root_stiffness": calibrate_root_stiffness(where, truck),
+                            "damping_ratio": truck.damping_ratio},
         "Operator": {"vehicle_mass": truck.total_mass},
         "Dashpot": {},
         "ProofMassActuator": {"target_frequency": f0, "target_modal_mass": modal,

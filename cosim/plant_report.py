@@ -1,0 +1,96 @@
+"""Reports on the continuous mast model: calibration, convergence, and the
+lumped-against-continuous comparison under every controller variant.
+
+``python -m cosim continuous`` prints the calibration and convergence tables;
+``python -m cosim compare-plants --out results`` runs every variant with both
+plants at three Table A2 conditions, prints the table and writes
+``results/plant_comparison.png``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from mastsway.continuous import calibrate_root_stiffness, reach_truck_mast
+from mastsway.parameters import SEED_DEFAULT_CONDITION, TABLE_A2, TruckParameters
+from mastsway.stiffness import clamped_natural_frequency, geometric_stiffness
+
+from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant
+
+CONDITIONS = ("seed_default", "h300in_load750lb", "h180in_load3000lb")
+VARIANTS = ("open_loop", "dashpot", "pma_passive", "pma_active")
+
+
+def calibration_table() -> str:
+    """Per Table A2 row: geometric frequencies (lumped, continuous) and k_theta."""
+    lines = ["condition           f_n [Hz]  lumped geom. ratio  beam clamped [Hz]  ratio  "
+             "k_theta [N m/rad]  f2 calibrated [Hz]"]
+    for p in TABLE_A2:
+        truck = p.truck()
+        lumped = clamped_natural_frequency(geometric_stiffness(truck), truck.tip_mass)
+        clamped = reach_truck_mast(p.fork_height, p.load).clamped_frequencies()[0]
+        k = calibrate_root_stiffness(p)
+        f2 = reach_truck_mast(p.fork_height, p.load, root_stiffness=k).clamped_frequencies()[1]
+        lines.append(f"{p.name:<19} {p.natural_frequency:>8.4f} {lumped / p.natural_frequency:>19.2f}"
+                     f" {clamped:>18.3f} {clamped / p.natural_frequency:>6.2f} {k:>18.3e}"
+                     f" {f2:>19.2f}")
+    return "\n".join(lines)
+
+
+def convergence_table() -> str:
+    """First three clamped frequencies at the seed default against N."""
+    p = SEED_DEFAULT_CONDITION
+    k = calibrate_root_stiffness(p, n_modes=8)
+    lines = [f"seed default (360 in, 1500 lb), root stiffness {k:.4e} N m/rad (calibrated "
+             "with N = 8)", "  N     f1 [Hz]     f2 [Hz]     f3 [Hz]"]
+    for n in range(1, 9):
+        f = reach_truck_mast(p.fork_height, p.load, root_stiffness=k, n_modes=n
+                             ).clamped_frequencies()
+        cells = [f"{x:>11.5f}" for x in f[:3]] + ["          -"] * (3 - min(3, len(f)))
+        lines.append(f"  {n}" + " " + " ".join(cells))
+    return "\n".join(lines)
+
+
+def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
+                   build_dir: Path = DEFAULT_BUILD_DIR) -> tuple[str, Path]:
+    """Run every variant with both plants at :data:`CONDITIONS`; table and figure."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, traces = [], {}
+    for name in VARIANTS:
+        base = load_variant(name)
+        for condition in CONDITIONS:
+            for plant in ("LumpedPlant", "ContinuousPlant"):
+                variant = base.with_plant(plant)
+                run = run_variant(variant, step, stop, build_dir, variant.condition(condition))
+                m = run.metrics
+                rows.append((name, condition, plant.replace("Plant", "").lower(),
+                             m.peak_deflection, m.residual_amplitude, m.settling_time))
+                if condition == "seed_default":
+                    traces[(name, plant)] = (run.result.time, run.result["plant.deflection"])
+    lines = [f"{'variant':<12} {'condition':<18} {'plant':<10} {'peak [mm]':>9} "
+             f"{'residual [mm]':>13} {'settling [s]':>12}"]
+    for v, c, p, peak, res, settle in rows:
+        settle_text = "> run" if math.isinf(settle) else f"{settle:.2f}"
+        lines.append(f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.2f} "
+                     f"{settle_text:>12}")
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
+    for ax, name in zip(axes.flat, VARIANTS):
+        for plant, style in (("LumpedPlant", "-"), ("ContinuousPlant", "--")):
+            t, y = traces[(name, plant)]
+            ax.plot(t, 1e3 * y, style, lw=1.1, label=plant.replace("Plant", " plant").lower())
+        ax.set_title(name)
+        ax.set_ylabel("tip deflection [mm]")
+        ax.grid(True, alpha=0.4)
+        ax.legend(fontsize="small")
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle("Seed manoeuvre at the seed default: lumped against continuous plant")
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / "plant_comparison.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return "\n".join(lines), png
