@@ -81,8 +81,10 @@ PLANT_OUT = ["tractor_position", "tip_position", "tractor_velocity", "tip_veloci
        inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
 def test_plant_outputs_are_finite_and_energy_balances(instances, parameters, h, inputs):
     if parameters["payload_mass"] + parameters["carriage_mass"] + \
-            parameters["mast_tip_mass_fraction"] * parameters["mast_mass"] <= 0.0:
-        parameters["payload_mass"] = 1.0  # the tip needs a mass (tested with invalid values)
+            parameters["mast_tip_mass_fraction"] * parameters["mast_mass"] < 1.0:
+        # The tip needs a mass: at 1e-237 kg the discrete map overflows, which the FMU
+        # refuses at the step (test_degenerate_plant_is_refused).
+        parameters["payload_mass"] = 1.0
     plant = instances["LumpedPlant"]
     fresh(plant, parameters)
     start = plant.get_reals(plant.value_references(PLANT_OUT))
@@ -115,6 +117,20 @@ def test_plant_refuses_invalid_parameters(instances, name, value):
     plant.reset()
     with pytest.raises(CosimError, match=rf"{name} = "):
         plant.initialize(0.0, None, {"mast_parameter_source": 1, name: value})
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
+                            "ignore:invalid value encountered:RuntimeWarning")
+def test_degenerate_plant_is_refused(instances):
+    # Found by the property test: a tip mass of 2e-237 kg is a valid number, but its
+    # discrete-time map overflows. The step is refused with a message; no NaN comes out.
+    plant = instances["LumpedPlant"]
+    plant.reset()
+    plant.initialize(0.0, None, {"tractor_mass": 100.0, "payload_mass": 2.3e-237,
+                                 "carriage_mass": 0.0, "mast_mass": 0.0})
+    with pytest.raises(CosimError, match="plant state became non-finite"):
+        plant.do_step(0.0, 1e-4)
+    assert np.isfinite(plant.get("deflection"))
 
 
 @INVALID

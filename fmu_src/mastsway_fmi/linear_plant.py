@@ -107,13 +107,28 @@ class LinearPlantSlave(Fmi2Slave):
 
     def _configure(self):
         """Build the model from the parameters; reset the state to its start."""
-        model, initial, extra = self._build(parameter_values(self, self.INTERFACE))
+        parameters = parameter_values(self, self.INTERFACE)
+        model, initial, extra = self._build(parameters)
+        for name, matrix in (("A", model.A), ("B", model.B), ("C", model.C), ("D", model.D)):
+            if not np.all(np.isfinite(matrix)):
+                # e.g. a tip mass of 1e-200 kg: valid numbers, but no usable model
+                raise ParameterError(f"the parameters give a model matrix {name} that is not "
+                                     f"finite (masses, stiffness: {self._extremes(parameters)})")
         self._model = model
         self._rows = {name: i for i, name in enumerate(model.outputs)}
         self._extra = extra
         self._propagator = ZohPropagator(model.A, model.B)
         self._state = np.array(initial, dtype=float)
         self._outputs = None
+
+    @staticmethod
+    def _extremes(parameters) -> str:
+        """The smallest and largest mass-like parameter, to name in a message."""
+        masses = {k: v for k, v in parameters.items() if k.endswith("mass") or
+                  k in ("stiffness", "root_stiffness")}
+        small = min(masses, key=lambda k: abs(masses[k]))
+        large = max(masses, key=lambda k: abs(masses[k]))
+        return f"smallest {small} = {masses[small]!r}, largest {large} = {masses[large]!r}"
 
     def _on_set(self, name, value):
         index = _INPUT_INDEX.get(name)
