@@ -17,50 +17,30 @@ slave's module, which is the subclass.
 from __future__ import annotations
 
 import numpy as np
-from pythonfmu import Fmi2Slave
 
 from mastsway.lumped import INPUTS, ZohPropagator
 from mastsway.parameters import ParameterError
 
-from . import (advance_ramped_inputs, check_inputs_finite, check_step_size, declare, fail,
-               finite_or_fail, lock_parameters, parameter_values, restore, snapshot,
-               start_trace, state_from_bytes, state_to_bytes, stop_trace, store_input_rates,
-               trace)
+from . import (advance_ramped_inputs, check_inputs_finite, check_step_size, finite_or_fail,
+               parameter_values, trace)
+from .base import MastswaySlave
 
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
 
 
-class LinearPlantSlave(Fmi2Slave):
+class LinearPlantSlave(MastswaySlave):
     """Common FMI behaviour of the plant FMUs (see the module docstring)."""
 
-    INTERFACE = None  # set by the subclass
-    author = "mastsway developers"
-    license = "MIT"
-    version = "0.1.0"
+    RAMPED_INPUTS = INPUTS
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.description = self.INTERFACE.description
         self._inputs = np.zeros(len(INPUTS))
-        self._input_rates = np.zeros(len(INPUTS))
         self._extra = {}
-        outputs = [v.name for v in self.INTERFACE.variables
-                   if v.causality in ("output", "calculatedParameter")]
-        getters = {name: self._getter(name) for name in outputs}
-        declare(self, self.INTERFACE, getters, on_set=self._on_set)
-        self._configure()
+        super().__init__(**kwargs)
 
-    # -- FMI callbacks -------------------------------------------------------
-    def exit_initialization_mode(self):
-        try:
-            self._configure()
-        except ParameterError as error:
-            fail(self, str(error))
-        lock_parameters(self)
-        start_trace(self, self.INTERFACE)
-
-    def terminate(self):
-        stop_trace(self)
+    def _getters(self):
+        return {v.name: self._getter(v.name) for v in self.INTERFACE.variables
+                if v.causality in ("output", "calculatedParameter")}
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -70,27 +50,13 @@ class LinearPlantSlave(Fmi2Slave):
                                           rates if rates.any() else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
+        rates = self._take_input_rates()
         if rates.any():
             advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
             self._inputs = self._inputs + rates * step_size
-            self._input_rates = np.zeros(len(INPUTS))
         self._outputs = None
         trace(self, current_time + step_size)
         return True
-
-    def set_real_input_derivatives(self, vrs, orders, values):
-        """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
-        store_input_rates(self, INPUTS, self._input_rates, vrs, orders, values)
-
-    # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
-    def _get_fmu_state(self):
-        return snapshot(self, self.INTERFACE)
-
-    def _set_fmu_state(self, state):
-        restore(self, self.INTERFACE, state)
-
-    _fmu_state_to_bytes = staticmethod(state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)
 
     def _dynamic_state(self):
         return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
