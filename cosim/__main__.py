@@ -25,6 +25,9 @@ Examples
 ``python -m cosim compare-plants --out results``
     Every variant with the lumped and the continuous plant at three Table A2
     conditions: a table and ``results/plant_comparison.png``.
+``python -m cosim identify record.csv [--tip-mass KG] [--json]``
+    Natural frequency and damping ratio of a free-decay record by five
+    methods (and k, c with the tip mass).
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -106,6 +109,13 @@ def _parser() -> argparse.ArgumentParser:
     analyze.add_argument("--lag", type=float, default=0.08, help="drive lag for the best "
                          "dashpot gain, s")
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
+    ident = sub.add_parser("identify", help="f_n and zeta from a free-decay record")
+    ident.add_argument("record", type=Path, help="CSV: time, then signal columns")
+    ident.add_argument("--tip-mass", type=float, default=None, help="kg, for k and c")
+    ident.add_argument("--column", default=None, help="signal column (default: *deflection*)")
+    ident.add_argument("--json", action="store_true", help="print JSON")
+    bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
+    bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
     cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
@@ -259,6 +269,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {csv_path} and {png_path}")
         elif args.command == "convergence":
             _convergence(args)
+        elif args.command == "identify":
+            from .identify import as_json, run, table
+            report = run(args.record, args.tip_mass, args.column)
+            print(as_json(report) if args.json else table(report))
+        elif args.command == "identify-benchmark":
+            from .identify import benchmark, benchmark_table
+            print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
+                  "noise added; worst relative error over the 12 rows")
+            print(benchmark_table(benchmark(args.build)))
         elif args.command == "continuous":
             from .plant_report import calibration_table, convergence_table
             print(calibration_table())

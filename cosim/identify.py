@@ -1,0 +1,148 @@
+"""``python -m cosim identify record.csv [--tip-mass KG] [--column NAME] [--json]``
+
+Reads a free-decay record (CSV: a time column first, in s, then one or more
+signal columns; the deflection, or the tip acceleration, is taken by name or
+as the first signal column), runs every method of
+:mod:`mastsway.identification` and prints a table of the natural frequency
+and damping ratio with their uncertainties, and k and c when the tip mass is
+given, marking the recommended method.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from mastsway.identification import METHODS, RECOMMENDED, identify
+from mastsway.parameters import ParameterError
+
+from .fmu import CosimError
+
+
+def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+    """(time, signal, column name) from a CSV whose header names its columns."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as error:
+        raise CosimError(f"{path}: cannot read the record ({error})") from None
+    if len(rows) < 2 or len(rows[0]) < 2:
+        raise CosimError(f"{path}: a record needs a header and at least two columns "
+                         "(time and a signal)")
+    header = [h.strip() for h in rows[0]]
+    names = [h.split(" [")[0] for h in header]
+    if column is None:
+        pick = next((i for i, n in enumerate(names) if n.endswith("deflection")), 1)
+    else:
+        matches = [i for i, n in enumerate(names) if n == column or header[i] == column]
+        if not matches:
+            raise CosimError(f"{path}: no column {column!r} (has {', '.join(names)})")
+        pick = matches[0]
+    data = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            data.append((float(row[0]), float(row[pick])))
+        except (ValueError, IndexError):
+            raise CosimError(f"{path}, line {number}: not a number in the time or "
+                             f"{names[pick]} column: {row!r}") from None
+    values = np.array(data)
+    if values.size == 0:
+        raise CosimError(f"{path}: no data rows")
+    return values[:, 0], values[:, 1], names[pick]
+
+
+def run(path: str | Path, tip_mass: float | None = None, column: str | None = None) -> dict:
+    t, y, name = read_record(path, column)
+    try:
+        results = identify(t, y, tip_mass)
+    except ParameterError as error:
+        raise CosimError(f"{Path(path).name}: {error}") from None
+    return {"record": str(path), "column": name, "recommended": RECOMMENDED,
+            "methods": {m: e.as_dict() for m, e in results.items()},
+            "failed": [m for m in METHODS if m not in results]}
+
+
+def table(report: dict) -> str:
+    lines = [f"{report['record']} ({report['column']}):",
+             f"{'method':<15} {'f_n [Hz]':>10} {'+-':>9} {'zeta':>8} {'+-':>8} "
+             f"{'k [N/m]':>10} {'c [N s/m]':>10}"]
+    for m, e in report["methods"].items():
+        k = f"{e['stiffness']:.4g}" if e["stiffness"] is not None else "-"
+        c = f"{e['damping']:.4g}" if e["damping"] is not None else "-"
+        mark = "  <- recommended" if m == report["recommended"] else ""
+        lines.append(f"{m:<15} {e['natural_frequency']:>10.5f} "
+                     f"{e['natural_frequency_uncertainty']:>9.2g} {e['damping_ratio']:>8.5f} "
+                     f"{e['damping_ratio_uncertainty']:>8.2g} {k:>10} {c:>10}{mark}")
+    for m in report["failed"]:
+        lines.append(f"{m:<15} (not applicable to this record)")
+    return "\n".join(lines)
+
+
+def as_json(report: dict) -> str:
+    return json.dumps(report, indent=2)
+
+
+def free_decay(build_dir: Path, point, step: float = 1e-2, stop: float = 30.0):
+    """A free decay of the plant FMU at a Table A2 row (clamped base, 5 cm release)."""
+    from .master import ComponentSpec, System, cosimulate
+
+    system = System((ComponentSpec("plant", Path(build_dir) / "LumpedPlant.fmu",
+                                   {"drive_mode": 1, "natural_frequency": point.natural_frequency,
+                                    "damping_ratio": point.damping_ratio,
+                                    "payload_mass": point.load, "initial_deflection": 0.05}),))
+    result = cosimulate(system, step, stop, record=["plant.deflection"])
+    return result.time, result["plant.deflection"]
+
+
+def with_noise(signal: np.ndarray, snr_db: float, rng: np.random.Generator) -> np.ndarray:
+    """Add white noise at a signal-to-noise ratio (mean-square) of ``snr_db``."""
+    power = float(np.mean(signal**2))
+    return signal + rng.normal(0.0, np.sqrt(power / 10 ** (snr_db / 10)), signal.shape)
+
+
+def benchmark(build_dir: Path, snrs=(30.0, 10.0), seed: int = 2026) -> list[tuple]:
+    """Every method on every Table A2 row's free decay with noise.
+
+    Rows: (condition, snr dB, method, relative error of f_n, of zeta) with None
+    where a method gave up.
+    """
+    from mastsway.parameters import TABLE_A2
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for point in TABLE_A2:
+        t, y = free_decay(build_dir, point)
+        for snr in snrs:
+            results = {}
+            try:
+                results = identify(t, with_noise(y, snr, rng))
+            except ParameterError:
+                pass
+            for method in METHODS:
+                e = results.get(method)
+                rows.append((point.name, snr, method,
+                             None if e is None else e.natural_frequency / point.natural_frequency - 1,
+                             None if e is None else e.damping_ratio / point.damping_ratio - 1))
+    return rows
+
+
+def benchmark_table(rows) -> str:
+    """Worst relative error of each method over the 12 rows, per noise level."""
+    lines = [f"{'method':<15} {'SNR [dB]':>8} {'max |f_n error|':>16} {'max |zeta error|':>17} "
+             f"{'gave up':>8}"]
+    keys = sorted({(m, snr) for _, snr, m, _, _ in rows}, key=lambda k: (METHODS.index(k[0]),
+                                                                          -k[1]))
+    for method, snr in keys:
+        sel = [r for r in rows if r[2] == method and r[1] == snr]
+        ok = [r for r in sel if r[3] is not None]
+        f = max(abs(r[3]) for r in ok) if ok else float("nan")
+        z = max(abs(r[4]) for r in ok) if ok else float("nan")
+        lines.append(f"{method:<15} {snr:>8.0f} {100 * f:>15.3f}% {100 * z:>16.2f}% "
+                     f"{len(sel) - len(ok):>8}")
+    return "\n".join(lines)
