@@ -191,21 +191,12 @@ class ProofMass:
         check_positive("stroke_limit", self.stroke_limit, "m")
         check_fraction("restitution", self.restitution)
 
-    def generator_force(self, deflection: float, deflection_rate: float, stroke: float,
-                        stroke_rate: float) -> float:
-        """F_g from the control law, saturated to +-force_limit, N."""
-        mode = ControlMode(self.control_mode)
-        if mode is ControlMode.PASSIVE:
-            return 0.0
-        if mode is ControlMode.VELOCITY_FEEDBACK:
-            raw = -self.velocity_gain * deflection_rate
-        else:
-            k = self.state_gains
-            raw = -(k[0] * deflection + k[1] * deflection_rate + k[2] * stroke + k[3] * stroke_rate)
-        return min(max(raw, -self.force_limit), self.force_limit)
-
     def feedback_row(self) -> np.ndarray:
-        """F_g = row @ (y, y', s, s') for the linear analysis (limits inactive)."""
+        """F_g = row @ (y, y', s, s') before saturation (the control law).
+
+        :class:`StrokeIntegrator` applies it with the force limit; the linear
+        analysis uses it as it is (limits inactive).
+        """
         mode = ControlMode(self.control_mode)
         if mode is ControlMode.PASSIVE:
             return np.zeros(4)
