@@ -116,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    sub.add_parser("schedule", help="operating-point schedule: residual at every Table A2 row")
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
     cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
@@ -278,6 +279,15 @@ def main(argv: list[str] | None = None) -> int:
             print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
                   "noise added; worst relative error over the 12 rows")
             print(benchmark_table(benchmark(args.build)))
+        elif args.command == "schedule":
+            from mastsway.schedule import fits, residuals
+            print("fit per fork height: w_n^2 = k / (m + load)")
+            for f in fits():
+                print(f"  {f.fork_height / 0.0254:5.0f} in: k = {f.stiffness:9.0f} N/m, "
+                      f"m = {f.effective_mass:6.0f} kg")
+            print("residual at every Table A2 row (f_n; zeta is interpolated exactly):")
+            for name, df, _ in residuals():
+                print(f"  {name:<20} {100 * df:+6.2f}%")
         elif args.command == "continuous":
             from .plant_report import calibration_table, convergence_table
             print(calibration_table())

@@ -13,7 +13,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from .dashpot import Dashpot
-from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING,
+from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_OPERATING_POINT,
+                         MAST_FROM_STIFFNESS_AND_DAMPING,
                          dashpot_interface, default_proof_mass, lumped_plant_interface,
                          operator_interface, proof_mass_interface)
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
@@ -48,15 +49,19 @@ def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.nda
         natural_frequency=p["natural_frequency"], damping_ratio=p["damping_ratio"])
     drive_mode = drive_mode_from_value(p["drive_mode"])
     source = p["mast_parameter_source"]
-    if source == MAST_FROM_MEASURED_FREQUENCY:
+    if source == MAST_FROM_OPERATING_POINT:
+        from .schedule import operating_point
+        f_n, zeta = operating_point(p["fork_height"], p["payload_mass"])
+        mast = LumpedMast.from_truck(truck.replace(natural_frequency=f_n, damping_ratio=zeta))
+    elif source == MAST_FROM_MEASURED_FREQUENCY:
         mast = LumpedMast.from_truck(truck)
     elif source == MAST_FROM_STIFFNESS_AND_DAMPING:
         mast = LumpedMast(truck.lumped_tractor_mass, truck.tip_mass, p["stiffness"], p["damping"])
     else:
         raise ParameterError(
             f"mast_parameter_source = {source!r}: must be {MAST_FROM_MEASURED_FREQUENCY} "
-            f"(natural_frequency, damping_ratio) or {MAST_FROM_STIFFNESS_AND_DAMPING} "
-            "(stiffness, damping)")
+            f"(natural_frequency, damping_ratio), {MAST_FROM_STIFFNESS_AND_DAMPING} "
+            f"(stiffness, damping) or {MAST_FROM_OPERATING_POINT} (fork_height, payload_mass)")
     initial = np.array([0.0,
                         check_finite("initial_tractor_velocity", p["initial_tractor_velocity"],
                                      "m/s"),

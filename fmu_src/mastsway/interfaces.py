@@ -156,10 +156,12 @@ def _out(name, unit, description):
 #: Values of the plant parameter ``mast_parameter_source``.
 MAST_FROM_MEASURED_FREQUENCY = 0
 MAST_FROM_STIFFNESS_AND_DAMPING = 1
+MAST_FROM_OPERATING_POINT = 2
 
 
 def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
     """Interface of the lumped two-mass plant FMU ``LumpedPlant``."""
+    from .parameters import SEED_DEFAULT_CONDITION as SEED_DEFAULT
     truck = TruckParameters() if truck is None else truck
     k0 = identified_stiffness(truck.tip_mass, truck.natural_frequency)
     c0 = identified_damping(truck.tip_mass, truck.natural_frequency, truck.damping_ratio)
@@ -170,8 +172,9 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
            int(DriveMode.ACCELERATION), type="Integer", min=0, max=1),
         _p("mast_parameter_source", "1",
            "Where k and c come from: 0 = identified from natural_frequency and damping_ratio "
-           "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and damping",
-           MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=1),
+           "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and "
+           "damping, 2 = f_n and zeta scheduled from fork_height and payload_mass (Table A2)",
+           MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
         _p("tractor_mass", "kg", "Tractor mass (seed Table A1: 4000 lb)", truck.tractor_mass,
            min=0.0),
         _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
@@ -221,6 +224,8 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         _cp("sway_frequency", "Hz", "Undamped sway frequency of the model in the chosen drive mode"),
         _cp("sway_damping_ratio", "1", "Damping ratio of the sway mode in the chosen drive mode"),
         *_carriage_outputs(),
+        _p("fork_height", "m", "Fork height, used when mast_parameter_source = 2 (180 to 360 in)",
+           SEED_DEFAULT.fork_height, min=0.0),
     )
     return FmuInterface(
         model_identifier="LumpedPlant",
