@@ -86,14 +86,7 @@ def sway_damping_of(poles: np.ndarray) -> float:
 
 
 def _parameters(variant: Variant, model: str, overrides: dict | None) -> dict:
-    for name, identifier, params in variant.components:
-        if identifier == model:
-            merged = dict(params)
-            for key, value in (overrides or {}).items():
-                if key.startswith(f"{name}."):
-                    merged[key.split(".", 1)[1]] = value
-            return merged
-    return {}
+    return variant.parameters_of(model, overrides)
 
 
 def linear_variant(variant: str | Variant, overrides: dict | None = None) -> LinearVariant:

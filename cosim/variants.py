@@ -63,10 +63,8 @@ class Variant:
         return {f"{name}.{k}": v for name, model, _ in self.components
                 for k, v in sets[set_name].get(model, {}).items()}
 
-    def system(self, build_dir: str | Path = DEFAULT_BUILD_DIR,
-               overrides: dict[str, float] | None = None) -> System:
-        """The runnable system: FMU paths in ``build_dir``, parameters merged."""
-        build_dir = Path(build_dir)
+    def merged_parameters(self, overrides: dict[str, float] | None = None) -> dict[str, dict]:
+        """Instance -> the file's parameters with ``overrides`` (instance.parameter) on top."""
         params = {name: dict(p) for name, _, p in self.components}
         for key, value in (overrides or {}).items():
             instance, dot, variable = key.partition(".")
@@ -74,6 +72,18 @@ class Variant:
                 raise CosimError(f"parameter override {key!r}: expected <instance>.<parameter> "
                                  f"with instance one of {', '.join(params)}")
             params[instance][variable] = value
+        return params
+
+    def parameters_of(self, model: str, overrides: dict[str, float] | None = None) -> dict:
+        """Merged parameters of the component whose FMU is ``model`` ({} if none)."""
+        merged = self.merged_parameters(overrides)
+        return next((merged[name] for name, m, _ in self.components if m == model), {})
+
+    def system(self, build_dir: str | Path = DEFAULT_BUILD_DIR,
+               overrides: dict[str, float] | None = None) -> System:
+        """The runnable system: FMU paths in ``build_dir``, parameters merged."""
+        build_dir = Path(build_dir)
+        params = self.merged_parameters(overrides)
         return System(
             components=tuple(ComponentSpec(name, build_dir / f"{model}.fmu", params[name])
                              for name, model, _ in self.components),
@@ -82,15 +92,9 @@ class Variant:
 
     def manoeuvre(self, overrides: dict[str, float] | None = None) -> Manoeuvre:
         """The operator's manoeuvre in this variant (for the metrics' end time)."""
-        for name, model, params in self.components:
-            if model == "Operator":
-                merged = dict(params)
-                for key, value in (overrides or {}).items():
-                    if key.startswith(f"{name}."):
-                        merged[key.split(".", 1)[1]] = value
-                fields = Manoeuvre.__dataclass_fields__
-                return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
-        return Manoeuvre()
+        merged = self.parameters_of("Operator", overrides)
+        fields = Manoeuvre.__dataclass_fields__
+        return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
 
 
 def variant_names() -> list[str]:

@@ -20,9 +20,8 @@ from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_OPERATING_POINT
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
 from .parameters import (TABLE_A2, OperatingPoint, ParameterError, TruckParameters, check_finite,
-                         check_nonnegative, check_positive)
-from .proof_mass import ControlMode, ProofMass, TuningRule, enum_from_value, \
-    tuned_spring_and_damper
+                         check_nonnegative, check_positive, enum_from_value)
+from .proof_mass import ControlMode, ProofMass, TuningRule, tuned_spring_and_damper
 
 _DEFAULTS: dict[str, dict] = {}
 
@@ -155,8 +154,7 @@ def parameter_sets() -> dict[str, dict[str, dict]]:
 
 def continuous_plant_from_parameters(given: Mapping):
     """(mast, drive mode, initial state) of ``ContinuousPlant``."""
-    from .continuous import reach_truck_mast, state_space as _unused  # noqa: F401
-    from .continuous import cantilever_modes
+    from .continuous import cantilever_modes, reach_truck_mast
     from .interfaces import continuous_plant_interface
 
     p = _values("ContinuousPlant", continuous_plant_interface, given)

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .parameters import ParameterError, TruckParameters, check_nonnegative, check_positive
+from .parameters import TruckParameters, check_nonnegative, check_positive, enum_from_value
 from .stiffness import identified_damping, identified_stiffness
 
 
@@ -65,11 +65,7 @@ class DriveMode(enum.IntEnum):
 
 def drive_mode_from_value(value) -> DriveMode:
     """Convert an FMU parameter value to :class:`DriveMode`, or raise ParameterError."""
-    try:
-        return DriveMode(int(value))
-    except (TypeError, ValueError):
-        allowed = ", ".join(f"{m.value} ({m.name.lower()})" for m in DriveMode)
-        raise ParameterError(f"drive_mode = {value!r}: must be one of {allowed}") from None
+    return enum_from_value(DriveMode, "drive_mode", value)
 
 
 #: Names of the inputs, in the column order of :attr:`StateSpace.B`.

@@ -66,6 +66,15 @@ def check_fraction(name: str, value: float) -> float:
     return _check(name, value, "1", lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
+def enum_from_value(enum_type, name: str, value):
+    """Convert an FMU parameter value to ``enum_type`` or raise ParameterError."""
+    try:
+        return enum_type(int(value))
+    except (TypeError, ValueError, OverflowError):
+        allowed = ", ".join(f"{m.value} ({m.name.lower()})" for m in enum_type)
+        raise ParameterError(f"{name} = {value!r}: must be one of {allowed}") from None
+
+
 def _check(name, value, unit, condition, requirement) -> float:
     try:
         v = float(value)

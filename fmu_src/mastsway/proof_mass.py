@@ -52,8 +52,8 @@ import numpy as np
 import scipy.linalg
 
 from .lumped import DriveMode, LumpedMast, StateSpace, foh_discretize, state_space, sway_mode
-from .parameters import ParameterError, check_finite, check_fraction, check_nonnegative, \
-    check_positive
+from .parameters import (ParameterError, check_finite, check_fraction, check_nonnegative,
+                         check_positive, enum_from_value)
 
 
 class TuningRule(enum.IntEnum):
@@ -71,15 +71,6 @@ class ControlMode(enum.IntEnum):
     PASSIVE = 0
     VELOCITY_FEEDBACK = 1
     FULL_STATE = 2
-
-
-def enum_from_value(enum_type, name: str, value):
-    """Convert an FMU parameter value to ``enum_type`` or raise ParameterError."""
-    try:
-        return enum_type(int(value))
-    except (TypeError, ValueError, OverflowError):
-        allowed = ", ".join(f"{m.value} ({m.name.lower()})" for m in enum_type)
-        raise ParameterError(f"{name} = {value!r}: must be one of {allowed}") from None
 
 
 def tuning(rule: TuningRule, mass_ratio: float) -> tuple[float, float]:
