@@ -42,9 +42,11 @@ import sys
 from pathlib import Path
 
 from mastsway.lumped import DriveMode
+from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
 from .plotting import plot_deflection
+from .schedule_report import parse_numbers
 from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
 
 
@@ -116,7 +118,11 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    sub.add_parser("schedule", help="operating-point schedule: residual at every Table A2 row")
+    sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
+                           "Table A2 row, optional grid")
+    sched.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
+                       help="with --loads: print the schedule on this grid, fork heights in inches")
+    sched.add_argument("--loads", type=parse_numbers, metavar="LB,LB,...", help="loads in pounds")
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
     cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
@@ -280,14 +286,10 @@ def main(argv: list[str] | None = None) -> int:
                   "noise added; worst relative error over the 12 rows")
             print(benchmark_table(benchmark(args.build)))
         elif args.command == "schedule":
-            from mastsway.schedule import fits, residuals
-            print("fit per fork height: w_n^2 = k / (m + load)")
-            for f in fits():
-                print(f"  {f.fork_height / 0.0254:5.0f} in: k = {f.stiffness:9.0f} N/m, "
-                      f"m = {f.effective_mass:6.0f} kg")
-            print("residual at every Table A2 row (f_n; zeta is interpolated exactly):")
-            for name, df, _ in residuals():
-                print(f"  {name:<20} {100 * df:+6.2f}%")
+            from .schedule_report import report
+            if (args.heights is None) != (args.loads is None):
+                raise CosimError("schedule: --heights and --loads go together")
+            print(report(args.heights, args.loads))
         elif args.command == "continuous":
             from .plant_report import calibration_table, convergence_table
             print(calibration_table())
@@ -334,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"the peak, counted from {manoeuvre.braking_end:g} s")
             print(metrics_table(runs, damping))
             print(f"wrote {', '.join(str(args.out / f'{r.name}.csv') for r in runs)} and {png}")
-    except CosimError as error:
+    except (CosimError, ParameterError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     return 0

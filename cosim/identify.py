@@ -112,11 +112,11 @@ def benchmark(build_dir: Path, snrs=(30.0, 10.0), seed: int = 2026) -> list[tupl
     Rows: (condition, snr dB, method, relative error of f_n, of zeta) with None
     where a method gave up.
     """
-    from mastsway.parameters import TABLE_A2
+    from mastsway.schedule import table_a2_points
 
     rng = np.random.default_rng(seed)
     rows = []
-    for point in TABLE_A2:
+    for point in table_a2_points():
         t, y = free_decay(build_dir, point)
         for snr in snrs:
             results = {}

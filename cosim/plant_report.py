@@ -13,7 +13,8 @@ import math
 from pathlib import Path
 
 from mastsway.continuous import calibrate_root_stiffness, reach_truck_mast
-from mastsway.parameters import SEED_DEFAULT_CONDITION, TABLE_A2, TruckParameters
+from mastsway.parameters import SEED_DEFAULT_CONDITION, TruckParameters
+from mastsway.schedule import table_a2_points
 from mastsway.stiffness import clamped_natural_frequency, geometric_stiffness
 
 from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant
@@ -26,7 +27,7 @@ def calibration_table() -> str:
     """Per Table A2 row: geometric frequencies (lumped, continuous) and k_theta."""
     lines = ["condition           f_n [Hz]  lumped geom. ratio  beam clamped [Hz]  ratio  "
              "k_theta [N m/rad]  f2 calibrated [Hz]"]
-    for p in TABLE_A2:
+    for p in table_a2_points():
         truck = p.truck()
         lumped = clamped_natural_frequency(geometric_stiffness(truck), truck.tip_mass)
         clamped = reach_truck_mast(p.fork_height, p.load).clamped_frequencies()[0]

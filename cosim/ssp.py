@@ -9,7 +9,9 @@ and ``build/variants.ssp`` holding every variant as an additional
 ``<variant>.ssd`` (``SystemStructure.ssd`` is ``open_loop``), the way SSP
 provides for tools that support variants. Every archive carries the named
 parameter sets of :func:`mastsway.configure.parameter_sets` (``seed_default``
-and one per Table A2 row) as ``parameters/<variant>/<set>/<component>.ssv``.
+and one per Table A2 row, from :mod:`mastsway.schedule`) as
+``parameters/<variant>/<set>/<component>.ssv``; ``--heights IN,.. --loads
+LB,..`` adds a set at every point of that grid of the schedule.
 
 Written so that every engine reads them the same way:
 
@@ -40,6 +42,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,9 +50,13 @@ from lxml import etree
 
 from mastsway.configure import parameter_sets
 from mastsway.interfaces import UNITS
+from mastsway.parameters import OperatingPoint, ParameterError
+from mastsway.schedule import operating_points, table_a2_points
+from mastsway.units import in_to_m, lb_to_kg
 
 from .fmu import CosimError
 from .master import ComponentSpec, Connection, System, cosimulate
+from .schedule_report import parse_numbers
 from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
 
 NS = {
@@ -187,9 +194,14 @@ def _set_values(variant: Variant, sets: dict) -> dict[str, dict[str, dict]]:
     return out
 
 
-def write_archive(target: Path, variants: list[Variant], build_dir: Path) -> Path:
-    """Write one .ssp holding ``variants`` (the first is SystemStructure.ssd)."""
-    sets = parameter_sets()
+def write_archive(target: Path, variants: list[Variant], build_dir: Path,
+                  points: Iterable[OperatingPoint] | None = None) -> Path:
+    """Write one .ssp holding ``variants`` (the first is SystemStructure.ssd).
+
+    Its parameter sets are :func:`mastsway.configure.parameter_sets` of
+    ``points`` (default: the Table A2 rows).
+    """
+    sets = parameter_sets(points)
     set_names = list(sets)
     fmus: set[str] = set()
     files: dict[str, bytes] = {}
@@ -215,15 +227,22 @@ def write_archive(target: Path, variants: list[Variant], build_dir: Path) -> Pat
     return target
 
 
-def write_all(build_dir: Path = DEFAULT_BUILD_DIR) -> list[Path]:
-    """Every variant's archive and the all-variants archive, into ``build_dir``."""
+def write_all(build_dir: Path = DEFAULT_BUILD_DIR,
+              points: Iterable[OperatingPoint] | None = None) -> list[Path]:
+    """Every variant's archive and the all-variants archive, into ``build_dir``.
+
+    ``points``: the operating points of the parameter sets (besides
+    ``seed_default``); default the Table A2 rows.
+    """
     build_dir = Path(build_dir)
     variants = [load_variant(n) for n in variant_names()]
     variants.sort(key=lambda v: (v.name != "open_loop", v.name))
     # Every variant also with the continuous plant swapped in (same controllers).
     variants += [v.with_plant("ContinuousPlant") for v in list(variants)]
-    paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir) for v in variants]
-    paths.append(write_archive(build_dir / "variants.ssp", variants, build_dir))
+    points = None if points is None else tuple(points)
+    paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir, points)
+             for v in variants]
+    paths.append(write_archive(build_dir / "variants.ssp", variants, build_dir, points))
     return paths
 
 
@@ -441,25 +460,6 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
     return step, (float(stop) if stop is not None else None)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.ssp",
-                                     description="write the SSP archives of every variant")
-    parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
-                        help="folder of the FMUs, where the archives go")
-    args = parser.parse_args(argv)
-    try:
-        for path in write_all(args.build):
-            print(f"wrote {path}")
-    except CosimError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 #: Signals the metrics read, by the model identifier of the component holding them.
 _METRIC_SIGNALS = {"Dashpot": {"controller_force": "tractor_control_force"},
                    "ProofMassActuator": {"controller_force": "generator_force",
@@ -519,3 +519,33 @@ def describe(ssp_path: str | Path) -> str:
             lines.append(f"  default experiment: step {loaded.step_size:g} s, stop "
                          f"{loaded.stop_time:g} s")
     return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cosim.ssp",
+                                     description="write the SSP archives of every variant")
+    parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
+                        help="folder of the FMUs, where the archives go")
+    parser.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
+                        help="with --loads: also a parameter set at every scheduled grid point, "
+                             "fork heights in inches (180 to 360)")
+    parser.add_argument("--loads", type=parse_numbers, metavar="LB,LB,...",
+                        help="loads in pounds (0 to 3000)")
+    args = parser.parse_args(argv)
+    if (args.heights is None) != (args.loads is None):
+        parser.error("--heights and --loads go together")
+    try:
+        points = None
+        if args.heights is not None:
+            points = table_a2_points() + operating_points(
+                [in_to_m(h) for h in args.heights], [lb_to_kg(w) for w in args.loads])
+        for path in write_all(args.build, points):
+            print(f"wrote {path}")
+    except (CosimError, ParameterError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,44 +1,147 @@
-"""Operating-point scheduling from Table A2 (issue 7, item 2).
+"""Operating-point scheduling from Table A2 (issue 7, items 2 and 3).
 
-Reference: the seed's Table A2 itself. The model omega^2 = k(h) / (m(h) + L)
-is fitted per fork height; its residual at every row is reported, the seed
-default is reproduced exactly, and the plant FMU follows the schedule when
-asked to (mast_parameter_source = 2).
+References: the seed's Table A2 itself, and the convexity argument in
+``mastsway/schedule.py`` (f = (a + b L)^(-1/2) / 2 pi is convex in L, so a
+k / (m + L) law cannot follow rows that lie above their chord). The physical
+model's residual at every row is stated; the calibrated schedule reproduces
+every row; every parameter set, fixture and benchmark takes its conditions
+from the schedule.
 """
 
+import math
+import re
+from pathlib import Path
+
+import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 
 from cosim.fmu import CosimError, FmuComponent
+from mastsway.configure import parameter_sets
 from mastsway.parameters import SEED_DEFAULT_CONDITION, TABLE_A2, ParameterError
-from mastsway.schedule import operating_point, residuals
+from mastsway.schedule import (convexity_bound, fits, operating_point, operating_points,
+                               residuals, table_a2_points)
+from mastsway.units import in_to_m, lb_to_kg
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_seed_default_is_reproduced_exactly():
-    f, zeta = operating_point(SEED_DEFAULT_CONDITION.fork_height, SEED_DEFAULT_CONDITION.load)
-    assert f == pytest.approx(0.5812, rel=1e-12)
+@pytest.mark.parametrize("calibrated", [True, False])
+def test_seed_default_is_reproduced_exactly(calibrated):
+    f, zeta = operating_point(SEED_DEFAULT_CONDITION.fork_height, SEED_DEFAULT_CONDITION.load,
+                              calibrated)
+    assert f == pytest.approx(0.5812, rel=1e-12)  # Table A2, 360 in / 1500 lb
     assert zeta == pytest.approx(0.0239, rel=1e-12)
 
 
-def test_residual_at_every_row():
-    table = residuals()
+def test_calibrated_schedule_reproduces_every_table_a2_row():
+    # Tolerance 1e-12: the correction is f_table / f_model, so only rounding remains.
+    for name, df, dz in residuals(calibrated=True):
+        assert abs(df) < 1e-12 and abs(dz) < 1e-12, name
+
+
+def test_physical_model_residual_at_every_row():
+    table = residuals(calibrated=False)
     for name, df, dz in table:
         print(f"{name:<20} f_n {100 * df:+6.2f}%  zeta {100 * dz:+6.2f}%")
     assert all(abs(dz) < 1e-12 for _, _, dz in table)  # zeta interpolates the table
     worst = max(table, key=lambda r: abs(r[1]))
-    # The issue asks for 2%; Table A2's 360 in rows are not monotonic in the load
-    # (0.616, 0.626, 0.5812 Hz), which no k/(m + L) law follows. Stated, not hidden:
-    assert worst[0] == "h360in_load750lb" and abs(worst[1]) < 0.037
-    over = sorted(name for name, df, _ in table if abs(df) > 0.02)
-    assert over == ["h360in_load0lb", "h360in_load750lb"]
+    # The issue asks for 2 %; the 360 in rows make that impossible for this law
+    # (next test). Every other height is within 1.3 %.
+    assert worst[0] in ("h360in_load0lb", "h360in_load750lb")
+    assert abs(worst[1]) == pytest.approx(0.03126, abs=5e-5)
+    assert all(abs(df) < 0.013 for name, df, _ in table if not name.startswith("h360"))
+
+
+def test_no_convex_law_meets_2_percent_at_360_in():
+    # Hand calculation from Table A2 (0.616, 0.626, 0.5812 Hz at 0, 750, 1500 lb;
+    # 750 lb is the midpoint): e = (f2 - (f1 + f3)/2) / (f2 + f1/2 [+ f3/2]).
+    f1, f2, f3 = 0.616, 0.626, 0.5812
+    exact, h = convexity_bound(seed_default_exact=True)
+    free, _ = convexity_bound(seed_default_exact=False)
+    assert h == pytest.approx(in_to_m(360.0))
+    assert exact == pytest.approx((f2 - (f1 + f3) / 2) / (f2 + f1 / 2), rel=1e-12)
+    assert free == pytest.approx((f2 - (f1 + f3) / 2) / (f2 + (f1 + f3) / 2), rel=1e-12)
+    assert exact > 0.029 and free > 0.022  # both above the 2 % target
+    # and the fit respects the bound (it is a k / (m + L) law)
+    assert fits()[-1].max_error >= exact
+
+
+def test_the_fit_at_360_in_is_the_best_k_over_m_plus_load():
+    # Independent check of the minimax fit: with the seed default exact the law
+    # has one free parameter m (k = w3^2 (m + L3)); search it with scipy.
+    rows = [p for p in TABLE_A2 if p.fork_height == SEED_DEFAULT_CONDITION.fork_height]
+    w3 = 2 * math.pi * SEED_DEFAULT_CONDITION.natural_frequency
+
+    def worst(m):
+        k = w3**2 * (m + SEED_DEFAULT_CONDITION.load)
+        return max(abs(math.sqrt(k / (m + p.load)) / (2 * math.pi) / p.natural_frequency - 1)
+                   for p in rows)
+
+    best = minimize_scalar(worst, bounds=(0.0, 50000.0), method="bounded",
+                           options={"xatol": 1e-6})
+    assert fits()[-1].max_error == pytest.approx(best.fun, rel=1e-6)
+    assert fits()[-1].effective_mass == pytest.approx(best.x, rel=1e-3)
+
+
+def test_fitted_parameters_are_physical():
+    for f in fits():
+        assert f.stiffness > 0 and f.effective_mass >= 0
 
 
 def test_between_the_rows_the_schedule_is_smooth_and_physical():
-    fs = [operating_point(h, 340.0)[0] for h in (4.6, 5.5, 6.5, 7.5, 8.5, 9.1)]
-    assert all(f > 0.5 for f in fs)
-    # more load, lower frequency at every height
+    heights = np.linspace(in_to_m(180), in_to_m(360), 41)
+    for load in (0.0, 340.0, 1360.0):
+        fs = np.array([operating_point(h, load)[0] for h in heights])
+        assert np.all(np.diff(fs) < 0)  # a longer mast sways slower, at every load
+        assert np.all(np.abs(np.diff(fs)) < 0.1)  # no jumps (steps of 4.5 in)
+    # the physical model: more load, lower frequency, everywhere
+    for h in heights:
+        f = [operating_point(h, L, calibrated=False)[0] for L in (0.0, 700.0, 1360.0)]
+        assert f[0] > f[1] > f[2]
+
+
+def test_grid_points_are_named_and_scheduled():
+    points = operating_points([in_to_m(270.0)], [lb_to_kg(0.0), lb_to_kg(1000.0)])
+    assert [p.name for p in points] == ["h270in_load0lb", "h270in_load1000lb"]
+    assert points[1].natural_frequency == operating_point(in_to_m(270.0), lb_to_kg(1000.0))[0]
+
+
+def test_parameter_sets_follow_the_schedule_on_a_grid():
+    grid = operating_points([in_to_m(270.0)], [lb_to_kg(1000.0)])
+    sets = parameter_sets(table_a2_points() + grid + table_a2_points()[:1])
+    assert list(sets) == ["seed_default"] + [p.name for p in TABLE_A2] + ["h270in_load1000lb"]
+    plant = sets["h270in_load1000lb"]["LumpedPlant"]
+    assert plant["natural_frequency"] == grid[0].natural_frequency
+    assert plant["payload_mass"] == grid[0].load
+
+
+def test_two_points_with_one_name_are_refused():
+    a = operating_points([in_to_m(270.0)], [0.0])
+    b = operating_points([in_to_m(270.2)], [0.0])
+    with pytest.raises(ParameterError, match="h270in_load0lb"):
+        parameter_sets(a + b)
+
+
+def test_every_parameter_set_equals_table_a2():
+    sets = parameter_sets()
     for p in TABLE_A2:
-        assert operating_point(p.fork_height, 0.0)[0] > operating_point(p.fork_height,
-                                                                      1360.0)[0]
+        plant = sets[p.name]["LumpedPlant"]
+        assert plant["natural_frequency"] == pytest.approx(p.natural_frequency, rel=1e-12)
+        assert plant["damping_ratio"] == pytest.approx(p.damping_ratio, rel=1e-12)
+
+
+def test_consumers_take_their_conditions_from_the_schedule():
+    # One source: outside the table's own module, the schedule and the
+    # schedule's report (which compares against the measurements), no code in
+    # the packages reads TABLE_A2 directly (tests may, as the reference).
+    allowed = {"parameters.py", "schedule.py", "schedule_report.py"}
+    offenders = []
+    for folder in (ROOT / "fmu_src", ROOT / "cosim"):
+        for path in folder.rglob("*.py"):
+            if path.name not in allowed and re.search(r"\bTABLE_A2\b", path.read_text()):
+                offenders.append(str(path.relative_to(ROOT)))
+    assert offenders == []
 
 
 @pytest.mark.parametrize("h,load,name", [(4.0, 0.0, "fork_height"), (9.5, 0.0, "fork_height"),
@@ -52,13 +155,15 @@ def test_outside_the_table_is_refused(h, load, name):
 
 def test_plant_fmu_follows_the_schedule(fmu_paths):
     point = TABLE_A2[4]  # 300 in, 750 lb
-    expected = operating_point(point.fork_height, point.load)
-    with FmuComponent.load(fmu_paths["LumpedPlant"], "p") as plant:
-        plant.initialize(0.0, None, {"mast_parameter_source": 2, "drive_mode": 1,
-                                     "fork_height": point.fork_height,
-                                     "payload_mass": point.load})
-        assert plant.get("sway_frequency") == pytest.approx(expected[0], rel=1e-12)
-        assert plant.get("sway_damping_ratio") == pytest.approx(expected[1], rel=1e-12)
+    between = (in_to_m(270.0), lb_to_kg(1000.0))
+    for (h, load), expected in [((point.fork_height, point.load),
+                                 (point.natural_frequency, point.damping_ratio)),
+                                (between, operating_point(*between))]:
+        with FmuComponent.load(fmu_paths["LumpedPlant"], "p") as plant:
+            plant.initialize(0.0, None, {"mast_parameter_source": 2, "drive_mode": 1,
+                                         "fork_height": h, "payload_mass": load})
+            assert plant.get("sway_frequency") == pytest.approx(expected[0], rel=1e-12)
+            assert plant.get("sway_damping_ratio") == pytest.approx(expected[1], rel=1e-12)
     with FmuComponent.load(fmu_paths["LumpedPlant"], "p") as plant, \
             pytest.raises(CosimError, match="fork_height = 3.0 m"):
         plant.initialize(0.0, None, {"mast_parameter_source": 2, "fork_height": 3.0})

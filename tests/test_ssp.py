@@ -23,10 +23,13 @@ from cosim.analysis import jacobi_delay_bound
 from cosim.engines import run_ecos, run_fmpy, run_libcosim
 from cosim.fmu import CosimError
 from cosim.master import cosimulate
-from cosim.ssp import NS, archive_variants, load_system, validate_ssd, validate_ssv, write_all
-from cosim.variants import run_variant, variant_names
+from cosim.ssp import (NS, archive_variants, load_system, main, validate_ssd, validate_ssv,
+                       write_all, write_archive)
+from cosim.variants import load_variant, run_variant, variant_names
 from mastsway.configure import parameter_sets
 from mastsway.parameters import TABLE_A2
+from mastsway.schedule import operating_point, operating_points, table_a2_points
+from mastsway.units import in_to_m, lb_to_kg
 
 SETS = ["seed_default", "h300in_load750lb", "h180in_load3000lb"]
 SIGNALS = ["plant.deflection", "plant.tractor_velocity", "plant.tip_velocity",
@@ -105,9 +108,40 @@ def test_parameter_sets_are_the_seed_default_and_table_a2(archives):
     ssv = etree.fromstring(zipfile.ZipFile(archives["dashpot"]).read(
         "parameters/dashpot/h180in_load3000lb/plant.ssv"))
     values = {p.get("name"): p[0] for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
-    assert float(values["natural_frequency"].get("value")) == 1.2750  # Table A2
+    assert float(values["natural_frequency"].get("value")) == pytest.approx(1.2750, rel=1e-12)
     assert values["payload_mass"].get("unit") == "kg"
     assert float(values["payload_mass"].get("value")) == pytest.approx(3000 * 0.45359)
+
+
+def test_an_archive_with_a_grid_of_scheduled_sets(build_dir, tmp_path):
+    # `python -m cosim.ssp --heights 270 --loads 1000` adds such sets; the set's
+    # plant follows the schedule between Table A2's rows.
+    grid = operating_points([in_to_m(270.0)], [lb_to_kg(1000.0)])
+    path = write_archive(tmp_path / "dashpot.ssp", [load_variant("dashpot")], build_dir,
+                         table_a2_points() + grid)
+    loaded = load_system(path, parameter_set="h270in_load1000lb")
+    loaded.close()
+    assert loaded.parameter_sets[-1] == "h270in_load1000lb"
+    plant = loaded.system.components[0].parameters
+    f_n, zeta = operating_point(in_to_m(270.0), lb_to_kg(1000.0))
+    assert plant["natural_frequency"] == pytest.approx(f_n, rel=1e-12)
+    assert plant["damping_ratio"] == pytest.approx(zeta, rel=1e-12)
+    for set_name in loaded.parameter_sets:
+        validate_ssv(etree.fromstring(zipfile.ZipFile(path).read(
+            f"parameters/dashpot/{set_name}/plant.ssv")))
+
+
+@pytest.mark.parametrize("argv,code", [(["--heights", "100", "--loads", "0"], 1),
+                                       (["--heights", "270"], 2),
+                                       (["--heights", "2x0", "--loads", "0"], 2)])
+def test_grid_arguments_outside_the_schedule_are_refused(argv, code, tmp_path, capsys):
+    try:
+        result = main(["--build", str(tmp_path)] + argv)
+    except SystemExit as stop:  # argparse's usage errors
+        result = stop.code
+    assert result == code
+    assert capsys.readouterr().err.strip()
+    assert not list(tmp_path.glob("*.ssp"))
 
 
 def test_ssp_run_equals_the_variant_run(archives, build_dir):

@@ -8,7 +8,7 @@ values take the interface's start values (the parameter source).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_OPERATING_POINT
                          operator_interface, proof_mass_interface)
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
-from .parameters import (TABLE_A2, OperatingPoint, ParameterError, TruckParameters, check_finite,
+from .parameters import (OperatingPoint, ParameterError, TruckParameters, check_finite,
                          check_nonnegative, check_positive, enum_from_value)
 from .proof_mass import ControlMode, ProofMass, TuningRule, tuned_spring_and_damper
 
@@ -113,8 +113,9 @@ def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
 def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str, dict]:
     """FMU parameter values that follow an operating point, by model identifier.
 
-    ``point`` None is the seed default (Table A1 and script). For a Table A2
-    row: the load on the forks and the measured f_n and zeta (lumped plant);
+    ``point`` None is the seed default (Table A1 and script). For an
+    operating point (from :mod:`mastsway.schedule`, e.g. a Table A2 row): the
+    load on the forks and the point's f_n and zeta (lumped plant);
     the load, the fork height and the root stiffness calibrated to f_n
     (continuous plant); the
     truck's total mass (operator), and for the proof-mass actuator the
@@ -144,10 +145,35 @@ def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str,
     }
 
 
-def parameter_sets() -> dict[str, dict[str, dict]]:
-    """Every named parameter set: ``seed_default`` and one per Table A2 row."""
+def parameter_sets(points: Iterable[OperatingPoint] | None = None
+                   ) -> dict[str, dict[str, dict]]:
+    """Every named parameter set: ``seed_default`` and one per operating point.
+
+    ``points`` defaults to the schedule at Table A2's rows
+    (:func:`mastsway.schedule.table_a2_points`, equal to the table); pass a
+    grid from :func:`mastsway.schedule.operating_points` for more. A point
+    repeated (same fork height and load) is kept once.
+
+    Raises
+    ------
+    ParameterError
+        If two different points have the same name (names round to whole
+        inches and pounds).
+    """
+    from .schedule import table_a2_points
+
     sets = {"seed_default": operating_point_parameters(None)}
-    for point in TABLE_A2:
+    seen: dict[str, OperatingPoint] = {}
+    for point in (table_a2_points() if points is None else points):
+        other = seen.setdefault(point.name, point)
+        if other is not point:
+            if (abs(other.fork_height - point.fork_height) > 1e-9
+                    or abs(other.load - point.load) > 1e-9):
+                raise ParameterError(f"operating point {point.name}: fork height "
+                                     f"{point.fork_height!r} m and load {point.load!r} kg "
+                                     f"repeat the name of {other.fork_height!r} m, "
+                                     f"{other.load!r} kg")
+            continue
         sets[point.name] = operating_point_parameters(point)
     return sets
 

@@ -1,81 +1,204 @@
 r"""Operating-point scheduling: f_n and zeta for any fork height and load.
 
-Model (physically based, fitted to seed Table A2): at each measured fork
-height h_i the mast is a spring k_i carrying an effective tip mass m_i plus
-the load L,
+This module is the one source of operating points: the SSP parameter sets,
+the test fixtures and the benchmarks take their conditions from
+:func:`table_a2_points` (and any other grid from :func:`operating_points`),
+never from copies of the table.
+
+Physical model
+--------------
+At each measured fork height h_i the mast is a spring k_i carrying an
+effective tip mass m_i plus the load L,
 
 .. math:: \omega_n^2(h_i, L) = \frac{k_i}{m_i + L},
+          \qquad k_i > 0,\; m_i \ge 0,
 
-i.e. 1/omega^2 is linear in the load; k_i and m_i come from a weighted
-least-squares fit of 1/omega^2 over the rows at that height, with the seed's
-default row (360 in, 1500 lb) weighted so that it is reproduced exactly.
-Between heights k and m are interpolated linearly in h; the damping ratio is
-interpolated linearly in the load at each height (held constant beyond the
-measured loads), then linearly in h. Valid for 180 in <= h <= 360 in and
-0 <= L <= 3000 lb; outside it raises ParameterError.
+i.e. 1/omega^2 = (m_i + L)/k_i is affine in the load. k_i and m_i minimise
+the largest relative error of f_n over the rows at that height (a minimax
+fit: bisection on the error bound, each step a linear feasibility problem in
+(m/k, 1/k) solved by :func:`scipy.optimize.linprog`), with the seed's default
+row (360 in, 1500 lb) held exact. Between heights k and m are interpolated
+linearly in h.
 
-Limits of the model (``residuals``): Table A2's 360 in rows rise in frequency
-from 0 to 750 lb and fall after it, which no k / (m + L) law follows; the
-worst row is about 3% off (the issue's target was 2%).
+Why the physical model alone cannot meet 2 % at 360 in
+------------------------------------------------------
+f = (a + b L)^{-1/2} / (2 pi) is convex in L for every a >= 0, b > 0
+(f'' = 3 b^2 (a + b L)^{-5/2} / (8 pi) > 0), so at three loads L1 < L2 < L3
+the middle value lies on or below the chord:
+f(L2) <= (1 - lam) f(L1) + lam f(L3), lam = (L2 - L1)/(L3 - L1). Table A2's
+360 in rows (0.616, 0.626, 0.5812 Hz at 0, 750, 1500 lb) lie far above their
+chord, so every such law misses one of them by at least
+:func:`convexity_bound`: 2.93 % with the seed default exact (2.24 % even
+if it may move). The fitted 360 in effective mass (3.5 t, more than twice
+the loaded tip) says the same: the measured frequency barely falls with load.
+
+Calibrated schedule (the default)
+---------------------------------
+:func:`operating_point` multiplies the physical model by the measured
+correction r = f_table / f_model, interpolated linearly in the load at each
+measured height (held constant beyond its loads) and then linearly in h. It
+reproduces every Table A2 row (to rounding), keeps the physical trend between
+the rows, and is what the plant FMU follows with ``mast_parameter_source = 2``.
+The damping ratio is interpolated the same way from the table (no model).
+
+Valid for 180 in <= h <= 360 in and 0 <= L <= 3000 lb; outside, every
+function raises :class:`~mastsway.parameters.ParameterError`.
+
+Examples
+--------
+>>> from mastsway.schedule import operating_point
+>>> from mastsway.units import in_to_m, lb_to_kg
+>>> f, zeta = operating_point(in_to_m(360), lb_to_kg(1500))   # the seed default
+>>> round(f, 9), round(zeta, 9)
+(0.5812, 0.0239)
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from .parameters import SEED_DEFAULT_CONDITION, TABLE_A2, ParameterError, check_finite
+from .parameters import (SEED_DEFAULT_CONDITION, TABLE_A2, OperatingPoint, ParameterError,
+                         check_finite)
 from .units import in_to_m, lb_to_kg
 
-#: Range of the schedule, as Table A2 measured it.
+#: Range of the schedule, as Table A2 measured it: fork height (m), load (kg).
 HEIGHT_RANGE = (in_to_m(180.0), in_to_m(360.0))
 LOAD_RANGE = (0.0, lb_to_kg(3000.0))
 
 
 @dataclass(frozen=True)
 class HeightFit:
-    """Fit at one measured fork height: stiffness k (N/m), effective mass m (kg)."""
+    """The physical fit at one measured fork height.
+
+    Attributes
+    ----------
+    fork_height : float
+        Measured fork height, m.
+    stiffness : float
+        k_i, N/m.
+    effective_mass : float
+        m_i, the mass at the tip without the load, kg.
+    max_error : float
+        Largest relative error of f_n over this height's rows, 1.
+    loads : tuple of float
+        The measured loads at this height, kg, ascending.
+    corrections : tuple of float
+        f_table / f_model at those loads, 1.
+    damping_ratios : tuple of float
+        The measured damping ratios at those loads, 1.
+    """
 
     fork_height: float
     stiffness: float
     effective_mass: float
+    max_error: float
     loads: tuple[float, ...]
+    corrections: tuple[float, ...]
     damping_ratios: tuple[float, ...]
+
+    def frequency(self, load: float) -> float:
+        """f_n of the physical model at this height, Hz."""
+        return math.sqrt(self.stiffness / (self.effective_mass + load)) / (2 * math.pi)
+
+
+def _rows_by_height() -> dict[float, list[OperatingPoint]]:
+    heights: dict[float, list[OperatingPoint]] = {}
+    for p in TABLE_A2:
+        heights.setdefault(p.fork_height, []).append(p)
+    return {h: sorted(rows, key=lambda p: p.load) for h, rows in sorted(heights.items())}
+
+
+def _feasible(w2: np.ndarray, loads: np.ndarray, error: float, exact: int | None):
+    """(a, b) with |f_model/f_i - 1| <= error at every row, or None.
+
+    f_model/f_i = u_i^{-1/2} with u_i = w_i^2 (a + b L_i), linear in (a, b);
+    the error bound is (1 + error)^{-2} <= u_i <= (1 - error)^{-2}.
+    """
+    from scipy.optimize import linprog
+
+    A = np.column_stack([w2, w2 * loads])
+    A_ub = np.vstack([A, -A])
+    b_ub = np.concatenate([np.full(len(loads), (1.0 - error) ** -2),
+                           np.full(len(loads), -(1.0 + error) ** -2)])
+    A_eq, b_eq = (None, None) if exact is None else (A[exact:exact + 1], [1.0])
+    # a = m/k >= 0, b = 1/k > 0 (the lower bound keeps k finite).
+    res = linprog(np.zeros(2), A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq,
+                  bounds=[(0.0, None), (1e-12, None)], method="highs")
+    return tuple(res.x) if res.status == 0 else None
+
+
+def _minimax_fit(rows: list[OperatingPoint], exact: int | None) -> tuple[float, float, float]:
+    """(k, m, max error) minimising the largest relative error of f_n."""
+    loads = np.array([p.load for p in rows])
+    w2 = np.array([(2 * math.pi * p.natural_frequency) ** 2 for p in rows])
+    lo, hi = 0.0, 0.5
+    best = _feasible(w2, loads, hi, exact)
+    if best is None:
+        raise ParameterError("no k / (m + L) law fits the rows within 50 %")
+    for _ in range(50):  # bisection to 0.5 * 2^-50 of relative error
+        mid = 0.5 * (lo + hi)
+        x = _feasible(w2, loads, mid, exact)
+        if x is None:
+            lo = mid
+        else:
+            hi, best = mid, x
+    a, b = best
+    k, m = 1.0 / b, a / b
+    f = np.sqrt(k / (m + loads)) / (2 * math.pi)
+    error = float(np.max(np.abs(f / [p.natural_frequency for p in rows] - 1.0)))
+    return k, m, error
 
 
 @lru_cache(maxsize=1)
 def fits() -> tuple[HeightFit, ...]:
-    """The per-height fits, by ascending fork height."""
+    """The per-height physical fits, by ascending fork height."""
     out = []
-    for h in sorted({p.fork_height for p in TABLE_A2}):
-        rows = sorted((p for p in TABLE_A2 if p.fork_height == h), key=lambda p: p.load)
-        loads = np.array([p.load for p in rows])
-        inv_w2 = np.array([1.0 / (2 * math.pi * p.natural_frequency) ** 2 for p in rows])
-        weights = np.array([1e6 if p == SEED_DEFAULT_CONDITION else 1.0 for p in rows])
-        # 1/w^2 = (m + L)/k = a + b L, a = m/k, b = 1/k (relative residuals: divide by 1/w^2)
-        A = np.column_stack([np.ones_like(loads), loads]) * (weights / inv_w2)[:, None]
-        a, b = np.linalg.lstsq(A, weights, rcond=None)[0]
-        out.append(HeightFit(h, 1.0 / b, a / b, tuple(loads),
+    for h, rows in _rows_by_height().items():
+        exact = rows.index(SEED_DEFAULT_CONDITION) if SEED_DEFAULT_CONDITION in rows else None
+        k, m, error = _minimax_fit(rows, exact)
+        model = [math.sqrt(k / (m + p.load)) / (2 * math.pi) for p in rows]
+        out.append(HeightFit(h, k, m, error, tuple(p.load for p in rows),
+                             tuple(p.natural_frequency / f for p, f in zip(rows, model)),
                              tuple(p.damping_ratio for p in rows)))
     return tuple(out)
 
 
-def _interp_height(h: float, values) -> float:
-    heights = [f.fork_height for f in fits()]
-    return float(np.interp(h, heights, values))
+def convexity_bound(seed_default_exact: bool = True) -> tuple[float, float]:
+    """Least possible worst-row error of any law with f_n convex in the load.
 
+    For three rows at one height with loads L1 < L2 < L3 and measured
+    frequencies f1, f2, f3, convexity gives f(L2) <= (1 - lam) f(L1) + lam f(L3).
+    Allowing every row a relative error e (f2 too high by e, the others too
+    low by e), the smallest e that satisfies it is
 
-def operating_point(fork_height: float, load: float) -> tuple[float, float]:
-    """(natural frequency Hz, damping ratio) of the clamped sway at (h, L).
+    .. math:: e = \\frac{f_2 - (1-\\lambda) f_1 - \\lambda f_3}
+                         {f_2 + (1-\\lambda) f_1 + \\lambda f_3 s},
 
-    Raises
-    ------
-    ParameterError
-        Outside 180-360 in or 0-3000 lb, naming the value.
+    with s = 0 when row 3 is the seed default held exact, s = 1 otherwise.
+    Every k / (m + L) law is convex in L, so none does better.
+
+    Returns
+    -------
+    (bound, fork height m)
+        The largest bound over all heights and consecutive row triples.
     """
+    worst = (0.0, float("nan"))
+    for h, rows in _rows_by_height().items():
+        for p1, p2, p3 in zip(rows, rows[1:], rows[2:]):
+            lam = (p2.load - p1.load) / (p3.load - p1.load)
+            f1, f2, f3 = p1.natural_frequency, p2.natural_frequency, p3.natural_frequency
+            s = 0.0 if (seed_default_exact and p3 == SEED_DEFAULT_CONDITION) else 1.0
+            e = (f2 - (1 - lam) * f1 - lam * f3) / (f2 + (1 - lam) * f1 + lam * f3 * s)
+            worst = max(worst, (e, h))
+    return worst
+
+
+def _check_range(fork_height: float, load: float) -> tuple[float, float]:
     h = check_finite("fork_height", fork_height, "m")
     L = check_finite("payload_mass", load, "kg")
     lo, hi = HEIGHT_RANGE
@@ -85,16 +208,73 @@ def operating_point(fork_height: float, load: float) -> tuple[float, float]:
     if not (LOAD_RANGE[0] - 1e-9 <= L <= LOAD_RANGE[1] + 1e-9):
         raise ParameterError(f"payload_mass = {load!r} kg: the schedule covers 0 to "
                              f"{LOAD_RANGE[1]:.1f} kg (0 to 3000 lb, Table A2)")
-    k = _interp_height(h, [f.stiffness for f in fits()])
-    m = _interp_height(h, [f.effective_mass for f in fits()])
-    zetas = [float(np.interp(L, f.loads, f.damping_ratios)) for f in fits()]
-    return math.sqrt(k / (m + L)) / (2 * math.pi), _interp_height(h, zetas)
+    return h, L
 
 
-def residuals() -> list[tuple[str, float, float]]:
-    """(row, relative error of f_n, of zeta) of the schedule at every Table A2 row."""
+def _across_heights(h: float, values: Iterable[float]) -> float:
+    return float(np.interp(h, [f.fork_height for f in fits()], list(values)))
+
+
+def operating_point(fork_height: float, load: float,
+                    calibrated: bool = True) -> tuple[float, float]:
+    """(natural frequency Hz, damping ratio) of the clamped sway at (h, L).
+
+    Parameters
+    ----------
+    fork_height : float
+        Fork height, m (180 to 360 in).
+    load : float
+        Load on the forks, kg (0 to 3000 lb).
+    calibrated : bool
+        True (default): the physical model times the measured correction,
+        exact at every Table A2 row. False: the physical model alone.
+
+    Raises
+    ------
+    ParameterError
+        Outside 180-360 in or 0-3000 lb, naming the value.
+    """
+    h, L = _check_range(fork_height, load)
+    k = _across_heights(h, (f.stiffness for f in fits()))
+    m = _across_heights(h, (f.effective_mass for f in fits()))
+    f_n = math.sqrt(k / (m + L)) / (2 * math.pi)
+    if calibrated:
+        f_n *= _across_heights(h, (float(np.interp(L, f.loads, f.corrections))
+                                   for f in fits()))
+    zeta = _across_heights(h, (float(np.interp(L, f.loads, f.damping_ratios)) for f in fits()))
+    return f_n, zeta
+
+
+def residuals(calibrated: bool = False) -> list[tuple[str, float, float]]:
+    """(row, relative error of f_n, of zeta) at every Table A2 row.
+
+    By default those of the physical model; ``calibrated=True`` checks the
+    calibrated schedule (zero to rounding).
+    """
     out = []
     for p in TABLE_A2:
-        f, z = operating_point(p.fork_height, p.load)
+        f, z = operating_point(p.fork_height, p.load, calibrated)
         out.append((p.name, f / p.natural_frequency - 1.0, z / p.damping_ratio - 1.0))
     return out
+
+
+def point(fork_height: float, load: float) -> OperatingPoint:
+    """The scheduled operating point at (h, L), named like ``h270in_load1000lb``."""
+    f_n, zeta = operating_point(fork_height, load)
+    return OperatingPoint(float(fork_height), float(load), f_n, zeta)
+
+
+def table_a2_points() -> tuple[OperatingPoint, ...]:
+    """The schedule at Table A2's fork heights and loads, in the table's order.
+
+    The conditions every parameter set, fixture and benchmark uses; equal to
+    the table's measured values to rounding (``residuals(calibrated=True)``).
+    """
+    return tuple(point(p.fork_height, p.load) for p in TABLE_A2)
+
+
+def operating_points(heights: Iterable[float], loads: Iterable[float]
+                     ) -> tuple[OperatingPoint, ...]:
+    """The schedule on a grid of fork heights (m) x loads (kg), height-major."""
+    loads = list(loads)
+    return tuple(point(h, L) for h in heights for L in loads)

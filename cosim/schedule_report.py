@@ -1,0 +1,73 @@
+"""Report on the operating-point schedule (``python -m cosim schedule``).
+
+Prints the physical fit per fork height, the lower bound that convexity puts
+on any k / (m + L) law, the residual of the physical model and of the
+calibrated schedule at every Table A2 row, and optionally the schedule on a
+grid of fork heights and loads.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mastsway.parameters import TABLE_A2
+from mastsway.schedule import convexity_bound, fits, operating_points, residuals
+from mastsway.units import in_to_m, lb_to_kg, m_to_in
+
+
+def parse_numbers(text: str) -> list[float]:
+    """``"180,270,360"`` -> [180.0, 270.0, 360.0]; an argparse type."""
+    try:
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas"
+                                         ) from None
+
+
+def fit_table() -> str:
+    """Per height: k, m and the largest error of the minimax fit."""
+    lines = ["physical model, minimax fit per fork height: w_n^2 = k / (m + load)"]
+    for f in fits():
+        lines.append(f"  {m_to_in(f.fork_height):5.0f} in: k = {f.stiffness:9.0f} N/m, "
+                     f"m = {f.effective_mass:6.0f} kg, worst row {100 * f.max_error:5.2f}%")
+    bound, h = convexity_bound(True)
+    free, _ = convexity_bound(False)
+    lines.append(f"  lower bound for any law convex in the load ({m_to_in(h):.0f} in rows): "
+                 f"{100 * bound:.2f}% with the seed default exact, {100 * free:.2f}% without")
+    return "\n".join(lines)
+
+
+def residual_table() -> str:
+    """Residual of f_n at every Table A2 row: physical model and calibrated schedule."""
+    physical = residuals(calibrated=False)
+    calibrated = residuals(calibrated=True)
+    lines = ["residual of f_n at every Table A2 row (zeta is interpolated from the table):",
+             f"  {'row':<20} {'measured [Hz]':>13} {'physical':>9} {'calibrated':>11}"]
+    for p, (name, dp, _), (_, dc, _) in zip(TABLE_A2, physical, calibrated):
+        lines.append(f"  {name:<20} {p.natural_frequency:>13.4f} {100 * dp:>+8.2f}% "
+                     f"{100 * dc:>+10.1e}%")
+    worst = max(physical, key=lambda r: abs(r[1]))
+    lines.append(f"  worst row of the physical model: {worst[0]} ({100 * worst[1]:+.2f}%); "
+                 f"of the calibrated schedule: {100 * max(abs(r[1]) for r in calibrated):.1e}%")
+    return "\n".join(lines)
+
+
+def grid_table(heights_in, loads_lb) -> str:
+    """The calibrated schedule (f_n Hz / zeta) on a grid of heights (in) x loads (lb)."""
+    points = operating_points([in_to_m(h) for h in heights_in], [lb_to_kg(w) for w in loads_lb])
+    lines = ["calibrated schedule, f_n [Hz] / zeta:",
+             "  height \\ load " + "".join(f"{w:>16.0f} lb" for w in loads_lb)]
+    for i, h in enumerate(heights_in):
+        row = points[i * len(loads_lb):(i + 1) * len(loads_lb)]
+        lines.append(f"  {h:>10.0f} in " + "".join(
+            f"{p.natural_frequency:>11.4f} / {p.damping_ratio:.4f}" for p in row))
+    return "\n".join(lines)
+
+
+def report(heights_in=None, loads_lb=None) -> str:
+    """The whole report; the grid when both heights and loads are given."""
+    parts = [fit_table(), residual_table()]
+    if heights_in and loads_lb:
+        parts.append(grid_table(heights_in, loads_lb))
+    return "\n\n".join(parts)
+
