@@ -28,6 +28,15 @@ Examples
 ``python -m cosim identify record.csv [--tip-mass KG] [--json]``
     Natural frequency and damping ratio of a free-decay record by five
     methods (and k, c with the tip mass).
+``python -m cosim identify-benchmark``
+    Every identification method on noisy free decays of the plant FMU at
+    every Table A2 row: the worst errors at 30 dB and 10 dB.
+``python -m cosim schedule [--heights 180,270,360 --loads 0,1000,3000]``
+    The operating-point schedule: the physical fit per height, the residual
+    at every Table A2 row, and the calibrated schedule on a grid.
+``python -m cosim benchmark [--plant both] [--workers 2] --out results``
+    Every variant at seed_default and every Table A2 row: settling time,
+    residual sway and linear damping per condition; ``results/benchmark.csv``.
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -69,6 +78,10 @@ def _assignment(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"--set {text!r}: expected instance.parameter=number")
     return key, (int(number) if number.is_integer() and "." not in value and "e" not in value
                  else number)
+
+
+def _names(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -118,6 +131,19 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    bench_all = sub.add_parser("benchmark", help="every variant at every operating point")
+    bench_all.add_argument("--variants", type=_names, default=None, metavar="V,V,...",
+                           help="variants (default: all)")
+    bench_all.add_argument("--conditions", type=_names, default=None, metavar="SET,SET,...",
+                           help="parameter sets (default: seed_default and every Table A2 row)")
+    bench_all.add_argument("--plant", choices=["lumped", "continuous", "both"], default="lumped",
+                           help="plant FMU(s) (default: lumped)")
+    bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
+    bench_all.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
+                           help="folder of the FMUs")
     sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
                            "Table A2 row, optional grid")
     sched.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
@@ -237,7 +263,8 @@ def _analyze(args) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
@@ -285,10 +312,21 @@ def main(argv: list[str] | None = None) -> int:
             print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
                   "noise added; worst relative error over the 12 rows")
             print(benchmark_table(benchmark(args.build)))
+        elif args.command == "benchmark":
+            from .benchmark import cases, run_cases, table, write_csv
+            if args.workers < 1:
+                raise CosimError(f"--workers {args.workers}: must be at least 1")
+            plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
+                      "both": ["LumpedPlant", "ContinuousPlant"]}[args.plant]
+            todo = cases(args.variants, args.conditions, plants)
+            rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
+            print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
+            print(table(rows))
+            print(f"wrote {write_csv(rows, args.out / 'benchmark.csv')}")
         elif args.command == "schedule":
             from .schedule_report import report
             if (args.heights is None) != (args.loads is None):
-                raise CosimError("schedule: --heights and --loads go together")
+                parser.error("schedule: --heights and --loads go together")
             print(report(args.heights, args.loads))
         elif args.command == "continuous":
             from .plant_report import calibration_table, convergence_table

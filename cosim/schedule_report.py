@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import argparse
 
-from mastsway.parameters import TABLE_A2
-from mastsway.schedule import convexity_bound, fits, operating_points, residuals
+from mastsway.parameters import TABLE_A2, OperatingPoint, ParameterError
+from mastsway.schedule import (convexity_bound, fits, measured_load_range, operating_points,
+                               residuals)
 from mastsway.units import in_to_m, lb_to_kg, m_to_in
 
 
@@ -52,15 +53,38 @@ def residual_table() -> str:
     return "\n".join(lines)
 
 
+def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:
+    """The scheduled points of a grid given in inches and pounds (as Table A2).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--heights`` or ``--loads`` and the value outside 180-360 in
+        or 0-3000 lb.
+    """
+    for option, values, (lo, hi), unit in (("--heights", heights_in, (180.0, 360.0), "in"),
+                                           ("--loads", loads_lb, (0.0, 3000.0), "lb")):
+        for v in values:
+            if not lo <= v <= hi:
+                raise ParameterError(f"{option}: {v:g} {unit} is outside the schedule, "
+                                     f"{lo:g} to {hi:g} {unit} (Table A2)")
+    return operating_points([in_to_m(h) for h in heights_in], [lb_to_kg(w) for w in loads_lb])
+
+
 def grid_table(heights_in, loads_lb) -> str:
     """The calibrated schedule (f_n Hz / zeta) on a grid of heights (in) x loads (lb)."""
-    points = operating_points([in_to_m(h) for h in heights_in], [lb_to_kg(w) for w in loads_lb])
-    lines = ["calibrated schedule, f_n [Hz] / zeta:",
-             "  height \\ load " + "".join(f"{w:>16.0f} lb" for w in loads_lb)]
+    points = grid_points(heights_in, loads_lb)
+    width = 18
+    lines = ["calibrated schedule, f_n [Hz] / zeta (* extrapolated: load above the "
+             "measured ones at that height):",
+             f"  {'height / load':<14}" + "".join(f"{f'{w:g} lb':>{width}}" for w in loads_lb)]
     for i, h in enumerate(heights_in):
         row = points[i * len(loads_lb):(i + 1) * len(loads_lb)]
-        lines.append(f"  {h:>10.0f} in " + "".join(
-            f"{p.natural_frequency:>11.4f} / {p.damping_ratio:.4f}" for p in row))
+        cells = []
+        for p in row:
+            mark = "*" if p.load > measured_load_range(p.fork_height)[1] + 1e-9 else " "
+            cells.append(f"{p.natural_frequency:.4f} / {p.damping_ratio:.4f}{mark}")
+        lines.append((f"  {f'{h:g} in':<14}" + "".join(f"{c:>{width}}" for c in cells)).rstrip())
     return "\n".join(lines)
 
 

@@ -51,12 +51,11 @@ from lxml import etree
 from mastsway.configure import parameter_sets
 from mastsway.interfaces import UNITS
 from mastsway.parameters import OperatingPoint, ParameterError
-from mastsway.schedule import operating_points, table_a2_points
-from mastsway.units import in_to_m, lb_to_kg
+from mastsway.schedule import table_a2_points
 
 from .fmu import CosimError
 from .master import ComponentSpec, Connection, System, cosimulate
-from .schedule_report import parse_numbers
+from .schedule_report import grid_points, parse_numbers
 from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
 
 NS = {
@@ -537,8 +536,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         points = None
         if args.heights is not None:
-            points = table_a2_points() + operating_points(
-                [in_to_m(h) for h in args.heights], [lb_to_kg(w) for w in args.loads])
+            points = table_a2_points() + grid_points(args.heights, args.loads)
         for path in write_all(args.build, points):
             print(f"wrote {path}")
     except (CosimError, ParameterError) as error:

@@ -19,8 +19,8 @@ from scipy.optimize import minimize_scalar
 from cosim.fmu import CosimError, FmuComponent
 from mastsway.configure import parameter_sets
 from mastsway.parameters import SEED_DEFAULT_CONDITION, TABLE_A2, ParameterError
-from mastsway.schedule import (convexity_bound, fits, operating_point, operating_points,
-                               residuals, table_a2_points)
+from mastsway.schedule import (convexity_bound, fits, measured_load_range, operating_point,
+                               operating_points, residuals, table_a2_points)
 from mastsway.units import in_to_m, lb_to_kg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,8 +63,26 @@ def test_no_convex_law_meets_2_percent_at_360_in():
     assert exact == pytest.approx((f2 - (f1 + f3) / 2) / (f2 + f1 / 2), rel=1e-12)
     assert free == pytest.approx((f2 - (f1 + f3) / 2) / (f2 + (f1 + f3) / 2), rel=1e-12)
     assert exact > 0.029 and free > 0.022  # both above the 2 % target
-    # and the fit respects the bound (it is a k / (m + L) law)
     assert fits()[-1].max_error >= exact
+
+
+def test_no_k_over_m_plus_load_law_beats_the_bound():
+    # Independent of the formula: search every k / (m + L) law at 360 in
+    # (both parameters free) from many starts; none is better than the bound.
+    from scipy.optimize import minimize
+
+    rows = [p for p in TABLE_A2 if p.fork_height == SEED_DEFAULT_CONDITION.fork_height]
+
+    def worst(x):
+        k, m = math.exp(x[0]), math.exp(x[1])
+        return max(abs(math.sqrt(k / (m + p.load)) / (2 * math.pi) / p.natural_frequency - 1)
+                   for p in rows)
+
+    best = min(minimize(worst, [math.log(k0), math.log(m0)], method="Nelder-Mead",
+                        options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000}).fun
+               for k0 in (1e4, 5e4, 2e5) for m0 in (10.0, 1e3, 1e4, 1e5))
+    assert best >= convexity_bound(seed_default_exact=False)[0]
+    assert best > 0.02
 
 
 def test_the_fit_at_360_in_is_the_best_k_over_m_plus_load():
@@ -89,22 +107,47 @@ def test_fitted_parameters_are_physical():
         assert f.stiffness > 0 and f.effective_mass >= 0
 
 
-def test_between_the_rows_the_schedule_is_smooth_and_physical():
-    heights = np.linspace(in_to_m(180), in_to_m(360), 41)
-    for load in (0.0, 340.0, 1360.0):
-        fs = np.array([operating_point(h, load)[0] for h in heights])
-        assert np.all(np.diff(fs) < 0)  # a longer mast sways slower, at every load
-        assert np.all(np.abs(np.diff(fs)) < 0.1)  # no jumps (steps of 4.5 in)
-    # the physical model: more load, lower frequency, everywhere
-    for h in heights:
-        f = [operating_point(h, L, calibrated=False)[0] for L in (0.0, 700.0, 1360.0)]
-        assert f[0] > f[1] > f[2]
+def _largest_step(values) -> float:
+    return float(np.max(np.abs(np.diff(values))))
+
+
+@pytest.mark.parametrize("load_lb", [0.0, 750.0, 1500.0, 2250.0, 3000.0])
+def test_the_schedule_is_continuous_in_height(load_lb):
+    # Continuous (Lipschitz): halving the grid step halves the largest step
+    # between neighbours; a jump would not shrink. And a longer mast sways slower.
+    load = lb_to_kg(load_lb)
+    for column in (0, 1):  # f_n, zeta
+        coarse, fine = (_largest_step([operating_point(in_to_m(h), load)[column]
+                                       for h in np.arange(180.0, 360.0 + d / 2, d)])
+                        for d in (1.0, 0.5))
+        assert fine < 0.6 * coarse
+    f = [operating_point(in_to_m(h), load)[0] for h in np.arange(180.0, 360.5, 1.0)]
+    assert np.all(np.diff(f) < 0)
+
+
+@pytest.mark.parametrize("height_in", [180.0, 210.0, 240.0, 270.0, 300.0, 330.0, 360.0])
+def test_the_schedule_is_continuous_in_load(height_in):
+    # the same across the measured loads and beyond the last one (1500 lb at 300, 360 in)
+    for column in (0, 1):
+        coarse, fine = (_largest_step([operating_point(in_to_m(height_in), lb_to_kg(w))[column]
+                                       for w in np.arange(0.0, 3000.0 + d / 2, d)])
+                        for d in (20.0, 10.0))
+        assert fine < 0.6 * coarse
+
+
+def test_beyond_the_measured_loads_is_marked_as_extrapolated():
+    assert measured_load_range(in_to_m(180.0)) == (0.0, pytest.approx(lb_to_kg(3000.0)))
+    assert measured_load_range(in_to_m(300.0)) == (0.0, pytest.approx(lb_to_kg(1500.0)))
+    # between 240 in (to 3000 lb) and 300 in (to 1500 lb): the smaller range
+    assert measured_load_range(in_to_m(270.0)) == (0.0, pytest.approx(lb_to_kg(1500.0)))
 
 
 def test_grid_points_are_named_and_scheduled():
-    points = operating_points([in_to_m(270.0)], [lb_to_kg(0.0), lb_to_kg(1000.0)])
-    assert [p.name for p in points] == ["h270in_load0lb", "h270in_load1000lb"]
-    assert points[1].natural_frequency == operating_point(in_to_m(270.0), lb_to_kg(1000.0))[0]
+    points = operating_points([in_to_m(270.0), in_to_m(300.0)], [0.0, lb_to_kg(750.0)])
+    assert [p.name for p in points] == ["h270in_load0lb", "h270in_load750lb",
+                                        "h300in_load0lb", "h300in_load750lb"]
+    assert points[3].natural_frequency == pytest.approx(0.8582, rel=1e-12)  # Table A2 row
+    assert points[3].damping_ratio == pytest.approx(0.0287, rel=1e-12)
 
 
 def test_parameter_sets_follow_the_schedule_on_a_grid():
@@ -135,21 +178,27 @@ def test_consumers_take_their_conditions_from_the_schedule():
     # One source: outside the table's own module, the schedule and the
     # schedule's report (which compares against the measurements), no code in
     # the packages reads TABLE_A2 directly (tests may, as the reference).
-    allowed = {"parameters.py", "schedule.py", "schedule_report.py"}
-    offenders = []
+    allowed = {"fmu_src/mastsway/parameters.py", "fmu_src/mastsway/schedule.py",
+               "cosim/schedule_report.py"}
+    scanned, offenders = [], []
     for folder in (ROOT / "fmu_src", ROOT / "cosim"):
         for path in folder.rglob("*.py"):
-            if path.name not in allowed and re.search(r"\bTABLE_A2\b", path.read_text()):
-                offenders.append(str(path.relative_to(ROOT)))
+            name = path.relative_to(ROOT).as_posix()
+            scanned.append(name)
+            if name not in allowed and re.search(r"\bTABLE_A2\b", path.read_text()):
+                offenders.append(name)
+    assert allowed <= set(scanned) and len(scanned) > 30
     assert offenders == []
 
 
 @pytest.mark.parametrize("h,load,name", [(4.0, 0.0, "fork_height"), (9.5, 0.0, "fork_height"),
                                          (6.0, -1.0, "payload_mass"),
                                          (6.0, 2000.0, "payload_mass"),
-                                         (float("nan"), 0.0, "fork_height")])
+                                         (float("nan"), 0.0, "fork_height"),
+                                         ("6", 0.0, "fork_height"),
+                                         (np.float64(4.0), 0.0, "fork_height = 4.0 m")])
 def test_outside_the_table_is_refused(h, load, name):
-    with pytest.raises(ParameterError, match=rf"^{name} = "):
+    with pytest.raises(ParameterError, match=rf"^{name}"):
         operating_point(h, load)
 
 

@@ -131,17 +131,24 @@ def test_an_archive_with_a_grid_of_scheduled_sets(build_dir, tmp_path):
             f"parameters/dashpot/{set_name}/plant.ssv")))
 
 
-@pytest.mark.parametrize("argv,code", [(["--heights", "100", "--loads", "0"], 1),
-                                       (["--heights", "270"], 2),
-                                       (["--heights", "2x0", "--loads", "0"], 2)])
-def test_grid_arguments_outside_the_schedule_are_refused(argv, code, tmp_path, capsys):
+@pytest.mark.parametrize("argv,code,message", [
+    (["--heights", "100", "--loads", "0"], 1, "--heights: 100 in is outside"),
+    (["--heights", "270", "--loads", "3001"], 1, "--loads: 3001 lb is outside"),
+    (["--heights", "270"], 2, "--heights and --loads go together"),
+    (["--heights", "2x0", "--loads", "0"], 2, "'2x0': expected numbers")])
+def test_grid_arguments_outside_the_schedule_are_refused(argv, code, message, build_dir,
+                                                        tmp_path, capsys):
+    # With the real FMUs, so that only the grid can be what is refused.
+    build = tmp_path / "build"
+    shutil.copytree(build_dir, build)
+    before = sorted(build.iterdir())
     try:
-        result = main(["--build", str(tmp_path)] + argv)
+        result = main(["--build", str(build)] + argv)
     except SystemExit as stop:  # argparse's usage errors
         result = stop.code
     assert result == code
-    assert capsys.readouterr().err.strip()
-    assert not list(tmp_path.glob("*.ssp"))
+    assert message in capsys.readouterr().err
+    assert sorted(build.iterdir()) == before  # nothing written
 
 
 def test_ssp_run_equals_the_variant_run(archives, build_dir):

@@ -77,12 +77,15 @@ def enum_from_value(enum_type, name: str, value):
 
 def _check(name, value, unit, condition, requirement) -> float:
     try:
+        if isinstance(value, (str, bytes)):  # float("6") would pass a text silently
+            raise TypeError
         v = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} = {value!r}: must be {requirement}") from None
     if not math.isfinite(v) or not condition(v):
         suffix = f" {unit}" if unit and unit != "1" else ""
-        raise ParameterError(f"{name} = {value!r}{suffix}: must be {requirement}")
+        # the float, so that a numpy scalar reads 4.0, not np.float64(4.0)
+        raise ParameterError(f"{name} = {v!r}{suffix}: must be {requirement}")
     return v
 
 

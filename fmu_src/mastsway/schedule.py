@@ -29,8 +29,9 @@ f(L2) <= (1 - lam) f(L1) + lam f(L3), lam = (L2 - L1)/(L3 - L1). Table A2's
 360 in rows (0.616, 0.626, 0.5812 Hz at 0, 750, 1500 lb) lie far above their
 chord, so every such law misses one of them by at least
 :func:`convexity_bound`: 2.93 % with the seed default exact (2.24 % even
-if it may move). The fitted 360 in effective mass (3.5 t, more than twice
-the loaded tip) says the same: the measured frequency barely falls with load.
+if it may move); the minimax fit reaches 3.13 %. The fitted 360 in effective
+mass (3.5 t, 4.8 times the unloaded tip mass) says the same: the measured
+frequency barely falls with load.
 
 Calibrated schedule (the default)
 ---------------------------------
@@ -41,8 +42,11 @@ reproduces every Table A2 row (to rounding), keeps the physical trend between
 the rows, and is what the plant FMU follows with ``mast_parameter_source = 2``.
 The damping ratio is interpolated the same way from the table (no model).
 
-Valid for 180 in <= h <= 360 in and 0 <= L <= 3000 lb; outside, every
-function raises :class:`~mastsway.parameters.ParameterError`.
+Defined for 180 in <= h <= 360 in and 0 <= L <= 3000 lb; outside, every
+function raises :class:`~mastsway.parameters.ParameterError`. Table A2
+measured 0-1500 lb at 300 and 360 in: above 1500 lb there the frequency is
+the physical model's extrapolation (correction and zeta held at their
+1500 lb values), see :func:`measured_load_range`.
 
 Examples
 --------
@@ -56,6 +60,7 @@ Examples
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -64,7 +69,7 @@ import numpy as np
 
 from .parameters import (SEED_DEFAULT_CONDITION, TABLE_A2, OperatingPoint, ParameterError,
                          check_finite)
-from .units import in_to_m, lb_to_kg
+from .units import in_to_m, kg_to_lb, lb_to_kg, m_to_in
 
 #: Range of the schedule, as Table A2 measured it: fork height (m), load (kg).
 HEIGHT_RANGE = (in_to_m(180.0), in_to_m(360.0))
@@ -101,9 +106,11 @@ class HeightFit:
     corrections: tuple[float, ...]
     damping_ratios: tuple[float, ...]
 
-    def frequency(self, load: float) -> float:
-        """f_n of the physical model at this height, Hz."""
-        return math.sqrt(self.stiffness / (self.effective_mass + load)) / (2 * math.pi)
+
+
+def _frequency(stiffness: float, effective_mass: float, load: float) -> float:
+    """f_n = sqrt(k / (m + L)) / 2 pi, Hz."""
+    return math.sqrt(stiffness / (effective_mass + load)) / (2 * math.pi)
 
 
 def _rows_by_height() -> dict[float, list[OperatingPoint]]:
@@ -140,7 +147,10 @@ def _minimax_fit(rows: list[OperatingPoint], exact: int | None) -> tuple[float, 
     best = _feasible(w2, loads, hi, exact)
     if best is None:
         raise ParameterError("no k / (m + L) law fits the rows within 50 %")
-    for _ in range(50):  # bisection to 0.5 * 2^-50 of relative error
+    # Bisection: 30 halvings of 0.5 reach 5e-10, below what the LP solver's
+    # feasibility tolerance (about 1e-8) resolves; the error reported below is
+    # recomputed from the fitted law, not taken from the bisection.
+    for _ in range(30):
         mid = 0.5 * (lo + hi)
         x = _feasible(w2, loads, mid, exact)
         if x is None:
@@ -149,8 +159,7 @@ def _minimax_fit(rows: list[OperatingPoint], exact: int | None) -> tuple[float, 
             hi, best = mid, x
     a, b = best
     k, m = 1.0 / b, a / b
-    f = np.sqrt(k / (m + loads)) / (2 * math.pi)
-    error = float(np.max(np.abs(f / [p.natural_frequency for p in rows] - 1.0)))
+    error = max(abs(_frequency(k, m, p.load) / p.natural_frequency - 1.0) for p in rows)
     return k, m, error
 
 
@@ -161,7 +170,7 @@ def fits() -> tuple[HeightFit, ...]:
     for h, rows in _rows_by_height().items():
         exact = rows.index(SEED_DEFAULT_CONDITION) if SEED_DEFAULT_CONDITION in rows else None
         k, m, error = _minimax_fit(rows, exact)
-        model = [math.sqrt(k / (m + p.load)) / (2 * math.pi) for p in rows]
+        model = [_frequency(k, m, p.load) for p in rows]
         out.append(HeightFit(h, k, m, error, tuple(p.load for p in rows),
                              tuple(p.natural_frequency / f for p, f in zip(rows, model)),
                              tuple(p.damping_ratio for p in rows)))
@@ -169,45 +178,73 @@ def fits() -> tuple[HeightFit, ...]:
 
 
 def convexity_bound(seed_default_exact: bool = True) -> tuple[float, float]:
-    """Least possible worst-row error of any law with f_n convex in the load.
+    r"""Least possible worst-row error of any law with f_n convex in the load.
 
     For three rows at one height with loads L1 < L2 < L3 and measured
-    frequencies f1, f2, f3, convexity gives f(L2) <= (1 - lam) f(L1) + lam f(L3).
-    Allowing every row a relative error e (f2 too high by e, the others too
-    low by e), the smallest e that satisfies it is
+    frequencies f1, f2, f3, a convex law satisfies
+    f(L2) <= (1 - lam) f(L1) + lam f(L3), lam = (L2 - L1)/(L3 - L1). When the
+    measured f2 lies above that chord, the law is best placed with every row
+    off by the same relative error e: e below f2, e above f1 and f3. The
+    smallest such e is
 
-    .. math:: e = \\frac{f_2 - (1-\\lambda) f_1 - \\lambda f_3}
-                         {f_2 + (1-\\lambda) f_1 + \\lambda f_3 s},
+    .. math:: e = \frac{f_2 - (1-\lambda) f_1 - \lambda f_3}
+                         {s_2 f_2 + s_1 (1-\lambda) f_1 + s_3 \lambda f_3},
 
-    with s = 0 when row 3 is the seed default held exact, s = 1 otherwise.
-    Every k / (m + L) law is convex in L, so none does better.
+    with s_i = 0 for the row held exact (the seed default, when
+    ``seed_default_exact``) and 1 otherwise. Every k / (m + L) law is convex
+    in L, so none does better than the largest e.
 
     Returns
     -------
     (bound, fork height m)
         The largest bound over all heights and consecutive row triples.
+
+    Raises
+    ------
+    ParameterError
+        If no height has three rows.
     """
-    worst = (0.0, float("nan"))
+    worst: tuple[float, float] | None = None
     for h, rows in _rows_by_height().items():
-        for p1, p2, p3 in zip(rows, rows[1:], rows[2:]):
+        for triple in zip(rows, rows[1:], rows[2:]):
+            p1, p2, p3 = triple
             lam = (p2.load - p1.load) / (p3.load - p1.load)
-            f1, f2, f3 = p1.natural_frequency, p2.natural_frequency, p3.natural_frequency
-            s = 0.0 if (seed_default_exact and p3 == SEED_DEFAULT_CONDITION) else 1.0
-            e = (f2 - (1 - lam) * f1 - lam * f3) / (f2 + (1 - lam) * f1 + lam * f3 * s)
-            worst = max(worst, (e, h))
+            s1, s2, s3 = (0.0 if seed_default_exact and p == SEED_DEFAULT_CONDITION else 1.0
+                          for p in triple)
+            f1, f2, f3 = (p.natural_frequency for p in triple)
+            e = (f2 - (1 - lam) * f1 - lam * f3) / (s2 * f2 + s1 * (1 - lam) * f1
+                                                    + s3 * lam * f3)
+            worst = max(worst or (e, h), (e, h))
+    if worst is None:
+        raise ParameterError("convexity bound: no fork height has three rows in Table A2")
     return worst
+
+
+def measured_load_range(fork_height: float) -> tuple[float, float]:
+    """(lowest, highest) load measured at the heights around ``fork_height``, kg.
+
+    Outside it, the schedule extrapolates the physical model in load.
+    """
+    h, _ = _check_range(fork_height, 0.0)
+    heights = [f.fork_height for f in fits()]
+    i = bisect_left(heights, h)
+    exact = i < len(heights) and heights[i] == h
+    near = fits()[i:i + 1] if exact else fits()[max(i - 1, 0):i + 1]
+    return max(f.loads[0] for f in near), min(f.loads[-1] for f in near)
 
 
 def _check_range(fork_height: float, load: float) -> tuple[float, float]:
     h = check_finite("fork_height", fork_height, "m")
     L = check_finite("payload_mass", load, "kg")
     lo, hi = HEIGHT_RANGE
-    if not (lo - 1e-9 <= h <= hi + 1e-9):
-        raise ParameterError(f"fork_height = {fork_height!r} m: the schedule covers "
-                             f"{lo:.3f} to {hi:.3f} m (180 to 360 in, Table A2)")
-    if not (LOAD_RANGE[0] - 1e-9 <= L <= LOAD_RANGE[1] + 1e-9):
-        raise ParameterError(f"payload_mass = {load!r} kg: the schedule covers 0 to "
-                             f"{LOAD_RANGE[1]:.1f} kg (0 to 3000 lb, Table A2)")
+    # relative tolerance: a value converted from inches or pounds may round
+    if not (lo * (1 - 1e-12) <= h <= hi * (1 + 1e-12)):
+        raise ParameterError(f"fork_height = {h!r} m ({m_to_in(h):.10g} in): the schedule "
+                             f"covers {lo:.4f} to {hi:.4f} m (180 to 360 in, Table A2)")
+    if not (LOAD_RANGE[0] <= L <= LOAD_RANGE[1] * (1 + 1e-12)):
+        raise ParameterError(f"payload_mass = {L!r} kg ({kg_to_lb(L):.10g} lb): the "
+                             f"schedule covers 0 to {LOAD_RANGE[1]:.2f} kg (0 to 3000 lb, "
+                             "Table A2)")
     return h, L
 
 
@@ -237,7 +274,7 @@ def operating_point(fork_height: float, load: float,
     h, L = _check_range(fork_height, load)
     k = _across_heights(h, (f.stiffness for f in fits()))
     m = _across_heights(h, (f.effective_mass for f in fits()))
-    f_n = math.sqrt(k / (m + L)) / (2 * math.pi)
+    f_n = _frequency(k, m, L)
     if calibrated:
         f_n *= _across_heights(h, (float(np.interp(L, f.loads, f.corrections))
                                    for f in fits()))
