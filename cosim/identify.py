@@ -88,16 +88,20 @@ def as_json(report: dict) -> str:
     return json.dumps(report, indent=2)
 
 
-def free_decay(build_dir: Path, point, step: float = 1e-2, stop: float = 30.0):
-    """A free decay of the plant FMU at a Table A2 row (clamped base, 5 cm release)."""
+def free_decay(build_dir: Path, point, step: float = 1e-2, stop: float = 30.0,
+               signal: str = "deflection"):
+    """A free decay of the plant FMU at an operating point (clamped base, 5 cm release).
+
+    ``signal``: the plant output recorded (``deflection``, ``tip_acceleration``, ...).
+    """
     from .master import ComponentSpec, System, cosimulate
 
     system = System((ComponentSpec("plant", Path(build_dir) / "LumpedPlant.fmu",
                                    {"drive_mode": 1, "natural_frequency": point.natural_frequency,
                                     "damping_ratio": point.damping_ratio,
                                     "payload_mass": point.load, "initial_deflection": 0.05}),))
-    result = cosimulate(system, step, stop, record=["plant.deflection"])
-    return result.time, result["plant.deflection"]
+    result = cosimulate(system, step, stop, record=[f"plant.{signal}"])
+    return result.time, result[f"plant.{signal}"]
 
 
 def with_noise(signal: np.ndarray, snr_db: float, rng: np.random.Generator) -> np.ndarray:

@@ -104,6 +104,20 @@ def test_command_line_table_and_json(build_dir, tmp_path):
     assert report["methods"][RECOMMENDED]["natural_frequency"] == pytest.approx(0.5812, rel=5e-3)
 
 
+def test_a_tip_acceleration_record_is_identified_the_same(build_dir, tmp_path):
+    # The issue allows a record of the tip acceleration instead of the deflection:
+    # on a clamped base it is the same damped sinusoid (times -w^2, phase shifted).
+    t, a = free_decay(build_dir, SEED_DEFAULT_CONDITION, signal="tip_acceleration")
+    record = tmp_path / "accel.csv"
+    record.write_text("time [s],plant.tip_acceleration [m/s2]\n"
+                      + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in zip(t, a)))
+    report = json.loads(run_cli("identify", str(record), "--json").stdout)
+    assert report["column"] == "plant.tip_acceleration"
+    best = report["methods"][RECOMMENDED]
+    assert best["natural_frequency"] == pytest.approx(0.5812, rel=1e-5)  # Table A2
+    assert best["damping_ratio"] == pytest.approx(0.0239, rel=1e-4)
+
+
 @pytest.mark.parametrize("content,message", [
     ("time\n1\n2\n", "at least two columns"),
     ("time,deflection\n0,0.1\n0.01,abc\n", "line 3: not a number"),
