@@ -119,8 +119,6 @@ def test_plant_refuses_invalid_parameters(instances, name, value):
         plant.initialize(0.0, None, {"mast_parameter_source": 1, name: value})
 
 
-@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
-                            "ignore:invalid value encountered:RuntimeWarning")
 def test_degenerate_plant_is_refused(instances):
     # Found by the property test: a tip mass of 2e-237 kg is a valid number, but its
     # discrete-time map overflows. The step is refused with a message; no NaN comes out.
@@ -128,7 +126,8 @@ def test_degenerate_plant_is_refused(instances):
     plant.reset()
     plant.initialize(0.0, None, {"tractor_mass": 100.0, "payload_mass": 2.3e-237,
                                  "carriage_mass": 0.0, "mast_mass": 0.0})
-    with pytest.raises(CosimError, match="plant state became non-finite"):
+    with pytest.raises(CosimError, match="step_size = 0.0001 s: the exact discrete map "
+                                         "overflows"):
         plant.do_step(0.0, 1e-4)
     assert np.isfinite(plant.get("deflection"))
 

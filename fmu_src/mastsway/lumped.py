@@ -52,7 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .parameters import TruckParameters, check_nonnegative, check_positive, enum_from_value
+from .parameters import (ParameterError, TruckParameters, check_nonnegative, check_positive,
+                         enum_from_value)
 from .stiffness import identified_damping, identified_stiffness
 
 
@@ -235,7 +236,7 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, step_size: float) -> tuple[np.n
     block = np.zeros((n + m, n + m))
     block[:n, :n] = A * h
     block[:n, n:] = B * h
-    exp_block = scipy.linalg.expm(block)
+    exp_block = _expm(block, h)
     return exp_block[:n, :n], exp_block[:n, n:]
 
 
@@ -258,8 +259,23 @@ def foh_discretize(A: np.ndarray, B: np.ndarray, step_size: float
     block[:n, :n] = A * h
     block[:n, n:n + m] = B * h
     block[n:n + m, n + m:] = np.eye(m) * h
-    e = scipy.linalg.expm(block)
+    e = _expm(block, h)
     return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
+
+
+def _expm(block: np.ndarray, h: float) -> np.ndarray:
+    """expm(block), or ParameterError if it overflows (parameters far outside physics)."""
+    if not np.all(np.isfinite(block)):
+        raise ParameterError(f"step_size = {h!r} s: the model's matrices are not finite "
+                             "(a parameter far outside the physical range)")
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        e = scipy.linalg.expm(block)
+    if not np.all(np.isfinite(e)):
+        raise ParameterError(f"step_size = {h!r} s: the exact discrete map overflows "
+                             f"(largest entry of the step's matrix: "
+                             f"{float(np.max(np.abs(block))):.3g}); "
+                             "a parameter is far outside the physical range")
+    return e
 
 
 class ZohPropagator:
