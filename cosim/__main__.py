@@ -262,118 +262,144 @@ def _analyze(args) -> dict:
     return report
 
 
+def _list(args) -> None:
+    if args.ssp is not None:
+        from .ssp import describe
+        print(describe(args.ssp))
+        return
+    for name in variant_names():
+        v = load_variant(name)
+        parts = ", ".join(f"{n} ({m})" for n, m, _ in v.components)
+        print(f"{name:<12} {v.description}\n{'':<12} components: {parts}")
+
+
+def _run(args) -> None:
+    if args.ssp is not None:
+        from .ssp import run_ssp
+        if args.set or args.drive_mode is not None:
+            raise CosimError("--set and --drive-mode apply to --variant runs; an SSP "
+                             "archive takes its values from --parameters")
+        run = run_ssp(args.ssp, args.system, args.parameters, args.step, args.stop,
+                      not args.zero_order_hold, args.algorithm)
+        manoeuvre = load_variant("open_loop").manoeuvre()
+    else:
+        variant = load_variant(args.variant).with_plant(args.plant)
+        run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
+                          input_extrapolation=not args.zero_order_hold,
+                          algorithm=args.algorithm)
+        manoeuvre = variant.manoeuvre(_overrides(args))
+    csv_path, png_path = _write(run, args.out, manoeuvre)
+    if args.json:
+        print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
+                          "stop_time": float(run.result.time[-1]),
+                          **run.metrics.as_dict()}, indent=2))
+    else:
+        print(metrics_table([run]))
+        print(f"wrote {csv_path} and {png_path}")
+
+
+def _identify(args) -> None:
+    from .identify import as_json, run, table
+    report = run(args.record, args.tip_mass, args.column)
+    print(as_json(report) if args.json else table(report))
+
+
+def _identify_benchmark(args) -> None:
+    from .identify import benchmark, benchmark_table
+    print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
+          "noise added; worst relative error over the 12 rows")
+    print(benchmark_table(benchmark(args.build)))
+
+
+def _benchmark(args) -> None:
+    from .benchmark import cases, run_cases, table, write_csv
+    if args.workers < 1:
+        raise CosimError(f"--workers {args.workers}: must be at least 1")
+    plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
+              "both": ["LumpedPlant", "ContinuousPlant"]}[args.plant]
+    todo = cases(args.variants, args.conditions, plants)
+    rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
+    print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
+    print(table(rows))
+    print(f"wrote {write_csv(rows, args.out / 'benchmark.csv')}")
+
+
+def _schedule(args) -> None:
+    from .schedule_report import report
+    print(report(args.heights, args.loads))
+
+
+def _continuous(args) -> None:
+    from .plant_report import calibration_table, convergence_table
+    print(calibration_table())
+    print()
+    print(convergence_table())
+
+
+def _compare_plants(args) -> None:
+    from .plant_report import compare_plants
+    table, png = compare_plants(args.out, args.step, args.stop, args.build)
+    print(table)
+    print(f"wrote {png}")
+
+
+def _analyze_command(args) -> None:
+    report = _analyze(args)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return
+    for name, entry in report["variants"].items():
+        line = f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}"
+        if "peak_stroke" in entry:
+            line += (f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
+                     f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
+                     "per metre of stroke")
+        print(line)
+    best = report["dashpot_best_gain"]
+    print(f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
+          f"{best['gain']:.0f} N s/m gives sway damping ratio "
+          f"{best['sway_damping_ratio']:.3f}")
+    print("wrote " + " and ".join(report["root_locus"]))
+
+
+def _demo(args) -> None:
+    from .analysis import linear_variant
+    overrides = _overrides(args)
+    runs = [run_variant(name, args.step, args.stop, args.build, overrides)
+            for name in ("open_loop", "dashpot", "pma_passive", "pma_active")]
+    damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
+    for run in runs:
+        run.result.to_csv(args.out / f"{run.name}.csv")
+    manoeuvre = load_variant("open_loop").manoeuvre(overrides)
+    png = plot_deflection(runs, args.out / "deflection.png",
+                          title="Seed manoeuvre: mast deflection of every variant",
+                          manoeuvre=manoeuvre)
+    print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
+          f"{manoeuvre.braking_end:g} s), step {args.step:g} s, {args.stop:g} s; "
+          f"residual = max |y| after {manoeuvre.braking_end:g} s; settling to 5% of "
+          f"the peak, counted from {manoeuvre.braking_end:g} s")
+    print(metrics_table(runs, damping))
+    print(f"wrote {', '.join(str(args.out / f'{r.name}.csv') for r in runs)} and {png}")
+
+
+#: Sub-command -> the function that carries it out (each prints its own report).
+COMMANDS = {"list": _list, "run": _run, "demo": _demo, "analyze": _analyze_command,
+            "identify": _identify, "identify-benchmark": _identify_benchmark,
+            "benchmark": _benchmark, "schedule": _schedule, "continuous": _continuous,
+            "compare-plants": _compare_plants, "convergence": _convergence}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one sub-command; 0 on success, 1 with one line on stderr on an error."""
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "schedule" and (args.heights is None) != (args.loads is None):
+        parser.error("schedule: --heights and --loads go together")
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
     try:
-        if args.command == "list":
-            if args.ssp is not None:
-                from .ssp import describe
-                print(describe(args.ssp))
-                return 0
-            for name in variant_names():
-                v = load_variant(name)
-                parts = ", ".join(f"{n} ({m})" for n, m, _ in v.components)
-                print(f"{name:<12} {v.description}\n{'':<12} components: {parts}")
-        elif args.command == "run":
-            if args.ssp is not None:
-                from .ssp import run_ssp
-                if args.set or args.drive_mode is not None:
-                    raise CosimError("--set and --drive-mode apply to --variant runs; an SSP "
-                                     "archive takes its values from --parameters")
-                run = run_ssp(args.ssp, args.system, args.parameters, args.step, args.stop,
-                              not args.zero_order_hold, args.algorithm)
-                manoeuvre = load_variant("open_loop").manoeuvre()
-            else:
-                variant = load_variant(args.variant).with_plant(args.plant)
-                run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
-                                  input_extrapolation=not args.zero_order_hold,
-                                  algorithm=args.algorithm)
-                manoeuvre = variant.manoeuvre(_overrides(args))
-            csv_path, png_path = _write(run, args.out, manoeuvre)
-            if args.json:
-                print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
-                                  "stop_time": float(run.result.time[-1]),
-                                  **run.metrics.as_dict()}, indent=2))
-            else:
-                print(metrics_table([run]))
-                print(f"wrote {csv_path} and {png_path}")
-        elif args.command == "convergence":
-            _convergence(args)
-        elif args.command == "identify":
-            from .identify import as_json, run, table
-            report = run(args.record, args.tip_mass, args.column)
-            print(as_json(report) if args.json else table(report))
-        elif args.command == "identify-benchmark":
-            from .identify import benchmark, benchmark_table
-            print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
-                  "noise added; worst relative error over the 12 rows")
-            print(benchmark_table(benchmark(args.build)))
-        elif args.command == "benchmark":
-            from .benchmark import cases, run_cases, table, write_csv
-            if args.workers < 1:
-                raise CosimError(f"--workers {args.workers}: must be at least 1")
-            plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
-                      "both": ["LumpedPlant", "ContinuousPlant"]}[args.plant]
-            todo = cases(args.variants, args.conditions, plants)
-            rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
-            print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
-            print(table(rows))
-            print(f"wrote {write_csv(rows, args.out / 'benchmark.csv')}")
-        elif args.command == "schedule":
-            from .schedule_report import report
-            if (args.heights is None) != (args.loads is None):
-                parser.error("schedule: --heights and --loads go together")
-            print(report(args.heights, args.loads))
-        elif args.command == "continuous":
-            from .plant_report import calibration_table, convergence_table
-            print(calibration_table())
-            print()
-            print(convergence_table())
-        elif args.command == "compare-plants":
-            from .plant_report import compare_plants
-            table, png = compare_plants(args.out, args.step, args.stop, args.build)
-            print(table)
-            print(f"wrote {png}")
-        elif args.command == "analyze":
-            report = _analyze(args)
-            if args.json:
-                print(json.dumps(report, indent=2))
-            else:
-                for name, entry in report["variants"].items():
-                    line = f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}"
-                    if "peak_stroke" in entry:
-                        line += (f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
-                                 f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
-                                 "per metre of stroke")
-                    print(line)
-                best = report["dashpot_best_gain"]
-                print(f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
-                      f"{best['gain']:.0f} N s/m gives sway damping ratio "
-                      f"{best['sway_damping_ratio']:.3f}")
-                print("wrote " + " and ".join(report["root_locus"]))
-        else:
-            from .analysis import linear_variant
-            overrides = _overrides(args)
-            runs = [run_variant(name, args.step, args.stop, args.build, overrides)
-                    for name in ("open_loop", "dashpot", "pma_passive", "pma_active")]
-            damping = {run.name: linear_variant(run.name, overrides).sway_damping()
-                       for run in runs}
-            for run in runs:
-                run.result.to_csv(args.out / f"{run.name}.csv")
-            manoeuvre = load_variant("open_loop").manoeuvre(overrides)
-            png = plot_deflection(runs, args.out / "deflection.png",
-                                  title="Seed manoeuvre: mast deflection of every variant",
-                                  manoeuvre=manoeuvre)
-            print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
-                  f"{manoeuvre.braking_end:g} s), step {args.step:g} s, {args.stop:g} s; "
-                  f"residual = max |y| after {manoeuvre.braking_end:g} s; settling to 5% of "
-                  f"the peak, counted from {manoeuvre.braking_end:g} s")
-            print(metrics_table(runs, damping))
-            print(f"wrote {', '.join(str(args.out / f'{r.name}.csv') for r in runs)} and {png}")
+        COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

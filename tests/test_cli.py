@@ -3,6 +3,7 @@
 The CLI runs in a subprocess, as a user would run it.
 """
 
+import argparse
 import csv
 import json
 import subprocess
@@ -99,3 +100,15 @@ def test_step_that_does_not_divide_the_run_is_refused(build_dir, tmp_path):
                    "--out", str(tmp_path))
     assert done.returncode == 1
     assert "not a whole number of steps" in done.stderr
+
+
+def test_every_sub_command_has_a_handler():
+    # Each sub-command the parser offers is carried out by one function.
+    from cosim.__main__ import COMMANDS, _parser
+
+    parser = _parser()
+    choices = next(a for a in parser._actions
+                   if isinstance(a, argparse._SubParsersAction)).choices
+    assert set(choices) == set(COMMANDS)
+    for name in choices:
+        assert run_cli(name, "--help").returncode == 0, name
