@@ -120,3 +120,36 @@ def test_slave_modules_have_unique_names():
     stems = [s.script.stem for s in FMU_SOURCES]
     assert len(set(stems)) == len(stems)
     assert all(re.fullmatch(r"mastsway_\w+", s) for s in stems)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_simulate_fmu_runs_the_default_experiment(fmu_paths, model):
+    # fmpy's own simulation driver (not our master) as a plain importer would use it.
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    md = read_model_description(str(fmu_paths[model]))
+    result = simulate_fmu(str(fmu_paths[model]))
+    assert result["time"][-1] == pytest.approx(float(md.defaultExperiment.stopTime))
+    for name in result.dtype.names:
+        assert np.all(np.isfinite(result[name])), name
+
+
+def test_fmpy_simulate_fmu_free_decay_is_the_analytical_one(fmu_paths):
+    # Clamped base (acceleration mode, no input): y = y0 e^{-zeta w t}
+    # (cos w_d t + zeta / sqrt(1 - zeta^2) sin w_d t), seed f_n and zeta (Table A2).
+    import math
+
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    y0, f_n, zeta = 0.05, 0.5812, 0.0239
+    result = simulate_fmu(str(fmu_paths["LumpedPlant"]), stop_time=20.0, step_size=1e-2,
+                          output_interval=1e-2, start_values={"initial_deflection": y0},
+                          output=["deflection"])
+    t = result["time"]
+    w = 2 * math.pi * f_n
+    wd = w * math.sqrt(1 - zeta**2)
+    exact = y0 * np.exp(-zeta * w * t) * (np.cos(wd * t)
+                                          + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    assert np.max(np.abs(result["deflection"] - exact)) < 1e-12  # exact map: rounding only
