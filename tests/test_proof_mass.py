@@ -173,3 +173,22 @@ def test_bad_actuator_parameters(kwargs, name):
     base = dict(mass=70.0, stiffness=800.0, damping=50.0)
     with pytest.raises(ParameterError, match=rf"^{name} = "):
         ProofMass(**{**base, **kwargs})
+
+
+@pytest.mark.parametrize("stroke_rate", [0.0, 0.05])
+def test_a_destabilising_gain_saturates_instead_of_overflowing(stroke_rate):
+    # Found by the property test: a 1 kg proof mass with +7098 N s/m of stroke-rate
+    # feedback grows like e^{7098 t}; over a 0.1 s step the unsaturated law's
+    # exact map overflows. The step must fall back to the saturated force (1 N
+    # here), stay finite and keep within the limits.
+    from mastsway.proof_mass import ControlMode
+
+    pma = ProofMass(mass=1.0, stiffness=0.0, damping=0.0, control_mode=ControlMode.FULL_STATE,
+                    state_gains=(0.0, 0.0, 0.0, 7098.0), force_limit=1.0, stroke_limit=1.0,
+                    restitution=0.0)
+    integrator = StrokeIntegrator(pma)
+    x = np.array([0.0, stroke_rate])
+    for _ in range(10):
+        x = integrator.step(x, (0.0, 0.0, 0.0), 0.1)
+        assert np.all(np.isfinite(x)) and abs(x[0]) <= 1.0
+        assert abs(integrator.force(x, 0.0, 0.0)) <= 1.0

@@ -267,9 +267,15 @@ class StrokeIntegrator:
         u1 = np.zeros(3) if rates is None else np.asarray(rates, dtype=float)
         if not self.locked and abs(self.raw_force(x, u0[1], u0[2])) <= limit:
             saved = (self.locked, self.impacts)
-            end = self._advance(self._linear, x, u0, u1, h, h)
+            try:
+                end = self._advance(self._linear, x, u0, u1, h, h)
+            except ParameterError:
+                # The unsaturated law grows so fast over h that its map overflows
+                # (a destabilising gain): then the force saturates within the step.
+                end = None
             u_end = u0 + u1 * h
-            if self.locked or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit:
+            if end is not None and (self.locked
+                                    or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit):
                 return end
             self.locked, self.impacts = saved  # the force saturates within the step: redo
         sub = h / self.SATURATED_SUBSTEPS
