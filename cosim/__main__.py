@@ -131,6 +131,10 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    bench.add_argument("--per-row", action="store_true",
+                       help="also every row's errors, method by method")
+    bench.add_argument("--out", type=Path, default=None,
+                       help="write identify_benchmark.csv (every row) into this folder")
     bench_all = sub.add_parser("benchmark", help="every variant at every operating point")
     bench_all.add_argument("--variants", type=_names, default=None, metavar="V,V,...",
                            help="variants (default: all)")
@@ -305,10 +309,16 @@ def _identify(args) -> None:
 
 
 def _identify_benchmark(args) -> None:
-    from .identify import benchmark, benchmark_table
+    from .identify import benchmark, benchmark_rows_table, benchmark_table, write_benchmark_csv
+    rows = benchmark(args.build)
     print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
           "noise added; worst relative error over the 12 rows")
-    print(benchmark_table(benchmark(args.build)))
+    print(benchmark_table(rows))
+    if args.per_row:
+        print("\nrelative error at every row (f_n % / zeta %):")
+        print(benchmark_rows_table(rows))
+    if args.out is not None:
+        print(f"wrote {write_benchmark_csv(rows, args.out / 'identify_benchmark.csv')}")
 
 
 def _benchmark(args) -> None:

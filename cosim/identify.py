@@ -150,3 +150,33 @@ def benchmark_table(rows) -> str:
         lines.append(f"{method:<15} {snr:>8.0f} {100 * f:>15.3f}% {100 * z:>16.2f}% "
                      f"{len(sel) - len(ok):>8}")
     return "\n".join(lines)
+
+
+def benchmark_rows_table(rows) -> str:
+    """Every row: the error of f_n and zeta (%) of each method, per noise level."""
+    methods = [m for m in METHODS if any(r[2] == m for r in rows)]
+    lines = [f"{'condition':<19} {'SNR':>4} " + " ".join(f"{m:>19}" for m in methods),
+             f"{'':<19} {'[dB]':>4} " + " ".join(f"{'f_n % / zeta %':>19}" for _ in methods)]
+    by = {(r[0], r[1], r[2]): r for r in rows}
+    for condition, snr in dict.fromkeys((r[0], r[1]) for r in rows):
+        cells = []
+        for m in methods:
+            r = by.get((condition, snr, m))
+            cells.append(f"{'gave up':>19}" if r is None or r[3] is None else
+                         f"{f'{100 * r[3]:+.3f} / {100 * r[4]:+.2f}':>19}")
+        lines.append(f"{condition:<19} {snr:>4.0f} " + " ".join(cells))
+    return "\n".join(lines)
+
+
+def write_benchmark_csv(rows, path: Path) -> Path:
+    """The benchmark rows as CSV: condition, snr_db, method, f_n and zeta relative errors."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["condition", "snr_db", "method", "natural_frequency_error",
+                         "damping_ratio_error"])
+        for r in rows:
+            writer.writerow([r[0], r[1], r[2], "" if r[3] is None else r[3],
+                             "" if r[4] is None else r[4]])
+    return path

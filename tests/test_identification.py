@@ -13,7 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.identify import benchmark, benchmark_table, free_decay, with_noise
+from cosim.identify import (benchmark, benchmark_rows_table, benchmark_table, free_decay,
+                            with_noise, write_benchmark_csv)
 from mastsway.identification import METHODS, RECOMMENDED, identify, with_tip_mass
 from mastsway.parameters import SEED_DEFAULT_CONDITION, ParameterError, TruckParameters
 
@@ -38,6 +39,17 @@ def test_every_method_gives_an_estimate_for_every_row(rows):
     for method in ("least_squares", "era"):
         sel = [r for r in rows if r[2] == method and r[1] == 10.0]
         assert max(abs(r[3]) for r in sel) < 0.01
+
+
+def test_errors_are_reported_for_every_row_and_method(rows, tmp_path):
+    # The issue: every row, both noise levels, every method, in a table.
+    text = benchmark_rows_table(rows)
+    print("\n" + text)
+    lines = text.splitlines()[2:]
+    assert len(lines) == 12 * 2
+    assert all(len(line.split()) == 2 + 3 * len(METHODS) for line in lines)  # x / y per method
+    path = write_benchmark_csv(rows, tmp_path / "b.csv")
+    assert len(path.read_text().splitlines()) == 1 + 12 * 2 * len(METHODS)
 
 
 def test_noise_free_record_is_identified_to_high_accuracy(build_dir):
