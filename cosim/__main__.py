@@ -322,7 +322,7 @@ def _identify_benchmark(args) -> None:
 
 
 def _benchmark(args) -> None:
-    from .benchmark import cases, run_cases, table, write_csv
+    from .benchmark import cases, run_cases, table, worst_table, write_csv
     if args.workers < 1:
         raise CosimError(f"--workers {args.workers}: must be at least 1")
     plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
@@ -331,6 +331,7 @@ def _benchmark(args) -> None:
     rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
     print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
     print(table(rows))
+    print(worst_table(rows))
     print(f"wrote {write_csv(rows, args.out / 'benchmark.csv')}")
 
 

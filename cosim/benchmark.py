@@ -158,12 +158,20 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def worst(rows: list[dict], key: str = "residual_amplitude") -> dict[str, dict]:
-    """Per variant, the row with the largest ``key`` (the worst operating point)."""
-    out: dict[str, dict] = {}
+def worst(rows: list[dict], key: str = "settling_time") -> dict[tuple[str, str], dict]:
+    """Per (variant, plant), the row with the largest ``key``: the worst operating point."""
+    out: dict[tuple[str, str], dict] = {}
     for r in rows:
-        v = r[key]
-        if v is not None and not math.isnan(v) and (
-                r["variant"] not in out or v > out[r["variant"]][key]):
-            out[r["variant"]] = r
+        v, where = r[key], (r["variant"], r["plant"])
+        if v is not None and not math.isnan(v) and (where not in out or v > out[where][key]):
+            out[where] = r
     return out
+
+
+def worst_table(rows: list[dict]) -> str:
+    """One line per variant and plant: its longest settling time and where."""
+    lines = ["worst operating point (longest settling time):"]
+    for (variant, plant), r in worst(rows).items():
+        settle = "> run" if math.isinf(r["settling_time"]) else f"{r['settling_time']:.2f} s"
+        lines.append(f"  {variant:<12} {PLANTS[plant]:<10} {settle:>8} at {r['condition']}")
+    return "\n".join(lines)

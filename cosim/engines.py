@@ -16,7 +16,10 @@ input extrapolation is the same algorithm, and must agree to rounding.
 Command line::
 
     python -m cosim.engines build/dashpot.ssp --parameters h300in_load750lb \\
-        --step 1e-3 --stop 30 --out results/engines_dashpot.csv
+        --step 1e-3 --stop 30 --out results/engines_dashpot.csv [--bound]
+
+``--bound`` adds our Gauss-Seidel against Jacobi with the bound derived in
+:func:`cosim.analysis.jacobi_delay_bound`.
 """
 
 from __future__ import annotations
@@ -140,6 +143,55 @@ def run_engines(ssp: str | Path, parameter_set: str = DEFAULT_SET, step_size: fl
     return out
 
 
+def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SET,
+                                step_size: float = 1e-3, stop_time: float = 10.0
+                                ) -> tuple[float, float]:
+    """(max |deflection(GS) - deflection(Jacobi)|, its bound), m, for one archive and set.
+
+    Both runs in our master with plain coupling; the bound is
+    :func:`cosim.analysis.jacobi_delay_bound` on the archive's variant (for a
+    ``*_continuous`` twin, with the continuous plant) and the set's values.
+    """
+    from .analysis import jacobi_delay_bound
+    from .variants import load_variant
+
+    loaded = load_system(ssp, parameter_set=parameter_set)
+    try:
+        gs = cosimulate(loaded.system, step_size, stop_time)
+        jacobi = cosimulate(loaded.system, step_size, stop_time, algorithm="jacobi")
+    finally:
+        loaded.close()
+    difference = float(np.max(np.abs(gs["plant.deflection"] - jacobi["plant.deflection"])))
+    overrides = {f"{c.name}.{k}": v for c in loaded.system.components
+                 for k, v in c.parameters.items()}
+    variant = load_variant(loaded.name.removesuffix("_continuous"))
+    if loaded.name.endswith("_continuous"):
+        variant = variant.with_plant("ContinuousPlant")
+    return difference, jacobi_delay_bound(variant, gs, overrides)
+
+
+#: The conditions the tests compare the engines at.
+TEST_SETS = ("seed_default", "h300in_load750lb", "h180in_load3000lb")
+
+
+def bound_table(build_dir: str | Path, sets=TEST_SETS, step_size: float = 1e-3,
+                stop_time: float = 10.0) -> str:
+    """Gauss-Seidel against Jacobi and its bound, every variant archive x ``sets``."""
+    lines = [f"our Gauss-Seidel against Jacobi, step {step_size:g} s, {stop_time:g} s: "
+             "max |deflection difference| and the bound of cosim.analysis.jacobi_delay_bound",
+             f"  {'archive':<26} {'parameter set':<18} {'difference [m]':>14} "
+             f"{'bound [m]':>10} {'share':>6}"]
+    for ssp in sorted(Path(build_dir).glob("*.ssp")):
+        if ssp.stem == "variants":
+            continue  # the same SSDs again
+        for name in sets:
+            difference, limit = gauss_seidel_against_jacobi(ssp, name, step_size, stop_time)
+            share = f"{100 * difference / limit:5.0f}%" if limit > 0 else "     -"
+            lines.append(f"  {ssp.name:<26} {name:<18} {difference:>14.3e} {limit:>10.3e} "
+                         f"{share}")
+    return "\n".join(lines)
+
+
 def write_side_by_side(path: Path, results: dict[str, np.ndarray], signals: list[str],
                        step_size: float) -> Path:
     """CSV: time, then each signal in each engine (units from the plant: m)."""
@@ -160,22 +212,44 @@ def write_side_by_side(path: Path, results: dict[str, np.ndarray], signals: list
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.engines", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("ssp", type=Path, help="an SSP archive from build/")
+    parser.add_argument("ssp", type=Path, help="an SSP archive from build/; with --bound, "
+                        "or the folder: every archive at the tests' three conditions")
     parser.add_argument("--parameters", default=DEFAULT_SET, help="parameter set name")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
     parser.add_argument("--stop", type=float, default=30.0, help="stop time, s")
     parser.add_argument("--out", type=Path, default=None, help="CSV to write")
+    parser.add_argument("--bound", action="store_true",
+                        help="also our Gauss-Seidel against Jacobi and its derived bound")
     args = parser.parse_args(argv)
+    if args.ssp.is_dir():
+        if not args.bound:
+            parser.error(f"{args.ssp} is a folder: give an archive, or --bound for all of them")
+        try:
+            print(bound_table(args.ssp, step_size=args.step,
+                              stop_time=10.0 if args.stop == 30.0 else args.stop))
+        except CosimError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        return 0
     try:
         results = run_engines(args.ssp, args.parameters, args.step, args.stop)
+        bound = (gauss_seidel_against_jacobi(args.ssp, args.parameters, args.step, args.stop)
+                 if args.bound else None)
     except CosimError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     reference = results["fmpy_jacobi"][1:, 0]
     print(f"{args.ssp.name}, parameter set {args.parameters}, step {args.step:g} s, "
           f"{args.stop:g} s: max |deflection difference| against fmpy (Jacobi)")
+    notes = {"fmpy": "our master, Gauss-Seidel", "fmpy_jacobi": "our master, Jacobi (reference)"}
     for engine, data in results.items():
-        print(f"  {engine:<12} {np.max(np.abs(data[1:, 0] - reference)):.3e} m")
+        print(f"  {engine:<12} {np.max(np.abs(data[1:, 0] - reference)):.3e} m"
+              f"{'  (' + notes[engine] + ')' if engine in notes else ''}")
+    if bound is not None:
+        difference, limit = bound
+        share = f"{100 * difference / limit:.0f}% of it" if limit > 0 else "no delay to bound"
+        print(f"  Gauss-Seidel - Jacobi {difference:.3e} m; bound "
+              f"(cosim.analysis.jacobi_delay_bound) {limit:.3e} m: {share}")
     out = args.out or Path("results") / f"engines_{args.ssp.stem}_{args.parameters}.csv"
     print(f"wrote {write_side_by_side(out, results, ['plant.deflection'], args.step)}")
     return 0

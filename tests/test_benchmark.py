@@ -13,7 +13,8 @@ import csv
 import pytest
 
 from cosim.__main__ import main
-from cosim.benchmark import COLUMNS, Case, cases, run_case, run_cases, table, write_csv
+from cosim.benchmark import (COLUMNS, Case, cases, run_case, run_cases, table, worst,
+                             write_csv)
 from cosim.fmu import CosimError
 from cosim.variants import load_variant, run_variant
 from mastsway.configure import parameter_sets
@@ -89,6 +90,11 @@ def test_csv_has_every_column_and_the_table_every_condition(build_dir, tmp_path)
     assert all(r["linear_sway_damping"] == "" for r in continuous)  # lumped only
     text = table(rows)
     assert "h300in_load750lb" in text and "continuous" in text
+    longest = worst(rows)
+    assert len(longest) == 8  # 4 variants x 2 plants
+    for (variant, plant), row in longest.items():
+        assert row["settling_time"] == max(r["settling_time"] for r in rows
+                                           if r["variant"] == variant and r["plant"] == plant)
 
 
 def test_command_line(build_dir, tmp_path, capsys):

@@ -6,7 +6,8 @@ forces held, the change of its mechanical energy equals the work of the
 forces minus what the damper dissipates, F_tractor dx_t + F_tip dx_tip - D
 with D >= 0 (equality without damping). Invalid values must give an error
 status with a message naming them, never a crash or a hang (each example has
-a deadline). One instance per FMU is reused through fmi2Reset, so a stale
+a 60 s deadline: far above the 0.1 s an example takes, so that a loaded
+machine cannot trip it, while a hang would). One instance per FMU is reused through fmi2Reset, so a stale
 state would also show up here.
 """
 
@@ -19,9 +20,9 @@ from hypothesis import strategies as st
 
 from cosim.fmu import CosimError, FmuComponent
 
-VALID = settings(max_examples=1000, deadline=5000, derandomize=True,
+VALID = settings(max_examples=1000, deadline=60000, derandomize=True,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-INVALID = settings(max_examples=300, deadline=5000, derandomize=True,
+INVALID = settings(max_examples=300, deadline=60000, derandomize=True,
                    suppress_health_check=[HealthCheck.too_slow])
 STEPS = st.sampled_from([1e-4, 1e-3, 1e-2, 0.1])
 N_STEPS = 12
@@ -269,7 +270,7 @@ continuous_parameters = st.fixed_dictionaries({
     "damping_ratio": finite(0.0, 0.5), "n_modes": st.integers(1, 8),
     "initial_deflection": finite(-0.5, 0.5), "initial_tractor_velocity": finite(-5.0, 5.0),
 })
-CONTINUOUS_VALID = settings(max_examples=1000, deadline=10000, derandomize=True,
+CONTINUOUS_VALID = settings(max_examples=1000, deadline=60000, derandomize=True,
                             suppress_health_check=[HealthCheck.too_slow,
                                                    HealthCheck.data_too_large])
 

@@ -19,8 +19,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from cosim.analysis import jacobi_delay_bound
-from cosim.engines import run_ecos, run_fmpy, run_libcosim
+from cosim.engines import gauss_seidel_against_jacobi, run_ecos, run_fmpy, run_libcosim
 from cosim.fmu import CosimError
 from cosim.master import cosimulate
 from cosim.ssp import (NS, archive_variants, load_system, main, validate_ssd, validate_ssv,
@@ -181,22 +180,10 @@ def test_three_engines_agree(archives, variant, parameter_set):
     # Same algorithm (fixed-step Jacobi): equal to rounding. libcosim does not show t0.
     assert np.max(np.abs(libcosim[1:] - jacobi[1:])) < 1e-9
     assert np.max(np.abs(ecos - jacobi)) < 1e-9
-    # Our Gauss-Seidel: one step less delay on the controller's inputs.
-    loaded = load_system(ssp, parameter_set=parameter_set)
-    try:
-        gs = cosimulate(loaded.system, h, stop)
-    finally:
-        loaded.close()
-    difference = np.max(np.abs(gs["plant.deflection"] - jacobi))
-    overrides = {f"{c.name}.{k}": v for c in loaded.system.components
-                 for k, v in c.parameters.items()}
-    base = variant.replace("_continuous", "")
-    if base != variant:
-        from cosim.variants import load_variant
-        variant_obj = load_variant(base).with_plant("ContinuousPlant")
-    else:
-        variant_obj = variant
-    bound = jacobi_delay_bound(variant_obj, gs, overrides)
+    # Our Gauss-Seidel: one step less delay on the controller's inputs; the
+    # bound comes from the linear closed loop (python-control), the difference
+    # from the co-simulations.
+    difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")
     if variant == "open_loop":
         assert difference < 1e-9  # the plant is first: nothing to delay
@@ -280,3 +267,19 @@ def test_list_shows_variants_components_connections_and_sets(archives):
                  "connection actuator.tip_force -> plant.tip_force",
                  "parameter sets: seed_default, h360in_load0lb"):
         assert text in done.stdout
+
+
+def test_engines_command_line(archives, tmp_path, capsys):
+    from cosim.engines import main as engines_main
+
+    assert engines_main([str(archives["dashpot"]), "--parameters", "h180in_load3000lb",
+                         "--step", "1e-3", "--stop", "2", "--bound",
+                         "--out", str(tmp_path / "e.csv")]) == 0
+    out = capsys.readouterr().out
+    for engine in ("fmpy", "fmpy_jacobi", "libcosim", "ecos"):
+        assert f"  {engine} " in out
+    assert "bound (cosim.analysis.jacobi_delay_bound)" in out and "% of it" in out
+    assert (tmp_path / "e.csv").exists()
+    with pytest.raises(SystemExit):  # a folder without --bound is a usage error
+        engines_main([str(archives["dashpot"].parent)])
+    assert "is a folder" in capsys.readouterr().err
