@@ -173,7 +173,8 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         _p("mast_parameter_source", "1",
            "Where k and c come from: 0 = identified from natural_frequency and damping_ratio "
            "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and "
-           "damping, 2 = f_n and zeta scheduled from fork_height and payload_mass (Table A2)",
+           "damping, 2 = f_n and zeta from the operating-point schedule at fork_height and "
+           "payload_mass (exact at every Table A2 row)",
            MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
         _p("tractor_mass", "kg", "Tractor mass (seed Table A1: 4000 lb)", truck.tractor_mass,
            min=0.0),
@@ -230,7 +231,7 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
     return FmuInterface(
         model_identifier="LumpedPlant",
         description="Reach-truck mast sway: lumped two-mass model (tractor and mast tip), "
-                    "exact zero-order-hold integration",
+                    "exact integration (inputs held, or ramped by input derivatives)",
         variables=variables,
         feedthrough=_lumped_feedthrough(truck),
         default_experiment=(0.0, 20.0, 1e-3),
@@ -481,7 +482,7 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
     return FmuInterface(
         model_identifier="ContinuousPlant",
         description="Reach-truck mast sway: continuous Euler-Bernoulli mast (assumed modes, "
-                    "stepped telescopes, root spring), exact zero-order-hold integration",
+                    "stepped telescopes, root spring), exact integration (inputs held, or ramped)",
         variables=variables,
         feedthrough={o: tuple(i for i in ss.inputs if i in d) for o, d in feed.items()},
         default_experiment=(0.0, 20.0, 1e-3),
