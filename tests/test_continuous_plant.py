@@ -71,3 +71,42 @@ def test_carriage_below_the_tip_deflects_less(fmu_paths):
         tip, carriage = p.get("deflection"), p.get("carriage_deflection")
         assert p.get("mast_height") == pytest.approx(6.0 + 6 * 0.0254)
     assert abs(carriage) < abs(tip) and tip * carriage > 0
+
+
+def test_the_continuous_plant_follows_the_schedule(fmu_paths):
+    # mast_parameter_source = 2, as on the lumped plant: the root spring is
+    # calibrated so that the first clamped frequency (acceleration mode) is the
+    # schedule's f_n, and the damping ratio is the schedule's. References: Table A2
+    # at a row (300 in, 750 lb: 0.8582 Hz, 0.0287) and the schedule between rows.
+    from cosim.fmu import CosimError, FmuComponent
+    from mastsway.schedule import operating_point
+    from mastsway.units import in_to_m, lb_to_kg
+
+    cases = [((in_to_m(300.0), lb_to_kg(750.0)), (0.8582, 0.0287)),
+             ((in_to_m(270.0), lb_to_kg(1000.0)),
+              operating_point(in_to_m(270.0), lb_to_kg(1000.0)))]
+    for (h, load), (f_n, zeta) in cases:
+        for n_modes in (2, 4):
+            with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant:
+                plant.initialize(0.0, None, {"mast_parameter_source": 2, "drive_mode": 1,
+                                             "fork_height": h, "payload_mass": load,
+                                             "n_modes": n_modes})
+                # brentq on log k to 1e-12: the frequency to 1e-9
+                assert plant.get("sway_frequency") == pytest.approx(f_n, rel=1e-9)
+                assert plant.get("applied_damping_ratio") == pytest.approx(zeta, rel=1e-12)
+                assert 1e5 < plant.get("applied_root_stiffness") < 1e8
+    with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant, \
+            pytest.raises(CosimError, match="mast_parameter_source = 1"):
+        plant.initialize(0.0, None, {"mast_parameter_source": 1})
+    with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant, \
+            pytest.raises(CosimError, match="fork_height = 3.0 m"):
+        plant.initialize(0.0, None, {"mast_parameter_source": 2, "fork_height": 3.0})
+
+
+def test_by_default_the_given_root_stiffness_is_used(fmu_paths):
+    from cosim.fmu import FmuComponent
+
+    with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant:
+        plant.initialize(0.0, None, {"root_stiffness": 2.5e6, "damping_ratio": 0.03})
+        assert plant.get("applied_root_stiffness") == 2.5e6
+        assert plant.get("applied_damping_ratio") == 0.03

@@ -33,5 +33,7 @@ class ContinuousPlant(LinearPlantSlave):
             "momentum": lambda x: energy_and_momentum(mast, x, M, K)[1],
             "sway_frequency": lambda x: first,
             "mast_height": lambda x: mast.length,
+            "applied_root_stiffness": lambda x: mast.root_stiffness,
+            "applied_damping_ratio": lambda x: mast.damping_ratio,
         }
         return model, initial, extra

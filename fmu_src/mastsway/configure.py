@@ -188,9 +188,26 @@ def continuous_plant_from_parameters(given: Mapping):
                             carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"])
     if float(p["n_modes"]) != int(p["n_modes"]):
         raise ParameterError(f"n_modes = {p['n_modes']!r}: must be an integer")
+    source = p["mast_parameter_source"]
+    if source == MAST_FROM_OPERATING_POINT:
+        from .continuous import calibrate_root_stiffness
+        from .schedule import point
+
+        where = point(p["fork_height"], p["payload_mass"])
+        root_stiffness = calibrate_root_stiffness(
+            where, truck, int(p["n_modes"]),
+            check_nonnegative("carriage_rotary_inertia", p["carriage_rotary_inertia"], "kg.m2"))
+        damping_ratio = where.damping_ratio
+    elif source == MAST_FROM_MEASURED_FREQUENCY:
+        root_stiffness, damping_ratio = p["root_stiffness"], p["damping_ratio"]
+    else:
+        raise ParameterError(
+            f"mast_parameter_source = {source!r}: the continuous plant takes "
+            f"{MAST_FROM_MEASURED_FREQUENCY} (root_stiffness, damping_ratio) or "
+            f"{MAST_FROM_OPERATING_POINT} (schedule at fork_height, payload_mass)")
     mast = reach_truck_mast(p["fork_height"], p["payload_mass"], truck,
-                            root_stiffness=p["root_stiffness"],
-                            damping_ratio=check_nonnegative("damping_ratio", p["damping_ratio"]),
+                            root_stiffness=root_stiffness,
+                            damping_ratio=check_nonnegative("damping_ratio", damping_ratio),
                             n_modes=int(p["n_modes"]),
                             carriage_rotary_inertia=p["carriage_rotary_inertia"])
     drive_mode = drive_mode_from_value(p["drive_mode"])

@@ -315,18 +315,23 @@ def reach_truck_mast(fork_height: float, payload_mass: float, truck=None,
                           carriage_rotary_inertia=carriage_rotary_inertia)
 
 
-def calibrate_root_stiffness(point, truck=None, n_modes: int = 4) -> float:
+def calibrate_root_stiffness(point, truck=None, n_modes: int = 4,
+                             carriage_rotary_inertia: float = 0.0) -> float:
     """Root stiffness k_theta (N m/rad) that puts the first clamped frequency at f_n.
 
-    ``point`` is a Table A2 row (:class:`mastsway.parameters.OperatingPoint`).
-    Raises ParameterError if even a clamped root is too soft.
+    ``point`` is an operating point (:class:`mastsway.parameters.OperatingPoint`,
+    e.g. a Table A2 row or one from :mod:`mastsway.schedule`); the mast is
+    built as :func:`reach_truck_mast` builds it with ``n_modes`` and
+    ``carriage_rotary_inertia``. Raises ParameterError if even a clamped root
+    is too soft.
     """
     def mismatch(log_k):
         mast = reach_truck_mast(point.fork_height, point.load, truck, math.exp(log_k),
-                                n_modes=n_modes)
+                                n_modes=n_modes, carriage_rotary_inertia=carriage_rotary_inertia)
         return mast.clamped_frequencies()[0] - point.natural_frequency
 
-    clamped = reach_truck_mast(point.fork_height, point.load, truck, n_modes=n_modes)
+    clamped = reach_truck_mast(point.fork_height, point.load, truck, n_modes=n_modes,
+                               carriage_rotary_inertia=carriage_rotary_inertia)
     if clamped.clamped_frequencies()[0] < point.natural_frequency:
         raise ParameterError(f"{point.name}: the clamped beam is already below the measured "
                              f"{point.natural_frequency} Hz")

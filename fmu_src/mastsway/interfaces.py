@@ -469,6 +469,16 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
         _out("momentum", "kg.m/s", "Linear momentum of the truck"),
         _cp("sway_frequency", "Hz", "First natural frequency in the chosen drive mode"),
         _cp("mast_height", "m", "Height of the extended mast"),
+        # appended last, so that the value references above stay as they were
+        _p("mast_parameter_source", "1",
+           f"Where root stiffness and damping come from: {MAST_FROM_MEASURED_FREQUENCY} = the "
+           f"parameters root_stiffness and damping_ratio, {MAST_FROM_OPERATING_POINT} = "
+           "calibrated so that the first clamped frequency and the damping ratio are the "
+           "operating-point schedule's at fork_height and payload_mass (as the lumped plant's "
+           "value 2)", MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
+        _cp("applied_root_stiffness", "N.m/rad", "Root stiffness in use: the parameter, or "
+            "the calibrated one (inf: clamped root)"),
+        _cp("applied_damping_ratio", "1", "Modal damping ratio in use"),
     )
     feed: dict[str, set[str]] = {}
     mast = reach_truck_mast(SEED_DEFAULT_CONDITION.fork_height, truck.payload_mass, truck,
