@@ -328,6 +328,10 @@ def _benchmark(args) -> None:
     plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
               "both": ["LumpedPlant", "ContinuousPlant"]}[args.plant]
     todo = cases(args.variants, args.conditions, plants)
+    try:  # before the runs, so that a bad folder does not waste them
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise CosimError(f"--out {args.out}: {error.strerror}") from None
     rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
     print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
     print(table(rows))
@@ -401,7 +405,8 @@ COMMANDS = {"list": _list, "run": _run, "demo": _demo, "analyze": _analyze_comma
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one sub-command; 0 on success, 1 with one line on stderr on an error."""
+    """Run one sub-command: 0 on success; 1 with one line on stderr on an error;
+    2 (argparse) for a usage error."""
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command == "schedule" and (args.heights is None) != (args.loads is None):

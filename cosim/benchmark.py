@@ -56,12 +56,14 @@ def cases(variants: Iterable[str] | None = None, conditions: Iterable[str] | Non
 
     known_sets = list(parameter_sets())
     variants = sorted(variant_names(), key=lambda v: (v != "open_loop", v)) \
-        if variants is None else list(variants)
-    conditions = known_sets if conditions is None else list(conditions)
-    plants = list(plants)
+        if variants is None else list(dict.fromkeys(variants))  # repeated names once
+    conditions = known_sets if conditions is None else list(dict.fromkeys(conditions))
+    plants = list(dict.fromkeys(plants))
     for kind, given, known in (("variant", variants, variant_names()),
                                ("condition", conditions, known_sets),
                                ("plant", plants, list(PLANTS))):
+        if not given:
+            raise CosimError(f"no {kind} given: choose from {', '.join(known)}")
         for name in given:
             if name not in known:
                 raise CosimError(f"{kind} {name!r}: choose from {', '.join(known)}")

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mastsway.parameters import ParameterError
+
 from .fmu import CosimError
 from .master import cosimulate
 from .ssp import DEFAULT_SET, load_system
@@ -144,13 +146,15 @@ def run_engines(ssp: str | Path, parameter_set: str = DEFAULT_SET, step_size: fl
 
 
 def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SET,
-                                step_size: float = 1e-3, stop_time: float = 10.0
+                                step_size: float = 1e-3, stop_time: float = 10.0,
+                                jacobi_deflection: np.ndarray | None = None
                                 ) -> tuple[float, float]:
     """(max |deflection(GS) - deflection(Jacobi)|, its bound), m, for one archive and set.
 
     Both runs in our master with plain coupling; the bound is
     :func:`cosim.analysis.jacobi_delay_bound` on the archive's variant (for a
     ``*_continuous`` twin, with the continuous plant) and the set's values.
+    ``jacobi_deflection``: the Jacobi run's deflection if already at hand.
     """
     from .analysis import jacobi_delay_bound
     from .variants import load_variant
@@ -158,10 +162,12 @@ def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SE
     loaded = load_system(ssp, parameter_set=parameter_set)
     try:
         gs = cosimulate(loaded.system, step_size, stop_time)
-        jacobi = cosimulate(loaded.system, step_size, stop_time, algorithm="jacobi")
+        if jacobi_deflection is None:
+            jacobi_deflection = cosimulate(loaded.system, step_size, stop_time,
+                                           algorithm="jacobi")["plant.deflection"]
     finally:
         loaded.close()
-    difference = float(np.max(np.abs(gs["plant.deflection"] - jacobi["plant.deflection"])))
+    difference = float(np.max(np.abs(gs["plant.deflection"] - jacobi_deflection)))
     overrides = {f"{c.name}.{k}": v for c in loaded.system.components
                  for k, v in c.parameters.items()}
     variant = load_variant(loaded.name.removesuffix("_continuous"))
@@ -177,13 +183,14 @@ TEST_SETS = ("seed_default", "h300in_load750lb", "h180in_load3000lb")
 def bound_table(build_dir: str | Path, sets=TEST_SETS, step_size: float = 1e-3,
                 stop_time: float = 10.0) -> str:
     """Gauss-Seidel against Jacobi and its bound, every variant archive x ``sets``."""
+    archives = [p for p in sorted(Path(build_dir).glob("*.ssp")) if p.stem != "variants"]
+    if not archives:
+        raise CosimError(f"{build_dir}: no .ssp archives (run `make build`)")
     lines = [f"our Gauss-Seidel against Jacobi, step {step_size:g} s, {stop_time:g} s: "
              "max |deflection difference| and the bound of cosim.analysis.jacobi_delay_bound",
              f"  {'archive':<26} {'parameter set':<18} {'difference [m]':>14} "
              f"{'bound [m]':>10} {'share':>6}"]
-    for ssp in sorted(Path(build_dir).glob("*.ssp")):
-        if ssp.stem == "variants":
-            continue  # the same SSDs again
+    for ssp in archives:  # variants.ssp left out: the same SSDs again
         for name in sets:
             difference, limit = gauss_seidel_against_jacobi(ssp, name, step_size, stop_time)
             share = f"{100 * difference / limit:5.0f}%" if limit > 0 else "     -"
@@ -214,9 +221,12 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("ssp", type=Path, help="an SSP archive from build/; with --bound, "
                         "or the folder: every archive at the tests' three conditions")
-    parser.add_argument("--parameters", default=DEFAULT_SET, help="parameter set name")
+    parser.add_argument("--parameters", default=None,
+                        help=f"parameter set name (default {DEFAULT_SET}; with a folder: the "
+                             "tests' three conditions)")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    parser.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    parser.add_argument("--stop", type=float, default=None,
+                        help="stop time, s (default 30, with a folder 10)")
     parser.add_argument("--out", type=Path, default=None, help="CSV to write")
     parser.add_argument("--bound", action="store_true",
                         help="also our Gauss-Seidel against Jacobi and its derived bound")
@@ -224,18 +234,23 @@ def main(argv: list[str] | None = None) -> int:
     if args.ssp.is_dir():
         if not args.bound:
             parser.error(f"{args.ssp} is a folder: give an archive, or --bound for all of them")
+        if args.out is not None:
+            parser.error("--out writes one archive's results: give an archive, not a folder")
         try:
-            print(bound_table(args.ssp, step_size=args.step,
-                              stop_time=10.0 if args.stop == 30.0 else args.stop))
-        except CosimError as error:
+            print(bound_table(args.ssp, TEST_SETS if args.parameters is None
+                              else (args.parameters,), args.step,
+                              10.0 if args.stop is None else args.stop))
+        except (CosimError, ParameterError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 1
         return 0
+    args.parameters = DEFAULT_SET if args.parameters is None else args.parameters
+    args.stop = 30.0 if args.stop is None else args.stop
     try:
         results = run_engines(args.ssp, args.parameters, args.step, args.stop)
         bound = (gauss_seidel_against_jacobi(args.ssp, args.parameters, args.step, args.stop)
                  if args.bound else None)
-    except CosimError as error:
+    except (CosimError, ParameterError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     reference = results["fmpy_jacobi"][1:, 0]

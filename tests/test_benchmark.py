@@ -10,13 +10,15 @@ processes must not change a bit.
 
 import csv
 
+import numpy as np
 import pytest
 
 from cosim.__main__ import main
 from cosim.benchmark import (COLUMNS, Case, cases, run_case, run_cases, table, worst,
-                             write_csv)
+                             worst_table, write_csv)
 from cosim.fmu import CosimError
-from cosim.variants import load_variant, run_variant
+from cosim.analysis import linear_variant
+from cosim.variants import load_variant
 from mastsway.configure import parameter_sets
 
 STEP, STOP = 1e-2, 8.0  # short runs: the claims here do not depend on the length
@@ -28,25 +30,37 @@ def test_every_variant_at_every_parameter_set_by_default():
     assert all_cases[0] == Case("open_loop", "seed_default", "LumpedPlant")
     both = cases(conditions=["seed_default"], plants=["LumpedPlant", "ContinuousPlant"])
     assert {c.plant for c in both} == {"LumpedPlant", "ContinuousPlant"}
+    assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"]) == \
+        [Case("dashpot", "seed_default")]  # a name given twice runs once
 
 
 @pytest.mark.parametrize("kwargs,message", [({"variants": ["nope"]}, "variant 'nope'"),
                                             ({"conditions": ["h1in"]}, "condition 'h1in'"),
-                                            ({"plants": ["Rigid"]}, "plant 'Rigid'")])
+                                            ({"plants": ["Rigid"]}, "plant 'Rigid'"),
+                                            ({"variants": []}, "no variant given"),
+                                            ({"conditions": []}, "no condition given")])
 def test_unknown_names_are_refused(kwargs, message):
     with pytest.raises(CosimError, match=message):
         cases(**kwargs)
 
 
-def test_a_row_is_the_variant_run_at_that_condition(build_dir):
+def test_a_row_is_the_co_simulation_at_that_condition(build_dir):
+    # Reference: the monolithic linear closed loop at that parameter set
+    # (python-control, cosim.analysis). Limits stay inactive here (stroke 45 mm
+    # of 150); at 10 ms the co-simulation is within 2e-4 of the peak
+    # (`python -m cosim convergence`), so 1e-3 leaves a margin.
     case = Case("pma_active", "h240in_load1500lb")
     row = run_case(case, STEP, STOP, build_dir)
     variant = load_variant("pma_active")
-    by_hand = run_variant(variant, STEP, STOP, build_dir, variant.condition(case.condition))
-    assert row["peak_deflection"] == by_hand.metrics.peak_deflection
-    assert row["peak_stroke"] == by_hand.metrics.peak_stroke
+    linear = linear_variant(variant, variant.condition(case.condition))
+    times = np.arange(0.0, STOP + STEP / 2, STEP)
+    assert row["peak_deflection"] == pytest.approx(np.max(np.abs(linear.response(times))),
+                                                   rel=1e-3)
+    assert row["linear_sway_damping"] == pytest.approx(linear.sway_damping(), rel=1e-12)
     assert row["natural_frequency"] == pytest.approx(1.0814, rel=1e-12)  # Table A2
+    assert row["damping_ratio"] == pytest.approx(0.0577, rel=1e-12)
     assert row["fork_height"] == pytest.approx(240 * 0.0254)
+    assert row["payload_mass"] == pytest.approx(1500 * 0.45359)
 
 
 def test_open_loop_damping_is_the_conditions_damping_ratio(build_dir):
@@ -92,9 +106,12 @@ def test_csv_has_every_column_and_the_table_every_condition(build_dir, tmp_path)
     assert "h300in_load750lb" in text and "continuous" in text
     longest = worst(rows)
     assert len(longest) == 8  # 4 variants x 2 plants
-    for (variant, plant), row in longest.items():
-        assert row["settling_time"] == max(r["settling_time"] for r in rows
-                                           if r["variant"] == variant and r["plant"] == plant)
+    lines = worst_table(rows).splitlines()[1:]
+    assert len(lines) == 8
+    for line, ((variant, plant), row) in zip(lines, longest.items()):
+        assert line.split()[:2] == [variant, {"LumpedPlant": "lumped",
+                                              "ContinuousPlant": "continuous"}[plant]]
+        assert line.endswith(f"at {row['condition']}")
 
 
 def test_command_line(build_dir, tmp_path, capsys):
@@ -105,3 +122,7 @@ def test_command_line(build_dir, tmp_path, capsys):
     assert "2 runs" in out and (tmp_path / "benchmark.csv").exists()
     assert main(["benchmark", "--conditions", "nowhere", "--build", str(build_dir)]) == 1
     assert "condition 'nowhere'" in capsys.readouterr().err
+    a_file = tmp_path / "benchmark.csv"  # --out must be a folder: refused before any run
+    assert main(["benchmark", "--variants", "open_loop", "--conditions", "seed_default",
+                 "--out", str(a_file / "sub"), "--build", str(build_dir)]) == 1
+    assert "--out" in capsys.readouterr().err

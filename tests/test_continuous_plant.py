@@ -96,17 +96,20 @@ def test_the_continuous_plant_follows_the_schedule(fmu_paths):
                 assert plant.get("applied_damping_ratio") == pytest.approx(zeta, rel=1e-12)
                 assert 1e5 < plant.get("applied_root_stiffness") < 1e8
     with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant, \
-            pytest.raises(CosimError, match="mast_parameter_source = 1"):
-        plant.initialize(0.0, None, {"mast_parameter_source": 1})
+            pytest.raises(CosimError, match="mast_parameter_source"):
+        plant.initialize(0.0, None, {"mast_parameter_source": 3})
     with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant, \
             pytest.raises(CosimError, match="fork_height = 3.0 m"):
         plant.initialize(0.0, None, {"mast_parameter_source": 2, "fork_height": 3.0})
 
 
-def test_by_default_the_given_root_stiffness_is_used(fmu_paths):
+@pytest.mark.parametrize("source", [0, 1])
+def test_by_default_the_given_root_stiffness_is_used(fmu_paths, source):
+    # 0 (default) and 1 (the lumped plant's "stiffness and damping given") alike
     from cosim.fmu import FmuComponent
 
     with FmuComponent.load(fmu_paths["ContinuousPlant"], "c") as plant:
-        plant.initialize(0.0, None, {"root_stiffness": 2.5e6, "damping_ratio": 0.03})
+        plant.initialize(0.0, None, {"root_stiffness": 2.5e6, "damping_ratio": 0.03,
+                                     "mast_parameter_source": source})
         assert plant.get("applied_root_stiffness") == 2.5e6
         assert plant.get("applied_damping_ratio") == 0.03

@@ -183,7 +183,7 @@ def test_three_engines_agree(archives, variant, parameter_set):
     # Our Gauss-Seidel: one step less delay on the controller's inputs; the
     # bound comes from the linear closed loop (python-control), the difference
     # from the co-simulations.
-    difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop)
+    difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop, jacobi)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")
     if variant == "open_loop":
         assert difference < 1e-9  # the plant is first: nothing to delay
@@ -283,3 +283,12 @@ def test_engines_command_line(archives, tmp_path, capsys):
     with pytest.raises(SystemExit):  # a folder without --bound is a usage error
         engines_main([str(archives["dashpot"].parent)])
     assert "is a folder" in capsys.readouterr().err
+    # a folder with --bound: every archive (variants.ssp left out) at the given set
+    assert engines_main([str(archives["dashpot"].parent), "--bound", "--parameters",
+                         "seed_default", "--stop", "1"]) == 0
+    rows = capsys.readouterr().out.splitlines()[2:]
+    assert sorted(r.split()[0] for r in rows) == sorted(f"{n}.ssp" for n in archives
+                                                         if n != "variants")
+    assert all(r.split()[1] == "seed_default" for r in rows)
+    assert engines_main([str(tmp_path), "--bound"]) == 1  # no archives there
+    assert "no .ssp archives" in capsys.readouterr().err

@@ -198,13 +198,15 @@ def continuous_plant_from_parameters(given: Mapping):
             where, truck, int(p["n_modes"]),
             check_nonnegative("carriage_rotary_inertia", p["carriage_rotary_inertia"], "kg.m2"))
         damping_ratio = where.damping_ratio
-    elif source == MAST_FROM_MEASURED_FREQUENCY:
+    elif source in (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING):
+        # no f_n parameter here: both mean the root spring and damping as given
         root_stiffness, damping_ratio = p["root_stiffness"], p["damping_ratio"]
     else:
         raise ParameterError(
             f"mast_parameter_source = {source!r}: the continuous plant takes "
-            f"{MAST_FROM_MEASURED_FREQUENCY} (root_stiffness, damping_ratio) or "
-            f"{MAST_FROM_OPERATING_POINT} (schedule at fork_height, payload_mass)")
+            f"{MAST_FROM_MEASURED_FREQUENCY} or {MAST_FROM_STIFFNESS_AND_DAMPING} "
+            f"(root_stiffness, damping_ratio) or {MAST_FROM_OPERATING_POINT} (schedule at "
+            "fork_height, payload_mass)")
     mast = reach_truck_mast(p["fork_height"], p["payload_mass"], truck,
                             root_stiffness=root_stiffness,
                             damping_ratio=check_nonnegative("damping_ratio", damping_ratio),

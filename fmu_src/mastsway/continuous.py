@@ -333,8 +333,11 @@ def calibrate_root_stiffness(point, truck=None, n_modes: int = 4,
     clamped = reach_truck_mast(point.fork_height, point.load, truck, n_modes=n_modes,
                                carriage_rotary_inertia=carriage_rotary_inertia)
     if clamped.clamped_frequencies()[0] < point.natural_frequency:
-        raise ParameterError(f"{point.name}: the clamped beam is already below the measured "
-                             f"{point.natural_frequency} Hz")
+        raise ParameterError(
+            f"{point.name}: even with a rigid root the mast's first frequency, "
+            f"{clamped.clamped_frequencies()[0]:.4g} Hz, is below the target "
+            f"{point.natural_frequency:.4g} Hz; no root stiffness reaches it (are the mast, "
+            "carriage or payload masses, or carriage_rotary_inertia, too large?)")
     return math.exp(scipy.optimize.brentq(mismatch, math.log(1e2), math.log(1e12), xtol=1e-12))
 
 

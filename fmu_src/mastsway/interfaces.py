@@ -454,9 +454,10 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
         _p("carriage_rotary_inertia", "kg.m2", "Rotary inertia of payload and carriage about "
            "the horizontal axis through them", 0.0, min=0.0),
         _p("root_stiffness", "N.m/rad", "Rotational spring at the mast root (loading legs, "
-           "rollers); default: calibrated to the seed default's 0.5812 Hz", k_root, min=0.0),
-        _p("damping_ratio", "1", "Modal damping ratio of every bending mode (seed: 0.0239)",
-           truck.damping_ratio, min=0.0),
+           "rollers), used when mast_parameter_source = 0 or 1; default: calibrated to the seed "
+           "default's 0.5812 Hz", k_root, min=0.0),
+        _p("damping_ratio", "1", "Modal damping ratio of every bending mode, used when "
+           "mast_parameter_source = 0 or 1 (seed: 0.0239)", truck.damping_ratio, min=0.0),
         _p("n_modes", "1", f"Number of cantilever modes in the Ritz basis (1 to {MAX_MODES})", 4,
            type="Integer", min=1, max=MAX_MODES),
         _p("initial_deflection", "m", "Tip deflection at the start time, in the shape of "
@@ -471,8 +472,9 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
         _cp("mast_height", "m", "Height of the extended mast"),
         # appended last, so that the value references above stay as they were
         _p("mast_parameter_source", "1",
-           f"Where root stiffness and damping come from: {MAST_FROM_MEASURED_FREQUENCY} = the "
-           f"parameters root_stiffness and damping_ratio, {MAST_FROM_OPERATING_POINT} = "
+           f"Where root stiffness and damping come from: {MAST_FROM_MEASURED_FREQUENCY} or "
+           f"{MAST_FROM_STIFFNESS_AND_DAMPING} = the parameters root_stiffness and "
+           f"damping_ratio, {MAST_FROM_OPERATING_POINT} = "
            "calibrated so that the first clamped frequency and the damping ratio are the "
            "operating-point schedule's at fork_height and payload_mass (as the lumped plant's "
            "value 2)", MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),

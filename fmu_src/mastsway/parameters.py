@@ -77,10 +77,10 @@ def enum_from_value(enum_type, name: str, value):
 
 def _check(name, value, unit, condition, requirement) -> float:
     try:
-        if isinstance(value, (str, bytes)):  # float("6") would pass a text silently
+        if isinstance(value, (str, bytes, bool)):  # float("6"), float(True) would pass
             raise TypeError
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{name} = {value!r}: must be {requirement}") from None
     if not math.isfinite(v) or not condition(v):
         suffix = f" {unit}" if unit and unit != "1" else ""

@@ -270,8 +270,9 @@ class StrokeIntegrator:
             try:
                 end = self._advance(self._linear, x, u0, u1, h, h)
             except ParameterError:
-                # The unsaturated law grows so fast over h that its map overflows
-                # (a destabilising gain): then the force saturates within the step.
+                # The unsaturated law's map over h overflows (a destabilising gain).
+                # Take the substepped path below instead: it holds the clamped law
+                # over each substep, an approximation that stays finite.
                 end = None
             u_end = u0 + u1 * h
             if end is not None and (self.locked
