@@ -9,6 +9,7 @@ values take the interface's start values (the parameter source).
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from functools import lru_cache
 
 import numpy as np
 
@@ -123,6 +124,13 @@ def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str,
     (:func:`mastsway.interfaces.default_proof_mass`). The dashpot's gain does
     not follow the operating point.
     """
+    # Copies: the values are cached (a root-spring calibration and an LQR
+    # design per point) and callers may change what they get.
+    return {model: dict(values) for model, values in _point_parameters(point).items()}
+
+
+@lru_cache(maxsize=256)
+def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
     from .continuous import calibrate_root_stiffness
     from .parameters import SEED_DEFAULT_CONDITION
 
