@@ -77,6 +77,29 @@ PLANT_OUT = ["tractor_position", "tip_position", "tractor_velocity", "tip_veloci
              "drive_force_applied", "mechanical_energy", "momentum"]
 
 
+def assert_energy_balance(start, inputs, rows, undamped: bool, tolerance: float) -> None:
+    """Over each step with forces held: energy change <= work of the forces
+    (the damper only dissipates), equal to it without damping.
+
+    ``start`` and ``rows`` are the plant outputs (:data:`PLANT_OUT`) before the
+    first step and after each; ``tolerance`` is relative to the energy scale
+    (the equality uses 10 times it, relatively).
+    """
+    col = {n: i for i, n in enumerate(PLANT_OUT)}
+    previous = np.array(start)
+    for u, row in zip(inputs, rows):
+        work = ((u["drive_force"] + u["tractor_control_force"])
+                * (row[col["tractor_position"]] - previous[col["tractor_position"]])
+                + u["tip_force"] * (row[col["tip_position"]] - previous[col["tip_position"]]))
+        change = row[col["mechanical_energy"]] - previous[col["mechanical_energy"]]
+        scale = max(abs(row[col["mechanical_energy"]]), abs(previous[col["mechanical_energy"]]),
+                    abs(work), 1e-6)
+        assert change <= work + tolerance * scale
+        if undamped:
+            assert change == pytest.approx(work, rel=10 * tolerance, abs=tolerance * scale)
+        previous = row
+
+
 @VALID
 @given(parameters=plant_parameters, h=STEPS,
        inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
@@ -93,20 +116,8 @@ def test_plant_outputs_are_finite_and_energy_balances(instances, parameters, h, 
     assert np.all(np.isfinite(rows))
     if parameters["drive_mode"] != 0:
         return  # a prescribed tractor motion does work we do not see; energy below is force mode
-    col = {n: i for i, n in enumerate(PLANT_OUT)}
-    previous = np.array(start)
     undamped = parameters["mast_parameter_source"] == 1 and parameters["damping"] == 0.0
-    for u, row in zip(inputs, rows):
-        work = ((u["drive_force"] + u["tractor_control_force"])
-                * (row[col["tractor_position"]] - previous[col["tractor_position"]])
-                + u["tip_force"] * (row[col["tip_position"]] - previous[col["tip_position"]]))
-        change = row[col["mechanical_energy"]] - previous[col["mechanical_energy"]]
-        scale = max(abs(row[col["mechanical_energy"]]), abs(previous[col["mechanical_energy"]]),
-                    abs(work), 1e-6)
-        assert change <= work + 1e-7 * scale
-        if undamped:
-            assert change == pytest.approx(work, rel=1e-6, abs=1e-7 * scale)
-        previous = row
+    assert_energy_balance(start, inputs, rows, undamped, tolerance=1e-7)
 
 
 @INVALID
@@ -287,19 +298,8 @@ def test_continuous_plant_outputs_are_finite_and_energy_balances(instances, para
     assert np.all(np.isfinite(rows))
     if parameters["drive_mode"] != 0:
         return
-    col = {n: i for i, n in enumerate(PLANT_OUT)}
-    previous = np.array(start)
-    for u, row in zip(inputs, rows):
-        work = ((u["drive_force"] + u["tractor_control_force"])
-                * (row[col["tractor_position"]] - previous[col["tractor_position"]])
-                + u["tip_force"] * (row[col["tip_position"]] - previous[col["tip_position"]]))
-        change = row[col["mechanical_energy"]] - previous[col["mechanical_energy"]]
-        scale = max(abs(row[col["mechanical_energy"]]), abs(previous[col["mechanical_energy"]]),
-                    abs(work), 1e-6)
-        assert change <= work + 1e-6 * scale
-        if parameters["damping_ratio"] == 0.0:
-            assert change == pytest.approx(work, rel=1e-5, abs=1e-6 * scale)
-        previous = row
+    assert_energy_balance(start, inputs, rows, parameters["damping_ratio"] == 0.0,
+                          tolerance=1e-6)
 
 
 @INVALID
