@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 
 from mastsway.parameters import TABLE_A2, OperatingPoint, ParameterError
-from mastsway.schedule import (convexity_bound, fits, measured_load_range, operating_points,
-                               residuals)
-from mastsway.units import in_to_m, lb_to_kg, m_to_in
+from mastsway.schedule import (HEIGHT_RANGE, LOAD_RANGE, convexity_bound, fits,
+                               measured_load_range, operating_points, residuals)
+from mastsway.units import in_to_m, kg_to_lb, lb_to_kg, m_to_in
 
 
 def parse_numbers(text: str) -> list[float]:
@@ -62,8 +62,11 @@ def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:
         Naming ``--heights`` or ``--loads`` and the value outside 180-360 in
         or 0-3000 lb.
     """
-    for option, values, (lo, hi), unit in (("--heights", heights_in, (180.0, 360.0), "in"),
-                                           ("--loads", loads_lb, (0.0, 3000.0), "lb")):
+    # the schedule's own ranges, in Table A2's units (rounded: 180 in, not 180.00000000000003)
+    heights = tuple(round(m_to_in(h), 6) for h in HEIGHT_RANGE)
+    loads = tuple(round(kg_to_lb(w), 6) for w in LOAD_RANGE)
+    for option, values, (lo, hi), unit in (("--heights", heights_in, heights, "in"),
+                                           ("--loads", loads_lb, loads, "lb")):
         for v in values:
             if not lo <= v <= hi:
                 raise ParameterError(f"{option}: {v:g} {unit} is outside the schedule, "
