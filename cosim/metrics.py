@@ -1,86 +1,267 @@
-"""Figures of merit of one run, the same function for every variant.
+r"""Figures of merit of one run: how much the mast sways, the same for every variant.
 
-All take the recorded time (s) and deflection (m) arrays and the end of the
-manoeuvre (s); the sway after it is what the operator waits for.
+Every figure is measured against a :class:`SwayReference`, the properties of
+the operating point that do not depend on the controller: the end of the
+operator's last command (*release*), the plant's sway mode and the
+quasi-static braking deflection a / w_n^2. So one band and one instant serve
+every controller at a point, and a controller cannot look better by lowering
+its own peak.
+
+Definitions (SI units; README's "Metrics" table repeats them)
+-------------------------------------------------------------
+residual amplitude
+    The free-vibration amplitude of the sway mode about the static
+    deflection y_s, at t_r = release + 2 s:
+
+    .. math:: A_r = \sqrt{x^2 + \left(\frac{\dot x + \sigma x}{\omega_d}\right)^2},
+              \quad x = y(t_r) - y_s,
+
+    sigma = zeta w, w_d = w sqrt(1 - zeta^2), w and zeta of the plant's sway
+    mode in its drive mode. For a damped free vibration
+    x = A e^{-sigma t} cos(w_d t + phi) this is A e^{-sigma t_r} whatever
+    phi (the sigma x term makes it exact with damping; without damping it is
+    sqrt(y^2 + (y'/w_d)^2)). y_s = -a(t_r) / w_n^2 for the acceleration
+    command a applied at t_r (zero once the truck stands). Reported in m, in %
+    of the braking deflection and (by the benchmark) in % of the open loop at
+    the same point.
+braking deflection
+    a / w_n^2: the deflection the braking deceleration a holds the mast at,
+    with w_n the clamped (braked-truck) sway frequency; a is the larger of the
+    operator's acceleration and deceleration.
+settling time
+    From release until |y| stays inside the band 5% of the braking
+    deflection for the rest of the run (``inf`` if it is outside at the
+    end); the same band for every controller at a point.
+peak deflection
+    max |y| over the run. No controller here lowers it much below the
+    quasi-static braking deflection, which the acceleration itself demands.
+max deflection after release
+    max |y| from release on: the figure this project called "residual" before;
+    it is mostly the braking deflection still present at release, not sway.
+peak corrective acceleration
+    max |F_c| / m_t, F_c the force a controller adds through the drive and
+    m_t the mass it accelerates (the plant's tractor mass).
+peak controller force, peak stroke
+    max |F| of the controller (dashpot drive force or proof-mass generator),
+    max |stroke| of the proof mass.
+command end delay
+    How much later the shaped command makes its last change than the
+    operator's command, s.
+peak command change
+    max |a_shaped - a_command|: the largest change a shaper makes, m/s^2.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+#: Time after release at which the residual amplitude is measured, s.
+RESIDUAL_DELAY = 2.0
+#: Settling band as a fraction of the braking deflection.
+SETTLING_BAND = 0.05
+
 
 @dataclass(frozen=True)
-class Metrics:
-    """Figures of merit, SI units; ``None`` where a run has no such signal.
+class SwayReference:
+    """The operating point's properties that every metric is measured against.
 
     Attributes
     ----------
-    peak_deflection : float
-        max |y| over the whole run, m.
-    residual_amplitude : float or None
-        max |y| after the manoeuvre ends, m: the residual sway. ``None`` if
-        the run stops before the manoeuvre ends.
-    settling_time : float or None
-        Time after the manoeuvre ends until |y| stays within 5% of
-        ``peak_deflection``, s; ``inf`` if it never does within the run,
-        ``None`` if the run stops before the manoeuvre ends.
-    peak_controller_force : float or None
-        max |controller force|, N.
-    peak_stroke : float or None
-        max |proof-mass stroke|, m.
+    release_time : float
+        End of the operator's last command, s.
+    sway_frequency : float
+        w, undamped angular frequency of the plant's sway mode in its drive
+        mode, rad/s.
+    sway_damping_ratio : float
+        zeta of that mode.
+    braking_deflection : float
+        a / w_n^2, m (module docstring).
+    braking_acceleration : float
+        a, m/s^2.
+    control_mass : float
+        m_t, kg: the mass a force through the drive accelerates.
     """
 
-    peak_deflection: float
+    release_time: float
+    sway_frequency: float
+    sway_damping_ratio: float
+    braking_deflection: float
+    braking_acceleration: float
+    control_mass: float
+
+    @property
+    def evaluation_time(self) -> float:
+        """t_r = release + 2 s, where the residual amplitude is measured."""
+        return self.release_time + RESIDUAL_DELAY
+
+    @property
+    def band(self) -> float:
+        """Half-width of the settling band, m."""
+        return SETTLING_BAND * self.braking_deflection
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Figures of merit of one run (module docstring); ``None`` where not applicable.
+
+    Attributes
+    ----------
+    residual_amplitude : float or None
+        m, at release + 2 s; None if the run stops before.
+    residual_percent_of_braking : float or None
+        100 residual_amplitude / braking_deflection, %.
+    settling_time : float or None
+        s after release; inf if not settled by the end; None if the run stops
+        before release.
+    peak_deflection : float
+        m.
+    max_deflection_after_release : float or None
+        m.
+    peak_corrective_acceleration, peak_controller_force, peak_stroke : float or None
+        m/s^2, N, m.
+    command_end_delay, peak_command_change : float or None
+        s, m/s^2 (shapers).
+    braking_deflection, release_time : float
+        The reference (m, s).
+    """
+
     residual_amplitude: float | None
+    residual_percent_of_braking: float | None
     settling_time: float | None
-    peak_controller_force: float | None = None
-    peak_stroke: float | None = None
+    peak_deflection: float
+    max_deflection_after_release: float | None
+    peak_corrective_acceleration: float | None
+    peak_controller_force: float | None
+    peak_stroke: float | None
+    command_end_delay: float | None
+    peak_command_change: float | None
+    braking_deflection: float
+    release_time: float
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def compute_metrics(time: np.ndarray, deflection: np.ndarray, manoeuvre_end: float,
-                    controller_force: np.ndarray | None = None,
-                    stroke: np.ndarray | None = None, band: float = 0.05) -> Metrics:
+def free_vibration_amplitude(deflection: float, deflection_rate: float, frequency: float,
+                             damping_ratio: float) -> float:
+    """A = sqrt(x^2 + ((x' + sigma x) / w_d)^2) (module docstring), m.
+
+    Parameters
+    ----------
+    deflection, deflection_rate : float
+        x (m) and x' (m/s) about the static deflection.
+    frequency : float
+        w > 0, rad/s.
+    damping_ratio : float
+        0 <= zeta < 1.
+
+    Examples
+    --------
+    >>> import math
+    >>> w, z, A = 4.0, 0.05, 0.01
+    >>> s, wd = z * w, w * math.sqrt(1 - z * z)
+    >>> t, phi = 1.3, 0.7
+    >>> x = A * math.exp(-s * t) * math.cos(wd * t + phi)
+    >>> v = -A * math.exp(-s * t) * (s * math.cos(wd * t + phi) + wd * math.sin(wd * t + phi))
+    >>> round(free_vibration_amplitude(x, v, w, z) / (A * math.exp(-s * t)), 12)
+    1.0
+    """
+    sigma = damping_ratio * frequency
+    wd = frequency * math.sqrt(1.0 - damping_ratio * damping_ratio)
+    return math.hypot(deflection, (deflection_rate + sigma * deflection) / wd)
+
+
+def settling_time(time: np.ndarray, deflection: np.ndarray, start: float,
+                  band: float) -> float | None:
+    """Time from ``start`` until |y| stays within ``band`` to the end, s.
+
+    0 if it never leaves the band after ``start``; inf if it is outside at
+    the last sample; None if the record ends before ``start``.
+    """
+    after = time >= start - 1e-9
+    if not np.any(after):
+        return None
+    outside = np.nonzero(after & (np.abs(deflection) > band))[0]
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == time.size - 1:
+        return math.inf
+    return max(float(time[outside[-1] + 1] - start), 0.0)
+
+
+def _last_change(time: np.ndarray, signal: np.ndarray) -> float:
+    changes = np.nonzero(np.abs(np.diff(signal)) > 1e-12 * max(1.0, float(np.max(np.abs(signal)))))[0]
+    return float(time[changes[-1] + 1]) if changes.size else float(time[0])
+
+
+def _peak(signal) -> float | None:
+    return None if signal is None else float(np.max(np.abs(signal)))
+
+
+def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
+                    corrective_force=None, controller_force=None, stroke=None,
+                    command=None, shaped_command=None) -> Metrics:
     """Compute :class:`Metrics` for one run.
 
     Parameters
     ----------
-    time, deflection : array
-        s and m, same length.
-    manoeuvre_end : float
-        End of the operator's command, s (end of braking).
+    time, deflection, deflection_rate : array
+        s, m, m/s, same length.
+    reference : SwayReference
+        The operating point.
+    corrective_force : array, optional
+        N, the force a controller adds through the drive.
     controller_force, stroke : array, optional
         N and m.
-    band : float
-        Settling band as a fraction of the peak deflection (default 5%).
+    command, shaped_command : array, optional
+        m/s^2: the operator's acceleration command and what the plant gets
+        from a shaper.
+
+    Raises
+    ------
+    ValueError
+        For arrays of different lengths, empty ones, or non-finite values.
     """
     time = np.asarray(time, dtype=float)
-    y = np.abs(np.asarray(deflection, dtype=float))
-    if time.shape != y.shape or time.size == 0:
-        raise ValueError("time and deflection must be non-empty arrays of one length")
-    if not np.all(np.isfinite(y)):
+    y = np.asarray(deflection, dtype=float)
+    v = np.asarray(deflection_rate, dtype=float)
+    if time.size == 0 or y.shape != time.shape or v.shape != time.shape:
+        raise ValueError("time, deflection and deflection_rate must be non-empty arrays of "
+                         "one length")
+    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(v))):
         raise ValueError("deflection contains NaN or infinity")
-    after = time >= manoeuvre_end - 1e-9
-    peak = float(y.max())
-    residual = float(y[after].max()) if np.any(after) else None
-    outside = np.nonzero(after & (y > band * peak))[0]
-    if residual is None:
-        settling = None
-    elif outside.size == 0:
-        settling = 0.0
-    elif outside[-1] == time.size - 1:
-        settling = float("inf")
-    else:
-        settling = float(time[outside[-1] + 1] - manoeuvre_end)
+    applied = shaped_command if shaped_command is not None else command
+    t_r = reference.evaluation_time
+    residual = None
+    if time[-1] >= t_r - 1e-9:
+        y_r, v_r = float(np.interp(t_r, time, y)), float(np.interp(t_r, time, v))
+        a_r = 0.0 if applied is None else float(np.interp(t_r, time, applied))
+        static = -a_r * reference.braking_deflection / reference.braking_acceleration \
+            if reference.braking_acceleration else 0.0
+        residual = free_vibration_amplitude(y_r - static, v_r, reference.sway_frequency,
+                                            reference.sway_damping_ratio)
+    after = time >= reference.release_time - 1e-9
+    delay = change = None
+    if command is not None and shaped_command is not None:
+        command, shaped_command = np.asarray(command), np.asarray(shaped_command)
+        delay = _last_change(time, shaped_command) - _last_change(time, command)
+        change = float(np.max(np.abs(shaped_command - command)))
     return Metrics(
-        peak_deflection=peak,
         residual_amplitude=residual,
-        settling_time=None if settling is None else max(settling, 0.0),
-        peak_controller_force=None if controller_force is None
-        else float(np.max(np.abs(controller_force))),
-        peak_stroke=None if stroke is None else float(np.max(np.abs(stroke))),
+        residual_percent_of_braking=None if residual is None
+        else 100.0 * residual / reference.braking_deflection,
+        settling_time=settling_time(time, y, reference.release_time, reference.band),
+        peak_deflection=float(np.max(np.abs(y))),
+        max_deflection_after_release=float(np.max(np.abs(y[after]))) if np.any(after) else None,
+        peak_corrective_acceleration=None if corrective_force is None
+        else _peak(corrective_force) / reference.control_mass,
+        peak_controller_force=_peak(controller_force),
+        peak_stroke=_peak(stroke),
+        command_end_delay=delay,
+        peak_command_change=change,
+        braking_deflection=reference.braking_deflection,
+        release_time=reference.release_time,
     )

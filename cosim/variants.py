@@ -21,7 +21,7 @@ from mastsway.manoeuvre import Manoeuvre
 
 from .fmu import CosimError
 from .master import ComponentSpec, Connection, Result, System, cosimulate
-from .metrics import Metrics, compute_metrics
+from .metrics import Metrics, SwayReference, compute_metrics
 
 VARIANT_DIR = Path(__file__).resolve().parent / "variants"
 #: Plant FMUs that can stand in for one another, with a short name for variants.
@@ -90,11 +90,61 @@ class Variant:
             connections=self.connections,
         )
 
+    def plant_model(self) -> str:
+        """Model identifier of the plant component."""
+        return next(m for _, m, _ in self.components if m in PLANTS)
+
+    def reference(self, overrides: dict[str, float] | None = None) -> SwayReference:
+        """What this variant's metrics are measured against (:mod:`cosim.metrics`)."""
+        return sway_reference(self.plant_model(), self.parameters_of(self.plant_model(),
+                                                                     overrides),
+                              self.manoeuvre(overrides))
+
     def manoeuvre(self, overrides: dict[str, float] | None = None) -> Manoeuvre:
         """The operator's manoeuvre in this variant (for the metrics' end time)."""
         merged = self.parameters_of("Operator", overrides)
         fields = Manoeuvre.__dataclass_fields__
         return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
+
+
+def sway_reference(plant_model: str, plant_parameters: dict,
+                   manoeuvre: Manoeuvre) -> SwayReference:
+    """The :class:`~cosim.metrics.SwayReference` of a plant with parameters and a manoeuvre.
+
+    Lumped plant: the sway mode of :func:`mastsway.lumped.sway_mode` in the
+    plant's drive mode, w_n^2 = k / m_tip (clamped), m_t the lumped tractor
+    mass. Continuous plant: the slowest oscillatory pole of its linear model,
+    w_n its first clamped frequency, and the mass the drive's corrective
+    force accelerates (M_00, the rigid-body mass coefficient).
+    """
+    import numpy as np
+
+    from mastsway.configure import continuous_plant_from_parameters, plant_from_parameters
+    from mastsway.lumped import sway_mode
+
+    if plant_model == "ContinuousPlant":
+        from mastsway import continuous
+        mast, mode, _ = continuous_plant_from_parameters(plant_parameters)
+        poles = np.linalg.eigvals(continuous.state_space(mast, mode).A)
+        osc = poles[np.abs(poles.imag) > 1e-9]
+        slowest = osc[np.argmin(np.abs(osc))]
+        omega, zeta = float(abs(slowest)), float(-slowest.real / abs(slowest))
+        omega_n = 2.0 * np.pi * float(mast.clamped_frequencies()[0])
+        control_mass = float(mast.matrices()[0][0, 0])
+    else:
+        mast, mode, _ = plant_from_parameters(plant_parameters)
+        omega, zeta = sway_mode(mast, mode)
+        omega_n = float(np.sqrt(mast.stiffness / mast.tip_mass))
+        control_mass = mast.tractor_mass
+    a = max(abs(manoeuvre.acceleration), abs(manoeuvre.deceleration))
+    ends = [start + length for start, length, value in (
+        (manoeuvre.acceleration_start, manoeuvre.acceleration_duration, manoeuvre.acceleration),
+        (manoeuvre.braking_start, manoeuvre.braking_duration, manoeuvre.deceleration))
+        if value != 0.0 and length > 0.0]
+    return SwayReference(release_time=max(ends, default=manoeuvre.acceleration_start),
+                         sway_frequency=omega, sway_damping_ratio=zeta,
+                         braking_deflection=a / omega_n**2, braking_acceleration=a,
+                         control_mass=control_mass)
 
 
 def variant_names() -> list[str]:
@@ -149,11 +199,22 @@ def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: floa
     result = cosimulate(variant.system(build_dir, overrides), step_size=step_size,
                         stop_time=stop_time, input_extrapolation=input_extrapolation,
                         algorithm=algorithm)
-    signals = variant.metrics
-    metrics = compute_metrics(
-        result.time, result[signals.get("deflection", "plant.deflection")],
-        variant.manoeuvre(overrides).braking_end,
-        controller_force=result[signals["controller_force"]] if "controller_force" in signals
-        else None,
-        stroke=result[signals["stroke"]] if "stroke" in signals else None)
-    return Run(name or variant.name, result, metrics)
+    return Run(name or variant.name, result, variant_metrics(variant, result, overrides))
+
+
+def variant_metrics(variant: Variant, result: Result,
+                    overrides: dict[str, float] | None = None) -> Metrics:
+    """The metrics of a finished run, from the signals its variant file names."""
+    signals = {"deflection": "plant.deflection", "deflection_rate": "plant.deflection_rate",
+               "command": "operator.drive_acceleration", **variant.metrics}
+
+    def signal(key):
+        name = signals.get(key)
+        return None if name is None or name not in result.columns else result[name]
+
+    return compute_metrics(result.time, result[signals["deflection"]],
+                           result[signals["deflection_rate"]], variant.reference(overrides),
+                           corrective_force=signal("corrective_force"),
+                           controller_force=signal("controller_force"),
+                           stroke=signal("stroke"), command=signal("command"),
+                           shaped_command=signal("shaped_command"))

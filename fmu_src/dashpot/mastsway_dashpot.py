@@ -11,7 +11,7 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from mastsway.configure import dashpot_from_parameters
+from mastsway.configure import dashpot_configuration
 from mastsway.interfaces import dashpot_interface
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size,
                           finite_or_fail, parameter_values, trace)
@@ -25,12 +25,16 @@ class Dashpot(MastswaySlave):
     RAMPED_INPUTS = ("tractor_velocity", "tip_velocity")
 
     def _getters(self):
-        return {"tractor_control_force": self._output_force, "force_command": self._command}
+        return {"tractor_control_force": self._output_force, "force_command": self._command,
+                "applied_gain": lambda: self._law.gain,
+                "applied_force_limit": lambda: self._law.force_limit,
+                "design_damping_ratio": lambda: self._design.damping_ratio,
+                "design_pole_frequency": lambda: self._design.pole_frequency}
 
     def _initialized(self):
-        if self.gain < 0.0:
-            self.log(f"gain = {self.gain!r} N.s/m < 0: the seed's sign, which removes damping",
-                     Fmi2Status.warning)
+        if self._law.gain < 0.0:
+            self.log(f"gain = {self._law.gain!r} N.s/m < 0: the seed's sign, which removes "
+                     "damping", Fmi2Status.warning)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -55,7 +59,8 @@ class Dashpot(MastswaySlave):
         self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
-        self._law, self._force = dashpot_from_parameters(parameter_values(self, self.INTERFACE))
+        self._law, self._force, self._design = dashpot_configuration(
+            parameter_values(self, self.INTERFACE))
 
     def _command(self):
         value = self._law.command(self.tractor_velocity, self.tip_velocity)

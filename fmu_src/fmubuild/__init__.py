@@ -52,6 +52,7 @@ FMU_SOURCES = (
     FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py"),
     FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py"),
     FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py"),
+    FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

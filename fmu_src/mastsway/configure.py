@@ -13,16 +13,19 @@ from functools import lru_cache
 
 import numpy as np
 
-from .dashpot import Dashpot
-from .interfaces import (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_OPERATING_POINT,
-                         MAST_FROM_STIFFNESS_AND_DAMPING,
-                         dashpot_interface, default_proof_mass, lumped_plant_interface,
-                         operator_interface, proof_mass_interface)
+from .dashpot import Dashpot, DashpotDesign, best_gain, oscillatory_damping, sway_poles
+from .interfaces import (FREQUENCY_ERROR_RANGE, GIVEN, MAST_FROM_MEASURED_FREQUENCY,
+                         MAST_FROM_OPERATING_POINT, MAST_FROM_STIFFNESS_AND_DAMPING, SCHEDULED,
+                         SCHEDULED_DASHPOT_POLE, dashpot_interface, default_proof_mass,
+                         input_shaper_interface, lumped_plant_interface, operator_interface,
+                         proof_mass_interface)
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
 from .parameters import (OperatingPoint, ParameterError, TruckParameters, check_finite,
                          check_nonnegative, check_positive, enum_from_value)
-from .proof_mass import ControlMode, ProofMass, TuningRule, tuned_spring_and_damper
+from .proof_mass import (ControlMode, ProofMass, TuningRule, lqr_gains, target_mode,
+                         tuned_spring_and_damper)
+from .shaper import Shaper, ShaperType, design as design_shaper
 
 _DEFAULTS: dict[str, dict] = {}
 
@@ -78,29 +81,105 @@ def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre, float]:
     return Manoeuvre(**p), vehicle_mass
 
 
-def dashpot_from_parameters(given: Mapping) -> tuple[Dashpot, float]:
-    """(dashpot, initial drive force N) of ``Dashpot``."""
+def _source(name: str, value, allowed: tuple[int, ...]) -> int:
+    if isinstance(value, bool) or value not in allowed:
+        raise ParameterError(f"{name} = {value!r}: must be one of "
+                             f"{', '.join(str(a) for a in allowed)}")
+    return int(value)
+
+
+def designed_plant(p: Mapping) -> tuple[LumpedMast, DriveMode]:
+    """The lumped plant a scheduled controller designs for, from its parameters.
+
+    The truck's masses (``tractor_mass``, ``carriage_mass``, ``mast_mass``,
+    ``mast_tip_mass_fraction``, ``payload_mass``), f_n and zeta of the
+    schedule at (``fork_height``, ``payload_mass``), with f_n multiplied by
+    1 + ``frequency_error`` (what a wrong frequency estimate does to a design).
+    """
+    from .schedule import operating_point
+
+    error = check_finite("frequency_error", p["frequency_error"])
+    lo, hi = FREQUENCY_ERROR_RANGE
+    if not lo <= error <= hi:
+        raise ParameterError(f"frequency_error = {error!r}: must lie in [{lo}, {hi}]")
+    truck = TruckParameters(tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
+                            carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"],
+                            mast_tip_mass_fraction=p["mast_tip_mass_fraction"])
+    f_n, zeta = operating_point(p["fork_height"], p["payload_mass"])
+    mast = LumpedMast.from_truck(truck.replace(natural_frequency=f_n * (1.0 + error),
+                                               damping_ratio=zeta))
+    return mast, drive_mode_from_value(p["drive_mode"])
+
+
+def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign]:
+    """(dashpot, initial drive force N, its design) of ``Dashpot``.
+
+    ``gain_source`` 1 takes the gain from :func:`mastsway.dashpot.best_gain`
+    for ``design_lag_time_constant`` at the operating point
+    (:func:`designed_plant`); ``force_limit_source`` 1 limits the force to
+    ``acceleration_limit`` times the designed plant's tractor mass. The
+    design's damping and pole are those of the linear loop with the gain in
+    use and the design lag.
+    """
     p = _values("Dashpot", dashpot_interface, given)
-    dashpot = Dashpot(p["gain"], p["force_limit"], p["lag_time_constant"])
+    gain_source = _source("gain_source", p["gain_source"], (GIVEN, SCHEDULED))
+    limit_source = _source("force_limit_source", p["force_limit_source"], (GIVEN, SCHEDULED))
+    design_lag = check_nonnegative("design_lag_time_constant", p["design_lag_time_constant"],
+                                   "s")
+    needs_plant = gain_source == SCHEDULED or limit_source == SCHEDULED
+    mast, mode = designed_plant(p) if needs_plant else plant_from_parameters({})[:2]
+    if gain_source == SCHEDULED:
+        design = best_gain(mast, mode, design_lag)
+        gain = design.gain
+    else:
+        gain = check_finite("gain", p["gain"], "N.s/m")
+        zeta, w = oscillatory_damping(sway_poles(mast, mode, gain, design_lag))
+        design = DashpotDesign(gain, zeta, w / (2.0 * np.pi))
+    if limit_source == SCHEDULED:
+        limit = check_positive("acceleration_limit", p["acceleration_limit"], "m/s2") \
+            * mast.tractor_mass
+    else:
+        limit = p["force_limit"]
+    dashpot = Dashpot(gain, limit, p["lag_time_constant"])
     f0 = check_finite("initial_force", p["initial_force"], "N")
-    return dashpot, min(max(f0, -dashpot.force_limit), dashpot.force_limit)
+    return dashpot, min(max(f0, -dashpot.force_limit), dashpot.force_limit), design
+
+
+def dashpot_from_parameters(given: Mapping) -> tuple[Dashpot, float]:
+    """(dashpot, initial drive force N) of ``Dashpot`` (see :func:`dashpot_configuration`)."""
+    dashpot, f0, _ = dashpot_configuration(given)
+    return dashpot, f0
 
 
 def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
-    """(actuator, initial stroke and stroke rate) of ``ProofMassActuator``."""
+    """(actuator, initial stroke and stroke rate) of ``ProofMassActuator``.
+
+    ``design_source`` 1 tunes the absorber to the sway mode of the scheduled
+    plant (:func:`designed_plant`) and, in full-state mode, designs the LQR
+    gains for it (:func:`mastsway.proof_mass.lqr_gains`), as
+    :func:`mastsway.interfaces.default_proof_mass` does for the seed default.
+    """
     p = _values("ProofMassActuator", proof_mass_interface, given)
     rule = enum_from_value(TuningRule, "tuning_rule", p["tuning_rule"])
+    control_mode = enum_from_value(ControlMode, "control_mode", p["control_mode"])
+    source = _source("design_source", p["design_source"], (GIVEN, SCHEDULED))
+    gains = (p["gain_deflection"], p["gain_deflection_rate"], p["gain_stroke"],
+             p["gain_stroke_rate"])
+    target_f, modal = p["target_frequency"], p["target_modal_mass"]
+    if source == SCHEDULED:
+        mast, mode = designed_plant(p)
+        target_f, modal = target_mode(mast, mode)
     if rule is TuningRule.GIVEN:
         kp, cp = p["spring_stiffness"], p["damper_coefficient"]
     else:
-        kp, cp = tuned_spring_and_damper(rule, p["proof_mass"], p["target_modal_mass"],
-                                         p["target_frequency"])
+        kp, cp = tuned_spring_and_damper(rule, p["proof_mass"], modal, target_f)
+    if source == SCHEDULED and control_mode is ControlMode.FULL_STATE:
+        gains = lqr_gains(mast, mode, ProofMass(p["proof_mass"], kp, cp))
     pma = ProofMass(
         mass=p["proof_mass"], stiffness=kp, damping=cp,
-        control_mode=enum_from_value(ControlMode, "control_mode", p["control_mode"]),
+        control_mode=control_mode,
         velocity_gain=p["velocity_gain"],
-        state_gains=(p["gain_deflection"], p["gain_deflection_rate"], p["gain_stroke"],
-                     p["gain_stroke_rate"]),
+        state_gains=gains,
         force_limit=p["force_limit"], stroke_limit=p["stroke_limit"],
         restitution=p["restitution"])
     s0 = check_finite("initial_stroke", p["initial_stroke"], "m")
@@ -109,6 +188,43 @@ def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
         raise ParameterError(f"initial_stroke = {s0!r} m: beyond stroke_limit = "
                              f"{pma.stroke_limit!r} m")
     return pma, np.array([s0, v0])
+
+
+def proof_mass_design(given: Mapping) -> tuple[float, float]:
+    """(tuning target Hz, its modal mass kg) in use by ``ProofMassActuator``."""
+    p = _values("ProofMassActuator", proof_mass_interface, given)
+    if _source("design_source", p["design_source"], (GIVEN, SCHEDULED)) == SCHEDULED:
+        return target_mode(*designed_plant(p))
+    return p["target_frequency"], p["target_modal_mass"]
+
+
+def input_shaper_from_parameters(given: Mapping) -> tuple[ShaperType, Shaper, float, float]:
+    """(type, continuous-time shaper, design frequency Hz, design damping ratio) of ``InputShaper``.
+
+    ``tuning_source`` 0 tunes to ``frequency`` and ``damping_ratio``; 1 to the
+    sway mode of the scheduled plant (:func:`designed_plant`); 2 to the
+    closed-loop sway pole of the dashpot that :func:`dashpot_configuration`
+    schedules for ``dashpot_lag_time_constant`` at the same point.
+    """
+    from .lumped import sway_mode
+
+    p = _values("InputShaper", input_shaper_interface, given)
+    kind = enum_from_value(ShaperType, "shaper_type", p["shaper_type"])
+    source = _source("tuning_source", p["tuning_source"],
+                     (GIVEN, SCHEDULED, SCHEDULED_DASHPOT_POLE))
+    if source == GIVEN:
+        frequency = check_positive("frequency", p["frequency"], "Hz")
+        zeta = check_nonnegative("damping_ratio", p["damping_ratio"])
+    elif source == SCHEDULED:
+        omega, zeta = sway_mode(*designed_plant(p))
+        frequency = omega / (2.0 * np.pi)
+    else:
+        design = best_gain(*designed_plant(p),
+                           check_nonnegative("dashpot_lag_time_constant",
+                                             p["dashpot_lag_time_constant"], "s"))
+        frequency, zeta = design.pole_frequency, design.damping_ratio
+    tolerance = check_finite("vibration_tolerance", p["vibration_tolerance"])
+    return kind, design_shaper(kind, frequency, zeta, tolerance), frequency, zeta
 
 
 def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str, dict]:
@@ -121,8 +237,9 @@ def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str,
     (continuous plant); the
     truck's total mass (operator), and for the proof-mass actuator the
     clamped sway mode it is tuned to and LQR gains designed for that plant
-    (:func:`mastsway.interfaces.default_proof_mass`). The dashpot's gain does
-    not follow the operating point.
+    (:func:`mastsway.interfaces.default_proof_mass`); the fork height and
+    load for the controllers and the shaper that follow the schedule
+    themselves (``gain_source``, ``design_source``, ``tuning_source`` = 1).
     """
     # Copies: the values are cached (a root-spring calibration and an LQR
     # design per point) and callers may change what they get.
@@ -138,6 +255,8 @@ def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
     pma, f0, modal = default_proof_mass(truck)
     gains = pma.state_gains
     where = SEED_DEFAULT_CONDITION if point is None else point
+    # what a scheduled controller or shaper needs to follow the point
+    follow = {"fork_height": where.fork_height, "payload_mass": truck.payload_mass}
     return {
         "LumpedPlant": {"payload_mass": truck.payload_mass,
                         "natural_frequency": truck.natural_frequency,
@@ -146,10 +265,12 @@ def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
                             "root_stiffness": calibrate_root_stiffness(where, truck),
                             "damping_ratio": truck.damping_ratio},
         "Operator": {"vehicle_mass": truck.total_mass},
-        "Dashpot": {},
+        "Dashpot": dict(follow),
         "ProofMassActuator": {"target_frequency": f0, "target_modal_mass": modal,
                               "gain_deflection": gains[0], "gain_deflection_rate": gains[1],
-                              "gain_stroke": gains[2], "gain_stroke_rate": gains[3]},
+                              "gain_stroke": gains[2], "gain_stroke_rate": gains[3],
+                              **follow},
+        "InputShaper": dict(follow),
     }
 
 

@@ -140,3 +140,113 @@ def closed_loop(mast: LumpedMast, drive_mode: DriveMode, dashpot: Dashpot) -> St
         states = plant.states + ("tractor_control_force",)
     inputs = tuple(plant.inputs[j] for j in keep)
     return StateSpace(A, B, C, D, states, inputs, plant.outputs + ("tractor_control_force",))
+
+
+# --- design: the gain that damps the sway most, for a given drive lag ---------------
+#: Drive lag the scheduled dashpot is designed for by default, s (a traction
+#: drive's current and speed loops; the lag the benchmark's robustness study
+#: varies from 40 to 120 ms around).
+DEFAULT_DESIGN_LAG = 0.08
+#: Default limit of the corrective acceleration F_c / m_t, m/s^2: a tenth of the
+#: traction a reach truck's drive can add on a dry floor, and what the seed's
+#: manoeuvre itself commands (0.5 m/s^2).
+DEFAULT_ACCELERATION_LIMIT = 0.5
+
+
+@dataclass(frozen=True)
+class DashpotDesign:
+    """The best-damping dashpot for one plant and drive lag.
+
+    Attributes
+    ----------
+    gain : float
+        g, N s/m, maximising the damping ratio of the closed loop's slowest-
+        damped oscillatory pole pair.
+    damping_ratio : float
+        That damping ratio, 1.
+    pole_frequency : float
+        Undamped natural frequency of that pole pair, Hz (the closed-loop sway
+        mode an input shaper should be tuned to).
+    """
+
+    gain: float
+    damping_ratio: float
+    pole_frequency: float
+
+
+def sway_poles(mast: LumpedMast, drive_mode: DriveMode, gain: float,
+               lag: float) -> np.ndarray:
+    """Poles of the linear closed loop plant + dashpot (limit inactive), 1/s.
+
+    The eigenvalues of :func:`closed_loop`'s A matrix. In acceleration mode
+    the sway part is the cubic
+
+    .. math:: (s^2 + 2\\zeta\\omega s + \\omega^2)(\\tau s + 1) + \\frac{g}{m_t} s = 0
+
+    (with the double pole of the rigid truck at 0 besides).
+    """
+    model = closed_loop(mast, drive_mode, Dashpot(gain, 1e30, lag))
+    return np.linalg.eigvals(model.A)
+
+
+def oscillatory_damping(poles: np.ndarray) -> tuple[float, float]:
+    """(damping ratio, |pole| rad/s) of the least-damped oscillatory pole.
+
+    (1.0, nan) if no pole has an imaginary part (every sway mode overdamped).
+    """
+    poles = np.asarray(poles)
+    osc = poles[np.abs(poles.imag) > 1e-9 * np.maximum(1.0, np.abs(poles))]
+    if osc.size == 0:
+        return 1.0, math.nan
+    ratios = -osc.real / np.abs(osc)
+    i = int(np.argmin(ratios))
+    return float(ratios[i]), float(np.abs(osc[i]))
+
+
+def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
+    """The gain that maximises the closed-loop sway damping with drive lag ``lag``.
+
+    The damping ratio of the least-damped oscillatory pole is scanned over
+    normalised gains x = g / (m_t omega) from 1e-3 to 1e3 (241 points,
+    logarithmic; the ideal drive gives zeta_cl = zeta + x/2), and the best
+    scan point is refined by a bounded scalar search between its neighbours
+    (:func:`scipy.optimize.minimize_scalar`, relative gain tolerance 1e-6).
+
+    Parameters
+    ----------
+    mast : LumpedMast
+        The plant the dashpot is designed for.
+    drive_mode : DriveMode
+        Its drive mode.
+    lag : float
+        tau > 0, s: the drive lag designed for. With an ideal drive (tau = 0)
+        the damping grows with g until the sway is overdamped and there is no
+        best gain.
+
+    Raises
+    ------
+    ParameterError
+        If ``lag`` is not finite and > 0.
+    """
+    from scipy.optimize import minimize_scalar
+
+    check_positive("design_lag_time_constant", lag, "s")
+    omega, _ = sway_mode(mast, drive_mode)
+    scale = mast.tractor_mass * omega
+    # the closed loop's A is affine in the gain: A(g) = A(0) + g (A(1) - A(0))
+    a0 = closed_loop(mast, drive_mode, Dashpot(0.0, 1e30, lag)).A
+    da = closed_loop(mast, drive_mode, Dashpot(1.0, 1e30, lag)).A - a0
+
+    def damping(x):
+        return oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))[0]
+
+    xs = np.geomspace(1e-3, 1e3, 241)
+    zetas = np.array([damping(x) for x in xs])
+    k = int(np.argmax(zetas))
+    lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
+    found = minimize_scalar(lambda logx: -damping(math.exp(logx)),
+                            bounds=(math.log(lo), math.log(hi)), method="bounded",
+                            options={"xatol": 1e-6})
+    x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
+    zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
+    return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))

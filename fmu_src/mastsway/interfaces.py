@@ -16,12 +16,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .dashpot import Dashpot
+from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
 from .lumped import DriveMode, LumpedMast, state_space
 from .manoeuvre import Manoeuvre
 from .parameters import TruckParameters
 from .proof_mass import (ControlMode, ProofMass, TuningRule, lqr_gains, target_mode,
                          tuned_spring_and_damper)
+from .shaper import DEFAULT_VIBRATION_TOLERANCE, ShaperType
 from .stiffness import identified_damping, identified_stiffness
 
 #: SI units used by the FMUs: name -> exponents of the SI base units
@@ -157,6 +158,46 @@ def _out(name, unit, description):
 MAST_FROM_MEASURED_FREQUENCY = 0
 MAST_FROM_STIFFNESS_AND_DAMPING = 1
 MAST_FROM_OPERATING_POINT = 2
+
+
+#: Values of the controllers' ``gain_source``, ``force_limit_source`` and
+#: ``design_source``, and of the shaper's ``tuning_source``.
+GIVEN = 0
+SCHEDULED = 1
+#: The input shaper's ``tuning_source``: the closed-loop sway pole of the scheduled dashpot.
+SCHEDULED_DASHPOT_POLE = 2
+#: Largest |frequency_error| accepted: a design more than a factor 2 off is not a design.
+FREQUENCY_ERROR_RANGE = (-0.5, 1.0)
+
+
+def _operating_point_variables(truck: TruckParameters | None = None) -> tuple[Variable, ...]:
+    """Parameters a scheduled controller needs to know its plant (appended to each).
+
+    The same names, units and defaults as the lumped plant's, so that one SSP
+    parameter set can bind them all.
+    """
+    from .parameters import SEED_DEFAULT_CONDITION as SEED_DEFAULT
+    truck = TruckParameters() if truck is None else truck
+    lo, hi = FREQUENCY_ERROR_RANGE
+    return (
+        _p("fork_height", "m", "Fork height of the operating point the design follows "
+           "(180 to 360 in)", SEED_DEFAULT.fork_height, min=0.0),
+        _p("payload_mass", "kg", "Load on the forks at the operating point (0 to 3000 lb)",
+           truck.payload_mass, min=0.0),
+        _p("tractor_mass", "kg", "Tractor mass of the plant designed for (seed: 4000 lb)",
+           truck.tractor_mass, min=0.0),
+        _p("carriage_mass", "kg", "Carriage mass of the plant designed for (seed: 1088 lb + "
+           "115 kg)", truck.carriage_mass, min=0.0),
+        _p("mast_mass", "kg", "Mast mass of the plant designed for (seed: 765 lb)",
+           truck.mast_mass, min=0.0),
+        _p("mast_tip_mass_fraction", "1", "Fraction of the mast mass at the tip in the plant "
+           "designed for (seed: 1/3)", truck.mast_tip_mass_fraction, min=0.0, max=1.0),
+        _p("drive_mode", "1", "Drive mode of the plant designed for (as the plant's "
+           "drive_mode)", int(DriveMode.ACCELERATION), type="Integer", min=0, max=1),
+        _p("frequency_error", "1", "Relative error of the design's sway frequency: the design "
+           "uses (1 + frequency_error) times the schedule's f_n (0 = exact; for robustness "
+           "studies)", 0.0, min=lo, max=hi),
+    )
 
 
 def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
@@ -314,6 +355,28 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
         _out("tractor_control_force", "N",
              "Force the drive adds on the tractor (connect to the plant's tractor_control_force)"),
         _out("force_command", "N", "Saturated command g (v_tip - v_tractor), before the drive lag"),
+        # appended: gain scheduling and the limit as an acceleration (value references above stay)
+        _p("gain_source", "1",
+           f"Where the gain comes from: {GIVEN} = parameter gain, {SCHEDULED} = the gain that "
+           "maximises the closed-loop sway damping for design_lag_time_constant, at the "
+           "operating point (fork_height, payload_mass) of the schedule, for the lumped plant "
+           "with the truck's masses below", GIVEN, type="Integer", min=0, max=1),
+        _p("design_lag_time_constant", "s", "Drive lag the scheduled gain is designed for "
+           "(gain_source = 1); the simulated drive has lag_time_constant", DEFAULT_DESIGN_LAG,
+           min=0.0, max=10.0),
+        _p("force_limit_source", "1",
+           f"How the force is limited: {GIVEN} = force_limit, {SCHEDULED} = acceleration_limit "
+           "times the mass moving with the tractor (corrective acceleration F/m_t)", GIVEN,
+           type="Integer", min=0, max=1),
+        _p("acceleration_limit", "m/s2", "Largest corrective tractor acceleration F/m_t "
+           "(force_limit_source = 1)", DEFAULT_ACCELERATION_LIMIT, min=0.0, max=20.0),
+        *_operating_point_variables(),
+        _cp("applied_gain", "N.s/m", "Gain in use: the parameter, or the scheduled one"),
+        _cp("applied_force_limit", "N", "Force limit in use"),
+        _cp("design_damping_ratio", "1", "Sway damping ratio of the linear closed loop with "
+            "the gain in use and design_lag_time_constant (limit inactive)"),
+        _cp("design_pole_frequency", "Hz", "Undamped frequency of that closed-loop sway pole "
+            "(what an input shaper in the same loop is tuned to)"),
     )
     return FmuInterface(
         model_identifier="Dashpot",
@@ -396,6 +459,19 @@ def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
                  type="Integer"),
         _cp("tuned_stiffness", "N/m", "k_p in use"),
         _cp("tuned_damping", "N.s/m", "c_p in use"),
+        # appended: scheduling (value references above stay)
+        _p("design_source", "1",
+           f"Where the tuning target and the LQR gains come from: {GIVEN} = target_frequency, "
+           f"target_modal_mass and the gain_* parameters, {SCHEDULED} = the sway mode of the "
+           "lumped plant at the operating point (fork_height, payload_mass) of the schedule, "
+           "and LQR gains designed for it", GIVEN, type="Integer", min=0, max=1),
+        *_operating_point_variables(),
+        _cp("applied_target_frequency", "Hz", "Tuning target in use"),
+        _cp("applied_target_modal_mass", "kg", "Modal mass of the tuning target in use"),
+        _cp("applied_gain_deflection", "N/m", "Full-state gain on y in use"),
+        _cp("applied_gain_deflection_rate", "N.s/m", "Full-state gain on y' in use"),
+        _cp("applied_gain_stroke", "N/m", "Full-state gain on s in use"),
+        _cp("applied_gain_stroke_rate", "N.s/m", "Full-state gain on s' in use"),
     )
     return FmuInterface(
         model_identifier="ProofMassActuator",
@@ -502,9 +578,58 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
     )
 
 
+def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the input-shaper FMU ``InputShaper`` (between operator and plant)."""
+    truck = TruckParameters() if truck is None else truck
+    variables = (
+        _p("shaper_type", "1", f"Shaper: {int(ShaperType.NONE)} = none (the command passes), "
+           f"{int(ShaperType.ZV)} = ZV, {int(ShaperType.ZVD)} = ZVD, {int(ShaperType.EI)} = EI "
+           "(extra insensitive)", int(ShaperType.ZV), type="Integer", min=0, max=3),
+        _p("vibration_tolerance", "1", "EI only: residual vibration allowed at the design "
+           "mode, as a fraction", DEFAULT_VIBRATION_TOLERANCE, min=0.0, max=1.0),
+        _p("tuning_source", "1",
+           f"What the shaper is tuned to: {GIVEN} = frequency and damping_ratio, {SCHEDULED} = "
+           "the plant's sway mode at the operating point (fork_height, payload_mass) of the "
+           f"schedule, {SCHEDULED_DASHPOT_POLE} = the closed-loop sway pole of a scheduled "
+           "dashpot (Dashpot.fmu with gain_source = 1) designed for dashpot_lag_time_constant",
+           SCHEDULED, type="Integer", min=0, max=2),
+        _p("frequency", "Hz", "Undamped frequency of the mode to cancel (tuning_source = 0)",
+           truck.natural_frequency, min=0.0),
+        _p("damping_ratio", "1", "Damping ratio of the mode to cancel (tuning_source = 0)",
+           truck.damping_ratio, min=0.0, max=1.0),
+        _p("dashpot_lag_time_constant", "s", "Design drive lag of the dashpot whose "
+           "closed-loop pole the shaper cancels (tuning_source = 2)", DEFAULT_DESIGN_LAG,
+           min=0.0, max=10.0),
+        *_operating_point_variables(truck),
+        _in("command_acceleration", "m/s2", "Commanded tractor acceleration (connect the "
+            "operator's drive_acceleration)"),
+        _in("command_force", "N", "Commanded drive force (connect the operator's "
+            "drive_force)"),
+        Variable("shaped_acceleration", "output", "m/s2", "Shaped acceleration command "
+                 "sum A_i u(t - t_i) (connect to the plant's drive_acceleration)",
+                 variability="discrete"),
+        Variable("shaped_force", "output", "N", "Shaped drive force (connect to the plant's "
+                 "drive_force)", variability="discrete"),
+        _cp("design_frequency", "Hz", "Undamped frequency the shaper is tuned to"),
+        _cp("design_damping_ratio", "1", "Damping ratio the shaper is tuned to"),
+        _cp("shaper_duration", "s", "Time of the last impulse: how much later the shaped "
+            "command ends"),
+    )
+    return FmuInterface(
+        model_identifier="InputShaper",
+        description="Input shaper (ZV, ZVD, EI) for the drive command, tuned to the sway "
+                    "mode or a closed-loop pole and scheduled over fork height and load",
+        variables=variables,
+        feedthrough={"shaped_acceleration": ("command_acceleration",),
+                     "shaped_force": ("command_force",)},
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
 def all_interfaces() -> dict[str, FmuInterface]:
     """Every FMU interface the project builds, by model identifier."""
     interfaces = (lumped_plant_interface(), operator_interface(), dashpot_interface(),
-                  proof_mass_interface(), continuous_plant_interface())
+                  proof_mass_interface(), continuous_plant_interface(),
+                  input_shaper_interface())
     return {i.model_identifier: i for i in interfaces}
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from mastsway.configure import proof_mass_from_parameters
+from mastsway.configure import proof_mass_design, proof_mass_from_parameters
 from mastsway.interfaces import proof_mass_interface
 from mastsway.proof_mass import StrokeIntegrator
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size,
@@ -36,6 +36,11 @@ class ProofMassActuator(MastswaySlave):
             "end_stop_impacts": lambda: self._integrator.impacts,
             "tuned_stiffness": lambda: self._pma.stiffness,
             "tuned_damping": lambda: self._pma.damping,
+            "applied_target_frequency": lambda: self._target[0],
+            "applied_target_modal_mass": lambda: self._target[1],
+            **{f"applied_{name}": (lambda i=i: self._pma.state_gains[i]) for i, name in
+               enumerate(("gain_deflection", "gain_deflection_rate", "gain_stroke",
+                          "gain_stroke_rate"))},
         }
 
     def do_step(self, current_time, step_size):
@@ -62,7 +67,9 @@ class ProofMassActuator(MastswaySlave):
         self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
-        self._pma, self._x = proof_mass_from_parameters(parameter_values(self, self.INTERFACE))
+        values = parameter_values(self, self.INTERFACE)
+        self._pma, self._x = proof_mass_from_parameters(values)
+        self._target = proof_mass_design(values)
         self._integrator = StrokeIntegrator(self._pma)
 
     def _generator(self):

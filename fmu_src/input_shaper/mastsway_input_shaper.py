@@ -1,0 +1,115 @@
+"""FMU slave ``InputShaper``: the drive command convolved with a few impulses.
+
+Physics: :mod:`mastsway.shaper` (README.md here). The output at a
+communication point t is sum A_i u(t - t_i) over the impulses moved onto
+the communication grid (:func:`mastsway.shaper.on_grid`), with u(t) the
+input now (direct feedthrough) and u(t - t_i) looked up in the history of
+the input at earlier communication points. The command before the start is
+the input's value when initialization ends.
+"""
+
+import math
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from mastsway.configure import input_shaper_from_parameters
+from mastsway.interfaces import input_shaper_interface
+from mastsway.parameters import ParameterError
+from mastsway.shaper import CommandHistory, on_grid
+from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
+from mastsway_fmi.base import MastswaySlave
+
+_INPUTS = ("command_acceleration", "command_force")
+
+
+class InputShaper(MastswaySlave):
+    """ZV, ZVD or EI input shaper between the operator and the plant."""
+
+    INTERFACE = input_shaper_interface()
+
+    def __init__(self, **kwargs):
+        self._time = 0.0
+        super().__init__(**kwargs)
+
+    def _getters(self):
+        return {
+            "shaped_acceleration": lambda: self._shaped(0),
+            "shaped_force": lambda: self._shaped(1),
+            "design_frequency": lambda: self._frequency,
+            "design_damping_ratio": lambda: self._zeta,
+            "shaper_duration": lambda: self._shaper.duration,
+        }
+
+    def setup_experiment(self, start_time, *args, **kwargs):
+        self._time = float(start_time)
+
+    def _initialized(self):
+        # the command before the start: the inputs as initialization ends
+        self._history = CommandHistory(self._inputs(), self._shaper.duration)
+        self._grid_for(self.INTERFACE.default_experiment[2])
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        if not math.isclose(step_size, self._grid_step, rel_tol=1e-9, abs_tol=0.0):
+            if self._stepped:
+                self.log(f"communication step size changed from {self._grid_step!r} s to "
+                         f"{step_size!r} s: the shaper's impulses are moved to the new grid",
+                         Fmi2Status.warning)
+            self._grid_for(step_size)
+        values = self._inputs()
+        check_inputs_finite(self, _INPUTS, values)
+        self._stepped = True
+        self._time = current_time + step_size
+        # the inputs now are those at the end of the step (see the module docstring)
+        self._history.record(self._time, values)
+        trace(self, self._time)
+        return True
+
+    def _grid_for(self, step_size):
+        try:
+            self._grid = on_grid(self._kind, self._shaper, self._frequency, self._zeta,
+                                 step_size)
+        except ParameterError as error:
+            fail(self, str(error))
+        self._grid_step = step_size
+        self._delayed = [(a, t) for a, t in zip(self._grid.amplitudes, self._grid.times)
+                         if t > 0.0]
+        self._now = sum(a for a, t in zip(self._grid.amplitudes, self._grid.times) if t == 0.0)
+
+    def _inputs(self):
+        return np.array([self.command_acceleration, self.command_force], dtype=float)
+
+    def _shaped(self, channel):
+        if self._history is None:  # before initialization ends: the command itself
+            return float(self._inputs()[channel])
+        inputs = self._inputs()
+        # the command at this communication point is the input the output is read with
+        if np.all(np.isfinite(inputs)):
+            self._history.record(self._time, inputs)
+        value = self._now * inputs[channel]
+        for amplitude, delay in self._delayed:
+            value += amplitude * self._history.at(self._time - delay)[channel]
+        return float(value) if math.isfinite(value) else 0.0
+
+    def _dynamic_state(self):
+        return {"time": self._time, "history": None if self._history is None
+                else self._history.state(), "step": self._grid_step,
+                "stepped": self._stepped}
+
+    def _restore_dynamic(self, dynamic):
+        self._time = float(dynamic["time"])
+        if dynamic["history"] is not None:
+            self._history = CommandHistory(self._inputs(), self._shaper.duration)
+            self._history.restore(dynamic["history"])
+        self._grid_for(float(dynamic["step"]))
+        self._stepped = bool(dynamic["stepped"])
+
+    def _configure(self):
+        self._kind, self._shaper, self._frequency, self._zeta = input_shaper_from_parameters(
+            parameter_values(self, self.INTERFACE))
+        self._history = None
+        self._stepped = False
+        self._grid_step = self.INTERFACE.default_experiment[2]
+        self._grid = self._shaper
+        self._now, self._delayed = 1.0, []
