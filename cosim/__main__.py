@@ -34,9 +34,11 @@ Examples
 ``python -m cosim schedule [--heights 180,270,360 --loads 0,1000,3000]``
     The operating-point schedule: the physical fit per height, the residual
     at every Table A2 row, and the calibrated schedule on a grid.
-``python -m cosim benchmark [--plant both] [--workers 2] --out results``
-    Every variant at seed_default and every Table A2 row: settling time,
-    residual sway and linear damping per condition; ``results/benchmark.csv``.
+``python -m cosim benchmark [--workers 2] [--studies S,..] --out results``
+    Every variant at the 12 Table A2 points, nominal and with frequency
+    error, drive lag and the continuous plant; per variant the worst and
+    median of every metric against the sway target; ``benchmark.csv`` and
+    two figures (cosim.studies.benchmark).
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -56,6 +58,7 @@ from mastsway.parameters import ParameterError
 from .fmu import CosimError
 from .plotting import plot_deflection
 from .schedule_report import parse_numbers
+from .studies.benchmark import STOP_TIME as BENCHMARK_STOP, STUDIES as BENCHMARK_STUDIES
 from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
 
 
@@ -139,11 +142,14 @@ def _parser() -> argparse.ArgumentParser:
     bench_all.add_argument("--variants", type=_names, default=None, metavar="V,V,...",
                            help="variants (default: all)")
     bench_all.add_argument("--conditions", type=_names, default=None, metavar="SET,SET,...",
-                           help="parameter sets (default: seed_default and every Table A2 row)")
-    bench_all.add_argument("--plant", choices=["lumped", "continuous", "both"], default="lumped",
-                           help="plant FMU(s) (default: lumped)")
+                           help="parameter sets (default: the 12 Table A2 points)")
+    bench_all.add_argument("--studies", type=_names, default=list(BENCHMARK_STUDIES),
+                           metavar="S,S,...", help="studies: " + ", ".join(BENCHMARK_STUDIES)
+                           + " (default: all)")
+    bench_all.add_argument("--per-point", action="store_true",
+                           help="also the nominal residual and settling at every point")
     bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    bench_all.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    bench_all.add_argument("--stop", type=float, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
@@ -208,27 +214,43 @@ def _fmt(value, scale=1.0, digits=2) -> str:
 
 
 def metrics_table(runs, damping: dict | None = None) -> str:
-    """The demo's table: one row per run (mm, s, N)."""
-    head = (f"{'variant':<14} {'peak defl. [mm]':>15} {'residual [mm]':>13} "
-            f"{'settling [s]':>12} {'peak force [N]':>14} {'peak stroke [mm]':>16}")
+    """The run's and the demo's table: one row per run (cosim.metrics definitions)."""
+    open_loop = next((r.metrics.residual_amplitude for r in runs if r.name == "open_loop"), None)
+    head = (f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
+            f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10}")
+    units = (f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
+             f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10}")
     if damping is not None:
-        head += f" {'sway zeta':>9}"
-    lines = [head]
+        head += f" {'sway':>6}"
+        units += f" {'zeta':>6}"
+    lines = [head, units]
     for run in runs:
         m = run.metrics
-        line = (f"{run.name:<14} {_fmt(m.peak_deflection, 1e3):>15} "
-                f"{_fmt(m.residual_amplitude, 1e3):>13} {_fmt(m.settling_time):>12} "
-                f"{_fmt(m.peak_controller_force, 1, 0):>14} {_fmt(m.peak_stroke, 1e3, 1):>16}")
+        share = (None if open_loop in (None, 0.0) or m.residual_amplitude is None
+                 else 100.0 * m.residual_amplitude / open_loop)
+        line = (f"{run.name:<22} {_fmt(m.residual_amplitude, 1e3, 3):>9} "
+                f"{_fmt(m.residual_percent_of_braking, 1, 3):>8} {_fmt(share, 1, 2):>7} "
+                f"{_fmt(m.settling_time):>8} {_fmt(m.peak_deflection, 1e3, 1):>6} "
+                f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
+                f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
+                f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10}")
         if damping is not None:
-            line += f" {damping[run.name]:>9.3f}"
+            line += f" {damping[run.name]:>6.3f}"
         lines.append(line)
     return "\n".join(lines)
 
 
-def _write(run, out: Path, manoeuvre) -> tuple[Path, Path]:
+METRICS_NOTE = ("residual: free-vibration amplitude of the sway at release + 2 s (release = "
+                "end of the operator's command), in mm, % of the braking deflection a/w^2 and "
+                "% of the open loop; settling: s from release until |y| stays within 5% of "
+                "a/w^2; 'after rel. max' is max |y| from release on")
+
+
+def _write(run, out: Path, manoeuvre, reference=None) -> tuple[Path, Path]:
     csv_path = run.result.to_csv(out / f"{run.name}.csv")
     png_path = plot_deflection([run], out / f"{run.name}.png",
-                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre)
+                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre,
+                               reference=reference)
     return csv_path, png_path
 
 
@@ -286,13 +308,15 @@ def _run(args) -> None:
         run = run_ssp(args.ssp, args.system, args.parameters, args.step, args.stop,
                       not args.zero_order_hold, args.algorithm)
         manoeuvre = load_variant("open_loop").manoeuvre()
+        reference = None
     else:
         variant = load_variant(args.variant).with_plant(args.plant)
         run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
                           input_extrapolation=not args.zero_order_hold,
                           algorithm=args.algorithm)
         manoeuvre = variant.manoeuvre(_overrides(args))
-    csv_path, png_path = _write(run, args.out, manoeuvre)
+        reference = variant.reference(_overrides(args))
+    csv_path, png_path = _write(run, args.out, manoeuvre, reference)
     if args.json:
         print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
                           "stop_time": float(run.result.time[-1]),
@@ -322,21 +346,33 @@ def _identify_benchmark(args) -> None:
 
 
 def _benchmark(args) -> None:
-    from .benchmark import cases, run_cases, table, worst_table, write_csv
+    from .reports.benchmark_report import (plot_point_map, plot_sensitivity, point_table,
+                                           summary_table, worst_cases)
+    from .studies.benchmark import cases, run_cases, summary, verdict, write_csv
     if args.workers < 1:
         raise CosimError(f"--workers {args.workers}: must be at least 1")
-    plants = {"lumped": ["LumpedPlant"], "continuous": ["ContinuousPlant"],
-              "both": ["LumpedPlant", "ContinuousPlant"]}[args.plant]
-    todo = cases(args.variants, args.conditions, plants)
+    todo = cases(args.variants, args.conditions, args.studies)
     try:  # before the runs, so that a bad folder does not waste them
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CosimError(f"--out {args.out}: {error.strerror}") from None
     rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
-    print(f"seed manoeuvre, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
-    print(table(rows))
-    print(worst_table(rows))
-    print(f"wrote {write_csv(rows, args.out / 'benchmark.csv')}")
+    print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, "
+          f"{len(todo)} runs")
+    print(summary_table(rows))
+    stats = summary(rows)
+    meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
+    print("variants that meet every target: " + (", ".join(meeting) or "none"))
+    for variant in meeting[:1] or list(stats)[:1]:
+        print(worst_cases(rows, variant))
+    if args.per_point:
+        print(point_table(rows))
+    paths = [write_csv(rows, args.out / "benchmark.csv")]
+    if any(r["study"] == "nominal" for r in rows):
+        paths.append(plot_point_map(rows, args.out / "benchmark_points.png"))
+    if any(r["study"] == "frequency_error" for r in rows):
+        paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
+    print("wrote " + ", ".join(str(p) for p in paths))
 
 
 def _schedule(args) -> None:
@@ -377,24 +413,31 @@ def _analyze_command(args) -> None:
     print("wrote " + " and ".join(report["root_locus"]))
 
 
+#: Variants drawn in the demo's figure (the table has every variant).
+DEMO_PLOTTED = ("open_loop", "dashpot", "dashpot_scheduled", "shaper_zv", "shaper_dashpot",
+                "pma_active_scheduled")
+
+
 def _demo(args) -> None:
     from .analysis import linear_variant
     overrides = _overrides(args)
-    runs = [run_variant(name, args.step, args.stop, args.build, overrides)
-            for name in ("open_loop", "dashpot", "pma_passive", "pma_active")]
+    names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
+    runs = [run_variant(name, args.step, args.stop, args.build, overrides) for name in names]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
     for run in runs:
         run.result.to_csv(args.out / f"{run.name}.csv")
-    manoeuvre = load_variant("open_loop").manoeuvre(overrides)
-    png = plot_deflection(runs, args.out / "deflection.png",
-                          title="Seed manoeuvre: mast deflection of every variant",
-                          manoeuvre=manoeuvre)
+    base = load_variant("open_loop")
+    manoeuvre = base.manoeuvre(overrides)
+    png = plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], args.out / "deflection.png",
+                          title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
+                                "deflection", manoeuvre=manoeuvre,
+                          reference=base.reference(overrides))
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
-          f"{manoeuvre.braking_end:g} s), step {args.step:g} s, {args.stop:g} s; "
-          f"residual = max |y| after {manoeuvre.braking_end:g} s; settling to 5% of "
-          f"the peak, counted from {manoeuvre.braking_end:g} s")
+          f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
+          f"{args.stop:g} s")
+    print(METRICS_NOTE)
     print(metrics_table(runs, damping))
-    print(f"wrote {', '.join(str(args.out / f'{r.name}.csv') for r in runs)} and {png}")
+    print(f"wrote {len(runs)} CSV files ({', '.join(r.name for r in runs[:2])}, ...) and {png}")
 
 
 #: Sub-command -> the function that carries it out (each prints its own report).

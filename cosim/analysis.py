@@ -14,7 +14,6 @@ from pathlib import Path
 
 import control
 import numpy as np
-import scipy.optimize
 
 from mastsway import dashpot as dashpot_physics
 from mastsway import proof_mass as pma_physics
@@ -117,21 +116,14 @@ def dashpot_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float,
     return sway_damping_of(np.linalg.eigvals(model.A))
 
 
-def best_dashpot_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float,
-                      upper: float = 2e5) -> tuple[float, float]:
-    """Gain that maximizes the sway damping ratio with drive lag ``lag``.
+def best_dashpot_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> tuple[float, float]:
+    """(gain N s/m, damping ratio) maximising the sway damping with drive lag ``lag``.
 
-    A coarse logarithmic scan brackets the maximum, then a bounded scalar
-    search refines it. Returns (gain N s/m, damping ratio).
+    The design of :func:`mastsway.dashpot.best_gain`, which the scheduled
+    dashpot FMU computes itself.
     """
-    gains = np.geomspace(10.0, upper, 200)
-    zetas = [dashpot_sway_damping(mast, drive_mode, g, lag) for g in gains]
-    k = int(np.argmax(zetas))
-    lo, hi = gains[max(k - 1, 0)], gains[min(k + 1, len(gains) - 1)]
-    best = scipy.optimize.minimize_scalar(lambda g: -dashpot_sway_damping(mast, drive_mode, g, lag),
-                                          bounds=(lo, hi), method="bounded",
-                                          options={"xatol": 1e-3})
-    return float(best.x), float(-best.fun)
+    design = dashpot_physics.best_gain(mast, drive_mode, lag)
+    return design.gain, design.damping_ratio
 
 
 def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path,

@@ -69,15 +69,16 @@ def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
                 run = run_variant(variant, step, stop, build_dir, variant.condition(condition))
                 m = run.metrics
                 rows.append((name, condition, plant.replace("Plant", "").lower(),
-                             m.peak_deflection, m.residual_amplitude, m.settling_time))
+                             m.peak_deflection, m.residual_amplitude,
+                             m.residual_percent_of_braking, m.settling_time))
                 if condition == "seed_default":
                     traces[(name, plant)] = (run.result.time, run.result["plant.deflection"])
     lines = [f"{'variant':<12} {'condition':<18} {'plant':<10} {'peak [mm]':>9} "
-             f"{'residual [mm]':>13} {'settling [s]':>12}"]
-    for v, c, p, peak, res, settle in rows:
+             f"{'residual [mm]':>13} {'% a/w2':>7} {'settling [s]':>12}"]
+    for v, c, p, peak, res, share, settle in rows:
         settle_text = "> run" if math.isinf(settle) else f"{settle:.2f}"
-        lines.append(f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.2f} "
-                     f"{settle_text:>12}")
+        lines.append(f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.3f} "
+                     f"{share:>7.3f} {settle_text:>12}")
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
     for ax, name in zip(axes.flat, VARIANTS):
         for plant, style in (("LumpedPlant", "-"), ("ContinuousPlant", "--")):

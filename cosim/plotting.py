@@ -1,4 +1,8 @@
-"""Plots of co-simulation results (matplotlib, no display needed)."""
+"""Figures of co-simulation results, in one style (matplotlib, no display needed).
+
+Every figure of the project is made with :func:`new_figure` and written with
+:func:`save`, so that sizes, fonts, grids and resolution agree.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +13,42 @@ import matplotlib
 matplotlib.use("Agg")  # files only; no screen on CI
 import matplotlib.pyplot as plt  # noqa: E402
 
+#: The project's figure style (matplotlib rc parameters).
+STYLE = {
+    "figure.dpi": 120,
+    "savefig.dpi": 120,
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.grid": True,
+    "grid.alpha": 0.4,
+    "legend.fontsize": 8,
+    "legend.framealpha": 0.9,
+}
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (9, 4.5),
+               **kwargs):
+    """(figure, axes) in the project's style, constrained layout."""
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(nrows, ncols, figsize=size, constrained_layout=True,
+                                 **kwargs)
+    for ax in (axes.ravel() if hasattr(axes, "ravel") else [axes]):
+        ax.grid(True, alpha=STYLE["grid.alpha"])
+    return fig, axes
+
+
+def save(fig, path: str | Path) -> Path:
+    """Write ``fig`` as PNG to ``path`` (folders made) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with plt.rc_context(STYLE):
+        fig.savefig(path)
+    plt.close(fig)
+    return path
+
 
 def plot_deflection(runs, path: str | Path, title: str = "Mast deflection",
-                    manoeuvre=None) -> Path:
+                    manoeuvre=None, reference=None) -> Path:
     """Plot ``plant.deflection`` of each run (objects with .name and .result).
 
     Parameters
@@ -22,21 +59,30 @@ def plot_deflection(runs, path: str | Path, title: str = "Mast deflection",
         PNG file to write.
     manoeuvre : mastsway.manoeuvre.Manoeuvre, optional
         Shades the acceleration and braking phases.
+    reference : cosim.metrics.SwayReference, optional
+        Draws the settling band (5% of a/w^2) from release on and marks the
+        residual's instant (release + 2 s).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    fig, ax = new_figure(size=(9, 4.6))
     if manoeuvre is not None:
-        ax.axvspan(manoeuvre.acceleration_start, manoeuvre.acceleration_end, color="0.92",
+        ax.axvspan(manoeuvre.acceleration_start, manoeuvre.acceleration_end, color="0.93",
                    label="accelerating")
-        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85", label="braking")
+        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85",
+                   label="braking")
+    end = max(float(run.result.time[-1]) for run in runs)
+    if reference is not None:
+        band = 1e3 * reference.band
+        ax.fill_between([reference.release_time, end], -band, band, color="C2", alpha=0.15,
+                        lw=0, label=f"settling band ±{band:.2g} mm (5% of a/w²)")
+        ax.axvline(reference.evaluation_time, color="0.3", lw=0.8, ls="--",
+                   label="residual measured (release + 2 s)")
     for run in runs:
         ax.plot(run.result.time, 1e3 * run.result["plant.deflection"], label=run.name, lw=1.2)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("deflection x_tip - x_tractor [mm]")
+    ax.set_ylabel("deflection y = x_tip - x_tractor [mm]")
+    ax.set_xlim(0.0, end)
     ax.set_title(title)
-    ax.grid(True, alpha=0.4)
-    ax.legend(loc="upper right", fontsize="small")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    ax.annotate("y < 0: mast tip behind the tractor (accelerating);  y > 0: ahead (braking)",
+                xy=(0.01, 0.02), xycoords="axes fraction", fontsize=7.5, color="0.3")
+    ax.legend(loc="upper right", fontsize=7.5, ncol=2)
+    return save(fig, path)

@@ -460,9 +460,14 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
 
 
 #: Signals the metrics read, by the model identifier of the component holding them.
-_METRIC_SIGNALS = {"Dashpot": {"controller_force": "tractor_control_force"},
+_METRIC_SIGNALS = {"Dashpot": {"controller_force": "tractor_control_force",
+                               "corrective_force": "tractor_control_force"},
                    "ProofMassActuator": {"controller_force": "generator_force",
-                                         "stroke": "stroke"}}
+                                         "stroke": "stroke"},
+                   "Operator": {"command": "drive_acceleration"},
+                   "InputShaper": {"shaped_command": "shaped_acceleration"},
+                   "LumpedPlant": {"deflection_rate": "deflection_rate"},
+                   "ContinuousPlant": {"deflection_rate": "deflection_rate"}}
 
 
 def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str | None = None,
@@ -475,7 +480,7 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
     from mastsway.configure import operator_from_parameters
 
     from .metrics import compute_metrics
-    from .variants import Run
+    from .variants import PLANTS, Run, sway_reference
 
     loaded = load_system(ssp_path, system, parameter_set)
     try:
@@ -485,19 +490,21 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
                             algorithm=algorithm)
     finally:
         loaded.close()
-    signals, manoeuvre = {}, None
+    signals, manoeuvre, plant = {}, None, ("LumpedPlant", {})
     for spec in loaded.system.components:
         model = spec.fmu.stem
         if model == "Operator":
             manoeuvre, _ = operator_from_parameters(spec.parameters)
+        if model in PLANTS:
+            plant = (model, spec.parameters)
         for key, variable in _METRIC_SIGNALS.get(model, {}).items():
             signals[key] = result[f"{spec.name}.{variable}"]
     if manoeuvre is None:
         from mastsway.manoeuvre import Manoeuvre
         manoeuvre = Manoeuvre()
-    metrics = compute_metrics(result.time, result["plant.deflection"], manoeuvre.braking_end,
-                              controller_force=signals.get("controller_force"),
-                              stroke=signals.get("stroke"))
+    metrics = compute_metrics(result.time, result["plant.deflection"],
+                              signals.pop("deflection_rate"),
+                              sway_reference(plant[0], plant[1], manoeuvre), **signals)
     return Run(loaded.name, result, metrics)
 
 

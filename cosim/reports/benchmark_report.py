@@ -1,0 +1,184 @@
+"""Tables and figures of the benchmark (:mod:`cosim.studies.benchmark`)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..studies.benchmark import FREQUENCY_ERRORS, TARGETS, applicable, summary, verdict
+
+
+def _num(value, digits=3, scale=1.0) -> str:
+    if value is None:
+        return "-"
+    if math.isinf(value):
+        return "> run"
+    return f"{scale * value:.{digits}g}" if abs(scale * value) < 1e4 else f"{scale * value:.0f}"
+
+
+def summary_table(rows: list[dict]) -> str:
+    """One line per variant: worst (and median) of the figures each target is set on."""
+    stats = summary(rows)
+    t = TARGETS
+    points = {r["condition"] for r in rows}
+    head = [
+        "residual: % of the braking deflection a/w^2 at release + 2 s; settling: s from "
+        "release into 5% of a/w^2; worst over the runs (median in brackets)",
+        f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
+        f"{'lag 40-120':^10} "
+        f"{'continuous':^10} {'all runs':^21}",
+        f"{'variant':<22} {'residual':>16} {'settling':>10} {'residual':>9} {'settling':>9} "
+        f"{'residual':>10} {'residual':>10} {'acc. m/s2':>10} {'peak/(a/w2)':>11}  target",
+        f"{'target':<22} {'<= ' + str(t['nominal']['residual_percent_of_braking']):>16} "
+        f"{'<= ' + str(t['nominal']['settling_time']):>10} "
+        f"{'<= ' + str(t['frequency_error']['residual_percent_of_braking']):>9} "
+        f"{'<= ' + str(t['frequency_error']['settling_time']):>9} "
+        f"{'<= ' + str(t['drive_lag']['residual_percent_of_braking']):>10} "
+        f"{'<= ' + str(t['continuous']['residual_percent_of_braking']):>10} "
+        f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10}",
+    ]
+    lines = list(head)
+    for variant, per in stats.items():
+        need = applicable(variant)
+
+        def cell(study, key, width, median=False):
+            if study not in per:
+                return f"{('n/a' if study not in need else 'not run'):>{width}}"
+            f = per[study][key]
+            text = _num(f.worst)
+            if median:
+                text += f" ({_num(f.median, 2)})"
+            return f"{text:>{width}}"
+
+        ok, _ = verdict(variant, per)
+        mine = [r for r in rows if r["variant"] == variant]
+        peak = max(r["peak_deflection"] / r["braking_deflection"] for r in mine)
+        lines.append(
+            f"{variant:<22} {cell('nominal', 'residual_percent_of_braking', 16, True)} "
+            f"{cell('nominal', 'settling_time', 10)} "
+            f"{cell('frequency_error', 'residual_percent_of_braking', 9)} "
+            f"{cell('frequency_error', 'settling_time', 9)} "
+            f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
+            f"{cell('continuous', 'residual_percent_of_braking', 10)} "
+            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f}  "
+            f"{'meets' if ok else 'misses'}")
+    return "\n".join(lines)
+
+
+def worst_cases(rows: list[dict], variant: str) -> str:
+    """Where ``variant`` is worst, metric by metric and study by study."""
+    per = summary(rows).get(variant, {})
+    lines = [f"{variant}: worst cases"]
+    for study, figures in per.items():
+        if study == "all":
+            continue
+        parts = []
+        for key, label in (("residual_percent_of_braking", "residual %"),
+                           ("settling_time", "settling s"),
+                           ("peak_corrective_acceleration", "acc. m/s2"),
+                           ("peak_deflection", "peak mm")):
+            f = figures[key]
+            if f.worst is not None:
+                scale = 1e3 if key == "peak_deflection" else 1.0
+                parts.append(f"{label} {_num(f.worst, 3, scale)} at {f.where}")
+        lines.append(f"  {study:<16} " + "; ".join(parts))
+    _, missed = verdict(variant, per)
+    lines.append("  meets every target" if not missed else "  misses: " + "; ".join(missed))
+    return "\n".join(lines)
+
+
+def point_table(rows: list[dict], study: str = "nominal") -> str:
+    """Residual (% of a/w^2) and settling (s) at every point, one column per variant."""
+    chosen = [r for r in rows if r["study"] == study]
+    variants = list(dict.fromkeys(r["variant"] for r in chosen))
+    conditions = list(dict.fromkeys(r["condition"] for r in chosen))
+    by = {(r["condition"], r["variant"]): r for r in chosen}
+    lines = [f"{study}: residual % of a/w^2 / settling s",
+             f"{'condition':<19}" + "".join(f" {v[:15]:>15}" for v in variants)]
+    for c in conditions:
+        line = f"{c:<19}"
+        for v in variants:
+            r = by.get((c, v))
+            cell = "-" if r is None else (f"{_num(r['residual_percent_of_braking'], 2)}/"
+                                          f"{_num(r['settling_time'], 2)}")
+            line += f" {cell:>15}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def plot_point_map(rows: list[dict], path: Path) -> Path:
+    """Residual of each variant over fork height x load (nominal, lumped plant)."""
+    from ..plotting import new_figure, save
+    from mastsway.units import kg_to_lb, m_to_in
+
+    chosen = [r for r in rows if r["study"] == "nominal"]
+    variants = list(dict.fromkeys(r["variant"] for r in chosen))
+    cols = min(4, len(variants))
+    nrows = math.ceil(len(variants) / cols)
+    fig, axes = new_figure(nrows, cols, size=(3.3 * cols, 2.9 * nrows + 0.6), sharex=True,
+                           sharey=True)
+    axes = np.atleast_1d(axes).ravel()
+    import matplotlib.colors as mcolors
+    values = [max(r["residual_percent_of_braking"], 1e-4) for r in chosen]
+    norm = mcolors.LogNorm(vmin=max(min(values), 1e-4), vmax=max(values))
+    for ax, variant in zip(axes, variants):
+        mine = [r for r in chosen if r["variant"] == variant]
+        x = [kg_to_lb(r["payload_mass"]) for r in mine]
+        y = [m_to_in(r["fork_height"]) for r in mine]
+        v = [max(r["residual_percent_of_braking"], 1e-4) for r in mine]
+        scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=260, marker="s")
+        for xi, yi, vi in zip(x, y, v):
+            ax.annotate(f"{vi:.2g}" if vi < 100 else f"{vi:.0f}", (xi, yi), ha="center",
+                        va="center", fontsize=6.5,
+                        color="white" if norm(vi) < 0.6 else "black")
+        ax.set_title(variant, fontsize=9)
+        ax.set_xlim(-400, 3400)
+        ax.set_ylim(160, 380)
+    for ax in axes[len(variants):]:
+        ax.set_visible(False)
+    for ax in axes[::cols]:
+        ax.set_ylabel("fork height [in]")
+    for ax in axes[-cols:]:
+        ax.set_xlabel("load [lb]")
+    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²]",
+                 shrink=0.8)
+    points = len({r["condition"] for r in chosen})
+    fig.suptitle(f"Residual sway at {points} operating points (lumped plant, nominal design; "
+                 "python -m cosim benchmark)")
+    return save(fig, path)
+
+
+def plot_sensitivity(rows: list[dict], path: Path) -> Path:
+    """Residual against frequency-estimate error, per scheduled variant (worst and median)."""
+    from ..plotting import new_figure, save
+
+    fig, ax = new_figure(size=(8, 4.8))
+    errors = sorted({0.0, *FREQUENCY_ERRORS})
+    variants = list(dict.fromkeys(r["variant"] for r in rows if r["study"] == "frequency_error"))
+    for i, variant in enumerate(variants):
+        worst, median = [], []
+        for e in errors:
+            study = "nominal" if e == 0.0 else "frequency_error"
+            vals = [max(r["residual_percent_of_braking"], 1e-5) for r in rows
+                    if r["variant"] == variant and r["study"] == study
+                    and math.isclose(r["frequency_error"], e)]
+            worst.append(max(vals) if vals else np.nan)
+            median.append(float(np.median(vals)) if vals else np.nan)
+        color = f"C{i}"
+        pct = [100 * e for e in errors]
+        ax.plot(pct, worst, "-o", color=color, ms=4, label=f"{variant} (worst)")
+        ax.plot(pct, median, "--", color=color, lw=1, alpha=0.8)
+    target = TARGETS["frequency_error"]["residual_percent_of_braking"]
+    ax.axhline(target, color="k", lw=0.8, ls=":")
+    ax.annotate(f"target {target:g}% at +-25%", (-25, target), xytext=(2, 3),
+                textcoords="offset points", fontsize=8)
+    ax.set_yscale("log")
+    ax.set_xlabel("error of the design's sway frequency [%] (schedule off, plant not)")
+    ax.set_ylabel("residual at release + 2 s [% of a/w²]")
+    points = len({r["condition"] for r in rows})
+    ax.set_title(f"Sensitivity to the frequency estimate (solid: worst of {points} points, "
+                 "dashed: median)", fontsize=10)
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    return save(fig, path)

@@ -1,0 +1,320 @@
+"""Benchmark: every variant at every Table A2 point, and its robustness.
+
+``python -m cosim benchmark --workers 2 --out results`` co-simulates each
+variant (``cosim/variants``) at the 12 Table A2 operating points (the
+schedule's :func:`mastsway.schedule.table_a2_points`) in four studies:
+
+``nominal``
+    The lumped plant, the variant as it is.
+``frequency_error``
+    Scheduled variants only: the controllers' and the shaper's schedule off
+    by -25 %, -10 %, +10 %, +25 % (their ``frequency_error``) while the plant is not.
+``drive_lag``
+    Variants with a dashpot: the drive's true lag 40 and 120 ms, the design
+    unchanged (80 ms for the scheduled ones).
+``continuous``
+    The continuous Euler-Bernoulli plant in place of the lumped one, the
+    controllers designed on the schedule as before.
+
+A row holds the case, the operating point, every metric of
+:mod:`cosim.metrics` and the residual in % of the open loop at the same point
+and plant. :func:`summary` reduces the rows to the worst and median of each
+metric per variant and study and checks them against :data:`TARGETS`.
+
+A benchmark is a list of :class:`Case` values and one pure function,
+:func:`run_case`, from a case to a row of plain values: both pickle, so the
+cases can be spread over processes (``--workers``) or a cluster
+(``run_cases(..., mapper=...)``) without changes here.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, fields
+from functools import partial
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from ..fmu import CosimError
+from ..metrics import Metrics
+from ..variants import DEFAULT_BUILD_DIR, PLANTS, Variant, load_variant, run_variant, variant_names
+
+#: The studies, in report order.
+STUDIES = ("nominal", "frequency_error", "drive_lag", "continuous")
+#: Frequency-estimate errors of the ``frequency_error`` study (0 is the nominal run).
+FREQUENCY_ERRORS = (-0.25, -0.10, 0.10, 0.25)
+#: True drive lags of the ``drive_lag`` study, s (80 ms is the nominal run).
+DRIVE_LAGS = (0.04, 0.12)
+#: Stop time of a benchmark run, s: release at 7.49 s, residual at 9.49 s and
+#: 5.5 s after release for the settling band to be seen held.
+STOP_TIME = 13.0
+#: The sway target (issue 11), per study: residual in % of the braking
+#: deflection, settling time s; and the corrective acceleration in every run.
+TARGETS = {
+    "nominal": {"residual_percent_of_braking": 0.2, "settling_time": 1.0},
+    "frequency_error": {"residual_percent_of_braking": 1.5, "settling_time": 1.5},
+    "drive_lag": {"residual_percent_of_braking": 2.0},
+    "continuous": {"residual_percent_of_braking": 1.0},
+    "all": {"peak_corrective_acceleration": 0.45},
+}
+#: Models whose design follows the schedule, and their source parameter.
+_SCHEDULED_SOURCES = {"Dashpot": "gain_source", "ProofMassActuator": "design_source",
+                      "InputShaper": "tuning_source"}
+
+METRIC_COLUMNS = tuple(f.name for f in fields(Metrics))
+#: Columns of a benchmark row, in CSV order (SI units, % where named; empty where None).
+COLUMNS = ("variant", "study", "condition", "plant", "frequency_error", "drive_lag",
+           "fork_height", "payload_mass", "natural_frequency", "damping_ratio",
+           "linear_sway_damping") + METRIC_COLUMNS + ("residual_percent_of_open_loop",)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One co-simulation: a variant at an operating point, with a perturbation.
+
+    ``frequency_error`` is set on every scheduled component; ``drive_lag``
+    (s), if given, replaces every dashpot's simulated ``lag_time_constant``.
+    """
+
+    variant: str
+    condition: str
+    plant: str = "LumpedPlant"
+    frequency_error: float = 0.0
+    drive_lag: float | None = None
+
+    @property
+    def study(self) -> str:
+        if self.plant != "LumpedPlant":
+            return "continuous"
+        if self.frequency_error:
+            return "frequency_error"
+        if self.drive_lag is not None:
+            return "drive_lag"
+        return "nominal"
+
+    def overrides(self, variant: Variant) -> dict[str, float]:
+        """The condition's parameter set and the perturbation, as overrides."""
+        out = variant.condition(self.condition)
+        for name, model, _ in variant.components:
+            if self.frequency_error and model in _SCHEDULED_SOURCES:
+                out[f"{name}.frequency_error"] = self.frequency_error
+            if self.drive_lag is not None and model == "Dashpot":
+                out[f"{name}.lag_time_constant"] = self.drive_lag
+        return out
+
+
+def is_scheduled(variant: Variant) -> bool:
+    """True if a component of ``variant`` designs itself from the schedule."""
+    return any(model in _SCHEDULED_SOURCES
+               and variant.parameters_of(model).get(_SCHEDULED_SOURCES[model], 0) >= 1
+               for _, model, _ in variant.components)
+
+
+def has_dashpot(variant: Variant) -> bool:
+    return any(model == "Dashpot" for _, model, _ in variant.components)
+
+
+def default_conditions() -> list[str]:
+    """The 12 Table A2 operating points, by parameter-set name."""
+    from mastsway.schedule import table_a2_points
+    return [p.name for p in table_a2_points()]
+
+
+def cases(variants: Iterable[str] | None = None, conditions: Iterable[str] | None = None,
+          studies: Iterable[str] = STUDIES) -> list[Case]:
+    """Every case of the studies, study-major, then condition, then variant.
+
+    Defaults: every variant (open loop first), the 12 Table A2 points.
+
+    Raises
+    ------
+    CosimError
+        Naming an unknown or missing variant, condition or study.
+    """
+    from mastsway.configure import parameter_sets
+
+    known_sets = list(parameter_sets())
+    variants = sorted(variant_names(), key=lambda v: (v != "open_loop", v)) \
+        if variants is None else list(dict.fromkeys(variants))  # repeated names once
+    conditions = default_conditions() if conditions is None else list(dict.fromkeys(conditions))
+    studies = list(dict.fromkeys(studies))
+    for kind, given, known in (("variant", variants, variant_names()),
+                               ("condition", conditions, known_sets),
+                               ("study", studies, list(STUDIES))):
+        if not given:
+            raise CosimError(f"no {kind} given: choose from {', '.join(known)}")
+        for name in given:
+            if name not in known:
+                raise CosimError(f"{kind} {name!r}: choose from {', '.join(known)}")
+    loaded = {v: load_variant(v) for v in variants}
+    out: list[Case] = []
+    for study in STUDIES:
+        if study not in studies:
+            continue
+        for c in conditions:
+            for v in variants:
+                if study == "nominal":
+                    out.append(Case(v, c))
+                elif study == "continuous":
+                    out.append(Case(v, c, "ContinuousPlant"))
+                elif study == "frequency_error" and is_scheduled(loaded[v]):
+                    out += [Case(v, c, frequency_error=e) for e in FREQUENCY_ERRORS]
+                elif study == "drive_lag" and has_dashpot(loaded[v]):
+                    out += [Case(v, c, drive_lag=lag) for lag in DRIVE_LAGS]
+    return out
+
+
+def run_case(case: Case, step_size: float = 1e-3, stop_time: float = STOP_TIME,
+             build_dir: str | Path = DEFAULT_BUILD_DIR) -> dict:
+    """Co-simulate one case; a row with the keys of :data:`COLUMNS`.
+
+    The linear sway damping (least-damped oscillatory pole of the closed loop,
+    python-control model of :mod:`cosim.analysis`) is given for the lumped
+    plant only; the residual in % of the open loop is filled in by
+    :func:`run_cases` when the open loop ran at the same point and plant.
+    """
+    from mastsway.configure import parameter_sets
+
+    from ..analysis import linear_variant
+
+    base = load_variant(case.variant)
+    variant = base.with_plant(case.plant)
+    overrides = case.overrides(variant)
+    run = run_variant(variant, step_size, stop_time, build_dir, overrides)
+    by_model = parameter_sets()[case.condition]
+    # the operating point: fork height from the continuous plant's set, the rest lumped
+    point = {**by_model["ContinuousPlant"], **by_model["LumpedPlant"]}
+    damping = (linear_variant(variant, overrides).sway_damping()
+               if case.plant == "LumpedPlant" else None)
+    return {"variant": case.variant, "study": case.study, "condition": case.condition,
+            "plant": case.plant, "frequency_error": case.frequency_error,
+            "drive_lag": case.drive_lag, "fork_height": point["fork_height"],
+            "payload_mass": point["payload_mass"],
+            "natural_frequency": point["natural_frequency"],
+            "damping_ratio": point["damping_ratio"], "linear_sway_damping": damping,
+            **run.metrics.as_dict(), "residual_percent_of_open_loop": None}
+
+
+def add_open_loop_share(rows: list[dict]) -> list[dict]:
+    """Fill ``residual_percent_of_open_loop`` from the open-loop rows (same point, plant)."""
+    open_loop = {(r["condition"], r["plant"]): r["residual_amplitude"] for r in rows
+                 if r["variant"] == "open_loop" and r["study"] in ("nominal", "continuous")}
+    for r in rows:
+        ref = open_loop.get((r["condition"], r["plant"]))
+        if ref and r["residual_amplitude"] is not None:
+            r["residual_percent_of_open_loop"] = 100.0 * r["residual_amplitude"] / ref
+    return rows
+
+
+def run_cases(all_cases: list[Case], step_size: float = 1e-3, stop_time: float = STOP_TIME,
+              build_dir: str | Path = DEFAULT_BUILD_DIR, workers: int = 1,
+              mapper: Callable | None = None) -> list[dict]:
+    """Rows of :func:`run_case` for every case, in the order of ``all_cases``.
+
+    ``workers`` > 1 runs them in that many fresh processes (each loads its own
+    FMUs); ``mapper`` (a ``map``-like callable) replaces both, e.g. a dask
+    client's map followed by gather.
+    """
+    task = partial(run_case, step_size=step_size, stop_time=stop_time,
+                   build_dir=str(build_dir))
+    if mapper is not None:
+        rows = list(mapper(task, all_cases))
+    elif workers <= 1:
+        rows = [task(c) for c in all_cases]
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            rows = list(pool.map(task, all_cases, chunksize=4))
+    return add_open_loop_share(rows)
+
+
+def write_csv(rows: list[dict], path: Path) -> Path:
+    """Every row, every column of :data:`COLUMNS`; empty where None."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if row[k] is None else row[k]) for k in COLUMNS})
+    return path
+
+
+# --- summary -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Figure:
+    """Worst and median of one metric over a variant's runs in one study."""
+
+    worst: float | None
+    median: float | None
+    where: str | None  # the case of the worst value
+
+
+def _describe(row: dict) -> str:
+    where = row["condition"]
+    if row["frequency_error"]:
+        where += f" {100 * row['frequency_error']:+.0f}%"
+    if row["drive_lag"] is not None:
+        where += f" lag {1e3 * row['drive_lag']:.0f} ms"
+    return where
+
+
+def reduce(rows: list[dict], key: str) -> Figure:
+    """Largest and median value of ``key`` over ``rows`` (None values skipped)."""
+    values = [(r[key], r) for r in rows if r[key] is not None and not math.isnan(r[key])]
+    if not values:
+        return Figure(None, None, None)
+    value, row = max(values, key=lambda item: item[0])
+    return Figure(value, float(np.median([v for v, _ in values])), _describe(row))
+
+
+def summary(rows: list[dict]) -> dict[str, dict[str, dict[str, Figure]]]:
+    """variant -> study -> metric -> :class:`Figure`, for every metric column.
+
+    Study ``all`` gathers every run of the variant.
+    """
+    out: dict[str, dict[str, dict[str, Figure]]] = {}
+    for variant in dict.fromkeys(r["variant"] for r in rows):
+        mine = [r for r in rows if r["variant"] == variant]
+        per = {}
+        for study in STUDIES + ("all",):
+            chosen = mine if study == "all" else [r for r in mine if r["study"] == study]
+            if chosen:
+                per[study] = {key: reduce(chosen, key) for key in
+                              METRIC_COLUMNS + ("residual_percent_of_open_loop",)}
+        out[variant] = per
+    return out
+
+
+def applicable(variant: str) -> set[str]:
+    """The studies that perturb something ``variant`` has (the others cannot change it)."""
+    v = load_variant(variant)
+    return ({"nominal", "continuous", "all"} | ({"frequency_error"} if is_scheduled(v) else set())
+            | ({"drive_lag"} if has_dashpot(v) else set()))
+
+
+def verdict(variant: str, per_study: dict[str, dict[str, Figure]]) -> tuple[bool, list[str]]:
+    """(meets every target, the targets it misses) for one variant's summary.
+
+    A study that applies to the variant but was not run counts as missed (the
+    target is unproven); one that does not apply (a frequency error for a
+    design that does not use the schedule, a drive lag without a dashpot)
+    cannot change the nominal runs and is not required.
+    """
+    missed = []
+    needed = applicable(variant)
+    for study, limits in TARGETS.items():
+        if study not in needed:
+            continue
+        for key, limit in limits.items():
+            figure = per_study.get(study, {}).get(key)
+            if figure is None:
+                missed.append(f"{study}: not run")
+                break
+            if figure.worst is not None and not figure.worst <= limit:
+                missed.append(f"{study} {key} {figure.worst:.3g} > {limit:g}")
+    return not missed, missed
