@@ -36,6 +36,21 @@ class LinearVariant:
     initial_state: np.ndarray
     manoeuvre: object
     vehicle_mass: float
+    #: The input shaper between operator and plant (continuous-time impulses), if any.
+    shaper: object = None
+
+    def command_steps(self) -> list[tuple[float, float]]:
+        """The plant's command as steps (t_i, delta a_i): the manoeuvre's, shaped.
+
+        A shaper turns each step of the manoeuvre into one step per impulse,
+        A_j delta a at t_i + t_j (the continuous-time impulses of
+        :mod:`mastsway.shaper`, independent of the FMU's grid).
+        """
+        steps = list(self.manoeuvre.steps())
+        if self.shaper is None:
+            return steps
+        return [(t + tj, a * da) for t, da in steps
+                for a, tj in zip(self.shaper.amplitudes, self.shaper.times)]
 
     def control_system(self, output: str = "deflection") -> control.StateSpace:
         """SISO python-control system from the active drive input to ``output``."""
@@ -61,19 +76,48 @@ class LinearVariant:
         scale = self.vehicle_mass if self.drive_mode is DriveMode.FORCE else 1.0
         system = self.control_system(output)
         y = np.zeros_like(times)
-        for t_i, da in self.manoeuvre.steps():
+        for t_i, da in self.command_steps():
             if da == 0.0:
                 continue
             mask = times >= t_i - 1e-9
             shifted = np.maximum(times[mask] - t_i, 0.0)
-            y[mask] += scale * da * np.asarray(control.step_response(system, T=shifted).outputs
-                                               ).reshape(-1)
+            if shifted.size and shifted[0] > 1e-9:
+                # a step between the given times (a shaper's impulse): python-control
+                # would start the response at the first time, so integrate exactly
+                response = _unit_step_response(system, shifted)
+            else:
+                response = np.asarray(control.step_response(system, T=shifted).outputs)
+            y[mask] += scale * da * response.reshape(-1)
         x0 = np.zeros(self.model.A.shape[0])
         x0[:len(self.initial_state)] = self.initial_state
         if np.any(x0):
             y += np.asarray(control.initial_response(system, T=times - times[0], X0=x0).outputs
                             ).reshape(-1)
         return y
+
+
+def _unit_step_response(system: control.StateSpace, times: np.ndarray) -> np.ndarray:
+    """Response to a unit step at t = 0, at ``times`` (> 0, uniformly spaced), exact.
+
+    x(t) from the matrix exponential of [[A, B], [0, 0]] (scipy's ``expm``):
+    at the first time directly, then one uniform step at a time.
+    """
+    import scipy.linalg
+    import scipy.signal
+
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (system.A, system.B, system.C, system.D))
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A, B
+    first = scipy.linalg.expm(M * times[0])[:n, n]
+    if times.size == 1:
+        return (C @ first + D[:, 0]).reshape(1, -1)
+    h = times[1] - times[0]
+    if not np.allclose(np.diff(times), h, rtol=1e-9, atol=1e-12):
+        raise ValueError("times must be uniformly spaced")
+    E = scipy.linalg.expm(M * h)
+    _, y, _ = scipy.signal.dlsim((E[:n, :n], E[:n, n:], C, D, h), np.ones(times.size), x0=first)
+    return y.reshape(-1)
 
 
 def sway_damping_of(poles: np.ndarray) -> float:
@@ -106,7 +150,13 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         initial = np.concatenate([initial, stroke0])
     else:
         model = state_space(mast, drive_mode)
-    return LinearVariant(variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass)
+    shaper = None
+    if "InputShaper" in identifiers:
+        from mastsway.configure import input_shaper_from_parameters
+        _, shaper, _, _ = input_shaper_from_parameters(_parameters(variant, "InputShaper",
+                                                                   overrides))
+    return LinearVariant(variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass,
+                         shaper)
 
 
 def dashpot_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float,

@@ -31,7 +31,9 @@ braking deflection
 settling time
     From release until |y| stays inside the band 5% of the braking
     deflection for the rest of the run (``inf`` if it is outside at the
-    end); the same band for every controller at a point.
+    end); the same band for every controller at a point. (A run without a
+    command, such as a free decay, has no braking deflection; its band is 5%
+    of its own peak.)
 peak deflection
     max |y| over the run. No controller here lowers it much below the
     quasi-static braking deflection, which the acceleration itself demands.
@@ -99,7 +101,7 @@ class SwayReference:
 
     @property
     def band(self) -> float:
-        """Half-width of the settling band, m."""
+        """Half-width of the settling band, m (0 for a run without a command)."""
         return SETTLING_BAND * self.braking_deflection
 
 
@@ -244,6 +246,10 @@ def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
         residual = free_vibration_amplitude(y_r - static, v_r, reference.sway_frequency,
                                             reference.sway_damping_ratio)
     after = time >= reference.release_time - 1e-9
+    # A run without a command (a free decay) has no braking deflection: its band
+    # is then 5% of its own peak, and no percentage is given.
+    has_command = reference.braking_deflection > 0.0
+    band = reference.band if has_command else SETTLING_BAND * float(np.max(np.abs(y)))
     delay = change = None
     if command is not None and shaped_command is not None:
         command, shaped_command = np.asarray(command), np.asarray(shaped_command)
@@ -251,9 +257,9 @@ def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
         change = float(np.max(np.abs(shaped_command - command)))
     return Metrics(
         residual_amplitude=residual,
-        residual_percent_of_braking=None if residual is None
+        residual_percent_of_braking=None if residual is None or not has_command
         else 100.0 * residual / reference.braking_deflection,
-        settling_time=settling_time(time, y, reference.release_time, reference.band),
+        settling_time=settling_time(time, y, reference.release_time, band),
         peak_deflection=float(np.max(np.abs(y))),
         max_deflection_after_release=float(np.max(np.abs(y[after]))) if np.any(after) else None,
         peak_corrective_acceleration=None if corrective_force is None

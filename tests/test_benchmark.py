@@ -1,11 +1,12 @@
 """The benchmark of every variant at every operating point (`python -m cosim benchmark`).
 
 References: a benchmark row must be the same co-simulation as running the
-variant at that parameter set by hand (cosim.variants.run_variant), and for
-the open loop the linear sway damping must be the condition's own damping
-ratio (the lumped plant in acceleration mode is the clamped mast: its
-poles are -zeta w_n +- j w_n sqrt(1 - zeta^2)). Spreading the cases over
-processes must not change a bit.
+variant at that parameter set by hand (cosim.variants.run_variant); for the
+open loop the linear sway damping must be the point's own damping ratio (the
+lumped plant in acceleration mode is the clamped mast: poles
+-zeta w_n +- j w_n sqrt(1 - zeta^2)); spreading the cases over processes
+must not change a bit. The sway target is issue 11's (cosim.studies.benchmark
+.TARGETS), measured on the recommended variant in every study.
 """
 
 import csv
@@ -14,29 +15,47 @@ import numpy as np
 import pytest
 
 from cosim.__main__ import main
-from cosim.benchmark import (COLUMNS, Case, cases, run_case, run_cases, table, worst,
-                             worst_table, write_csv)
-from cosim.fmu import CosimError
 from cosim.analysis import linear_variant
-from cosim.variants import load_variant
-from mastsway.configure import parameter_sets
+from cosim.fmu import CosimError
+from cosim.reports.benchmark_report import summary_table, worst_cases
+from cosim.studies.benchmark import (COLUMNS, DRIVE_LAGS, FREQUENCY_ERRORS, STUDIES, TARGETS,
+                                     Case, cases, run_case, run_cases, summary, verdict,
+                                     write_csv)
+from cosim.variants import load_variant, run_variant, variant_names
 
-STEP, STOP = 1e-2, 8.0  # short runs: the claims here do not depend on the length
+STEP = 1e-2  # short runs where the claim does not depend on the step
+RECOMMENDED = "dashpot_scheduled"  # README names it
 
 
-def test_every_variant_at_every_parameter_set_by_default():
+def test_the_studies_are_built_from_the_variants():
     all_cases = cases()
-    assert len(all_cases) == 4 * len(parameter_sets())
-    assert all_cases[0] == Case("open_loop", "seed_default", "LumpedPlant")
-    both = cases(conditions=["seed_default"], plants=["LumpedPlant", "ContinuousPlant"])
-    assert {c.plant for c in both} == {"LumpedPlant", "ContinuousPlant"}
-    assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"]) == \
+    nominal = [c for c in all_cases if c.study == "nominal"]
+    assert len(nominal) == 12 * len(variant_names())
+    assert all_cases[0] == Case("open_loop", "h360in_load0lb")
+    scheduled = {c.variant for c in all_cases if c.study == "frequency_error"}
+    assert scheduled == {"dashpot_scheduled", "pma_passive_scheduled", "pma_active_scheduled",
+                         "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot"}
+    lagged = {c.variant for c in all_cases if c.study == "drive_lag"}
+    assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot"}
+    mine = cases([RECOMMENDED])
+    assert len(mine) == 12 * (1 + len(FREQUENCY_ERRORS) + len(DRIVE_LAGS) + 1)
+    assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"], ["nominal"]) == \
         [Case("dashpot", "seed_default")]  # a name given twice runs once
+
+
+def test_a_perturbed_case_sets_the_design_not_the_plant():
+    variant = load_variant("shaper_dashpot")
+    o = Case("shaper_dashpot", "h240in_load0lb", frequency_error=-0.1).overrides(variant)
+    assert o["controller.frequency_error"] == o["shaper.frequency_error"] == -0.1
+    assert not any(k.startswith("plant.frequency") for k in o)
+    o = Case("shaper_dashpot", "h240in_load0lb", drive_lag=0.12).overrides(variant)
+    assert o["controller.lag_time_constant"] == 0.12
+    assert variant.parameters_of("Dashpot", o)["design_lag_time_constant"] == 0.08
 
 
 @pytest.mark.parametrize("kwargs,message", [({"variants": ["nope"]}, "variant 'nope'"),
                                             ({"conditions": ["h1in"]}, "condition 'h1in'"),
-                                            ({"plants": ["Rigid"]}, "plant 'Rigid'"),
+                                            ({"studies": ["wind"]}, "study 'wind'"),
                                             ({"variants": []}, "no variant given"),
                                             ({"conditions": []}, "no condition given")])
 def test_unknown_names_are_refused(kwargs, message):
@@ -45,81 +64,73 @@ def test_unknown_names_are_refused(kwargs, message):
 
 
 def test_a_row_is_the_co_simulation_at_that_condition(build_dir):
-    # Reference: the monolithic linear closed loop at that parameter set
-    # (python-control, cosim.analysis). Limits stay inactive here (stroke 45 mm
-    # of 150); at 10 ms the co-simulation is within 2e-4 of the peak
-    # (`python -m cosim convergence`), so 1e-3 leaves a margin.
-    case = Case("pma_active", "h240in_load1500lb")
-    row = run_case(case, STEP, STOP, build_dir)
-    variant = load_variant("pma_active")
-    linear = linear_variant(variant, variant.condition(case.condition))
-    times = np.arange(0.0, STOP + STEP / 2, STEP)
-    assert row["peak_deflection"] == pytest.approx(np.max(np.abs(linear.response(times))),
-                                                   rel=1e-3)
-    assert row["linear_sway_damping"] == pytest.approx(linear.sway_damping(), rel=1e-12)
+    case = Case("dashpot_scheduled", "h240in_load1500lb", frequency_error=0.1)
+    row = run_case(case, STEP, 11.0, build_dir)
+    variant = load_variant(case.variant)
+    by_hand = run_variant(variant, STEP, 11.0, build_dir, case.overrides(variant))
+    for key, value in by_hand.metrics.as_dict().items():
+        assert row[key] == value, key
+    assert row["study"] == "frequency_error"
+    assert row["linear_sway_damping"] == pytest.approx(
+        linear_variant(variant, case.overrides(variant)).sway_damping(), rel=1e-12)
     assert row["natural_frequency"] == pytest.approx(1.0814, rel=1e-12)  # Table A2
-    assert row["damping_ratio"] == pytest.approx(0.0577, rel=1e-12)
     assert row["fork_height"] == pytest.approx(240 * 0.0254)
-    assert row["payload_mass"] == pytest.approx(1500 * 0.45359)
 
 
-def test_open_loop_damping_is_the_conditions_damping_ratio(build_dir):
-    rows = run_cases(cases(["open_loop"]), STEP, 1.0, build_dir)
+def test_open_loop_damping_is_the_points_damping_ratio(build_dir):
+    rows = run_cases(cases(["open_loop"], studies=["nominal"]), STEP, 1.0, build_dir)
     for row in rows:
         assert row["linear_sway_damping"] == pytest.approx(row["damping_ratio"], rel=1e-9)
 
 
-def test_the_seed_default_is_its_table_a2_row(build_dir):
-    # Table A1 + script defaults and the scheduled 360 in / 1500 lb row are one truck.
-    a, b = run_cases(cases(["pma_active"], ["seed_default", "h360in_load1500lb"]), STEP, STOP,
-                     build_dir)
-    for key in ("peak_deflection", "residual_amplitude", "peak_stroke", "linear_sway_damping"):
-        assert a[key] == pytest.approx(b[key], rel=1e-9), key
-
-
-def test_controllers_add_damping_at_every_operating_point(build_dir):
-    # The seed's purpose, checked everywhere in Table A2 (linear closed loops).
-    rows = run_cases(cases(), STEP, 1.0, build_dir)
-    by = {(r["condition"], r["variant"]): r["linear_sway_damping"] for r in rows}
-    for (condition, variant), zeta in by.items():
-        if variant != "open_loop":
-            assert zeta > by[(condition, "open_loop")], (condition, variant)
-
-
 def test_processes_give_the_same_rows(build_dir):
-    todo = cases(["open_loop", "dashpot"], ["seed_default", "h180in_load0lb"],
-                 ["LumpedPlant", "ContinuousPlant"])
+    todo = cases(["open_loop", "dashpot_scheduled"], ["h180in_load0lb"], ["nominal",
+                                                                         "continuous"])
     assert run_cases(todo, STEP, 3.0, build_dir, workers=2) == \
         run_cases(todo, STEP, 3.0, build_dir)
 
 
-def test_csv_has_every_column_and_the_table_every_condition(build_dir, tmp_path):
-    rows = run_cases(cases(conditions=["seed_default", "h300in_load750lb"],
-                           plants=["LumpedPlant", "ContinuousPlant"]), STEP, STOP, build_dir)
+@pytest.mark.slow
+def test_the_recommended_variant_meets_the_sway_target_everywhere(build_dir):
+    # Issue 11: 12 points x (nominal, +-10/25% frequency error, 40/120 ms lag, continuous
+    # plant), 80 ms design lag, corrective acceleration limited to 0.5 m/s^2; 1 ms steps
+    # as in `python -m cosim benchmark`. A benchmark, not a timing.
+    rows = run_cases(cases([RECOMMENDED]), 1e-3, 12.0, build_dir, workers=2)
+    print()
+    print(summary_table(rows))
+    print(worst_cases(rows, RECOMMENDED))
+    per = summary(rows)[RECOMMENDED]
+    ok, missed = verdict(RECOMMENDED, per)
+    assert ok, missed
+    for study, limits in TARGETS.items():
+        for key, limit in limits.items():
+            assert per[study][key].worst <= limit, (study, key)
+    # every run within the limit the drive allows, with a margin
+    assert max(r["peak_corrective_acceleration"] for r in rows) <= 0.45
+    assert {r["study"] for r in rows} == set(STUDIES)
+
+
+def test_csv_table_and_command_line(build_dir, tmp_path, capsys):
+    rows = run_cases(cases(["open_loop", "dashpot_scheduled"], ["h300in_load750lb"],
+                           ["nominal", "continuous"]), STEP, 11.0, build_dir)
     path = write_csv(rows, tmp_path / "b.csv")
     with path.open() as f:
         read = list(csv.DictReader(f))
-    assert list(read[0]) == list(COLUMNS) and len(read) == len(rows) == 16
-    continuous = [r for r in read if r["plant"] == "ContinuousPlant"]
-    assert all(r["linear_sway_damping"] == "" for r in continuous)  # lumped only
-    text = table(rows)
-    assert "h300in_load750lb" in text and "continuous" in text
-    longest = worst(rows)
-    assert len(longest) == 8  # 4 variants x 2 plants
-    lines = worst_table(rows).splitlines()[1:]
-    assert len(lines) == 8
-    for line, ((variant, plant), row) in zip(lines, longest.items()):
-        assert line.split()[:2] == [variant, {"LumpedPlant": "lumped",
-                                              "ContinuousPlant": "continuous"}[plant]]
-        assert line.endswith(f"at {row['condition']}")
-
-
-def test_command_line(build_dir, tmp_path, capsys):
-    assert main(["benchmark", "--variants", "open_loop,dashpot", "--conditions",
-                 "seed_default", "--step", "0.01", "--stop", "6", "--out", str(tmp_path),
-                 "--build", str(build_dir)]) == 0
+    assert list(read[0]) == list(COLUMNS) and len(read) == len(rows) == 4
+    assert all(r["linear_sway_damping"] == "" for r in read if r["plant"] == "ContinuousPlant")
+    # % of open loop: the open loop is 100% of itself at its point and plant
+    for r in rows:
+        if r["variant"] == "open_loop":
+            assert r["residual_percent_of_open_loop"] == pytest.approx(100.0)
+    text = summary_table(rows)
+    assert "dashpot_scheduled" in text and "not run" in text  # its lag study is missing
+    assert main(["benchmark", "--variants", "open_loop,shaper_zv", "--conditions",
+                 "h180in_load0lb", "--studies", "nominal,frequency_error", "--step", "0.01",
+                 "--out", str(tmp_path), "--build", str(build_dir)]) == 0
     out = capsys.readouterr().out
-    assert "2 runs" in out and (tmp_path / "benchmark.csv").exists()
+    assert "6 runs" in out and (tmp_path / "benchmark.csv").exists()
+    assert (tmp_path / "benchmark_points.png").stat().st_size > 20_000
+    assert (tmp_path / "benchmark_sensitivity.png").stat().st_size > 20_000
     assert main(["benchmark", "--conditions", "nowhere", "--build", str(build_dir)]) == 1
     assert "condition 'nowhere'" in capsys.readouterr().err
     a_file = tmp_path / "benchmark.csv"  # --out must be a folder: refused before any run

@@ -25,6 +25,8 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
     assert metrics["variant"] == "open_loop"
     assert 0.05 < metrics["peak_deflection"] < 0.1
     assert 0.0 < metrics["residual_amplitude"] <= metrics["peak_deflection"]
+    assert metrics["residual_percent_of_braking"] == pytest.approx(
+        100 * metrics["residual_amplitude"] / metrics["braking_deflection"], rel=1e-12)
     csv_path = tmp_path / "open_loop.csv"
     assert (tmp_path / "open_loop.png").stat().st_size > 10_000
     with csv_path.open() as f:
@@ -40,8 +42,9 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
 def test_demo_prints_figures_and_writes_csv_and_png(build_dir, tmp_path):
     done = run_cli("demo", "--step", "1e-2", "--build", str(build_dir), "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
-    assert "peak defl. [mm]" in done.stdout and "residual [mm]" in done.stdout
-    variants = ("open_loop", "dashpot", "pma_passive", "pma_active")
+    assert "residual" in done.stdout and "settling" in done.stdout and "% a/w2" in done.stdout
+    variants = ("open_loop", "dashpot", "pma_passive", "pma_active", "dashpot_scheduled",
+                "shaper_zv", "shaper_dashpot")
     for name in variants:
         assert name in done.stdout
         assert (tmp_path / f"{name}.csv").stat().st_size > 1000, name

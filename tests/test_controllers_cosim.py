@@ -14,6 +14,9 @@ step. The issue's bounds: 0.1% of the peak deflection at h = 1 ms and 1% at
   order in h; the bounds hold for every variant except the active proof mass,
   whose deflection feedback makes the coupling stiff (measured and printed,
   not bounded).
+- Shapers: the reference shapes the manoeuvre with the continuous-time
+  impulses; the FMU puts them on the communication grid (mastsway.shaper
+  .on_grid), which moves the response by O(h^2).
 """
 
 import math
@@ -26,7 +29,12 @@ from cosim.variants import run_variant, variant_names
 
 CASES = [("open_loop", {}), ("dashpot", {}), ("dashpot", {"controller.lag_time_constant": 0.08}),
          ("pma_passive", {}), ("pma_active", {}),
-         ("dashpot", {"plant.drive_mode": 0}), ("pma_active", {"plant.drive_mode": 0})]
+         ("dashpot", {"plant.drive_mode": 0}), ("pma_active", {"plant.drive_mode": 0}),
+         ("dashpot_scheduled", {}), ("pma_passive_scheduled", {}), ("pma_active_scheduled", {}),
+         ("shaper_zv", {}), ("shaper_zvd", {}), ("shaper_ei", {}), ("shaper_dashpot", {}),
+         # force mode: the best gain is higher; a wider limit keeps the loop linear
+         ("dashpot_scheduled", {"plant.drive_mode": 0, "controller.drive_mode": 0,
+                                "controller.acceleration_limit": 5.0})]
 BOUNDS = {1e-3: 1e-3, 1e-2: 1e-2}
 
 
@@ -55,7 +63,9 @@ def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides):
         order = math.log10(errors[1e-2] / errors[1e-3])
         print(f"{variant} {overrides}: errors {errors[1e-3]:.2e} / {errors[1e-2]:.2e}, "
               f"order {order:.2f}")
-        assert order > 1.6  # second order, up to rounding
+        # second order, up to rounding; a shaper's impulses put on the grid (not all a
+        # linear split between two grid points) add an O(h^2) term that is not smooth
+        assert order > (1.5 if variant.startswith("shaper") else 1.6)
     else:
         # No exchanged feedback: the ZOH of the piecewise-constant command is exact.
         assert max(errors.values()) < 1e-10
@@ -70,5 +80,5 @@ def test_plain_gauss_seidel_is_first_order(build_dir, variant, overrides):
     print(f"plain GS {variant} {overrides}: errors {errors[1e-3]:.2e} / {errors[1e-2]:.2e}, "
           f"order {order:.2f}")
     assert order > 0.8
-    if variant != "pma_active":
+    if not variant.startswith("pma_active"):
         assert all(errors[step] <= bound for step, bound in BOUNDS.items())

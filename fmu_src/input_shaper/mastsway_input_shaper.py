@@ -45,9 +45,14 @@ class InputShaper(MastswaySlave):
         self._time = float(start_time)
 
     def _initialized(self):
-        # the command before the start: the inputs as initialization ends
-        self._history = CommandHistory(self._inputs(), self._shaper.duration)
+        # the command before the start: parameters, not whatever an engine set the
+        # inputs to during initialization (libcosim and ecos set them from t0)
+        self._history = CommandHistory(self._before_start(), self._shaper.duration)
         self._grid_for(self.INTERFACE.default_experiment[2])
+
+    def _before_start(self):
+        return np.array([self.initial_command_acceleration, self.initial_command_force],
+                        dtype=float)
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
@@ -100,7 +105,7 @@ class InputShaper(MastswaySlave):
     def _restore_dynamic(self, dynamic):
         self._time = float(dynamic["time"])
         if dynamic["history"] is not None:
-            self._history = CommandHistory(self._inputs(), self._shaper.duration)
+            self._history = CommandHistory(self._before_start(), self._shaper.duration)
             self._history.restore(dynamic["history"])
         self._grid_for(float(dynamic["step"]))
         self._stepped = bool(dynamic["stepped"])

@@ -224,6 +224,8 @@ def input_shaper_from_parameters(given: Mapping) -> tuple[ShaperType, Shaper, fl
                                              p["dashpot_lag_time_constant"], "s"))
         frequency, zeta = design.pole_frequency, design.damping_ratio
     tolerance = check_finite("vibration_tolerance", p["vibration_tolerance"])
+    check_finite("initial_command_acceleration", p["initial_command_acceleration"], "m/s2")
+    check_finite("initial_command_force", p["initial_command_force"], "N")
     return kind, design_shaper(kind, frequency, zeta, tolerance), frequency, zeta
 
 

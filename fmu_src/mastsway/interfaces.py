@@ -601,6 +601,9 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
            "closed-loop pole the shaper cancels (tuning_source = 2)", DEFAULT_DESIGN_LAG,
            min=0.0, max=10.0),
         *_operating_point_variables(truck),
+        _p("initial_command_acceleration", "m/s2", "The acceleration command before the start "
+           "time (0: the truck stood; what the shaper's delayed impulses see before t0)", 0.0),
+        _p("initial_command_force", "N", "The drive-force command before the start time", 0.0),
         _in("command_acceleration", "m/s2", "Commanded tractor acceleration (connect the "
             "operator's drive_acceleration)"),
         _in("command_force", "N", "Commanded drive force (connect the operator's "
