@@ -4,10 +4,12 @@ Examples
 --------
 ``python -m cosim list [build/variants.ssp]``
     The variants and what they hold; with an SSP archive, its variants,
-    components, connections and parameter sets.
+    components, connections and operating points, and what each engine
+    runs by default (which SSD, which parameter set) and how to select the others.
 ``python -m cosim run build/dashpot.ssp --parameters h300in_load750lb --step 1e-3 --stop 30``
     Run an SSP archive (``--system NAME`` picks a variant SSD of an archive
-    holding several); the parameter set defaults to the first binding.
+    holding several); ``--parameters`` picks the SSD of that operating point
+    (default: the variant's default SSD, seed_default).
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
     Co-simulate one variant; write ``results/<variant>.csv`` and ``.png``;
     print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
@@ -268,8 +270,10 @@ def _analyze(args) -> dict:
 
 def _list(args) -> None:
     if args.ssp is not None:
+        from .engines import engines_listing
         from .ssp import describe
         print(describe(args.ssp))
+        print(engines_listing(args.ssp))
         return
     for name in variant_names():
         v = load_variant(name)

@@ -2,12 +2,19 @@
 
 * ``fmpy``: our master (:mod:`cosim.master`), Gauss-Seidel or Jacobi;
 * ``libcosim``: the Open Simulation Platform's engine, through libcosimpy
-  (``CosimExecution.from_ssp_file``; time in integer nanoseconds; it applies
-  each component's first parameter binding, so another set is applied here
-  as initial values through its API);
-* ``ecos``: through ecospy (``EcosSimulation(ssp_path=...)``; it applies a
-  parameter set only when named, so the set is always named). ecospy's
-  library needs Debian's ``libtbb12``.
+  (``CosimExecution.from_ssp_file``; time in integer nanoseconds). Given an
+  archive it runs SystemStructure.ssd; given the path of an .ssd file it runs
+  that SSD (resolving ``resources/`` beside it), so another operating point
+  is the path of its SSD in the unpacked archive. It applies each
+  component's first binding; ours have one.
+* ``ecos``: through ecospy (``EcosSimulation(ssp_path=...)``). It reads only
+  ``SystemStructure.ssd`` of an archive or folder, and applies a parameter
+  set only when it is named, so another operating point is the unpacked
+  archive with that point's SSD copied over SystemStructure.ssd, and the set
+  is always named. ecospy's library needs ``libtbb.so.12``.
+
+:func:`engine_routes` says what each engine is given for an SSD; the runs
+below use the same routes (``python -m cosim list ARCHIVE`` prints them).
 
 Both other engines run a fixed-step Jacobi algorithm: all components step
 from t_k with the inputs of t_k. Our master with ``algorithm="jacobi"`` and no
@@ -26,7 +33,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import shutil
 import sys
+import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +45,8 @@ from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
 from .master import cosimulate
-from .ssp import DEFAULT_SET, load_system
+from .ssp import (DEFAULT_SET, DEFAULT_SSD, SsdEntry, archive_index, find_ssd, load_system,
+                  point_ssd_name, selectable_sets)
 
 ENGINES = ("fmpy", "fmpy_jacobi", "libcosim", "ecos")
 
@@ -60,67 +71,135 @@ def run_fmpy(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
     return np.column_stack([result[s] for s in signals])
 
 
-def _set_values(ssp: Path, parameter_set: str) -> dict[str, dict]:
-    system = load_system(ssp, parameter_set=parameter_set)
-    system.close()
-    return {c.name: c.parameters for c in system.system.components}
+def _unpack(ssp: Path, target: Path) -> Path:
+    try:
+        with zipfile.ZipFile(ssp) as z:
+            z.extractall(target)
+    except (zipfile.BadZipFile, OSError) as error:
+        raise CosimError(f"{ssp}: not a valid SSP archive ({error})") from None
+    return target
+
+
+def libcosim_path(ssp: Path, entry: SsdEntry, workdir: Path) -> Path:
+    """What libcosim is given for ``entry``: the archive for its default SSD,
+    else the SSD's path in the archive unpacked into ``workdir``."""
+    if entry.member == DEFAULT_SSD:
+        return Path(ssp)
+    return _unpack(Path(ssp), Path(workdir)) / entry.member
+
+
+def ecos_path(ssp: Path, entry: SsdEntry, workdir: Path) -> Path:
+    """What ecos is given for ``entry``: the archive for its default SSD, else
+    the archive unpacked into ``workdir`` with ``entry``'s SSD copied over
+    SystemStructure.ssd (the only SSD ecos reads)."""
+    if entry.member == DEFAULT_SSD:
+        return Path(ssp)
+    folder = _unpack(Path(ssp), Path(workdir))
+    shutil.copyfile(folder / entry.member, folder / DEFAULT_SSD)
+    return folder
+
+
+def engine_routes(ssp: str | Path, entry: SsdEntry) -> dict[str, str]:
+    """How each engine is pointed at the SSD ``entry`` of archive ``ssp`` (one line each)."""
+    ssp = Path(ssp)
+    first = entry.system == archive_index(ssp)[0].system
+    ours = f"python -m cosim run {ssp.name}" + ("" if first else f" --system {entry.system}")
+    if not entry.default:
+        ours += f" --parameters {entry.parameter_set}"
+    if entry.member == DEFAULT_SSD:
+        libcosim = f"CosimExecution.from_ssp_file('{ssp.name}')"
+        ecos = f"ecos simulate --path {ssp.name}"
+        oms = f"{ssp.name} (its SystemStructure.ssd)"
+    else:
+        libcosim = f"CosimExecution.from_ssp_file('<{ssp.name} unpacked>/{entry.member}')"
+        ecos = f"ecos simulate --path <{ssp.name} unpacked, {entry.member} copied to {DEFAULT_SSD}>"
+        oms = f"{ssp.name}, variant {entry.name}"
+    if entry.parameter_set is not None:
+        ecos += f" --parameterSet {entry.parameter_set}"
+    return {"fmpy": ours, "libcosim": libcosim, "ecos": ecos, "OMSimulator": oms}
+
+
+def engines_listing(ssp: str | Path) -> str:
+    """What each engine runs by default for every variant of an archive, and what else it can.
+
+    The text ``python -m cosim list ARCHIVE`` ends with.
+    """
+    ssp = Path(ssp)
+    index = archive_index(ssp)
+    lines = ["what each engine runs (SSP 1.0: every binding applies, in document order; "
+             "each SSD here binds one parameter set):"]
+    notes = {"fmpy": "our master", "OMSimulator": "SSP 1.0 order; not run here"}
+    for variant in dict.fromkeys(e.system for e in index):
+        default = find_ssd(ssp, variant, index=index)
+        lines.append(f"  variant {variant}: by default {default.member}, parameter set "
+                     f"{', '.join(default.parameter_sets) or 'none (FMU defaults)'}")
+        for engine, route in engine_routes(ssp, default).items():
+            note = f"  ({notes[engine]})" if engine in notes else ""
+            lines.append(f"    {engine:<12} {route}{note}")
+        others = [p for p in selectable_sets(ssp, variant, index) if p != default.parameter_set]
+        if others:
+            pattern = SsdEntry(f"{point_ssd_name(variant, 'SET')}.ssd",
+                               point_ssd_name(variant, "SET"), variant, ("SET",), False)
+            lines.append(f"    also selectable, one SSD each ({pattern.member}), SET one of: "
+                         + ", ".join(others))
+            for engine, route in engine_routes(ssp, pattern).items():
+                lines.append(f"      {engine:<12} {route}")
+    return "\n".join(lines)
 
 
 def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
                  signals: list[str]) -> np.ndarray:
-    """libcosim on the SSP; the set is applied as initial values unless it is the first."""
-    from libcosimpy.CosimEnums import CosimVariableType
+    """libcosim on the SSD of ``parameter_set`` (:func:`libcosim_path`)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
     n = _steps(step_size, stop_time)
-    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(step_size * 1e9))
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    index = {info.name.decode(): info.index for info in execution.slave_infos()}
-    refs = {name: {v.name.decode(): (v.reference, v.type) for v in execution.slave_variables(i)}
-            for name, i in index.items()}
-    if parameter_set != DEFAULT_SET:
-        for component, values in _set_values(ssp, parameter_set).items():
-            for name, value in values.items():
-                ref, kind = refs[component][name]
-                if kind == CosimVariableType.REAL.value:
-                    execution.real_initial_value(index[component], ref, float(value))
-                else:
-                    execution.integer_initial_value(index[component], ref, int(value))
-    wanted = [(index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]][0])
-              for s in signals]
-    data = np.empty((n + 1, len(signals)))
-    data[0] = np.nan  # libcosim initializes on its first step; t0 is not observed
-    for k in range(1, n + 1):
-        if not execution.step():
-            raise CosimError(f"libcosim: step {k} failed")
-        data[k] = [observer.last_real_values(i, [r])[0] for i, r in wanted]
-    del execution
+    entry = find_ssd(ssp, parameter_set=parameter_set)
+    with tempfile.TemporaryDirectory(prefix="cosim_libcosim_") as workdir:
+        path = libcosim_path(ssp, entry, Path(workdir))
+        execution = CosimExecution.from_ssp_file(str(path), step_size=round(step_size * 1e9))
+        observer = CosimObserver.create_last_value()
+        execution.add_observer(observer)
+        index = {info.name.decode(): info.index for info in execution.slave_infos()}
+        refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+                for name, i in index.items()}
+        wanted = [(index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]])
+                  for s in signals]
+        data = np.empty((n + 1, len(signals)))
+        data[0] = np.nan  # libcosim initializes on its first step; t0 is not observed
+        for k in range(1, n + 1):
+            if not execution.step():
+                raise CosimError(f"libcosim: step {k} failed")
+            data[k] = [observer.last_real_values(i, [r])[0] for i, r in wanted]
+        del execution
     return data
 
 
 def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
              signals: list[str]) -> np.ndarray:
-    """ecos on the SSP, with the parameter set named."""
+    """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named."""
     from ecospy import EcosSimulation
 
     n = _steps(step_size, stop_time)
-    sim = EcosSimulation(ssp_path=str(ssp), step_size=step_size)
-    try:
-        if not sim.init(parameter_set=parameter_set):
-            raise CosimError(f"ecos: initialization with parameter set {parameter_set!r} failed")
-        ids = [s.replace(".", "::", 1) for s in signals]
-        data = np.empty((n + 1, len(signals)))
-        data[0] = [sim.get_real(i) for i in ids]
-        for k in range(1, n + 1):
-            sim.step(1)
-            data[k] = [sim.get_real(i) for i in ids]
-        sim.terminate()
-    finally:
-        sim.free()
+    entry = find_ssd(ssp, parameter_set=parameter_set)
+    with tempfile.TemporaryDirectory(prefix="cosim_ecos_") as workdir:
+        sim = EcosSimulation(ssp_path=str(ecos_path(ssp, entry, Path(workdir))),
+                             step_size=step_size)
+        try:
+            if not sim.init(parameter_set=entry.parameter_set):
+                raise CosimError(f"ecos: initialization with parameter set {parameter_set!r} "
+                                 "failed")
+            ids = [s.replace(".", "::", 1) for s in signals]
+            data = np.empty((n + 1, len(signals)))
+            data[0] = [sim.get_real(i) for i in ids]
+            for k in range(1, n + 1):
+                sim.step(1)
+                data[k] = [sim.get_real(i) for i in ids]
+            sim.terminate()
+        finally:
+            sim.free()
     return data
 
 

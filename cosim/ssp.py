@@ -38,6 +38,7 @@ problem is a :class:`cosim.fmu.CosimError` with one line naming it.
 from __future__ import annotations
 
 import argparse
+import posixpath
 import shutil
 import sys
 import tempfile
@@ -63,8 +64,18 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    # OMSimulator's vendor namespace, the URI it writes itself (it matches the prefix literally).
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 DEFAULT_SET = "seed_default"
+#: File name of an archive's default SSD (SSP 1.0).
+DEFAULT_SSD = "SystemStructure.ssd"
+#: Joins variant and parameter set in the name of an operating point's SSD
+#: (``dashpot-h300in_load750lb``): neither name holds it, and OMSimulator
+#: accepts it in a variant's name (``[a-zA-Z][a-zA-Z0-9_-]*``).
+POINT_SEPARATOR = "-"
+#: OMSimulator's relative tolerance by default (it is passed to fmi2SetupExperiment).
+OMS_RELATIVE_TOLERANCE = 1e-4
 DEFAULT_STEP = 1e-3
 DEFAULT_STOP = 30.0
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -104,20 +115,32 @@ def _units_element(parent, tag_prefix: str, names) -> None:
                          {k: str(exponents[k]) for k in _BASE_UNIT_ORDER if k in exponents})
 
 
-def ssd_xml(variant: Variant, descriptions: dict, set_names: list[str],
-            step_size: float = DEFAULT_STEP, stop_time: float = DEFAULT_STOP) -> bytes:
-    """The SystemStructure.ssd of one variant."""
+def point_ssd_name(variant: str, set_name: str) -> str:
+    """Name (and file stem) of the SSD that runs ``variant`` at parameter set ``set_name``."""
+    return f"{variant}{POINT_SEPARATOR}{set_name}"
+
+
+def ssd_xml(variant: Variant, descriptions: dict, set_name: str = DEFAULT_SET,
+            name: str | None = None, step_size: float = DEFAULT_STEP,
+            stop_time: float = DEFAULT_STOP) -> bytes:
+    """One SSD of a variant, binding exactly one parameter set.
+
+    ``name``: the SSD's name (default the variant's); the system inside is
+    always named after the variant. Each component binds its own .ssv of
+    ``set_name``, so that an engine applying every binding in document order
+    (SSP 1.0) and one applying only the first run the same values.
+    """
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS,
-                         version="1.0", name=variant.name)
+                         version="1.0", name=name or variant.name)
     system = etree.SubElement(root, _q("ssd", "System"), name=variant.name,
                               description=variant.description)
     elements = etree.SubElement(system, _q("ssd", "Elements"))
     used_units: set[str] = set()
     variables = {}
-    for name, model, _ in variant.components:
+    for comp_name, model, _ in variant.components:
         md = descriptions[model]
-        variables[name] = {v.name: v for v in md.modelVariables}
-        comp = etree.SubElement(elements, _q("ssd", "Component"), name=name,
+        variables[comp_name] = {v.name: v for v in md.modelVariables}
+        comp = etree.SubElement(elements, _q("ssd", "Component"), name=comp_name,
                                 type="application/x-fmu-sharedlibrary",
                                 source=f"resources/{model}.fmu")
         connectors = etree.SubElement(comp, _q("ssd", "Connectors"))
@@ -129,10 +152,9 @@ def ssd_xml(variant: Variant, descriptions: dict, set_names: list[str],
             etree.SubElement(c, _q("ssc", "Real"), unit=v.unit)
             used_units.add(v.unit)
         bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
-        for set_name in set_names:
-            etree.SubElement(bindings, _q("ssd", "ParameterBinding"),
-                             type="application/x-ssp-parameter-set",
-                             source=f"parameters/{variant.name}/{set_name}/{name}.ssv")
+        etree.SubElement(bindings, _q("ssd", "ParameterBinding"),
+                         type="application/x-ssp-parameter-set",
+                         source=f"parameters/{variant.name}/{set_name}/{comp_name}.ssv")
     connections = etree.SubElement(system, _q("ssd", "Connections"))
     for conn in variant.connections:
         (src, out), (dst, inp) = conn.split()
@@ -148,6 +170,7 @@ def ssd_xml(variant: Variant, descriptions: dict, set_names: list[str],
         if conn.factor != 1.0 or conn.offset != 0.0:
             etree.SubElement(element, _q("ssc", "LinearTransformation"),
                              factor=_fmt(conn.factor), offset=_fmt(conn.offset))
+    _oms_system_annotation(system, step_size)
     _units_element(root, "ssd", used_units)
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0",
                                   stopTime=_fmt(stop_time))
@@ -157,6 +180,23 @@ def ssd_xml(variant: Variant, descriptions: dict, set_names: list[str],
     algorithm = etree.SubElement(annotation, _q("osp", "Algorithm"))
     etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=_fmt(step_size))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _oms_system_annotation(system, step_size: float) -> None:
+    """OMSimulator's vendor annotation on a system: a fixed-step master.
+
+    OMSimulator (1.0 SSDs) takes a system's type from
+    ``ssc:Annotation[@type="org.openmodelica"]/oms:Annotations/
+    oms:SimulationInformation``; ``oms:FixedStepMaster`` with description
+    ``oms-ma`` makes it a weakly coupled (co-simulation) system stepping at
+    ``stepSize``. Without it OMSimulator refuses the system.
+    """
+    annotations = etree.SubElement(system, _q("ssd", "Annotations"))
+    annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type="org.openmodelica")
+    oms = etree.SubElement(annotation, _q("oms", "Annotations"))
+    info = etree.SubElement(oms, _q("oms", "SimulationInformation"))
+    etree.SubElement(info, _q("oms", "FixedStepMaster"), description="oms-ma",
+                     stepSize=_fmt(step_size), relativeTolerance=_fmt(OMS_RELATIVE_TOLERANCE))
 
 
 def ssv_xml(set_name: str, values: dict, variables: dict) -> bytes:
@@ -198,18 +238,22 @@ def write_archive(target: Path, variants: list[Variant], build_dir: Path,
     """Write one .ssp holding ``variants`` (the first is SystemStructure.ssd).
 
     Its parameter sets are :func:`mastsway.configure.parameter_sets` of
-    ``points`` (default: the Table A2 rows).
+    ``points`` (default: the Table A2 rows). Each variant's default SSD
+    (``SystemStructure.ssd`` for the first, ``<variant>.ssd`` for the others)
+    binds ``seed_default``; every other set has its own SSD,
+    ``<variant>-<set>.ssd`` (:func:`point_ssd_name`), binding that set only.
+    Every SSD's name is unique in the archive (OMSimulator keys variants by it).
     """
     sets = parameter_sets(points)
-    set_names = list(sets)
     fmus: set[str] = set()
     files: dict[str, bytes] = {}
     for i, variant in enumerate(variants):
         descriptions = _model_descriptions(variant, build_dir)
-        xml = ssd_xml(variant, descriptions, set_names)
-        files["SystemStructure.ssd" if i == 0 else f"{variant.name}.ssd"] = xml
-        if len(variants) > 1 and i == 0:
-            files[f"{variant.name}.ssd"] = xml
+        files[DEFAULT_SSD if i == 0 else f"{variant.name}.ssd"] = ssd_xml(variant, descriptions)
+        for set_name in sets:
+            if set_name != DEFAULT_SET:
+                name = point_ssd_name(variant.name, set_name)
+                files[f"{name}.ssd"] = ssd_xml(variant, descriptions, set_name, name)
         for set_name, by_component in _set_values(variant, sets).items():
             for name, model, _ in variant.components:
                 variables = {v.name: v for v in descriptions[model].modelVariables}
@@ -267,9 +311,37 @@ def _validate(root, schema: str, kind: str) -> None:
             from None
 
 
+@dataclass(frozen=True)
+class SsdEntry:
+    """One SSD of an archive, as :func:`archive_index` finds it.
+
+    ``member``: its file in the archive; ``name``: its own name (unique in
+    our archives); ``system``: the name of the system in it (the variant);
+    ``parameter_sets``: the names of the sets it binds, in document order
+    (one in our archives); ``default``: whether it is the system's default
+    SSD (``SystemStructure.ssd``, or the SSD named after the system).
+    """
+
+    member: str
+    name: str
+    system: str
+    parameter_sets: tuple[str, ...]
+    default: bool
+
+    @property
+    def parameter_set(self) -> str | None:
+        """The one set it binds (None if it binds none or several)."""
+        return self.parameter_sets[0] if len(self.parameter_sets) == 1 else None
+
+
 @dataclass
 class SspSystem:
-    """An SSD read from an archive, checked and ready for :func:`cosim.master.cosimulate`."""
+    """An SSD read from an archive, checked and ready for :func:`cosim.master.cosimulate`.
+
+    ``name`` is the system's (the variant's); ``ssd`` the file it came from;
+    ``parameter_sets`` the sets it binds, applied in that order;
+    ``variants`` the systems of the archive.
+    """
 
     name: str
     system: System
@@ -278,6 +350,7 @@ class SspSystem:
     stop_time: float | None
     variants: list[str] = field(default_factory=list)
     workdir: tempfile.TemporaryDirectory | None = None
+    ssd: str = DEFAULT_SSD
 
     def close(self) -> None:
         if self.workdir is not None:
@@ -292,26 +365,137 @@ def _parse(path: Path, what: str):
         raise CosimError(f"{what}: not readable XML ({error})") from None
 
 
-def archive_variants(ssp_path: Path) -> list[str]:
-    """Names of the SSDs in an archive (SystemStructure first)."""
-    with zipfile.ZipFile(ssp_path) as z:
-        names = [n[:-4] for n in z.namelist() if n.endswith(".ssd") and "/" not in n]
-    return sorted(names, key=lambda n: (n != "SystemStructure", n))
+def _open_archive(ssp_path: Path) -> zipfile.ZipFile:
+    if not Path(ssp_path).is_file():
+        raise CosimError(f"{ssp_path}: no such SSP file")
+    try:
+        return zipfile.ZipFile(ssp_path)
+    except (zipfile.BadZipFile, OSError) as error:
+        raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
+
+
+def archive_index(ssp_path: str | Path) -> list[SsdEntry]:
+    """Every SSD in the root of an archive: SystemStructure.ssd first, then in archive order.
+
+    Reads only the SSDs and the names of the parameter sets they bind;
+    :func:`load_system` checks the rest.
+    """
+    ssp_path = Path(ssp_path)
+    entries = []
+    with _open_archive(ssp_path) as z:
+        try:
+            members = z.namelist()
+            ssds = [n for n in members if n.endswith(".ssd") and "/" not in n]
+            ssds.sort(key=lambda n: n != DEFAULT_SSD)
+            for member in ssds:
+                what = f"{ssp_path.name}/{member}"
+                root = _parse_bytes(z.read(member), what)
+                system = root.find("ssd:System", NS)
+                if system is None:
+                    raise CosimError(f"{what}: no ssd:System")
+                sets: list[str] = []
+                for binding in system.iterfind(
+                        "ssd:Elements/ssd:Component/ssd:ParameterBindings/ssd:ParameterBinding", NS):
+                    name = _binding_set_name(z, members, binding, what)
+                    if name is not None and name not in sets:
+                        sets.append(name)
+                stem = member[:-4]
+                entries.append(SsdEntry(member, root.get("name", stem), system.get("name", stem),
+                                        tuple(sets), stem in (system.get("name"), "SystemStructure")))
+        except (zipfile.BadZipFile, OSError) as error:
+            raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
+    if not entries:
+        raise CosimError(f"{ssp_path.name}: no SSD in the archive")
+    return entries
+
+
+def _parse_bytes(data: bytes, what: str):
+    try:
+        return etree.fromstring(data)
+    except etree.XMLSyntaxError as error:
+        raise CosimError(f"{what}: not readable XML ({error})") from None
+
+
+def _binding_set_name(z: zipfile.ZipFile, members: list[str], binding, what: str) -> str | None:
+    """The name of the parameter set a binding applies (inline or in an .ssv file)."""
+    source = binding.get("source")
+    if source is None:
+        set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+        return None if set_el is None else set_el.get("name")
+    path = posixpath.normpath(source)
+    if path not in members:
+        return None  # reported by load_system, with the component's name
+    return _parse_bytes(z.read(path), f"{what}: {source}").get("name")
+
+
+def archive_variants(ssp_path: str | Path) -> list[str]:
+    """Names of the systems (variants) in an archive, the default system first."""
+    names: list[str] = []
+    for entry in archive_index(ssp_path):
+        if entry.system not in names:
+            names.append(entry.system)
+    return names
+
+
+def selectable_sets(ssp_path: str | Path, variant: str | None = None,
+                     index: list[SsdEntry] | None = None) -> list[str]:
+    """The parameter sets ``variant`` can run at, one SSD each; the default first."""
+    index = archive_index(ssp_path) if index is None else index
+    default = find_ssd(ssp_path, variant, index=index)
+    points = [e.parameter_set for e in index
+              if e.system == default.system and e.parameter_set is not None]
+    points.sort(key=lambda name: name != default.parameter_set)
+    return list(dict.fromkeys(points))
+
+
+def find_ssd(ssp_path: str | Path, variant: str | None = None,
+             parameter_set: str | None = None,
+             index: list[SsdEntry] | None = None) -> SsdEntry:
+    """The SSD of an archive that runs ``variant`` with ``parameter_set``.
+
+    ``variant``: a system's name, or an SSD's file stem (default: the system
+    of SystemStructure.ssd). ``parameter_set``: the one set the SSD binds
+    (default: the system's default SSD, whatever it binds). Raises
+    :class:`CosimError` naming what the archive has instead.
+    """
+    ssp_path = Path(ssp_path)
+    index = archive_index(ssp_path) if index is None else index
+    if variant is None:
+        variant = index[0].system
+    candidates = [e for e in index if e.system == variant]
+    if not candidates:
+        by_file = [e for e in index if e.member == f"{variant}.ssd"]
+        if not by_file:
+            systems = ", ".join(dict.fromkeys(e.system for e in index))
+            raise CosimError(f"{ssp_path.name}: no variant {variant!r} (has {systems})")
+        variant = by_file[0].system
+        candidates = [e for e in index if e.system == variant]
+        if parameter_set is None:
+            return by_file[0]
+    if parameter_set is None:
+        return next((e for e in candidates if e.default), candidates[0])
+    matches = [e for e in candidates if e.parameter_sets == (parameter_set,)]
+    if not matches:
+        sets = ", ".join(dict.fromkeys(e.parameter_set for e in candidates
+                                       if e.parameter_set is not None))
+        raise CosimError(f"{ssp_path.name}: no parameter set {parameter_set!r} for variant "
+                         f"{variant} (has {sets or 'none'})")
+    return next((e for e in matches if e.default), matches[0])
 
 
 def load_system(ssp_path: str | Path, variant: str | None = None,
                 parameter_set: str | None = None) -> SspSystem:
-    """Read, validate and check one SSD of an archive; bind one parameter set.
+    """Read, validate and check the SSD that runs ``variant`` with ``parameter_set``.
 
-    ``variant`` names an additional ``<variant>.ssd`` (default:
-    SystemStructure.ssd); ``parameter_set`` names the set to apply (default:
-    each component's first binding, as libcosim does).
+    The SSD is chosen by :func:`find_ssd` (default: SystemStructure.ssd).
+    Its parameter bindings are applied as SSP 1.0 says: every binding of a
+    component in document order, a later value overriding an earlier one.
     """
     from fmpy import read_model_description
 
     ssp_path = Path(ssp_path)
-    if not ssp_path.is_file():
-        raise CosimError(f"{ssp_path}: no such SSP file")
+    index = archive_index(ssp_path)
+    entry = find_ssd(ssp_path, variant, parameter_set, index)
     work = tempfile.TemporaryDirectory(prefix="cosim_ssp_")
     try:
         try:
@@ -320,15 +504,11 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
         except (zipfile.BadZipFile, OSError) as error:
             raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
         root_dir = Path(work.name)
-        ssd_name = "SystemStructure" if variant is None else variant
-        ssd_path = root_dir / f"{ssd_name}.ssd"
-        if not ssd_path.is_file():
-            available = ", ".join(archive_variants(ssp_path))
-            raise CosimError(f"{ssp_path.name}: no variant {ssd_name!r} (has {available})")
+        ssd_path = root_dir / entry.member
         root = _parse(ssd_path, f"{ssp_path.name}/{ssd_path.name}")
         validate_ssd(root)
         system_el = root.find("ssd:System", NS)
-        components, sets_seen, descriptions = [], None, {}
+        components, sets_bound, descriptions = [], [], {}
         for comp in system_el.findall("ssd:Elements/ssd:Component", NS):
             name = comp.get("name")
             fmu = (ssd_path.parent / comp.get("source", "")).resolve()
@@ -344,13 +524,9 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
             descriptions[name] = variables
             for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
                 _check_connector(name, c, variables)
-            values, names = _bound_parameters(name, comp, ssd_path.parent, parameter_set,
-                                              variables)
-            sets_seen = names if sets_seen is None else [n for n in sets_seen if n in names]
+            values, names = _bound_parameters(name, comp, ssd_path.parent, variables)
+            sets_bound += [n for n in names if n not in sets_bound]
             components.append(ComponentSpec(name, fmu, values))
-        if parameter_set is not None and sets_seen is not None and parameter_set not in sets_seen:
-            raise CosimError(f"{ssp_path.name}: no parameter set {parameter_set!r} "
-                             f"(has {', '.join(sets_seen)})")
         connections = []
         declared = {c.get("name"): {x.get("name") for x in
                                     c.findall("ssd:Connectors/ssd:Connector", NS)}
@@ -377,8 +553,9 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
                                  f"match {b.unit} and no transformation converts it")
             connections.append(Connection(f"{src}.{out}", f"{dst}.{inp}", factor, offset))
         step, stop = _default_experiment(root)
-        return SspSystem(root.get("name"), System(tuple(components), tuple(connections)),
-                         sets_seen or [], step, stop, archive_variants(ssp_path), work)
+        variants = list(dict.fromkeys(e.system for e in index))
+        return SspSystem(entry.system, System(tuple(components), tuple(connections)),
+                         sets_bound, step, stop, variants, work, entry.member)
     except BaseException:
         work.cleanup()
         raise
@@ -404,10 +581,14 @@ def _check_connector(component: str, connector, variables: dict) -> None:
                                  f"the FMU's variable has {var.unit}")
 
 
-def _bound_parameters(component: str, element, base: Path, wanted: str | None,
+def _bound_parameters(component: str, element, base: Path,
                       variables: dict) -> tuple[dict, list[str]]:
-    """Values of the chosen (or first) bound parameter set, and all set names."""
-    chosen, names = None, []
+    """A component's values from all its bindings, and the names of the sets bound.
+
+    SSP 1.0: the bindings apply in document order, a later value of a
+    parameter overriding an earlier one.
+    """
+    values, names = {}, []
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         source = binding.get("source")
         if source is not None:
@@ -421,15 +602,11 @@ def _bound_parameters(component: str, element, base: Path, wanted: str | None,
             if set_el is None:
                 continue
         names.append(set_el.get("name"))
-        if chosen is None and (wanted is None or set_el.get("name") == wanted):
-            chosen = set_el
-    values = {}
-    if chosen is not None:
-        for p in chosen.findall("ssv:Parameters/ssv:Parameter", NS):
+        for p in set_el.findall("ssv:Parameters/ssv:Parameter", NS):
             name = p.get("name")
             var = variables.get(name)
             if var is None:
-                raise CosimError(f"component {component}: parameter set {chosen.get('name')}: "
+                raise CosimError(f"component {component}: parameter set {set_el.get('name')}: "
                                  f"unknown parameter {name!r}")
             if var.causality not in ("parameter", "input"):
                 raise CosimError(f"component {component}: {name} is an {var.causality}, not a "
@@ -502,21 +679,25 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
 
 
 def describe(ssp_path: str | Path) -> str:
-    """Text listing of an archive: its variants, components, connections, sets."""
+    """Text listing of an archive: every variant's default SSD, its components,
+    connections, parameter set and default experiment, and its other
+    operating points (one SSD each)."""
+    index = archive_index(ssp_path)
     lines = []
-    for name in archive_variants(Path(ssp_path)):
-        loaded = load_system(ssp_path, None if name == "SystemStructure" else name)
+    for variant in dict.fromkeys(e.system for e in index):
+        loaded = load_system(ssp_path, variant)
         loaded.close()
-        title = f"{name}.ssd" + (f" (variant {loaded.name})" if name == "SystemStructure" else "")
-        lines.append(title)
+        lines.append(f"{loaded.ssd} (variant {variant})")
         for c in loaded.system.components:
             lines.append(f"  component {c.name}: {c.fmu.name}")
         for c in loaded.system.connections:
             lines.append(f"  connection {c.source} -> {c.target}")
-        lines.append(f"  parameter sets: {', '.join(loaded.parameter_sets)}")
+        lines.append(f"  parameter set: {', '.join(loaded.parameter_sets) or 'none'}")
         if loaded.step_size:
             lines.append(f"  default experiment: step {loaded.step_size:g} s, stop "
                          f"{loaded.stop_time:g} s")
+        points = selectable_sets(ssp_path, variant, index)
+        lines.append(f"  operating points ({len(points)}, one SSD each): {', '.join(points)}")
     return "\n".join(lines)
 
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import ecospy
-from cosim.engines import run_fmpy
-from cosim.ssp import write_all
+from cosim.engines import ecos_path, run_fmpy
+from cosim.ssp import find_ssd, write_all
 from cosim.variants import variant_names
 
 
@@ -45,8 +45,12 @@ def archives(build_dir):
 def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, variant):
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
            "MASTSWAY_FMU_TRACE": str(tmp_path / "trace")}
+    # ecos reads only SystemStructure.ssd: the operating point's SSD goes there
+    # in an unpacked copy (cosim/README_ssp.md).
+    point = ecos_path(archives[variant], find_ssd(archives[variant], None, "h300in_load750lb"),
+                      tmp_path / variant)  # ecos names its CSV after the folder
     done = subprocess.run(
-        [str(ecos_program), "simulate", "--path", str(archives[variant]), "--stopTime", "10",
+        [str(ecos_program), "simulate", "--path", str(point), "--stopTime", "10",
          "--stepSize", "0.001", "--parameterSet", "h300in_load750lb", "-l", "warn"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr

@@ -22,8 +22,8 @@ from lxml import etree
 from cosim.engines import gauss_seidel_against_jacobi, run_ecos, run_fmpy, run_libcosim
 from cosim.fmu import CosimError
 from cosim.master import cosimulate
-from cosim.ssp import (NS, archive_variants, load_system, main, validate_ssd, validate_ssv,
-                       write_all, write_archive)
+from cosim.ssp import (NS, archive_variants, load_system, main, selectable_sets, validate_ssd,
+                       validate_ssv, write_all, write_archive)
 from cosim.variants import load_variant, run_variant, variant_names
 from mastsway.configure import parameter_sets
 from mastsway.parameters import TABLE_A2
@@ -45,12 +45,14 @@ CONTINUOUS = [f"{v}_continuous" for v in variant_names()]
 
 def test_an_archive_per_variant_and_one_with_all(archives):
     assert set(archives) == set(variant_names()) | set(CONTINUOUS) | {"variants"}
-    assert archive_variants(archives["variants"]) == ["SystemStructure"] + sorted(
-        variant_names() + CONTINUOUS)
+    held = archive_variants(archives["variants"])
+    assert held[0] == "open_loop"  # its SystemStructure.ssd
+    assert sorted(held) == sorted(variant_names() + CONTINUOUS)
     for name in variant_names() + CONTINUOUS:
         loaded = load_system(archives["variants"], name)
         loaded.close()
         assert loaded.name == name
+        assert loaded.ssd == ("SystemStructure.ssd" if name == "open_loop" else f"{name}.ssd")
 
 
 def test_continuous_twin_swaps_only_the_plant(archives):
@@ -103,7 +105,8 @@ def test_written_the_way_every_engine_reads(archives):
 def test_parameter_sets_are_the_seed_default_and_table_a2(archives):
     loaded = load_system(archives["dashpot"])
     loaded.close()
-    assert loaded.parameter_sets == ["seed_default"] + [p.name for p in TABLE_A2]
+    assert loaded.parameter_sets == ["seed_default"]  # the default SSD binds it alone
+    assert selectable_sets(archives["dashpot"]) == ["seed_default"] + [p.name for p in TABLE_A2]
     ssv = etree.fromstring(zipfile.ZipFile(archives["dashpot"]).read(
         "parameters/dashpot/h180in_load3000lb/plant.ssv"))
     values = {p.get("name"): p[0] for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
@@ -120,12 +123,13 @@ def test_an_archive_with_a_grid_of_scheduled_sets(build_dir, tmp_path):
                          table_a2_points() + grid)
     loaded = load_system(path, parameter_set="h270in_load1000lb")
     loaded.close()
-    assert loaded.parameter_sets[-1] == "h270in_load1000lb"
+    assert loaded.ssd == "dashpot-h270in_load1000lb.ssd"
+    assert selectable_sets(path)[-1] == "h270in_load1000lb"
     plant = loaded.system.components[0].parameters
     f_n, zeta = operating_point(in_to_m(270.0), lb_to_kg(1000.0))
     assert plant["natural_frequency"] == pytest.approx(f_n, rel=1e-12)
     assert plant["damping_ratio"] == pytest.approx(zeta, rel=1e-12)
-    for set_name in loaded.parameter_sets:
+    for set_name in selectable_sets(path):
         validate_ssv(etree.fromstring(zipfile.ZipFile(path).read(
             f"parameters/dashpot/{set_name}/plant.ssv")))
 
@@ -151,7 +155,7 @@ def test_grid_arguments_outside_the_schedule_are_refused(argv, code, message, bu
 
 
 def test_ssp_run_equals_the_variant_run(archives, build_dir):
-    # The archive's first set is the parameter source's default: same as the TOML variant.
+    # The default SSD binds the parameter source's default: same as the TOML variant.
     loaded = load_system(archives["pma_active"])
     try:
         from_ssp = cosimulate(loaded.system, 1e-2, 10.0, input_extrapolation=True)
@@ -259,13 +263,29 @@ def test_corrupt_archive(tmp_path):
         load_system(bad)
 
 
-def test_list_shows_variants_components_connections_and_sets(archives):
+def test_list_shows_variants_components_connections_and_what_each_engine_runs(archives):
     done = subprocess.run([sys.executable, "-m", "cosim", "list", str(archives["variants"])],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    for text in ("pma_active.ssd", "component actuator: ProofMassActuator.fmu",
+    for text in ("pma_active.ssd (variant pma_active)",
+                 "component actuator: ProofMassActuator.fmu",
                  "connection actuator.tip_force -> plant.tip_force",
-                 "parameter sets: seed_default, h360in_load0lb"):
+                 "operating points (13, one SSD each): seed_default, h360in_load0lb",
+                 "variant pma_active: by default pma_active.ssd, parameter set seed_default",
+                 "libcosim     CosimExecution.from_ssp_file('<variants.ssp unpacked>/"
+                 "pma_active-SET.ssd')",
+                 "ecos         ecos simulate --path <variants.ssp unpacked, pma_active-SET.ssd "
+                 "copied to SystemStructure.ssd> --parameterSet SET",
+                 "fmpy         python -m cosim run variants.ssp --system pma_active "
+                 "--parameters SET"):
+        assert text in done.stdout
+    done = subprocess.run([sys.executable, "-m", "cosim", "list", str(archives["dashpot"])],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for text in ("variant dashpot: by default SystemStructure.ssd, parameter set seed_default",
+                 "fmpy         python -m cosim run dashpot.ssp  (our master)",
+                 "libcosim     CosimExecution.from_ssp_file('dashpot.ssp')",
+                 "ecos         ecos simulate --path dashpot.ssp --parameterSet seed_default"):
         assert text in done.stdout
 
 
