@@ -112,7 +112,8 @@ def engine_routes(ssp: str | Path, entry: SsdEntry) -> dict[str, str]:
         oms = f"{ssp.name} (its SystemStructure.ssd)"
     else:
         libcosim = f"CosimExecution.from_ssp_file('<{ssp.name} unpacked>/{entry.member}')"
-        ecos = f"ecos simulate --path <{ssp.name} unpacked, {entry.member} copied to {DEFAULT_SSD}>"
+        ecos = (f"ecos simulate --path <{ssp.name} unpacked, {entry.member} copied to "
+                f"{DEFAULT_SSD}>")
         oms = f"{ssp.name}, variant {entry.name}"
     if entry.parameter_set is not None:
         ecos += f" --parameterSet {entry.parameter_set}"
@@ -143,7 +144,8 @@ def engines_listing(ssp: str | Path) -> str:
             lines.append(f"    also selectable, one SSD each ({pattern.member}), SET one of: "
                          + ", ".join(others))
             for engine, route in engine_routes(ssp, pattern).items():
-                lines.append(f"      {engine:<12} {route}")
+                note = "  (not run here)" if engine == "OMSimulator" else ""
+                lines.append(f"      {engine:<12} {route}{note}")
     return "\n".join(lines)
 
 

@@ -4,14 +4,22 @@ Writing (``python -m cosim.ssp --build build``): for each variant TOML in
 ``cosim/variants`` an archive ``build/<variant>.ssp`` whose
 ``SystemStructure.ssd`` is that variant, holding its FMUs in ``resources/``,
 and its twin ``build/<variant>_continuous.ssp`` with the continuous plant
-swapped in;
-and ``build/variants.ssp`` holding every variant as an additional
-``<variant>.ssd`` (``SystemStructure.ssd`` is ``open_loop``), the way SSP
-provides for tools that support variants. Every archive carries the named
-parameter sets of :func:`mastsway.configure.parameter_sets` (``seed_default``
-and one per Table A2 row, from :mod:`mastsway.schedule`) as
+swapped in; and ``build/variants.ssp`` holding every variant
+(``SystemStructure.ssd`` is ``open_loop``, every other variant's default SSD
+is ``<variant>.ssd``), the way SSP provides for tools that support variants.
+Every archive carries the named parameter sets of
+:func:`mastsway.configure.parameter_sets` (``seed_default`` and one per
+Table A2 row, from :mod:`mastsway.schedule`) as
 ``parameters/<variant>/<set>/<component>.ssv``; ``--heights IN,.. --loads
 LB,..`` adds a set at every point of that grid of the schedule.
+
+Parameter sets (details and the route per engine: ``cosim/README_ssp.md``):
+SSP 1.0 applies all of a component's bindings in document order, a later
+value overriding an earlier one, so each SSD binds exactly one set. A
+variant's default SSD binds ``seed_default``; every other set has its own
+SSD ``<variant>-<set>.ssd`` (:func:`point_ssd_name`), the same system with
+that set bound. Each set holds a component's complete values (the variant's
+own parameters included). Every SSD's name is unique in its archive.
 
 Written so that every engine reads them the same way:
 
@@ -22,17 +30,19 @@ Written so that every engine reads them the same way:
   model description; identical units at both ends of every connection,
   checked when writing; ``factor`` and ``offset`` both written on any linear
   transformation (ecos reads a missing factor as 0);
-* parameter sets as component-level bindings to .ssv files, one binding per
-  named set, ``seed_default`` first: libcosim applies the first binding, ecos
-  applies the set it is asked for by name, our master either. Each set holds
-  a component's complete values (the variant's own parameters included), so
-  applying one set alone is always right;
-* the step size as a libcosim ``osp:FixedStepAlgorithm`` annotation.
+* one parameter binding per component (above): libcosim applies the first,
+  OMSimulator all in order, ecos the set it is asked for by name;
+* the step size as a libcosim ``osp:FixedStepAlgorithm`` annotation on the
+  DefaultExperiment, and as OMSimulator's ``oms:FixedStepMaster`` vendor
+  annotation (type ``org.openmodelica``) on the system, which OMSimulator
+  needs to accept it.
 
-Reading (:func:`load_system`): validates the SSD against the XSD schema that
+Reading (:func:`load_system`): picks the SSD of the variant and parameter
+set asked for (:func:`find_ssd`), validates it against the XSD schema that
 fmpy ships, then checks every FMU, connector, connection, unit and parameter
-against the FMUs' model descriptions before anything is simulated; each
-problem is a :class:`cosim.fmu.CosimError` with one line naming it.
+against the FMUs' model descriptions before anything is simulated, and
+applies the bindings in document order; each problem is a
+:class:`cosim.fmu.CosimError` with one line naming it.
 """
 
 from __future__ import annotations
@@ -394,14 +404,15 @@ def archive_index(ssp_path: str | Path) -> list[SsdEntry]:
                 if system is None:
                     raise CosimError(f"{what}: no ssd:System")
                 sets: list[str] = []
-                for binding in system.iterfind(
-                        "ssd:Elements/ssd:Component/ssd:ParameterBindings/ssd:ParameterBinding", NS):
+                for binding in system.iterfind("ssd:Elements/ssd:Component/ssd:ParameterBindings/"
+                                               "ssd:ParameterBinding", NS):
                     name = _binding_set_name(z, members, binding, what)
                     if name is not None and name not in sets:
                         sets.append(name)
                 stem = member[:-4]
+                default = stem in (system.get("name"), "SystemStructure")
                 entries.append(SsdEntry(member, root.get("name", stem), system.get("name", stem),
-                                        tuple(sets), stem in (system.get("name"), "SystemStructure")))
+                                        tuple(sets), default))
         except (zipfile.BadZipFile, OSError) as error:
             raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
     if not entries:
