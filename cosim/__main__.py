@@ -2,8 +2,9 @@
 
 Examples
 --------
-``python -m cosim list [build/variants.ssp]``
-    The variants and what they hold; with an SSP archive, its variants,
+``python -m cosim list [build/variants.ssp | build]``
+    The variants and what they hold; with a folder, every archive's default
+    SSD and parameter set per variant; with an SSP archive, its variants,
     components, connections and operating points, and what each engine
     runs by default (which SSD, which parameter set) and how to select the others.
 ``python -m cosim run build/dashpot.ssp --parameters h300in_load750lb --step 1e-3 --stop 30``
@@ -104,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     listing = sub.add_parser("list", help="list the variants, or an SSP archive's content")
-    listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive")
+    listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive, or a folder of them")
     run = sub.add_parser("run", help="co-simulate one variant or SSP archive")
     run.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive to run instead of "
                      "--variant")
@@ -269,6 +270,10 @@ def _analyze(args) -> dict:
 
 
 def _list(args) -> None:
+    if args.ssp is not None and args.ssp.is_dir():
+        from .engines import archives_listing
+        print(archives_listing(args.ssp))
+        return
     if args.ssp is not None:
         from .engines import engines_listing
         from .ssp import describe

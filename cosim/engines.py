@@ -149,6 +149,28 @@ def engines_listing(ssp: str | Path) -> str:
     return "\n".join(lines)
 
 
+def archives_listing(folder: str | Path) -> str:
+    """One line per variant of every archive in ``folder``: its default SSD and
+    set (what every engine runs when given the archive) and how many other
+    operating points it has (``python -m cosim list build``)."""
+    archives = sorted(Path(folder).glob("*.ssp"))
+    if not archives:
+        raise CosimError(f"{folder}: no .ssp archives (run `make build`)")
+    lines = [f"{'archive':<27} {'variant':<23} {'default SSD (parameter set)':<42} "
+             "other points"]
+    for ssp in archives:
+        index = archive_index(ssp)
+        for variant in dict.fromkeys(e.system for e in index):
+            default = find_ssd(ssp, variant, index=index)
+            others = len(selectable_sets(ssp, variant, index)) - 1
+            sets = ", ".join(default.parameter_sets) or "none"
+            lines.append(f"{ssp.name:<27} {variant:<23} {f'{default.member} ({sets})':<42} "
+                         f"{others} ({point_ssd_name(variant, '<set>')}.ssd)")
+    lines.append("python -m cosim list ARCHIVE: what each engine is given, and how to select "
+                 "another point")
+    return "\n".join(lines)
+
+
 def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
                  signals: list[str]) -> np.ndarray:
     """libcosim on the SSD of ``parameter_set`` (:func:`libcosim_path`)."""

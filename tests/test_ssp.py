@@ -287,6 +287,13 @@ def test_list_shows_variants_components_connections_and_what_each_engine_runs(ar
                  "libcosim     CosimExecution.from_ssp_file('dashpot.ssp')",
                  "ecos         ecos simulate --path dashpot.ssp --parameterSet seed_default"):
         assert text in done.stdout
+    # a folder: one row per variant of every archive, default SSD and set
+    from cosim.engines import archives_listing
+    rows = [r.split() for r in archives_listing(archives["dashpot"].parent).splitlines()[1:-1]]
+    assert len(rows) == 2 * (len(variant_names()) + len(CONTINUOUS))  # archives + variants.ssp
+    assert ["variants.ssp", "dashpot", "dashpot.ssd", "(seed_default)", "12",
+            "(dashpot-<set>.ssd)"] in rows
+    assert all(r[2] == "SystemStructure.ssd" for r in rows if r[0] != "variants.ssp")
 
 
 def test_engines_command_line(archives, tmp_path, capsys):
