@@ -20,7 +20,6 @@ fixed-step master, variant names ``[a-zA-Z][a-zA-Z0-9_-]*``.
 
 import posixpath
 import re
-import shutil
 import zipfile
 
 import pytest
@@ -153,7 +152,6 @@ def test_the_standard_reading_would_have_caught_the_old_archives(archives, tmp_p
     loaded.close()
     plant = loaded.system.components[0].parameters
     assert plant == expected_values(variant_of("dashpot"), "h180in_load3000lb")["plant"]
-    shutil.rmtree(work)
 
 
 @pytest.mark.parametrize("set_name", ["seed_default", "h300in_load750lb", "h180in_load3000lb"])
