@@ -203,7 +203,8 @@ def test_every_system_carries_omsimulators_fixed_step_master(archives):
                 checked += 1
             # OMSimulator keys the SSDs of an archive (its variants) by name
             assert len(names) == len(set(names)), path.name
-    assert checked == 8 * 13 + 8 * 13  # per-variant archives, and variants.ssp again
+    n = len(variant_names())  # each with a continuous twin: 2 n archives, 2 n in variants.ssp
+    assert checked == 2 * n * 13 + 2 * n * 13  # per-variant archives, and variants.ssp again
 
 
 def test_ecos_route_makes_the_chosen_ssd_the_default_of_a_copy(archives, tmp_path):
