@@ -9,17 +9,19 @@ the FMU's own message.
 from __future__ import annotations
 
 import itertools
-import shutil
-import zipfile
 from ctypes import byref, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import fmpy
 from fmpy import read_model_description
+
+from .archive import SafeArchive, remove_folder, run_folder
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from .errors import CosimError
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -39,10 +41,6 @@ def _route(environment, _instance, status, category, message):
 
 
 _ROUTER = fmi2CallbackLoggerTYPE(_route)
-
-
-class CosimError(RuntimeError):
-    """A co-simulation that cannot go on; the message is one line for the user."""
 
 
 @dataclass
@@ -81,29 +79,50 @@ class FmuComponent:
     _failed: bool = False
 
     @classmethod
-    def load(cls, path: str | Path, name: str) -> "FmuComponent":
-        """Extract and instantiate the FMU at ``path`` as instance ``name``."""
+    def load(cls, path: str | Path, name: str, limit: int | None = None) -> "FmuComponent":
+        """Extract (:mod:`cosim.archive`) and instantiate the FMU at ``path`` as ``name``.
+
+        ``limit``: bytes the FMU may extract (default :func:`cosim.archive.extraction_limit`).
+        The extracted folder is removed on every error, and by :meth:`close`.
+        """
         path = Path(path)
         if not path.is_file():
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
+        unzip_dir = run_folder(f"fmu-{name}")
         try:
-            model_description = read_model_description(str(path))
-            unzip_dir = Path(fmpy.extract(str(path)))
-        except (zipfile.BadZipFile, OSError, ValueError, KeyError) as error:
-            raise CosimError(f"{name}: {path} is not a valid FMU ({error})") from None
-        except Exception as error:  # fmpy raises plain exceptions for bad XML
-            raise CosimError(f"{name}: {path} is not a valid FMU ({error})") from None
-        if model_description.coSimulation is None:
-            shutil.rmtree(unzip_dir, ignore_errors=True)
-            raise CosimError(f"{name}: {path} has no co-simulation interface")
-        slave = FMU2Slave(guid=model_description.guid,
-                          unzipDirectory=str(unzip_dir),
-                          modelIdentifier=model_description.coSimulation.modelIdentifier,
-                          instanceName=name)
-        component = cls(name=name, path=path, model_description=model_description,
-                        slave=slave, unzip_dir=unzip_dir,
-                        variables={v.name: v for v in model_description.modelVariables})
-        component._instantiate()
+            with SafeArchive(path, f"{name}: {path}", limit, kind="FMU") as archive:
+                if not archive.has("modelDescription.xml"):
+                    raise CosimError(f"{name}: {path.name} is not a valid FMU (no "
+                                     "modelDescription.xml)")
+                archive.extract_all(unzip_dir)
+            try:
+                model_description = read_model_description(str(unzip_dir))
+            except Exception as error:  # fmpy raises plain exceptions for bad XML
+                text = " ".join(str(error).split())[:300]
+                raise CosimError(f"{name}: {path.name} is not a valid FMU ({text})") from None
+            check_model_description(model_description, f"{name}: {path.name}")
+            if model_description.coSimulation is None:
+                raise CosimError(f"{name}: {path.name} has no co-simulation interface")
+            identifier = model_description.coSimulation.modelIdentifier
+            try:
+                slave = FMU2Slave(guid=model_description.guid, unzipDirectory=str(unzip_dir),
+                                  modelIdentifier=identifier, instanceName=name)
+            except Exception as error:  # fmpy: plain Exception; ctypes: OSError, AttributeError
+                text = " ".join(str(error).replace(str(unzip_dir), "<fmu>").split())[:300]
+                raise CosimError(f"{name}: {path.name}: cannot load its shared library for "
+                                 f"{identifier!r} ({text})") from None
+            component = cls(name=name, path=path, model_description=model_description,
+                            slave=slave, unzip_dir=unzip_dir,
+                            variables={v.name: v for v in model_description.modelVariables})
+            try:
+                component._instantiate()
+            except BaseException:
+                component._closed = True
+                _LOGS.pop(component._log_key, None)
+                raise
+        except BaseException:
+            remove_folder(unzip_dir)
+            raise
         return component
 
     # -- lifecycle ----------------------------------------------------------
@@ -156,7 +175,7 @@ class FmuComponent:
             self.slave.freeInstance()
         finally:
             _LOGS.pop(self._log_key, None)
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            remove_folder(self.unzip_dir)
 
     def __enter__(self):
         return self
@@ -185,6 +204,8 @@ class FmuComponent:
     def set(self, name: str, value) -> None:
         """Set one variable by name, converting to its FMI type."""
         var = self.variable(name)
+        if var.causality in ("output", "calculatedParameter", "independent", "local"):
+            raise CosimError(f"{self.name}.{name} is an {var.causality}: it cannot be set")
         vr = [var.valueReference]
         if var.type == "Real":
             self._call(f"setReal({name})", lambda: self.slave.setReal(vr, [float(value)]))
@@ -229,6 +250,9 @@ class FmuComponent:
 
     # -- errors -------------------------------------------------------------
     def _call(self, what: str, function):
+        if self._closed:
+            # fmpy has freed the instance and unloaded the library: calling it would crash.
+            raise CosimError(f"{self.name}: {what} after close(): the instance is freed")
         first = len(self.log)
         try:
             return function()
@@ -242,3 +266,21 @@ class FmuComponent:
         reason = errors[0].message if errors else str(error)
         reason = " ".join(reason.split())
         return f"{self.name}: {what} failed: {reason}"
+
+
+def check_model_description(md, what: str) -> None:
+    """Refuse what fmpy accepts but a master cannot use safely.
+
+    Two variables of one type sharing a value reference (an alias would
+    silently make one signal read another's value) and an empty GUID.
+    """
+    seen: dict[tuple[str, int], str] = {}
+    for v in md.modelVariables:
+        kind = "Integer" if v.type == "Enumeration" else v.type
+        key = (kind, v.valueReference)
+        if key in seen:
+            raise CosimError(f"{what}: variables {seen[key]!r} and {v.name!r} share "
+                             f"{kind} valueReference {v.valueReference}")
+        seen[key] = v.name
+    if not (md.guid or "").strip():
+        raise CosimError(f"{what}: the model description has no guid")

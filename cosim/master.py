@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, FmuComponent
 
 
@@ -242,10 +243,9 @@ class _Plan:
             if src_var.type != dst_var.type:
                 raise CosimError(f"connection {conn.source} -> {conn.target}: type "
                                  f"{src_var.type} does not match {dst_var.type}")
-            transformed = conn.factor != 1.0 or conn.offset != 0.0
-            if (src_var.unit or "") != (dst_var.unit or "") and not transformed:
-                raise CosimError(f"connection {conn.source} -> {conn.target}: unit "
-                                 f"{src_var.unit!r} does not match {dst_var.unit!r}")
+            check_conversion(f"connection {conn.source} -> {conn.target}", src_var,
+                             components[src].model_description, dst_var,
+                             components[dst].model_description, conn.factor, conn.offset)
             if conn.target in seen_targets:
                 raise CosimError(f"input {conn.target} is connected twice")
             seen_targets.add(conn.target)
@@ -255,6 +255,8 @@ class _Plan:
             self.inputs[dst].append((src, out))
             self.transforms[dst].append((conn.factor, conn.offset))
             self.input_refs[dst].extend(components[dst].value_references([inp]))
+        check_feedthrough_loops({n: c.model_description for n, c in components.items()},
+                                [c.split() for c in system.connections])
         for inst, var in recorded:
             if inst not in components:
                 raise CosimError(f"recorded variable {inst}.{var}: no component {inst!r}")

@@ -38,9 +38,9 @@ problem is a :class:`cosim.fmu.CosimError` with one line naming it.
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 import sys
-import tempfile
 import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -53,7 +53,9 @@ from mastsway.interfaces import UNITS
 from mastsway.parameters import OperatingPoint, ParameterError
 from mastsway.schedule import table_a2_points
 
-from .fmu import CosimError
+from .archive import SafeArchive, remove_folder, run_folder
+from .checks import check_conversion, check_feedthrough_loops
+from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
 from .schedule_report import grid_points, parse_numbers
 from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
@@ -277,77 +279,102 @@ class SspSystem:
     step_size: float | None
     stop_time: float | None
     variants: list[str] = field(default_factory=list)
-    workdir: tempfile.TemporaryDirectory | None = None
+    workdir: Path | None = None
 
     def close(self) -> None:
-        if self.workdir is not None:
-            self.workdir.cleanup()
-            self.workdir = None
+        """Remove the extracted FMUs."""
+        remove_folder(self.workdir)
+        self.workdir = None
 
 
-def _parse(path: Path, what: str):
+def _parse_bytes(data: bytes, what: str):
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
+                             load_dtd=False)
     try:
-        return etree.parse(str(path)).getroot()
-    except (OSError, etree.XMLSyntaxError) as error:
+        root = etree.fromstring(data, parser)
+    except (etree.XMLSyntaxError, ValueError) as error:
         raise CosimError(f"{what}: not readable XML ({error})") from None
+    if root is None:
+        raise CosimError(f"{what}: not readable XML (empty document)")
+    return root
 
 
-def archive_variants(ssp_path: Path) -> list[str]:
-    """Names of the SSDs in an archive (SystemStructure first)."""
-    with zipfile.ZipFile(ssp_path) as z:
-        names = [n[:-4] for n in z.namelist() if n.endswith(".ssd") and "/" not in n]
+def _variant_names(archive: SafeArchive) -> list[str]:
+    names = [n[:-4] for n in archive.names() if n.endswith(".ssd") and "/" not in n]
     return sorted(names, key=lambda n: (n != "SystemStructure", n))
 
 
+def archive_variants(ssp_path: Path, limit: int | None = None) -> list[str]:
+    """Names of the SSDs in an archive (SystemStructure first)."""
+    with SafeArchive(ssp_path, Path(ssp_path).name, limit, kind="SSP archive") as archive:
+        return _variant_names(archive)
+
+
+#: Longest variant (``--system``) name accepted.
+MAX_VARIANT_NAME = 200
+
+
+def _check_variant_name(name: str) -> None:
+    if (not name or len(name) > MAX_VARIANT_NAME or "/" in name or "\\" in name
+            or "\x00" in name or name in (".", "..")):
+        shown = name if len(name) <= 60 else name[:60] + "..."
+        raise CosimError(f"--system {shown!r}: not the name of an SSD in the archive's top "
+                         f"folder (no '/', at most {MAX_VARIANT_NAME} characters)")
+
+
 def load_system(ssp_path: str | Path, variant: str | None = None,
-                parameter_set: str | None = None) -> SspSystem:
+                parameter_set: str | None = None, limit: int | None = None) -> SspSystem:
     """Read, validate and check one SSD of an archive; bind one parameter set.
 
     ``variant`` names an additional ``<variant>.ssd`` (default:
     SystemStructure.ssd); ``parameter_set`` names the set to apply (default:
-    each component's first binding, as libcosim does).
+    each component's first binding, as libcosim does). The archive is read
+    through :class:`cosim.archive.SafeArchive`: every ``source`` must lie
+    inside it, and only the FMUs the SSD uses are extracted (at most
+    ``limit`` bytes, :func:`cosim.archive.extraction_limit`).
     """
     from fmpy import read_model_description
 
     ssp_path = Path(ssp_path)
     if not ssp_path.is_file():
         raise CosimError(f"{ssp_path}: no such SSP file")
-    work = tempfile.TemporaryDirectory(prefix="cosim_ssp_")
+    ssd_name = "SystemStructure" if variant is None else variant
+    _check_variant_name(ssd_name)
+    work = run_folder("ssp")
     try:
-        try:
-            with zipfile.ZipFile(ssp_path) as z:
-                z.extractall(work.name)
-        except (zipfile.BadZipFile, OSError) as error:
-            raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
-        root_dir = Path(work.name)
-        ssd_name = "SystemStructure" if variant is None else variant
-        ssd_path = root_dir / f"{ssd_name}.ssd"
-        if not ssd_path.is_file():
-            available = ", ".join(archive_variants(ssp_path))
-            raise CosimError(f"{ssp_path.name}: no variant {ssd_name!r} (has {available})")
-        root = _parse(ssd_path, f"{ssp_path.name}/{ssd_path.name}")
-        validate_ssd(root)
-        system_el = root.find("ssd:System", NS)
-        components, sets_seen, descriptions = [], None, {}
-        for comp in system_el.findall("ssd:Elements/ssd:Component", NS):
-            name = comp.get("name")
-            fmu = (ssd_path.parent / comp.get("source", "")).resolve()
-            if not fmu.is_file():
-                raise CosimError(f"component {name}: FMU {comp.get('source')} is missing from "
-                                 f"{ssp_path.name}")
-            try:
-                md = read_model_description(str(fmu))
-            except Exception as error:
-                raise CosimError(f"component {name}: {comp.get('source')} is not a valid FMU "
-                                 f"({error})") from None
-            variables = {v.name: v for v in md.modelVariables}
-            descriptions[name] = variables
-            for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
-                _check_connector(name, c, variables)
-            values, names = _bound_parameters(name, comp, ssd_path.parent, parameter_set,
-                                              variables)
-            sets_seen = names if sets_seen is None else [n for n in sets_seen if n in names]
-            components.append(ComponentSpec(name, fmu, values))
+        archive = SafeArchive(ssp_path, ssp_path.name, limit, kind="SSP archive")
+        with archive:
+            member = f"{ssd_name}.ssd"
+            if not archive.has(member):
+                available = ", ".join(_variant_names(archive))
+                raise CosimError(f"{ssp_path.name}: no variant {ssd_name!r} (has {available})")
+            variants = _variant_names(archive)
+            root = _parse_bytes(archive.read(member), f"{ssp_path.name}/{member}")
+            validate_ssd(root)
+            system_el = root.find("ssd:System", NS)
+            components, sets_seen, descriptions, extracted = [], None, {}, {}
+            for comp in system_el.findall("ssd:Elements/ssd:Component", NS):
+                name = comp.get("name")
+                source = comp.get("source", "")
+                fmu_member = archive.resolve(source, "", f"component {name}: FMU")
+                if fmu_member not in extracted:
+                    extracted[fmu_member] = archive.extract(fmu_member, work)
+                fmu = extracted[fmu_member]
+                try:
+                    md = read_model_description(str(fmu))
+                except Exception as error:
+                    text = " ".join(str(error).replace(str(work), "").split())[:300]
+                    raise CosimError(f"component {name}: {source} is not a valid FMU "
+                                     f"({text})") from None
+                check_model_description(md, f"component {name}: {source}")
+                variables = {v.name: v for v in md.modelVariables}
+                descriptions[name] = (variables, md)
+                for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
+                    _check_connector(name, c, variables)
+                values, names = _bound_parameters(name, comp, archive, parameter_set,
+                                                  variables)
+                sets_seen = names if sets_seen is None else [n for n in sets_seen if n in names]
+                components.append(ComponentSpec(name, fmu, values))
         if parameter_set is not None and sets_seen is not None and parameter_set not in sets_seen:
             raise CosimError(f"{ssp_path.name}: no parameter set {parameter_set!r} "
                              f"(has {', '.join(sets_seen)})")
@@ -365,23 +392,34 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
                 if connector not in declared[element]:
                     raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: component "
                                      f"{element} has no connector {connector!r}")
-            a, b = descriptions[src][out], descriptions[dst][inp]
+            a, b = descriptions[src][0][out], descriptions[dst][0][inp]
             t = c.find("ssc:LinearTransformation", NS)
-            factor = float(t.get("factor", 1.0)) if t is not None else 1.0
-            offset = float(t.get("offset", 0.0)) if t is not None else 0.0
+            factor = _number(t.get("factor", "1.0"), "factor") if t is not None else 1.0
+            offset = _number(t.get("offset", "0.0"), "offset") if t is not None else 0.0
             if a.type != b.type:
                 raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: type {a.type} does not "
                                  f"match {b.type}")
-            if (a.unit or "") != (b.unit or "") and t is None:
-                raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: unit {a.unit} does not "
-                                 f"match {b.unit} and no transformation converts it")
+            check_conversion(f"connection {src}.{out} -> {dst}.{inp}", a, descriptions[src][1],
+                             b, descriptions[dst][1], factor, offset)
             connections.append(Connection(f"{src}.{out}", f"{dst}.{inp}", factor, offset))
+        check_feedthrough_loops({n: d[1] for n, d in descriptions.items()},
+                                [(c.split()[0], c.split()[1]) for c in connections])
         step, stop = _default_experiment(root)
         return SspSystem(root.get("name"), System(tuple(components), tuple(connections)),
-                         sets_seen or [], step, stop, archive_variants(ssp_path), work)
+                         sets_seen or [], step, stop, variants, work)
     except BaseException:
-        work.cleanup()
+        remove_folder(work)
         raise
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise CosimError(f"{what} {text!r}: not a number") from None
+    if not math.isfinite(value):
+        raise CosimError(f"{what} {text!r}: must be finite")
+    return value
 
 
 def _check_connector(component: str, connector, variables: dict) -> None:
@@ -404,17 +442,15 @@ def _check_connector(component: str, connector, variables: dict) -> None:
                                  f"the FMU's variable has {var.unit}")
 
 
-def _bound_parameters(component: str, element, base: Path, wanted: str | None,
+def _bound_parameters(component: str, element, archive: SafeArchive, wanted: str | None,
                       variables: dict) -> tuple[dict, list[str]]:
     """Values of the chosen (or first) bound parameter set, and all set names."""
     chosen, names = None, []
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         source = binding.get("source")
         if source is not None:
-            path = base / source
-            if not path.is_file():
-                raise CosimError(f"component {component}: parameter file {source} is missing")
-            set_el = _parse(path, f"{component}: {source}")
+            member = archive.resolve(source, "", f"component {component}: parameter file")
+            set_el = _parse_bytes(archive.read(member), f"{component}: {source}")
             validate_ssv(set_el)
         else:
             set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
@@ -444,8 +480,12 @@ def _bound_parameters(component: str, element, base: Path, wanted: str | None,
                 raise CosimError(f"component {component}: parameter {name} in {unit}, the FMU "
                                  f"expects {var.unit}")
             text = typed.get("value")
-            values[name] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
-                            else text.lower() == "true" if kind == "Boolean" else text)
+            try:
+                values[name] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
+                                else text.lower() == "true" if kind == "Boolean" else text)
+            except (TypeError, ValueError):
+                raise CosimError(f"component {component}: parameter {name} = {text!r}: not a "
+                                 f"{kind}") from None
     return values, names
 
 
@@ -455,8 +495,9 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
         return None, None
     stop = de.get("stopTime")
     fixed = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
-    step = float(fixed.get("baseStepSize")) if fixed is not None else None
-    return step, (float(stop) if stop is not None else None)
+    step = (_number(fixed.get("baseStepSize"), "baseStepSize")
+            if fixed is not None and fixed.get("baseStepSize") is not None else None)
+    return step, (_number(stop, "stopTime") if stop is not None else None)
 
 
 #: Signals the metrics read, by the model identifier of the component holding them.
