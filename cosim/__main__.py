@@ -226,9 +226,13 @@ def metrics_table(runs, damping: dict | None = None) -> str:
 
 
 def _write(run, out: Path, manoeuvre) -> tuple[Path, Path]:
-    csv_path = run.result.to_csv(out / f"{run.name}.csv")
-    png_path = plot_deflection([run], out / f"{run.name}.png",
-                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre)
+    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs)."""
+    from .outputs import atomic_paths, safe_name
+    name = safe_name(run.name)
+    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    with atomic_paths(csv_path, png_path) as (csv_part, png_part):
+        run.result.write_csv(csv_part)
+        plot_deflection([run], png_part, title=f"Mast deflection, {name}", manoeuvre=manoeuvre)
     return csv_path, png_path
 
 
@@ -278,6 +282,8 @@ def _list(args) -> None:
 
 
 def _run(args) -> None:
+    from .outputs import check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     if args.ssp is not None:
         from .ssp import run_ssp
         if args.set or args.drive_mode is not None:
@@ -292,7 +298,8 @@ def _run(args) -> None:
                           input_extrapolation=not args.zero_order_hold,
                           algorithm=args.algorithm)
         manoeuvre = variant.manoeuvre(_overrides(args))
-    csv_path, png_path = _write(run, args.out, manoeuvre)
+    with output_lock(args.out):
+        csv_path, png_path = _write(run, args.out, manoeuvre)
     if args.json:
         print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
                           "stop_time": float(run.result.time[-1]),
@@ -379,16 +386,20 @@ def _analyze_command(args) -> None:
 
 def _demo(args) -> None:
     from .analysis import linear_variant
+    from .outputs import atomic_paths, check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     overrides = _overrides(args)
     runs = [run_variant(name, args.step, args.stop, args.build, overrides)
             for name in ("open_loop", "dashpot", "pma_passive", "pma_active")]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
-    for run in runs:
-        run.result.to_csv(args.out / f"{run.name}.csv")
     manoeuvre = load_variant("open_loop").manoeuvre(overrides)
-    png = plot_deflection(runs, args.out / "deflection.png",
-                          title="Seed manoeuvre: mast deflection of every variant",
-                          manoeuvre=manoeuvre)
+    png = args.out / "deflection.png"
+    with output_lock(args.out), \
+            atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts:
+        for run, part in zip(runs, parts):
+            run.result.write_csv(part)
+        plot_deflection(runs, parts[-1], title="Seed manoeuvre: mast deflection of every variant",
+                        manoeuvre=manoeuvre)
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
           f"{manoeuvre.braking_end:g} s), step {args.step:g} s, {args.stop:g} s; "
           f"residual = max |y| after {manoeuvre.braking_end:g} s; settling to 5% of "
@@ -414,11 +425,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
+    from .archive import Terminated, install_signal_handlers
+    install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
     try:
         COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("error: interrupted; no output was replaced by a partial file", file=sys.stderr)
+        return 130
+    except Terminated as stop:
+        print("error: terminated; no output was replaced by a partial file", file=sys.stderr)
+        return stop.code
     return 0
 
 

@@ -49,6 +49,8 @@ import numpy as np
 
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, FmuComponent
+from .outputs import atomic_paths
+from .recording import allocate_rows
 
 
 @dataclass(frozen=True)
@@ -111,19 +113,29 @@ class Result:
     def to_csv(self, path: str | Path, columns: list[str] | None = None) -> Path:
         """Write a CSV whose header gives each column's unit, e.g. ``time [s]``."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        names = list(self.columns) if columns is None else list(columns)
-        with path.open("w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
-            data = np.column_stack([self.time] + [self.columns[n] for n in names])
-            for row in data:
-                writer.writerow([repr(float(x)) for x in row])
+        with atomic_paths(path) as (part,):
+            self.write_csv(part, columns)
         return path
 
+    def write_csv(self, path: str | Path, columns: list[str] | None = None,
+                  chunk: int = 20000) -> None:
+        """:meth:`to_csv` without the atomic rename: rows written in chunks."""
+        names = list(self.columns) if columns is None else list(columns)
+        with Path(path).open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
+            for first in range(0, len(self.time), chunk):
+                block = np.column_stack([self.time[first:first + chunk]]
+                                        + [self.columns[n][first:first + chunk] for n in names])
+                writer.writerows([repr(float(x)) for x in row] for row in block.tolist())
 
-def communication_points(start_time: float, stop_time: float, step_size: float) -> np.ndarray:
-    """t_k = t0 + k h for k = 0..n, with n h = stop - start (to 1e-9 relative)."""
+
+#: Most communication steps of one run (beyond, the step count is not even exact in a double).
+MAX_STEPS = 10**12
+
+
+def step_count(start_time: float, stop_time: float, step_size: float) -> int:
+    """n with n h = stop - start (to 1e-9 relative), or CosimError naming the bad value."""
     for name, value in (("start_time", start_time), ("stop_time", stop_time),
                         ("step_size", step_size)):
         if not math.isfinite(value):
@@ -133,10 +145,20 @@ def communication_points(start_time: float, stop_time: float, step_size: float) 
     span = stop_time - start_time
     if span <= 0.0:
         raise CosimError(f"stop_time = {stop_time!r} s: must be after start_time = {start_time!r} s")
-    n = round(span / step_size)
+    ratio = span / step_size
+    if not ratio <= MAX_STEPS:
+        raise CosimError(f"stop_time = {stop_time!r} s with step_size = {step_size!r} s: "
+                         f"{ratio:.3g} steps, more than {MAX_STEPS:.0e}")
+    n = round(ratio)
     if n < 1 or abs(n * step_size - span) > 1e-9 * max(1.0, abs(span)):
         raise CosimError(f"stop_time - start_time = {span!r} s is not a whole number of "
                          f"steps of {step_size!r} s")
+    return n
+
+
+def communication_points(start_time: float, stop_time: float, step_size: float) -> np.ndarray:
+    """t_k = t0 + k h for k = 0..n, with n h = stop - start (to 1e-9 relative)."""
+    n = step_count(start_time, stop_time, step_size)
     return start_time + np.arange(n + 1) * step_size
 
 
@@ -170,7 +192,7 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         With one line naming the instance and the reason, for a missing FMU,
         a bad connection or an FMU that reports an error.
     """
-    times = communication_points(start_time, stop_time, step_size)
+    n_steps = step_count(start_time, stop_time, step_size)
     if algorithm not in ALGORITHMS:
         raise CosimError(f"algorithm {algorithm!r}: choose from {', '.join(ALGORITHMS)}")
     jacobi = algorithm == "jacobi"
@@ -183,28 +205,30 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         plan = _Plan(system, components, record, input_extrapolation)
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)
-        data = np.empty((len(times), len(plan.recorded)))
+        # Column 0 is time; large runs go to disk (cosim.recording).
+        data = allocate_rows(n_steps + 1, 1 + len(plan.recorded),
+                             f"stop_time = {stop_time!r} s, step_size = {step_size!r} s")
         latest = {name: plan.read(name) for name in components}
         for name in components:  # consistent initial outputs (see module docstring)
             plan.write_inputs(name, latest)
             latest[name] = plan.read(name)
-        data[0] = plan.row(latest)
+        data[0] = [start_time] + plan.row(latest)
         older = None  # outputs at t_{k-1}
-        for k in range(len(times) - 1):
-            t = times[k]
+        for k in range(n_steps):
+            t = start_time + k * step_size
             start = dict(latest)  # outputs at t_k
             for name, component in components.items():
                 plan.write_inputs(name, start if jacobi else latest, step_size,
                                   None if jacobi else start, older)
                 component.do_step(t, step_size)
                 latest[name] = plan.read(name)
-            data[k + 1] = plan.row(latest)
+            data[k + 1] = [start_time + (k + 1) * step_size] + plan.row(latest)
             older = start
     finally:
         for component in components.values():
             component.close()
-    columns = {f"{c}.{v}": data[:, i] for i, (c, v) in enumerate(plan.recorded)}
-    return Result(times, columns, plan.units)
+    columns = {f"{c}.{v}": data[:, i + 1] for i, (c, v) in enumerate(plan.recorded)}
+    return Result(data[:, 0], columns, plan.units)
 
 
 class _Plan:

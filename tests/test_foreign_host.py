@@ -36,10 +36,11 @@ def run_in_c_host(c_host, fmu: Path, tmp_path: Path, steps: int, h: float,
     with FmuComponent.load(fmu, "md") as probe:
         in_vr = probe.variable(input_name).valueReference
         out_vr = probe.variable(output_name).valueReference
+        guid = probe.model_description.guid
     binary = unzip / "binaries" / "linux64" / f"{fmu.stem}.so"
     env = {"PATH": "/usr/bin:/bin", **(extra_env or {})}
     return subprocess.run([str(c_host), str(binary), (unzip / "resources").as_uri(), str(steps),
-                           repr(h), str(in_vr), repr(value), str(out_vr)],
+                           repr(h), str(in_vr), repr(value), str(out_vr), guid],
                           capture_output=True, text=True, env=env, timeout=120)
 
 

@@ -93,9 +93,55 @@ typedef struct {
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
 
+/* ---- live instances ------------------------------------------------------
+ * Every instance this library created and has not freed. A call with any
+ * other pointer (freed, never ours) returns fmi2Error without touching it;
+ * the pointer is compared, never dereferenced. (A freed address that malloc
+ * reuses for a new instance is live again: not detectable.) */
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+static const void **live = NULL;
+static size_t n_live = 0, cap_live = 0;
+
+static int live_add(const void *c) {
+    int ok = 1;
+    pthread_mutex_lock(&live_lock);
+    if (n_live == cap_live) {
+        size_t cap = cap_live ? 2 * cap_live : 16;
+        const void **grown = realloc(live, cap * sizeof *live);
+        if (grown == NULL) ok = 0;
+        else {
+            live = grown;
+            cap_live = cap;
+        }
+    }
+    if (ok) live[n_live++] = c;
+    pthread_mutex_unlock(&live_lock);
+    return ok;
+}
+
+static void live_remove(const void *c) {
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < n_live; i++) {
+        if (live[i] == c) {
+            live[i] = live[--n_live];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&live_lock);
+}
+
+static int is_live(const void *c) {
+    int found = 0;
+    if (c == NULL) return 0;
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < n_live && !found; i++) found = live[i] == c;
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
+
 /* ---- logging ------------------------------------------------------------ */
 static void log_text(Comp *c, fmi2Status status, const char *category, const char *text) {
-    if (c == NULL || c->cb.logger == NULL) return;
+    if (c == NULL || !is_live(c) || c->cb.logger == NULL) return;
     /* Messages below warning only with debug logging on; problems always. */
     if (status < fmi2Warning && !c->logging_on) return;
     c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", text);
@@ -123,7 +169,7 @@ static const char *state_name(int state) {
 
 /* Refuse a call that FMI 2.0 does not allow in the current state. */
 static int allowed(Comp *c, const char *function, int states) {
-    if (c == NULL) return 0;
+    if (c == NULL || !is_live(c)) return 0; /* freed or not ours: nothing to log to */
     if (c->state & states) return 1;
     log_fmt(c, fmi2Error, "%s: not allowed in state '%s'", function, state_name(c->state));
     return 0;
@@ -306,10 +352,28 @@ static void free_strings(Comp *c) {
 
 static void free_comp(Comp *c) {
     if (c == NULL) return;
+    live_remove(c);
     free_strings(c);
     free(c->name);
     free(c->resources);
     free(c);
+}
+
+/* The GUID the host passes (from the modelDescription it read) must be the one
+ * written at build time next to this binary (resources/mastsway_guid.txt):
+ * otherwise the description does not belong to this FMU. */
+static int guid_matches(Comp *c, const char *guid) {
+    char *built = read_first_line(c->resources, "mastsway_guid.txt");
+    int ok = built != NULL && guid != NULL && strcmp(built, guid) == 0;
+    if (built == NULL)
+        log_fmt(c, fmi2Error, "fmi2Instantiate: resources/mastsway_guid.txt is missing: cannot "
+                              "check the GUID");
+    else if (!ok)
+        log_fmt(c, fmi2Error, "fmi2Instantiate: GUID '%.100s' does not match this FMU's "
+                              "'%.100s' (the modelDescription.xml belongs to another build)",
+                guid ? guid : "(null)", built);
+    free(built);
+    return ok;
 }
 
 /* ---- FMI 2.0 API -------------------------------------------------------- */
@@ -320,10 +384,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                      fmi2String fmuGUID, fmi2String fmuResourceLocation,
                                      const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuGUID;
     if (functions == NULL) return NULL;
     Comp *c = calloc(1, sizeof(Comp));
     if (c == NULL) return NULL;
+    if (!live_add(c)) {
+        free(c);
+        return NULL;
+    }
     c->cb = *functions;
     c->name = strdup(instanceName ? instanceName : "");
     c->logging_on = loggingOn;
@@ -340,6 +407,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
         return NULL;
     }
     c->resources = uri_to_path(fmuResourceLocation);
+    if (c->resources != NULL && !guid_matches(c, fmuGUID)) {
+        free_comp(c);
+        return NULL;
+    }
     char err[1200] = "";
     if (c->resources == NULL || ensure_python(c->resources, err, sizeof err) != 0) {
         log_fmt(c, fmi2Fatal, "fmi2Instantiate: %s", err[0] ? err : "out of memory");
@@ -396,7 +467,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
 
 EXPORT void fmi2FreeInstance(fmi2Component comp) {
     Comp *c = (Comp *)comp;
-    if (c == NULL) return;
+    if (c == NULL || !is_live(c)) return; /* freed twice or not ours: ignored */
     PyGILState_STATE gil = PyGILState_Ensure();
     Py_CLEAR(c->inst);
     Py_CLEAR(c->cls);
@@ -661,7 +732,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     Comp *c = (Comp *)comp;
-    if (c == NULL || state == NULL) return fmi2Error;
+    if (c == NULL || !is_live(c) || state == NULL) return fmi2Error;
     if (*state == NULL) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     Py_DECREF((PyObject *)*state);
@@ -782,7 +853,7 @@ EXPORT fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
     Comp *c = (Comp *)comp;
-    if (c == NULL || value == NULL) return fmi2Error;
+    if (c == NULL || !is_live(c) || value == NULL) return fmi2Error;
     if (s == fmi2LastSuccessfulTime) {
         *value = c->last_time;
         return fmi2OK;
@@ -800,7 +871,7 @@ EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind 
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
-    if (comp == NULL || value == NULL) return fmi2Error;
+    if (comp == NULL || !is_live(comp) || value == NULL) return fmi2Error;
     if (s == fmi2Terminated) {
         *value = 0;
         return fmi2OK;

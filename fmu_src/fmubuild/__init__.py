@@ -129,6 +129,8 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
                 zout.writestr(item, zin.read(item.filename))
             zout.write(runtime, f"binaries/linux64/{identifier}.so")
             zout.writestr("resources/slaveclass.txt", identifier + "\n")
+            # The runtime refuses an fmi2Instantiate whose GUID is not this build's.
+            zout.writestr("resources/mastsway_guid.txt", generated.get("guid") + "\n")
             # The Python environment that the runtime starts in a non-Python host.
             zout.writestr("resources/mastsway_python.txt", sys.executable + "\n")
             zout.writestr("modelDescription.xml", xml)

@@ -44,6 +44,18 @@ UNITS: dict[str, dict[str, int]] = {
 }
 
 
+#: Physically meaningful ranges of the plants' parameters (each variable's min/max,
+#: refused by the FMU outside them): masses up to 100 t (a loaded reach truck is a few
+#: tonnes), sway frequencies up to 1 kHz, damping ratios up to 10 (heavily overdamped),
+#: initial tip deflections up to 10 m (longer than the tallest mast's sway) and initial
+#: speeds up to 100 m/s. Beyond these the results overflow or mean nothing.
+MAX_MASS = 1.0e5
+MAX_FREQUENCY = 1.0e3
+MAX_DAMPING_RATIO = 10.0
+MAX_DEFLECTION = 10.0
+MAX_SPEED = 100.0
+
+
 @dataclass(frozen=True)
 class Variable:
     """One FMU variable.
@@ -177,28 +189,31 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
            "payload_mass (exact at every Table A2 row)",
            MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
         _p("tractor_mass", "kg", "Tractor mass (seed Table A1: 4000 lb)", truck.tractor_mass,
-           min=0.0),
+           min=0.0, max=MAX_MASS),
         _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
-           min=0.0),
+           min=0.0, max=MAX_MASS),
         _p("carriage_mass", "kg",
            "Carriage mass (seed Table A1: 1088 lb, plus 115 kg as in the seed's script)",
-           truck.carriage_mass, min=0.0),
-        _p("mast_mass", "kg", "Mast mass (seed Table A1: 765 lb)", truck.mast_mass, min=0.0),
+           truck.carriage_mass, min=0.0, max=MAX_MASS),
+        _p("mast_mass", "kg", "Mast mass (seed Table A1: 765 lb)", truck.mast_mass, min=0.0, max=MAX_MASS),
         _p("mast_tip_mass_fraction", "1",
            "Fraction of the mast mass lumped at the tip; the rest moves with the tractor "
            "(seed: 1/3; Rayleigh: 33/140)", truck.mast_tip_mass_fraction, min=0.0, max=1.0),
         _p("natural_frequency", "Hz",
            "Measured clamped-base (braked truck) sway frequency, used when mast_parameter_source = 0",
-           truck.natural_frequency, min=0.0),
+           truck.natural_frequency, min=0.0, max=MAX_FREQUENCY),
         _p("damping_ratio", "1", "Measured damping ratio, used when mast_parameter_source = 0",
-           truck.damping_ratio, min=0.0),
+           truck.damping_ratio, min=0.0, max=MAX_DAMPING_RATIO),
         _p("stiffness", "N/m", "Mast stiffness k, used when mast_parameter_source = 1", k0,
            min=0.0),
         _p("damping", "N.s/m", "Mast damping c, used when mast_parameter_source = 1", c0,
            min=0.0),
-        _p("initial_deflection", "m", "Deflection x_tip - x_tractor at the start time", 0.0),
-        _p("initial_deflection_rate", "m/s", "Deflection rate at the start time", 0.0),
-        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0),
+        _p("initial_deflection", "m", "Deflection x_tip - x_tractor at the start time", 0.0,
+           min=-MAX_DEFLECTION, max=MAX_DEFLECTION),
+        _p("initial_deflection_rate", "m/s", "Deflection rate at the start time", 0.0,
+           min=-MAX_SPEED, max=MAX_SPEED),
+        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0,
+           min=-MAX_SPEED, max=MAX_SPEED),
         _in("drive_force", "N", "Traction drive force on the tractor (drive_mode = 0)"),
         _in("drive_acceleration", "m/s2", "Prescribed tractor acceleration (drive_mode = 1)"),
         _in("tractor_control_force", "N",
@@ -444,11 +459,11 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
         _p("tractor_mass", "kg", "Tractor mass, without the mast (seed Table A1: 4000 lb)",
            truck.tractor_mass, min=0.0),
         _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
-           min=0.0),
+           min=0.0, max=MAX_MASS),
         _p("carriage_mass", "kg", "Carriage mass (Table A1's 1088 lb plus the script's 115 kg)",
-           truck.carriage_mass, min=0.0),
+           truck.carriage_mass, min=0.0, max=MAX_MASS),
         _p("mast_mass", "kg", "Mast mass, spread over its height (Table A1: 765 lb)",
-           truck.mast_mass, min=0.0),
+           truck.mast_mass, min=0.0, max=MAX_MASS),
         _p("fork_height", "m", "Fork height; the mast extends to 6 in above it (Table A2: "
            "180 to 360 in)", SEED_DEFAULT_CONDITION.fork_height, min=0.0),
         _p("carriage_rotary_inertia", "kg.m2", "Rotary inertia of payload and carriage about "
@@ -457,12 +472,13 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
            "rollers), used when mast_parameter_source = 0 or 1; default: calibrated to the seed "
            "default's 0.5812 Hz", k_root, min=0.0),
         _p("damping_ratio", "1", "Modal damping ratio of every bending mode, used when "
-           "mast_parameter_source = 0 or 1 (seed: 0.0239)", truck.damping_ratio, min=0.0),
+           "mast_parameter_source = 0 or 1 (seed: 0.0239)", truck.damping_ratio, min=0.0, max=MAX_DAMPING_RATIO),
         _p("n_modes", "1", f"Number of cantilever modes in the Ritz basis (1 to {MAX_MODES})", 4,
            type="Integer", min=1, max=MAX_MODES),
         _p("initial_deflection", "m", "Tip deflection at the start time, in the shape of "
-           "mode 1", 0.0),
-        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0),
+           "mode 1", 0.0, min=-MAX_DEFLECTION, max=MAX_DEFLECTION),
+        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0,
+           min=-MAX_SPEED, max=MAX_SPEED),
         *keep_inputs,
         *outputs,
         _out("mechanical_energy", "J", "Kinetic energy of tractor, mast and carriage plus "

@@ -99,6 +99,35 @@ def fail(slave, message: str) -> None:
     raise FmuInputError(message)
 
 
+def check_bounds(slave, interface: FmuInterface) -> None:
+    """Refuse a parameter outside its declared ``min``/``max`` (the model description's).
+
+    The ranges are stated in :mod:`mastsway.interfaces`; a value beyond them
+    (``initial_deflection = 1e300``) would make the results overflow.
+    """
+    for var in interface.variables:
+        if var.causality != "parameter" or (var.min is None and var.max is None):
+            continue
+        value = getattr(slave, var.name)
+        low = -math.inf if var.min is None else var.min
+        high = math.inf if var.max is None else var.max
+        if not low <= value <= high:
+            fail(slave, f"parameter {var.name} = {value!r} {var.unit}: outside its range "
+                        f"[{low!r}, {high!r}] (the model description's min and max)")
+
+
+def check_settable(slave, vrs) -> None:
+    """Refuse setting an unknown value reference or a variable that is not settable."""
+    for vr in vrs:
+        var = slave.vars.get(vr)
+        if var is None:
+            fail(slave, f"valueReference {vr} is not a variable of this FMU")
+        if var.setter is None:
+            kind = getattr(var.causality, "name", "output")
+            fail(slave, f"{var.name} is an {kind}: only parameters and inputs "
+                        "can be set")
+
+
 def check_step_size(slave, step_size: float) -> None:
     """Refuse a communication step that is not finite and positive."""
     if not (math.isfinite(step_size) and step_size > 0.0):

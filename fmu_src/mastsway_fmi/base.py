@@ -23,8 +23,9 @@ from pythonfmu import Fmi2Slave
 
 from mastsway.parameters import ParameterError
 
-from . import (declare, fail, lock_parameters, restore, snapshot, start_trace,
-               state_from_bytes, state_to_bytes, stop_trace, store_input_rates)
+from . import (check_bounds, check_settable, declare, fail, lock_parameters, restore,
+               snapshot, start_trace, state_from_bytes, state_to_bytes, stop_trace,
+               store_input_rates)
 
 
 class MastswaySlave(Fmi2Slave):
@@ -49,12 +50,30 @@ class MastswaySlave(Fmi2Slave):
             self._configure()
         except ParameterError as error:
             fail(self, str(error))
+        check_bounds(self, self.INTERFACE)
         self._initialized()
         lock_parameters(self)
         start_trace(self, self.INTERFACE)
 
     def terminate(self):
         stop_trace(self)
+
+    # An output or an unknown reference gets a message, not pythonfmu's TypeError.
+    def set_real(self, vrs, values):
+        check_settable(self, vrs)
+        super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        check_settable(self, vrs)
+        super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        check_settable(self, vrs)
+        super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        check_settable(self, vrs)
+        super().set_string(vrs, values)
 
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""

@@ -1,7 +1,9 @@
 /* A minimal FMI 2.0 co-simulation host in C, for tests: no Python in the
  * process until the FMU starts it. Usage:
- *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR
- * Prints "output <value>" after N_STEPS steps, and every log message. */
+ *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR [GUID]
+ * Prints "output <value>" after N_STEPS steps, and every log message; then,
+ * after freeing the instance, the status of a step and a get on the freed
+ * pointer ("after free <status> <status>") and frees it again. */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -33,7 +35,8 @@ static void logger(void *env, const char *name, int status, const char *category
     }
 
 int main(int argc, char **argv) {
-    if (argc != 8) return 2;
+    if (argc != 8 && argc != 9) return 2;
+    const char *guid = argc == 9 ? argv[8] : "";
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (lib == NULL) {
         printf("dlopen failed: %s\n", dlerror());
@@ -56,7 +59,7 @@ int main(int argc, char **argv) {
     LOAD(get_real, "fmi2GetReal");
     LOAD(free_instance, "fmi2FreeInstance");
     Callbacks callbacks = {logger, NULL, NULL, NULL, NULL};
-    Comp c = instantiate("c_host", 1, "", argv[2], &callbacks, 0, 0);
+    Comp c = instantiate("c_host", 1, guid, argv[2], &callbacks, 0, 0);
     if (c == NULL) {
         printf("instantiate failed\n");
         return 1;
@@ -73,6 +76,11 @@ int main(int argc, char **argv) {
     if (status == 0) status = get_real(c, &out_vr, 1, &out_value);
     if (status == 0) status = terminate(c);
     free_instance(c);
+    double ignored = 0.0;
+    int step_after = step(c, 0.0, h, 1);
+    int get_after = get_real(c, &out_vr, 1, &ignored);
+    printf("after free %d %d\n", step_after, get_after);
+    free_instance(c); /* a second free of the same pointer */
     printf("status %d\noutput %.17g\n", status, out_value);
     return status == 0 ? 0 : 1;
 }

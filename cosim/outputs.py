@@ -1,0 +1,158 @@
+"""Writing results safely: names, the output folder, atomic files, one run at a time.
+
+* :func:`safe_name`: an output file name made from user data (an SSD's
+  system name, a variant file's stem) keeps only letters, digits, ``_``,
+  ``-`` and ``.``, never starts with a dot and is at most
+  :data:`MAX_NAME` characters, so it cannot leave the output folder;
+* :func:`check_out_dir`: ``--out`` is checked (not a file, writable, or
+  creatable) *before* anything is simulated;
+* :func:`output_lock`: an exclusive ``fcntl.flock`` on ``<out>/.cosim.lock``
+  while a run writes; a second run into the same folder waits for it, so
+  the two never interleave (and each file is written whole anyway);
+* :func:`atomic_paths`: files are written under temporary names in the
+  target folder (``.<name>.<pid>.part<suffix>``) and renamed into place
+  (``os.replace``, atomic on one file system) only when all of them are
+  complete; on an exception, SIGINT or SIGTERM the temporary files are
+  removed, and after a SIGKILL the next run into that folder removes those
+  of dead processes. An interrupted run therefore leaves the previous result
+  intact and never a partial file under a final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import re
+from pathlib import Path
+
+from .errors import CosimError
+
+#: Longest output name (before the suffix).
+MAX_NAME = 100
+LOCK_NAME = ".cosim.lock"
+_PART_RE = re.compile(r"^\..+\.(\d+)\.part(\.[A-Za-z0-9]+)?$")
+
+
+def safe_name(name: str | None, fallback: str = "run") -> str:
+    """``name`` made safe as a file name in the output folder (module docstring)."""
+    text = re.sub(r"[^A-Za-z0-9_.-]", "_", str(name or ""))
+    text = text.lstrip(".")[:MAX_NAME].rstrip(".")
+    return text or fallback
+
+
+def _reason(error: OSError) -> str:
+    return error.strerror or str(error)
+
+
+def check_out_dir(out: str | Path) -> Path:
+    """Refuse ``out`` (one line) if it is a file or cannot be written; nothing is created.
+
+    For a folder that does not exist yet, its nearest existing parent must be
+    a writable folder.
+    """
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise CosimError(f"--out {out}: exists and is not a folder")
+        probe = out / f".cosim-probe.{os.getpid()}"
+        try:
+            with open(probe, "wb") as f:
+                f.write(b"\0")
+        except OSError as error:
+            raise CosimError(f"--out {out}: not writable ({_reason(error)})") from None
+        finally:
+            with contextlib.suppress(OSError):
+                probe.unlink()
+        return out
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise CosimError(f"--out {out}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CosimError(f"--out {out}: cannot create it in {parent} (not writable)")
+    return out
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_parts(folder: Path) -> None:
+    """Remove temporary files left in ``folder`` by a killed run (its process gone)."""
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        match = _PART_RE.match(entry.name)
+        if match and entry.is_file() and not _pid_alive(int(match.group(1))):
+            with contextlib.suppress(OSError):
+                entry.unlink()
+
+
+@contextlib.contextmanager
+def output_lock(out: str | Path):
+    """Create ``out`` if needed and hold its lock while a run writes its files.
+
+    A second run that finishes meanwhile waits for the lock, then writes its
+    own complete files: both succeed, and every file is one run's, whole.
+    """
+    import fcntl
+
+    out = check_out_dir(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as error:
+        raise CosimError(f"--out {out}: cannot create the folder or its lock file "
+                         f"({_reason(error)})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as error:
+            raise CosimError(f"--out {out}: cannot lock ({_reason(error)})") from None
+        remove_stale_parts(out)
+        yield out
+    finally:
+        os.close(fd)  # releases the lock
+
+
+@contextlib.contextmanager
+def atomic_paths(*finals: str | Path):
+    """Temporary paths for ``finals``; renamed into place together on success.
+
+    Each temporary path is in its final folder and keeps the final suffix
+    (so that e.g. matplotlib picks the format). On any exception (also
+    KeyboardInterrupt, SystemExit) the temporary files are removed and the
+    final files are left as they were. A write error (disk full) becomes a
+    one-line CosimError.
+    """
+    finals = [Path(f) for f in finals]
+    temps = [f.parent / f".{f.name}.{os.getpid()}.part{f.suffix}" for f in finals]
+    try:
+        for f in finals:
+            f.parent.mkdir(parents=True, exist_ok=True)
+        yield temps
+        for t in temps:
+            if t.exists():
+                with open(t, "rb+") as handle:
+                    os.fsync(handle.fileno())
+        for t, f in zip(temps, finals):
+            os.replace(t, f)
+    except OSError as error:
+        raise CosimError(f"writing {finals[0] if finals else ''}: {_reason(error)} "
+                         "(the previous files are kept)") from None
+    finally:
+        for t in temps:
+            with contextlib.suppress(OSError):
+                t.unlink()
