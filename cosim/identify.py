@@ -11,7 +11,10 @@ given, marking the recommended method.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
+import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,54 +25,155 @@ from mastsway.parameters import ParameterError
 from .fmu import CosimError
 
 
+#: Lines parsed per chunk: memory beyond the two float64 columns is independent of the length.
+CHUNK_LINES = 200_000
+#: Longest header line read.
+MAX_HEADER = 2**20
+
+
+def _shown(row, n: int = 80) -> str:
+    text = repr(row)
+    return text if len(text) <= n else text[:n] + "..."
+
+
 def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray, np.ndarray, str]:
-    """(time, signal, column name) from a CSV whose header names its columns."""
+    """(time, signal, column name) from a CSV whose header names its columns.
+
+    Streamed: the rows are parsed in chunks of :data:`CHUNK_LINES` lines
+    (numpy's parser, the csv module for a chunk it cannot read, to name the
+    bad line), so memory is the two float64 columns plus one chunk.
+    """
     path = Path(path)
     try:
         with path.open(newline="") as f:
-            rows = list(csv.reader(f))
+            first = f.readline(MAX_HEADER + 1)
+            if len(first) > MAX_HEADER:
+                raise CosimError(f"{path}: the header line is longer than {MAX_HEADER} "
+                                 "characters")
+            try:
+                header_row = next(csv.reader([first]), [])
+            except csv.Error as error:
+                raise CosimError(f"{path}, line 1: {error}") from None
+            if len(header_row) < 2:
+                raise CosimError(f"{path}: a record needs a header and at least two columns "
+                                 "(time and a signal)")
+            header = [h.strip() for h in header_row]
+            names = [h.split(" [")[0] for h in header]
+            if column is None:
+                pick = next((i for i, n in enumerate(names) if n.endswith("deflection")), 1)
+            else:
+                matches = [i for i, n in enumerate(names) if n == column or header[i] == column]
+                if not matches:
+                    shown = ", ".join(names)
+                    raise CosimError(f"{path}: no column {column!r} (has "
+                                     f"{shown if len(shown) < 300 else shown[:300] + '...'})")
+                pick = matches[0]
+            chunks, line_number = [], 2
+            while True:
+                lines = list(itertools.islice(f, CHUNK_LINES))
+                if not lines:
+                    break
+                chunks.append(_parse_chunk(path, lines, line_number, pick, names[pick]))
+                line_number += len(lines)
     except (OSError, UnicodeDecodeError) as error:
         raise CosimError(f"{path}: cannot read the record ({error})") from None
-    if len(rows) < 2 or len(rows[0]) < 2:
-        raise CosimError(f"{path}: a record needs a header and at least two columns "
-                         "(time and a signal)")
-    header = [h.strip() for h in rows[0]]
-    names = [h.split(" [")[0] for h in header]
-    if column is None:
-        pick = next((i for i, n in enumerate(names) if n.endswith("deflection")), 1)
-    else:
-        matches = [i for i, n in enumerate(names) if n == column or header[i] == column]
-        if not matches:
-            raise CosimError(f"{path}: no column {column!r} (has {', '.join(names)})")
-        pick = matches[0]
-    data = []
-    for number, row in enumerate(rows[1:], start=2):
-        if not row:
-            continue
-        try:
-            data.append((float(row[0]), float(row[pick])))
-        except (ValueError, IndexError):
-            raise CosimError(f"{path}, line {number}: not a number in the time or "
-                             f"{names[pick]} column: {row!r}") from None
-    values = np.array(data)
+    values = np.concatenate(chunks) if chunks else np.empty((0, 2))
     if values.size == 0:
-        raise CosimError(f"{path}: no data rows")
-    return values[:, 0], values[:, 1], names[pick]
+        raise CosimError(f"{path}: a record needs a header and at least two columns "
+                         "(time and a signal), and data rows")
+    return np.ascontiguousarray(values[:, 0]), np.ascontiguousarray(values[:, 1]), names[pick]
+
+
+def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int,
+                 name: str) -> np.ndarray:
+    """Rows (time, signal) of ``lines``; CosimError naming the first bad line."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty chunk is not "no data"
+            data = np.loadtxt(lines, delimiter=",", usecols=(0, pick), dtype=float,
+                              ndmin=2, comments=None)
+        if len(data) == sum(1 for line in lines if line.strip()):
+            return data
+    except (ValueError, UserWarning, IndexError):
+        pass
+    rows = []
+    reader = csv.reader(lines)
+    number = first_line
+    try:
+        for number, row in enumerate(reader, start=first_line):
+            if not row:
+                continue
+            try:
+                rows.append((float(row[0]), float(row[pick])))
+            except (ValueError, IndexError):
+                raise CosimError(f"{path}, line {number}: not a number in the time or "
+                                 f"{name} column: {_shown(row)}") from None
+    except csv.Error as error:
+        raise CosimError(f"{path}, line {number}: {error}") from None
+    return np.array(rows, dtype=float).reshape(-1, 2)
+
+
+#: Records longer than this are decimated (anti-aliased) before identification.
+MAX_SAMPLES = 200_000
+#: Samples per period of the fastest oscillation kept after decimation.
+MIN_SAMPLES_PER_PERIOD = 40
+
+
+def decimated(t: np.ndarray, y: np.ndarray,
+              max_samples: int = MAX_SAMPLES) -> tuple[np.ndarray, np.ndarray, int]:
+    """(t, y, q): a long record low-pass filtered and kept every q-th sample.
+
+    The identification methods zero-pad FFTs to 16 n and fit n residuals, so
+    their memory and time grow with the record; a free decay sampled far
+    above its frequency carries the same information at a lower rate. q is
+    the smallest factor that brings the record to ``max_samples``, but never
+    so large that fewer than :data:`MIN_SAMPLES_PER_PERIOD` samples per period
+    of the dominant oscillation (Welch's spectral peak) remain: the kept
+    band reaches 20 times that frequency, five times the 4 f_peak low-pass
+    that the peak methods apply anyway. Each kept sample is the mean of a
+    block of q (time: the block's centre): no start-up transient at the
+    record's large first cycles, and the amplitude loss, sinc(q h f) =
+    1 - 2e-4 at q h f = 0.025, is the same for every cycle, so the decay
+    rate and period are kept. q = 1: unchanged.
+    """
+    n = len(y)
+    if n <= max_samples:
+        return t, y, 1
+    dt = np.diff(t)
+    h = float(np.median(dt))
+    if not (h > 0 and np.all(np.isfinite(y)) and np.max(np.abs(dt - h)) <= 1e-6 * h + 1e-9):
+        return t, y, 1  # identify() refuses such a record with its own message
+    del dt
+    import scipy.signal
+    segment = min(n, 2**16)
+    freq, power = scipy.signal.welch(y, fs=1.0 / h, nperseg=segment)
+    frequency = float(freq[1 + int(np.argmax(power[1:]))])  # the dominant oscillation
+    q = min(-(-n // max_samples), int(1.0 / (h * frequency * MIN_SAMPLES_PER_PERIOD)))
+    if q < 2:
+        return t, y, 1
+    m = n // q
+    y_q = y[: m * q].reshape(m, q).mean(axis=1)
+    return t[0] + 0.5 * (q - 1) * h + np.arange(m) * (q * h), y_q, q
 
 
 def run(path: str | Path, tip_mass: float | None = None, column: str | None = None) -> dict:
     t, y, name = read_record(path, column)
+    rows = len(t)
+    t, y, q = decimated(t, y)
     try:
         results = identify(t, y, tip_mass)
     except ParameterError as error:
         raise CosimError(f"{Path(path).name}: {error}") from None
-    return {"record": str(path), "column": name, "recommended": RECOMMENDED,
+    return {"record": str(path), "column": name, "rows": rows, "decimation": q,
+            "recommended": RECOMMENDED,
             "methods": {m: e.as_dict() for m, e in results.items()},
             "failed": [m for m in METHODS if m not in results]}
 
 
 def table(report: dict) -> str:
-    lines = [f"{report['record']} ({report['column']}):",
+    note = (f", {report['rows']} rows decimated by {report['decimation']} (anti-aliased)"
+            if report.get("decimation", 1) > 1 else "")
+    lines = [f"{report['record']} ({report['column']}{note}):",
              f"{'method':<15} {'f_n [Hz]':>10} {'+-':>9} {'zeta':>8} {'+-':>8} "
              f"{'k [N/m]':>10} {'c [N s/m]':>10}"]
     for m, e in report["methods"].items():
@@ -85,7 +189,30 @@ def table(report: dict) -> str:
 
 
 def as_json(report: dict) -> str:
-    return json.dumps(report, indent=2)
+    """The report as JSON; a non-finite number becomes null, with its reason in ``"null"``.
+
+    ``"null"`` maps the dotted path of each such value to ``"nan"``, ``"inf"``
+    or ``"-inf"`` (JSON has no non-finite numbers; Python's ``NaN`` is not JSON).
+    """
+    reasons: dict[str, str] = {}
+    clean = _finite(report, "", reasons)
+    if reasons:
+        clean["null"] = reasons
+    return json.dumps(clean, indent=2, allow_nan=False)
+
+
+def _finite(value, path: str, reasons: dict):
+    if isinstance(value, dict):
+        return {k: _finite(v, f"{path}.{k}" if path else str(k), reasons)
+                for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v, f"{path}[{i}]", reasons) for i, v in enumerate(value)]
+    if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+        reasons[path] = "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        return None
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def free_decay(build_dir: Path, point, step: float = 1e-2, stop: float = 30.0,
