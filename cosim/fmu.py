@@ -9,6 +9,7 @@ the FMU's own message.
 from __future__ import annotations
 
 import itertools
+import os
 from ctypes import byref, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,6 +105,7 @@ class FmuComponent:
             if model_description.coSimulation is None:
                 raise CosimError(f"{name}: {path.name} has no co-simulation interface")
             identifier = model_description.coSimulation.modelIdentifier
+            cwd = os.getcwd()
             try:
                 slave = FMU2Slave(guid=model_description.guid, unzipDirectory=str(unzip_dir),
                                   modelIdentifier=identifier, instanceName=name)
@@ -111,6 +113,8 @@ class FmuComponent:
                 text = " ".join(str(error).replace(str(unzip_dir), "<fmu>").split())[:300]
                 raise CosimError(f"{name}: {path.name}: cannot load its shared library for "
                                  f"{identifier!r} ({text})") from None
+            finally:
+                os.chdir(cwd)  # fmpy changes into binaries/ and stays there when loading fails
             component = cls(name=name, path=path, model_description=model_description,
                             slave=slave, unzip_dir=unzip_dir,
                             variables={v.name: v for v in model_description.modelVariables})
@@ -140,8 +144,13 @@ class FmuComponent:
         except Exception:  # the proxy only formats varargs; messages still arrive
             pass
         self._callbacks = callbacks  # keep the ctypes callbacks alive
-        self._call("instantiate", lambda: self.slave.instantiate(callbacks=callbacks,
-                                                                 loggingOn=True))
+        try:
+            self._call("instantiate", lambda: self.slave.instantiate(callbacks=callbacks,
+                                                                     loggingOn=True))
+        except CosimError:
+            raise
+        except Exception as error:  # fmpy: "Failed to instantiate model"; the log says why
+            raise CosimError(self._error_line("instantiate", error, self.log)) from None
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
                    parameters: dict | None = None) -> None:

@@ -545,7 +545,10 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
 def describe(ssp_path: str | Path) -> str:
     """Text listing of an archive: its variants, components, connections, sets."""
     lines = []
-    for name in archive_variants(Path(ssp_path)):
+    names = archive_variants(Path(ssp_path))
+    if not names:
+        raise CosimError(f"{Path(ssp_path).name}: holds no .ssd file: not an SSP archive")
+    for name in names:
         loaded = load_system(ssp_path, None if name == "SystemStructure" else name)
         loaded.close()
         title = f"{name}.ssd" + (f" (variant {loaded.name})" if name == "SystemStructure" else "")

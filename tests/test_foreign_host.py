@@ -48,7 +48,9 @@ def test_plant_runs_in_a_c_host_and_matches_fmpy(c_host, fmu_paths, tmp_path):
     done = run_in_c_host(c_host, fmu_paths["LumpedPlant"], tmp_path, 1000, 1e-3,
                          "drive_acceleration", 0.5, "deflection")
     assert done.returncode == 0, done.stdout + done.stderr
-    value = float(done.stdout.split("output ")[1])
+    # A step and a get on the freed instance, then a second free: fmi2Error (3), no crash.
+    assert "after free 3 3" in done.stdout
+    value = float(done.stdout.split("output ")[1].split()[0])
     with FmuComponent.load(fmu_paths["LumpedPlant"], "p") as plant:
         plant.initialize()
         plant.set("drive_acceleration", 0.5)
