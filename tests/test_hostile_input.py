@@ -586,3 +586,24 @@ def test_identify_streams_and_decimates_long_records(tmp_path):
     # exact record: the fit recovers Table A2's seed values to 1e-5 relative
     assert best["natural_frequency"] == pytest.approx(0.5812, rel=1e-5)
     assert best["damping_ratio"] == pytest.approx(0.0239, rel=1e-5)
+
+
+def test_a_full_disk_keeps_the_previous_result(build_dir, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    argv = ["run", "--variant", "open_loop", *SHORT, "--build", str(build_dir), "--out",
+            str(out)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    before = tree_snapshot(out)
+    from cosim.master import Result
+    original = Result.write_csv
+
+    def full(self, path, *args, **kwargs):
+        original(self, path, *args, **kwargs)
+        with open(path, "a") as f:
+            f.write("0.5,1")  # half a row, then the disk is full
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(Result, "write_csv", full)
+    line = one_line_error(capsys, argv)
+    assert "No space left on device" in line and "previous files are kept" in line
+    assert tree_snapshot(out) == before
