@@ -45,6 +45,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -232,7 +233,9 @@ def _write(run, out: Path, manoeuvre) -> tuple[Path, Path]:
     csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
     with atomic_paths(csv_path, png_path) as (csv_part, png_part):
         run.result.write_csv(csv_part)
-        plot_deflection([run], png_part, title=f"Mast deflection, {name}", manoeuvre=manoeuvre)
+        shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
+        plot_deflection([shown], png_part, title=f"Mast deflection, {shown.name}",
+                        manoeuvre=manoeuvre)
     return csv_path, png_path
 
 

@@ -21,7 +21,6 @@
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import re
 from pathlib import Path

@@ -10,7 +10,6 @@ answer. Archives are the project's own (cosim.ssp.write_archive), edited.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
