@@ -325,7 +325,7 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
                            "--out", str(out)], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 0, done.stderr
     before = tree_snapshot(out)
-    big = _run_cosim("run", "--variant", "open_loop", "--stop", "2000", "--step", "1e-2",
+    big = _run_cosim("run", "--variant", "open_loop", "--stop", "1000", "--step", "1e-2",
                      "--build", str(build_dir), "--out", str(out))
     part = _wait_for_part(out, big)
     big.send_signal(sig)
