@@ -22,7 +22,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
@@ -140,11 +140,14 @@ def test_mutated_archives_give_a_run_or_one_line(base_archive, data):
             loaded = load_system(path)
         except (CosimError, ParameterError) as error:
             assert "\n" not in str(error)
+            event("refused when loading")
         else:
             try:
                 cosimulate(loaded.system, 1e-2, 3e-2)
+                event("ran")
             except (CosimError, ParameterError) as error:
                 assert "\n" not in str(error)
+                event("refused when running")
             finally:
                 loaded.close()
         assert _files_under(case) == outside_before  # nothing written next to the archive
