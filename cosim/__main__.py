@@ -50,6 +50,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -250,10 +251,15 @@ METRICS_NOTE = ("residual: free-vibration amplitude of the sway at release + 2 s
 
 
 def _write(run, out: Path, manoeuvre, reference=None) -> tuple[Path, Path]:
-    csv_path = run.result.to_csv(out / f"{run.name}.csv")
-    png_path = plot_deflection([run], out / f"{run.name}.png",
-                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre,
-                               reference=reference)
+    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs)."""
+    from .outputs import atomic_paths, safe_name
+    name = safe_name(run.name)
+    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    with atomic_paths(csv_path, png_path) as (csv_part, png_part):
+        run.result.write_csv(csv_part)
+        shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
+        plot_deflection([shown], png_part, title=f"Mast deflection, {shown.name}",
+                        manoeuvre=manoeuvre, reference=reference)
     return csv_path, png_path
 
 
@@ -309,6 +315,8 @@ def _list(args) -> None:
 
 
 def _run(args) -> None:
+    from .outputs import check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     if args.ssp is not None:
         from .ssp import run_ssp
         if args.set or args.drive_mode is not None:
@@ -325,7 +333,8 @@ def _run(args) -> None:
                           algorithm=args.algorithm)
         manoeuvre = variant.manoeuvre(_overrides(args))
         reference = variant.reference(_overrides(args))
-    csv_path, png_path = _write(run, args.out, manoeuvre, reference)
+    with output_lock(args.out):
+        csv_path, png_path = _write(run, args.out, manoeuvre, reference)
     if args.json:
         print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
                           "stop_time": float(run.result.time[-1]),
@@ -429,18 +438,23 @@ DEMO_PLOTTED = ("open_loop", "dashpot", "dashpot_scheduled", "shaper_zv", "shape
 
 def _demo(args) -> None:
     from .analysis import linear_variant
+    from .outputs import atomic_paths, check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     overrides = _overrides(args)
     names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
     runs = [run_variant(name, args.step, args.stop, args.build, overrides) for name in names]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
-    for run in runs:
-        run.result.to_csv(args.out / f"{run.name}.csv")
     base = load_variant("open_loop")
     manoeuvre = base.manoeuvre(overrides)
-    png = plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], args.out / "deflection.png",
-                          title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
-                                "deflection", manoeuvre=manoeuvre,
-                          reference=base.reference(overrides))
+    png = args.out / "deflection.png"
+    with output_lock(args.out), \
+            atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts:
+        for run, part in zip(runs, parts):
+            run.result.write_csv(part)
+        plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
+                        title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
+                              "deflection", manoeuvre=manoeuvre,
+                        reference=base.reference(overrides))
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
           f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
           f"{args.stop:g} s")
@@ -466,11 +480,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
+    from .archive import Terminated, install_signal_handlers
+    install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
     try:
         COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("error: interrupted; no output was replaced by a partial file", file=sys.stderr)
+        return 130
+    except Terminated as stop:
+        print("error: terminated; no output was replaced by a partial file", file=sys.stderr)
+        return stop.code
     return 0
 
 
