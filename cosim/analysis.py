@@ -303,17 +303,29 @@ def jacobi_delay_bound(variant: str | Variant, result, overrides: dict | None = 
     |d_j| <= max_k |u_j(t_{k+1}) - u_j(t_k)|. Through the linear closed loop
     the deflection then changes by at most
     sum_j ||g_j||_1 max|d_j|, g_j the impulse response from d_j to the
-    deflection (:func:`interconnected`). ``result`` is the Gauss-Seidel run
-    (it must record the controller's inputs); ``margin`` covers the neglected
-    O(h^2) terms.
+    deflection (:func:`interconnected`). With an input shaper, Jacobi also
+    delays the shaped command by one step: a perturbation of the plant's
+    command bounded by its largest step-to-step change, through the closed
+    loop from the command to the deflection. ``result`` is the Gauss-Seidel
+    run (it must record the controller's inputs and the shaper's output);
+    ``margin`` covers the neglected O(h^2) terms.
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
-    system = interconnected(variant, overrides)
-    if system is None:
-        return 0.0
-    _, inputs, _ = _controller_block(variant, overrides)
     times = np.linspace(0.0, 120.0, 120001)
     bound = 0.0
+    shapers = [name for name, model, _ in variant.components if model == "InputShaper"]
+    if shapers and "LumpedPlant" in {m for _, m, _ in variant.components}:
+        linear = linear_variant(variant, overrides)
+        g = np.asarray(control.impulse_response(linear.control_system(), T=times).outputs
+                       ).reshape(-1)
+        scale = linear.vehicle_mass if linear.drive_mode is DriveMode.FORCE else 1.0
+        command = np.asarray(result[f"{shapers[0]}.shaped_acceleration"])
+        bound += (float(np.trapezoid(np.abs(g), times)) * scale
+                  * float(np.max(np.abs(np.diff(command)))))
+    system = interconnected(variant, overrides)
+    if system is None:
+        return margin * bound
+    _, inputs, _ = _controller_block(variant, overrides)
     for j, name in enumerate(inputs):
         response = control.impulse_response(system, T=times, input=j)
         g = np.asarray(response.outputs).reshape(-1)

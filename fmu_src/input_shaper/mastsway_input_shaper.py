@@ -2,10 +2,16 @@
 
 Physics: :mod:`mastsway.shaper` (README.md here). The output at a
 communication point t is sum A_i u(t - t_i) over the impulses moved onto
-the communication grid (:func:`mastsway.shaper.on_grid`), with u(t) the
-input now (direct feedthrough) and u(t - t_i) looked up in the history of
-the input at earlier communication points. The command before the start is
-the input's value when initialization ends.
+the communication grid (:func:`mastsway.shaper.on_grid`), with u looked up in
+the history of the input: the value the input has at the end of each step is
+the command from that point on (at the start time, the value the output is
+first read with). The output depends on the history only, never on an input
+set after a step, so it does not depend on when or how often an engine reads
+it: a Gauss-Seidel master that steps the shaper after the operator gets the
+shaped command without delay, a Jacobi master (libcosim, ecos) gets every
+impulse one step late alike, which keeps their cancellation. The command
+before the start is given by the parameters ``initial_command_acceleration``
+and ``initial_command_force`` (0: the truck stood).
 """
 
 import math
@@ -78,9 +84,7 @@ class InputShaper(MastswaySlave):
         except ParameterError as error:
             fail(self, str(error))
         self._grid_step = step_size
-        self._delayed = [(a, t) for a, t in zip(self._grid.amplitudes, self._grid.times)
-                         if t > 0.0]
-        self._now = sum(a for a, t in zip(self._grid.amplitudes, self._grid.times) if t == 0.0)
+        self._impulses = list(zip(self._grid.amplitudes, self._grid.times))
 
     def _inputs(self):
         return np.array([self.command_acceleration, self.command_force], dtype=float)
@@ -88,12 +92,13 @@ class InputShaper(MastswaySlave):
     def _shaped(self, channel):
         if self._history is None:  # before initialization ends: the command itself
             return float(self._inputs()[channel])
-        inputs = self._inputs()
-        # the command at this communication point is the input the output is read with
-        if np.all(np.isfinite(inputs)):
-            self._history.record(self._time, inputs)
-        value = self._now * inputs[channel]
-        for amplitude, delay in self._delayed:
+        if not self._stepped:
+            # at the start time: the command is the input the output is read with
+            inputs = self._inputs()
+            if np.all(np.isfinite(inputs)):
+                self._history.record(self._time, inputs)
+        value = 0.0
+        for amplitude, delay in self._impulses:
             value += amplitude * self._history.at(self._time - delay)[channel]
         return float(value) if math.isfinite(value) else 0.0
 
@@ -117,4 +122,4 @@ class InputShaper(MastswaySlave):
         self._stepped = False
         self._grid_step = self.INTERFACE.default_experiment[2]
         self._grid = self._shaper
-        self._now, self._delayed = 1.0, []
+        self._impulses = [(1.0, 0.0)]

@@ -639,8 +639,8 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
         description="Input shaper (ZV, ZVD, EI) for the drive command, tuned to the sway "
                     "mode or a closed-loop pole and scheduled over fork height and load",
         variables=variables,
-        feedthrough={"shaped_acceleration": ("command_acceleration",),
-                     "shaped_force": ("command_force",)},
+        # no direct feedthrough after the start: the output is a function of the
+        # input's history (fmu_src/input_shaper/README.md)
         default_experiment=(0.0, 20.0, 1e-3),
     )
 
