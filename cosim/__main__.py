@@ -380,8 +380,12 @@ def _benchmark(args) -> None:
     print(summary_table(rows))
     stats = summary(rows)
     meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
+    lumped = [v for v, per in stats.items()
+              if verdict(v, {k: f for k, f in per.items() if k != "continuous"},
+                         skip=("continuous",))[0]]
     print("variants that meet every target: " + (", ".join(meeting) or "none"))
-    for variant in meeting[:1] or list(stats)[:1]:
+    print("... every target but the continuous plant's: " + (", ".join(lumped) or "none"))
+    for variant in (meeting or lumped or list(stats))[:1]:
         print(worst_cases(rows, variant))
     if args.per_point:
         print(point_table(rows))

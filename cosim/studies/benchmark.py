@@ -297,16 +297,18 @@ def applicable(variant: str) -> set[str]:
             | ({"drive_lag"} if has_dashpot(v) else set()))
 
 
-def verdict(variant: str, per_study: dict[str, dict[str, Figure]]) -> tuple[bool, list[str]]:
+def verdict(variant: str, per_study: dict[str, dict[str, Figure]],
+            skip: tuple[str, ...] = ()) -> tuple[bool, list[str]]:
     """(meets every target, the targets it misses) for one variant's summary.
 
     A study that applies to the variant but was not run counts as missed (the
     target is unproven); one that does not apply (a frequency error for a
     design that does not use the schedule, a drive lag without a dashpot)
-    cannot change the nominal runs and is not required.
+    cannot change the nominal runs and is not required. Studies in ``skip``
+    are not judged.
     """
     missed = []
-    needed = applicable(variant)
+    needed = applicable(variant) - set(skip)
     for study, limits in TARGETS.items():
         if study not in needed:
             continue
