@@ -108,6 +108,15 @@ def point_table(rows: list[dict], study: str = "nominal") -> str:
     return "\n".join(lines)
 
 
+def _label(value: float) -> str:
+    """A residual in % as a short label: 156, 8.2, 0.069, 3e-12."""
+    if value >= 10:
+        return f"{value:.0f}"
+    if value >= 0.01:
+        return f"{value:.2g}"
+    return f"{value:.0e}".replace("e-0", "e-")
+
+
 def plot_point_map(rows: list[dict], path: Path) -> Path:
     """Residual of each variant over fork height x load (nominal, lumped plant)."""
     from ..plotting import new_figure, save
@@ -128,10 +137,10 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
         x = [kg_to_lb(r["payload_mass"]) for r in mine]
         y = [m_to_in(r["fork_height"]) for r in mine]
         v = [max(r["residual_percent_of_braking"], 1e-4) for r in mine]
-        scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=260, marker="s")
-        for xi, yi, vi in zip(x, y, v):
-            ax.annotate(f"{vi:.2g}" if vi < 100 else f"{vi:.0f}", (xi, yi), ha="center",
-                        va="center", fontsize=6.5,
+        scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=520, marker="s")
+        for xi, yi, vi, r in zip(x, y, v, mine):
+            ax.annotate(_label(r["residual_percent_of_braking"]), (xi, yi), ha="center",
+                        va="center", fontsize=6.2,
                         color="white" if norm(vi) < 0.6 else "black")
         ax.set_title(variant, fontsize=9)
         ax.set_xlim(-400, 3400)
@@ -142,8 +151,8 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
         ax.set_ylabel("fork height [in]")
     for ax in axes[-cols:]:
         ax.set_xlabel("load [lb]")
-    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²]",
-                 shrink=0.8)
+    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²] "
+                 "(colours below 1e-4 as 1e-4)", shrink=0.8)
     points = len({r["condition"] for r in chosen})
     fig.suptitle(f"Residual sway at {points} operating points (lumped plant, nominal design; "
                  "python -m cosim benchmark)")
@@ -174,6 +183,9 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     ax.axhline(target, color="k", lw=0.8, ls=":")
     ax.annotate(f"target {target:g}% at +-25%", (-25, target), xytext=(2, 3),
                 textcoords="offset points", fontsize=8)
+    ax.axhline(1e-5, color="0.6", lw=0.6)
+    ax.annotate("exact shapers at 0%: below 1e-5, drawn at 1e-5", (0, 1e-5), xytext=(6, 4),
+                textcoords="offset points", fontsize=7.5, color="0.35")
     ax.set_yscale("log")
     ax.set_xlabel("error of the design's sway frequency [%] (schedule off, plant not)")
     ax.set_ylabel("residual at release + 2 s [% of a/w²]")
