@@ -39,6 +39,9 @@ Examples
     error, drive lag and the continuous plant; per variant the worst and
     median of every metric against the sway target; ``benchmark.csv`` and
     two figures (cosim.studies.benchmark).
+``python -m cosim sweep STUDY.toml --out DIR [--workers N | --scheduler tcp://H:P]``
+    A study file (cosim/studies/README.md) on dask: one Parquet row per case
+    in DIR (a rerun resumes), a summary table, the worst cases and figures.
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -151,9 +154,20 @@ def _parser() -> argparse.ArgumentParser:
     bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
     bench_all.add_argument("--stop", type=float, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    bench_all.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                           help="run on this dask cluster instead")
     bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
                            help="folder of the FMUs")
+    sweep = sub.add_parser("sweep", help="run a study file on dask (cosim/studies/README.md)")
+    sweep.add_argument("study", type=Path, help="study TOML file")
+    sweep.add_argument("--out", type=Path, required=True, help="study folder (rows, resume)")
+    sweep.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core; 1: in-process)")
+    sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="an existing dask scheduler instead of a local cluster")
+    sweep.add_argument("--batch-size", type=int, default=None, help="cases per dask task")
+    sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
                            "Table A2 row, optional grid")
     sched.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
@@ -356,7 +370,8 @@ def _benchmark(args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CosimError(f"--out {args.out}: {error.strerror}") from None
-    rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
+    rows = run_cases(todo, args.step, args.stop, args.build, args.workers, args.scheduler,
+                     progress=None)
     print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, "
           f"{len(todo)} runs")
     print(summary_table(rows))
@@ -372,6 +387,28 @@ def _benchmark(args) -> None:
         paths.append(plot_point_map(rows, args.out / "benchmark_points.png"))
     if any(r["study"] == "frequency_error" for r in rows):
         paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
+    print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _sweep(args) -> None:
+    from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
+    from .studies.sweep import run_study
+
+    if args.batch_size is not None and args.batch_size < 1:
+        raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
+    study, result = run_study(args.study, args.out, workers=args.workers,
+                              scheduler=args.scheduler, build_dir=args.build,
+                              batch_size=args.batch_size)
+    print(f"study {study.name}: {len(result.rows)} cases ({result.ran} run now on "
+          f"{result.workers} worker(s), {result.reused} already in {args.out}), "
+          f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s")
+    print(summary_table(result.rows, study.swept))
+    print(worst_cases(result.rows, study.swept))
+    title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
+    paths = [args.out / "results.parquet"]
+    if len(result.errors) < len(result.rows):
+        paths.append(plot_axes(result.rows, study.swept, args.out / "axes.png", title))
+        paths.append(plot_point_map(result.rows, args.out / "points.png", title))
     print("wrote " + ", ".join(str(p) for p in paths))
 
 
@@ -443,7 +480,7 @@ def _demo(args) -> None:
 #: Sub-command -> the function that carries it out (each prints its own report).
 COMMANDS = {"list": _list, "run": _run, "demo": _demo, "analyze": _analyze_command,
             "identify": _identify, "identify-benchmark": _identify_benchmark,
-            "benchmark": _benchmark, "schedule": _schedule, "continuous": _continuous,
+            "benchmark": _benchmark, "sweep": _sweep, "schedule": _schedule, "continuous": _continuous,
             "compare-plants": _compare_plants, "convergence": _convergence}
 
 
@@ -462,6 +499,12 @@ def main(argv: list[str] | None = None) -> int:
     except (CosimError, ParameterError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        if args.command != "sweep":
+            raise
+        print(f"interrupted: the cases done are in {args.out}; the same command resumes",
+              file=sys.stderr)
+        return 130
     return 0
 
 

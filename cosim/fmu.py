@@ -40,6 +40,24 @@ def _route(environment, _instance, status, category, message):
 
 _ROUTER = fmi2CallbackLoggerTYPE(_route)
 
+#: FMU file -> (extracted folder, model description) to instantiate from instead
+#: of extracting anew; filled by :func:`use_extracted` (a study worker's cache).
+_EXTRACTED: dict[Path, tuple[Path, object]] = {}
+
+
+def use_extracted(path: str | Path, folder: str | Path | None) -> None:
+    """Instantiate the FMU ``path`` from the already extracted ``folder`` from now on.
+
+    fmpy's FMU2Slave can be instantiated any number of times from one folder;
+    :meth:`FmuComponent.close` leaves such a folder in place. ``folder`` None
+    forgets ``path``.
+    """
+    key = Path(path).resolve()
+    if folder is None:
+        _EXTRACTED.pop(key, None)
+    else:
+        _EXTRACTED[key] = (Path(folder), read_model_description(str(folder)))
+
 
 class CosimError(RuntimeError):
     """A co-simulation that cannot go on; the message is one line for the user."""
@@ -79,6 +97,7 @@ class FmuComponent:
     _closed: bool = False
     _initialized: bool = False
     _failed: bool = False
+    _owns_unzip_dir: bool = True
 
     @classmethod
     def load(cls, path: str | Path, name: str) -> "FmuComponent":
@@ -86,6 +105,17 @@ class FmuComponent:
         path = Path(path)
         if not path.is_file():
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
+        if path.resolve() in _EXTRACTED:  # see use_extracted
+            unzip_dir, model_description = _EXTRACTED[path.resolve()]
+            component = cls(name=name, path=path, model_description=model_description,
+                            slave=FMU2Slave(guid=model_description.guid,
+                                            unzipDirectory=str(unzip_dir),
+                                            modelIdentifier=model_description.coSimulation
+                                            .modelIdentifier, instanceName=name),
+                            unzip_dir=unzip_dir, _owns_unzip_dir=False,
+                            variables={v.name: v for v in model_description.modelVariables})
+            component._instantiate()
+            return component
         try:
             model_description = read_model_description(str(path))
             unzip_dir = Path(fmpy.extract(str(path)))
@@ -156,7 +186,8 @@ class FmuComponent:
             self.slave.freeInstance()
         finally:
             _LOGS.pop(self._log_key, None)
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            if self._owns_unzip_dir:
+                shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -22,20 +22,19 @@ and plant. :func:`summary` reduces the rows to the worst and median of each
 metric per variant and study and checks them against :data:`TARGETS`.
 
 A benchmark is a list of :class:`Case` values and one pure function,
-:func:`run_case`, from a case to a row of plain values: both pickle, so the
-cases can be spread over processes (``--workers``) or a cluster
-(``run_cases(..., mapper=...)``) without changes here.
+:func:`run_case`, from a case to a row of plain values: both pickle, and
+:func:`run_cases` runs them with the machinery of every study
+(:mod:`cosim.studies.sweep`: in-process, a dask ``LocalCluster`` with
+``--workers``, or a cluster with ``--scheduler``).
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from functools import partial
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -213,22 +212,30 @@ def add_open_loop_share(rows: list[dict]) -> list[dict]:
 
 def run_cases(all_cases: list[Case], step_size: float = 1e-3, stop_time: float = STOP_TIME,
               build_dir: str | Path = DEFAULT_BUILD_DIR, workers: int = 1,
-              mapper: Callable | None = None) -> list[dict]:
+              scheduler: str | None = None, progress: bool | None = False) -> list[dict]:
     """Rows of :func:`run_case` for every case, in the order of ``all_cases``.
 
-    ``workers`` > 1 runs them in that many fresh processes (each loads its own
-    FMUs); ``mapper`` (a ``map``-like callable) replaces both, e.g. a dask
-    client's map followed by gather.
+    Run by the study machinery (:func:`cosim.studies.sweep.run_cases`):
+    ``workers`` 1 in this process, more on a dask ``LocalCluster`` of that
+    many processes, or on the cluster at ``scheduler``; each process extracts
+    each FMU once.
+
+    Raises
+    ------
+    CosimError
+        Naming the first case that failed and why (a benchmark is complete or
+        not at all).
     """
+    from .sweep import run_cases as sweep
+
     task = partial(run_case, step_size=step_size, stop_time=stop_time,
                    build_dir=str(build_dir))
-    if mapper is not None:
-        rows = list(mapper(task, all_cases))
-    elif workers <= 1:
-        rows = [task(c) for c in all_cases]
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            rows = list(pool.map(task, all_cases, chunksize=4))
+    result = sweep(all_cases, task, {"step_size": step_size, "stop_time": stop_time},
+                   workers=workers, scheduler=scheduler, progress=progress, fmu_dir=build_dir)
+    if result.errors:
+        bad = result.errors[0]
+        raise CosimError(f"benchmark case {bad['variant']} at {bad['condition']}: {bad['error']}")
+    rows = [{k: r[k] for k in COLUMNS} for r in result.rows]
     return add_open_loop_share(rows)
 
 

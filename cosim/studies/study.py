@@ -1,0 +1,403 @@
+"""A study as data: a TOML file that names the cases, checked before any work.
+
+A study file (examples in this folder: ``monte_carlo.toml``, ``gain_sweep.toml``)::
+
+    name = "gain_sweep"
+    variants = ["dashpot_scheduled"]          # names in cosim/variants
+    plants = ["LumpedPlant"]                  # optional; default the variants' own
+    step_size = 1e-3                          # s
+    stop_time = 13.0                          # s
+    metrics = ["residual_percent_of_braking", "settling_time"]   # optional; default all
+    seed = 14                                 # for every random draw
+    samples = 1                               # draws of the distributions per grid case
+
+    [points]                                  # the operating points, one of:
+    kind = "table_a2"                         # the 12 rows of Table A2
+    # kind = "grid";   fork_height_in = [180, 270, 360];  payload_lb = [0, 1500, 3000]
+    # kind = "random"; count = 1000
+    #     fork_height_in = { distribution = "uniform", low = 180, high = 360 }
+    #     payload_lb = { distribution = "uniform", low = 0, high = 3000 }
+
+    [sweep]                                   # FMU parameters, instance.parameter:
+    "controller.gain_source" = [0]            # a list of values
+    "controller.gain" = { start = 2000, stop = 8000, num = 4 }      # a range (linspace)
+    "controller.frequency_error" = { distribution = "uniform", low = -0.25, high = 0.25 }
+
+The cases are the product of the variants, plants, points and every list or
+range sweep (in that order, the last sweep varying fastest), each repeated
+``samples`` times; a distribution is drawn once per case. Random points and
+draws come from one :class:`numpy.random.Generator` seeded with ``seed``, so
+a study file always gives the same cases.
+
+Operating points. A Table A2 row applies the row's parameter set
+(:meth:`cosim.variants.Variant.condition`, as the benchmark does). A grid or
+random point (h, L) sets the plant to follow the schedule
+(``mast_parameter_source = 2`` with its ``fork_height`` and
+``payload_mass``), every controller or shaper that has ``fork_height`` and
+``payload_mass`` parameters to the same point (what a scheduled design
+reads) and the operator's ``vehicle_mass`` to the truck's total mass. A
+design that does not follow the schedule keeps the values of its variant file:
+the question a fixed design answers over the envelope.
+
+Distributions: ``uniform`` (low < high), ``normal`` (mean, std > 0),
+``loguniform`` (0 < low < high), ``choice`` (values, a non-empty list).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..fmu import CosimError
+from ..metrics import Metrics
+from ..variants import DEFAULT_BUILD_DIR, PLANTS, load_variant, run_variant, variant_names
+
+METRICS = tuple(Metrics.__dataclass_fields__)
+POINT_KINDS = ("table_a2", "grid", "random")
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"),
+                 "loguniform": ("low", "high"), "choice": ("values",)}
+_TOP_KEYS = {"name", "description", "variants", "plants", "step_size", "stop_time", "metrics",
+             "seed", "samples", "points", "sweep"}
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    """One co-simulation of a study: a variant and plant at a point, with parameters.
+
+    ``point`` is a Table A2 row name, or ``None`` with ``fork_height`` (m) and
+    ``payload_mass`` (kg) for a grid or random point; ``parameters`` are the
+    swept ``instance.parameter`` values, sorted by name.
+    """
+
+    variant: str
+    plant: str
+    point: str | None
+    fork_height: float
+    payload_mass: float
+    parameters: tuple[tuple[str, float], ...] = ()
+
+    def overrides(self) -> dict[str, float]:
+        """Every parameter override of the case: the point's, then the swept ones."""
+        variant = load_variant(self.variant).with_plant(self.plant)
+        if self.point is not None:
+            out = variant.condition(self.point)
+        else:
+            out = schedule_point_overrides(variant, self.fork_height, self.payload_mass)
+        out.update(dict(self.parameters))
+        return out
+
+    def inputs(self) -> dict:
+        """The case as flat columns: variant, plant, point, h, L, one per parameter."""
+        return {"variant": self.variant, "plant": self.plant, "point": self.point,
+                "fork_height": self.fork_height, "payload_mass": self.payload_mass,
+                **dict(self.parameters)}
+
+
+def schedule_point_overrides(variant, fork_height: float, payload_mass: float) -> dict:
+    """Overrides that put ``variant`` at (h m, L kg) of the schedule (module docstring)."""
+    from mastsway.interfaces import all_interfaces
+    from mastsway.parameters import TruckParameters
+
+    interfaces = all_interfaces()
+    out = {}
+    for name, model, _ in variant.components:
+        names = {v.name for v in interfaces[model].variables}
+        if model in PLANTS:
+            out[f"{name}.mast_parameter_source"] = 2
+        if {"fork_height", "payload_mass"} <= names:
+            out[f"{name}.fork_height"] = fork_height
+            out[f"{name}.payload_mass"] = payload_mass
+        if model == "Operator":
+            out[f"{name}.vehicle_mass"] = TruckParameters().replace(
+                payload_mass=payload_mass).total_mass
+    return out
+
+
+def run_study_case(case: StudyCase, step_size: float, stop_time: float,
+                   build_dir: str | Path = DEFAULT_BUILD_DIR,
+                   metrics: tuple[str, ...] = METRICS) -> dict:
+    """Co-simulate one case: its :meth:`StudyCase.inputs` and the ``metrics`` kept."""
+    variant = load_variant(case.variant).with_plant(case.plant)
+    run = run_variant(variant, step_size, stop_time, build_dir, case.overrides())
+    values = run.metrics.as_dict()
+    return {**case.inputs(), **{k: values[k] for k in metrics}}
+
+
+@dataclass(frozen=True)
+class Study:
+    """A checked study file (see the module docstring)."""
+
+    name: str
+    description: str
+    cases: tuple[StudyCase, ...]
+    step_size: float
+    stop_time: float
+    metrics: tuple[str, ...]
+    swept: tuple[str, ...]  # the sweep keys, for reports
+    source: str = field(default="", repr=False)  # the file's text
+
+    @property
+    def settings(self) -> dict:
+        """What, besides a case, decides its row (part of its id)."""
+        return {"step_size": self.step_size, "stop_time": self.stop_time,
+                "metrics": list(self.metrics)}
+
+    def task(self, build_dir: str | Path = DEFAULT_BUILD_DIR):
+        """The picklable function from a case to its row."""
+        from functools import partial
+        return partial(run_study_case, step_size=self.step_size, stop_time=self.stop_time,
+                       build_dir=str(build_dir), metrics=self.metrics)
+
+
+def case_id(case, settings: dict | None = None) -> str:
+    """A stable id of a case and its settings: 16 hex digits of a SHA-256.
+
+    The same inputs give the same id in any process and on any day, so a
+    rerun of a study knows the cases it has already.
+    """
+    from dataclasses import asdict
+    text = json.dumps({"type": type(case).__name__, "case": asdict(case),
+                       "settings": settings or {}}, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --- reading and checking -----------------------------------------------------------
+def _fail(key: str, message: str):
+    raise CosimError(f"study key {key!r}: {message}")
+
+
+def _number(key: str, value, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        _fail(key, f"{value!r} is not a finite number")
+    if positive and value <= 0:
+        _fail(key, f"{value!r} must be > 0")
+    return float(value)
+
+
+def _distribution(key: str, spec: dict) -> dict:
+    kind = spec.get("distribution")
+    if kind not in DISTRIBUTIONS:
+        _fail(key, f"distribution {kind!r}: choose from {', '.join(DISTRIBUTIONS)}")
+    needed = DISTRIBUTIONS[kind]
+    extra = set(spec) - set(needed) - {"distribution"}
+    missing = [k for k in needed if k not in spec]
+    if missing or extra:
+        _fail(key, f"{kind} distribution takes {', '.join(needed)}"
+              + (f"; missing {', '.join(missing)}" if missing else "")
+              + (f"; unknown {', '.join(sorted(extra))}" if extra else ""))
+    if kind == "choice":
+        values = spec["values"]
+        if not isinstance(values, list) or not values:
+            _fail(key, "choice distribution needs a non-empty list of values")
+        return {"distribution": kind, "values": [_number(key, v) for v in values]}
+    a, b = (_number(key, spec[k]) for k in needed)
+    if kind == "normal" and b <= 0:
+        _fail(key, f"normal distribution std = {b!r}: must be > 0")
+    if kind in ("uniform", "loguniform") and not a < b:
+        _fail(key, f"{kind} distribution low = {a!r}, high = {b!r}: needs low < high")
+    if kind == "loguniform" and a <= 0:
+        _fail(key, f"loguniform distribution low = {a!r}: must be > 0")
+    return {"distribution": kind, needed[0]: a, needed[1]: b}
+
+
+def _draw(rng: np.random.Generator, spec: dict, n: int) -> np.ndarray:
+    kind = spec["distribution"]
+    if kind == "uniform":
+        return rng.uniform(spec["low"], spec["high"], n)
+    if kind == "normal":
+        return rng.normal(spec["mean"], spec["std"], n)
+    if kind == "loguniform":
+        return np.exp(rng.uniform(math.log(spec["low"]), math.log(spec["high"]), n))
+    return rng.choice(np.asarray(spec["values"]), n)
+
+
+def _values(key: str, spec) -> list[float] | dict:
+    """A list sweep, a range (list) or a distribution (dict) from a sweep entry."""
+    if isinstance(spec, list):
+        if not spec:
+            _fail(key, "empty list")
+        return [_number(key, v) for v in spec]
+    if not isinstance(spec, dict):
+        _fail(key, f"{spec!r}: expected a list, a range {{start, stop, num or step}} or "
+              "a distribution {distribution = ...}")
+    if "distribution" in spec:
+        return _distribution(key, spec)
+    unknown = set(spec) - {"start", "stop", "num", "step"}
+    if unknown or "start" not in spec or "stop" not in spec or ("num" in spec) == ("step" in spec):
+        _fail(key, "a range takes start, stop and one of num or step")
+    start, stop = _number(key, spec["start"]), _number(key, spec["stop"])
+    if "num" in spec:
+        num = spec["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+            _fail(key, f"num = {num!r}: must be a whole number >= 1 (empty range)")
+        if num > 1 and start == stop:
+            _fail(key, f"start = stop = {start!r} with num = {num}: empty range")
+        return [float(v) for v in np.linspace(start, stop, num)]
+    step = _number(key, spec["step"])
+    if step == 0 or (stop - start) / step < 0:
+        _fail(key, f"start = {start!r}, stop = {stop!r}, step = {step!r}: empty range")
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    return [start + i * step for i in range(n)]
+
+
+def _check_parameter(name: str, variants, plants) -> None:
+    from mastsway.interfaces import all_interfaces
+
+    interfaces = all_interfaces()
+    key = f"sweep.{name}"
+    instance, dot, parameter = name.partition(".")
+    if not dot or not instance or not parameter:
+        _fail(key, "expected instance.parameter, e.g. controller.gain")
+    for variant in variants:
+        for plant in plants or [variant.plant_model()]:
+            models = {n: m for n, m, _ in variant.with_plant(plant).components}
+            if instance not in models:
+                _fail(key, f"variant {variant.name} has no instance {instance!r} "
+                      f"(it has {', '.join(models)})")
+            names = [v.name for v in interfaces[models[instance]].variables
+                     if v.causality == "parameter"]
+            if parameter not in names:
+                _fail(key, f"unknown parameter {parameter!r} of {models[instance]} "
+                      f"(variant {variant.name}); parameters: {', '.join(names)}")
+
+
+def parse_study(text: str, name: str = "study") -> Study:
+    """A :class:`Study` from TOML text, every key checked.
+
+    Raises
+    ------
+    CosimError
+        One line naming the first bad key and why.
+    """
+    from mastsway.units import in_to_m, lb_to_kg
+
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise CosimError(f"study {name}: not TOML ({error})") from None
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        _fail(unknown[0], f"unknown key; known: {', '.join(sorted(_TOP_KEYS))}")
+    names = data.get("variants")
+    if not isinstance(names, list) or not names:
+        _fail("variants", "a non-empty list of variant names is needed")
+    for v in names:
+        if v not in variant_names():
+            _fail("variants", f"unknown variant {v!r}; known: {', '.join(variant_names())}")
+    variants = [load_variant(v) for v in dict.fromkeys(names)]
+    plants = data.get("plants")
+    if plants is not None:
+        if not isinstance(plants, list) or not plants:
+            _fail("plants", f"a non-empty list from {', '.join(PLANTS)}")
+        for p in plants:
+            if p not in PLANTS:
+                _fail("plants", f"unknown plant {p!r}; choose from {', '.join(PLANTS)}")
+    step = _number("step_size", data.get("step_size", 1e-3), positive=True)
+    stop = _number("stop_time", data.get("stop_time", 13.0), positive=True)
+    n = round(stop / step)
+    if n < 1 or abs(n * step - stop) > 1e-9 * stop:
+        _fail("stop_time", f"{stop!r} s is not a whole number of steps of {step!r} s")
+    metrics = data.get("metrics", list(METRICS))
+    if not isinstance(metrics, list) or not metrics:
+        _fail("metrics", "a non-empty list of metric names")
+    for m in metrics:
+        if m not in METRICS:
+            _fail("metrics", f"unknown metric {m!r}; known: {', '.join(METRICS)}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        _fail("seed", f"{seed!r}: a whole number >= 0")
+    samples = data.get("samples", 1)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        _fail("samples", f"{samples!r}: a whole number >= 1")
+    rng = np.random.default_rng(seed)
+
+    # points: (table row name or None, h m, L kg)
+    spec = data.get("points", {"kind": "table_a2"})
+    if not isinstance(spec, dict):
+        _fail("points", "a table with kind = table_a2, grid or random")
+    kind = spec.get("kind")
+    if kind not in POINT_KINDS:
+        _fail("points.kind", f"{kind!r}: choose from {', '.join(POINT_KINDS)}")
+    allowed = {"table_a2": {"kind"}, "grid": {"kind", "fork_height_in", "payload_lb"},
+               "random": {"kind", "count", "fork_height_in", "payload_lb"}}[kind]
+    extra = sorted(set(spec) - allowed)
+    if extra:
+        _fail(f"points.{extra[0]}", f"unknown for kind = {kind}; takes {', '.join(sorted(allowed))}")
+    from mastsway.schedule import HEIGHT_RANGE, LOAD_RANGE
+    from mastsway.units import kg_to_lb, m_to_in
+    h_lo, h_hi = m_to_in(HEIGHT_RANGE[0]), m_to_in(HEIGHT_RANGE[1])
+    l_lo, l_hi = kg_to_lb(LOAD_RANGE[0]), kg_to_lb(LOAD_RANGE[1])
+    if kind == "table_a2":
+        from mastsway.schedule import table_a2_points
+        points = [(p.name, p.fork_height, p.load) for p in table_a2_points()]
+    elif kind == "grid":
+        axes = []
+        for key, lo, hi in (("fork_height_in", h_lo, h_hi), ("payload_lb", l_lo, l_hi)):
+            values = spec.get(key)
+            if values is None:
+                _fail(f"points.{key}", "missing (a list or a range)")
+            values = _values(f"points.{key}", values)
+            if isinstance(values, dict):
+                _fail(f"points.{key}", "a grid takes a list or a range, not a distribution")
+            for v in values:
+                if not lo - 1e-6 <= v <= hi + 1e-6:
+                    _fail(f"points.{key}", f"{v!r} is outside the schedule's {lo:.0f} to {hi:.0f}")
+            axes.append(values)
+        points = [(None, in_to_m(h), lb_to_kg(L)) for h in axes[0] for L in axes[1]]
+    else:
+        count = spec.get("count")
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            _fail("points.count", f"{count!r}: a whole number >= 1")
+        drawn = []
+        for key, lo, hi in (("fork_height_in", h_lo, h_hi), ("payload_lb", l_lo, l_hi)):
+            dist = spec.get(key, {"distribution": "uniform", "low": lo, "high": hi})
+            if not isinstance(dist, dict) or "distribution" not in dist:
+                _fail(f"points.{key}", "random points take a distribution {distribution = ...}")
+            dist = _distribution(f"points.{key}", dist)
+            values = np.clip(_draw(rng, dist, count), lo, hi)  # the schedule's range
+            drawn.append(values)
+        points = [(None, in_to_m(float(h)), lb_to_kg(float(L))) for h, L in zip(*drawn)]
+
+    sweep = data.get("sweep", {})
+    if not isinstance(sweep, dict):
+        _fail("sweep", "a table of instance.parameter = list, range or distribution")
+    grids, dists = {}, {}
+    for key, value in sweep.items():
+        _check_parameter(key, variants, plants)
+        values = _values(f"sweep.{key}", value)
+        (dists if isinstance(values, dict) else grids)[key] = values
+
+    combos = list(itertools.product(*grids.values())) if grids else [()]
+    n_cases = (len(variants) * len(plants or [None]) * len(points) * len(combos) * samples)
+    draws = {key: _draw(rng, d, n_cases) for key, d in sorted(dists.items())}
+    cases = []
+    for variant in variants:
+        for plant in plants or [variant.plant_model()]:
+            for point, h, L in points:
+                for combo in combos:
+                    for _ in range(samples):
+                        i = len(cases)
+                        params = {**dict(zip(grids, combo)),
+                                  **{k: float(v[i]) for k, v in draws.items()}}
+                        cases.append(StudyCase(variant.name, plant, point, float(h), float(L),
+                                               tuple(sorted(params.items()))))
+    return Study(name=str(data.get("name", name)), description=str(data.get("description", "")),
+                 cases=tuple(cases), step_size=step, stop_time=stop, metrics=tuple(metrics),
+                 swept=tuple(sweep), source=text)
+
+
+def load_study(path: str | Path) -> Study:
+    """:func:`parse_study` of a file; a missing file is one line too."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise CosimError(f"study file {path}: {error.strerror}") from None
+    return parse_study(text, path.stem)

@@ -1,0 +1,410 @@
+"""Run many cases on dask.distributed: batches, Parquet rows, resume, progress.
+
+One way to run cases, for the benchmark and for every study file:
+:func:`run_cases` takes picklable cases (dataclasses) and a picklable
+``task`` (case -> row dict of plain values) and returns one row per case, in
+the order of the cases, each with
+
+``case_id``
+    16 hex digits of a SHA-256 of the case and the settings
+    (:func:`cosim.studies.study.case_id`): stable across processes and days.
+``error``
+    None, or the one-line message of the case's failure (an FMU that reports
+    an error, a bad parameter value): the study goes on, the row keeps the
+    case's inputs and no metrics.
+``wall_time``, ``worker``
+    Seconds the case took, and the dask worker's address (``local`` in-process).
+
+Engines. ``workers=1`` without ``scheduler`` runs in this process; otherwise
+a :class:`distributed.LocalCluster` of ``workers`` processes (default: one
+per core, one thread each) or the existing cluster at ``scheduler``
+(``tcp://host:port``). Cases go to the workers in batches (default: about
+four batches per worker, at most 16 cases each) so that dask's per-task cost
+stays small against a co-simulation.
+
+FMUs. Each process extracts each FMU of the build folder once (into the dask
+worker's local directory, which dask removes) and instantiates every case's
+FMUs from there (:func:`cosim.fmu.use_extracted`).
+
+Results (with ``out``). Each finished batch is written at once as one
+Parquet file ``out/rows/part-*.parquet`` (written to a temporary name, then
+renamed, so a file is whole or absent); ``out/meta.json`` holds the project
+version, the FMUs' GUIDs and the settings; once every case is done,
+``out/results.parquet`` holds every row in case order. A rerun with the same
+``out`` reads the parts and runs only the cases whose id is not there. Rows
+are written by this (the client) process when dask hands over a batch's
+result, and dask hands over each task's result once even if a worker dies and
+the task is run again elsewhere: so every case has exactly one row.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..fmu import CosimError
+from .study import case_id
+
+ROWS_DIR = "rows"
+RESULTS_FILE = "results.parquet"
+META_FILE = "meta.json"
+#: Largest default batch, cases.
+MAX_BATCH = 16
+
+# --- worker side ---------------------------------------------------------------------
+_CACHE: dict[Path, tuple[int, int, Path]] = {}  # FMU file -> (mtime_ns, size, folder)
+
+
+def _cache_root() -> Path:
+    try:
+        from distributed import get_worker
+        return Path(get_worker().local_directory) / "mastsway-fmus"
+    except (ImportError, ValueError):
+        root = Path(tempfile.gettempdir()) / f"mastsway-fmus-{os.getpid()}"
+        return root
+
+
+def use_fmu_cache(fmu_dir: str | Path | None) -> None:
+    """Extract every FMU of ``fmu_dir`` once per process and instantiate from there.
+
+    An FMU file that changed (time or size) since it was extracted is
+    extracted again.
+    """
+    import fmpy
+
+    from ..fmu import use_extracted
+
+    if fmu_dir is None:
+        return
+    for path in sorted(Path(fmu_dir).glob("*.fmu")):
+        path = path.resolve()
+        stat = path.stat()
+        known = _CACHE.get(path)
+        if known and known[:2] == (stat.st_mtime_ns, stat.st_size) and known[2].is_dir():
+            continue
+        tag = hashlib.sha256(f"{path}{stat.st_mtime_ns}{stat.st_size}".encode()).hexdigest()[:12]
+        folder = _cache_root() / f"{path.stem}-{tag}"
+        if not (folder / "modelDescription.xml").is_file():
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            fmpy.extract(str(path), unzipdir=str(folder))
+        use_extracted(path, folder)
+        _CACHE[path] = (stat.st_mtime_ns, stat.st_size, folder)
+
+
+def clear_fmu_cache() -> None:
+    """Forget this process's extracted FMUs and remove their folders."""
+    import shutil
+
+    from ..fmu import use_extracted
+    for path, (_, _, folder) in list(_CACHE.items()):
+        use_extracted(path, None)
+        shutil.rmtree(folder, ignore_errors=True)
+    _CACHE.clear()
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "local"
+
+
+def case_inputs(case) -> dict:
+    """The case's inputs as columns (``case.inputs()`` if it has one, else its fields)."""
+    return case.inputs() if hasattr(case, "inputs") else asdict(case)
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return text if isinstance(error, CosimError) else f"{type(error).__name__}: {text}"
+
+
+def run_batch(task: Callable, batch: Sequence[tuple[str, object]],
+              fmu_dir: str | None = None) -> list[dict]:
+    """Rows of ``task`` for each (id, case) of ``batch``; a failure is a row with its error."""
+    use_fmu_cache(fmu_dir)
+    worker = _worker_name()
+    rows = []
+    for cid, case in batch:
+        start = time.perf_counter()
+        try:
+            row, error = task(case), None
+        except Exception as exc:  # recorded, and the study goes on
+            row, error = case_inputs(case), _one_line(exc)
+        rows.append({"case_id": cid, **row, "error": error,
+                     "wall_time": time.perf_counter() - start, "worker": worker})
+    return rows
+
+
+# --- results on disk ----------------------------------------------------------------
+def _columns(rows: list[dict]) -> list[str]:
+    return list(dict.fromkeys(k for r in rows for k in r))
+
+
+def _table(rows: list[dict], meta: dict | None = None):
+    import pyarrow as pa
+    columns = _columns(rows)
+    table = pa.Table.from_pylist([{k: r.get(k) for k in columns} for r in rows])
+    if meta:
+        table = table.replace_schema_metadata({"mastsway": json.dumps(meta)})
+    return table
+
+
+def write_part(out: Path, rows: list[dict], meta: dict | None = None) -> Path:
+    """One batch's rows as a new Parquet file in ``out/rows`` (whole or absent)."""
+    import pyarrow.parquet as pq
+    folder = Path(out) / ROWS_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"part-{time.time_ns():x}-{rows[0]['case_id']}.parquet"
+    tmp = folder / (name + ".tmp")
+    pq.write_table(_table(rows, meta), tmp)
+    os.replace(tmp, folder / name)
+    return folder / name
+
+
+def read_parts(out: str | Path) -> list[dict]:
+    """Every row of every part file in ``out``, as written (no de-duplication)."""
+    import pyarrow.parquet as pq
+    rows = []
+    for path in sorted((Path(out) / ROWS_DIR).glob("part-*.parquet")):
+        rows += pq.read_table(path).to_pylist()
+    return rows
+
+
+def read_results(out: str | Path) -> list[dict]:
+    """The rows of a study folder: ``results.parquet`` if finished, else the parts."""
+    import pyarrow.parquet as pq
+    path = Path(out) / RESULTS_FILE
+    return pq.read_table(path).to_pylist() if path.is_file() else read_parts(out)
+
+
+def fmu_guids(fmu_dir: str | Path) -> dict[str, str]:
+    """Model identifier -> GUID of every FMU in ``fmu_dir``."""
+    from fmpy import read_model_description
+    return {p.stem: read_model_description(str(p)).guid
+            for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+
+
+def project_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("mastsway")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+# --- client side --------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    """What :func:`run_cases` did."""
+
+    rows: list[dict]  # one per case, in case order
+    ran: int  # cases run now
+    reused: int  # cases found done in ``out``
+    wall_time: float  # s
+    workers: int
+    dashboard: str | None = None
+    errors: list[dict] = field(default_factory=list)  # rows with an error
+
+
+def default_batch_size(cases: int, workers: int) -> int:
+    """About four batches per worker, at most :data:`MAX_BATCH` cases each."""
+    return max(1, min(MAX_BATCH, math.ceil(cases / (4 * max(workers, 1)))))
+
+
+def _batches(items: list, size: int) -> list[list]:
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def _has_bokeh() -> bool:
+    try:
+        import bokeh  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def _client(workers: int | None, scheduler: str | None):
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, TimeoutError) as error:
+            raise CosimError(f"--scheduler {scheduler}: cannot connect ({error})") from None
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, dashboard_address=":0" if _has_bokeh() else None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
+              out: str | Path | None = None, *, workers: int | None = None,
+              scheduler: str | None = None, batch_size: int | None = None,
+              progress: bool | None = None, fmu_dir: str | Path | None = None,
+              meta: dict | None = None, on_batch: Callable | None = None) -> SweepResult:
+    """Run ``task`` on every case (module docstring); rows in case order.
+
+    Parameters
+    ----------
+    cases : sequence of dataclass instances
+        Each picklable; equal cases (same id) are run once.
+    task : callable
+        Picklable, case -> dict of plain values.
+    settings : dict
+        What else decides a row (step size, stop time, ...): part of the ids.
+    out : path, optional
+        Study folder for the Parquet rows and resume; None keeps rows in memory.
+    workers, scheduler
+        The engine (module docstring); ``workers=1`` and no scheduler: in-process.
+    progress : bool, optional
+        A progress bar on stderr; default: when stderr is a terminal.
+    fmu_dir : path, optional
+        The FMUs' folder, extracted once per process; its GUIDs go into ``meta``.
+    meta : dict, optional
+        Stored in ``out/meta.json`` and every part's schema metadata.
+    on_batch : callable, optional
+        Called with the number of cases done after each batch (for tests).
+
+    Raises
+    ------
+    CosimError
+        If ``out`` holds a study run with other FMUs (their GUIDs differ).
+    """
+    from tqdm import tqdm
+
+    began = time.perf_counter()
+    settings = dict(settings or {})
+    ids, unique = [], {}
+    for case in cases:
+        cid = case_id(case, settings)
+        ids.append(cid)
+        unique.setdefault(cid, case)
+    meta = {"project_version": project_version(), "settings": settings,
+            "cases": len(unique), **(meta or {})}
+    if fmu_dir is not None:
+        meta["fmu_guids"] = fmu_guids(fmu_dir)
+    done: dict[str, dict] = {}
+    if out is not None:
+        out = Path(out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise CosimError(f"--out {out}: {error.strerror}") from None
+        meta_path = out / META_FILE
+        if meta_path.is_file():
+            old = json.loads(meta_path.read_text()).get("fmu_guids")
+            if old is not None and meta.get("fmu_guids") is not None \
+                    and old != meta["fmu_guids"]:
+                changed = sorted(k for k in meta["fmu_guids"]
+                                 if old.get(k) != meta["fmu_guids"][k])
+                raise CosimError(f"--out {out}: its rows were made with other FMUs "
+                                 f"({', '.join(changed)} changed); use another folder")
+        meta_path.write_text(json.dumps(meta, indent=1))
+        for row in read_parts(out):
+            if row["case_id"] in unique:
+                done.setdefault(row["case_id"], row)
+    pending = [(cid, case) for cid, case in unique.items() if cid not in done]
+    in_process = scheduler is None and workers == 1
+    client = cluster = None
+    dashboard = None
+    show = sys.stderr.isatty() if progress is None else progress
+    try:
+        if pending and not in_process:
+            client, cluster = _client(workers, scheduler)
+            n_workers = max(1, len(client.scheduler_info()["workers"]))
+            if _has_bokeh() or scheduler is not None:
+                dashboard = client.dashboard_link
+        else:
+            n_workers = 1
+        size = batch_size or default_batch_size(len(pending), n_workers)
+        batches = _batches(pending, size)
+        if show and dashboard:
+            print(f"dask dashboard: {dashboard}", file=sys.stderr)
+        bar = tqdm(total=len(unique), initial=len(done), unit="case", disable=not show,
+                   file=sys.stderr, smoothing=0.05, dynamic_ncols=True)
+        fmu_arg = None if fmu_dir is None else str(Path(fmu_dir).resolve())
+
+        def finished(rows):
+            if out is not None:
+                write_part(out, rows, meta)
+            for row in rows:
+                done[row["case_id"]] = row
+            bar.update(len(rows))
+            if on_batch is not None:
+                on_batch(len(done))
+
+        try:
+            if in_process:
+                try:
+                    for batch in batches:
+                        finished(run_batch(task, batch, fmu_arg))
+                finally:
+                    clear_fmu_cache()
+            elif batches:
+                from distributed import as_completed
+                futures = [client.submit(run_batch, task, batch, fmu_arg, pure=False,
+                                         key=f"mastsway-batch-{batch[0][0]}-{len(batch)}-"
+                                             f"{time.time_ns():x}")
+                           for batch in batches]
+                try:
+                    for future in as_completed(futures):
+                        finished(future.result())
+                except BaseException:
+                    client.cancel(futures)
+                    raise
+        finally:
+            bar.close()
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    rows = [done[cid] for cid in ids]
+    if out is not None:
+        import pyarrow.parquet as pq
+        tmp = out / (RESULTS_FILE + ".tmp")
+        pq.write_table(_table(rows, meta), tmp)
+        os.replace(tmp, out / RESULTS_FILE)
+    return SweepResult(rows=rows, ran=len(pending), reused=len(unique) - len(pending),
+                       wall_time=time.perf_counter() - began, workers=n_workers,
+                       dashboard=dashboard, errors=[r for r in rows if r["error"]])
+
+
+def run_study(path: str | Path, out: str | Path, *, workers: int | None = None,
+              scheduler: str | None = None, build_dir: str | Path | None = None,
+              batch_size: int | None = None, progress: bool | None = None):
+    """Check the study file at ``path``, then run it into ``out`` (resuming).
+
+    Returns (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
+    ``out`` gets ``study.toml`` (the file as run) besides the rows.
+    """
+    from ..variants import DEFAULT_BUILD_DIR
+    from .study import load_study
+
+    study = load_study(path)  # every key checked before any work
+    build_dir = Path(DEFAULT_BUILD_DIR if build_dir is None else build_dir)
+    if not build_dir.is_dir() or not any(build_dir.glob("*.fmu")):
+        raise CosimError(f"--build {build_dir}: no FMUs there (run `make build`)")
+    if workers is not None and workers < 1:
+        raise CosimError(f"--workers {workers}: must be at least 1")
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "study.toml").write_text(study.source)
+    except OSError as error:
+        raise CosimError(f"--out {out}: {error.strerror}") from None
+    result = run_cases(study.cases, study.task(build_dir), study.settings, out,
+                       workers=workers, scheduler=scheduler, batch_size=batch_size,
+                       progress=progress, fmu_dir=build_dir,
+                       meta={"study": study.name, "study_file": str(Path(path).name)})
+    return study, result
