@@ -251,7 +251,8 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
               out: str | Path | None = None, *, workers: int | None = None,
               scheduler: str | None = None, batch_size: int | None = None,
               progress: bool | None = None, fmu_dir: str | Path | None = None,
-              meta: dict | None = None, on_batch: Callable | None = None) -> SweepResult:
+              meta: dict | None = None, on_batch: Callable | None = None,
+              client=None) -> SweepResult:
     """Run ``task`` on every case (module docstring); rows in case order.
 
     Parameters
@@ -274,6 +275,8 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
         Stored in ``out/meta.json`` and every part's schema metadata.
     on_batch : callable, optional
         Called with the number of cases done after each batch (for tests).
+    client : distributed.Client, optional
+        Run on this client's cluster (left open) instead of ``workers``/``scheduler``.
 
     Raises
     ------
@@ -314,15 +317,17 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
             if row["case_id"] in unique:
                 done.setdefault(row["case_id"], row)
     pending = [(cid, case) for cid, case in unique.items() if cid not in done]
-    in_process = scheduler is None and workers == 1
-    client = cluster = None
+    in_process = client is None and scheduler is None and workers == 1
+    own_client = client is None
+    cluster = None
     dashboard = None
     show = sys.stderr.isatty() if progress is None else progress
     try:
         if pending and not in_process:
-            client, cluster = _client(workers, scheduler)
+            if own_client:
+                client, cluster = _client(workers, scheduler)
             n_workers = max(1, len(client.scheduler_info()["workers"]))
-            if _has_bokeh() or scheduler is not None:
+            if _has_bokeh() or not own_client or scheduler is not None:
                 dashboard = client.dashboard_link
         else:
             n_workers = 1
@@ -365,7 +370,7 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
         finally:
             bar.close()
     finally:
-        if client is not None:
+        if client is not None and own_client:
             client.close()
         if cluster is not None:
             cluster.close()

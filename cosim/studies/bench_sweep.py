@@ -1,0 +1,194 @@
+"""Benchmark of a case and of the study machinery; prints its figures.
+
+    python -m cosim.studies.bench_sweep [--repeats 5] [--cases 48] [--skip-engines]
+
+Measured in one run:
+
+1. CPU per communication step (``time.process_time``, median of
+   ``--repeats``), the dashpot variant, 30 s at 1 ms, seed parameters:
+   our master as ``cosim run`` uses it (Gauss-Seidel with input ramps,
+   every output recorded; load and initialization included); a bare fmpy loop
+   over the same three FMUs (FMU2Slave getReal / setReal / doStep on the five
+   connected signals only, set up beforehand, the loop alone timed); ecos on
+   the same SSP archive (``build/dashpot.ssp``, one signal read per step,
+   load included), with the ratios. (The targets, master <= 1.2 x the bare
+   loop and < ecos, belong to the "faster cases" work; this only measures.)
+2. A study of ``--cases`` random operating points of ``dashpot_scheduled``
+   (13 s at 1 ms, the benchmark's case): wall time of a bare loop of
+   ``run_study_case`` in this process; of the sweep machinery in this process
+   (``workers=1``); on a dask LocalCluster of 1 and of 2 worker processes
+   (cluster start-up included). From these: the speed-up of 2 workers over 1,
+   the per-case overhead of the machinery against the bare loop, and the
+   cases per second.
+
+The machine's load average is printed with the figures: on a shared machine
+the speed-up of 2 workers on 2 cores is bounded by the cores left free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ..variants import DEFAULT_BUILD_DIR, load_variant
+
+STEP, STOP = 1e-3, 30.0
+
+
+def master_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+    """(CPU, wall) s per step of our master as ``cosim run`` uses it (dashpot, seed set)."""
+    from ..master import cosimulate
+    system = load_variant("dashpot").system(build_dir)
+    start, wall = time.process_time(), time.perf_counter()
+    cosimulate(system, step, stop, input_extrapolation=True)
+    n = round(stop / step)
+    return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
+
+
+def bare_fmpy_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+    """(CPU, wall) s per step of a bare fmpy Gauss-Seidel loop over the dashpot variant's FMUs."""
+    from ..fmu import FmuComponent
+    variant = load_variant("dashpot")
+    system = variant.system(build_dir)
+    comps = {s.name: FmuComponent.load(s.fmu, s.name) for s in system.components}
+    try:
+        for s in system.components:
+            comps[s.name].initialize(0.0, stop, s.parameters)
+        # per target, in order: (source slave, source refs, target refs)
+        wiring = {name: [] for name in comps}
+        for c in system.connections:
+            (src, out), (dst, inp) = c.split()
+            wiring[dst].append((src, comps[src].variable(out).valueReference,
+                                comps[dst].variable(inp).valueReference))
+        plan = []
+        for name in comps:
+            by_source = {}
+            for src, o, i in wiring[name]:
+                by_source.setdefault(src, ([], []))
+                by_source[src][0].append(o)
+                by_source[src][1].append(i)
+            plan.append((comps[name].slave, [(comps[s].slave, o, i)
+                                             for s, (o, i) in by_source.items()]))
+        n = round(stop / step)
+        start, wall = time.process_time(), time.perf_counter()
+        for k in range(n):
+            t = k * step
+            for slave, inputs in plan:
+                for source, outs, ins in inputs:
+                    slave.setReal(ins, source.getReal(outs))
+                slave.doStep(t, step)
+        return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
+    finally:
+        for c in comps.values():
+            c.close()
+
+
+def ecos_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+    """(CPU, wall) s per step of ecos on ``dashpot.ssp`` (seed set), one signal read per step."""
+    from ..engines import run_ecos
+    from ..ssp import DEFAULT_SET
+    start, wall = time.process_time(), time.perf_counter()
+    run_ecos(Path(build_dir) / "dashpot.ssp", DEFAULT_SET, step, stop, ["plant.deflection"])
+    n = round(stop / step)
+    return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
+
+
+def _median(function, repeats: int, *args) -> tuple[float, float]:
+    """Median (CPU, wall) per step over ``repeats`` runs."""
+    runs = [function(*args) for _ in range(repeats)]
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+
+
+def study_text(cases: int) -> str:
+    return f"""name = "bench_sweep"
+variants = ["dashpot_scheduled"]
+step_size = 1e-3
+stop_time = 13.0
+seed = 48
+[points]
+kind = "random"
+count = {cases}
+"""
+
+
+def machinery(build_dir: Path, cases: int) -> dict[str, float]:
+    """Wall times (s) of the study: bare loop, in-process, LocalCluster(1), LocalCluster(2)."""
+    from .study import parse_study, run_study_case
+    from .sweep import run_cases
+
+    study = parse_study(study_text(cases))
+    task = study.task(build_dir)
+    out = {}
+    start = time.perf_counter()
+    for case in study.cases:
+        run_study_case(case, study.step_size, study.stop_time, build_dir, study.metrics)
+    out["bare"] = time.perf_counter() - start
+    for label, workers in (("in_process", 1), ("dask_1", None), ("dask_2", 2)):
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            if workers is None:  # a LocalCluster of one worker process
+                from distributed import Client, LocalCluster
+                with LocalCluster(n_workers=1, threads_per_worker=1,
+                                  dashboard_address=None) as cluster, Client(cluster) as c:
+                    run_cases(study.cases, task, study.settings, Path(tmp), client=c,
+                              fmu_dir=build_dir, progress=False)
+            else:
+                run_cases(study.cases, task, study.settings, Path(tmp), workers=workers,
+                          fmu_dir=build_dir, progress=False)
+            out[label] = time.perf_counter() - start
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_sweep",
+                                     description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5, help="runs per engine (median)")
+    parser.add_argument("--cases", type=int, default=48, help="cases of the study")
+    parser.add_argument("--skip-engines", action="store_true", help="only the study part")
+    parser.add_argument("--skip-study", action="store_true", help="only the engine part")
+    parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
+    args = parser.parse_args(argv)
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    if not args.skip_engines:
+        (master, master_wall) = _median(master_cpu_per_step, args.repeats, args.build)
+        (bare, bare_wall) = _median(bare_fmpy_cpu_per_step, args.repeats, args.build)
+        try:
+            ecos, ecos_wall = _median(ecos_cpu_per_step, args.repeats, args.build)
+            ecos_note = ""
+        except (ImportError, OSError) as error:  # ecospy without Debian's libtbb12
+            ecos, ecos_wall, ecos_note = None, None, f"ecos not run: {error} (apt-get install libtbb12)"
+        print(f"CPU per step, dashpot variant, {STOP:g} s at {STEP:g} s, median of "
+              f"{args.repeats}:")
+        print(f"  {'':<24} {'CPU':>9} {'(wall)':>9}")
+        print(f"  {'our master (cosim run)':<24} {1e6 * master:6.1f} us {1e6 * master_wall:6.1f} us")
+        print(f"  {'bare fmpy loop':<24} {1e6 * bare:6.1f} us {1e6 * bare_wall:6.1f} us"
+              f"   master / bare = {master / bare:.2f} (target <= 1.2)")
+        if ecos is not None:
+            print(f"  {'ecos (dashpot.ssp)':<24} {1e6 * ecos:6.1f} us {1e6 * ecos_wall:6.1f} us"
+                  f"   master / ecos = {master / ecos:.2f} (target < 1)")
+        else:
+            print("  " + ecos_note)
+    if not args.skip_study:
+        t = machinery(args.build, args.cases)
+        n = args.cases
+        print(f"study of {n} cases (dashpot_scheduled, random points, 13 s at 1 ms), wall s:")
+        print(f"  bare run_study_case loop {t['bare']:7.1f}  ({t['bare'] / n:.2f} s/case)")
+        print(f"  sweep, in-process        {t['in_process']:7.1f}  per-case overhead "
+              f"{100 * (t['in_process'] / t['bare'] - 1):+.1f}% (target <= 5%)")
+        print(f"  sweep, LocalCluster(1)   {t['dask_1']:7.1f}  per-case overhead "
+              f"{100 * (t['dask_1'] / t['bare'] - 1):+.1f}% (cluster start-up included)")
+        print(f"  sweep, LocalCluster(2)   {t['dask_2']:7.1f}  {n / t['dask_2']:.2f} cases/s")
+        print(f"  speed-up 2 workers over 1: {t['dask_1'] / t['dask_2']:.2f} (LocalCluster), "
+              f"{t['bare'] / t['dask_2']:.2f} (over the bare loop); target >= 1.8")
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
