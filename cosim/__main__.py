@@ -167,6 +167,8 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                        help="an existing dask scheduler instead of a local cluster")
     sweep.add_argument("--batch-size", type=int, default=None, help="cases per dask task")
+    sweep.add_argument("--limit", type=int, default=None, metavar="N",
+                       help="only the study's first N cases (a later run without it goes on)")
     sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
                            "Table A2 row, optional grid")
@@ -394,22 +396,33 @@ def _sweep(args) -> None:
     from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
     from .studies.sweep import run_study
 
+    import signal
+
     if args.batch_size is not None and args.batch_size < 1:
         raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
-    study, result = run_study(args.study, args.out, workers=args.workers,
-                              scheduler=args.scheduler, build_dir=args.build,
-                              batch_size=args.batch_size)
-    print(f"study {study.name}: {len(result.rows)} cases ({result.ran} run now on "
+
+    def stop(_signum, _frame):  # a batch system's SIGTERM: stop as on Ctrl-C, rows kept
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        study, result = run_study(args.study, args.out, workers=args.workers,
+                                  scheduler=args.scheduler, build_dir=args.build,
+                                  batch_size=args.batch_size, limit=args.limit)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    sample = "" if args.limit is None or args.limit >= len(study.cases) else \
+        f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
+    print(f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
           f"{result.workers} worker(s), {result.reused} already in {args.out}), "
           f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s")
     print(summary_table(result.rows, study.swept))
     print(worst_cases(result.rows, study.swept))
     title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
-    paths = [args.out / "results.parquet"]
-    if len(result.errors) < len(result.rows):
-        paths.append(plot_axes(result.rows, study.swept, args.out / "axes.png", title))
-        paths.append(plot_point_map(result.rows, args.out / "points.png", title))
-    print("wrote " + ", ".join(str(p) for p in paths))
+    paths = [args.out / "results.parquet",
+             plot_axes(result.rows, study.swept, args.out / "axes.png", title),
+             plot_point_map(result.rows, args.out / "points.png", title)]
+    print("wrote " + ", ".join(str(p) for p in paths if p is not None))
 
 
 def _schedule(args) -> None:

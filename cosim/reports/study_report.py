@@ -23,6 +23,11 @@ def _ok(rows):
     return [r for r in rows if not r.get("error")]
 
 
+def _has(row, key) -> bool:
+    value = row.get(key)
+    return value is not None and not math.isnan(value)
+
+
 def describe(row: dict, swept: tuple[str, ...] = ()) -> str:
     """Where a case is: the point (h in, load lb, or its Table A2 name) and its swept values."""
     from mastsway.units import kg_to_lb, m_to_in
@@ -78,7 +83,7 @@ def worst_cases(rows: list[dict], swept: tuple[str, ...] = (), count: int = 5) -
     ok = _ok(rows)
     lines = []
     for key, label, unit in ((RESIDUAL, "residual", "% of a/w^2"), (SETTLING, "settling", "s")):
-        ranked = sorted((r for r in ok if r.get(key) is not None and not math.isnan(r[key])),
+        ranked = sorted((r for r in ok if _has(r, key)),
                         key=lambda r: r[key], reverse=True)[:count]
         lines.append(f"worst {label} ({unit}):")
         lines += [f"  {_fmt(r[key]):>7}  {r['variant']} ({r['plant']}) at {describe(r, swept)}"
@@ -114,16 +119,20 @@ def _axis(key: str):
     return key, 1.0
 
 
-def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path, title: str) -> Path:
+def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path,
+              title: str) -> Path | None:
     """Residual (log) and settling of every case against every axis that varies.
 
     One column per axis, every variant in its own colour; the worst case of
     each metric ringed in red; cases that did not settle drawn as crosses at
-    the top of the settling panel.
+    the top of the settling panel. None (no figure) unless both metrics are
+    there (kept, and runs long enough for them).
     """
     from ..plotting import new_figure, save
 
-    ok = _ok(rows)
+    ok = [r for r in _ok(rows) if _has(r, RESIDUAL) and _has(r, SETTLING)]
+    if not ok:
+        return None
     axes_keys = axes_of(ok, swept) or ["fork_height"]
     n = len(axes_keys)
     fig, axes = new_figure(2, n, size=(3.4 * n + 0.6, 5.6), squeeze=False, sharey="row")
@@ -169,14 +178,19 @@ def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path, title: str) 
     return save(fig, path)
 
 
-def plot_point_map(rows: list[dict], path: Path, title: str) -> Path:
-    """Residual of every case over fork height x load, one panel per variant and plant."""
+def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
+    """Residual of every case over fork height x load, one panel per variant and plant.
+
+    None (no figure) if no case has a residual.
+    """
     import matplotlib.colors as mcolors
 
     from ..plotting import new_figure, save
     from mastsway.units import kg_to_lb, m_to_in
 
-    ok = _ok(rows)
+    ok = [r for r in _ok(rows) if _has(r, RESIDUAL)]
+    if not ok:
+        return None
     groups = _groups(ok)
     cols = min(3, len(groups))
     nrows = math.ceil(len(groups) / cols)

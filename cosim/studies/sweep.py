@@ -108,6 +108,10 @@ def clear_fmu_cache() -> None:
     for path, (_, _, folder) in list(_CACHE.items()):
         use_extracted(path, None)
         shutil.rmtree(folder, ignore_errors=True)
+        try:
+            folder.parent.rmdir()  # the process's cache folder, once empty
+        except OSError:
+            pass
     _CACHE.clear()
 
 
@@ -333,8 +337,10 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
             n_workers = 1
         size = batch_size or default_batch_size(len(pending), n_workers)
         batches = _batches(pending, size)
-        if show and dashboard:
-            print(f"dask dashboard: {dashboard}", file=sys.stderr)
+        if show and not in_process and pending:
+            print(f"dask: {n_workers} worker(s), {len(batches)} batches of up to {size} cases; "
+                  f"dashboard: {dashboard or 'none (pip install bokeh for one)'}",
+                  file=sys.stderr)
         bar = tqdm(total=len(unique), initial=len(done), unit="case", disable=not show,
                    file=sys.stderr, smoothing=0.05, dynamic_ncols=True)
         fmu_arg = None if fmu_dir is None else str(Path(fmu_dir).resolve())
@@ -387,10 +393,13 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
 
 def run_study(path: str | Path, out: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, build_dir: str | Path | None = None,
-              batch_size: int | None = None, progress: bool | None = None):
+              batch_size: int | None = None, progress: bool | None = None,
+              limit: int | None = None):
     """Check the study file at ``path``, then run it into ``out`` (resuming).
 
-    Returns (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
+    ``limit`` runs only the study's first cases (a sample of a large study
+    on a busy machine): their ids are the full study's, so a later run
+    without it goes on from there. Returns (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
     ``out`` gets ``study.toml`` (the file as run) besides the rows.
     """
     from ..variants import DEFAULT_BUILD_DIR
@@ -402,13 +411,15 @@ def run_study(path: str | Path, out: str | Path, *, workers: int | None = None,
         raise CosimError(f"--build {build_dir}: no FMUs there (run `make build`)")
     if workers is not None and workers < 1:
         raise CosimError(f"--workers {workers}: must be at least 1")
+    if limit is not None and limit < 1:
+        raise CosimError(f"--limit {limit}: must be at least 1")
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "study.toml").write_text(study.source)
     except OSError as error:
         raise CosimError(f"--out {out}: {error.strerror}") from None
-    result = run_cases(study.cases, study.task(build_dir), study.settings, out,
+    result = run_cases(study.cases[:limit], study.task(build_dir), study.settings, out,
                        workers=workers, scheduler=scheduler, batch_size=batch_size,
                        progress=progress, fmu_dir=build_dir,
                        meta={"study": study.name, "study_file": str(Path(path).name)})
