@@ -194,7 +194,7 @@ def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
     groups = _groups(ok)
     cols = min(3, len(groups))
     nrows = math.ceil(len(groups) / cols)
-    fig, axes = new_figure(nrows, cols, size=(3.8 * cols + 1.0, 3.3 * nrows + 0.5),
+    fig, axes = new_figure(nrows, cols, size=(max(4.4 * cols + 1.2, 7.5), 3.6 * nrows + 0.6),
                            squeeze=False, sharex=True, sharey=True)
     values = [max(r[RESIDUAL], 1e-5) for r in ok]
     norm = mcolors.LogNorm(vmin=min(values), vmax=max(max(values), 1.0001 * min(values)))
@@ -211,7 +211,8 @@ def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
         ax.annotate(f"worst {v[w]:.3g}%", (x[w], y[w]),
                     xytext=(-8 if x[w] > 1500 else 8, -12 if y[w] > 270 else 8),
                     textcoords="offset points", fontsize=7, color="red",
-                    ha="right" if x[w] > 1500 else "left")
+                    ha="right" if x[w] > 1500 else "left",
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8})
         ax.set_title(variant if plant == "LumpedPlant" else f"{variant} ({plant})", fontsize=9)
         ax.set_xlim(-150, 3150)
         ax.set_ylim(172, 368)
