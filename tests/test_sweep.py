@@ -304,9 +304,11 @@ def test_cli_runs_a_study_and_writes_rows_and_figures(build_dir, tmp_path, capsy
     path.write_text(STUDY_24.replace("[180, 270, 360]", "[270]").replace("[0, 3000]", "[1500]"))
     args = ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1",
             "--build", str(build_dir)]
-    assert main(args) == 0
+    assert main(args + ["--limit", "1"]) == 0  # a sample first: the study's first case
+    assert "(the first 1 of 4: --limit): 1 cases (1 run now" in capsys.readouterr().out
+    assert main(args) == 0  # the rest
     out = capsys.readouterr().out
-    assert "4 cases (4 run now" in out and "worst residual" in out
+    assert "4 cases (3 run now on 1 worker(s), 1 already in" in out and "worst residual" in out
     for name in ("results.parquet", "meta.json", "study.toml", "axes.png", "points.png"):
         assert (tmp_path / "out" / name).is_file(), name
     assert main(args) == 0  # a rerun resumes: nothing left to run
