@@ -43,6 +43,24 @@ def _route(environment, _instance, status, category, message):
 
 _ROUTER = fmi2CallbackLoggerTYPE(_route)
 
+#: FMU file -> (extracted folder, model description) to instantiate from instead
+#: of extracting anew; filled by :func:`use_extracted` (a study worker's cache).
+_EXTRACTED: dict[Path, tuple[Path, object]] = {}
+
+
+def use_extracted(path: str | Path, folder: str | Path | None) -> None:
+    """Instantiate the FMU ``path`` from the already extracted ``folder`` from now on.
+
+    fmpy's FMU2Slave can be instantiated any number of times from one folder;
+    :meth:`FmuComponent.close` leaves such a folder in place. ``folder`` None
+    forgets ``path``.
+    """
+    key = Path(path).resolve()
+    if folder is None:
+        _EXTRACTED.pop(key, None)
+    else:
+        _EXTRACTED[key] = (Path(folder), read_model_description(str(folder)))
+
 
 @dataclass
 class LogRecord:
@@ -78,6 +96,7 @@ class FmuComponent:
     _closed: bool = False
     _initialized: bool = False
     _failed: bool = False
+    _owns_unzip_dir: bool = True
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> "FmuComponent":
@@ -89,6 +108,17 @@ class FmuComponent:
         path = Path(path)
         if not path.is_file():
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
+        if path.resolve() in _EXTRACTED:  # see use_extracted
+            unzip_dir, model_description = _EXTRACTED[path.resolve()]
+            component = cls(name=name, path=path, model_description=model_description,
+                            slave=FMU2Slave(guid=model_description.guid,
+                                            unzipDirectory=str(unzip_dir),
+                                            modelIdentifier=model_description.coSimulation
+                                            .modelIdentifier, instanceName=name),
+                            unzip_dir=unzip_dir, _owns_unzip_dir=False,
+                            variables={v.name: v for v in model_description.modelVariables})
+            component._instantiate()
+            return component
         unzip_dir = run_folder(f"fmu-{name}")
         try:
             with SafeArchive(path, f"{name}: {path}", limit, kind="FMU") as archive:
@@ -184,7 +214,8 @@ class FmuComponent:
             self.slave.freeInstance()
         finally:
             _LOGS.pop(self._log_key, None)
-            remove_folder(self.unzip_dir)
+            if self._owns_unzip_dir:
+                remove_folder(self.unzip_dir)
 
     def __enter__(self):
         return self
