@@ -72,7 +72,7 @@ def plot_deflection(runs, path: str | Path, title: str = "Mast deflection",
     end = max(float(run.result.time[-1]) for run in runs)
     if reference is not None:
         band = 1e3 * reference.band
-        ax.fill_between([reference.release_time, end], -band, band, color="C2", alpha=0.15,
+        ax.fill_between([reference.release_time, end], -band, band, color="C2", alpha=0.3,
                         lw=0, label=f"settling band ±{band:.2g} mm (5% of a/w²)")
         ax.axvline(reference.evaluation_time, color="0.3", lw=0.8, ls="--",
                    label="residual measured (release + 2 s)")
