@@ -10,7 +10,7 @@ FMU_SOURCES := $(shell find fmu_src -name '*.py' -not -path '*/__pycache__/*')
 FMUS   := build/.fmus-built
 OUT    ?= results
 
-.PHONY: all venv build demo test clean distclean
+.PHONY: all venv build demo figures test clean distclean
 
 all: build
 
@@ -33,6 +33,10 @@ $(FMUS): $(STAMP) $(FMU_SOURCES) $(VARIANTS)
 demo: build
 	$(PY) -m cosim demo --out $(OUT)
 	$(PY) -m cosim analyze --out $(OUT)
+
+# README's figure: the demo's deflection plot, committed (cosim/reports/figures)
+figures: demo
+	cp $(OUT)/deflection.png cosim/reports/figures/deflection.png
 
 test: build
 	$(PY) -m pytest

@@ -1,6 +1,6 @@
-"""Markdown tables of the FMU interfaces, for README.md.
+"""Markdown tables of the FMU interfaces, for fmu_src/README.md.
 
-``python -m fmubuild.docs`` prints them; a test checks that README.md holds
+``python -m fmubuild.docs`` prints them; a test checks that fmu_src/README.md holds
 exactly these tables, so the documentation cannot drift from the FMUs.
 """
 
