@@ -63,9 +63,12 @@ def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides):
         order = math.log10(errors[1e-2] / errors[1e-3])
         print(f"{variant} {overrides}: errors {errors[1e-3]:.2e} / {errors[1e-2]:.2e}, "
               f"order {order:.2f}")
-        # second order, up to rounding; a shaper's impulses put on the grid (not all a
-        # linear split between two grid points) add an O(h^2) term that is not smooth
-        assert order > (1.5 if variant.startswith("shaper") else 1.6)
+        if variant.startswith("shaper"):
+            # no feedback: the only difference is the impulses put on the grid (not all
+            # a linear split between grid points), O((w h)^2) but not smooth in h
+            assert errors[1e-3] < 1e-5 and errors[1e-2] < 1e-4
+        else:
+            assert order > 1.6  # second order, up to rounding
     else:
         # No exchanged feedback: the ZOH of the piecewise-constant command is exact.
         assert max(errors.values()) < 1e-10
