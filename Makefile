@@ -6,7 +6,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(shell find fmu_src -name '*.py' -not -path '*/__pycache__/*')
+FMU_SOURCES := $(shell find fmu_src \( -name '*.py' -o -name '*.c' -o -name '*.h' \) -not -path '*/__pycache__/*')
 FMUS   := build/.fmus-built
 OUT    ?= results
 

@@ -7,7 +7,7 @@
   as initial values through its API);
 * ``ecos``: through ecospy (``EcosSimulation(ssp_path=...)``; it applies a
   parameter set only when named, so the set is always named). ecospy's
-  library needs Debian's ``libtbb12``.
+  library needs ``libtbb.so.12``, loaded from the tbb wheel (cosim/tbb_runtime.py).
 
 Both other engines run a fixed-step Jacobi algorithm: all components step
 from t_k with the inputs of t_k. Our master with ``algorithm="jacobi"`` and no
@@ -105,6 +105,8 @@ def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: flo
 def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
              signals: list[str]) -> np.ndarray:
     """ecos on the SSP, with the parameter set named."""
+    from cosim.tbb_runtime import load_tbb
+    load_tbb()  # before ecospy: its library needs libtbb.so.12
     from ecospy import EcosSimulation
 
     n = _steps(step_size, stop_time)

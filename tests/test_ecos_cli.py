@@ -2,7 +2,8 @@
 no Python in it until our FMUs' runtime starts one.
 
 The program ships in the ecospy wheel without its execute bit; the test
-copies it and sets the bit. It runs with an empty environment (only PATH):
+copies it and sets the bit. It runs with an empty environment (only PATH,
+and LD_LIBRARY_PATH to the tbb wheel's libtbb.so.12, cosim/tbb_runtime.py):
 no PYTHONPATH, PYTHONHOME or LD_PRELOAD. ecos's own CSV has six decimals
 (std::to_string), a resolution of 1e-6 m, so the deflection history is also
 read from the FMU's trace (MASTSWAY_FMU_TRACE, README), written with full
@@ -11,6 +12,7 @@ Reference: our master with ecos's algorithm (Jacobi, zero-order hold).
 """
 
 import csv
+import importlib.util
 import os
 import shutil
 import stat
@@ -20,20 +22,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import ecospy
 from cosim.engines import run_fmpy
 from cosim.ssp import write_all
+from cosim.tbb_runtime import tbb_environment
 from cosim.variants import variant_names
 
+
+def copy_ecos_program(folder: Path) -> Path:
+    """ecospy's ``ecos`` program, copied into ``folder`` with its execute bit."""
+    (package,) = importlib.util.find_spec("ecospy").submodule_search_locations
+    target = folder / "ecos"
+    shutil.copy(Path(package) / "binaries" / "ecos", target)
+    target.chmod(target.stat().st_mode | stat.S_IXUSR)
+    return target
 
 
 @pytest.fixture(scope="module")
 def ecos_program(tmp_path_factory):
-    source = Path(ecospy.__file__).parent / "binaries" / "ecos"
-    target = tmp_path_factory.mktemp("ecos") / "ecos"
-    shutil.copy(source, target)
-    target.chmod(target.stat().st_mode | stat.S_IXUSR)
-    return target
+    return copy_ecos_program(tmp_path_factory.mktemp("ecos"))
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +49,8 @@ def archives(build_dir):
 
 @pytest.mark.parametrize("variant", sorted(variant_names()))
 def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, variant):
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
-           "MASTSWAY_FMU_TRACE": str(tmp_path / "trace")}
+    env = tbb_environment({"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+                           "MASTSWAY_FMU_TRACE": str(tmp_path / "trace")})
     done = subprocess.run(
         [str(ecos_program), "simulate", "--path", str(archives[variant]), "--stopTime", "10",
          "--stepSize", "0.001", "--parameterSet", "h300in_load750lb", "-l", "warn"],

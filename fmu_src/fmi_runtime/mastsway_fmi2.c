@@ -11,20 +11,19 @@
  *    later crash of the host).
  *  - FMI 2.0's calling sequence is enforced: a call in the wrong state is
  *    refused with fmi2Error and a log message.
- *  - libpython is a dependency of this library and is promoted to the global
- *    symbol scope, so a host that is not a Python process can load the FMU
- *    and Python's extension modules (numpy, scipy) find the C API.
- *  - In such a host the interpreter is started with the Python environment
- *    the FMU was built with (resources/mastsway_python.txt, or the
- *    environment variable MASTSWAY_FMU_PYTHON), so numpy and scipy are found.
+ *  - No link-time dependency on any libpython: in a Python host the host's
+ *    interpreter is used; in any other host the runtime finds a CPython
+ *    3.10+ with numpy and scipy at instantiation (MASTSWAY_FMU_PYTHON, the
+ *    environment recorded in resources/mastsway_python.txt, python3 on
+ *    PATH), loads its libpython into the global symbol scope and resolves
+ *    the C API at run time (python_loader.c, python_api.h).
  *
  * The FMI types below are declared from the FMI 2.0 standard's definitions.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "python_api.h"
 
-#include <dlfcn.h>
 #include <math.h>
+#include <stdarg.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -102,7 +101,7 @@ static void log_text(Comp *c, fmi2Status status, const char *category, const cha
 }
 
 static void log_fmt(Comp *c, fmi2Status status, const char *fmt, ...) {
-    char buf[1024];
+    char buf[4096];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
@@ -135,12 +134,12 @@ static int allowed(Comp *c, const char *function, int states) {
 static int drain_log(Comp *c) {
     int errors = 0;
     PyObject *queue = PyObject_GetAttrString(c->inst, "log_queue");
-    if (queue == NULL || !PyList_Check(queue)) {
+    Py_ssize_t n = queue != NULL ? PyList_Size(queue) : -1; /* -1: not a list */
+    if (n < 0) {
         PyErr_Clear();
         Py_XDECREF(queue);
         return 0;
     }
-    Py_ssize_t n = PyList_Size(queue);
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *m = PyList_GetItem(queue, i); /* borrowed */
         PyObject *st = PyObject_GetAttrString(m, "status");
@@ -151,7 +150,8 @@ static int drain_log(Comp *c) {
             PyErr_Clear();
             status = fmi2Error;
         }
-        const char *category = (cat && PyUnicode_Check(cat)) ? PyUnicode_AsUTF8(cat) : "logAll";
+        const char *category = cat ? PyUnicode_AsUTF8(cat) : NULL; /* NULL: not a str */
+        if (category == NULL) PyErr_Clear();
         PyObject *msg_str = msg ? PyObject_Str(msg) : NULL;
         const char *text = msg_str ? PyUnicode_AsUTF8(msg_str) : NULL;
         if (text == NULL) {
@@ -183,8 +183,11 @@ static fmi2Status finish(Comp *c, PyObject *result, const char *function) {
         PyErr_NormalizeException(&type, &value, &tb);
         PyObject *text = value ? PyObject_Str(value) : NULL;
         const char *msg = text ? PyUnicode_AsUTF8(text) : NULL;
-        const char *tname = type ? ((PyTypeObject *)type)->tp_name : "exception";
-        log_fmt(c, fmi2Error, "%s: %s: %s", function, tname, msg ? msg : "(no message)");
+        PyObject *tname = type ? PyObject_GetAttrString(type, "__name__") : NULL;
+        const char *name = tname ? PyUnicode_AsUTF8(tname) : NULL;
+        log_fmt(c, fmi2Error, "%s: %s: %s", function, name ? name : "exception",
+                msg ? msg : "(no message)");
+        Py_XDECREF(tname);
         Py_XDECREF(text);
         PyErr_Clear();
     }
@@ -212,50 +215,19 @@ static char *read_first_line(const char *dir, const char *file) {
     return strdup(buf);
 }
 
-/* Start Python if the host is not a Python process. Returns 0 on success,
- * else writes a reason to err. */
-static int ensure_python(const char *resources, char *err, size_t n_err) {
+/* Make Python usable (once per process, python_loader.c). Returns 0 on
+ * success. `report` says which Python runs, or every candidate tried and why
+ * each was refused; `warn` is set when a candidate was refused before the
+ * one that runs. */
+static int ensure_python(const char *resources, char *report, size_t n_report, int *warn) {
     int rc = 0;
+    *warn = 0;
+    if (n_report) report[0] = '\0';
     pthread_mutex_lock(&python_lock);
-    if (python_ready) goto done;
-    /* libpython is loaded as this library's dependency, with local scope;
-     * extension modules (numpy...) need its symbols in the global scope. */
-    Dl_info info;
-    if (dladdr((void *)&Py_IsInitialized, &info) && info.dli_fname != NULL) {
-        dlopen(info.dli_fname, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD);
+    if (!python_ready) {
+        rc = mastsway_python_start(resources, report, n_report, warn);
+        if (rc == 0) python_ready = 1;
     }
-    if (!Py_IsInitialized()) {
-        char *exe = NULL;
-        const char *env = getenv("MASTSWAY_FMU_PYTHON");
-        exe = (env != NULL && env[0] != '\0') ? strdup(env)
-                                              : read_first_line(resources, "mastsway_python.txt");
-        if (exe != NULL && access(exe, X_OK) != 0) {
-            snprintf(err, n_err, "the Python environment '%s' of this FMU does not exist; set "
-                     "MASTSWAY_FMU_PYTHON to a python that has numpy and scipy", exe);
-            free(exe);
-            rc = -1;
-            goto done;
-        }
-        PyConfig config;
-        PyConfig_InitPythonConfig(&config);
-        config.install_signal_handlers = 0; /* the host owns the signals */
-        config.parse_argv = 0;
-        PyStatus status = PyStatus_Ok();
-        if (exe != NULL) status = PyConfig_SetBytesString(&config, &config.program_name, exe);
-        if (!PyStatus_Exception(status)) status = Py_InitializeFromConfig(&config);
-        PyConfig_Clear(&config);
-        if (PyStatus_Exception(status)) {
-            snprintf(err, n_err, "cannot start Python (%s) with program name '%s'",
-                     status.err_msg ? status.err_msg : "unknown error", exe ? exe : "(default)");
-            free(exe);
-            rc = -1;
-            goto done;
-        }
-        free(exe);
-        PyEval_SaveThread(); /* release the GIL; every call takes it with PyGILState */
-    }
-    python_ready = 1;
-done:
     pthread_mutex_unlock(&python_lock);
     return rc;
 }
@@ -263,8 +235,8 @@ done:
 /* Create the slave object: cls(instance_name=..., resources=..., visible=...). */
 static PyObject *new_instance(Comp *c) {
     PyObject *args = PyTuple_New(0);
-    PyObject *kwargs = Py_BuildValue("{s:s,s:s,s:O}", "instance_name", c->name, "resources",
-                                     c->resources, "visible", c->visible ? Py_True : Py_False);
+    PyObject *kwargs = Py_BuildValue("{s:s,s:s,s:N}", "instance_name", c->name, "resources",
+                                     c->resources, "visible", PyBool_FromLong(c->visible));
     PyObject *inst = (args && kwargs) ? PyObject_Call(c->cls, args, kwargs) : NULL;
     Py_XDECREF(args);
     Py_XDECREF(kwargs);
@@ -340,12 +312,19 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
         return NULL;
     }
     c->resources = uri_to_path(fmuResourceLocation);
-    char err[1200] = "";
-    if (c->resources == NULL || ensure_python(c->resources, err, sizeof err) != 0) {
-        log_fmt(c, fmi2Fatal, "fmi2Instantiate: %s", err[0] ? err : "out of memory");
+    char report[4000] = "";
+    int warn = 0;
+    if (c->resources == NULL) {
+        log_fmt(c, fmi2Error, "fmi2Instantiate: out of memory");
         free_comp(c);
         return NULL;
     }
+    if (ensure_python(c->resources, report, sizeof report, &warn) != 0) {
+        log_fmt(c, fmi2Error, "fmi2Instantiate: %s", report);
+        free_comp(c);
+        return NULL;
+    }
+    if (report[0]) log_fmt(c, warn ? fmi2Warning : fmi2OK, "fmi2Instantiate: %s", report);
     char *module_name = read_first_line(c->resources, "slavemodule.txt");
     char *class_name = read_first_line(c->resources, "slaveclass.txt");
     if (module_name == NULL || class_name == NULL) {
@@ -496,7 +475,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
     PyObject *list = PyList_New((Py_ssize_t)nvr);
     if (list == NULL) return NULL;
-    for (size_t i = 0; i < nvr; i++) PyList_SET_ITEM(list, i, PyLong_FromUnsignedLong(vr[i]));
+    for (size_t i = 0; i < nvr; i++) PyList_SetItem(list, (Py_ssize_t)i, PyLong_FromUnsignedLong(vr[i]));
     return list;
 }
 
@@ -518,8 +497,8 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
     Py_XDECREF(refs);
     fmi2Status st = finish(c, r, function);
     if (st == fmi2OK) {
-        PyObject *seq = PySequence_Fast(r, "getter must return a list");
-        if (seq == NULL || (size_t)PySequence_Fast_GET_SIZE(seq) != nvr) {
+        PyObject *seq = PySequence_List(r);
+        if (seq == NULL || (size_t)PyList_Size(seq) != nvr) {
             PyErr_Clear();
             log_fmt(c, fmi2Error, "%s: slave returned a wrong number of values", function);
             c->state = ST_ERROR;
@@ -528,13 +507,13 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
             if (type == T_STRING) free_strings(c);
             if (type == T_STRING) c->strings = calloc(nvr, sizeof(char *));
             for (size_t i = 0; i < nvr && st == fmi2OK; i++) {
-                PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
+                PyObject *item = PyList_GetItem(seq, (Py_ssize_t)i);
                 switch (type) {
                 case T_REAL: ((fmi2Real *)out)[i] = PyFloat_AsDouble(item); break;
                 case T_INTEGER: ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item); break;
                 case T_BOOLEAN: ((fmi2Boolean *)out)[i] = PyObject_IsTrue(item) == 1; break;
                 case T_STRING: {
-                    const char *s = PyUnicode_Check(item) ? PyUnicode_AsUTF8(item) : NULL;
+                    const char *s = PyUnicode_AsUTF8(item); /* NULL (TypeError): not a str */
                     c->strings[i] = strdup(s ? s : "");
                     c->n_strings = i + 1;
                     ((fmi2String *)out)[i] = c->strings[i];
@@ -580,7 +559,7 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
             break;
         }
         }
-        PyList_SET_ITEM(values, i, v);
+        PyList_SetItem(values, (Py_ssize_t)i, v);
     }
     PyObject *r = (refs && values)
                       ? PyObject_CallMethod(c->inst, setter_name[type], "OO", refs, values)
@@ -672,9 +651,8 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
 
 static PyObject *state_bytes(Comp *c, fmi2FMUstate state, const char *function) {
     PyObject *r = PyObject_CallMethod(c->cls, "_fmu_state_to_bytes", "O", (PyObject *)state);
-    if (r != NULL && !PyBytes_Check(r)) {
+    if (r != NULL && PyBytes_Size(r) < 0) { /* TypeError: not bytes */
         Py_DECREF(r);
-        PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes must return bytes");
         r = NULL;
     }
     if (finish(c, r, function) != fmi2OK) return NULL;
@@ -688,7 +666,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate st
     if (state == NULL || size == NULL) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = state_bytes(c, state, "fmi2SerializedFMUstateSize");
-    if (b != NULL) *size = (size_t)PyBytes_GET_SIZE(b);
+    if (b != NULL) *size = (size_t)PyBytes_Size(b);
     Py_XDECREF(b);
     PyGILState_Release(gil);
     return b != NULL ? fmi2OK : fmi2Error;
@@ -703,11 +681,11 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state,
     PyObject *b = state_bytes(c, state, "fmi2SerializeFMUstate");
     fmi2Status st = fmi2Error;
     if (b != NULL) {
-        if ((size_t)PyBytes_GET_SIZE(b) != size) {
+        if ((size_t)PyBytes_Size(b) != size) {
             log_fmt(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, state needs %zd",
-                    size, PyBytes_GET_SIZE(b));
+                    size, PyBytes_Size(b));
         } else {
-            memcpy(serializedState, PyBytes_AS_STRING(b), size);
+            memcpy(serializedState, PyBytes_AsString(b), size);
             st = fmi2OK;
         }
     }
@@ -837,8 +815,8 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2Valu
         PyObject *orders = PyList_New((Py_ssize_t)nvr);
         PyObject *values = PyList_New((Py_ssize_t)nvr);
         for (size_t i = 0; orders && values && i < nvr; i++) {
-            PyList_SET_ITEM(orders, i, PyLong_FromLong(order[i]));
-            PyList_SET_ITEM(values, i, PyFloat_FromDouble(value[i]));
+            PyList_SetItem(orders, (Py_ssize_t)i, PyLong_FromLong(order[i]));
+            PyList_SetItem(values, (Py_ssize_t)i, PyFloat_FromDouble(value[i]));
         }
         PyObject *r = (refs && orders && values)
                           ? PyObject_CallMethod(c->inst, "set_real_input_derivatives", "OOO",

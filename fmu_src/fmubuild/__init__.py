@@ -18,10 +18,12 @@ repository at run time, only a Python with numpy and scipy (README).
 
 from __future__ import annotations
 
+import importlib.util
+import os
+import shlex
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -34,7 +36,10 @@ SRC = Path(__file__).resolve().parent.parent
 #: Packages copied into every FMU's resources folder.
 BUNDLED_PACKAGES = (SRC / "mastsway", SRC / "mastsway_fmi")
 #: The FMI runtime (C) that replaces pythonfmu's binary, see fmu_src/fmi_runtime/README.md.
-RUNTIME_SOURCE = SRC / "fmi_runtime" / "mastsway_fmi2.c"
+RUNTIME_DIR = SRC / "fmi_runtime"
+RUNTIME_SOURCES = (RUNTIME_DIR / "mastsway_fmi2.c", RUNTIME_DIR / "python_loader.c")
+#: The oldest glibc the runtime runs with (manylinux2014's baseline).
+GLIBC_BASELINE = "2.17"
 
 
 @dataclass(frozen=True)
@@ -68,25 +73,37 @@ def build_all(out_dir: Path) -> list[Path]:
                 for source in FMU_SOURCES]
 
 
-def compile_runtime(target: Path) -> Path:
-    """Compile the FMI runtime against the running Python's shared libpython.
+def runtime_compiler() -> list[str]:
+    """The command that compiles the runtime for glibc :data:`GLIBC_BASELINE`.
 
-    The FMUs then run in this Python (in-process, e.g. fmpy) or, in any other
-    host, start this Python themselves (README, "Loading the FMUs elsewhere").
+    Zig's C compiler (the ``ziglang`` package) targets any glibc version;
+    ``MASTSWAY_FMU_CC`` names another compiler command instead (its binary
+    then needs the glibc of the machine that built it).
     """
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        raise RuntimeError(f"{sys.executable} has no shared libpython (built without "
-                           "--enable-shared); the FMU runtime needs one to link against")
-    include = sysconfig.get_config_var("INCLUDEPY")
-    libdir = sysconfig.get_config_var("LIBDIR")
-    library = f"python{sysconfig.get_config_var('LDVERSION')}"
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        raise RuntimeError("no C compiler (cc or gcc) found; install build-essential")
-    command = [compiler, "-O2", "-std=c11", "-D_GNU_SOURCE", "-Wall", "-Werror", "-shared", "-fPIC",
-               "-fvisibility=hidden", f"-I{include}", str(RUNTIME_SOURCE), "-o", str(target),
-               f"-L{libdir}", f"-l{library}", f"-Wl,-rpath,{libdir}", "-ldl", "-lpthread", "-lm"]
-    done = subprocess.run(command, capture_output=True, text=True)
+    override = os.environ.get("MASTSWAY_FMU_CC")
+    if override:
+        return shlex.split(override)
+    if importlib.util.find_spec("ziglang") is None:
+        raise RuntimeError("the ziglang package is missing (pip install ziglang): it compiles "
+                           f"the FMU runtime for glibc {GLIBC_BASELINE}; or set MASTSWAY_FMU_CC "
+                           "to a C compiler command")
+    return [sys.executable, "-m", "ziglang", "cc", "-target", f"x86_64-linux-gnu.{GLIBC_BASELINE}"]
+
+
+def compile_runtime(target: Path) -> Path:
+    """Compile the FMI runtime into the shared library ``target``.
+
+    The library links no libpython: it finds and loads a Python when an FMU
+    is instantiated (fmu_src/fmi_runtime/README.md). No Python headers are
+    needed: the C API it uses is declared in ``python_api.h``.
+    """
+    command = [*runtime_compiler(), "-O2", "-std=c11", "-D_GNU_SOURCE", "-Wall", "-Wextra",
+               "-Werror", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{RUNTIME_DIR}",
+               *map(str, RUNTIME_SOURCES), "-o", str(target), "-ldl", "-lpthread"]
+    try:
+        done = subprocess.run(command, capture_output=True, text=True)
+    except OSError as exc:
+        raise RuntimeError(f"cannot run the C compiler {command[0]!r}: {exc}") from None
     if done.returncode != 0:
         raise RuntimeError(f"compiling the FMI runtime failed:\n{' '.join(command)}\n"
                            f"{done.stderr}")
@@ -129,7 +146,8 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
                 zout.writestr(item, zin.read(item.filename))
             zout.write(runtime, f"binaries/linux64/{identifier}.so")
             zout.writestr("resources/slaveclass.txt", identifier + "\n")
-            # The Python environment that the runtime starts in a non-Python host.
+            # The build's Python environment: the runtime's second choice in a
+            # non-Python host, after MASTSWAY_FMU_PYTHON (fmi_runtime/README.md).
             zout.writestr("resources/mastsway_python.txt", sys.executable + "\n")
             zout.writestr("modelDescription.xml", xml)
     shutil.move(tmp_target, target)
