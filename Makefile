@@ -17,6 +17,8 @@ all: build
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@# tests/test_relocation.py renames .venv while it runs; if it was killed, rename it back.
+	@if [ ! -e $(VENV) ] && [ -d $(VENV).hidden-by-test ]; then mv $(VENV).hidden-by-test $(VENV); fi
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	@touch $(STAMP)

@@ -1,11 +1,13 @@
 /* A minimal FMI 2.0 co-simulation host in C, for tests: no Python in the
  * process until the FMU starts it. Usage:
- *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR
- * Prints "output <value>" after N_STEPS steps, and every log message. */
+ *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR [every]
+ * Prints "output <value>" after N_STEPS steps, and every log message; with
+ * "every", also "step <k> <value>" after each step k = 1..N_STEPS. */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 typedef void *Comp;
 typedef struct {
@@ -33,7 +35,8 @@ static void logger(void *env, const char *name, int status, const char *category
     }
 
 int main(int argc, char **argv) {
-    if (argc != 8) return 2;
+    if (argc != 8 && !(argc == 9 && strcmp(argv[8], "every") == 0)) return 2;
+    int every = argc == 9;
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (lib == NULL) {
         printf("dlopen failed: %s\n", dlerror());
@@ -69,7 +72,13 @@ int main(int argc, char **argv) {
     if (status == 0) status = enter(c);
     if (status == 0) status = leave(c);
     if (status == 0) status = set_real(c, &in_vr, 1, &in_value);
-    for (int k = 0; status == 0 && k < n; k++) status = step(c, k * h, h, 1);
+    for (int k = 0; status == 0 && k < n; k++) {
+        status = step(c, k * h, h, 1);
+        if (status == 0 && every) {
+            status = get_real(c, &out_vr, 1, &out_value);
+            printf("step %d %.17g\n", k + 1, out_value);
+        }
+    }
     if (status == 0) status = get_real(c, &out_vr, 1, &out_value);
     if (status == 0) status = terminate(c);
     free_instance(c);
