@@ -12,8 +12,9 @@ then find another Python (fmu_src/fmi_runtime/README.md):
   numpy, scipy and fmpy (tests/host_pythons.py): all five FMUs, the host's
   own interpreter;
 * the C host (tests/hosts/fmi2_c_host.c) and the ``ecos`` program, with
-  ``MASTSWAY_FMU_PYTHON`` naming the 3.12 environment, and with it unset and
-  the 3.13 environment's ``python3`` first on ``PATH``;
+  ``MASTSWAY_FMU_PYTHON`` naming the 3.12 environment (the C host also the
+  3.10 one), and with it unset and the 3.13 environment's ``python3`` first
+  on ``PATH``;
 * with no usable Python, instantiation fails with one message that lists
   every candidate and why it was refused.
 
@@ -196,6 +197,9 @@ def runs(build_dir, fmu_paths, host_pythons, c_host, tmp_path_factory):  # noqa:
                 for name in fmu_paths}
         result["c_host_env"] = c_host_run(c_host, binary, plant / "resources", with_env,
                                           out_vr, in_vr)
+        result["c_host_env_3.10"] = c_host_run(
+            c_host, binary, plant / "resources",
+            {**base_env, "MASTSWAY_FMU_PYTHON": str(host_pythons["3.10"])}, out_vr, in_vr)
         result["c_host_path"] = c_host_run(c_host, binary, plant / "resources", on_path,
                                            out_vr, in_vr)
         result["c_host_nothing"] = c_host_run(c_host, binary, plant / "resources", nothing,
@@ -235,7 +239,7 @@ def test_the_plant_moves_in_the_reference(runs):
     assert np.max(np.abs(deflection)) > 1e-4
 
 
-@pytest.mark.parametrize("case", ["c_host_env", "c_host_path"])
+@pytest.mark.parametrize("case", ["c_host_env", "c_host_env_3.10", "c_host_path"])
 def test_c_host_finds_another_python(runs, case):
     expected = c_host_trace(runs["reference_c_host"])
     got = c_host_trace(runs[case])

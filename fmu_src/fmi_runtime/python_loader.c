@@ -267,6 +267,7 @@ static int start_interpreter(const Probe *p, char *why, size_t n_why) {
     const char *missing = resolve_api(lib);
     if (missing != NULL) {
         snprintf(why, n_why, "%s has no %s", p->libpython, missing);
+        dlclose(lib); /* not started: safe to unload */
         return -1;
     }
     if (mastsway_py.Py_IsInitialized()) return 0; /* that libpython runs already */
