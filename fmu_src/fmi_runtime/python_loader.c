@@ -87,9 +87,9 @@ static const char *resolve_api(void *handle) {
 
 /* ---- probing a candidate ------------------------------------------------ */
 static const char PROBE_SCRIPT[] =
-    "import os, sys, sysconfig\n"
+    "import os, platform, sys, sysconfig\n"
     "print('version=%d.%d.%d' % tuple(sys.version_info[:3]))\n"
-    "print('implementation=' + getattr(getattr(sys, 'implementation', None), 'name', '?'))\n"
+    "print('implementation=' + platform.python_implementation().lower())\n"
     "print('executable=' + sys.executable)\n"
     "v = sysconfig.get_config_var\n"
     "libdir = v('LIBDIR') or ''\n"
