@@ -19,6 +19,8 @@ import zipfile
 
 import pytest
 
+from fmubuild import FMU_SOURCES
+
 GLIBC_BASELINE = (2, 17)
 GLIBC_LIBRARIES = {"libc.so.6", "libdl.so.2", "libpthread.so.0", "libm.so.6"}
 
@@ -38,7 +40,7 @@ def binaries(fmu_paths, tmp_path_factory):
         target = folder / f"{name}.so"
         target.write_bytes(zipfile.ZipFile(fmu).read(f"binaries/linux64/{name}.so"))
         paths[name] = target
-    assert len(paths) == 5
+    assert len(paths) == len(FMU_SOURCES)
     return paths
 
 
