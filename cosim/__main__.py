@@ -2,12 +2,15 @@
 
 Examples
 --------
-``python -m cosim list [build/variants.ssp]``
-    The variants and what they hold; with an SSP archive, its variants,
-    components, connections and parameter sets.
+``python -m cosim list [build/variants.ssp | build]``
+    The variants and what they hold; with a folder, every archive's default
+    SSD and parameter set per variant; with an SSP archive, its variants,
+    components, connections and operating points, and what each engine
+    runs by default (which SSD, which parameter set) and how to select the others.
 ``python -m cosim run build/dashpot.ssp --parameters h300in_load750lb --step 1e-3 --stop 30``
     Run an SSP archive (``--system NAME`` picks a variant SSD of an archive
-    holding several); the parameter set defaults to the first binding.
+    holding several); ``--parameters`` picks the SSD of that operating point
+    (default: the variant's default SSD, seed_default).
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
     Co-simulate one variant; write ``results/<variant>.csv`` and ``.png``;
     print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
@@ -105,7 +108,7 @@ def _parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     listing = sub.add_parser("list", help="list the variants, or an SSP archive's content")
-    listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive")
+    listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive, or a folder of them")
     run = sub.add_parser("run", help="co-simulate one variant or SSP archive")
     run.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive to run instead of "
                      "--variant")
@@ -289,9 +292,15 @@ def _analyze(args) -> dict:
 
 
 def _list(args) -> None:
+    if args.ssp is not None and args.ssp.is_dir():
+        from .engines import archives_listing
+        print(archives_listing(args.ssp))
+        return
     if args.ssp is not None:
+        from .engines import engines_listing
         from .ssp import describe
         print(describe(args.ssp))
+        print(engines_listing(args.ssp))
         return
     for name in variant_names():
         v = load_variant(name)

@@ -45,7 +45,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.ssp import write_all
+from cosim.engines import ecos_path
+from cosim.ssp import find_ssd, write_all
 from cosim.tbb_runtime import tbb_library
 
 from host_pythons import find_interpreter, host_venv
@@ -148,6 +149,9 @@ def runs(build_dir, fmu_paths, host_pythons, c_host, tmp_path_factory):  # noqa:
         shutil.copy(fmu, away / fmu.name)
     archives = {p.stem: p for p in write_all(build_dir)}
     archive = shutil.copy(archives[ECOS_ARCHIVE], away / f"{ECOS_ARCHIVE}.ssp")
+    # ecos reads only SystemStructure.ssd: the point's SSD goes there in an
+    # unpacked copy of the copied archive (cosim/README_ssp.md).
+    archive = ecos_path(archive, find_ssd(archive, None, ECOS_SET), away / ECOS_ARCHIVE)
     plant = away / "LumpedPlant"
     zipfile.ZipFile(away / "LumpedPlant.fmu").extractall(plant)
     binary = plant / "binaries" / "linux64" / "LumpedPlant.so"
