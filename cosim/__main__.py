@@ -42,6 +42,9 @@ Examples
     error, drive lag and the continuous plant; per variant the worst and
     median of every metric against the sway target; ``benchmark.csv`` and
     two figures (cosim.studies.benchmark).
+``python -m cosim sweep STUDY.toml --out DIR [--workers N | --scheduler tcp://H:P]``
+    A study file (cosim/studies/README.md) on dask: one Parquet row per case
+    in DIR (a rerun resumes), a summary table, the worst cases and figures.
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
@@ -50,6 +53,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -154,9 +158,22 @@ def _parser() -> argparse.ArgumentParser:
     bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
     bench_all.add_argument("--stop", type=float, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    bench_all.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                           help="run on this dask cluster instead")
     bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
                            help="folder of the FMUs")
+    sweep = sub.add_parser("sweep", help="run a study file on dask (cosim/studies/README.md)")
+    sweep.add_argument("study", type=Path, help="study TOML file")
+    sweep.add_argument("--out", type=Path, required=True, help="study folder (rows, resume)")
+    sweep.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core; 1: in-process)")
+    sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="an existing dask scheduler instead of a local cluster")
+    sweep.add_argument("--batch-size", type=int, default=None, help="cases per dask task")
+    sweep.add_argument("--limit", type=int, default=None, metavar="N",
+                       help="only the study's first N cases (a later run without it goes on)")
+    sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
                            "Table A2 row, optional grid")
     sched.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
@@ -250,10 +267,15 @@ METRICS_NOTE = ("residual: free-vibration amplitude of the sway at release + 2 s
 
 
 def _write(run, out: Path, manoeuvre, reference=None) -> tuple[Path, Path]:
-    csv_path = run.result.to_csv(out / f"{run.name}.csv")
-    png_path = plot_deflection([run], out / f"{run.name}.png",
-                               title=f"Mast deflection, {run.name}", manoeuvre=manoeuvre,
-                               reference=reference)
+    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs)."""
+    from .outputs import atomic_paths, safe_name
+    name = safe_name(run.name)
+    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    with atomic_paths(csv_path, png_path) as (csv_part, png_part):
+        run.result.write_csv(csv_part)
+        shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
+        plot_deflection([shown], png_part, title=f"Mast deflection, {shown.name}",
+                        manoeuvre=manoeuvre, reference=reference)
     return csv_path, png_path
 
 
@@ -309,6 +331,8 @@ def _list(args) -> None:
 
 
 def _run(args) -> None:
+    from .outputs import check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     if args.ssp is not None:
         from .ssp import run_ssp
         if args.set or args.drive_mode is not None:
@@ -325,7 +349,8 @@ def _run(args) -> None:
                           algorithm=args.algorithm)
         manoeuvre = variant.manoeuvre(_overrides(args))
         reference = variant.reference(_overrides(args))
-    csv_path, png_path = _write(run, args.out, manoeuvre, reference)
+    with output_lock(args.out):
+        csv_path, png_path = _write(run, args.out, manoeuvre, reference)
     if args.json:
         print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
                           "stop_time": float(run.result.time[-1]),
@@ -365,14 +390,19 @@ def _benchmark(args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CosimError(f"--out {args.out}: {error.strerror}") from None
-    rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
+    rows = run_cases(todo, args.step, args.stop, args.build, args.workers, args.scheduler,
+                     progress=None)
     print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, "
           f"{len(todo)} runs")
     print(summary_table(rows))
     stats = summary(rows)
     meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
+    lumped = [v for v, per in stats.items()
+              if verdict(v, {k: f for k, f in per.items() if k != "continuous"},
+                         skip=("continuous",))[0]]
     print("variants that meet every target: " + (", ".join(meeting) or "none"))
-    for variant in meeting[:1] or list(stats)[:1]:
+    print("... every target but the continuous plant's: " + (", ".join(lumped) or "none"))
+    for variant in (meeting or lumped or list(stats))[:1]:
         print(worst_cases(rows, variant))
     if args.per_point:
         print(point_table(rows))
@@ -382,6 +412,39 @@ def _benchmark(args) -> None:
     if any(r["study"] == "frequency_error" for r in rows):
         paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
     print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _sweep(args) -> None:
+    from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
+    from .studies.sweep import run_study
+
+    import signal
+
+    if args.batch_size is not None and args.batch_size < 1:
+        raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
+
+    def stop(_signum, _frame):  # a batch system's SIGTERM: stop as on Ctrl-C, rows kept
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        study, result = run_study(args.study, args.out, workers=args.workers,
+                                  scheduler=args.scheduler, build_dir=args.build,
+                                  batch_size=args.batch_size, limit=args.limit)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    sample = "" if args.limit is None or args.limit >= len(study.cases) else \
+        f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
+    print(f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
+          f"{result.workers} worker(s), {result.reused} already in {args.out}), "
+          f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s")
+    print(summary_table(result.rows, study.swept))
+    print(worst_cases(result.rows, study.swept))
+    title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
+    paths = [args.out / "results.parquet",
+             plot_axes(result.rows, study.swept, args.out / "axes.png", title),
+             plot_point_map(result.rows, args.out / "points.png", title)]
+    print("wrote " + ", ".join(str(p) for p in paths if p is not None))
 
 
 def _schedule(args) -> None:
@@ -429,18 +492,23 @@ DEMO_PLOTTED = ("open_loop", "dashpot", "dashpot_scheduled", "shaper_zv", "shape
 
 def _demo(args) -> None:
     from .analysis import linear_variant
+    from .outputs import atomic_paths, check_out_dir, output_lock
+    check_out_dir(args.out)  # before simulating
     overrides = _overrides(args)
     names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
     runs = [run_variant(name, args.step, args.stop, args.build, overrides) for name in names]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
-    for run in runs:
-        run.result.to_csv(args.out / f"{run.name}.csv")
     base = load_variant("open_loop")
     manoeuvre = base.manoeuvre(overrides)
-    png = plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], args.out / "deflection.png",
-                          title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
-                                "deflection", manoeuvre=manoeuvre,
-                          reference=base.reference(overrides))
+    png = args.out / "deflection.png"
+    with output_lock(args.out), \
+            atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts:
+        for run, part in zip(runs, parts):
+            run.result.write_csv(part)
+        plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
+                        title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
+                              "deflection", manoeuvre=manoeuvre,
+                        reference=base.reference(overrides))
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
           f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
           f"{args.stop:g} s")
@@ -452,7 +520,7 @@ def _demo(args) -> None:
 #: Sub-command -> the function that carries it out (each prints its own report).
 COMMANDS = {"list": _list, "run": _run, "demo": _demo, "analyze": _analyze_command,
             "identify": _identify, "identify-benchmark": _identify_benchmark,
-            "benchmark": _benchmark, "schedule": _schedule, "continuous": _continuous,
+            "benchmark": _benchmark, "sweep": _sweep, "schedule": _schedule, "continuous": _continuous,
             "compare-plants": _compare_plants, "convergence": _convergence}
 
 
@@ -466,11 +534,23 @@ def main(argv: list[str] | None = None) -> int:
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
+    from .archive import Terminated, install_signal_handlers
+    install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
     try:
         COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        if args.command == "sweep":
+            print(f"interrupted: the cases done are in {args.out}; the same command resumes",
+                  file=sys.stderr)
+            return 130
+        print("error: interrupted; no output was replaced by a partial file", file=sys.stderr)
+        return 130
+    except Terminated as stop:
+        print("error: terminated; no output was replaced by a partial file", file=sys.stderr)
+        return stop.code
     return 0
 
 

@@ -48,10 +48,10 @@ applies the bindings in document order; each problem is a
 from __future__ import annotations
 
 import argparse
+import math
 import posixpath
 import shutil
 import sys
-import tempfile
 import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -64,7 +64,9 @@ from mastsway.interfaces import UNITS
 from mastsway.parameters import OperatingPoint, ParameterError
 from mastsway.schedule import table_a2_points
 
-from .fmu import CosimError
+from .archive import SafeArchive, remove_folder, run_folder
+from .checks import check_conversion, check_feedthrough_loops
+from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
 from .schedule_report import grid_points, parse_numbers
 from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
@@ -350,7 +352,8 @@ class SspSystem:
 
     ``name`` is the system's (the variant's); ``ssd`` the file it came from;
     ``parameter_sets`` the sets it binds, applied in that order;
-    ``variants`` the systems of the archive.
+    ``variants`` the systems of the archive; ``workdir`` the run folder the
+    FMUs it uses were extracted to (:mod:`cosim.archive`).
     """
 
     name: str
@@ -359,29 +362,33 @@ class SspSystem:
     step_size: float | None
     stop_time: float | None
     variants: list[str] = field(default_factory=list)
-    workdir: tempfile.TemporaryDirectory | None = None
+    workdir: Path | None = None
     ssd: str = DEFAULT_SSD
 
     def close(self) -> None:
-        if self.workdir is not None:
-            self.workdir.cleanup()
-            self.workdir = None
+        """Remove the extracted FMUs."""
+        remove_folder(self.workdir)
+        self.workdir = None
 
 
-def _parse(path: Path, what: str):
-    try:
-        return etree.parse(str(path)).getroot()
-    except (OSError, etree.XMLSyntaxError) as error:
-        raise CosimError(f"{what}: not readable XML ({error})") from None
-
-
-def _open_archive(ssp_path: Path) -> zipfile.ZipFile:
-    if not Path(ssp_path).is_file():
+def _open_archive(ssp_path: Path, limit: int | None = None) -> SafeArchive:
+    """The archive through :class:`cosim.archive.SafeArchive` (one-line errors)."""
+    ssp_path = Path(ssp_path)
+    if not ssp_path.is_file():
         raise CosimError(f"{ssp_path}: no such SSP file")
+    return SafeArchive(ssp_path, ssp_path.name, limit, kind="SSP archive")
+
+
+def _parse_bytes(data: bytes, what: str):
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
+                             load_dtd=False)
     try:
-        return zipfile.ZipFile(ssp_path)
-    except (zipfile.BadZipFile, OSError) as error:
-        raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
+        root = etree.fromstring(data, parser)
+    except (etree.XMLSyntaxError, ValueError) as error:
+        raise CosimError(f"{what}: not readable XML ({error})") from None
+    if root is None:
+        raise CosimError(f"{what}: not readable XML (empty document)")
+    return root
 
 
 def archive_index(ssp_path: str | Path) -> list[SsdEntry]:
@@ -392,51 +399,40 @@ def archive_index(ssp_path: str | Path) -> list[SsdEntry]:
     """
     ssp_path = Path(ssp_path)
     entries = []
-    with _open_archive(ssp_path) as z:
-        try:
-            members = z.namelist()
-            ssds = [n for n in members if n.endswith(".ssd") and "/" not in n]
-            ssds.sort(key=lambda n: n != DEFAULT_SSD)
-            for member in ssds:
-                what = f"{ssp_path.name}/{member}"
-                root = _parse_bytes(z.read(member), what)
-                system = root.find("ssd:System", NS)
-                if system is None:
-                    raise CosimError(f"{what}: no ssd:System")
-                sets: list[str] = []
-                for binding in system.iterfind("ssd:Elements/ssd:Component/ssd:ParameterBindings/"
-                                               "ssd:ParameterBinding", NS):
-                    name = _binding_set_name(z, members, binding, what)
-                    if name is not None and name not in sets:
-                        sets.append(name)
-                stem = member[:-4]
-                default = stem in (system.get("name"), "SystemStructure")
-                entries.append(SsdEntry(member, root.get("name", stem), system.get("name", stem),
-                                        tuple(sets), default))
-        except (zipfile.BadZipFile, OSError) as error:
-            raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
+    with _open_archive(ssp_path) as archive:
+        ssds = [n for n in archive.names() if n.endswith(".ssd") and "/" not in n]
+        ssds.sort(key=lambda n: n != DEFAULT_SSD)
+        for member in ssds:
+            what = f"{ssp_path.name}/{member}"
+            root = _parse_bytes(archive.read(member), what)
+            system = root.find("ssd:System", NS)
+            if system is None:
+                raise CosimError(f"{what}: no ssd:System")
+            sets: list[str] = []
+            for binding in system.iterfind("ssd:Elements/ssd:Component/ssd:ParameterBindings/"
+                                           "ssd:ParameterBinding", NS):
+                name = _binding_set_name(archive, binding, what)
+                if name is not None and name not in sets:
+                    sets.append(name)
+            stem = member[:-4]
+            default = stem in (system.get("name"), "SystemStructure")
+            entries.append(SsdEntry(member, root.get("name", stem), system.get("name", stem),
+                                    tuple(sets), default))
     if not entries:
-        raise CosimError(f"{ssp_path.name}: no SSD in the archive")
+        raise CosimError(f"{ssp_path.name}: holds no .ssd file: not an SSP archive")
     return entries
 
 
-def _parse_bytes(data: bytes, what: str):
-    try:
-        return etree.fromstring(data)
-    except etree.XMLSyntaxError as error:
-        raise CosimError(f"{what}: not readable XML ({error})") from None
-
-
-def _binding_set_name(z: zipfile.ZipFile, members: list[str], binding, what: str) -> str | None:
+def _binding_set_name(archive: SafeArchive, binding, what: str) -> str | None:
     """The name of the parameter set a binding applies (inline or in an .ssv file)."""
     source = binding.get("source")
     if source is None:
         set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
         return None if set_el is None else set_el.get("name")
     path = posixpath.normpath(source)
-    if path not in members:
+    if path.startswith("../") or path.startswith("/") or not archive.has(path):
         return None  # reported by load_system, with the component's name
-    return _parse_bytes(z.read(path), f"{what}: {source}").get("name")
+    return _parse_bytes(archive.read(path), f"{what}: {source}").get("name")
 
 
 def archive_variants(ssp_path: str | Path) -> list[str]:
@@ -494,50 +490,64 @@ def find_ssd(ssp_path: str | Path, variant: str | None = None,
     return next((e for e in matches if e.default), matches[0])
 
 
+#: Longest variant (``--system``) name accepted.
+MAX_VARIANT_NAME = 200
+
+
+def _check_variant_name(name: str) -> None:
+    if (not name or len(name) > MAX_VARIANT_NAME or "/" in name or "\\" in name
+            or "\x00" in name or name in (".", "..")):
+        shown = name if len(name) <= 60 else name[:60] + "..."
+        raise CosimError(f"--system {shown!r}: not the name of an SSD in the archive's top "
+                         f"folder (no '/', at most {MAX_VARIANT_NAME} characters)")
+
+
 def load_system(ssp_path: str | Path, variant: str | None = None,
-                parameter_set: str | None = None) -> SspSystem:
+                parameter_set: str | None = None, limit: int | None = None) -> SspSystem:
     """Read, validate and check the SSD that runs ``variant`` with ``parameter_set``.
 
     The SSD is chosen by :func:`find_ssd` (default: SystemStructure.ssd).
     Its parameter bindings are applied as SSP 1.0 says: every binding of a
     component in document order, a later value overriding an earlier one.
+    The archive is read through :class:`cosim.archive.SafeArchive`: every
+    ``source`` must lie inside it, and only the FMUs the SSD uses are
+    extracted (at most ``limit`` bytes, :func:`cosim.archive.extraction_limit`).
     """
     from fmpy import read_model_description
 
     ssp_path = Path(ssp_path)
+    if variant is not None:
+        _check_variant_name(variant)
     index = archive_index(ssp_path)
     entry = find_ssd(ssp_path, variant, parameter_set, index)
-    work = tempfile.TemporaryDirectory(prefix="cosim_ssp_")
+    work = run_folder("ssp")
     try:
-        try:
-            with zipfile.ZipFile(ssp_path) as z:
-                z.extractall(work.name)
-        except (zipfile.BadZipFile, OSError) as error:
-            raise CosimError(f"{ssp_path}: not a valid SSP archive ({error})") from None
-        root_dir = Path(work.name)
-        ssd_path = root_dir / entry.member
-        root = _parse(ssd_path, f"{ssp_path.name}/{ssd_path.name}")
-        validate_ssd(root)
-        system_el = root.find("ssd:System", NS)
-        components, sets_bound, descriptions = [], [], {}
-        for comp in system_el.findall("ssd:Elements/ssd:Component", NS):
-            name = comp.get("name")
-            fmu = (ssd_path.parent / comp.get("source", "")).resolve()
-            if not fmu.is_file():
-                raise CosimError(f"component {name}: FMU {comp.get('source')} is missing from "
-                                 f"{ssp_path.name}")
-            try:
-                md = read_model_description(str(fmu))
-            except Exception as error:
-                raise CosimError(f"component {name}: {comp.get('source')} is not a valid FMU "
-                                 f"({error})") from None
-            variables = {v.name: v for v in md.modelVariables}
-            descriptions[name] = variables
-            for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
-                _check_connector(name, c, variables)
-            values, names = _bound_parameters(name, comp, ssd_path.parent, variables)
-            sets_bound += [n for n in names if n not in sets_bound]
-            components.append(ComponentSpec(name, fmu, values))
+        with _open_archive(ssp_path, limit) as archive:
+            root = _parse_bytes(archive.read(entry.member), f"{ssp_path.name}/{entry.member}")
+            validate_ssd(root)
+            system_el = root.find("ssd:System", NS)
+            components, sets_bound, descriptions, extracted = [], [], {}, {}
+            for comp in system_el.findall("ssd:Elements/ssd:Component", NS):
+                name = comp.get("name")
+                source = comp.get("source", "")
+                fmu_member = archive.resolve(source, "", f"component {name}: FMU")
+                if fmu_member not in extracted:
+                    extracted[fmu_member] = archive.extract(fmu_member, work)
+                fmu = extracted[fmu_member]
+                try:
+                    md = read_model_description(str(fmu))
+                except Exception as error:
+                    text = " ".join(str(error).replace(str(work), "").split())[:300]
+                    raise CosimError(f"component {name}: {source} is not a valid FMU "
+                                     f"({text})") from None
+                check_model_description(md, f"component {name}: {source}")
+                variables = {v.name: v for v in md.modelVariables}
+                descriptions[name] = (variables, md)
+                for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
+                    _check_connector(name, c, variables)
+                values, names = _bound_parameters(name, comp, archive, variables)
+                sets_bound += [n for n in names if n not in sets_bound]
+                components.append(ComponentSpec(name, fmu, values))
         connections = []
         declared = {c.get("name"): {x.get("name") for x in
                                     c.findall("ssd:Connectors/ssd:Connector", NS)}
@@ -552,24 +562,35 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
                 if connector not in declared[element]:
                     raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: component "
                                      f"{element} has no connector {connector!r}")
-            a, b = descriptions[src][out], descriptions[dst][inp]
+            a, b = descriptions[src][0][out], descriptions[dst][0][inp]
             t = c.find("ssc:LinearTransformation", NS)
-            factor = float(t.get("factor", 1.0)) if t is not None else 1.0
-            offset = float(t.get("offset", 0.0)) if t is not None else 0.0
+            factor = _number(t.get("factor", "1.0"), "factor") if t is not None else 1.0
+            offset = _number(t.get("offset", "0.0"), "offset") if t is not None else 0.0
             if a.type != b.type:
                 raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: type {a.type} does not "
                                  f"match {b.type}")
-            if (a.unit or "") != (b.unit or "") and t is None:
-                raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: unit {a.unit} does not "
-                                 f"match {b.unit} and no transformation converts it")
+            check_conversion(f"connection {src}.{out} -> {dst}.{inp}", a, descriptions[src][1],
+                             b, descriptions[dst][1], factor, offset)
             connections.append(Connection(f"{src}.{out}", f"{dst}.{inp}", factor, offset))
+        check_feedthrough_loops({n: d[1] for n, d in descriptions.items()},
+                                [(c.split()[0], c.split()[1]) for c in connections])
         step, stop = _default_experiment(root)
         variants = list(dict.fromkeys(e.system for e in index))
         return SspSystem(entry.system, System(tuple(components), tuple(connections)),
                          sets_bound, step, stop, variants, work, entry.member)
     except BaseException:
-        work.cleanup()
+        remove_folder(work)
         raise
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise CosimError(f"{what} {text!r}: not a number") from None
+    if not math.isfinite(value):
+        raise CosimError(f"{what} {text!r}: must be finite")
+    return value
 
 
 def _check_connector(component: str, connector, variables: dict) -> None:
@@ -592,7 +613,7 @@ def _check_connector(component: str, connector, variables: dict) -> None:
                                  f"the FMU's variable has {var.unit}")
 
 
-def _bound_parameters(component: str, element, base: Path,
+def _bound_parameters(component: str, element, archive: SafeArchive,
                       variables: dict) -> tuple[dict, list[str]]:
     """A component's values from all its bindings, and the names of the sets bound.
 
@@ -603,10 +624,8 @@ def _bound_parameters(component: str, element, base: Path,
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         source = binding.get("source")
         if source is not None:
-            path = base / source
-            if not path.is_file():
-                raise CosimError(f"component {component}: parameter file {source} is missing")
-            set_el = _parse(path, f"{component}: {source}")
+            member = archive.resolve(source, "", f"component {component}: parameter file")
+            set_el = _parse_bytes(archive.read(member), f"{component}: {source}")
             validate_ssv(set_el)
         else:
             set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
@@ -632,8 +651,12 @@ def _bound_parameters(component: str, element, base: Path,
                 raise CosimError(f"component {component}: parameter {name} in {unit}, the FMU "
                                  f"expects {var.unit}")
             text = typed.get("value")
-            values[name] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
-                            else text.lower() == "true" if kind == "Boolean" else text)
+            try:
+                values[name] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
+                                else text.lower() == "true" if kind == "Boolean" else text)
+            except (TypeError, ValueError):
+                raise CosimError(f"component {component}: parameter {name} = {text!r}: not a "
+                                 f"{kind}") from None
     return values, names
 
 
@@ -643,8 +666,9 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
         return None, None
     stop = de.get("stopTime")
     fixed = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
-    step = float(fixed.get("baseStepSize")) if fixed is not None else None
-    return step, (float(stop) if stop is not None else None)
+    step = (_number(fixed.get("baseStepSize"), "baseStepSize")
+            if fixed is not None and fixed.get("baseStepSize") is not None else None)
+    return step, (_number(stop, "stopTime") if stop is not None else None)
 
 
 #: Signals the metrics read, by the model identifier of the component holding them.

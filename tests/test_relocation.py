@@ -104,8 +104,10 @@ def host_pythons():
 
 
 def c_host_run(host, binary: Path, resources: Path, env: dict, out_vr: int, in_vr: int):
+    guid = (resources / "mastsway_guid.txt").read_text().strip()
     return subprocess.run([str(host), str(binary), resources.as_uri(), str(C_STEPS),
-                           repr(STEP_SIZE), str(in_vr), repr(C_INPUT), str(out_vr), "every"],
+                           repr(STEP_SIZE), str(in_vr), repr(C_INPUT), str(out_vr), guid,
+                           "every"],
                           capture_output=True, text=True, env=env, timeout=300)
 
 

@@ -147,6 +147,8 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
                 zout.writestr(item, zin.read(item.filename))
             zout.write(runtime, f"binaries/linux64/{identifier}.so")
             zout.writestr("resources/slaveclass.txt", identifier + "\n")
+            # The runtime refuses an fmi2Instantiate whose GUID is not this build's.
+            zout.writestr("resources/mastsway_guid.txt", generated.get("guid") + "\n")
             # The build's Python environment: the runtime's second choice in a
             # non-Python host, after MASTSWAY_FMU_PYTHON (fmi_runtime/README.md).
             zout.writestr("resources/mastsway_python.txt", sys.executable + "\n")
