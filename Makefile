@@ -6,7 +6,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(shell find fmu_src -name '*.py' -not -path '*/__pycache__/*')
+FMU_SOURCES := $(shell find fmu_src \( -name '*.py' -o -name '*.c' -o -name '*.h' \) -not -path '*/__pycache__/*')
 FMUS   := build/.fmus-built
 OUT    ?= results
 
@@ -17,6 +17,8 @@ all: build
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@# tests/test_relocation.py renames .venv while it runs; if it was killed, rename it back.
+	@if [ ! -e $(VENV) ] && [ -d $(VENV).hidden-by-test ]; then mv $(VENV).hidden-by-test $(VENV); fi
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	@touch $(STAMP)

@@ -11,7 +11,8 @@
   ``SystemStructure.ssd`` of an archive or folder, and applies a parameter
   set only when it is named, so another operating point is the unpacked
   archive with that point's SSD copied over SystemStructure.ssd, and the set
-  is always named. ecospy's library needs ``libtbb.so.12``.
+  is always named. ecospy's library needs ``libtbb.so.12``, loaded from
+  the tbb wheel (cosim/tbb_runtime.py).
 
 :func:`engine_routes` says what each engine is given for an SSD; the runs
 below use the same routes (``python -m cosim list ARCHIVE`` prints them).
@@ -204,6 +205,8 @@ def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: flo
 def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
              signals: list[str]) -> np.ndarray:
     """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named."""
+    from cosim.tbb_runtime import load_tbb
+    load_tbb()  # before ecospy: its library needs libtbb.so.12
     from ecospy import EcosSimulation
 
     n = _steps(step_size, stop_time)

@@ -1,13 +1,15 @@
 /* A minimal FMI 2.0 co-simulation host in C, for tests: no Python in the
  * process until the FMU starts it. Usage:
- *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR [GUID]
- * Prints "output <value>" after N_STEPS steps, and every log message; then,
+ *   fmi2_c_host BINARY RESOURCE_URI N_STEPS STEP INPUT_VR INPUT_VALUE OUTPUT_VR [GUID [every]]
+ * Prints "output <value>" after N_STEPS steps, and every log message; with
+ * "every", also "step <k> <value>" after each step k = 1..N_STEPS; then,
  * after freeing the instance, the status of a step and a get on the freed
  * pointer ("after free <status> <status>") and frees it again. */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 typedef void *Comp;
 typedef struct {
@@ -35,8 +37,9 @@ static void logger(void *env, const char *name, int status, const char *category
     }
 
 int main(int argc, char **argv) {
-    if (argc != 8 && argc != 9) return 2;
-    const char *guid = argc == 9 ? argv[8] : "";
+    if (argc < 8 || argc > 10 || (argc == 10 && strcmp(argv[9], "every") != 0)) return 2;
+    const char *guid = argc >= 9 ? argv[8] : "";
+    int every = argc == 10;
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (lib == NULL) {
         printf("dlopen failed: %s\n", dlerror());
@@ -72,7 +75,13 @@ int main(int argc, char **argv) {
     if (status == 0) status = enter(c);
     if (status == 0) status = leave(c);
     if (status == 0) status = set_real(c, &in_vr, 1, &in_value);
-    for (int k = 0; status == 0 && k < n; k++) status = step(c, k * h, h, 1);
+    for (int k = 0; status == 0 && k < n; k++) {
+        status = step(c, k * h, h, 1);
+        if (status == 0 && every) {
+            status = get_real(c, &out_vr, 1, &out_value);
+            printf("step %d %.17g\n", k + 1, out_value);
+        }
+    }
     if (status == 0) status = get_real(c, &out_vr, 1, &out_value);
     if (status == 0) status = terminate(c);
     free_instance(c);
