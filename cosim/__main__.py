@@ -12,7 +12,9 @@ Examples
     holding several); ``--parameters`` picks the SSD of that operating point
     (default: the variant's default SSD, seed_default).
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
-    Co-simulate one variant; write ``results/<variant>.csv`` and ``.png``;
+    Co-simulate one variant; write ``results/<run>/<variant>.csv`` and ``.png``,
+    ``<run>`` named after the variant or archive, the parameter set and a hash
+    of the overrides (cosim.run_outputs; the same again needs ``--force``);
     print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
     overrides a parameter; ``--drive-mode force`` is ``--set plant.drive_mode=0``.
 ``python -m cosim analyze --out results``
@@ -53,6 +55,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -105,8 +108,11 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m cosim", description=__doc__,
+    prog = "mastsway" if Path(sys.argv[0]).name == "mastsway" else "python -m cosim"
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    from mastsway import __version__
+    parser.add_argument("--version", action="version", version=f"mastsway {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     listing = sub.add_parser("list", help="list the variants, or an SSP archive's content")
     listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive, or a folder of them")
@@ -123,6 +129,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--plant", default="LumpedPlant", choices=["LumpedPlant", "ContinuousPlant"],
                      help="plant FMU of the variant (the controllers stay as they are)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    run.add_argument("--force", action="store_true",
+                     help="replace the result of the same configuration under --out")
     _common(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
     _common(demo)
@@ -135,6 +143,9 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("record", type=Path, help="CSV: time, then signal columns")
     ident.add_argument("--tip-mass", type=float, default=None, help="kg, for k and c")
     ident.add_argument("--column", default=None, help="signal column (default: *deflection*)")
+    ident.add_argument("--start", type=float, default=None,
+                       help="start of the free decay, s (default: found in the record)")
+    ident.add_argument("--stop", type=float, default=None, help="end of the free decay, s")
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
@@ -250,15 +261,20 @@ METRICS_NOTE = ("residual: free-vibration amplitude of the sway at release + 2 s
                 "a/w^2; 'after rel. max' is max |y| from release on")
 
 
-def _write(run, out: Path, manoeuvre, reference=None) -> tuple[Path, Path]:
-    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs)."""
+def _write(run, out: Path, manoeuvre, reference=None,
+           described: str | None = None) -> tuple[Path, Path]:
+    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs);
+    ``described`` (cosim.run_outputs.describe_run) heads the CSV and the title."""
     from .outputs import atomic_paths, safe_name
     name = safe_name(run.name)
     csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
     with atomic_paths(csv_path, png_path) as (csv_part, png_part):
-        run.result.write_csv(csv_part)
+        run.result.write_csv(csv_part, comment=described)
         shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
-        plot_deflection([shown], png_part, title=f"Mast deflection, {shown.name}",
+        title = f"Mast deflection, {shown.name}"
+        if described:
+            title += "\n" + (described if len(described) <= 160 else described[:157] + "...")
+        plot_deflection([shown], png_part, title=title,
                         manoeuvre=manoeuvre, reference=reference)
     return csv_path, png_path
 
@@ -316,7 +332,17 @@ def _list(args) -> None:
 
 def _run(args) -> None:
     from .outputs import check_out_dir, output_lock
+    from .run_outputs import claim_run_folder, describe_run, run_folder_name
     check_out_dir(args.out)  # before simulating
+    if args.ssp is not None:
+        label, overrides = args.ssp.stem, {}
+    else:
+        label, overrides = Path(args.variant).stem, _overrides(args)
+    plant = None if args.ssp is not None or args.plant == "LumpedPlant" else args.plant
+    folder = claim_run_folder(args.out / run_folder_name(
+        label, args.system, args.parameters, plant, overrides), args.force)
+    described = describe_run(label if args.system is None else f"{label}/{args.system}",
+                             args.parameters, overrides, args.step, plant)
     if args.ssp is not None:
         from .ssp import run_ssp
         if args.set or args.drive_mode is not None:
@@ -333,12 +359,15 @@ def _run(args) -> None:
                           algorithm=args.algorithm)
         manoeuvre = variant.manoeuvre(_overrides(args))
         reference = variant.reference(_overrides(args))
-    with output_lock(args.out):
-        csv_path, png_path = _write(run, args.out, manoeuvre, reference)
+    check_out_dir(folder)
+    with output_lock(folder):
+        csv_path, png_path = _write(run, folder, manoeuvre, reference, described)
     if args.json:
+        from .fmu import logged_warnings
         print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
                           "stop_time": float(run.result.time[-1]),
-                          **run.metrics.as_dict()}, indent=2))
+                          **run.metrics.as_dict(), "warnings": logged_warnings()},
+                         indent=2))
     else:
         print(metrics_table([run]))
         print(f"wrote {csv_path} and {png_path}")
@@ -346,7 +375,7 @@ def _run(args) -> None:
 
 def _identify(args) -> None:
     from .identify import as_json, run, table
-    report = run(args.record, args.tip_mass, args.column)
+    report = run(args.record, args.tip_mass, args.column, args.start, args.stop)
     print(as_json(report) if args.json else table(report))
 
 
@@ -374,7 +403,8 @@ def _benchmark(args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CosimError(f"--out {args.out}: {error.strerror}") from None
-    rows = run_cases(todo, args.step, args.stop, args.build, args.workers)
+    rows = run_cases(todo, args.step, args.stop, args.build, args.workers,
+                     mapper=_progress_mapper(args.workers, "benchmark"))
     print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, "
           f"{len(todo)} runs")
     print(summary_table(rows))
@@ -391,6 +421,22 @@ def _benchmark(args) -> None:
     if any(r["study"] == "frequency_error" for r in rows):
         paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
     print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _progress_mapper(workers: int, desc: str):
+    """A ``map`` for cosim.studies.benchmark.run_cases that shows a progress bar."""
+    from .progress import progress
+
+    def mapper(task, cases):
+        cases = list(cases)
+        if workers <= 1:
+            yield from progress(map(task, cases), len(cases), desc)
+            return
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            yield from progress(pool.map(task, cases, chunksize=4), len(cases), desc)
+    return mapper
 
 
 def _schedule(args) -> None:
@@ -439,10 +485,13 @@ DEMO_PLOTTED = ("open_loop", "dashpot", "dashpot_scheduled", "shaper_zv", "shape
 def _demo(args) -> None:
     from .analysis import linear_variant
     from .outputs import atomic_paths, check_out_dir, output_lock
+    from .run_outputs import describe_run
     check_out_dir(args.out)  # before simulating
     overrides = _overrides(args)
     names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
-    runs = [run_variant(name, args.step, args.stop, args.build, overrides) for name in names]
+    from .progress import progress
+    runs = [run_variant(name, args.step, args.stop, args.build, overrides)
+            for name in progress(names, len(names), "demo")]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
     base = load_variant("open_loop")
     manoeuvre = base.manoeuvre(overrides)
@@ -450,10 +499,13 @@ def _demo(args) -> None:
     with output_lock(args.out), \
             atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts:
         for run, part in zip(runs, parts):
-            run.result.write_csv(part)
+            run.result.write_csv(part, comment=describe_run(run.name, None, overrides,
+                                                            args.step))
         plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
                         title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
-                              "deflection", manoeuvre=manoeuvre,
+                              "deflection\n" + describe_run("every variant", None, overrides,
+                                                            args.step),
+                        manoeuvre=manoeuvre,
                         reference=base.reference(overrides))
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
           f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
@@ -474,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run one sub-command: 0 on success; 1 with one line on stderr on an error;
     2 (argparse) for a usage error."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_joined_negatives(sys.argv[1:] if argv is None else list(argv)))
     if args.command == "schedule" and (args.heights is None) != (args.loads is None):
         parser.error("schedule: --heights and --loads go together")
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
@@ -485,6 +537,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
+        _show_warnings()
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -493,7 +546,40 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated as stop:
         print("error: terminated; no output was replaced by a partial file", file=sys.stderr)
         return stop.code
+    _show_warnings()
     return 0
+
+
+def _show_warnings() -> None:
+    """Each distinct warning an FMU logged, one line on stderr."""
+    from .fmu import logged_warnings
+    for line in logged_warnings():
+        print(f"warning: {line}", file=sys.stderr)
+
+
+#: An option's value that is a negative number (argparse takes "-1e-3" for an option).
+_NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$|^-nan$", re.IGNORECASE)
+
+
+def _joined_negatives(argv: list[str]) -> list[str]:
+    """``--step -1e-3`` as ``--step=-1e-3``, so that argparse reads it as the value.
+
+    >>> _joined_negatives(["run", "--step", "-1e-3", "--stop", "5"])
+    ['run', '--step=-1e-3', '--stop', '5']
+    """
+    out: list[str] = []
+    for token in argv:
+        if (out and _NEGATIVE.match(token) and out[-1].startswith("--")
+                and "=" not in out[-1]):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def console() -> int:
+    """The ``mastsway`` console script: ``python -m cosim`` under another name."""
+    return main()
 
 
 if __name__ == "__main__":

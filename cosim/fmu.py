@@ -32,9 +32,23 @@ _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 # pointer, which the FMU passes back unchanged: a key into this table.
 _LOGS: dict[int, list] = {}
 _KEYS = itertools.count(1)
+_NAMES: dict[int, str] = {}
+#: Every distinct warning an FMU of this process logged: (instance, message) -> count.
+#: The command line shows them (stderr, and ``--json``'s "warnings").
+WARNINGS: dict[tuple[str, str], int] = {}
+
+
+def logged_warnings() -> list[str]:
+    """The distinct FMU warnings so far, one line each: ``instance: message``."""
+    return [f"{name}: {' '.join(message.split())}" + (f" ({n} times)" if n > 1 else "")
+            for (name, message), n in WARNINGS.items()]
 
 
 def _route(environment, _instance, status, category, message):
+    if status == 1:  # fmi2Warning
+        key = (_NAMES.get(environment or 0, "FMU"),
+               (message or b"").decode("utf-8", "replace")[:500])
+        WARNINGS[key] = WARNINGS.get(key, 0) + 1
     log = _LOGS.get(environment or 0)
     if log is not None:
         log.append(LogRecord(status, (category or b"").decode("utf-8", "replace"),
@@ -133,6 +147,7 @@ class FmuComponent:
     def _instantiate(self) -> None:
         self._log_key = next(_KEYS)
         _LOGS[self._log_key] = self.log
+        _NAMES[self._log_key] = self.name
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _ROUTER
         callbacks.componentEnvironment = c_void_p(self._log_key)

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mastsway.identification import METHODS, RECOMMENDED, identify
+from mastsway.identification import (METHODS, RECOMMENDED, identify, input_settled_time,
+                                     longest_decay)
 from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
@@ -47,6 +48,8 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
     try:
         with path.open(newline="") as f:
             first = f.readline(MAX_HEADER + 1)
+            while first.startswith("#"):  # comment lines (our own records name their run)
+                first = f.readline(MAX_HEADER + 1)
             if len(first) > MAX_HEADER:
                 raise CosimError(f"{path}: the header line is longer than {MAX_HEADER} "
                                  "characters")
@@ -156,15 +159,67 @@ def decimated(t: np.ndarray, y: np.ndarray,
     return t[0] + 0.5 * (q - 1) * h + np.arange(m) * (q * h), y_q, q
 
 
-def run(path: str | Path, tip_mass: float | None = None, column: str | None = None) -> dict:
+#: The drive input column of our own records (the operator's commanded acceleration).
+DRIVE_COLUMN = "operator.drive_acceleration"
+
+
+def free_decay_window(t: np.ndarray, y: np.ndarray, drive: np.ndarray | None = None,
+                      start: float | None = None,
+                      stop: float | None = None) -> tuple[float, float, str]:
+    """(start, stop, how it was chosen) of the free decay in a record.
+
+    ``--start``/``--stop`` win; otherwise the decay starts after the last
+    change of the drive input when the record has one
+    (:func:`mastsway.identification.input_settled_time`), else it is the
+    longest run of decreasing peaks (:func:`mastsway.identification.longest_decay`).
+    """
+    if start is not None or stop is not None:
+        t0 = float(t[0]) if start is None else float(start)
+        t1 = float(t[-1]) if stop is None else float(stop)
+        how = "--start/--stop"
+    else:
+        settled = None if drive is None else input_settled_time(t, drive)
+        if settled is not None:
+            t0, t1 = settled, float(t[-1])
+            how = f"after the last change of {DRIVE_COLUMN}"
+        elif drive is not None:
+            t0, t1, how = float(t[0]), float(t[-1]), f"{DRIVE_COLUMN} never changes"
+        else:
+            try:
+                t0, t1 = longest_decay(t, y)
+            except ParameterError as error:
+                raise CosimError(str(error)) from None
+            how = "the longest decaying stretch"
+    for name, value in (("--start", t0), ("--stop", t1)):
+        if not math.isfinite(value):
+            raise CosimError(f"{name} {value!r}: must be a finite time in s")
+    if not t0 < t1:
+        raise CosimError(f"window {t0:g}-{t1:g} s: --start must be before --stop")
+    if t1 <= t[0] or t0 >= t[-1]:
+        raise CosimError(f"window {t0:g}-{t1:g} s: outside the record "
+                         f"({t[0]:g}-{t[-1]:g} s)")
+    return t0, t1, how
+
+
+def run(path: str | Path, tip_mass: float | None = None, column: str | None = None,
+        start: float | None = None, stop: float | None = None) -> dict:
+    """Identify the record's free decay; the report says which window was used."""
     t, y, name = read_record(path, column)
     rows = len(t)
+    try:
+        drive = read_record(path, DRIVE_COLUMN)[1]
+    except CosimError:
+        drive = None
+    t0, t1, how = free_decay_window(t, y, drive, start, stop)
+    keep = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    t, y = t[keep], y[keep]
     t, y, q = decimated(t, y)
     try:
         results = identify(t, y, tip_mass)
     except ParameterError as error:
-        raise CosimError(f"{Path(path).name}: {error}") from None
+        raise CosimError(f"{Path(path).name}, window {t0:g}-{t1:g} s: {error}") from None
     return {"record": str(path), "column": name, "rows": rows, "decimation": q,
+            "window": {"start": t0, "stop": t1, "chosen": how},
             "recommended": RECOMMENDED,
             "methods": {m: e.as_dict() for m, e in results.items()},
             "failed": [m for m in METHODS if m not in results]}
@@ -173,7 +228,9 @@ def run(path: str | Path, tip_mass: float | None = None, column: str | None = No
 def table(report: dict) -> str:
     note = (f", {report['rows']} rows decimated by {report['decimation']} (anti-aliased)"
             if report.get("decimation", 1) > 1 else "")
+    w = report["window"]
     lines = [f"{report['record']} ({report['column']}{note}):",
+             f"free decay {w['start']:g}-{w['stop']:g} s ({w['chosen']})",
              f"{'method':<15} {'f_n [Hz]':>10} {'+-':>9} {'zeta':>8} {'+-':>8} "
              f"{'k [N/m]':>10} {'c [N s/m]':>10}"]
     for m, e in report["methods"].items():

@@ -118,10 +118,16 @@ class Result:
         return path
 
     def write_csv(self, path: str | Path, columns: list[str] | None = None,
-                  chunk: int = 20000) -> None:
-        """:meth:`to_csv` without the atomic rename: rows written in chunks."""
+                  chunk: int = 20000, comment: str | None = None) -> None:
+        """:meth:`to_csv` without the atomic rename: rows written in chunks.
+
+        ``comment``: a first line ``# comment`` before the header (readers skip
+        lines that start with ``#``).
+        """
         names = list(self.columns) if columns is None else list(columns)
         with Path(path).open("w", newline="") as f:
+            if comment is not None:
+                f.write("# " + " ".join(str(comment).split()) + "\n")
             writer = csv.writer(f)
             writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
             for first in range(0, len(self.time), chunk):

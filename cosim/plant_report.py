@@ -60,19 +60,20 @@ def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .progress import progress
     rows, traces = [], {}
-    for name in VARIANTS:
+    cases = [(name, condition, plant) for name in VARIANTS for condition in CONDITIONS
+             for plant in ("LumpedPlant", "ContinuousPlant")]
+    for name, condition, plant in progress(cases, len(cases), "compare-plants"):
         base = load_variant(name)
-        for condition in CONDITIONS:
-            for plant in ("LumpedPlant", "ContinuousPlant"):
-                variant = base.with_plant(plant)
-                run = run_variant(variant, step, stop, build_dir, variant.condition(condition))
-                m = run.metrics
-                rows.append((name, condition, plant.replace("Plant", "").lower(),
-                             m.peak_deflection, m.residual_amplitude,
-                             m.residual_percent_of_braking, m.settling_time))
-                if condition == "seed_default":
-                    traces[(name, plant)] = (run.result.time, run.result["plant.deflection"])
+        variant = base.with_plant(plant)
+        run = run_variant(variant, step, stop, build_dir, variant.condition(condition))
+        m = run.metrics
+        rows.append((name, condition, plant.replace("Plant", "").lower(),
+                     m.peak_deflection, m.residual_amplitude,
+                     m.residual_percent_of_braking, m.settling_time))
+        if condition == "seed_default":
+            traces[(name, plant)] = (run.result.time, run.result["plant.deflection"])
     lines = [f"{'variant':<12} {'condition':<18} {'plant':<10} {'peak [mm]':>9} "
              f"{'residual [mm]':>13} {'% a/w2':>7} {'settling [s]':>12}"]
     for v, c, p, peak, res, share, settle in rows:

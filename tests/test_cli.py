@@ -27,9 +27,14 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
     assert 0.0 < metrics["residual_amplitude"] <= metrics["peak_deflection"]
     assert metrics["residual_percent_of_braking"] == pytest.approx(
         100 * metrics["residual_amplitude"] / metrics["braking_deflection"], rel=1e-12)
-    csv_path = tmp_path / "open_loop.csv"
-    assert (tmp_path / "open_loop.png").stat().st_size > 10_000
+    (folder,) = tmp_path.iterdir()  # one folder for the run (variant + hash of the overrides)
+    assert folder.name.startswith("open_loop-")
+    csv_path = folder / "open_loop.csv"
+    assert (folder / "open_loop.png").stat().st_size > 10_000
     with csv_path.open() as f:
+        comment = f.readline()
+        assert comment.startswith("# mastsway ") and "variant open_loop" in comment
+        assert "plant.drive_mode=0" in comment and "step 0.01 s" in comment
         header = next(csv.reader(f))
         rows = list(csv.reader(f))
     assert header[0] == "time [s]"
@@ -115,3 +120,47 @@ def test_every_sub_command_has_a_handler():
     assert set(choices) == set(COMMANDS)
     for name in choices:
         assert run_cli(name, "--help").returncode == 0, name
+
+
+@pytest.fixture(scope="module")
+def ssp_archives(build_dir, tmp_path_factory):
+    from cosim.ssp import write_archive
+    from cosim.variants import load_variant
+    out = tmp_path_factory.mktemp("ssps")
+    return {"dashpot": write_archive(out / "dashpot.ssp", [load_variant("dashpot")], build_dir)}
+
+
+def test_runs_of_different_parameter_sets_keep_both_results(ssp_archives, tmp_path):
+    """issue 15: one folder per configuration, named after it; the same again needs --force;
+    the CSV's first line and the figure's title name the configuration."""
+    import mastsway
+    archive = ssp_archives["dashpot"]
+    base = ("run", str(archive), "--step", "1e-2", "--stop", "2", "--out", str(tmp_path))
+    for point in ("h300in_load750lb", "h180in_load0lb"):
+        done = run_cli(*base, "--parameters", point)
+        assert done.returncode == 0, done.stderr
+    folders = sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
+    assert folders == [f"{archive.stem}-h180in_load0lb", f"{archive.stem}-h300in_load750lb"]
+    for name in folders:
+        (csv_file,) = (tmp_path / name).glob("*.csv")
+        first = csv_file.read_text().splitlines()[0]
+        assert first == (f"# mastsway {mastsway.__version__}, variant {archive.stem}, set "
+                         f"{name.split('-')[1]}, overrides none, step 0.01 s")
+    again = run_cli(*base, "--parameters", "h180in_load0lb")
+    assert again.returncode == 1
+    assert again.stderr.count("\n") == 1 and "--force" in again.stderr
+    assert f"{archive.stem}-h180in_load0lb" in again.stderr
+    assert run_cli(*base, "--parameters", "h180in_load0lb", "--force").returncode == 0
+
+
+def test_overrides_get_their_own_folder_and_title(build_dir, tmp_path):
+    from cosim.run_outputs import describe_run, overrides_hash
+    base = ("run", "--variant", "dashpot", "--step", "1e-2", "--stop", "2", "--build",
+            str(build_dir), "--out", str(tmp_path))
+    assert run_cli(*base).returncode == 0
+    assert run_cli(*base, "--set", "controller.gain=4000").returncode == 0
+    hashed = f"dashpot-{overrides_hash({'controller.gain': 4000})}"
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == [
+        "dashpot", hashed]
+    assert "controller.gain=4000" in describe_run("dashpot", None, {"controller.gain": 4000},
+                                                 1e-2)

@@ -113,17 +113,21 @@ def test_system_name_cannot_write_outside_out(ssps, tmp_path, capsys, hostile):
     capsys.readouterr()
     for p, data in sentinel.items():
         assert (outside / p).read_bytes() == data  # byte-identical
-    written = sorted(p.name for p in out.iterdir() if p.name != ".cosim.lock")
+    # one run folder (named after the archive, cosim.run_outputs) holding the CSV and PNG
+    (folder,) = out.iterdir()
+    assert folder.name == "evil"
+    written = sorted(p.name for p in folder.iterdir() if p.name != ".cosim.lock")
     assert len(written) == 2 and all("/" not in w and not w.startswith(".") for w in written)
     assert sorted(tree_snapshot(tmp_path)) == sorted(
         [f"x/{p}" for p in sentinel] + ["evil.ssp"]
-        + [f"a/b/results/{w}" for w in written] + ["a/b/results/.cosim.lock"])
+        + [f"a/b/results/evil/{w}" for w in written] + ["a/b/results/evil/.cosim.lock"])
 
 
 def test_very_long_system_name_is_shortened(ssps, tmp_path, capsys):
     evil = edit_ssd(ssps["dashpot"], tmp_path / "long.ssp", lambda r: r.set("name", "n" * 5000))
     assert main(["run", str(evil), "--out", str(tmp_path / "out"), *SHORT]) == 0
-    names = [p.name for p in (tmp_path / "out").iterdir() if p.suffix in (".csv", ".png")]
+    names = [p.name for p in (tmp_path / "out" / "long").iterdir()
+             if p.suffix in (".csv", ".png")]
     assert sorted(names) == ["n" * 100 + ".csv", "n" * 100 + ".png"]
     capsys.readouterr()
 
@@ -326,8 +330,8 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
     assert done.returncode == 0, done.stderr
     before = tree_snapshot(out)
     big = _run_cosim("run", "--variant", "open_loop", "--stop", "1000", "--step", "1e-2",
-                     "--build", str(build_dir), "--out", str(out))
-    part = _wait_for_part(out, big)
+                     "--build", str(build_dir), "--out", str(out), "--force")
+    part = _wait_for_part(out / "open_loop", big)
     big.send_signal(sig)
     _, err = big.communicate(timeout=120)
     assert big.returncode != 0
@@ -338,12 +342,13 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
     for name, data in before.items():
         if name != ".cosim.lock":
             assert after[name] == data, name  # previous CSV and PNG byte-identical
-    finals = {n for n in after if not n.startswith(".")}
-    assert finals == {n for n in before if not n.startswith(".")}
+    finals = {n for n in after if not Path(n).name.startswith(".")}
+    assert finals == {n for n in before if not Path(n).name.startswith(".")}
     # after SIGKILL the next run removes the dead process's partial file
     done = subprocess.run([sys.executable, "-m", "cosim", "run", "--variant", "open_loop",
                            "--stop", "1", "--step", "1e-2", "--build", str(build_dir),
-                           "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+                           "--out", str(out), "--force"], capture_output=True, text=True,
+                          cwd=REPO)
     assert done.returncode == 0 and not part.exists()
 
 
@@ -351,16 +356,16 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
 def test_two_runs_into_one_folder_both_write_whole_files(build_dir, tmp_path):
     out = tmp_path / "out"
     args = ("run", "--variant", "open_loop", "--stop", "100", "--step", "1e-2", "--build",
-            str(build_dir), "--out", str(out))
+            str(build_dir), "--out", str(out), "--force")
     first, second = _run_cosim(*args), _run_cosim(*args)
     results = [p.communicate(timeout=600) for p in (first, second)]
     assert first.returncode == 0 and second.returncode == 0, results
-    text = (out / "open_loop.csv").read_text()
+    text = (out / "open_loop" / "open_loop.csv").read_text()
     assert "\0" not in text
-    rows = text.splitlines()
+    rows = text.splitlines()[1:]  # the first line names the configuration
     assert len(rows) == 10002 and rows[-1].startswith("100.0,")
     assert {len(r.split(",")) for r in rows} == {len(rows[0].split(","))}
-    assert [p.name for p in out.iterdir() if p.name.endswith(".part.csv")] == []
+    assert [p.name for p in out.rglob("*") if p.name.endswith(".part.csv")] == []
 
 
 # --------------------------------------------------------------------------- silent wrong results
@@ -590,7 +595,7 @@ def test_identify_streams_and_decimates_long_records(tmp_path):
 def test_a_full_disk_keeps_the_previous_result(build_dir, tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     argv = ["run", "--variant", "open_loop", *SHORT, "--build", str(build_dir), "--out",
-            str(out)]
+            str(out), "--force"]
     assert main(argv) == 0
     capsys.readouterr()
     before = tree_snapshot(out)

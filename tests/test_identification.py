@@ -142,3 +142,41 @@ def test_malformed_csv_is_one_clear_line(tmp_path, content, message):
     assert done.returncode == 1
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], done.stderr
+
+
+def test_identify_finds_the_free_decay_in_the_demo_record(build_dir, tmp_path):
+    """issue 15: `cosim identify results/open_loop.csv` on the demo's own record (30 s at 1 ms,
+    the operator brakes until 7.49 s) finds the decay after the last change of the drive input
+    and recovers Table A2's seed-default f_n = 0.5812 Hz to 0.1% and zeta = 0.0239 to 2%
+    (the plant's parameters; tolerances of the issue)."""
+    import subprocess
+    import sys
+    demo = subprocess.run([sys.executable, "-m", "cosim", "run", "--variant", "open_loop",
+                           "--build", str(build_dir), "--out", str(tmp_path)],
+                          capture_output=True, text=True)
+    assert demo.returncode == 0, demo.stderr
+    (record,) = tmp_path.glob("open_loop/open_loop.csv")
+    done = subprocess.run([sys.executable, "-m", "cosim", "identify", str(record)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "free decay 7.49-30 s (after the last change of operator.drive_acceleration)" \
+        in done.stdout
+    from cosim.identify import run
+    best = run(record)["methods"]["least_squares"]
+    assert best["natural_frequency"] == pytest.approx(0.5812, rel=1e-3)
+    assert best["damping_ratio"] == pytest.approx(0.0239, rel=2e-2)
+    # the same with the window chosen by hand, and without the drive column (longest decay)
+    chosen = run(record, start=10.0, stop=25.0)
+    assert chosen["window"] == {"start": 10.0, "stop": 25.0, "chosen": "--start/--stop"}
+    assert chosen["methods"]["least_squares"]["natural_frequency"] == pytest.approx(0.5812,
+                                                                                    rel=1e-3)
+    lines = [line for line in record.read_text().splitlines() if not line.startswith("#")]
+    header = lines[0].split(",")
+    keep = [0, header.index("plant.deflection [m]")]
+    bare = tmp_path / "bare.csv"
+    bare.write_text("\n".join(",".join(line.split(",")[i] for i in keep) for line in lines))
+    found = run(bare)
+    assert found["window"]["chosen"] == "the longest decaying stretch"
+    assert found["window"]["start"] > 7.49  # braking ends at 7.49 s
+    assert found["methods"]["least_squares"]["natural_frequency"] == pytest.approx(0.5812,
+                                                                                   rel=1e-3)

@@ -310,3 +310,61 @@ def identify(time, signal, tip_mass: float | None = None) -> dict[str, Estimate]
     if tip_mass:
         results = {name: with_tip_mass(e, tip_mass) for name, e in results.items()}
     return {name: results[name] for name in METHODS if name in results}
+
+
+def input_settled_time(time, drive, relative_tolerance: float = 1e-9) -> float | None:
+    """The first sample time after the last change of an input (None: it never changes).
+
+    A record of a manoeuvre is a free decay from the instant its drive input
+    (e.g. the operator's commanded acceleration) last changes on. A change is
+    a step between samples larger than ``relative_tolerance`` times the
+    input's largest magnitude (float noise of a constant input is not one).
+
+    >>> input_settled_time([0.0, 1.0, 2.0, 3.0], [0.5, 0.5, 0.0, 0.0])
+    2.0
+    >>> input_settled_time([0.0, 1.0], [1.0, 1.0]) is None
+    True
+    """
+    t = np.asarray(time, dtype=float)
+    u = np.asarray(drive, dtype=float)
+    scale = float(np.max(np.abs(u))) if u.size else 0.0
+    changes = np.flatnonzero(np.abs(np.diff(u)) > relative_tolerance * scale + 1e-300)
+    if changes.size == 0:
+        return None
+    return float(t[changes[-1] + 1])
+
+
+def longest_decay(time, signal) -> tuple[float, float]:
+    """(start, stop) of the longest run of positive peaks each lower than the last.
+
+    The peaks of ``signal`` minus its median (so that a static offset does not
+    hide them); a free decay is a run of strictly decreasing peaks, and a forced
+    stretch (the truck accelerating, braking) breaks it. The window starts at
+    the run's first peak and ends at the first peak after the run (the end of
+    the record if the run reaches it); the run's first peak is dropped when
+    more than :data:`MIN_PEAKS` remain (it is often still forced, the last
+    peak of a braking). ParameterError if no run has
+    :data:`MIN_PEAKS` peaks.
+
+    >>> t = np.linspace(0.0, 20.0, 2001)
+    >>> y = np.where(t < 5, np.sin(2 * np.pi * t), np.exp(-0.2 * (t - 5)) * np.sin(2 * np.pi * t))
+    >>> start, stop = longest_decay(t, y)
+    >>> 4.0 < start < 6.5 and stop == 20.0
+    True
+    """
+    t = np.asarray(time, dtype=float)
+    y = np.asarray(signal, dtype=float)
+    times, heights = _peaks(t, y - np.median(y))
+    best, first = (0, 0), 0
+    for i in range(1, len(heights) + 1):
+        if i == len(heights) or not heights[i] < heights[i - 1]:
+            if i - first > best[1] - best[0]:
+                best = (first, i)
+            first = i
+    if best[1] - best[0] < MIN_PEAKS:
+        raise ParameterError(f"record: no run of {MIN_PEAKS} decreasing peaks (a free decay) "
+                             "found; choose the window with --start/--stop")
+    first = best[0] + (1 if best[1] - best[0] > MIN_PEAKS else 0)
+    start = float(times[first])
+    stop = float(t[-1]) if best[1] == len(heights) else float(times[best[1]])
+    return start, stop

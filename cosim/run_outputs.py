@@ -1,0 +1,74 @@
+"""Where a ``cosim run`` writes, and what its files say about the run.
+
+Every run writes into its own folder under ``--out``, named after what it ran
+(:func:`run_folder_name`): the variant or the archive's stem, the variant SSD
+and the parameter set if chosen, a plant other than the lumped one, and a
+short hash of the ``--set`` overrides. Two runs of different configurations
+therefore keep both results; the same configuration again is refused unless
+``--force`` (:func:`claim_run_folder`). The CSV's first line and the figure's
+title name the configuration (:func:`describe_run`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from .fmu import CosimError
+from .outputs import LOCK_NAME, safe_name
+
+
+def overrides_hash(overrides: dict) -> str:
+    """Six hex digits of SHA-1 over the sorted overrides ("" when there are none).
+
+    >>> overrides_hash({})
+    ''
+    >>> overrides_hash({"a.b": 1, "c.d": 2.0}) == overrides_hash({"c.d": 2.0, "a.b": 1})
+    True
+    """
+    if not overrides:
+        return ""
+    text = json.dumps(sorted((str(k), float(v)) for k, v in overrides.items()))
+    return hashlib.sha1(text.encode()).hexdigest()[:6]
+
+
+def run_folder_name(label: str, system: str | None = None, parameters: str | None = None,
+                    plant: str | None = None, overrides: dict | None = None) -> str:
+    """``label[-system][-parameters][-plant]-[hash]``, safe as one folder name.
+
+    >>> run_folder_name("dashpot_scheduled", parameters="h300in_load750lb")
+    'dashpot_scheduled-h300in_load750lb'
+    >>> run_folder_name("dashpot", overrides={"controller.gain": -5000})[:8]
+    'dashpot-'
+    """
+    parts = [label, system, parameters, plant, overrides_hash(overrides or {})]
+    return safe_name("-".join(p for p in parts if p))
+
+
+def claim_run_folder(folder: Path, force: bool) -> Path:
+    """Refuse (one line) a folder that already holds a result, unless ``force``."""
+    if folder.exists():
+        if not folder.is_dir():
+            raise CosimError(f"{folder}: exists and is not a folder")
+        held = [p for p in folder.iterdir() if p.name != LOCK_NAME]
+        if held and not force:
+            raise CosimError(f"{folder}/ already holds a run of this configuration; "
+                             "--force replaces it (or choose another --out)")
+    return folder
+
+
+def describe_run(label: str, parameters: str | None, overrides: dict, step: float | None,
+                 plant: str | None = None) -> str:
+    """One line naming the configuration: version, variant, set, overrides, step.
+
+    >>> describe_run("dashpot", None, {"controller.gain": -5000}, 1e-3)[:25]
+    'mastsway 0.1.0, variant d'
+    """
+    from mastsway import __version__
+    shown = ", ".join(f"{k}={v:g}" for k, v in sorted(overrides.items())) or "none"
+    text = (f"mastsway {__version__}, variant {label}, set {parameters or 'default'}, "
+            f"overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}")
+    if plant and plant != "LumpedPlant":
+        text += f", plant {plant}"
+    return text
