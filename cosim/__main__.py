@@ -504,7 +504,7 @@ def _demo(args) -> None:
         plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
                         title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
                               "deflection\n" + describe_run("every variant", None, overrides,
-                                                            args.step),
+                                                            args.step, kind=""),
                         manoeuvre=manoeuvre,
                         reference=base.reference(overrides))
     print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"

@@ -200,31 +200,14 @@ def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path
     c = np.zeros((1, plant.A.shape[0]))
     c[0, plant.states.index("deflection_rate")] = 1.0
     loop = -control.ss(plant.A, B, c, [[0.0]])
-    gains = np.geomspace(1.0, 1e5, 400) if gains is None else gains
-    data = control.root_locus_map(loop, gains)
-    loci = np.asarray(data.loci)
-    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
-    for branch in range(loci.shape[1]):
-        ax.plot(loci[:, branch].real, loci[:, branch].imag, lw=1.2)
-    poles = np.linalg.eigvals(plant.A)
-    ax.plot(poles.real, poles.imag, "kx", label="open loop (g = 0)")
-    for g in (5000.0,):
-        cl = np.linalg.eigvals(plant.A + g * B @ c)
-        ax.plot(cl.real, cl.imag, "o", mfc="none", label=f"g = {g:g} N s/m")
-    ax.axvline(0.0, color="0.5", lw=0.8)
-    ax.set_xlabel("real part [1/s]")
-    ax.set_ylabel("imaginary part [rad/s]")
-    title = f"Dashpot root locus, {drive_mode.name.lower()} mode"
-    ax.set_title(title + (f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"))
-    ax.grid(True, alpha=0.4)
-    ax.legend(fontsize="small")
-    ax.set_xlim(-max(12.0, 1.15 / lag) if lag > 0 else -12.0, 1.0)
-    ax.set_ylim(-12, 12)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from .reports.root_locus_figure import plot_root_locus
+    marked = {"chosen": 5000.0}
+    if lag > 0:
+        marked[f"best with {lag * 1e3:g} ms lag"] = best_dashpot_gain(mast, drive_mode, lag)[0]
+    title = (f"Dashpot root locus, {drive_mode.name.lower()} mode"
+             + (f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"))
+    return plot_root_locus(loop, lambda g: np.linalg.eigvals(plant.A + g * B @ c), path,
+                           title, marked, view_gain=3 * max(marked.values()))
 
 
 # --- plant and controllers as separate LTI blocks, joined by python-control ---------

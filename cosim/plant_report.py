@@ -56,10 +56,6 @@ def convergence_table() -> str:
 def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
                    build_dir: Path = DEFAULT_BUILD_DIR) -> tuple[str, Path]:
     """Run every variant with both plants at :data:`CONDITIONS`; table and figure."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from .progress import progress
     rows, traces = [], {}
     cases = [(name, condition, plant) for name in VARIANTS for condition in CONDITIONS
@@ -80,20 +76,31 @@ def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
         settle_text = "> run" if math.isinf(settle) else f"{settle:.2f}"
         lines.append(f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.3f} "
                      f"{share:>7.3f} {settle_text:>12}")
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, constrained_layout=True)
+    from .plotting import new_figure, save
+    fig, axes = new_figure(2, 2, size=(11, 7), sharex=True)
+    seed = load_variant("open_loop")
+    manoeuvre, reference = seed.manoeuvre(), seed.reference()
     for ax, name in zip(axes.flat, VARIANTS):
+        ax.axvspan(manoeuvre.acceleration_start, manoeuvre.acceleration_end, color="0.93",
+                   label="accelerating")
+        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85",
+                   label="braking")
+        band = 1e3 * reference.band
+        ax.fill_between([reference.release_time, stop], -band, band, color="C2", alpha=0.15,
+                        lw=0, label=f"settling band ±{band:.2g} mm")
         for plant, style in (("LumpedPlant", "-"), ("ContinuousPlant", "--")):
             t, y = traces[(name, plant)]
             ax.plot(t, 1e3 * y, style, lw=1.1, label=plant.replace("Plant", " plant").lower())
         ax.set_title(name)
-        ax.set_ylabel("tip deflection [mm]")
-        ax.grid(True, alpha=0.4)
-        ax.legend(fontsize="small")
+        ax.set_ylabel("deflection y = x_tip - x_tractor [mm]")
+        ax.set_xlim(0.0, stop)
+        if ax is axes.flat[0]:  # one legend: every panel draws the same things
+            ax.legend(fontsize=7.5, loc="upper right")
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    fig.suptitle("Seed manoeuvre at the seed default: lumped against continuous plant")
-    out.mkdir(parents=True, exist_ok=True)
-    png = out / "plant_comparison.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    from mastsway import __version__
+    fig.suptitle("Seed manoeuvre at the seed default (360 in, 1500 lb): lumped against "
+                 f"continuous plant\nmastsway {__version__}, step {step:g} s; y > 0: mast tip "
+                 "ahead of the tractor")
+    png = save(fig, out / "plant_comparison.png")
     return "\n".join(lines), png

@@ -59,7 +59,7 @@ def claim_run_folder(folder: Path, force: bool) -> Path:
 
 
 def describe_run(label: str, parameters: str | None, overrides: dict, step: float | None,
-                 plant: str | None = None) -> str:
+                 plant: str | None = None, kind: str = "variant") -> str:
     """One line naming the configuration: version, variant, set, overrides, step.
 
     >>> describe_run("dashpot", None, {"controller.gain": -5000}, 1e-3)[:25]
@@ -67,7 +67,7 @@ def describe_run(label: str, parameters: str | None, overrides: dict, step: floa
     """
     from mastsway import __version__
     shown = ", ".join(f"{k}={v:g}" for k, v in sorted(overrides.items())) or "none"
-    text = (f"mastsway {__version__}, variant {label}, set {parameters or 'default'}, "
+    text = (f"mastsway {__version__}, {kind + ' ' if kind else ''}{label}, set {parameters or 'default'}, "
             f"overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}")
     if plant and plant != "LumpedPlant":
         text += f", plant {plant}"
