@@ -30,9 +30,12 @@ Examples
 ``python -m cosim compare-plants --out results``
     Every variant with the lumped and the continuous plant at three Table A2
     conditions: a table and ``results/plant_comparison.png``.
-``python -m cosim identify record.csv [--tip-mass KG] [--json]``
+``python -m cosim identify record.csv [--tip-mass KG] [--start S --stop S] [--json]``
     Natural frequency and damping ratio of a free-decay record by five
-    methods (and k, c with the tip mass).
+    methods (and k, c with the tip mass). The free decay is found in the
+    record (after the last change of ``operator.drive_acceleration``, or the
+    longest decaying stretch) unless ``--start/--stop`` choose it; the window
+    used is printed.
 ``python -m cosim identify-benchmark``
     Every identification method on noisy free decays of the plant FMU at
     every Table A2 row: the worst errors at 30 dB and 10 dB.
@@ -47,6 +50,12 @@ Examples
 ``python -m cosim demo --out results``
     What ``make demo`` runs: every variant under the seed manoeuvre, a table,
     one CSV each and one comparison figure.
+
+Installed (``pip install .``), the same command line is the ``mastsway``
+console script; ``--version`` prints the package version. An FMU's logged
+warnings are printed to stderr (one line each) and listed in ``--json``.
+Negative numbers are accepted as option values (``--step -1e-3`` is refused
+by the check of the value, in one line).
 """
 
 from __future__ import annotations
