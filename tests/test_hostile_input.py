@@ -124,7 +124,13 @@ def test_system_name_cannot_write_outside_out(ssps, tmp_path, capsys, hostile):
 
 
 def test_very_long_system_name_is_shortened(ssps, tmp_path, capsys):
-    evil = edit_ssd(ssps["dashpot"], tmp_path / "long.ssp", lambda r: r.set("name", "n" * 5000))
+    # the run is named after the system (the variant), so lengthen that name too
+    def lengthen(root):
+        root.set("name", "n" * 5000)
+        root.find("{http://ssp-standard.org/SSP1/SystemStructureDescription}System").set(
+            "name", "n" * 5000)
+
+    evil = edit_ssd(ssps["dashpot"], tmp_path / "long.ssp", lengthen)
     assert main(["run", str(evil), "--out", str(tmp_path / "out"), *SHORT]) == 0
     names = [p.name for p in (tmp_path / "out" / "long").iterdir()
              if p.suffix in (".csv", ".png")]
