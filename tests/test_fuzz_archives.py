@@ -151,6 +151,7 @@ def test_mutated_archives_give_a_run_or_one_line(base_archive, data):
             finally:
                 loaded.close()
         assert _files_under(case) == outside_before  # nothing written next to the archive
-    leftover = {n for n in set(os.listdir(tmp_root)) - before_tmp
-                if n.startswith(archive.FOLDER_PREFIX)}
+    # this process's run folders only: other processes on the machine make their own
+    mine = f"{archive.FOLDER_PREFIX}{os.getpid()}-"
+    leftover = {n for n in set(os.listdir(tmp_root)) - before_tmp if n.startswith(mine)}
     assert leftover == set()
