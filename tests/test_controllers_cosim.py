@@ -63,7 +63,7 @@ def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides):
         order = math.log10(errors[1e-2] / errors[1e-3])
         print(f"{variant} {overrides}: errors {errors[1e-3]:.2e} / {errors[1e-2]:.2e}, "
               f"order {order:.2f}")
-        if variant.startswith("shaper"):
+        if variant in ("shaper_zv", "shaper_zvd", "shaper_ei"):
             # no feedback: the only difference is the impulses put on the grid (not all
             # a linear split between grid points), O((w h)^2) but not smooth in h
             assert errors[1e-3] < 1e-5 and errors[1e-2] < 1e-4
