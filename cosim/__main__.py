@@ -579,7 +579,9 @@ def main(argv: list[str] | None = None) -> int:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
     from .archive import Terminated, install_signal_handlers
+    from .fmu import WARNINGS
     install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
+    WARNINGS.clear()  # each command reports the warnings of its own runs
     try:
         COMMANDS[args.command](args)
     except (CosimError, ParameterError) as error:
