@@ -335,7 +335,9 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
                            "--out", str(out)], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 0, done.stderr
     before = tree_snapshot(out)
-    big = _run_cosim("run", "--variant", "open_loop", "--stop", "1000", "--step", "1e-2",
+    # long enough that the CSV is still being written when the signal arrives, even on
+    # a busy machine (with 1000 s a loaded run once finished first)
+    big = _run_cosim("run", "--variant", "open_loop", "--stop", "5000", "--step", "1e-2",
                      "--build", str(build_dir), "--out", str(out), "--force")
     part = _wait_for_part(out / "open_loop", big)
     big.send_signal(sig)
