@@ -246,7 +246,8 @@ class SafeArchive:
 _LIVE: set[Path] = set()
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (ours, or someone else's we may not signal)."""
     if pid == os.getpid():
         return True
     try:
@@ -270,7 +271,7 @@ def remove_stale_folders(parent: str | Path | None = None) -> list[Path]:
         match = _FOLDER_RE.match(entry.name)
         if match is None or not entry.is_dir() or entry.is_symlink():
             continue
-        if not _pid_alive(int(match.group(1))):
+        if not pid_alive(int(match.group(1))):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed

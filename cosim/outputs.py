@@ -25,6 +25,7 @@ import os
 import re
 from pathlib import Path
 
+from .archive import pid_alive
 from .errors import CosimError
 
 #: Longest output name (before the suffix).
@@ -74,18 +75,6 @@ def check_out_dir(out: str | Path) -> Path:
     return out
 
 
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_stale_parts(folder: Path) -> None:
     """Remove temporary files left in ``folder`` by a killed run (its process gone)."""
     try:
@@ -94,7 +83,7 @@ def remove_stale_parts(folder: Path) -> None:
         return
     for entry in entries:
         match = _PART_RE.match(entry.name)
-        if match and entry.is_file() and not _pid_alive(int(match.group(1))):
+        if match and entry.is_file() and not pid_alive(int(match.group(1))):
             with contextlib.suppress(OSError):
                 entry.unlink()
 

@@ -115,7 +115,7 @@ def sway_reference(plant_model: str, plant_parameters: dict,
     plant's drive mode, w_n^2 = k / m_tip (clamped), m_t the lumped tractor
     mass. Continuous plant: the slowest oscillatory pole of its linear model,
     w_n its first clamped frequency, and the mass the drive's corrective
-    force accelerates (M_00, the rigid-body mass coefficient).
+    force accelerates (its ``control_mass``: the lumped plant's m_t).
     """
     import numpy as np
 
@@ -130,7 +130,8 @@ def sway_reference(plant_model: str, plant_parameters: dict,
         slowest = osc[np.argmin(np.abs(osc))]
         omega, zeta = float(abs(slowest)), float(-slowest.real / abs(slowest))
         omega_n = 2.0 * np.pi * float(mast.clamped_frequencies()[0])
-        control_mass = float(mast.matrices()[0][0, 0])
+        control_mass = (float(mast.matrices()[0][0, 0]) if mast.control_mass is None
+                        else mast.control_mass)
     else:
         mast, mode, _ = plant_from_parameters(plant_parameters)
         omega, zeta = sway_mode(mast, mode)

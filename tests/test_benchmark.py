@@ -91,25 +91,22 @@ def test_processes_give_the_same_rows(build_dir):
 
 
 @pytest.mark.slow
-def test_the_recommended_variant_meets_the_sway_target_on_the_lumped_plant(build_dir):
-    # Issue 11: 12 points x (nominal, +-10/25% frequency error, 40/120 ms lag), 80 ms
-    # design lag, corrective acceleration limited to 0.5 m/s^2; 1 ms steps as in
-    # `python -m cosim benchmark`. A benchmark, not a timing. The continuous-plant
-    # study is not held here: the dashpot misses its 1% there (3.2% at 360 in /
-    # 1500 lb, README), because the continuous plant turns the controller force into
-    # an acceleration with the whole truck's mass, the lumped one with the tractor's.
-    studies = ("nominal", "frequency_error", "drive_lag")
+def test_the_recommended_variant_meets_the_sway_target_in_every_study(build_dir):
+    # Issue 11: 12 points x (nominal, +-10/25% frequency error, 40/120 ms lag, the
+    # continuous plant), 80 ms design lag, corrective acceleration limited to
+    # 0.5 m/s^2; 1 ms steps as in `python -m cosim benchmark`. A benchmark, not a
+    # timing. Stop at 12 s: the residual is taken at 9.49 s and the band from
+    # 7.49 s on (the benchmark's 13 s only shows more of the band held).
+    studies = STUDIES
     rows = run_cases(cases([RECOMMENDED], studies=studies), 1e-3, 12.0, build_dir,
                      workers=2)
     print()
     print(summary_table(rows))
     print(worst_cases(rows, RECOMMENDED))
     per = summary(rows)[RECOMMENDED]
-    ok, missed = verdict(RECOMMENDED, per, skip=("continuous",))
+    ok, missed = verdict(RECOMMENDED, per)
     assert ok, missed
     for study, limits in TARGETS.items():
-        if study == "continuous":
-            continue
         for key, limit in limits.items():
             assert per[study][key].worst <= limit, (study, key)
     # every run within the limit the drive allows, with a margin

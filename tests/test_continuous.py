@@ -83,6 +83,44 @@ def test_rigid_body_and_mass_bookkeeping():
     assert np.all(np.linalg.eigvalsh(M) > 0)
 
 
+@pytest.mark.parametrize("point", TABLE_A2, ids=lambda p: p.name)
+def test_a_controller_force_gives_the_tractor_the_same_acceleration_on_both_plants(point):
+    # Issue 11: in acceleration drive mode the controller force F_c reaches the
+    # tractor through the drive as F_c / m_t, with m_t the lumped plant's tractor
+    # mass (tractor + (1 - f) mast; lumped.py's module docstring), on the
+    # continuous plant too. Otherwise one gain damps differently on the two
+    # plants and the corrective acceleration F_c / m_t is not what the tractor
+    # gets. Compared: the feedthrough d(tractor_acceleration)/d(F_c), to rounding.
+    from mastsway.lumped import DriveMode, LumpedMast, state_space as lumped_ss
+    from mastsway.continuous import state_space as continuous_ss
+    from mastsway.parameters import TruckParameters
+
+    truck = TruckParameters(payload_mass=point.load)
+    mast = reach_truck_mast(point.fork_height, point.load, truck,
+                            root_stiffness=calibrate_root_stiffness(point, truck))
+    assert mast.control_mass == pytest.approx(truck.lumped_tractor_mass, rel=1e-15)
+    lumped = lumped_ss(LumpedMast.from_truck(truck), DriveMode.ACCELERATION)
+    for ss in (lumped, continuous_ss(mast, DriveMode.ACCELERATION)):
+        gain = ss.D[ss.output_index("tractor_acceleration"),
+                    ss.input_index("tractor_control_force")]
+        assert gain == pytest.approx(1.0 / truck.lumped_tractor_mass, rel=1e-12)
+
+
+def test_a_bare_continuous_mast_accelerates_the_whole_truck_with_the_controller_force():
+    # ContinuousMast without control_mass: the rigid-body mass M_00 (documented default).
+    from mastsway.lumped import DriveMode
+    from mastsway.continuous import state_space as continuous_ss
+
+    mast = uniform_cantilever(L, EI, RHO_A, n_modes=2)
+    mast = ContinuousMast(mast.sections, tractor_mass=1000.0, carriage_mass=100.0,
+                          fork_height=L, damping_ratio=0.02, n_modes=2)
+    ss = continuous_ss(mast, DriveMode.ACCELERATION)
+    gain = ss.D[ss.output_index("tractor_acceleration"), ss.input_index("tractor_control_force")]
+    assert gain == pytest.approx(1.0 / mast.matrices()[0][0, 0], rel=1e-12)
+    with pytest.raises(ParameterError, match="control_mass = 0.0"):
+        ContinuousMast(mast.sections, 1000.0, 100.0, fork_height=L, control_mass=0.0)
+
+
 def test_root_spring_softens_and_calibration_hits_the_measured_frequency():
     point = SEED_DEFAULT_CONDITION
     clamped = reach_truck_mast(point.fork_height, point.load).clamped_frequencies()[0]

@@ -151,7 +151,8 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
         ax.set_ylabel("fork height [in]")
     for ax in axes[-cols:]:
         ax.set_xlabel("load [lb]")
-    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²] "
+    # two lines: one line is longer than a one-row figure is high
+    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²]\n"
                  "(colours below 1e-4 as 1e-4)", shrink=0.8)
     points = len({r["condition"] for r in chosen})
     fig.suptitle(f"Residual sway at {points} operating points (lumped plant, nominal design; "
@@ -166,6 +167,7 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     fig, ax = new_figure(size=(8, 4.8))
     errors = sorted({0.0, *FREQUENCY_ERRORS})
     variants = list(dict.fromkeys(r["variant"] for r in rows if r["study"] == "frequency_error"))
+    clamped = False
     for i, variant in enumerate(variants):
         worst, median = [], []
         for e in errors:
@@ -173,6 +175,7 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
             vals = [max(r["residual_percent_of_braking"], 1e-5) for r in rows
                     if r["variant"] == variant and r["study"] == study
                     and math.isclose(r["frequency_error"], e)]
+            clamped |= any(v <= 1e-5 for v in vals)
             worst.append(max(vals) if vals else np.nan)
             median.append(float(np.median(vals)) if vals else np.nan)
         color = f"C{i}"
@@ -183,9 +186,10 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     ax.axhline(target, color="k", lw=0.8, ls=":")
     ax.annotate(f"target {target:g}% at +-25%", (-25, target), xytext=(2, 3),
                 textcoords="offset points", fontsize=8)
-    ax.axhline(1e-5, color="0.6", lw=0.6)
-    ax.annotate("exact shapers at 0%: below 1e-5, drawn at 1e-5", (0, 1e-5), xytext=(6, 4),
-                textcoords="offset points", fontsize=7.5, color="0.35")
+    if clamped:  # exact shapers at 0% leave ~1e-12%: drawn on a floor, said so
+        ax.axhline(1e-5, color="0.6", lw=0.6)
+        ax.annotate("below 1e-5 (exact shapers at 0%): drawn at 1e-5", (-25, 1e-5),
+                    xytext=(2, 4), textcoords="offset points", fontsize=7.5, color="0.35")
     ax.set_yscale("log")
     ax.set_xlabel("error of the design's sway frequency [%] (schedule off, plant not)")
     ax.set_ylabel("residual at release + 2 s [% of a/w²]")

@@ -137,6 +137,13 @@ class ContinuousMast:
         zeta of every elastic mode.
     n_modes : int
         N, 1 to 8.
+    control_mass : float, optional
+        m_c, kg: in acceleration drive mode the controller force F_c reaches
+        the tractor through the drive as the added acceleration F_c / m_c.
+        None: the rigid-body mass M_00 (the whole truck).
+        :func:`reach_truck_mast` gives the lumped plant's tractor mass
+        (tractor + (1 - f) mast), so that a controller gain and its
+        corrective acceleration F_c / m_t mean the same on both plants.
     """
 
     sections: tuple[BeamSection, ...]
@@ -147,6 +154,7 @@ class ContinuousMast:
     root_stiffness: float = math.inf
     damping_ratio: float = 0.0
     n_modes: int = 4
+    control_mass: float | None = None
 
     def __post_init__(self):
         if not self.sections:
@@ -160,6 +168,8 @@ class ContinuousMast:
         check_nonnegative("tractor_mass", self.tractor_mass, "kg")
         check_nonnegative("carriage_mass", self.carriage_mass, "kg")
         check_nonnegative("carriage_rotary_inertia", self.carriage_rotary_inertia, "kg.m2")
+        if self.control_mass is not None:
+            check_positive("control_mass", self.control_mass, "kg")
         check_nonnegative("damping_ratio", self.damping_ratio)
         if not (0.0 < self.fork_height <= self.length + 1e-12):
             raise ParameterError(f"fork_height = {self.fork_height!r} m: must be in "
@@ -290,7 +300,10 @@ def reach_truck_mast(fork_height: float, payload_mass: float, truck=None,
     * the mast's mass (Table A1) is spread uniformly over its current height.
 
     The payload and carriage (with the script's 115 kg) are a point mass at
-    the fork height; the tractor carries no part of the mast.
+    the fork height; the tractor carries no part of the mast. The controller
+    force's mass ``control_mass`` is the lumped plant's tractor mass
+    (``truck.lumped_tractor_mass``): a drive adds the same corrective
+    acceleration F_c / m_t to the tractor whichever plant stands behind it.
     """
     from .parameters import TruckParameters
 
@@ -312,7 +325,8 @@ def reach_truck_mast(fork_height: float, payload_mass: float, truck=None,
                           carriage_mass=payload_mass + truck.carriage_mass,
                           fork_height=min(fork_height, height), root_stiffness=root_stiffness,
                           damping_ratio=damping_ratio, n_modes=n_modes,
-                          carriage_rotary_inertia=carriage_rotary_inertia)
+                          carriage_rotary_inertia=carriage_rotary_inertia,
+                          control_mass=truck.lumped_tractor_mass)
 
 
 def calibrate_root_stiffness(point, truck=None, n_modes: int = 4,
@@ -354,14 +368,18 @@ def continuous_outputs() -> tuple[str, ...]:
 
 
 def state_space(mast: ContinuousMast, drive_mode):
-    """Linear model with the lumped plant's inputs and :func:`continuous_outputs`.
+    r"""Linear model with the lumped plant's inputs and :func:`continuous_outputs`.
 
     Coordinates r = (x_t, r_e), r_e = ([theta], q); states (x_t, v_t, r_e, r_e').
     Force mode: M r'' + C r' + K r = e_0 (F_d + F_c) + b(L) F_tip. Acceleration
-    mode: x_t'' = a_d + F_c / m_total prescribed... see below: the elastic
-    coordinates obey M_ee r_e'' + C_ee r_e' + K_ee r_e = -M_e0 x_t'' + b_e(L) F_tip,
-    with x_t'' = a_d + F_c / M_00 (the controller force through the drive, as in
-    the lumped plant), and the drive delivers M_00 x_t'' + M_0e r_e'' - F_c.
+    mode: the drive prescribes the tractor's motion,
+
+    .. math:: \ddot x_t = a_d + F_c / m_c,
+
+    with m_c the mast's ``control_mass`` (as in the lumped plant, where the
+    controller force adds F_c / m_t), and the elastic coordinates obey
+    M_ee r_e'' + C_ee r_e' + K_ee r_e = -M_e0 x_t'' + b_e(L) F_tip; the drive
+    delivers M_00 x_t'' + M_0e r_e'' - F_c.
     """
     from .lumped import INPUTS, DriveMode, StateSpace
 
@@ -393,9 +411,10 @@ def state_space(mast: ContinuousMast, drive_mode):
     else:
         Mee_inv = np.linalg.inv(M[1:, 1:])
         m00 = M[0, 0]
-        # x_t'' = a_d + F_c / M_00
+        m_c = m00 if mast.control_mass is None else mast.control_mass
+        # x_t'' = a_d + F_c / m_c
         Q[0, i_ad] = 1.0
-        Q[0, i_fc] = 1.0 / m00
+        Q[0, i_fc] = 1.0 / m_c
         P[1:, pos_e] = -Mee_inv @ K[1:, 1:]
         P[1:, vel_e] = -Mee_inv @ C[1:, 1:]
         Q[1:, :] = -np.outer(Mee_inv @ M[1:, 0], Q[0, :])
