@@ -76,7 +76,7 @@ from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
 from .plotting import plot_deflection
-from .schedule_report import parse_numbers
+from .variants import parse_numbers
 from .studies.benchmark import STOP_TIME as BENCHMARK_STOP, STUDIES as BENCHMARK_STUDIES
 from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
 
@@ -486,19 +486,19 @@ def _sweep(args) -> None:
 
 
 def _schedule(args) -> None:
-    from .schedule_report import report
+    from .reports.schedule_report import report
     print(report(args.heights, args.loads))
 
 
 def _continuous(args) -> None:
-    from .plant_report import calibration_table, convergence_table
+    from .reports.plant_report import calibration_table, convergence_table
     print(calibration_table())
     print()
     print(convergence_table())
 
 
 def _compare_plants(args) -> None:
-    from .plant_report import compare_plants
+    from .reports.plant_report import compare_plants
     table, png = compare_plants(args.out, args.step, args.stop, args.build)
     print(table)
     print(f"wrote {png}")

@@ -68,8 +68,8 @@ from .archive import SafeArchive, remove_folder, run_folder
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
-from .schedule_report import grid_points, parse_numbers
-from .variants import DEFAULT_BUILD_DIR, Variant, load_variant, variant_names
+from .variants import (DEFAULT_BUILD_DIR, Variant, grid_points, load_variant, parse_numbers,
+                       variant_names)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

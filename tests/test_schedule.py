@@ -179,7 +179,7 @@ def test_consumers_take_their_conditions_from_the_schedule():
     # schedule's report (which compares against the measurements), no code in
     # the packages reads TABLE_A2 directly (tests may, as the reference).
     allowed = {"fmu_src/mastsway/parameters.py", "fmu_src/mastsway/schedule.py",
-               "cosim/schedule_report.py"}
+               "cosim/reports/schedule_report.py"}
     scanned, offenders = [], []
     for folder in (ROOT / "fmu_src", ROOT / "cosim"):
         for path in folder.rglob("*.py"):

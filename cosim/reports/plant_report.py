@@ -13,11 +13,11 @@ import math
 from pathlib import Path
 
 from mastsway.continuous import calibrate_root_stiffness, reach_truck_mast
-from mastsway.parameters import SEED_DEFAULT_CONDITION, TruckParameters
+from mastsway.parameters import SEED_DEFAULT_CONDITION
 from mastsway.schedule import table_a2_points
 from mastsway.stiffness import clamped_natural_frequency, geometric_stiffness
 
-from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant
+from ..variants import DEFAULT_BUILD_DIR, load_variant, run_variant
 
 CONDITIONS = ("seed_default", "h300in_load750lb", "h180in_load3000lb")
 VARIANTS = ("open_loop", "dashpot", "pma_passive", "pma_active")
@@ -56,7 +56,7 @@ def convergence_table() -> str:
 def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
                    build_dir: Path = DEFAULT_BUILD_DIR) -> tuple[str, Path]:
     """Run every variant with both plants at :data:`CONDITIONS`; table and figure."""
-    from .progress import progress
+    from ..progress import progress
     rows, traces = [], {}
     cases = [(name, condition, plant) for name in VARIANTS for condition in CONDITIONS
              for plant in ("LumpedPlant", "ContinuousPlant")]
@@ -76,7 +76,7 @@ def compare_plants(out: Path, step: float = 1e-3, stop: float = 30.0,
         settle_text = "> run" if math.isinf(settle) else f"{settle:.2f}"
         lines.append(f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.3f} "
                      f"{share:>7.3f} {settle_text:>12}")
-    from .plotting import new_figure, save
+    from ..plotting import new_figure, save
     fig, axes = new_figure(2, 2, size=(11, 7), sharex=True)
     seed = load_variant("open_loop")
     manoeuvre, reference = seed.manoeuvre(), seed.reference()

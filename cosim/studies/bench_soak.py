@@ -6,7 +6,7 @@ drive force that keeps the truck swaying, 10^6 communication steps of 1 ms
 steps and every 10^5 steps; the script prints the growth, with the target of
 under 5 MB. A benchmark script, not a test: it prints its figures.
 
-    python -m cosim.bench_soak [--steps 1000000]
+    python -m cosim.studies.bench_soak [--steps 1000000]
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import math
 import sys
 import time
 
-from .fmu import FmuComponent
-from .variants import DEFAULT_BUILD_DIR
+from ..fmu import FmuComponent
+from ..variants import DEFAULT_BUILD_DIR
 
 
 def resident_kib() -> int:
@@ -30,7 +30,7 @@ def resident_kib() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.bench_soak", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_soak", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--build", default=str(DEFAULT_BUILD_DIR))

@@ -1,4 +1,4 @@
-"""``python -m cosim.bench_identify [--rows 3000000]``: memory and time of ``identify``.
+"""``python -m cosim.studies.bench_identify [--rows 3000000]``: memory and time of ``identify``.
 
 Writes a free-decay record of ``--rows`` rows (the seed's 0.5812 Hz and
 0.0239, 1 ms sampling, light noise) to a temporary CSV, runs
@@ -35,7 +35,7 @@ def write_record(path: Path, rows: int, seed: int = 12) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.bench_identify", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_identify", description=__doc__)
     parser.add_argument("--rows", type=int, default=3_000_000, help="rows of the record")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_identify_") as tmp:

@@ -1,4 +1,4 @@
-"""``python -m cosim.bench_long_run [--steps 1000000] [--variant open_loop]``: memory of a long run.
+"""``python -m cosim.studies.bench_long_run [--steps 1000000] [--variant open_loop]``: memory of a long run.
 
 Runs a variant for ``--steps`` communication steps of 1 ms (recording every
 Real output), computes its metrics and writes its CSV into a temporary
@@ -29,13 +29,13 @@ def _rss_anon_mb() -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.bench_long_run", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_long_run", description=__doc__)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--variant", default="open_loop")
     args = parser.parse_args(argv)
-    from .metrics import compute_metrics
-    from .master import cosimulate
-    from .variants import load_variant
+    from ..metrics import compute_metrics
+    from ..master import cosimulate
+    from ..variants import load_variant
 
     variant = load_variant(args.variant)
     peak = [_rss_anon_mb()]

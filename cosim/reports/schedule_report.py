@@ -8,21 +8,11 @@ grid of fork heights and loads.
 
 from __future__ import annotations
 
-import argparse
+from mastsway.parameters import TABLE_A2
+from mastsway.schedule import convexity_bound, fits, measured_load_range, residuals
+from mastsway.units import m_to_in
 
-from mastsway.parameters import TABLE_A2, OperatingPoint, ParameterError
-from mastsway.schedule import (HEIGHT_RANGE, LOAD_RANGE, convexity_bound, fits,
-                               measured_load_range, operating_points, residuals)
-from mastsway.units import in_to_m, kg_to_lb, lb_to_kg, m_to_in
-
-
-def parse_numbers(text: str) -> list[float]:
-    """``"180,270,360"`` -> [180.0, 270.0, 360.0]; an argparse type."""
-    try:
-        return [float(x) for x in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas"
-                                         ) from None
+from ..variants import grid_points
 
 
 def fit_table() -> str:
@@ -51,27 +41,6 @@ def residual_table() -> str:
     lines.append(f"  worst row of the physical model: {worst[0]} ({100 * worst[1]:+.2f}%); "
                  f"of the calibrated schedule: {100 * max(abs(r[1]) for r in calibrated):.1e}%")
     return "\n".join(lines)
-
-
-def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:
-    """The scheduled points of a grid given in inches and pounds (as Table A2).
-
-    Raises
-    ------
-    ParameterError
-        Naming ``--heights`` or ``--loads`` and the value outside 180-360 in
-        or 0-3000 lb.
-    """
-    # the schedule's own ranges, in Table A2's units (rounded: 180 in, not 180.00000000000003)
-    heights = tuple(round(m_to_in(h), 6) for h in HEIGHT_RANGE)
-    loads = tuple(round(kg_to_lb(w), 6) for w in LOAD_RANGE)
-    for option, values, (lo, hi), unit in (("--heights", heights_in, heights, "in"),
-                                           ("--loads", loads_lb, loads, "lb")):
-        for v in values:
-            if not lo <= v <= hi:
-                raise ParameterError(f"{option}: {v:g} {unit} is outside the schedule, "
-                                     f"{lo:g} to {hi:g} {unit} (Table A2)")
-    return operating_points([in_to_m(h) for h in heights_in], [lb_to_kg(w) for w in loads_lb])
 
 
 def grid_table(heights_in, loads_lb) -> str:
