@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import itertools
 import os
-from ctypes import byref, c_void_p
+from ctypes import POINTER, byref, c_double, c_int, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -111,6 +111,11 @@ class FmuComponent:
     _initialized: bool = False
     _failed: bool = False
     _owns_unzip_dir: bool = True
+    # the C functions fmpy loaded, for the hot path (bound in _instantiate)
+    _get_real: object = None
+    _set_real: object = None
+    _set_derivatives: object = None
+    _do_step: object = None
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> "FmuComponent":
@@ -196,6 +201,11 @@ class FmuComponent:
             raise
         except Exception as error:  # fmpy: "Failed to instantiate model"; the log says why
             raise CosimError(self._error_line("instantiate", error, self.log)) from None
+        functions = self.slave._functions
+        self._get_real = functions["fmi2GetReal"]
+        self._set_real = functions["fmi2SetReal"]
+        self._set_derivatives = functions["fmi2SetRealInputDerivatives"]
+        self._do_step = functions["fmi2DoStep"]
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
                    parameters: dict | None = None) -> None:
@@ -295,6 +305,58 @@ class FmuComponent:
         self._call("setRealInputDerivatives",
                    lambda: self.slave.setRealInputDerivatives(refs, [1] * len(refs), rates))
 
+    # -- the master's hot path ------------------------------------------------
+    # fmpy's getReal/setReal build ctypes arrays from lists on every call and
+    # its call wrapper adds per-call bookkeeping; a master stepping thousands of
+    # times calls the C functions fmpy loaded with arrays built once (RealPort).
+    # The status is checked as fmpy checks it (above fmi2Warning: failed), and
+    # a failure gives the same one-line message as _call.
+    def real_port(self, refs: list[int], values=None) -> "RealPort":
+        """A :class:`RealPort` over ``refs`` (values in ``values``, a float64 numpy array)."""
+        return RealPort(self, refs, values)
+
+    def get_port(self, port: "RealPort") -> None:
+        """fmi2GetReal of ``port``'s references into its values."""
+        if self._closed:
+            self._call("getReal", None)
+        first = len(self.log)
+        status = self._get_real(self.slave.component, port.refs, port.size, port.pointer)
+        if status > 1:
+            self._fail("getReal", "fmi2GetReal", status, first)
+
+    def set_port(self, port: "RealPort") -> None:
+        """fmi2SetReal of ``port``'s values to its references."""
+        if self._closed:
+            self._call("setReal", None)
+        first = len(self.log)
+        status = self._set_real(self.slave.component, port.refs, port.size, port.pointer)
+        if status > 1:
+            self._fail("setReal", "fmi2SetReal", status, first)
+
+    def set_port_derivatives(self, port: "RealPort") -> None:
+        """fmi2SetRealInputDerivatives (order 1) of ``port``'s values to its references."""
+        if self._closed:
+            self._call("setRealInputDerivatives", None)
+        first = len(self.log)
+        status = self._set_derivatives(self.slave.component, port.refs, port.size,
+                                       port.orders, port.pointer)
+        if status > 1:
+            self._fail("setRealInputDerivatives", "fmi2SetRealInputDerivatives", status, first)
+
+    def step(self, time: float, step_size: float) -> None:
+        """:meth:`do_step` on the hot path (the message is formatted only on failure)."""
+        if self._closed:
+            self.do_step(time, step_size)
+        first = len(self.log)
+        status = self._do_step(self.slave.component, time, step_size, 1)
+        if status > 1:
+            self._fail(f"doStep(t={time:.9g} s)", "fmi2DoStep", status, first)
+
+    def _fail(self, what: str, function: str, status: int, first: int):
+        self._failed = True
+        raise CosimError(self._error_line(what, FMICallException(function, status),
+                                          self.log[first:])) from None
+
     @property
     def can_interpolate_inputs(self) -> bool:
         return bool(self.model_description.coSimulation.canInterpolateInputs)
@@ -321,6 +383,32 @@ class FmuComponent:
         reason = errors[0].message if errors else str(error)
         reason = " ".join(reason.split())
         return f"{self.name}: {what} failed: {reason}"
+
+
+class RealPort:
+    """Value references and values of one FMU's Real variables, as C arrays made once.
+
+    ``values`` is a float64 numpy array (given, e.g. a slice of a larger one,
+    or made here) that fmi2GetReal writes into and fmi2SetReal reads from;
+    ``refs`` and ``orders`` (all 1, for input derivatives) are ctypes arrays.
+    Use with :meth:`FmuComponent.get_port`, :meth:`~FmuComponent.set_port`
+    and :meth:`~FmuComponent.set_port_derivatives`.
+    """
+
+    def __init__(self, component: FmuComponent, refs: list[int], values=None):
+        import numpy as np
+
+        self.size = len(refs)
+        self.refs = (c_uint * self.size)(*refs)
+        self.orders = (c_int * self.size)(*([1] * self.size))
+        if values is None:
+            values = np.zeros(self.size)
+        if values.dtype != np.float64 or values.shape != (self.size,) or \
+                not values.flags.c_contiguous:
+            raise ValueError("RealPort values: a contiguous float64 array of one value per "
+                             "reference")
+        self.values = values  # keeps the memory the pointer points to alive
+        self.pointer = values.ctypes.data_as(POINTER(c_double))
 
 
 def check_model_description(md, what: str) -> None:

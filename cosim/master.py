@@ -208,28 +208,43 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             if spec.name in components:
                 raise CosimError(f"component name {spec.name!r} is used twice")
             components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
-        plan = _Plan(system, components, record, input_extrapolation)
+        plan = _Plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)
         # Column 0 is time; large runs go to disk (cosim.recording).
         data = allocate_rows(n_steps + 1, 1 + len(plan.recorded),
                              f"stop_time = {stop_time!r} s, step_size = {step_size!r} s")
-        latest = {name: plan.read(name) for name in components}
-        for name in components:  # consistent initial outputs (see module docstring)
-            plan.write_inputs(name, latest)
-            latest[name] = plan.read(name)
-        data[0] = [start_time] + plan.row(latest)
-        older = None  # outputs at t_{k-1}
+        latest, start, older = plan.latest, plan.start, plan.older
+        steps = plan.steps
+        for component, port in plan.reads:
+            component.get_port(port)
+        for target in plan.targets:  # consistent initial outputs (see module docstring)
+            if target.port is not None:
+                target.values_from(latest)
+                target.component.set_port(target.port)
+            if target.read is not None:
+                target.component.get_port(target.read)
+        recorded = plan.recorded_index
+        data[0, 0] = start_time
+        np.take(latest, recorded, out=data[0, 1:], mode="clip")
         for k in range(n_steps):
             t = start_time + k * step_size
-            start = dict(latest)  # outputs at t_k
-            for name, component in components.items():
-                plan.write_inputs(name, start if jacobi else latest, step_size,
-                                  None if jacobi else start, older)
-                component.do_step(t, step_size)
-                latest[name] = plan.read(name)
-            data[k + 1] = [start_time + (k + 1) * step_size] + plan.row(latest)
-            older = start
+            older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
+            np.copyto(start, latest)  # outputs at t_k
+            source = start if jacobi else latest
+            for target in steps:
+                component = target.component
+                if target.port is not None:
+                    target.values_from(source, start)
+                    component.set_port(target.port)
+                    if target.rates is not None:
+                        target.rates_from(source, start, older, step_size, k > 0)
+                        component.set_port_derivatives(target.rates)
+                component.step(t, step_size)
+                if target.read is not None:
+                    component.get_port(target.read)
+            data[k + 1, 0] = start_time + (k + 1) * step_size
+            np.take(latest, recorded, out=data[k + 1, 1:], mode="clip")
     finally:
         for component in components.values():
             component.close()
@@ -237,11 +252,64 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
     return Result(data[:, 0], columns, plan.units)
 
 
+class _Target:
+    """One component's inputs as arithmetic on the master's value vectors.
+
+    The outputs every component reads are one float64 vector (``_Plan.latest``,
+    slices per component that fmi2GetReal writes into). Each input is
+    ``factor * source + offset`` of one entry, computed with Python floats in
+    the order the module docstring states, into the component's :class:`RealPort`.
+    """
+
+    def __init__(self, component: FmuComponent, read, inputs, ramped_rates):
+        self.component = component
+        self.read = read  # RealPort of its outputs (a slice of latest), or None
+        # inputs: (ref, (source index, factor, offset, interpolated)), in input order
+        self.port = None
+        self.rates = None
+        if inputs:
+            self.port = component.real_port([ref for ref, _ in inputs])
+            self.values = self.port.values
+            self.plain = tuple((j, i, f, o) for j, (_, (i, f, o, interp)) in enumerate(inputs)
+                               if not interp)
+            self.interpolated = tuple((j, i, f, o) for j, (_, (i, f, o, interp))
+                                      in enumerate(inputs) if interp)
+        if ramped_rates:
+            # ramped_rates: (ref, source index, factor, interpolated), in input order
+            self.rates = component.real_port([ref for ref, *_ in ramped_rates])
+            self.rate_terms = tuple((r, i, f, interp)
+                                    for r, (_, i, f, interp) in enumerate(ramped_rates))
+
+    def values_from(self, source: np.ndarray, start: np.ndarray | None = None) -> None:
+        """Input values from ``source`` (the latest outputs, or with Jacobi those at
+        t_k); with ``start`` (outputs at t_k), a ramped input whose source has
+        stepped takes its value at t_k."""
+        values, at = self.values, source.item
+        for j, i, f, o in self.plain:
+            values[j] = f * at(i) + o
+        if self.interpolated:
+            at = at if start is None else start.item
+            for j, i, f, o in self.interpolated:
+                values[j] = f * at(i) + o
+
+    def rates_from(self, source, start, older, step_size: float, have_older: bool) -> None:
+        """Input rates: interpolated (source stepped) or extrapolated from t_{k-1}."""
+        rates = self.rates.values
+        get, at_start, at_older = source.item, start.item, older.item
+        for r, i, f, interp in self.rate_terms:
+            if interp:
+                rates[r] = f * (get(i) - at_start(i)) / step_size
+            elif have_older:
+                rates[r] = f * (get(i) - at_older(i)) / step_size
+            else:
+                rates[r] = 0.0
+
+
 class _Plan:
     """Value references resolved once: what each component reads and writes."""
 
     def __init__(self, system: System, components: dict[str, FmuComponent], record,
-                 input_extrapolation: bool = False):
+                 input_extrapolation: bool = False, jacobi: bool = False):
         self.components = components
         # Per target: positions (in its input list) of inputs to extrapolate.
         self.ramped: dict[str, list[int]] = {name: [] for name in components}
@@ -302,42 +370,36 @@ class _Plan:
         self.position = {name: {v: i for i, v in enumerate(vars_)}
                          for name, vars_ in self.read_names.items()}
         self.units = {f"{c}.{v}": (components[c].variable(v).unit or "") for c, v in recorded}
+        # One vector of every value read, a slice per component (fmi2GetReal writes it).
+        offsets, size = {}, 0
+        for name in components:
+            offsets[name] = size
+            size += len(self.read_refs[name])
+        self.latest = np.zeros(size)
+        self.start = np.zeros(size)  # outputs at t_k
+        self.older = np.zeros(size)  # outputs at t_{k-1}
 
-    def read(self, name: str) -> list[float]:
-        refs = self.read_refs[name]
-        return self.components[name].get_reals(refs) if refs else []
+        def index(src: str, out: str) -> int:
+            return offsets[src] + self.position[src][out]
 
-    def write_inputs(self, name: str, latest: dict[str, list[float]],
-                     step_size: float | None = None, start: dict | None = None,
-                     older: dict | None = None) -> None:
-        """Set ``name``'s inputs from its sources' latest outputs.
-
-        With ``start`` (outputs at t_k) the ramped inputs get their value at
-        t_k and a rate (module docstring); ``older`` holds the outputs at t_{k-1}.
-        """
-        refs = self.input_refs[name]
-        if not refs:
-            return
-        values = [f * latest[src][self.position[src][out]] + o
-                  for (src, out), (f, o) in zip(self.inputs[name], self.transforms[name])]
-        ramped = self.ramped[name]
-        rates = []
-        for i in ramped:
-            src, out = self.inputs[name][i]
-            j = self.position[src][out]
-            factor = self.transforms[name][i][0]
-            if start is not None and self.order[src] < self.order[name]:
-                # stepped already: interpolate between t_k and t_{k+1}
-                values[i] = factor * start[src][j] + self.transforms[name][i][1]
-                rates.append(factor * (latest[src][j] - start[src][j]) / step_size)
-            elif older is not None and step_size is not None:
-                # not yet stepped: extrapolate from the last step
-                rates.append(factor * (latest[src][j] - older[src][j]) / step_size)
-            else:
-                rates.append(0.0)
-        self.components[name].set_reals(refs, values)
-        if ramped and step_size is not None:
-            self.components[name].set_input_derivatives([refs[i] for i in ramped], rates)
-
-    def row(self, latest: dict[str, list[float]]) -> list[float]:
-        return [latest[c][self.position[c][v]] for c, v in self.recorded]
+        self.reads, self.targets = [], []
+        for name, component in components.items():
+            refs = self.read_refs[name]
+            read = None
+            if refs:
+                view = self.latest[offsets[name]:offsets[name] + len(refs)]
+                read = component.real_port(refs, view)
+                self.reads.append((component, read))
+            inputs, ramped_rates = [], []
+            ramped = set(self.ramped[name])
+            for j, ((src, out), (f, o), ref) in enumerate(zip(
+                    self.inputs[name], self.transforms[name], self.input_refs[name])):
+                # Gauss-Seidel: a ramped input whose source has stepped interpolates
+                interp = j in ramped and not jacobi and self.order[src] < self.order[name]
+                inputs.append((ref, (index(src, out), f, o, interp)))
+                if j in ramped:
+                    ramped_rates.append((ref, index(src, out), f, interp))
+            self.targets.append(_Target(component, read, inputs,
+                                        ramped_rates if input_extrapolation else []))
+        self.steps = tuple(self.targets)
+        self.recorded_index = np.array([index(c, v) for c, v in recorded], dtype=np.intp)
