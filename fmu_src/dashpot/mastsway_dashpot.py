@@ -13,8 +13,8 @@ from pythonfmu.enums import Fmi2Status
 
 from mastsway.configure import dashpot_configuration
 from mastsway.interfaces import dashpot_interface
-from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size,
-                          finite_or_fail, parameter_values, trace)
+from mastsway_fmi import (advance_ramped_inputs, any_nonzero, check_inputs_finite,
+                          check_step_size, finite_or_fail, parameter_values, trace)
 from mastsway_fmi.base import MastswaySlave
 
 
@@ -42,7 +42,7 @@ class Dashpot(MastswaySlave):
         check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = self._command()
         rates = self._take_input_rates()
-        if rates.any():
+        if any_nonzero(rates):
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
         # With ramped inputs the command ramps from its value at the start to the end.
         force = self._law.lag_step(self._force, start, step_size, self._command())

@@ -134,9 +134,19 @@ def check_step_size(slave, step_size: float) -> None:
         fail(slave, f"communication step size = {step_size!r} s: must be finite and > 0")
 
 
+def _floats(values):
+    """``values`` as Python floats when a numpy array (faster to loop over)."""
+    return values.tolist() if hasattr(values, "tolist") else values
+
+
+def any_nonzero(values) -> bool:
+    """``values.any()`` of a small float array, without numpy's per-call overhead."""
+    return any(values.tolist())
+
+
 def check_inputs_finite(slave, names: tuple[str, ...], values) -> None:
     """Refuse inputs that are NaN or infinite, naming the first bad one."""
-    for name, value in zip(names, values):
+    for name, value in zip(names, _floats(values)):
         if not math.isfinite(value):
             fail(slave, f"input {name} = {float(value)!r}: must be finite")
 
@@ -161,7 +171,7 @@ def advance_ramped_inputs(slave, input_names: tuple[str, ...], values, rates,
 
     FMI input derivatives apply to one step; the caller then zeroes ``rates``.
     """
-    for name, value, rate in zip(input_names, values, rates):
+    for name, value, rate in zip(input_names, _floats(values), _floats(rates)):
         setattr(slave, name, float(value + rate * step_size))
 
 
@@ -210,7 +220,7 @@ def state_from_bytes(data: bytes) -> dict:
 
 def finite_or_fail(slave, what: str, values) -> None:
     """Refuse a result that is not finite (the state is then not updated)."""
-    for value in values:
+    for value in _floats(values):
         if not math.isfinite(value):
             fail(slave, f"{what} became non-finite; the step was not taken")
 

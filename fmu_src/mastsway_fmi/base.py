@@ -18,8 +18,10 @@ with the longest inheritance chain in a slave's module: the subclass.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pythonfmu import Fmi2Slave
+from pythonfmu import Fmi2Slave, Real
 
 from mastsway.parameters import ParameterError
 
@@ -42,6 +44,17 @@ class MastswaySlave(Fmi2Slave):
         self.description = self.INTERFACE.description
         self._input_rates = np.zeros(len(self.RAMPED_INPUTS))
         declare(self, self.INTERFACE, self._getters(), on_set=self._on_set)
+        # Tables for the per-step calls, made once: value reference -> getter or
+        # setter of each Real variable; the settable ones as a set, so that a
+        # call is checked by one set operation (a bad one takes the slow path
+        # of check_settable and pythonfmu, which names the reason).
+        reals = {vr: var for vr, var in self.vars.items() if isinstance(var, Real)}
+        self._real_getters = {vr: var.getter for vr, var in reals.items()}
+        self._real_setters = {vr: var.setter for vr, var in reals.items()
+                              if var.setter is not None}
+        self._settable_reals = frozenset(self._real_setters)
+        self._ramp_index = {vr: self.RAMPED_INPUTS.index(var.name)
+                            for vr, var in self.vars.items() if var.name in self.RAMPED_INPUTS}
         self._configure()
 
     # -- FMI callbacks -------------------------------------------------------
@@ -58,10 +71,23 @@ class MastswaySlave(Fmi2Slave):
     def terminate(self):
         stop_trace(self)
 
+    def get_real(self, vrs):
+        """fmi2GetReal: pythonfmu's get_real with the getters looked up in one table."""
+        try:
+            getters = [self._real_getters[vr] for vr in vrs]
+        except KeyError:  # not a Real variable: pythonfmu's error
+            return super().get_real(vrs)
+        return [float(getter()) for getter in getters]
+
     # An output or an unknown reference gets a message, not pythonfmu's TypeError.
     def set_real(self, vrs, values):
-        check_settable(self, vrs)
-        super().set_real(vrs, values)
+        if not self._settable_reals.issuperset(vrs):
+            check_settable(self, vrs)
+            super().set_real(vrs, values)
+            return
+        setters = self._real_setters
+        for vr, value in zip(vrs, values):
+            setters[vr](value)
 
     def set_integer(self, vrs, values):
         check_settable(self, vrs)
@@ -79,7 +105,15 @@ class MastswaySlave(Fmi2Slave):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
         if not self.RAMPED_INPUTS:
             fail(self, "this FMU takes no input derivatives (canInterpolateInputs = false)")
-        store_input_rates(self, self.RAMPED_INPUTS, self._input_rates, vrs, orders, values)
+        index, rates = self._ramp_index, self._input_rates
+        for vr, order, value in zip(vrs, orders, values):
+            i = index.get(vr)
+            if i is None or order != 1 or not math.isfinite(value):
+                # refused: store_input_rates names the reason (it stores the same values
+                # up to the bad one, then fails)
+                store_input_rates(self, self.RAMPED_INPUTS, rates, vrs, orders, values)
+                return
+            rates[i] = value
 
     # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
     def _get_fmu_state(self):

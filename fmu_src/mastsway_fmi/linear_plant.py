@@ -21,8 +21,8 @@ import numpy as np
 from mastsway.lumped import INPUTS, ZohPropagator
 from mastsway.parameters import ParameterError
 
-from . import (advance_ramped_inputs, check_inputs_finite, check_step_size, finite_or_fail,
-               parameter_values, trace)
+from . import (advance_ramped_inputs, any_nonzero, check_inputs_finite, check_step_size,
+               finite_or_fail, parameter_values, trace)
 from .base import MastswaySlave
 
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -47,11 +47,11 @@ class LinearPlantSlave(MastswaySlave):
         check_inputs_finite(self, INPUTS, self._inputs)
         rates = self._input_rates
         new_state = self._propagator.step(self._state, self._inputs, step_size,
-                                          rates if rates.any() else None)
+                                          rates if any_nonzero(rates) else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
         rates = self._take_input_rates()
-        if rates.any():
+        if any_nonzero(rates):
             advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
             self._inputs = self._inputs + rates * step_size
         self._outputs = None
@@ -107,7 +107,11 @@ class LinearPlantSlave(MastswaySlave):
             extra = self._extra.get(name)
             if extra is not None:
                 return float(extra(self._state))
-            if self._outputs is None:
-                self._outputs = self._model.C @ self._state + self._model.D @ self._inputs
-            return float(self._outputs[self._rows[name]])
+            outputs = self._outputs
+            if outputs is None:
+                # y = C x + D u once per change of the state or an input; as floats,
+                # so that each output read is an index
+                outputs = self._outputs = (self._model.C @ self._state
+                                           + self._model.D @ self._inputs).tolist()
+            return outputs[self._rows[name]]
         return getter

@@ -15,8 +15,8 @@ import numpy as np
 from mastsway.configure import proof_mass_design, proof_mass_from_parameters
 from mastsway.interfaces import proof_mass_interface
 from mastsway.proof_mass import StrokeIntegrator
-from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size,
-                          finite_or_fail, parameter_values, trace)
+from mastsway_fmi import (advance_ramped_inputs, any_nonzero, check_inputs_finite,
+                          check_step_size, finite_or_fail, parameter_values, trace)
 from mastsway_fmi.base import MastswaySlave
 
 
@@ -51,7 +51,7 @@ class ProofMassActuator(MastswaySlave):
         x = self._integrator.step(self._x, inputs, step_size, rates)
         finite_or_fail(self, "the proof-mass stroke", x)
         self._x = x
-        if rates.any():
+        if any_nonzero(rates):
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
         trace(self, current_time + step_size)
         return True
