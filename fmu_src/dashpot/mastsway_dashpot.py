@@ -38,7 +38,7 @@ class Dashpot(MastswaySlave):
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
-        inputs = np.array([self.tractor_velocity, self.tip_velocity])
+        inputs = [self.tractor_velocity, self.tip_velocity]
         check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = self._command()
         rates = self._take_input_rates()

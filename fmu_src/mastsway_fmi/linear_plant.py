@@ -58,6 +58,22 @@ class LinearPlantSlave(MastswaySlave):
         trace(self, current_time + step_size)
         return True
 
+    def get_real(self, vrs):
+        """fmi2GetReal: rows of the output vector (computed once) or the getters."""
+        table = self._read_table
+        try:
+            items = [table[vr] for vr in vrs]
+        except KeyError:  # not a Real variable: pythonfmu's error
+            return super().get_real(vrs)
+        outputs = self._outputs
+        if outputs is None:
+            outputs = self._outputs = self._output_values()
+        return [outputs[item] if item.__class__ is int else float(item()) for item in items]
+
+    def _output_values(self) -> list[float]:
+        """y = C x + D u as floats (one index per output read)."""
+        return (self._model.C @ self._state + self._model.D @ self._inputs).tolist()
+
     def _dynamic_state(self):
         return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
 
@@ -83,6 +99,14 @@ class LinearPlantSlave(MastswaySlave):
         self._model = model
         self._rows = {name: i for i, name in enumerate(model.outputs)}
         self._extra = extra
+        # fmi2GetReal's table: value reference -> row of y = C x + D u (an int), or
+        # the getter of an extra output or of any other Real variable
+        self._read_table = dict(self._real_getters)
+        for vr, var in self.vars.items():
+            if var.name in extra:
+                self._read_table[vr] = self._getter(var.name)
+            elif var.name in self._rows and vr in self._read_table:
+                self._read_table[vr] = self._rows[var.name]
         self._propagator = ZohPropagator(model.A, model.B)
         self._state = np.array(initial, dtype=float)
         self._outputs = None
@@ -108,10 +132,7 @@ class LinearPlantSlave(MastswaySlave):
             if extra is not None:
                 return float(extra(self._state))
             outputs = self._outputs
-            if outputs is None:
-                # y = C x + D u once per change of the state or an input; as floats,
-                # so that each output read is an index
-                outputs = self._outputs = (self._model.C @ self._state
-                                           + self._model.D @ self._inputs).tolist()
+            if outputs is None:  # once per change of the state or an input
+                outputs = self._outputs = self._output_values()
             return outputs[self._rows[name]]
         return getter
