@@ -23,8 +23,8 @@ class LumpedPlant(LinearPlantSlave):
         mast, drive_mode, initial = plant_from_parameters(parameters)
         omega, zeta = sway_mode(mast, drive_mode)
         extra = {
-            "mechanical_energy": lambda x: mechanical_energy(mast, x),
-            "momentum": lambda x: momentum(mast, x),
+            "mechanical_energy": lambda x: _energy(mast, x),
+            "momentum": lambda x: momentum(mast, x.tolist()),
             "lumped_tractor_mass": lambda x: mast.tractor_mass,
             "tip_mass": lambda x: mast.tip_mass,
             "mast_stiffness": lambda x: mast.stiffness,
@@ -33,3 +33,12 @@ class LumpedPlant(LinearPlantSlave):
             "sway_damping_ratio": lambda x: zeta,
         }
         return state_space(mast, drive_mode), initial, extra
+
+
+def _energy(mast, state):
+    """:func:`mechanical_energy` on Python floats (the same operations, faster than on
+    numpy scalars); on the numpy state where a float power overflows (numpy gives inf)."""
+    try:
+        return mechanical_energy(mast, state.tolist())
+    except OverflowError:
+        return mechanical_energy(mast, state)

@@ -21,8 +21,8 @@ import numpy as np
 from mastsway.lumped import INPUTS, ZohPropagator
 from mastsway.parameters import ParameterError
 
-from . import (advance_ramped_inputs, any_nonzero, check_inputs_finite, check_step_size,
-               finite_or_fail, parameter_values, trace)
+from . import (any_nonzero, check_inputs_finite, check_step_size, finite_or_fail,
+               parameter_values, trace)
 from .base import MastswaySlave
 
 _INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
@@ -46,14 +46,17 @@ class LinearPlantSlave(MastswaySlave):
         check_step_size(self, step_size)
         check_inputs_finite(self, INPUTS, self._inputs)
         rates = self._input_rates
+        ramped = any_nonzero(rates)
         new_state = self._propagator.step(self._state, self._inputs, step_size,
-                                          rates if any_nonzero(rates) else None)
+                                          rates if ramped else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
-        rates = self._take_input_rates()
-        if any_nonzero(rates):
-            advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
+        self._take_input_rates()
+        if ramped:
+            # the inputs at the step's end (advance_ramped_inputs, element by element)
             self._inputs = self._inputs + rates * step_size
+            for name, value in zip(INPUTS, self._inputs.tolist()):
+                setattr(self, name, value)
         self._outputs = None
         trace(self, current_time + step_size)
         return True

@@ -19,21 +19,32 @@ class Operator(MastswaySlave):
 
     def __init__(self, **kwargs):
         self._time = 0.0
+        self._values = None
         super().__init__(**kwargs)
 
     def _getters(self):
         return {
-            "drive_acceleration": lambda: self._manoeuvre.acceleration_at(self._time),
-            "drive_force": lambda: self._vehicle_mass * self._manoeuvre.acceleration_at(self._time),
-            "reference_velocity": lambda: self._manoeuvre.velocity_at(self._time),
+            "drive_acceleration": lambda: self._outputs()[0],
+            "drive_force": lambda: self._outputs()[1],
+            "reference_velocity": lambda: self._outputs()[2],
         }
+
+    def _outputs(self):
+        # the outputs depend on the time and the manoeuvre only: computed once per step
+        if self._values is None:
+            acceleration = self._manoeuvre.acceleration_at(self._time)
+            self._values = (acceleration, self._vehicle_mass * acceleration,
+                            self._manoeuvre.velocity_at(self._time))
+        return self._values
 
     def setup_experiment(self, start_time, *args, **kwargs):
         self._time = float(start_time)
+        self._values = None
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         self._time = current_time + step_size
+        self._values = None
         trace(self, self._time)
         return True
 
@@ -42,7 +53,9 @@ class Operator(MastswaySlave):
 
     def _restore_dynamic(self, dynamic):
         self._time = float(dynamic["time"])
+        self._values = None
 
     def _configure(self):
         self._manoeuvre, self._vehicle_mass = operator_from_parameters(
             parameter_values(self, self.INTERFACE))
+        self._values = None
