@@ -116,6 +116,7 @@ class FmuComponent:
     _set_real: object = None
     _set_derivatives: object = None
     _do_step: object = None
+    _handle: object = None
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> "FmuComponent":
@@ -206,6 +207,7 @@ class FmuComponent:
         self._set_real = functions["fmi2SetReal"]
         self._set_derivatives = functions["fmi2SetRealInputDerivatives"]
         self._do_step = functions["fmi2DoStep"]
+        self._handle = self.slave.component
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
                    parameters: dict | None = None) -> None:
@@ -320,7 +322,7 @@ class FmuComponent:
         if self._closed:
             self._call("getReal", None)
         first = len(self.log)
-        status = self._get_real(self.slave.component, port.refs, port.size, port.pointer)
+        status = self._get_real(*port.args)
         if status > 1:
             self._fail("getReal", "fmi2GetReal", status, first)
 
@@ -329,7 +331,7 @@ class FmuComponent:
         if self._closed:
             self._call("setReal", None)
         first = len(self.log)
-        status = self._set_real(self.slave.component, port.refs, port.size, port.pointer)
+        status = self._set_real(*port.args)
         if status > 1:
             self._fail("setReal", "fmi2SetReal", status, first)
 
@@ -338,8 +340,7 @@ class FmuComponent:
         if self._closed:
             self._call("setRealInputDerivatives", None)
         first = len(self.log)
-        status = self._set_derivatives(self.slave.component, port.refs, port.size,
-                                       port.orders, port.pointer)
+        status = self._set_derivatives(*port.derivative_args)
         if status > 1:
             self._fail("setRealInputDerivatives", "fmi2SetRealInputDerivatives", status, first)
 
@@ -348,7 +349,7 @@ class FmuComponent:
         if self._closed:
             self.do_step(time, step_size)
         first = len(self.log)
-        status = self._do_step(self.slave.component, time, step_size, 1)
+        status = self._do_step(self._handle, time, step_size, 1)
         if status > 1:
             self._fail(f"doStep(t={time:.9g} s)", "fmi2DoStep", status, first)
 
@@ -409,6 +410,10 @@ class RealPort:
                              "reference")
         self.values = values  # keeps the memory the pointer points to alive
         self.pointer = values.ctypes.data_as(POINTER(c_double))
+        # the arguments of fmi2GetReal / fmi2SetReal and fmi2SetRealInputDerivatives
+        self.args = (component.slave.component, self.refs, self.size, self.pointer)
+        self.derivative_args = (component.slave.component, self.refs, self.size, self.orders,
+                                self.pointer)
 
 
 def check_model_description(md, what: str) -> None:

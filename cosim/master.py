@@ -215,7 +215,8 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         data = allocate_rows(n_steps + 1, 1 + len(plan.recorded),
                              f"stop_time = {stop_time!r} s, step_size = {step_size!r} s")
         latest, start, older = plan.latest, plan.start, plan.older
-        steps = plan.steps
+        steps = tuple((target.component, target.port, target.values_from, target.rates,
+                       target.rates_from, target.read) for target in plan.targets)
         for component, port in plan.reads:
             component.get_port(port)
         for target in plan.targets:  # consistent initial outputs (see module docstring)
@@ -232,17 +233,16 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
             np.copyto(start, latest)  # outputs at t_k
             source = start if jacobi else latest
-            for target in steps:
-                component = target.component
-                if target.port is not None:
-                    target.values_from(source, start)
-                    component.set_port(target.port)
-                    if target.rates is not None:
-                        target.rates_from(source, start, older, step_size, k > 0)
-                        component.set_port_derivatives(target.rates)
+            for component, port, values_from, rates, rates_from, read in steps:
+                if port is not None:
+                    values_from(source, start)
+                    component.set_port(port)
+                    if rates is not None:
+                        rates_from(source, start, older, step_size, k > 0)
+                        component.set_port_derivatives(rates)
                 component.step(t, step_size)
-                if target.read is not None:
-                    component.get_port(target.read)
+                if read is not None:
+                    component.get_port(read)
             data[k + 1, 0] = start_time + (k + 1) * step_size
             np.take(latest, recorded, out=data[k + 1, 1:], mode="clip")
     finally:
@@ -401,5 +401,4 @@ class _Plan:
                     ramped_rates.append((ref, index(src, out), f, interp))
             self.targets.append(_Target(component, read, inputs,
                                         ramped_rates if input_extrapolation else []))
-        self.steps = tuple(self.targets)
         self.recorded_index = np.array([index(c, v) for c, v in recorded], dtype=np.intp)

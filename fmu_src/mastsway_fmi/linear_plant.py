@@ -53,9 +53,10 @@ class LinearPlantSlave(MastswaySlave):
         self._state = new_state
         self._take_input_rates()
         if ramped:
-            # the inputs at the step's end (advance_ramped_inputs, element by element)
-            self._inputs = self._inputs + rates * step_size
-            for name, value in zip(INPUTS, self._inputs.tolist()):
+            # the inputs at the step's end (as advance_ramped_inputs, on floats)
+            values = [u + r * step_size for u, r in zip(self._inputs.tolist(), rates.tolist())]
+            self._inputs = np.array(values)
+            for name, value in zip(INPUTS, values):
                 setattr(self, name, value)
         self._outputs = None
         trace(self, current_time + step_size)
