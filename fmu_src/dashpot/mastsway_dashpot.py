@@ -59,12 +59,20 @@ class Dashpot(MastswaySlave):
         self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
+        self._cached_command = None
         self._law, self._force, self._design = dashpot_configuration(
             parameter_values(self, self.INTERFACE))
 
     def _command(self):
-        value = self._law.command(self.tractor_velocity, self.tip_velocity)
-        return value if math.isfinite(value) else 0.0
+        inputs = (self.tractor_velocity, self.tip_velocity)
+        cached = self._cached_command
+        # the same input objects (a set or a ramp makes new ones): the same command
+        if cached is not None and cached[0] is inputs[0] and cached[1] is inputs[1]:
+            return cached[2]
+        value = self._law.command(*inputs)
+        value = value if math.isfinite(value) else 0.0
+        self._cached_command = (*inputs, value)
+        return value
 
     def _output_force(self):
         # Ideal drive: the force follows the measured velocities at once.
