@@ -6,8 +6,9 @@ the interface's outputs, its inputs the plant inputs), the initial state and
 a dict of extra getters (energy, momentum, calculated parameters). The base
 holds the inputs and their ramps, steps with the exact zero-order-hold or
 first-order-hold map (matrix exponentials cached per step size), computes the
-outputs on demand, checks everything FMI requires, and saves and restores
-its state.
+outputs on demand (y = C x + D u once per change of the state or an input, so
+that each output read is an index), checks everything FMI requires, and saves
+and restores its state.
 
 The subclass must not import this class under the name of its own class:
 pythonfmu's builder takes the class with the longest inheritance chain in the
