@@ -15,8 +15,9 @@ checks and the lock when initialization ends, tracing, FMU state get/set and
 serialization, and input derivatives. fmi2GetReal, fmi2SetReal and
 fmi2SetRealInputDerivatives, called every step, go through tables made once
 (value reference -> getter, setter or input position) instead of pythonfmu's
-per-variable type checks; a bad reference still gets its one-line message. pythonfmu's builder takes the class
-with the longest inheritance chain in a slave's module: the subclass.
+per-variable type checks; a bad reference still gets its one-line message.
+pythonfmu's builder takes the class with the longest inheritance chain in a
+slave's module: the subclass.
 """
 
 from __future__ import annotations
