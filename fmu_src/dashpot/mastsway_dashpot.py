@@ -13,8 +13,8 @@ from pythonfmu.enums import Fmi2Status
 
 from mastsway.configure import dashpot_configuration
 from mastsway.interfaces import dashpot_interface
-from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite, check_step_size,
-                          finite_or_fail, parameter_values, trace)
+from mastsway_fmi import (advance_ramped_inputs, any_nonzero, check_inputs_finite,
+                          check_step_size, finite_or_fail, parameter_values, trace)
 from mastsway_fmi.base import MastswaySlave
 
 
@@ -38,11 +38,11 @@ class Dashpot(MastswaySlave):
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
-        inputs = np.array([self.tractor_velocity, self.tip_velocity])
+        inputs = [self.tractor_velocity, self.tip_velocity]
         check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = self._command()
         rates = self._take_input_rates()
-        if rates.any():
+        if any_nonzero(rates):
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
         # With ramped inputs the command ramps from its value at the start to the end.
         force = self._law.lag_step(self._force, start, step_size, self._command())
@@ -59,12 +59,20 @@ class Dashpot(MastswaySlave):
         self._input_rates = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
+        self._cached_command = None
         self._law, self._force, self._design = dashpot_configuration(
             parameter_values(self, self.INTERFACE))
 
     def _command(self):
-        value = self._law.command(self.tractor_velocity, self.tip_velocity)
-        return value if math.isfinite(value) else 0.0
+        inputs = (self.tractor_velocity, self.tip_velocity)
+        cached = self._cached_command
+        # the same input objects (a set or a ramp makes new ones): the same command
+        if cached is not None and cached[0] is inputs[0] and cached[1] is inputs[1]:
+            return cached[2]
+        value = self._law.command(*inputs)
+        value = value if math.isfinite(value) else 0.0
+        self._cached_command = (*inputs, value)
+        return value
 
     def _output_force(self):
         # Ideal drive: the force follows the measured velocities at once.

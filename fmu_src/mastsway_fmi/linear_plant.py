@@ -6,8 +6,9 @@ the interface's outputs, its inputs the plant inputs), the initial state and
 a dict of extra getters (energy, momentum, calculated parameters). The base
 holds the inputs and their ramps, steps with the exact zero-order-hold or
 first-order-hold map (matrix exponentials cached per step size), computes the
-outputs on demand, checks everything FMI requires, and saves and restores
-its state.
+outputs on demand (y = C x + D u once per change of the state or an input, so
+that each output read is an index), checks everything FMI requires, and saves
+and restores its state.
 
 The subclass must not import this class under the name of its own class:
 pythonfmu's builder takes the class with the longest inheritance chain in the
@@ -21,7 +22,7 @@ import numpy as np
 from mastsway.lumped import INPUTS, ZohPropagator
 from mastsway.parameters import ParameterError
 
-from . import (advance_ramped_inputs, check_inputs_finite, check_step_size, finite_or_fail,
+from . import (any_nonzero, check_inputs_finite, check_step_size, finite_or_fail,
                parameter_values, trace)
 from .base import MastswaySlave
 
@@ -46,17 +47,37 @@ class LinearPlantSlave(MastswaySlave):
         check_step_size(self, step_size)
         check_inputs_finite(self, INPUTS, self._inputs)
         rates = self._input_rates
+        ramped = any_nonzero(rates)
         new_state = self._propagator.step(self._state, self._inputs, step_size,
-                                          rates if rates.any() else None)
+                                          rates if ramped else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
-        rates = self._take_input_rates()
-        if rates.any():
-            advance_ramped_inputs(self, INPUTS, self._inputs, rates, step_size)
-            self._inputs = self._inputs + rates * step_size
+        self._take_input_rates()
+        if ramped:
+            # the inputs at the step's end (as advance_ramped_inputs, on floats)
+            values = [u + r * step_size for u, r in zip(self._inputs.tolist(), rates.tolist())]
+            self._inputs = np.array(values)
+            for name, value in zip(INPUTS, values):
+                setattr(self, name, value)
         self._outputs = None
         trace(self, current_time + step_size)
         return True
+
+    def get_real(self, vrs):
+        """fmi2GetReal: rows of the output vector (computed once) or the getters."""
+        table = self._read_table
+        try:
+            items = [table[vr] for vr in vrs]
+        except KeyError:  # not a Real variable: pythonfmu's error
+            return super().get_real(vrs)
+        outputs = self._outputs
+        if outputs is None:
+            outputs = self._outputs = self._output_values()
+        return [outputs[item] if item.__class__ is int else float(item()) for item in items]
+
+    def _output_values(self) -> list[float]:
+        """y = C x + D u as floats (one index per output read)."""
+        return (self._model.C @ self._state + self._model.D @ self._inputs).tolist()
 
     def _dynamic_state(self):
         return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
@@ -83,6 +104,14 @@ class LinearPlantSlave(MastswaySlave):
         self._model = model
         self._rows = {name: i for i, name in enumerate(model.outputs)}
         self._extra = extra
+        # fmi2GetReal's table: value reference -> row of y = C x + D u (an int), or
+        # the getter of an extra output or of any other Real variable
+        self._read_table = dict(self._real_getters)
+        for vr, var in self.vars.items():
+            if var.name in extra:
+                self._read_table[vr] = self._getter(var.name)
+            elif var.name in self._rows and vr in self._read_table:
+                self._read_table[vr] = self._rows[var.name]
         self._propagator = ZohPropagator(model.A, model.B)
         self._state = np.array(initial, dtype=float)
         self._outputs = None
@@ -107,7 +136,8 @@ class LinearPlantSlave(MastswaySlave):
             extra = self._extra.get(name)
             if extra is not None:
                 return float(extra(self._state))
-            if self._outputs is None:
-                self._outputs = self._model.C @ self._state + self._model.D @ self._inputs
-            return float(self._outputs[self._rows[name]])
+            outputs = self._outputs
+            if outputs is None:  # once per change of the state or an input
+                outputs = self._outputs = self._output_values()
+            return outputs[self._rows[name]]
         return getter
