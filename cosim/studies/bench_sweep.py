@@ -21,6 +21,15 @@ Measured in one run:
    the per-case overhead of the machinery against the bare loop, and the
    cases per second.
 
+Interleaved, because a virtual machine's speed drifts from minute to minute
+(the same case repeated in one process varied 1.2-2.9 s here): the engines
+run in turn, ``--repeats`` rounds with the order rotated, and each ratio is
+the median of the ratios within a round; the bare loop and the in-process
+sweep run alternately on blocks of ``--block`` cases, and the overhead is
+that of their sums. Every configuration runs with one BLAS/OpenMP thread
+(set before numpy loads), as dask's nanny sets for its workers, so that a
+case computes the same way everywhere.
+
 The machine's load average is printed with the figures: on a shared machine
 the speed-up of 2 workers on 2 cores is bounded by the cores left free.
 """
@@ -35,7 +44,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from ..variants import DEFAULT_BUILD_DIR, load_variant
+# One BLAS/OpenMP thread, as dask's nanny gives its workers (module docstring);
+# only effective before numpy is first imported, as under `python -m`.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+from ..variants import DEFAULT_BUILD_DIR, load_variant  # noqa: E402
 
 STEP, STOP = 1e-3, 30.0
 
@@ -98,10 +112,19 @@ def ecos_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -
     return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
 
 
-def _median(function, repeats: int, *args) -> tuple[float, float]:
-    """Median (CPU, wall) per step over ``repeats`` runs."""
-    runs = [function(*args) for _ in range(repeats)]
-    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+def interleaved(functions: dict, repeats: int, *args) -> dict[str, list[tuple[float, float]]]:
+    """(CPU, wall) per step of each function, ``repeats`` rounds, the order rotated."""
+    names = list(functions)
+    runs = {name: [] for name in names}
+    for r in range(repeats):
+        for name in names[r % len(names):] + names[:r % len(names)]:
+            runs[name].append(functions[name](*args))
+    return runs
+
+
+def median_ratio(a: list, b: list) -> float:
+    """Median over rounds of the CPU ratio a / b measured within each round."""
+    return statistics.median(x[0] / y[0] for x, y in zip(a, b))
 
 
 def study_text(cases: int) -> str:
@@ -116,19 +139,37 @@ count = {cases}
 """
 
 
-def machinery(build_dir: Path, cases: int) -> dict[str, float]:
-    """Wall times (s) of the study: bare loop, in-process, LocalCluster(1), LocalCluster(2)."""
+def machinery(build_dir: Path, cases: int, block: int = 8) -> dict[str, float]:
+    """Wall times (s) of the study: bare loop, in-process, LocalCluster(1), LocalCluster(2).
+
+    The bare loop and the in-process sweep alternate on blocks of ``block``
+    cases (which one goes first alternates too); the LocalClusters run the
+    whole study each.
+    """
     from .study import parse_study, run_study_case
     from .sweep import run_cases
 
     study = parse_study(study_text(cases))
     task = study.task(build_dir)
-    out = {}
-    start = time.perf_counter()
-    for case in study.cases:
-        run_study_case(case, study.step_size, study.stop_time, build_dir, study.metrics)
-    out["bare"] = time.perf_counter() - start
-    for label, workers in (("in_process", 1), ("dask_1", None), ("dask_2", 2)):
+    out = {"bare": 0.0, "in_process": 0.0}
+
+    def bare(chunk):
+        for case in chunk:
+            run_study_case(case, study.step_size, study.stop_time, build_dir, study.metrics)
+
+    def in_process(chunk):
+        with tempfile.TemporaryDirectory() as tmp:
+            run_cases(chunk, task, study.settings, Path(tmp), workers=1, fmu_dir=build_dir,
+                      progress=False)
+
+    for i, first in enumerate(range(0, len(study.cases), block)):
+        chunk = study.cases[first:first + block]
+        pair = [("bare", bare), ("in_process", in_process)]
+        for label, run in (pair if i % 2 == 0 else pair[::-1]):
+            start = time.perf_counter()
+            run(chunk)
+            out[label] += time.perf_counter() - start
+    for label, workers in (("dask_1", None), ("dask_2", 2)):
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             if workers is None:  # a LocalCluster of one worker process
@@ -148,37 +189,51 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_sweep",
                                      description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5, help="runs per engine (median)")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of the engines (median)")
     parser.add_argument("--cases", type=int, default=48, help="cases of the study")
+    parser.add_argument("--block", type=int, default=8,
+                        help="cases per block of the bare loop / in-process alternation")
     parser.add_argument("--skip-engines", action="store_true", help="only the study part")
     parser.add_argument("--skip-study", action="store_true", help="only the engine part")
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     args = parser.parse_args(argv)
-    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')} (set them to measure others)")
     if not args.skip_engines:
-        (master, master_wall) = _median(master_cpu_per_step, args.repeats, args.build)
-        (bare, bare_wall) = _median(bare_fmpy_cpu_per_step, args.repeats, args.build)
+        functions = {"master": master_cpu_per_step, "bare": bare_fmpy_cpu_per_step,
+                     "ecos": ecos_cpu_per_step}
         try:
-            ecos, ecos_wall = _median(ecos_cpu_per_step, args.repeats, args.build)
+            ecos_cpu_per_step(args.build, STEP, 0.1)  # a short run: is ecos there at all?
             ecos_note = ""
         except (ImportError, OSError) as error:  # ecospy without Debian's libtbb12
-            ecos, ecos_wall, ecos_note = None, None, f"ecos not run: {error} (apt-get install libtbb12)"
-        print(f"CPU per step, dashpot variant, {STOP:g} s at {STEP:g} s, median of "
-              f"{args.repeats}:")
+            del functions["ecos"]
+            ecos_note = f"ecos not run: {error} (apt-get install libtbb12)"
+        runs = interleaved(functions, args.repeats, args.build)
+        med = {name: (statistics.median(r[0] for r in rs), statistics.median(r[1] for r in rs))
+               for name, rs in runs.items()}
+        print(f"CPU per step, dashpot variant, {STOP:g} s at {STEP:g} s, {args.repeats} "
+              "interleaved rounds (medians; ratios: median of the ratios within a round):")
         print(f"  {'':<24} {'CPU':>9} {'(wall)':>9}")
+        master, master_wall = med["master"]
+        bare, bare_wall = med["bare"]
         print(f"  {'our master (cosim run)':<24} {1e6 * master:6.1f} us {1e6 * master_wall:6.1f} us")
         print(f"  {'bare fmpy loop':<24} {1e6 * bare:6.1f} us {1e6 * bare_wall:6.1f} us"
-              f"   master / bare = {master / bare:.2f} (target <= 1.2)")
-        if ecos is not None:
+              f"   master / bare = {median_ratio(runs['master'], runs['bare']):.2f} "
+              "(target <= 1.2)")
+        if "ecos" in med:
+            ecos, ecos_wall = med["ecos"]
             print(f"  {'ecos (dashpot.ssp)':<24} {1e6 * ecos:6.1f} us {1e6 * ecos_wall:6.1f} us"
-                  f"   master / ecos = {master / ecos:.2f} (target < 1)")
+                  f"   master / ecos = {median_ratio(runs['master'], runs['ecos']):.2f} "
+                  "(target < 1)")
         else:
             print("  " + ecos_note)
     if not args.skip_study:
-        t = machinery(args.build, args.cases)
+        t = machinery(args.build, args.cases, args.block)
         n = args.cases
         print(f"study of {n} cases (dashpot_scheduled, random points, 13 s at 1 ms), wall s:")
-        print(f"  bare run_study_case loop {t['bare']:7.1f}  ({t['bare'] / n:.2f} s/case)")
+        print(f"  bare run_study_case loop {t['bare']:7.1f}  ({t['bare'] / n:.2f} s/case; "
+              f"alternating with the next line on blocks of {args.block})")
         print(f"  sweep, in-process        {t['in_process']:7.1f}  per-case overhead "
               f"{100 * (t['in_process'] / t['bare'] - 1):+.1f}% (target <= 5%)")
         print(f"  sweep, LocalCluster(1)   {t['dask_1']:7.1f}  per-case overhead "
