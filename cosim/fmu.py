@@ -319,30 +319,16 @@ class FmuComponent:
 
     def get_port(self, port: "RealPort") -> None:
         """fmi2GetReal of ``port``'s references into its values."""
-        if self._closed:
-            self._call("getReal", None)
-        first = len(self.log)
-        status = self._get_real(*port.args)
-        if status > 1:
-            self._fail("getReal", "fmi2GetReal", status, first)
+        self._checked("getReal", "fmi2GetReal", self._get_real, port.args)
 
     def set_port(self, port: "RealPort") -> None:
         """fmi2SetReal of ``port``'s values to its references."""
-        if self._closed:
-            self._call("setReal", None)
-        first = len(self.log)
-        status = self._set_real(*port.args)
-        if status > 1:
-            self._fail("setReal", "fmi2SetReal", status, first)
+        self._checked("setReal", "fmi2SetReal", self._set_real, port.args)
 
     def set_port_derivatives(self, port: "RealPort") -> None:
         """fmi2SetRealInputDerivatives (order 1) of ``port``'s values to its references."""
-        if self._closed:
-            self._call("setRealInputDerivatives", None)
-        first = len(self.log)
-        status = self._set_derivatives(*port.derivative_args)
-        if status > 1:
-            self._fail("setRealInputDerivatives", "fmi2SetRealInputDerivatives", status, first)
+        self._checked("setRealInputDerivatives", "fmi2SetRealInputDerivatives",
+                      self._set_derivatives, port.derivative_args)
 
     def step(self, time: float, step_size: float) -> None:
         """:meth:`do_step` on the hot path (the message is formatted only on failure)."""
@@ -352,6 +338,15 @@ class FmuComponent:
         status = self._do_step(self._handle, time, step_size, 1)
         if status > 1:
             self._fail(f"doStep(t={time:.9g} s)", "fmi2DoStep", status, first)
+
+    def _checked(self, what: str, function: str, call, args) -> None:
+        """``call(*args)``, an FMI function of this instance, its status checked."""
+        if self._closed:
+            self._call(what, None)
+        first = len(self.log)
+        status = call(*args)
+        if status > 1:
+            self._fail(what, function, status, first)
 
     def _fail(self, what: str, function: str, status: int, first: int):
         self._failed = True
