@@ -13,7 +13,7 @@ from pythonfmu.enums import Fmi2Status
 
 from mastsway.configure import dashpot_configuration
 from mastsway.interfaces import dashpot_interface
-from mastsway_fmi import (advance_ramped_inputs, any_nonzero, check_inputs_finite,
+from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite,
                           check_step_size, finite_or_fail, parameter_values, trace)
 from mastsway_fmi.base import MastswaySlave
 
@@ -41,9 +41,10 @@ class Dashpot(MastswaySlave):
         inputs = [self.tractor_velocity, self.tip_velocity]
         check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = self._command()
-        rates = self._take_input_rates()
-        if any_nonzero(rates):
+        rates = self._input_rates.tolist()
+        if any(rates):
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
+            self._input_rates.fill(0.0)  # consumed: rates apply to one step
         # With ramped inputs the command ramps from its value at the start to the end.
         force = self._law.lag_step(self._force, start, step_size, self._command())
         finite_or_fail(self, "the drive force", [force])
@@ -56,7 +57,7 @@ class Dashpot(MastswaySlave):
 
     def _restore_dynamic(self, dynamic):
         self._force = float(dynamic["force"])
-        self._input_rates = np.array(dynamic["rates"], dtype=float)
+        self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
         self._cached_command = None

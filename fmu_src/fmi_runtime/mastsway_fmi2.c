@@ -75,6 +75,8 @@ enum {
 };
 #define ST_ANY_BUT_FATAL (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
 
+#define MAX_RATES 16
+
 typedef struct {
     char *name;
     char *resources;
@@ -87,6 +89,11 @@ typedef struct {
     PyObject *inst;
     char **strings; /* buffers returned by fmi2GetString, valid until the next call */
     size_t n_strings;
+    /* Input rates written here by fmi2SetRealInputDerivatives without a call into
+     * Python (see rate_table): the slave's rate array, one entry per ramped input. */
+    size_t n_rates;
+    fmi2ValueReference rate_vr[MAX_RATES];
+    double *rates;
 } Comp;
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -174,12 +181,28 @@ static int allowed(Comp *c, const char *function, int states) {
     return 0;
 }
 
+/* Attribute names of the per-step calls as Python strings, made once per
+ * process (with the GIL held, which orders their creation) and kept: each
+ * call then looks its method up without building a string. */
+enum { N_GET_REAL, N_GET_INTEGER, N_GET_BOOLEAN, N_GET_STRING, N_SET_REAL, N_SET_INTEGER,
+       N_SET_BOOLEAN, N_SET_STRING, N_DO_STEP, N_LOG_QUEUE, N_NAMES };
+static const char *const name_text[N_NAMES] = {
+    "get_real", "get_integer", "get_boolean", "get_string", "set_real", "set_integer",
+    "set_boolean", "set_string", "do_step", "log_queue"};
+static PyObject *name_object[N_NAMES];
+
+static PyObject *py_name(int which) { /* GIL held; NULL with an exception if out of memory */
+    if (name_object[which] == NULL) name_object[which] = PyUnicode_FromString(name_text[which]);
+    return name_object[which];
+}
+
 /* Forward the slave's queued log messages (pythonfmu's LogMsg objects).
  * Returns how many were at error level or above. Call with the GIL held and
  * no Python exception pending. */
 static int drain_log(Comp *c) {
     int errors = 0;
-    PyObject *queue = PyObject_GetAttrString(c->inst, "log_queue");
+    PyObject *name = py_name(N_LOG_QUEUE);
+    PyObject *queue = name ? PyObject_GetAttr(c->inst, name) : NULL;
     Py_ssize_t n = queue != NULL ? PyList_Size(queue) : -1; /* -1: not a list */
     if (n < 0) {
         PyErr_Clear();
@@ -487,6 +510,39 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceD
     return st;
 }
 
+/* The slave's input-rate array, for fmi2SetRealInputDerivatives to write into
+ * directly: its `_input_rate_buffer()` returns [address of the float64 data,
+ * value reference of each ramped input in array order]. The slave keeps that
+ * array (never rebound) as long as the instance lives; Reset drops the table.
+ * A slave without the method, or with an unusable answer, keeps the Python path. */
+static void rate_table(Comp *c) {
+    c->n_rates = 0;
+    c->rates = NULL;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_HasAttrString(c->inst, "_input_rate_buffer")
+                      ? PyObject_CallMethod(c->inst, "_input_rate_buffer", NULL)
+                      : NULL;
+    PyObject *seq = r ? PySequence_List(r) : NULL;
+    Py_ssize_t n = seq ? PyList_Size(seq) : -1;
+    if (n >= 2 && n - 1 <= MAX_RATES) {
+        double *address = PyLong_AsVoidPtr(PyList_GetItem(seq, 0));
+        size_t k = 0;
+        for (Py_ssize_t i = 1; i < n && !PyErr_Occurred(); i++, k++) {
+            long vr = PyLong_AsLong(PyList_GetItem(seq, i));
+            if (vr < 0 || (unsigned long)vr > 0xFFFFFFFFul) break;
+            c->rate_vr[k] = (fmi2ValueReference)vr;
+        }
+        if (!PyErr_Occurred() && address != NULL && k == (size_t)(n - 1)) {
+            c->rates = address;
+            c->n_rates = k;
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    PyErr_Clear();
+    PyGILState_Release(gil);
+}
+
 static fmi2Status call_method(Comp *c, const char *method, const char *function) {
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *r = PyObject_CallMethod(c->inst, method, NULL);
@@ -508,7 +564,10 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
     fmi2Status st = call_method(c, "exit_initialization_mode", "fmi2ExitInitializationMode");
-    if (st == fmi2OK) c->state = ST_STEP;
+    if (st == fmi2OK) {
+        c->state = ST_STEP;
+        rate_table(c);
+    }
     return st;
 }
 
@@ -529,6 +588,8 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     if (inst == NULL) {
         st = finish(c, NULL, "fmi2Reset"); /* old instance kept for its log */
     } else {
+        c->n_rates = 0; /* the old instance's rate array goes with it */
+        c->rates = NULL;
         Py_SETREF(c->inst, inst);
         drain_log(c);
         c->state = ST_INSTANTIATED;
@@ -551,8 +612,8 @@ static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
 }
 
 typedef enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING } VarType;
-static const char *getter_name[] = {"get_real", "get_integer", "get_boolean", "get_string"};
-static const char *setter_name[] = {"set_real", "set_integer", "set_boolean", "set_string"};
+static const int getter_name[] = {N_GET_REAL, N_GET_INTEGER, N_GET_BOOLEAN, N_GET_STRING};
+static const int setter_name[] = {N_SET_REAL, N_SET_INTEGER, N_SET_BOOLEAN, N_SET_STRING};
 
 static fmi2Status get_values(Comp *c, const char *function, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, void *out) {
@@ -564,7 +625,8 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
     }
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *refs = vr_list(vr, nvr);
-    PyObject *r = refs ? PyObject_CallMethod(c->inst, getter_name[type], "O", refs) : NULL;
+    PyObject *name = py_name(getter_name[type]);
+    PyObject *r = refs && name ? PyObject_CallMethodObjArgs(c->inst, name, refs, NULL) : NULL;
     Py_XDECREF(refs);
     fmi2Status st = finish(c, r, function);
     if (st == fmi2OK) {
@@ -632,8 +694,9 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
         }
         PyList_SetItem(values, (Py_ssize_t)i, v);
     }
-    PyObject *r = (refs && values)
-                      ? PyObject_CallMethod(c->inst, setter_name[type], "OO", refs, values)
+    PyObject *name = py_name(setter_name[type]);
+    PyObject *r = (refs && values && name)
+                      ? PyObject_CallMethodObjArgs(c->inst, name, refs, values, NULL)
                       : NULL;
     Py_XDECREF(refs);
     Py_XDECREF(values);
@@ -799,8 +862,12 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *r = PyObject_CallMethod(c->inst, "do_step", "dd", currentCommunicationPoint,
-                                      communicationStepSize);
+    PyObject *name = py_name(N_DO_STEP);
+    PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
+    PyObject *h = PyFloat_FromDouble(communicationStepSize);
+    PyObject *r = (name && t && h) ? PyObject_CallMethodObjArgs(c->inst, name, t, h, NULL) : NULL;
+    Py_XDECREF(t);
+    Py_XDECREF(h);
     fmi2Status st = finish(c, r, "fmi2DoStep");
     if (st == fmi2OK) {
         int done = PyObject_IsTrue(r);
@@ -874,6 +941,20 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2Valu
     if (vr == NULL || order == NULL || value == NULL) {
         log_fmt(c, fmi2Error, "fmi2SetRealInputDerivatives: null array");
         return fmi2Error;
+    }
+    if (c->state == ST_STEP && c->n_rates > 0) {
+        /* The per-step path: first derivatives of ramped inputs, finite, stored in
+         * the slave's rate array. Anything else (an unknown reference, another
+         * order, a NaN) goes to the slave, which stores the same values up to the
+         * bad one and names it, so both paths leave the same state. */
+        size_t i = 0;
+        for (; i < nvr; i++) {
+            size_t k = 0;
+            while (k < c->n_rates && c->rate_vr[k] != vr[i]) k++;
+            if (k == c->n_rates || order[i] != 1 || !isfinite(value[i])) break;
+            c->rates[k] = value[i];
+        }
+        if (i == nvr) return fmi2OK;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
     fmi2Status st;

@@ -43,12 +43,15 @@ typedef enum { PyGILState_LOCKED, PyGILState_UNLOCKED } PyGILState_STATE;
     X(int, PyObject_IsTrue, (PyObject *))                                                    \
     X(PyObject *, PyObject_Call, (PyObject *, PyObject *, PyObject *))                       \
     X(PyObject *, PyObject_CallMethod, (PyObject *, const char *, const char *, ...))        \
+    X(PyObject *, PyObject_CallMethodObjArgs, (PyObject *, PyObject *, ...))                 \
+    X(PyObject *, PyObject_GetAttr, (PyObject *, PyObject *))                                \
     X(PyObject *, Py_BuildValue, (const char *, ...))                                        \
     X(PyObject *, PyImport_ImportModule, (const char *))                                     \
     X(PyObject *, PySys_GetObject, (const char *))                                           \
     X(long, PyLong_AsLong, (PyObject *))                                                     \
     X(PyObject *, PyLong_FromLong, (long))                                                   \
     X(PyObject *, PyLong_FromUnsignedLong, (unsigned long))                                  \
+    X(void *, PyLong_AsVoidPtr, (PyObject *))                                                \
     X(double, PyFloat_AsDouble, (PyObject *))                                                \
     X(PyObject *, PyFloat_FromDouble, (double))                                              \
     X(PyObject *, PyBool_FromLong, (long))                                                   \
@@ -110,12 +113,15 @@ int mastsway_python_start(const char *resources, char *report, size_t n_report,
 #define PyObject_IsTrue (mastsway_py.PyObject_IsTrue)
 #define PyObject_Call (mastsway_py.PyObject_Call)
 #define PyObject_CallMethod (mastsway_py.PyObject_CallMethod)
+#define PyObject_CallMethodObjArgs (mastsway_py.PyObject_CallMethodObjArgs)
+#define PyObject_GetAttr (mastsway_py.PyObject_GetAttr)
 #define Py_BuildValue (mastsway_py.Py_BuildValue)
 #define PyImport_ImportModule (mastsway_py.PyImport_ImportModule)
 #define PySys_GetObject (mastsway_py.PySys_GetObject)
 #define PyLong_AsLong (mastsway_py.PyLong_AsLong)
 #define PyLong_FromLong (mastsway_py.PyLong_FromLong)
 #define PyLong_FromUnsignedLong (mastsway_py.PyLong_FromUnsignedLong)
+#define PyLong_AsVoidPtr (mastsway_py.PyLong_AsVoidPtr)
 #define PyFloat_AsDouble (mastsway_py.PyFloat_AsDouble)
 #define PyFloat_FromDouble (mastsway_py.PyFloat_FromDouble)
 #define PyBool_FromLong (mastsway_py.PyBool_FromLong)

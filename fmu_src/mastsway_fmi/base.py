@@ -16,6 +16,10 @@ serialization, and input derivatives. fmi2GetReal, fmi2SetReal and
 fmi2SetRealInputDerivatives, called every step, go through tables made once
 (value reference -> getter, setter or input position) instead of pythonfmu's
 per-variable type checks; a bad reference still gets its one-line message.
+The input rates are one float64 array for the instance's life
+(``_input_rates``, read-only as an attribute): the C runtime writes valid
+fmi2SetRealInputDerivatives values straight into its memory during the steps
+(``_input_rate_buffer``), so that call costs no Python at all.
 pythonfmu's builder takes the class with the longest inheritance chain in a
 slave's module: the subclass.
 """
@@ -46,7 +50,7 @@ class MastswaySlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.description = self.INTERFACE.description
-        self._input_rates = np.zeros(len(self.RAMPED_INPUTS))
+        self.__rates = np.zeros(len(self.RAMPED_INPUTS))
         declare(self, self.INTERFACE, self._getters(), on_set=self._on_set)
         # Tables for the per-step calls, made once: value reference -> getter or
         # setter of each Real variable; the settable ones as a set, so that a
@@ -136,8 +140,25 @@ class MastswaySlave(Fmi2Slave):
     def _on_set(self, name, value):
         """Called when FMI sets a parameter or an input."""
 
+    @property
+    def _input_rates(self) -> np.ndarray:
+        """First derivatives of the ``RAMPED_INPUTS`` for the next step, in their order.
+
+        The same array for the instance's life (the runtime holds its address:
+        :meth:`_input_rate_buffer`): change it in place, never rebind it.
+        """
+        return self.__rates
+
+    def _input_rate_buffer(self) -> list[int]:
+        """For the C runtime: [address of ``_input_rates``' data, value reference
+        of each ramped input in array order]; empty without ramped inputs."""
+        if not self.RAMPED_INPUTS:
+            return []
+        refs = sorted(self._ramp_index, key=self._ramp_index.get)
+        return [int(self.__rates.ctypes.data)] + refs
+
     def _take_input_rates(self) -> np.ndarray:
-        """The input rates for this step; they apply to one step only."""
-        rates = self._input_rates
-        self._input_rates = np.zeros(len(self.RAMPED_INPUTS))
+        """The input rates for this step (a copy); they apply to one step only."""
+        rates = self.__rates.copy()
+        self.__rates.fill(0.0)
         return rates

@@ -52,12 +52,12 @@ class LinearPlantSlave(MastswaySlave):
                                           rates if ramped else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
-        self._take_input_rates()
         if ramped:
-            # the inputs at the step's end (as advance_ramped_inputs, on floats)
-            values = [u + r * step_size for u, r in zip(self._inputs.tolist(), rates.tolist())]
-            self._inputs = np.array(values)
-            for name, value in zip(INPUTS, values):
+            # the inputs at the step's end, u + r h (element by element, as on floats)
+            inputs = self._inputs + rates * step_size
+            rates.fill(0.0)  # consumed: rates apply to one step (zero already if not ramped)
+            self._inputs = inputs
+            for name, value in zip(INPUTS, inputs.tolist()):
                 setattr(self, name, value)
         self._outputs = None
         trace(self, current_time + step_size)
@@ -84,7 +84,7 @@ class LinearPlantSlave(MastswaySlave):
 
     def _restore_dynamic(self, dynamic):
         self._state = np.array(dynamic["state"], dtype=float)
-        self._input_rates = np.array(dynamic["rates"], dtype=float)
+        self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
         self._inputs = np.array([float(getattr(self, name)) for name in INPUTS])
         self._outputs = None
 

@@ -64,7 +64,7 @@ class ProofMassActuator(MastswaySlave):
         self._x = np.array(dynamic["x"], dtype=float)
         self._integrator.locked = int(dynamic["locked"])
         self._integrator.impacts = int(dynamic["impacts"])
-        self._input_rates = np.array(dynamic["rates"], dtype=float)
+        self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
 
     def _configure(self):
         values = parameter_values(self, self.INTERFACE)
