@@ -226,12 +226,15 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             if target.read is not None:
                 target.component.get_port(target.read)
         recorded = plan.recorded_index
-        data[0, 0] = start_time
-        np.take(latest, recorded, out=data[0, 1:], mode="clip")
+        # the ndarray method and 1-D views: numpy's np.take wrapper and 2-D
+        # indexing cost more per step than the copies themselves
+        take, times, rows = latest.take, data[:, 0], data[:, 1:]
+        times[0] = start_time
+        take(recorded, out=rows[0], mode="clip")
         for k in range(n_steps):
             t = start_time + k * step_size
             older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
-            np.copyto(start, latest)  # outputs at t_k
+            start[:] = latest  # outputs at t_k
             source = start if jacobi else latest
             for component, port, values_from, rates, rates_from, read in steps:
                 if port is not None:
@@ -243,8 +246,8 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
                 component.step(t, step_size)
                 if read is not None:
                     component.get_port(read)
-            data[k + 1, 0] = start_time + (k + 1) * step_size
-            np.take(latest, recorded, out=data[k + 1, 1:], mode="clip")
+            times[k + 1] = start_time + (k + 1) * step_size
+            take(recorded, out=rows[k + 1], mode="clip")
     finally:
         for component in components.values():
             component.close()
