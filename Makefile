@@ -10,7 +10,11 @@ FMU_SOURCES := $(shell find fmu_src \( -name '*.py' -o -name '*.c' -o -name '*.h
 FMUS   := build/.fmus-built
 OUT    ?= results
 
-.PHONY: all venv build demo figures test clean distclean
+# pytest-xdist workers: one per core (2 on the project's 2-core machine)
+TEST_WORKERS ?= auto
+PYTEST := $(PY) -m pytest -p no:cacheprovider
+
+.PHONY: all venv build demo figures test test-long check clean distclean
 
 all: build
 
@@ -40,8 +44,27 @@ demo: build
 figures: demo
 	cp $(OUT)/deflection.png cosim/reports/figures/deflection.png
 
+# The quick tier: every test not marked `long` (pyproject.toml), across the cores.
 test: build
-	$(PY) -m pytest
+	$(PYTEST) -n $(TEST_WORKERS) --dist worksteal
+
+# The long tier: the full-size studies, fuzzing and soaks, then the tests that must
+# run alone (`exclusive`: they hide the build's .venv from every other process).
+test-long: build
+	$(PYTEST) -n $(TEST_WORKERS) --dist worksteal -m "long and not exclusive"
+	$(PYTEST) -m "long and exclusive"
+
+# Lint, format and types (configured in pyproject.toml).
+CHECKED := cosim fmu_src/mastsway
+DEV_STAMP := $(VENV)/.dev-installed
+$(DEV_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,dev]'
+	@touch $(DEV_STAMP)
+
+check: $(DEV_STAMP)
+	$(PY) -m ruff check $(CHECKED)
+	$(PY) -m ruff format --check $(CHECKED)
+	$(PY) -m mypy $(CHECKED)
 
 clean:
 	rm -rf build/*.fmu build/*.ssp build/.fmus-built $(OUT)

@@ -75,7 +75,6 @@ from mastsway.lumped import DriveMode
 from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
-from .plotting import plot_deflection
 from .variants import parse_numbers
 from .studies.benchmark import STOP_TIME as BENCHMARK_STOP, STUDIES as BENCHMARK_STUDIES
 from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
@@ -299,6 +298,8 @@ def _write(run, out: Path, manoeuvre, reference=None,
         title = f"Mast deflection, {shown.name}"
         if described:
             title += "\n" + (described if len(described) <= 160 else described[:157] + "...")
+        from .plotting import plot_deflection  # matplotlib only when a figure is drawn
+
         plot_deflection([shown], png_part, title=title,
                         manoeuvre=manoeuvre, reference=reference)
     return csv_path, png_path
@@ -547,6 +548,8 @@ def _demo(args) -> None:
         for run, part in zip(runs, parts):
             run.result.write_csv(part, comment=describe_run(run.name, None, overrides,
                                                             args.step))
+        from .plotting import plot_deflection
+
         plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
                         title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
                               "deflection\n" + describe_run("every variant", None, overrides,

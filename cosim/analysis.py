@@ -9,6 +9,7 @@ co-simulations are checked against.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -299,20 +300,52 @@ def jacobi_delay_bound(variant: str | Variant, result, overrides: dict | None = 
     shapers = [name for name, model, _ in variant.components if model == "InputShaper"]
     if shapers and "LumpedPlant" in {m for _, m, _ in variant.components}:
         linear = linear_variant(variant, overrides)
-        g = np.asarray(control.impulse_response(linear.control_system(), T=times).outputs
-                       ).reshape(-1)
+        (l1,) = impulse_l1_norms(linear.control_system(), times)
         scale = linear.vehicle_mass if linear.drive_mode is DriveMode.FORCE else 1.0
         command = np.asarray(result[f"{shapers[0]}.shaped_acceleration"])
-        bound += (float(np.trapezoid(np.abs(g), times)) * scale
-                  * float(np.max(np.abs(np.diff(command)))))
+        bound += l1 * scale * float(np.max(np.abs(np.diff(command))))
     system = interconnected(variant, overrides)
     if system is None:
         return margin * bound
     _, inputs, _ = _controller_block(variant, overrides)
-    for j, name in enumerate(inputs):
-        response = control.impulse_response(system, T=times, input=j)
-        g = np.asarray(response.outputs).reshape(-1)
-        l1 = float(np.trapezoid(np.abs(g), times))
+    for name, l1 in zip(inputs, impulse_l1_norms(system, times)):
         signal = np.asarray(result[f"plant.{name}"])
         bound += l1 * float(np.max(np.abs(np.diff(signal))))
     return margin * bound
+
+
+def impulse_l1_norms(system, times: np.ndarray) -> list[float]:
+    """The L1 norm of the impulse response of a single-output linear system, per input.
+
+    ``g_j(t) = C exp(A t) B_j`` (what python-control's ``impulse_response``
+    gives a continuous-time system; a feedthrough D is an impulse it leaves
+    out, as here) sampled on the uniform grid ``times`` from 0, and
+    ``integral |g_j| dt`` by the trapezoid rule on that grid. The samples are
+    ``C Phi^k B`` with ``Phi = exp(A h)``, computed in blocks of ``b ~ sqrt(N)``
+    steps, ``Phi^(i b + k) = (Phi^b)^i Phi^k``: about 2 sqrt(N) matrix products
+    in Python instead of N (the test compares it with python-control).
+    """
+    from scipy.linalg import expm
+
+    a, b, c = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (system.A, system.B, system.C))
+    if c.shape[0] != 1:
+        raise ValueError(f"impulse_l1_norms: one output expected, the system has {c.shape[0]}")
+    times = np.asarray(times, dtype=float)
+    h, n = float(times[1] - times[0]), len(times)
+    if not np.allclose(np.diff(times), h, rtol=1e-9, atol=0.0) or times[0] != 0.0:
+        raise ValueError("impulse_l1_norms: times must be a uniform grid from 0")
+    phi = expm(a * h)
+    size = math.isqrt(n) + 1
+    first = np.empty((size, a.shape[0], b.shape[1]))  # Phi^k B, k < size
+    x = b.copy()
+    for k in range(size):
+        first[k] = x
+        x = phi @ x
+    jump = np.linalg.matrix_power(phi, size)
+    rows = np.empty((n, b.shape[1]))
+    left = c.copy()  # C (Phi^size)^i
+    for start in range(0, n, size):
+        count = min(size, n - start)
+        rows[start:start + count] = np.einsum("i,kij->kj", left[0], first[:count])
+        left = left @ jump
+    return [float(np.trapezoid(np.abs(rows[:, j]), times)) for j in range(b.shape[1])]

@@ -48,6 +48,7 @@ applies the bindings in document order; each problem is a
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import posixpath
 import shutil
@@ -395,9 +396,27 @@ def archive_index(ssp_path: str | Path) -> list[SsdEntry]:
     """Every SSD in the root of an archive: SystemStructure.ssd first, then in archive order.
 
     Reads only the SSDs and the names of the parameter sets they bind;
-    :func:`load_system` checks the rest.
+    :func:`load_system` checks the rest. The index of a file is kept while
+    the file stays the same (device, inode, size and modification time), so
+    that listing or loading the variants of one archive reads it once.
     """
     ssp_path = Path(ssp_path)
+    try:
+        stat = ssp_path.stat()
+    except OSError:
+        stat = None
+    if stat is None or not ssp_path.is_file():
+        return _read_index(ssp_path)  # its error message
+    key = (str(ssp_path.resolve()), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    return list(_cached_index(key, ssp_path))
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_index(key: tuple, ssp_path: Path) -> tuple[SsdEntry, ...]:
+    return tuple(_read_index(ssp_path))
+
+
+def _read_index(ssp_path: Path) -> list[SsdEntry]:
     entries = []
     with _open_archive(ssp_path) as archive:
         ssds = [n for n in archive.names() if n.endswith(".ssd") and "/" not in n]

@@ -1,12 +1,25 @@
-"""Shared fixtures: FMUs built fresh from the sources, once per test session.
+"""Shared fixtures and the two tiers of the suite.
 
-Building into a temporary folder (about a second) means the tests always
-check the current sources, whatever is in build/.
+The FMUs and the SSP archives are built fresh from the sources once per
+pytest run (about 4 s), so the tests always check the current sources,
+whatever is in build/. Under pytest-xdist the first worker to ask builds
+them into the run's shared temporary folder and the others wait for it
+(:func:`once`), so two workers never build the same thing twice.
+
+Tiers (tests/README.md): ``make test`` runs every test not marked
+``long``; ``make test-long`` runs the ``long`` ones (the full-size studies,
+fuzzing and soaks), and those marked ``exclusive`` alone, after the others,
+because they change what other test processes rely on.
 """
 
 from __future__ import annotations
 
+import fcntl
+import os
+import pickle
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -15,15 +28,55 @@ from fmubuild import build_all
 REPO = Path(__file__).resolve().parent.parent
 
 
+def shared_folder(tmp_path_factory) -> Path:
+    """A folder every worker of this pytest run sees (the run's own base temp without xdist)."""
+    base = tmp_path_factory.getbasetemp()
+    # xdist gives each worker <run>/popen-gwN; <run> is this run's, shared by its workers
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def once(tmp_path_factory, name: str, make: Callable[[Path], Any]) -> Any:
+    """``make(folder)`` run once per pytest run, whatever the number of xdist workers.
+
+    The first caller runs it under an exclusive lock on ``<shared>/<name>.lock``
+    and pickles its result; the others wait for the lock and read the result.
+    ``folder`` is ``<shared>/<name>``, the same for every worker.
+    """
+    shared = shared_folder(tmp_path_factory)
+    folder, done = shared / name, shared / f"{name}.result"
+    with open(shared / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if done.exists():
+            return pickle.loads(done.read_bytes())
+        folder.mkdir(exist_ok=True)
+        result = make(folder)
+        partial = done.with_suffix(".partial")
+        partial.write_bytes(pickle.dumps(result))
+        partial.rename(done)  # whole or absent: a failed build is retried by the next worker
+        return result
+
+
 @pytest.fixture(scope="session")
 def build_dir(tmp_path_factory) -> Path:
     """A folder holding every FMU, built from the current sources."""
-    out = tmp_path_factory.mktemp("build")
-    build_all(out)
-    return out
+
+    def build(folder: Path) -> Path:
+        build_all(folder)
+        return folder
+
+    return once(tmp_path_factory, "build", build)
 
 
 @pytest.fixture(scope="session")
 def fmu_paths(build_dir) -> dict[str, Path]:
     """Model identifier -> built FMU path."""
     return {p.stem: p for p in sorted(build_dir.glob("*.fmu"))}
+
+
+@pytest.fixture(scope="session")
+def archives(build_dir, tmp_path_factory) -> dict[str, Path]:
+    """Archive stem -> every SSP archive ``make build`` writes, from the FMUs of ``build_dir``."""
+    from cosim.ssp import write_all
+
+    return once(tmp_path_factory, "archives",
+                lambda _: {p.stem: p for p in write_all(build_dir)})

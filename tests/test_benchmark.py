@@ -90,7 +90,7 @@ def test_processes_give_the_same_rows(build_dir):
         run_cases(todo, STEP, 3.0, build_dir)
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 96 runs of 12 s: the long tier (tests/README.md)
 def test_the_recommended_variant_meets_the_sway_target_in_every_study(build_dir):
     # Issue 11: 12 points x (nominal, +-10/25% frequency error, 40/120 ms lag, the
     # continuous plant), 80 ms design lag, corrective acceleration limited to

@@ -45,7 +45,8 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
 
 
 def test_demo_prints_figures_and_writes_csv_and_png(build_dir, tmp_path):
-    done = run_cli("demo", "--step", "1e-2", "--build", str(build_dir), "--out", str(tmp_path))
+    done = run_cli("demo", "--step", "1e-2", "--stop", "10", "--build", str(build_dir),
+                   "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     assert "residual" in done.stdout and "settling" in done.stdout and "% a/w2" in done.stdout
     variants = ("open_loop", "dashpot", "pma_passive", "pma_active", "dashpot_scheduled",

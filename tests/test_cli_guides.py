@@ -65,7 +65,6 @@ def test_version():
     assert done.returncode == 0 and done.stdout.strip() == f"mastsway {mastsway.__version__}"
 
 
-@pytest.mark.slow
 def test_console_script_after_pip_install_in_a_fresh_venv(tmp_path):
     """``pip install .`` puts a ``mastsway`` script that runs the installed package.
 

@@ -123,7 +123,7 @@ def clone_after_demo(tmp_path_factory):
     return clone, env, demo
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_make_demo_in_a_plain_clone(clone_after_demo):
     clone, _, demo = clone_after_demo
     assert demo.returncode == 0, demo.stdout[-2000:] + demo.stderr[-2000:]
@@ -131,7 +131,7 @@ def test_make_demo_in_a_plain_clone(clone_after_demo):
     assert (clone / "results" / "deflection.png").exists()
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_every_readme_command_runs_in_the_clone(clone_after_demo):
     clone, env, demo = clone_after_demo
     assert demo.returncode == 0
@@ -150,7 +150,7 @@ def test_every_readme_command_runs_in_the_clone(clone_after_demo):
     assert not failed, "README commands that fail in a plain clone:\n" + "\n".join(failed)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_every_path_readme_names_exists_in_the_clone(clone_after_demo):
     clone, _, _ = clone_after_demo
     readme = (clone / "README.md").read_text()

@@ -27,6 +27,8 @@ import pytest
 from cosim.analysis import linear_variant
 from cosim.variants import run_variant, variant_names
 
+from tiers import sizes
+
 CASES = [("open_loop", {}), ("dashpot", {}), ("dashpot", {"controller.lag_time_constant": 0.08}),
          ("pma_passive", {}), ("pma_active", {}),
          ("dashpot", {"plant.drive_mode": 0}), ("pma_active", {"plant.drive_mode": 0}),
@@ -36,10 +38,13 @@ CASES = [("open_loop", {}), ("dashpot", {}), ("dashpot", {"controller.lag_time_c
          ("dashpot_scheduled", {"plant.drive_mode": 0, "controller.drive_mode": 0,
                                 "controller.acceleration_limit": 5.0})]
 BOUNDS = {1e-3: 1e-3, 1e-2: 1e-2}
+#: make test: 10 s (the whole manoeuvre, braking ends at 7.49 s, and 2.5 s of free sway);
+#: make test-long: 30 s, as the demo runs (the error of the free sway's phase grows with time)
+STOPS = sizes(10, 30, "s")
 
 
-def relative_error(build_dir, variant, overrides, step, extrapolate=True):
-    run = run_variant(variant, step, 30.0, build_dir, overrides,
+def relative_error(build_dir, variant, overrides, step, stop, extrapolate=True):
+    run = run_variant(variant, step, stop, build_dir, overrides,
                       input_extrapolation=extrapolate)
     reference = linear_variant(variant, overrides).response(run.result.time)
     error = np.max(np.abs(run.result["plant.deflection"] - reference))
@@ -50,11 +55,12 @@ def test_every_shipped_variant_is_covered():
     assert {v for v, _ in CASES} == set(variant_names())
 
 
+@pytest.mark.parametrize("stop", STOPS)
 @pytest.mark.parametrize("variant,overrides", CASES, ids=lambda x: str(x))
-def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides):
+def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides, stop):
     errors = {}
     for step, bound in BOUNDS.items():
-        errors[step], run = relative_error(build_dir, variant, overrides, step)
+        errors[step], run = relative_error(build_dir, variant, overrides, step, stop)
         assert errors[step] <= bound, f"h = {step:g} s: error {errors[step]:.2e} of the peak"
         # Limits really inactive in these runs (the comparison is with the linear model).
         if "stroke" in run.metrics.as_dict() and run.metrics.peak_stroke is not None:
@@ -74,10 +80,12 @@ def test_cosimulation_matches_monolithic_model(build_dir, variant, overrides):
         assert max(errors.values()) < 1e-10
 
 
+@pytest.mark.parametrize("stop", STOPS)
 @pytest.mark.parametrize("variant,overrides", [c for c in CASES if c[0] != "open_loop"],
                          ids=lambda x: str(x))
-def test_plain_gauss_seidel_is_first_order(build_dir, variant, overrides):
-    errors = {step: relative_error(build_dir, variant, overrides, step, extrapolate=False)[0]
+def test_plain_gauss_seidel_is_first_order(build_dir, variant, overrides, stop):
+    errors = {step: relative_error(build_dir, variant, overrides, step, stop,
+                                   extrapolate=False)[0]
               for step in BOUNDS}
     order = math.log10(errors[1e-2] / errors[1e-3])
     print(f"plain GS {variant} {overrides}: errors {errors[1e-3]:.2e} / {errors[1e-2]:.2e}, "

@@ -23,9 +23,11 @@ import numpy as np
 import pytest
 
 from cosim.engines import ecos_path, run_fmpy
-from cosim.ssp import find_ssd, write_all
+from cosim.ssp import find_ssd
 from cosim.tbb_runtime import tbb_environment
 from cosim.variants import variant_names
+
+from tiers import sizes
 
 
 def copy_ecos_program(folder: Path) -> Path:
@@ -42,13 +44,10 @@ def ecos_program(tmp_path_factory):
     return copy_ecos_program(tmp_path_factory.mktemp("ecos"))
 
 
-@pytest.fixture(scope="module")
-def archives(build_dir):
-    return {p.stem: p for p in write_all(build_dir)}
-
-
+@pytest.mark.parametrize("stop", sizes(2.5, 10, "s"))  # 2.5 s: the acceleration and its end
 @pytest.mark.parametrize("variant", sorted(variant_names()))
-def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, variant):
+def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, variant, stop):
+    n = round(stop / 1e-3)
     env = tbb_environment({"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
                            "MASTSWAY_FMU_TRACE": str(tmp_path / "trace")})
     # ecos reads only SystemStructure.ssd: the operating point's SSD goes there
@@ -56,27 +55,27 @@ def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, v
     point = ecos_path(archives[variant], find_ssd(archives[variant], None, "h300in_load750lb"),
                       tmp_path / variant)  # ecos names its CSV after the folder
     done = subprocess.run(
-        [str(ecos_program), "simulate", "--path", str(point), "--stopTime", "10",
+        [str(ecos_program), "simulate", "--path", str(point), "--stopTime", str(stop),
          "--stepSize", "0.001", "--parameterSet", "h300in_load750lb", "-l", "warn"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
-    ours = run_fmpy(archives[variant], "h300in_load750lb", 1e-3, 10.0, ["plant.deflection"],
+    ours = run_fmpy(archives[variant], "h300in_load750lb", 1e-3, float(stop), ["plant.deflection"],
                     algorithm="jacobi")[:, 0]
     # ecos's CSV: every step, six decimals.
     with (tmp_path / f"{variant}.csv").open() as f:
         reader = csv.reader(f)
         header = [h.strip() for h in next(reader)]
         rows = np.array([[float(x) for x in row] for row in reader])
-    assert rows.shape[0] == ours.shape[0] == 10001
-    assert np.allclose(rows[:, header.index("time")], np.arange(10001) * 1e-3, atol=1e-9)
+    assert rows.shape[0] == ours.shape[0] == n + 1
+    assert np.allclose(rows[:, header.index("time")], np.arange(n + 1) * 1e-3, atol=1e-9)
     assert np.max(np.abs(rows[:, header.index("plant::deflection[REAL]")] - ours)) <= 5.1e-7
-    # The plant's full-precision trace under ecos: after each of the 10000 steps.
+    # The plant's full-precision trace under ecos: after each of the n steps.
     # ecos names instances by their FMU's path: the trace file name says LumpedPlant.
     (trace_file,) = (tmp_path / "trace").glob("*LumpedPlant*.csv")
     with trace_file.open() as f:
         reader = csv.reader(f)
         names = next(reader)
         trace = np.array([[float(x) for x in row] for row in reader])
-    assert trace.shape[0] == 10000
+    assert trace.shape[0] == n
     assert np.max(np.abs(trace[:, names.index("deflection")] - ours[1:])) < 1e-9
     assert np.max(np.abs(ours)) > 0.01

@@ -1,7 +1,8 @@
 """Fuzzing the SSP reader and FMU loading with mutated archives (issue 12).
 
 Hypothesis mutates one valid archive (the dashpot variant: three FMUs, their
-parameter sets) 500 times: an attribute of an SSD, SSV or modelDescription
+parameter sets) 500 times in the long tier,
+100 in the quick one: an attribute of an SSD, SSV or modelDescription
 element set to a hostile value (paths that leave the archive, absolute paths,
 URIs, huge, non-finite and non-numeric numbers, long and control-character
 strings), an element removed or duplicated, bytes of a member flipped or cut,
@@ -9,7 +10,7 @@ a member renamed. Each mutated archive is loaded and, if it is accepted, run
 for three steps. The property: every outcome is a run or a one-line
 CosimError/ParameterError (never another exception, never a crash of the
 process), and nothing is written outside the case's own folder or left in the
-temporary directory. ``derandomize`` keeps the 500 cases the same on every
+temporary directory. ``derandomize`` keeps the cases the same on every
 run, so a failure is reproducible.
 """
 
@@ -32,6 +33,8 @@ from cosim.master import cosimulate
 from cosim.ssp import load_system, write_archive
 from cosim.variants import load_variant
 from mastsway.parameters import ParameterError
+
+from tiers import sizes
 
 HOSTILE_TEXT = st.sampled_from([
     "", " ", "../x", "../../../../tmp/evil", "/etc/passwd", "file:///etc/passwd",
@@ -121,37 +124,39 @@ def _files_under(folder: Path) -> set[str]:
     return {str(p) for p in folder.rglob("*")}
 
 
-@pytest.mark.slow
-@settings(max_examples=500, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
-                                 HealthCheck.data_too_large])
-@given(data=st.data())
-def test_mutated_archives_give_a_run_or_one_line(base_archive, data):
-    tmp_root = Path(tempfile.gettempdir())
-    before_tmp = set(os.listdir(tmp_root))
-    with tempfile.TemporaryDirectory(prefix="fuzz_case_") as case:
-        case = Path(case)
-        inner = case / "inside"
-        inner.mkdir()
-        path = inner / "case.ssp"
-        path.write_bytes(_zip(_mutate(base_archive, data.draw)))
-        outside_before = _files_under(case)
-        try:
-            loaded = load_system(path)
-        except (CosimError, ParameterError) as error:
-            assert "\n" not in str(error)
-            event("refused when loading")
-        else:
+@pytest.mark.parametrize("examples", sizes(100, 500))
+def test_mutated_archives_give_a_run_or_one_line(base_archive, examples):
+    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(data=st.data())
+    def mutated(data):
+        tmp_root = Path(tempfile.gettempdir())
+        before_tmp = set(os.listdir(tmp_root))
+        with tempfile.TemporaryDirectory(prefix="fuzz_case_") as case:
+            case = Path(case)
+            inner = case / "inside"
+            inner.mkdir()
+            path = inner / "case.ssp"
+            path.write_bytes(_zip(_mutate(base_archive, data.draw)))
+            outside_before = _files_under(case)
             try:
-                cosimulate(loaded.system, 1e-2, 3e-2)
-                event("ran")
+                loaded = load_system(path)
             except (CosimError, ParameterError) as error:
                 assert "\n" not in str(error)
-                event("refused when running")
-            finally:
-                loaded.close()
-        assert _files_under(case) == outside_before  # nothing written next to the archive
-    # this process's run folders only: other processes on the machine make their own
-    mine = f"{archive.FOLDER_PREFIX}{os.getpid()}-"
-    leftover = {n for n in set(os.listdir(tmp_root)) - before_tmp if n.startswith(mine)}
-    assert leftover == set()
+                event("refused when loading")
+            else:
+                try:
+                    cosimulate(loaded.system, 1e-2, 3e-2)
+                    event("ran")
+                except (CosimError, ParameterError) as error:
+                    assert "\n" not in str(error)
+                    event("refused when running")
+                finally:
+                    loaded.close()
+            assert _files_under(case) == outside_before  # nothing written next to the archive
+        # this process's run folders only: other processes on the machine make their own
+        mine = f"{archive.FOLDER_PREFIX}{os.getpid()}-"
+        leftover = {n for n in set(os.listdir(tmp_root)) - before_tmp if n.startswith(mine)}
+        assert leftover == set()
+
+    mutated()

@@ -326,7 +326,6 @@ def _wait_for_part(out: Path, process, timeout=300.0) -> Path:
     pytest.fail("no CSV being written")
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL, signal.SIGTERM])
 def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig):
     out = tmp_path / "out"
@@ -335,12 +334,16 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
                            "--out", str(out)], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 0, done.stderr
     before = tree_snapshot(out)
-    # long enough that the CSV is still being written when the signal arrives, even on
-    # a busy machine (with 1000 s a loaded run once finished first)
-    big = _run_cosim("run", "--variant", "open_loop", "--stop", "5000", "--step", "1e-2",
+    # 30 000 rows: a fraction of a second of writing. The run is stopped (SIGSTOP) as soon as
+    # its CSV is being written, so that the signal arrives while it writes however busy
+    # the machine is; a stopped process gets SIGKILL at once, the others when continued.
+    big = _run_cosim("run", "--variant", "open_loop", "--stop", "300", "--step", "1e-2",
                      "--build", str(build_dir), "--out", str(out), "--force")
     part = _wait_for_part(out / "open_loop", big)
+    big.send_signal(signal.SIGSTOP)
+    assert big.poll() is None and part.exists(), "the run finished before it was stopped"
     big.send_signal(sig)
+    big.send_signal(signal.SIGCONT)
     _, err = big.communicate(timeout=120)
     assert big.returncode != 0
     if sig != signal.SIGKILL:
@@ -360,7 +363,6 @@ def test_interrupted_writing_keeps_the_previous_result(build_dir, tmp_path, sig)
     assert done.returncode == 0 and not part.exists()
 
 
-@pytest.mark.slow
 def test_two_runs_into_one_folder_both_write_whole_files(build_dir, tmp_path):
     out = tmp_path / "out"
     args = ("run", "--variant", "open_loop", "--stop", "100", "--step", "1e-2", "--build",

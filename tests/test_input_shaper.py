@@ -177,7 +177,7 @@ def test_percentage_vibration_follows_shaper_theory(build_dir, variant, kind):
 def test_shaper_alone_meets_its_target_at_every_table_a2_point(build_dir):
     # Issue 11: tuned exactly, residual <= 0.5% of a/w^2 (ZV and ZVD) at all 12 points.
     rows = run_cases(cases(["shaper_zv", "shaper_zvd"], studies=["nominal"]), 1e-3, 10.0,
-                     build_dir, workers=2)
+                     build_dir)
     assert len(rows) == 24
     for row in rows:
         assert row["residual_percent_of_braking"] <= 0.5, row["condition"]

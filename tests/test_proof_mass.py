@@ -23,6 +23,8 @@ from mastsway.proof_mass import (LqrWeights, ProofMass, StrokeIntegrator, Tuning
                                  closed_loop_sway, lqr_gains, sway_model, target_mode, tuning,
                                  tuned_modal_damping, tuned_spring_and_damper)
 
+from tiers import sizes
+
 TRUCK = TruckParameters()
 MAST = LumpedMast.from_truck(TRUCK)
 UNDAMPED = LumpedMast(MAST.tractor_mass, MAST.tip_mass, MAST.stiffness, 0.0)
@@ -121,7 +123,8 @@ def test_lqr_gains_equal_python_control(drive_mode):
 def test_limits_are_never_exceeded_in_cosimulation(build_dir):
     limits = {"actuator.stroke_limit": 0.03, "actuator.force_limit": 80.0,
               "actuator.restitution": 0.3}
-    run = run_variant("pma_active", 1e-3, 20.0, build_dir, limits)
+    # 8 s: the whole manoeuvre (both limits are first reached at about 1 s)
+    run = run_variant("pma_active", 1e-3, 8.0, build_dir, limits)
     stroke = run.result["actuator.stroke"]
     force = run.result["actuator.generator_force"]
     assert np.all(np.isfinite(stroke)) and np.all(np.isfinite(run.result["plant.deflection"]))
@@ -132,25 +135,29 @@ def test_limits_are_never_exceeded_in_cosimulation(build_dir):
     assert np.max(np.abs(force)) == pytest.approx(80.0)
 
 
-@settings(max_examples=300, deadline=None)
-@given(stiffness=st.floats(0.0, 5e3), damping=st.floats(0.0, 300.0),
-       restitution=st.floats(0.0, 1.0), v0=st.floats(-3.0, 3.0),
-       s0=st.floats(-0.05, 0.05), h=st.sampled_from([1e-3, 1e-2, 5e-2]))
-def test_end_stops_never_create_energy(stiffness, damping, restitution, v0, s0, h):
+@pytest.mark.parametrize("examples", sizes(100, 300))
+def test_end_stops_never_create_energy(examples):
     # Tip at rest, no generator force: the proof mass's energy can only decrease.
-    pma = ProofMass(70.0, stiffness, damping, stroke_limit=0.05, restitution=restitution)
-    integrator = StrokeIntegrator(pma)
-    x = np.array([s0, v0])
+    @settings(max_examples=examples, deadline=None)
+    @given(stiffness=st.floats(0.0, 5e3), damping=st.floats(0.0, 300.0),
+           restitution=st.floats(0.0, 1.0), v0=st.floats(-3.0, 3.0),
+           s0=st.floats(-0.05, 0.05), h=st.sampled_from([1e-3, 1e-2, 5e-2]))
+    def case(stiffness, damping, restitution, v0, s0, h):
+        pma = ProofMass(70.0, stiffness, damping, stroke_limit=0.05, restitution=restitution)
+        integrator = StrokeIntegrator(pma)
+        x = np.array([s0, v0])
 
-    def energy(x):
-        return 0.5 * pma.mass * x[1] ** 2 + 0.5 * pma.stiffness * x[0] ** 2
+        def energy(x):
+            return 0.5 * pma.mass * x[1] ** 2 + 0.5 * pma.stiffness * x[0] ** 2
 
-    e0 = energy(x)
-    for _ in range(200):
-        x = integrator.step(x, (0.0, 0.0, 0.0), h)
-        assert np.all(np.isfinite(x))
-        assert abs(x[0]) <= 0.05 + 1e-15
-        assert energy(x) <= e0 * (1 + 1e-9) + 1e-12
+        e0 = energy(x)
+        for _ in range(200):
+            x = integrator.step(x, (0.0, 0.0, 0.0), h)
+            assert np.all(np.isfinite(x))
+            assert abs(x[0]) <= 0.05 + 1e-15
+            assert energy(x) <= e0 * (1 + 1e-9) + 1e-12
+
+    case()
 
 
 def test_a_dead_stop_absorbs_the_impact():

@@ -1,14 +1,14 @@
 """Property tests (hypothesis) on every FMU, through fmpy.
 
-Valid parameters and input sequences drawn at random must give finite
-outputs at every step, and the plant must balance energy: over a step with
+Valid parameters and input sequences drawn at random (1000 cases per FMU in
+make test-long, 150 in make test) must give finite outputs at every step, and the plant must balance energy: over a step with
 forces held, the change of its mechanical energy equals the work of the
 forces minus what the damper dissipates, F_tractor dx_t + F_tip dx_tip - D
 with D >= 0 (equality without damping). Invalid values must give an error
 status with a message naming them, never a crash or a hang (each example has
 a 60 s deadline: far above the 0.1 s an example takes, so that a loaded
-machine cannot trip it, while a hang would). One instance per FMU is reused through fmi2Reset, so a stale
-state would also show up here.
+machine cannot trip it, while a hang would). One instance per FMU is reused
+through fmi2Reset, so a stale state would also show up here.
 """
 
 import math
@@ -20,8 +20,16 @@ from hypothesis import strategies as st
 
 from cosim.fmu import CosimError, FmuComponent
 
-VALID = settings(max_examples=1000, deadline=60000, derandomize=True,
-                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+from tiers import sizes
+
+
+def valid(examples: int) -> settings:
+    """Settings of the valid-input properties: ``examples`` cases (tiers.sizes: 150 in
+    make test, 1000 in make test-long), the same cases on every run."""
+    return settings(max_examples=examples, deadline=60000, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
 INVALID = settings(max_examples=300, deadline=60000, derandomize=True,
                    suppress_health_check=[HealthCheck.too_slow])
 STEPS = st.sampled_from([1e-4, 1e-3, 1e-2, 0.1])
@@ -100,24 +108,28 @@ def assert_energy_balance(start, inputs, rows, undamped: bool, tolerance: float)
         previous = row
 
 
-@VALID
-@given(parameters=plant_parameters, h=STEPS,
-       inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
-def test_plant_outputs_are_finite_and_energy_balances(instances, parameters, h, inputs):
-    if parameters["payload_mass"] + parameters["carriage_mass"] + \
-            parameters["mast_tip_mass_fraction"] * parameters["mast_mass"] < 1.0:
-        # The tip needs a mass: at 1e-237 kg the discrete map overflows, which the FMU
-        # refuses at the step (test_degenerate_plant_is_refused).
-        parameters["payload_mass"] = 1.0
-    plant = instances["LumpedPlant"]
-    fresh(plant, parameters)
-    start = plant.get_reals(plant.value_references(PLANT_OUT))
-    rows = run_steps(plant, inputs, h, PLANT_OUT)
-    assert np.all(np.isfinite(rows))
-    if parameters["drive_mode"] != 0:
-        return  # a prescribed tractor motion does work we do not see; energy below is force mode
-    undamped = parameters["mast_parameter_source"] == 1 and parameters["damping"] == 0.0
-    assert_energy_balance(start, inputs, rows, undamped, tolerance=1e-7)
+@pytest.mark.parametrize("examples", sizes(150, 1000))
+def test_plant_outputs_are_finite_and_energy_balances(instances, examples):
+    @valid(examples)
+    @given(parameters=plant_parameters, h=STEPS,
+           inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
+    def case(parameters, h, inputs):
+        if parameters["payload_mass"] + parameters["carriage_mass"] + \
+                parameters["mast_tip_mass_fraction"] * parameters["mast_mass"] < 1.0:
+            # The tip needs a mass: at 1e-237 kg the discrete map overflows, which the FMU
+            # refuses at the step (test_degenerate_plant_is_refused).
+            parameters["payload_mass"] = 1.0
+        plant = instances["LumpedPlant"]
+        fresh(plant, parameters)
+        start = plant.get_reals(plant.value_references(PLANT_OUT))
+        rows = run_steps(plant, inputs, h, PLANT_OUT)
+        assert np.all(np.isfinite(rows))
+        if parameters["drive_mode"] != 0:
+            return  # a prescribed tractor motion does work we do not see: energy in force mode
+        undamped = parameters["mast_parameter_source"] == 1 and parameters["damping"] == 0.0
+        assert_energy_balance(start, inputs, rows, undamped, tolerance=1e-7)
+
+    case()
 
 
 @INVALID
@@ -167,16 +179,20 @@ def operator_parameters(draw):
             "vehicle_mass": draw(finite(1.0, 1e5))}
 
 
-@VALID
-@given(parameters=operator_parameters(), h=STEPS)
-def test_operator_outputs_are_finite(instances, parameters, h):
-    op = instances["Operator"]
-    fresh(op, parameters)
-    rows = run_steps(op, [{}] * N_STEPS, h, ["drive_acceleration", "drive_force",
-                                             "reference_velocity"])
-    assert np.all(np.isfinite(rows))
-    assert np.all(np.abs(rows[:, 0]) <= max(abs(parameters["acceleration"]),
-                                            abs(parameters["deceleration"])))
+@pytest.mark.parametrize("examples", sizes(150, 1000))
+def test_operator_outputs_are_finite(instances, examples):
+    @valid(examples)
+    @given(parameters=operator_parameters(), h=STEPS)
+    def case(parameters, h):
+        op = instances["Operator"]
+        fresh(op, parameters)
+        rows = run_steps(op, [{}] * N_STEPS, h, ["drive_acceleration", "drive_force",
+                                                 "reference_velocity"])
+        assert np.all(np.isfinite(rows))
+        assert np.all(np.abs(rows[:, 0]) <= max(abs(parameters["acceleration"]),
+                                                abs(parameters["deceleration"])))
+
+    case()
 
 
 @INVALID
@@ -201,15 +217,19 @@ dashpot_inputs = st.fixed_dictionaries({"tractor_velocity": finite(-10.0, 10.0),
                                         "tip_velocity": finite(-10.0, 10.0)})
 
 
-@VALID
-@given(parameters=dashpot_parameters, h=STEPS,
-       inputs=st.lists(dashpot_inputs, min_size=N_STEPS, max_size=N_STEPS))
-def test_dashpot_outputs_are_finite_and_limited(instances, parameters, h, inputs):
-    dp = instances["Dashpot"]
-    fresh(dp, parameters)
-    rows = run_steps(dp, inputs, h, ["tractor_control_force", "force_command"])
-    assert np.all(np.isfinite(rows))
-    assert np.all(np.abs(rows) <= parameters["force_limit"] * (1 + 1e-12))
+@pytest.mark.parametrize("examples", sizes(150, 1000))
+def test_dashpot_outputs_are_finite_and_limited(instances, examples):
+    @valid(examples)
+    @given(parameters=dashpot_parameters, h=STEPS,
+           inputs=st.lists(dashpot_inputs, min_size=N_STEPS, max_size=N_STEPS))
+    def case(parameters, h, inputs):
+        dp = instances["Dashpot"]
+        fresh(dp, parameters)
+        rows = run_steps(dp, inputs, h, ["tractor_control_force", "force_command"])
+        assert np.all(np.isfinite(rows))
+        assert np.all(np.abs(rows) <= parameters["force_limit"] * (1 + 1e-12))
+
+    case()
 
 
 @INVALID
@@ -247,16 +267,20 @@ actuator_inputs = st.fixed_dictionaries({"tip_acceleration": finite(-20.0, 20.0)
                                          "deflection_rate": finite(-2.0, 2.0)})
 
 
-@VALID
-@given(parameters=actuator_parameters(), h=STEPS,
-       inputs=st.lists(actuator_inputs, min_size=N_STEPS, max_size=N_STEPS))
-def test_actuator_outputs_are_finite_and_within_limits(instances, parameters, h, inputs):
-    pma = instances["ProofMassActuator"]
-    fresh(pma, parameters)
-    rows = run_steps(pma, inputs, h, ["tip_force", "stroke", "stroke_rate", "generator_force"])
-    assert np.all(np.isfinite(rows))
-    assert np.all(np.abs(rows[:, 1]) <= parameters["stroke_limit"] * (1 + 1e-12))
-    assert np.all(np.abs(rows[:, 3]) <= parameters["force_limit"] * (1 + 1e-12))
+@pytest.mark.parametrize("examples", sizes(150, 1000))
+def test_actuator_outputs_are_finite_and_within_limits(instances, examples):
+    @valid(examples)
+    @given(parameters=actuator_parameters(), h=STEPS,
+           inputs=st.lists(actuator_inputs, min_size=N_STEPS, max_size=N_STEPS))
+    def case(parameters, h, inputs):
+        pma = instances["ProofMassActuator"]
+        fresh(pma, parameters)
+        rows = run_steps(pma, inputs, h, ["tip_force", "stroke", "stroke_rate", "generator_force"])
+        assert np.all(np.isfinite(rows))
+        assert np.all(np.abs(rows[:, 1]) <= parameters["stroke_limit"] * (1 + 1e-12))
+        assert np.all(np.abs(rows[:, 3]) <= parameters["force_limit"] * (1 + 1e-12))
+
+    case()
 
 
 @INVALID
@@ -281,25 +305,23 @@ continuous_parameters = st.fixed_dictionaries({
     "damping_ratio": finite(0.0, 0.5), "n_modes": st.integers(1, 8),
     "initial_deflection": finite(-0.5, 0.5), "initial_tractor_velocity": finite(-5.0, 5.0),
 })
-CONTINUOUS_VALID = settings(max_examples=1000, deadline=60000, derandomize=True,
-                            suppress_health_check=[HealthCheck.too_slow,
-                                                   HealthCheck.data_too_large])
+@pytest.mark.parametrize("examples", sizes(150, 1000))
+def test_continuous_plant_outputs_are_finite_and_energy_balances(instances, examples):
+    @valid(examples)
+    @given(parameters=continuous_parameters, h=STEPS,
+           inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
+    def case(parameters, h, inputs):
+        plant = instances["ContinuousPlant"]
+        fresh(plant, parameters)
+        start = plant.get_reals(plant.value_references(PLANT_OUT))
+        rows = run_steps(plant, inputs, h, PLANT_OUT)
+        assert np.all(np.isfinite(rows))
+        if parameters["drive_mode"] != 0:
+            return
+        assert_energy_balance(start, inputs, rows, parameters["damping_ratio"] == 0.0,
+                              tolerance=1e-6)
 
-
-@CONTINUOUS_VALID
-@given(parameters=continuous_parameters, h=STEPS,
-       inputs=st.lists(plant_inputs, min_size=N_STEPS, max_size=N_STEPS))
-def test_continuous_plant_outputs_are_finite_and_energy_balances(instances, parameters, h,
-                                                                 inputs):
-    plant = instances["ContinuousPlant"]
-    fresh(plant, parameters)
-    start = plant.get_reals(plant.value_references(PLANT_OUT))
-    rows = run_steps(plant, inputs, h, PLANT_OUT)
-    assert np.all(np.isfinite(rows))
-    if parameters["drive_mode"] != 0:
-        return
-    assert_energy_balance(start, inputs, rows, parameters["damping_ratio"] == 0.0,
-                          tolerance=1e-6)
+    case()
 
 
 @INVALID

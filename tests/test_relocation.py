@@ -62,7 +62,9 @@ ECOS_ARCHIVE, ECOS_SET, ECOS_STOP = "dashpot", "h300in_load750lb", "3"
 TOLERANCE = 1e-12                        # m
 RELATIVE = 1e-9                          # of an output's largest magnitude (forces, accelerations)
 
-pytestmark = pytest.mark.slow
+# Long (three fresh environments of other Pythons) and exclusive: it hides the build's
+# .venv, which every other test process of the run is using.
+pytestmark = [pytest.mark.long, pytest.mark.exclusive]
 
 
 def _load_fmpy_host():

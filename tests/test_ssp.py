@@ -23,7 +23,7 @@ from cosim.engines import gauss_seidel_against_jacobi, run_ecos, run_fmpy, run_l
 from cosim.fmu import CosimError
 from cosim.master import cosimulate
 from cosim.ssp import (NS, archive_variants, load_system, main, selectable_sets, validate_ssd,
-                       validate_ssv, write_all, write_archive)
+                       validate_ssv, write_archive)
 from cosim.variants import load_variant, run_variant, variant_names
 from mastsway.configure import parameter_sets
 from mastsway.parameters import TABLE_A2
@@ -33,11 +33,6 @@ from mastsway.units import in_to_m, lb_to_kg
 SETS = ["seed_default", "h300in_load750lb", "h180in_load3000lb"]
 SIGNALS = ["plant.deflection", "plant.tractor_velocity", "plant.tip_velocity",
            "plant.tip_acceleration", "plant.deflection_rate"]
-
-
-@pytest.fixture(scope="module")
-def archives(build_dir):
-    return {p.stem: p for p in write_all(build_dir)}
 
 
 CONTINUOUS = [f"{v}_continuous" for v in variant_names()]
@@ -173,11 +168,19 @@ def test_a_parameter_set_changes_the_plant(archives):
     assert plant == pytest.approx(expected)
 
 
-@pytest.mark.parametrize("variant", sorted(variant_names()) + ["dashpot_continuous",
-                                                              "pma_active_continuous"])
-@pytest.mark.parametrize("parameter_set", SETS)
-def test_three_engines_agree(archives, variant, parameter_set):
-    ssp, h, stop = archives[variant], 1e-3, 10.0
+ENGINE_VARIANTS = sorted(variant_names()) + ["dashpot_continuous", "pma_active_continuous"]
+#: make test: every variant at one of the three sets in turn (so every set runs), 2.5 s
+#: (the acceleration and its end: every component's outputs change, every coupling acts);
+#: make test-long: every variant at every set, 10 s (the braking too).
+ENGINE_CASES = [pytest.param(v, SETS[i % len(SETS)], 2.5, id=f"quick-{v}-{SETS[i % len(SETS)]}")
+                for i, v in enumerate(ENGINE_VARIANTS)] + [
+    pytest.param(v, s, 10.0, id=f"long-{v}-{s}", marks=pytest.mark.long)
+    for s in SETS for v in ENGINE_VARIANTS]
+
+
+@pytest.mark.parametrize("variant,parameter_set,stop", ENGINE_CASES)
+def test_three_engines_agree(archives, variant, parameter_set, stop):
+    ssp, h = archives[variant], 1e-3
     jacobi = run_fmpy(ssp, parameter_set, h, stop, SIGNALS, algorithm="jacobi")[:, 0]
     libcosim = run_libcosim(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
     ecos = run_ecos(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
@@ -195,6 +198,27 @@ def test_three_engines_agree(archives, variant, parameter_set):
         pytest.fail("no bound for a variant with a controller")
     else:
         assert 1e-9 < difference <= bound
+
+
+@pytest.mark.parametrize("variant", ["dashpot_scheduled", "pma_active", "shaper_dashpot"])
+def test_the_bounds_impulse_norms_are_python_controls(variant):
+    # cosim.analysis.impulse_l1_norms computes the impulse responses the bound
+    # integrates by powers of exp(A h) in blocks; python-control's impulse_response
+    # steps the same grid one sample at a time. Equal to rounding (1e-12 relative;
+    # measured 4e-14), on the grid the bound uses.
+    import control
+
+    from cosim.analysis import impulse_l1_norms, interconnected, linear_variant
+
+    times = np.linspace(0.0, 120.0, 120001)
+    systems = [interconnected(variant)]
+    if variant == "shaper_dashpot":
+        systems.append(linear_variant(variant).control_system())
+    for system in systems:
+        reference = [float(np.trapezoid(np.abs(np.asarray(control.impulse_response(
+            system, T=times, input=j).outputs).reshape(-1)), times))
+            for j in range(system.ninputs)]
+        assert impulse_l1_norms(system, times) == pytest.approx(reference, rel=1e-12)
 
 
 def broken_copy(source: Path, tmp_path: Path, edit) -> Path:

@@ -26,7 +26,7 @@ import pytest
 from lxml import etree
 
 from cosim.fmu import CosimError
-from cosim.ssp import find_ssd, load_system, write_all
+from cosim.ssp import find_ssd, load_system
 from cosim.variants import load_variant, variant_names
 from mastsway.configure import parameter_sets
 
@@ -37,11 +37,6 @@ OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "oms": OMS}
 SETS = parameter_sets()
-
-
-@pytest.fixture(scope="module")
-def archives(build_dir):
-    return {p.stem: p for p in write_all(build_dir)}
 
 
 def variant_of(archive_variant: str):

@@ -172,7 +172,7 @@ def test_a_killed_worker_loses_and_duplicates_no_case(study, build_dir, tmp_path
 
     short, todo = _short(study, stop=4.0, count=16)
     killed = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         pids = client.run(os.getpid)
 

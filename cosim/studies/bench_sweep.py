@@ -224,7 +224,7 @@ def worker_per_case(build_dir: Path, study, pairs: int) -> tuple[float, int]:
     cases = study.cases[:pairs]
     args = (study.step_size, study.stop_time, build_dir, study.metrics)
     ratios = []
-    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         client.submit(_timed_case, cases[0], *args, pure=False).result()  # warm the worker
         _timed_case(cases[0], *args)
@@ -276,7 +276,7 @@ def machinery(build_dir: Path, cases: int, block: int = 8) -> dict[str, float]:
             if workers is None:  # a LocalCluster of one worker process
                 from distributed import Client, LocalCluster
                 with LocalCluster(n_workers=1, threads_per_worker=1,
-                                  dashboard_address=None) as cluster, Client(cluster) as c:
+                                  dashboard_address=":0") as cluster, Client(cluster) as c:
                     run_cases(study.cases, task, study.settings, Path(tmp), client=c,
                               fmu_dir=build_dir, progress=False)
             else:

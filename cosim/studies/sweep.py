@@ -245,9 +245,10 @@ def _client(workers: int | None, scheduler: str | None):
             return Client(scheduler, timeout="20s"), None
         except (OSError, TimeoutError) as error:
             raise CosimError(f"--scheduler {scheduler}: cannot connect ({error})") from None
+    # ":0": a free port for the scheduler's HTTP server (it starts even without a
+    # dashboard), never a warning that 8787 is taken by another study
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=":0" if _has_bokeh() else None,
-                           silence_logs=logging.ERROR)
+                           processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
