@@ -75,9 +75,9 @@ from mastsway.lumped import DriveMode
 from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
-from .variants import parse_numbers
-from .studies.benchmark import STOP_TIME as BENCHMARK_STOP, STUDIES as BENCHMARK_STUDIES
-from .variants import DEFAULT_BUILD_DIR, load_variant, run_variant, variant_names
+from .studies.benchmark import STOP_TIME as BENCHMARK_STOP
+from .studies.benchmark import STUDIES as BENCHMARK_STUDIES
+from .variants import DEFAULT_BUILD_DIR, load_variant, parse_numbers, run_variant, variant_names
 
 
 def _drive_mode(text: str) -> DriveMode:
@@ -97,8 +97,9 @@ def _assignment(text: str) -> tuple[str, float]:
         number = None
     if not eq or number is None or "." not in key:
         raise argparse.ArgumentTypeError(f"--set {text!r}: expected instance.parameter=number")
-    return key, (int(number) if number.is_integer() and "." not in value and "e" not in value
-                 else number)
+    return key, (
+        int(number) if number.is_integer() and "." not in value and "e" not in value else number
+    )
 
 
 def _names(text: str) -> list[str]:
@@ -106,97 +107,172 @@ def _names(text: str) -> list[str]:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--step", type=float, default=None, help="communication step, s "
-                   "(default 1e-3, or the SSP's)")
-    p.add_argument("--stop", type=float, default=None, help="stop time, s (default 30, or the "
-                   "SSP's)")
+    p.add_argument(
+        "--step",
+        type=float,
+        default=None,
+        help="communication step, s (default 1e-3, or the SSP's)",
+    )
+    p.add_argument(
+        "--stop", type=float, default=None, help="stop time, s (default 30, or the SSP's)"
+    )
     p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    p.add_argument("--drive-mode", type=_drive_mode, default=None,
-                   help="acceleration (plant default) or force")
-    p.add_argument("--set", type=_assignment, action="append", default=[], metavar="X.P=V",
-                   help="override a parameter, e.g. plant.payload_mass=0 (repeatable)")
+    p.add_argument(
+        "--drive-mode", type=_drive_mode, default=None, help="acceleration (plant default) or force"
+    )
+    p.add_argument(
+        "--set",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="X.P=V",
+        help="override a parameter, e.g. plant.payload_mass=0 (repeatable)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
     prog = "mastsway" if Path(sys.argv[0]).name == "mastsway" else "python -m cosim"
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     from mastsway import __version__
+
     parser.add_argument("--version", action="version", version=f"mastsway {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     listing = sub.add_parser("list", help="list the variants, or an SSP archive's content")
     listing.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive, or a folder of them")
     run = sub.add_parser("run", help="co-simulate one variant or SSP archive")
-    run.add_argument("ssp", nargs="?", type=Path, help="an .ssp archive to run instead of "
-                     "--variant")
-    run.add_argument("--variant", default="open_loop",
-                     help=f"one of {', '.join(variant_names())}, or a .toml file")
+    run.add_argument(
+        "ssp", nargs="?", type=Path, help="an .ssp archive to run instead of --variant"
+    )
+    run.add_argument(
+        "--variant",
+        default="open_loop",
+        help=f"one of {', '.join(variant_names())}, or a .toml file",
+    )
     run.add_argument("--system", default=None, help="variant SSD inside the archive")
     run.add_argument("--parameters", default=None, help="parameter set of the archive")
     run.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
-    run.add_argument("--zero-order-hold", action="store_true",
-                     help="plain coupling: no input ramps (as libcosim and ecos)")
-    run.add_argument("--plant", default="LumpedPlant", choices=["LumpedPlant", "ContinuousPlant"],
-                     help="plant FMU of the variant (the controllers stay as they are)")
+    run.add_argument(
+        "--zero-order-hold",
+        action="store_true",
+        help="plain coupling: no input ramps (as libcosim and ecos)",
+    )
+    run.add_argument(
+        "--plant",
+        default="LumpedPlant",
+        choices=["LumpedPlant", "ContinuousPlant"],
+        help="plant FMU of the variant (the controllers stay as they are)",
+    )
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    run.add_argument("--force", action="store_true",
-                     help="replace the result of the same configuration under --out")
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the result of the same configuration under --out",
+    )
     _common(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
     _common(demo)
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
     analyze.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    analyze.add_argument("--lag", type=float, default=0.08, help="drive lag for the best "
-                         "dashpot gain, s")
+    analyze.add_argument(
+        "--lag", type=float, default=0.08, help="drive lag for the best dashpot gain, s"
+    )
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
     ident = sub.add_parser("identify", help="f_n and zeta from a free-decay record")
     ident.add_argument("record", type=Path, help="CSV: time, then signal columns")
     ident.add_argument("--tip-mass", type=float, default=None, help="kg, for k and c")
     ident.add_argument("--column", default=None, help="signal column (default: *deflection*)")
-    ident.add_argument("--start", type=float, default=None,
-                       help="start of the free decay, s (default: found in the record)")
+    ident.add_argument(
+        "--start",
+        type=float,
+        default=None,
+        help="start of the free decay, s (default: found in the record)",
+    )
     ident.add_argument("--stop", type=float, default=None, help="end of the free decay, s")
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    bench.add_argument("--per-row", action="store_true",
-                       help="also every row's errors, method by method")
-    bench.add_argument("--out", type=Path, default=None,
-                       help="write identify_benchmark.csv (every row) into this folder")
+    bench.add_argument(
+        "--per-row", action="store_true", help="also every row's errors, method by method"
+    )
+    bench.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write identify_benchmark.csv (every row) into this folder",
+    )
     bench_all = sub.add_parser("benchmark", help="every variant at every operating point")
-    bench_all.add_argument("--variants", type=_names, default=None, metavar="V,V,...",
-                           help="variants (default: all)")
-    bench_all.add_argument("--conditions", type=_names, default=None, metavar="SET,SET,...",
-                           help="parameter sets (default: the 12 Table A2 points)")
-    bench_all.add_argument("--studies", type=_names, default=list(BENCHMARK_STUDIES),
-                           metavar="S,S,...", help="studies: " + ", ".join(BENCHMARK_STUDIES)
-                           + " (default: all)")
-    bench_all.add_argument("--per-point", action="store_true",
-                           help="also the nominal residual and settling at every point")
+    bench_all.add_argument(
+        "--variants", type=_names, default=None, metavar="V,V,...", help="variants (default: all)"
+    )
+    bench_all.add_argument(
+        "--conditions",
+        type=_names,
+        default=None,
+        metavar="SET,SET,...",
+        help="parameter sets (default: the 12 Table A2 points)",
+    )
+    bench_all.add_argument(
+        "--studies",
+        type=_names,
+        default=list(BENCHMARK_STUDIES),
+        metavar="S,S,...",
+        help="studies: " + ", ".join(BENCHMARK_STUDIES) + " (default: all)",
+    )
+    bench_all.add_argument(
+        "--per-point",
+        action="store_true",
+        help="also the nominal residual and settling at every point",
+    )
     bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
     bench_all.add_argument("--stop", type=float, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    bench_all.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                           help="run on this dask cluster instead")
+    bench_all.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run on this dask cluster instead",
+    )
     bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
-                           help="folder of the FMUs")
+    bench_all.add_argument(
+        "--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs"
+    )
     sweep = sub.add_parser("sweep", help="run a study file on dask (cosim/studies/README.md)")
     sweep.add_argument("study", type=Path, help="study TOML file")
     sweep.add_argument("--out", type=Path, required=True, help="study folder (rows, resume)")
-    sweep.add_argument("--workers", type=int, default=None,
-                       help="local worker processes (default: one per core; 1: in-process)")
-    sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                       help="an existing dask scheduler instead of a local cluster")
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: one per core; 1: in-process)",
+    )
+    sweep.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="an existing dask scheduler instead of a local cluster",
+    )
     sweep.add_argument("--batch-size", type=int, default=None, help="cases per dask task")
-    sweep.add_argument("--limit", type=int, default=None, metavar="N",
-                       help="only the study's first N cases (a later run without it goes on)")
+    sweep.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        metavar="N",
+        help="only the study's first N cases (a later run without it goes on)",
+    )
     sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    sched = sub.add_parser("schedule", help="operating-point schedule: fit, residual at every "
-                           "Table A2 row, optional grid")
-    sched.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
-                       help="with --loads: print the schedule on this grid, fork heights in inches")
+    sched = sub.add_parser(
+        "schedule",
+        help="operating-point schedule: fit, residual at every Table A2 row, optional grid",
+    )
+    sched.add_argument(
+        "--heights",
+        type=parse_numbers,
+        metavar="IN,IN,...",
+        help="with --loads: print the schedule on this grid, fork heights in inches",
+    )
     sched.add_argument("--loads", type=parse_numbers, metavar="LB,LB,...", help="loads in pounds")
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
@@ -215,26 +291,32 @@ def _convergence(args) -> None:
 
     from .analysis import linear_variant
 
-    print("max |deflection error| / peak deflection, seed manoeuvre, "
-          f"{args.stop:g} s; order = log10(e(10 ms) / e(1 ms))")
+    print(
+        "max |deflection error| / peak deflection, seed manoeuvre, "
+        f"{args.stop:g} s; order = log10(e(10 ms) / e(1 ms))"
+    )
     print(f"{'variant':<34} {'master':<22} {'h = 1 ms':>9} {'h = 10 ms':>10} {'order':>6}")
-    cases = [("open_loop", {}), ("dashpot", {}),
-             ("dashpot", {"controller.lag_time_constant": 0.08}),
-             ("pma_passive", {}), ("pma_active", {})]
+    cases = [
+        ("open_loop", {}),
+        ("dashpot", {}),
+        ("dashpot", {"controller.lag_time_constant": 0.08}),
+        ("pma_passive", {}),
+        ("pma_active", {}),
+    ]
     for variant, overrides in cases:
         label = variant + ("" if not overrides else " (80 ms drive lag)")
         for ramp, master in ((True, "first-order hold"), (False, "plain Gauss-Seidel")):
             errors = []
             for h in (1e-3, 1e-2):
-                run = run_variant(variant, h, args.stop, args.build, overrides,
-                                  input_extrapolation=ramp)
+                run = run_variant(
+                    variant, h, args.stop, args.build, overrides, input_extrapolation=ramp
+                )
                 ref = linear_variant(variant, overrides).response(run.result.time)
-                errors.append(np.max(np.abs(run.result["plant.deflection"] - ref))
-                              / np.max(np.abs(ref)))
-            order = (f"{math.log10(errors[1] / errors[0]):.2f}" if errors[0] > 1e-12
-                     else "exact")
-            print(f"{label:<34} {master:<22} {errors[0]:>9.1e} {errors[1]:>10.1e} "
-                  f"{order:>6}")
+                errors.append(
+                    np.max(np.abs(run.result["plant.deflection"] - ref)) / np.max(np.abs(ref))
+                )
+            order = f"{math.log10(errors[1] / errors[0]):.2f}" if errors[0] > 1e-12 else "exact"
+            print(f"{label:<34} {master:<22} {errors[0]:>9.1e} {errors[1]:>10.1e} {order:>6}")
 
 
 def _overrides(args) -> dict:
@@ -255,41 +337,54 @@ def _fmt(value, scale=1.0, digits=2) -> str:
 def metrics_table(runs, damping: dict | None = None) -> str:
     """The run's and the demo's table: one row per run (cosim.metrics definitions)."""
     open_loop = next((r.metrics.residual_amplitude for r in runs if r.name == "open_loop"), None)
-    head = (f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
-            f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10}")
-    units = (f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
-             f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10}")
+    head = (
+        f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
+        f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10}"
+    )
+    units = (
+        f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
+        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10}"
+    )
     if damping is not None:
         head += f" {'sway':>6}"
         units += f" {'zeta':>6}"
     lines = [head, units]
     for run in runs:
         m = run.metrics
-        share = (None if open_loop in (None, 0.0) or m.residual_amplitude is None
-                 else 100.0 * m.residual_amplitude / open_loop)
-        line = (f"{run.name:<22} {_fmt(m.residual_amplitude, 1e3, 3):>9} "
-                f"{_fmt(m.residual_percent_of_braking, 1, 3):>8} {_fmt(share, 1, 2):>7} "
-                f"{_fmt(m.settling_time):>8} {_fmt(m.peak_deflection, 1e3, 1):>6} "
-                f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
-                f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
-                f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10}")
+        share = (
+            None
+            if open_loop in (None, 0.0) or m.residual_amplitude is None
+            else 100.0 * m.residual_amplitude / open_loop
+        )
+        line = (
+            f"{run.name:<22} {_fmt(m.residual_amplitude, 1e3, 3):>9} "
+            f"{_fmt(m.residual_percent_of_braking, 1, 3):>8} {_fmt(share, 1, 2):>7} "
+            f"{_fmt(m.settling_time):>8} {_fmt(m.peak_deflection, 1e3, 1):>6} "
+            f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
+            f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
+            f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10}"
+        )
         if damping is not None:
             line += f" {damping[run.name]:>6.3f}"
         lines.append(line)
     return "\n".join(lines)
 
 
-METRICS_NOTE = ("residual: free-vibration amplitude of the sway at release + 2 s (release = "
-                "end of the operator's command), in mm, % of the braking deflection a/w^2 and "
-                "% of the open loop; settling: s from release until |y| stays within 5% of "
-                "a/w^2; 'after rel. max' is max |y| from release on")
+METRICS_NOTE = (
+    "residual: free-vibration amplitude of the sway at release + 2 s (release = "
+    "end of the operator's command), in mm, % of the braking deflection a/w^2 and "
+    "% of the open loop; settling: s from release until |y| stays within 5% of "
+    "a/w^2; 'after rel. max' is max |y| from release on"
+)
 
 
-def _write(run, out: Path, manoeuvre, reference=None,
-           described: str | None = None) -> tuple[Path, Path]:
+def _write(
+    run, out: Path, manoeuvre, reference=None, described: str | None = None
+) -> tuple[Path, Path]:
     """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs);
     ``described`` (cosim.run_outputs.describe_run) heads the CSV and the title."""
     from .outputs import atomic_paths, safe_name
+
     name = safe_name(run.name)
     csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
     with atomic_paths(csv_path, png_path) as (csv_part, png_part):
@@ -300,25 +395,24 @@ def _write(run, out: Path, manoeuvre, reference=None,
             title += "\n" + (described if len(described) <= 160 else described[:157] + "...")
         from .plotting import plot_deflection  # matplotlib only when a figure is drawn
 
-        plot_deflection([shown], png_part, title=title,
-                        manoeuvre=manoeuvre, reference=reference)
+        plot_deflection([shown], png_part, title=title, manoeuvre=manoeuvre, reference=reference)
     return csv_path, png_path
 
 
 def _analyze(args) -> dict:
+    import numpy as np
+
     from mastsway.configure import plant_from_parameters
 
     from .analysis import best_dashpot_gain, dashpot_root_locus, linear_variant
 
-    import numpy as np
-
-    report = {"variants": {}}
+    report: dict = {"variants": {}}
     times = np.arange(0, 30001) * 1e-3
     open_zeta = linear_variant("open_loop").sway_damping()
     for name in variant_names():
         lv = linear_variant(name)
         poles = lv.poles()
-        entry = {
+        entry: dict = {
             "sway_damping_ratio": lv.sway_damping(),
             "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=abs)],
         }
@@ -326,27 +420,34 @@ def _analyze(args) -> dict:
             # Seed manoeuvre, limits inactive: added damping per metre of peak stroke.
             stroke = float(np.max(np.abs(lv.response(times, "stroke"))))
             entry["peak_stroke"] = stroke
-            entry["added_damping_per_metre_of_stroke"] = (entry["sway_damping_ratio"]
-                                                          - open_zeta) / stroke
+            entry["added_damping_per_metre_of_stroke"] = (
+                entry["sway_damping_ratio"] - open_zeta
+            ) / stroke
         report["variants"][name] = entry
     mast, mode, _ = plant_from_parameters({})
     gain, zeta = best_dashpot_gain(mast, mode, args.lag)
-    report["dashpot_best_gain"] = {"lag_time_constant": args.lag, "gain": gain,
-                                   "sway_damping_ratio": zeta}
-    report["root_locus"] = [str(dashpot_root_locus(mast, mode, args.out / "root_locus.png")),
-                            str(dashpot_root_locus(mast, mode, args.out / "root_locus_lag.png",
-                                                   lag=args.lag))]
+    report["dashpot_best_gain"] = {
+        "lag_time_constant": args.lag,
+        "gain": gain,
+        "sway_damping_ratio": zeta,
+    }
+    report["root_locus"] = [
+        str(dashpot_root_locus(mast, mode, args.out / "root_locus.png")),
+        str(dashpot_root_locus(mast, mode, args.out / "root_locus_lag.png", lag=args.lag)),
+    ]
     return report
 
 
 def _list(args) -> None:
     if args.ssp is not None and args.ssp.is_dir():
         from .engines import archives_listing
+
         print(archives_listing(args.ssp))
         return
     if args.ssp is not None:
         from .engines import engines_listing
         from .ssp import describe
+
         print(describe(args.ssp))
         print(engines_listing(args.ssp))
         return
@@ -359,30 +460,54 @@ def _list(args) -> None:
 def _run(args) -> None:
     from .outputs import check_out_dir, output_lock
     from .run_outputs import claim_run_folder, describe_run, run_folder_name
+
     check_out_dir(args.out)  # before simulating
     if args.ssp is not None:
         label, overrides = args.ssp.stem, {}
     else:
         label, overrides = Path(args.variant).stem, _overrides(args)
     plant = None if args.ssp is not None or args.plant == "LumpedPlant" else args.plant
-    folder = claim_run_folder(args.out / run_folder_name(
-        label, args.system, args.parameters, plant, overrides), args.force)
-    described = describe_run(label if args.system is None else f"{label}/{args.system}",
-                             args.parameters, overrides, args.step, plant)
+    folder = claim_run_folder(
+        args.out / run_folder_name(label, args.system, args.parameters, plant, overrides),
+        args.force,
+    )
+    described = describe_run(
+        label if args.system is None else f"{label}/{args.system}",
+        args.parameters,
+        overrides,
+        args.step,
+        plant,
+    )
     if args.ssp is not None:
         from .ssp import run_ssp
+
         if args.set or args.drive_mode is not None:
-            raise CosimError("--set and --drive-mode apply to --variant runs; an SSP "
-                             "archive takes its values from --parameters")
-        run = run_ssp(args.ssp, args.system, args.parameters, args.step, args.stop,
-                      not args.zero_order_hold, args.algorithm)
+            raise CosimError(
+                "--set and --drive-mode apply to --variant runs; an SSP "
+                "archive takes its values from --parameters"
+            )
+        run = run_ssp(
+            args.ssp,
+            args.system,
+            args.parameters,
+            args.step,
+            args.stop,
+            not args.zero_order_hold,
+            args.algorithm,
+        )
         manoeuvre = load_variant("open_loop").manoeuvre()
         reference = None
     else:
         variant = load_variant(args.variant).with_plant(args.plant)
-        run = run_variant(variant, args.step, args.stop, args.build, _overrides(args),
-                          input_extrapolation=not args.zero_order_hold,
-                          algorithm=args.algorithm)
+        run = run_variant(
+            variant,
+            args.step,
+            args.stop,
+            args.build,
+            _overrides(args),
+            input_extrapolation=not args.zero_order_hold,
+            algorithm=args.algorithm,
+        )
         manoeuvre = variant.manoeuvre(_overrides(args))
         reference = variant.reference(_overrides(args))
     check_out_dir(folder)
@@ -390,10 +515,19 @@ def _run(args) -> None:
         csv_path, png_path = _write(run, folder, manoeuvre, reference, described)
     if args.json:
         from .fmu import logged_warnings
-        print(json.dumps({"variant": run.name, "step_size": float(run.result.time[1]),
-                          "stop_time": float(run.result.time[-1]),
-                          **run.metrics.as_dict(), "warnings": logged_warnings()},
-                         indent=2))
+
+        print(
+            json.dumps(
+                {
+                    "variant": run.name,
+                    "step_size": float(run.result.time[1]),
+                    "stop_time": float(run.result.time[-1]),
+                    **run.metrics.as_dict(),
+                    "warnings": logged_warnings(),
+                },
+                indent=2,
+            )
+        )
     else:
         print(metrics_table([run]))
         print(f"wrote {csv_path} and {png_path}")
@@ -401,15 +535,19 @@ def _run(args) -> None:
 
 def _identify(args) -> None:
     from .identify import as_json, run, table
+
     report = run(args.record, args.tip_mass, args.column, args.start, args.stop)
     print(as_json(report) if args.json else table(report))
 
 
 def _identify_benchmark(args) -> None:
     from .identify import benchmark, benchmark_rows_table, benchmark_table, write_benchmark_csv
+
     rows = benchmark(args.build)
-    print("free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
-          "noise added; worst relative error over the 12 rows")
+    print(
+        "free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
+        "noise added; worst relative error over the 12 rows"
+    )
     print(benchmark_table(rows))
     if args.per_row:
         print("\nrelative error at every row (f_n % / zeta %):")
@@ -419,9 +557,15 @@ def _identify_benchmark(args) -> None:
 
 
 def _benchmark(args) -> None:
-    from .reports.benchmark_report import (plot_point_map, plot_sensitivity, point_table,
-                                           summary_table, worst_cases)
+    from .reports.benchmark_report import (
+        plot_point_map,
+        plot_sensitivity,
+        point_table,
+        summary_table,
+        worst_cases,
+    )
     from .studies.benchmark import cases, run_cases, summary, verdict, write_csv
+
     if args.workers < 1:
         raise CosimError(f"--workers {args.workers}: must be at least 1")
     todo = cases(args.variants, args.conditions, args.studies)
@@ -429,16 +573,18 @@ def _benchmark(args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CosimError(f"--out {args.out}: {error.strerror}") from None
-    rows = run_cases(todo, args.step, args.stop, args.build, args.workers, args.scheduler,
-                     progress=None)
-    print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, "
-          f"{len(todo)} runs")
+    rows = run_cases(
+        todo, args.step, args.stop, args.build, args.workers, args.scheduler, progress=None
+    )
+    print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
     print(summary_table(rows))
     stats = summary(rows)
     meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
-    lumped = [v for v, per in stats.items()
-              if verdict(v, {k: f for k, f in per.items() if k != "continuous"},
-                         skip=("continuous",))[0]]
+    lumped = [
+        v
+        for v, per in stats.items()
+        if verdict(v, {k: f for k, f in per.items() if k != "continuous"}, skip=("continuous",))[0]
+    ]
     print("variants that meet every target: " + (", ".join(meeting) or "none"))
     print("... every target but the continuous plant's: " + (", ".join(lumped) or "none"))
     for variant in (meeting or lumped or list(stats))[:1]:
@@ -454,10 +600,10 @@ def _benchmark(args) -> None:
 
 
 def _sweep(args) -> None:
+    import signal
+
     from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
     from .studies.sweep import run_study
-
-    import signal
 
     if args.batch_size is not None and args.batch_size < 1:
         raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
@@ -467,32 +613,47 @@ def _sweep(args) -> None:
 
     previous = signal.signal(signal.SIGTERM, stop)
     try:
-        study, result = run_study(args.study, args.out, workers=args.workers,
-                                  scheduler=args.scheduler, build_dir=args.build,
-                                  batch_size=args.batch_size, limit=args.limit)
+        study, result = run_study(
+            args.study,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            build_dir=args.build,
+            batch_size=args.batch_size,
+            limit=args.limit,
+        )
     finally:
         signal.signal(signal.SIGTERM, previous)
-    sample = "" if args.limit is None or args.limit >= len(study.cases) else \
-        f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
-    print(f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
-          f"{result.workers} worker(s), {result.reused} already in {args.out}), "
-          f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s")
+    sample = (
+        ""
+        if args.limit is None or args.limit >= len(study.cases)
+        else f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
+    )
+    print(
+        f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
+        f"{result.workers} worker(s), {result.reused} already in {args.out}), "
+        f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s"
+    )
     print(summary_table(result.rows, study.swept))
     print(worst_cases(result.rows, study.swept))
     title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
-    paths = [args.out / "results.parquet",
-             plot_axes(result.rows, study.swept, args.out / "axes.png", title),
-             plot_point_map(result.rows, args.out / "points.png", title)]
+    paths = [
+        args.out / "results.parquet",
+        plot_axes(result.rows, study.swept, args.out / "axes.png", title),
+        plot_point_map(result.rows, args.out / "points.png", title),
+    ]
     print("wrote " + ", ".join(str(p) for p in paths if p is not None))
 
 
 def _schedule(args) -> None:
     from .reports.schedule_report import report
+
     print(report(args.heights, args.loads))
 
 
 def _continuous(args) -> None:
     from .reports.plant_report import calibration_table, convergence_table
+
     print(calibration_table())
     print()
     print(convergence_table())
@@ -500,6 +661,7 @@ def _continuous(args) -> None:
 
 def _compare_plants(args) -> None:
     from .reports.plant_report import compare_plants
+
     table, png = compare_plants(args.out, args.step, args.stop, args.build)
     print(table)
     print(f"wrote {png}")
@@ -513,62 +675,91 @@ def _analyze_command(args) -> None:
     for name, entry in report["variants"].items():
         line = f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}"
         if "peak_stroke" in entry:
-            line += (f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
-                     f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
-                     "per metre of stroke")
+            line += (
+                f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
+                f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
+                "per metre of stroke"
+            )
         print(line)
     best = report["dashpot_best_gain"]
-    print(f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
-          f"{best['gain']:.0f} N s/m gives sway damping ratio "
-          f"{best['sway_damping_ratio']:.3f}")
+    print(
+        f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
+        f"{best['gain']:.0f} N s/m gives sway damping ratio "
+        f"{best['sway_damping_ratio']:.3f}"
+    )
     print("wrote " + " and ".join(report["root_locus"]))
 
 
 #: Variants drawn in the demo's figure (the table has every variant).
-DEMO_PLOTTED = ("open_loop", "dashpot", "dashpot_scheduled", "shaper_zv", "shaper_dashpot",
-                "pma_active_scheduled")
+DEMO_PLOTTED = (
+    "open_loop",
+    "dashpot",
+    "dashpot_scheduled",
+    "shaper_zv",
+    "shaper_dashpot",
+    "pma_active_scheduled",
+)
 
 
 def _demo(args) -> None:
     from .analysis import linear_variant
     from .outputs import atomic_paths, check_out_dir, output_lock
     from .run_outputs import describe_run
+
     check_out_dir(args.out)  # before simulating
     overrides = _overrides(args)
     names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
     from .progress import progress
-    runs = [run_variant(name, args.step, args.stop, args.build, overrides)
-            for name in progress(names, len(names), "demo")]
+
+    runs = [
+        run_variant(name, args.step, args.stop, args.build, overrides)
+        for name in progress(names, len(names), "demo")
+    ]
     damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
     base = load_variant("open_loop")
     manoeuvre = base.manoeuvre(overrides)
     png = args.out / "deflection.png"
-    with output_lock(args.out), \
-            atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts:
+    with (
+        output_lock(args.out),
+        atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts,
+    ):
         for run, part in zip(runs, parts):
-            run.result.write_csv(part, comment=describe_run(run.name, None, overrides,
-                                                            args.step))
+            run.result.write_csv(part, comment=describe_run(run.name, None, overrides, args.step))
         from .plotting import plot_deflection
 
-        plot_deflection([r for r in runs if r.name in DEMO_PLOTTED], parts[-1],
-                        title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
-                              "deflection\n" + describe_run("every variant", None, overrides,
-                                                            args.step, kind=""),
-                        manoeuvre=manoeuvre,
-                        reference=base.reference(overrides))
-    print(f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
-          f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
-          f"{args.stop:g} s")
+        plot_deflection(
+            [r for r in runs if r.name in DEMO_PLOTTED],
+            parts[-1],
+            title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
+            "deflection\n" + describe_run("every variant", None, overrides, args.step, kind=""),
+            manoeuvre=manoeuvre,
+            reference=base.reference(overrides),
+        )
+    print(
+        f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
+        f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
+        f"{args.stop:g} s"
+    )
     print(METRICS_NOTE)
     print(metrics_table(runs, damping))
     print(f"wrote {len(runs)} CSV files ({', '.join(r.name for r in runs[:2])}, ...) and {png}")
 
 
 #: Sub-command -> the function that carries it out (each prints its own report).
-COMMANDS = {"list": _list, "run": _run, "demo": _demo, "analyze": _analyze_command,
-            "identify": _identify, "identify-benchmark": _identify_benchmark,
-            "benchmark": _benchmark, "sweep": _sweep, "schedule": _schedule, "continuous": _continuous,
-            "compare-plants": _compare_plants, "convergence": _convergence}
+COMMANDS = {
+    "list": _list,
+    "run": _run,
+    "demo": _demo,
+    "analyze": _analyze_command,
+    "identify": _identify,
+    "identify-benchmark": _identify_benchmark,
+    "benchmark": _benchmark,
+    "sweep": _sweep,
+    "schedule": _schedule,
+    "continuous": _continuous,
+    "compare-plants": _compare_plants,
+    "convergence": _convergence,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -583,6 +774,7 @@ def main(argv: list[str] | None = None) -> int:
         args.stop = 30.0 if args.stop is None else args.stop
     from .archive import Terminated, install_signal_handlers
     from .fmu import WARNINGS
+
     install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
     WARNINGS.clear()  # each command reports the warnings of its own runs
     try:
@@ -593,14 +785,16 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         if args.command == "sweep":
-            print(f"interrupted: the cases done are in {args.out}; the same command resumes",
-                  file=sys.stderr)
+            print(
+                f"interrupted: the cases done are in {args.out}; the same command resumes",
+                file=sys.stderr,
+            )
             return 130
         print("error: interrupted; no output was replaced by a partial file", file=sys.stderr)
         return 130
     except Terminated as stop:
         print("error: terminated; no output was replaced by a partial file", file=sys.stderr)
-        return stop.code
+        return stop.code if isinstance(stop.code, int) else 143
     _show_warnings()
     return 0
 
@@ -608,6 +802,7 @@ def main(argv: list[str] | None = None) -> int:
 def _show_warnings() -> None:
     """Each distinct warning an FMU logged, one line on stderr."""
     from .fmu import logged_warnings
+
     for line in logged_warnings():
         print(f"warning: {line}", file=sys.stderr)
 
@@ -624,8 +819,7 @@ def _joined_negatives(argv: list[str]) -> list[str]:
     """
     out: list[str] = []
     for token in argv:
-        if (out and _NEGATIVE.match(token) and out[-1].startswith("--")
-                and "=" not in out[-1]):
+        if out and _NEGATIVE.match(token) and out[-1].startswith("--") and "=" not in out[-1]:
             out[-1] = f"{out[-1]}={token}"
         else:
             out.append(token)

@@ -12,14 +12,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
 
 from mastsway import dashpot as dashpot_physics
 from mastsway import proof_mass as pma_physics
-from mastsway.configure import (dashpot_from_parameters, operator_from_parameters,
-                                plant_from_parameters, proof_mass_from_parameters)
+from mastsway.configure import (
+    dashpot_from_parameters,
+    operator_from_parameters,
+    plant_from_parameters,
+    proof_mass_from_parameters,
+)
 from mastsway.dashpot import Dashpot
 from mastsway.lumped import DriveMode, LumpedMast, StateSpace, state_space
 
@@ -35,10 +40,10 @@ class LinearVariant:
     mast: LumpedMast
     drive_mode: DriveMode
     initial_state: np.ndarray
-    manoeuvre: object
+    manoeuvre: Any  # mastsway.manoeuvre.Manoeuvre
     vehicle_mass: float
     #: The input shaper between operator and plant (continuous-time impulses), if any.
-    shaper: object = None
+    shaper: Any = None
 
     def command_steps(self) -> list[tuple[float, float]]:
         """The plant's command as steps (t_i, delta a_i): the manoeuvre's, shaped.
@@ -50,15 +55,19 @@ class LinearVariant:
         steps = list(self.manoeuvre.steps())
         if self.shaper is None:
             return steps
-        return [(t + tj, a * da) for t, da in steps
-                for a, tj in zip(self.shaper.amplitudes, self.shaper.times)]
+        return [
+            (t + tj, a * da)
+            for t, da in steps
+            for a, tj in zip(self.shaper.amplitudes, self.shaper.times)
+        ]
 
     def control_system(self, output: str = "deflection") -> control.StateSpace:
         """SISO python-control system from the active drive input to ``output``."""
         inp = "drive_force" if self.drive_mode is DriveMode.FORCE else "drive_acceleration"
         i, j = self.model.output_index(output), self.model.input_index(inp)
-        return control.ss(self.model.A, self.model.B[:, [j]], self.model.C[[i]],
-                          self.model.D[[i]][:, [j]])
+        return control.ss(
+            self.model.A, self.model.B[:, [j]], self.model.C[[i]], self.model.D[[i]][:, [j]]
+        )
 
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.model.A)
@@ -90,10 +99,11 @@ class LinearVariant:
                 response = np.asarray(control.step_response(system, T=shifted).outputs)
             y[mask] += scale * da * response.reshape(-1)
         x0 = np.zeros(self.model.A.shape[0])
-        x0[:len(self.initial_state)] = self.initial_state
+        x0[: len(self.initial_state)] = self.initial_state
         if np.any(x0):
-            y += np.asarray(control.initial_response(system, T=times - times[0], X0=x0).outputs
-                            ).reshape(-1)
+            y += np.asarray(
+                control.initial_response(system, T=times - times[0], X0=x0).outputs
+            ).reshape(-1)
         return y
 
 
@@ -137,16 +147,17 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
     """The closed loop of a variant (plant with the controller it holds)."""
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
     identifiers = {identifier for _, identifier, _ in variant.components}
-    mast, drive_mode, initial = plant_from_parameters(_parameters(variant, "LumpedPlant",
-                                                                  overrides))
-    manoeuvre, vehicle_mass = operator_from_parameters(_parameters(variant, "Operator",
-                                                                   overrides))
+    mast, drive_mode, initial = plant_from_parameters(
+        _parameters(variant, "LumpedPlant", overrides)
+    )
+    manoeuvre, vehicle_mass = operator_from_parameters(_parameters(variant, "Operator", overrides))
     if "Dashpot" in identifiers:
         dashpot, _ = dashpot_from_parameters(_parameters(variant, "Dashpot", overrides))
         model = dashpot_physics.closed_loop(mast, drive_mode, dashpot)
     elif "ProofMassActuator" in identifiers:
-        pma, stroke0 = proof_mass_from_parameters(_parameters(variant, "ProofMassActuator",
-                                                              overrides))
+        pma, stroke0 = proof_mass_from_parameters(
+            _parameters(variant, "ProofMassActuator", overrides)
+        )
         model = pma_physics.closed_loop(mast, drive_mode, pma)
         initial = np.concatenate([initial, stroke0])
     else:
@@ -154,14 +165,18 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
     shaper = None
     if "InputShaper" in identifiers:
         from mastsway.configure import input_shaper_from_parameters
-        _, shaper, _, _ = input_shaper_from_parameters(_parameters(variant, "InputShaper",
-                                                                   overrides))
-    return LinearVariant(variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass,
-                         shaper)
+
+        _, shaper, _, _ = input_shaper_from_parameters(
+            _parameters(variant, "InputShaper", overrides)
+        )
+    return LinearVariant(
+        variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass, shaper
+    )
 
 
-def dashpot_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float,
-                         lag: float = 0.0) -> float:
+def dashpot_sway_damping(
+    mast: LumpedMast, drive_mode: DriveMode, gain: float, lag: float = 0.0
+) -> float:
     """Sway damping ratio of plant + dashpot with gain g and drive lag tau."""
     model = dashpot_physics.closed_loop(mast, drive_mode, Dashpot(gain, 1e9, lag))
     return sway_damping_of(np.linalg.eigvals(model.A))
@@ -177,8 +192,13 @@ def best_dashpot_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> tu
     return design.gain, design.damping_ratio
 
 
-def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path,
-                       lag: float = 0.0, gains: np.ndarray | None = None) -> Path:
+def dashpot_root_locus(
+    mast: LumpedMast,
+    drive_mode: DriveMode,
+    path: str | Path,
+    lag: float = 0.0,
+    gains: np.ndarray | None = None,
+) -> Path:
     """Root locus of the sway poles over the dashpot gain (python-control).
 
     The loop F_c = g y' is positive feedback of y' in python-control's
@@ -186,8 +206,8 @@ def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path
     F_c to y'.
     """
     import matplotlib
+
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     plant = dashpot_physics.closed_loop(mast, drive_mode, Dashpot(0.0, 1e9, lag))
     i_u = plant.states.index("tractor_control_force") if lag > 0 else None
@@ -202,13 +222,21 @@ def dashpot_root_locus(mast: LumpedMast, drive_mode: DriveMode, path: str | Path
     c[0, plant.states.index("deflection_rate")] = 1.0
     loop = -control.ss(plant.A, B, c, [[0.0]])
     from .reports.root_locus_figure import plot_root_locus
+
     marked = {"chosen": 5000.0}
     if lag > 0:
         marked[f"best with {lag * 1e3:g} ms lag"] = best_dashpot_gain(mast, drive_mode, lag)[0]
-    title = (f"Dashpot root locus, {drive_mode.name.lower()} mode"
-             + (f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"))
-    return plot_root_locus(loop, lambda g: np.linalg.eigvals(plant.A + g * B @ c), path,
-                           title, marked, view_gain=3 * max(marked.values()))
+    title = f"Dashpot root locus, {drive_mode.name.lower()} mode" + (
+        f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"
+    )
+    return plot_root_locus(
+        loop,
+        lambda g: np.linalg.eigvals(plant.A + g * B @ c),
+        path,
+        title,
+        marked,
+        view_gain=3 * max(marked.values()),
+    )
 
 
 # --- plant and controllers as separate LTI blocks, joined by python-control ---------
@@ -218,15 +246,17 @@ def _plant_block(variant: Variant, overrides: dict | None) -> control.StateSpace
     if "ContinuousPlant" in identifiers:
         from mastsway import continuous
         from mastsway.configure import continuous_plant_from_parameters
+
         mast, drive_mode, _ = continuous_plant_from_parameters(
-            _parameters(variant, "ContinuousPlant", overrides))
+            _parameters(variant, "ContinuousPlant", overrides)
+        )
         ss = continuous.state_space(mast, drive_mode)
     else:
-        mast, drive_mode, _ = plant_from_parameters(_parameters(variant, "LumpedPlant",
-                                                                overrides))
+        mast, drive_mode, _ = plant_from_parameters(_parameters(variant, "LumpedPlant", overrides))
         ss = state_space(mast, drive_mode)
-    return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=list(ss.inputs), outputs=list(ss.outputs),
-                      name="plant")
+    return control.ss(
+        ss.A, ss.B, ss.C, ss.D, inputs=list(ss.inputs), outputs=list(ss.outputs), name="plant"
+    )
 
 
 def _controller_block(variant: Variant, overrides: dict | None):
@@ -249,13 +279,17 @@ def _controller_block(variant: Variant, overrides: dict | None):
         fb = pma.feedback_row()
         C = np.array([[pma.stiffness + fb[2], pma.damping + fb[3]]])
         D = np.array([[0.0, fb[0], fb[1]]])
-        return (control.ss(A, B, C, D), ["tip_acceleration", "deflection", "deflection_rate"],
-                "tip_force")
+        return (
+            control.ss(A, B, C, D),
+            ["tip_acceleration", "deflection", "deflection_rate"],
+            "tip_force",
+        )
     return None, [], None
 
 
-def interconnected(variant: str | Variant, overrides: dict | None = None
-                   ) -> control.InterconnectedSystem | None:
+def interconnected(
+    variant: str | Variant, overrides: dict | None = None
+) -> control.InterconnectedSystem | None:
     """Plant and controller joined by python-control's ``interconnect``.
 
     The controller reads ``<signal>_measured = <signal> + d_<signal>``, so the
@@ -267,18 +301,30 @@ def interconnected(variant: str | Variant, overrides: dict | None = None
     block, inputs, output = _controller_block(variant, overrides)
     if block is None:
         return None
-    controller = control.ss(block.A, block.B, block.C, block.D,
-                            inputs=[f"{s}_measured" for s in inputs], outputs=[output],
-                            name="controller")
-    sums = [control.summing_junction(inputs=[s, f"d_{s}"], output=f"{s}_measured",
-                                     name=f"sum_{s}") for s in inputs]
-    return control.interconnect([_plant_block(variant, overrides), controller, *sums],
-                                inplist=[f"d_{s}" for s in inputs], outlist=["deflection"],
-                                check_unused=False)
+    controller = control.ss(
+        block.A,
+        block.B,
+        block.C,
+        block.D,
+        inputs=[f"{s}_measured" for s in inputs],
+        outputs=[output],
+        name="controller",
+    )
+    sums = [
+        control.summing_junction(inputs=[s, f"d_{s}"], output=f"{s}_measured", name=f"sum_{s}")
+        for s in inputs
+    ]
+    return control.interconnect(
+        [_plant_block(variant, overrides), controller, *sums],
+        inplist=[f"d_{s}" for s in inputs],
+        outlist=["deflection"],
+        check_unused=False,
+    )
 
 
-def jacobi_delay_bound(variant: str | Variant, result, overrides: dict | None = None,
-                       margin: float = 1.5) -> float:
+def jacobi_delay_bound(
+    variant: str | Variant, result, overrides: dict | None = None, margin: float = 1.5
+) -> float:
     """Bound on |deflection(Jacobi) - deflection(Gauss-Seidel)|, m.
 
     With the plant first, Gauss-Seidel and Jacobi differ only in what the
@@ -346,6 +392,6 @@ def impulse_l1_norms(system, times: np.ndarray) -> list[float]:
     left = c.copy()  # C (Phi^size)^i
     for start in range(0, n, size):
         count = min(size, n - start)
-        rows[start:start + count] = np.einsum("i,kij->kj", left[0], first[:count])
+        rows[start : start + count] = np.einsum("i,kij->kj", left[0], first[:count])
         left = left @ jump
     return [float(np.trapezoid(np.abs(rows[:, j]), times)) for j in range(b.shape[1])]

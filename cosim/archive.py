@@ -49,8 +49,16 @@ MAX_NAME = 1024
 FOLDER_PREFIX = "mastsway-run-"
 _FOLDER_RE = re.compile(re.escape(FOLDER_PREFIX) + r"(\d+)-")
 _SUPPORTED = {zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA}
-_READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError,
-                ValueError, OSError, LookupError)
+_READ_ERRORS = (
+    zipfile.BadZipFile,
+    zlib.error,
+    EOFError,
+    NotImplementedError,
+    RuntimeError,
+    ValueError,
+    OSError,
+    LookupError,
+)
 
 
 def extraction_limit(limit: int | None = None) -> int:
@@ -78,8 +86,9 @@ def _short(text: str, n: int = 120) -> str:
 def check_member_name(name: str) -> str:
     """The normalised member name, or CosimError if it could leave its folder."""
     if len(name.encode("utf-8", "surrogateescape")) > MAX_NAME:
-        raise CosimError(f"member name of {len(name)} characters is too long "
-                         f"(limit {MAX_NAME}): {_short(name)}")
+        raise CosimError(
+            f"member name of {len(name)} characters is too long (limit {MAX_NAME}): {_short(name)}"
+        )
     if "\x00" in name or "\\" in name:
         raise CosimError(f"member name {_short(name)} holds a NUL or a backslash")
     path = PurePosixPath(name)
@@ -98,15 +107,23 @@ class SafeArchive:
     Use as a context manager.
     """
 
-    def __init__(self, path: str | Path, what: str | None = None, limit: int | None = None,
-                 kind: str = "zip archive"):
+    def __init__(
+        self,
+        path: str | Path,
+        what: str | None = None,
+        limit: int | None = None,
+        kind: str = "zip archive",
+    ):
         self.path = Path(path)
         self.what = what or self.path.name
         self.limit = extraction_limit(limit)
         self.used = 0
         if not self.path.is_file():
-            raise CosimError(f"{self.path}: no such file" if not self.path.exists()
-                             else f"{self.path}: not a file")
+            raise CosimError(
+                f"{self.path}: no such file"
+                if not self.path.exists()
+                else f"{self.path}: not a file"
+            )
         try:
             self._zip = zipfile.ZipFile(self.path)
             infos = self._zip.infolist()
@@ -154,8 +171,10 @@ class SafeArchive:
         if source is None or source == "":
             raise CosimError(f"{self.what}: empty {what}")
         if re.match(r"^[A-Za-z][A-Za-z0-9+.-]*:", source):
-            raise CosimError(f"{self.what}: {what} {_short(source)} is a URI or an absolute "
-                             "path; only paths inside the archive are accepted")
+            raise CosimError(
+                f"{self.what}: {what} {_short(source)} is a URI or an absolute "
+                "path; only paths inside the archive are accepted"
+            )
         if source.startswith("/") or "\\" in source or "\x00" in source:
             raise CosimError(f"{self.what}: {what} {_short(source)} is outside the archive")
         parts: list[str] = [p for p in PurePosixPath(base).parts if p not in ("", ".")]
@@ -164,8 +183,7 @@ class SafeArchive:
                 continue
             if part == "..":
                 if not parts:
-                    raise CosimError(f"{self.what}: {what} {_short(source)} is outside the "
-                                     "archive")
+                    raise CosimError(f"{self.what}: {what} {_short(source)} is outside the archive")
                 parts.pop()
             else:
                 parts.append(part)
@@ -182,16 +200,20 @@ class SafeArchive:
         if info.flag_bits & 0x1:
             raise CosimError(f"{self.what}: member {_short(name)} is encrypted")
         if info.compress_type not in _SUPPORTED:
-            raise CosimError(f"{self.what}: member {_short(name)} uses compression method "
-                             f"{info.compress_type}, which cannot be read")
+            raise CosimError(
+                f"{self.what}: member {_short(name)} uses compression method "
+                f"{info.compress_type}, which cannot be read"
+            )
         if self.used + info.file_size > self.limit:
             self._too_big(name, self.used + info.file_size)
         return info
 
     def _too_big(self, name: str, total: int) -> None:
-        raise CosimError(f"{self.what}: extracting {_short(name)} would bring the total to "
-                         f"{total / 2**20:.1f} MiB, over the limit of {self.limit / 2**20:g} "
-                         f"MiB (raise it with {LIMIT_VARIABLE})")
+        raise CosimError(
+            f"{self.what}: extracting {_short(name)} would bring the total to "
+            f"{total / 2**20:.1f} MiB, over the limit of {self.limit / 2**20:g} "
+            f"MiB (raise it with {LIMIT_VARIABLE})"
+        )
 
     def _copy(self, name: str, write) -> None:
         info = self._check_readable(name)
@@ -208,8 +230,10 @@ class SafeArchive:
         except CosimError:
             raise
         except _READ_ERRORS as error:
-            raise CosimError(f"{self.what}: member {_short(name)} cannot be read "
-                             f"({type(error).__name__}: {error})") from None
+            raise CosimError(
+                f"{self.what}: member {_short(name)} cannot be read "
+                f"({type(error).__name__}: {error})"
+            ) from None
 
     def read(self, name: str) -> bytes:
         """The bytes of one member (counted against the limit)."""
@@ -222,8 +246,9 @@ class SafeArchive:
         folder = Path(folder).resolve()
         target = (folder / name).resolve()
         if folder not in target.parents:
-            raise CosimError(f"{self.what}: member {_short(name)} would be written outside "
-                             "the extraction folder")
+            raise CosimError(
+                f"{self.what}: member {_short(name)} would be written outside the extraction folder"
+            )
         target.parent.mkdir(parents=True, exist_ok=True)
         try:
             with open(target, "xb") as out:
@@ -231,8 +256,9 @@ class SafeArchive:
         except FileExistsError:
             raise CosimError(f"{self.what}: member {_short(name)} extracted twice") from None
         except OSError as error:
-            raise CosimError(f"{self.what}: cannot extract {_short(name)} ({error.strerror})") \
-                from None
+            raise CosimError(
+                f"{self.what}: cannot extract {_short(name)} ({error.strerror})"
+            ) from None
         return target
 
     def extract_all(self, folder: Path) -> Path:
@@ -262,7 +288,7 @@ def pid_alive(pid: int) -> bool:
 def remove_stale_folders(parent: str | Path | None = None) -> list[Path]:
     """Remove per-run folders whose owning process is gone (after a SIGKILL)."""
     parent = Path(parent or tempfile.gettempdir())
-    removed = []
+    removed: list = []
     try:
         entries = list(parent.iterdir())
     except OSError:
@@ -285,8 +311,11 @@ def run_folder(label: str = "") -> Path:
     """
     remove_stale_folders()
     label = re.sub(r"[^A-Za-z0-9_.-]", "_", label)[:40]
-    folder = Path(tempfile.mkdtemp(prefix=f"{FOLDER_PREFIX}{os.getpid()}-",
-                                   suffix=f"-{label}" if label else ""))
+    folder = Path(
+        tempfile.mkdtemp(
+            prefix=f"{FOLDER_PREFIX}{os.getpid()}-", suffix=f"-{label}" if label else ""
+        )
+    )
     _LIVE.add(folder)
     return folder
 

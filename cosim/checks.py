@@ -60,8 +60,9 @@ def base_unit(unit: str | None, description):
             if b is None:
                 return (0,) * len(_EXPONENTS), 1.0, 0.0
             exps = tuple(int(getattr(b, k, 0) or 0) for k in _EXPONENTS)
-            factor = float(getattr(b, "factor", 1.0) if getattr(b, "factor", None) is not None
-                           else 1.0)
+            factor = float(
+                getattr(b, "factor", 1.0) if getattr(b, "factor", None) is not None else 1.0
+            )
             offset = float(getattr(b, "offset", 0.0) or 0.0)
             return exps, factor, offset
     return None
@@ -72,8 +73,9 @@ def _dims(exps) -> str:
     return " ".join(parts) or "dimensionless"
 
 
-def check_conversion(what: str, source, source_md, target, target_md,
-                     factor: float = 1.0, offset: float = 0.0) -> None:
+def check_conversion(
+    what: str, source, source_md, target, target_md, factor: float = 1.0, offset: float = 0.0
+) -> None:
     """Refuse a connection whose transformation is not its unit conversion (module doc)."""
     if not (math.isfinite(factor) and math.isfinite(offset)):
         raise CosimError(f"{what}: factor {factor!r} and offset {offset!r} must be finite")
@@ -86,24 +88,31 @@ def check_conversion(what: str, source, source_md, target, target_md,
     if da is None or db is None:
         if (ua or "") != (ub or ""):
             missing = ua if da is None else ub
-            raise CosimError(f"{what}: unit {ua} does not match {ub} and unit {missing} has no "
-                             "definition (UnitDefinitions) to convert it")
+            raise CosimError(
+                f"{what}: unit {ua} does not match {ub} and unit {missing} has no "
+                "definition (UnitDefinitions) to convert it"
+            )
         expected_factor, expected_offset = 1.0, 0.0
     else:
         (ea, fa, oa), (eb, fb, ob) = da, db
         if ea != eb:
-            raise CosimError(f"{what}: unit {ua} ({_dims(ea)}) does not convert to {ub} "
-                             f"({_dims(eb)})")
+            raise CosimError(
+                f"{what}: unit {ua} ({_dims(ea)}) does not convert to {ub} ({_dims(eb)})"
+            )
         if fb == 0.0 or not math.isfinite(fa / fb):
             raise CosimError(f"{what}: unit {ub} has a base-unit factor of {fb!r}")
         expected_factor, expected_offset = fa / fb, (oa - ob) / fb
     if not math.isclose(factor, expected_factor, rel_tol=1e-12, abs_tol=0.0):
-        raise CosimError(f"{what}: factor {factor!r} is not the conversion from {ua} to {ub} "
-                         f"({expected_factor!r})")
+        raise CosimError(
+            f"{what}: factor {factor!r} is not the conversion from {ua} to {ub} "
+            f"({expected_factor!r})"
+        )
     scale = max(abs(expected_offset), abs(expected_factor), 1.0)
     if abs(offset - expected_offset) > 1e-12 * scale:
-        raise CosimError(f"{what}: offset {offset!r} is not the conversion from {ua} to {ub} "
-                         f"({expected_offset!r})")
+        raise CosimError(
+            f"{what}: offset {offset!r} is not the conversion from {ua} to {ub} "
+            f"({expected_offset!r})"
+        )
 
 
 def direct_dependencies(description) -> dict[str, set[str]]:
@@ -117,8 +126,7 @@ def direct_dependencies(description) -> dict[str, set[str]]:
         if v.causality != "output":
             continue
         deps = listed.get(v.name)
-        out[v.name] = set(inputs) if deps is None else {d.name for d in deps
-                                                        if d.name in inputs}
+        out[v.name] = set(inputs) if deps is None else {d.name for d in deps if d.name in inputs}
     return out
 
 
@@ -129,9 +137,13 @@ def direct_dependencies(description) -> dict[str, set[str]]:
 #: tip acceleration, which depends on the tip force. Connections as (model identifier,
 #: output, model identifier, input).
 VALIDATED_LOOP_CONNECTIONS = frozenset(
-    edge for plant in ("LumpedPlant", "ContinuousPlant") for edge in (
+    edge
+    for plant in ("LumpedPlant", "ContinuousPlant")
+    for edge in (
         (plant, "tip_acceleration", "ProofMassActuator", "tip_acceleration"),
-        ("ProofMassActuator", "tip_force", plant, "tip_force")))
+        ("ProofMassActuator", "tip_force", plant, "tip_force"),
+    )
+)
 
 
 def _identifier(md) -> str | None:
@@ -162,11 +174,14 @@ def check_feedthrough_loops(descriptions: dict, connections, allow: bool = False
         inner = [(a, b, inp) for a in group for b, inp in edges.get(a, ()) if b in group]
         if not inner:
             continue
-        validated = all((ident.get(a[0]), a[1], ident.get(b[0]), inp)
-                        in VALIDATED_LOOP_CONNECTIONS for a, b, inp in inner)
+        validated = all(
+            (ident.get(a[0]), a[1], ident.get(b[0]), inp) in VALIDATED_LOOP_CONNECTIONS
+            for a, b, inp in inner
+        )
         if not validated:
-            raise CosimError("algebraic loop of direct feedthrough: "
-                             + _describe_cycle(group, edges))
+            raise CosimError(
+                "algebraic loop of direct feedthrough: " + _describe_cycle(group, edges)
+            )
 
 
 def _strongly_connected(edges) -> list[set]:
@@ -215,9 +230,9 @@ def _describe_cycle(group: set, edges) -> str:
     """One cycle inside ``group`` as text: a.y -> b.u -> b.z -> a.v -> a.y."""
     start = min(group)
     # breadth-first search back to start within the group
-    previous = {start: None}
+    previous: dict = {start: None}
     frontier = [start]
-    found = None
+    found: tuple | None = None
     while frontier and found is None:
         nxt = []
         for node in frontier:
@@ -234,6 +249,7 @@ def _describe_cycle(group: set, edges) -> str:
                 break
         frontier = nxt
     chain = []  # (node, input used to reach the next node)
+    assert found is not None  # the group is a strongly connected component: a cycle exists
     node, inp = found
     chain.append((node, inp))
     while previous[node] is not None:

@@ -46,8 +46,16 @@ from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
 from .master import cosimulate
-from .ssp import (DEFAULT_SET, DEFAULT_SSD, SsdEntry, archive_index, find_ssd, load_system,
-                  point_ssd_name, selectable_sets)
+from .ssp import (
+    DEFAULT_SET,
+    DEFAULT_SSD,
+    SsdEntry,
+    archive_index,
+    find_ssd,
+    load_system,
+    point_ssd_name,
+    selectable_sets,
+)
 
 ENGINES = ("fmpy", "fmpy_jacobi", "libcosim", "ecos")
 
@@ -55,18 +63,26 @@ ENGINES = ("fmpy", "fmpy_jacobi", "libcosim", "ecos")
 def _steps(step_size: float, stop_time: float) -> int:
     n = round(stop_time / step_size)
     if n < 1 or abs(n * step_size - stop_time) > 1e-9 * max(1.0, stop_time):
-        raise CosimError(f"stop time {stop_time!r} s is not a whole number of {step_size!r} s "
-                         "steps")
+        raise CosimError(
+            f"stop time {stop_time!r} s is not a whole number of {step_size!r} s steps"
+        )
     return n
 
 
-def run_fmpy(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
-             signals: list[str], algorithm: str = "gauss-seidel") -> np.ndarray:
+def run_fmpy(
+    ssp: Path,
+    parameter_set: str,
+    step_size: float,
+    stop_time: float,
+    signals: list[str],
+    algorithm: str = "gauss-seidel",
+) -> np.ndarray:
     """Our master on the SSP: plain (zero-order hold) coupling, like the others."""
     system = load_system(ssp, parameter_set=parameter_set)
     try:
-        result = cosimulate(system.system, step_size, stop_time, record=signals,
-                            algorithm=algorithm)
+        result = cosimulate(
+            system.system, step_size, stop_time, record=signals, algorithm=algorithm
+        )
     finally:
         system.close()
     return np.column_stack([result[s] for s in signals])
@@ -113,8 +129,7 @@ def engine_routes(ssp: str | Path, entry: SsdEntry) -> dict[str, str]:
         oms = f"{ssp.name} (its SystemStructure.ssd)"
     else:
         libcosim = f"CosimExecution.from_ssp_file('<{ssp.name} unpacked>/{entry.member}')"
-        ecos = (f"ecos simulate --path <{ssp.name} unpacked, {entry.member} copied to "
-                f"{DEFAULT_SSD}>")
+        ecos = f"ecos simulate --path <{ssp.name} unpacked, {entry.member} copied to {DEFAULT_SSD}>"
         oms = f"{ssp.name}, variant {entry.name}"
     if entry.parameter_set is not None:
         ecos += f" --parameterSet {entry.parameter_set}"
@@ -128,22 +143,33 @@ def engines_listing(ssp: str | Path) -> str:
     """
     ssp = Path(ssp)
     index = archive_index(ssp)
-    lines = ["what each engine runs (SSP 1.0: every binding applies, in document order; "
-             "each SSD here binds one parameter set):"]
+    lines = [
+        "what each engine runs (SSP 1.0: every binding applies, in document order; "
+        "each SSD here binds one parameter set):"
+    ]
     notes = {"fmpy": "our master", "OMSimulator": "SSP 1.0 order; not run here"}
     for variant in dict.fromkeys(e.system for e in index):
         default = find_ssd(ssp, variant, index=index)
-        lines.append(f"  variant {variant}: by default {default.member}, parameter set "
-                     f"{', '.join(default.parameter_sets) or 'none (FMU defaults)'}")
+        lines.append(
+            f"  variant {variant}: by default {default.member}, parameter set "
+            f"{', '.join(default.parameter_sets) or 'none (FMU defaults)'}"
+        )
         for engine, route in engine_routes(ssp, default).items():
             note = f"  ({notes[engine]})" if engine in notes else ""
             lines.append(f"    {engine:<12} {route}{note}")
         others = [p for p in selectable_sets(ssp, variant, index) if p != default.parameter_set]
         if others:
-            pattern = SsdEntry(f"{point_ssd_name(variant, 'SET')}.ssd",
-                               point_ssd_name(variant, "SET"), variant, ("SET",), False)
-            lines.append(f"    also selectable, one SSD each ({pattern.member}), SET one of: "
-                         + ", ".join(others))
+            pattern = SsdEntry(
+                f"{point_ssd_name(variant, 'SET')}.ssd",
+                point_ssd_name(variant, "SET"),
+                variant,
+                ("SET",),
+                False,
+            )
+            lines.append(
+                f"    also selectable, one SSD each ({pattern.member}), SET one of: "
+                + ", ".join(others)
+            )
             for engine, route in engine_routes(ssp, pattern).items():
                 note = "  (not run here)" if engine == "OMSimulator" else ""
                 lines.append(f"      {engine:<12} {route}{note}")
@@ -157,23 +183,26 @@ def archives_listing(folder: str | Path) -> str:
     archives = sorted(Path(folder).glob("*.ssp"))
     if not archives:
         raise CosimError(f"{folder}: no .ssp archives (run `make build`)")
-    lines = [f"{'archive':<27} {'variant':<23} {'default SSD (parameter set)':<42} "
-             "other points"]
+    lines = [f"{'archive':<27} {'variant':<23} {'default SSD (parameter set)':<42} other points"]
     for ssp in archives:
         index = archive_index(ssp)
         for variant in dict.fromkeys(e.system for e in index):
             default = find_ssd(ssp, variant, index=index)
             others = len(selectable_sets(ssp, variant, index)) - 1
             sets = ", ".join(default.parameter_sets) or "none"
-            lines.append(f"{ssp.name:<27} {variant:<23} {f'{default.member} ({sets})':<42} "
-                         f"{others} ({point_ssd_name(variant, '<set>')}.ssd)")
-    lines.append("python -m cosim list ARCHIVE: what each engine is given, and how to select "
-                 "another point")
+            lines.append(
+                f"{ssp.name:<27} {variant:<23} {f'{default.member} ({sets})':<42} "
+                f"{others} ({point_ssd_name(variant, '<set>')}.ssd)"
+            )
+    lines.append(
+        "python -m cosim list ARCHIVE: what each engine is given, and how to select another point"
+    )
     return "\n".join(lines)
 
 
-def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
-                 signals: list[str]) -> np.ndarray:
+def run_libcosim(
+    ssp: Path, parameter_set: str, step_size: float, stop_time: float, signals: list[str]
+) -> np.ndarray:
     """libcosim on the SSD of ``parameter_set`` (:func:`libcosim_path`)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -188,10 +217,13 @@ def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: flo
         observer = CosimObserver.create_last_value()
         execution.add_observer(observer)
         index = {info.name.decode(): info.index for info in execution.slave_infos()}
-        refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
-                for name, i in index.items()}
-        wanted = [(index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]])
-                  for s in signals]
+        refs = {
+            name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+            for name, i in index.items()
+        }
+        wanted = [
+            (index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]]) for s in signals
+        ]
         data = np.empty((n + 1, len(signals)))
         data[0] = np.nan  # libcosim initializes on its first step; t0 is not observed
         for k in range(1, n + 1):
@@ -202,22 +234,26 @@ def run_libcosim(ssp: Path, parameter_set: str, step_size: float, stop_time: flo
     return data
 
 
-def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
-             signals: list[str]) -> np.ndarray:
+def run_ecos(
+    ssp: Path, parameter_set: str, step_size: float, stop_time: float, signals: list[str]
+) -> np.ndarray:
     """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named."""
     from cosim.tbb_runtime import load_tbb
+
     load_tbb()  # before ecospy: its library needs libtbb.so.12
     from ecospy import EcosSimulation
 
     n = _steps(step_size, stop_time)
     entry = find_ssd(ssp, parameter_set=parameter_set)
     with tempfile.TemporaryDirectory(prefix="cosim_ecos_") as workdir:
-        sim = EcosSimulation(ssp_path=str(ecos_path(ssp, entry, Path(workdir))),
-                             step_size=step_size)
+        sim = EcosSimulation(
+            ssp_path=str(ecos_path(ssp, entry, Path(workdir))), step_size=step_size
+        )
         try:
             if not sim.init(parameter_set=entry.parameter_set):
-                raise CosimError(f"ecos: initialization with parameter set {parameter_set!r} "
-                                 "failed")
+                raise CosimError(
+                    f"ecos: initialization with parameter set {parameter_set!r} failed"
+                )
             ids = [s.replace(".", "::", 1) for s in signals]
             data = np.empty((n + 1, len(signals)))
             data[0] = [sim.get_real(i) for i in ids]
@@ -230,9 +266,14 @@ def run_ecos(ssp: Path, parameter_set: str, step_size: float, stop_time: float,
     return data
 
 
-def run_engines(ssp: str | Path, parameter_set: str = DEFAULT_SET, step_size: float = 1e-3,
-                stop_time: float = 30.0, signals: list[str] | None = None,
-                engines=ENGINES) -> dict[str, np.ndarray]:
+def run_engines(
+    ssp: str | Path,
+    parameter_set: str = DEFAULT_SET,
+    step_size: float = 1e-3,
+    stop_time: float = 30.0,
+    signals: list[str] | None = None,
+    engines=ENGINES,
+) -> dict[str, np.ndarray]:
     """Run the SSP in each engine; arrays of shape (steps + 1, signals)."""
     ssp = Path(ssp)
     signals = ["plant.deflection"] if signals is None else signals
@@ -251,10 +292,13 @@ def run_engines(ssp: str | Path, parameter_set: str = DEFAULT_SET, step_size: fl
     return out
 
 
-def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SET,
-                                step_size: float = 1e-3, stop_time: float = 10.0,
-                                jacobi_deflection: np.ndarray | None = None
-                                ) -> tuple[float, float]:
+def gauss_seidel_against_jacobi(
+    ssp: str | Path,
+    parameter_set: str = DEFAULT_SET,
+    step_size: float = 1e-3,
+    stop_time: float = 10.0,
+    jacobi_deflection: np.ndarray | None = None,
+) -> tuple[float, float]:
     """(max |deflection(GS) - deflection(Jacobi)|, its bound), m, for one archive and set.
 
     Both runs in our master with plain coupling; the bound is
@@ -269,13 +313,15 @@ def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SE
     try:
         gs = cosimulate(loaded.system, step_size, stop_time)
         if jacobi_deflection is None:
-            jacobi_deflection = cosimulate(loaded.system, step_size, stop_time,
-                                           algorithm="jacobi")["plant.deflection"]
+            jacobi_deflection = cosimulate(loaded.system, step_size, stop_time, algorithm="jacobi")[
+                "plant.deflection"
+            ]
     finally:
         loaded.close()
     difference = float(np.max(np.abs(gs["plant.deflection"] - jacobi_deflection)))
-    overrides = {f"{c.name}.{k}": v for c in loaded.system.components
-                 for k, v in c.parameters.items()}
+    overrides = {
+        f"{c.name}.{k}": v for c in loaded.system.components for k, v in c.parameters.items()
+    }
     variant = load_variant(loaded.name.removesuffix("_continuous"))
     if loaded.name.endswith("_continuous"):
         variant = variant.with_plant("ContinuousPlant")
@@ -286,27 +332,30 @@ def gauss_seidel_against_jacobi(ssp: str | Path, parameter_set: str = DEFAULT_SE
 TEST_SETS = ("seed_default", "h300in_load750lb", "h180in_load3000lb")
 
 
-def bound_table(build_dir: str | Path, sets=TEST_SETS, step_size: float = 1e-3,
-                stop_time: float = 10.0) -> str:
+def bound_table(
+    build_dir: str | Path, sets=TEST_SETS, step_size: float = 1e-3, stop_time: float = 10.0
+) -> str:
     """Gauss-Seidel against Jacobi and its bound, every variant archive x ``sets``."""
     archives = [p for p in sorted(Path(build_dir).glob("*.ssp")) if p.stem != "variants"]
     if not archives:
         raise CosimError(f"{build_dir}: no .ssp archives (run `make build`)")
-    lines = [f"our Gauss-Seidel against Jacobi, step {step_size:g} s, {stop_time:g} s: "
-             "max |deflection difference| and the bound of cosim.analysis.jacobi_delay_bound",
-             f"  {'archive':<26} {'parameter set':<18} {'difference [m]':>14} "
-             f"{'bound [m]':>10} {'share':>6}"]
+    lines = [
+        f"our Gauss-Seidel against Jacobi, step {step_size:g} s, {stop_time:g} s: "
+        "max |deflection difference| and the bound of cosim.analysis.jacobi_delay_bound",
+        f"  {'archive':<26} {'parameter set':<18} {'difference [m]':>14} "
+        f"{'bound [m]':>10} {'share':>6}",
+    ]
     for ssp in archives:  # variants.ssp left out: the same SSDs again
         for name in sets:
             difference, limit = gauss_seidel_against_jacobi(ssp, name, step_size, stop_time)
             share = f"{100 * difference / limit:5.0f}%" if limit > 0 else "     -"
-            lines.append(f"  {ssp.name:<26} {name:<18} {difference:>14.3e} {limit:>10.3e} "
-                         f"{share}")
+            lines.append(f"  {ssp.name:<26} {name:<18} {difference:>14.3e} {limit:>10.3e} {share}")
     return "\n".join(lines)
 
 
-def write_side_by_side(path: Path, results: dict[str, np.ndarray], signals: list[str],
-                       step_size: float) -> Path:
+def write_side_by_side(
+    path: Path, results: dict[str, np.ndarray], signals: list[str], step_size: float
+) -> Path:
     """CSV: time, then each signal in each engine (units from the plant: m)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -323,19 +372,33 @@ def write_side_by_side(path: Path, results: dict[str, np.ndarray], signals: list
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.engines", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("ssp", type=Path, help="an SSP archive from build/; with --bound, "
-                        "or the folder: every archive at the tests' three conditions")
-    parser.add_argument("--parameters", default=None,
-                        help=f"parameter set name (default {DEFAULT_SET}; with a folder: the "
-                             "tests' three conditions)")
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.engines",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "ssp",
+        type=Path,
+        help="an SSP archive from build/; with --bound, "
+        "or the folder: every archive at the tests' three conditions",
+    )
+    parser.add_argument(
+        "--parameters",
+        default=None,
+        help=f"parameter set name (default {DEFAULT_SET}; with a folder: the "
+        "tests' three conditions)",
+    )
     parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    parser.add_argument("--stop", type=float, default=None,
-                        help="stop time, s (default 30, with a folder 10)")
+    parser.add_argument(
+        "--stop", type=float, default=None, help="stop time, s (default 30, with a folder 10)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="CSV to write")
-    parser.add_argument("--bound", action="store_true",
-                        help="also our Gauss-Seidel against Jacobi and its derived bound")
+    parser.add_argument(
+        "--bound",
+        action="store_true",
+        help="also our Gauss-Seidel against Jacobi and its derived bound",
+    )
     args = parser.parse_args(argv)
     if args.ssp.is_dir():
         if not args.bound:
@@ -343,9 +406,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.out is not None:
             parser.error("--out writes one archive's results: give an archive, not a folder")
         try:
-            print(bound_table(args.ssp, TEST_SETS if args.parameters is None
-                              else (args.parameters,), args.step,
-                              10.0 if args.stop is None else args.stop))
+            print(
+                bound_table(
+                    args.ssp,
+                    TEST_SETS if args.parameters is None else (args.parameters,),
+                    args.step,
+                    10.0 if args.stop is None else args.stop,
+                )
+            )
         except (CosimError, ParameterError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 1
@@ -354,23 +422,32 @@ def main(argv: list[str] | None = None) -> int:
     args.stop = 30.0 if args.stop is None else args.stop
     try:
         results = run_engines(args.ssp, args.parameters, args.step, args.stop)
-        bound = (gauss_seidel_against_jacobi(args.ssp, args.parameters, args.step, args.stop)
-                 if args.bound else None)
+        bound = (
+            gauss_seidel_against_jacobi(args.ssp, args.parameters, args.step, args.stop)
+            if args.bound
+            else None
+        )
     except (CosimError, ParameterError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     reference = results["fmpy_jacobi"][1:, 0]
-    print(f"{args.ssp.name}, parameter set {args.parameters}, step {args.step:g} s, "
-          f"{args.stop:g} s: max |deflection difference| against fmpy (Jacobi)")
+    print(
+        f"{args.ssp.name}, parameter set {args.parameters}, step {args.step:g} s, "
+        f"{args.stop:g} s: max |deflection difference| against fmpy (Jacobi)"
+    )
     notes = {"fmpy": "our master, Gauss-Seidel", "fmpy_jacobi": "our master, Jacobi (reference)"}
     for engine, data in results.items():
-        print(f"  {engine:<12} {np.max(np.abs(data[1:, 0] - reference)):.3e} m"
-              f"{'  (' + notes[engine] + ')' if engine in notes else ''}")
+        print(
+            f"  {engine:<12} {np.max(np.abs(data[1:, 0] - reference)):.3e} m"
+            f"{'  (' + notes[engine] + ')' if engine in notes else ''}"
+        )
     if bound is not None:
         difference, limit = bound
         share = f"{100 * difference / limit:.0f}% of it" if limit > 0 else "no delay to bound"
-        print(f"  Gauss-Seidel - Jacobi {difference:.3e} m; bound "
-              f"(cosim.analysis.jacobi_delay_bound) {limit:.3e} m: {share}")
+        print(
+            f"  Gauss-Seidel - Jacobi {difference:.3e} m; bound "
+            f"(cosim.analysis.jacobi_delay_bound) {limit:.3e} m: {share}"
+        )
     out = args.out or Path("results") / f"engines_{args.ssp.stem}_{args.parameters}.csv"
     print(f"wrote {write_side_by_side(out, results, ['plant.deflection'], args.step)}")
     return 0

@@ -13,15 +13,20 @@ import os
 from ctypes import POINTER, byref, c_double, c_int, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import fmpy
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 from .archive import SafeArchive, remove_folder, run_folder
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
 from .errors import CosimError
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
@@ -40,26 +45,35 @@ WARNINGS: dict[tuple[str, str], int] = {}
 
 def logged_warnings() -> list[str]:
     """The distinct FMU warnings so far, one line each: ``instance: message``."""
-    return [f"{name}: {' '.join(message.split())}" + (f" ({n} times)" if n > 1 else "")
-            for (name, message), n in WARNINGS.items()]
+    return [
+        f"{name}: {' '.join(message.split())}" + (f" ({n} times)" if n > 1 else "")
+        for (name, message), n in WARNINGS.items()
+    ]
 
 
 def _route(environment, _instance, status, category, message):
     if status == 1:  # fmi2Warning
-        key = (_NAMES.get(environment or 0, "FMU"),
-               (message or b"").decode("utf-8", "replace")[:500])
+        key = (
+            _NAMES.get(environment or 0, "FMU"),
+            (message or b"").decode("utf-8", "replace")[:500],
+        )
         WARNINGS[key] = WARNINGS.get(key, 0) + 1
     log = _LOGS.get(environment or 0)
     if log is not None:
-        log.append(LogRecord(status, (category or b"").decode("utf-8", "replace"),
-                             (message or b"").decode("utf-8", "replace")))
+        log.append(
+            LogRecord(
+                status,
+                (category or b"").decode("utf-8", "replace"),
+                (message or b"").decode("utf-8", "replace"),
+            )
+        )
 
 
 _ROUTER = fmi2CallbackLoggerTYPE(_route)
 
 #: FMU file -> (extracted folder, model description) to instantiate from instead
 #: of extracting anew; filled by :func:`use_extracted` (a study worker's cache).
-_EXTRACTED: dict[Path, tuple[Path, object]] = {}
+_EXTRACTED: dict[Path, tuple[Path, Any]] = {}
 
 
 def use_extracted(path: str | Path, folder: str | Path | None) -> None:
@@ -100,7 +114,7 @@ class FmuComponent:
 
     name: str
     path: Path
-    model_description: object
+    model_description: Any  # fmpy.model_description.ModelDescription
     slave: FMU2Slave
     unzip_dir: Path
     variables: dict = field(default_factory=dict)
@@ -112,14 +126,14 @@ class FmuComponent:
     _failed: bool = False
     _owns_unzip_dir: bool = True
     # the C functions fmpy loaded, for the hot path (bound in _instantiate)
-    _get_real: object = None
-    _set_real: object = None
-    _set_derivatives: object = None
-    _do_step: object = None
-    _handle: object = None
+    _get_real: Any = None
+    _set_real: Any = None
+    _set_derivatives: Any = None
+    _do_step: Any = None
+    _handle: Any = None
 
     @classmethod
-    def load(cls, path: str | Path, name: str, limit: int | None = None) -> "FmuComponent":
+    def load(cls, path: str | Path, name: str, limit: int | None = None) -> FmuComponent:
         """Extract (:mod:`cosim.archive`) and instantiate the FMU at ``path`` as ``name``.
 
         ``limit``: bytes the FMU may extract (default :func:`cosim.archive.extraction_limit`).
@@ -130,25 +144,33 @@ class FmuComponent:
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
         if path.resolve() in _EXTRACTED:  # see use_extracted
             unzip_dir, model_description = _EXTRACTED[path.resolve()]
-            component = cls(name=name, path=path, model_description=model_description,
-                            slave=FMU2Slave(guid=model_description.guid,
-                                            unzipDirectory=str(unzip_dir),
-                                            modelIdentifier=model_description.coSimulation
-                                            .modelIdentifier, instanceName=name),
-                            unzip_dir=unzip_dir, _owns_unzip_dir=False,
-                            variables={v.name: v for v in model_description.modelVariables})
+            component = cls(
+                name=name,
+                path=path,
+                model_description=model_description,
+                slave=FMU2Slave(
+                    guid=model_description.guid,
+                    unzipDirectory=str(unzip_dir),
+                    modelIdentifier=model_description.coSimulation.modelIdentifier,
+                    instanceName=name,
+                ),
+                unzip_dir=unzip_dir,
+                _owns_unzip_dir=False,
+                variables={v.name: v for v in model_description.modelVariables},
+            )
             component._instantiate()
             return component
         unzip_dir = run_folder(f"fmu-{name}")
         try:
             with SafeArchive(path, f"{name}: {path}", limit, kind="FMU") as archive:
                 if not archive.has("modelDescription.xml"):
-                    raise CosimError(f"{name}: {path.name} is not a valid FMU (no "
-                                     "modelDescription.xml)")
+                    raise CosimError(
+                        f"{name}: {path.name} is not a valid FMU (no modelDescription.xml)"
+                    )
                 archive.extract_all(unzip_dir)
             try:
                 model_description = read_model_description(str(unzip_dir))
-            except Exception as error:  # fmpy raises plain exceptions for bad XML
+            except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions for bad XML
                 text = " ".join(str(error).split())[:300]
                 raise CosimError(f"{name}: {path.name} is not a valid FMU ({text})") from None
             check_model_description(model_description, f"{name}: {path.name}")
@@ -157,17 +179,28 @@ class FmuComponent:
             identifier = model_description.coSimulation.modelIdentifier
             cwd = os.getcwd()
             try:
-                slave = FMU2Slave(guid=model_description.guid, unzipDirectory=str(unzip_dir),
-                                  modelIdentifier=identifier, instanceName=name)
-            except Exception as error:  # fmpy: plain Exception; ctypes: OSError, AttributeError
+                slave = FMU2Slave(
+                    guid=model_description.guid,
+                    unzipDirectory=str(unzip_dir),
+                    modelIdentifier=identifier,
+                    instanceName=name,
+                )
+            except Exception as error:  # noqa: BLE001  fmpy: Exception; ctypes: OSError, AttributeError
                 text = " ".join(str(error).replace(str(unzip_dir), "<fmu>").split())[:300]
-                raise CosimError(f"{name}: {path.name}: cannot load its shared library for "
-                                 f"{identifier!r} ({text})") from None
+                raise CosimError(
+                    f"{name}: {path.name}: cannot load its shared library for "
+                    f"{identifier!r} ({text})"
+                ) from None
             finally:
                 os.chdir(cwd)  # fmpy changes into binaries/ and stays there when loading fails
-            component = cls(name=name, path=path, model_description=model_description,
-                            slave=slave, unzip_dir=unzip_dir,
-                            variables={v.name: v for v in model_description.modelVariables})
+            component = cls(
+                name=name,
+                path=path,
+                model_description=model_description,
+                slave=slave,
+                unzip_dir=unzip_dir,
+                variables={v.name: v for v in model_description.modelVariables},
+            )
             try:
                 component._instantiate()
             except BaseException:
@@ -191,16 +224,18 @@ class FmuComponent:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
         try:
             from fmpy.logging import addLoggerProxy
+
             addLoggerProxy(byref(callbacks))
-        except Exception:  # the proxy only formats varargs; messages still arrive
+        except Exception:  # noqa: BLE001, S110  the proxy only formats varargs; messages still arrive
             pass
         self._callbacks = callbacks  # keep the ctypes callbacks alive
         try:
-            self._call("instantiate", lambda: self.slave.instantiate(callbacks=callbacks,
-                                                                     loggingOn=True))
+            self._call(
+                "instantiate", lambda: self.slave.instantiate(callbacks=callbacks, loggingOn=True)
+            )
         except CosimError:
             raise
-        except Exception as error:  # fmpy: "Failed to instantiate model"; the log says why
+        except Exception as error:  # noqa: BLE001  fmpy: "Failed to instantiate model"; log says why
             raise CosimError(self._error_line("instantiate", error, self.log)) from None
         functions = self.slave._functions
         self._get_real = functions["fmi2GetReal"]
@@ -209,11 +244,17 @@ class FmuComponent:
         self._do_step = functions["fmi2DoStep"]
         self._handle = self.slave.component
 
-    def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
-                   parameters: dict | None = None) -> None:
+    def initialize(
+        self,
+        start_time: float = 0.0,
+        stop_time: float | None = None,
+        parameters: dict | None = None,
+    ) -> None:
         """Set up the experiment, apply ``parameters`` (name -> value), initialize."""
-        self._call("setupExperiment",
-                   lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time))
+        self._call(
+            "setupExperiment",
+            lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
+        )
         self._call("enterInitializationMode", self.slave.enterInitializationMode)
         for name, value in (parameters or {}).items():
             self.set(name, value)
@@ -289,9 +330,13 @@ class FmuComponent:
         """Read one variable by name."""
         var = self.variable(name)
         vr = [var.valueReference]
-        getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
-                  "Enumeration": self.slave.getInteger, "Boolean": self.slave.getBoolean,
-                  "String": self.slave.getString}[var.type]
+        getter = {
+            "Real": self.slave.getReal,
+            "Integer": self.slave.getInteger,
+            "Enumeration": self.slave.getInteger,
+            "Boolean": self.slave.getBoolean,
+            "String": self.slave.getString,
+        }[var.type]
         return self._call(f"get({name})", lambda: getter(vr))[0]
 
     def get_reals(self, refs: list[int]) -> list[float]:
@@ -304,8 +349,10 @@ class FmuComponent:
 
     def set_input_derivatives(self, refs: list[int], rates: list[float]) -> None:
         """First derivatives of Real inputs for the next step (canInterpolateInputs)."""
-        self._call("setRealInputDerivatives",
-                   lambda: self.slave.setRealInputDerivatives(refs, [1] * len(refs), rates))
+        self._call(
+            "setRealInputDerivatives",
+            lambda: self.slave.setRealInputDerivatives(refs, [1] * len(refs), rates),
+        )
 
     # -- the master's hot path ------------------------------------------------
     # fmpy's getReal/setReal build ctypes arrays from lists on every call and
@@ -313,22 +360,26 @@ class FmuComponent:
     # times calls the C functions fmpy loaded with arrays built once (RealPort).
     # The status is checked as fmpy checks it (above fmi2Warning: failed), and
     # a failure gives the same one-line message as _call.
-    def real_port(self, refs: list[int], values=None) -> "RealPort":
+    def real_port(self, refs: list[int], values=None) -> RealPort:
         """A :class:`RealPort` over ``refs`` (values in ``values``, a float64 numpy array)."""
         return RealPort(self, refs, values)
 
-    def get_port(self, port: "RealPort") -> None:
+    def get_port(self, port: RealPort) -> None:
         """fmi2GetReal of ``port``'s references into its values."""
         self._checked("getReal", "fmi2GetReal", self._get_real, port.args)
 
-    def set_port(self, port: "RealPort") -> None:
+    def set_port(self, port: RealPort) -> None:
         """fmi2SetReal of ``port``'s values to its references."""
         self._checked("setReal", "fmi2SetReal", self._set_real, port.args)
 
-    def set_port_derivatives(self, port: "RealPort") -> None:
+    def set_port_derivatives(self, port: RealPort) -> None:
         """fmi2SetRealInputDerivatives (order 1) of ``port``'s values to its references."""
-        self._checked("setRealInputDerivatives", "fmi2SetRealInputDerivatives",
-                      self._set_derivatives, port.derivative_args)
+        self._checked(
+            "setRealInputDerivatives",
+            "fmi2SetRealInputDerivatives",
+            self._set_derivatives,
+            port.derivative_args,
+        )
 
     def step(self, time: float, step_size: float) -> None:
         """:meth:`do_step` on the hot path (the message is formatted only on failure)."""
@@ -350,8 +401,9 @@ class FmuComponent:
 
     def _fail(self, what: str, function: str, status: int, first: int):
         self._failed = True
-        raise CosimError(self._error_line(what, FMICallException(function, status),
-                                          self.log[first:])) from None
+        raise CosimError(
+            self._error_line(what, FMICallException(function, status), self.log[first:])
+        ) from None
 
     @property
     def can_interpolate_inputs(self) -> bool:
@@ -399,16 +451,25 @@ class RealPort:
         self.orders = (c_int * self.size)(*([1] * self.size))
         if values is None:
             values = np.zeros(self.size)
-        if values.dtype != np.float64 or values.shape != (self.size,) or \
-                not values.flags.c_contiguous:
-            raise ValueError("RealPort values: a contiguous float64 array of one value per "
-                             "reference")
+        if (
+            values.dtype != np.float64
+            or values.shape != (self.size,)
+            or not values.flags.c_contiguous
+        ):
+            raise ValueError(
+                "RealPort values: a contiguous float64 array of one value per reference"
+            )
         self.values = values  # keeps the memory the pointer points to alive
         self.pointer = values.ctypes.data_as(POINTER(c_double))
         # the arguments of fmi2GetReal / fmi2SetReal and fmi2SetRealInputDerivatives
         self.args = (component.slave.component, self.refs, self.size, self.pointer)
-        self.derivative_args = (component.slave.component, self.refs, self.size, self.orders,
-                                self.pointer)
+        self.derivative_args = (
+            component.slave.component,
+            self.refs,
+            self.size,
+            self.orders,
+            self.pointer,
+        )
 
 
 def check_model_description(md, what: str) -> None:
@@ -422,8 +483,10 @@ def check_model_description(md, what: str) -> None:
         kind = "Integer" if v.type == "Enumeration" else v.type
         key = (kind, v.valueReference)
         if key in seen:
-            raise CosimError(f"{what}: variables {seen[key]!r} and {v.name!r} share "
-                             f"{kind} valueReference {v.valueReference}")
+            raise CosimError(
+                f"{what}: variables {seen[key]!r} and {v.name!r} share "
+                f"{kind} valueReference {v.valueReference}"
+            )
         seen[key] = v.name
     if not (md.guid or "").strip():
         raise CosimError(f"{what}: the model description has no guid")

@@ -19,12 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from mastsway.identification import (METHODS, RECOMMENDED, identify, input_settled_time,
-                                     longest_decay)
+from mastsway.identification import (
+    METHODS,
+    RECOMMENDED,
+    identify,
+    input_settled_time,
+    longest_decay,
+)
 from mastsway.parameters import ParameterError
 
 from .fmu import CosimError
-
 
 #: Lines parsed per chunk: memory beyond the two float64 columns is independent of the length.
 CHUNK_LINES = 200_000
@@ -51,15 +55,15 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
             while first.startswith("#"):  # comment lines (our own records name their run)
                 first = f.readline(MAX_HEADER + 1)
             if len(first) > MAX_HEADER:
-                raise CosimError(f"{path}: the header line is longer than {MAX_HEADER} "
-                                 "characters")
+                raise CosimError(f"{path}: the header line is longer than {MAX_HEADER} characters")
             try:
                 header_row = next(csv.reader([first]), [])
             except csv.Error as error:
                 raise CosimError(f"{path}, line 1: {error}") from None
             if len(header_row) < 2:
-                raise CosimError(f"{path}: a record needs a header and at least two columns "
-                                 "(time and a signal)")
+                raise CosimError(
+                    f"{path}: a record needs a header and at least two columns (time and a signal)"
+                )
             header = [h.strip() for h in header_row]
             names = [h.split(" [")[0] for h in header]
             if column is None:
@@ -68,8 +72,10 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
                 matches = [i for i, n in enumerate(names) if n == column or header[i] == column]
                 if not matches:
                     shown = ", ".join(names)
-                    raise CosimError(f"{path}: no column {column!r} (has "
-                                     f"{shown if len(shown) < 300 else shown[:300] + '...'})")
+                    raise CosimError(
+                        f"{path}: no column {column!r} (has "
+                        f"{shown if len(shown) < 300 else shown[:300] + '...'})"
+                    )
                 pick = matches[0]
             chunks, line_number = [], 2
             while True:
@@ -82,19 +88,21 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
         raise CosimError(f"{path}: cannot read the record ({error})") from None
     values = np.concatenate(chunks) if chunks else np.empty((0, 2))
     if values.size == 0:
-        raise CosimError(f"{path}: a record needs a header and at least two columns "
-                         "(time and a signal), and data rows")
+        raise CosimError(
+            f"{path}: a record needs a header and at least two columns "
+            "(time and a signal), and data rows"
+        )
     return np.ascontiguousarray(values[:, 0]), np.ascontiguousarray(values[:, 1]), names[pick]
 
 
-def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int,
-                 name: str) -> np.ndarray:
+def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int, name: str) -> np.ndarray:
     """Rows (time, signal) of ``lines``; CosimError naming the first bad line."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # an empty chunk is not "no data"
-            data = np.loadtxt(lines, delimiter=",", usecols=(0, pick), dtype=float,
-                              ndmin=2, comments=None)
+            data = np.loadtxt(
+                lines, delimiter=",", usecols=(0, pick), dtype=float, ndmin=2, comments=None
+            )
         if len(data) == sum(1 for line in lines if line.strip()):
             return data
     except (ValueError, UserWarning, IndexError):
@@ -109,8 +117,10 @@ def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int,
             try:
                 rows.append((float(row[0]), float(row[pick])))
             except (ValueError, IndexError):
-                raise CosimError(f"{path}, line {number}: not a number in the time or "
-                                 f"{name} column: {_shown(row)}") from None
+                raise CosimError(
+                    f"{path}, line {number}: not a number in the time or "
+                    f"{name} column: {_shown(row)}"
+                ) from None
     except csv.Error as error:
         raise CosimError(f"{path}, line {number}: {error}") from None
     return np.array(rows, dtype=float).reshape(-1, 2)
@@ -122,8 +132,9 @@ MAX_SAMPLES = 200_000
 MIN_SAMPLES_PER_PERIOD = 40
 
 
-def decimated(t: np.ndarray, y: np.ndarray,
-              max_samples: int = MAX_SAMPLES) -> tuple[np.ndarray, np.ndarray, int]:
+def decimated(
+    t: np.ndarray, y: np.ndarray, max_samples: int = MAX_SAMPLES
+) -> tuple[np.ndarray, np.ndarray, int]:
     """(t, y, q): a long record low-pass filtered and kept every q-th sample.
 
     The identification methods zero-pad FFTs to 16 n and fit n residuals, so
@@ -148,6 +159,7 @@ def decimated(t: np.ndarray, y: np.ndarray,
         return t, y, 1  # identify() refuses such a record with its own message
     del dt
     import scipy.signal
+
     segment = min(n, 2**16)
     freq, power = scipy.signal.welch(y, fs=1.0 / h, nperseg=segment)
     frequency = float(freq[1 + int(np.argmax(power[1:]))])  # the dominant oscillation
@@ -163,9 +175,13 @@ def decimated(t: np.ndarray, y: np.ndarray,
 DRIVE_COLUMN = "operator.drive_acceleration"
 
 
-def free_decay_window(t: np.ndarray, y: np.ndarray, drive: np.ndarray | None = None,
-                      start: float | None = None,
-                      stop: float | None = None) -> tuple[float, float, str]:
+def free_decay_window(
+    t: np.ndarray,
+    y: np.ndarray,
+    drive: np.ndarray | None = None,
+    start: float | None = None,
+    stop: float | None = None,
+) -> tuple[float, float, str]:
     """(start, stop, how it was chosen) of the free decay in a record.
 
     ``--start``/``--stop`` win; otherwise the decay starts after the last
@@ -196,13 +212,17 @@ def free_decay_window(t: np.ndarray, y: np.ndarray, drive: np.ndarray | None = N
     if not t0 < t1:
         raise CosimError(f"window {t0:g}-{t1:g} s: --start must be before --stop")
     if t1 <= t[0] or t0 >= t[-1]:
-        raise CosimError(f"window {t0:g}-{t1:g} s: outside the record "
-                         f"({t[0]:g}-{t[-1]:g} s)")
+        raise CosimError(f"window {t0:g}-{t1:g} s: outside the record ({t[0]:g}-{t[-1]:g} s)")
     return t0, t1, how
 
 
-def run(path: str | Path, tip_mass: float | None = None, column: str | None = None,
-        start: float | None = None, stop: float | None = None) -> dict:
+def run(
+    path: str | Path,
+    tip_mass: float | None = None,
+    column: str | None = None,
+    start: float | None = None,
+    stop: float | None = None,
+) -> dict:
     """Identify the record's free decay; the report says which window was used."""
     t, y, name = read_record(path, column)
     rows = len(t)
@@ -218,28 +238,40 @@ def run(path: str | Path, tip_mass: float | None = None, column: str | None = No
         results = identify(t, y, tip_mass)
     except ParameterError as error:
         raise CosimError(f"{Path(path).name}, window {t0:g}-{t1:g} s: {error}") from None
-    return {"record": str(path), "column": name, "rows": rows, "decimation": q,
-            "window": {"start": t0, "stop": t1, "chosen": how},
-            "recommended": RECOMMENDED,
-            "methods": {m: e.as_dict() for m, e in results.items()},
-            "failed": [m for m in METHODS if m not in results]}
+    return {
+        "record": str(path),
+        "column": name,
+        "rows": rows,
+        "decimation": q,
+        "window": {"start": t0, "stop": t1, "chosen": how},
+        "recommended": RECOMMENDED,
+        "methods": {m: e.as_dict() for m, e in results.items()},
+        "failed": [m for m in METHODS if m not in results],
+    }
 
 
 def table(report: dict) -> str:
-    note = (f", {report['rows']} rows decimated by {report['decimation']} (anti-aliased)"
-            if report.get("decimation", 1) > 1 else "")
+    note = (
+        f", {report['rows']} rows decimated by {report['decimation']} (anti-aliased)"
+        if report.get("decimation", 1) > 1
+        else ""
+    )
     w = report["window"]
-    lines = [f"{report['record']} ({report['column']}{note}):",
-             f"free decay {w['start']:g}-{w['stop']:g} s ({w['chosen']})",
-             f"{'method':<15} {'f_n [Hz]':>10} {'+-':>9} {'zeta':>8} {'+-':>8} "
-             f"{'k [N/m]':>10} {'c [N s/m]':>10}"]
+    lines = [
+        f"{report['record']} ({report['column']}{note}):",
+        f"free decay {w['start']:g}-{w['stop']:g} s ({w['chosen']})",
+        f"{'method':<15} {'f_n [Hz]':>10} {'+-':>9} {'zeta':>8} {'+-':>8} "
+        f"{'k [N/m]':>10} {'c [N s/m]':>10}",
+    ]
     for m, e in report["methods"].items():
         k = f"{e['stiffness']:.4g}" if e["stiffness"] is not None else "-"
         c = f"{e['damping']:.4g}" if e["damping"] is not None else "-"
         mark = "  <- recommended" if m == report["recommended"] else ""
-        lines.append(f"{m:<15} {e['natural_frequency']:>10.5f} "
-                     f"{e['natural_frequency_uncertainty']:>9.2g} {e['damping_ratio']:>8.5f} "
-                     f"{e['damping_ratio_uncertainty']:>8.2g} {k:>10} {c:>10}{mark}")
+        lines.append(
+            f"{m:<15} {e['natural_frequency']:>10.5f} "
+            f"{e['natural_frequency_uncertainty']:>9.2g} {e['damping_ratio']:>8.5f} "
+            f"{e['damping_ratio_uncertainty']:>8.2g} {k:>10} {c:>10}{mark}"
+        )
     for m in report["failed"]:
         lines.append(f"{m:<15} (not applicable to this record)")
     return "\n".join(lines)
@@ -260,8 +292,7 @@ def as_json(report: dict) -> str:
 
 def _finite(value, path: str, reasons: dict):
     if isinstance(value, dict):
-        return {k: _finite(v, f"{path}.{k}" if path else str(k), reasons)
-                for k, v in value.items()}
+        return {k: _finite(v, f"{path}.{k}" if path else str(k), reasons) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_finite(v, f"{path}[{i}]", reasons) for i, v in enumerate(value)]
     if isinstance(value, (float, np.floating)) and not math.isfinite(value):
@@ -272,18 +303,30 @@ def _finite(value, path: str, reasons: dict):
     return value
 
 
-def free_decay(build_dir: Path, point, step: float = 1e-2, stop: float = 30.0,
-               signal: str = "deflection"):
+def free_decay(
+    build_dir: Path, point, step: float = 1e-2, stop: float = 30.0, signal: str = "deflection"
+):
     """A free decay of the plant FMU at an operating point (clamped base, 5 cm release).
 
     ``signal``: the plant output recorded (``deflection``, ``tip_acceleration``, ...).
     """
     from .master import ComponentSpec, System, cosimulate
 
-    system = System((ComponentSpec("plant", Path(build_dir) / "LumpedPlant.fmu",
-                                   {"drive_mode": 1, "natural_frequency": point.natural_frequency,
-                                    "damping_ratio": point.damping_ratio,
-                                    "payload_mass": point.load, "initial_deflection": 0.05}),))
+    system = System(
+        (
+            ComponentSpec(
+                "plant",
+                Path(build_dir) / "LumpedPlant.fmu",
+                {
+                    "drive_mode": 1,
+                    "natural_frequency": point.natural_frequency,
+                    "damping_ratio": point.damping_ratio,
+                    "payload_mass": point.load,
+                    "initial_deflection": 0.05,
+                },
+            ),
+        )
+    )
     result = cosimulate(system, step, stop, record=[f"plant.{signal}"])
     return result.time, result[f"plant.{signal}"]
 
@@ -314,40 +357,55 @@ def benchmark(build_dir: Path, snrs=(30.0, 10.0), seed: int = 2026) -> list[tupl
                 pass
             for method in METHODS:
                 e = results.get(method)
-                rows.append((point.name, snr, method,
-                             None if e is None else e.natural_frequency / point.natural_frequency - 1,
-                             None if e is None else e.damping_ratio / point.damping_ratio - 1))
+                rows.append(
+                    (
+                        point.name,
+                        snr,
+                        method,
+                        None if e is None else e.natural_frequency / point.natural_frequency - 1,
+                        None if e is None else e.damping_ratio / point.damping_ratio - 1,
+                    )
+                )
     return rows
 
 
 def benchmark_table(rows) -> str:
     """Worst relative error of each method over the 12 rows, per noise level."""
-    lines = [f"{'method':<15} {'SNR [dB]':>8} {'max |f_n error|':>16} {'max |zeta error|':>17} "
-             f"{'gave up':>8}"]
-    keys = sorted({(m, snr) for _, snr, m, _, _ in rows}, key=lambda k: (METHODS.index(k[0]),
-                                                                          -k[1]))
+    lines = [
+        f"{'method':<15} {'SNR [dB]':>8} {'max |f_n error|':>16} {'max |zeta error|':>17} "
+        f"{'gave up':>8}"
+    ]
+    keys = sorted(
+        {(m, snr) for _, snr, m, _, _ in rows}, key=lambda k: (METHODS.index(k[0]), -k[1])
+    )
     for method, snr in keys:
         sel = [r for r in rows if r[2] == method and r[1] == snr]
         ok = [r for r in sel if r[3] is not None]
         f = max(abs(r[3]) for r in ok) if ok else float("nan")
         z = max(abs(r[4]) for r in ok) if ok else float("nan")
-        lines.append(f"{method:<15} {snr:>8.0f} {100 * f:>15.3f}% {100 * z:>16.2f}% "
-                     f"{len(sel) - len(ok):>8}")
+        lines.append(
+            f"{method:<15} {snr:>8.0f} {100 * f:>15.3f}% {100 * z:>16.2f}% {len(sel) - len(ok):>8}"
+        )
     return "\n".join(lines)
 
 
 def benchmark_rows_table(rows) -> str:
     """Every row: the error of f_n and zeta (%) of each method, per noise level."""
     methods = [m for m in METHODS if any(r[2] == m for r in rows)]
-    lines = [f"{'condition':<19} {'SNR':>4} " + " ".join(f"{m:>19}" for m in methods),
-             f"{'':<19} {'[dB]':>4} " + " ".join(f"{'f_n % / zeta %':>19}" for _ in methods)]
+    lines = [
+        f"{'condition':<19} {'SNR':>4} " + " ".join(f"{m:>19}" for m in methods),
+        f"{'':<19} {'[dB]':>4} " + " ".join(f"{'f_n % / zeta %':>19}" for _ in methods),
+    ]
     by = {(r[0], r[1], r[2]): r for r in rows}
     for condition, snr in dict.fromkeys((r[0], r[1]) for r in rows):
         cells = []
         for m in methods:
             r = by.get((condition, snr, m))
-            cells.append(f"{'gave up':>19}" if r is None or r[3] is None else
-                         f"{f'{100 * r[3]:+.3f} / {100 * r[4]:+.2f}':>19}")
+            cells.append(
+                f"{'gave up':>19}"
+                if r is None or r[3] is None
+                else f"{f'{100 * r[3]:+.3f} / {100 * r[4]:+.2f}':>19}"
+            )
         lines.append(f"{condition:<19} {snr:>4.0f} " + " ".join(cells))
     return "\n".join(lines)
 
@@ -358,9 +416,11 @@ def write_benchmark_csv(rows, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["condition", "snr_db", "method", "natural_frequency_error",
-                         "damping_ratio_error"])
+        writer.writerow(
+            ["condition", "snr_db", "method", "natural_frequency_error", "damping_ratio_error"]
+        )
         for r in rows:
-            writer.writerow([r[0], r[1], r[2], "" if r[3] is None else r[3],
-                             "" if r[4] is None else r[4]])
+            writer.writerow(
+                [r[0], r[1], r[2], "" if r[3] is None else r[3], "" if r[4] is None else r[4]]
+            )
     return path

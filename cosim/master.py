@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from .checks import check_conversion, check_feedthrough_loops
-from .fmu import CosimError, FmuComponent
+from .fmu import CosimError, FmuComponent, RealPort
 from .outputs import atomic_paths
 from .recording import allocate_rows
 
@@ -117,8 +117,13 @@ class Result:
             self.write_csv(part, columns)
         return path
 
-    def write_csv(self, path: str | Path, columns: list[str] | None = None,
-                  chunk: int = 20000, comment: str | None = None) -> None:
+    def write_csv(
+        self,
+        path: str | Path,
+        columns: list[str] | None = None,
+        chunk: int = 20000,
+        comment: str | None = None,
+    ) -> None:
         """:meth:`to_csv` without the atomic rename: rows written in chunks.
 
         ``comment``: a first line ``# comment`` before the header (readers skip
@@ -131,8 +136,10 @@ class Result:
             writer = csv.writer(f)
             writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
             for first in range(0, len(self.time), chunk):
-                block = np.column_stack([self.time[first:first + chunk]]
-                                        + [self.columns[n][first:first + chunk] for n in names])
+                block = np.column_stack(
+                    [self.time[first : first + chunk]]
+                    + [self.columns[n][first : first + chunk] for n in names]
+                )
                 writer.writerows([repr(float(x)) for x in row] for row in block.tolist())
 
 
@@ -142,23 +149,31 @@ MAX_STEPS = 10**12
 
 def step_count(start_time: float, stop_time: float, step_size: float) -> int:
     """n with n h = stop - start (to 1e-9 relative), or CosimError naming the bad value."""
-    for name, value in (("start_time", start_time), ("stop_time", stop_time),
-                        ("step_size", step_size)):
+    for name, value in (
+        ("start_time", start_time),
+        ("stop_time", stop_time),
+        ("step_size", step_size),
+    ):
         if not math.isfinite(value):
             raise CosimError(f"{name} = {value!r}: must be finite")
     if step_size <= 0.0:
         raise CosimError(f"step_size = {step_size!r} s: must be > 0")
     span = stop_time - start_time
     if span <= 0.0:
-        raise CosimError(f"stop_time = {stop_time!r} s: must be after start_time = {start_time!r} s")
+        raise CosimError(
+            f"stop_time = {stop_time!r} s: must be after start_time = {start_time!r} s"
+        )
     ratio = span / step_size
     if not ratio <= MAX_STEPS:
-        raise CosimError(f"stop_time = {stop_time!r} s with step_size = {step_size!r} s: "
-                         f"{ratio:.3g} steps, more than {MAX_STEPS:.0e}")
+        raise CosimError(
+            f"stop_time = {stop_time!r} s with step_size = {step_size!r} s: "
+            f"{ratio:.3g} steps, more than {MAX_STEPS:.0e}"
+        )
     n = round(ratio)
     if n < 1 or abs(n * step_size - span) > 1e-9 * max(1.0, abs(span)):
-        raise CosimError(f"stop_time - start_time = {span!r} s is not a whole number of "
-                         f"steps of {step_size!r} s")
+        raise CosimError(
+            f"stop_time - start_time = {span!r} s is not a whole number of steps of {step_size!r} s"
+        )
     return n
 
 
@@ -171,9 +186,15 @@ def communication_points(start_time: float, stop_time: float, step_size: float) 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
-def cosimulate(system: System, step_size: float, stop_time: float, start_time: float = 0.0,
-               record: list[str] | None = None, input_extrapolation: bool = False,
-               algorithm: str = "gauss-seidel") -> Result:
+def cosimulate(
+    system: System,
+    step_size: float,
+    stop_time: float,
+    start_time: float = 0.0,
+    record: list[str] | None = None,
+    input_extrapolation: bool = False,
+    algorithm: str = "gauss-seidel",
+) -> Result:
     """Run ``system`` and return the recorded outputs.
 
     Parameters
@@ -212,11 +233,23 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)
         # Column 0 is time; large runs go to disk (cosim.recording).
-        data = allocate_rows(n_steps + 1, 1 + len(plan.recorded),
-                             f"stop_time = {stop_time!r} s, step_size = {step_size!r} s")
+        data = allocate_rows(
+            n_steps + 1,
+            1 + len(plan.recorded),
+            f"stop_time = {stop_time!r} s, step_size = {step_size!r} s",
+        )
         latest, start, older = plan.latest, plan.start, plan.older
-        steps = tuple((target.component, target.port, target.values_from, target.rates,
-                       target.rates_from, target.read) for target in plan.targets)
+        steps = tuple(
+            (
+                target.component,
+                target.port,
+                target.values_from,
+                target.rates,
+                target.rates_from,
+                target.read,
+            )
+            for target in plan.targets
+        )
         for component, port in plan.reads:
             component.get_port(port)
         for target in plan.targets:  # consistent initial outputs (see module docstring)
@@ -236,10 +269,10 @@ def cosimulate(system: System, step_size: float, stop_time: float, start_time: f
             older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
             start[:] = latest  # outputs at t_k
             source = start if jacobi else latest
-            for component, port, values_from, rates, rates_from, read in steps:
-                if port is not None:
+            for component, target_port, values_from, rates, rates_from, read in steps:
+                if target_port is not None:
                     values_from(source, start)
-                    component.set_port(port)
+                    component.set_port(target_port)
                     if rates is not None:
                         rates_from(source, start, older, step_size, k > 0)
                         component.set_port_derivatives(rates)
@@ -268,20 +301,23 @@ class _Target:
         self.component = component
         self.read = read  # RealPort of its outputs (a slice of latest), or None
         # inputs: (ref, (source index, factor, offset, interpolated)), in input order
-        self.port = None
-        self.rates = None
+        self.port: RealPort | None = None
+        self.rates: RealPort | None = None
         if inputs:
             self.port = component.real_port([ref for ref, _ in inputs])
             self.values = self.port.values
-            self.plain = tuple((j, i, f, o) for j, (_, (i, f, o, interp)) in enumerate(inputs)
-                               if not interp)
-            self.interpolated = tuple((j, i, f, o) for j, (_, (i, f, o, interp))
-                                      in enumerate(inputs) if interp)
+            self.plain = tuple(
+                (j, i, f, o) for j, (_, (i, f, o, interp)) in enumerate(inputs) if not interp
+            )
+            self.interpolated = tuple(
+                (j, i, f, o) for j, (_, (i, f, o, interp)) in enumerate(inputs) if interp
+            )
         if ramped_rates:
             # ramped_rates: (ref, source index, factor, interpolated), in input order
             self.rates = component.real_port([ref for ref, *_ in ramped_rates])
-            self.rate_terms = tuple((r, i, f, interp)
-                                    for r, (_, i, f, interp) in enumerate(ramped_rates))
+            self.rate_terms = tuple(
+                (r, i, f, interp) for r, (_, i, f, interp) in enumerate(ramped_rates)
+            )
 
     def values_from(self, source: np.ndarray, start: np.ndarray | None = None) -> None:
         """Input values from ``source`` (the latest outputs, or with Jacobi those at
@@ -297,6 +333,7 @@ class _Target:
 
     def rates_from(self, source, start, older, step_size: float, have_older: bool) -> None:
         """Input rates: interpolated (source stepped) or extrapolated from t_{k-1}."""
+        assert self.rates is not None  # only bound for a target with ramped inputs
         rates = self.rates.values
         get, at_start, at_older = source.item, start.item, older.item
         for r, i, f, interp in self.rate_terms:
@@ -311,16 +348,25 @@ class _Target:
 class _Plan:
     """Value references resolved once: what each component reads and writes."""
 
-    def __init__(self, system: System, components: dict[str, FmuComponent], record,
-                 input_extrapolation: bool = False, jacobi: bool = False):
+    def __init__(
+        self,
+        system: System,
+        components: dict[str, FmuComponent],
+        record,
+        input_extrapolation: bool = False,
+        jacobi: bool = False,
+    ):
         self.components = components
         # Per target: positions (in its input list) of inputs to extrapolate.
         self.ramped: dict[str, list[int]] = {name: [] for name in components}
         self.order = {name: i for i, name in enumerate(components)}
         if record is None:
-            recorded = [(name, v.name) for name, c in components.items()
-                        for v in c.model_description.modelVariables
-                        if v.causality == "output" and v.type == "Real"]
+            recorded = [
+                (name, v.name)
+                for name, c in components.items()
+                for v in c.model_description.modelVariables
+                if v.causality == "output" and v.type == "Real"
+            ]
         else:
             recorded = [_split(r) for r in record]
         self.recorded = recorded
@@ -333,8 +379,9 @@ class _Plan:
             (src, out), (dst, inp) = conn.split()
             for inst in (src, dst):
                 if inst not in components:
-                    raise CosimError(f"connection {conn.source} -> {conn.target}: "
-                                     f"no component {inst!r}")
+                    raise CosimError(
+                        f"connection {conn.source} -> {conn.target}: no component {inst!r}"
+                    )
             src_var = components[src].variable(out)
             dst_var = components[dst].variable(inp)
             if src_var.causality != "output":
@@ -342,36 +389,53 @@ class _Plan:
             if dst_var.causality != "input":
                 raise CosimError(f"connection target {conn.target} is not an input")
             if src_var.type != dst_var.type:
-                raise CosimError(f"connection {conn.source} -> {conn.target}: type "
-                                 f"{src_var.type} does not match {dst_var.type}")
-            check_conversion(f"connection {conn.source} -> {conn.target}", src_var,
-                             components[src].model_description, dst_var,
-                             components[dst].model_description, conn.factor, conn.offset)
+                raise CosimError(
+                    f"connection {conn.source} -> {conn.target}: type "
+                    f"{src_var.type} does not match {dst_var.type}"
+                )
+            check_conversion(
+                f"connection {conn.source} -> {conn.target}",
+                src_var,
+                components[src].model_description,
+                dst_var,
+                components[dst].model_description,
+                conn.factor,
+                conn.offset,
+            )
             if conn.target in seen_targets:
                 raise CosimError(f"input {conn.target} is connected twice")
             seen_targets.add(conn.target)
-            if (input_extrapolation and components[dst].can_interpolate_inputs
-                    and src_var.variability == "continuous" and src_var.type == "Real"):
+            if (
+                input_extrapolation
+                and components[dst].can_interpolate_inputs
+                and src_var.variability == "continuous"
+                and src_var.type == "Real"
+            ):
                 self.ramped[dst].append(len(self.inputs[dst]))
             self.inputs[dst].append((src, out))
             self.transforms[dst].append((conn.factor, conn.offset))
             self.input_refs[dst].extend(components[dst].value_references([inp]))
-        check_feedthrough_loops({n: c.model_description for n, c in components.items()},
-                                [c.split() for c in system.connections])
+        check_feedthrough_loops(
+            {n: c.model_description for n, c in components.items()},
+            [c.split() for c in system.connections],
+        )
         for inst, var in recorded:
             if inst not in components:
                 raise CosimError(f"recorded variable {inst}.{var}: no component {inst!r}")
             components[inst].variable(var)
-        for dst, sources in self.inputs.items():
+        for sources in self.inputs.values():
             for src, out in sources:
                 needed[src].append(out)
         for inst, var in recorded:
             needed[inst].append(var)
         self.read_names = {name: list(dict.fromkeys(vars_)) for name, vars_ in needed.items()}
-        self.read_refs = {name: components[name].value_references(vars_)
-                          for name, vars_ in self.read_names.items()}
-        self.position = {name: {v: i for i, v in enumerate(vars_)}
-                         for name, vars_ in self.read_names.items()}
+        self.read_refs = {
+            name: components[name].value_references(vars_)
+            for name, vars_ in self.read_names.items()
+        }
+        self.position = {
+            name: {v: i for i, v in enumerate(vars_)} for name, vars_ in self.read_names.items()
+        }
         self.units = {f"{c}.{v}": (components[c].variable(v).unit or "") for c, v in recorded}
         # One vector of every value read, a slice per component (fmi2GetReal writes it).
         offsets, size = {}, 0
@@ -390,18 +454,20 @@ class _Plan:
             refs = self.read_refs[name]
             read = None
             if refs:
-                view = self.latest[offsets[name]:offsets[name] + len(refs)]
+                view = self.latest[offsets[name] : offsets[name] + len(refs)]
                 read = component.real_port(refs, view)
                 self.reads.append((component, read))
             inputs, ramped_rates = [], []
             ramped = set(self.ramped[name])
-            for j, ((src, out), (f, o), ref) in enumerate(zip(
-                    self.inputs[name], self.transforms[name], self.input_refs[name])):
+            for j, ((src, out), (f, o), ref) in enumerate(
+                zip(self.inputs[name], self.transforms[name], self.input_refs[name])
+            ):
                 # Gauss-Seidel: a ramped input whose source has stepped interpolates
                 interp = j in ramped and not jacobi and self.order[src] < self.order[name]
                 inputs.append((ref, (index(src, out), f, o, interp)))
                 if j in ramped:
                     ramped_rates.append((ref, index(src, out), f, interp))
-            self.targets.append(_Target(component, read, inputs,
-                                        ramped_rates if input_extrapolation else []))
+            self.targets.append(
+                _Target(component, read, inputs, ramped_rates if input_extrapolation else [])
+            )
         self.recorded_index = np.array([index(c, v) for c, v in recorded], dtype=np.intp)

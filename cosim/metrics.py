@@ -147,8 +147,9 @@ class Metrics:
         return asdict(self)
 
 
-def free_vibration_amplitude(deflection: float, deflection_rate: float, frequency: float,
-                             damping_ratio: float) -> float:
+def free_vibration_amplitude(
+    deflection: float, deflection_rate: float, frequency: float, damping_ratio: float
+) -> float:
     """A = sqrt(x^2 + ((x' + sigma x) / w_d)^2) (module docstring), m.
 
     Parameters
@@ -176,8 +177,9 @@ def free_vibration_amplitude(deflection: float, deflection_rate: float, frequenc
     return math.hypot(deflection, (deflection_rate + sigma * deflection) / wd)
 
 
-def settling_time(time: np.ndarray, deflection: np.ndarray, start: float,
-                  band: float) -> float | None:
+def settling_time(
+    time: np.ndarray, deflection: np.ndarray, start: float, band: float
+) -> float | None:
     """Time from ``start`` until |y| stays within ``band`` to the end, s.
 
     0 if it never leaves the band after ``start``; inf if it is outside at
@@ -195,7 +197,8 @@ def settling_time(time: np.ndarray, deflection: np.ndarray, start: float,
 
 
 def _last_change(time: np.ndarray, signal: np.ndarray) -> float:
-    changes = np.nonzero(np.abs(np.diff(signal)) > 1e-12 * max(1.0, float(np.max(np.abs(signal)))))[0]
+    scale = max(1.0, float(np.max(np.abs(signal))))
+    (changes,) = np.nonzero(np.abs(np.diff(signal)) > 1e-12 * scale)
     return float(time[changes[-1] + 1]) if changes.size else float(time[0])
 
 
@@ -203,9 +206,17 @@ def _peak(signal) -> float | None:
     return None if signal is None else float(np.max(np.abs(signal)))
 
 
-def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
-                    corrective_force=None, controller_force=None, stroke=None,
-                    command=None, shaped_command=None) -> Metrics:
+def compute_metrics(
+    time,
+    deflection,
+    deflection_rate,
+    reference: SwayReference,
+    corrective_force=None,
+    controller_force=None,
+    stroke=None,
+    command=None,
+    shaped_command=None,
+) -> Metrics:
     """Compute :class:`Metrics` for one run.
 
     Parameters
@@ -231,8 +242,9 @@ def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
     y = np.asarray(deflection, dtype=float)
     v = np.asarray(deflection_rate, dtype=float)
     if time.size == 0 or y.shape != time.shape or v.shape != time.shape:
-        raise ValueError("time, deflection and deflection_rate must be non-empty arrays of "
-                         "one length")
+        raise ValueError(
+            "time, deflection and deflection_rate must be non-empty arrays of one length"
+        )
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(v))):
         raise ValueError("deflection contains NaN or infinity")
     applied = shaped_command if shaped_command is not None else command
@@ -241,29 +253,36 @@ def compute_metrics(time, deflection, deflection_rate, reference: SwayReference,
     if time[-1] >= t_r - 1e-9:
         y_r, v_r = float(np.interp(t_r, time, y)), float(np.interp(t_r, time, v))
         a_r = 0.0 if applied is None else float(np.interp(t_r, time, applied))
-        static = -a_r * reference.braking_deflection / reference.braking_acceleration \
-            if reference.braking_acceleration else 0.0
-        residual = free_vibration_amplitude(y_r - static, v_r, reference.sway_frequency,
-                                            reference.sway_damping_ratio)
+        static = (
+            -a_r * reference.braking_deflection / reference.braking_acceleration
+            if reference.braking_acceleration
+            else 0.0
+        )
+        residual = free_vibration_amplitude(
+            y_r - static, v_r, reference.sway_frequency, reference.sway_damping_ratio
+        )
     after = time >= reference.release_time - 1e-9
     # A run without a command (a free decay) has no braking deflection: its band
     # is then 5% of its own peak, and no percentage is given.
     has_command = reference.braking_deflection > 0.0
     band = reference.band if has_command else SETTLING_BAND * float(np.max(np.abs(y)))
     delay = change = None
+    corrective = _peak(corrective_force)
     if command is not None and shaped_command is not None:
         command, shaped_command = np.asarray(command), np.asarray(shaped_command)
         delay = _last_change(time, shaped_command) - _last_change(time, command)
         change = float(np.max(np.abs(shaped_command - command)))
     return Metrics(
         residual_amplitude=residual,
-        residual_percent_of_braking=None if residual is None or not has_command
+        residual_percent_of_braking=None
+        if residual is None or not has_command
         else 100.0 * residual / reference.braking_deflection,
         settling_time=settling_time(time, y, reference.release_time, band),
         peak_deflection=float(np.max(np.abs(y))),
         max_deflection_after_release=float(np.max(np.abs(y[after]))) if np.any(after) else None,
-        peak_corrective_acceleration=None if corrective_force is None
-        else _peak(corrective_force) / reference.control_mass,
+        peak_corrective_acceleration=None
+        if corrective is None
+        else corrective / reference.control_mass,
         peak_controller_force=_peak(controller_force),
         peak_stroke=_peak(stroke),
         command_end_delay=delay,

@@ -102,8 +102,9 @@ def output_lock(out: str | Path):
         out.mkdir(parents=True, exist_ok=True)
         fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as error:
-        raise CosimError(f"--out {out}: cannot create the folder or its lock file "
-                         f"({_reason(error)})") from None
+        raise CosimError(
+            f"--out {out}: cannot create the folder or its lock file ({_reason(error)})"
+        ) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
@@ -125,21 +126,22 @@ def atomic_paths(*finals: str | Path):
     final files are left as they were. A write error (disk full) becomes a
     one-line CosimError.
     """
-    finals = [Path(f) for f in finals]
-    temps = [f.parent / f".{f.name}.{os.getpid()}.part{f.suffix}" for f in finals]
+    paths = [Path(f) for f in finals]
+    temps = [f.parent / f".{f.name}.{os.getpid()}.part{f.suffix}" for f in paths]
     try:
-        for f in finals:
+        for f in paths:
             f.parent.mkdir(parents=True, exist_ok=True)
         yield temps
         for t in temps:
             if t.exists():
                 with open(t, "rb+") as handle:
                     os.fsync(handle.fileno())
-        for t, f in zip(temps, finals):
+        for t, f in zip(temps, paths):
             os.replace(t, f)
     except OSError as error:
-        raise CosimError(f"writing {finals[0] if finals else ''}: {_reason(error)} "
-                         "(the previous files are kept)") from None
+        raise CosimError(
+            f"writing {finals[0] if finals else ''}: {_reason(error)} (the previous files are kept)"
+        ) from None
     finally:
         for t in temps:
             with contextlib.suppress(OSError):

@@ -7,14 +7,15 @@ Every figure of the project is made with :func:`new_figure` and written with
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no screen on CI
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 #: The project's figure style (matplotlib rc parameters).
-STYLE = {
+STYLE: dict[str, Any] = {
     "figure.dpi": 120,
     "savefig.dpi": 120,
     "font.size": 9,
@@ -26,13 +27,11 @@ STYLE = {
 }
 
 
-def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (9, 4.5),
-               **kwargs):
+def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (9, 4.5), **kwargs):
     """(figure, axes) in the project's style, constrained layout."""
-    with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(nrows, ncols, figsize=size, constrained_layout=True,
-                                 **kwargs)
-    for ax in (axes.ravel() if hasattr(axes, "ravel") else [axes]):
+    with plt.rc_context(STYLE):  # type: ignore[arg-type]  # rc keys are typed as Literals
+        fig, axes = plt.subplots(nrows, ncols, figsize=size, constrained_layout=True, **kwargs)
+    for ax in axes.ravel() if hasattr(axes, "ravel") else [axes]:
         ax.grid(True, alpha=STYLE["grid.alpha"])
     return fig, axes
 
@@ -41,14 +40,15 @@ def save(fig, path: str | Path) -> Path:
     """Write ``fig`` as PNG to ``path`` (folders made) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with plt.rc_context(STYLE):
+    with plt.rc_context(STYLE):  # type: ignore[arg-type]  # rc keys are typed as Literals
         fig.savefig(path)
     plt.close(fig)
     return path
 
 
-def plot_deflection(runs, path: str | Path, title: str = "Mast deflection",
-                    manoeuvre=None, reference=None) -> Path:
+def plot_deflection(
+    runs, path: str | Path, title: str = "Mast deflection", manoeuvre=None, reference=None
+) -> Path:
     """Plot ``plant.deflection`` of each run (objects with .name and .result).
 
     Parameters
@@ -65,24 +65,44 @@ def plot_deflection(runs, path: str | Path, title: str = "Mast deflection",
     """
     fig, ax = new_figure(size=(9, 4.6))
     if manoeuvre is not None:
-        ax.axvspan(manoeuvre.acceleration_start, manoeuvre.acceleration_end, color="0.93",
-                   label="accelerating")
-        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85",
-                   label="braking")
+        ax.axvspan(
+            manoeuvre.acceleration_start,
+            manoeuvre.acceleration_end,
+            color="0.93",
+            label="accelerating",
+        )
+        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85", label="braking")
     end = max(float(run.result.time[-1]) for run in runs)
     if reference is not None:
         band = 1e3 * reference.band
-        ax.fill_between([reference.release_time, end], -band, band, color="C2", alpha=0.3,
-                        lw=0, label=f"settling band ±{band:.2g} mm (5% of a/w²)")
-        ax.axvline(reference.evaluation_time, color="0.3", lw=0.8, ls="--",
-                   label="residual measured (release + 2 s)")
+        ax.fill_between(
+            [reference.release_time, end],
+            -band,
+            band,
+            color="C2",
+            alpha=0.3,
+            lw=0,
+            label=f"settling band ±{band:.2g} mm (5% of a/w²)",
+        )
+        ax.axvline(
+            reference.evaluation_time,
+            color="0.3",
+            lw=0.8,
+            ls="--",
+            label="residual measured (release + 2 s)",
+        )
     for run in runs:
         ax.plot(run.result.time, 1e3 * run.result["plant.deflection"], label=run.name, lw=1.2)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("deflection y = x_tip - x_tractor [mm]")
     ax.set_xlim(0.0, end)
     ax.set_title(title)
-    ax.annotate("y < 0: mast tip behind the tractor (accelerating);  y > 0: ahead (braking)",
-                xy=(0.01, 0.02), xycoords="axes fraction", fontsize=7.5, color="0.3")
+    ax.annotate(
+        "y < 0: mast tip behind the tractor (accelerating);  y > 0: ahead (braking)",
+        xy=(0.01, 0.02),
+        xycoords="axes fraction",
+        fontsize=7.5,
+        color="0.3",
+    )
     ax.legend(loc="upper right", fontsize=7.5, ncol=2)
     return save(fig, path)

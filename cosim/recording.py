@@ -28,8 +28,9 @@ MEMORY_LIMIT = 64 * 2**20
 DISK_FRACTION = 0.8
 
 
-def allocate_rows(n_rows: int, n_columns: int, what: str = "the run",
-                  memory_limit: int | None = None) -> np.ndarray:
+def allocate_rows(
+    n_rows: int, n_columns: int, what: str = "the run", memory_limit: int | None = None
+) -> np.ndarray:
     """A float64 array of ``n_rows`` x ``n_columns`` (module docstring)."""
     limit = MEMORY_LIMIT if memory_limit is None else memory_limit
     nbytes = n_rows * n_columns * 8
@@ -39,10 +40,12 @@ def allocate_rows(n_rows: int, n_columns: int, what: str = "the run",
     try:
         free = shutil.disk_usage(folder).free
         if nbytes > DISK_FRACTION * free:
-            raise CosimError(f"{what}: {n_rows - 1:.6g} steps x {n_columns} columns need "
-                             f"{nbytes / 2**30:.3g} GiB for the recorded rows, more than the "
-                             f"{free / 2**30:.3g} GiB free in {tempfile.gettempdir()}: "
-                             "shorten the run or lengthen the step")
+            raise CosimError(
+                f"{what}: {n_rows - 1:.6g} steps x {n_columns} columns need "
+                f"{nbytes / 2**30:.3g} GiB for the recorded rows, more than the "
+                f"{free / 2**30:.3g} GiB free in {tempfile.gettempdir()}: "
+                "shorten the run or lengthen the step"
+            )
         fd, path = tempfile.mkstemp(dir=folder, suffix=".rows")
         try:
             os.ftruncate(fd, nbytes)  # sparse: disk is used as rows are written
@@ -51,8 +54,9 @@ def allocate_rows(n_rows: int, n_columns: int, what: str = "the run",
             os.close(fd)
             os.unlink(path)  # the mapping keeps the file until the array is dropped
     except OSError as error:
-        raise CosimError(f"{what}: cannot make room for the recorded rows "
-                         f"({error.strerror})") from None
+        raise CosimError(
+            f"{what}: cannot make room for the recorded rows ({error.strerror})"
+        ) from None
     finally:
         remove_folder(folder)
     return data

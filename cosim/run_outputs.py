@@ -33,8 +33,13 @@ def overrides_hash(overrides: dict) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:6]
 
 
-def run_folder_name(label: str, system: str | None = None, parameters: str | None = None,
-                    plant: str | None = None, overrides: dict | None = None) -> str:
+def run_folder_name(
+    label: str,
+    system: str | None = None,
+    parameters: str | None = None,
+    plant: str | None = None,
+    overrides: dict | None = None,
+) -> str:
     """``label[-system][-parameters][-plant]-[hash]``, safe as one folder name.
 
     >>> run_folder_name("dashpot_scheduled", parameters="h300in_load750lb")
@@ -53,22 +58,34 @@ def claim_run_folder(folder: Path, force: bool) -> Path:
             raise CosimError(f"{folder}: exists and is not a folder")
         held = [p for p in folder.iterdir() if p.name != LOCK_NAME]
         if held and not force:
-            raise CosimError(f"{folder}/ already holds a run of this configuration; "
-                             "--force replaces it (or choose another --out)")
+            raise CosimError(
+                f"{folder}/ already holds a run of this configuration; "
+                "--force replaces it (or choose another --out)"
+            )
     return folder
 
 
-def describe_run(label: str, parameters: str | None, overrides: dict, step: float | None,
-                 plant: str | None = None, kind: str = "variant") -> str:
+def describe_run(
+    label: str,
+    parameters: str | None,
+    overrides: dict,
+    step: float | None,
+    plant: str | None = None,
+    kind: str = "variant",
+) -> str:
     """One line naming the configuration: version, variant, set, overrides, step.
 
     >>> describe_run("dashpot", None, {"controller.gain": -5000}, 1e-3)[:25]
     'mastsway 0.1.0, variant d'
     """
     from mastsway import __version__
+
     shown = ", ".join(f"{k}={v:g}" for k, v in sorted(overrides.items())) or "none"
-    text = (f"mastsway {__version__}, {kind + ' ' if kind else ''}{label}, set {parameters or 'default'}, "
-            f"overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}")
+    text = (
+        f"mastsway {__version__}, {kind + ' ' if kind else ''}{label}, "
+        f"set {parameters or 'default'}, "
+        f"overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}"
+    )
     if plant and plant != "LumpedPlant":
         text += f", plant {plant}"
     return text

@@ -69,8 +69,14 @@ from .archive import SafeArchive, remove_folder, run_folder
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
-from .variants import (DEFAULT_BUILD_DIR, Variant, grid_points, load_variant, parse_numbers,
-                       variant_names)
+from .variants import (
+    DEFAULT_BUILD_DIR,
+    Variant,
+    grid_points,
+    load_variant,
+    parse_numbers,
+    variant_names,
+)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -124,8 +130,11 @@ def _units_element(parent, tag_prefix: str, names) -> None:
     for name in sorted(names):
         unit = etree.SubElement(units, _q("ssc", "Unit"), name=name)
         exponents = UNITS[name]
-        etree.SubElement(unit, _q("ssc", "BaseUnit"),
-                         {k: str(exponents[k]) for k in _BASE_UNIT_ORDER if k in exponents})
+        etree.SubElement(
+            unit,
+            _q("ssc", "BaseUnit"),
+            {k: str(exponents[k]) for k in _BASE_UNIT_ORDER if k in exponents},
+        )
 
 
 def point_ssd_name(variant: str, set_name: str) -> str:
@@ -133,9 +142,14 @@ def point_ssd_name(variant: str, set_name: str) -> str:
     return f"{variant}{POINT_SEPARATOR}{set_name}"
 
 
-def ssd_xml(variant: Variant, descriptions: dict, set_name: str = DEFAULT_SET,
-            name: str | None = None, step_size: float = DEFAULT_STEP,
-            stop_time: float = DEFAULT_STOP) -> bytes:
+def ssd_xml(
+    variant: Variant,
+    descriptions: dict,
+    set_name: str = DEFAULT_SET,
+    name: str | None = None,
+    step_size: float = DEFAULT_STEP,
+    stop_time: float = DEFAULT_STOP,
+) -> bytes:
     """One SSD of a variant, binding exactly one parameter set.
 
     ``name``: the SSD's name (default the variant's); the system inside is
@@ -143,53 +157,77 @@ def ssd_xml(variant: Variant, descriptions: dict, set_name: str = DEFAULT_SET,
     ``set_name``, so that an engine applying every binding in document order
     (SSP 1.0) and one applying only the first run the same values.
     """
-    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS,
-                         version="1.0", name=name or variant.name)
-    system = etree.SubElement(root, _q("ssd", "System"), name=variant.name,
-                              description=variant.description)
+    root = etree.Element(
+        _q("ssd", "SystemStructureDescription"), nsmap=NS, version="1.0", name=name or variant.name
+    )
+    system = etree.SubElement(
+        root, _q("ssd", "System"), name=variant.name, description=variant.description
+    )
     elements = etree.SubElement(system, _q("ssd", "Elements"))
     used_units: set[str] = set()
     variables = {}
     for comp_name, model, _ in variant.components:
         md = descriptions[model]
         variables[comp_name] = {v.name: v for v in md.modelVariables}
-        comp = etree.SubElement(elements, _q("ssd", "Component"), name=comp_name,
-                                type="application/x-fmu-sharedlibrary",
-                                source=f"resources/{model}.fmu")
+        comp = etree.SubElement(
+            elements,
+            _q("ssd", "Component"),
+            name=comp_name,
+            type="application/x-fmu-sharedlibrary",
+            source=f"resources/{model}.fmu",
+        )
         connectors = etree.SubElement(comp, _q("ssd", "Connectors"))
         for v in md.modelVariables:
             if v.causality not in ("input", "output") or v.type != "Real":
                 continue
-            c = etree.SubElement(connectors, _q("ssd", "Connector"), name=v.name,
-                                 kind=v.causality)
+            c = etree.SubElement(connectors, _q("ssd", "Connector"), name=v.name, kind=v.causality)
             etree.SubElement(c, _q("ssc", "Real"), unit=v.unit)
             used_units.add(v.unit)
         bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
-        etree.SubElement(bindings, _q("ssd", "ParameterBinding"),
-                         type="application/x-ssp-parameter-set",
-                         source=f"parameters/{variant.name}/{set_name}/{comp_name}.ssv")
+        etree.SubElement(
+            bindings,
+            _q("ssd", "ParameterBinding"),
+            type="application/x-ssp-parameter-set",
+            source=f"parameters/{variant.name}/{set_name}/{comp_name}.ssv",
+        )
     connections = etree.SubElement(system, _q("ssd", "Connections"))
     for conn in variant.connections:
         (src, out), (dst, inp) = conn.split()
         a, b = variables[src].get(out), variables[dst].get(inp)
         if a is None or b is None:
-            raise CosimError(f"variant {variant.name}: connection {conn.source} -> {conn.target} "
-                             "names a variable the FMU does not have")
+            raise CosimError(
+                f"variant {variant.name}: connection {conn.source} -> {conn.target} "
+                "names a variable the FMU does not have"
+            )
         if a.unit != b.unit:
-            raise CosimError(f"variant {variant.name}: connection {conn.source} -> {conn.target} "
-                             f"joins unit {a.unit} to {b.unit}")
-        element = etree.SubElement(connections, _q("ssd", "Connection"), startElement=src,
-                                   startConnector=out, endElement=dst, endConnector=inp)
+            raise CosimError(
+                f"variant {variant.name}: connection {conn.source} -> {conn.target} "
+                f"joins unit {a.unit} to {b.unit}"
+            )
+        element = etree.SubElement(
+            connections,
+            _q("ssd", "Connection"),
+            startElement=src,
+            startConnector=out,
+            endElement=dst,
+            endConnector=inp,
+        )
         if conn.factor != 1.0 or conn.offset != 0.0:
-            etree.SubElement(element, _q("ssc", "LinearTransformation"),
-                             factor=_fmt(conn.factor), offset=_fmt(conn.offset))
+            etree.SubElement(
+                element,
+                _q("ssc", "LinearTransformation"),
+                factor=_fmt(conn.factor),
+                offset=_fmt(conn.offset),
+            )
     _oms_system_annotation(system, step_size)
     _units_element(root, "ssd", used_units)
-    experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0",
-                                  stopTime=_fmt(stop_time))
+    experiment = etree.SubElement(
+        root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=_fmt(stop_time)
+    )
     annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
-    annotation = etree.SubElement(annotations, _q("ssc", "Annotation"),
-                                  type="com.opensimulationplatform")
+    annotation = etree.SubElement(
+        annotations, _q("ssc", "Annotation"), type="com.opensimulationplatform"
+    )
     algorithm = etree.SubElement(annotation, _q("osp", "Algorithm"))
     etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=_fmt(step_size))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
@@ -208,14 +246,23 @@ def _oms_system_annotation(system, step_size: float) -> None:
     annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type="org.openmodelica")
     oms = etree.SubElement(annotation, _q("oms", "Annotations"))
     info = etree.SubElement(oms, _q("oms", "SimulationInformation"))
-    etree.SubElement(info, _q("oms", "FixedStepMaster"), description="oms-ma",
-                     stepSize=_fmt(step_size), relativeTolerance=_fmt(OMS_RELATIVE_TOLERANCE))
+    etree.SubElement(
+        info,
+        _q("oms", "FixedStepMaster"),
+        description="oms-ma",
+        stepSize=_fmt(step_size),
+        relativeTolerance=_fmt(OMS_RELATIVE_TOLERANCE),
+    )
 
 
 def ssv_xml(set_name: str, values: dict, variables: dict) -> bytes:
     """One component's parameter set, with units."""
-    root = etree.Element(_q("ssv", "ParameterSet"), nsmap={k: NS[k] for k in ("ssc", "ssv")},
-                         version="1.0", name=set_name)
+    root = etree.Element(
+        _q("ssv", "ParameterSet"),
+        nsmap={k: NS[k] for k in ("ssc", "ssv")},
+        version="1.0",
+        name=set_name,
+    )
     params = etree.SubElement(root, _q("ssv", "Parameters"))
     units = set()
     for name, value in values.items():
@@ -241,13 +288,19 @@ def _set_values(variant: Variant, sets: dict) -> dict[str, dict[str, dict]]:
     """set name -> component name -> complete values for that component."""
     out = {}
     for set_name, by_model in sets.items():
-        out[set_name] = {name: {**by_model.get(model, {}), **params}
-                         for name, model, params in variant.components}
+        out[set_name] = {
+            name: {**by_model.get(model, {}), **params}
+            for name, model, params in variant.components
+        }
     return out
 
 
-def write_archive(target: Path, variants: list[Variant], build_dir: Path,
-                  points: Iterable[OperatingPoint] | None = None) -> Path:
+def write_archive(
+    target: Path,
+    variants: list[Variant],
+    build_dir: Path,
+    points: Iterable[OperatingPoint] | None = None,
+) -> Path:
     """Write one .ssp holding ``variants`` (the first is SystemStructure.ssd).
 
     Its parameter sets are :func:`mastsway.configure.parameter_sets` of
@@ -283,8 +336,9 @@ def write_archive(target: Path, variants: list[Variant], build_dir: Path,
     return target
 
 
-def write_all(build_dir: Path = DEFAULT_BUILD_DIR,
-              points: Iterable[OperatingPoint] | None = None) -> list[Path]:
+def write_all(
+    build_dir: Path = DEFAULT_BUILD_DIR, points: Iterable[OperatingPoint] | None = None
+) -> list[Path]:
     """Every variant's archive and the all-variants archive, into ``build_dir``.
 
     ``points``: the operating points of the parameter sets (besides
@@ -296,8 +350,7 @@ def write_all(build_dir: Path = DEFAULT_BUILD_DIR,
     # Every variant also with the continuous plant swapped in (same controllers).
     variants += [v.with_plant("ContinuousPlant") for v in list(variants)]
     points = None if points is None else tuple(points)
-    paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir, points)
-             for v in variants]
+    paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir, points) for v in variants]
     paths.append(write_archive(build_dir / "variants.ssp", variants, build_dir, points))
     return paths
 
@@ -318,10 +371,11 @@ def _validate(root, schema: str, kind: str) -> None:
 
     try:
         validate_tree(root, schema)
-    except Exception as error:  # fmpy raises a plain Exception with the schema's log
+    except Exception as error:  # noqa: BLE001  fmpy raises a plain Exception with the log
         first = str(error).splitlines()[1:2] or [str(error)]
-        raise CosimError(f"{kind} does not conform to the SSP 1.0 schema: {first[0].strip()}") \
-            from None
+        raise CosimError(
+            f"{kind} does not conform to the SSP 1.0 schema: {first[0].strip()}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -381,8 +435,9 @@ def _open_archive(ssp_path: Path, limit: int | None = None) -> SafeArchive:
 
 
 def _parse_bytes(data: bytes, what: str):
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
-                             load_dtd=False)
+    parser = etree.XMLParser(
+        resolve_entities=False, no_network=True, huge_tree=False, load_dtd=False
+    )
     try:
         root = etree.fromstring(data, parser)
     except (etree.XMLSyntaxError, ValueError) as error:
@@ -428,15 +483,19 @@ def _read_index(ssp_path: Path) -> list[SsdEntry]:
             if system is None:
                 raise CosimError(f"{what}: no ssd:System")
             sets: list[str] = []
-            for binding in system.iterfind("ssd:Elements/ssd:Component/ssd:ParameterBindings/"
-                                           "ssd:ParameterBinding", NS):
+            for binding in system.iterfind(
+                "ssd:Elements/ssd:Component/ssd:ParameterBindings/ssd:ParameterBinding", NS
+            ):
                 name = _binding_set_name(archive, binding, what)
                 if name is not None and name not in sets:
                     sets.append(name)
             stem = member[:-4]
             default = stem in (system.get("name"), "SystemStructure")
-            entries.append(SsdEntry(member, root.get("name", stem), system.get("name", stem),
-                                    tuple(sets), default))
+            entries.append(
+                SsdEntry(
+                    member, root.get("name", stem), system.get("name", stem), tuple(sets), default
+                )
+            )
     if not entries:
         raise CosimError(f"{ssp_path.name}: holds no .ssd file: not an SSP archive")
     return entries
@@ -449,7 +508,7 @@ def _binding_set_name(archive: SafeArchive, binding, what: str) -> str | None:
         set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
         return None if set_el is None else set_el.get("name")
     path = posixpath.normpath(source)
-    if path.startswith("../") or path.startswith("/") or not archive.has(path):
+    if path.startswith(("../", "/")) or not archive.has(path):
         return None  # reported by load_system, with the component's name
     return _parse_bytes(archive.read(path), f"{what}: {source}").get("name")
 
@@ -463,20 +522,25 @@ def archive_variants(ssp_path: str | Path) -> list[str]:
     return names
 
 
-def selectable_sets(ssp_path: str | Path, variant: str | None = None,
-                     index: list[SsdEntry] | None = None) -> list[str]:
+def selectable_sets(
+    ssp_path: str | Path, variant: str | None = None, index: list[SsdEntry] | None = None
+) -> list[str]:
     """The parameter sets ``variant`` can run at, one SSD each; the default first."""
     index = archive_index(ssp_path) if index is None else index
     default = find_ssd(ssp_path, variant, index=index)
-    points = [e.parameter_set for e in index
-              if e.system == default.system and e.parameter_set is not None]
+    points = [
+        e.parameter_set for e in index if e.system == default.system and e.parameter_set is not None
+    ]
     points.sort(key=lambda name: name != default.parameter_set)
     return list(dict.fromkeys(points))
 
 
-def find_ssd(ssp_path: str | Path, variant: str | None = None,
-             parameter_set: str | None = None,
-             index: list[SsdEntry] | None = None) -> SsdEntry:
+def find_ssd(
+    ssp_path: str | Path,
+    variant: str | None = None,
+    parameter_set: str | None = None,
+    index: list[SsdEntry] | None = None,
+) -> SsdEntry:
     """The SSD of an archive that runs ``variant`` with ``parameter_set``.
 
     ``variant``: a system's name, or an SSD's file stem (default: the system
@@ -502,10 +566,13 @@ def find_ssd(ssp_path: str | Path, variant: str | None = None,
         return next((e for e in candidates if e.default), candidates[0])
     matches = [e for e in candidates if e.parameter_sets == (parameter_set,)]
     if not matches:
-        sets = ", ".join(dict.fromkeys(e.parameter_set for e in candidates
-                                       if e.parameter_set is not None))
-        raise CosimError(f"{ssp_path.name}: no parameter set {parameter_set!r} for variant "
-                         f"{variant} (has {sets or 'none'})")
+        sets = ", ".join(
+            dict.fromkeys(e.parameter_set for e in candidates if e.parameter_set is not None)
+        )
+        raise CosimError(
+            f"{ssp_path.name}: no parameter set {parameter_set!r} for variant "
+            f"{variant} (has {sets or 'none'})"
+        )
     return next((e for e in matches if e.default), matches[0])
 
 
@@ -514,15 +581,27 @@ MAX_VARIANT_NAME = 200
 
 
 def _check_variant_name(name: str) -> None:
-    if (not name or len(name) > MAX_VARIANT_NAME or "/" in name or "\\" in name
-            or "\x00" in name or name in (".", "..")):
+    if (
+        not name
+        or len(name) > MAX_VARIANT_NAME
+        or "/" in name
+        or "\\" in name
+        or "\x00" in name
+        or name in (".", "..")
+    ):
         shown = name if len(name) <= 60 else name[:60] + "..."
-        raise CosimError(f"--system {shown!r}: not the name of an SSD in the archive's top "
-                         f"folder (no '/', at most {MAX_VARIANT_NAME} characters)")
+        raise CosimError(
+            f"--system {shown!r}: not the name of an SSD in the archive's top "
+            f"folder (no '/', at most {MAX_VARIANT_NAME} characters)"
+        )
 
 
-def load_system(ssp_path: str | Path, variant: str | None = None,
-                parameter_set: str | None = None, limit: int | None = None) -> SspSystem:
+def load_system(
+    ssp_path: str | Path,
+    variant: str | None = None,
+    parameter_set: str | None = None,
+    limit: int | None = None,
+) -> SspSystem:
     """Read, validate and check the SSD that runs ``variant`` with ``parameter_set``.
 
     The SSD is chosen by :func:`find_ssd` (default: SystemStructure.ssd).
@@ -555,10 +634,11 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
                 fmu = extracted[fmu_member]
                 try:
                     md = read_model_description(str(fmu))
-                except Exception as error:
+                except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions
                     text = " ".join(str(error).replace(str(work), "").split())[:300]
-                    raise CosimError(f"component {name}: {source} is not a valid FMU "
-                                     f"({text})") from None
+                    raise CosimError(
+                        f"component {name}: {source} is not a valid FMU ({text})"
+                    ) from None
                 check_model_description(md, f"component {name}: {source}")
                 variables = {v.name: v for v in md.modelVariables}
                 descriptions[name] = (variables, md)
@@ -568,35 +648,57 @@ def load_system(ssp_path: str | Path, variant: str | None = None,
                 sets_bound += [n for n in names if n not in sets_bound]
                 components.append(ComponentSpec(name, fmu, values))
         connections = []
-        declared = {c.get("name"): {x.get("name") for x in
-                                    c.findall("ssd:Connectors/ssd:Connector", NS)}
-                    for c in system_el.findall("ssd:Elements/ssd:Component", NS)}
+        declared = {
+            c.get("name"): {x.get("name") for x in c.findall("ssd:Connectors/ssd:Connector", NS)}
+            for c in system_el.findall("ssd:Elements/ssd:Component", NS)
+        }
         for c in system_el.findall("ssd:Connections/ssd:Connection", NS):
             src, out = c.get("startElement"), c.get("startConnector")
             dst, inp = c.get("endElement"), c.get("endConnector")
             for element, connector in ((src, out), (dst, inp)):
                 if element not in declared:
-                    raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: no component "
-                                     f"{element!r}")
+                    raise CosimError(
+                        f"connection {src}.{out} -> {dst}.{inp}: no component {element!r}"
+                    )
                 if connector not in declared[element]:
-                    raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: component "
-                                     f"{element} has no connector {connector!r}")
+                    raise CosimError(
+                        f"connection {src}.{out} -> {dst}.{inp}: component "
+                        f"{element} has no connector {connector!r}"
+                    )
             a, b = descriptions[src][0][out], descriptions[dst][0][inp]
             t = c.find("ssc:LinearTransformation", NS)
             factor = _number(t.get("factor", "1.0"), "factor") if t is not None else 1.0
             offset = _number(t.get("offset", "0.0"), "offset") if t is not None else 0.0
             if a.type != b.type:
-                raise CosimError(f"connection {src}.{out} -> {dst}.{inp}: type {a.type} does not "
-                                 f"match {b.type}")
-            check_conversion(f"connection {src}.{out} -> {dst}.{inp}", a, descriptions[src][1],
-                             b, descriptions[dst][1], factor, offset)
+                raise CosimError(
+                    f"connection {src}.{out} -> {dst}.{inp}: type {a.type} does not match {b.type}"
+                )
+            check_conversion(
+                f"connection {src}.{out} -> {dst}.{inp}",
+                a,
+                descriptions[src][1],
+                b,
+                descriptions[dst][1],
+                factor,
+                offset,
+            )
             connections.append(Connection(f"{src}.{out}", f"{dst}.{inp}", factor, offset))
-        check_feedthrough_loops({n: d[1] for n, d in descriptions.items()},
-                                [(c.split()[0], c.split()[1]) for c in connections])
+        check_feedthrough_loops(
+            {n: d[1] for n, d in descriptions.items()},
+            [(c.split()[0], c.split()[1]) for c in connections],
+        )
         step, stop = _default_experiment(root)
         variants = list(dict.fromkeys(e.system for e in index))
-        return SspSystem(entry.system, System(tuple(components), tuple(connections)),
-                         sets_bound, step, stop, variants, work, entry.member)
+        return SspSystem(
+            entry.system,
+            System(tuple(components), tuple(connections)),
+            sets_bound,
+            step,
+            stop,
+            variants,
+            work,
+            entry.member,
+        )
     except BaseException:
         remove_folder(work)
         raise
@@ -618,22 +720,29 @@ def _check_connector(component: str, connector, variables: dict) -> None:
     if var is None:
         raise CosimError(f"component {component}: connector {name!r} is not a variable of its FMU")
     if kind in ("input", "output") and var.causality != kind:
-        raise CosimError(f"component {component}: connector {name} is declared {kind} but the "
-                         f"FMU's variable is {var.causality}")
+        raise CosimError(
+            f"component {component}: connector {name} is declared {kind} but the "
+            f"FMU's variable is {var.causality}"
+        )
     for type_name in ("Real", "Integer", "Boolean", "String"):
         typed = connector.find(f"ssc:{type_name}", NS)
         if typed is not None:
             if type_name != var.type:
-                raise CosimError(f"component {component}: connector {name} is {type_name} but "
-                                 f"the FMU's variable is {var.type}")
+                raise CosimError(
+                    f"component {component}: connector {name} is {type_name} but "
+                    f"the FMU's variable is {var.type}"
+                )
             unit = typed.get("unit")
             if unit is not None and unit != (var.unit or ""):
-                raise CosimError(f"component {component}: connector {name} has unit {unit} but "
-                                 f"the FMU's variable has {var.unit}")
+                raise CosimError(
+                    f"component {component}: connector {name} has unit {unit} but "
+                    f"the FMU's variable has {var.unit}"
+                )
 
 
-def _bound_parameters(component: str, element, archive: SafeArchive,
-                      variables: dict) -> tuple[dict, list[str]]:
+def _bound_parameters(
+    component: str, element, archive: SafeArchive, variables: dict
+) -> tuple[dict, list[str]]:
     """A component's values from all its bindings, and the names of the sets bound.
 
     SSP 1.0: the bindings apply in document order, a later value of a
@@ -655,27 +764,41 @@ def _bound_parameters(component: str, element, archive: SafeArchive,
             name = p.get("name")
             var = variables.get(name)
             if var is None:
-                raise CosimError(f"component {component}: parameter set {set_el.get('name')}: "
-                                 f"unknown parameter {name!r}")
+                raise CosimError(
+                    f"component {component}: parameter set {set_el.get('name')}: "
+                    f"unknown parameter {name!r}"
+                )
             if var.causality not in ("parameter", "input"):
-                raise CosimError(f"component {component}: {name} is an {var.causality}, not a "
-                                 "parameter")
+                raise CosimError(
+                    f"component {component}: {name} is an {var.causality}, not a parameter"
+                )
             typed = next(iter(p))
             kind = etree.QName(typed).localname
             if kind != var.type:
-                raise CosimError(f"component {component}: parameter {name} given as {kind}, the "
-                                 f"FMU's variable is {var.type}")
+                raise CosimError(
+                    f"component {component}: parameter {name} given as {kind}, the "
+                    f"FMU's variable is {var.type}"
+                )
             unit = typed.get("unit")
             if unit is not None and unit != (var.unit or ""):
-                raise CosimError(f"component {component}: parameter {name} in {unit}, the FMU "
-                                 f"expects {var.unit}")
+                raise CosimError(
+                    f"component {component}: parameter {name} in {unit}, the FMU expects {var.unit}"
+                )
             text = typed.get("value")
             try:
-                values[name] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
-                                else text.lower() == "true" if kind == "Boolean" else text)
+                values[name] = (
+                    float(text)
+                    if kind == "Real"
+                    else int(text)
+                    if kind == "Integer"
+                    else text.lower() == "true"
+                    if kind == "Boolean"
+                    else text
+                )
             except (TypeError, ValueError):
-                raise CosimError(f"component {component}: parameter {name} = {text!r}: not a "
-                                 f"{kind}") from None
+                raise CosimError(
+                    f"component {component}: parameter {name} = {text!r}: not a {kind}"
+                ) from None
     return values, names
 
 
@@ -685,25 +808,37 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
         return None, None
     stop = de.get("stopTime")
     fixed = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
-    step = (_number(fixed.get("baseStepSize"), "baseStepSize")
-            if fixed is not None and fixed.get("baseStepSize") is not None else None)
+    step = (
+        _number(fixed.get("baseStepSize"), "baseStepSize")
+        if fixed is not None and fixed.get("baseStepSize") is not None
+        else None
+    )
     return step, (_number(stop, "stopTime") if stop is not None else None)
 
 
 #: Signals the metrics read, by the model identifier of the component holding them.
-_METRIC_SIGNALS = {"Dashpot": {"controller_force": "tractor_control_force",
-                               "corrective_force": "tractor_control_force"},
-                   "ProofMassActuator": {"controller_force": "generator_force",
-                                         "stroke": "stroke"},
-                   "Operator": {"command": "drive_acceleration"},
-                   "InputShaper": {"shaped_command": "shaped_acceleration"},
-                   "LumpedPlant": {"deflection_rate": "deflection_rate"},
-                   "ContinuousPlant": {"deflection_rate": "deflection_rate"}}
+_METRIC_SIGNALS = {
+    "Dashpot": {
+        "controller_force": "tractor_control_force",
+        "corrective_force": "tractor_control_force",
+    },
+    "ProofMassActuator": {"controller_force": "generator_force", "stroke": "stroke"},
+    "Operator": {"command": "drive_acceleration"},
+    "InputShaper": {"shaped_command": "shaped_acceleration"},
+    "LumpedPlant": {"deflection_rate": "deflection_rate"},
+    "ContinuousPlant": {"deflection_rate": "deflection_rate"},
+}
 
 
-def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str | None = None,
-            step_size: float | None = None, stop_time: float | None = None,
-            input_extrapolation: bool = True, algorithm: str = "gauss-seidel"):
+def run_ssp(
+    ssp_path: str | Path,
+    system: str | None = None,
+    parameter_set: str | None = None,
+    step_size: float | None = None,
+    stop_time: float | None = None,
+    input_extrapolation: bool = True,
+    algorithm: str = "gauss-seidel",
+):
     """Run one SSD of an archive with one parameter set; a :class:`cosim.variants.Run`.
 
     Step and stop time default to the SSD's DefaultExperiment.
@@ -717,11 +852,14 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
     try:
         step = step_size if step_size is not None else (loaded.step_size or DEFAULT_STEP)
         stop = stop_time if stop_time is not None else (loaded.stop_time or DEFAULT_STOP)
-        result = cosimulate(loaded.system, step, stop, input_extrapolation=input_extrapolation,
-                            algorithm=algorithm)
+        result = cosimulate(
+            loaded.system, step, stop, input_extrapolation=input_extrapolation, algorithm=algorithm
+        )
     finally:
         loaded.close()
-    signals, manoeuvre, plant = {}, None, ("LumpedPlant", {})
+    signals: dict = {}
+    manoeuvre = None
+    plant: tuple[str, dict] = ("LumpedPlant", {})
     for spec in loaded.system.components:
         model = spec.fmu.stem
         if model == "Operator":
@@ -732,10 +870,15 @@ def run_ssp(ssp_path: str | Path, system: str | None = None, parameter_set: str 
             signals[key] = result[f"{spec.name}.{variable}"]
     if manoeuvre is None:
         from mastsway.manoeuvre import Manoeuvre
+
         manoeuvre = Manoeuvre()
-    metrics = compute_metrics(result.time, result["plant.deflection"],
-                              signals.pop("deflection_rate"),
-                              sway_reference(plant[0], plant[1], manoeuvre), **signals)
+    metrics = compute_metrics(
+        result.time,
+        result["plant.deflection"],
+        signals.pop("deflection_rate"),
+        sway_reference(plant[0], plant[1], manoeuvre),
+        **signals,
+    )
     return Run(loaded.name, result, metrics)
 
 
@@ -751,27 +894,38 @@ def describe(ssp_path: str | Path) -> str:
         lines.append(f"{loaded.ssd} (variant {variant})")
         for c in loaded.system.components:
             lines.append(f"  component {c.name}: {c.fmu.name}")
-        for c in loaded.system.connections:
-            lines.append(f"  connection {c.source} -> {c.target}")
+        for connection in loaded.system.connections:
+            lines.append(f"  connection {connection.source} -> {connection.target}")
         lines.append(f"  parameter set: {', '.join(loaded.parameter_sets) or 'none'}")
         if loaded.step_size:
-            lines.append(f"  default experiment: step {loaded.step_size:g} s, stop "
-                         f"{loaded.stop_time:g} s")
+            lines.append(
+                f"  default experiment: step {loaded.step_size:g} s, stop {loaded.stop_time:g} s"
+            )
         points = selectable_sets(ssp_path, variant, index)
         lines.append(f"  operating points ({len(points)}, one SSD each): {', '.join(points)}")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.ssp",
-                                     description="write the SSP archives of every variant")
-    parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR,
-                        help="folder of the FMUs, where the archives go")
-    parser.add_argument("--heights", type=parse_numbers, metavar="IN,IN,...",
-                        help="with --loads: also a parameter set at every scheduled grid point, "
-                             "fork heights in inches (180 to 360)")
-    parser.add_argument("--loads", type=parse_numbers, metavar="LB,LB,...",
-                        help="loads in pounds (0 to 3000)")
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.ssp", description="write the SSP archives of every variant"
+    )
+    parser.add_argument(
+        "--build",
+        type=Path,
+        default=DEFAULT_BUILD_DIR,
+        help="folder of the FMUs, where the archives go",
+    )
+    parser.add_argument(
+        "--heights",
+        type=parse_numbers,
+        metavar="IN,IN,...",
+        help="with --loads: also a parameter set at every scheduled grid point, "
+        "fork heights in inches (180 to 360)",
+    )
+    parser.add_argument(
+        "--loads", type=parse_numbers, metavar="LB,LB,...", help="loads in pounds (0 to 3000)"
+    )
     args = parser.parse_args(argv)
     if (args.heights is None) != (args.loads is None):
         parser.error("--heights and --loads go together")

@@ -44,7 +44,7 @@ _loaded: ctypes.CDLL | None = None
 
 def load_tbb() -> Path | None:
     """Load the wheel's TBB into this process (once); return its path or None."""
-    global _loaded
+    global _loaded  # noqa: PLW0603  the library is loaded once per process
     path = tbb_library()
     if path is not None and _loaded is None:
         _loaded = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)

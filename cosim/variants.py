@@ -44,7 +44,7 @@ class Variant:
     connections: tuple[Connection, ...]
     metrics: dict[str, str] = field(default_factory=dict)
 
-    def with_plant(self, model: str) -> "Variant":
+    def with_plant(self, model: str) -> Variant:
         """The same variant with its plant FMU swapped (e.g. ``ContinuousPlant``).
 
         Plants share their inputs and outputs, so the controllers and the
@@ -54,8 +54,9 @@ class Variant:
             raise CosimError(f"plant {model!r}: choose from {', '.join(PLANTS)}")
         components = tuple((n, model if m in PLANTS else m, p) for n, m, p in self.components)
         suffix = "" if model == "LumpedPlant" else "_" + PLANTS[model]
-        return Variant(self.name + suffix, self.description, components, self.connections,
-                       self.metrics)
+        return Variant(
+            self.name + suffix, self.description, components, self.connections, self.metrics
+        )
 
     def condition(self, set_name: str) -> dict[str, float]:
         """Overrides that put this variant at a named parameter set (Table A2 row)."""
@@ -64,8 +65,11 @@ class Variant:
         sets = parameter_sets()
         if set_name not in sets:
             raise CosimError(f"parameter set {set_name!r}: choose from {', '.join(sets)}")
-        return {f"{name}.{k}": v for name, model, _ in self.components
-                for k, v in sets[set_name].get(model, {}).items()}
+        return {
+            f"{name}.{k}": v
+            for name, model, _ in self.components
+            for k, v in sets[set_name].get(model, {}).items()
+        }
 
     def merged_parameters(self, overrides: dict[str, float] | None = None) -> dict[str, dict]:
         """Instance -> the file's parameters with ``overrides`` (instance.parameter) on top."""
@@ -73,8 +77,10 @@ class Variant:
         for key, value in (overrides or {}).items():
             instance, dot, variable = key.partition(".")
             if not dot or instance not in params:
-                raise CosimError(f"parameter override {key!r}: expected <instance>.<parameter> "
-                                 f"with instance one of {', '.join(params)}")
+                raise CosimError(
+                    f"parameter override {key!r}: expected <instance>.<parameter> "
+                    f"with instance one of {', '.join(params)}"
+                )
             params[instance][variable] = value
         return params
 
@@ -83,14 +89,17 @@ class Variant:
         merged = self.merged_parameters(overrides)
         return next((merged[name] for name, m, _ in self.components if m == model), {})
 
-    def system(self, build_dir: str | Path = DEFAULT_BUILD_DIR,
-               overrides: dict[str, float] | None = None) -> System:
+    def system(
+        self, build_dir: str | Path = DEFAULT_BUILD_DIR, overrides: dict[str, float] | None = None
+    ) -> System:
         """The runnable system: FMU paths in ``build_dir``, parameters merged."""
         build_dir = Path(build_dir)
         params = self.merged_parameters(overrides)
         return System(
-            components=tuple(ComponentSpec(name, build_dir / f"{model}.fmu", params[name])
-                             for name, model, _ in self.components),
+            components=tuple(
+                ComponentSpec(name, build_dir / f"{model}.fmu", params[name])
+                for name, model, _ in self.components
+            ),
             connections=self.connections,
         )
 
@@ -100,9 +109,11 @@ class Variant:
 
     def reference(self, overrides: dict[str, float] | None = None) -> SwayReference:
         """What this variant's metrics are measured against (:mod:`cosim.metrics`)."""
-        return sway_reference(self.plant_model(), self.parameters_of(self.plant_model(),
-                                                                     overrides),
-                              self.manoeuvre(overrides))
+        return sway_reference(
+            self.plant_model(),
+            self.parameters_of(self.plant_model(), overrides),
+            self.manoeuvre(overrides),
+        )
 
     def manoeuvre(self, overrides: dict[str, float] | None = None) -> Manoeuvre:
         """The operator's manoeuvre in this variant (for the metrics' end time)."""
@@ -111,8 +122,7 @@ class Variant:
         return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
 
 
-def sway_reference(plant_model: str, plant_parameters: dict,
-                   manoeuvre: Manoeuvre) -> SwayReference:
+def sway_reference(plant_model: str, plant_parameters: dict, manoeuvre: Manoeuvre) -> SwayReference:
     """The :class:`~cosim.metrics.SwayReference` of a plant with parameters and a manoeuvre.
 
     Lumped plant: the sway mode of :func:`mastsway.lumped.sway_mode` in the
@@ -128,28 +138,38 @@ def sway_reference(plant_model: str, plant_parameters: dict,
 
     if plant_model == "ContinuousPlant":
         from mastsway import continuous
+
         mast, mode, _ = continuous_plant_from_parameters(plant_parameters)
         poles = np.linalg.eigvals(continuous.state_space(mast, mode).A)
         osc = poles[np.abs(poles.imag) > 1e-9]
         slowest = osc[np.argmin(np.abs(osc))]
         omega, zeta = float(abs(slowest)), float(-slowest.real / abs(slowest))
         omega_n = 2.0 * np.pi * float(mast.clamped_frequencies()[0])
-        control_mass = (float(mast.matrices()[0][0, 0]) if mast.control_mass is None
-                        else mast.control_mass)
+        control_mass = (
+            float(mast.matrices()[0][0, 0]) if mast.control_mass is None else mast.control_mass
+        )
     else:
         mast, mode, _ = plant_from_parameters(plant_parameters)
         omega, zeta = sway_mode(mast, mode)
         omega_n = float(np.sqrt(mast.stiffness / mast.tip_mass))
         control_mass = mast.tractor_mass
     a = max(abs(manoeuvre.acceleration), abs(manoeuvre.deceleration))
-    ends = [start + length for start, length, value in (
-        (manoeuvre.acceleration_start, manoeuvre.acceleration_duration, manoeuvre.acceleration),
-        (manoeuvre.braking_start, manoeuvre.braking_duration, manoeuvre.deceleration))
-        if value != 0.0 and length > 0.0]
-    return SwayReference(release_time=max(ends, default=manoeuvre.acceleration_start),
-                         sway_frequency=omega, sway_damping_ratio=zeta,
-                         braking_deflection=a / omega_n**2, braking_acceleration=a,
-                         control_mass=control_mass)
+    ends = [
+        start + length
+        for start, length, value in (
+            (manoeuvre.acceleration_start, manoeuvre.acceleration_duration, manoeuvre.acceleration),
+            (manoeuvre.braking_start, manoeuvre.braking_duration, manoeuvre.deceleration),
+        )
+        if value != 0.0 and length > 0.0
+    ]
+    return SwayReference(
+        release_time=max(ends, default=manoeuvre.acceleration_start),
+        sway_frequency=omega,
+        sway_damping_ratio=zeta,
+        braking_deflection=a / omega_n**2,
+        braking_acceleration=a,
+        control_mass=control_mass,
+    )
 
 
 def variant_names() -> list[str]:
@@ -163,22 +183,30 @@ def load_variant(name_or_path: str | Path) -> Variant:
     if path.suffix != ".toml":
         path = VARIANT_DIR / f"{name_or_path}.toml"
         if not path.is_file():
-            raise CosimError(f"unknown variant {name_or_path!r}; known: "
-                             f"{', '.join(variant_names())}")
+            raise CosimError(
+                f"unknown variant {name_or_path!r}; known: {', '.join(variant_names())}"
+            )
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as error:
         raise CosimError(f"variant file {path}: {error}") from None
     try:
-        components = tuple((c["name"], c["fmu"], dict(c.get("parameters", {})))
-                           for c in data["components"])
-        connections = tuple(Connection(c["from"], c["to"], float(c.get("factor", 1.0)),
-                                       float(c.get("offset", 0.0)))
-                            for c in data.get("connections", ()))
+        components = tuple(
+            (c["name"], c["fmu"], dict(c.get("parameters", {}))) for c in data["components"]
+        )
+        connections = tuple(
+            Connection(c["from"], c["to"], float(c.get("factor", 1.0)), float(c.get("offset", 0.0)))
+            for c in data.get("connections", ())
+        )
     except (KeyError, TypeError) as error:
         raise CosimError(f"variant file {path}: missing or malformed entry {error}") from None
-    return Variant(path.stem, data.get("description", ""), components, connections,
-                   dict(data.get("metrics", {"deflection": "plant.deflection"})))
+    return Variant(
+        path.stem,
+        data.get("description", ""),
+        components,
+        connections,
+        dict(data.get("metrics", {"deflection": "plant.deflection"})),
+    )
 
 
 @dataclass
@@ -190,10 +218,16 @@ class Run:
     metrics: Metrics
 
 
-def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: float = 30.0,
-                build_dir: str | Path = DEFAULT_BUILD_DIR,
-                overrides: dict[str, float] | None = None, name: str | None = None,
-                input_extrapolation: bool = True, algorithm: str = "gauss-seidel") -> Run:
+def run_variant(
+    variant: str | Variant,
+    step_size: float = 1e-3,
+    stop_time: float = 30.0,
+    build_dir: str | Path = DEFAULT_BUILD_DIR,
+    overrides: dict[str, float] | None = None,
+    name: str | None = None,
+    input_extrapolation: bool = True,
+    algorithm: str = "gauss-seidel",
+) -> Run:
     """Co-simulate a variant and compute its metrics.
 
     ``input_extrapolation`` (default on here) ramps the controller forces
@@ -201,28 +235,42 @@ def run_variant(variant: str | Variant, step_size: float = 1e-3, stop_time: floa
     Gauss-Seidel.
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
-    result = cosimulate(variant.system(build_dir, overrides), step_size=step_size,
-                        stop_time=stop_time, input_extrapolation=input_extrapolation,
-                        algorithm=algorithm)
+    result = cosimulate(
+        variant.system(build_dir, overrides),
+        step_size=step_size,
+        stop_time=stop_time,
+        input_extrapolation=input_extrapolation,
+        algorithm=algorithm,
+    )
     return Run(name or variant.name, result, variant_metrics(variant, result, overrides))
 
 
-def variant_metrics(variant: Variant, result: Result,
-                    overrides: dict[str, float] | None = None) -> Metrics:
+def variant_metrics(
+    variant: Variant, result: Result, overrides: dict[str, float] | None = None
+) -> Metrics:
     """The metrics of a finished run, from the signals its variant file names."""
-    signals = {"deflection": "plant.deflection", "deflection_rate": "plant.deflection_rate",
-               "command": "operator.drive_acceleration", **variant.metrics}
+    signals = {
+        "deflection": "plant.deflection",
+        "deflection_rate": "plant.deflection_rate",
+        "command": "operator.drive_acceleration",
+        **variant.metrics,
+    }
 
     def signal(key):
         name = signals.get(key)
         return None if name is None or name not in result.columns else result[name]
 
-    return compute_metrics(result.time, result[signals["deflection"]],
-                           result[signals["deflection_rate"]], variant.reference(overrides),
-                           corrective_force=signal("corrective_force"),
-                           controller_force=signal("controller_force"),
-                           stroke=signal("stroke"), command=signal("command"),
-                           shaped_command=signal("shaped_command"))
+    return compute_metrics(
+        result.time,
+        result[signals["deflection"]],
+        result[signals["deflection_rate"]],
+        variant.reference(overrides),
+        corrective_force=signal("corrective_force"),
+        controller_force=signal("controller_force"),
+        stroke=signal("stroke"),
+        command=signal("command"),
+        shaped_command=signal("shaped_command"),
+    )
 
 
 # --- operating points named on a command line (inches and pounds, as Table A2) ------
@@ -231,8 +279,9 @@ def parse_numbers(text: str) -> list[float]:
     try:
         return [float(x) for x in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas"
-                                         ) from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected numbers separated by commas"
+        ) from None
 
 
 def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:
@@ -247,10 +296,14 @@ def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:
     # the schedule's own ranges, in Table A2's units (rounded: 180 in, not 180.00000000000003)
     heights = tuple(round(m_to_in(h), 6) for h in HEIGHT_RANGE)
     loads = tuple(round(kg_to_lb(w), 6) for w in LOAD_RANGE)
-    for option, values, (lo, hi), unit in (("--heights", heights_in, heights, "in"),
-                                           ("--loads", loads_lb, loads, "lb")):
+    for option, values, (lo, hi), unit in (
+        ("--heights", heights_in, heights, "in"),
+        ("--loads", loads_lb, loads, "lb"),
+    ):
         for v in values:
             if not lo <= v <= hi:
-                raise ParameterError(f"{option}: {v:g} {unit} is outside the schedule, "
-                                     f"{lo:g} to {hi:g} {unit} (Table A2)")
+                raise ParameterError(
+                    f"{option}: {v:g} {unit} is outside the schedule, "
+                    f"{lo:g} to {hi:g} {unit} (Table A2)"
+                )
     return operating_points([in_to_m(h) for h in heights_in], [lb_to_kg(w) for w in loads_lb])

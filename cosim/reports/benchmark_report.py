@@ -43,7 +43,7 @@ def summary_table(rows: list[dict]) -> str:
     for variant, per in stats.items():
         need = applicable(variant)
 
-        def cell(study, key, width, median=False):
+        def cell(study, key, width, median=False, per=per, need=need):
             if study not in per:
                 return f"{('n/a' if study not in need else 'not run'):>{width}}"
             f = per[study][key]
@@ -63,7 +63,8 @@ def summary_table(rows: list[dict]) -> str:
             f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
             f"{cell('continuous', 'residual_percent_of_braking', 10)} "
             f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f}  "
-            f"{'meets' if ok else 'misses'}")
+            f"{'meets' if ok else 'misses'}"
+        )
     return "\n".join(lines)
 
 
@@ -75,10 +76,12 @@ def worst_cases(rows: list[dict], variant: str) -> str:
         if study == "all":
             continue
         parts = []
-        for key, label in (("residual_percent_of_braking", "residual %"),
-                           ("settling_time", "settling s"),
-                           ("peak_corrective_acceleration", "acc. m/s2"),
-                           ("peak_deflection", "peak mm")):
+        for key, label in (
+            ("residual_percent_of_braking", "residual %"),
+            ("settling_time", "settling s"),
+            ("peak_corrective_acceleration", "acc. m/s2"),
+            ("peak_deflection", "peak mm"),
+        ):
             f = figures[key]
             if f.worst is not None:
                 scale = 1e3 if key == "peak_deflection" else 1.0
@@ -95,14 +98,19 @@ def point_table(rows: list[dict], study: str = "nominal") -> str:
     variants = list(dict.fromkeys(r["variant"] for r in chosen))
     conditions = list(dict.fromkeys(r["condition"] for r in chosen))
     by = {(r["condition"], r["variant"]): r for r in chosen}
-    lines = [f"{study}: residual % of a/w^2 / settling s",
-             f"{'condition':<19}" + "".join(f" {v[:15]:>15}" for v in variants)]
+    lines = [
+        f"{study}: residual % of a/w^2 / settling s",
+        f"{'condition':<19}" + "".join(f" {v[:15]:>15}" for v in variants),
+    ]
     for c in conditions:
         line = f"{c:<19}"
         for v in variants:
             r = by.get((c, v))
-            cell = "-" if r is None else (f"{_num(r['residual_percent_of_braking'], 2)}/"
-                                          f"{_num(r['settling_time'], 2)}")
+            cell = (
+                "-"
+                if r is None
+                else (f"{_num(r['residual_percent_of_braking'], 2)}/{_num(r['settling_time'], 2)}")
+            )
             line += f" {cell:>15}"
         lines.append(line)
     return "\n".join(lines)
@@ -119,17 +127,20 @@ def _label(value: float) -> str:
 
 def plot_point_map(rows: list[dict], path: Path) -> Path:
     """Residual of each variant over fork height x load (nominal, lumped plant)."""
-    from ..plotting import new_figure, save
     from mastsway.units import kg_to_lb, m_to_in
+
+    from ..plotting import new_figure, save
 
     chosen = [r for r in rows if r["study"] == "nominal"]
     variants = list(dict.fromkeys(r["variant"] for r in chosen))
     cols = min(4, len(variants))
     nrows = math.ceil(len(variants) / cols)
-    fig, axes = new_figure(nrows, cols, size=(3.3 * cols, 2.9 * nrows + 0.6), sharex=True,
-                           sharey=True)
+    fig, axes = new_figure(
+        nrows, cols, size=(3.3 * cols, 2.9 * nrows + 0.6), sharex=True, sharey=True
+    )
     axes = np.atleast_1d(axes).ravel()
     import matplotlib.colors as mcolors
+
     values = [max(r["residual_percent_of_braking"], 1e-4) for r in chosen]
     norm = mcolors.LogNorm(vmin=max(min(values), 1e-4), vmax=max(values))
     for ax, variant in zip(axes, variants):
@@ -139,24 +150,35 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
         v = [max(r["residual_percent_of_braking"], 1e-4) for r in mine]
         scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=520, marker="s")
         for xi, yi, vi, r in zip(x, y, v, mine):
-            ax.annotate(_label(r["residual_percent_of_braking"]), (xi, yi), ha="center",
-                        va="center", fontsize=6.2,
-                        color="white" if norm(vi) < 0.6 else "black")
+            ax.annotate(
+                _label(r["residual_percent_of_braking"]),
+                (xi, yi),
+                ha="center",
+                va="center",
+                fontsize=6.2,
+                color="white" if norm(vi) < 0.6 else "black",
+            )
         ax.set_title(variant, fontsize=9)
         ax.set_xlim(-400, 3400)
         ax.set_ylim(160, 380)
-    for ax in axes[len(variants):]:
+    for ax in axes[len(variants) :]:
         ax.set_visible(False)
     for ax in axes[::cols]:
         ax.set_ylabel("fork height [in]")
     for ax in axes[-cols:]:
         ax.set_xlabel("load [lb]")
     # two lines: one line is longer than a one-row figure is high
-    fig.colorbar(scatter, ax=axes.tolist(), label="residual at release + 2 s [% of a/w²]\n"
-                 "(colours below 1e-4 as 1e-4)", shrink=0.8)
+    fig.colorbar(
+        scatter,
+        ax=axes.tolist(),
+        label="residual at release + 2 s [% of a/w²]\n(colours below 1e-4 as 1e-4)",
+        shrink=0.8,
+    )
     points = len({r["condition"] for r in chosen})
-    fig.suptitle(f"Residual sway at {points} operating points (lumped plant, nominal design; "
-                 "python -m cosim benchmark)")
+    fig.suptitle(
+        f"Residual sway at {points} operating points (lumped plant, nominal design; "
+        "python -m cosim benchmark)"
+    )
     return save(fig, path)
 
 
@@ -172,9 +194,13 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
         worst, median = [], []
         for e in errors:
             study = "nominal" if e == 0.0 else "frequency_error"
-            vals = [max(r["residual_percent_of_braking"], 1e-5) for r in rows
-                    if r["variant"] == variant and r["study"] == study
-                    and math.isclose(r["frequency_error"], e)]
+            vals = [
+                max(r["residual_percent_of_braking"], 1e-5)
+                for r in rows
+                if r["variant"] == variant
+                and r["study"] == study
+                and math.isclose(r["frequency_error"], e)
+            ]
             clamped |= any(v <= 1e-5 for v in vals)
             worst.append(max(vals) if vals else np.nan)
             median.append(float(np.median(vals)) if vals else np.nan)
@@ -184,17 +210,30 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
         ax.plot(pct, median, "--", color=color, lw=1, alpha=0.8)
     target = TARGETS["frequency_error"]["residual_percent_of_braking"]
     ax.axhline(target, color="k", lw=0.8, ls=":")
-    ax.annotate(f"target {target:g}% at +-25%", (-25, target), xytext=(2, 3),
-                textcoords="offset points", fontsize=8)
+    ax.annotate(
+        f"target {target:g}% at +-25%",
+        (-25, target),
+        xytext=(2, 3),
+        textcoords="offset points",
+        fontsize=8,
+    )
     if clamped:  # exact shapers at 0% leave ~1e-12%: drawn on a floor, said so
         ax.axhline(1e-5, color="0.6", lw=0.6)
-        ax.annotate("below 1e-5 (exact shapers at 0%): drawn at 1e-5", (-25, 1e-5),
-                    xytext=(2, 4), textcoords="offset points", fontsize=7.5, color="0.35")
+        ax.annotate(
+            "below 1e-5 (exact shapers at 0%): drawn at 1e-5",
+            (-25, 1e-5),
+            xytext=(2, 4),
+            textcoords="offset points",
+            fontsize=7.5,
+            color="0.35",
+        )
     ax.set_yscale("log")
     ax.set_xlabel("error of the design's sway frequency [%] (schedule off, plant not)")
     ax.set_ylabel("residual at release + 2 s [% of a/w²]")
     points = len({r["condition"] for r in rows})
-    ax.set_title(f"Sensitivity to the frequency estimate (solid: worst of {points} points, "
-                 "dashed: median)", fontsize=10)
+    ax.set_title(
+        f"Sensitivity to the frequency estimate (solid: worst of {points} points, dashed: median)",
+        fontsize=10,
+    )
     ax.legend(fontsize=7, ncol=2, loc="lower right")
     return save(fig, path)

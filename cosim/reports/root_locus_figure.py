@@ -10,8 +10,13 @@ import numpy as np
 from ..plotting import new_figure, save
 
 
-def adaptive_locus(loop: control.StateSpace, low: float = 1e-1, high: float = 1e6,
-                   max_step: float = 0.05, rounds: int = 12) -> tuple[np.ndarray, np.ndarray]:
+def adaptive_locus(
+    loop: control.StateSpace,
+    low: float = 1e-1,
+    high: float = 1e6,
+    max_step: float = 0.05,
+    rounds: int = 12,
+) -> tuple[np.ndarray, np.ndarray]:
     """(gains, loci) of python-control's ``root_locus_map`` with the gains refined
     (geometric midpoints) wherever a branch moves more than ``max_step`` times the
     largest open-loop pole magnitude between two gains, so that the branches are smooth
@@ -30,8 +35,14 @@ def adaptive_locus(loop: control.StateSpace, low: float = 1e-1, high: float = 1e
     return gains, loci
 
 
-def plot_root_locus(loop: control.StateSpace, closed_loop, path: str | Path, title: str,
-                    marked: dict[str, float], view_gain: float) -> Path:
+def plot_root_locus(
+    loop: control.StateSpace,
+    closed_loop,
+    path: str | Path,
+    title: str,
+    marked: dict[str, float],
+    view_gain: float,
+) -> Path:
     """Draw the locus of ``loop`` (u = -k y convention) and write ``path``.
 
     ``closed_loop(g)``: the closed-loop poles at gain g; ``marked``: label -> gain, each
@@ -40,15 +51,21 @@ def plot_root_locus(loop: control.StateSpace, closed_loop, path: str | Path, tit
     gains, loci = adaptive_locus(loop)
     fig, ax = new_figure(size=(7.5, 6.2))
     for branch in range(loci.shape[1]):
-        ax.plot(loci[:, branch].real, loci[:, branch].imag, color="C0", lw=1.2,
-                label="locus, gain 0 to ∞" if branch == 0 else None, zorder=2)
+        ax.plot(
+            loci[:, branch].real,
+            loci[:, branch].imag,
+            color="C0",
+            lw=1.2,
+            label="locus, gain 0 to ∞" if branch == 0 else None,
+            zorder=2,
+        )
     shown = loci[gains <= view_gain]
     points = [p for p in np.ravel(shown) if np.isfinite(p)]
     for g in marked.values():
         points.extend(closed_loop(g))
-    re_lo = min(min(p.real for p in points), -1.0)
-    re_hi = max(max(p.real for p in points), 0.0)
-    im_hi = max(max(abs(p.imag) for p in points), 1.0)
+    re_lo = min(*(p.real for p in points), -1.0)
+    re_hi = max(*(p.real for p in points), 0.0)
+    im_hi = max(*(abs(p.imag) for p in points), 1.0)
     half = 0.55 * max(re_hi - re_lo, 2 * im_hi) * 1.1
     centre = 0.5 * (re_lo + re_hi)
     ax.set_xlim(centre - half, centre + half)
@@ -69,14 +86,28 @@ def plot_root_locus(loop: control.StateSpace, closed_loop, path: str | Path, tit
     styles = (("o", "C3", (16, 8) if len(marked) > 1 else (12, -32)), ("s", "C2", (-95, 16)))
     for (label, g), (marker, colour, offset) in zip(marked.items(), styles):
         cl = closed_loop(g)
-        ax.plot(cl.real, cl.imag, marker, mfc="none", mec=colour, ms=10, mew=1.6,
-                label=f"{label}: g = {g:.0f} N s/m", zorder=4)
-        sway = max((p for p in cl if p.imag > 1e-6), key=lambda p: -p.real / abs(p),
-                   default=None)
+        ax.plot(
+            cl.real,
+            cl.imag,
+            marker,
+            mfc="none",
+            mec=colour,
+            ms=10,
+            mew=1.6,
+            label=f"{label}: g = {g:.0f} N s/m",
+            zorder=4,
+        )
+        sway = max((p for p in cl if p.imag > 1e-6), key=lambda p: -p.real / abs(p), default=None)
         if sway is not None:
-            ax.annotate(f"{label}\nζ = {-sway.real / abs(sway):.3f}", (sway.real, sway.imag),
-                        xytext=offset, textcoords="offset points", fontsize=7.5,
-                        color=colour, arrowprops={"arrowstyle": "-", "color": colour})
+            ax.annotate(
+                f"{label}\nζ = {-sway.real / abs(sway):.3f}",
+                (sway.real, sway.imag),
+                xytext=offset,
+                textcoords="offset points",
+                fontsize=7.5,
+                color=colour,
+                arrowprops={"arrowstyle": "-", "color": colour},
+            )
     ax.set_xlabel("real part [1/s]")
     ax.set_ylabel("imaginary part [rad/s]")
     ax.set_title(title)

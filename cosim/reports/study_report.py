@@ -31,8 +31,10 @@ def _has(row, key) -> bool:
 def describe(row: dict, swept: tuple[str, ...] = ()) -> str:
     """Where a case is: the point (h in, load lb, or its Table A2 name) and its swept values."""
     from mastsway.units import kg_to_lb, m_to_in
-    where = row["point"] or (f"h {m_to_in(row['fork_height']):.0f} in, "
-                             f"{kg_to_lb(row['payload_mass']):.0f} lb")
+
+    where = row["point"] or (
+        f"h {m_to_in(row['fork_height']):.0f} in, {kg_to_lb(row['payload_mass']):.0f} lb"
+    )
     parts = [where] + [f"{k} {row[k]:.4g}" for k in swept if row.get(k) is not None]
     return ", ".join(parts)
 
@@ -58,11 +60,13 @@ def _finite(values):
 
 def summary_table(rows: list[dict], swept: tuple[str, ...] = ()) -> str:
     """Per variant and plant: cases, errors, residual and settling (worst, 95 %, median)."""
-    lines = ["residual: % of a/w^2 at release + 2 s; settling: s from release into 5% of "
-             "a/w^2 ('> run': not settled by the end)",
-             f"{'variant':<22} {'plant':<15} {'cases':>6} {'errors':>6} "
-             f"{'residual worst':>14} {'95%':>8} {'median':>8} "
-             f"{'settling worst':>14} {'95%':>6} {'median':>6} {'unsettled':>9}"]
+    lines = [
+        "residual: % of a/w^2 at release + 2 s; settling: s from release into 5% of "
+        "a/w^2 ('> run': not settled by the end)",
+        f"{'variant':<22} {'plant':<15} {'cases':>6} {'errors':>6} "
+        f"{'residual worst':>14} {'95%':>8} {'median':>8} "
+        f"{'settling worst':>14} {'95%':>6} {'median':>6} {'unsettled':>9}",
+    ]
     for (variant, plant), mine in _groups(rows).items():
         ok = _ok(mine)
         res = _finite([r.get(RESIDUAL) for r in ok])
@@ -70,11 +74,13 @@ def summary_table(rows: list[dict], swept: tuple[str, ...] = ()) -> str:
 
         def q(values, p):
             return float(np.percentile(values, p)) if values else None
+
         lines.append(
             f"{variant:<22} {plant:<15} {len(mine):>6} {len(mine) - len(ok):>6} "
             f"{_fmt(max(res, default=None)):>14} {_fmt(q(res, 95)):>8} {_fmt(q(res, 50)):>8} "
             f"{_fmt(max(st, default=None)):>14} {_fmt(q(st, 95)):>6} {_fmt(q(st, 50)):>6} "
-            f"{sum(math.isinf(v) for v in st):>9}")
+            f"{sum(math.isinf(v) for v in st):>9}"
+        )
     return "\n".join(lines)
 
 
@@ -83,15 +89,18 @@ def worst_cases(rows: list[dict], swept: tuple[str, ...] = (), count: int = 5) -
     ok = _ok(rows)
     lines = []
     for key, label, unit in ((RESIDUAL, "residual", "% of a/w^2"), (SETTLING, "settling", "s")):
-        ranked = sorted((r for r in ok if _has(r, key)),
-                        key=lambda r: r[key], reverse=True)[:count]
+        ranked = sorted((r for r in ok if _has(r, key)), key=lambda r: r[key], reverse=True)[:count]
         lines.append(f"worst {label} ({unit}):")
-        lines += [f"  {_fmt(r[key]):>7}  {r['variant']} ({r['plant']}) at {describe(r, swept)}"
-                  for r in ranked]
+        lines += [
+            f"  {_fmt(r[key]):>7}  {r['variant']} ({r['plant']}) at {describe(r, swept)}"
+            for r in ranked
+        ]
     failed = [r for r in rows if r.get("error")]
     if failed:
-        lines.append(f"{len(failed)} case(s) failed; first: {describe(failed[0], swept)}: "
-                     f"{failed[0]['error']}")
+        lines.append(
+            f"{len(failed)} case(s) failed; first: {describe(failed[0], swept)}: "
+            f"{failed[0]['error']}"
+        )
     return "\n".join(lines)
 
 
@@ -108,6 +117,7 @@ def axes_of(rows: list[dict], swept: tuple[str, ...]) -> list[str]:
 def _axis(key: str):
     """(label, scale) for plotting an axis in the units engineers read."""
     from mastsway.units import kg_to_lb, m_to_in
+
     if key == "fork_height":
         return "fork height [in]", m_to_in(1.0)
     if key == "payload_mass":
@@ -119,8 +129,7 @@ def _axis(key: str):
     return key, 1.0
 
 
-def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path,
-              title: str) -> Path | None:
+def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path, title: str) -> Path | None:
     """Residual (log) and settling of every case against every axis that varies.
 
     One column per axis, every variant in its own colour; the worst case of
@@ -139,8 +148,10 @@ def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path,
     groups = _groups(ok)
     finite_st = _finite([r.get(SETTLING) for r in ok if not math.isinf(r.get(SETTLING) or 0)])
     top = 1.1 * max(finite_st, default=1.0)
-    worst = {key: max((r for r in ok if r.get(key) is not None), key=lambda r: r[key],
-                      default=None) for key in (RESIDUAL, SETTLING)}
+    worst = {
+        key: max((r for r in ok if r.get(key) is not None), key=lambda r: r[key], default=None)
+        for key in (RESIDUAL, SETTLING)
+    }
     for j, key in enumerate(axes_keys):
         label, scale = _axis(key)
         unsettled_labelled = False
@@ -151,22 +162,34 @@ def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path,
             res = np.array([max(r[RESIDUAL], 1e-5) for r in mine])
             st = np.array([r[SETTLING] for r in mine], dtype=float)
             size = 12 if len(ok) > 200 else 22
-            axes[0, j].scatter(x, res, s=size, color=color, alpha=0.6, lw=0,
-                               label=name if j == 0 else None)
+            axes[0, j].scatter(
+                x, res, s=size, color=color, alpha=0.6, lw=0, label=name if j == 0 else None
+            )
             settled = np.isfinite(st)
             axes[1, j].scatter(x[settled], st[settled], s=size, color=color, alpha=0.6, lw=0)
             if (~settled).any():
-                axes[1, j].scatter(x[~settled], np.full((~settled).sum(), top), marker="x",
-                                   s=size * 1.5, color=color,
-                                   label=None if j or unsettled_labelled else "not settled")
+                axes[1, j].scatter(
+                    x[~settled],
+                    np.full((~settled).sum(), top),
+                    marker="x",
+                    s=size * 1.5,
+                    color=color,
+                    label=None if j or unsettled_labelled else "not settled",
+                )
                 unsettled_labelled = True
         for row_i, mkey in enumerate((RESIDUAL, SETTLING)):
             w = worst[mkey]
             if w is not None:
                 y = max(w[mkey], 1e-5) if mkey == RESIDUAL else min(w[mkey], top)
-                axes[row_i, j].scatter([scale * w[key]], [y], s=120, facecolors="none",
-                                       edgecolors="red", lw=1.4,
-                                       label="worst" if j == 0 else None)
+                axes[row_i, j].scatter(
+                    [scale * w[key]],
+                    [y],
+                    s=120,
+                    facecolors="none",
+                    edgecolors="red",
+                    lw=1.4,
+                    label="worst" if j == 0 else None,
+                )
         axes[1, j].set_xlabel(label)
     axes[0, 0].set_yscale("log")
     axes[0, 0].set_ylabel("residual at release + 2 s\n[% of a/w²]")
@@ -185,8 +208,9 @@ def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
     """
     import matplotlib.colors as mcolors
 
-    from ..plotting import new_figure, save
     from mastsway.units import kg_to_lb, m_to_in
+
+    from ..plotting import new_figure, save
 
     ok = [r for r in _ok(rows) if _has(r, RESIDUAL)]
     if not ok:
@@ -194,35 +218,46 @@ def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
     groups = _groups(ok)
     cols = min(3, len(groups))
     nrows = math.ceil(len(groups) / cols)
-    fig, axes = new_figure(nrows, cols, size=(max(4.4 * cols + 1.2, 7.5), 3.6 * nrows + 0.6),
-                           squeeze=False, sharex=True, sharey=True)
+    fig, axes = new_figure(
+        nrows,
+        cols,
+        size=(max(4.4 * cols + 1.2, 7.5), 3.6 * nrows + 0.6),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+    )
     values = [max(r[RESIDUAL], 1e-5) for r in ok]
-    norm = mcolors.LogNorm(vmin=min(values), vmax=max(max(values), 1.0001 * min(values)))
+    norm = mcolors.LogNorm(vmin=min(values), vmax=max(*values, 1.0001 * min(values)))
     flat = axes.ravel()
-    for ax, ((variant, plant), mine) in zip(flat, groups.items()):
-        mine = sorted(mine, key=lambda r: r[RESIDUAL])  # the worst at a point on top
+    for ax, ((variant, plant), group) in zip(flat, groups.items()):
+        mine = sorted(group, key=lambda r: r[RESIDUAL])  # the worst at a point on top
         x = [kg_to_lb(r["payload_mass"]) for r in mine]
         y = [m_to_in(r["fork_height"]) for r in mine]
         v = [max(r[RESIDUAL], 1e-5) for r in mine]
-        scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=14 if len(mine) > 200
-                             else 40)
+        scatter = ax.scatter(x, y, c=v, norm=norm, cmap="viridis", s=14 if len(mine) > 200 else 40)
         w = int(np.argmax(v))
         ax.scatter([x[w]], [y[w]], s=150, facecolors="none", edgecolors="red", lw=1.4)
-        ax.annotate(f"worst {v[w]:.3g}%", (x[w], y[w]),
-                    xytext=(-8 if x[w] > 1500 else 8, -12 if y[w] > 270 else 8),
-                    textcoords="offset points", fontsize=7, color="red",
-                    ha="right" if x[w] > 1500 else "left",
-                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8})
+        ax.annotate(
+            f"worst {v[w]:.3g}%",
+            (x[w], y[w]),
+            xytext=(-8 if x[w] > 1500 else 8, -12 if y[w] > 270 else 8),
+            textcoords="offset points",
+            fontsize=7,
+            color="red",
+            ha="right" if x[w] > 1500 else "left",
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8},
+        )
         ax.set_title(variant if plant == "LumpedPlant" else f"{variant} ({plant})", fontsize=9)
         ax.set_xlim(-150, 3150)
         ax.set_ylim(172, 368)
-    for ax in flat[len(groups):]:
+    for ax in flat[len(groups) :]:
         ax.set_visible(False)
     for ax in axes[:, 0]:
         ax.set_ylabel("fork height [in]")
     for ax in axes[-1, :]:
         ax.set_xlabel("load [lb]")
-    fig.colorbar(scatter, ax=flat.tolist(), label="residual at release + 2 s [% of a/w²]",
-                 shrink=0.85)
+    fig.colorbar(
+        scatter, ax=flat.tolist(), label="residual at release + 2 s [% of a/w²]", shrink=0.85
+    )
     fig.suptitle(title)
     return save(fig, path)

@@ -35,7 +35,9 @@ def write_record(path: Path, rows: int, seed: int = 12) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_identify", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.studies.bench_identify", description=__doc__
+    )
     parser.add_argument("--rows", type=int, default=3_000_000, help="rows of the record")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_identify_") as tmp:
@@ -43,16 +45,22 @@ def main(argv: list[str] | None = None) -> int:
         write_record(record, args.rows)
         size = record.stat().st_size
         start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "cosim", "identify", str(record)],
-                              capture_output=True, text=True)
+        done = subprocess.run(
+            [sys.executable, "-m", "cosim", "identify", str(record)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         elapsed = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # KiB on Linux
     if done.returncode != 0:
         print(f"identify failed: {done.stderr.strip()}", file=sys.stderr)
         return 1
     print(done.stdout.strip())
-    print(f"rows {args.rows}, CSV {size / 1e6:.0f} MB: peak memory {peak_mb:.0f} MB "
-          f"(target < 300), time {elapsed:.1f} s (target < 15)")
+    print(
+        f"rows {args.rows}, CSV {size / 1e6:.0f} MB: peak memory {peak_mb:.0f} MB "
+        f"(target < 300), time {elapsed:.1f} s (target < 15)"
+    )
     return 0
 
 

@@ -1,4 +1,6 @@
-"""``python -m cosim.studies.bench_long_run [--steps 1000000] [--variant open_loop]``: memory of a long run.
+"""Memory of a long run.
+
+``python -m cosim.studies.bench_long_run [--steps 1000000] [--variant open_loop]``
 
 Runs a variant for ``--steps`` communication steps of 1 ms (recording every
 Real output), computes its metrics and writes its CSV into a temporary
@@ -29,13 +31,14 @@ def _rss_anon_mb() -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_long_run", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.studies.bench_long_run", description=__doc__
+    )
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--variant", default="open_loop")
     args = parser.parse_args(argv)
-    from ..metrics import compute_metrics
     from ..master import cosimulate
-    from ..variants import load_variant
+    from ..variants import load_variant, variant_metrics
 
     variant = load_variant(args.variant)
     peak = [_rss_anon_mb()]
@@ -51,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     result = cosimulate(variant.system(), 1e-3, args.steps * 1e-3)
     t1 = time.perf_counter()
-    compute_metrics(result.time, result["plant.deflection"], variant.manoeuvre().braking_end)
+    variant_metrics(variant, result)
     with tempfile.TemporaryDirectory(prefix="bench_long_run_") as tmp:
         result.to_csv(Path(tmp) / "run.csv")
         t2 = time.perf_counter()
@@ -59,10 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     done.set()
     peak[0] = max(peak[0], _rss_anon_mb())
     rows_mb = (args.steps + 1) * (1 + len(result.columns)) * 8 / 2**20
-    print(f"{args.variant}, {args.steps} steps, {len(result.columns)} columns: rows "
-          f"{rows_mb:.0f} MB if held in memory; peak anonymous memory {peak[0]:.0f} MB "
-          f"({base:.0f} MB before the run); simulation {t1 - t0:.0f} s, metrics and CSV "
-          f"({size / 1e6:.0f} MB) {t2 - t1:.0f} s")
+    print(
+        f"{args.variant}, {args.steps} steps, {len(result.columns)} columns: rows "
+        f"{rows_mb:.0f} MB if held in memory; peak anonymous memory {peak[0]:.0f} MB "
+        f"({base:.0f} MB before the run); simulation {t1 - t0:.0f} s, metrics and CSV "
+        f"({size / 1e6:.0f} MB) {t2 - t1:.0f} s"
+    )
     return 0
 
 

@@ -30,8 +30,11 @@ def resident_kib() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_soak", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.studies.bench_soak",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--build", default=str(DEFAULT_BUILD_DIR))
     args = parser.parse_args(argv)
@@ -64,15 +67,19 @@ def main(argv: list[str] | None = None) -> int:
             if baseline is not None and (done % every == 0 or done == args.steps):
                 rss = resident_kib()
                 rate = 1e6 * (time.perf_counter() - start) / max(done - warm_up, 1)
-                print(f"{done:>9} {rss / 1024:>10.1f} {(rss - baseline) / 1024:>13.2f} "
-                      f"{rate:>8.1f}", flush=True)
+                print(
+                    f"{done:>9} {rss / 1024:>10.1f} {(rss - baseline) / 1024:>13.2f} {rate:>8.1f}",
+                    flush=True,
+                )
         growth = (resident_kib() - baseline) / 1024 if baseline is not None else float("nan")
     finally:
         plant.close()
         dashpot.close()
     verdict = "within" if growth < 5.0 else "ABOVE"
-    print(f"resident-memory growth over {args.steps - warm_up} steps after warm-up: "
-          f"{growth:.2f} MiB ({verdict} the 5 MB target)")
+    print(
+        f"resident-memory growth over {args.steps - warm_up} steps after warm-up: "
+        f"{growth:.2f} MiB ({verdict} the 5 MB target)"
+    )
     return 0
 
 

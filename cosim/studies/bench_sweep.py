@@ -46,6 +46,7 @@ the speed-up of 2 workers on 2 cores is bounded by the cores left free.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -63,9 +64,12 @@ from ..variants import DEFAULT_BUILD_DIR, load_variant  # noqa: E402
 STEP, STOP = 1e-3, 10.0
 
 
-def master_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+def master_cpu_per_step(
+    build_dir: Path, step: float = STEP, stop: float = STOP
+) -> tuple[float, float]:
     """(CPU, wall) s per step of our master as ``cosim run`` uses it (dashpot, seed set)."""
     from ..master import cosimulate
+
     system = load_variant("dashpot").system(build_dir)
     start, wall = time.process_time(), time.perf_counter()
     cosimulate(system, step, stop, input_extrapolation=True)
@@ -73,7 +77,9 @@ def master_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP)
     return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
 
 
-def master_loop_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+def master_loop_cpu_per_step(
+    build_dir: Path, step: float = STEP, stop: float = STOP
+) -> tuple[float, float]:
     """(CPU, wall) s per step of our master, loading and initialization excluded.
 
     A one-step run (load, initialization, one step) is subtracted from the
@@ -83,17 +89,20 @@ def master_loop_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = 
     full = master_cpu_per_step(build_dir, step, stop)
     one = master_cpu_per_step(build_dir, step, step)
     n = round(stop / step)
-    return tuple((f * n - o) / (n - 1) for f, o in zip(full, one))
+    cpu, wall = ((f * n - o) / (n - 1) for f, o in zip(full, one))
+    return cpu, wall
 
 
-def bare_fmpy_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP,
-                           every_output: bool = False) -> float:
+def bare_fmpy_cpu_per_step(
+    build_dir: Path, step: float = STEP, stop: float = STOP, every_output: bool = False
+) -> tuple[float, float]:
     """(CPU, wall) s per step of a bare fmpy Gauss-Seidel loop over the dashpot variant's FMUs.
 
     ``every_output``: also read every Real output of each FMU after its step
     (one getReal per FMU), as a master that records them does.
     """
     from ..fmu import FmuComponent
+
     variant = load_variant("dashpot")
     system = variant.system(build_dir)
     comps = {s.name: FmuComponent.load(s.fmu, s.name) for s in system.components}
@@ -101,22 +110,39 @@ def bare_fmpy_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = ST
         for s in system.components:
             comps[s.name].initialize(0.0, stop, s.parameters)
         # per target, in order: (source slave, source refs, target refs)
-        wiring = {name: [] for name in comps}
+        wiring: dict[str, list] = {name: [] for name in comps}
         for c in system.connections:
             (src, out), (dst, inp) = c.split()
-            wiring[dst].append((src, comps[src].variable(out).valueReference,
-                                comps[dst].variable(inp).valueReference))
+            wiring[dst].append(
+                (
+                    src,
+                    comps[src].variable(out).valueReference,
+                    comps[dst].variable(inp).valueReference,
+                )
+            )
         plan = []
         for name in comps:
-            by_source = {}
+            by_source: dict[str, tuple[list, list]] = {}
             for src, o, i in wiring[name]:
                 by_source.setdefault(src, ([], []))
                 by_source[src][0].append(o)
                 by_source[src][1].append(i)
-            outputs = [v.valueReference for v in comps[name].model_description.modelVariables
-                       if v.causality == "output" and v.type == "Real"] if every_output else []
-            plan.append((comps[name].slave, [(comps[s].slave, o, i)
-                                             for s, (o, i) in by_source.items()], outputs))
+            outputs = (
+                [
+                    v.valueReference
+                    for v in comps[name].model_description.modelVariables
+                    if v.causality == "output" and v.type == "Real"
+                ]
+                if every_output
+                else []
+            )
+            plan.append(
+                (
+                    comps[name].slave,
+                    [(comps[s].slave, o, i) for s, (o, i) in by_source.items()],
+                    outputs,
+                )
+            )
         n = round(stop / step)
         start, wall = time.process_time(), time.perf_counter()
         for k in range(n):
@@ -129,14 +155,17 @@ def bare_fmpy_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = ST
                     slave.getReal(outputs)
         return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
     finally:
-        for c in comps.values():
-            c.close()
+        for component in comps.values():
+            component.close()
 
 
-def ecos_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -> float:
+def ecos_cpu_per_step(
+    build_dir: Path, step: float = STEP, stop: float = STOP
+) -> tuple[float, float]:
     """(CPU, wall) s per step of ecos on ``dashpot.ssp`` (seed set), one signal read per step."""
     from ..engines import run_ecos
     from ..ssp import DEFAULT_SET
+
     start, wall = time.process_time(), time.perf_counter()
     run_ecos(Path(build_dir) / "dashpot.ssp", DEFAULT_SET, step, stop, ["plant.deflection"])
     n = round(stop / step)
@@ -144,9 +173,11 @@ def ecos_cpu_per_step(build_dir: Path, step: float = STEP, stop: float = STOP) -
 
 
 #: What ``--one`` runs (and ``--instructions`` counts): name -> (CPU, wall) per step.
-ONE = {"master": lambda b, stop: master_cpu_per_step(b, STEP, stop),
-       "bare": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop),
-       "bare_every_output": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop, True)}
+ONE = {
+    "master": lambda b, stop: master_cpu_per_step(b, STEP, stop),
+    "bare": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop),
+    "bare_every_output": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop, True),
+}
 
 
 def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> float:
@@ -160,14 +191,32 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
     """
     import re
     import subprocess
+
     root = Path(__file__).resolve().parents[2]
     with tempfile.TemporaryDirectory() as tmp:
-        procs = [subprocess.Popen(
-            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/{i}.out",
-             sys.executable, "-m", "cosim.studies.bench_sweep", "--one", engine,
-             "--stop", repr(stop), "--build", str(Path(build_dir).resolve())],
-            cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            for i, stop in enumerate(stops)]
+        procs = [
+            subprocess.Popen(
+                [
+                    "valgrind",
+                    "--tool=callgrind",
+                    f"--callgrind-out-file={tmp}/{i}.out",
+                    sys.executable,
+                    "-m",
+                    "cosim.studies.bench_sweep",
+                    "--one",
+                    engine,
+                    "--stop",
+                    repr(stop),
+                    "--build",
+                    str(Path(build_dir).resolve()),
+                ],
+                cwd=root,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for i, stop in enumerate(stops)
+        ]
         counts = []
         for proc in procs:
             _, err = proc.communicate()
@@ -181,9 +230,9 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
 def interleaved(functions: dict, repeats: int, *args) -> dict[str, list[tuple[float, float]]]:
     """(CPU, wall) per step of each function, ``repeats`` rounds, the order rotated."""
     names = list(functions)
-    runs = {name: [] for name in names}
+    runs: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
     for r in range(repeats):
-        for name in names[r % len(names):] + names[:r % len(names)]:
+        for name in names[r % len(names) :] + names[: r % len(names)]:
             runs[name].append(functions[name](*args))
     return runs
 
@@ -208,6 +257,7 @@ count = {cases}
 def _timed_case(case, step_size, stop_time, build_dir, metrics) -> float:
     """CPU seconds of one ``run_study_case`` where it runs (this process or a worker)."""
     from .study import run_study_case
+
     start = time.process_time()
     run_study_case(case, step_size, stop_time, build_dir, metrics)
     return time.process_time() - start
@@ -221,16 +271,19 @@ def worker_per_case(build_dir: Path, study, pairs: int) -> tuple[float, int]:
     ratio compares two runs a few seconds apart on an idle second core.
     """
     from distributed import Client, LocalCluster
+
     cases = study.cases[:pairs]
     args = (study.step_size, study.stop_time, build_dir, study.metrics)
     ratios = []
-    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster,
+        Client(cluster) as client,
+    ):
         client.submit(_timed_case, cases[0], *args, pure=False).result()  # warm the worker
         _timed_case(cases[0], *args)
         for i, case in enumerate(cases):
-            here = there = None
-            for place in (("here", "there") if i % 2 == 0 else ("there", "here")):
+            here = there = math.nan
+            for place in ("here", "there") if i % 2 == 0 else ("there", "here"):
                 if place == "here":
                     here = _timed_case(case, *args)
                 else:
@@ -259,13 +312,14 @@ def machinery(build_dir: Path, cases: int, block: int = 8) -> dict[str, float]:
 
     def in_process(chunk):
         with tempfile.TemporaryDirectory() as tmp:
-            run_cases(chunk, task, study.settings, Path(tmp), workers=1, fmu_dir=build_dir,
-                      progress=False)
+            run_cases(
+                chunk, task, study.settings, Path(tmp), workers=1, fmu_dir=build_dir, progress=False
+            )
 
     for i, first in enumerate(range(0, len(study.cases), block)):
-        chunk = study.cases[first:first + block]
+        chunk = study.cases[first : first + block]
         pair = [("bare", bare), ("in_process", in_process)]
-        for label, run in (pair if i % 2 == 0 else pair[::-1]):
+        for label, run in pair if i % 2 == 0 else pair[::-1]:
             start = time.perf_counter()
             run(chunk)
             out[label] += time.perf_counter() - start
@@ -275,42 +329,74 @@ def machinery(build_dir: Path, cases: int, block: int = 8) -> dict[str, float]:
             start = time.perf_counter()
             if workers is None:  # a LocalCluster of one worker process
                 from distributed import Client, LocalCluster
-                with LocalCluster(n_workers=1, threads_per_worker=1,
-                                  dashboard_address=":0") as cluster, Client(cluster) as c:
-                    run_cases(study.cases, task, study.settings, Path(tmp), client=c,
-                              fmu_dir=build_dir, progress=False)
+
+                with (
+                    LocalCluster(
+                        n_workers=1, threads_per_worker=1, dashboard_address=":0"
+                    ) as cluster,
+                    Client(cluster) as c,
+                ):
+                    run_cases(
+                        study.cases,
+                        task,
+                        study.settings,
+                        Path(tmp),
+                        client=c,
+                        fmu_dir=build_dir,
+                        progress=False,
+                    )
             else:
-                run_cases(study.cases, task, study.settings, Path(tmp), workers=workers,
-                          fmu_dir=build_dir, progress=False)
+                run_cases(
+                    study.cases,
+                    task,
+                    study.settings,
+                    Path(tmp),
+                    workers=workers,
+                    fmu_dir=build_dir,
+                    progress=False,
+                )
             out[label] = time.perf_counter() - start
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_sweep",
-                                     description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.studies.bench_sweep",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--repeats", type=int, default=7, help="rounds of the engines (median)")
-    parser.add_argument("--stop", type=float, default=STOP,
-                        help="simulated seconds of each engine run (default %(default)s)")
+    parser.add_argument(
+        "--stop",
+        type=float,
+        default=STOP,
+        help="simulated seconds of each engine run (default %(default)s)",
+    )
     parser.add_argument("--cases", type=int, default=48, help="cases of the study")
-    parser.add_argument("--block", type=int, default=8,
-                        help="cases per block of the bare loop / in-process alternation, and "
-                             "pairs of the worker / in-process comparison")
+    parser.add_argument(
+        "--block",
+        type=int,
+        default=8,
+        help="cases per block of the bare loop / in-process alternation, and "
+        "pairs of the worker / in-process comparison",
+    )
     parser.add_argument("--skip-engines", action="store_true", help="only the study part")
     parser.add_argument("--skip-study", action="store_true", help="only the engine part")
-    parser.add_argument("--no-instructions", action="store_true",
-                        help="skip the instruction counts (valgrind)")
+    parser.add_argument(
+        "--no-instructions", action="store_true", help="skip the instruction counts (valgrind)"
+    )
     parser.add_argument("--one", choices=sorted(ONE), help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     args = parser.parse_args(argv)
     if args.one:  # one engine once (what --instructions runs under valgrind)
-        cpu, wall = ONE[args.one](args.build, args.stop)
+        cpu, _wall = ONE[args.one](args.build, args.stop)
         print(f"{args.one}: {1e6 * cpu:.1f} us CPU per step")
         return 0
-    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
-          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')} (set them to measure others)")
+    print(
+        f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
+        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')} (set them to measure others)"
+    )
     if not args.skip_engines:
         engines(args)
     if not args.skip_study:
@@ -321,10 +407,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def engines(args) -> None:
     """The engine part of :func:`main`: CPU per step, then instruction counts."""
-    functions = {"master": master_cpu_per_step, "master_loop": master_loop_cpu_per_step,
-                 "bare": bare_fmpy_cpu_per_step,
-                 "bare_every_output": lambda b, h, t: bare_fmpy_cpu_per_step(b, h, t, True),
-                 "ecos": ecos_cpu_per_step}
+    functions = {
+        "master": master_cpu_per_step,
+        "master_loop": master_loop_cpu_per_step,
+        "bare": bare_fmpy_cpu_per_step,
+        "bare_every_output": lambda b, h, t: bare_fmpy_cpu_per_step(b, h, t, True),
+        "ecos": ecos_cpu_per_step,
+    }
     try:
         ecos_cpu_per_step(args.build, STEP, 0.1)  # a short run: is ecos there at all?
         ecos_note = ""
@@ -332,16 +421,23 @@ def engines(args) -> None:
         del functions["ecos"]
         ecos_note = f"ecos not run: {error} (apt-get install libtbb12)"
     runs = interleaved(functions, args.repeats, args.build, STEP, args.stop)
-    med = {name: (statistics.median(r[0] for r in rs), statistics.median(r[1] for r in rs))
-           for name, rs in runs.items()}
-    print(f"CPU per step, dashpot variant, {args.stop:g} s at {STEP:g} s, {args.repeats} "
-          "interleaved rounds (medians; ratios: median of the ratios within a round):")
+    med = {
+        name: (statistics.median(r[0] for r in rs), statistics.median(r[1] for r in rs))
+        for name, rs in runs.items()
+    }
+    print(
+        f"CPU per step, dashpot variant, {args.stop:g} s at {STEP:g} s, {args.repeats} "
+        "interleaved rounds (medians; ratios: median of the ratios within a round):"
+    )
     print(f"  {'':<38} {'CPU':>9} {'(wall)':>9}")
 
     def line(label, name, against=None, target=""):
         cpu, wall = med[name]
-        ratio = (f"   / {against} = {median_ratio(runs[name], runs[against]):.2f} {target}"
-                 if against else "")
+        ratio = (
+            f"   / {against} = {median_ratio(runs[name], runs[against]):.2f} {target}"
+            if against
+            else ""
+        )
         print(f"  {label:<38} {1e6 * cpu:6.1f} us {1e6 * wall:6.1f} us{ratio}")
 
     line("bare fmpy loop (connected signals)", "bare")
@@ -356,15 +452,20 @@ def engines(args) -> None:
     if args.no_instructions:
         return
     import shutil
+
     if shutil.which("valgrind") is None:
         print("instructions: valgrind not found (apt-get install valgrind); not counted")
         return
     counts = {name: instructions_per_step(name, args.build) for name in ONE}
-    print("instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
-          "start-up and loading drop out; the load does not move them):")
-    for name, label in (("bare", "bare fmpy loop (connected signals)"),
-                        ("bare_every_output", "bare fmpy loop reading every output"),
-                        ("master", "our master (cosim run)")):
+    print(
+        "instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
+        "start-up and loading drop out; the load does not move them):"
+    )
+    for name, label in (
+        ("bare", "bare fmpy loop (connected signals)"),
+        ("bare_every_output", "bare fmpy loop reading every output"),
+        ("master", "our master (cosim run)"),
+    ):
         ratio = "" if name == "bare" else f"   / bare = {counts[name] / counts['bare']:.3f}"
         print(f"  {label:<38} {counts[name] / 1e3:7.1f} k{ratio}")
 
@@ -374,17 +475,27 @@ def study(args) -> None:
     t = machinery(args.build, args.cases, args.block)
     n = args.cases
     print(f"study of {n} cases (dashpot_scheduled, random points, 13 s at 1 ms), wall s:")
-    print(f"  bare run_study_case loop {t['bare']:7.1f}  ({t['bare'] / n:.2f} s/case; "
-          f"alternating with the next line on blocks of {args.block})")
-    print(f"  sweep, in-process        {t['in_process']:7.1f}  per-case overhead "
-          f"{100 * (t['in_process'] / t['bare'] - 1):+.1f}% (target <= 5%)")
-    print(f"  a case in a dask worker / in this process: {t['worker_ratio']:.3f} CPU "
-          f"(median of {t['worker_pairs']} cases, each run in both, one after the other)")
-    print(f"  sweep, LocalCluster(1)   {t['dask_1']:7.1f}  per-case overhead "
-          f"{100 * (t['dask_1'] / t['bare'] - 1):+.1f}% (cluster start-up included)")
+    print(
+        f"  bare run_study_case loop {t['bare']:7.1f}  ({t['bare'] / n:.2f} s/case; "
+        f"alternating with the next line on blocks of {args.block})"
+    )
+    print(
+        f"  sweep, in-process        {t['in_process']:7.1f}  per-case overhead "
+        f"{100 * (t['in_process'] / t['bare'] - 1):+.1f}% (target <= 5%)"
+    )
+    print(
+        f"  a case in a dask worker / in this process: {t['worker_ratio']:.3f} CPU "
+        f"(median of {t['worker_pairs']} cases, each run in both, one after the other)"
+    )
+    print(
+        f"  sweep, LocalCluster(1)   {t['dask_1']:7.1f}  per-case overhead "
+        f"{100 * (t['dask_1'] / t['bare'] - 1):+.1f}% (cluster start-up included)"
+    )
     print(f"  sweep, LocalCluster(2)   {t['dask_2']:7.1f}  {n / t['dask_2']:.2f} cases/s")
-    print(f"  speed-up 2 workers over 1: {t['dask_1'] / t['dask_2']:.2f} (LocalCluster), "
-          f"{t['bare'] / t['dask_2']:.2f} (over the bare loop); target >= 1.8")
+    print(
+        f"  speed-up 2 workers over 1: {t['dask_1'] / t['dask_2']:.2f} (LocalCluster), "
+        f"{t['bare'] / t['dask_2']:.2f} (over the bare loop); target >= 1.8"
+    )
 
 
 if __name__ == "__main__":

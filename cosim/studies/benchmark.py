@@ -41,7 +41,7 @@ import numpy as np
 
 from ..fmu import CosimError
 from ..metrics import Metrics
-from ..variants import DEFAULT_BUILD_DIR, PLANTS, Variant, load_variant, run_variant, variant_names
+from ..variants import DEFAULT_BUILD_DIR, Variant, load_variant, run_variant, variant_names
 
 #: The studies, in report order.
 STUDIES = ("nominal", "frequency_error", "drive_lag", "continuous")
@@ -62,14 +62,31 @@ TARGETS = {
     "all": {"peak_corrective_acceleration": 0.45},
 }
 #: Models whose design follows the schedule, and their source parameter.
-_SCHEDULED_SOURCES = {"Dashpot": "gain_source", "ProofMassActuator": "design_source",
-                      "InputShaper": "tuning_source"}
+_SCHEDULED_SOURCES = {
+    "Dashpot": "gain_source",
+    "ProofMassActuator": "design_source",
+    "InputShaper": "tuning_source",
+}
 
 METRIC_COLUMNS = tuple(f.name for f in fields(Metrics))
 #: Columns of a benchmark row, in CSV order (SI units, % where named; empty where None).
-COLUMNS = ("variant", "study", "condition", "plant", "frequency_error", "drive_lag",
-           "fork_height", "payload_mass", "natural_frequency", "damping_ratio",
-           "linear_sway_damping") + METRIC_COLUMNS + ("residual_percent_of_open_loop",)
+COLUMNS = (
+    (
+        "variant",
+        "study",
+        "condition",
+        "plant",
+        "frequency_error",
+        "drive_lag",
+        "fork_height",
+        "payload_mass",
+        "natural_frequency",
+        "damping_ratio",
+        "linear_sway_damping",
+    )
+    + METRIC_COLUMNS
+    + ("residual_percent_of_open_loop",)
+)
 
 
 @dataclass(frozen=True)
@@ -109,9 +126,11 @@ class Case:
 
 def is_scheduled(variant: Variant) -> bool:
     """True if a component of ``variant`` designs itself from the schedule."""
-    return any(model in _SCHEDULED_SOURCES
-               and variant.parameters_of(model).get(_SCHEDULED_SOURCES[model], 0) >= 1
-               for _, model, _ in variant.components)
+    return any(
+        model in _SCHEDULED_SOURCES
+        and variant.parameters_of(model).get(_SCHEDULED_SOURCES[model], 0) >= 1
+        for _, model, _ in variant.components
+    )
 
 
 def has_dashpot(variant: Variant) -> bool:
@@ -121,11 +140,15 @@ def has_dashpot(variant: Variant) -> bool:
 def default_conditions() -> list[str]:
     """The 12 Table A2 operating points, by parameter-set name."""
     from mastsway.schedule import table_a2_points
+
     return [p.name for p in table_a2_points()]
 
 
-def cases(variants: Iterable[str] | None = None, conditions: Iterable[str] | None = None,
-          studies: Iterable[str] = STUDIES) -> list[Case]:
+def cases(
+    variants: Iterable[str] | None = None,
+    conditions: Iterable[str] | None = None,
+    studies: Iterable[str] = STUDIES,
+) -> list[Case]:
     """Every case of the studies, study-major, then condition, then variant.
 
     Defaults: every variant (open loop first), the 12 Table A2 points.
@@ -138,13 +161,18 @@ def cases(variants: Iterable[str] | None = None, conditions: Iterable[str] | Non
     from mastsway.configure import parameter_sets
 
     known_sets = list(parameter_sets())
-    variants = sorted(variant_names(), key=lambda v: (v != "open_loop", v)) \
-        if variants is None else list(dict.fromkeys(variants))  # repeated names once
+    variants = (
+        sorted(variant_names(), key=lambda v: (v != "open_loop", v))
+        if variants is None
+        else list(dict.fromkeys(variants))
+    )  # repeated names once
     conditions = default_conditions() if conditions is None else list(dict.fromkeys(conditions))
     studies = list(dict.fromkeys(studies))
-    for kind, given, known in (("variant", variants, variant_names()),
-                               ("condition", conditions, known_sets),
-                               ("study", studies, list(STUDIES))):
+    for kind, given, known in (
+        ("variant", variants, variant_names()),
+        ("condition", conditions, known_sets),
+        ("study", studies, list(STUDIES)),
+    ):
         if not given:
             raise CosimError(f"no {kind} given: choose from {', '.join(known)}")
         for name in given:
@@ -168,8 +196,12 @@ def cases(variants: Iterable[str] | None = None, conditions: Iterable[str] | Non
     return out
 
 
-def run_case(case: Case, step_size: float = 1e-3, stop_time: float = STOP_TIME,
-             build_dir: str | Path = DEFAULT_BUILD_DIR) -> dict:
+def run_case(
+    case: Case,
+    step_size: float = 1e-3,
+    stop_time: float = STOP_TIME,
+    build_dir: str | Path = DEFAULT_BUILD_DIR,
+) -> dict:
     """Co-simulate one case; a row with the keys of :data:`COLUMNS`.
 
     The linear sway damping (least-damped oscillatory pole of the closed loop,
@@ -188,21 +220,33 @@ def run_case(case: Case, step_size: float = 1e-3, stop_time: float = STOP_TIME,
     by_model = parameter_sets()[case.condition]
     # the operating point: fork height from the continuous plant's set, the rest lumped
     point = {**by_model["ContinuousPlant"], **by_model["LumpedPlant"]}
-    damping = (linear_variant(variant, overrides).sway_damping()
-               if case.plant == "LumpedPlant" else None)
-    return {"variant": case.variant, "study": case.study, "condition": case.condition,
-            "plant": case.plant, "frequency_error": case.frequency_error,
-            "drive_lag": case.drive_lag, "fork_height": point["fork_height"],
-            "payload_mass": point["payload_mass"],
-            "natural_frequency": point["natural_frequency"],
-            "damping_ratio": point["damping_ratio"], "linear_sway_damping": damping,
-            **run.metrics.as_dict(), "residual_percent_of_open_loop": None}
+    damping = (
+        linear_variant(variant, overrides).sway_damping() if case.plant == "LumpedPlant" else None
+    )
+    return {
+        "variant": case.variant,
+        "study": case.study,
+        "condition": case.condition,
+        "plant": case.plant,
+        "frequency_error": case.frequency_error,
+        "drive_lag": case.drive_lag,
+        "fork_height": point["fork_height"],
+        "payload_mass": point["payload_mass"],
+        "natural_frequency": point["natural_frequency"],
+        "damping_ratio": point["damping_ratio"],
+        "linear_sway_damping": damping,
+        **run.metrics.as_dict(),
+        "residual_percent_of_open_loop": None,
+    }
 
 
 def add_open_loop_share(rows: list[dict]) -> list[dict]:
     """Fill ``residual_percent_of_open_loop`` from the open-loop rows (same point, plant)."""
-    open_loop = {(r["condition"], r["plant"]): r["residual_amplitude"] for r in rows
-                 if r["variant"] == "open_loop" and r["study"] in ("nominal", "continuous")}
+    open_loop = {
+        (r["condition"], r["plant"]): r["residual_amplitude"]
+        for r in rows
+        if r["variant"] == "open_loop" and r["study"] in ("nominal", "continuous")
+    }
     for r in rows:
         ref = open_loop.get((r["condition"], r["plant"]))
         if ref and r["residual_amplitude"] is not None:
@@ -210,9 +254,15 @@ def add_open_loop_share(rows: list[dict]) -> list[dict]:
     return rows
 
 
-def run_cases(all_cases: list[Case], step_size: float = 1e-3, stop_time: float = STOP_TIME,
-              build_dir: str | Path = DEFAULT_BUILD_DIR, workers: int = 1,
-              scheduler: str | None = None, progress: bool | None = False) -> list[dict]:
+def run_cases(
+    all_cases: list[Case],
+    step_size: float = 1e-3,
+    stop_time: float = STOP_TIME,
+    build_dir: str | Path = DEFAULT_BUILD_DIR,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool | None = False,
+) -> list[dict]:
     """Rows of :func:`run_case` for every case, in the order of ``all_cases``.
 
     Run by the study machinery (:func:`cosim.studies.sweep.run_cases`):
@@ -228,10 +278,16 @@ def run_cases(all_cases: list[Case], step_size: float = 1e-3, stop_time: float =
     """
     from .sweep import run_cases as sweep
 
-    task = partial(run_case, step_size=step_size, stop_time=stop_time,
-                   build_dir=str(build_dir))
-    result = sweep(all_cases, task, {"step_size": step_size, "stop_time": stop_time},
-                   workers=workers, scheduler=scheduler, progress=progress, fmu_dir=build_dir)
+    task = partial(run_case, step_size=step_size, stop_time=stop_time, build_dir=str(build_dir))
+    result = sweep(
+        all_cases,
+        task,
+        {"step_size": step_size, "stop_time": stop_time},
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        fmu_dir=build_dir,
+    )
     if result.errors:
         bad = result.errors[0]
         raise CosimError(f"benchmark case {bad['variant']} at {bad['condition']}: {bad['error']}")
@@ -291,8 +347,10 @@ def summary(rows: list[dict]) -> dict[str, dict[str, dict[str, Figure]]]:
         for study in STUDIES + ("all",):
             chosen = mine if study == "all" else [r for r in mine if r["study"] == study]
             if chosen:
-                per[study] = {key: reduce(chosen, key) for key in
-                              METRIC_COLUMNS + ("residual_percent_of_open_loop",)}
+                per[study] = {
+                    key: reduce(chosen, key)
+                    for key in METRIC_COLUMNS + ("residual_percent_of_open_loop",)
+                }
         out[variant] = per
     return out
 
@@ -300,12 +358,16 @@ def summary(rows: list[dict]) -> dict[str, dict[str, dict[str, Figure]]]:
 def applicable(variant: str) -> set[str]:
     """The studies that perturb something ``variant`` has (the others cannot change it)."""
     v = load_variant(variant)
-    return ({"nominal", "continuous", "all"} | ({"frequency_error"} if is_scheduled(v) else set())
-            | ({"drive_lag"} if has_dashpot(v) else set()))
+    return (
+        {"nominal", "continuous", "all"}
+        | ({"frequency_error"} if is_scheduled(v) else set())
+        | ({"drive_lag"} if has_dashpot(v) else set())
+    )
 
 
-def verdict(variant: str, per_study: dict[str, dict[str, Figure]],
-            skip: tuple[str, ...] = ()) -> tuple[bool, list[str]]:
+def verdict(
+    variant: str, per_study: dict[str, dict[str, Figure]], skip: tuple[str, ...] = ()
+) -> tuple[bool, list[str]]:
     """(meets every target, the targets it misses) for one variant's summary.
 
     A study that applies to the variant but was not run counts as missed (the

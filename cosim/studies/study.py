@@ -52,6 +52,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -61,10 +62,25 @@ from ..variants import DEFAULT_BUILD_DIR, PLANTS, load_variant, run_variant, var
 
 METRICS = tuple(Metrics.__dataclass_fields__)
 POINT_KINDS = ("table_a2", "grid", "random")
-DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"),
-                 "loguniform": ("low", "high"), "choice": ("values",)}
-_TOP_KEYS = {"name", "description", "variants", "plants", "step_size", "stop_time", "metrics",
-             "seed", "samples", "points", "sweep"}
+DISTRIBUTIONS = {
+    "uniform": ("low", "high"),
+    "normal": ("mean", "std"),
+    "loguniform": ("low", "high"),
+    "choice": ("values",),
+}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "variants",
+    "plants",
+    "step_size",
+    "stop_time",
+    "metrics",
+    "seed",
+    "samples",
+    "points",
+    "sweep",
+}
 
 
 @dataclass(frozen=True)
@@ -95,9 +111,14 @@ class StudyCase:
 
     def inputs(self) -> dict:
         """The case as flat columns: variant, plant, point, h, L, one per parameter."""
-        return {"variant": self.variant, "plant": self.plant, "point": self.point,
-                "fork_height": self.fork_height, "payload_mass": self.payload_mass,
-                **dict(self.parameters)}
+        return {
+            "variant": self.variant,
+            "plant": self.plant,
+            "point": self.point,
+            "fork_height": self.fork_height,
+            "payload_mass": self.payload_mass,
+            **dict(self.parameters),
+        }
 
 
 def schedule_point_overrides(variant, fork_height: float, payload_mass: float) -> dict:
@@ -106,7 +127,7 @@ def schedule_point_overrides(variant, fork_height: float, payload_mass: float) -
     from mastsway.parameters import TruckParameters
 
     interfaces = all_interfaces()
-    out = {}
+    out: dict[str, float] = {}
     for name, model, _ in variant.components:
         names = {v.name for v in interfaces[model].variables}
         if model in PLANTS:
@@ -115,14 +136,19 @@ def schedule_point_overrides(variant, fork_height: float, payload_mass: float) -
             out[f"{name}.fork_height"] = fork_height
             out[f"{name}.payload_mass"] = payload_mass
         if model == "Operator":
-            out[f"{name}.vehicle_mass"] = TruckParameters().replace(
-                payload_mass=payload_mass).total_mass
+            out[f"{name}.vehicle_mass"] = (
+                TruckParameters().replace(payload_mass=payload_mass).total_mass
+            )
     return out
 
 
-def run_study_case(case: StudyCase, step_size: float, stop_time: float,
-                   build_dir: str | Path = DEFAULT_BUILD_DIR,
-                   metrics: tuple[str, ...] = METRICS) -> dict:
+def run_study_case(
+    case: StudyCase,
+    step_size: float,
+    stop_time: float,
+    build_dir: str | Path = DEFAULT_BUILD_DIR,
+    metrics: tuple[str, ...] = METRICS,
+) -> dict:
     """Co-simulate one case: its :meth:`StudyCase.inputs` and the ``metrics`` kept."""
     variant = load_variant(case.variant).with_plant(case.plant)
     run = run_variant(variant, step_size, stop_time, build_dir, case.overrides())
@@ -146,14 +172,23 @@ class Study:
     @property
     def settings(self) -> dict:
         """What, besides a case, decides its row (part of its id)."""
-        return {"step_size": self.step_size, "stop_time": self.stop_time,
-                "metrics": list(self.metrics)}
+        return {
+            "step_size": self.step_size,
+            "stop_time": self.stop_time,
+            "metrics": list(self.metrics),
+        }
 
     def task(self, build_dir: str | Path = DEFAULT_BUILD_DIR):
         """The picklable function from a case to its row."""
         from functools import partial
-        return partial(run_study_case, step_size=self.step_size, stop_time=self.stop_time,
-                       build_dir=str(build_dir), metrics=self.metrics)
+
+        return partial(
+            run_study_case,
+            step_size=self.step_size,
+            stop_time=self.stop_time,
+            build_dir=str(build_dir),
+            metrics=self.metrics,
+        )
 
 
 def case_id(case, settings: dict | None = None) -> str:
@@ -163,13 +198,17 @@ def case_id(case, settings: dict | None = None) -> str:
     rerun of a study knows the cases it has already.
     """
     from dataclasses import asdict
-    text = json.dumps({"type": type(case).__name__, "case": asdict(case),
-                       "settings": settings or {}}, sort_keys=True, default=repr)
+
+    text = json.dumps(
+        {"type": type(case).__name__, "case": asdict(case), "settings": settings or {}},
+        sort_keys=True,
+        default=repr,
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 # --- reading and checking -----------------------------------------------------------
-def _fail(key: str, message: str):
+def _fail(key: str, message: str) -> NoReturn:
     raise CosimError(f"study key {key!r}: {message}")
 
 
@@ -183,15 +222,18 @@ def _number(key: str, value, positive: bool = False) -> float:
 
 def _distribution(key: str, spec: dict) -> dict:
     kind = spec.get("distribution")
-    if kind not in DISTRIBUTIONS:
+    if not isinstance(kind, str) or kind not in DISTRIBUTIONS:
         _fail(key, f"distribution {kind!r}: choose from {', '.join(DISTRIBUTIONS)}")
     needed = DISTRIBUTIONS[kind]
     extra = set(spec) - set(needed) - {"distribution"}
     missing = [k for k in needed if k not in spec]
     if missing or extra:
-        _fail(key, f"{kind} distribution takes {', '.join(needed)}"
-              + (f"; missing {', '.join(missing)}" if missing else "")
-              + (f"; unknown {', '.join(sorted(extra))}" if extra else ""))
+        _fail(
+            key,
+            f"{kind} distribution takes {', '.join(needed)}"
+            + (f"; missing {', '.join(missing)}" if missing else "")
+            + (f"; unknown {', '.join(sorted(extra))}" if extra else ""),
+        )
     if kind == "choice":
         values = spec["values"]
         if not isinstance(values, list) or not values:
@@ -225,8 +267,11 @@ def _values(key: str, spec) -> list[float] | dict:
             _fail(key, "empty list")
         return [_number(key, v) for v in spec]
     if not isinstance(spec, dict):
-        _fail(key, f"{spec!r}: expected a list, a range {{start, stop, num or step}} or "
-              "a distribution {distribution = ...}")
+        _fail(
+            key,
+            f"{spec!r}: expected a list, a range {{start, stop, num or step}} or "
+            "a distribution {distribution = ...}",
+        )
     if "distribution" in spec:
         return _distribution(key, spec)
     unknown = set(spec) - {"start", "stop", "num", "step"}
@@ -243,7 +288,7 @@ def _values(key: str, spec) -> list[float] | dict:
     step = _number(key, spec["step"])
     if step == 0 or (stop - start) / step < 0:
         _fail(key, f"start = {start!r}, stop = {stop!r}, step = {step!r}: empty range")
-    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    n = math.floor((stop - start) / step + 1e-9) + 1
     return [start + i * step for i in range(n)]
 
 
@@ -259,13 +304,20 @@ def _check_parameter(name: str, variants, plants) -> None:
         for plant in plants or [variant.plant_model()]:
             models = {n: m for n, m, _ in variant.with_plant(plant).components}
             if instance not in models:
-                _fail(key, f"variant {variant.name} has no instance {instance!r} "
-                      f"(it has {', '.join(models)})")
-            names = [v.name for v in interfaces[models[instance]].variables
-                     if v.causality == "parameter"]
+                _fail(
+                    key,
+                    f"variant {variant.name} has no instance {instance!r} "
+                    f"(it has {', '.join(models)})",
+                )
+            names = [
+                v.name for v in interfaces[models[instance]].variables if v.causality == "parameter"
+            ]
             if parameter not in names:
-                _fail(key, f"unknown parameter {parameter!r} of {models[instance]} "
-                      f"(variant {variant.name}); parameters: {', '.join(names)}")
+                _fail(
+                    key,
+                    f"unknown parameter {parameter!r} of {models[instance]} "
+                    f"(variant {variant.name}); parameters: {', '.join(names)}",
+                )
 
 
 def parse_study(text: str, name: str = "study") -> Study:
@@ -319,23 +371,31 @@ def parse_study(text: str, name: str = "study") -> Study:
     rng = np.random.default_rng(seed)
 
     # points: (table row name or None, h m, L kg)
+    points: list[tuple[str | None, float, float]]
     spec = data.get("points", {"kind": "table_a2"})
     if not isinstance(spec, dict):
         _fail("points", "a table with kind = table_a2, grid or random")
     kind = spec.get("kind")
     if kind not in POINT_KINDS:
         _fail("points.kind", f"{kind!r}: choose from {', '.join(POINT_KINDS)}")
-    allowed = {"table_a2": {"kind"}, "grid": {"kind", "fork_height_in", "payload_lb"},
-               "random": {"kind", "count", "fork_height_in", "payload_lb"}}[kind]
+    allowed = {
+        "table_a2": {"kind"},
+        "grid": {"kind", "fork_height_in", "payload_lb"},
+        "random": {"kind", "count", "fork_height_in", "payload_lb"},
+    }[kind]
     extra = sorted(set(spec) - allowed)
     if extra:
-        _fail(f"points.{extra[0]}", f"unknown for kind = {kind}; takes {', '.join(sorted(allowed))}")
+        _fail(
+            f"points.{extra[0]}", f"unknown for kind = {kind}; takes {', '.join(sorted(allowed))}"
+        )
     from mastsway.schedule import HEIGHT_RANGE, LOAD_RANGE
     from mastsway.units import kg_to_lb, m_to_in
+
     h_lo, h_hi = m_to_in(HEIGHT_RANGE[0]), m_to_in(HEIGHT_RANGE[1])
     l_lo, l_hi = kg_to_lb(LOAD_RANGE[0]), kg_to_lb(LOAD_RANGE[1])
     if kind == "table_a2":
         from mastsway.schedule import table_a2_points
+
         points = [(p.name, p.fork_height, p.load) for p in table_a2_points()]
     elif kind == "grid":
         axes = []
@@ -368,29 +428,50 @@ def parse_study(text: str, name: str = "study") -> Study:
     sweep = data.get("sweep", {})
     if not isinstance(sweep, dict):
         _fail("sweep", "a table of instance.parameter = list, range or distribution")
-    grids, dists = {}, {}
+    grids: dict[str, list] = {}
+    dists: dict[str, dict] = {}
     for key, value in sweep.items():
         _check_parameter(key, variants, plants)
         values = _values(f"sweep.{key}", value)
-        (dists if isinstance(values, dict) else grids)[key] = values
+        if isinstance(values, dict):
+            dists[key] = values
+        else:
+            grids[key] = values
 
     combos = list(itertools.product(*grids.values())) if grids else [()]
-    n_cases = (len(variants) * len(plants or [None]) * len(points) * len(combos) * samples)
+    n_cases = len(variants) * len(plants or [None]) * len(points) * len(combos) * samples
     draws = {key: _draw(rng, d, n_cases) for key, d in sorted(dists.items())}
-    cases = []
+    cases: list = []
     for variant in variants:
         for plant in plants or [variant.plant_model()]:
             for point, h, L in points:
                 for combo in combos:
                     for _ in range(samples):
                         i = len(cases)
-                        params = {**dict(zip(grids, combo)),
-                                  **{k: float(v[i]) for k, v in draws.items()}}
-                        cases.append(StudyCase(variant.name, plant, point, float(h), float(L),
-                                               tuple(sorted(params.items()))))
-    return Study(name=str(data.get("name", name)), description=str(data.get("description", "")),
-                 cases=tuple(cases), step_size=step, stop_time=stop, metrics=tuple(metrics),
-                 swept=tuple(sweep), source=text)
+                        params = {
+                            **dict(zip(grids, combo)),
+                            **{k: float(v[i]) for k, v in draws.items()},
+                        }
+                        cases.append(
+                            StudyCase(
+                                variant.name,
+                                plant,
+                                point,
+                                float(h),
+                                float(L),
+                                tuple(sorted(params.items())),
+                            )
+                        )
+    return Study(
+        name=str(data.get("name", name)),
+        description=str(data.get("description", "")),
+        cases=tuple(cases),
+        step_size=step,
+        stop_time=stop,
+        metrics=tuple(metrics),
+        swept=tuple(sweep),
+        source=text,
+    )
 
 
 def load_study(path: str | Path) -> Study:

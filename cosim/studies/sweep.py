@@ -67,6 +67,7 @@ _CACHE: dict[Path, tuple[int, int, Path]] = {}  # FMU file -> (mtime_ns, size, f
 def _cache_root() -> Path:
     try:
         from distributed import get_worker
+
         return Path(get_worker().local_directory) / "mastsway-fmus"
     except (ImportError, ValueError):
         root = Path(tempfile.gettempdir()) / f"mastsway-fmus-{os.getpid()}"
@@ -85,8 +86,8 @@ def use_fmu_cache(fmu_dir: str | Path | None) -> None:
 
     if fmu_dir is None:
         return
-    for path in sorted(Path(fmu_dir).glob("*.fmu")):
-        path = path.resolve()
+    for found in sorted(Path(fmu_dir).glob("*.fmu")):
+        path = found.resolve()
         stat = path.stat()
         known = _CACHE.get(path)
         if known and known[:2] == (stat.st_mtime_ns, stat.st_size) and known[2].is_dir():
@@ -105,6 +106,7 @@ def clear_fmu_cache() -> None:
     import shutil
 
     from ..fmu import use_extracted
+
     for path, (_, _, folder) in list(_CACHE.items()):
         use_extracted(path, None)
         shutil.rmtree(folder, ignore_errors=True)
@@ -118,6 +120,7 @@ def clear_fmu_cache() -> None:
 def _worker_name() -> str:
     try:
         from distributed import get_worker
+
         return get_worker().address
     except (ImportError, ValueError):
         return "local"
@@ -133,8 +136,9 @@ def _one_line(error: BaseException) -> str:
     return text if isinstance(error, CosimError) else f"{type(error).__name__}: {text}"
 
 
-def run_batch(task: Callable, batch: Sequence[tuple[str, object]],
-              fmu_dir: str | None = None) -> list[dict]:
+def run_batch(
+    task: Callable, batch: Sequence[tuple[str, object]], fmu_dir: str | None = None
+) -> list[dict]:
     """Rows of ``task`` for each (id, case) of ``batch``; a failure is a row with its error."""
     use_fmu_cache(fmu_dir)
     worker = _worker_name()
@@ -143,10 +147,17 @@ def run_batch(task: Callable, batch: Sequence[tuple[str, object]],
         start = time.perf_counter()
         try:
             row, error = task(case), None
-        except Exception as exc:  # recorded, and the study goes on
+        except Exception as exc:  # noqa: BLE001  recorded, and the study goes on
             row, error = case_inputs(case), _one_line(exc)
-        rows.append({"case_id": cid, **row, "error": error,
-                     "wall_time": time.perf_counter() - start, "worker": worker})
+        rows.append(
+            {
+                "case_id": cid,
+                **row,
+                "error": error,
+                "wall_time": time.perf_counter() - start,
+                "worker": worker,
+            }
+        )
     return rows
 
 
@@ -157,6 +168,7 @@ def _columns(rows: list[dict]) -> list[str]:
 
 def _table(rows: list[dict], meta: dict | None = None):
     import pyarrow as pa
+
     columns = _columns(rows)
     table = pa.Table.from_pylist([{k: r.get(k) for k in columns} for r in rows])
     if meta:
@@ -167,6 +179,7 @@ def _table(rows: list[dict], meta: dict | None = None):
 def write_part(out: Path, rows: list[dict], meta: dict | None = None) -> Path:
     """One batch's rows as a new Parquet file in ``out/rows`` (whole or absent)."""
     import pyarrow.parquet as pq
+
     folder = Path(out) / ROWS_DIR
     folder.mkdir(parents=True, exist_ok=True)
     name = f"part-{time.time_ns():x}-{rows[0]['case_id']}.parquet"
@@ -179,6 +192,7 @@ def write_part(out: Path, rows: list[dict], meta: dict | None = None) -> Path:
 def read_parts(out: str | Path) -> list[dict]:
     """Every row of every part file in ``out``, as written (no de-duplication)."""
     import pyarrow.parquet as pq
+
     rows = []
     for path in sorted((Path(out) / ROWS_DIR).glob("part-*.parquet")):
         rows += pq.read_table(path).to_pylist()
@@ -188,6 +202,7 @@ def read_parts(out: str | Path) -> list[dict]:
 def read_results(out: str | Path) -> list[dict]:
     """The rows of a study folder: ``results.parquet`` if finished, else the parts."""
     import pyarrow.parquet as pq
+
     path = Path(out) / RESULTS_FILE
     return pq.read_table(path).to_pylist() if path.is_file() else read_parts(out)
 
@@ -195,12 +210,15 @@ def read_results(out: str | Path) -> list[dict]:
 def fmu_guids(fmu_dir: str | Path) -> dict[str, str]:
     """Model identifier -> GUID of every FMU in ``fmu_dir``."""
     from fmpy import read_model_description
-    return {p.stem: read_model_description(str(p)).guid
-            for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+
+    return {
+        p.stem: read_model_description(str(p)).guid for p in sorted(Path(fmu_dir).glob("*.fmu"))
+    }
 
 
 def project_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version("mastsway")
     except PackageNotFoundError:
@@ -227,12 +245,13 @@ def default_batch_size(cases: int, workers: int) -> int:
 
 
 def _batches(items: list, size: int) -> list[list]:
-    return [items[i:i + size] for i in range(0, len(items), size)]
+    return [items[i : i + size] for i in range(0, len(items), size)]
 
 
 def _has_bokeh() -> bool:
     try:
         import bokeh  # noqa: F401
+
         return True
     except ImportError:
         return False
@@ -240,6 +259,7 @@ def _has_bokeh() -> bool:
 
 def _client(workers: int | None, scheduler: str | None):
     from distributed import Client, LocalCluster
+
     if scheduler is not None:
         try:
             return Client(scheduler, timeout="20s"), None
@@ -247,17 +267,31 @@ def _client(workers: int | None, scheduler: str | None):
             raise CosimError(f"--scheduler {scheduler}: cannot connect ({error})") from None
     # ":0": a free port for the scheduler's HTTP server (it starts even without a
     # dashboard), never a warning that 8787 is taken by another study
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+    )
     return Client(cluster), cluster
 
 
-def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
-              out: str | Path | None = None, *, workers: int | None = None,
-              scheduler: str | None = None, batch_size: int | None = None,
-              progress: bool | None = None, fmu_dir: str | Path | None = None,
-              meta: dict | None = None, on_batch: Callable | None = None,
-              client=None) -> SweepResult:
+def run_cases(
+    cases: Sequence,
+    task: Callable,
+    settings: dict | None = None,
+    out: str | Path | None = None,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    batch_size: int | None = None,
+    progress: bool | None = None,
+    fmu_dir: str | Path | None = None,
+    meta: dict | None = None,
+    on_batch: Callable | None = None,
+    client=None,
+) -> SweepResult:
     """Run ``task`` on every case (module docstring); rows in case order.
 
     Parameters
@@ -292,13 +326,18 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
 
     began = time.perf_counter()
     settings = dict(settings or {})
-    ids, unique = [], {}
+    ids: list[str] = []
+    unique: dict = {}
     for case in cases:
         cid = case_id(case, settings)
         ids.append(cid)
         unique.setdefault(cid, case)
-    meta = {"project_version": project_version(), "settings": settings,
-            "cases": len(unique), **(meta or {})}
+    meta = {
+        "project_version": project_version(),
+        "settings": settings,
+        "cases": len(unique),
+        **(meta or {}),
+    }
     if fmu_dir is not None:
         meta["fmu_guids"] = fmu_guids(fmu_dir)
     done: dict[str, dict] = {}
@@ -311,12 +350,12 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
         meta_path = out / META_FILE
         if meta_path.is_file():
             old = json.loads(meta_path.read_text()).get("fmu_guids")
-            if old is not None and meta.get("fmu_guids") is not None \
-                    and old != meta["fmu_guids"]:
-                changed = sorted(k for k in meta["fmu_guids"]
-                                 if old.get(k) != meta["fmu_guids"][k])
-                raise CosimError(f"--out {out}: its rows were made with other FMUs "
-                                 f"({', '.join(changed)} changed); use another folder")
+            if old is not None and meta.get("fmu_guids") is not None and old != meta["fmu_guids"]:
+                changed = sorted(k for k in meta["fmu_guids"] if old.get(k) != meta["fmu_guids"][k])
+                raise CosimError(
+                    f"--out {out}: its rows were made with other FMUs "
+                    f"({', '.join(changed)} changed); use another folder"
+                )
         meta_path.write_text(json.dumps(meta, indent=1))
         for row in read_parts(out):
             if row["case_id"] in unique:
@@ -339,11 +378,20 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
         size = batch_size or default_batch_size(len(pending), n_workers)
         batches = _batches(pending, size)
         if show and not in_process and pending:
-            print(f"dask: {n_workers} worker(s), {len(batches)} batches of up to {size} cases; "
-                  f"dashboard: {dashboard or 'none (pip install bokeh for one)'}",
-                  file=sys.stderr)
-        bar = tqdm(total=len(unique), initial=len(done), unit="case", disable=not show,
-                   file=sys.stderr, smoothing=0.05, dynamic_ncols=True)
+            print(
+                f"dask: {n_workers} worker(s), {len(batches)} batches of up to {size} cases; "
+                f"dashboard: {dashboard or 'none (pip install bokeh for one)'}",
+                file=sys.stderr,
+            )
+        bar = tqdm(
+            total=len(unique),
+            initial=len(done),
+            unit="case",
+            disable=not show,
+            file=sys.stderr,
+            smoothing=0.05,
+            dynamic_ncols=True,
+        )
         fmu_arg = None if fmu_dir is None else str(Path(fmu_dir).resolve())
 
         def finished(rows):
@@ -364,10 +412,18 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
                     clear_fmu_cache()
             elif batches:
                 from distributed import as_completed
-                futures = [client.submit(run_batch, task, batch, fmu_arg, pure=False,
-                                         key=f"mastsway-batch-{batch[0][0]}-{len(batch)}-"
-                                             f"{time.time_ns():x}")
-                           for batch in batches]
+
+                futures = [
+                    client.submit(
+                        run_batch,
+                        task,
+                        batch,
+                        fmu_arg,
+                        pure=False,
+                        key=f"mastsway-batch-{batch[0][0]}-{len(batch)}-{time.time_ns():x}",
+                    )
+                    for batch in batches
+                ]
                 try:
                     for future in as_completed(futures):
                         finished(future.result())
@@ -384,23 +440,38 @@ def run_cases(cases: Sequence, task: Callable, settings: dict | None = None,
     rows = [done[cid] for cid in ids]
     if out is not None:
         import pyarrow.parquet as pq
+
         tmp = out / (RESULTS_FILE + ".tmp")
         pq.write_table(_table(rows, meta), tmp)
         os.replace(tmp, out / RESULTS_FILE)
-    return SweepResult(rows=rows, ran=len(pending), reused=len(unique) - len(pending),
-                       wall_time=time.perf_counter() - began, workers=n_workers,
-                       dashboard=dashboard, errors=[r for r in rows if r["error"]])
+    return SweepResult(
+        rows=rows,
+        ran=len(pending),
+        reused=len(unique) - len(pending),
+        wall_time=time.perf_counter() - began,
+        workers=n_workers,
+        dashboard=dashboard,
+        errors=[r for r in rows if r["error"]],
+    )
 
 
-def run_study(path: str | Path, out: str | Path, *, workers: int | None = None,
-              scheduler: str | None = None, build_dir: str | Path | None = None,
-              batch_size: int | None = None, progress: bool | None = None,
-              limit: int | None = None):
+def run_study(
+    path: str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    build_dir: str | Path | None = None,
+    batch_size: int | None = None,
+    progress: bool | None = None,
+    limit: int | None = None,
+):
     """Check the study file at ``path``, then run it into ``out`` (resuming).
 
     ``limit`` runs only the study's first cases (a sample of a large study
     on a busy machine): their ids are the full study's, so a later run
-    without it goes on from there. Returns (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
+    without it goes on from there. Returns (:class:`~cosim.studies.study.Study`,
+    :class:`SweepResult`);
     ``out`` gets ``study.toml`` (the file as run) besides the rows.
     """
     from ..variants import DEFAULT_BUILD_DIR
@@ -420,8 +491,16 @@ def run_study(path: str | Path, out: str | Path, *, workers: int | None = None,
         (out / "study.toml").write_text(study.source)
     except OSError as error:
         raise CosimError(f"--out {out}: {error.strerror}") from None
-    result = run_cases(study.cases[:limit], study.task(build_dir), study.settings, out,
-                       workers=workers, scheduler=scheduler, batch_size=batch_size,
-                       progress=progress, fmu_dir=build_dir,
-                       meta={"study": study.name, "study_file": str(Path(path).name)})
+    result = run_cases(
+        study.cases[:limit],
+        study.task(build_dir),
+        study.settings,
+        out,
+        workers=workers,
+        scheduler=scheduler,
+        batch_size=batch_size,
+        progress=progress,
+        fmu_dir=build_dir,
+        meta={"study": study.name, "study_file": str(Path(path).name)},
+    )
     return study, result

@@ -14,18 +14,42 @@ from functools import lru_cache
 import numpy as np
 
 from .dashpot import Dashpot, DashpotDesign, best_gain, oscillatory_damping, sway_poles
-from .interfaces import (FREQUENCY_ERROR_RANGE, GIVEN, MAST_FROM_MEASURED_FREQUENCY,
-                         MAST_FROM_OPERATING_POINT, MAST_FROM_STIFFNESS_AND_DAMPING, SCHEDULED,
-                         SCHEDULED_DASHPOT_POLE, dashpot_interface, default_proof_mass,
-                         input_shaper_interface, lumped_plant_interface, operator_interface,
-                         proof_mass_interface)
+from .interfaces import (
+    FREQUENCY_ERROR_RANGE,
+    GIVEN,
+    MAST_FROM_MEASURED_FREQUENCY,
+    MAST_FROM_OPERATING_POINT,
+    MAST_FROM_STIFFNESS_AND_DAMPING,
+    SCHEDULED,
+    SCHEDULED_DASHPOT_POLE,
+    dashpot_interface,
+    default_proof_mass,
+    input_shaper_interface,
+    lumped_plant_interface,
+    operator_interface,
+    proof_mass_interface,
+)
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
 from .manoeuvre import Manoeuvre
-from .parameters import (OperatingPoint, ParameterError, TruckParameters, check_finite,
-                         check_nonnegative, check_positive, enum_from_value)
-from .proof_mass import (ControlMode, ProofMass, TuningRule, lqr_gains, target_mode,
-                         tuned_spring_and_damper)
-from .shaper import Shaper, ShaperType, design as design_shaper
+from .parameters import (
+    OperatingPoint,
+    ParameterError,
+    TruckParameters,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    enum_from_value,
+)
+from .proof_mass import (
+    ControlMode,
+    ProofMass,
+    TuningRule,
+    lqr_gains,
+    target_mode,
+    tuned_spring_and_damper,
+)
+from .shaper import Shaper, ShaperType
+from .shaper import design as design_shaper
 
 _DEFAULTS: dict[str, dict] = {}
 
@@ -34,8 +58,9 @@ def _values(kind: str, interface_factory, given: Mapping) -> dict:
     defaults = _DEFAULTS.get(kind)
     if defaults is None:
         interface = interface_factory()
-        defaults = _DEFAULTS[kind] = {v.name: v.start for v in interface.variables
-                                      if v.causality == "parameter"}
+        defaults = _DEFAULTS[kind] = {
+            v.name: v.start for v in interface.variables if v.causality == "parameter"
+        }
     unknown = set(given) - set(defaults)
     if unknown:
         raise ParameterError(f"unknown {kind} parameter(s): {', '.join(sorted(unknown))}")
@@ -46,14 +71,19 @@ def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.nda
     """(model, drive mode, initial state x_t, v_t, y, y') of ``LumpedPlant``."""
     p = _values("LumpedPlant", lumped_plant_interface, given)
     truck = TruckParameters(
-        tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
-        carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"],
+        tractor_mass=p["tractor_mass"],
+        payload_mass=p["payload_mass"],
+        carriage_mass=p["carriage_mass"],
+        mast_mass=p["mast_mass"],
         mast_tip_mass_fraction=p["mast_tip_mass_fraction"],
-        natural_frequency=p["natural_frequency"], damping_ratio=p["damping_ratio"])
+        natural_frequency=p["natural_frequency"],
+        damping_ratio=p["damping_ratio"],
+    )
     drive_mode = drive_mode_from_value(p["drive_mode"])
     source = p["mast_parameter_source"]
     if source == MAST_FROM_OPERATING_POINT:
         from .schedule import operating_point
+
         f_n, zeta = operating_point(p["fork_height"], p["payload_mass"])
         mast = LumpedMast.from_truck(truck.replace(natural_frequency=f_n, damping_ratio=zeta))
     elif source == MAST_FROM_MEASURED_FREQUENCY:
@@ -64,13 +94,16 @@ def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.nda
         raise ParameterError(
             f"mast_parameter_source = {source!r}: must be {MAST_FROM_MEASURED_FREQUENCY} "
             f"(natural_frequency, damping_ratio), {MAST_FROM_STIFFNESS_AND_DAMPING} "
-            f"(stiffness, damping) or {MAST_FROM_OPERATING_POINT} (fork_height, payload_mass)")
-    initial = np.array([0.0,
-                        check_finite("initial_tractor_velocity", p["initial_tractor_velocity"],
-                                     "m/s"),
-                        check_finite("initial_deflection", p["initial_deflection"], "m"),
-                        check_finite("initial_deflection_rate", p["initial_deflection_rate"],
-                                     "m/s")])
+            f"(stiffness, damping) or {MAST_FROM_OPERATING_POINT} (fork_height, payload_mass)"
+        )
+    initial = np.array(
+        [
+            0.0,
+            check_finite("initial_tractor_velocity", p["initial_tractor_velocity"], "m/s"),
+            check_finite("initial_deflection", p["initial_deflection"], "m"),
+            check_finite("initial_deflection_rate", p["initial_deflection_rate"], "m/s"),
+        ]
+    )
     return mast, drive_mode, initial
 
 
@@ -83,8 +116,9 @@ def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre, float]:
 
 def _source(name: str, value, allowed: tuple[int, ...]) -> int:
     if isinstance(value, bool) or value not in allowed:
-        raise ParameterError(f"{name} = {value!r}: must be one of "
-                             f"{', '.join(str(a) for a in allowed)}")
+        raise ParameterError(
+            f"{name} = {value!r}: must be one of {', '.join(str(a) for a in allowed)}"
+        )
     return int(value)
 
 
@@ -102,12 +136,17 @@ def designed_plant(p: Mapping) -> tuple[LumpedMast, DriveMode]:
     lo, hi = FREQUENCY_ERROR_RANGE
     if not lo <= error <= hi:
         raise ParameterError(f"frequency_error = {error!r}: must lie in [{lo}, {hi}]")
-    truck = TruckParameters(tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
-                            carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"],
-                            mast_tip_mass_fraction=p["mast_tip_mass_fraction"])
+    truck = TruckParameters(
+        tractor_mass=p["tractor_mass"],
+        payload_mass=p["payload_mass"],
+        carriage_mass=p["carriage_mass"],
+        mast_mass=p["mast_mass"],
+        mast_tip_mass_fraction=p["mast_tip_mass_fraction"],
+    )
     f_n, zeta = operating_point(p["fork_height"], p["payload_mass"])
-    mast = LumpedMast.from_truck(truck.replace(natural_frequency=f_n * (1.0 + error),
-                                               damping_ratio=zeta))
+    mast = LumpedMast.from_truck(
+        truck.replace(natural_frequency=f_n * (1.0 + error), damping_ratio=zeta)
+    )
     return mast, drive_mode_from_value(p["drive_mode"])
 
 
@@ -124,8 +163,7 @@ def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign
     p = _values("Dashpot", dashpot_interface, given)
     gain_source = _source("gain_source", p["gain_source"], (GIVEN, SCHEDULED))
     limit_source = _source("force_limit_source", p["force_limit_source"], (GIVEN, SCHEDULED))
-    design_lag = check_nonnegative("design_lag_time_constant", p["design_lag_time_constant"],
-                                   "s")
+    design_lag = check_nonnegative("design_lag_time_constant", p["design_lag_time_constant"], "s")
     needs_plant = gain_source == SCHEDULED or limit_source == SCHEDULED
     mast, mode = designed_plant(p) if needs_plant else plant_from_parameters({})[:2]
     if gain_source == SCHEDULED:
@@ -136,8 +174,10 @@ def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign
         zeta, w = oscillatory_damping(sway_poles(mast, mode, gain, design_lag))
         design = DashpotDesign(gain, zeta, w / (2.0 * np.pi))
     if limit_source == SCHEDULED:
-        limit = check_positive("acceleration_limit", p["acceleration_limit"], "m/s2") \
+        limit = (
+            check_positive("acceleration_limit", p["acceleration_limit"], "m/s2")
             * mast.tractor_mass
+        )
     else:
         limit = p["force_limit"]
     dashpot = Dashpot(gain, limit, p["lag_time_constant"])
@@ -163,8 +203,12 @@ def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
     rule = enum_from_value(TuningRule, "tuning_rule", p["tuning_rule"])
     control_mode = enum_from_value(ControlMode, "control_mode", p["control_mode"])
     source = _source("design_source", p["design_source"], (GIVEN, SCHEDULED))
-    gains = (p["gain_deflection"], p["gain_deflection_rate"], p["gain_stroke"],
-             p["gain_stroke_rate"])
+    gains = (
+        p["gain_deflection"],
+        p["gain_deflection_rate"],
+        p["gain_stroke"],
+        p["gain_stroke_rate"],
+    )
     target_f, modal = p["target_frequency"], p["target_modal_mass"]
     if source == SCHEDULED:
         mast, mode = designed_plant(p)
@@ -176,17 +220,22 @@ def proof_mass_from_parameters(given: Mapping) -> tuple[ProofMass, np.ndarray]:
     if source == SCHEDULED and control_mode is ControlMode.FULL_STATE:
         gains = lqr_gains(mast, mode, ProofMass(p["proof_mass"], kp, cp))
     pma = ProofMass(
-        mass=p["proof_mass"], stiffness=kp, damping=cp,
+        mass=p["proof_mass"],
+        stiffness=kp,
+        damping=cp,
         control_mode=control_mode,
         velocity_gain=p["velocity_gain"],
         state_gains=gains,
-        force_limit=p["force_limit"], stroke_limit=p["stroke_limit"],
-        restitution=p["restitution"])
+        force_limit=p["force_limit"],
+        stroke_limit=p["stroke_limit"],
+        restitution=p["restitution"],
+    )
     s0 = check_finite("initial_stroke", p["initial_stroke"], "m")
     v0 = check_finite("initial_stroke_rate", p["initial_stroke_rate"], "m/s")
     if abs(s0) > pma.stroke_limit:
-        raise ParameterError(f"initial_stroke = {s0!r} m: beyond stroke_limit = "
-                             f"{pma.stroke_limit!r} m")
+        raise ParameterError(
+            f"initial_stroke = {s0!r} m: beyond stroke_limit = {pma.stroke_limit!r} m"
+        )
     return pma, np.array([s0, v0])
 
 
@@ -210,8 +259,9 @@ def input_shaper_from_parameters(given: Mapping) -> tuple[ShaperType, Shaper, fl
 
     p = _values("InputShaper", input_shaper_interface, given)
     kind = enum_from_value(ShaperType, "shaper_type", p["shaper_type"])
-    source = _source("tuning_source", p["tuning_source"],
-                     (GIVEN, SCHEDULED, SCHEDULED_DASHPOT_POLE))
+    source = _source(
+        "tuning_source", p["tuning_source"], (GIVEN, SCHEDULED, SCHEDULED_DASHPOT_POLE)
+    )
     if source == GIVEN:
         frequency = check_positive("frequency", p["frequency"], "Hz")
         zeta = check_nonnegative("damping_ratio", p["damping_ratio"])
@@ -219,9 +269,10 @@ def input_shaper_from_parameters(given: Mapping) -> tuple[ShaperType, Shaper, fl
         omega, zeta = sway_mode(*designed_plant(p))
         frequency = omega / (2.0 * np.pi)
     else:
-        design = best_gain(*designed_plant(p),
-                           check_nonnegative("dashpot_lag_time_constant",
-                                             p["dashpot_lag_time_constant"], "s"))
+        design = best_gain(
+            *designed_plant(p),
+            check_nonnegative("dashpot_lag_time_constant", p["dashpot_lag_time_constant"], "s"),
+        )
         frequency, zeta = design.pole_frequency, design.damping_ratio
     tolerance = check_finite("vibration_tolerance", p["vibration_tolerance"])
     check_finite("initial_command_acceleration", p["initial_command_acceleration"], "m/s2")
@@ -260,24 +311,33 @@ def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
     # what a scheduled controller or shaper needs to follow the point
     follow = {"fork_height": where.fork_height, "payload_mass": truck.payload_mass}
     return {
-        "LumpedPlant": {"payload_mass": truck.payload_mass,
-                        "natural_frequency": truck.natural_frequency,
-                        "damping_ratio": truck.damping_ratio},
-        "ContinuousPlant": {"payload_mass": truck.payload_mass, "fork_height": where.fork_height,
-                            "root_stiffness": calibrate_root_stiffness(where, truck),
-                            "damping_ratio": truck.damping_ratio},
+        "LumpedPlant": {
+            "payload_mass": truck.payload_mass,
+            "natural_frequency": truck.natural_frequency,
+            "damping_ratio": truck.damping_ratio,
+        },
+        "ContinuousPlant": {
+            "payload_mass": truck.payload_mass,
+            "fork_height": where.fork_height,
+            "root_stiffness": calibrate_root_stiffness(where, truck),
+            "damping_ratio": truck.damping_ratio,
+        },
         "Operator": {"vehicle_mass": truck.total_mass},
         "Dashpot": dict(follow),
-        "ProofMassActuator": {"target_frequency": f0, "target_modal_mass": modal,
-                              "gain_deflection": gains[0], "gain_deflection_rate": gains[1],
-                              "gain_stroke": gains[2], "gain_stroke_rate": gains[3],
-                              **follow},
+        "ProofMassActuator": {
+            "target_frequency": f0,
+            "target_modal_mass": modal,
+            "gain_deflection": gains[0],
+            "gain_deflection_rate": gains[1],
+            "gain_stroke": gains[2],
+            "gain_stroke_rate": gains[3],
+            **follow,
+        },
         "InputShaper": dict(follow),
     }
 
 
-def parameter_sets(points: Iterable[OperatingPoint] | None = None
-                   ) -> dict[str, dict[str, dict]]:
+def parameter_sets(points: Iterable[OperatingPoint] | None = None) -> dict[str, dict[str, dict]]:
     """Every named parameter set: ``seed_default`` and one per operating point.
 
     ``points`` defaults to the schedule at Table A2's rows
@@ -295,15 +355,19 @@ def parameter_sets(points: Iterable[OperatingPoint] | None = None
 
     sets = {"seed_default": operating_point_parameters(None)}
     seen: dict[str, OperatingPoint] = {}
-    for point in (table_a2_points() if points is None else points):
+    for point in table_a2_points() if points is None else points:
         other = seen.setdefault(point.name, point)
         if other is not point:
-            if (abs(other.fork_height - point.fork_height) > 1e-9
-                    or abs(other.load - point.load) > 1e-9):
-                raise ParameterError(f"operating point {point.name}: fork height "
-                                     f"{point.fork_height!r} m and load {point.load!r} kg "
-                                     f"repeat the name of {other.fork_height!r} m, "
-                                     f"{other.load!r} kg")
+            if (
+                abs(other.fork_height - point.fork_height) > 1e-9
+                or abs(other.load - point.load) > 1e-9
+            ):
+                raise ParameterError(
+                    f"operating point {point.name}: fork height "
+                    f"{point.fork_height!r} m and load {point.load!r} kg "
+                    f"repeat the name of {other.fork_height!r} m, "
+                    f"{other.load!r} kg"
+                )
             continue
         sets[point.name] = operating_point_parameters(point)
     return sets
@@ -315,8 +379,12 @@ def continuous_plant_from_parameters(given: Mapping):
     from .interfaces import continuous_plant_interface
 
     p = _values("ContinuousPlant", continuous_plant_interface, given)
-    truck = TruckParameters(tractor_mass=p["tractor_mass"], payload_mass=p["payload_mass"],
-                            carriage_mass=p["carriage_mass"], mast_mass=p["mast_mass"])
+    truck = TruckParameters(
+        tractor_mass=p["tractor_mass"],
+        payload_mass=p["payload_mass"],
+        carriage_mass=p["carriage_mass"],
+        mast_mass=p["mast_mass"],
+    )
     if float(p["n_modes"]) != int(p["n_modes"]):
         raise ParameterError(f"n_modes = {p['n_modes']!r}: must be an integer")
     source = p["mast_parameter_source"]
@@ -326,8 +394,11 @@ def continuous_plant_from_parameters(given: Mapping):
 
         where = point(p["fork_height"], p["payload_mass"])
         root_stiffness = calibrate_root_stiffness(
-            where, truck, int(p["n_modes"]),
-            check_nonnegative("carriage_rotary_inertia", p["carriage_rotary_inertia"], "kg.m2"))
+            where,
+            truck,
+            int(p["n_modes"]),
+            check_nonnegative("carriage_rotary_inertia", p["carriage_rotary_inertia"], "kg.m2"),
+        )
         damping_ratio = where.damping_ratio
     elif source in (MAST_FROM_MEASURED_FREQUENCY, MAST_FROM_STIFFNESS_AND_DAMPING):
         # no f_n parameter here: both mean the root spring and damping as given
@@ -337,12 +408,17 @@ def continuous_plant_from_parameters(given: Mapping):
             f"mast_parameter_source = {source!r}: the continuous plant takes "
             f"{MAST_FROM_MEASURED_FREQUENCY} or {MAST_FROM_STIFFNESS_AND_DAMPING} "
             f"(root_stiffness, damping_ratio) or {MAST_FROM_OPERATING_POINT} (schedule at "
-            "fork_height, payload_mass)")
-    mast = reach_truck_mast(p["fork_height"], p["payload_mass"], truck,
-                            root_stiffness=root_stiffness,
-                            damping_ratio=check_nonnegative("damping_ratio", damping_ratio),
-                            n_modes=int(p["n_modes"]),
-                            carriage_rotary_inertia=p["carriage_rotary_inertia"])
+            "fork_height, payload_mass)"
+        )
+    mast = reach_truck_mast(
+        p["fork_height"],
+        p["payload_mass"],
+        truck,
+        root_stiffness=root_stiffness,
+        damping_ratio=check_nonnegative("damping_ratio", damping_ratio),
+        n_modes=int(p["n_modes"]),
+        carriage_rotary_inertia=p["carriage_rotary_inertia"],
+    )
     drive_mode = drive_mode_from_value(p["drive_mode"])
     y0 = check_finite("initial_deflection", p["initial_deflection"], "m")
     v0 = check_finite("initial_tractor_velocity", p["initial_tractor_velocity"], "m/s")

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import scipy.linalg
@@ -56,7 +56,7 @@ from .parameters import ParameterError, check_nonnegative, check_positive
 MAX_MODES = 8
 
 
-@lru_cache(maxsize=None)
+@cache
 def cantilever_root(n: int) -> float:
     """beta_n L: the n-th root (n = 1, 2, ...) of cosh x cos x + 1 = 0.
 
@@ -65,9 +65,13 @@ def cantilever_root(n: int) -> float:
     """
     if n < 1:
         raise ValueError(f"mode number n = {n!r}: must be >= 1")
-    f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # same roots, bounded
-    return scipy.optimize.brentq(f, (n - 1) * math.pi + 1e-9, n * math.pi, xtol=1e-15,
-                                 rtol=4 * np.finfo(float).eps)
+
+    def f(x):
+        return math.cos(x) + 1.0 / math.cosh(x)  # same roots, bounded
+
+    return scipy.optimize.brentq(
+        f, (n - 1) * math.pi + 1e-9, n * math.pi, xtol=1e-15, rtol=4 * np.finfo(float).eps
+    )
 
 
 def cantilever_modes(n_modes: int, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,8 +113,9 @@ class BeamSection:
 
     def __post_init__(self):
         if not (self.end > self.start >= 0.0):
-            raise ParameterError(f"beam section [{self.start!r}, {self.end!r}] m: needs "
-                                 "0 <= start < end")
+            raise ParameterError(
+                f"beam section [{self.start!r}, {self.end!r}] m: needs 0 <= start < end"
+            )
         check_positive("bending_stiffness", self.bending_stiffness, "N.m2")
         check_nonnegative("mass_per_length", self.mass_per_length, "kg/m")
 
@@ -161,8 +166,9 @@ class ContinuousMast:
             raise ParameterError("sections: the mast needs at least one beam section")
         for a, b in zip(self.sections[:-1], self.sections[1:]):
             if abs(a.end - b.start) > 1e-12:
-                raise ParameterError(f"beam sections must be contiguous: {a.end!r} m vs "
-                                     f"{b.start!r} m")
+                raise ParameterError(
+                    f"beam sections must be contiguous: {a.end!r} m vs {b.start!r} m"
+                )
         if self.sections[0].start != 0.0:
             raise ParameterError("the first beam section must start at the root (0 m)")
         check_nonnegative("tractor_mass", self.tractor_mass, "kg")
@@ -172,13 +178,17 @@ class ContinuousMast:
             check_positive("control_mass", self.control_mass, "kg")
         check_nonnegative("damping_ratio", self.damping_ratio)
         if not (0.0 < self.fork_height <= self.length + 1e-12):
-            raise ParameterError(f"fork_height = {self.fork_height!r} m: must be in "
-                                 f"(0, {self.length!r}] (the mast height)")
+            raise ParameterError(
+                f"fork_height = {self.fork_height!r} m: must be in "
+                f"(0, {self.length!r}] (the mast height)"
+            )
         if not (isinstance(self.n_modes, int) and 1 <= self.n_modes <= MAX_MODES):
             raise ParameterError(f"n_modes = {self.n_modes!r}: must be an integer 1..{MAX_MODES}")
         if not (self.root_stiffness > 0.0):
-            raise ParameterError(f"root_stiffness = {self.root_stiffness!r} N.m/rad: must be "
-                                 "> 0 (inf clamps the root)")
+            raise ParameterError(
+                f"root_stiffness = {self.root_stiffness!r} N.m/rad: must be "
+                "> 0 (inf clamps the root)"
+            )
 
     @property
     def length(self) -> float:
@@ -244,12 +254,21 @@ class ContinuousMast:
         return np.sqrt(np.maximum(w2, 0.0)) / (2.0 * math.pi)
 
 
-def uniform_cantilever(length: float, bending_stiffness: float, mass_per_length: float,
-                       tip_mass: float = 0.0, n_modes: int = 4) -> ContinuousMast:
+def uniform_cantilever(
+    length: float,
+    bending_stiffness: float,
+    mass_per_length: float,
+    tip_mass: float = 0.0,
+    n_modes: int = 4,
+) -> ContinuousMast:
     """A uniform clamped beam with an optional tip mass (for checks)."""
-    return ContinuousMast(sections=(BeamSection(0.0, length, bending_stiffness, mass_per_length),),
-                          tractor_mass=0.0, carriage_mass=tip_mass, fork_height=length,
-                          n_modes=n_modes)
+    return ContinuousMast(
+        sections=(BeamSection(0.0, length, bending_stiffness, mass_per_length),),
+        tractor_mass=0.0,
+        carriage_mass=tip_mass,
+        fork_height=length,
+        n_modes=n_modes,
+    )
 
 
 def tip_mass_frequency_root(mass_ratio: float, n: int = 1) -> float:
@@ -262,8 +281,9 @@ def tip_mass_frequency_root(mass_ratio: float, n: int = 1) -> float:
     mu = check_nonnegative("mass_ratio", mass_ratio)
 
     def f(x):
-        return 1.0 / math.cosh(x) + math.cos(x) + mu * x * (math.cos(x) * math.tanh(x)
-                                                            - math.sin(x))
+        return (
+            1.0 / math.cosh(x) + math.cos(x) + mu * x * (math.cos(x) * math.tanh(x) - math.sin(x))
+        )
 
     # The root lies below the cantilever's n-th root and above the (n-1)-th root of
     # the infinite-tip-mass limit tan x = tanh x, i.e. above (n - 3/4) pi ... (n-1) pi.
@@ -284,9 +304,15 @@ def tip_mass_frequency_root(mass_ratio: float, n: int = 1) -> float:
 TIP_CLEARANCE = 6 * 0.0254
 
 
-def reach_truck_mast(fork_height: float, payload_mass: float, truck=None,
-                     root_stiffness: float = math.inf, damping_ratio: float = 0.0,
-                     n_modes: int = 4, carriage_rotary_inertia: float = 0.0) -> ContinuousMast:
+def reach_truck_mast(
+    fork_height: float,
+    payload_mass: float,
+    truck=None,
+    root_stiffness: float = math.inf,
+    damping_ratio: float = 0.0,
+    n_modes: int = 4,
+    carriage_rotary_inertia: float = 0.0,
+) -> ContinuousMast:
     """The seed's three-telescope mast, extended for a fork height.
 
     Overlap assumptions (the seed gives none):
@@ -313,24 +339,32 @@ def reach_truck_mast(fork_height: float, payload_mass: float, truck=None,
     E = truck.youngs_modulus
     height = max(fork_height + TIP_CLEARANCE, l1)
     if height > l1 + l2 + l3 + 1e-12:
-        raise ParameterError(f"fork_height = {fork_height!r} m: above the mast's reach "
-                             f"({l1 + l2 + l3 - TIP_CLEARANCE:.3f} m)")
+        raise ParameterError(
+            f"fork_height = {fork_height!r} m: above the mast's reach "
+            f"({l1 + l2 + l3 - TIP_CLEARANCE:.3f} m)"
+        )
     extension = 0.5 * (height - l1)
     rho_a = truck.mast_mass / height
     bounds = [(0.0, l1, E * i1)]
     if extension > 0.0:
         bounds += [(l1, l1 + extension, E * i2), (l1 + extension, height, E * i3)]
     sections = tuple(BeamSection(a, b, ei, rho_a) for a, b, ei in bounds)
-    return ContinuousMast(sections=sections, tractor_mass=truck.tractor_mass,
-                          carriage_mass=payload_mass + truck.carriage_mass,
-                          fork_height=min(fork_height, height), root_stiffness=root_stiffness,
-                          damping_ratio=damping_ratio, n_modes=n_modes,
-                          carriage_rotary_inertia=carriage_rotary_inertia,
-                          control_mass=truck.lumped_tractor_mass)
+    return ContinuousMast(
+        sections=sections,
+        tractor_mass=truck.tractor_mass,
+        carriage_mass=payload_mass + truck.carriage_mass,
+        fork_height=min(fork_height, height),
+        root_stiffness=root_stiffness,
+        damping_ratio=damping_ratio,
+        n_modes=n_modes,
+        carriage_rotary_inertia=carriage_rotary_inertia,
+        control_mass=truck.lumped_tractor_mass,
+    )
 
 
-def calibrate_root_stiffness(point, truck=None, n_modes: int = 4,
-                             carriage_rotary_inertia: float = 0.0) -> float:
+def calibrate_root_stiffness(
+    point, truck=None, n_modes: int = 4, carriage_rotary_inertia: float = 0.0
+) -> float:
     """Root stiffness k_theta (N m/rad) that puts the first clamped frequency at f_n.
 
     ``point`` is an operating point (:class:`mastsway.parameters.OperatingPoint`,
@@ -339,19 +373,32 @@ def calibrate_root_stiffness(point, truck=None, n_modes: int = 4,
     ``carriage_rotary_inertia``. Raises ParameterError if even a clamped root
     is too soft.
     """
+
     def mismatch(log_k):
-        mast = reach_truck_mast(point.fork_height, point.load, truck, math.exp(log_k),
-                                n_modes=n_modes, carriage_rotary_inertia=carriage_rotary_inertia)
+        mast = reach_truck_mast(
+            point.fork_height,
+            point.load,
+            truck,
+            math.exp(log_k),
+            n_modes=n_modes,
+            carriage_rotary_inertia=carriage_rotary_inertia,
+        )
         return mast.clamped_frequencies()[0] - point.natural_frequency
 
-    clamped = reach_truck_mast(point.fork_height, point.load, truck, n_modes=n_modes,
-                               carriage_rotary_inertia=carriage_rotary_inertia)
+    clamped = reach_truck_mast(
+        point.fork_height,
+        point.load,
+        truck,
+        n_modes=n_modes,
+        carriage_rotary_inertia=carriage_rotary_inertia,
+    )
     if clamped.clamped_frequencies()[0] < point.natural_frequency:
         raise ParameterError(
             f"{point.name}: even with a rigid root the mast's first frequency, "
             f"{clamped.clamped_frequencies()[0]:.4g} Hz, is below the target "
             f"{point.natural_frequency:.4g} Hz; no root stiffness reaches it (are the mast, "
-            "carriage or payload masses, or carriage_rotary_inertia, too large?)")
+            "carriage or payload masses, or carriage_rotary_inertia, too large?)"
+        )
     return math.exp(scipy.optimize.brentq(mismatch, math.log(1e2), math.log(1e12), xtol=1e-12))
 
 
@@ -363,8 +410,12 @@ N_MODAL_OUTPUTS = 3
 
 def continuous_outputs() -> tuple[str, ...]:
     from .lumped import OUTPUTS
-    return OUTPUTS + ("root_rotation",) + tuple(
-        f"modal_coordinate_{i}" for i in range(1, N_MODAL_OUTPUTS + 1))
+
+    return (
+        OUTPUTS
+        + ("root_rotation",)
+        + tuple(f"modal_coordinate_{i}" for i in range(1, N_MODAL_OUTPUTS + 1))
+    )
 
 
 def state_space(mast: ContinuousMast, drive_mode):
@@ -386,15 +437,17 @@ def state_space(mast: ContinuousMast, drive_mode):
     M, C, K = mast.matrices()
     n = M.shape[0]
     ne = n - 1
-    b_tip, db_tip = mast._influence(np.array([mast.length]))
+    b_tip, _ = mast._influence(np.array([mast.length]))
     b_car, _ = mast._influence(np.array([mast.fork_height]))
     b_tip, b_car = b_tip[:, 0], b_car[:, 0]
     # accelerations r'' = P z + Q u over states z = (x_t, v_t, r_e, r_e') and inputs u
     ns = 2 + 2 * ne
     P = np.zeros((n, ns))
     Q = np.zeros((n, 4))
-    i_fd, i_ad, i_fc, i_ft = (INPUTS.index(s) for s in ("drive_force", "drive_acceleration",
-                                                        "tractor_control_force", "tip_force"))
+    i_fd, i_ad, i_fc, i_ft = (
+        INPUTS.index(s)
+        for s in ("drive_force", "drive_acceleration", "tractor_control_force", "tip_force")
+    )
     pos_e = slice(2, 2 + ne)
     vel_e = slice(2 + ne, ns)
     drive_force_x = np.zeros(ns)
@@ -477,8 +530,11 @@ def state_space(mast: ContinuousMast, drive_mode):
         if n_rigid + i < n:
             e[n_rigid + i] = 1.0
         out(position(e))
-    states = ("tractor_position", "tractor_velocity") + tuple(
-        f"r{i}" for i in range(1, ne + 1)) + tuple(f"r{i}_rate" for i in range(1, ne + 1))
+    states = (
+        ("tractor_position", "tractor_velocity")
+        + tuple(f"r{i}" for i in range(1, ne + 1))
+        + tuple(f"r{i}_rate" for i in range(1, ne + 1))
+    )
     return StateSpace(A, B, np.array(rows), np.array(feed), states, INPUTS, continuous_outputs())
 
 
@@ -488,6 +544,6 @@ def energy_and_momentum(mast: ContinuousMast, state: np.ndarray, M=None, K=None)
         M, _, K = mast.matrices()
     n = M.shape[0]
     ne = n - 1
-    r = np.concatenate([[state[0]], state[2:2 + ne]])
-    v = np.concatenate([[state[1]], state[2 + ne:]])
+    r = np.concatenate([[state[0]], state[2 : 2 + ne]])
+    v = np.concatenate([[state[1]], state[2 + ne :]])
     return 0.5 * v @ M @ v + 0.5 * r @ K @ r, float(M[0] @ v)

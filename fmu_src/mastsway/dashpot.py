@@ -65,8 +65,9 @@ class Dashpot:
         raw = self.gain * (tip_velocity - tractor_velocity)
         return min(max(raw, -self.force_limit), self.force_limit)
 
-    def lag_step(self, force: float, command: float, step_size: float,
-                 command_end: float | None = None) -> float:
+    def lag_step(
+        self, force: float, command: float, step_size: float, command_end: float | None = None
+    ) -> float:
         """Drive force after ``step_size``, exact for the lag.
 
         With the command held (``command_end`` None):
@@ -174,8 +175,7 @@ class DashpotDesign:
     pole_frequency: float
 
 
-def sway_poles(mast: LumpedMast, drive_mode: DriveMode, gain: float,
-               lag: float) -> np.ndarray:
+def sway_poles(mast: LumpedMast, drive_mode: DriveMode, gain: float, lag: float) -> np.ndarray:
     """Poles of the linear closed loop plant + dashpot (limit inactive), 1/s.
 
     The eigenvalues of :func:`closed_loop`'s A matrix. In acceleration mode
@@ -244,9 +244,12 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     zetas = np.array([damping(x) for x in xs])
     k = int(np.argmax(zetas))
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
-    found = minimize_scalar(lambda logx: -damping(math.exp(logx)),
-                            bounds=(math.log(lo), math.log(hi)), method="bounded",
-                            options={"xatol": 1e-6})
+    found = minimize_scalar(
+        lambda logx: -damping(math.exp(logx)),
+        bounds=(math.log(lo), math.log(hi)),
+        method="bounded",
+        options={"xatol": 1e-6},
+    )
     x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))

@@ -25,8 +25,8 @@ Five methods, each returning w_n and zeta with a standard uncertainty:
 ``era``
     python-control's eigensystem realization (``eigensys_realization``) of
     the samples as the free response of a 2nd-order discrete system (one
-    mode: higher orders fit the noise with spurious modes). Uncertainty: the spread over the two halves
-    of the record.
+    mode: higher orders fit the noise with spurious modes). Uncertainty: the
+    spread over the two halves of the record.
 
 With the tip mass m: k = m w_n^2 and c = 2 m zeta w_n (clamped base, as the
 seed). Bad records (too few cycles, no decay, not uniformly sampled, non-
@@ -74,8 +74,10 @@ def _check_record(time, signal) -> tuple[np.ndarray, np.ndarray, float]:
     t = np.asarray(time, dtype=float)
     y = np.asarray(signal, dtype=float)
     if t.ndim != 1 or t.shape != y.shape or t.size < 16:
-        raise ParameterError(f"record: need matching time and signal arrays of at least 16 "
-                             f"samples, got {t.size} and {y.size}")
+        raise ParameterError(
+            f"record: need matching time and signal arrays of at least 16 "
+            f"samples, got {t.size} and {y.size}"
+        )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise ParameterError("record: contains NaN or infinite values")
     dt = np.diff(t)
@@ -93,8 +95,8 @@ def _smoothed(y, h):
     and period intact (the tests check the methods against the truth).
     """
     n = len(y)
-    spectrum = np.abs(np.fft.rfft(y - np.mean(y), 1 << int(math.ceil(math.log2(8 * n)))))
-    freq = np.fft.rfftfreq(1 << int(math.ceil(math.log2(8 * n))), h)
+    spectrum = np.abs(np.fft.rfft(y - np.mean(y), 1 << math.ceil(math.log2(8 * n))))
+    freq = np.fft.rfftfreq(1 << math.ceil(math.log2(8 * n)), h)
     f_peak = freq[int(np.argmax(spectrum[1:])) + 1]
     cutoff = min(4.0 * f_peak, 0.45 / h)
     b, a = scipy.signal.butter(4, cutoff * 2.0 * h)
@@ -129,14 +131,17 @@ def _decay_regression(times, heights, cycles_per_step, floor=0.0):
     end = below[0] if below.size else heights.size
     heights, times = heights[:end], times[:end]
     if heights.size < MIN_PEAKS:
-        raise ParameterError(f"record: only {heights.size} usable peaks; at least {MIN_PEAKS} "
-                             "cycles of decay are needed")
+        raise ParameterError(
+            f"record: only {heights.size} usable peaks; at least {MIN_PEAKS} "
+            "cycles of decay are needed"
+        )
     k = np.arange(heights.size)
     fit = scipy.stats.linregress(k, np.log(heights))
     delta = -fit.slope / cycles_per_step  # per full cycle
     if not delta > 0:
-        raise ParameterError("record: the oscillation does not decay (logarithmic decrement "
-                             f"{delta:.3g} <= 0)")
+        raise ParameterError(
+            f"record: the oscillation does not decay (logarithmic decrement {delta:.3g} <= 0)"
+        )
     zeta = delta / math.sqrt(4 * math.pi**2 + delta**2)
     dzeta = (4 * math.pi**2 / (4 * math.pi**2 + delta**2) ** 1.5) * fit.stderr / cycles_per_step
     return zeta, dzeta
@@ -174,8 +179,9 @@ def damped_period(time, signal) -> Estimate:
     s = np.sign(y[t <= last_time])
     idx = np.nonzero(s[:-1] * s[1:] < 0)[0]
     if idx.size < 2 * MIN_PEAKS:
-        raise ParameterError(f"record: only {idx.size} zero crossings; at least "
-                             f"{2 * MIN_PEAKS} are needed")
+        raise ParameterError(
+            f"record: only {idx.size} zero crossings; at least {2 * MIN_PEAKS} are needed"
+        )
     crossings = t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
     half = np.diff(crossings)
     period = 2.0 * float(np.mean(half))
@@ -187,9 +193,9 @@ def damped_period(time, signal) -> Estimate:
 
 def half_power(time, signal) -> Estimate:
     """Spectrum peak and half-power bandwidth (zero-padded FFT, no window)."""
-    t, y, h = _check_record(time, signal)
+    _, y, h = _check_record(time, signal)
     n = len(y)
-    pad = 1 << int(math.ceil(math.log2(16 * n)))
+    pad = 1 << math.ceil(math.log2(16 * n))
     spectrum = np.abs(np.fft.rfft(y - np.mean(y), pad))
     freq = np.fft.rfftfreq(pad, h)
     k = int(np.argmax(spectrum[1:])) + 1
@@ -238,7 +244,7 @@ def least_squares(time, signal) -> Estimate:
         return a * np.exp(-zeta * wn * t) * np.cos(wd * t + phi) + off - y
 
     fit = scipy.optimize.least_squares(residual, x0, x_scale="jac", method="lm")
-    a, phi, wn, zeta, off = fit.x
+    _, _, wn, zeta, _ = fit.x
     dof = max(len(y) - len(x0), 1)
     sigma2 = float(fit.fun @ fit.fun) / dof
     try:
@@ -248,15 +254,14 @@ def least_squares(time, signal) -> Estimate:
         dwn = dzeta = float("nan")
     if not (zeta > 0):
         raise ParameterError(f"record: the fit finds no decay (damping ratio {zeta:.3g})")
-    return _estimate("least_squares", wn / (2 * math.pi), dwn / (2 * math.pi), float(zeta),
-                     dzeta)
+    return _estimate("least_squares", wn / (2 * math.pi), dwn / (2 * math.pi), float(zeta), dzeta)
 
 
 def era(time, signal, order: int = 2) -> Estimate:
     """python-control's eigensystem realization; least-damped oscillatory pole."""
     import control
 
-    t, y, h = _check_record(time, signal)
+    _, y, h = _check_record(time, signal)
 
     def pole_of(samples):
         rows = min(len(samples) // 2 - 1, 400)
@@ -270,7 +275,7 @@ def era(time, signal, order: int = 2) -> Estimate:
         return abs(best), -best.real / abs(best)
 
     wn, zeta = pole_of(y)
-    halves = [pole_of(y[: len(y) // 2]), pole_of(y[len(y) // 2:])]
+    halves = [pole_of(y[: len(y) // 2]), pole_of(y[len(y) // 2 :])]
     dwn = float(np.std([w for w, _ in halves]))
     dzeta = float(np.std([z for _, z in halves]))
     if not zeta > 0:
@@ -288,8 +293,13 @@ def with_tip_mass(estimate: Estimate, tip_mass: float) -> Estimate:
 
     m = check_positive("tip_mass", tip_mass, "kg")
     w = estimate.angular_frequency
-    return Estimate(**{**estimate.as_dict(), "stiffness": m * w**2,
-                       "damping": 2.0 * m * estimate.damping_ratio * w})
+    return Estimate(
+        **{
+            **estimate.as_dict(),
+            "stiffness": m * w**2,
+            "damping": 2.0 * m * estimate.damping_ratio * w,
+        }
+    )
 
 
 def identify(time, signal, tip_mass: float | None = None) -> dict[str, Estimate]:
@@ -299,8 +309,13 @@ def identify(time, signal, tip_mass: float | None = None) -> dict[str, Estimate]
     all: with fewer than three cycles of decay above the noise, or a signal
     that does not decay, ParameterError says so and no number is returned.
     """
-    functions = {"log_decrement": log_decrement, "damped_period": damped_period,
-                 "half_power": half_power, "least_squares": least_squares, "era": era}
+    functions = {
+        "log_decrement": log_decrement,
+        "damped_period": damped_period,
+        "half_power": half_power,
+        "least_squares": least_squares,
+        "era": era,
+    }
     results = {"log_decrement": log_decrement(time, signal)}  # raises for a bad record
     for name in METHODS[1:]:
         try:
@@ -362,8 +377,10 @@ def longest_decay(time, signal) -> tuple[float, float]:
                 best = (first, i)
             first = i
     if best[1] - best[0] < MIN_PEAKS:
-        raise ParameterError(f"record: no run of {MIN_PEAKS} decreasing peaks (a free decay) "
-                             "found; choose the window with --start/--stop")
+        raise ParameterError(
+            f"record: no run of {MIN_PEAKS} decreasing peaks (a free decay) "
+            "found; choose the window with --start/--stop"
+        )
     first = best[0] + (1 if best[1] - best[0] > MIN_PEAKS else 0)
     start = float(times[first])
     stop = float(t[-1]) if best[1] == len(heights) else float(times[best[1]])

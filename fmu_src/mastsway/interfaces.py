@@ -20,8 +20,14 @@ from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
 from .lumped import DriveMode, LumpedMast, state_space
 from .manoeuvre import Manoeuvre
 from .parameters import TruckParameters
-from .proof_mass import (ControlMode, ProofMass, TuningRule, lqr_gains, target_mode,
-                         tuned_spring_and_damper)
+from .proof_mass import (
+    ControlMode,
+    ProofMass,
+    TuningRule,
+    lqr_gains,
+    target_mode,
+    tuned_spring_and_damper,
+)
 from .shaper import DEFAULT_VIBRATION_TOLERANCE, ShaperType
 from .stiffness import identified_damping, identified_stiffness
 
@@ -189,77 +195,199 @@ def _operating_point_variables(truck: TruckParameters | None = None) -> tuple[Va
     parameter set can bind them all.
     """
     from .parameters import SEED_DEFAULT_CONDITION as SEED_DEFAULT
+
     truck = TruckParameters() if truck is None else truck
     lo, hi = FREQUENCY_ERROR_RANGE
     return (
-        _p("fork_height", "m", "Fork height of the operating point the design follows "
-           "(180 to 360 in)", SEED_DEFAULT.fork_height, min=0.0),
-        _p("payload_mass", "kg", "Load on the forks at the operating point (0 to 3000 lb)",
-           truck.payload_mass, min=0.0),
-        _p("tractor_mass", "kg", "Tractor mass of the plant designed for (seed: 4000 lb)",
-           truck.tractor_mass, min=0.0),
-        _p("carriage_mass", "kg", "Carriage mass of the plant designed for (seed: 1088 lb + "
-           "115 kg)", truck.carriage_mass, min=0.0),
-        _p("mast_mass", "kg", "Mast mass of the plant designed for (seed: 765 lb)",
-           truck.mast_mass, min=0.0),
-        _p("mast_tip_mass_fraction", "1", "Fraction of the mast mass at the tip in the plant "
-           "designed for (seed: 1/3)", truck.mast_tip_mass_fraction, min=0.0, max=1.0),
-        _p("drive_mode", "1", "Drive mode of the plant designed for (as the plant's "
-           "drive_mode)", int(DriveMode.ACCELERATION), type="Integer", min=0, max=1),
-        _p("frequency_error", "1", "Relative error of the design's sway frequency: the design "
-           "uses (1 + frequency_error) times the schedule's f_n (0 = exact; for robustness "
-           "studies)", 0.0, min=lo, max=hi),
+        _p(
+            "fork_height",
+            "m",
+            "Fork height of the operating point the design follows (180 to 360 in)",
+            SEED_DEFAULT.fork_height,
+            min=0.0,
+        ),
+        _p(
+            "payload_mass",
+            "kg",
+            "Load on the forks at the operating point (0 to 3000 lb)",
+            truck.payload_mass,
+            min=0.0,
+        ),
+        _p(
+            "tractor_mass",
+            "kg",
+            "Tractor mass of the plant designed for (seed: 4000 lb)",
+            truck.tractor_mass,
+            min=0.0,
+        ),
+        _p(
+            "carriage_mass",
+            "kg",
+            "Carriage mass of the plant designed for (seed: 1088 lb + 115 kg)",
+            truck.carriage_mass,
+            min=0.0,
+        ),
+        _p(
+            "mast_mass",
+            "kg",
+            "Mast mass of the plant designed for (seed: 765 lb)",
+            truck.mast_mass,
+            min=0.0,
+        ),
+        _p(
+            "mast_tip_mass_fraction",
+            "1",
+            "Fraction of the mast mass at the tip in the plant designed for (seed: 1/3)",
+            truck.mast_tip_mass_fraction,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "drive_mode",
+            "1",
+            "Drive mode of the plant designed for (as the plant's drive_mode)",
+            int(DriveMode.ACCELERATION),
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "frequency_error",
+            "1",
+            "Relative error of the design's sway frequency: the design "
+            "uses (1 + frequency_error) times the schedule's f_n (0 = exact; for robustness "
+            "studies)",
+            0.0,
+            min=lo,
+            max=hi,
+        ),
     )
 
 
 def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
     """Interface of the lumped two-mass plant FMU ``LumpedPlant``."""
     from .parameters import SEED_DEFAULT_CONDITION as SEED_DEFAULT
+
     truck = TruckParameters() if truck is None else truck
     k0 = identified_stiffness(truck.tip_mass, truck.natural_frequency)
     c0 = identified_damping(truck.tip_mass, truck.natural_frequency, truck.damping_ratio)
     variables = (
-        _p("drive_mode", "1",
-           "How the drive acts: 0 = force on the tractor (input drive_force), "
-           "1 = prescribed tractor acceleration (input drive_acceleration, base excitation)",
-           int(DriveMode.ACCELERATION), type="Integer", min=0, max=1),
-        _p("mast_parameter_source", "1",
-           "Where k and c come from: 0 = identified from natural_frequency and damping_ratio "
-           "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and "
-           "damping, 2 = f_n and zeta from the operating-point schedule at fork_height and "
-           "payload_mass (exact at every Table A2 row)",
-           MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
-        _p("tractor_mass", "kg", "Tractor mass (seed Table A1: 4000 lb)", truck.tractor_mass,
-           min=0.0, max=MAX_MASS),
-        _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
-           min=0.0, max=MAX_MASS),
-        _p("carriage_mass", "kg",
-           "Carriage mass (seed Table A1: 1088 lb, plus 115 kg as in the seed's script)",
-           truck.carriage_mass, min=0.0, max=MAX_MASS),
-        _p("mast_mass", "kg", "Mast mass (seed Table A1: 765 lb)", truck.mast_mass, min=0.0, max=MAX_MASS),
-        _p("mast_tip_mass_fraction", "1",
-           "Fraction of the mast mass lumped at the tip; the rest moves with the tractor "
-           "(seed: 1/3; Rayleigh: 33/140)", truck.mast_tip_mass_fraction, min=0.0, max=1.0),
-        _p("natural_frequency", "Hz",
-           "Measured clamped-base (braked truck) sway frequency, used when mast_parameter_source = 0",
-           truck.natural_frequency, min=0.0, max=MAX_FREQUENCY),
-        _p("damping_ratio", "1", "Measured damping ratio, used when mast_parameter_source = 0",
-           truck.damping_ratio, min=0.0, max=MAX_DAMPING_RATIO),
-        _p("stiffness", "N/m", "Mast stiffness k, used when mast_parameter_source = 1", k0,
-           min=0.0),
-        _p("damping", "N.s/m", "Mast damping c, used when mast_parameter_source = 1", c0,
-           min=0.0),
-        _p("initial_deflection", "m", "Deflection x_tip - x_tractor at the start time", 0.0,
-           min=-MAX_DEFLECTION, max=MAX_DEFLECTION),
-        _p("initial_deflection_rate", "m/s", "Deflection rate at the start time", 0.0,
-           min=-MAX_SPEED, max=MAX_SPEED),
-        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0,
-           min=-MAX_SPEED, max=MAX_SPEED),
+        _p(
+            "drive_mode",
+            "1",
+            "How the drive acts: 0 = force on the tractor (input drive_force), "
+            "1 = prescribed tractor acceleration (input drive_acceleration, base excitation)",
+            int(DriveMode.ACCELERATION),
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "mast_parameter_source",
+            "1",
+            "Where k and c come from: 0 = identified from natural_frequency and damping_ratio "
+            "(k = m_tip w^2, c = 2 m_tip zeta w, clamped base), 1 = parameters stiffness and "
+            "damping, 2 = f_n and zeta from the operating-point schedule at fork_height and "
+            "payload_mass (exact at every Table A2 row)",
+            MAST_FROM_MEASURED_FREQUENCY,
+            type="Integer",
+            min=0,
+            max=2,
+        ),
+        _p(
+            "tractor_mass",
+            "kg",
+            "Tractor mass (seed Table A1: 4000 lb)",
+            truck.tractor_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "payload_mass",
+            "kg",
+            "Load on the forks (seed Table A1: 1500 lb)",
+            truck.payload_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "carriage_mass",
+            "kg",
+            "Carriage mass (seed Table A1: 1088 lb, plus 115 kg as in the seed's script)",
+            truck.carriage_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "mast_mass",
+            "kg",
+            "Mast mass (seed Table A1: 765 lb)",
+            truck.mast_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "mast_tip_mass_fraction",
+            "1",
+            "Fraction of the mast mass lumped at the tip; the rest moves with the tractor "
+            "(seed: 1/3; Rayleigh: 33/140)",
+            truck.mast_tip_mass_fraction,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "natural_frequency",
+            "Hz",
+            "Measured clamped-base (braked truck) sway frequency, "
+            "used when mast_parameter_source = 0",
+            truck.natural_frequency,
+            min=0.0,
+            max=MAX_FREQUENCY,
+        ),
+        _p(
+            "damping_ratio",
+            "1",
+            "Measured damping ratio, used when mast_parameter_source = 0",
+            truck.damping_ratio,
+            min=0.0,
+            max=MAX_DAMPING_RATIO,
+        ),
+        _p(
+            "stiffness", "N/m", "Mast stiffness k, used when mast_parameter_source = 1", k0, min=0.0
+        ),
+        _p("damping", "N.s/m", "Mast damping c, used when mast_parameter_source = 1", c0, min=0.0),
+        _p(
+            "initial_deflection",
+            "m",
+            "Deflection x_tip - x_tractor at the start time",
+            0.0,
+            min=-MAX_DEFLECTION,
+            max=MAX_DEFLECTION,
+        ),
+        _p(
+            "initial_deflection_rate",
+            "m/s",
+            "Deflection rate at the start time",
+            0.0,
+            min=-MAX_SPEED,
+            max=MAX_SPEED,
+        ),
+        _p(
+            "initial_tractor_velocity",
+            "m/s",
+            "Tractor velocity at the start time",
+            0.0,
+            min=-MAX_SPEED,
+            max=MAX_SPEED,
+        ),
         _in("drive_force", "N", "Traction drive force on the tractor (drive_mode = 0)"),
         _in("drive_acceleration", "m/s2", "Prescribed tractor acceleration (drive_mode = 1)"),
-        _in("tractor_control_force", "N",
+        _in(
+            "tractor_control_force",
+            "N",
             "Controller force on the tractor through the drive, e.g. the electronic dashpot "
-            "(in drive_mode = 1 it adds tractor_control_force / m_t to the acceleration)"),
+            "(in drive_mode = 1 it adds tractor_control_force / m_t to the acceleration)",
+        ),
         _in("tip_force", "N", "External force on the mast tip, e.g. a proof-mass actuator"),
         _out("tractor_position", "m", "Tractor position x_t"),
         _out("tractor_velocity", "m/s", "Tractor velocity"),
@@ -269,25 +397,37 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
         _out("tip_acceleration", "m/s2", "Mast-tip acceleration (with the inputs now held)"),
         _out("deflection", "m", "Mast deflection y = x_tip - x_tractor (negative: tip behind)"),
         _out("deflection_rate", "m/s", "Rate of the mast deflection"),
-        _out("drive_force_applied", "N",
-             "Force the traction drive applies to the tractor (in drive_mode = 1, the force needed "
-             "to hold the prescribed acceleration)"),
-        _out("mechanical_energy", "J", "Kinetic energy of both masses plus strain energy of the mast"),
+        _out(
+            "drive_force_applied",
+            "N",
+            "Force the traction drive applies to the tractor (in drive_mode = 1, the force needed "
+            "to hold the prescribed acceleration)",
+        ),
+        _out(
+            "mechanical_energy", "J", "Kinetic energy of both masses plus strain energy of the mast"
+        ),
         _out("momentum", "kg.m/s", "Linear momentum of the truck"),
         _cp("lumped_tractor_mass", "kg", "Mass moving with the tractor: tractor + (1 - f) mast"),
         _cp("tip_mass", "kg", "Effective tip mass: payload + carriage + f mast"),
         _cp("mast_stiffness", "N/m", "Mast stiffness k in use"),
         _cp("mast_damping", "N.s/m", "Mast damping c in use"),
-        _cp("sway_frequency", "Hz", "Undamped sway frequency of the model in the chosen drive mode"),
+        _cp(
+            "sway_frequency", "Hz", "Undamped sway frequency of the model in the chosen drive mode"
+        ),
         _cp("sway_damping_ratio", "1", "Damping ratio of the sway mode in the chosen drive mode"),
         *_carriage_outputs(),
-        _p("fork_height", "m", "Fork height, used when mast_parameter_source = 2 (180 to 360 in)",
-           SEED_DEFAULT.fork_height, min=0.0),
+        _p(
+            "fork_height",
+            "m",
+            "Fork height, used when mast_parameter_source = 2 (180 to 360 in)",
+            SEED_DEFAULT.fork_height,
+            min=0.0,
+        ),
     )
     return FmuInterface(
         model_identifier="LumpedPlant",
         description="Reach-truck mast sway: lumped two-mass model (tractor and mast tip), "
-                    "exact integration (inputs held, or ramped by input derivatives)",
+        "exact integration (inputs held, or ramped by input derivatives)",
         variables=variables,
         feedthrough=_lumped_feedthrough(truck),
         default_experiment=(0.0, 20.0, 1e-3),
@@ -299,8 +439,11 @@ def _carriage_outputs() -> tuple[Variable, ...]:
     return (
         _out("carriage_position", "m", "Position of the carriage (with the payload)"),
         _out("carriage_velocity", "m/s", "Velocity of the carriage"),
-        _out("carriage_acceleration", "m/s2", "Acceleration of the carriage (with the inputs "
-             "now held)"),
+        _out(
+            "carriage_acceleration",
+            "m/s2",
+            "Acceleration of the carriage (with the inputs now held)",
+        ),
         _out("carriage_deflection", "m", "Deflection at the carriage: x_carriage - x_tractor"),
     )
 
@@ -319,35 +462,69 @@ def _lumped_feedthrough(truck: TruckParameters) -> dict[str, tuple[str, ...]]:
     return {out: tuple(i for i in ss.inputs if i in deps) for out, deps in feed.items()}
 
 
-def operator_interface(manoeuvre: Manoeuvre | None = None,
-                       truck: TruckParameters | None = None) -> FmuInterface:
+def operator_interface(
+    manoeuvre: Manoeuvre | None = None, truck: TruckParameters | None = None
+) -> FmuInterface:
     """Interface of the operator FMU ``Operator`` (the driver's command)."""
     m = Manoeuvre() if manoeuvre is None else manoeuvre
     truck = TruckParameters() if truck is None else truck
     variables = (
-        _p("acceleration", "m/s2", "Acceleration during the first phase (seed: 0.5)",
-           m.acceleration),
-        _p("acceleration_start", "s", "Start of the acceleration phase (seed: 0)",
-           m.acceleration_start),
-        _p("acceleration_duration", "s", "Length of the acceleration phase (seed: 2)",
-           m.acceleration_duration, min=0.0),
-        _p("deceleration", "m/s2", "Deceleration while braking, positive (seed: 0.5)",
-           m.deceleration),
+        _p(
+            "acceleration",
+            "m/s2",
+            "Acceleration during the first phase (seed: 0.5)",
+            m.acceleration,
+        ),
+        _p(
+            "acceleration_start",
+            "s",
+            "Start of the acceleration phase (seed: 0)",
+            m.acceleration_start,
+        ),
+        _p(
+            "acceleration_duration",
+            "s",
+            "Length of the acceleration phase (seed: 2)",
+            m.acceleration_duration,
+            min=0.0,
+        ),
+        _p(
+            "deceleration",
+            "m/s2",
+            "Deceleration while braking, positive (seed: 0.5)",
+            m.deceleration,
+        ),
         _p("braking_start", "s", "Start of braking (seed: 5.49)", m.braking_start),
         _p("braking_duration", "s", "Length of braking (seed: 2)", m.braking_duration, min=0.0),
-        _p("vehicle_mass", "kg",
-           "Mass the drive force accelerates: drive_force = vehicle_mass * drive_acceleration "
-           "(default: the whole truck with its load)", truck.total_mass, min=0.0),
-        Variable("drive_acceleration", "output", "m/s2",
-                 "Commanded tractor acceleration (piecewise constant)", variability="discrete"),
-        Variable("drive_force", "output", "N", "Drive force that gives the whole truck the "
-                 "commanded acceleration (piecewise constant)", variability="discrete"),
+        _p(
+            "vehicle_mass",
+            "kg",
+            "Mass the drive force accelerates: drive_force = vehicle_mass * drive_acceleration "
+            "(default: the whole truck with its load)",
+            truck.total_mass,
+            min=0.0,
+        ),
+        Variable(
+            "drive_acceleration",
+            "output",
+            "m/s2",
+            "Commanded tractor acceleration (piecewise constant)",
+            variability="discrete",
+        ),
+        Variable(
+            "drive_force",
+            "output",
+            "N",
+            "Drive force that gives the whole truck the "
+            "commanded acceleration (piecewise constant)",
+            variability="discrete",
+        ),
         _out("reference_velocity", "m/s", "Velocity of a rigid truck following the command"),
     )
     return FmuInterface(
         model_identifier="Operator",
         description="The operator's drive command: accelerate, coast, brake, stand "
-                    "(default: the seed's manoeuvre)",
+        "(default: the seed's manoeuvre)",
         variables=variables,
         default_experiment=(0.0, 20.0, 1e-3),
     )
@@ -357,49 +534,97 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
     """Interface of the electronic-dashpot controller FMU ``Dashpot``."""
     d = Dashpot() if dashpot is None else dashpot
     variables = (
-        _p("gain", "N.s/m",
-           "Dashpot gain g: force g (tip_velocity - tractor_velocity) on the tractor; g > 0 adds "
-           "damping (default: the seed's 5000 N s/m with the corrected sign)", d.gain),
-        _p("force_limit", "N", "Largest force the drive may add, magnitude", d.force_limit,
-           min=0.0),
-        _p("lag_time_constant", "s", "First-order lag of the traction drive; 0 = ideal drive",
-           d.lag_time_constant, min=0.0),
+        _p(
+            "gain",
+            "N.s/m",
+            "Dashpot gain g: force g (tip_velocity - tractor_velocity) on the tractor; g > 0 adds "
+            "damping (default: the seed's 5000 N s/m with the corrected sign)",
+            d.gain,
+        ),
+        _p(
+            "force_limit", "N", "Largest force the drive may add, magnitude", d.force_limit, min=0.0
+        ),
+        _p(
+            "lag_time_constant",
+            "s",
+            "First-order lag of the traction drive; 0 = ideal drive",
+            d.lag_time_constant,
+            min=0.0,
+        ),
         _p("initial_force", "N", "Drive force at the start time (only with a lag)", 0.0),
         _in("tractor_velocity", "m/s", "Measured tractor velocity"),
         _in("tip_velocity", "m/s", "Measured mast-tip velocity"),
-        _out("tractor_control_force", "N",
-             "Force the drive adds on the tractor (connect to the plant's tractor_control_force)"),
+        _out(
+            "tractor_control_force",
+            "N",
+            "Force the drive adds on the tractor (connect to the plant's tractor_control_force)",
+        ),
         _out("force_command", "N", "Saturated command g (v_tip - v_tractor), before the drive lag"),
         # appended: gain scheduling and the limit as an acceleration (value references above stay)
-        _p("gain_source", "1",
-           f"Where the gain comes from: {GIVEN} = parameter gain, {SCHEDULED} = the gain that "
-           "maximises the closed-loop sway damping for design_lag_time_constant, at the "
-           "operating point (fork_height, payload_mass) of the schedule, for the lumped plant "
-           "with the truck's masses below", GIVEN, type="Integer", min=0, max=1),
-        _p("design_lag_time_constant", "s", "Drive lag the scheduled gain is designed for "
-           "(gain_source = 1); the simulated drive has lag_time_constant", DEFAULT_DESIGN_LAG,
-           min=0.0, max=10.0),
-        _p("force_limit_source", "1",
-           f"How the force is limited: {GIVEN} = force_limit, {SCHEDULED} = acceleration_limit "
-           "times the mass moving with the tractor (corrective acceleration F/m_t)", GIVEN,
-           type="Integer", min=0, max=1),
-        _p("acceleration_limit", "m/s2", "Largest corrective tractor acceleration F/m_t "
-           "(force_limit_source = 1)", DEFAULT_ACCELERATION_LIMIT, min=0.0, max=20.0),
+        _p(
+            "gain_source",
+            "1",
+            f"Where the gain comes from: {GIVEN} = parameter gain, {SCHEDULED} = the gain that "
+            "maximises the closed-loop sway damping for design_lag_time_constant, at the "
+            "operating point (fork_height, payload_mass) of the schedule, for the lumped plant "
+            "with the truck's masses below",
+            GIVEN,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "design_lag_time_constant",
+            "s",
+            "Drive lag the scheduled gain is designed for "
+            "(gain_source = 1); the simulated drive has lag_time_constant",
+            DEFAULT_DESIGN_LAG,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "force_limit_source",
+            "1",
+            f"How the force is limited: {GIVEN} = force_limit, {SCHEDULED} = acceleration_limit "
+            "times the mass moving with the tractor (corrective acceleration F/m_t)",
+            GIVEN,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "acceleration_limit",
+            "m/s2",
+            "Largest corrective tractor acceleration F/m_t (force_limit_source = 1)",
+            DEFAULT_ACCELERATION_LIMIT,
+            min=0.0,
+            max=20.0,
+        ),
         *_operating_point_variables(),
         _cp("applied_gain", "N.s/m", "Gain in use: the parameter, or the scheduled one"),
         _cp("applied_force_limit", "N", "Force limit in use"),
-        _cp("design_damping_ratio", "1", "Sway damping ratio of the linear closed loop with "
-            "the gain in use and design_lag_time_constant (limit inactive)"),
-        _cp("design_pole_frequency", "Hz", "Undamped frequency of that closed-loop sway pole "
-            "(what an input shaper in the same loop is tuned to)"),
+        _cp(
+            "design_damping_ratio",
+            "1",
+            "Sway damping ratio of the linear closed loop with "
+            "the gain in use and design_lag_time_constant (limit inactive)",
+        ),
+        _cp(
+            "design_pole_frequency",
+            "Hz",
+            "Undamped frequency of that closed-loop sway pole "
+            "(what an input shaper in the same loop is tuned to)",
+        ),
     )
     return FmuInterface(
         model_identifier="Dashpot",
         description="Electronic dashpot: sway damping through the traction drive, with force "
-                    "limit and drive lag",
+        "limit and drive lag",
         variables=variables,
-        feedthrough={"tractor_control_force": ("tractor_velocity", "tip_velocity"),
-                     "force_command": ("tractor_velocity", "tip_velocity")},
+        feedthrough={
+            "tractor_control_force": ("tractor_velocity", "tip_velocity"),
+            "force_command": ("tractor_velocity", "tip_velocity"),
+        },
         default_experiment=(0.0, 20.0, 1e-3),
         can_interpolate_inputs=True,
     )
@@ -432,54 +657,105 @@ def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
     g = pma.state_gains
     variables = (
         _p("proof_mass", "kg", "Proof mass m_p (default: 5% of the tip mass)", pma.mass, min=0.0),
-        _p("tuning_rule", "1",
-           "How k_p and c_p are chosen: 0 = spring_stiffness and damper_coefficient as given, "
-           "1 = Den Hartog, 2 = Warburton, 3 = equal modal damping (tuned to target_frequency "
-           "and target_modal_mass)", int(TuningRule.EQUAL_MODAL_DAMPING), type="Integer",
-           min=0, max=3),
-        _p("target_frequency", "Hz", "Frequency of the sway mode the absorber is tuned to", f0,
-           min=0.0),
-        _p("target_modal_mass", "kg",
-           "Modal mass of that mode at the tip (m_tip with the tractor held)", modal, min=0.0),
-        _p("spring_stiffness", "N/m", "k_p between tip and proof mass, used when tuning_rule = 0",
-           pma.stiffness, min=0.0),
-        _p("damper_coefficient", "N.s/m", "c_p between tip and proof mass, used when "
-           "tuning_rule = 0", pma.damping, min=0.0),
-        _p("control_mode", "1",
-           "Force generator: 0 = passive (F_g = 0), 1 = velocity feedback F_g = -velocity_gain "
-           "deflection_rate, 2 = full-state feedback F_g = -(gains . (y, y', s, s'))",
-           int(ControlMode.PASSIVE), type="Integer", min=0, max=2),
+        _p(
+            "tuning_rule",
+            "1",
+            "How k_p and c_p are chosen: 0 = spring_stiffness and damper_coefficient as given, "
+            "1 = Den Hartog, 2 = Warburton, 3 = equal modal damping (tuned to target_frequency "
+            "and target_modal_mass)",
+            int(TuningRule.EQUAL_MODAL_DAMPING),
+            type="Integer",
+            min=0,
+            max=3,
+        ),
+        _p(
+            "target_frequency",
+            "Hz",
+            "Frequency of the sway mode the absorber is tuned to",
+            f0,
+            min=0.0,
+        ),
+        _p(
+            "target_modal_mass",
+            "kg",
+            "Modal mass of that mode at the tip (m_tip with the tractor held)",
+            modal,
+            min=0.0,
+        ),
+        _p(
+            "spring_stiffness",
+            "N/m",
+            "k_p between tip and proof mass, used when tuning_rule = 0",
+            pma.stiffness,
+            min=0.0,
+        ),
+        _p(
+            "damper_coefficient",
+            "N.s/m",
+            "c_p between tip and proof mass, used when tuning_rule = 0",
+            pma.damping,
+            min=0.0,
+        ),
+        _p(
+            "control_mode",
+            "1",
+            "Force generator: 0 = passive (F_g = 0), 1 = velocity feedback F_g = -velocity_gain "
+            "deflection_rate, 2 = full-state feedback F_g = -(gains . (y, y', s, s'))",
+            int(ControlMode.PASSIVE),
+            type="Integer",
+            min=0,
+            max=2,
+        ),
         _p("velocity_gain", "N.s/m", "Gain of the velocity feedback (control_mode = 1)", 0.0),
         _p("gain_deflection", "N/m", "Full-state gain on the deflection y (default: LQR)", g[0]),
         _p("gain_deflection_rate", "N.s/m", "Full-state gain on the deflection rate (LQR)", g[1]),
         _p("gain_stroke", "N/m", "Full-state gain on the stroke s (LQR)", g[2]),
         _p("gain_stroke_rate", "N.s/m", "Full-state gain on the stroke rate (LQR)", g[3]),
         _p("force_limit", "N", "Largest force generator magnitude", pma.force_limit, min=0.0),
-        _p("stroke_limit", "m", "End stops at stroke = +-stroke_limit", pma.stroke_limit,
-           min=0.0),
-        _p("restitution", "1", "Coefficient of restitution of the end stops (0 = dead stop)",
-           pma.restitution, min=0.0, max=1.0),
+        _p("stroke_limit", "m", "End stops at stroke = +-stroke_limit", pma.stroke_limit, min=0.0),
+        _p(
+            "restitution",
+            "1",
+            "Coefficient of restitution of the end stops (0 = dead stop)",
+            pma.restitution,
+            min=0.0,
+            max=1.0,
+        ),
         _p("initial_stroke", "m", "Stroke x_p - x_tip at the start time", 0.0),
         _p("initial_stroke_rate", "m/s", "Stroke rate at the start time", 0.0),
         _in("tip_acceleration", "m/s2", "Mast-tip acceleration (from the plant)"),
         _in("deflection", "m", "Mast deflection x_tip - x_tractor (feedback)"),
         _in("deflection_rate", "m/s", "Mast deflection rate (feedback)"),
-        _out("tip_force", "N", "Force of the actuator on the mast tip (connect to the plant's "
-             "tip_force)"),
+        _out(
+            "tip_force",
+            "N",
+            "Force of the actuator on the mast tip (connect to the plant's tip_force)",
+        ),
         _out("stroke", "m", "Proof-mass stroke x_p - x_tip"),
         _out("stroke_rate", "m/s", "Proof-mass stroke rate"),
-        _out("generator_force", "N", "Force generator F_g (on the tip; its reaction on the proof "
-             "mass)"),
-        Variable("end_stop_impacts", "output", "1", "Number of end-stop impacts so far",
-                 type="Integer"),
+        _out(
+            "generator_force",
+            "N",
+            "Force generator F_g (on the tip; its reaction on the proof mass)",
+        ),
+        Variable(
+            "end_stop_impacts", "output", "1", "Number of end-stop impacts so far", type="Integer"
+        ),
         _cp("tuned_stiffness", "N/m", "k_p in use"),
         _cp("tuned_damping", "N.s/m", "c_p in use"),
         # appended: scheduling (value references above stay)
-        _p("design_source", "1",
-           f"Where the tuning target and the LQR gains come from: {GIVEN} = target_frequency, "
-           f"target_modal_mass and the gain_* parameters, {SCHEDULED} = the sway mode of the "
-           "lumped plant at the operating point (fork_height, payload_mass) of the schedule, "
-           "and LQR gains designed for it", GIVEN, type="Integer", min=0, max=1),
+        _p(
+            "design_source",
+            "1",
+            f"Where the tuning target and the LQR gains come from: {GIVEN} = target_frequency, "
+            f"target_modal_mass and the gain_* parameters, {SCHEDULED} = the sway mode of the "
+            "lumped plant at the operating point (fork_height, payload_mass) of the schedule, "
+            "and LQR gains designed for it",
+            GIVEN,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
         *_operating_point_variables(),
         _cp("applied_target_frequency", "Hz", "Tuning target in use"),
         _cp("applied_target_modal_mass", "kg", "Modal mass of the tuning target in use"),
@@ -491,10 +767,12 @@ def proof_mass_interface(truck: TruckParameters | None = None) -> FmuInterface:
     return FmuInterface(
         model_identifier="ProofMassActuator",
         description="Proof-mass actuator at the mast tip: tuned-mass damper or active control, "
-                    "with force limit and end stops",
+        "with force limit and end stops",
         variables=variables,
-        feedthrough={"tip_force": ("tip_acceleration", "deflection", "deflection_rate"),
-                     "generator_force": ("deflection", "deflection_rate")},
+        feedthrough={
+            "tip_force": ("tip_acceleration", "deflection", "deflection_rate"),
+            "generator_force": ("deflection", "deflection_rate"),
+        },
         default_experiment=(0.0, 20.0, 1e-3),
         can_interpolate_inputs=True,
     )
@@ -506,8 +784,14 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
     The lumped plant's inputs and outputs (``tip`` is the mast tip), plus the
     carriage's motion, the root rotation and the first modal coordinates.
     """
-    from .continuous import (MAX_MODES, N_MODAL_OUTPUTS, calibrate_root_stiffness,
-                             continuous_outputs, reach_truck_mast, state_space as cont_ss)
+    from .continuous import (
+        MAX_MODES,
+        N_MODAL_OUTPUTS,
+        calibrate_root_stiffness,
+        continuous_outputs,
+        reach_truck_mast,
+    )
+    from .continuous import state_space as cont_ss
     from .parameters import SEED_DEFAULT_CONDITION
 
     truck = TruckParameters() if truck is None else truck
@@ -516,67 +800,159 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
     keep_inputs = [v for v in lumped.variables if v.causality == "input"]
     described = {v.name: v for v in lumped.variables if v.causality == "output"}
     extra_out = {
-        "root_rotation": _out("root_rotation", "1", "Rotation of the mast at its root spring, "
-                              "rad (as a ratio)"),
-        **{f"modal_coordinate_{i}": _out(f"modal_coordinate_{i}", "m",
-                                         f"Bending coordinate q_{i} of cantilever mode {i} "
-                                         "(0 when n_modes < {i})".replace("{i}", str(i)))
-           for i in range(1, N_MODAL_OUTPUTS + 1)},
+        "root_rotation": _out(
+            "root_rotation", "1", "Rotation of the mast at its root spring, rad (as a ratio)"
+        ),
+        **{
+            f"modal_coordinate_{i}": _out(
+                f"modal_coordinate_{i}",
+                "m",
+                f"Bending coordinate q_{i} of cantilever mode {i} (0 when n_modes < {{i}})".replace(
+                    "{i}", str(i)
+                ),
+            )
+            for i in range(1, N_MODAL_OUTPUTS + 1)
+        },
     }
     outputs = []
     for name in continuous_outputs():
         base = described.get(name) or extra_out[name]
         if name.startswith("tip_"):
-            base = Variable(name, "output", base.unit, base.description.replace(
-                "Mast-tip", "Mast tip (top of the mast)").replace(" (effective tip mass)", ""))
+            base = Variable(
+                name,
+                "output",
+                base.unit,
+                base.description.replace("Mast-tip", "Mast tip (top of the mast)").replace(
+                    " (effective tip mass)", ""
+                ),
+            )
         outputs.append(base)
     variables = (
         lumped["drive_mode"],
-        _p("tractor_mass", "kg", "Tractor mass, without the mast (seed Table A1: 4000 lb)",
-           truck.tractor_mass, min=0.0),
-        _p("payload_mass", "kg", "Load on the forks (seed Table A1: 1500 lb)", truck.payload_mass,
-           min=0.0, max=MAX_MASS),
-        _p("carriage_mass", "kg", "Carriage mass (Table A1's 1088 lb plus the script's 115 kg)",
-           truck.carriage_mass, min=0.0, max=MAX_MASS),
-        _p("mast_mass", "kg", "Mast mass, spread over its height (Table A1: 765 lb)",
-           truck.mast_mass, min=0.0, max=MAX_MASS),
-        _p("fork_height", "m", "Fork height; the mast extends to 6 in above it (Table A2: "
-           "180 to 360 in)", SEED_DEFAULT_CONDITION.fork_height, min=0.0),
-        _p("carriage_rotary_inertia", "kg.m2", "Rotary inertia of payload and carriage about "
-           "the horizontal axis through them", 0.0, min=0.0),
-        _p("root_stiffness", "N.m/rad", "Rotational spring at the mast root (loading legs, "
-           "rollers), used when mast_parameter_source = 0 or 1; default: calibrated to the seed "
-           "default's 0.5812 Hz", k_root, min=0.0),
-        _p("damping_ratio", "1", "Modal damping ratio of every bending mode, used when "
-           "mast_parameter_source = 0 or 1 (seed: 0.0239)", truck.damping_ratio, min=0.0, max=MAX_DAMPING_RATIO),
-        _p("n_modes", "1", f"Number of cantilever modes in the Ritz basis (1 to {MAX_MODES})", 4,
-           type="Integer", min=1, max=MAX_MODES),
-        _p("initial_deflection", "m", "Tip deflection at the start time, in the shape of "
-           "mode 1", 0.0, min=-MAX_DEFLECTION, max=MAX_DEFLECTION),
-        _p("initial_tractor_velocity", "m/s", "Tractor velocity at the start time", 0.0,
-           min=-MAX_SPEED, max=MAX_SPEED),
+        _p(
+            "tractor_mass",
+            "kg",
+            "Tractor mass, without the mast (seed Table A1: 4000 lb)",
+            truck.tractor_mass,
+            min=0.0,
+        ),
+        _p(
+            "payload_mass",
+            "kg",
+            "Load on the forks (seed Table A1: 1500 lb)",
+            truck.payload_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "carriage_mass",
+            "kg",
+            "Carriage mass (Table A1's 1088 lb plus the script's 115 kg)",
+            truck.carriage_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "mast_mass",
+            "kg",
+            "Mast mass, spread over its height (Table A1: 765 lb)",
+            truck.mast_mass,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "fork_height",
+            "m",
+            "Fork height; the mast extends to 6 in above it (Table A2: 180 to 360 in)",
+            SEED_DEFAULT_CONDITION.fork_height,
+            min=0.0,
+        ),
+        _p(
+            "carriage_rotary_inertia",
+            "kg.m2",
+            "Rotary inertia of payload and carriage about the horizontal axis through them",
+            0.0,
+            min=0.0,
+        ),
+        _p(
+            "root_stiffness",
+            "N.m/rad",
+            "Rotational spring at the mast root (loading legs, "
+            "rollers), used when mast_parameter_source = 0 or 1; default: calibrated to the seed "
+            "default's 0.5812 Hz",
+            k_root,
+            min=0.0,
+        ),
+        _p(
+            "damping_ratio",
+            "1",
+            "Modal damping ratio of every bending mode, used when "
+            "mast_parameter_source = 0 or 1 (seed: 0.0239)",
+            truck.damping_ratio,
+            min=0.0,
+            max=MAX_DAMPING_RATIO,
+        ),
+        _p(
+            "n_modes",
+            "1",
+            f"Number of cantilever modes in the Ritz basis (1 to {MAX_MODES})",
+            4,
+            type="Integer",
+            min=1,
+            max=MAX_MODES,
+        ),
+        _p(
+            "initial_deflection",
+            "m",
+            "Tip deflection at the start time, in the shape of mode 1",
+            0.0,
+            min=-MAX_DEFLECTION,
+            max=MAX_DEFLECTION,
+        ),
+        _p(
+            "initial_tractor_velocity",
+            "m/s",
+            "Tractor velocity at the start time",
+            0.0,
+            min=-MAX_SPEED,
+            max=MAX_SPEED,
+        ),
         *keep_inputs,
         *outputs,
-        _out("mechanical_energy", "J", "Kinetic energy of tractor, mast and carriage plus "
-             "strain energy"),
+        _out(
+            "mechanical_energy",
+            "J",
+            "Kinetic energy of tractor, mast and carriage plus strain energy",
+        ),
         _out("momentum", "kg.m/s", "Linear momentum of the truck"),
         _cp("sway_frequency", "Hz", "First natural frequency in the chosen drive mode"),
         _cp("mast_height", "m", "Height of the extended mast"),
         # appended last, so that the value references above stay as they were
-        _p("mast_parameter_source", "1",
-           f"Where root stiffness and damping come from: {MAST_FROM_MEASURED_FREQUENCY} or "
-           f"{MAST_FROM_STIFFNESS_AND_DAMPING} = the parameters root_stiffness and "
-           f"damping_ratio, {MAST_FROM_OPERATING_POINT} = "
-           "calibrated so that the first clamped frequency and the damping ratio are the "
-           "operating-point schedule's at fork_height and payload_mass (as the lumped plant's "
-           "value 2)", MAST_FROM_MEASURED_FREQUENCY, type="Integer", min=0, max=2),
-        _cp("applied_root_stiffness", "N.m/rad", "Root stiffness in use: the parameter, or "
-            "the calibrated one (inf: clamped root)"),
+        _p(
+            "mast_parameter_source",
+            "1",
+            f"Where root stiffness and damping come from: {MAST_FROM_MEASURED_FREQUENCY} or "
+            f"{MAST_FROM_STIFFNESS_AND_DAMPING} = the parameters root_stiffness and "
+            f"damping_ratio, {MAST_FROM_OPERATING_POINT} = "
+            "calibrated so that the first clamped frequency and the damping ratio are the "
+            "operating-point schedule's at fork_height and payload_mass (as the lumped plant's "
+            "value 2)",
+            MAST_FROM_MEASURED_FREQUENCY,
+            type="Integer",
+            min=0,
+            max=2,
+        ),
+        _cp(
+            "applied_root_stiffness",
+            "N.m/rad",
+            "Root stiffness in use: the parameter, or the calibrated one (inf: clamped root)",
+        ),
         _cp("applied_damping_ratio", "1", "Modal damping ratio in use"),
     )
     feed: dict[str, set[str]] = {}
-    mast = reach_truck_mast(SEED_DEFAULT_CONDITION.fork_height, truck.payload_mass, truck,
-                            k_root, truck.damping_ratio)
+    mast = reach_truck_mast(
+        SEED_DEFAULT_CONDITION.fork_height, truck.payload_mass, truck, k_root, truck.damping_ratio
+    )
     for mode in DriveMode:
         ss = cont_ss(mast, mode)
         for i, out in enumerate(ss.outputs):
@@ -586,7 +962,7 @@ def continuous_plant_interface(truck: TruckParameters | None = None) -> FmuInter
     return FmuInterface(
         model_identifier="ContinuousPlant",
         description="Reach-truck mast sway: continuous Euler-Bernoulli mast (assumed modes, "
-                    "stepped telescopes, root spring), exact integration (inputs held, or ramped)",
+        "stepped telescopes, root spring), exact integration (inputs held, or ramped)",
         variables=variables,
         feedthrough={o: tuple(i for i in ss.inputs if i in d) for o, d in feed.items()},
         default_experiment=(0.0, 20.0, 1e-3),
@@ -598,46 +974,103 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
     """Interface of the input-shaper FMU ``InputShaper`` (between operator and plant)."""
     truck = TruckParameters() if truck is None else truck
     variables = (
-        _p("shaper_type", "1", f"Shaper: {int(ShaperType.NONE)} = none (the command passes), "
-           f"{int(ShaperType.ZV)} = ZV, {int(ShaperType.ZVD)} = ZVD, {int(ShaperType.EI)} = EI "
-           "(extra insensitive)", int(ShaperType.ZV), type="Integer", min=0, max=3),
-        _p("vibration_tolerance", "1", "EI only: residual vibration allowed at the design "
-           "mode, as a fraction", DEFAULT_VIBRATION_TOLERANCE, min=0.0, max=1.0),
-        _p("tuning_source", "1",
-           f"What the shaper is tuned to: {GIVEN} = frequency and damping_ratio, {SCHEDULED} = "
-           "the plant's sway mode at the operating point (fork_height, payload_mass) of the "
-           f"schedule, {SCHEDULED_DASHPOT_POLE} = the closed-loop sway pole of a scheduled "
-           "dashpot (Dashpot.fmu with gain_source = 1) designed for dashpot_lag_time_constant",
-           SCHEDULED, type="Integer", min=0, max=2),
-        _p("frequency", "Hz", "Undamped frequency of the mode to cancel (tuning_source = 0)",
-           truck.natural_frequency, min=0.0),
-        _p("damping_ratio", "1", "Damping ratio of the mode to cancel (tuning_source = 0)",
-           truck.damping_ratio, min=0.0, max=1.0),
-        _p("dashpot_lag_time_constant", "s", "Design drive lag of the dashpot whose "
-           "closed-loop pole the shaper cancels (tuning_source = 2)", DEFAULT_DESIGN_LAG,
-           min=0.0, max=10.0),
+        _p(
+            "shaper_type",
+            "1",
+            f"Shaper: {int(ShaperType.NONE)} = none (the command passes), "
+            f"{int(ShaperType.ZV)} = ZV, {int(ShaperType.ZVD)} = ZVD, {int(ShaperType.EI)} = EI "
+            "(extra insensitive)",
+            int(ShaperType.ZV),
+            type="Integer",
+            min=0,
+            max=3,
+        ),
+        _p(
+            "vibration_tolerance",
+            "1",
+            "EI only: residual vibration allowed at the design mode, as a fraction",
+            DEFAULT_VIBRATION_TOLERANCE,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "tuning_source",
+            "1",
+            f"What the shaper is tuned to: {GIVEN} = frequency and damping_ratio, {SCHEDULED} = "
+            "the plant's sway mode at the operating point (fork_height, payload_mass) of the "
+            f"schedule, {SCHEDULED_DASHPOT_POLE} = the closed-loop sway pole of a scheduled "
+            "dashpot (Dashpot.fmu with gain_source = 1) designed for dashpot_lag_time_constant",
+            SCHEDULED,
+            type="Integer",
+            min=0,
+            max=2,
+        ),
+        _p(
+            "frequency",
+            "Hz",
+            "Undamped frequency of the mode to cancel (tuning_source = 0)",
+            truck.natural_frequency,
+            min=0.0,
+        ),
+        _p(
+            "damping_ratio",
+            "1",
+            "Damping ratio of the mode to cancel (tuning_source = 0)",
+            truck.damping_ratio,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "dashpot_lag_time_constant",
+            "s",
+            "Design drive lag of the dashpot whose "
+            "closed-loop pole the shaper cancels (tuning_source = 2)",
+            DEFAULT_DESIGN_LAG,
+            min=0.0,
+            max=10.0,
+        ),
         *_operating_point_variables(truck),
-        _p("initial_command_acceleration", "m/s2", "The acceleration command before the start "
-           "time (0: the truck stood; what the shaper's delayed impulses see before t0)", 0.0),
+        _p(
+            "initial_command_acceleration",
+            "m/s2",
+            "The acceleration command before the start "
+            "time (0: the truck stood; what the shaper's delayed impulses see before t0)",
+            0.0,
+        ),
         _p("initial_command_force", "N", "The drive-force command before the start time", 0.0),
-        _in("command_acceleration", "m/s2", "Commanded tractor acceleration (connect the "
-            "operator's drive_acceleration)"),
-        _in("command_force", "N", "Commanded drive force (connect the operator's "
-            "drive_force)"),
-        Variable("shaped_acceleration", "output", "m/s2", "Shaped acceleration command "
-                 "sum A_i u(t - t_i) (connect to the plant's drive_acceleration)",
-                 variability="discrete"),
-        Variable("shaped_force", "output", "N", "Shaped drive force (connect to the plant's "
-                 "drive_force)", variability="discrete"),
+        _in(
+            "command_acceleration",
+            "m/s2",
+            "Commanded tractor acceleration (connect the operator's drive_acceleration)",
+        ),
+        _in("command_force", "N", "Commanded drive force (connect the operator's drive_force)"),
+        Variable(
+            "shaped_acceleration",
+            "output",
+            "m/s2",
+            "Shaped acceleration command "
+            "sum A_i u(t - t_i) (connect to the plant's drive_acceleration)",
+            variability="discrete",
+        ),
+        Variable(
+            "shaped_force",
+            "output",
+            "N",
+            "Shaped drive force (connect to the plant's drive_force)",
+            variability="discrete",
+        ),
         _cp("design_frequency", "Hz", "Undamped frequency the shaper is tuned to"),
         _cp("design_damping_ratio", "1", "Damping ratio the shaper is tuned to"),
-        _cp("shaper_duration", "s", "Time of the last impulse: how much later the shaped "
-            "command ends"),
+        _cp(
+            "shaper_duration",
+            "s",
+            "Time of the last impulse: how much later the shaped command ends",
+        ),
     )
     return FmuInterface(
         model_identifier="InputShaper",
         description="Input shaper (ZV, ZVD, EI) for the drive command, tuned to the sway "
-                    "mode or a closed-loop pole and scheduled over fork height and load",
+        "mode or a closed-loop pole and scheduled over fork height and load",
         variables=variables,
         # no direct feedthrough after the start: the output is a function of the
         # input's history (fmu_src/input_shaper/README.md)
@@ -647,8 +1080,12 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
 
 def all_interfaces() -> dict[str, FmuInterface]:
     """Every FMU interface the project builds, by model identifier."""
-    interfaces = (lumped_plant_interface(), operator_interface(), dashpot_interface(),
-                  proof_mass_interface(), continuous_plant_interface(),
-                  input_shaper_interface())
+    interfaces = (
+        lumped_plant_interface(),
+        operator_interface(),
+        dashpot_interface(),
+        proof_mass_interface(),
+        continuous_plant_interface(),
+        input_shaper_interface(),
+    )
     return {i.model_identifier: i for i in interfaces}
-

@@ -52,8 +52,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .parameters import (ParameterError, TruckParameters, check_nonnegative, check_positive,
-                         enum_from_value)
+from .parameters import (
+    ParameterError,
+    TruckParameters,
+    check_nonnegative,
+    check_positive,
+    enum_from_value,
+)
 from .stiffness import identified_damping, identified_stiffness
 
 
@@ -121,7 +126,7 @@ class LumpedMast:
         check_nonnegative("damping", self.damping, "N s/m")
 
     @classmethod
-    def from_truck(cls, truck: TruckParameters) -> "LumpedMast":
+    def from_truck(cls, truck: TruckParameters) -> LumpedMast:
         """Lump a truck; k and c identified from its measured f_n and zeta.
 
         k = m_tip w_n^2 and c = 2 m_tip zeta w_n, with w_n the clamped-base
@@ -131,7 +136,9 @@ class LumpedMast:
             tractor_mass=truck.lumped_tractor_mass,
             tip_mass=truck.tip_mass,
             stiffness=identified_stiffness(truck.tip_mass, truck.natural_frequency),
-            damping=identified_damping(truck.tip_mass, truck.natural_frequency, truck.damping_ratio),
+            damping=identified_damping(
+                truck.tip_mass, truck.natural_frequency, truck.damping_ratio
+            ),
         )
 
     @property
@@ -212,8 +219,23 @@ def state_space(mast: LumpedMast, drive_mode: DriveMode) -> StateSpace:
     A[3], B[3] = yx, yu
 
     e = np.eye(4)
-    C = np.vstack([e[0], e[1], ax, e[0] + e[2], e[1] + e[3], ax + yx, e[2], e[3], fx,
-                   e[0] + e[2], e[1] + e[3], ax + yx, e[2]])
+    C = np.vstack(
+        [
+            e[0],
+            e[1],
+            ax,
+            e[0] + e[2],
+            e[1] + e[3],
+            ax + yx,
+            e[2],
+            e[3],
+            fx,
+            e[0] + e[2],
+            e[1] + e[3],
+            ax + yx,
+            e[2],
+        ]
+    )
     z = np.zeros(4)
     D = np.vstack([z, z, au, z, z, au + yu, z, z, fu, z, z, au + yu, z])
     return StateSpace(A, B, C, D, STATES, INPUTS, OUTPUTS)
@@ -240,8 +262,9 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, step_size: float) -> tuple[np.n
     return exp_block[:n, :n], exp_block[:n, n:]
 
 
-def foh_discretize(A: np.ndarray, B: np.ndarray, step_size: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def foh_discretize(
+    A: np.ndarray, B: np.ndarray, step_size: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Exact discretization for inputs that vary linearly over a step.
 
     With u(t + s) = u0 + u1 s for 0 <= s <= h,
@@ -257,24 +280,28 @@ def foh_discretize(A: np.ndarray, B: np.ndarray, step_size: float
     n, m = B.shape
     block = np.zeros((n + 2 * m, n + 2 * m))
     block[:n, :n] = A * h
-    block[:n, n:n + m] = B * h
-    block[n:n + m, n + m:] = np.eye(m) * h
+    block[:n, n : n + m] = B * h
+    block[n : n + m, n + m :] = np.eye(m) * h
     e = _expm(block, h)
-    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
+    return e[:n, :n], e[:n, n : n + m], e[:n, n + m :]
 
 
 def _expm(block: np.ndarray, h: float) -> np.ndarray:
     """expm(block), or ParameterError if it overflows (parameters far outside physics)."""
     if not np.all(np.isfinite(block)):
-        raise ParameterError(f"step_size = {h!r} s: the model's matrices are not finite "
-                             "(a parameter far outside the physical range)")
+        raise ParameterError(
+            f"step_size = {h!r} s: the model's matrices are not finite "
+            "(a parameter far outside the physical range)"
+        )
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
         e = scipy.linalg.expm(block)
     if not np.all(np.isfinite(e)):
-        raise ParameterError(f"step_size = {h!r} s: the exact discrete map overflows "
-                             f"(largest entry of the step's matrix: "
-                             f"{float(np.max(np.abs(block))):.3g}); "
-                             "a parameter is far outside the physical range")
+        raise ParameterError(
+            f"step_size = {h!r} s: the exact discrete map overflows "
+            f"(largest entry of the step's matrix: "
+            f"{float(np.max(np.abs(block))):.3g}); "
+            "a parameter is far outside the physical range"
+        )
     return e
 
 
@@ -291,7 +318,7 @@ class ZohPropagator:
     def __init__(self, A: np.ndarray, B: np.ndarray, cache_size: int = 8):
         self._A = np.array(A, dtype=float)
         self._B = np.array(B, dtype=float)
-        self._cache: OrderedDict[float, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache: OrderedDict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
         self._cache_size = cache_size
 
     def matrices(self, step_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -301,15 +328,19 @@ class ZohPropagator:
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        phi, gamma0, gamma1 = foh_discretize(self._A, self._B, key)
-        hit = (phi, gamma0, gamma1)
-        self._cache[key] = hit
+        matrices = foh_discretize(self._A, self._B, key)
+        self._cache[key] = matrices
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
-        return hit
+        return matrices
 
-    def step(self, state: np.ndarray, inputs: np.ndarray, step_size: float,
-             input_rates: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self,
+        state: np.ndarray,
+        inputs: np.ndarray,
+        step_size: float,
+        input_rates: np.ndarray | None = None,
+    ) -> np.ndarray:
         """State after ``step_size``: ``inputs`` held, or ramping at ``input_rates``."""
         phi, gamma0, gamma1 = self.matrices(step_size)
         x = phi @ state + gamma0 @ inputs
@@ -322,8 +353,9 @@ def mechanical_energy(mast: LumpedMast, state: np.ndarray) -> float:
     .. math:: E = \\tfrac12 m_t v_t^2 + \\tfrac12 m_{tip} (v_t + \\dot y)^2 + \\tfrac12 k y^2
     """
     _, v_t, y, y_rate = state
-    return 0.5 * (mast.tractor_mass * v_t**2 + mast.tip_mass * (v_t + y_rate) ** 2
-                  + mast.stiffness * y**2)
+    return 0.5 * (
+        mast.tractor_mass * v_t**2 + mast.tip_mass * (v_t + y_rate) ** 2 + mast.stiffness * y**2
+    )
 
 
 def momentum(mast: LumpedMast, state: np.ndarray) -> float:

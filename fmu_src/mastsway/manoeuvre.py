@@ -107,4 +107,3 @@ class Manoeuvre:
     def is_finished(self, time: float) -> bool:
         """True once the last switch (end of braking) has passed."""
         return time + TIME_RESOLUTION >= max(self.braking_end, self.acceleration_end)
-

@@ -188,7 +188,7 @@ class TruckParameters:
         """Measured natural frequency as an angular frequency, rad/s."""
         return hz_to_rad_per_s(self.natural_frequency)
 
-    def replace(self, **changes) -> "TruckParameters":
+    def replace(self, **changes) -> TruckParameters:
         """Return a copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 

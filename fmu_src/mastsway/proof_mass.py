@@ -18,13 +18,14 @@ mass). In the stroke coordinate, with the tip acceleration a_tip,
 
 Tuning rules (mass ratio mu = m_p / M, target mode omega_0 and modal mass M):
 
-=====================  ==========================================  ===========================================
-rule                   absorber frequency omega_a / omega_0        absorber damping ratio zeta_a
-=====================  ==========================================  ===========================================
-Den Hartog             1 / (1 + mu)                                sqrt(3 mu / (8 (1 + mu)^3))
-Warburton              sqrt(1 - mu/2) / (1 + mu)                   sqrt(3 mu / (8 (1 + mu)(1 - mu/2)))
-equal modal damping    1 / (1 + mu)                                sqrt(mu / (1 + mu))
-=====================  ==========================================  ===========================================
+===================  ================================  ====================================
+rule                 absorber frequency                absorber damping ratio zeta_a
+                     omega_a / omega_0
+===================  ================================  ====================================
+Den Hartog           1 / (1 + mu)                      sqrt(3 mu / (8 (1 + mu)^3))
+Warburton            sqrt(1 - mu/2) / (1 + mu)         sqrt(3 mu / (8 (1 + mu)(1 - mu/2)))
+equal modal damping  1 / (1 + mu)                      sqrt(mu / (1 + mu))
+===================  ================================  ====================================
 
 Den Hartog minimizes the peak response to a harmonic force on the main mass,
 Warburton the peak relative response to harmonic base acceleration (the
@@ -52,8 +53,14 @@ import numpy as np
 import scipy.linalg
 
 from .lumped import DriveMode, LumpedMast, StateSpace, foh_discretize, state_space, sway_mode
-from .parameters import (ParameterError, check_finite, check_fraction, check_nonnegative,
-                         check_positive, enum_from_value)
+from .parameters import (
+    ParameterError,
+    check_finite,
+    check_fraction,
+    check_nonnegative,
+    check_positive,
+    enum_from_value,
+)
 
 
 class TuningRule(enum.IntEnum):
@@ -82,15 +89,18 @@ def tuning(rule: TuningRule, mass_ratio: float) -> tuple[float, float]:
     if rule is TuningRule.WARBURTON:
         if mu >= 2.0:
             raise ParameterError(f"mass_ratio = {mu!r}: Warburton's rule needs mu < 2")
-        return (math.sqrt(1.0 - mu / 2.0) / (1.0 + mu),
-                math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) * (1.0 - mu / 2.0))))
+        return (
+            math.sqrt(1.0 - mu / 2.0) / (1.0 + mu),
+            math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) * (1.0 - mu / 2.0))),
+        )
     if rule is TuningRule.EQUAL_MODAL_DAMPING:
         return 1.0 / (1.0 + mu), math.sqrt(mu / (1.0 + mu))
     raise ValueError("TuningRule.GIVEN has no formula")
 
 
-def tuned_spring_and_damper(rule: TuningRule, proof_mass: float, modal_mass: float,
-                            target_frequency: float) -> tuple[float, float]:
+def tuned_spring_and_damper(
+    rule: TuningRule, proof_mass: float, modal_mass: float, target_frequency: float
+) -> tuple[float, float]:
     """k_p (N/m) and c_p (N s/m) from a tuning rule.
 
     k_p = m_p omega_a^2, c_p = 2 m_p zeta_a omega_a, omega_a = f omega_0.
@@ -225,11 +235,15 @@ class StrokeIntegrator:
         fb = pma.feedback_row()  # F_g = fb @ (y, y', s, s') before saturation
         self._feedback = fb
         # Unsaturated law closed inside: inputs (a_tip, y, y').
-        self._linear = (np.array([[0.0, 1.0], [-(k + fb[2]) / m, -(c + fb[3]) / m]]),
-                        np.array([[0.0, 0.0, 0.0], [-1.0, -fb[0] / m, -fb[1] / m]]))
+        self._linear = (
+            np.array([[0.0, 1.0], [-(k + fb[2]) / m, -(c + fb[3]) / m]]),
+            np.array([[0.0, 0.0, 0.0], [-1.0, -fb[0] / m, -fb[1] / m]]),
+        )
         # Force held: inputs (a_tip, F_g).
-        self._held = (np.array([[0.0, 1.0], [-k / m, -c / m]]),
-                      np.array([[0.0, 0.0], [-1.0, -1.0 / m]]))
+        self._held = (
+            np.array([[0.0, 1.0], [-k / m, -c / m]]),
+            np.array([[0.0, 0.0], [-1.0, -1.0 / m]]),
+        )
         self._cache: dict[tuple[int, float], tuple[np.ndarray, ...]] = {}
         self.locked = 0  # +1 at the upper stop, -1 at the lower, 0 free
         self.impacts = 0
@@ -275,16 +289,18 @@ class StrokeIntegrator:
                 # over each substep, an approximation that stays finite.
                 end = None
             u_end = u0 + u1 * h
-            if end is not None and (self.locked
-                                    or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit):
+            if end is not None and (
+                self.locked or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit
+            ):
                 return end
             self.locked, self.impacts = saved  # the force saturates within the step: redo
         sub = h / self.SATURATED_SUBSTEPS
         for i in range(self.SATURATED_SUBSTEPS):
             u = u0 + u1 * (i * sub)
             f_g = self.force(x, u[1], u[2])
-            x = self._advance(self._held, x, np.array([u[0], f_g]), np.array([u1[0], 0.0]),
-                              sub, h, f_g)
+            x = self._advance(
+                self._held, x, np.array([u[0], f_g]), np.array([u1[0], 0.0]), sub, h, f_g
+            )
         return x
 
     def _advance(self, system, x, u0, u1, h, full_step, f_g=None):
@@ -334,8 +350,11 @@ class StrokeIntegrator:
         """Force on the mast tip, N: k_p s + c_p s' + F_g, or -m_p a_tip when locked."""
         if self.locked:
             return -self.pma.mass * a_tip
-        return (self.pma.stiffness * x[0] + self.pma.damping * x[1]
-                + self.force(x, deflection, deflection_rate))
+        return (
+            self.pma.stiffness * x[0]
+            + self.pma.damping * x[1]
+            + self.force(x, deflection, deflection_rate)
+        )
 
 
 # --- linear analysis and LQR design ---------------------------------------
@@ -389,8 +408,9 @@ class LqrWeights:
     force_scale: float = 500.0
 
 
-def lqr_gains(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass,
-              weights: LqrWeights = LqrWeights()) -> tuple[float, float, float, float]:
+def lqr_gains(
+    mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass, weights: LqrWeights = LqrWeights()
+) -> tuple[float, float, float, float]:
     """Full-state LQR gains K (F_g = -K x, x = (y, y', s, s')).
 
     Solves the continuous algebraic Riccati equation with scipy (the tests
@@ -400,8 +420,8 @@ def lqr_gains(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass,
     Q = np.diag([1.0 / weights.deflection_scale**2, 0.0, 1.0 / weights.stroke_scale**2, 0.0])
     R = np.array([[1.0 / weights.force_scale**2]])
     P = scipy.linalg.solve_continuous_are(model.A, model.B, Q, R)
-    K = np.linalg.solve(R, model.B.T @ P).ravel()
-    return tuple(float(k) for k in K)
+    k0, k1, k2, k3 = (float(k) for k in np.linalg.solve(R, model.B.T @ P).ravel())
+    return k0, k1, k2, k3
 
 
 def closed_loop_sway(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass) -> np.ndarray:
@@ -442,14 +462,21 @@ def closed_loop(mast: LumpedMast, drive_mode: DriveMode, pma: ProofMass) -> Stat
     B[:n] = plant.B[:, keep]
     B[n + 1] = -plant.D[a_row, keep]
     C = np.zeros((len(plant.outputs) + 4, n + 2))
-    C[:len(plant.outputs), :n] = plant.C
-    C[:len(plant.outputs)] += np.outer(d_tip, ftip_row)
+    C[: len(plant.outputs), :n] = plant.C
+    C[: len(plant.outputs)] += np.outer(d_tip, ftip_row)
     C[-4, n] = 1.0
     C[-3, n + 1] = 1.0
     C[-2] = g_row
     C[-1] = ftip_row
     D = np.zeros((len(plant.outputs) + 4, len(keep)))
-    D[:len(plant.outputs)] = plant.D[:, keep]
+    D[: len(plant.outputs)] = plant.D[:, keep]
     outputs = plant.outputs + ("stroke", "stroke_rate", "generator_force", "tip_force")
-    return StateSpace(A, B, C, D, plant.states + ("stroke", "stroke_rate"),
-                      tuple(plant.inputs[j] for j in keep), outputs)
+    return StateSpace(
+        A,
+        B,
+        C,
+        D,
+        plant.states + ("stroke", "stroke_rate"),
+        tuple(plant.inputs[j] for j in keep),
+        outputs,
+    )

@@ -67,8 +67,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from .parameters import (SEED_DEFAULT_CONDITION, TABLE_A2, OperatingPoint, ParameterError,
-                         check_finite)
+from .parameters import (
+    SEED_DEFAULT_CONDITION,
+    TABLE_A2,
+    OperatingPoint,
+    ParameterError,
+    check_finite,
+)
 from .units import in_to_m, kg_to_lb, lb_to_kg, m_to_in
 
 #: Range of the schedule, as Table A2 measured it: fork height (m), load (kg).
@@ -107,7 +112,6 @@ class HeightFit:
     damping_ratios: tuple[float, ...]
 
 
-
 def _frequency(stiffness: float, effective_mass: float, load: float) -> float:
     """f_n = sqrt(k / (m + L)) / 2 pi, Hz."""
     return math.sqrt(stiffness / (effective_mass + load)) / (2 * math.pi)
@@ -130,12 +134,20 @@ def _feasible(w2: np.ndarray, loads: np.ndarray, error: float, exact: int | None
 
     A = np.column_stack([w2, w2 * loads])
     A_ub = np.vstack([A, -A])
-    b_ub = np.concatenate([np.full(len(loads), (1.0 - error) ** -2),
-                           np.full(len(loads), -(1.0 + error) ** -2)])
-    A_eq, b_eq = (None, None) if exact is None else (A[exact:exact + 1], [1.0])
+    b_ub = np.concatenate(
+        [np.full(len(loads), (1.0 - error) ** -2), np.full(len(loads), -((1.0 + error) ** -2))]
+    )
+    A_eq, b_eq = (None, None) if exact is None else (A[exact : exact + 1], [1.0])
     # a = m/k >= 0, b = 1/k > 0 (the lower bound keeps k finite).
-    res = linprog(np.zeros(2), A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq,
-                  bounds=[(0.0, None), (1e-12, None)], method="highs")
+    res = linprog(
+        np.zeros(2),
+        A_ub=A_ub,
+        b_ub=b_ub,
+        A_eq=A_eq,
+        b_eq=b_eq,
+        bounds=[(0.0, None), (1e-12, None)],
+        method="highs",
+    )
     return tuple(res.x) if res.status == 0 else None
 
 
@@ -171,9 +183,17 @@ def fits() -> tuple[HeightFit, ...]:
         exact = rows.index(SEED_DEFAULT_CONDITION) if SEED_DEFAULT_CONDITION in rows else None
         k, m, error = _minimax_fit(rows, exact)
         model = [_frequency(k, m, p.load) for p in rows]
-        out.append(HeightFit(h, k, m, error, tuple(p.load for p in rows),
-                             tuple(p.natural_frequency / f for p, f in zip(rows, model)),
-                             tuple(p.damping_ratio for p in rows)))
+        out.append(
+            HeightFit(
+                h,
+                k,
+                m,
+                error,
+                tuple(p.load for p in rows),
+                tuple(p.natural_frequency / f for p, f in zip(rows, model)),
+                tuple(p.damping_ratio for p in rows),
+            )
+        )
     return tuple(out)
 
 
@@ -209,11 +229,11 @@ def convexity_bound(seed_default_exact: bool = True) -> tuple[float, float]:
         for triple in zip(rows, rows[1:], rows[2:]):
             p1, p2, p3 = triple
             lam = (p2.load - p1.load) / (p3.load - p1.load)
-            s1, s2, s3 = (0.0 if seed_default_exact and p == SEED_DEFAULT_CONDITION else 1.0
-                          for p in triple)
+            s1, s2, s3 = (
+                0.0 if seed_default_exact and p == SEED_DEFAULT_CONDITION else 1.0 for p in triple
+            )
             f1, f2, f3 = (p.natural_frequency for p in triple)
-            e = (f2 - (1 - lam) * f1 - lam * f3) / (s2 * f2 + s1 * (1 - lam) * f1
-                                                    + s3 * lam * f3)
+            e = (f2 - (1 - lam) * f1 - lam * f3) / (s2 * f2 + s1 * (1 - lam) * f1 + s3 * lam * f3)
             worst = max(worst or (e, h), (e, h))
     if worst is None:
         raise ParameterError("convexity bound: no fork height has three rows in Table A2")
@@ -229,7 +249,7 @@ def measured_load_range(fork_height: float) -> tuple[float, float]:
     heights = [f.fork_height for f in fits()]
     i = bisect_left(heights, h)
     exact = i < len(heights) and heights[i] == h
-    near = fits()[i:i + 1] if exact else fits()[max(i - 1, 0):i + 1]
+    near = fits()[i : i + 1] if exact else fits()[max(i - 1, 0) : i + 1]
     return max(f.loads[0] for f in near), min(f.loads[-1] for f in near)
 
 
@@ -239,12 +259,16 @@ def _check_range(fork_height: float, load: float) -> tuple[float, float]:
     lo, hi = HEIGHT_RANGE
     # relative tolerance: a value converted from inches or pounds may round
     if not (lo * (1 - 1e-12) <= h <= hi * (1 + 1e-12)):
-        raise ParameterError(f"fork_height = {h!r} m ({m_to_in(h):.10g} in): the schedule "
-                             f"covers {lo:.4f} to {hi:.4f} m (180 to 360 in, Table A2)")
+        raise ParameterError(
+            f"fork_height = {h!r} m ({m_to_in(h):.10g} in): the schedule "
+            f"covers {lo:.4f} to {hi:.4f} m (180 to 360 in, Table A2)"
+        )
     if not (LOAD_RANGE[0] <= L <= LOAD_RANGE[1] * (1 + 1e-12)):
-        raise ParameterError(f"payload_mass = {L!r} kg ({kg_to_lb(L):.10g} lb): the "
-                             f"schedule covers 0 to {LOAD_RANGE[1]:.2f} kg (0 to 3000 lb, "
-                             "Table A2)")
+        raise ParameterError(
+            f"payload_mass = {L!r} kg ({kg_to_lb(L):.10g} lb): the "
+            f"schedule covers 0 to {LOAD_RANGE[1]:.2f} kg (0 to 3000 lb, "
+            "Table A2)"
+        )
     return h, L
 
 
@@ -252,8 +276,9 @@ def _across_heights(h: float, values: Iterable[float]) -> float:
     return float(np.interp(h, [f.fork_height for f in fits()], list(values)))
 
 
-def operating_point(fork_height: float, load: float,
-                    calibrated: bool = True) -> tuple[float, float]:
+def operating_point(
+    fork_height: float, load: float, calibrated: bool = True
+) -> tuple[float, float]:
     """(natural frequency Hz, damping ratio) of the clamped sway at (h, L).
 
     Parameters
@@ -276,8 +301,7 @@ def operating_point(fork_height: float, load: float,
     m = _across_heights(h, (f.effective_mass for f in fits()))
     f_n = _frequency(k, m, L)
     if calibrated:
-        f_n *= _across_heights(h, (float(np.interp(L, f.loads, f.corrections))
-                                   for f in fits()))
+        f_n *= _across_heights(h, (float(np.interp(L, f.loads, f.corrections)) for f in fits()))
     zeta = _across_heights(h, (float(np.interp(L, f.loads, f.damping_ratios)) for f in fits()))
     return f_n, zeta
 
@@ -310,8 +334,9 @@ def table_a2_points() -> tuple[OperatingPoint, ...]:
     return tuple(point(p.fork_height, p.load) for p in TABLE_A2)
 
 
-def operating_points(heights: Iterable[float], loads: Iterable[float]
-                     ) -> tuple[OperatingPoint, ...]:
+def operating_points(
+    heights: Iterable[float], loads: Iterable[float]
+) -> tuple[OperatingPoint, ...]:
     """The schedule on a grid of fork heights (m) x loads (kg), height-major."""
     loads = list(loads)
     return tuple(point(h, L) for h in heights for L in loads)

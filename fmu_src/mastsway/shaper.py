@@ -97,16 +97,19 @@ class Shaper:
         """u_s(t) = sum A_i u(t - t_i) for a callable command u (u = u(t_0) before t_0)."""
         time = np.asarray(time, dtype=float)
         t0 = time[0]
-        return sum(a * np.array([command(max(t - ti, t0)) for t in time])
-                   for a, ti in zip(self.amplitudes, self.times))
+        shaped = np.zeros_like(time)
+        for a, ti in zip(self.amplitudes, self.times):
+            shaped += a * np.array([command(max(t - ti, t0)) for t in time])
+        return shaped
 
 
 def _check_mode(frequency: float, damping_ratio: float) -> tuple[float, float]:
     check_positive("frequency", frequency, "Hz")
     check_nonnegative("damping_ratio", damping_ratio)
     if damping_ratio >= 1.0:
-        raise ParameterError(f"damping_ratio = {damping_ratio!r}: a shaper needs an "
-                             "oscillatory mode (< 1)")
+        raise ParameterError(
+            f"damping_ratio = {damping_ratio!r}: a shaper needs an oscillatory mode (< 1)"
+        )
     return 2.0 * math.pi * frequency, damping_ratio
 
 
@@ -160,8 +163,9 @@ def _conditions(kind: ShaperType, times, omega, zeta, zeros=()):
     return np.array(rows), np.array(rhs)
 
 
-def ei(frequency: float, damping_ratio: float,
-       tolerance: float = DEFAULT_VIBRATION_TOLERANCE) -> Shaper:
+def ei(
+    frequency: float, damping_ratio: float, tolerance: float = DEFAULT_VIBRATION_TOLERANCE
+) -> Shaper:
     """Extra-insensitive shaper: V = ``tolerance`` at the design mode, a hump between two zeros.
 
     Unknowns: three amplitudes, times t_2 and t_3, and the two frequencies
@@ -179,8 +183,15 @@ def ei(frequency: float, damping_ratio: float,
         raise ParameterError(f"vibration_tolerance = {tolerance!r}: must lie in (0, 1)")
     period = 2.0 * math.pi / (omega * math.sqrt(1.0 - zeta * zeta))
     edge = math.acos(-(1.0 - tolerance) / (1.0 + tolerance)) / math.pi
-    guess = [(1 + tolerance) / 4, (1 - tolerance) / 2, (1 + tolerance) / 4, 0.5, 1.0,
-             edge, 2.0 - edge]
+    guess = [
+        (1 + tolerance) / 4,
+        (1 - tolerance) / 2,
+        (1 + tolerance) / 4,
+        0.5,
+        1.0,
+        edge,
+        2.0 - edge,
+    ]
 
     def vibration(a, t, w):
         z, dz = _vibration_terms(a, t, w, zeta)
@@ -195,21 +206,40 @@ def ei(frequency: float, damping_ratio: float,
         z_lo = _vibration_terms(a, t, x[5] * omega, zeta)[0]
         z_hi = _vibration_terms(a, t, x[6] * omega, zeta)[0]
         _, v, dv = vibration(a, t, omega)
-        return [a.sum() - 1.0, z_lo.real, z_lo.imag, z_hi.real, z_hi.imag,
-                v - tolerance, dv * omega]
+        return [
+            a.sum() - 1.0,
+            z_lo.real,
+            z_lo.imag,
+            z_hi.real,
+            z_hi.imag,
+            v - tolerance,
+            dv * omega,
+        ]
 
     x, _, ok, _ = fsolve(equations, guess, xtol=1e-13, full_output=True)
     a, t = x[:3], (0.0, float(x[3] * period), float(x[4] * period))
-    if (ok != 1 or np.max(np.abs(equations(x))) > 1e-9 or np.any(a <= 0.0)
-            or not 0.0 < t[1] < t[2] or not x[5] < 1.0 < x[6]):
-        raise ParameterError(f"no EI shaper for damping_ratio = {zeta!r}, vibration_tolerance = "
-                             f"{tolerance!r}: the conditions have no positive solution")
-    return Shaper(tuple(float(v) for v in a / a.sum()), t,
-                  (float(x[5] * omega), float(x[6] * omega)))
+    if (
+        ok != 1
+        or np.max(np.abs(equations(x))) > 1e-9
+        or np.any(a <= 0.0)
+        or not 0.0 < t[1] < t[2]
+        or not x[5] < 1.0 < x[6]
+    ):
+        raise ParameterError(
+            f"no EI shaper for damping_ratio = {zeta!r}, vibration_tolerance = "
+            f"{tolerance!r}: the conditions have no positive solution"
+        )
+    return Shaper(
+        tuple(float(v) for v in a / a.sum()), t, (float(x[5] * omega), float(x[6] * omega))
+    )
 
 
-def design(kind: ShaperType, frequency: float, damping_ratio: float,
-           tolerance: float = DEFAULT_VIBRATION_TOLERANCE) -> Shaper:
+def design(
+    kind: ShaperType,
+    frequency: float,
+    damping_ratio: float,
+    tolerance: float = DEFAULT_VIBRATION_TOLERANCE,
+) -> Shaper:
     """The shaper of ``kind`` for a mode; ``NONE`` passes the command through."""
     kind = ShaperType(kind)
     if kind is ShaperType.NONE:
@@ -232,8 +262,9 @@ def residual_vibration(shaper: Shaper, frequency: float, damping_ratio: float) -
     return float(math.exp(-zeta * omega * shaper.duration) * abs(z))
 
 
-def on_grid(kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: float,
-            step_size: float) -> Shaper:
+def on_grid(
+    kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: float, step_size: float
+) -> Shaper:
     """The shaper with every impulse on the grid k h, its conditions kept exactly.
 
     See the module docstring. ``frequency`` and ``damping_ratio`` are the
@@ -252,8 +283,9 @@ def on_grid(kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: f
     omega, zeta = _check_mode(frequency, damping_ratio)
     n = np.array(shaper.times) / step_size
     if np.all(np.abs(n - np.round(n)) < 1e-9):
-        return Shaper(shaper.amplitudes, tuple(float(k) * step_size for k in np.round(n)),
-                      shaper.zeros)
+        return Shaper(
+            shaper.amplitudes, tuple(float(k) * step_size for k in np.round(n)), shaper.zeros
+        )
     # candidate grid points: 0 for the first impulse, four around each other one,
     # starting from the linear split between its two neighbours
     slots: dict[int, float] = {0: shaper.amplitudes[0]}
@@ -262,9 +294,11 @@ def on_grid(kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: f
         frac = x - lo
         for k, w in ((lo - 1, 0.0), (lo, 1.0 - frac), (lo + 1, frac), (lo + 2, 0.0)):
             if k <= 0:
-                raise ParameterError(f"communication step size = {step_size!r} s is too "
-                                     f"coarse for an input shaper lasting "
-                                     f"{shaper.duration!r} s")
+                raise ParameterError(
+                    f"communication step size = {step_size!r} s is too "
+                    f"coarse for an input shaper lasting "
+                    f"{shaper.duration!r} s"
+                )
             slots[k] = slots.get(k, 0.0) + a * w
     ks = np.array(sorted(slots))
     guess = np.array([slots[k] for k in ks])
@@ -273,7 +307,8 @@ def on_grid(kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: f
     # Non-negative amplitudes that meet the conditions exactly, on as many grid
     # points as there are conditions (a basic solution); of those, the one
     # closest to the linear split.
-    best, a = math.inf, None
+    best = math.inf
+    found: np.ndarray | None = None  # the amplitudes on the grid
     for support in itertools.combinations(range(len(g)), Cf.shape[0]):
         cols = list(support)
         try:
@@ -288,14 +323,19 @@ def on_grid(kind: ShaperType, shaper: Shaper, frequency: float, damping_ratio: f
             continue
         distance = float(np.sum((trial - g) ** 2))
         if distance < best:
-            best, a = distance, trial
-    if a is None:
-        raise ParameterError(f"communication step size = {step_size!r} s is too coarse for "
-                             f"an input shaper lasting {shaper.duration!r} s")
-    amplitudes = a
+            best, found = distance, trial
+    if found is None:
+        raise ParameterError(
+            f"communication step size = {step_size!r} s is too coarse for "
+            f"an input shaper lasting {shaper.duration!r} s"
+        )
+    amplitudes = found
     keep = amplitudes > 0.0
-    return Shaper(tuple(float(x) for x in amplitudes[keep] / amplitudes[keep].sum()),
-                  tuple(float(k) * step_size for k in ks[keep]), shaper.zeros)
+    return Shaper(
+        tuple(float(x) for x in amplitudes[keep] / amplitudes[keep].sum()),
+        tuple(float(k) * step_size for k in ks[keep]),
+        shaper.zeros,
+    )
 
 
 class CommandHistory:
@@ -337,8 +377,11 @@ class CommandHistory:
         return self.initial if i == 0 else self.values[i - 1]
 
     def state(self) -> dict:
-        return {"initial": self.initial.tolist(), "times": list(self.times),
-                "values": [v.tolist() for v in self.values]}
+        return {
+            "initial": self.initial.tolist(),
+            "times": list(self.times),
+            "values": [v.tolist() for v in self.values],
+        }
 
     def restore(self, state: dict) -> None:
         self.initial = np.array(state["initial"], dtype=float)

@@ -64,8 +64,10 @@ def series_stiffness(stiffnesses: Sequence[float]) -> float:
 def telescope_stiffnesses(truck: TruckParameters) -> tuple[float, ...]:
     """Tip stiffness 3EI/L^3 of each telescope (bottom, middle, top), N/m."""
     return tuple(
-        cantilever_tip_stiffness(truck.youngs_modulus, i, l)
-        for i, l in zip(truck.telescope_second_moments, truck.telescope_lengths, strict=True)
+        cantilever_tip_stiffness(truck.youngs_modulus, second_moment, length)
+        for second_moment, length in zip(
+            truck.telescope_second_moments, truck.telescope_lengths, strict=True
+        )
     )
 
 
