@@ -131,6 +131,45 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _scenario_options(p: argparse.ArgumentParser, design: bool = True) -> None:
+    """The scenario: values with their units (cosim.scenarios)."""
+    g = p.add_argument_group(
+        "scenario", "your truck, given once with units, applied to every component"
+    )
+    g.add_argument("--fork-height", metavar="H", help="fork height, e.g. 250in, 6.35m, 6350mm")
+    g.add_argument("--payload", metavar="L", help="load on the forks, e.g. 1000lb, 453kg")
+    g.add_argument("--drive-lag", metavar="T", help="traction drive lag, e.g. 100ms, 0.1s")
+    if design:
+        g.add_argument(
+            "--design-fork-height",
+            metavar="H",
+            help="fork height the scheduled components are told (default: --fork-height)",
+        )
+        g.add_argument(
+            "--design-payload",
+            metavar="L",
+            help="load the scheduled components are told (default: --payload)",
+        )
+    g.add_argument(
+        "--manoeuvre",
+        metavar="NAME|FILE.csv",
+        help="seed (default), harsh, double, warehouse, or a CSV of time [s], acceleration [m/s2]",
+    )
+
+
+def _scenario(args):
+    from .scenarios import Scenario
+
+    return Scenario.from_options(
+        args.fork_height,
+        args.payload,
+        args.drive_lag,
+        getattr(args, "design_fork_height", None),
+        getattr(args, "design_payload", None),
+        args.manoeuvre,
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     prog = "mastsway" if Path(sys.argv[0]).name == "mastsway" else "python -m cosim"
     parser = argparse.ArgumentParser(
@@ -152,7 +191,11 @@ def _parser() -> argparse.ArgumentParser:
         help=f"one of {', '.join(variant_names())}, or a .toml file",
     )
     run.add_argument("--system", default=None, help="variant SSD inside the archive")
-    run.add_argument("--parameters", default=None, help="parameter set of the archive")
+    run.add_argument(
+        "--parameters",
+        default=None,
+        help="parameter set: an archive's SSD, or with --variant a set's fork height and load",
+    )
     run.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
     run.add_argument(
         "--zero-order-hold",
@@ -172,6 +215,7 @@ def _parser() -> argparse.ArgumentParser:
         help="replace the result of the same configuration under --out",
     )
     _common(run)
+    _scenario_options(run)
     demo = sub.add_parser("demo", help="what `make demo` runs")
     _common(demo)
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
@@ -379,7 +423,7 @@ METRICS_NOTE = (
 
 
 def _write(
-    run, out: Path, manoeuvre, reference=None, described: str | None = None
+    run, out: Path, manoeuvre, reference=None, described: str | None = None, stops=None
 ) -> tuple[Path, Path]:
     """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs);
     ``described`` (cosim.run_outputs.describe_run) heads the CSV and the title."""
@@ -395,7 +439,14 @@ def _write(
             title += "\n" + (described if len(described) <= 160 else described[:157] + "...")
         from .plotting import plot_deflection  # matplotlib only when a figure is drawn
 
-        plot_deflection([shown], png_part, title=title, manoeuvre=manoeuvre, reference=reference)
+        plot_deflection(
+            [shown],
+            png_part,
+            title=title,
+            manoeuvre=manoeuvre,
+            reference=reference,
+            stops=stops,
+        )
     return csv_path, png_path
 
 
@@ -462,75 +513,172 @@ def _run(args) -> None:
     from .run_outputs import claim_run_folder, describe_run, run_folder_name
 
     check_out_dir(args.out)  # before simulating
+    scenario = _scenario(args)
     if args.ssp is not None:
-        label, overrides = args.ssp.stem, {}
-    else:
-        label, overrides = Path(args.variant).stem, _overrides(args)
-    plant = None if args.ssp is not None or args.plant == "LumpedPlant" else args.plant
+        _run_ssp(args, scenario)
+        return
+    from .api import report, simulate
+    from .scenarios import predicted_tag
+
+    if args.system is not None:
+        raise CosimError("--system picks a variant SSD inside an archive; give the archive")
+    plant = None if args.plant == "LumpedPlant" else args.plant
+    user = _overrides(args)
+    # refused before simulating: the folder the run will have (named again from what ran)
+    asked = predicted_tag(scenario, args.parameters)
+    label = Path(args.variant).stem
     folder = claim_run_folder(
-        args.out / run_folder_name(label, args.system, args.parameters, plant, overrides),
+        args.out
+        / run_folder_name(label + (f"-{asked}" if asked else ""), plant=plant, overrides=user),
         args.force,
     )
+    sim = simulate(
+        args.variant,
+        scenario=scenario,
+        parameters=args.parameters,
+        set=user,
+        plant=args.plant,
+        step=args.step,
+        stop=args.stop,
+        build=args.build,
+        algorithm=args.algorithm,
+        zero_order_hold=args.zero_order_hold,
+    )
+    ran_folder = args.out / run_folder_name(sim.name, plant=plant, overrides=user)
+    if ran_folder != folder:  # what ran names the folder
+        folder = claim_run_folder(ran_folder, args.force)
+    described = describe_run(label, None, user, args.step, plant, ran=sim.ran["text"])
+    check_out_dir(folder)
+    with output_lock(folder):
+        csv_path, png_path = _write(
+            sim.run,
+            folder,
+            sim.variant.manoeuvre(sim.overrides),
+            None,
+            described,
+            stops=sim.run.metrics.stops,
+        )
+    if args.json:
+        print(json.dumps(report(sim), indent=2))
+    else:
+        print(f"ran: {sim.ran['text']}")
+        print(metrics_table([sim.run]))
+        if sim.run.metrics.stop_count > 1:
+            print(stops_table(sim.run.metrics))
+        print(f"wrote {csv_path} and {png_path}")
+
+
+def _run_ssp(args, scenario) -> None:
+    from .outputs import check_out_dir, output_lock
+    from .run_outputs import claim_run_folder, describe_run, run_folder_name
+    from .ssp import run_ssp
+
+    if args.set or args.drive_mode is not None:
+        raise CosimError(
+            "--set and --drive-mode apply to --variant runs; an SSP "
+            "archive takes its values from --parameters"
+        )
+    if not scenario.is_empty():
+        raise CosimError(
+            "--fork-height, --payload, --drive-lag, --design-* and --manoeuvre apply to "
+            "--variant runs; an archive's operating points are its SSDs (--parameters), "
+            "and `cosim export --variant V --fork-height ...` writes one for yours"
+        )
+    label = args.ssp.stem
+    folder = claim_run_folder(
+        args.out / run_folder_name(label, args.system, args.parameters, None, {}), args.force
+    )
+    run = run_ssp(
+        args.ssp,
+        args.system,
+        args.parameters,
+        args.step,
+        args.stop,
+        not args.zero_order_hold,
+        args.algorithm,
+    )
+    from .scenarios import what_ran
+
+    ran = what_ran(_ssp_models(args.ssp, args.system, args.parameters), run.result.parameters)
     described = describe_run(
         label if args.system is None else f"{label}/{args.system}",
         args.parameters,
-        overrides,
+        {},
         args.step,
-        plant,
+        None,
+        ran=ran["text"],
     )
-    if args.ssp is not None:
-        from .ssp import run_ssp
-
-        if args.set or args.drive_mode is not None:
-            raise CosimError(
-                "--set and --drive-mode apply to --variant runs; an SSP "
-                "archive takes its values from --parameters"
-            )
-        run = run_ssp(
-            args.ssp,
-            args.system,
-            args.parameters,
-            args.step,
-            args.stop,
-            not args.zero_order_hold,
-            args.algorithm,
-        )
-        manoeuvre = load_variant("open_loop").manoeuvre()
-        reference = None
-    else:
-        variant = load_variant(args.variant).with_plant(args.plant)
-        run = run_variant(
-            variant,
-            args.step,
-            args.stop,
-            args.build,
-            _overrides(args),
-            input_extrapolation=not args.zero_order_hold,
-            algorithm=args.algorithm,
-        )
-        manoeuvre = variant.manoeuvre(_overrides(args))
-        reference = variant.reference(_overrides(args))
     check_out_dir(folder)
     with output_lock(folder):
-        csv_path, png_path = _write(run, folder, manoeuvre, reference, described)
+        csv_path, png_path = _write(
+            run, folder, _ssp_manoeuvre(run), None, described, stops=run.metrics.stops
+        )
     if args.json:
-        from .fmu import logged_warnings
-
         print(
             json.dumps(
                 {
                     "variant": run.name,
-                    "step_size": float(run.result.time[1]),
+                    "step_size": float(run.result.time[1] - run.result.time[0]),
                     "stop_time": float(run.result.time[-1]),
                     **run.metrics.as_dict(),
-                    "warnings": logged_warnings(),
+                    "stops": [dict(s) for s in run.metrics.stops],
+                    "ran": ran,
+                    "warnings": _warnings(),
                 },
                 indent=2,
             )
         )
     else:
+        print(f"ran: {ran['text']}")
         print(metrics_table([run]))
         print(f"wrote {csv_path} and {png_path}")
+
+
+def _ssp_models(ssp, system, parameters) -> dict[str, str]:
+    from .ssp import load_system
+
+    loaded = load_system(ssp, system, parameters)
+    loaded.close()
+    return {c.name: c.fmu.stem for c in loaded.system.components}
+
+
+def _ssp_manoeuvre(run):
+    """The Operator's command as the archive's run had it (read back), or None."""
+    from mastsway.configure import operator_from_parameters
+
+    from .scenarios import _OPERATOR_PARAMETERS
+
+    by_instance: dict[str, dict] = {}
+    for key, value in run.result.parameters.items():
+        instance, _, name = key.partition(".")
+        by_instance.setdefault(instance, {})[name] = value
+    for values in by_instance.values():
+        if _OPERATOR_PARAMETERS <= set(values):
+            return operator_from_parameters({k: values[k] for k in _OPERATOR_PARAMETERS})[0]
+    return None
+
+
+def _warnings() -> list[str]:
+    from .fmu import logged_warnings
+
+    return logged_warnings()
+
+
+def stops_table(metrics) -> str:
+    """One line per stop of the command (cosim.metrics: release, stand, residual, settling)."""
+    lines = [
+        f"{'stop':>4} {'release':>8} {'stand to':>9} {'a [m/s2]':>9} {'residual':>9} "
+        f"{'% a/w2':>8} {'settling':>8}  measured"
+    ]
+    for i, s in enumerate(metrics.stops, 1):
+        lines.append(
+            f"{i:>4} {s['release_time']:>8.3f} {s['stand_end']:>9.3f} "
+            f"{s['braking_acceleration']:>9.3f} {_fmt(s['residual_amplitude'], 1e3, 3):>9} "
+            f"{_fmt(s['residual_percent_of_braking'], 1, 3):>8} "
+            f"{_fmt(s['settling_time']):>8}  "
+            + ("yes" if s["measured"] else "no: the stand is shorter than 2 s")
+        )
+    return "\n".join(lines)
 
 
 def _identify(args) -> None:
@@ -735,9 +883,10 @@ def _demo(args) -> None:
             manoeuvre=manoeuvre,
             reference=base.reference(overrides),
         )
+    braking = manoeuvre.phases()[-1]
     print(
-        f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {manoeuvre.braking_start:g}-"
-        f"{manoeuvre.braking_end:g} s), seed default point, step {args.step:g} s, "
+        f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {braking[0]:g}-"
+        f"{braking[1]:g} s), seed default point, step {args.step:g} s, "
         f"{args.stop:g} s"
     )
     print(METRICS_NOTE)

@@ -261,6 +261,34 @@ class FmuComponent:
         self._call("exitInitializationMode", self.slave.exitInitializationMode)
         self._initialized = True
 
+    def parameter_values(self) -> dict[str, float | int | str]:
+        """Every parameter and calculated parameter, read from the FMU now.
+
+        After initialization this is what the FMU runs with, whatever was
+        asked for: the outputs of a run say what actually ran from these.
+        """
+        wanted = [
+            v
+            for v in self.model_description.modelVariables
+            if v.causality in ("parameter", "calculatedParameter")
+        ]
+        values: dict[str, float | int | str] = {}
+        for kind, getter in (
+            ("Real", self.slave.getReal),
+            ("Integer", self.slave.getInteger),
+            ("Enumeration", self.slave.getInteger),
+            ("Boolean", self.slave.getBoolean),
+            ("String", self.slave.getString),
+        ):
+            chosen = [v for v in wanted if v.type == kind]
+            if not chosen:
+                continue
+            refs = [v.valueReference for v in chosen]
+            read = self._call(f"get{kind}(parameters)", lambda g=getter, r=refs: g(r))
+            for v, value in zip(chosen, read):
+                values[v.name] = value.decode() if isinstance(value, bytes) else value
+        return values
+
     def reset(self) -> None:
         """fmi2Reset: back to the state after instantiation (also from an error)."""
         self._call("reset", self.slave.reset)

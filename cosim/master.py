@@ -96,11 +96,17 @@ class System:
 
 @dataclass
 class Result:
-    """Recorded outputs: ``time`` and one column per ``instance.variable``."""
+    """Recorded outputs: ``time`` and one column per ``instance.variable``.
+
+    ``parameters``: every parameter and calculated parameter of every
+    component (``instance.variable`` -> value), read back from the FMUs
+    after initialization: what ran, not what was asked for.
+    """
 
     time: np.ndarray
     columns: dict[str, np.ndarray]
     units: dict[str, str]
+    parameters: dict[str, float | int | str] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -232,6 +238,11 @@ def cosimulate(
         plan = _Plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)
+        parameters = {
+            f"{name}.{variable}": value
+            for name, component in components.items()
+            for variable, value in component.parameter_values().items()
+        }
         # Column 0 is time; large runs go to disk (cosim.recording).
         data = allocate_rows(
             n_steps + 1,
@@ -285,7 +296,7 @@ def cosimulate(
         for component in components.values():
             component.close()
     columns = {f"{c}.{v}": data[:, i + 1] for i, (c, v) in enumerate(plan.recorded)}
-    return Result(data[:, 0], columns, plan.units)
+    return Result(data[:, 0], columns, plan.units, parameters)
 
 
 class _Target:

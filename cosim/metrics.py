@@ -1,11 +1,18 @@
 r"""Figures of merit of one run: how much the mast sways, the same for every variant.
 
-Every figure is measured against a :class:`SwayReference`, the properties of
-the operating point that do not depend on the controller: the end of the
-operator's last command (*release*), the plant's sway mode and the
-quasi-static braking deflection a / w_n^2. So one band and one instant serve
-every controller at a point, and a controller cannot look better by lowering
-its own peak.
+Every figure is measured against what does not depend on the controller:
+the plant's sway mode (a :class:`SwayReference`) and the drive command the
+plant received, recorded in the run. Each *stop* of that command (the end of
+a stretch of non-zero command that leaves the truck at rest; :func:`stops`)
+is a *release*, with its braking deflection a / w_n^2 (a the largest |command|
+of the move it ends) and its stand (until the next move or the end of the
+run); residual and settling are measured per stop and reported as the worst
+over the stops whose stand lasts at least :data:`RESIDUAL_DELAY`. So one band
+and one instant serve every controller at a point, a controller cannot look
+better by lowering its own peak, and a command shaped or built outside the
+Operator scores as the same command from the Operator would. (Without a
+recorded command, the reference's own release time and braking deflection
+are used: a free decay, or a caller that knows them.)
 
 Definitions (SI units; README's "Metrics" table repeats them)
 -------------------------------------------------------------
@@ -93,6 +100,8 @@ class SwayReference:
     braking_deflection: float
     braking_acceleration: float
     control_mass: float
+    #: w_n, rad/s: the clamped (braked-truck) sway frequency, for a / w_n^2 per stop
+    clamped_frequency: float | None = None
 
     @property
     def evaluation_time(self) -> float:
@@ -127,7 +136,15 @@ class Metrics:
     command_end_delay, peak_command_change : float or None
         s, m/s^2 (shapers).
     braking_deflection, release_time : float
-        The reference (m, s).
+        Of the worst stop (m, s).
+    stop_count, measured_stops : int
+        Stops of the command, and those with a stand of at least
+        :data:`RESIDUAL_DELAY` (the ones the worst is taken over).
+    stops : tuple of dict
+        Per stop: release_time, stand_end, braking_acceleration,
+        braking_deflection, residual_amplitude, residual_percent_of_braking,
+        settling_time, max_deflection_after_release, measured (not in
+        :meth:`as_dict`, whose values are scalars).
     """
 
     residual_amplitude: float | None
@@ -142,9 +159,15 @@ class Metrics:
     peak_command_change: float | None
     braking_deflection: float
     release_time: float
+    stop_count: int = 1
+    measured_stops: int = 1
+    stops: tuple = ()
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The scalar figures (a benchmark row, ``--json``'s top level)."""
+        out = asdict(self)
+        out.pop("stops")
+        return out
 
 
 def free_vibration_amplitude(
@@ -206,6 +229,107 @@ def _peak(signal) -> float | None:
     return None if signal is None else float(np.max(np.abs(signal)))
 
 
+@dataclass(frozen=True)
+class Stop:
+    """A release of the drive command that leaves the truck at rest.
+
+    ``release``: the end of the move's last non-zero command, s; ``stand_end``:
+    where the next move starts (or the run ends), s; ``acceleration``: the
+    largest |command| of the move, m/s^2; ``stopped``: the command's velocity
+    is zero there (False for a command that does not stop: then the last
+    release counts, as "the end of the command").
+    """
+
+    release: float
+    stand_end: float
+    acceleration: float
+    stopped: bool = True
+
+
+def stops(time, command) -> list[Stop]:
+    """The stops of a piecewise-constant command sampled at ``time`` (held over each step).
+
+    A release is the first sample of a zero stretch after a non-zero one
+    (|a| <= 1e-12 max|a| counts as zero); it is a stop where the velocity the
+    command gives a rigid truck, sum of a_k (t_{k+1} - t_k), is zero (within
+    1e-9 of its largest magnitude, and 1e-9 m/s). A command without a stop
+    gives its last release (not stopped); one that never changes, none.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 10.01, 0.01)
+    >>> a = np.where(t < 2, 0.5, 0.0) - np.where((t >= 5) & (t < 7), 0.5, 0.0)
+    >>> [(round(s.release, 2), round(s.stand_end, 2), s.acceleration) for s in stops(t, a)]
+    [(7.0, 10.0, 0.5)]
+    """
+    time = np.asarray(time, dtype=float)
+    a = np.asarray(command, dtype=float)
+    if a.size == 0 or time.shape != a.shape:
+        raise ValueError("time and command must be non-empty arrays of one length")
+    peak = float(np.max(np.abs(a)))
+    if peak == 0.0:
+        return []
+    moving = np.abs(a) > 1e-12 * peak
+    velocity = np.concatenate(([0.0], np.cumsum(a[:-1] * np.diff(time))))
+    v_tol = 1e-9 * max(float(np.max(np.abs(velocity))), 1.0)
+    (releases,) = np.nonzero(moving[:-1] & ~moving[1:])
+    releases = releases + 1
+    (starts,) = np.nonzero(~moving[:-1] & moving[1:])
+    starts = starts + 1
+    if moving[0]:
+        starts = np.concatenate(([0], starts))
+    out, move_start = [], 0
+    for index in releases:
+        r = int(index)
+        later = starts[starts > r]
+        stand_end = int(later[0]) if later.size else time.size - 1
+        if abs(velocity[r]) <= v_tol:
+            out.append(
+                Stop(
+                    float(time[r]),
+                    float(time[stand_end]),
+                    float(np.max(np.abs(a[move_start:r]))),
+                )
+            )
+            move_start = stand_end
+    if not out and releases.size:  # no stop: the end of the last command
+        last = int(releases[-1])
+        out.append(Stop(float(time[last]), float(time[-1]), peak, stopped=False))
+    return out
+
+
+def _stop_figures(time, y, v, applied, reference: SwayReference, stop: Stop, w_n2: float):
+    """Residual, settling and the largest deflection of one stop (module docstring)."""
+    deflection = stop.acceleration / w_n2 if w_n2 > 0 else 0.0
+    band = SETTLING_BAND * deflection
+    t_r = stop.release + RESIDUAL_DELAY
+    measured = t_r <= stop.stand_end + 1e-9
+    residual = None
+    if measured:
+        y_r, v_r = float(np.interp(t_r, time, y)), float(np.interp(t_r, time, v))
+        a_r = 0.0 if applied is None else float(np.interp(t_r, time, applied))
+        residual = free_vibration_amplitude(
+            y_r + a_r / w_n2, v_r, reference.sway_frequency, reference.sway_damping_ratio
+        )
+    inside = (time >= stop.release - 1e-9) & (time <= stop.stand_end + 1e-9)
+    settle = settling_time(time[inside], y[inside], stop.release, band)
+    return {
+        "release_time": stop.release,
+        "stand_end": stop.stand_end,
+        "braking_acceleration": stop.acceleration,
+        "braking_deflection": deflection,
+        "residual_amplitude": residual,
+        "residual_percent_of_braking": None
+        if residual is None or deflection == 0.0
+        else 100.0 * residual / deflection,
+        "settling_time": settle,
+        "max_deflection_after_release": float(np.max(np.abs(y[inside]))),
+        "measured": measured,
+        "stopped": stop.stopped,
+    }
+
+
 def compute_metrics(
     time,
     deflection,
@@ -216,6 +340,7 @@ def compute_metrics(
     stroke=None,
     command=None,
     shaped_command=None,
+    plant_command=None,
 ) -> Metrics:
     """Compute :class:`Metrics` for one run.
 
@@ -231,7 +356,12 @@ def compute_metrics(
         N and m.
     command, shaped_command : array, optional
         m/s^2: the operator's acceleration command and what the plant gets
-        from a shaper.
+        from a shaper (the command end delay and the peak command change).
+    plant_command : array, optional
+        m/s^2: the tractor acceleration the plant was commanded, as recorded.
+        Given, the releases, stands and braking deflections are its stops
+        (:func:`stops`); otherwise the reference's release time and braking
+        deflection.
 
     Raises
     ------
@@ -247,6 +377,55 @@ def compute_metrics(
         )
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(v))):
         raise ValueError("deflection contains NaN or infinity")
+    delay = change = None
+    corrective = _peak(corrective_force)
+    if command is not None and shaped_command is not None:
+        command, shaped_command = np.asarray(command), np.asarray(shaped_command)
+        delay = _last_change(time, shaped_command) - _last_change(time, command)
+        change = float(np.max(np.abs(shaped_command - command)))
+    common: dict = dict(
+        peak_deflection=float(np.max(np.abs(y))),
+        peak_corrective_acceleration=None
+        if corrective is None
+        else corrective / reference.control_mass,
+        peak_controller_force=_peak(controller_force),
+        peak_stroke=_peak(stroke),
+        command_end_delay=delay,
+        peak_command_change=change,
+    )
+    found = [] if plant_command is None else stops(time, plant_command)
+    if found:
+        w_n2 = (
+            reference.clamped_frequency**2
+            if reference.clamped_frequency
+            else reference.braking_acceleration / reference.braking_deflection
+        )
+        per = [
+            _stop_figures(time, y, v, np.asarray(plant_command, float), reference, s, w_n2)
+            for s in found
+        ]
+        chosen = [p for p in per if p["measured"]] or per
+        worst = max(
+            chosen,
+            key=lambda p: (
+                -1.0
+                if p["residual_amplitude"] is None
+                else p["residual_percent_of_braking"] or p["residual_amplitude"]
+            ),
+        )
+        settle = [p["settling_time"] for p in chosen if p["settling_time"] is not None]
+        return Metrics(
+            residual_amplitude=worst["residual_amplitude"],
+            residual_percent_of_braking=worst["residual_percent_of_braking"],
+            settling_time=max(settle) if settle else None,
+            max_deflection_after_release=max(p["max_deflection_after_release"] for p in chosen),
+            braking_deflection=worst["braking_deflection"],
+            release_time=worst["release_time"],
+            stop_count=len(per),
+            measured_stops=sum(p["measured"] for p in per),
+            stops=tuple(per),
+            **common,
+        )
     applied = shaped_command if shaped_command is not None else command
     t_r = reference.evaluation_time
     residual = None
@@ -266,27 +445,16 @@ def compute_metrics(
     # is then 5% of its own peak, and no percentage is given.
     has_command = reference.braking_deflection > 0.0
     band = reference.band if has_command else SETTLING_BAND * float(np.max(np.abs(y)))
-    delay = change = None
-    corrective = _peak(corrective_force)
-    if command is not None and shaped_command is not None:
-        command, shaped_command = np.asarray(command), np.asarray(shaped_command)
-        delay = _last_change(time, shaped_command) - _last_change(time, command)
-        change = float(np.max(np.abs(shaped_command - command)))
     return Metrics(
         residual_amplitude=residual,
         residual_percent_of_braking=None
         if residual is None or not has_command
         else 100.0 * residual / reference.braking_deflection,
         settling_time=settling_time(time, y, reference.release_time, band),
-        peak_deflection=float(np.max(np.abs(y))),
         max_deflection_after_release=float(np.max(np.abs(y[after]))) if np.any(after) else None,
-        peak_corrective_acceleration=None
-        if corrective is None
-        else corrective / reference.control_mass,
-        peak_controller_force=_peak(controller_force),
-        peak_stroke=_peak(stroke),
-        command_end_delay=delay,
-        peak_command_change=change,
         braking_deflection=reference.braking_deflection,
         release_time=reference.release_time,
+        stop_count=0 if plant_command is not None else 1,
+        measured_stops=0 if plant_command is not None else 1,
+        **common,
     )

@@ -46,8 +46,29 @@ def save(fig, path: str | Path) -> Path:
     return path
 
 
+def shade_command(ax, manoeuvre, end: float) -> None:
+    """Shade the stretches of non-zero command (a go-stop or a table), up to ``end`` s."""
+    labelled = set()
+    for start, stop, value in manoeuvre.phases():
+        if start >= end:
+            continue
+        kind = "accelerating" if value > 0 else "braking"
+        ax.axvspan(
+            start,
+            min(stop, end),
+            color="0.93" if value > 0 else "0.85",
+            label=None if kind in labelled else kind,
+        )
+        labelled.add(kind)
+
+
 def plot_deflection(
-    runs, path: str | Path, title: str = "Mast deflection", manoeuvre=None, reference=None
+    runs,
+    path: str | Path,
+    title: str = "Mast deflection",
+    manoeuvre=None,
+    reference=None,
+    stops=None,
 ) -> Path:
     """Plot ``plant.deflection`` of each run (objects with .name and .result).
 
@@ -57,23 +78,40 @@ def plot_deflection(
         Runs to overlay.
     path : path
         PNG file to write.
-    manoeuvre : mastsway.manoeuvre.Manoeuvre, optional
-        Shades the acceleration and braking phases.
+    manoeuvre : Manoeuvre or CommandTable, optional
+        Shades the stretches of acceleration and braking.
     reference : cosim.metrics.SwayReference, optional
         Draws the settling band (5% of a/w^2) from release on and marks the
         residual's instant (release + 2 s).
+    stops : sequence of dict, optional
+        Per-stop figures (:attr:`cosim.metrics.Metrics.stops`): the band and the
+        residual's instant of each stop, over its stand (instead of ``reference``).
     """
     fig, ax = new_figure(size=(9, 4.6))
-    if manoeuvre is not None:
-        ax.axvspan(
-            manoeuvre.acceleration_start,
-            manoeuvre.acceleration_end,
-            color="0.93",
-            label="accelerating",
-        )
-        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85", label="braking")
     end = max(float(run.result.time[-1]) for run in runs)
-    if reference is not None:
+    if manoeuvre is not None:
+        shade_command(ax, manoeuvre, end)
+    if stops:
+        for i, stop in enumerate(stops):
+            band = 1e3 * 0.05 * stop["braking_deflection"]
+            ax.fill_between(
+                [stop["release_time"], stop["stand_end"]],
+                -band,
+                band,
+                color="C2",
+                alpha=0.3,
+                lw=0,
+                label=None if i else "settling band (5% of a/w² of each stop)",
+            )
+            if stop["measured"]:
+                ax.axvline(
+                    stop["release_time"] + 2.0,
+                    color="0.3",
+                    lw=0.8,
+                    ls="--",
+                    label=None if i else "residual measured (release + 2 s)",
+                )
+    elif reference is not None:
         band = 1e3 * reference.band
         ax.fill_between(
             [reference.release_time, end],

@@ -29,7 +29,9 @@ def overrides_hash(overrides: dict) -> str:
     """
     if not overrides:
         return ""
-    text = json.dumps(sorted((str(k), float(v)) for k, v in overrides.items()))
+    text = json.dumps(
+        sorted((str(k), v if isinstance(v, str) else float(v)) for k, v in overrides.items())
+    )
     return hashlib.sha1(text.encode()).hexdigest()[:6]
 
 
@@ -72,20 +74,29 @@ def describe_run(
     step: float | None,
     plant: str | None = None,
     kind: str = "variant",
+    ran: str | None = None,
 ) -> str:
-    """One line naming the configuration: version, variant, set, overrides, step.
+    """One line naming the configuration: version, variant, set, overrides, step, and
+    what ran (``ran``: :func:`cosim.scenarios.what_ran`'s text, read back from the FMUs).
 
     >>> describe_run("dashpot", None, {"controller.gain": -5000}, 1e-3)[:25]
     'mastsway 0.1.0, variant d'
     """
     from mastsway import __version__
 
-    shown = ", ".join(f"{k}={v:g}" for k, v in sorted(overrides.items())) or "none"
-    text = (
-        f"mastsway {__version__}, {kind + ' ' if kind else ''}{label}, "
-        f"set {parameters or 'default'}, "
-        f"overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}"
-    )
+    shown = ", ".join(f"{k}={_value(v)}" for k, v in sorted(overrides.items())) or "none"
+    text = f"mastsway {__version__}, {kind + ' ' if kind else ''}{label}"
+    if parameters:
+        text += f", set {parameters}"
+    text += f", overrides {shown}, step {'the SSP' if step is None else f'{step:g} s'}"
     if plant and plant != "LumpedPlant":
         text += f", plant {plant}"
+    if ran:
+        text += f"; ran: {ran}"
     return text
+
+
+def _value(value) -> str:
+    if isinstance(value, str):
+        return repr(value) if len(value) <= 30 else f"<text of {len(value)} characters>"
+    return f"{value:g}"

@@ -1,16 +1,706 @@
-"""Shortcuts over :mod:`cosim.variants` used by tests and the command line."""
+"""Scenarios: the engineer's truck, drive and manoeuvre, given once and in units.
+
+A :class:`Scenario` says what an engineer knows about *their* truck: the fork
+height and the payload, the drive's lag, the manoeuvre, and, for every
+component designed for an operating point (the scheduled dashpot, shaper and
+proof mass), the point it is told (by default the truck's; another one
+models a height or load sensor that is wrong). :meth:`Scenario.overrides`
+turns it into the parameter values of every component of a variant that
+needs them, the mode switches included (the plant's
+``mast_parameter_source = 2``, the operator's ``manoeuvre_source``), so that
+nothing has to be given twice or in SI by hand. An option that cannot act on
+the variant is refused in one line naming it; so is a ``--set`` of a
+parameter the scenario owns, or one that would not act
+(:func:`check_acting`, from :data:`mastsway.interfaces.ACTS_WHEN`).
+
+Values carry their unit (``"250in"``, ``"1000lb"``, ``"100ms"``): a bare
+number is refused, so that inches are never read as metres.
+
+What ran is read back from the FMUs after initialization
+(:attr:`cosim.master.Result.parameters`) and described by :func:`what_ran`,
+in SI and in the user's units: that, not the request, names every output.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
+import math
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from mastsway.interfaces import acts, acts_when, all_interfaces
 from mastsway.lumped import DriveMode
+from mastsway.manoeuvre import NAMED, CommandTable, Manoeuvre
+from mastsway.parameters import SEED_DEFAULT_CONDITION, ParameterError, TruckParameters
+from mastsway.units import KG_PER_LB, M_PER_IN
 
-from .variants import DEFAULT_BUILD_DIR, Run, run_variant
+from .fmu import CosimError
+from .variants import DEFAULT_BUILD_DIR, PLANTS, Run, Variant, run_variant
 
-__all__ = ["DEFAULT_BUILD_DIR", "Run", "run_open_loop"]
+__all__ = [
+    "DEFAULT_BUILD_DIR",
+    "ManoeuvreSpec",
+    "Quantity",
+    "Run",
+    "Scenario",
+    "check_acting",
+    "manoeuvre_spec",
+    "quantity",
+    "read_manoeuvre_csv",
+    "run_open_loop",
+    "what_ran",
+]
+
+# --- quantities with units ----------------------------------------------------------
+#: Units accepted for each kind of value: name -> factor to SI.
+UNITS: dict[str, dict[str, float]] = {
+    "length": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "in": M_PER_IN, "ft": 12.0 * M_PER_IN},
+    "mass": {"kg": 1.0, "t": 1000.0, "lb": KG_PER_LB},
+    "time": {"s": 1.0, "ms": 1e-3},
+}
+#: The SI unit of each kind.
+SI_UNIT = {"length": "m", "mass": "kg", "time": "s"}
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z]+)\s*$")
 
 
+@dataclass(frozen=True)
+class Quantity:
+    """A value as the user gave it: a number in a unit of a kind (length, mass, time)."""
+
+    value: float
+    unit: str
+    kind: str
+
+    @property
+    def si(self) -> float:
+        """The value in SI (m, kg, s)."""
+        return self.value * UNITS[self.kind][self.unit]
+
+    def shown(self, si_value: float | None = None) -> str:
+        """``si_value`` (default: this one) in the user's unit, and in SI if that differs.
+
+        >>> Quantity(250.0, "in", "length").shown()
+        '250 in (6.35 m)'
+        >>> Quantity(0.1, "s", "time").shown()
+        '0.1 s'
+        """
+        si = self.si if si_value is None else si_value
+        mine = si / UNITS[self.kind][self.unit]
+        text = f"{mine:.6g} {self.unit}"
+        if self.unit != SI_UNIT[self.kind]:
+            text += f" ({si:.6g} {SI_UNIT[self.kind]})"
+        return text
+
+    def tag(self, si_value: float | None = None) -> str:
+        """Compact for a folder name: ``250in``, ``100ms``."""
+        si = self.si if si_value is None else si_value
+        return f"{si / UNITS[self.kind][self.unit]:.6g}{self.unit}"
+
+
+def quantity(text: str | Quantity, kind: str, option: str) -> Quantity:
+    """Parse ``"250in"`` or ``"250 in"`` as a :class:`Quantity` of ``kind``.
+
+    Raises
+    ------
+    CosimError
+        Naming ``option`` and the value: no unit, an unknown unit, or not finite.
+
+    >>> quantity("250in", "length", "--fork-height").si
+    6.35
+    >>> quantity("100 ms", "time", "--drive-lag").si
+    0.1
+    """
+    if isinstance(text, Quantity):
+        if text.kind != kind:
+            raise CosimError(f"{option}: a {text.kind} is not a {kind}")
+        return text
+    units = ", ".join(UNITS[kind])
+    shown = str(text) if len(str(text)) <= 40 else str(text)[:40] + "..."
+    if isinstance(text, bool) or not isinstance(text, str):
+        raise CosimError(
+            f"{option} {shown}: give the unit with the value, e.g. '{_example(kind)}' ({units})"
+        )
+    match = _NUMBER.match(text)
+    if match is None:
+        raise CosimError(
+            f"{option} {shown!r}: expected a number and a unit, e.g. '{_example(kind)}' ({units})"
+        )
+    value, unit = float(match.group(1)), match.group(2)
+    if unit not in UNITS[kind]:
+        raise CosimError(f"{option} {shown!r}: unit {unit!r} is not one of {units}")
+    if not math.isfinite(value):
+        raise CosimError(f"{option} {shown!r}: not a finite number")
+    return Quantity(value, unit, kind)
+
+
+def _example(kind: str) -> str:
+    return {"length": "250in", "mass": "1000lb", "time": "100ms"}[kind]
+
+
+# --- manoeuvres -------------------------------------------------------------------
+#: Largest manoeuvre CSV read, bytes (a 100 000-row table is about 3 MB).
+MAX_MANOEUVRE_FILE = 8 * 2**20
+
+
+@dataclass(frozen=True)
+class ManoeuvreSpec:
+    """A manoeuvre by name (:data:`mastsway.manoeuvre.NAMED`) or from a table file."""
+
+    name: str
+    command: Manoeuvre | CommandTable
+    source: str = "named"
+
+    def overrides(self) -> dict[str, float | int | str]:
+        """The Operator's parameters that play it."""
+        if isinstance(self.command, Manoeuvre):
+            m = self.command
+            return {
+                "manoeuvre_source": 0,
+                "acceleration": m.acceleration,
+                "acceleration_start": m.acceleration_start,
+                "acceleration_duration": m.acceleration_duration,
+                "deceleration": m.deceleration,
+                "braking_start": m.braking_start,
+                "braking_duration": m.braking_duration,
+            }
+        return {"manoeuvre_source": 1, "manoeuvre_table": self.command.to_text()}
+
+
+def read_manoeuvre_csv(path: str | Path) -> CommandTable:
+    """A (time, acceleration) table from a CSV file, checked as untrusted input.
+
+    The first line is a header naming the two columns (``time``, then
+    ``acceleration``; a unit in brackets must be ``[s]`` and ``[m/s2]``);
+    lines starting with ``#`` are skipped; then one row per line. Each
+    acceleration holds until the next row's time (:class:`CommandTable`).
+
+    Raises
+    ------
+    CosimError
+        One line naming the file and what is wrong (size, header, a row that
+        is not two numbers, times that do not increase, values out of range).
+    """
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if not path.is_file():
+            raise CosimError(f"--manoeuvre {path}: not a file")
+        if size > MAX_MANOEUVRE_FILE:
+            raise CosimError(
+                f"--manoeuvre {path}: {size} bytes, more than {MAX_MANOEUVRE_FILE} "
+                "(a table of at most 100 000 rows)"
+            )
+        with path.open("rb") as f:
+            data = f.read(MAX_MANOEUVRE_FILE + 1)
+    except OSError as error:
+        raise CosimError(f"--manoeuvre {path}: cannot be read ({error.strerror})") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise CosimError(f"--manoeuvre {path}: not UTF-8 text") from None
+    lines = [(i + 1, line) for i, line in enumerate(text.splitlines())]
+    lines = [(n, line) for n, line in lines if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise CosimError(f"--manoeuvre {path}: empty (a header 'time,acceleration' and rows)")
+    (n0, header), rows = lines[0], lines[1:]
+    names = [c.strip().lower() for c in next(csv.reader(io.StringIO(header)))]
+    expected = (("time", "[s]"), ("acceleration", "[m/s2]"))
+    if len(names) != 2 or not all(
+        name.startswith(word) and (name == word or name.replace(" ", "") == word + unit)
+        for name, (word, unit) in zip(names, expected)
+    ):
+        raise CosimError(
+            f"--manoeuvre {path} line {n0}: header {header.strip()[:60]!r}: expected "
+            "'time [s],acceleration [m/s2]' (or 'time,acceleration')"
+        )
+    times, accelerations = [], []
+    for n, line in rows:
+        fields = line.split(",")
+        try:
+            if len(fields) != 2:
+                raise ValueError
+            times.append(float(fields[0]))
+            accelerations.append(float(fields[1]))
+        except ValueError:
+            shown = line.strip() if len(line.strip()) <= 40 else line.strip()[:40] + "..."
+            raise CosimError(
+                f"--manoeuvre {path} line {n}: {shown!r}: expected two numbers, "
+                "time and acceleration"
+            ) from None
+        if len(times) > 100_000:
+            break  # the table's own check names the limit
+    try:
+        return CommandTable(tuple(times), tuple(accelerations))
+    except ParameterError as error:
+        raise CosimError(f"--manoeuvre {path}: {error}") from None
+
+
+def manoeuvre_spec(spec: str | Path | Manoeuvre | CommandTable | ManoeuvreSpec) -> ManoeuvreSpec:
+    """A named manoeuvre (``seed``, ``harsh``, ``double``, ``warehouse``), a ``.csv``
+    table file, or a command object.
+
+    >>> manoeuvre_spec("harsh").command.acceleration
+    1.0
+    """
+    if isinstance(spec, ManoeuvreSpec):
+        return spec
+    if isinstance(spec, (Manoeuvre, CommandTable)):
+        return ManoeuvreSpec(_name_of(spec) or "custom", spec, "object")
+    text = str(spec)
+    if text in NAMED:
+        return ManoeuvreSpec(text, NAMED[text])
+    if text.lower().endswith(".csv"):
+        return ManoeuvreSpec(Path(text).stem, read_manoeuvre_csv(text), text)
+    shown = text if len(text) <= 60 else text[:60] + "..."
+    raise CosimError(
+        f"--manoeuvre {shown!r}: choose from {', '.join(NAMED)}, or give a .csv file "
+        "of time [s], acceleration [m/s2]"
+    )
+
+
+def _name_of(command) -> str | None:
+    """The name of a command that is one of :data:`NAMED` (or plays the same)."""
+    for name, named in NAMED.items():
+        if command == named:
+            return name
+    return None
+
+
+# --- the scenario -------------------------------------------------------------------
+@dataclass(frozen=True)
+class Scenario:
+    """What is known about the engineer's truck, given once (module docstring).
+
+    ``None`` leaves the variant as it is: the seed default point (360 in,
+    1500 lb), the variant's drive lag, the seed manoeuvre. Giving only one of
+    fork height and payload takes the other from the seed default.
+    """
+
+    fork_height: Quantity | None = None
+    payload: Quantity | None = None
+    drive_lag: Quantity | None = None
+    design_fork_height: Quantity | None = None
+    design_payload: Quantity | None = None
+    manoeuvre: ManoeuvreSpec | None = None
+    #: Where a value came from (e.g. "--parameters h180in_load0lb"), for messages.
+    origin: dict = field(default_factory=dict, compare=False)
+
+    @classmethod
+    def from_options(
+        cls,
+        fork_height=None,
+        payload=None,
+        drive_lag=None,
+        design_fork_height=None,
+        design_payload=None,
+        manoeuvre=None,
+    ) -> Scenario:
+        """From values with units (``"250in"``), as the command line and the API take them."""
+
+        def q(value, kind, option):
+            return None if value is None else quantity(value, kind, option)
+
+        return cls(
+            fork_height=q(fork_height, "length", "--fork-height"),
+            payload=q(payload, "mass", "--payload"),
+            drive_lag=q(drive_lag, "time", "--drive-lag"),
+            design_fork_height=q(design_fork_height, "length", "--design-fork-height"),
+            design_payload=q(design_payload, "mass", "--design-payload"),
+            manoeuvre=None if manoeuvre is None else manoeuvre_spec(manoeuvre),
+        )
+
+    @classmethod
+    def from_parameter_set(cls, name: str) -> Scenario:
+        """The truck at a named parameter set (``seed_default``, a Table A2 row)."""
+        from mastsway.schedule import table_a2_points
+
+        points = {p.name: p for p in table_a2_points()}
+        points["seed_default"] = SEED_DEFAULT_CONDITION
+        if name not in points:
+            raise CosimError(f"--parameters {name!r}: choose from {', '.join(points)}")
+        point = points[name]
+        return cls(
+            fork_height=Quantity(point.fork_height / M_PER_IN, "in", "length"),
+            payload=Quantity(point.load / KG_PER_LB, "lb", "mass"),
+            origin={"point": f"--parameters {name}"},
+        )
+
+    # -- points -----------------------------------------------------------------
+    @property
+    def gives_point(self) -> bool:
+        return self.fork_height is not None or self.payload is not None
+
+    @property
+    def gives_design(self) -> bool:
+        return self.design_fork_height is not None or self.design_payload is not None
+
+    def truck_point(self) -> tuple[float, float]:
+        """(fork height m, payload kg) of the truck (seed default for what is not given)."""
+        h = SEED_DEFAULT_CONDITION.fork_height if self.fork_height is None else self.fork_height.si
+        L = SEED_DEFAULT_CONDITION.load if self.payload is None else self.payload.si
+        return h, L
+
+    def design_point(self) -> tuple[float, float]:
+        """(fork height m, payload kg) the scheduled components are told (default: the truck's)."""
+        h, L = self.truck_point()
+        if self.design_fork_height is not None:
+            h = self.design_fork_height.si
+        if self.design_payload is not None:
+            L = self.design_payload.si
+        return h, L
+
+    def is_empty(self) -> bool:
+        return not (
+            self.gives_point or self.gives_design or self.drive_lag or self.manoeuvre is not None
+        )
+
+    # -- applied to a variant ------------------------------------------------------
+    def overrides(self, variant: Variant) -> dict[str, float | int | str]:
+        """``instance.parameter`` -> value for every component of ``variant`` the scenario
+        concerns, mode switches included.
+
+        Raises
+        ------
+        CosimError
+            One line naming an option that would not act on ``variant`` (a drive
+            lag without a drive model, a design point without a scheduled
+            component, a manoeuvre without an operator), or a point outside the
+            schedule (180-360 in, 0-3000 lb).
+        """
+        self._check_points()
+        interfaces = all_interfaces()
+        out: dict[str, float | int | str] = {}
+        acted = {"drive_lag": False, "design": False, "manoeuvre": False}
+        h, L = self.truck_point()
+        dh, dL = self.design_point()
+        point_given = self.gives_point or self.gives_design
+        for name, model, file_params in variant.components:
+            values = {**interfaces[model].start_values(), **file_params}
+
+            def put(parameter, value, model=model, name=name, values=values):
+                out[f"{name}.{parameter}"] = value
+                values[parameter] = value
+
+            if model in PLANTS and self.gives_point:
+                put("mast_parameter_source", 2)
+                put("fork_height", h)
+                put("payload_mass", L)
+            elif model == "Operator":
+                if self.gives_point:
+                    put("vehicle_mass", TruckParameters().replace(payload_mass=L).total_mass)
+                if self.manoeuvre is not None:
+                    for key, value in self.manoeuvre.overrides().items():
+                        put(key, value)
+                    acted["manoeuvre"] = True
+            elif model == "Dashpot":
+                if point_given and acts(model, "fork_height", values):
+                    put("fork_height", dh)
+                    put("payload_mass", dL)
+                    acted["design"] = True
+                if self.drive_lag is not None:
+                    put("lag_time_constant", self.drive_lag.si)
+                    acted["drive_lag"] = True
+            elif model == "InputShaper":
+                if point_given and acts(model, "fork_height", values):
+                    put("fork_height", dh)
+                    put("payload_mass", dL)
+                    acted["design"] = True
+            elif model == "ProofMassActuator" and point_given:
+                if acts(model, "fork_height", values):  # designs itself (design_source = 1)
+                    put("fork_height", dh)
+                    put("payload_mass", dL)
+                else:  # tuned for the point, as the archives' parameter sets are
+                    for key, value in _tuned_proof_mass(dh, dL).items():
+                        if acts(model, key, values):
+                            put(key, value)
+                acted["design"] = True
+        self._refuse_what_did_not_act(variant, acted)
+        return out
+
+    def _check_points(self) -> None:
+        from mastsway.schedule import HEIGHT_RANGE, LOAD_RANGE
+
+        for name, q, (lo, hi) in (
+            ("--fork-height", self.fork_height, HEIGHT_RANGE),
+            ("--payload", self.payload, LOAD_RANGE),
+            ("--design-fork-height", self.design_fork_height, HEIGHT_RANGE),
+            ("--design-payload", self.design_payload, LOAD_RANGE),
+        ):
+            if q is None:
+                continue
+            truck = name in ("--fork-height", "--payload")
+            option = self.origin.get("point", name) if truck else name
+            if not lo * (1 - 1e-12) <= q.si <= hi * (1 + 1e-12):
+                low = Quantity(lo / UNITS[q.kind][q.unit], q.unit, q.kind).shown()
+                high = Quantity(hi / UNITS[q.kind][q.unit], q.unit, q.kind).shown()
+                raise CosimError(
+                    f"{option} {q.shown()}: outside the operating-point schedule, "
+                    f"{low} to {high} (seed Table A2)"
+                )
+        if self.drive_lag is not None and not 0.0 <= self.drive_lag.si <= 10.0:
+            raise CosimError(f"--drive-lag {self.drive_lag.shown()}: must be between 0 and 10 s")
+
+    def _refuse_what_did_not_act(self, variant: Variant, acted: dict) -> None:
+        if self.drive_lag is not None and not acted["drive_lag"]:
+            raise CosimError(
+                f"--drive-lag {self.drive_lag.shown()}: variant {variant.name} has no drive "
+                "model (its operator's command reaches the wheels ideally); a variant with "
+                "a dashpot models the drive's lag"
+            )
+        if self.gives_design and not acted["design"]:
+            option = "--design-fork-height" if self.design_fork_height else "--design-payload"
+            raise CosimError(
+                f"{option}: variant {variant.name} has no component designed for an "
+                "operating point (the scheduled variants have one); --fork-height and "
+                "--payload set the truck"
+            )
+        if self.manoeuvre is not None and not acted["manoeuvre"]:
+            raise CosimError(
+                f"--manoeuvre {self.manoeuvre.name}: variant {variant.name} has no Operator "
+                "component to play it"
+            )
+
+    # -- naming ------------------------------------------------------------------
+    def as_dict(self) -> dict:
+        """The scenario as asked, in SI and in the user's units (JSON)."""
+        out: dict = {}
+        for key in ("fork_height", "payload", "drive_lag", "design_fork_height", "design_payload"):
+            q = getattr(self, key)
+            if q is not None:
+                out[key] = {SI_UNIT[q.kind]: q.si, q.unit: q.value}
+        if self.manoeuvre is not None:
+            out["manoeuvre"] = {"name": self.manoeuvre.name, "source": self.manoeuvre.source}
+        return out
+
+
+def _tuned_proof_mass(fork_height: float, payload: float) -> dict[str, float]:
+    """The proof mass's tuning and LQR gains for a point (as a parameter set gives them)."""
+    from mastsway.configure import operating_point_parameters
+    from mastsway.parameters import OperatingPoint
+    from mastsway.schedule import operating_point
+
+    f_n, zeta = operating_point(fork_height, payload)
+    tuned = operating_point_parameters(OperatingPoint(fork_height, payload, f_n, zeta))
+    own = tuned["ProofMassActuator"]
+    return {k: v for k, v in own.items() if k not in ("fork_height", "payload_mass")}
+
+
+def check_acting(
+    variant: Variant,
+    user: dict[str, float | int | str],
+    owned: dict[str, float | int | str],
+    what: str = "--set",
+) -> None:
+    """Refuse a user-given value the scenario owns or that would not act.
+
+    ``user``: ``instance.parameter`` -> value given by hand (``--set``, a
+    study's ``sweep`` key); ``owned``: what the scenario sets
+    (:meth:`Scenario.overrides`). Raises :class:`CosimError` in one line
+    naming the key and what to use instead.
+    """
+    interfaces = all_interfaces()
+    models = {name: model for name, model, _ in variant.components}
+    merged: dict[str, dict] = {
+        name: {**interfaces[model].start_values(), **params}
+        for name, model, params in variant.components
+    }
+    for key, value in {**owned, **user}.items():
+        instance, _, parameter = key.partition(".")
+        if instance in merged:
+            merged[instance][parameter] = value
+    for key, value in user.items():
+        if key in owned:
+            raise CosimError(f"{what} {key}: set by the scenario ({_owner(key)}); give it there")
+        instance, _, parameter = key.partition(".")
+        model = models.get(instance)
+        if model is None or parameter not in merged[instance]:
+            continue  # the master names an unknown instance or parameter
+        if not acts(model, parameter, merged[instance]):
+            condition = acts_when(model, parameter) or ""
+            now = ", ".join(
+                f"{instance}.{s} = {merged[instance][s]!r}" for s in _switches(condition)
+            )
+            raise CosimError(
+                f"{what} {key} = {_short(value)}: does not act in this run: it acts when "
+                f"{_qualified(instance, condition)}, and {now}" + _hint(model, parameter)
+            )
+
+
+def _switches(condition: str) -> list[str]:
+    names = []
+    for alternative in condition.split(" or "):
+        for clause in alternative.split(" and "):
+            name = clause.replace(" in ", " = ").partition(" = ")[0].strip()
+            if name not in names:
+                names.append(name)
+    return names
+
+
+def _qualified(instance: str, condition: str) -> str:
+    return re.sub(r"\b([a-z_]+) (=|in) ", rf"{instance}.\1 \2 ", condition)
+
+
+def _hint(model: str, parameter: str) -> str:
+    if parameter in ("fork_height", "payload_mass"):
+        return "; --fork-height and --payload set the point on every component"
+    if model == "Operator":
+        return "; --manoeuvre plays a named manoeuvre or a table"
+    return ""
+
+
+def _owner(key: str) -> str:
+    parameter = key.partition(".")[2]
+    if parameter in ("fork_height", "payload_mass", "mast_parameter_source", "vehicle_mass"):
+        return "--fork-height, --payload, --design-fork-height, --design-payload"
+    if parameter == "lag_time_constant":
+        return "--drive-lag"
+    return "--manoeuvre"
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:40] + "..."
+
+
+# --- what ran -----------------------------------------------------------------------
+def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None = None) -> dict:
+    """What a run ran with, from the parameters read back from its FMUs.
+
+    ``models``: instance -> model identifier; ``parameters``:
+    :attr:`cosim.master.Result.parameters`. Values in SI, and in the
+    scenario's units where it gave them. Returns a dict (JSON, Parquet rows)
+    with a one-line ``text``.
+    """
+    scenario = Scenario() if scenario is None else scenario
+    out: dict = {}
+    parts: list[str] = []
+    plant = next((n for n, m in models.items() if m in PLANTS), None)
+    if plant is not None:
+        p = _of(parameters, plant)
+        source = int(p.get("mast_parameter_source", 0))
+        out["plant"] = models[plant]
+        out["mast_parameter_source"] = source
+        uses_height = models[plant] == "ContinuousPlant" or source == 2
+        fh = scenario.fork_height or Quantity(p["fork_height"] / M_PER_IN, "in", "length")
+        pl = scenario.payload or Quantity(p["payload_mass"] / KG_PER_LB, "lb", "mass")
+        if uses_height:
+            out["fork_height"] = {"m": p["fork_height"], "in": p["fork_height"] / M_PER_IN}
+            parts.append(f"fork height {fh.shown(p['fork_height'])}")
+        out["payload"] = {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB}
+        parts.append(f"payload {pl.shown(p['payload_mass'])}")
+        if "sway_frequency" in p:
+            out["sway_frequency_hz"] = p["sway_frequency"]
+            zeta = p.get("sway_damping_ratio", p.get("applied_damping_ratio"))
+            out["sway_damping_ratio"] = zeta
+            parts.append(
+                f"sway {p['sway_frequency']:.4g} Hz"
+                + ("" if zeta is None else f", zeta {zeta:.3g}")
+            )
+        if not uses_height:
+            parts.append(f"mast from {_SOURCES.get(source, source)}")
+        out["drive_mode"] = DriveMode(int(p.get("drive_mode", 1))).name.lower()
+    design, lags = {}, {}
+    for name, model in models.items():
+        p = _of(parameters, name)
+        if model in ("Dashpot", "InputShaper", "ProofMassActuator") and acts(
+            model, "fork_height", p
+        ):
+            design[name] = {
+                "fork_height": {"m": p["fork_height"], "in": p["fork_height"] / M_PER_IN},
+                "payload": {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB},
+            }
+        if model == "Dashpot":
+            lags[name] = p["lag_time_constant"]
+    if lags:
+        lag = next(iter(lags.values()))
+        out["drive_lag"] = {"s": lag, "ms": 1e3 * lag}
+        shown = (scenario.drive_lag or Quantity(lag * 1e3, "ms", "time")).shown(lag)
+        parts.append(f"drive lag {shown}")
+    if design:
+        out["design_point"] = design
+        name, d = next(iter(design.items()))
+        fh = scenario.design_fork_height or scenario.fork_height or Quantity(0.0, "in", "length")
+        pl = scenario.design_payload or scenario.payload or Quantity(0.0, "lb", "mass")
+        parts.append(
+            f"{name} designed for {fh.shown(d['fork_height']['m'])}, {pl.shown(d['payload']['kg'])}"
+        )
+    operator = next((n for n, m in models.items() if m == "Operator"), None)
+    if operator is not None:
+        from mastsway.configure import operator_from_parameters
+
+        p = _of(parameters, operator)
+        settable = {k: v for k, v in p.items() if k in _OPERATOR_PARAMETERS}
+        command, _ = operator_from_parameters(settable)
+        manoeuvre_name = _name_of(command)
+        if manoeuvre_name is None and scenario.manoeuvre is not None:
+            manoeuvre_name = scenario.manoeuvre.name
+        table = command if isinstance(command, CommandTable) else command.table()
+        out["manoeuvre"] = {
+            "name": manoeuvre_name or "custom",
+            "rows": len(table.times),
+            "last_change": table.times[-1],
+        }
+        parts.append(f"manoeuvre {manoeuvre_name or 'custom'}")
+    out["text"] = "; ".join(parts)
+    return out
+
+
+_SOURCES = {0: "natural_frequency, damping_ratio", 1: "stiffness, damping"}
+_OPERATOR_PARAMETERS = set(
+    next(i for m, i in all_interfaces().items() if m == "Operator").names("parameter")
+)
+
+
+def _of(parameters: dict, instance: str) -> dict:
+    prefix = instance + "."
+    return {k[len(prefix) :]: v for k, v in parameters.items() if k.startswith(prefix)}
+
+
+def folder_tag(ran: dict, scenario: Scenario) -> str:
+    """What names a run's folder beyond the variant: ``h250in_load1000lb-lag100ms-harsh``."""
+    parts = []
+    if "fork_height" in ran or scenario.gives_point:
+        fh = scenario.fork_height or Quantity(0.0, "in", "length")
+        pl = scenario.payload or Quantity(0.0, "lb", "mass")
+        height = ran.get("fork_height", {}).get("m")
+        if height is not None:
+            parts.append(f"h{fh.tag(height)}_load{pl.tag(ran['payload']['kg'])}")
+    if scenario.drive_lag is not None and "drive_lag" in ran:
+        parts.append(f"lag{scenario.drive_lag.tag(ran['drive_lag']['s'])}")
+    if scenario.gives_design and "design_point" in ran:
+        d = next(iter(ran["design_point"].values()))
+        fh = scenario.design_fork_height or scenario.fork_height or Quantity(0.0, "in", "length")
+        pl = scenario.design_payload or scenario.payload or Quantity(0.0, "lb", "mass")
+        parts.append(f"told_h{fh.tag(d['fork_height']['m'])}_load{pl.tag(d['payload']['kg'])}")
+    if scenario.manoeuvre is not None and "manoeuvre" in ran:
+        parts.append(ran["manoeuvre"]["name"])
+    return "-".join(parts)
+
+
+def predicted_tag(scenario: Scenario, parameters: str | None = None) -> str:
+    """:func:`folder_tag` of what the scenario asks for (before a run: the folder to claim)."""
+    if parameters is not None and not scenario.gives_point:
+        point = Scenario.from_parameter_set(parameters)
+        from dataclasses import replace
+
+        scenario = replace(scenario, fork_height=point.fork_height, payload=point.payload)
+    asked: dict = {}
+    if scenario.gives_point:
+        h, L = scenario.truck_point()
+        asked["fork_height"], asked["payload"] = {"m": h}, {"kg": L}
+    if scenario.drive_lag is not None:
+        asked["drive_lag"] = {"s": scenario.drive_lag.si}
+    if scenario.gives_design:
+        h, L = scenario.design_point()
+        asked["design_point"] = {"design": {"fork_height": {"m": h}, "payload": {"kg": L}}}
+    if scenario.manoeuvre is not None:
+        asked["manoeuvre"] = {"name": scenario.manoeuvre.name}
+    return folder_tag(asked, scenario)
+
+
+# --- shortcuts used by tests ----------------------------------------------------------
 def run_open_loop(
     step_size: float = 1e-3,
     stop_time: float = 20.0,

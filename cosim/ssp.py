@@ -846,7 +846,7 @@ def run_ssp(
     from mastsway.configure import operator_from_parameters
 
     from .metrics import compute_metrics
-    from .variants import PLANTS, Run, sway_reference
+    from .variants import PLANTS, Run, plant_command, sway_reference
 
     loaded = load_system(ssp_path, system, parameter_set)
     try:
@@ -872,11 +872,13 @@ def run_ssp(
         from mastsway.manoeuvre import Manoeuvre
 
         manoeuvre = Manoeuvre()
+    models = {spec.name: spec.fmu.stem for spec in loaded.system.components}
     metrics = compute_metrics(
         result.time,
         result["plant.deflection"],
         signals.pop("deflection_rate"),
         sway_reference(plant[0], plant[1], manoeuvre),
+        plant_command=plant_command(models, loaded.system.connections, result),
         **signals,
     )
     return Run(loaded.name, result, metrics)

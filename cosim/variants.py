@@ -14,11 +14,12 @@ source).
 from __future__ import annotations
 
 import argparse
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mastsway.manoeuvre import Manoeuvre
+from mastsway.manoeuvre import CommandTable, Manoeuvre
 from mastsway.parameters import OperatingPoint, ParameterError
 from mastsway.schedule import HEIGHT_RANGE, LOAD_RANGE, operating_points
 from mastsway.units import in_to_m, kg_to_lb, lb_to_kg, m_to_in
@@ -115,14 +116,16 @@ class Variant:
             self.manoeuvre(overrides),
         )
 
-    def manoeuvre(self, overrides: dict[str, float] | None = None) -> Manoeuvre:
-        """The operator's manoeuvre in this variant (for the metrics' end time)."""
-        merged = self.parameters_of("Operator", overrides)
-        fields = Manoeuvre.__dataclass_fields__
-        return Manoeuvre(**{k: v for k, v in merged.items() if k in fields})
+    def manoeuvre(self, overrides: dict | None = None) -> Manoeuvre | CommandTable:
+        """The operator's command in this variant (a go-stop or a table)."""
+        from mastsway.configure import operator_from_parameters
+
+        return operator_from_parameters(self.parameters_of("Operator", overrides))[0]
 
 
-def sway_reference(plant_model: str, plant_parameters: dict, manoeuvre: Manoeuvre) -> SwayReference:
+def sway_reference(
+    plant_model: str, plant_parameters: dict, manoeuvre: Manoeuvre | CommandTable
+) -> SwayReference:
     """The :class:`~cosim.metrics.SwayReference` of a plant with parameters and a manoeuvre.
 
     Lumped plant: the sway mode of :func:`mastsway.lumped.sway_mode` in the
@@ -153,23 +156,44 @@ def sway_reference(plant_model: str, plant_parameters: dict, manoeuvre: Manoeuvr
         omega, zeta = sway_mode(mast, mode)
         omega_n = float(np.sqrt(mast.stiffness / mast.tip_mass))
         control_mass = mast.tractor_mass
-    a = max(abs(manoeuvre.acceleration), abs(manoeuvre.deceleration))
-    ends = [
-        start + length
-        for start, length, value in (
-            (manoeuvre.acceleration_start, manoeuvre.acceleration_duration, manoeuvre.acceleration),
-            (manoeuvre.braking_start, manoeuvre.braking_duration, manoeuvre.deceleration),
-        )
-        if value != 0.0 and length > 0.0
-    ]
+    phases = manoeuvre.phases()
+    a = max((abs(value) for _, _, value in phases), default=0.0)
+    ends = [end for _, end, _ in phases if math.isfinite(end)]
     return SwayReference(
-        release_time=max(ends, default=manoeuvre.acceleration_start),
+        release_time=max(ends, default=0.0),
         sway_frequency=omega,
         sway_damping_ratio=zeta,
         braking_deflection=a / omega_n**2,
         braking_acceleration=a,
         control_mass=control_mass,
+        clamped_frequency=omega_n,
     )
+
+
+def plant_command(models: dict[str, str], connections, result: Result):
+    """The tractor acceleration the plant was commanded, m/s^2, from the recorded run.
+
+    The source of the connection into the plant's drive input
+    (``drive_acceleration`` in drive mode 1, ``drive_force`` divided by the
+    truck's mass in mode 0), with the connection's factor and offset; None
+    if the plant's drive input is not connected or its source not recorded.
+    """
+    plant = next((name for name, model in models.items() if model in PLANTS), None)
+    if plant is None:
+        return None
+    mode = int(result.parameters.get(f"{plant}.drive_mode", 1))
+    target = f"{plant}.{'drive_acceleration' if mode == 1 else 'drive_force'}"
+    link = next((c for c in connections if c.target == target), None)
+    if link is None or link.source not in result.columns:
+        return None
+    command = link.factor * result[link.source] + link.offset
+    if mode == 1:
+        return command
+    mass = sum(
+        float(result.parameters.get(f"{plant}.{part}", 0.0))
+        for part in ("tractor_mass", "payload_mass", "carriage_mass", "mast_mass")
+    )
+    return command / mass
 
 
 def variant_names() -> list[str]:
@@ -260,6 +284,7 @@ def variant_metrics(
         name = signals.get(key)
         return None if name is None or name not in result.columns else result[name]
 
+    models = {name: model for name, model, _ in variant.components}
     return compute_metrics(
         result.time,
         result[signals["deflection"]],
@@ -270,6 +295,7 @@ def variant_metrics(
         stroke=signal("stroke"),
         command=signal("command"),
         shaped_command=signal("shaped_command"),
+        plant_command=plant_command(models, variant.connections, result),
     )
 
 

@@ -102,19 +102,13 @@ def compare_plants(
             f"{v:<12} {c:<18} {p:<10} {1e3 * peak:>9.2f} {1e3 * res:>13.3f} "
             f"{share:>7.3f} {settle_text:>12}"
         )
-    from ..plotting import new_figure, save
+    from ..plotting import new_figure, save, shade_command
 
     fig, axes = new_figure(2, 2, size=(11, 7), sharex=True)
     seed = load_variant("open_loop")
     manoeuvre, reference = seed.manoeuvre(), seed.reference()
     for ax, name in zip(axes.flat, VARIANTS):
-        ax.axvspan(
-            manoeuvre.acceleration_start,
-            manoeuvre.acceleration_end,
-            color="0.93",
-            label="accelerating",
-        )
-        ax.axvspan(manoeuvre.braking_start, manoeuvre.braking_end, color="0.85", label="braking")
+        shade_command(ax, manoeuvre, stop)
         band = 1e3 * reference.band
         ax.fill_between(
             [reference.release_time, stop],

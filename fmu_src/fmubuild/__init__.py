@@ -167,6 +167,8 @@ def _check_matches_interface(generated: ET.Element, interface: FmuInterface) -> 
 
 
 def _fmt(value) -> str:
+    if isinstance(value, str):
+        return value
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):

@@ -12,6 +12,8 @@ from mastsway.interfaces import FmuInterface, all_interfaces
 def _start(value) -> str:
     if value is None:
         return ""
+    if isinstance(value, str):
+        return f'"{value}"'
     if isinstance(value, int):
         return str(value)
     return f"{value:.6g}"

@@ -30,7 +30,7 @@ from .interfaces import (
     proof_mass_interface,
 )
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value
-from .manoeuvre import Manoeuvre
+from .manoeuvre import CommandTable, Manoeuvre
 from .parameters import (
     OperatingPoint,
     ParameterError,
@@ -107,10 +107,18 @@ def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.nda
     return mast, drive_mode, initial
 
 
-def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre, float]:
-    """(manoeuvre, vehicle mass kg) of ``Operator``."""
+def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre | CommandTable, float]:
+    """(command, vehicle mass kg) of ``Operator``.
+
+    ``manoeuvre_source`` 0: the go-stop of the parameters (:class:`Manoeuvre`);
+    1: ``manoeuvre_table`` (:class:`CommandTable`, checked row by row).
+    """
     p = _values("Operator", operator_interface, given)
     vehicle_mass = check_positive("vehicle_mass", p.pop("vehicle_mass"), "kg")
+    source = _source("manoeuvre_source", p.pop("manoeuvre_source"), (0, 1))
+    table = p.pop("manoeuvre_table")
+    if source == 1:
+        return CommandTable.from_text(table), vehicle_mass
     return Manoeuvre(**p), vehicle_mass
 
 

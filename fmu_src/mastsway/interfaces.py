@@ -77,7 +77,7 @@ class Variable:
     unit: str
     description: str
     type: str = "Real"
-    start: float | int | None = None
+    start: float | int | str | None = None
     min: float | int | None = None
     max: float | int | None = None
     variability: str | None = None
@@ -85,7 +85,7 @@ class Variable:
     def __post_init__(self):
         if self.causality not in {"parameter", "calculatedParameter", "input", "output"}:
             raise ValueError(f"{self.name}: unknown causality {self.causality!r}")
-        if self.type not in {"Real", "Integer"}:
+        if self.type not in {"Real", "Integer", "String"}:
             raise ValueError(f"{self.name}: unknown type {self.type!r}")
         if self.unit not in UNITS:
             raise ValueError(f"{self.name}: unit {self.unit!r} is not in UNITS")
@@ -151,7 +151,7 @@ class FmuInterface:
         """Names of the variables with ``causality``, in order."""
         return tuple(v.name for v in self.variables if v.causality == causality)
 
-    def start_values(self) -> dict[str, float | int]:
+    def start_values(self) -> dict[str, float | int | str]:
         """Start values of parameters and inputs."""
         return {v.name: v.start for v in self.variables if v.start is not None}
 
@@ -520,11 +520,31 @@ def operator_interface(
             variability="discrete",
         ),
         _out("reference_velocity", "m/s", "Velocity of a rigid truck following the command"),
+        # appended (value references of the variables above unchanged)
+        _p(
+            "manoeuvre_source",
+            "1",
+            "Which command: 0 = the go-stop of the parameters acceleration to "
+            "braking_duration, 1 = manoeuvre_table",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "manoeuvre_table",
+            "1",
+            "The command as rows 'time,acceleration' (s, m/s2) separated by ';', each "
+            "acceleration held until the next row's time, zero before the first row, "
+            "the last value after the last (manoeuvre_source = 1)",
+            "",
+            type="String",
+        ),
     )
     return FmuInterface(
         model_identifier="Operator",
-        description="The operator's drive command: accelerate, coast, brake, stand "
-        "(default: the seed's manoeuvre)",
+        description="The operator's drive command: a go-stop (default: the seed's "
+        "manoeuvre) or any table of time and acceleration",
         variables=variables,
         default_experiment=(0.0, 20.0, 1e-3),
     )
@@ -1089,3 +1109,120 @@ def all_interfaces() -> dict[str, FmuInterface]:
         input_shaper_interface(),
     )
     return {i.model_identifier: i for i in interfaces}
+
+
+_DESIGN = (
+    "fork_height",
+    "payload_mass",
+    "tractor_mass",
+    "carriage_mass",
+    "mast_mass",
+    "mast_tip_mass_fraction",
+    "drive_mode",
+    "frequency_error",
+)
+_GO_STOP = (
+    "acceleration",
+    "acceleration_start",
+    "acceleration_duration",
+    "deceleration",
+    "braking_start",
+    "braking_duration",
+)
+#: When a parameter acts, by model identifier: a parameter listed here changes
+#: the run only when its condition holds (``switch = v``, ``switch in (v, w)``,
+#: joined by ``and`` and ``or``, ``and`` binding tighter); one not listed always
+#: acts. The masters refuse a value given for a parameter whose condition fails
+#: (cosim.scenarios.check_acting): a value that would be silently ignored.
+ACTS_WHEN: dict[str, dict[str, str]] = {
+    "LumpedPlant": {
+        "natural_frequency": "mast_parameter_source = 0",
+        "damping_ratio": "mast_parameter_source = 0",
+        "stiffness": "mast_parameter_source = 1",
+        "damping": "mast_parameter_source = 1",
+        "fork_height": "mast_parameter_source = 2",
+    },
+    "ContinuousPlant": {
+        "root_stiffness": "mast_parameter_source in (0, 1)",
+        "damping_ratio": "mast_parameter_source in (0, 1)",
+    },
+    "Operator": {
+        **{name: "manoeuvre_source = 0" for name in _GO_STOP},
+        "manoeuvre_table": "manoeuvre_source = 1",
+    },
+    "Dashpot": {
+        "gain": "gain_source = 0",
+        "design_lag_time_constant": "gain_source = 1",
+        "force_limit": "force_limit_source = 0",
+        "acceleration_limit": "force_limit_source = 1",
+        **{name: "gain_source = 1 or force_limit_source = 1" for name in _DESIGN},
+    },
+    "ProofMassActuator": {
+        "spring_stiffness": "tuning_rule = 0",
+        "damper_coefficient": "tuning_rule = 0",
+        "target_frequency": "design_source = 0 and tuning_rule in (1, 2, 3)",
+        "target_modal_mass": "design_source = 0 and tuning_rule in (1, 2, 3)",
+        "velocity_gain": "control_mode = 1",
+        **{
+            f"gain_{name}": "control_mode = 2 and design_source = 0"
+            for name in ("deflection", "deflection_rate", "stroke", "stroke_rate")
+        },
+        **{name: "design_source = 1" for name in _DESIGN},
+    },
+    "InputShaper": {
+        "vibration_tolerance": "shaper_type = 3",
+        "frequency": "tuning_source = 0",
+        "damping_ratio": "tuning_source = 0",
+        "dashpot_lag_time_constant": "tuning_source = 2",
+        **{name: "tuning_source in (1, 2)" for name in _DESIGN},
+    },
+}
+
+
+def _holds(clause: str, values) -> bool:
+    name, _, allowed = clause.replace(" in ", " = ").partition(" = ")
+    options = {int(v) for v in allowed.strip().strip("()").split(",")}
+    value = values[name.strip()]
+    return not isinstance(value, str) and float(value) in options
+
+
+def acts(model: str, name: str, values) -> bool:
+    """Whether parameter ``name`` of ``model`` acts, given every parameter's value.
+
+    ``values``: name -> value of at least the switches the condition names
+    (:data:`ACTS_WHEN`; a parameter not listed always acts).
+
+    Examples
+    --------
+    >>> acts("LumpedPlant", "fork_height", {"mast_parameter_source": 0})
+    False
+    >>> acts("Dashpot", "payload_mass", {"gain_source": 0, "force_limit_source": 1})
+    True
+    """
+    condition = ACTS_WHEN.get(model, {}).get(name)
+    if condition is None:
+        return True
+    return any(
+        all(_holds(clause, values) for clause in alternative.split(" and "))
+        for alternative in condition.split(" or ")
+    )
+
+
+def acts_when(model: str, name: str) -> str | None:
+    """The condition under which ``name`` acts (:data:`ACTS_WHEN`), None if always."""
+    return ACTS_WHEN.get(model, {}).get(name)
+
+
+def _check_acts_when() -> None:
+    """Every entry names a parameter and switches of its model (run at import)."""
+    interfaces = all_interfaces()
+    for model, table in ACTS_WHEN.items():
+        names = set(interfaces[model].names("parameter"))
+        for name, condition in table.items():
+            switches = {
+                c.replace(" in ", " = ").partition(" = ")[0].strip()
+                for alternative in condition.split(" or ")
+                for c in alternative.split(" and ")
+            }
+            if name not in names or not switches <= names:
+                raise ValueError(f"ACTS_WHEN[{model!r}][{name!r}]: unknown parameter or switch")

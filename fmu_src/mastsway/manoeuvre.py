@@ -12,20 +12,37 @@ makes that manoeuvre a parameterized, piecewise-constant acceleration command
         0 & \\text{otherwise}
     \\end{cases}
 
-(the two phases may not overlap). Switching times are resolved to
-:data:`TIME_RESOLUTION`: a time within 1 ns of a switch counts as at or after
-it, so that a master computing t = t0 + k h lands on the switch even when
-k h is one rounding error short of it.
+(the two phases may not overlap). Any other drive profile is a
+:class:`CommandTable`: a piecewise-constant acceleration given as rows
+(t_i, a_i), a_i held from t_i to t_{i+1} (zero before the first row, the last
+value after the last), such as the named manoeuvres of :data:`NAMED` (two
+go-stops, a warehouse cycle) or a measured profile read from a CSV file.
+Switching times are resolved to :data:`TIME_RESOLUTION`: a time within 1 ns
+of a switch counts as at or after it, so that a master computing
+t = t0 + k h lands on the switch even when k h is one rounding error short
+of it.
+
+Both kinds answer the same questions (``acceleration_at``, ``velocity_at``,
+``steps``, ``phases``, ``is_finished``), so the Operator FMU, the linear
+references and the figures treat them alike.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import bisect
+import math
+from dataclasses import dataclass, field
 
 from .parameters import ParameterError, check_finite, check_nonnegative
 
 #: Times closer than this to a switching time count as reaching it, s.
 TIME_RESOLUTION: float = 1e-9
+#: Most rows a command table may have (a measured profile: 1000 s at 10 ms).
+MAX_TABLE_ROWS: int = 100_000
+#: Largest |acceleration| a command may ask for, m/s^2 (5 g: far beyond any tyre).
+MAX_COMMAND_ACCELERATION: float = 50.0
+#: Latest row time of a command table, s (about 11.6 days).
+MAX_TABLE_TIME: float = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -107,3 +124,234 @@ class Manoeuvre:
     def is_finished(self, time: float) -> bool:
         """True once the last switch (end of braking) has passed."""
         return time + TIME_RESOLUTION >= max(self.braking_end, self.acceleration_end)
+
+    def phases(self) -> tuple[tuple[float, float, float], ...]:
+        """The stretches of non-zero command: ((start, end, acceleration), ...)."""
+        return tuple(
+            (start, end, value)
+            for start, end, value in (
+                (self.acceleration_start, self.acceleration_end, self.acceleration),
+                (self.braking_start, self.braking_end, -self.deceleration),
+            )
+            if value != 0.0 and end > start
+        )
+
+    def table(self) -> CommandTable:
+        """The same command as a :class:`CommandTable` (phases and the zeros between)."""
+        rows: list[tuple[float, float]] = []
+        for start, end, value in self.phases():
+            if rows and rows[-1][0] == start:
+                rows[-1] = (start, value)
+            else:
+                rows.append((start, value))
+            rows.append((end, 0.0))
+        return CommandTable(tuple(t for t, _ in rows), tuple(a for _, a in rows))
+
+
+@dataclass(frozen=True)
+class CommandTable:
+    """A piecewise-constant acceleration command: a_i held from t_i to t_{i+1}.
+
+    Zero before ``times[0]``; ``accelerations[-1]`` after the last row (a table
+    that ends at rest ends with a zero). The rows are checked as untrusted
+    input: at most :data:`MAX_TABLE_ROWS`, times finite, in [0,
+    :data:`MAX_TABLE_TIME`] s and strictly increasing, accelerations finite
+    and within +-:data:`MAX_COMMAND_ACCELERATION` m/s^2.
+
+    Parameters
+    ----------
+    times : tuple of float
+        t_i, s.
+    accelerations : tuple of float
+        a_i, m/s^2.
+
+    Examples
+    --------
+    >>> table = CommandTable.from_text("0,0.5;2,0;5.49,-0.5;7.49,0")
+    >>> table.acceleration_at(1.0), table.acceleration_at(6.0), table.acceleration_at(8.0)
+    (0.5, -0.5, 0.0)
+    >>> CommandTable.from_text(table.to_text()) == table
+    True
+    """
+
+    times: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    _velocities: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        for name in ("times", "accelerations"):  # numbers as floats (bool is not a number)
+            values = tuple(getattr(self, name))
+            object.__setattr__(
+                self,
+                name,
+                tuple(
+                    float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+                    for v in values
+                ),
+            )
+        n = len(self.times)
+        if n != len(self.accelerations):
+            raise ParameterError(
+                f"manoeuvre table: {n} times but {len(self.accelerations)} accelerations"
+            )
+        if n == 0:
+            raise ParameterError("manoeuvre table: no rows (at least one: time, acceleration)")
+        if n > MAX_TABLE_ROWS:
+            raise ParameterError(f"manoeuvre table: {n} rows, more than {MAX_TABLE_ROWS}")
+        previous = -math.inf
+        for i, (t, a) in enumerate(zip(self.times, self.accelerations)):
+            if not (isinstance(t, float) and math.isfinite(t) and 0.0 <= t <= MAX_TABLE_TIME):
+                raise ParameterError(
+                    f"manoeuvre table row {i + 1}: time = {t!r} s: must be a finite number "
+                    f"in [0, {MAX_TABLE_TIME:g}] s"
+                )
+            if t <= previous:
+                raise ParameterError(
+                    f"manoeuvre table row {i + 1}: time = {t!r} s: times must increase "
+                    f"(the row before is at {previous!r} s)"
+                )
+            if not (isinstance(a, float) and math.isfinite(a)) or abs(a) > (
+                MAX_COMMAND_ACCELERATION
+            ):
+                raise ParameterError(
+                    f"manoeuvre table row {i + 1}: acceleration = {a!r} m/s2: must be a "
+                    f"finite number within +-{MAX_COMMAND_ACCELERATION:g} m/s2"
+                )
+            previous = t
+        # velocity at each row, for velocity_at in O(log n) (the Operator asks every step)
+        velocities, v = [0.0], 0.0
+        for i in range(1, n):
+            v += self.accelerations[i - 1] * (self.times[i] - self.times[i - 1])
+            velocities.append(v)
+        object.__setattr__(self, "_velocities", tuple(velocities))
+
+    # -- text form: the Operator FMU's manoeuvre_table parameter ----------------
+    @classmethod
+    def from_text(cls, text: str) -> CommandTable:
+        """Rows ``t,a`` separated by ``;`` (what :meth:`to_text` writes), checked.
+
+        Raises
+        ------
+        ParameterError
+            Naming the row that is not two numbers, or what the checks refuse.
+        """
+        if not isinstance(text, str):
+            raise ParameterError(f"manoeuvre_table = {text!r}: must be text")
+        if len(text) > 64 * MAX_TABLE_ROWS:
+            raise ParameterError(
+                f"manoeuvre_table: {len(text)} characters, more than a table of "
+                f"{MAX_TABLE_ROWS} rows needs"
+            )
+        times, accelerations = [], []
+        rows = [r for r in text.split(";") if r.strip()]
+        if len(rows) > MAX_TABLE_ROWS:
+            raise ParameterError(f"manoeuvre table: {len(rows)} rows, more than {MAX_TABLE_ROWS}")
+        for i, row in enumerate(rows):
+            fields = row.split(",")
+            try:
+                if len(fields) != 2:
+                    raise ValueError
+                t, a = float(fields[0]), float(fields[1])
+            except ValueError:
+                shown = row.strip() if len(row.strip()) <= 40 else row.strip()[:40] + "..."
+                raise ParameterError(
+                    f"manoeuvre table row {i + 1}: {shown!r}: expected 'time,acceleration'"
+                ) from None
+            times.append(t)
+            accelerations.append(a)
+        return cls(tuple(times), tuple(accelerations))
+
+    def to_text(self) -> str:
+        """Rows ``t,a`` separated by ``;``, each number as ``repr`` (exact round trip)."""
+        return ";".join(f"{t!r},{a!r}" for t, a in zip(self.times, self.accelerations))
+
+    # -- the command ------------------------------------------------------------
+    def acceleration_at(self, time: float) -> float:
+        """Commanded acceleration at ``time``, m/s^2 (right-continuous)."""
+        row = bisect.bisect_right(self.times, time + TIME_RESOLUTION) - 1
+        return 0.0 if row < 0 else self.accelerations[row]
+
+    def steps(self) -> tuple[tuple[float, float], ...]:
+        """The command as a sum of steps ((t_i, delta_a_i), ...), as for :class:`Manoeuvre`."""
+        out, previous = [], 0.0
+        for t, a in zip(self.times, self.accelerations):
+            if a != previous:
+                out.append((t, a - previous))
+            previous = a
+        return tuple(out)
+
+    def velocity_at(self, time: float) -> float:
+        """Velocity the command would give a rigid truck starting at rest, m/s."""
+        row = bisect.bisect_right(self.times, time) - 1
+        if row < 0:
+            return 0.0
+        return self._velocities[row] + self.accelerations[row] * (time - self.times[row])
+
+    def is_finished(self, time: float) -> bool:
+        """True once the last row has passed."""
+        return time + TIME_RESOLUTION >= self.times[-1]
+
+    def phases(self) -> tuple[tuple[float, float, float], ...]:
+        """The stretches of non-zero command: ((start, end, acceleration), ...); a last
+        non-zero row lasts to infinity."""
+        ends = (*self.times[1:], math.inf)
+        return tuple(
+            (t, end, a) for t, end, a in zip(self.times, ends, self.accelerations) if a != 0.0
+        )
+
+    @property
+    def duration(self) -> float:
+        """Time of the last row, s."""
+        return self.times[-1]
+
+
+def go_stops(moves, stand: float, start: float = 0.0) -> CommandTable:
+    """Go-stops one after the other, ``stand`` s at rest between them.
+
+    ``moves``: :class:`Manoeuvre` objects each starting at its own t = 0; each
+    is shifted to start ``stand`` after the previous one's braking ends.
+    """
+    rows: list[tuple[float, float]] = []
+    offset = start
+    for move in moves:
+        table = move.table()
+        for t, a in zip(table.times, table.accelerations):
+            if rows and abs(rows[-1][0] - (offset + t)) <= TIME_RESOLUTION:
+                rows[-1] = (rows[-1][0], a)
+            else:
+                rows.append((offset + t, a))
+        offset += table.duration + stand
+    return CommandTable(tuple(t for t, _ in rows), tuple(a for _, a in rows))
+
+
+#: The seed's go-stop (module docstring): 0.5 m/s^2 for 2 s, braking 5.49-7.49 s.
+SEED = Manoeuvre()
+#: Harsher driving (issue 22's measurement): 1.0 m/s^2 for 1 s, braking at
+#: 1.0 m/s^2 for 1 s from 5.49 s.
+HARSH = Manoeuvre(
+    acceleration=1.0, acceleration_duration=1.0, deceleration=1.0, braking_duration=1.0
+)
+#: Two seed go-stops with a 0.2 s stand between them (the second starts at 7.69 s).
+DOUBLE = go_stops((SEED, SEED), stand=0.2)
+#: A 60 s warehouse cycle: pull out of an aisle, drive to a rack, a short
+#: repositioning, reverse back, and a last hop, with 7 s at rest between the
+#: moves (accelerations 0.3 to 0.8 m/s^2, braking 0.4 to 1.0 m/s^2); the last
+#: stop is at 53.4 s.
+WAREHOUSE = go_stops(
+    (
+        Manoeuvre(0.6, 0.0, 2.0, 0.8, 4.0, 1.5),
+        Manoeuvre(0.8, 0.0, 1.5, 1.0, 6.0, 1.2),
+        Manoeuvre(0.3, 0.0, 1.0, 0.4, 1.5, 0.75),
+        Manoeuvre(-0.5, 0.0, 2.0, -0.6, 5.0, 5.0 / 3.0),
+        Manoeuvre(0.4, 0.0, 1.0, 0.5, 2.0, 0.8),
+    ),
+    stand=7.0,
+    start=1.0,
+)
+#: Manoeuvres by name (``--manoeuvre NAME``).
+NAMED: dict[str, Manoeuvre | CommandTable] = {
+    "seed": SEED,
+    "harsh": HARSH,
+    "double": DOUBLE,
+    "warehouse": WAREHOUSE,
+}

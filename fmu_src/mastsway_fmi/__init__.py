@@ -18,7 +18,7 @@ import os
 import re
 from collections.abc import Callable
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from mastsway.interfaces import FmuInterface
@@ -54,7 +54,7 @@ def declare(slave, interface: FmuInterface,
     Value references are the positions in ``interface.variables``.
     """
     for var in interface.variables:
-        kind = Real if var.type == "Real" else Integer
+        kind = {"Real": Real, "Integer": Integer, "String": String}[var.type]
         kwargs = dict(causality=_CAUSALITY[var.causality],
                       variability=_VARIABILITY[var.effective_variability],
                       description=var.description)

@@ -1,0 +1,200 @@
+"""The Python API: one variant, run for one scenario, as ``cosim run`` runs it.
+
+>>> from cosim import simulate
+>>> sim = simulate("dashpot_scheduled", fork_height="250in", payload="1000lb",
+...                drive_lag="100ms", stop=15)                        # doctest: +SKIP
+>>> sim.metrics["residual_percent_of_braking"]                        # doctest: +SKIP
+>>> sim["plant.deflection"]           # numpy arrays; sim.to_dataframe() with pandas
+
+:func:`simulate` is what ``cosim run --variant`` calls, so the two give the
+same numbers bit for bit; ``metrics`` has the keys of ``cosim run --json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .fmu import WARNINGS, CosimError
+from .scenarios import Scenario, check_acting, folder_tag, what_ran
+from .variants import DEFAULT_BUILD_DIR, Run, Variant, load_variant, run_variant
+
+__all__ = ["Simulation", "prepare", "simulate"]
+
+
+@dataclass
+class Simulation:
+    """A finished run: what ran (read back from the FMUs), its metrics and its signals."""
+
+    variant: Variant
+    scenario: Scenario
+    run: Run
+    ran: dict
+    overrides: dict
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        """The run's name: the variant and what the scenario changed (``h250in_...``)."""
+        tag = folder_tag(self.ran, self.scenario)
+        return self.variant.name + (f"-{tag}" if tag else "")
+
+    @property
+    def time(self) -> np.ndarray:
+        """Communication points, s."""
+        return self.run.result.time
+
+    @property
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every recorded output, ``instance.variable`` -> values (SI)."""
+        return self.run.result.columns
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.run.result[name]
+
+    @property
+    def metrics(self) -> dict:
+        """The figures of merit, the keys of ``cosim run --json``."""
+        return report(self)
+
+    def to_dataframe(self):
+        """The signals as a pandas DataFrame indexed by time (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise CosimError("to_dataframe needs pandas (pip install pandas)") from None
+        frame = pd.DataFrame(self.columns, index=pd.Index(self.time, name="time"))
+        return frame
+
+
+def report(sim: Simulation) -> dict:
+    """The JSON of ``cosim run --json``: the run, what ran, its metrics, per stop."""
+    metrics = sim.run.metrics
+    return {
+        "variant": sim.variant.name,
+        "step_size": float(sim.time[1] - sim.time[0]),
+        "stop_time": float(sim.time[-1]),
+        **metrics.as_dict(),
+        "stops": [dict(s) for s in metrics.stops],
+        "ran": sim.ran,
+        "scenario": sim.scenario.as_dict(),
+        "warnings": list(sim.warnings),
+    }
+
+
+def prepare(
+    variant: str | Path | Variant,
+    scenario: Scenario,
+    overrides: dict | None = None,
+    plant: str = "LumpedPlant",
+) -> tuple[Variant, dict]:
+    """The variant with ``plant`` and every parameter value the run sets.
+
+    The scenario's values (:meth:`Scenario.overrides`), then ``overrides``
+    (``--set``), refused where the scenario owns them or they would not act
+    (:func:`cosim.scenarios.check_acting`).
+    """
+    chosen = load_variant(variant) if not isinstance(variant, Variant) else variant
+    chosen = chosen.with_plant(plant)
+    owned = scenario.overrides(chosen)
+    user = dict(overrides or {})
+    check_acting(chosen, user, owned)
+    return chosen, {**owned, **user}
+
+
+def simulate(
+    variant: str | Path | Variant = "dashpot_scheduled",
+    *,
+    fork_height: str | None = None,
+    payload: str | None = None,
+    drive_lag: str | None = None,
+    design_fork_height: str | None = None,
+    design_payload: str | None = None,
+    manoeuvre=None,
+    parameters: str | None = None,
+    set: dict | None = None,
+    plant: str = "LumpedPlant",
+    step: float = 1e-3,
+    stop: float = 30.0,
+    build: str | Path = DEFAULT_BUILD_DIR,
+    algorithm: str = "gauss-seidel",
+    zero_order_hold: bool = False,
+    scenario: Scenario | None = None,
+) -> Simulation:
+    """Co-simulate ``variant`` for a scenario given in units.
+
+    Parameters
+    ----------
+    variant : str, path or Variant
+        A shipped variant's name (``cosim list``) or a TOML file.
+    fork_height, payload, drive_lag, design_fork_height, design_payload : str
+        With their unit: ``"250in"``, ``"6.35m"``; ``"1000lb"``, ``"453kg"``;
+        ``"100ms"``, ``"0.1s"``. The design point is what the scheduled
+        components are told (default: the truck's).
+    manoeuvre : str, path, Manoeuvre or CommandTable
+        ``seed`` (default), ``harsh``, ``double``, ``warehouse``, or a CSV
+        table of time [s], acceleration [m/s2].
+    parameters : str
+        A named parameter set (``h180in_load0lb``): its fork height and load.
+    set : dict
+        ``instance.parameter`` -> value, on top (refused if the scenario owns it
+        or it would not act).
+    plant : str
+        ``LumpedPlant`` or ``ContinuousPlant``.
+    step, stop : float
+        Communication step and stop time, s.
+    scenario : Scenario
+        Instead of the separate values.
+
+    Raises
+    ------
+    CosimError
+        One line naming a bad or ineffective value, or the FMU that failed.
+    """
+    if scenario is None:
+        scenario = Scenario.from_options(
+            fork_height, payload, drive_lag, design_fork_height, design_payload, manoeuvre
+        )
+    if parameters is not None:
+        if scenario.gives_point:
+            raise CosimError(
+                f"--parameters {parameters}: a parameter set is a fork height and a load; "
+                "give either it or --fork-height/--payload"
+            )
+        scenario = _with_point(scenario, Scenario.from_parameter_set(parameters))
+    chosen, overrides = prepare(variant, scenario, set, plant)
+    before = dict(WARNINGS)
+    run = run_variant(
+        chosen,
+        step,
+        stop,
+        build,
+        overrides,
+        input_extrapolation=not zero_order_hold,
+        algorithm=algorithm,
+    )
+    models = {name: model for name, model, _ in chosen.components}
+    ran = what_ran(models, run.result.parameters, scenario)
+    warnings = _new_warnings(before)
+    return Simulation(chosen, scenario, run, ran, overrides, warnings)
+
+
+def _with_point(scenario: Scenario, point: Scenario) -> Scenario:
+    from dataclasses import replace
+
+    return replace(
+        scenario, fork_height=point.fork_height, payload=point.payload, origin=point.origin
+    )
+
+
+def _new_warnings(before: dict) -> list[str]:
+    """The FMU warnings logged since ``before`` (a copy of cosim.fmu.WARNINGS)."""
+    lines = []
+    for (name, message), n in WARNINGS.items():
+        count = n - before.get((name, message), 0)
+        if count > 0:
+            text = f"{name}: {' '.join(message.split())}"
+            lines.append(text + (f" ({count} times)" if count > 1 else ""))
+    return lines
