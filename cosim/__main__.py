@@ -216,6 +216,29 @@ def _parser() -> argparse.ArgumentParser:
     )
     _common(run)
     _scenario_options(run)
+    export = sub.add_parser(
+        "export", help="write an SSP archive of one variant for your scenario (every engine)"
+    )
+    export.add_argument(
+        "--variant", required=True, help=f"one of {', '.join(variant_names())}, or a .toml file"
+    )
+    export.add_argument(
+        "--plant", default="LumpedPlant", choices=["LumpedPlant", "ContinuousPlant"]
+    )
+    export.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
+    export.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    export.add_argument("--parameters", default=None, help="a parameter set's fork height and load")
+    export.add_argument("--step", type=float, default=1e-3, help="default experiment's step, s")
+    export.add_argument("--stop", type=float, default=30.0, help="default experiment's stop, s")
+    export.add_argument(
+        "--set",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="X.P=V",
+        help="override a parameter (repeatable)",
+    )
+    _scenario_options(export)
     demo = sub.add_parser("demo", help="what `make demo` runs")
     _common(demo)
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
@@ -568,6 +591,35 @@ def _run(args) -> None:
         print(f"wrote {csv_path} and {png_path}")
 
 
+def _export(args) -> None:
+    from .api import prepare
+    from .master import step_count
+    from .scenarios import Scenario
+    from .ssp import SCENARIO_SET, write_scenario_archive
+
+    if args.out.suffix != ".ssp":
+        raise CosimError(f"--out {args.out}: the archive's name must end in .ssp")
+    if not args.out.parent.is_dir():
+        raise CosimError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    step_count(0.0, args.stop, args.step)  # a default experiment every engine can run
+    scenario = _scenario(args)
+    if args.parameters is not None:
+        if scenario.gives_point:
+            raise CosimError("--parameters and --fork-height/--payload: give one of them")
+        from dataclasses import replace
+
+        point = Scenario.from_parameter_set(args.parameters)
+        scenario = replace(scenario, fork_height=point.fork_height, payload=point.payload)
+    variant, overrides = prepare(args.variant, scenario, dict(args.set), args.plant)
+    path = write_scenario_archive(
+        args.out, variant, args.build, overrides, step_size=args.step, stop_time=args.stop
+    )
+    print(
+        f"wrote {path}: variant {variant.name}, parameter set {SCENARIO_SET!r} in "
+        f"SystemStructure.ssd, {len(overrides)} values set by the scenario and --set"
+    )
+
+
 def _run_ssp(args, scenario) -> None:
     from .outputs import check_out_dir, output_lock
     from .run_outputs import claim_run_folder, describe_run, run_folder_name
@@ -898,6 +950,7 @@ def _demo(args) -> None:
 COMMANDS = {
     "list": _list,
     "run": _run,
+    "export": _export,
     "demo": _demo,
     "analyze": _analyze_command,
     "identify": _identify,

@@ -617,7 +617,7 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
         lag = next(iter(lags.values()))
         out["drive_lag"] = {"s": lag, "ms": 1e3 * lag}
         shown = (scenario.drive_lag or Quantity(lag * 1e3, "ms", "time")).shown(lag)
-        parts.append(f"drive lag {shown}")
+        parts.append(f"drive lag {shown}" if lag > 0 else "ideal drive (no lag)")
     if design:
         out["design_point"] = design
         name, d = next(iter(design.items()))

@@ -50,6 +50,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import os
 import posixpath
 import shutil
 import sys
@@ -333,6 +334,61 @@ def write_archive(
         for model in sorted(fmus):
             z.write(build_dir / f"{model}.fmu", f"resources/{model}.fmu")
     shutil.move(tmp, target)
+    return target
+
+
+#: The parameter set of an archive written for one scenario (cosim export).
+SCENARIO_SET = "scenario"
+
+
+def write_scenario_archive(
+    target: Path,
+    variant: Variant,
+    build_dir: Path,
+    overrides: dict,
+    step_size: float = DEFAULT_STEP,
+    stop_time: float = DEFAULT_STOP,
+) -> Path:
+    """One variant's archive for one scenario (``cosim export``).
+
+    Its only SSD, ``SystemStructure.ssd``, binds the parameter set
+    :data:`SCENARIO_SET`: for every component the variant file's values with
+    ``overrides`` (``instance.parameter``: the scenario's values, mode
+    switches and a manoeuvre table included, and ``--set``) on top, so that
+    every engine that reads the archive runs the same scenario. The default
+    experiment is ``step_size`` and ``stop_time``.
+    """
+    by_instance: dict[str, dict] = {name: dict(p) for name, _, p in variant.components}
+    for key, value in overrides.items():
+        instance, dot, parameter = key.partition(".")
+        if not dot or instance not in by_instance:
+            raise CosimError(f"parameter override {key!r}: no component {instance!r}")
+        by_instance[instance][parameter] = value
+    descriptions = _model_descriptions(variant, Path(build_dir))
+    files = {
+        DEFAULT_SSD: ssd_xml(
+            variant, descriptions, SCENARIO_SET, step_size=step_size, stop_time=stop_time
+        )
+    }
+    for name, model, _ in variant.components:
+        variables = {v.name: v for v in descriptions[model].modelVariables}
+        files[f"parameters/{variant.name}/{SCENARIO_SET}/{name}.ssv"] = ssv_xml(
+            SCENARIO_SET, by_instance[name], variables
+        )
+    target = Path(target)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            for member, content in files.items():
+                z.writestr(member, content)
+            for model in sorted({m for _, m, _ in variant.components}):
+                z.write(Path(build_dir) / f"{model}.fmu", f"resources/{model}.fmu")
+        os.replace(tmp, target)
+    except OSError as error:
+        raise CosimError(f"writing {target}: {error.strerror or error}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return target
 
 

@@ -145,8 +145,11 @@ def test_runs_of_different_parameter_sets_keep_both_results(ssp_archives, tmp_pa
     for name in folders:
         (csv_file,) = (tmp_path / name).glob("*.csv")
         first = csv_file.read_text().splitlines()[0]
-        assert first == (f"# mastsway {mastsway.__version__}, variant {archive.stem}, set "
-                         f"{name.split('-')[1]}, overrides none, step 0.01 s")
+        # what was asked, then what ran (read back from the FMUs: the set's load)
+        assert first.startswith(f"# mastsway {mastsway.__version__}, variant {archive.stem}, "
+                                f"set {name.split('-')[1]}, overrides none, step 0.01 s; ran: ")
+        load = {"h180in_load0lb": "payload 0 lb", "h300in_load750lb": "payload 750 lb"}
+        assert load[name.split("-")[1]] in first
     again = run_cli(*base, "--parameters", "h180in_load0lb")
     assert again.returncode == 1
     assert again.stderr.count("\n") == 1 and "--force" in again.stderr

@@ -65,7 +65,9 @@ def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, v
     with (tmp_path / f"{variant}.csv").open() as f:
         reader = csv.reader(f)
         header = [h.strip() for h in next(reader)]
-        rows = np.array([[float(x) for x in row] for row in reader])
+        numeric = [i for i, h in enumerate(header) if not h.endswith("[STR]")]
+        header = [header[i] for i in numeric]  # the Operator's manoeuvre_table is text
+        rows = np.array([[float(row[i]) for i in numeric] for row in reader])
     assert rows.shape[0] == ours.shape[0] == n + 1
     assert np.allclose(rows[:, header.index("time")], np.arange(n + 1) * 1e-3, atol=1e-9)
     assert np.max(np.abs(rows[:, header.index("plant::deflection[REAL]")] - ours)) <= 5.1e-7

@@ -91,7 +91,8 @@ def test_default_experiment_and_start_values_come_from_the_parameter_source(fmu_
     for v in md.modelVariables:
         spec = interface[v.name]
         if spec.start is not None:
-            assert float(v.start) == spec.start, v.name  # round-trips exactly (repr)
+            start = v.start if spec.type == "String" else float(v.start)
+            assert start == spec.start, v.name  # round-trips exactly (repr)
 
 
 def test_masses_have_a_lower_bound(fmu_paths):

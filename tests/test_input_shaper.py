@@ -176,7 +176,8 @@ def test_percentage_vibration_follows_shaper_theory(build_dir, variant, kind):
 
 def test_shaper_alone_meets_its_target_at_every_table_a2_point(build_dir):
     # Issue 11: tuned exactly, residual <= 0.5% of a/w^2 (ZV and ZVD) at all 12 points.
-    rows = run_cases(cases(["shaper_zv", "shaper_zvd"], studies=["nominal"]), 1e-3, 10.0,
+    # 12 s: the residual is taken 2 s after the shaped command's end (9.2 s at most, ZVD)
+    rows = run_cases(cases(["shaper_zv", "shaper_zvd"], studies=["nominal"]), 1e-3, 12.0,
                      build_dir)
     assert len(rows) == 24
     for row in rows:

@@ -106,11 +106,23 @@ payload_lb = { distribution = "uniform", low = 0, high = 3000 }
 
 
 def test_table_a2_points_are_the_benchmark_parameter_sets():
+    # A Table A2 row is the scenario at the row's fork height and load (cosim.scenarios):
+    # the plant follows the schedule there, whose f_n and zeta are the parameter set's
+    # (the benchmark's) to rounding, and the controller is told the same point.
+    from mastsway.schedule import operating_point
+
+    from cosim.variants import load_variant
     study = parse_study('variants = ["dashpot_scheduled"]\n[points]\nkind = "table_a2"')
     assert [c.point for c in study.cases] == benchmark.default_conditions()
-    case = study.cases[0]
-    from cosim.variants import load_variant
-    assert case.overrides() == load_variant("dashpot_scheduled").condition(case.point)
+    for case in study.cases:
+        mine = case.overrides()
+        theirs = load_variant("dashpot_scheduled").condition(case.point)
+        assert mine["plant.mast_parameter_source"] == 2
+        assert mine["plant.payload_mass"] == theirs["plant.payload_mass"]
+        assert mine["controller.fork_height"] == mine["plant.fork_height"] == case.fork_height
+        f_n, zeta = operating_point(mine["plant.fork_height"], mine["plant.payload_mass"])
+        assert f_n == pytest.approx(theirs["plant.natural_frequency"], rel=1e-12)
+        assert zeta == pytest.approx(theirs["plant.damping_ratio"], rel=1e-12)
 
 
 def test_local_cluster_of_two_gives_the_rows_of_one_by_one_in_process(study, by_hand,

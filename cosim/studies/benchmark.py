@@ -68,7 +68,7 @@ _SCHEDULED_SOURCES = {
     "InputShaper": "tuning_source",
 }
 
-METRIC_COLUMNS = tuple(f.name for f in fields(Metrics))
+METRIC_COLUMNS = tuple(f.name for f in fields(Metrics) if f.name != "stops")  # scalars
 #: Columns of a benchmark row, in CSV order (SI units, % where named; empty where None).
 COLUMNS = (
     (

@@ -13,31 +13,40 @@ A study file (examples in this folder: ``monte_carlo.toml``, ``gain_sweep.toml``
 
     [points]                                  # the operating points, one of:
     kind = "table_a2"                         # the 12 rows of Table A2
-    # kind = "grid";   fork_height_in = [180, 270, 360];  payload_lb = [0, 1500, 3000]
+    # kind = "grid";   fork_height = ["180in", "270in", "360in"];  payload = ["0lb", "3000lb"]
     # kind = "random"; count = 1000
-    #     fork_height_in = { distribution = "uniform", low = 180, high = 360 }
-    #     payload_lb = { distribution = "uniform", low = 0, high = 3000 }
+    #     fork_height = { distribution = "uniform", low = "180in", high = "360in" }
+    #     payload = { distribution = "uniform", low = "0lb", high = "3000lb" }
+    # (fork_height_in and payload_lb take plain numbers in inches and pounds)
+
+    [scenario]                                # the rest of the scenario (cosim.scenarios):
+    drive_lag = ["40ms", "120ms"]             # a value, a list, or a distribution
+    manoeuvre = ["seed", "harsh"]             # named manoeuvres or .csv tables
+    # design_fork_height, design_payload      # what the scheduled designs are told
 
     [sweep]                                   # FMU parameters, instance.parameter:
     "controller.gain_source" = [0]            # a list of values
     "controller.gain" = { start = 2000, stop = 8000, num = 4 }      # a range (linspace)
     "controller.frequency_error" = { distribution = "uniform", low = -0.25, high = 0.25 }
 
-The cases are the product of the variants, plants, points and every list or
-range sweep (in that order, the last sweep varying fastest), each repeated
-``samples`` times; a distribution is drawn once per case. Random points and
-draws come from one :class:`numpy.random.Generator` seeded with ``seed``, so
-a study file always gives the same cases.
+The cases are the product of the variants, plants, points, scenario lists and
+every list or range sweep (in that order, the last sweep varying fastest),
+each repeated ``samples`` times; a distribution is drawn once per case.
+Random points and draws come from one :class:`numpy.random.Generator`
+seeded with ``seed``, so a study file always gives the same cases.
 
-Operating points. A Table A2 row applies the row's parameter set
-(:meth:`cosim.variants.Variant.condition`, as the benchmark does). A grid or
-random point (h, L) sets the plant to follow the schedule
-(``mast_parameter_source = 2`` with its ``fork_height`` and
-``payload_mass``), every controller or shaper that has ``fork_height`` and
-``payload_mass`` parameters to the same point (what a scheduled design
-reads) and the operator's ``vehicle_mass`` to the truck's total mass. A
-design that does not follow the schedule keeps the values of its variant file:
-the question a fixed design answers over the envelope.
+Operating points and the scenario. Every point (a Table A2 row, a grid or a
+random point) and the ``[scenario]`` values go through
+:class:`cosim.scenarios.Scenario`, as ``cosim run --fork-height ...`` does:
+the plant follows the schedule (``mast_parameter_source = 2``), every
+scheduled design is told the point (or the design point given), the proof
+mass of the unscheduled variants is tuned to it as the archives' parameter
+sets tune it, the operator gets the truck's mass and the manoeuvre. A sweep
+key the scenario owns (``plant.fork_height``, ``controller.lag_time_constant``
+when ``drive_lag`` is given, ...) or one that would not act is refused in one
+line; a key naming a component or parameter a variant does not have is
+skipped for that variant, and the summary says so (``Study.notes``). Each
+row also holds what ran, read back from the FMUs (``ran_*`` columns).
 
 Distributions: ``uniform`` (low < high), ``normal`` (mean, std > 0),
 ``loguniform`` (0 < low < high), ``choice`` (values, a non-empty list).
@@ -60,7 +69,7 @@ from ..fmu import CosimError
 from ..metrics import Metrics
 from ..variants import DEFAULT_BUILD_DIR, PLANTS, load_variant, run_variant, variant_names
 
-METRICS = tuple(Metrics.__dataclass_fields__)
+METRICS = tuple(k for k in Metrics.__dataclass_fields__ if k != "stops")  # the scalars
 POINT_KINDS = ("table_a2", "grid", "random")
 DISTRIBUTIONS = {
     "uniform": ("low", "high"),
@@ -79,7 +88,15 @@ _TOP_KEYS = {
     "seed",
     "samples",
     "points",
+    "scenario",
     "sweep",
+}
+#: The [scenario] keys besides the point: kind of value (cosim.scenarios.quantity).
+SCENARIO_KEYS = {
+    "drive_lag": "time",
+    "design_fork_height": "length",
+    "design_payload": "mass",
+    "manoeuvre": None,
 }
 
 
@@ -89,7 +106,9 @@ class StudyCase:
 
     ``point`` is a Table A2 row name, or ``None`` with ``fork_height`` (m) and
     ``payload_mass`` (kg) for a grid or random point; ``parameters`` are the
-    swept ``instance.parameter`` values, sorted by name.
+    swept ``instance.parameter`` values, sorted by name; ``scenario`` the
+    [scenario] values (drive_lag s, design_fork_height m, design_payload kg,
+    manoeuvre name or table file), sorted by name.
     """
 
     variant: str
@@ -98,14 +117,30 @@ class StudyCase:
     fork_height: float
     payload_mass: float
     parameters: tuple[tuple[str, float], ...] = ()
+    scenario: tuple[tuple[str, float | str], ...] = ()
 
-    def overrides(self) -> dict[str, float]:
-        """Every parameter override of the case: the point's, then the swept ones."""
+    def as_scenario(self):
+        """The case's :class:`cosim.scenarios.Scenario` (values in SI)."""
+        from ..scenarios import Quantity, Scenario, manoeuvre_spec
+
+        given = dict(self.scenario)
+
+        def q(key, unit, kind):
+            return None if key not in given else Quantity(float(given[key]), unit, kind)
+
+        return Scenario(
+            fork_height=Quantity(self.fork_height, "m", "length"),
+            payload=Quantity(self.payload_mass, "kg", "mass"),
+            drive_lag=q("drive_lag", "s", "time"),
+            design_fork_height=q("design_fork_height", "m", "length"),
+            design_payload=q("design_payload", "kg", "mass"),
+            manoeuvre=None if "manoeuvre" not in given else manoeuvre_spec(given["manoeuvre"]),
+        )
+
+    def overrides(self) -> dict:
+        """Every parameter value of the case: the scenario's, then the swept ones."""
         variant = load_variant(self.variant).with_plant(self.plant)
-        if self.point is not None:
-            out = variant.condition(self.point)
-        else:
-            out = schedule_point_overrides(variant, self.fork_height, self.payload_mass)
+        out = self.as_scenario().overrides(variant)
         out.update(dict(self.parameters))
         return out
 
@@ -117,29 +152,20 @@ class StudyCase:
             "point": self.point,
             "fork_height": self.fork_height,
             "payload_mass": self.payload_mass,
+            **dict(self.scenario),
             **dict(self.parameters),
         }
 
 
 def schedule_point_overrides(variant, fork_height: float, payload_mass: float) -> dict:
     """Overrides that put ``variant`` at (h m, L kg) of the schedule (module docstring)."""
-    from mastsway.interfaces import all_interfaces
-    from mastsway.parameters import TruckParameters
+    from ..scenarios import Quantity, Scenario
 
-    interfaces = all_interfaces()
-    out: dict[str, float] = {}
-    for name, model, _ in variant.components:
-        names = {v.name for v in interfaces[model].variables}
-        if model in PLANTS:
-            out[f"{name}.mast_parameter_source"] = 2
-        if {"fork_height", "payload_mass"} <= names:
-            out[f"{name}.fork_height"] = fork_height
-            out[f"{name}.payload_mass"] = payload_mass
-        if model == "Operator":
-            out[f"{name}.vehicle_mass"] = (
-                TruckParameters().replace(payload_mass=payload_mass).total_mass
-            )
-    return out
+    scenario = Scenario(
+        fork_height=Quantity(fork_height, "m", "length"),
+        payload=Quantity(payload_mass, "kg", "mass"),
+    )
+    return scenario.overrides(variant)
 
 
 def run_study_case(
@@ -150,10 +176,45 @@ def run_study_case(
     metrics: tuple[str, ...] = METRICS,
 ) -> dict:
     """Co-simulate one case: its :meth:`StudyCase.inputs` and the ``metrics`` kept."""
+    from ..scenarios import what_ran
+
     variant = load_variant(case.variant).with_plant(case.plant)
     run = run_variant(variant, step_size, stop_time, build_dir, case.overrides())
     values = run.metrics.as_dict()
-    return {**case.inputs(), **{k: values[k] for k in metrics}}
+    models = {name: model for name, model, _ in variant.components}
+    return {
+        **case.inputs(),
+        **{k: values[k] for k in metrics},
+        **ran_columns(what_ran(models, run.result.parameters, case.as_scenario())),
+    }
+
+
+#: The columns a row gets from what ran (read back from the FMUs), SI.
+RAN_COLUMNS = (
+    "ran_fork_height",
+    "ran_payload_mass",
+    "ran_mast_parameter_source",
+    "ran_sway_frequency",
+    "ran_drive_lag",
+    "ran_design_fork_height",
+    "ran_design_payload_mass",
+    "ran_manoeuvre",
+)
+
+
+def ran_columns(ran: dict) -> dict:
+    """:func:`cosim.scenarios.what_ran` as the flat ``ran_*`` columns of a row."""
+    design = next(iter(ran.get("design_point", {}).values()), None)
+    return {
+        "ran_fork_height": ran.get("fork_height", {}).get("m"),
+        "ran_payload_mass": ran.get("payload", {}).get("kg"),
+        "ran_mast_parameter_source": ran.get("mast_parameter_source"),
+        "ran_sway_frequency": ran.get("sway_frequency_hz"),
+        "ran_drive_lag": ran.get("drive_lag", {}).get("s"),
+        "ran_design_fork_height": None if design is None else design["fork_height"]["m"],
+        "ran_design_payload_mass": None if design is None else design["payload"]["kg"],
+        "ran_manoeuvre": ran.get("manoeuvre", {}).get("name"),
+    }
 
 
 @dataclass(frozen=True)
@@ -168,6 +229,8 @@ class Study:
     metrics: tuple[str, ...]
     swept: tuple[str, ...]  # the sweep keys, for reports
     source: str = field(default="", repr=False)  # the file's text
+    #: Sweep keys skipped for some variants (they have no such component or parameter).
+    notes: tuple[str, ...] = ()
 
     @property
     def settings(self) -> dict:
@@ -199,8 +262,11 @@ def case_id(case, settings: dict | None = None) -> str:
     """
     from dataclasses import asdict
 
+    fields = asdict(case)
+    if not fields.get("scenario", True):
+        del fields["scenario"]  # ids of studies without [scenario] stay what they were
     text = json.dumps(
-        {"type": type(case).__name__, "case": asdict(case), "settings": settings or {}},
+        {"type": type(case).__name__, "case": fields, "settings": settings or {}},
         sort_keys=True,
         default=repr,
     )
@@ -292,7 +358,11 @@ def _values(key: str, spec) -> list[float] | dict:
     return [start + i * step for i in range(n)]
 
 
-def _check_parameter(name: str, variants, plants) -> None:
+def _check_parameter(name: str, variants, plants, notes: list[str]) -> set:
+    """The (variant, plant) pairs a sweep key applies to; a note for each it does not.
+
+    Raises for a key that applies to none, or that a scenario field owns.
+    """
     from mastsway.interfaces import all_interfaces
 
     interfaces = all_interfaces()
@@ -300,24 +370,126 @@ def _check_parameter(name: str, variants, plants) -> None:
     instance, dot, parameter = name.partition(".")
     if not dot or not instance or not parameter:
         _fail(key, "expected instance.parameter, e.g. controller.gain")
+    owner = _OWNED.get(parameter)
+    if owner is not None:
+        _fail(key, f"set by the scenario: use {owner} instead")
+    where, missing = set(), []
     for variant in variants:
         for plant in plants or [variant.plant_model()]:
             models = {n: m for n, m, _ in variant.with_plant(plant).components}
-            if instance not in models:
-                _fail(
-                    key,
+            names = (
+                []
+                if instance not in models
+                else [
+                    v.name
+                    for v in interfaces[models[instance]].variables
+                    if v.causality == "parameter"
+                ]
+            )
+            if parameter in names:
+                where.add((variant.name, plant))
+            elif instance not in models:
+                missing.append(
                     f"variant {variant.name} has no instance {instance!r} "
-                    f"(it has {', '.join(models)})",
+                    f"(it has {', '.join(models)})"
                 )
-            names = [
-                v.name for v in interfaces[models[instance]].variables if v.causality == "parameter"
-            ]
-            if parameter not in names:
-                _fail(
-                    key,
+            else:
+                missing.append(
                     f"unknown parameter {parameter!r} of {models[instance]} "
-                    f"(variant {variant.name}); parameters: {', '.join(names)}",
+                    f"(variant {variant.name}); parameters: {', '.join(names)}"
                 )
+    if not where:
+        _fail(key, "; ".join(dict.fromkeys(missing)))
+    if missing:
+        notes.append(f"sweep key {name}: skipped where {'; '.join(dict.fromkeys(missing))}")
+    return where
+
+
+#: Parameters a study's points or [scenario] set: the key to use instead.
+_OWNED = {
+    "fork_height": "[points] (or [scenario] design_fork_height)",
+    "payload_mass": "[points] (or [scenario] design_payload)",
+    "mast_parameter_source": "[points]: every point follows the schedule",
+    "vehicle_mass": "[points]: the operator gets the truck's mass at the point's load",
+    "manoeuvre_source": "[scenario] manoeuvre",
+    "manoeuvre_table": "[scenario] manoeuvre",
+}
+#: The most cases one study file may hold.
+MAX_CASES = 1_000_000
+
+
+def _check_case(case: StudyCase, variant) -> None:
+    """Refuse a case whose sweep values the scenario owns or that would not act."""
+    from ..scenarios import check_acting
+
+    owned = case.as_scenario().overrides(variant)
+    try:
+        check_acting(variant, dict(case.parameters), owned, what="sweep key")
+    except CosimError as error:
+        raise CosimError(f"study: {error}") from None
+
+
+def _points_in_units(spec: dict) -> dict:
+    """[points] with ``fork_height``/``payload`` in units as ``fork_height_in``/``payload_lb``."""
+    from mastsway.units import KG_PER_LB, M_PER_IN
+
+    from ..scenarios import quantity
+
+    out = dict(spec)
+    for key, old, kind, per in (
+        ("fork_height", "fork_height_in", "length", M_PER_IN),
+        ("payload", "payload_lb", "mass", KG_PER_LB),
+    ):
+        if key not in spec:
+            continue
+        if old in spec:
+            _fail(f"points.{key}", f"give {key} or {old}, not both")
+
+        def convert(value, key=key, kind=kind, per=per):
+            try:
+                return quantity(value, kind, f"points.{key}").si / per
+            except CosimError as error:
+                raise CosimError(f"study key {error}") from None
+
+        value = out.pop(key)
+        if isinstance(value, list):
+            out[old] = [convert(v) for v in value]
+        elif isinstance(value, dict) and "distribution" in value:
+            out[old] = {
+                k: convert(v) if k in ("low", "high", "mean") else v for k, v in value.items()
+            }
+            if "std" in value:
+                out[old]["std"] = convert(value["std"])
+        else:
+            _fail(f"points.{key}", "a list of values with units, or a distribution")
+    return out
+
+
+def _scenario_values(key: str, value, kind: str | None) -> list | dict:
+    """A [scenario] entry: one value, a list (a grid axis) or a distribution (SI)."""
+    from ..scenarios import manoeuvre_spec, quantity
+
+    def one(v):
+        try:
+            if kind is None:
+                spec = manoeuvre_spec(v)
+                return v if spec.source == "named" else str(v)
+            return quantity(v, kind, key).si
+        except CosimError as error:
+            raise CosimError(f"study key {error}") from None
+
+    if isinstance(value, list):
+        if not value:
+            _fail(key, "empty list")
+        return [one(v) for v in value]
+    if isinstance(value, dict):
+        if kind is None:
+            _fail(key, "a manoeuvre name or a list of them, not a distribution")
+        converted = {
+            k: one(v) if k in ("low", "high", "mean", "std") else v for k, v in value.items()
+        }
+        return _distribution(key, converted)
+    return [one(value)]
 
 
 def parse_study(text: str, name: str = "study") -> Study:
@@ -380,9 +552,10 @@ def parse_study(text: str, name: str = "study") -> Study:
         _fail("points.kind", f"{kind!r}: choose from {', '.join(POINT_KINDS)}")
     allowed = {
         "table_a2": {"kind"},
-        "grid": {"kind", "fork_height_in", "payload_lb"},
-        "random": {"kind", "count", "fork_height_in", "payload_lb"},
+        "grid": {"kind", "fork_height_in", "payload_lb", "fork_height", "payload"},
+        "random": {"kind", "count", "fork_height_in", "payload_lb", "fork_height", "payload"},
     }[kind]
+    spec = _points_in_units(spec)
     extra = sorted(set(spec) - allowed)
     if extra:
         _fail(
@@ -415,6 +588,8 @@ def parse_study(text: str, name: str = "study") -> Study:
         count = spec.get("count")
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             _fail("points.count", f"{count!r}: a whole number >= 1")
+        if count > MAX_CASES:
+            _fail("points.count", f"{count}: more than {MAX_CASES} cases in one study")
         drawn = []
         for key, lo, hi in (("fork_height_in", h_lo, h_hi), ("payload_lb", l_lo, l_hi)):
             dist = spec.get(key, {"distribution": "uniform", "low": lo, "high": hi})
@@ -425,13 +600,32 @@ def parse_study(text: str, name: str = "study") -> Study:
             drawn.append(values)
         points = [(None, in_to_m(float(h)), lb_to_kg(float(L))) for h, L in zip(*drawn)]
 
+    scenario = data.get("scenario", {})
+    if not isinstance(scenario, dict):
+        _fail("scenario", "a table of drive_lag, manoeuvre, design_fork_height, design_payload")
+    scenario_grids: dict[str, list] = {}
+    scenario_dists: dict[str, dict] = {}
+    for key, value in scenario.items():
+        if key not in SCENARIO_KEYS:
+            _fail(
+                f"scenario.{key}",
+                f"unknown; known: {', '.join(SCENARIO_KEYS)} (the point is [points])",
+            )
+        parsed = _scenario_values(f"scenario.{key}", value, SCENARIO_KEYS[key])
+        if isinstance(parsed, dict):
+            scenario_dists[key] = parsed
+        else:
+            scenario_grids[key] = parsed
+
     sweep = data.get("sweep", {})
     if not isinstance(sweep, dict):
         _fail("sweep", "a table of instance.parameter = list, range or distribution")
     grids: dict[str, list] = {}
     dists: dict[str, dict] = {}
+    applies: dict[str, set] = {}  # key -> (variant, plant) it applies to
+    notes: list[str] = []
     for key, value in sweep.items():
-        _check_parameter(key, variants, plants)
+        applies[key] = _check_parameter(key, variants, plants, notes)
         values = _values(f"sweep.{key}", value)
         if isinstance(values, dict):
             dists[key] = values
@@ -439,29 +633,56 @@ def parse_study(text: str, name: str = "study") -> Study:
             grids[key] = values
 
     combos = list(itertools.product(*grids.values())) if grids else [()]
-    n_cases = len(variants) * len(plants or [None]) * len(points) * len(combos) * samples
+    scenario_combos = list(itertools.product(*scenario_grids.values())) if scenario_grids else [()]
+    n_cases = (
+        len(variants)
+        * len(plants or [None])
+        * len(points)
+        * len(scenario_combos)
+        * len(combos)
+        * samples
+    )
+    if n_cases > MAX_CASES:
+        _fail("points", f"{n_cases} cases, more than {MAX_CASES} in one study")
     draws = {key: _draw(rng, d, n_cases) for key, d in sorted(dists.items())}
+    scenario_draws = {key: _draw(rng, d, n_cases) for key, d in sorted(scenario_dists.items())}
     cases: list = []
+    seen: set = set()
+    checked: set = set()
+    i = -1
     for variant in variants:
         for plant in plants or [variant.plant_model()]:
+            mine = {k for k, where in applies.items() if (variant.name, plant) in where}
             for point, h, L in points:
-                for combo in combos:
-                    for _ in range(samples):
-                        i = len(cases)
-                        params = {
-                            **dict(zip(grids, combo)),
-                            **{k: float(v[i]) for k, v in draws.items()},
-                        }
-                        cases.append(
-                            StudyCase(
+                for scenario_combo in scenario_combos:
+                    for combo in combos:
+                        for _ in range(samples):
+                            i += 1
+                            params = {
+                                **{k: v for k, v in zip(grids, combo) if k in mine},
+                                **{k: float(v[i]) for k, v in draws.items() if k in mine},
+                            }
+                            given = {
+                                **dict(zip(scenario_grids, scenario_combo)),
+                                **{k: float(v[i]) for k, v in scenario_draws.items()},
+                            }
+                            case = StudyCase(
                                 variant.name,
                                 plant,
                                 point,
                                 float(h),
                                 float(L),
                                 tuple(sorted(params.items())),
+                                tuple(sorted(given.items())),
                             )
-                        )
+                            if case in seen:  # a key skipped for this variant: once
+                                continue
+                            seen.add(case)
+                            checked_key = (variant.name, plant, tuple(given), case.parameters)
+                            if checked_key not in checked:  # the point does not change it
+                                _check_case(case, variant.with_plant(plant))
+                                checked.add(checked_key)
+                            cases.append(case)
     return Study(
         name=str(data.get("name", name)),
         description=str(data.get("description", "")),
@@ -469,8 +690,9 @@ def parse_study(text: str, name: str = "study") -> Study:
         step_size=step,
         stop_time=stop,
         metrics=tuple(metrics),
-        swept=tuple(sweep),
+        swept=tuple(sweep) + tuple(scenario),
         source=text,
+        notes=tuple(notes),
     )
 
 
