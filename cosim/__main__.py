@@ -289,6 +289,12 @@ def _parser() -> argparse.ArgumentParser:
         help="studies: " + ", ".join(BENCHMARK_STUDIES) + " (default: all)",
     )
     bench_all.add_argument(
+        "--manoeuvre",
+        metavar="NAME|FILE.csv",
+        default=None,
+        help="seed (default), harsh, double, warehouse, or a CSV table, for every case",
+    )
+    bench_all.add_argument(
         "--per-point",
         action="store_true",
         help="also the nominal residual and settling at every point",
@@ -768,7 +774,7 @@ def _benchmark(args) -> None:
 
     if args.workers < 1:
         raise CosimError(f"--workers {args.workers}: must be at least 1")
-    todo = cases(args.variants, args.conditions, args.studies)
+    todo = cases(args.variants, args.conditions, args.studies, args.manoeuvre)
     try:  # before the runs, so that a bad folder does not waste them
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -776,7 +782,10 @@ def _benchmark(args) -> None:
     rows = run_cases(
         todo, args.step, args.stop, args.build, args.workers, args.scheduler, progress=None
     )
-    print(f"seed manoeuvre at every point, step {args.step:g} s, {args.stop:g} s, {len(todo)} runs")
+    print(
+        f"{args.manoeuvre or 'seed'} manoeuvre at every point, step {args.step:g} s, "
+        f"{args.stop:g} s, {len(todo)} runs"
+    )
     print(summary_table(rows))
     stats = summary(rows)
     meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
@@ -834,6 +843,8 @@ def _sweep(args) -> None:
         f"{result.workers} worker(s), {result.reused} already in {args.out}), "
         f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s"
     )
+    for note in study.notes:
+        print(f"note: {note}")
     print(summary_table(result.rows, study.swept))
     print(worst_cases(result.rows, study.swept))
     title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
@@ -1010,7 +1021,8 @@ def _show_warnings() -> None:
 
 
 #: An option's value that is a negative number (argparse takes "-1e-3" for an option).
-_NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$|^-nan$", re.IGNORECASE)
+# a negative number, with a unit too (--payload -1kg)
+_NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[a-z]*$|^-inf$|^-nan$", re.IGNORECASE)
 
 
 def _joined_negatives(argv: list[str]) -> list[str]:

@@ -122,6 +122,14 @@ def quantity(text: str | Quantity, kind: str, option: str) -> Quantity:
         raise CosimError(
             f"{option} {shown}: give the unit with the value, e.g. '{_example(kind)}' ({units})"
         )
+    try:
+        float(text)
+    except ValueError:
+        pass
+    else:
+        raise CosimError(
+            f"{option} {shown}: give the unit with the value, e.g. '{_example(kind)}' ({units})"
+        )
     match = _NUMBER.match(text)
     if match is None:
         raise CosimError(

@@ -35,7 +35,11 @@ def describe(row: dict, swept: tuple[str, ...] = ()) -> str:
     where = row["point"] or (
         f"h {m_to_in(row['fork_height']):.0f} in, {kg_to_lb(row['payload_mass']):.0f} lb"
     )
-    parts = [where] + [f"{k} {row[k]:.4g}" for k in swept if row.get(k) is not None]
+    parts = [where] + [
+        f"{k} {row[k] if isinstance(row[k], str) else format(row[k], '.4g')}"
+        for k in swept
+        if row.get(k) is not None
+    ]
     return ", ".join(parts)
 
 
@@ -118,10 +122,12 @@ def _axis(key: str):
     """(label, scale) for plotting an axis in the units engineers read."""
     from mastsway.units import kg_to_lb, m_to_in
 
-    if key == "fork_height":
-        return "fork height [in]", m_to_in(1.0)
-    if key == "payload_mass":
-        return "load [lb]", kg_to_lb(1.0)
+    if key in ("fork_height", "design_fork_height"):
+        return key.replace("_", " ") + " [in]", m_to_in(1.0)
+    if key in ("payload_mass", "design_payload"):
+        return ("design load" if key.startswith("design") else "load") + " [lb]", kg_to_lb(1.0)
+    if key == "drive_lag":
+        return "drive lag [ms]", 1e3
     if key.endswith("frequency_error"):
         return f"{key} [%]", 100.0
     if key.endswith("time_constant"):
@@ -155,10 +161,19 @@ def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path, title: str) 
     for j, key in enumerate(axes_keys):
         label, scale = _axis(key)
         unsettled_labelled = False
-        for i, (group, mine) in enumerate(groups.items()):
+        # a text axis (the manoeuvre): its values in order, as positions
+        categories = sorted({str(r[key]) for r in ok if isinstance(r.get(key), str)})
+        if categories:
+            axes[1, j].set_xticks(range(len(categories)), categories, rotation=30)
+        for i, (group, rows_of_group) in enumerate(groups.items()):
             color = f"C{i % 10}"
             name = group[0] if group[1] == "LumpedPlant" else f"{group[0]} ({group[1]})"
-            x = np.array([scale * r[key] for r in mine])
+            mine = [r for r in rows_of_group if r.get(key) is not None]  # a key it runs with
+            if not mine:
+                continue
+            x = np.array(
+                [categories.index(str(r[key])) if categories else scale * r[key] for r in mine]
+            )
             res = np.array([max(r[RESIDUAL], 1e-5) for r in mine])
             st = np.array([r[SETTLING] for r in mine], dtype=float)
             size = 12 if len(ok) > 200 else 22
@@ -179,10 +194,11 @@ def plot_axes(rows: list[dict], swept: tuple[str, ...], path: Path, title: str) 
                 unsettled_labelled = True
         for row_i, mkey in enumerate((RESIDUAL, SETTLING)):
             w = worst[mkey]
-            if w is not None:
+            if w is not None and w.get(key) is not None:
                 y = max(w[mkey], 1e-5) if mkey == RESIDUAL else min(w[mkey], top)
+                wx = categories.index(str(w[key])) if categories else scale * w[key]
                 axes[row_i, j].scatter(
-                    [scale * w[key]],
+                    [wx],
                     [y],
                     s=120,
                     facecolors="none",

@@ -78,6 +78,7 @@ COLUMNS = (
         "plant",
         "frequency_error",
         "drive_lag",
+        "manoeuvre",
         "fork_height",
         "payload_mass",
         "natural_frequency",
@@ -102,6 +103,8 @@ class Case:
     plant: str = "LumpedPlant"
     frequency_error: float = 0.0
     drive_lag: float | None = None
+    #: A named manoeuvre (cosim.scenarios) instead of the seed's; None: the seed's.
+    manoeuvre: str | None = None
 
     @property
     def study(self) -> str:
@@ -113,14 +116,19 @@ class Case:
             return "drive_lag"
         return "nominal"
 
-    def overrides(self, variant: Variant) -> dict[str, float]:
+    def overrides(self, variant: Variant) -> dict:
         """The condition's parameter set and the perturbation, as overrides."""
-        out = variant.condition(self.condition)
+        out: dict = variant.condition(self.condition)
         for name, model, _ in variant.components:
             if self.frequency_error and model in _SCHEDULED_SOURCES:
                 out[f"{name}.frequency_error"] = self.frequency_error
             if self.drive_lag is not None and model == "Dashpot":
                 out[f"{name}.lag_time_constant"] = self.drive_lag
+            if self.manoeuvre is not None and model == "Operator":
+                from ..scenarios import manoeuvre_spec
+
+                for key, value in manoeuvre_spec(self.manoeuvre).overrides().items():
+                    out[f"{name}.{key}"] = value
         return out
 
 
@@ -148,10 +156,12 @@ def cases(
     variants: Iterable[str] | None = None,
     conditions: Iterable[str] | None = None,
     studies: Iterable[str] = STUDIES,
+    manoeuvre: str | None = None,
 ) -> list[Case]:
     """Every case of the studies, study-major, then condition, then variant.
 
-    Defaults: every variant (open loop first), the 12 Table A2 points.
+    Defaults: every variant (open loop first), the 12 Table A2 points, the
+    seed manoeuvre (``manoeuvre``: a named one or a CSV table instead).
 
     Raises
     ------
@@ -179,6 +189,10 @@ def cases(
             if name not in known:
                 raise CosimError(f"{kind} {name!r}: choose from {', '.join(known)}")
     loaded = {v: load_variant(v) for v in variants}
+    if manoeuvre is not None:
+        from ..scenarios import manoeuvre_spec
+
+        manoeuvre_spec(manoeuvre)  # refused here, in one line, if it is not one
     out: list[Case] = []
     for study in STUDIES:
         if study not in studies:
@@ -186,13 +200,15 @@ def cases(
         for c in conditions:
             for v in variants:
                 if study == "nominal":
-                    out.append(Case(v, c))
+                    out.append(Case(v, c, manoeuvre=manoeuvre))
                 elif study == "continuous":
-                    out.append(Case(v, c, "ContinuousPlant"))
+                    out.append(Case(v, c, "ContinuousPlant", manoeuvre=manoeuvre))
                 elif study == "frequency_error" and is_scheduled(loaded[v]):
-                    out += [Case(v, c, frequency_error=e) for e in FREQUENCY_ERRORS]
+                    out += [
+                        Case(v, c, frequency_error=e, manoeuvre=manoeuvre) for e in FREQUENCY_ERRORS
+                    ]
                 elif study == "drive_lag" and has_dashpot(loaded[v]):
-                    out += [Case(v, c, drive_lag=lag) for lag in DRIVE_LAGS]
+                    out += [Case(v, c, drive_lag=lag, manoeuvre=manoeuvre) for lag in DRIVE_LAGS]
     return out
 
 
@@ -230,6 +246,7 @@ def run_case(
         "plant": case.plant,
         "frequency_error": case.frequency_error,
         "drive_lag": case.drive_lag,
+        "manoeuvre": case.manoeuvre or "seed",
         "fork_height": point["fork_height"],
         "payload_mass": point["payload_mass"],
         "natural_frequency": point["natural_frequency"],

@@ -61,7 +61,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -263,8 +263,11 @@ def case_id(case, settings: dict | None = None) -> str:
     from dataclasses import asdict
 
     fields = asdict(case)
+    # fields added later, at their defaults, leave the ids of older studies as they were
     if not fields.get("scenario", True):
-        del fields["scenario"]  # ids of studies without [scenario] stay what they were
+        del fields["scenario"]
+    if "manoeuvre" in fields and fields["manoeuvre"] is None:
+        del fields["manoeuvre"]
     text = json.dumps(
         {"type": type(case).__name__, "case": fields, "settings": settings or {}},
         sort_keys=True,
@@ -416,6 +419,34 @@ _OWNED = {
 }
 #: The most cases one study file may hold.
 MAX_CASES = 1_000_000
+
+
+def _acting_scenario_keys(variant, given: dict, notes: list[str]) -> set:
+    """The [scenario] keys that act on ``variant``; a note for each that does not."""
+    from ..scenarios import Quantity, Scenario
+
+    probe: dict[str, Any] = {
+        "drive_lag": Quantity(0.08, "s", "time"),
+        "design_fork_height": Quantity(9.144, "m", "length"),
+        "design_payload": Quantity(680.385, "kg", "mass"),
+    }
+    acting = set()
+    for key in given:
+        if key == "manoeuvre":
+            ok = any(model == "Operator" for _, model, _ in variant.components)
+        else:
+            try:
+                Scenario(**{key: probe[key]}).overrides(variant)
+                ok = True
+            except CosimError:
+                ok = False
+        if ok:
+            acting.add(key)
+        else:
+            note = f"scenario key {key}: does not act on {variant.name}, which runs without it"
+            if note not in notes:
+                notes.append(note)
+    return acting
 
 
 def _check_case(case: StudyCase, variant) -> None:
@@ -653,6 +684,9 @@ def parse_study(text: str, name: str = "study") -> Study:
     for variant in variants:
         for plant in plants or [variant.plant_model()]:
             mine = {k for k, where in applies.items() if (variant.name, plant) in where}
+            acting = _acting_scenario_keys(
+                variant.with_plant(plant), {**scenario_grids, **scenario_dists}, notes
+            )
             for point, h, L in points:
                 for scenario_combo in scenario_combos:
                     for combo in combos:
@@ -663,8 +697,12 @@ def parse_study(text: str, name: str = "study") -> Study:
                                 **{k: float(v[i]) for k, v in draws.items() if k in mine},
                             }
                             given = {
-                                **dict(zip(scenario_grids, scenario_combo)),
-                                **{k: float(v[i]) for k, v in scenario_draws.items()},
+                                k: v
+                                for k, v in {
+                                    **dict(zip(scenario_grids, scenario_combo)),
+                                    **{k: float(v[i]) for k, v in scenario_draws.items()},
+                                }.items()
+                                if k in acting
                             }
                             case = StudyCase(
                                 variant.name,
