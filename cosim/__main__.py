@@ -465,7 +465,13 @@ def _write(
         shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
         title = f"Mast deflection, {shown.name}"
         if described:
-            title += "\n" + (described if len(described) <= 160 else described[:157] + "...")
+            import textwrap
+
+            # what ran first (read back from the FMUs), wrapped to the figure's width
+            asked, _, ran = described.partition("; ran: ")
+            text = f"{ran} ({asked})" if ran else asked
+            lines = textwrap.wrap(text, 120)
+            title += "\n" + "\n".join(lines[:3]) + (" ..." if len(lines) > 3 else "")
         from .plotting import plot_deflection  # matplotlib only when a figure is drawn
 
         plot_deflection(

@@ -118,7 +118,7 @@ def simulate(
     plant: str = "LumpedPlant",
     step: float = 1e-3,
     stop: float = 30.0,
-    build: str | Path = DEFAULT_BUILD_DIR,
+    build: str | Path | None = None,
     algorithm: str = "gauss-seidel",
     zero_order_hold: bool = False,
     scenario: Scenario | None = None,
@@ -145,6 +145,8 @@ def simulate(
         ``LumpedPlant`` or ``ContinuousPlant``.
     step, stop : float
         Communication step and stop time, s.
+    build : path
+        The folder of the FMUs (default: the repository's ``build/``).
     scenario : Scenario
         Instead of the separate values.
 
@@ -170,7 +172,7 @@ def simulate(
         chosen,
         step,
         stop,
-        build,
+        DEFAULT_BUILD_DIR if build is None else build,
         overrides,
         input_extrapolation=not zero_order_hold,
         algorithm=algorithm,

@@ -92,6 +92,7 @@ def plot_deflection(
     if manoeuvre is not None:
         shade_command(ax, manoeuvre, end)
     if stops:
+        marked = False
         for i, stop in enumerate(stops):
             band = 1e3 * 0.05 * stop["braking_deflection"]
             ax.fill_between(
@@ -109,8 +110,9 @@ def plot_deflection(
                     color="0.3",
                     lw=0.8,
                     ls="--",
-                    label=None if i else "residual measured (release + 2 s)",
+                    label=None if marked else "residual measured (release + 2 s)",
                 )
+                marked = True
     elif reference is not None:
         band = 1e3 * reference.band
         ax.fill_between(
@@ -134,7 +136,10 @@ def plot_deflection(
     ax.set_xlabel("time [s]")
     ax.set_ylabel("deflection y = x_tip - x_tractor [mm]")
     ax.set_xlim(0.0, end)
-    ax.set_title(title)
+    head, _, rest = title.partition("\n")
+    fig.suptitle(head, fontsize=10)  # over the whole figure: the legend is beside the axes
+    if rest:
+        ax.set_title(rest, fontsize=7.5, loc="left")
     ax.annotate(
         "y < 0: mast tip behind the tractor (accelerating);  y > 0: ahead (braking)",
         xy=(0.01, 0.02),
@@ -142,5 +147,6 @@ def plot_deflection(
         fontsize=7.5,
         color="0.3",
     )
-    ax.legend(loc="upper right", fontsize=7.5, ncol=2)
+    # beside the axes: inside, it hid the sway it labels
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7.5, borderaxespad=0.0)
     return save(fig, path)

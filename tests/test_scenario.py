@@ -390,3 +390,69 @@ def test_quantities_carry_their_units():
     assert Scenario().is_empty() and not Scenario.from_options(drive_lag="1s").is_empty()
     assert math.isclose(Scenario.from_parameter_set("h180in_load0lb").truck_point()[0],
                         180 * 0.0254)
+
+
+# --- README's "Your truck" ------------------------------------------------------------
+def _truck_section() -> str:
+    text = (REPO / "README.md").read_text()
+    start = text.index("## Your truck")
+    return text[start:text.index("\n## ", start + 1)]
+
+
+def _blocks(markdown: str) -> list[tuple[str, str]]:
+    """(language, text) of each fenced block."""
+    out, language, lines = [], None, []
+    for line in markdown.splitlines():
+        if line.startswith("```"):
+            if language is None:
+                language, lines = line[3:].strip(), []
+            else:
+                out.append((language, "\n".join(lines)))
+                language = None
+        elif language is not None:
+            lines.append(line)
+    return out
+
+
+def test_readmes_your_truck_commands_print_what_readme_says(capsys, tmp_path, build_dir):
+    from test_clone_readme import shell_commands
+
+    section = _truck_section()
+    commands = shell_commands(section)
+    assert len(commands) == 2 and all("--fork-height 250in" in c for c in commands)
+    (expected,) = [text for language, text in _blocks(section) if language == ""]
+    printed = []
+    for command in commands:
+        argv = command.split()[3:]  # after ".venv/bin/python -m cosim"
+        code = main(argv + ["--out", str(tmp_path / "out"), "--build", str(build_dir)])
+        out = capsys.readouterr().out
+        assert code == 0
+        lines = out.splitlines()
+        printed += [lines[0]] + [line for line in lines if line.startswith(argv[2])]
+    assert printed == expected.strip().splitlines()
+
+
+def test_readmes_python_example_runs_and_prints_its_figures(monkeypatch, capsys, build_dir):
+    import cosim.api
+
+    (code,) = [text for language, text in _blocks(_truck_section()) if language == "python"]
+    monkeypatch.setattr(cosim.api, "DEFAULT_BUILD_DIR", build_dir)
+    exec(compile(code, "README.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("fork height 250 in (6.35 m); payload 1000 lb")
+    assert out[1] == "0.099 % of a/w^2, settled in 0.77 s"
+
+
+def test_the_plain_fmpy_example_is_cosim_run(build_dir):
+    # cosim/examples/fmpy_dashpot.py uses fmpy alone; our master in plain Gauss-Seidel
+    # (--zero-order-hold) is the same algorithm: the same numbers, bit for bit.
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, str(REPO / "cosim" / "examples" / "fmpy_dashpot.py"),
+                           str(build_dir)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    theirs = [float(line.split("=")[2].split()[0]) for line in done.stdout.splitlines()]
+    sim = simulate("dashpot_scheduled", fork_height="250in", payload="1000lb",
+                   drive_lag="100ms", stop=15, zero_order_hold=True, build=build_dir)
+    assert theirs == list(sim["plant.deflection"][1000::1000])
