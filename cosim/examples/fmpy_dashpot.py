@@ -79,9 +79,8 @@ for k in range(15000):
         feed(name)
         fmus[name].doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
     if (k + 1) % 1000 == 0:
-        print(
-            f"t = {(k + 1) * step:5.2f} s  deflection = {fmus['plant'].getReal([deflection])[0]!r} m"
-        )
+        y = fmus["plant"].getReal([deflection])[0]
+        print(f"t = {(k + 1) * step:5.2f} s  deflection = {y!r} m")
 for fmu in fmus.values():
     fmu.terminate()
     fmu.freeInstance()
