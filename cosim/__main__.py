@@ -445,9 +445,9 @@ def metrics_table(runs, damping: dict | None = None) -> str:
 
 METRICS_NOTE = (
     "residual: free-vibration amplitude of the sway at release + 2 s (release = "
-    "end of the operator's command), in mm, % of the braking deflection a/w^2 and "
-    "% of the open loop; settling: s from release until |y| stays within 5% of "
-    "a/w^2; 'after rel. max' is max |y| from release on"
+    "a stop of the command the plant received), in mm, % of the braking deflection "
+    "a/w^2 and % of the open loop; settling: s from release until |y| stays within "
+    "5% of a/w^2; 'after rel. max' is max |y| from release on"
 )
 
 
