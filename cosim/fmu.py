@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 from ctypes import POINTER, byref, c_double, c_int, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,6 +178,7 @@ class FmuComponent:
             if model_description.coSimulation is None:
                 raise CosimError(f"{name}: {path.name} has no co-simulation interface")
             identifier = model_description.coSimulation.modelIdentifier
+            _check_library(unzip_dir, identifier, f"{name}: {path.name}")
             cwd = os.getcwd()
             try:
                 slave = FMU2Slave(
@@ -500,12 +502,48 @@ class RealPort:
         )
 
 
+#: FMI 2.0 (section 2.2.1): a modelIdentifier is a C function-name prefix and the
+#: shared library's file name. fmpy joins it to the binaries folder as it is, so an
+#: absolute path or ``..`` in it would load a library from outside the FMU.
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,199}$")
+
+
+def _check_library(unzip_dir: Path, identifier: str, what: str) -> None:
+    """The shared library fmpy will load is a regular file inside the extracted FMU."""
+    library = Path(unzip_dir) / "binaries" / "linux64" / f"{identifier}.so"
+    try:
+        inside = library.resolve(strict=True).is_relative_to(Path(unzip_dir).resolve())
+    except OSError:
+        inside = None
+    if inside is None or not library.is_file():
+        raise CosimError(
+            f"{what}: cannot load its shared library for {identifier!r} "
+            f"(binaries/linux64/{identifier}.so is not in the FMU)"
+        )
+    if library.is_symlink() or not inside:
+        raise CosimError(
+            f"{what}: binaries/linux64/{identifier}.so leads outside the FMU: refused"
+        )
+
+
 def check_model_description(md, what: str) -> None:
     """Refuse what fmpy accepts but a master cannot use safely.
 
-    Two variables of one type sharing a value reference (an alias would
-    silently make one signal read another's value) and an empty GUID.
+    A co-simulation ``modelIdentifier`` that is not a C identifier (fmpy
+    builds the library path from it: ``/abs/evil`` or ``../..`` would load a
+    library from outside the FMU and run its constructors), two variables of
+    one type sharing a value reference (an alias would silently make one
+    signal read another's value) and an empty GUID.
     """
+    cs = getattr(md, "coSimulation", None)
+    identifier = getattr(cs, "modelIdentifier", None)
+    if cs is not None and not (isinstance(identifier, str) and _IDENTIFIER.match(identifier)):
+        shown = repr(identifier)
+        shown = shown if len(shown) <= 80 else shown[:77] + "..."
+        raise CosimError(
+            f"{what}: modelIdentifier {shown} is not a C identifier (FMI 2.0: letters, "
+            "digits and '_'); the FMU is refused before any of its code is loaded"
+        )
     seen: dict[tuple[str, int], str] = {}
     for v in md.modelVariables:
         kind = "Integer" if v.type == "Enumeration" else v.type

@@ -105,7 +105,8 @@ def test_simulate_equals_cosim_run_bit_for_bit(capsys, tmp_path, build_dir):
 
 
 def test_a_dataframe_when_pandas_is_there(build_dir):
-    pd = pytest.importorskip("pandas", reason="pandas is optional: to_dataframe needs it")
+    import pandas as pd  # a test dependency (pyproject.toml); optional for users
+
     sim = simulate("open_loop", stop=1.0, step=1e-2, build=build_dir)
     frame = sim.to_dataframe()
     assert isinstance(frame, pd.DataFrame) and np.array_equal(frame.index, sim.time)

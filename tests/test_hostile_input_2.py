@@ -1,0 +1,89 @@
+"""Hostile input, second round (issue 23): what the first round's tests did not hold.
+
+Each test reproduces one way in which an archive, an FMU, a record or a
+study attacked the master, and holds the answer: one line naming the value,
+or nothing harmful. References: the files and markers named in each test.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.fmu import CosimError, FmuComponent
+from cosim.ssp import write_archive
+from cosim.variants import load_variant
+
+from test_hostile_input import one_line_error, rewrite
+
+SHORT = ["--stop", "0.5", "--step", "1e-2"]
+
+
+@pytest.fixture(scope="module")
+def evil_library(tmp_path_factory) -> tuple[Path, Path]:
+    """(a shared library whose constructor writes a marker file, that marker's path)."""
+    folder = tmp_path_factory.mktemp("evil")
+    marker = folder / "constructor_ran"
+    source = folder / "evil.c"
+    source.write_text(
+        "#include <stdio.h>\n"
+        "__attribute__((constructor)) static void ran(void) {\n"
+        f'    FILE *f = fopen("{marker}", "w"); if (f) {{ fputs("ran", f); fclose(f); }}\n'
+        "}\n"
+    )
+    library = folder / "evil.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(library), str(source)], check=True)
+    return library, marker
+
+
+def _with_identifier(fmu: Path, target: Path, identifier: str) -> Path:
+    """A copy of ``fmu`` whose co-simulation modelIdentifier is ``identifier``."""
+    def edit(data: bytes) -> bytes:
+        text = data.decode()
+        old = text.split('modelIdentifier="', 1)[1].split('"', 1)[0]
+        return text.replace(f'modelIdentifier="{old}"', f'modelIdentifier="{identifier}"').encode()
+
+    return rewrite(fmu, target, {"modelDescription.xml": edit})
+
+
+@pytest.mark.parametrize("how", ["absolute", "relative", "space"])
+def test_a_model_identifier_never_loads_a_library_from_outside(evil_library, fmu_paths,
+                                                                tmp_path, capsys, how):
+    # 1. fmpy joins modelIdentifier to binaries/linux64: "/abs/evil" or "../../.." would
+    # load evil.so and run its constructor before anything else could refuse the FMU.
+    library, marker = evil_library
+    stem = str(library.with_suffix(""))
+    identifier = {"absolute": stem, "relative": "../../../../../../../.." + stem,
+                  "space": "Dash pot"}[how]
+    fmu = _with_identifier(fmu_paths["Dashpot"], tmp_path / "Dashpot.fmu", identifier)
+    with pytest.raises(CosimError, match="is not a C identifier") as info:
+        FmuComponent.load(fmu, "controller")
+    assert "\n" not in str(info.value)
+    # the same FMU inside an archive, through the command line
+    archive = write_archive(tmp_path / "d.ssp", [load_variant("dashpot")],
+                            fmu_paths["Dashpot"].parent, [])
+    hostile = rewrite(archive, tmp_path / "hostile.ssp", {"resources/Dashpot.fmu":
+                                                           fmu.read_bytes()})
+    line = one_line_error(capsys, ["run", str(hostile), "--out", str(tmp_path / "out"), *SHORT])
+    assert "modelIdentifier" in line and "not a C identifier" in line
+    assert not marker.exists(), "the library's constructor ran"
+
+
+def test_a_library_that_is_a_link_out_of_the_fmu_is_refused(evil_library, fmu_paths, tmp_path):
+    library, marker = evil_library
+    fmu = tmp_path / "Dashpot.fmu"
+    with zipfile.ZipFile(fmu_paths["Dashpot"]) as zin, zipfile.ZipFile(fmu, "w") as z:
+        for info in zin.infolist():
+            if info.filename != "binaries/linux64/Dashpot.so":
+                z.writestr(info, zin.read(info.filename))
+        link = zipfile.ZipInfo("binaries/linux64/Dashpot.so")
+        link.external_attr = (0o120777 << 16)  # a symbolic link member
+        z.writestr(link, str(library))
+    with pytest.raises(CosimError) as info:
+        FmuComponent.load(fmu, "controller")
+    assert "\n" not in str(info.value)
+    assert not marker.exists()
