@@ -14,7 +14,10 @@ the only place where the masters open one. It guarantees:
   folder (:func:`run_folder`), and never more than a total number of bytes
   (:data:`DEFAULT_LIMIT`, raised with ``MASTSWAY_MAX_EXTRACT_MB`` or the
   ``limit`` argument): the bytes are counted as they are written, so a member
-  that lies about its size is stopped too;
+  that lies about its size is stopped too, and inside
+  :func:`extraction_budget` (a whole run: the SSP and every component's FMU,
+  however many components use one FMU) every archive opened without its own
+  ``limit`` counts against one budget;
 * the per-run folders are removed on every exit path: normal return,
   exceptions, SIGINT and SIGTERM (:func:`install_signal_handlers` turns both
   into exceptions so that ``finally`` blocks run), and at interpreter exit.
@@ -35,6 +38,8 @@ import signal
 import tempfile
 import zipfile
 import zlib
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path, PurePosixPath
 
 from .errors import CosimError
@@ -59,6 +64,35 @@ _READ_ERRORS = (
     OSError,
     LookupError,
 )
+
+
+class _Budget:
+    """Bytes extracted so far against a limit (shared by the archives of one run)."""
+
+    def __init__(self, limit: int):
+        self.limit = limit
+        self.used = 0
+
+
+_RUN_BUDGET: ContextVar[_Budget | None] = ContextVar("mastsway_extraction_budget", default=None)
+
+
+@contextmanager
+def extraction_budget(limit: int | None = None):
+    """One byte budget for every archive opened inside the block without its own ``limit``.
+
+    Nested blocks share the outermost budget, so that a run that reads an SSP
+    archive and then instantiates its FMUs counts every byte once against
+    :func:`extraction_limit`.
+    """
+    if _RUN_BUDGET.get() is not None:
+        yield _RUN_BUDGET.get()
+        return
+    token = _RUN_BUDGET.set(_Budget(extraction_limit(limit)))
+    try:
+        yield _RUN_BUDGET.get()
+    finally:
+        _RUN_BUDGET.reset(token)
 
 
 def extraction_limit(limit: int | None = None) -> int:
@@ -116,8 +150,8 @@ class SafeArchive:
     ):
         self.path = Path(path)
         self.what = what or self.path.name
-        self.limit = extraction_limit(limit)
-        self.used = 0
+        shared = _RUN_BUDGET.get() if limit is None else None
+        self._budget = shared if shared is not None else _Budget(extraction_limit(limit))
         if not self.path.is_file():
             raise CosimError(
                 f"{self.path}: no such file"
@@ -144,6 +178,16 @@ class SafeArchive:
                 self._zip.close()
                 raise CosimError(f"{self.what}: member {_short(name)} appears twice")
             self.members[name] = info
+
+    @property
+    def limit(self) -> int:
+        """Bytes this archive may extract (the run's budget inside extraction_budget)."""
+        return self._budget.limit
+
+    @property
+    def used(self) -> int:
+        """Bytes extracted so far (from every archive of the run, inside a budget)."""
+        return self._budget.used
 
     # -- context ---------------------------------------------------------------
     def close(self) -> None:
@@ -209,10 +253,11 @@ class SafeArchive:
         return info
 
     def _too_big(self, name: str, total: int) -> None:
+        scope = "of this run" if self._budget is _RUN_BUDGET.get() else ""
         raise CosimError(
-            f"{self.what}: extracting {_short(name)} would bring the total to "
-            f"{total / 2**20:.1f} MiB, over the limit of {self.limit / 2**20:g} "
-            f"MiB (raise it with {LIMIT_VARIABLE})"
+            f"{self.what}: extracting {_short(name)} would bring the total {scope}"
+            f"{' ' if scope else ''}to {total / 2**20:.1f} MiB, over the limit of "
+            f"{self.limit / 2**20:g} MiB (raise it with {LIMIT_VARIABLE})"
         )
 
     def _copy(self, name: str, write) -> None:
@@ -223,7 +268,7 @@ class SafeArchive:
                     chunk = source.read(2**20)
                     if not chunk:
                         break
-                    self.used += len(chunk)
+                    self._budget.used += len(chunk)
                     if self.used > self.limit:
                         self._too_big(name, self.used)
                     write(chunk)

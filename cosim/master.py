@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .archive import extraction_budget
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, FmuComponent, RealPort
 from .outputs import atomic_paths
@@ -231,10 +232,11 @@ def cosimulate(
     jacobi = algorithm == "jacobi"
     components: dict[str, FmuComponent] = {}
     try:
-        for spec in system.components:
-            if spec.name in components:
-                raise CosimError(f"component name {spec.name!r} is used twice")
-            components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
+        with extraction_budget():  # every component's FMU against one limit
+            for spec in system.components:
+                if spec.name in components:
+                    raise CosimError(f"component name {spec.name!r} is used twice")
+                components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
         plan = _Plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
             components[spec.name].initialize(start_time, stop_time, spec.parameters)

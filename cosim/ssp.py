@@ -66,7 +66,7 @@ from mastsway.interfaces import UNITS
 from mastsway.parameters import OperatingPoint, ParameterError
 from mastsway.schedule import table_a2_points
 
-from .archive import SafeArchive, remove_folder, run_folder
+from .archive import SafeArchive, extraction_budget, remove_folder, run_folder
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
@@ -904,15 +904,20 @@ def run_ssp(
     from .metrics import compute_metrics
     from .variants import PLANTS, Run, plant_command, sway_reference
 
-    loaded = load_system(ssp_path, system, parameter_set)
-    try:
-        step = step_size if step_size is not None else (loaded.step_size or DEFAULT_STEP)
-        stop = stop_time if stop_time is not None else (loaded.stop_time or DEFAULT_STOP)
-        result = cosimulate(
-            loaded.system, step, stop, input_extrapolation=input_extrapolation, algorithm=algorithm
-        )
-    finally:
-        loaded.close()
+    with extraction_budget():  # the archive and every component's FMU: one limit
+        loaded = load_system(ssp_path, system, parameter_set)
+        try:
+            step = step_size if step_size is not None else (loaded.step_size or DEFAULT_STEP)
+            stop = stop_time if stop_time is not None else (loaded.stop_time or DEFAULT_STOP)
+            result = cosimulate(
+                loaded.system,
+                step,
+                stop,
+                input_extrapolation=input_extrapolation,
+                algorithm=algorithm,
+            )
+        finally:
+            loaded.close()
     signals: dict = {}
     manoeuvre = None
     plant: tuple[str, dict] = ("LumpedPlant", {})

@@ -87,3 +87,33 @@ def test_a_library_that_is_a_link_out_of_the_fmu_is_refused(evil_library, fmu_pa
         FmuComponent.load(fmu, "controller")
     assert "\n" not in str(info.value)
     assert not marker.exists()
+
+
+def _padded(fmu: Path, target: Path, mib: int) -> Path:
+    """``fmu`` with ``mib`` MiB of zeros added (deflated: a few kB in the archive)."""
+    return rewrite(fmu, target, add={"resources/padding.bin": bytes(mib * 2**20)})
+
+
+def test_the_extraction_cap_holds_for_a_whole_run(fmu_paths, tmp_path, monkeypatch, capsys):
+    # 2. Each component's FMU used to be unpacked with a fresh cap: six components of one
+    # padded FMU extracted six times the cap allows. Now the run has one budget.
+    from cosim.master import ComponentSpec, System, cosimulate
+
+    monkeypatch.setenv("MASTSWAY_MAX_EXTRACT_MB", "20")
+    padded = _padded(fmu_paths["Operator"], tmp_path / "Operator.fmu", 4)
+    assert padded.stat().st_size < 2**20
+    six = System(tuple(ComponentSpec(f"op{i}", padded) for i in range(6)))
+    with pytest.raises(CosimError, match="total of this run to 2[0-9].[0-9] MiB, over the "
+                                         "limit of 20 MiB") as info:
+        cosimulate(six, 1e-2, 1e-2)
+    assert "\n" not in str(info.value)
+    assert cosimulate(System(six.components[:4]), 1e-2, 1e-2) is not None  # 16 MiB: fits
+    # an archive whose three FMUs hold 7 MiB each: each alone is under the cap, the run not
+    archive = write_archive(tmp_path / "d.ssp", [load_variant("dashpot")],
+                            fmu_paths["Dashpot"].parent, [])
+    fat = {f"resources/{m}.fmu": _padded(fmu_paths[m], tmp_path / f"{m}.fmu", 7).read_bytes()
+           for m in ("LumpedPlant", "Operator", "Dashpot")}
+    hostile = rewrite(archive, tmp_path / "fat.ssp", fat)
+    assert hostile.stat().st_size < 2 * 2**20
+    line = one_line_error(capsys, ["run", str(hostile), "--out", str(tmp_path / "out"), *SHORT])
+    assert "over the limit of 20 MiB" in line and "of this run" in line
