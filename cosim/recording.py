@@ -7,8 +7,12 @@ folder (:func:`cosim.archive.run_folder`) mapped with ``numpy.memmap`` and
 unlinked at once: the process's memory stays bounded (the operating system
 pages the rows out), the columns are still numpy arrays for the metrics and
 the CSV, and the space is given back when the result is dropped, also after
-SIGKILL. A run whose rows would not fit in the free space of that folder is
-refused before it starts, with one line naming its step count.
+SIGKILL. The file's blocks are reserved when it is made (``posix_fallocate``),
+not as rows are written: a sparse file would let two runs both count on the
+same free space, and the one that ran out would die of SIGBUS with no message.
+A run whose rows would not fit in the free space of that folder, or whose
+blocks cannot be reserved, is refused before it starts, with one line naming
+its step count.
 """
 
 from __future__ import annotations
@@ -48,7 +52,15 @@ def allocate_rows(
             )
         fd, path = tempfile.mkstemp(dir=folder, suffix=".rows")
         try:
-            os.ftruncate(fd, nbytes)  # sparse: disk is used as rows are written
+            try:
+                os.posix_fallocate(fd, 0, nbytes)  # reserved now: no SIGBUS when written
+            except OSError as error:
+                raise CosimError(
+                    f"{what}: {n_rows - 1:.6g} steps x {n_columns} columns need "
+                    f"{nbytes / 2**30:.3g} GiB for the recorded rows, which "
+                    f"{tempfile.gettempdir()} cannot give ({error.strerror}): shorten the "
+                    "run, lengthen the step, or free space"
+                ) from None
             data = np.memmap(path, dtype=np.float64, mode="r+", shape=(n_rows, n_columns))
         finally:
             os.close(fd)

@@ -117,3 +117,31 @@ def test_the_extraction_cap_holds_for_a_whole_run(fmu_paths, tmp_path, monkeypat
     assert hostile.stat().st_size < 2 * 2**20
     line = one_line_error(capsys, ["run", str(hostile), "--out", str(tmp_path / "out"), *SHORT])
     assert "over the limit of 20 MiB" in line and "of this run" in line
+
+
+def test_rows_on_disk_are_reserved_before_the_run(monkeypatch, tmp_path):
+    # 3. The row file was sparse: two runs on a small TMPDIR both passed the free-space
+    # check, then died of SIGBUS writing rows. Now the blocks are reserved up front, and
+    # a reservation that fails is one line, before anything runs.
+    import errno
+    import os
+
+    from cosim import recording
+
+    asked = []
+
+    def fallocate(fd, offset, length):
+        asked.append(length)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "posix_fallocate", fallocate)
+    monkeypatch.setattr(recording.tempfile, "tempdir", str(tmp_path))
+    with pytest.raises(CosimError, match="No space left on device") as info:
+        recording.allocate_rows(300_001, 20, "stop_time = 3000 s", memory_limit=0)
+    assert asked == [300_001 * 20 * 8] and "\n" not in str(info.value)
+    assert "300000 steps x 20 columns" in str(info.value)
+    assert list(tmp_path.iterdir()) == []  # the folder is gone too
+    monkeypatch.undo()
+    rows = recording.allocate_rows(1001, 3, memory_limit=0)  # a real reservation works
+    rows[:] = 1.0
+    assert float(rows.sum()) == 3003.0
