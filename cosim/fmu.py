@@ -521,9 +521,7 @@ def _check_library(unzip_dir: Path, identifier: str, what: str) -> None:
             f"(binaries/linux64/{identifier}.so is not in the FMU)"
         )
     if library.is_symlink() or not inside:
-        raise CosimError(
-            f"{what}: binaries/linux64/{identifier}.so leads outside the FMU: refused"
-        )
+        raise CosimError(f"{what}: binaries/linux64/{identifier}.so leads outside the FMU: refused")
 
 
 def check_model_description(md, what: str) -> None:

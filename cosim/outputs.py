@@ -10,7 +10,9 @@
   while a run writes; a second run into the same folder waits for it, so
   the two never interleave (and each file is written whole anyway);
 * :func:`atomic_paths`: files are written under temporary names in the
-  target folder (``.<name>.<pid>.part<suffix>``) and renamed into place
+  target folder (``.<name>.<pid>.<random>.part<suffix>``, made with
+  ``O_CREAT | O_EXCL`` and never a link: a name that exists, a symbolic link
+  planted there included, is never opened) and renamed into place
   (``os.replace``, atomic on one file system) only when all of them are
   complete; on an exception, SIGINT or SIGTERM the temporary files are
   removed, and after a SIGKILL the next run into that folder removes those
@@ -31,7 +33,13 @@ from .errors import CosimError
 #: Longest output name (before the suffix).
 MAX_NAME = 100
 LOCK_NAME = ".cosim.lock"
-_PART_RE = re.compile(r"^\..+\.(\d+)\.part(\.[A-Za-z0-9]+)?$")
+_PART_RE = re.compile(r"^\..+\.(\d+)\.(?:[A-Za-z0-9_]+\.)?part(\.[A-Za-z0-9]+)?$")
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def safe_name(name: str | None, fallback: str = "run") -> str:
@@ -126,11 +134,22 @@ def atomic_paths(*finals: str | Path):
     final files are left as they were. A write error (disk full) becomes a
     one-line CosimError.
     """
+    import tempfile
+
     paths = [Path(f) for f in finals]
-    temps = [f.parent / f".{f.name}.{os.getpid()}.part{f.suffix}" for f in paths]
+    temps: list[Path] = []
     try:
         for f in paths:
             f.parent.mkdir(parents=True, exist_ok=True)
+            # a fresh name, created exclusively: a planted file or link is never followed
+            fd, name = tempfile.mkstemp(
+                prefix=f".{f.name}.{os.getpid()}.", suffix=f".part{f.suffix}", dir=f.parent
+            )
+            try:
+                os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not 0600
+            finally:
+                os.close(fd)
+            temps.append(Path(name))
         yield temps
         for t in temps:
             if t.exists():

@@ -54,11 +54,18 @@ def run_folder_name(
 
 
 def claim_run_folder(folder: Path, force: bool) -> Path:
-    """Refuse (one line) a folder that already holds a result, unless ``force``."""
+    """Refuse (one line) a folder that already holds a result, unless ``force``.
+
+    A result is a file under a final name; the temporary files a killed run
+    left (:func:`cosim.outputs.remove_stale_parts`) are removed, not counted.
+    """
+    from .outputs import remove_stale_parts
+
     if folder.exists():
         if not folder.is_dir():
             raise CosimError(f"{folder}: exists and is not a folder")
-        held = [p for p in folder.iterdir() if p.name != LOCK_NAME]
+        remove_stale_parts(folder)
+        held = [p for p in folder.iterdir() if p.name != LOCK_NAME and not p.name.startswith(".")]
         if held and not force:
             raise CosimError(
                 f"{folder}/ already holds a run of this configuration; "

@@ -315,7 +315,7 @@ def _run_cosim(*args, **kwargs):
 def _wait_for_part(out: Path, process, timeout=300.0) -> Path:
     """The temporary CSV of a running process, once it has some rows."""
     deadline = time.monotonic() + timeout
-    pattern = re.compile(rf"^\.open_loop\.csv\.{process.pid}\.part\.csv$")
+    pattern = re.compile(rf"^\.open_loop\.csv\.{process.pid}\.[a-z0-9_]+\.part\.csv$")
     while time.monotonic() < deadline:
         for p in out.iterdir():
             if pattern.match(p.name) and p.stat().st_size > 100_000:

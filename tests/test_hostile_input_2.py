@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from cosim.__main__ import main
 from cosim.fmu import CosimError, FmuComponent
 from cosim.ssp import write_archive
 from cosim.variants import load_variant
@@ -145,3 +146,43 @@ def test_rows_on_disk_are_reserved_before_the_run(monkeypatch, tmp_path):
     rows = recording.allocate_rows(1001, 3, memory_limit=0)  # a real reservation works
     rows[:] = 1.0
     assert float(rows.sum()) == 3003.0
+
+
+def test_a_link_planted_at_a_temporary_name_is_never_followed(build_dir, tmp_path, capsys):
+    # 5. The temporary CSV's name was predictable (.open_loop.csv.<pid>.part.csv) and a
+    # symbolic link there was followed: the run overwrote its target, and open_loop.csv
+    # became a link to it. Now temporary files are made exclusively with random names.
+    import os
+
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    folder = tmp_path / "out" / "open_loop"
+    folder.mkdir(parents=True)
+    for suffix in ("csv", "png"):
+        (folder / f".open_loop.{suffix}.{os.getpid()}.part.{suffix}").symlink_to(target)
+    assert main(["run", "--variant", "open_loop", *SHORT, "--build", str(build_dir),
+                 "--out", str(tmp_path / "out")]) == 0
+    capsys.readouterr()
+    assert target.read_text() == "keep me"
+    for name in ("open_loop.csv", "open_loop.png"):
+        assert (folder / name).is_file() and not (folder / name).is_symlink()
+    assert oct((folder / "open_loop.csv").stat().st_mode & 0o777) != "0o600"  # not private
+
+
+def test_a_killed_runs_leftovers_are_not_a_result(build_dir, tmp_path, capsys):
+    # 12. A SIGKILLed first run left its temporary file; the next run refused with
+    # "already holds a run of this configuration" although no result existed.
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    folder = tmp_path / "out" / "open_loop"
+    folder.mkdir(parents=True)
+    leftover = folder / f".open_loop.csv.{dead}.x1y2z3.part.csv"
+    leftover.write_text("half a row")
+    assert main(["run", "--variant", "open_loop", *SHORT, "--build", str(build_dir),
+                 "--out", str(tmp_path / "out")]) == 0, capsys.readouterr().err
+    assert not leftover.exists() and (folder / "open_loop.csv").is_file()
+    capsys.readouterr()
+    # a real result is still protected
+    line = one_line_error(capsys, ["run", "--variant", "open_loop", *SHORT, "--build",
+                                   str(build_dir), "--out", str(tmp_path / "out")])
+    assert "already holds a run of this configuration" in line
