@@ -412,11 +412,12 @@ def metrics_table(runs, damping: dict | None = None) -> str:
     open_loop = next((r.metrics.residual_amplitude for r in runs if r.name == "open_loop"), None)
     head = (
         f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
-        f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10}"
+        f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10} "
+        f"{'delay':>5}"
     )
     units = (
         f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
-        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10}"
+        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10} {'[s]':>5}"
     )
     if damping is not None:
         head += f" {'sway':>6}"
@@ -435,7 +436,8 @@ def metrics_table(runs, damping: dict | None = None) -> str:
             f"{_fmt(m.settling_time):>8} {_fmt(m.peak_deflection, 1e3, 1):>6} "
             f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
             f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
-            f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10}"
+            f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10} "
+            f"{_fmt(m.command_end_delay):>5}"
         )
         if damping is not None:
             line += f" {damping[run.name]:>6.3f}"
@@ -447,7 +449,8 @@ METRICS_NOTE = (
     "residual: free-vibration amplitude of the sway at release + 2 s (release = "
     "a stop of the command the plant received), in mm, % of the braking deflection "
     "a/w^2 and % of the open loop; settling: s from release until |y| stays within "
-    "5% of a/w^2; 'after rel. max' is max |y| from release on"
+    "5% of a/w^2; 'after rel. max' is max |y| from release on; delay: how much later a "
+    "shaper ends the command than the operator (the operator waits it on top of settling)"
 )
 
 

@@ -141,3 +141,23 @@ def test_csv_table_and_command_line(build_dir, tmp_path, capsys):
     assert main(["benchmark", "--variants", "open_loop", "--conditions", "seed_default",
                  "--out", str(a_file / "sub"), "--build", str(build_dir)]) == 1
     assert "--out" in capsys.readouterr().err
+
+
+def test_the_report_prints_the_tables_again_from_the_csv(build_dir, tmp_path, capsys):
+    # cosim.reports.benchmark_report reads benchmark.csv back: the same summary as
+    # the rows the benchmark ran (README's table comes from it).
+    from cosim.reports.benchmark_report import main as report_main
+    from cosim.studies.benchmark import read_csv
+
+    rows = run_cases(cases(["open_loop", "shaper_zv"], ["h300in_load750lb"], ["nominal"]),
+                     STEP, 11.0, build_dir)
+    path = write_csv(rows, tmp_path / "benchmark.csv")
+    assert read_csv(path) == [{k: r[k] for k in COLUMNS} for r in rows]
+    assert report_main([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert summary_table(rows) in out
+    shaper = next(line for line in out.splitlines() if line.startswith("shaper_zv"))
+    assert shaper.split()[-2] == f"{rows[1]['command_end_delay']:.2g}"  # the delay column
+    (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+    assert report_main([str(tmp_path / "other.csv")]) == 1
+    assert "not a benchmark CSV" in capsys.readouterr().err

@@ -26,11 +26,14 @@ def summary_table(rows: list[dict]) -> str:
     head = [
         "residual: % of the braking deflection a/w^2 at release + 2 s; settling: s from "
         "release into 5% of a/w^2; worst over the runs (median in brackets)",
+        "release: the end of the command the plant received; a shaper ends it later than "
+        "the operator by the 'delay', which the operator waits on top",
         f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
         f"{'lag 40-120':^10} "
         f"{'continuous':^10} {'all runs':^21}",
         f"{'variant':<22} {'residual':>16} {'settling':>10} {'residual':>9} {'settling':>9} "
-        f"{'residual':>10} {'residual':>10} {'acc. m/s2':>10} {'peak/(a/w2)':>11}  target",
+        f"{'residual':>10} {'residual':>10} {'acc. m/s2':>10} {'peak/(a/w2)':>11} "
+        f"{'delay s':>7}  target",
         f"{'target':<22} {'<= ' + str(t['nominal']['residual_percent_of_braking']):>16} "
         f"{'<= ' + str(t['nominal']['settling_time']):>10} "
         f"{'<= ' + str(t['frequency_error']['residual_percent_of_braking']):>9} "
@@ -55,6 +58,8 @@ def summary_table(rows: list[dict]) -> str:
         ok, _ = verdict(variant, per)
         mine = [r for r in rows if r["variant"] == variant]
         peak = max(r["peak_deflection"] / r["braking_deflection"] for r in mine)
+        delays = [r["command_end_delay"] for r in mine if r.get("command_end_delay") is not None]
+        delay = _num(max(delays), 2) if delays else "-"
         lines.append(
             f"{variant:<22} {cell('nominal', 'residual_percent_of_braking', 16, True)} "
             f"{cell('nominal', 'settling_time', 10)} "
@@ -62,7 +67,7 @@ def summary_table(rows: list[dict]) -> str:
             f"{cell('frequency_error', 'settling_time', 9)} "
             f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
             f"{cell('continuous', 'residual_percent_of_braking', 10)} "
-            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f}  "
+            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {delay:>7}  "
             f"{'meets' if ok else 'misses'}"
         )
     return "\n".join(lines)
@@ -237,3 +242,41 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     )
     ax.legend(fontsize=7, ncol=2, loc="lower right")
     return save(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cosim.reports.benchmark_report results/benchmark.csv``: the tables again.
+
+    The summary, the verdicts and the recommended variant's worst cases, from
+    a benchmark's CSV (no run).
+    """
+    import argparse
+    import sys
+
+    from ..fmu import CosimError
+    from ..studies.benchmark import read_csv
+
+    parser = argparse.ArgumentParser(prog="python -m cosim.reports.benchmark_report")
+    parser.add_argument("csv", type=Path, help="a benchmark.csv (python -m cosim benchmark)")
+    parser.add_argument("--per-point", action="store_true", help="also every point's row")
+    args = parser.parse_args(argv)
+    try:
+        rows = read_csv(args.csv)
+    except CosimError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    manoeuvres = sorted({r["manoeuvre"] for r in rows})
+    print(f"{', '.join(manoeuvres)} manoeuvre, {len(rows)} runs from {args.csv}")
+    print(summary_table(rows))
+    stats = summary(rows)
+    meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
+    print("variants that meet every target: " + (", ".join(meeting) or "none"))
+    for variant in meeting[:1]:
+        print(worst_cases(rows, variant))
+    if args.per_point:
+        print(point_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

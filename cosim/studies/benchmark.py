@@ -324,6 +324,42 @@ def write_csv(rows: list[dict], path: Path) -> Path:
     return path
 
 
+_TEXT_COLUMNS = {"variant", "study", "condition", "plant", "manoeuvre"}
+_INT_COLUMNS = {"stop_count", "measured_stops"}
+
+
+def read_csv(path: Path) -> list[dict]:
+    """The rows :func:`write_csv` wrote (numbers as floats, empty cells as None).
+
+    Raises
+    ------
+    CosimError
+        For a file that is not a benchmark CSV (other columns), naming it.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            if list(reader.fieldnames or []) != list(COLUMNS):
+                raise CosimError(f"{path}: not a benchmark CSV of this version (its columns)")
+            rows = []
+            for line in reader:
+                row: dict = {}
+                for key, text in line.items():
+                    if text == "":
+                        row[key] = None
+                    elif key in _TEXT_COLUMNS:
+                        row[key] = text
+                    elif key in _INT_COLUMNS:
+                        row[key] = int(text)
+                    else:
+                        row[key] = float(text)
+                rows.append(row)
+    except (OSError, ValueError) as error:
+        raise CosimError(f"{path}: cannot be read as a benchmark CSV ({error})") from None
+    return rows
+
+
 # --- summary -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Figure:
