@@ -96,7 +96,8 @@ def _assignment(text: str) -> tuple[str, float]:
     except ValueError:
         number = None
     if not eq or number is None or "." not in key:
-        raise argparse.ArgumentTypeError(f"--set {text!r}: expected instance.parameter=number")
+        shown = text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
+        raise argparse.ArgumentTypeError(f"--set {shown!r}: expected instance.parameter=number")
     return key, (
         int(number) if number.is_integer() and "." not in value and "e" not in value else number
     )
@@ -830,6 +831,9 @@ def _sweep(args) -> None:
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, stop)
+    from .studies.sweep import quiet_dask_logs
+
+    quiet_dask_logs()  # for the process: a lost scheduler's client keeps logging as it exits
     try:
         study, result = run_study(
             args.study,

@@ -280,10 +280,35 @@ class SafeArchive:
                 f"({type(error).__name__}: {error})"
             ) from None
 
-    def read(self, name: str) -> bytes:
-        """The bytes of one member (counted against the limit)."""
+    def read(self, name: str, max_bytes: int | None = None) -> bytes:
+        """The bytes of one member (counted against the limit).
+
+        ``max_bytes``: refuse a member larger than this before reading it, and
+        stop reading one that lies about its size (an SSD or SSV of hundreds of
+        MiB is an attack on the XML parser, not a system).
+        """
+        if max_bytes is not None:
+            info = self._check_readable(name)
+            if info.file_size > max_bytes:
+                raise CosimError(
+                    f"{self.what}: member {_short(name)} is {info.file_size / 2**20:.1f} MiB, "
+                    f"more than the {max_bytes / 2**20:g} MiB an XML document of an "
+                    "archive may have"
+                )
         parts: list[bytes] = []
-        self._copy(name, parts.append)
+        size = 0
+
+        def keep(chunk: bytes) -> None:
+            nonlocal size
+            size += len(chunk)
+            if max_bytes is not None and size > max_bytes:
+                raise CosimError(
+                    f"{self.what}: member {_short(name)} holds more than the "
+                    f"{max_bytes / 2**20:g} MiB its header says it has"
+                )
+            parts.append(chunk)
+
+        self._copy(name, keep)
         return b"".join(parts)
 
     def extract(self, name: str, folder: Path) -> Path:

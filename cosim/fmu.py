@@ -168,7 +168,15 @@ class FmuComponent:
                     raise CosimError(
                         f"{name}: {path.name} is not a valid FMU (no modelDescription.xml)"
                     )
+                if archive.members["modelDescription.xml"].file_size > MAX_DESCRIPTION:
+                    raise CosimError(
+                        f"{name}: {path.name}: modelDescription.xml is "
+                        f"{archive.members['modelDescription.xml'].file_size / 2**20:.1f} MiB, "
+                        f"more than {MAX_DESCRIPTION / 2**20:g} MiB"
+                    )
                 archive.extract_all(unzip_dir)
+            if (unzip_dir / "modelDescription.xml").stat().st_size > MAX_DESCRIPTION:
+                raise CosimError(f"{name}: {path.name}: modelDescription.xml is too large")
             try:
                 model_description = read_model_description(str(unzip_dir))
             except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions for bad XML
@@ -502,6 +510,8 @@ class RealPort:
         )
 
 
+#: Largest modelDescription.xml parsed, bytes (ours are about 30 kB).
+MAX_DESCRIPTION = 32 * 2**20
 #: FMI 2.0 (section 2.2.1): a modelIdentifier is a C function-name prefix and the
 #: shared library's file name. fmpy joins it to the binaries folder as it is, so an
 #: absolute path or ``..`` in it would load a library from outside the FMU.

@@ -82,7 +82,9 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
                 lines = list(itertools.islice(f, CHUNK_LINES))
                 if not lines:
                     break
-                chunks.append(_parse_chunk(path, lines, line_number, pick, names[pick]))
+                chunks.append(
+                    _parse_chunk(path, lines, line_number, pick, names[pick], len(header))
+                )
                 line_number += len(lines)
     except (OSError, UnicodeDecodeError) as error:
         raise CosimError(f"{path}: cannot read the record ({error})") from None
@@ -92,19 +94,31 @@ def read_record(path: str | Path, column: str | None = None) -> tuple[np.ndarray
             f"{path}: a record needs a header and at least two columns "
             "(time and a signal), and data rows"
         )
+    if len(values) < MIN_ROWS:
+        raise CosimError(
+            f"{path}: {len(values)} data row(s); a free decay needs at least {MIN_ROWS} "
+            "samples (several periods)"
+        )
     return np.ascontiguousarray(values[:, 0]), np.ascontiguousarray(values[:, 1]), names[pick]
 
 
-def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int, name: str) -> np.ndarray:
-    """Rows (time, signal) of ``lines``; CosimError naming the first bad line."""
+def _parse_chunk(
+    path: Path, lines: list[str], first_line: int, pick: int, name: str, width: int
+) -> np.ndarray:
+    """Rows (time, signal) of ``lines``; CosimError naming the first bad line.
+
+    Every row has the header's ``width`` fields, and both values are finite.
+    """
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # an empty chunk is not "no data"
             data = np.loadtxt(
                 lines, delimiter=",", usecols=(0, pick), dtype=float, ndmin=2, comments=None
             )
-        if len(data) == sum(1 for line in lines if line.strip()):
-            return data
+        widths_ok = all(line.count(",") == width - 1 for line in lines if line.strip())
+        if len(data) == sum(1 for line in lines if line.strip()) and widths_ok:
+            if np.all(np.isfinite(data)):
+                return data
     except (ValueError, UserWarning, IndexError):
         pass
     rows = []
@@ -114,18 +128,31 @@ def _parse_chunk(path: Path, lines: list[str], first_line: int, pick: int, name:
         for number, row in enumerate(reader, start=first_line):
             if not row:
                 continue
+            if len(row) != width:
+                raise CosimError(
+                    f"{path}, line {number}: {len(row)} fields, the header has {width}: "
+                    f"{_shown(row)}"
+                )
             try:
-                rows.append((float(row[0]), float(row[pick])))
+                pair = (float(row[0]), float(row[pick]))
             except (ValueError, IndexError):
                 raise CosimError(
                     f"{path}, line {number}: not a number in the time or "
                     f"{name} column: {_shown(row)}"
                 ) from None
+            if not all(np.isfinite(pair)):
+                raise CosimError(
+                    f"{path}, line {number}: time or {name} is not finite "
+                    f"({pair[0]!r}, {pair[1]!r}); a record needs finite samples"
+                )
+            rows.append(pair)
     except csv.Error as error:
         raise CosimError(f"{path}, line {number}: {error}") from None
     return np.array(rows, dtype=float).reshape(-1, 2)
 
 
+#: Fewest samples a record may have (three peaks need more than a dozen samples).
+MIN_ROWS = 16
 #: Records longer than this are decimated (anti-aliased) before identification.
 MAX_SAMPLES = 200_000
 #: Samples per period of the fastest oscillation kept after decimation.

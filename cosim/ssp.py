@@ -490,6 +490,27 @@ def _open_archive(ssp_path: Path, limit: int | None = None) -> SafeArchive:
     return SafeArchive(ssp_path, ssp_path.name, limit, kind="SSP archive")
 
 
+def _check_description_size(fmu: Path, what: str) -> None:
+    """Refuse an FMU whose modelDescription.xml is too large to parse safely."""
+    from .fmu import MAX_DESCRIPTION
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            size = z.getinfo("modelDescription.xml").file_size
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError):
+        return  # fmpy's reading names what is wrong
+    if size > MAX_DESCRIPTION:
+        raise CosimError(
+            f"{what}: its modelDescription.xml is {size / 2**20:.1f} MiB, more than "
+            f"{MAX_DESCRIPTION / 2**20:g} MiB"
+        )
+
+
+#: Largest SSD or SSV read, bytes: ours are a few kB; a manoeuvre table of 100 000 rows
+#: in an SSV is about 4 MB.
+MAX_XML = 32 * 2**20
+
+
 def _parse_bytes(data: bytes, what: str):
     parser = etree.XMLParser(
         resolve_entities=False, no_network=True, huge_tree=False, load_dtd=False
@@ -534,7 +555,7 @@ def _read_index(ssp_path: Path) -> list[SsdEntry]:
         ssds.sort(key=lambda n: n != DEFAULT_SSD)
         for member in ssds:
             what = f"{ssp_path.name}/{member}"
-            root = _parse_bytes(archive.read(member), what)
+            root = _parse_bytes(archive.read(member, MAX_XML), what)
             system = root.find("ssd:System", NS)
             if system is None:
                 raise CosimError(f"{what}: no ssd:System")
@@ -566,7 +587,7 @@ def _binding_set_name(archive: SafeArchive, binding, what: str) -> str | None:
     path = posixpath.normpath(source)
     if path.startswith(("../", "/")) or not archive.has(path):
         return None  # reported by load_system, with the component's name
-    return _parse_bytes(archive.read(path), f"{what}: {source}").get("name")
+    return _parse_bytes(archive.read(path, MAX_XML), f"{what}: {source}").get("name")
 
 
 def archive_variants(ssp_path: str | Path) -> list[str]:
@@ -677,7 +698,9 @@ def load_system(
     work = run_folder("ssp")
     try:
         with _open_archive(ssp_path, limit) as archive:
-            root = _parse_bytes(archive.read(entry.member), f"{ssp_path.name}/{entry.member}")
+            root = _parse_bytes(
+                archive.read(entry.member, MAX_XML), f"{ssp_path.name}/{entry.member}"
+            )
             validate_ssd(root)
             system_el = root.find("ssd:System", NS)
             components, sets_bound, descriptions, extracted = [], [], {}, {}
@@ -688,6 +711,7 @@ def load_system(
                 if fmu_member not in extracted:
                     extracted[fmu_member] = archive.extract(fmu_member, work)
                 fmu = extracted[fmu_member]
+                _check_description_size(fmu, f"component {name}: {source}")
                 try:
                     md = read_model_description(str(fmu))
                 except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions
@@ -809,7 +833,7 @@ def _bound_parameters(
         source = binding.get("source")
         if source is not None:
             member = archive.resolve(source, "", f"component {component}: parameter file")
-            set_el = _parse_bytes(archive.read(member), f"{component}: {source}")
+            set_el = _parse_bytes(archive.read(member, MAX_XML), f"{component}: {source}")
             validate_ssv(set_el)
         else:
             set_el = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
@@ -869,7 +893,13 @@ def _default_experiment(root) -> tuple[float | None, float | None]:
         if fixed is not None and fixed.get("baseStepSize") is not None
         else None
     )
-    return step, (_number(stop, "stopTime") if stop is not None else None)
+    stop_time = _number(stop, "stopTime") if stop is not None else None
+    # 0 or less is not a step or a stop an engine can run (it was taken for "not given")
+    if step is not None and not step > 0:
+        raise CosimError(f"DefaultExperiment baseStepSize = {step!r}: must be > 0 s")
+    if stop_time is not None and not stop_time > 0:
+        raise CosimError(f"DefaultExperiment stopTime = {stop_time!r}: must be > 0 s")
+    return step, stop_time
 
 
 #: Signals the metrics read, by the model identifier of the component holding them.

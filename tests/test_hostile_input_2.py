@@ -186,3 +186,233 @@ def test_a_killed_runs_leftovers_are_not_a_result(build_dir, tmp_path, capsys):
     line = one_line_error(capsys, ["run", "--variant", "open_loop", *SHORT, "--build",
                                    str(build_dir), "--out", str(tmp_path / "out")])
     assert "already holds a run of this configuration" in line
+
+
+# --- studies -----------------------------------------------------------------------
+SMALL_STUDY = """
+variants = ["dashpot"]
+step_size = 1e-2
+stop_time = 1.0
+[points]
+kind = "grid"
+fork_height_in = [180, 360]
+payload_lb = [0]
+"""
+
+
+def _study_file(tmp_path, text=SMALL_STUDY) -> Path:
+    path = tmp_path / "study.toml"
+    path.write_text(text)
+    return path
+
+
+def _sweep(tmp_path, build_dir, study, out, *extra):
+    return ["sweep", str(study), "--out", str(out), "--workers", "1", "--build",
+            str(build_dir), *extra]
+
+
+def test_an_empty_or_garbled_meta_file_does_not_stop_a_study(build_dir, tmp_path, capsys):
+    # 6. A full disk left meta.json with 0 bytes, and every later run failed with a
+    # JSONDecodeError traceback. Now it is written whole or not at all, and one that is
+    # unreadable anyway is read from the row files' own metadata.
+    study, out = _study_file(tmp_path), tmp_path / "out"
+    assert main(_sweep(tmp_path, build_dir, study, out)) == 0
+    for garbage in (b"", b"{not json", b"[1, 2]"):
+        (out / "meta.json").write_bytes(garbage)
+        assert main(_sweep(tmp_path, build_dir, study, out)) == 0, capsys.readouterr().err
+        import json
+        assert json.loads((out / "meta.json").read_text())["cases"] == 2
+    capsys.readouterr()
+
+
+def test_a_full_disk_during_a_study_is_one_line(build_dir, tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    import pyarrow.parquet as pq
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(pq, "write_table", full)
+    line = one_line_error(capsys, _sweep(tmp_path, build_dir, _study_file(tmp_path),
+                                         tmp_path / "out"))
+    assert "No space left on device" in line and "the same command resumes" in line
+    assert not list((tmp_path / "out" / "rows").glob("*.tmp"))
+
+
+def test_two_sweeps_into_one_folder_are_refused(build_dir, tmp_path, capsys):
+    # 8. Two sweeps into one --out both ran every case and wrote duplicate rows.
+    from cosim.studies.sweep import _lock_study
+
+    out = tmp_path / "out"
+    out.mkdir()
+    held = _lock_study(out)
+    try:
+        line = one_line_error(capsys, _sweep(tmp_path, build_dir, _study_file(tmp_path), out))
+    finally:
+        held.close()
+    assert "another sweep is writing into this folder" in line
+    assert not (out / "rows").exists()
+
+
+@pytest.mark.parametrize("text,message", [
+    ('variants = ["dashpot"]\nstep_size = 1e-300\nstop_time = 1e300',
+     "steps, more than 1e+12 in one case"),
+    ('variants = ["dashpot"]\n[points]\nkind = "random"\ncount = 1000000000',
+     "more than 1000000 cases in one study"),
+    ('variants = ["dashpot"]\n[points]\nkind = "grid"\nfork_height_in = '
+     + str(list(range(180, 361)) * 6) + '\npayload_lb = ' + str(list(range(0, 3001)) * 1),
+     "cases, more than 1000000 in one study"),
+])
+def test_a_study_too_big_is_refused_before_it_is_built(text, message, tmp_path, capsys):
+    # 9. count = 1e9 tried to allocate 7.45 GiB; 1e300 / 1e-300 steps overflowed.
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    line = one_line_error(capsys, ["sweep", str(_study_file(tmp_path, text)), "--out",
+                                   str(tmp_path / "out")])
+    assert message in line
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 500_000  # kB
+
+
+def test_a_garbled_row_file_is_one_line(build_dir, tmp_path, capsys):
+    # 14. A garbage rows/part-*.parquet gave an ArrowInvalid traceback, a part without
+    # case_id a KeyError.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    study, out = _study_file(tmp_path), tmp_path / "out"
+    (out / "rows").mkdir(parents=True)
+    bad = out / "rows" / "part-0-x.parquet"
+    bad.write_bytes(b"PAR1 not really")
+    line = one_line_error(capsys, _sweep(tmp_path, build_dir, study, out))
+    assert "part-0-x.parquet: not a row file of a study" in line
+    pq.write_table(pa.table({"variant": ["dashpot"]}), bad)
+    line = one_line_error(capsys, _sweep(tmp_path, build_dir, study, out))
+    assert "a row without a case_id" in line
+
+
+def test_a_bad_scheduler_address_is_one_line(tmp_path, capsys):
+    line = one_line_error(capsys, ["sweep", str(_study_file(tmp_path)), "--out",
+                                   str(tmp_path / "out"), "--scheduler", "http://x"])
+    assert "--scheduler http://x: cannot connect" in line
+
+
+def test_a_case_that_kills_its_worker_is_an_error_row(tmp_path):
+    # 7. A case that killed its worker (os._exit, a memory limit) aborted the study with
+    # a KilledWorker traceback and no row; a rerun retried the same batch forever.
+    import cloudpickle
+    import dask
+
+    import deadly_task
+    from cosim.studies.sweep import run_cases
+
+    cloudpickle.register_pickle_by_value(deadly_task)
+    cases = [deadly_task.Case(i) for i in range(6)]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
+                           batch_size=3, progress=False)
+    errors = [r for r in result.rows if r["error"]]
+    assert [r["n"] for r in errors] == [deadly_task.POISON]
+    assert "its worker died while running it (KilledWorker" in errors[0]["error"]
+    assert sorted(r["value"] for r in result.rows if not r["error"]) == [0, 1, 9, 16, 25]
+    # the rerun finds every case done: the study ends
+    again = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=1, progress=False)
+    assert again.ran == 0 and len(again.rows) == 6
+
+
+def test_a_killed_scheduler_is_one_line(build_dir, tmp_path):
+    # 7. A killed scheduler gave a 60-line FutureCancelledError traceback.
+    import signal
+    import time
+
+    from test_sweep import _wait_for_file
+
+    file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host",
+                                  "127.0.0.1", "--port", "0", "--no-dashboard",
+                                  "--scheduler-file", str(file)], **quiet)
+    worker = None
+    try:
+        _wait_for_file(file, 60)
+        import json
+        address = json.loads(file.read_text())["address"]
+        worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", address,
+                                   "--nthreads", "1", "--no-dashboard"], **quiet)
+        study = _study_file(tmp_path, SMALL_STUDY.replace("stop_time = 1.0", "stop_time = 30.0")
+                            .replace("[180, 360]", "[180, 200, 220, 240, 260, 280, 300, 360]"))
+        sweep = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(study), "--out",
+                                  str(tmp_path / "out"), "--scheduler", address,
+                                  "--batch-size", "1", "--build", str(build_dir)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not list((tmp_path / "out" / "rows").glob("part-*.parquet")):
+            assert time.monotonic() < deadline and sweep.poll() is None, "no case finished"
+            time.sleep(0.2)
+        scheduler.send_signal(signal.SIGKILL)
+        _, err = sweep.communicate(timeout=120)
+        assert sweep.returncode == 1, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in err, err
+        assert "dask: the cluster went away" in lines[0] and "the same command resumes" in lines[0]
+    finally:
+        for p in (worker, scheduler):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+# --- archives: the rest -------------------------------------------------------------
+def test_a_zero_step_in_an_archive_is_refused(fmu_paths, tmp_path, capsys):
+    archive = write_archive(tmp_path / "d.ssp", [load_variant("dashpot")],
+                            fmu_paths["Dashpot"].parent, [])
+    zero = rewrite(archive, tmp_path / "zero.ssp", {"SystemStructure.ssd": lambda d: d.replace(
+        b'baseStepSize="0.001"', b'baseStepSize="0"')})
+    line = one_line_error(capsys, ["run", str(zero), "--out", str(tmp_path / "out")])
+    assert "baseStepSize = 0.0: must be > 0 s" in line
+
+
+def test_a_huge_xml_member_is_refused_before_it_is_parsed(fmu_paths, tmp_path, capsys):
+    # 14. An 846 KB archive holding a 400 MiB SSD of whitespace reached 915 MB before it
+    # was refused.
+    import resource
+
+    archive = write_archive(tmp_path / "d.ssp", [load_variant("dashpot")],
+                            fmu_paths["Dashpot"].parent, [])
+    huge = rewrite(archive, tmp_path / "huge.ssp", {"SystemStructure.ssd": lambda d: d.replace(
+        b"<ssd:System", b" " * (100 * 2**20) + b"<ssd:System", 1)})
+    assert huge.stat().st_size < 2**20
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    line = one_line_error(capsys, ["run", str(huge), "--out", str(tmp_path / "out")])
+    assert "more than the 32 MiB an XML document of an archive may have" in line
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB
+
+
+def test_a_huge_set_is_echoed_short(capsys):
+    try:
+        main(["run", "--set", "x" * 100_000])
+    except SystemExit:
+        pass
+    err = capsys.readouterr().err
+    assert len(err) < 2000 and "(100000 characters)" in err
+
+
+# --- identify -------------------------------------------------------------------------
+@pytest.mark.parametrize("text,message", [
+    ("time,deflection\n0,0.1\n", "1 data row(s); a free decay needs at least 16 samples"),
+    ("time,deflection\n" + "".join(f"{i / 100},{(-1) ** i * 0.01}\n" for i in range(40))
+     + "0.4,nan\n", "line 42: time or deflection is not finite (0.4, nan)"),
+    ("time,deflection\n" + "".join(f"{i / 100},{(-1) ** i * 0.01}\n" for i in range(40))
+     + "0.4,inf\n", "is not finite (0.4, inf)"),
+    ("time,deflection\n0,0.1\n0.1,0.2,7\n" + "".join(f"{i},0\n" for i in range(1, 30)),
+     "line 3: 3 fields, the header has 2"),
+])
+def test_identify_refuses_a_record_it_cannot_use_in_one_line(text, message, tmp_path, capsys):
+    # 13. One data row gave an IndexError traceback; a NaN sample "no run of 3 decreasing
+    # peaks"; a row with extra fields was accepted.
+    record = tmp_path / "r.csv"
+    record.write_text(text)
+    line = one_line_error(capsys, ["identify", str(record)])
+    assert message in line

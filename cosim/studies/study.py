@@ -556,7 +556,16 @@ def parse_study(text: str, name: str = "study") -> Study:
                 _fail("plants", f"unknown plant {p!r}; choose from {', '.join(PLANTS)}")
     step = _number("step_size", data.get("step_size", 1e-3), positive=True)
     stop = _number("stop_time", data.get("stop_time", 13.0), positive=True)
-    n = round(stop / step)
+    from ..master import MAX_STEPS
+
+    ratio = stop / step
+    if not ratio <= MAX_STEPS:  # also inf: 1e300 / 1e-300
+        _fail(
+            "stop_time",
+            f"{stop!r} s at step_size {step!r} s: {ratio:.3g} steps, more "
+            f"than {MAX_STEPS:.0e} in one case",
+        )
+    n = round(ratio)
     if n < 1 or abs(n * step - stop) > 1e-9 * stop:
         _fail("stop_time", f"{stop!r} s is not a whole number of steps of {step!r} s")
     metrics = data.get("metrics", list(METRICS))

@@ -181,21 +181,82 @@ def write_part(out: Path, rows: list[dict], meta: dict | None = None) -> Path:
     import pyarrow.parquet as pq
 
     folder = Path(out) / ROWS_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     name = f"part-{time.time_ns():x}-{rows[0]['case_id']}.parquet"
     tmp = folder / (name + ".tmp")
-    pq.write_table(_table(rows, meta), tmp)
-    os.replace(tmp, folder / name)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        pq.write_table(_table(rows, meta), tmp)
+        os.replace(tmp, folder / name)
+    except OSError as error:
+        _discard(tmp)
+        raise CosimError(
+            f"writing rows into {folder}: {error.strerror or error}; the rows written so "
+            "far are kept, and the same command resumes from them"
+        ) from None
     return folder / name
+
+
+def _discard(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+def write_json(path: Path, data: dict) -> None:
+    """``data`` as JSON at ``path``, whole or not at all (a full disk leaves the old file)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=1))
+        os.replace(tmp, path)
+    except OSError as error:
+        _discard(tmp)
+        raise CosimError(f"writing {path}: {error.strerror or error}") from None
+
+
+def _read_meta(out: Path) -> dict | None:
+    """What ``out/meta.json`` records, or else the first part's; None if neither is readable."""
+    import pyarrow.parquet as pq
+
+    try:
+        data = json.loads((out / META_FILE).read_text())
+        if isinstance(data, dict):
+            return data
+    except (OSError, ValueError):
+        pass  # missing, empty or not JSON: the parts carry the same in their schema
+    for path in sorted((out / ROWS_DIR).glob("part-*.parquet")):
+        try:
+            stored = (pq.read_schema(path).metadata or {}).get(b"mastsway")
+            data = json.loads(stored) if stored else None
+        except (OSError, ValueError, ArithmeticError, TypeError) as error:
+            raise _bad_part(path, error) from None
+        if isinstance(data, dict):
+            return data
+    return None
+
+
+def _bad_part(path: Path, error: Exception) -> CosimError:
+    text = " ".join(str(error).split())[:160]
+    return CosimError(
+        f"{path}: not a row file of a study ({type(error).__name__}: {text}); remove it, "
+        "or choose another --out"
+    )
 
 
 def read_parts(out: str | Path) -> list[dict]:
     """Every row of every part file in ``out``, as written (no de-duplication)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     rows = []
     for path in sorted((Path(out) / ROWS_DIR).glob("part-*.parquet")):
-        rows += pq.read_table(path).to_pylist()
+        try:
+            part = pq.read_table(path).to_pylist()
+        except (pa.ArrowException, OSError, ValueError) as error:
+            raise _bad_part(path, error) from None
+        if any(not isinstance(r.get("case_id"), str) for r in part):
+            raise _bad_part(path, KeyError("a row without a case_id"))
+        rows += part
     return rows
 
 
@@ -257,14 +318,126 @@ def _has_bokeh() -> bool:
         return False
 
 
+def quiet_dask_logs() -> dict:
+    """Raise every ``distributed`` logger to CRITICAL; their previous levels, to restore."""
+    import distributed.client  # noqa: F401  its import configures dask's loggers: after that
+
+    names = ["distributed"] + [
+        n for n in logging.root.manager.loggerDict if n.startswith("distributed.")
+    ]
+    levels = {}
+    for name in names:
+        logger = logging.getLogger(name)
+        levels[logger] = logger.level
+        logger.setLevel(logging.CRITICAL)
+    return levels
+
+
+def _lock_study(out: Path):
+    """Hold ``out/.study.lock`` while this process writes the study (one writer at a time).
+
+    Two sweeps into one folder would both run every missing case and write
+    duplicate rows; the second is refused in one line.
+    """
+    import fcntl
+
+    try:
+        handle = open(out / ".study.lock", "a+")
+    except OSError as error:
+        raise CosimError(f"--out {out}: cannot lock it ({error.strerror})") from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise CosimError(
+            f"--out {out}: another sweep is writing into this folder; wait for it to end "
+            "(the same command then goes on from its rows) or choose another --out"
+        ) from None
+    return handle
+
+
+def _quietly(close) -> None:
+    """Close a dask client or cluster whose scheduler may be gone, without its noise."""
+    try:
+        close()
+    except Exception:  # noqa: BLE001, S110  already gone: nothing left to release
+        pass
+
+
+def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
+    """Submit every batch and record each as it completes.
+
+    A batch whose worker died (``KilledWorker``: the case crashed the process,
+    or hit the worker's memory limit) is split into single cases; a single
+    case that kills its worker is recorded as an error row, so that the study
+    finishes and a rerun does not try it forever. Losing the scheduler or the
+    connection ends the study in one line; the rows written are kept.
+    """
+    import asyncio
+
+    from distributed import as_completed
+    from distributed.client import FutureCancelledError
+
+    try:
+        from distributed.scheduler import KilledWorker
+    except ImportError:  # pragma: no cover - older distributed
+        from distributed import KilledWorker  # type: ignore[no-redef]
+
+    def submit(batch):
+        key = f"mastsway-batch-{batch[0][0]}-{len(batch)}-{time.time_ns():x}"
+        return client.submit(run_batch, task, batch, fmu_arg, pure=False, key=key)
+
+    pending = {submit(batch): batch for batch in batches}
+    queue = as_completed(list(pending))
+    try:
+        for future in queue:
+            batch = pending.pop(future)
+            try:
+                rows = future.result()
+            except KilledWorker as error:
+                if len(batch) > 1:
+                    for one in batch:
+                        new = submit([one])
+                        pending[new] = [one]
+                        queue.add(new)
+                    continue
+                cid, case = batch[0]
+                reason = " ".join(str(error).split())[:160]
+                rows = [
+                    {
+                        "case_id": cid,
+                        **case_inputs(case),
+                        "error": f"its worker died while running it (KilledWorker: {reason})",
+                        "wall_time": None,
+                        "worker": None,
+                    }
+                ]
+            finished(rows)
+    except (FutureCancelledError, asyncio.CancelledError, OSError, TimeoutError) as error:
+        _quietly(lambda: client.cancel(list(pending)))
+        where = (
+            f"; the {len(done)} cases done are in {out}, and the same command resumes"
+            if (out is not None)
+            else ""
+        )
+        raise CosimError(f"dask: the cluster went away ({type(error).__name__}){where}") from None
+    except BaseException:
+        _quietly(lambda: client.cancel(list(pending)))
+        raise
+
+
 def _client(workers: int | None, scheduler: str | None):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
         try:
             return Client(scheduler, timeout="20s"), None
-        except (OSError, TimeoutError) as error:
-            raise CosimError(f"--scheduler {scheduler}: cannot connect ({error})") from None
+        except (OSError, TimeoutError, ValueError) as error:
+            text = " ".join(str(error).split())[:160]
+            raise CosimError(
+                f"--scheduler {scheduler[:80]}: cannot connect ({type(error).__name__}: {text}); "
+                "give tcp://HOST:PORT"
+            ) from None
     # ":0": a free port for the scheduler's HTTP server (it starts even without a
     # dashboard), never a warning that 8787 is taken by another study
     cluster = LocalCluster(
@@ -347,25 +520,33 @@ def run_cases(
             out.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise CosimError(f"--out {out}: {error.strerror}") from None
-        meta_path = out / META_FILE
-        if meta_path.is_file():
-            old = json.loads(meta_path.read_text()).get("fmu_guids")
-            if old is not None and meta.get("fmu_guids") is not None and old != meta["fmu_guids"]:
-                changed = sorted(k for k in meta["fmu_guids"] if old.get(k) != meta["fmu_guids"][k])
+        lock = _lock_study(out)
+        try:
+            recorded = _read_meta(out)
+            old = None if recorded is None else recorded.get("fmu_guids")
+            new = meta.get("fmu_guids")
+            if isinstance(old, dict) and new is not None and old != new:
+                changed = sorted(k for k in new if old.get(k) != new[k])
                 raise CosimError(
                     f"--out {out}: its rows were made with other FMUs "
                     f"({', '.join(changed)} changed); use another folder"
                 )
-        meta_path.write_text(json.dumps(meta, indent=1))
-        for row in read_parts(out):
-            if row["case_id"] in unique:
-                done.setdefault(row["case_id"], row)
+            write_json(out / META_FILE, meta)
+            for row in read_parts(out):
+                if row["case_id"] in unique:
+                    done.setdefault(row["case_id"], row)
+        except BaseException:
+            lock.close()
+            raise
     pending = [(cid, case) for cid, case in unique.items() if cid not in done]
     in_process = client is None and scheduler is None and workers == 1
     own_client = client is None
     cluster = None
     dashboard = None
     show = sys.stderr.isatty() if progress is None else progress
+    # dask's own loggers print tracebacks on stderr when a worker or the scheduler dies;
+    # what happened is told in one line here (an error row, or the study's end)
+    levels = quiet_dask_logs()
     try:
         if pending and not in_process:
             if own_client:
@@ -411,39 +592,32 @@ def run_cases(
                 finally:
                     clear_fmu_cache()
             elif batches:
-                from distributed import as_completed
-
-                futures = [
-                    client.submit(
-                        run_batch,
-                        task,
-                        batch,
-                        fmu_arg,
-                        pure=False,
-                        key=f"mastsway-batch-{batch[0][0]}-{len(batch)}-{time.time_ns():x}",
-                    )
-                    for batch in batches
-                ]
-                try:
-                    for future in as_completed(futures):
-                        finished(future.result())
-                except BaseException:
-                    client.cancel(futures)
-                    raise
+                _run_on_dask(client, task, batches, fmu_arg, finished, out, done)
         finally:
             bar.close()
     finally:
         if client is not None and own_client:
-            client.close()
+            _quietly(client.close)
         if cluster is not None:
-            cluster.close()
+            _quietly(cluster.close)
+        if out is not None:
+            lock.close()
+        for logger, level in levels.items():
+            logger.setLevel(level)
     rows = [done[cid] for cid in ids]
     if out is not None:
         import pyarrow.parquet as pq
 
         tmp = out / (RESULTS_FILE + ".tmp")
-        pq.write_table(_table(rows, meta), tmp)
-        os.replace(tmp, out / RESULTS_FILE)
+        try:
+            pq.write_table(_table(rows, meta), tmp)
+            os.replace(tmp, out / RESULTS_FILE)
+        except OSError as error:
+            _discard(tmp)
+            raise CosimError(
+                f"writing {out / RESULTS_FILE}: {error.strerror or error}; every case's row "
+                f"is in {out / ROWS_DIR}, and the same command writes it again"
+            ) from None
     return SweepResult(
         rows=rows,
         ran=len(pending),
