@@ -416,3 +416,19 @@ def test_identify_refuses_a_record_it_cannot_use_in_one_line(text, message, tmp_
     record.write_text(text)
     line = one_line_error(capsys, ["identify", str(record)])
     assert message in line
+
+
+def test_an_fmu_never_runs_the_hosts_physics_when_its_own_differs(fmu_paths, tmp_path):
+    # 4. In a Python host that has imported mastsway (cosim, any fmpy script), an FMU used
+    # the host's copy, never its own: an FMU of another build ran this host's physics.
+    # Now it runs only where the copy in use is the same code as its own.
+    import mastsway  # the host's copy, as cosim has it
+
+    assert mastsway.__file__
+    same = FmuComponent.load(fmu_paths["Dashpot"], "same")  # built from these sources
+    same.close()
+    changed = rewrite(fmu_paths["Dashpot"], tmp_path / "Dashpot.fmu", {
+        "resources/mastsway/dashpot.py": lambda d: d + b"\n# another build\n"})
+    with pytest.raises(CosimError, match="this FMU bundles its own mastsway") as info:
+        FmuComponent.load(changed, "other")
+    assert "which it would use instead" in str(info.value) and "\n" not in str(info.value)

@@ -41,6 +41,76 @@ class FmuInputError(RuntimeError):
     """Raised by a slave after logging why its input cannot be used."""
 
 
+_DIGESTS: dict[str, str] = {}
+
+
+def _digest(path: str) -> str:
+    """SHA-256 over a module file, or over every .py file of a package folder."""
+    import hashlib
+
+    key = os.path.realpath(path)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        if os.path.isdir(key):
+            files = sorted(
+                os.path.relpath(os.path.join(root, f), key)
+                for root, dirs, names in os.walk(key)
+                for f in names
+                if f.endswith(".py") and "__pycache__" not in root
+            )
+        else:
+            files = [""]
+        for rel in files:
+            full = os.path.join(key, rel) if rel else key
+            h.update(rel.encode() + b"\0")
+            with open(full, "rb") as f:
+                h.update(f.read())
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
+
+
+def check_bundled(resources: str | None, slave_module: str) -> None:
+    """Refuse to run another copy of the physics than the one this FMU bundles.
+
+    A Python host that has already imported ``mastsway`` (a master, an fmpy
+    script, another FMU of another build) gives every later FMU its copy: the
+    FMU's own bundled package is never executed. The FMU then runs only if
+    that copy is the same code as its own (the same .py files, byte for
+    byte); otherwise instantiation fails, naming both copies, so that an FMU
+    built by another version can never run this host's physics silently.
+    """
+    import sys
+
+    if not resources:
+        return
+    for name in ("mastsway", "mastsway_fmi", slave_module):
+        module = sys.modules.get(name)
+        loaded = getattr(module, "__file__", None)
+        if loaded is None:
+            continue
+        package = os.path.basename(loaded) == "__init__.py"
+        ours = os.path.join(resources, name if package else name + ".py")
+        loaded = os.path.dirname(loaded) if package else loaded
+        if not os.path.exists(ours):
+            continue
+        if os.path.realpath(ours) == os.path.realpath(loaded):
+            _digest(ours)  # kept: a later FMU compares with it after this folder is gone
+            continue
+        if os.path.realpath(loaded) not in _DIGESTS and not os.path.exists(loaded):
+            raise RuntimeError(
+                f"this Python process runs a {name} from {loaded}, which is gone, so it "
+                "cannot be compared with the one this FMU bundles: run the FMU in its own "
+                "process"
+            )
+        if _digest(ours) != _digest(loaded):
+            raise RuntimeError(
+                f"this FMU bundles its own {name} ({_digest(ours)[:12]}), but this Python "
+                f"process already runs another one from {loaded} ({_digest(loaded)[:12]}), "
+                "which it would use instead: run the FMU in its own process, or with the "
+                "mastsway it was built from"
+            )
+
+
 def declare(slave, interface: FmuInterface,
             getters: dict[str, Callable[[], float]],
             on_set: Callable[[str, float], None] | None = None) -> None:

@@ -33,8 +33,8 @@ from pythonfmu import Fmi2Slave, Real
 
 from mastsway.parameters import ParameterError
 
-from . import (check_bounds, check_settable, declare, fail, lock_parameters, restore,
-               snapshot, start_trace, state_from_bytes, state_to_bytes, stop_trace,
+from . import (check_bounds, check_bundled, check_settable, declare, fail, lock_parameters,
+               restore, snapshot, start_trace, state_from_bytes, state_to_bytes, stop_trace,
                store_input_rates)
 
 
@@ -48,6 +48,7 @@ class MastswaySlave(Fmi2Slave):
     version = "0.1.0"
 
     def __init__(self, **kwargs):
+        check_bundled(kwargs.get("resources"), type(self).__module__)
         super().__init__(**kwargs)
         self.description = self.INTERFACE.description
         self.__rates = np.zeros(len(self.RAMPED_INPUTS))
