@@ -61,11 +61,11 @@ def test_a_failed_step_gives_the_same_line_as_do_step(fmu_paths):
         fast.set_port(port)
         slow.set_reals(inputs[:1], [math.nan])
         with pytest.raises(CosimError) as fast_error:
-            fast.step(0.25, 1e-3)
+            fast.step(0.0, 1e-3)
         with pytest.raises(CosimError) as slow_error:
-            slow.do_step(0.25, 1e-3)
+            slow.do_step(0.0, 1e-3)
         assert str(fast_error.value) == str(slow_error.value)
-        assert str(fast_error.value).startswith("plant: doStep(t=0.25 s) failed: input ")
+        assert str(fast_error.value).startswith("plant: doStep(t=0 s) failed: input ")
         assert "\n" not in str(fast_error.value)
     finally:
         fast.close()

@@ -22,6 +22,7 @@
  */
 #include "python_api.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <pthread.h>
@@ -143,6 +144,75 @@ static int is_live(const void *c) {
     for (size_t i = 0; i < n_live && !found; i++) found = live[i] == c;
     pthread_mutex_unlock(&live_lock);
     return found;
+}
+
+/* ---- FMU states handed out ------------------------------------------------
+ * Every fmi2FMUstate this library returned and has not freed, with the instance
+ * that made it and the communication point it was taken at (NaN: unknown, from
+ * a deserialized state). Like the instances, a state pointer is compared, never
+ * dereferenced, until it is found here: a bogus or freed pointer is an fmi2Error,
+ * never a crash or a double decref. */
+typedef struct {
+    const void *state;
+    const void *owner;
+    double time;
+} StateEntry;
+static StateEntry *states = NULL;
+static size_t n_states = 0, cap_states = 0;
+
+static int state_add(const void *owner, const void *state, double time) {
+    int ok = 1;
+    pthread_mutex_lock(&live_lock);
+    if (n_states == cap_states) {
+        size_t cap = cap_states ? 2 * cap_states : 16;
+        StateEntry *grown = realloc(states, cap * sizeof *states);
+        if (grown == NULL) ok = 0;
+        else {
+            states = grown;
+            cap_states = cap;
+        }
+    }
+    if (ok) {
+        states[n_states].state = state;
+        states[n_states].owner = owner;
+        states[n_states].time = time;
+        n_states++;
+    }
+    pthread_mutex_unlock(&live_lock);
+    return ok;
+}
+
+/* 1 and the entry's time if ``state`` is one of ours (removed if ``take``), else 0. */
+static int state_find(const void *state, double *time, int take) {
+    int found = 0;
+    if (state == NULL) return 0;
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < n_states; i++) {
+        if (states[i].state == state) {
+            found = 1;
+            if (time != NULL) *time = states[i].time;
+            if (take) states[i] = states[--n_states];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
+
+/* Every state ``owner`` made, removed; returned for the caller to release. */
+static size_t states_of(const void *owner, const void **out, size_t max) {
+    size_t n = 0;
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < n_states;) {
+        if (states[i].owner == owner && n < max) {
+            out[n++] = states[i].state;
+            states[i] = states[--n_states];
+        } else {
+            i++;
+        }
+    }
+    pthread_mutex_unlock(&live_lock);
+    return n;
 }
 
 /* ---- logging ------------------------------------------------------------ */
@@ -471,6 +541,10 @@ EXPORT void fmi2FreeInstance(fmi2Component comp) {
     Comp *c = (Comp *)comp;
     if (c == NULL || !is_live(c)) return; /* freed twice or not ours: ignored */
     PyGILState_STATE gil = PyGILState_Ensure();
+    const void *left[64];
+    size_t n;
+    while ((n = states_of(c, left, 64)) > 0) /* states not freed by the host */
+        for (size_t i = 0; i < n; i++) Py_DECREF((PyObject *)left[i]);
     Py_CLEAR(c->inst);
     Py_CLEAR(c->cls);
     PyGILState_Release(gil);
@@ -742,15 +816,31 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
 /* ---- FMU state ---------------------------------------------------------- */
 #define STATE_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
 
+static int known_state(Comp *c, const char *function, fmi2FMUstate state, double *time) {
+    if (state_find(state, time, 0)) return 1;
+    log_fmt(c, fmi2Error, "%s: state %p is not one this FMU returned (or it was freed)",
+            function, state);
+    return 0;
+}
+
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2GetFMUstate", STATE_STATES)) return fmi2Error;
-    if (state == NULL) return fmi2Error;
+    if (state == NULL) {
+        log_fmt(c, fmi2Error, "fmi2GetFMUstate: null pointer for the state");
+        return fmi2Error;
+    }
+    /* a non-null *state is a state to reuse: it must be ours */
+    if (*state != NULL && !known_state(c, "fmi2GetFMUstate", *state, NULL)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *r = PyObject_CallMethod(c->inst, "_get_fmu_state", NULL);
     fmi2Status st = finish(c, r, "fmi2GetFMUstate");
-    if (st == fmi2OK) {
-        Py_XDECREF((PyObject *)*state);
+    if (st == fmi2OK && !state_add(c, r, c->last_time)) {
+        log_fmt(c, fmi2Error, "fmi2GetFMUstate: out of memory");
+        Py_DECREF(r);
+        st = fmi2Error;
+    } else if (st == fmi2OK) {
+        if (*state != NULL && state_find(*state, NULL, 1)) Py_DECREF((PyObject *)*state);
         *state = r;
     }
     PyGILState_Release(gil);
@@ -764,11 +854,14 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
         log_fmt(c, fmi2Error, "fmi2SetFMUstate: null state");
         return fmi2Error;
     }
+    double time = NAN;
+    if (!known_state(c, "fmi2SetFMUstate", state, &time)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *r = PyObject_CallMethod(c->inst, "_set_fmu_state", "O", (PyObject *)state);
     fmi2Status st = finish(c, r, "fmi2SetFMUstate");
     Py_XDECREF(r);
     PyGILState_Release(gil);
+    if (st == fmi2OK) c->last_time = time; /* where the next step must start (NaN: unknown) */
     return st;
 }
 
@@ -776,6 +869,11 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     Comp *c = (Comp *)comp;
     if (c == NULL || !is_live(c) || state == NULL) return fmi2Error;
     if (*state == NULL) return fmi2OK;
+    if (!state_find(*state, NULL, 1)) { /* freed twice, or never ours */
+        log_fmt(c, fmi2Error, "fmi2FreeFMUstate: state %p is not one this FMU returned "
+                              "(or it was freed already)", *state);
+        return fmi2Error;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
     Py_DECREF((PyObject *)*state);
     PyGILState_Release(gil);
@@ -798,6 +896,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate st
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2SerializedFMUstateSize", STATE_STATES)) return fmi2Error;
     if (state == NULL || size == NULL) return fmi2Error;
+    if (!known_state(c, "fmi2SerializedFMUstateSize", state, NULL)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = state_bytes(c, state, "fmi2SerializedFMUstateSize");
     if (b != NULL) *size = (size_t)PyBytes_Size(b);
@@ -811,6 +910,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state,
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2SerializeFMUstate", STATE_STATES)) return fmi2Error;
     if (state == NULL || serializedState == NULL) return fmi2Error;
+    if (!known_state(c, "fmi2SerializeFMUstate", state, NULL)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = state_bytes(c, state, "fmi2SerializeFMUstate");
     fmi2Status st = fmi2Error;
@@ -833,13 +933,23 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2DeSerializeFMUstate", STATE_STATES)) return fmi2Error;
     if (serializedState == NULL || state == NULL) return fmi2Error;
+    if (*state != NULL && !known_state(c, "fmi2DeSerializeFMUstate", *state, NULL))
+        return fmi2Error;
+    if (size > (size_t)SSIZE_MAX) {
+        log_fmt(c, fmi2Error, "fmi2DeSerializeFMUstate: %zu bytes: too many", size);
+        return fmi2Error;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = PyBytes_FromStringAndSize(serializedState, (Py_ssize_t)size);
     PyObject *r = b ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "O", b) : NULL;
     Py_XDECREF(b);
     fmi2Status st = finish(c, r, "fmi2DeSerializeFMUstate");
-    if (st == fmi2OK) {
-        Py_XDECREF((PyObject *)*state);
+    if (st == fmi2OK && !state_add(c, r, NAN)) {
+        log_fmt(c, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
+        Py_DECREF(r);
+        st = fmi2Error;
+    } else if (st == fmi2OK) {
+        if (*state != NULL && state_find(*state, NULL, 1)) Py_DECREF((PyObject *)*state);
         *state = r;
     }
     PyGILState_Release(gil);
@@ -859,6 +969,16 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
                               "must be finite and > 0",
                 communicationStepSize, currentCommunicationPoint);
         c->state = ST_ERROR;
+        return fmi2Error;
+    }
+    /* Steps follow on: t_{k+1} = t_k + h (or where fmi2SetFMUstate put the FMU). A master
+     * computing t0 + k h differs from our running sum by rounding only. */
+    if (isfinite(c->last_time) &&
+        fabs(currentCommunicationPoint - c->last_time) >
+            1e-9 * fmax(1.0, fabs(c->last_time))) {
+        log_fmt(c, fmi2Error, "fmi2DoStep: communication point %.17g s, but the FMU is at "
+                              "%.17g s: steps must follow on (or restore a state first)",
+                currentCommunicationPoint, c->last_time);
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
