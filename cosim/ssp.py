@@ -10,14 +10,15 @@ is ``<variant>.ssd``), the way SSP provides for tools that support variants.
 Every archive carries the named parameter sets of
 :func:`mastsway.configure.parameter_sets` (``seed_default`` and one per
 Table A2 row, from :mod:`mastsway.schedule`) as
-``parameters/<variant>/<set>/<component>.ssv``; ``--heights IN,.. --loads
-LB,..`` adds a set at every point of that grid of the schedule.
+``resources/<variant>__<set>__<component>.ssv`` (:func:`ssv_member`: where
+OMSimulator's variants look for them); ``--heights IN,.. --loads LB,..`` adds a
+set at every point of that grid of the schedule.
 
 Parameter sets (details and the route per engine: ``cosim/README_ssp.md``):
 SSP 1.0 applies all of a component's bindings in document order, a later
 value overriding an earlier one, so each SSD binds exactly one set. A
 variant's default SSD binds ``seed_default``; every other set has its own
-SSD ``<variant>-<set>.ssd`` (:func:`point_ssd_name`), the same system with
+SSD ``<variant>__<set>.ssd`` (:func:`point_ssd_name`), the same system with
 that set bound. Each set holds a component's complete values (the variant's
 own parameters included). Every SSD's name is unique in its archive.
 
@@ -91,9 +92,11 @@ DEFAULT_SET = "seed_default"
 #: File name of an archive's default SSD (SSP 1.0).
 DEFAULT_SSD = "SystemStructure.ssd"
 #: Joins variant and parameter set in the name of an operating point's SSD
-#: (``dashpot-h300in_load750lb``): neither name holds it, and OMSimulator
-#: accepts it in a variant's name (``[a-zA-Z][a-zA-Z0-9_-]*``).
-POINT_SEPARATOR = "-"
+#: (``dashpot__h300in_load750lb``), and those and the component in an SSV's file
+#: name: no variant, set or component name holds two underscores in a row, and
+#: every OMSimulator takes it in a variant's name (``[a-zA-Z][a-zA-Z0-9_]*``
+#: before v3.0.0-131 refused the ``-`` used before).
+POINT_SEPARATOR = "__"
 #: OMSimulator's relative tolerance by default (it is passed to fmi2SetupExperiment).
 OMS_RELATIVE_TOLERANCE = 1e-4
 DEFAULT_STEP = 1e-3
@@ -143,6 +146,16 @@ def point_ssd_name(variant: str, set_name: str) -> str:
     return f"{variant}{POINT_SEPARATOR}{set_name}"
 
 
+def ssv_member(variant: str, set_name: str, component: str) -> str:
+    """Where one component's values of a set are: ``resources/<variant>__<set>__<component>.ssv``.
+
+    Directly in ``resources/`` and with a file name unique in the archive:
+    OMSimulator's variants (``oms_activateVariant``) find an SSV only at
+    ``resources/<its file name>``.
+    """
+    return f"resources/{variant}{POINT_SEPARATOR}{set_name}{POINT_SEPARATOR}{component}.ssv"
+
+
 def ssd_xml(
     variant: Variant,
     descriptions: dict,
@@ -189,7 +202,7 @@ def ssd_xml(
             bindings,
             _q("ssd", "ParameterBinding"),
             type="application/x-ssp-parameter-set",
-            source=f"parameters/{variant.name}/{set_name}/{comp_name}.ssv",
+            source=ssv_member(variant.name, set_name, comp_name),
         )
     connections = etree.SubElement(system, _q("ssd", "Connections"))
     for conn in variant.connections:
@@ -308,7 +321,7 @@ def write_archive(
     ``points`` (default: the Table A2 rows). Each variant's default SSD
     (``SystemStructure.ssd`` for the first, ``<variant>.ssd`` for the others)
     binds ``seed_default``; every other set has its own SSD,
-    ``<variant>-<set>.ssd`` (:func:`point_ssd_name`), binding that set only.
+    ``<variant>__<set>.ssd`` (:func:`point_ssd_name`), binding that set only.
     Every SSD's name is unique in the archive (OMSimulator keys variants by it).
     """
     sets = parameter_sets(points)
@@ -324,7 +337,7 @@ def write_archive(
         for set_name, by_component in _set_values(variant, sets).items():
             for name, model, _ in variant.components:
                 variables = {v.name: v for v in descriptions[model].modelVariables}
-                path = f"parameters/{variant.name}/{set_name}/{name}.ssv"
+                path = ssv_member(variant.name, set_name, name)
                 files[path] = ssv_xml(set_name, by_component[name], variables)
         fmus.update(model for _, model, _ in variant.components)
     tmp = target.with_suffix(".ssp.part")
@@ -372,7 +385,7 @@ def write_scenario_archive(
     }
     for name, model, _ in variant.components:
         variables = {v.name: v for v in descriptions[model].modelVariables}
-        files[f"parameters/{variant.name}/{SCENARIO_SET}/{name}.ssv"] = ssv_xml(
+        files[ssv_member(variant.name, SCENARIO_SET, name)] = ssv_xml(
             SCENARIO_SET, by_instance[name], variables
         )
     target = Path(target)

@@ -39,11 +39,11 @@ from tiers import sizes
 HOSTILE_TEXT = st.sampled_from([
     "", " ", "../x", "../../../../tmp/evil", "/etc/passwd", "file:///etc/passwd",
     "http://example.com/x.fmu", "resources/../../x.fmu", "resources/Dashpot.fmu",
-    "parameters/dashpot/seed_default/plant.ssv", "C:\\evil", "a\x00b", "\n", "x" * 5000,
+    "resources/dashpot__seed_default__plant.ssv", "C:\\evil", "a\x00b", "\n", "x" * 5000,
     "1e300", "-1e300", "1e-300", "nan", "inf", "-inf", "0", "-1", "1.0000001", "2",
     "18446744073709551616", "0x10", "true", "ü", "\u202e", "{}", "%s%n", "<", "&amp;"])
-TARGETS = ["SystemStructure.ssd", "parameters/dashpot/seed_default/plant.ssv",
-           "parameters/dashpot/seed_default/controller.ssv",
+TARGETS = ["SystemStructure.ssd", "resources/dashpot__seed_default__plant.ssv",
+           "resources/dashpot__seed_default__controller.ssv",
            "resources/Dashpot.fmu:modelDescription.xml",
            "resources/LumpedPlant.fmu:modelDescription.xml"]
 

@@ -163,7 +163,7 @@ def test_component_source_outside_the_archive_is_refused(ssps, build_dir, tmp_pa
 
 def test_parameter_file_outside_the_archive_is_refused(ssps, tmp_path, capsys):
     with zipfile.ZipFile(ssps["dashpot"]) as z:
-        ssv = z.read("parameters/dashpot/seed_default/controller.ssv")
+        ssv = z.read("resources/dashpot__seed_default__controller.ssv")
     (tmp_path / "outside.ssv").write_bytes(ssv.replace(b'name="gain"', b'name="gain"'))
 
     def edit(root):

@@ -103,7 +103,7 @@ def test_parameter_sets_are_the_seed_default_and_table_a2(archives):
     assert loaded.parameter_sets == ["seed_default"]  # the default SSD binds it alone
     assert selectable_sets(archives["dashpot"]) == ["seed_default"] + [p.name for p in TABLE_A2]
     ssv = etree.fromstring(zipfile.ZipFile(archives["dashpot"]).read(
-        "parameters/dashpot/h180in_load3000lb/plant.ssv"))
+        "resources/dashpot__h180in_load3000lb__plant.ssv"))
     values = {p.get("name"): p[0] for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
     assert float(values["natural_frequency"].get("value")) == pytest.approx(1.2750, rel=1e-12)
     assert values["payload_mass"].get("unit") == "kg"
@@ -118,7 +118,7 @@ def test_an_archive_with_a_grid_of_scheduled_sets(build_dir, tmp_path):
                          table_a2_points() + grid)
     loaded = load_system(path, parameter_set="h270in_load1000lb")
     loaded.close()
-    assert loaded.ssd == "dashpot-h270in_load1000lb.ssd"
+    assert loaded.ssd == "dashpot__h270in_load1000lb.ssd"
     assert selectable_sets(path)[-1] == "h270in_load1000lb"
     plant = loaded.system.components[0].parameters
     f_n, zeta = operating_point(in_to_m(270.0), lb_to_kg(1000.0))
@@ -126,7 +126,7 @@ def test_an_archive_with_a_grid_of_scheduled_sets(build_dir, tmp_path):
     assert plant["damping_ratio"] == pytest.approx(zeta, rel=1e-12)
     for set_name in selectable_sets(path):
         validate_ssv(etree.fromstring(zipfile.ZipFile(path).read(
-            f"parameters/dashpot/{set_name}/plant.ssv")))
+            f"resources/dashpot__{set_name}__plant.ssv")))
 
 
 @pytest.mark.parametrize("argv,code,message", [
@@ -262,7 +262,7 @@ BROKEN = {
                                            '            <ssc:Real unit="m"/>'),
                       "connector tip_velocity has unit m but the FMU's variable has m/s"),
     "unknown parameter": (lambda w: replace_in(
-        w / "parameters" / "dashpot" / "seed_default" / "plant.ssv",
+        w / "resources" / "dashpot__seed_default__plant.ssv",
         'name="payload_mass"', 'name="paylod_mass"'), "unknown parameter 'paylod_mass'"),
 }
 
@@ -297,8 +297,8 @@ def test_list_shows_variants_components_connections_and_what_each_engine_runs(ar
                  "operating points (13, one SSD each): seed_default, h360in_load0lb",
                  "variant pma_active: by default pma_active.ssd, parameter set seed_default",
                  "libcosim     CosimExecution.from_ssp_file('<variants.ssp unpacked>/"
-                 "pma_active-SET.ssd')",
-                 "ecos         ecos simulate --path <variants.ssp unpacked, pma_active-SET.ssd "
+                 "pma_active__SET.ssd')",
+                 "ecos         ecos simulate --path <variants.ssp unpacked, pma_active__SET.ssd "
                  "copied to SystemStructure.ssd> --parameterSet SET",
                  "fmpy         python -m cosim run variants.ssp --system pma_active "
                  "--parameters SET"):
@@ -316,7 +316,7 @@ def test_list_shows_variants_components_connections_and_what_each_engine_runs(ar
     rows = [r.split() for r in archives_listing(archives["dashpot"].parent).splitlines()[1:-1]]
     assert len(rows) == 2 * (len(variant_names()) + len(CONTINUOUS))  # archives + variants.ssp
     assert ["variants.ssp", "dashpot", "dashpot.ssd", "(seed_default)", "12",
-            "(dashpot-<set>.ssd)"] in rows
+            "(dashpot__<set>.ssd)"] in rows
     assert all(r[2] == "SystemStructure.ssd" for r in rows if r[0] != "variants.ssp")
 
 

@@ -15,7 +15,9 @@ archives. OMSimulator's annotation is checked the way OMSimulator reads it
 (OpenModelica/OMSimulator, src/OMSimulatorLib: Model.cpp getSystemType,
 SystemWC.cpp importFromSSD_SimulationInformation, ComRef.cpp re_ident):
 prefixed element names matched literally, description ``oms-ma`` for the
-fixed-step master, variant names ``[a-zA-Z][a-zA-Z0-9_-]*``.
+fixed-step master, variant names ``[a-zA-Z][a-zA-Z0-9_]*`` (before v3.0.0-131;
+``[a-zA-Z][a-zA-Z0-9_-]*`` after it), and an SSV of a variant only at
+``resources/<its file name>`` (oms_activateVariant, Model.cpp; issue 23).
 """
 
 import posixpath
@@ -92,7 +94,7 @@ def expected_ssds(archive: str) -> dict[str, tuple[str, str]]:
             (variant, "seed_default")
         for set_name in SETS:
             if set_name != "seed_default":
-                out[f"{variant}-{set_name}.ssd"] = (variant, set_name)
+                out[f"{variant}__{set_name}.ssd"] = (variant, set_name)
     return out
 
 
@@ -131,7 +133,7 @@ def test_the_standard_reading_would_have_caught_the_old_archives(archives, tmp_p
         for set_name in list(SETS)[1:]:
             etree.SubElement(bindings, f"{{{SSD}}}ParameterBinding",
                              type="application/x-ssp-parameter-set",
-                             source=f"parameters/dashpot/{set_name}/{comp.get('name')}.ssv")
+                             source=f"resources/dashpot__{set_name}__{comp.get('name')}.ssv")
     root.write(str(ssd), xml_declaration=True, encoding="UTF-8")
     old = tmp_path / "old.ssp"
     with zipfile.ZipFile(old, "w") as z:
@@ -168,7 +170,28 @@ def test_unknown_points_and_variants_are_refused_with_what_there_is(archives):
         load_system(archives["variants"], "nope")
 
 
-OMS_IDENT = re.compile(r"^[a-zA-Z][a-zA-Z0-9_-]*$")  # OMSimulator's ComRef.cpp
+# OMSimulator's ComRef.cpp re_ident before v3.0.0-131 (the later one adds '-'): every
+# version takes these names
+OMS_IDENT = re.compile(r"^[a-zA-Z][a-zA-Z0-9_]*$")
+
+
+def test_every_ssv_is_where_omsimulators_variants_look_for_it(archives):
+    # oms_activateVariant takes a binding's SSV from resources/<the SSV's file name>: so
+    # every SSV is directly in resources/, its file name unique in the archive, and every
+    # binding's source is that path.
+    for path in archives.values():
+        with zipfile.ZipFile(path) as z:
+            ssvs = [n for n in z.namelist() if n.endswith(".ssv")]
+            assert ssvs and all(posixpath.dirname(n) == "resources" for n in ssvs), path.name
+            names = [posixpath.basename(n) for n in ssvs]
+            assert len(names) == len(set(names)), path.name
+            assert all(OMS_IDENT.match(n[:-4]) for n in names), path.name
+            for member in (n for n in z.namelist() if n.endswith(".ssd")):
+                root = etree.fromstring(z.read(member))
+                for binding in root.iter(f"{{{SSD}}}ParameterBinding"):
+                    source = binding.get("source")
+                    assert source == "resources/" + posixpath.basename(source), source
+                    assert source in ssvs, (path.name, member, source)
 
 
 def test_every_system_carries_omsimulators_fixed_step_master(archives):
@@ -208,10 +231,10 @@ def test_ecos_route_makes_the_chosen_ssd_the_default_of_a_copy(archives, tmp_pat
     entry = find_ssd(archives["dashpot"], parameter_set="h240in_load0lb")
     folder = ecos_path(archives["dashpot"], entry, tmp_path / "ecos")
     assert (folder / "SystemStructure.ssd").read_bytes() == \
-        zipfile.ZipFile(archives["dashpot"]).read("dashpot-h240in_load0lb.ssd")
+        zipfile.ZipFile(archives["dashpot"]).read("dashpot__h240in_load0lb.ssd")
     assert (folder / "resources" / "Dashpot.fmu").is_file()
     ssd = libcosim_path(archives["dashpot"], entry, tmp_path / "libcosim")
-    assert ssd == tmp_path / "libcosim" / "dashpot-h240in_load0lb.ssd"
+    assert ssd == tmp_path / "libcosim" / "dashpot__h240in_load0lb.ssd"
     default = find_ssd(archives["dashpot"])
     assert ecos_path(archives["dashpot"], default, tmp_path / "x") == archives["dashpot"]
     assert libcosim_path(archives["dashpot"], default, tmp_path / "x") == archives["dashpot"]

@@ -62,7 +62,8 @@ class InputShaper(MastswaySlave):
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
-        if not math.isclose(step_size, self._grid_step, rel_tol=1e-9, abs_tol=0.0):
+        # 1e-6: an engine's last step can be off by rounding (OMSimulator: 1.5e-9 relative)
+        if not math.isclose(step_size, self._grid_step, rel_tol=1e-6, abs_tol=0.0):
             if self._stepped:
                 self.log(f"communication step size changed from {self._grid_step!r} s to "
                          f"{step_size!r} s: the shaper's impulses are moved to the new grid",
