@@ -310,9 +310,12 @@ def test_a_case_that_kills_its_worker_is_an_error_row(tmp_path):
 
     cloudpickle.register_pickle_by_value(deadly_task)
     cases = [deadly_task.Case(i) for i in range(6)]
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
-                           batch_size=3, progress=False)
+    # dask's default: a task is retried on another worker after 3 deaths of its worker,
+    # so the cases that only shared a worker with the poison run; the poison itself is
+    # first a batch, then a single case, that kills 4 workers each time
+    assert dask.config.get("distributed.scheduler.allowed-failures") == 3
+    result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
+                       batch_size=3, progress=False)
     errors = [r for r in result.rows if r["error"]]
     assert [r["n"] for r in errors] == [deadly_task.POISON]
     assert "its worker died while running it (KilledWorker" in errors[0]["error"]

@@ -174,12 +174,21 @@ def test_percentage_vibration_follows_shaper_theory(build_dir, variant, kind):
         assert percent == pytest.approx(theory, abs=1.0), (error, percent, theory)
 
 
-def test_shaper_alone_meets_its_target_at_every_table_a2_point(build_dir):
+# The quick tier takes the four corners of Table A2 (highest and lowest fork,
+# lightest and heaviest load there); the long tier all 12 points.
+CORNERS = ["h360in_load0lb", "h360in_load1500lb", "h180in_load0lb", "h180in_load3000lb"]
+
+
+@pytest.mark.parametrize("points", [
+    pytest.param(CORNERS, id="quick-4-corners"),
+    pytest.param(None, id="long-all-12", marks=pytest.mark.long),
+])
+def test_shaper_alone_meets_its_target_at_every_table_a2_point(build_dir, points):
     # Issue 11: tuned exactly, residual <= 0.5% of a/w^2 (ZV and ZVD) at all 12 points.
     # 12 s: the residual is taken 2 s after the shaped command's end (9.2 s at most, ZVD)
-    rows = run_cases(cases(["shaper_zv", "shaper_zvd"], studies=["nominal"]), 1e-3, 12.0,
-                     build_dir)
-    assert len(rows) == 24
+    chosen = cases(["shaper_zv", "shaper_zvd"], conditions=points, studies=["nominal"])
+    rows = run_cases(chosen, 1e-3, 12.0, build_dir)
+    assert len(rows) == 2 * (12 if points is None else len(points))
     for row in rows:
         assert row["residual_percent_of_braking"] <= 0.5, row["condition"]
         # the shaped command ends one damped half period (ZV) or period (ZVD) later

@@ -260,7 +260,9 @@ def _double_table_csv(tmp_path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("manoeuvre", ["harsh", "double", "csv"])
+# the double's table is the CSV's: its named route runs in the long tier
+@pytest.mark.parametrize("manoeuvre", ["harsh", pytest.param("double", marks=pytest.mark.long),
+                                       "csv"])
 def test_a_manoeuvre_runs_the_same_in_cosim_run_a_study_and_three_engines(
         manoeuvre, build_dir, tmp_path):
     from cosim.engines import run_ecos, run_fmpy, run_libcosim

@@ -14,6 +14,7 @@ add new variables instead, and keep the old ones working.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
@@ -1099,7 +1100,16 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
 
 
 def all_interfaces() -> dict[str, FmuInterface]:
-    """Every FMU interface the project builds, by model identifier."""
+    """Every FMU interface the project builds, by model identifier.
+
+    Made once per process (the defaults include an LQR design): interfaces are
+    frozen, the dict is a fresh copy.
+    """
+    return dict(_all_interfaces())
+
+
+@functools.lru_cache(maxsize=1)
+def _all_interfaces() -> dict[str, FmuInterface]:
     interfaces = (
         lumped_plant_interface(),
         operator_interface(),
