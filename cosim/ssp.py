@@ -67,7 +67,7 @@ from mastsway.interfaces import UNITS
 from mastsway.parameters import OperatingPoint, ParameterError
 from mastsway.schedule import table_a2_points
 
-from .archive import SafeArchive, extraction_budget, remove_folder, run_folder
+from .archive import SafeArchive, _short, extraction_budget, remove_folder, run_folder
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
@@ -833,6 +833,34 @@ def _check_connector(component: str, connector, variables: dict) -> None:
                 )
 
 
+#: The one parameter-binding type SSP 1.0 defines (the default when absent).
+SSV_TYPE = "application/x-ssp-parameter-set"
+
+
+def _refuse_unread_binding_parts(component: str, binding) -> None:
+    """Refuse, in one line, the parts of a binding this master does not apply.
+
+    A parameter mapping (SSM), a ``prefix``, ``sourceBase="component"`` or
+    another ``type`` would change which values reach which variable; running
+    without them would give a run that is not the one the archive describes.
+    """
+    what = f"component {component}: a ParameterBinding"
+    if binding.find("ssd:ParameterMapping", NS) is not None:
+        raise CosimError(f"{what} has a ParameterMapping: parameter mappings are not supported")
+    if binding.get("prefix"):
+        raise CosimError(
+            f"{what} has prefix={_short(binding.get('prefix'))}: prefixes are not supported"
+        )
+    if binding.get("sourceBase", "SSD") != "SSD":
+        raise CosimError(
+            f"{what} has sourceBase={_short(binding.get('sourceBase'))}: only SSD is supported"
+        )
+    if binding.get("type", SSV_TYPE) != SSV_TYPE:
+        raise CosimError(
+            f"{what} has type={_short(binding.get('type'))}: only {SSV_TYPE} is supported"
+        )
+
+
 def _bound_parameters(
     component: str, element, archive: SafeArchive, variables: dict
 ) -> tuple[dict, list[str]]:
@@ -843,6 +871,7 @@ def _bound_parameters(
     """
     values, names = {}, []
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        _refuse_unread_binding_parts(component, binding)
         source = binding.get("source")
         if source is not None:
             member = archive.resolve(source, "", f"component {component}: parameter file")

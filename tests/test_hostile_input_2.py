@@ -435,3 +435,39 @@ def test_an_fmu_never_runs_the_hosts_physics_when_its_own_differs(fmu_paths, tmp
     with pytest.raises(CosimError, match="this FMU bundles its own mastsway") as info:
         FmuComponent.load(changed, "other")
     assert "which it would use instead" in str(info.value) and "\n" not in str(info.value)
+
+
+# --- SSP parts this master does not apply are refused, not skipped ------------------
+def _first_binding(root):
+    from cosim.ssp import NS
+
+    return root.find(".//ssd:ParameterBinding", NS)
+
+
+def _add_mapping(root):
+    from lxml import etree
+
+    from cosim.ssp import NS
+
+    mapping = etree.SubElement(_first_binding(root), f"{{{NS['ssd']}}}ParameterMapping")
+    mapping.set("source", "resources/map.ssm")
+
+
+@pytest.mark.parametrize("edit,message", [
+    (_add_mapping, "has a ParameterMapping: parameter mappings are not supported"),
+    (lambda r: _first_binding(r).set("prefix", "plant."), "has prefix=plant.: prefixes"),
+    (lambda r: _first_binding(r).set("sourceBase", "component"),
+     "has sourceBase=component: only SSD is supported"),
+    (lambda r: _first_binding(r).set("type", "text/csv"), "has type=text/csv: only"),
+], ids=["mapping", "prefix", "sourceBase", "type"])
+def test_a_binding_part_the_master_would_not_apply_is_refused(fmu_paths, tmp_path, capsys,
+                                                              edit, message):
+    # A parameter mapping, a prefix or another source base changes which value reaches
+    # which variable; running without them used to give a run the archive did not describe.
+    from test_hostile_input import edit_ssd
+
+    archive = write_archive(tmp_path / "d.ssp", [load_variant("dashpot")],
+                            fmu_paths["Dashpot"].parent, [])
+    edited = edit_ssd(archive, tmp_path / "e.ssp", edit)
+    line = one_line_error(capsys, ["run", str(edited), "--out", str(tmp_path / "out")])
+    assert message in line and "ParameterBinding" in line
