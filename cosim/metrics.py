@@ -336,6 +336,7 @@ def compute_metrics(
     deflection_rate,
     reference: SwayReference,
     corrective_force=None,
+    corrective_acceleration=None,
     controller_force=None,
     stroke=None,
     command=None,
@@ -352,6 +353,10 @@ def compute_metrics(
         The operating point.
     corrective_force : array, optional
         N, the force a controller adds through the drive.
+    corrective_acceleration : array, optional
+        m/s^2, the controllers' share of what a drive delivered (a
+        ``TractionDrive``'s output); with it, the peak corrective acceleration
+        is its peak, not a force divided by the tractor mass.
     controller_force, stroke : array, optional
         N and m.
     command, shaped_command : array, optional
@@ -379,13 +384,16 @@ def compute_metrics(
         raise ValueError("deflection contains NaN or infinity")
     delay = change = None
     corrective = _peak(corrective_force)
+    corrective_acc = _peak(corrective_acceleration)
     if command is not None and shaped_command is not None:
         command, shaped_command = np.asarray(command), np.asarray(shaped_command)
         delay = _last_change(time, shaped_command) - _last_change(time, command)
         change = float(np.max(np.abs(shaped_command - command)))
     common: dict = dict(
         peak_deflection=float(np.max(np.abs(y))),
-        peak_corrective_acceleration=None
+        peak_corrective_acceleration=corrective_acc
+        if corrective_acc is not None
+        else None
         if corrective is None
         else corrective / reference.control_mass,
         peak_controller_force=_peak(controller_force),

@@ -410,6 +410,15 @@ class Scenario:
                 if self.drive_lag is not None:
                     put("lag_time_constant", self.drive_lag.si)
                     acted["drive_lag"] = True
+            elif model == "TractionDrive":
+                if self.drive_lag is not None and acts(model, "lag_time_constant", values):
+                    put("lag_time_constant", self.drive_lag.si)
+                    acted["drive_lag"] = True
+            elif model == "SwayObserver":
+                if point_given:  # always scheduled: it designs itself at the point it is told
+                    put("fork_height", dh)
+                    put("payload_mass", dL)
+                    acted["design"] = True
             elif model == "InputShaper":
                 if point_given and acts(model, "fork_height", values):
                     put("fork_height", dh)

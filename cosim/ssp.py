@@ -953,6 +953,7 @@ _METRIC_SIGNALS = {
     "ProofMassActuator": {"controller_force": "generator_force", "stroke": "stroke"},
     "Operator": {"command": "drive_acceleration"},
     "InputShaper": {"shaped_command": "shaped_acceleration"},
+    "TractionDrive": {"corrective_acceleration": "corrective_acceleration"},
     "LumpedPlant": {"deflection_rate": "deflection_rate"},
     "ContinuousPlant": {"deflection_rate": "deflection_rate"},
 }

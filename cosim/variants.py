@@ -184,6 +184,7 @@ def plant_command(models: dict[str, str], connections, result: Result):
     mode = int(result.parameters.get(f"{plant}.drive_mode", 1))
     target = f"{plant}.{'drive_acceleration' if mode == 1 else 'drive_force'}"
     link = next((c for c in connections if c.target == target), None)
+    link = _through_drive(models, connections, link)
     if link is None or link.source not in result.columns:
         return None
     command = link.factor * result[link.source] + link.offset
@@ -194,6 +195,37 @@ def plant_command(models: dict[str, str], connections, result: Result):
         for part in ("tractor_mass", "payload_mass", "carriage_mass", "mast_mass")
     )
     return command / mass
+
+
+def _through_drive(models: dict[str, str], connections, link):
+    """A plant fed by a ``TractionDrive``: the connection of the driver's command instead.
+
+    The drive's output carries the controllers' correction; the stops (releases)
+    are those of what the driver commanded: the drive's ``command_acceleration``,
+    and, when a shaper fills it, the shaper's own command (so that release is the
+    operator's, and a shaper's delay counts against its settling).
+    """
+    for model, port in (
+        ("TractionDrive", "command_acceleration"),
+        ("InputShaper", "command_acceleration"),
+    ):
+        if link is None:
+            return None
+        instance = link.source.partition(".")[0]
+        if models.get(instance) != model:
+            if model == "TractionDrive":
+                return link
+            continue
+        inner = next((c for c in connections if c.target == f"{instance}.{port}"), None)
+        if inner is None:
+            return None
+        link = type(link)(
+            inner.source,
+            link.target,
+            link.factor * inner.factor,
+            link.factor * inner.offset + link.offset,
+        )
+    return link
 
 
 def variant_names() -> list[str]:
@@ -291,6 +323,7 @@ def variant_metrics(
         result[signals["deflection_rate"]],
         variant.reference(overrides),
         corrective_force=signal("corrective_force"),
+        corrective_acceleration=signal("corrective_acceleration"),
         controller_force=signal("controller_force"),
         stroke=signal("stroke"),
         command=signal("command"),

@@ -34,9 +34,10 @@ def test_the_studies_are_built_from_the_variants():
     assert all_cases[0] == Case("open_loop", "h360in_load0lb")
     scheduled = {c.variant for c in all_cases if c.study == "frequency_error"}
     assert scheduled == {"dashpot_scheduled", "pma_passive_scheduled", "pma_active_scheduled",
-                         "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot"}
+                         "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot",
+                         "observer_lqg"}
     lagged = {c.variant for c in all_cases if c.study == "drive_lag"}
-    assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot"}
+    assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot", "observer_lqg"}
     mine = cases([RECOMMENDED])
     assert len(mine) == 12 * (1 + len(FREQUENCY_ERRORS) + len(DRIVE_LAGS) + 1)
     assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"], ["nominal"]) == \

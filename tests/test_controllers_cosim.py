@@ -51,8 +51,14 @@ def relative_error(build_dir, variant, overrides, step, stop, extrapolate=True):
     return error / np.max(np.abs(reference)), run
 
 
+#: Variants with sensors: their loop holds seeded noise and a time-varying Kalman filter,
+#: no linear monolithic model; tests/test_onboard.py checks them noise-free against the
+#: shaped command through the drive, solved exactly.
+WITH_SENSORS = {"observer_lqg"}
+
+
 def test_every_shipped_variant_is_covered():
-    assert {v for v, _ in CASES} == set(variant_names())
+    assert {v for v, _ in CASES} == set(variant_names()) - WITH_SENSORS
 
 
 @pytest.mark.parametrize("stop", STOPS)

@@ -67,6 +67,10 @@ _SCHEDULED_SOURCES = {
     "ProofMassActuator": "design_source",
     "InputShaper": "tuning_source",
 }
+#: Models that always design themselves from the schedule (no source switch).
+_SELF_SCHEDULED = {"SwayObserver"}
+#: Models that simulate the drive's lag (``lag_time_constant``).
+_DRIVE_MODELS = {"Dashpot", "TractionDrive"}
 
 METRIC_COLUMNS = tuple(f.name for f in fields(Metrics) if f.name != "stops")  # scalars
 #: Columns of a benchmark row, in CSV order (SI units, % where named; empty where None).
@@ -120,9 +124,9 @@ class Case:
         """The condition's parameter set and the perturbation, as overrides."""
         out: dict = variant.condition(self.condition)
         for name, model, _ in variant.components:
-            if self.frequency_error and model in _SCHEDULED_SOURCES:
+            if self.frequency_error and (model in _SCHEDULED_SOURCES or model in _SELF_SCHEDULED):
                 out[f"{name}.frequency_error"] = self.frequency_error
-            if self.drive_lag is not None and model == "Dashpot":
+            if self.drive_lag is not None and model in _DRIVE_MODELS:
                 out[f"{name}.lag_time_constant"] = self.drive_lag
             if self.manoeuvre is not None and model == "Operator":
                 from ..scenarios import manoeuvre_spec
@@ -135,14 +139,17 @@ class Case:
 def is_scheduled(variant: Variant) -> bool:
     """True if a component of ``variant`` designs itself from the schedule."""
     return any(
-        model in _SCHEDULED_SOURCES
-        and variant.parameters_of(model).get(_SCHEDULED_SOURCES[model], 0) >= 1
+        model in _SELF_SCHEDULED
+        or (
+            model in _SCHEDULED_SOURCES
+            and variant.parameters_of(model).get(_SCHEDULED_SOURCES[model], 0) >= 1
+        )
         for _, model, _ in variant.components
     )
 
 
 def has_dashpot(variant: Variant) -> bool:
-    return any(model == "Dashpot" for _, model, _ in variant.components)
+    return any(model in _DRIVE_MODELS for _, model, _ in variant.components)
 
 
 def default_conditions() -> list[str]:

@@ -58,6 +58,10 @@ FMU_SOURCES = (
     FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py"),
     FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py"),
     FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py"),
+    FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py"),
+    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),
+    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py"),
+    FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

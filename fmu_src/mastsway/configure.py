@@ -8,6 +8,7 @@ values take the interface's start values (the parameter source).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 
@@ -29,7 +30,7 @@ from .interfaces import (
     operator_interface,
     proof_mass_interface,
 )
-from .lumped import DriveMode, LumpedMast, drive_mode_from_value
+from .lumped import DriveMode, LumpedMast, drive_mode_from_value, sway_mode
 from .manoeuvre import CommandTable, Manoeuvre
 from .parameters import (
     OperatingPoint,
@@ -342,6 +343,7 @@ def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
             **follow,
         },
         "InputShaper": dict(follow),
+        "SwayObserver": dict(follow),
     }
 
 
@@ -437,3 +439,107 @@ def continuous_plant_from_parameters(given: Mapping):
     phi_tip = float(cantilever_modes(1, np.array([1.0]))[0][0, 0])
     state[2 + ne - mast.n_modes] = y0 / phi_tip
     return mast, drive_mode, state
+
+
+# --- the truck's own hardware (mastsway.drive, mastsway.sensors, mastsway.observer) ---
+def traction_drive_from_parameters(given: Mapping):
+    """(drive, driven mass kg) of ``TractionDrive``."""
+    from .drive import TractionDrive
+    from .interfaces import traction_drive_interface
+
+    p = _values("TractionDrive", traction_drive_interface, given)
+    drive = TractionDrive(
+        order=p["drive_order"],
+        lag_time_constant=p["lag_time_constant"],
+        bandwidth=p["bandwidth"],
+        damping_ratio=p["damping_ratio"],
+        rate_limit=p["rate_limit"],
+        max_acceleration=p["max_acceleration"],
+        friction_coefficient=p["friction_coefficient"],
+        driven_fraction=p["driven_fraction"],
+        corrective_budget=p["corrective_budget"],
+    )
+    return drive, check_positive("driven_mass", p["driven_mass"], "kg")
+
+
+def _root_of_psd(name: str, value) -> float:
+    return math.sqrt(check_nonnegative(name, value))
+
+
+def accelerometer_from_parameters(given: Mapping):
+    """The :class:`mastsway.sensors.Accelerometer` of ``Accelerometer``."""
+    from .interfaces import accelerometer_interface
+    from .sensors import Accelerometer
+
+    p = _values("Accelerometer", accelerometer_interface, given)
+    return Accelerometer(
+        noise_density=_root_of_psd("noise_psd", p["noise_psd"]),
+        bias=p["bias"],
+        bias_drift=_root_of_psd("bias_drift_psd", p["bias_drift_psd"]),
+        sample_rate=p["sample_rate"],
+        bandwidth=p["bandwidth"],
+        measurement_range=p["measurement_range"],
+        resolution=p["resolution"],
+        seed=p["seed"],
+        fault=p["fault"],
+        fault_time=p["fault_time"],
+        fault_duration=p["fault_duration"],
+        fault_bias_step=p["fault_bias_step"],
+        fault_noise_factor=p["fault_noise_factor"],
+    )
+
+
+def wheel_encoder_from_parameters(given: Mapping):
+    """The :class:`mastsway.sensors.WheelEncoder` of ``WheelEncoder``."""
+    from .interfaces import wheel_encoder_interface
+    from .sensors import WheelEncoder
+
+    p = _values("WheelEncoder", wheel_encoder_interface, given)
+    return WheelEncoder(
+        counts_per_revolution=p["counts_per_revolution"],
+        gear_ratio=p["gear_ratio"],
+        wheel_radius=p["wheel_radius"],
+        sample_rate=p["sample_rate"],
+        velocity_window=p["velocity_window"],
+        fault=p["fault"],
+        fault_time=p["fault_time"],
+    )
+
+
+def sway_observer_from_parameters(given: Mapping):
+    """(design, stuck detection time s, initial bias, its std, f_n Hz, zeta) of ``SwayObserver``.
+
+    The sway mode is the schedule's at (``fork_height``, ``payload_mass``) times
+    1 + ``frequency_error`` (:func:`designed_plant`), clamped base: the observer
+    models an acceleration-driven truck (``drive_mode`` must be 1).
+    """
+    from .interfaces import sway_observer_interface
+    from .observer import ObserverDesign
+
+    p = _values("SwayObserver", sway_observer_interface, given)
+    mast, mode = designed_plant(p)
+    if mode != DriveMode.ACCELERATION:
+        raise ParameterError(
+            f"drive_mode = {p['drive_mode']!r}: the observer models the drive "
+            "(TractionDrive), which prescribes the acceleration: drive_mode must be 1"
+        )
+    omega, zeta = sway_mode(mast, mode)
+    design = ObserverDesign(
+        omega=omega,
+        zeta=zeta,
+        lag=p["design_lag_time_constant"],
+        accelerometer_noise=p["accelerometer_noise"],
+        encoder_resolution=p["encoder_resolution"],
+        bias_drift=_root_of_psd("accelerometer_bias_drift_psd", p["accelerometer_bias_drift_psd"]),
+        drive_noise=_root_of_psd("drive_noise_psd", p["drive_noise_psd"]),
+        sway_noise=_root_of_psd("sway_noise_psd", p["sway_noise_psd"]),
+        effort_weight=p["effort_weight"],
+        position_weight=check_nonnegative("position_weight", p["position_weight"]),
+        velocity_weight=check_nonnegative("velocity_weight", p["velocity_weight"]),
+        encoder_noise_factor=check_positive("encoder_noise_factor", p["encoder_noise_factor"]),
+        accelerometer_delay=check_finite("accelerometer_delay", p["accelerometer_delay"], "s"),
+        encoder_delay=check_finite("encoder_delay", p["encoder_delay"], "s"),
+    )
+    bias0 = check_finite("initial_bias", p["initial_bias"], "m/s2")
+    bias_std = check_positive("initial_bias_std", p["initial_bias_std"], "m/s2")
+    return (design, p["stuck_detection_time"], bias0, bias_std, omega / (2.0 * math.pi), zeta)

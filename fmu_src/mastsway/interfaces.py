@@ -49,6 +49,12 @@ UNITS: dict[str, dict[str, int]] = {
     "kg.m2": {"kg": 1, "m": 2},
     "J": {"kg": 1, "m": 2, "s": -2},
     "kg.m/s": {"kg": 1, "m": 1, "s": -1},
+    "m/s3": {"m": 1, "s": -3},
+    "s2": {"s": 2},
+    "1/s2": {"s": -2},
+    # power spectral densities: of an acceleration (m/s2)^2/Hz, of its rate (m/s2)^2/(1/s)
+    "m2/s3": {"m": 2, "s": -3},
+    "m2/s5": {"m": 2, "s": -5},
 }
 
 
@@ -1099,6 +1105,522 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
     )
 
 
+# --- the truck's own hardware: drive, sensors and the observer (issue 22) ------------
+def traction_drive_interface() -> FmuInterface:
+    """Interface of the traction drive FMU ``TractionDrive`` (:mod:`mastsway.drive`)."""
+    from .drive import TractionDrive
+
+    d = TractionDrive()
+    m_t = TruckParameters().lumped_tractor_mass
+    variables = (
+        _p(
+            "drive_order",
+            "1",
+            "Drive dynamics: 1 = first-order lag lag_time_constant, "
+            "2 = second order (bandwidth, damping_ratio)",
+            int(d.order),
+            type="Integer",
+            min=1,
+            max=2,
+        ),
+        _p(
+            "lag_time_constant",
+            "s",
+            "First-order lag of the drive (drive_order = 1); 0 = the request is delivered at once",
+            d.lag_time_constant,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "bandwidth",
+            "Hz",
+            "Natural frequency of the second-order drive (drive_order = 2)",
+            d.bandwidth,
+            min=0.0,
+            max=MAX_FREQUENCY,
+        ),
+        _p(
+            "damping_ratio",
+            "1",
+            "Damping ratio of the second-order drive (drive_order = 2)",
+            d.damping_ratio,
+            min=0.0,
+            max=MAX_DAMPING_RATIO,
+        ),
+        _p(
+            "rate_limit",
+            "m/s3",
+            "Largest rate of change of the delivered acceleration (current rise, jerk); 0 = none",
+            d.rate_limit,
+            min=0.0,
+        ),
+        _p(
+            "max_acceleration",
+            "m/s2",
+            "The truck's acceleration and braking limit",
+            d.max_acceleration,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "friction_coefficient",
+            "1",
+            "Tyre-floor friction coefficient mu (polyurethane on dry concrete about 0.5-0.8)",
+            d.friction_coefficient,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "driven_fraction",
+            "1",
+            "Fraction of the truck's weight on the driven wheels "
+            "(friction limit mu g driven_fraction)",
+            d.driven_fraction,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "corrective_budget",
+            "m/s2",
+            "Largest acceleration the controllers together may ask (the corrective budget)",
+            d.corrective_budget,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "driven_mass",
+            "kg",
+            "Mass a corrective force accelerates: corrective_force / "
+            "driven_mass is added to the controllers' request (the plants' lumped tractor "
+            "mass)",
+            m_t,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _in("command_acceleration", "m/s2", "The operator's (or a shaper's) acceleration command"),
+        _in(
+            "corrective_request",
+            "m/s2",
+            "Acceleration a controller asks for (e.g. the observer's state feedback)",
+        ),
+        _in(
+            "corrective_force",
+            "N",
+            "Force a controller asks for (e.g. the dashpot's "
+            "tractor_control_force), turned into corrective_force / driven_mass",
+        ),
+        _out(
+            "tractor_acceleration",
+            "m/s2",
+            "Acceleration the drive delivers (connect to the "
+            "plant's drive_acceleration, drive_mode = 1)",
+        ),
+        _out(
+            "operator_acceleration",
+            "m/s2",
+            "What the command alone would have been given by the same drive",
+        ),
+        _out(
+            "corrective_acceleration",
+            "m/s2",
+            "The controllers' share of the delivered "
+            "acceleration: tractor_acceleration - operator_acceleration",
+        ),
+        _out(
+            "requested_acceleration",
+            "m/s2",
+            "The drive's request now: command plus the "
+            "controllers' request within the budget (what an observer's drive model takes)",
+        ),
+        _cp(
+            "acceleration_limit",
+            "m/s2",
+            "Limit in use: min(max_acceleration, mu g driven_fraction)",
+        ),
+        _cp(
+            "equivalent_lag",
+            "s",
+            "First-order lag with the same low-frequency delay "
+            "(the lag itself, or 2 zeta / omega for the second order)",
+        ),
+    )
+    return FmuInterface(
+        model_identifier="TractionDrive",
+        description="Traction drive: the operator's command and the controllers' correction "
+        "through the drive's dynamics, rate limit, acceleration and friction limits",
+        variables=variables,
+        feedthrough={
+            "requested_acceleration": (
+                "command_acceleration",
+                "corrective_request",
+                "corrective_force",
+            )
+        },
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+def accelerometer_interface() -> FmuInterface:
+    """Interface of the mast-head accelerometer FMU ``Accelerometer`` (:mod:`mastsway.sensors`)."""
+    from .sensors import Accelerometer
+
+    a = Accelerometer()
+    variables = (
+        _p(
+            "noise_psd",
+            "m2/s3",
+            "White-noise power spectral density n_a^2, one-sided "
+            "(ADXL355 class: n_a = 25 ug/sqrt(Hz)); one sample has sigma = n_a "
+            "sqrt(sample_rate / 2)",
+            a.noise_density**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p(
+            "bias",
+            "m/s2",
+            "Bias at the start time (2 mg: what is left after a calibration at rest)",
+            a.bias,
+            min=-100.0,
+            max=100.0,
+        ),
+        _p(
+            "bias_drift_psd",
+            "m2/s5",
+            "Power spectral density of the bias rate (random walk of 20 ug/sqrt(s))",
+            a.bias_drift**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p("sample_rate", "Hz", "Output data rate", a.sample_rate, min=0.0, max=1.0e5),
+        _p(
+            "bandwidth",
+            "Hz",
+            "First-order low-pass of the sensing element",
+            a.bandwidth,
+            min=0.0,
+            max=1.0e5,
+        ),
+        _p(
+            "measurement_range",
+            "m/s2",
+            "Full scale: the output saturates at +-range (+-2 g)",
+            a.measurement_range,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p(
+            "resolution",
+            "m/s2",
+            "Least significant bit (20 bit over the range); 0 = none",
+            a.resolution,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "seed",
+            "1",
+            "Seed of the noise (numpy PCG64): the same seed gives the same "
+            "noise in every engine and at every step size",
+            int(a.seed),
+            type="Integer",
+            min=0,
+            max=2**31 - 1,
+        ),
+        _p(
+            "fault",
+            "1",
+            "Fault from fault_time on: 0 = none, 1 = output stuck for "
+            "fault_duration, 2 = bias step fault_bias_step, 3 = noise times "
+            "fault_noise_factor",
+            int(a.fault),
+            type="Integer",
+            min=0,
+            max=3,
+        ),
+        _p("fault_time", "s", "When the fault starts", a.fault_time, min=-1.0e9, max=1.0e9),
+        _p(
+            "fault_duration",
+            "s",
+            "How long the output stays stuck (fault = 1)",
+            a.fault_duration,
+            min=0.0,
+            max=1.0e9,
+        ),
+        _p(
+            "fault_bias_step",
+            "m/s2",
+            "Bias step (fault = 2)",
+            a.fault_bias_step,
+            min=-100.0,
+            max=100.0,
+        ),
+        _p(
+            "fault_noise_factor",
+            "1",
+            "Noise multiplier (fault = 3)",
+            a.fault_noise_factor,
+            min=0.0,
+            max=1.0e3,
+        ),
+        _in(
+            "true_acceleration", "m/s2", "Acceleration at the sensor (the plant's tip_acceleration)"
+        ),
+        _out(
+            "measured_acceleration",
+            "m/s2",
+            "The last sample: filtered, biased, noisy, saturated and quantized",
+        ),
+        _cp("noise_std", "m/s2", "Standard deviation of one sample's noise"),
+    )
+    return FmuInterface(
+        model_identifier="Accelerometer",
+        description="Mast-head accelerometer: bandwidth, seeded noise, bias and drift, "
+        "sample rate, range, quantization and faults",
+        variables=variables,
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+def wheel_encoder_interface() -> FmuInterface:
+    """Interface of the drive's wheel encoder FMU ``WheelEncoder`` (:mod:`mastsway.sensors`)."""
+    from .sensors import WheelEncoder
+
+    e = WheelEncoder()
+    variables = (
+        _p(
+            "counts_per_revolution",
+            "1",
+            "Counts per motor revolution, quadrature included (a 64-pulse bearing sensor: 256)",
+            e.counts_per_revolution,
+            min=0.0,
+            max=1.0e9,
+        ),
+        _p(
+            "gear_ratio",
+            "1",
+            "Motor revolutions per wheel revolution",
+            e.gear_ratio,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p("wheel_radius", "m", "Drive wheel radius", e.wheel_radius, min=0.0, max=10.0),
+        _p(
+            "sample_rate",
+            "Hz",
+            "Rate the drive reads the counter",
+            e.sample_rate,
+            min=0.0,
+            max=1.0e5,
+        ),
+        _p(
+            "velocity_window",
+            "s",
+            "Window of the count difference the velocity is taken over",
+            e.velocity_window,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "fault",
+            "1",
+            "Fault from fault_time on: 0 = none, 1 = encoder lost (no more "
+            "counts, signal_valid = 0)",
+            int(e.fault),
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p("fault_time", "s", "When the fault starts", e.fault_time, min=-1.0e9, max=1.0e9),
+        _in("true_position", "m", "The tractor's travel (the plant's tractor_position)"),
+        _out("measured_position", "m", "Counted travel: counts times distance_per_count"),
+        _out("measured_velocity", "m/s", "Count difference over velocity_window"),
+        _out("signal_valid", "1", "1 while the encoder counts, 0 once it is lost"),
+        _cp(
+            "distance_per_count",
+            "m",
+            "Travel per count: 2 pi wheel_radius / (counts_per_revolution gear_ratio)",
+        ),
+    )
+    return FmuInterface(
+        model_identifier="WheelEncoder",
+        description="Wheel encoder of the traction drive: counts, sample rate, velocity "
+        "from counts, loss",
+        variables=variables,
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
+def sway_observer_interface() -> FmuInterface:
+    """Interface of the Kalman observer and 2-DOF feedback FMU ``SwayObserver``."""
+    from .observer import (
+        DEFAULT_ACCELEROMETER_DELAY,
+        DEFAULT_ENCODER_DELAY,
+        DEFAULT_DRIVE_NOISE,
+        DEFAULT_EFFORT_WEIGHT,
+        DEFAULT_ENCODER_NOISE_FACTOR,
+        DEFAULT_POSITION_WEIGHT,
+        DEFAULT_STUCK_DETECTION,
+        DEFAULT_SWAY_NOISE,
+        DEFAULT_VELOCITY_WEIGHT,
+    )
+    from .sensors import Accelerometer, WheelEncoder
+
+    a, e = Accelerometer(), WheelEncoder()
+    variables = (
+        _p(
+            "design_lag_time_constant",
+            "s",
+            "Drive lag the observer's drive model assumes",
+            DEFAULT_DESIGN_LAG,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "accelerometer_noise",
+            "m/s2",
+            "Standard deviation of one accelerometer sample (the Accelerometer's noise_std)",
+            a.noise_std,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "accelerometer_bias_drift_psd",
+            "m2/s5",
+            "Power spectral density of its bias rate (the Accelerometer's bias_drift_psd)",
+            a.bias_drift**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p(
+            "encoder_resolution",
+            "m",
+            "Travel per encoder count (the WheelEncoder's distance_per_count)",
+            e.distance_per_count,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "encoder_noise_factor",
+            "1",
+            "Encoder noise taken as this many times the "
+            "white-noise value of its quantization, d/sqrt(12): quantization errors are "
+            "correlated at low speed",
+            DEFAULT_ENCODER_NOISE_FACTOR,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "drive_noise_psd",
+            "m2/s5",
+            "Process noise of the drive model: power spectral "
+            "density of the delivered acceleration's unmodelled rate",
+            DEFAULT_DRIVE_NOISE**2,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "sway_noise_psd",
+            "m2/s3",
+            "Process noise of the sway (unmodelled forces and "
+            "modes): power spectral density of an acceleration",
+            DEFAULT_SWAY_NOISE**2,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "effort_weight",
+            "s2",
+            "LQR weight rho on the corrective request",
+            DEFAULT_EFFORT_WEIGHT,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "position_weight",
+            "1/s2",
+            "LQR weight on the tractor's position deviation",
+            DEFAULT_POSITION_WEIGHT,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "velocity_weight",
+            "1",
+            "LQR weight on the tractor's velocity deviation",
+            DEFAULT_VELOCITY_WEIGHT,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "stuck_detection_time",
+            "s",
+            "An accelerometer value unchanged this long is not used",
+            DEFAULT_STUCK_DETECTION,
+            min=0.0,
+            max=1.0e3,
+        ),
+        _p("initial_bias", "m/s2", "Bias estimate at the start time", 0.0, min=-100.0, max=100.0),
+        _p("initial_bias_std", "m/s2", "Its standard deviation", 0.05, min=0.0, max=100.0),
+        _p("accelerometer_delay", "s", "How old an accelerometer sample is taken to be, "
+           "relative to the step's start: its low-pass 1 / (2 pi 250 Hz), less the 1 ms step "
+           "a Gauss-Seidel master that steps the plant first gives it", DEFAULT_ACCELEROMETER_DELAY,
+           min=-1.0, max=1.0),
+        _p("encoder_delay", "s", "How old an encoder sample is taken to be, relative to the "
+           "step's start (as accelerometer_delay)", DEFAULT_ENCODER_DELAY, min=-1.0, max=1.0),
+        *_operating_point_variables(),
+        _in("measured_acceleration", "m/s2", "The mast-head accelerometer's output"),
+        _in("encoder_position", "m", "The wheel encoder's measured_position"),
+        _in("encoder_valid", "1", "The wheel encoder's signal_valid (< 0.5: not used)"),
+        _in("drive_request", "m/s2", "The drive's requested_acceleration"),
+        _in(
+            "feedforward_acceleration",
+            "m/s2",
+            "The feedforward command (the shaped "
+            "operator command): what the reference model predicts the sway of",
+        ),
+        _out("tractor_velocity_estimate", "m/s", "Estimated tractor velocity"),
+        _out("tip_velocity_estimate", "m/s", "Estimated mast-tip velocity"),
+        _out("deflection_estimate", "m", "Estimated deflection y"),
+        _out("deflection_rate_estimate", "m/s", "Estimated deflection rate"),
+        _out("drive_acceleration_estimate", "m/s2", "Estimated delivered acceleration"),
+        _out("bias_estimate", "m/s2", "Estimated accelerometer bias"),
+        _out(
+            "deflection_reference",
+            "m",
+            "Deflection the reference model predicts from the feedforward command",
+        ),
+        _out(
+            "unpredicted_tip_velocity",
+            "m/s",
+            "tractor_velocity_estimate plus the "
+            "unpredicted deflection rate (estimate minus reference): fed with "
+            "tractor_velocity_estimate to a Dashpot, its force acts on what the model did "
+            "not predict",
+        ),
+        _out(
+            "state_feedback_acceleration",
+            "m/s2",
+            "LQG correction -K (estimate - reference) (connect to the drive's corrective_request)",
+        ),
+        _out(
+            "accelerometer_used",
+            "1",
+            "1 if the last accelerometer value was used, 0 if it was taken as stuck",
+        ),
+        _cp("design_frequency", "Hz", "Clamped sway frequency the observer is designed for"),
+        _cp("design_damping_ratio", "1", "Sway damping ratio it is designed for"),
+    )
+    return FmuInterface(
+        model_identifier="SwayObserver",
+        description="Kalman observer of the sway and the accelerometer bias from the truck's "
+        "sensors and the drive request, scheduled by fork height and load, with the LQG "
+        "feedback on what the feedforward model did not predict",
+        variables=variables,
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
 def all_interfaces() -> dict[str, FmuInterface]:
     """Every FMU interface the project builds, by model identifier.
 
@@ -1117,6 +1639,10 @@ def _all_interfaces() -> dict[str, FmuInterface]:
         proof_mass_interface(),
         continuous_plant_interface(),
         input_shaper_interface(),
+        traction_drive_interface(),
+        accelerometer_interface(),
+        wheel_encoder_interface(),
+        sway_observer_interface(),
     )
     return {i.model_identifier: i for i in interfaces}
 
@@ -1186,6 +1712,18 @@ ACTS_WHEN: dict[str, dict[str, str]] = {
         "dashpot_lag_time_constant": "tuning_source = 2",
         **{name: "tuning_source in (1, 2)" for name in _DESIGN},
     },
+    "TractionDrive": {
+        "lag_time_constant": "drive_order = 1",
+        "bandwidth": "drive_order = 2",
+        "damping_ratio": "drive_order = 2",
+    },
+    "Accelerometer": {
+        "fault_time": "fault in (1, 2, 3)",
+        "fault_duration": "fault = 1",
+        "fault_bias_step": "fault = 2",
+        "fault_noise_factor": "fault = 3",
+    },
+    "WheelEncoder": {"fault_time": "fault = 1"},
 }
 
 

@@ -1,0 +1,225 @@
+r"""The traction drive: what the wheels deliver of what the operator and controllers ask.
+
+Every source of tractor acceleration goes through one drive model: the
+operator's (or a shaper's) command a_op and the controllers' correction a_c,
+each m/s^2. The drive
+
+1. limits the correction to the corrective budget, |a_c| <= a_budget;
+2. follows the sum r = a_op + a_c with its dynamics, either a first-order lag
+
+   .. math:: \tau \dot a + a = r
+
+   or a second-order response
+
+   .. math:: \ddot a + 2 \zeta_d \omega_d \dot a + \omega_d^2 a = \omega_d^2 r
+
+   (both with unit static gain), integrated exactly over each step with r held;
+3. limits the rate of change to |da/dt| <= j_max (a current-rise or jerk
+   limit; 0 = none), per step;
+4. limits the delivered acceleration to the smaller of the truck's
+   acceleration limit and the tyre friction limit mu g f_driven (f_driven the
+   fraction of the truck's weight on the driven wheels), |a| <= a_max.
+
+The same dynamics run a second time on a_op alone: what the operator's command
+alone would have been given. Their difference is the acceleration the
+controllers' share got, ``corrective_acceleration``: a limit that cuts the sum
+is charged to the correction that made it bind.
+
+Steps 3 and 4 are applied once per communication step (to the state, so that
+the drive does not wind up); with steps much shorter than the lag, as the
+variants use (1 ms against 20-200 ms), that is the drive's own behaviour.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .parameters import ParameterError, check_nonnegative, check_positive, enum_from_value
+
+#: Standard gravity, m/s^2.
+GRAVITY = 9.80665
+
+
+class DriveOrder(enum.IntEnum):
+    """The drive's dynamics (FMU parameter ``drive_order``)."""
+
+    FIRST = 1
+    SECOND = 2
+
+
+#: Defaults: an AC traction drive of a reach truck.
+#: The lag the existing variants' dashpot is designed for, s.
+DEFAULT_LAG = 0.08
+#: Second-order option: 4 Hz bandwidth, damping 0.7 (a speed loop of that class).
+DEFAULT_BANDWIDTH = 4.0
+DEFAULT_DRIVE_DAMPING = 0.7
+#: The truck's acceleration and braking limit, m/s^2 (a reach truck drives up to
+#: about 1.5 m/s^2; the harsh manoeuvre's 1.0 m/s^2 plus the corrective budget fit).
+DEFAULT_MAX_ACCELERATION = 1.5
+#: Tyre-floor friction (polyurethane on dry concrete, about 0.5-0.8) and the weight
+#: fraction on the driven wheel(s) of a reach truck (about half).
+DEFAULT_FRICTION = 0.6
+DEFAULT_DRIVEN_FRACTION = 0.5
+#: Corrective budget, m/s^2: what the drive grants the controllers (the scheduled
+#: dashpot's acceleration_limit).
+DEFAULT_CORRECTIVE_BUDGET = 0.5
+
+
+@dataclass(frozen=True)
+class TractionDrive:
+    """Parameters of the traction drive (module docstring).
+
+    Parameters
+    ----------
+    order : DriveOrder
+        First-order lag or second-order response.
+    lag_time_constant : float
+        tau >= 0, s (first order; 0 = the request is delivered at once).
+    bandwidth : float
+        f_d > 0, Hz: omega_d = 2 pi f_d (second order).
+    damping_ratio : float
+        zeta_d > 0 (second order).
+    rate_limit : float
+        j_max >= 0, m/s^3; 0 = none.
+    max_acceleration : float
+        The truck's acceleration and braking limit, m/s^2, > 0.
+    friction_coefficient, driven_fraction : float
+        mu > 0 and f_driven in (0, 1]: the friction limit mu g f_driven.
+    corrective_budget : float
+        a_budget >= 0, m/s^2: the most the controllers may ask.
+    """
+
+    order: DriveOrder = DriveOrder.FIRST
+    lag_time_constant: float = DEFAULT_LAG
+    bandwidth: float = DEFAULT_BANDWIDTH
+    damping_ratio: float = DEFAULT_DRIVE_DAMPING
+    rate_limit: float = 0.0
+    max_acceleration: float = DEFAULT_MAX_ACCELERATION
+    friction_coefficient: float = DEFAULT_FRICTION
+    driven_fraction: float = DEFAULT_DRIVEN_FRACTION
+    corrective_budget: float = DEFAULT_CORRECTIVE_BUDGET
+
+    def __post_init__(self):
+        object.__setattr__(self, "order", enum_from_value(DriveOrder, "drive_order", self.order))
+        check_nonnegative("lag_time_constant", self.lag_time_constant, "s")
+        check_positive("bandwidth", self.bandwidth, "Hz")
+        check_positive("damping_ratio", self.damping_ratio)
+        check_nonnegative("rate_limit", self.rate_limit, "m/s3")
+        check_positive("max_acceleration", self.max_acceleration, "m/s2")
+        check_positive("friction_coefficient", self.friction_coefficient)
+        check_positive("driven_fraction", self.driven_fraction)
+        if self.driven_fraction > 1.0:
+            raise ParameterError(
+                f"driven_fraction = {self.driven_fraction!r}: a fraction of the weight, at most 1"
+            )
+        check_nonnegative("corrective_budget", self.corrective_budget, "m/s2")
+
+    @property
+    def acceleration_limit(self) -> float:
+        """a_max = min(max_acceleration, mu g f_driven), m/s^2."""
+        friction = self.friction_coefficient * GRAVITY * self.driven_fraction
+        return min(self.max_acceleration, friction)
+
+    def discrete(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
+        """(Phi, Gamma) of the drive's linear dynamics over ``step_size``, r held.
+
+        State (a, da/dt); exact: Phi = e^{A h}, Gamma = A^{-1} (Phi - I) B,
+        from the matrix exponential of the augmented system.
+        """
+        import scipy.linalg
+
+        h = check_positive("step_size", step_size, "s")
+        if self.order == DriveOrder.FIRST:
+            if self.lag_time_constant == 0.0:
+                return np.zeros((2, 2)), np.array([1.0, 0.0])
+            tau = self.lag_time_constant
+            a = np.array([[-1.0 / tau, 0.0], [0.0, 0.0]])
+            b = np.array([1.0 / tau, 0.0])
+        else:
+            w = 2.0 * math.pi * self.bandwidth
+            a = np.array([[0.0, 1.0], [-w * w, -2.0 * self.damping_ratio * w]])
+            b = np.array([0.0, w * w])
+        m = np.zeros((3, 3))
+        m[:2, :2] = a * h
+        m[:2, 2] = b * h
+        e = scipy.linalg.expm(m)
+        return e[:2, :2], e[:2, 2]
+
+    def equivalent_lag(self) -> float:
+        """The first-order lag with the same low-frequency delay, s.
+
+        tau for the first order; 2 zeta_d / omega_d for the second (the first
+        moment of its step response). What an observer's drive model takes.
+        """
+        if self.order == DriveOrder.FIRST:
+            return self.lag_time_constant
+        return 2.0 * self.damping_ratio / (2.0 * math.pi * self.bandwidth)
+
+
+class DriveState:
+    """The drive's state while it runs: the delivered and the operator-only response.
+
+    Parameters
+    ----------
+    drive : TractionDrive
+    initial_acceleration : float
+        Delivered acceleration at the start, m/s^2 (clipped to a_max).
+    """
+
+    def __init__(self, drive: TractionDrive, initial_acceleration: float = 0.0):
+        self.drive = drive
+        a0 = min(
+            max(float(initial_acceleration), -drive.acceleration_limit), drive.acceleration_limit
+        )
+        # rows: delivered (total), operator alone; columns: a, da/dt
+        self.x = np.array([[a0, 0.0], [a0, 0.0]])
+        self._step: float | None = None
+        self._phi, self._gamma = drive.discrete(1e-3)
+        self._step = 1e-3
+
+    def request(self, operator: float, corrective: float) -> tuple[float, float]:
+        """(r_total, r_operator): the requests after the corrective budget, m/s^2."""
+        budget = self.drive.corrective_budget
+        c = min(max(corrective, -budget), budget)
+        return operator + c, operator
+
+    def step(self, operator: float, corrective: float, step_size: float) -> None:
+        """Advance both responses by ``step_size`` with the requests held."""
+        if step_size != self._step:
+            self._phi, self._gamma = self.drive.discrete(step_size)
+            self._step = step_size
+        r_total, r_op = self.request(operator, corrective)
+        previous = self.x[:, 0].copy()
+        new = self.x @ self._phi.T + np.outer((r_total, r_op), self._gamma)
+        d = self.drive
+        if d.rate_limit > 0.0:
+            jump = d.rate_limit * step_size
+            clipped = np.clip(new[:, 0], previous - jump, previous + jump)
+            # a rate-limited drive moves at the limit: its rate is the limit
+            hit = clipped != new[:, 0]
+            new[hit, 1] = np.sign(clipped - previous)[hit] * d.rate_limit
+            new[:, 0] = clipped
+        limit = d.acceleration_limit
+        over = np.abs(new[:, 0]) > limit
+        new[over, 0] = np.sign(new[over, 0]) * limit
+        new[over, 1] = 0.0
+        self.x = new
+
+    @property
+    def acceleration(self) -> float:
+        """Delivered tractor acceleration, m/s^2."""
+        return float(self.x[0, 0])
+
+    @property
+    def operator_acceleration(self) -> float:
+        """What the operator's command alone would have delivered, m/s^2."""
+        return float(self.x[1, 0])
+
+    @property
+    def corrective_acceleration(self) -> float:
+        """The controllers' share of the delivered acceleration, m/s^2."""
+        return float(self.x[0, 0] - self.x[1, 0])

@@ -1,0 +1,330 @@
+r"""Sway observer: a Kalman filter on the truck's sensors, and the 2-DOF feedback it serves.
+
+Model (acceleration-mode plant of :mod:`mastsway.lumped`, the drive of
+:mod:`mastsway.drive` as a first-order lag tau), states
+
+.. math:: z = (x_t, v_t, y, \dot y, a_d, b)
+
+.. math::
+
+    \dot x_t = v_t, \quad \dot v_t = a_d, \quad
+    \ddot y = -\omega^2 y - 2\zeta\omega \dot y - a_d, \quad
+    \tau \dot a_d = r - a_d, \quad \dot b = w_b
+
+with r the drive's request (known to the controller), and the measurements
+
+.. math::
+
+    m_{enc} = x_t + v_{enc}, \qquad
+    m_{acc} = a_t + \ddot y + b + v_{acc} = -\omega^2 y - 2\zeta\omega\dot y + b + v_{acc}
+
+(the mast-head accelerometer feels the tip's absolute acceleration; its bias b
+is a random walk). omega, zeta come from the operating-point schedule at the
+fork height and load the observer is told, times 1 + ``frequency_error``.
+Process noise: white accelerations on the drive state (what the lag model
+misses) and on the sway (forces and modes the lumped model misses), and the
+bias drift; measurement noise: the accelerometer's sample noise and the
+encoder's quantization d^2 / 12. The filter is the time-varying discrete
+Kalman filter on this model discretised exactly over the step (Van Loan), so
+a missing measurement is simply not used: the encoder when it reports itself
+invalid, the accelerometer when its value has not changed for
+``stuck_detection_time`` (a live sensor's noise changes every sample).
+
+Two degrees of freedom
+----------------------
+A reference model, the same sway and drive dynamics driven by the feedforward
+command r_ff alone (the shaped operator command), predicts the nominal sway
+(y_ref, y_ref', a_ref). The feedback acts on the difference between the
+estimate and that prediction, what the model did not predict:
+
+.. math:: u = -K\,(\hat y - y_{ref},\; \hat{\dot y} - \dot y_{ref},\; \hat a_d - a_{ref})
+
+K the LQR gain of the sway and drive states for the cost
+int (omega^2 e_y^2 + e_y'^2 + rho u^2) dt. A perfect model and feedforward
+leave u at the noise level, whatever the driver's command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .parameters import ParameterError, check_nonnegative, check_positive
+
+#: Default process noise: drive-model mismatch as an acceleration-rate density,
+#: m/s^2/sqrt(s), and unmodelled sway acceleration, m/s^2/sqrt(Hz).
+DEFAULT_DRIVE_NOISE = 0.05
+DEFAULT_SWAY_NOISE = 0.05
+#: Default LQR weight on the corrective acceleration, s^2 (module docstring).
+DEFAULT_EFFORT_WEIGHT = 0.02
+#: Default LQR weights on the tractor's position (1/s^2) and velocity (1) deviation
+#: from the reference: they keep the correction from moving the truck on average.
+DEFAULT_POSITION_WEIGHT = 0.01
+DEFAULT_VELOCITY_WEIGHT = 0.01
+#: Default time the accelerometer's value may stay the same before it counts as stuck, s.
+DEFAULT_STUCK_DETECTION = 0.02
+#: The encoder's quantization noise is taken as this many times d / sqrt(12): its
+#: errors are correlated while the truck creeps or stands, not white.
+DEFAULT_ENCODER_NOISE_FACTOR = 30.0
+#: Default age of a sample, s, as the shipped variants run (Gauss-Seidel master stepping
+#: the plant before the sensors, 1 ms steps): the sensors sample the plant's outputs at
+#: the end of the step the observer then corrects from its start, -1 ms; the
+#: accelerometer's low-pass adds 1 / (2 pi 250 Hz). Measured on the noise-free variant:
+#: the correction the mismatch leaves drops from 0.7 to 0.3 mm/s2 (0 and 0.64 ms: 1.2).
+DEFAULT_ENCODER_DELAY = -1e-3
+DEFAULT_ACCELEROMETER_DELAY = -1e-3 + 1.0 / (2.0 * math.pi * 250.0)
+
+STATES = (
+    "tractor_position",
+    "tractor_velocity",
+    "deflection",
+    "deflection_rate",
+    "drive_acceleration",
+    "accelerometer_bias",
+)
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """The observer's model and noise (module docstring), SI units.
+
+    Parameters
+    ----------
+    omega, zeta : float
+        Sway frequency (rad/s, clamped base) and damping ratio designed for.
+    lag : float
+        Drive lag tau the model assumes, s (> 0).
+    accelerometer_noise : float
+        Standard deviation of one accelerometer sample, m/s^2.
+    encoder_resolution : float
+        Travel per encoder count, m.
+    bias_drift : float
+        Random-walk density of the accelerometer bias, m/s^2/sqrt(s).
+    drive_noise, sway_noise : float
+        Process-noise densities (module defaults).
+    effort_weight : float
+        rho, s^2.
+    """
+
+    omega: float
+    zeta: float
+    lag: float
+    accelerometer_noise: float
+    encoder_resolution: float
+    bias_drift: float
+    drive_noise: float = DEFAULT_DRIVE_NOISE
+    sway_noise: float = DEFAULT_SWAY_NOISE
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT
+    position_weight: float = DEFAULT_POSITION_WEIGHT
+    velocity_weight: float = DEFAULT_VELOCITY_WEIGHT
+    encoder_noise_factor: float = DEFAULT_ENCODER_NOISE_FACTOR
+    accelerometer_delay: float = DEFAULT_ACCELEROMETER_DELAY
+    encoder_delay: float = DEFAULT_ENCODER_DELAY
+
+    def __post_init__(self):
+        check_positive("omega", self.omega, "rad/s")
+        check_nonnegative("zeta", self.zeta)
+        check_positive("design_lag_time_constant", self.lag, "s")
+        check_positive("accelerometer_noise", self.accelerometer_noise, "m/s2")
+        check_positive("encoder_resolution", self.encoder_resolution, "m")
+        check_nonnegative("bias_drift", self.bias_drift, "m/s2/sqrt(s)")
+        check_positive("drive_noise", self.drive_noise)
+        check_positive("sway_noise", self.sway_noise)
+        check_positive("effort_weight", self.effort_weight, "s2")
+
+    def continuous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C, G): dz/dt = A z + B r + G w, measurements C z (encoder, accelerometer)."""
+        w, zeta, tau = self.omega, self.zeta, self.lag
+        a = np.zeros((6, 6))
+        a[0, 1] = 1.0
+        a[1, 4] = 1.0
+        a[2, 3] = 1.0
+        a[3, 2], a[3, 3], a[3, 4] = -w * w, -2.0 * zeta * w, -1.0
+        a[4, 4] = -1.0 / tau
+        b = np.zeros(6)
+        b[4] = 1.0 / tau
+        c = np.zeros((2, 6))
+        c[0, 0] = 1.0
+        c[1, 2], c[1, 3], c[1, 5] = -w * w, -2.0 * zeta * w, 1.0
+        g = np.zeros((6, 3))
+        g[4, 0] = self.drive_noise
+        g[3, 1] = self.sway_noise
+        g[5, 2] = self.bias_drift
+        return a, b, c, g
+
+    def discrete(self, step_size: float):
+        """(Phi, Gamma, Qd, C, R) over ``step_size``, exact (Van Loan for Qd)."""
+        h = check_positive("step_size", step_size, "s")
+        a, b, c, g = self.continuous()
+        n = a.shape[0]
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n], m[:n, n] = a * h, b * h
+        e = scipy.linalg.expm(m)
+        phi, gamma = e[:n, :n], e[:n, n]
+        van = np.zeros((2 * n, 2 * n))
+        van[:n, :n] = -a * h
+        van[:n, n:] = g @ g.T * h
+        van[n:, n:] = a.T * h
+        ev = scipy.linalg.expm(van)
+        qd = ev[n:, n:].T @ ev[:n, n:]
+        qd = 0.5 * (qd + qd.T)
+        r = np.diag(
+            [
+                (self.encoder_noise_factor * self.encoder_resolution) ** 2 / 12.0,
+                self.accelerometer_noise**2,
+            ]
+        )
+        return phi, gamma, qd, c, r
+
+    def feedback_gain(self) -> np.ndarray:
+        """LQR gain K on (e_x, e_v, e_y, e_y', e_a) for the corrective request (module doc)."""
+        w, zeta, tau = self.omega, self.zeta, self.lag
+        a = np.zeros((5, 5))
+        a[0, 1] = a[1, 4] = a[2, 3] = 1.0
+        a[3, 2], a[3, 3], a[3, 4] = -w * w, -2.0 * zeta * w, -1.0
+        a[4, 4] = -1.0 / tau
+        b = np.zeros((5, 1))
+        b[4, 0] = 1.0 / tau
+        q = np.diag([self.position_weight, self.velocity_weight, w * w, 1.0, 0.0])
+        p = scipy.linalg.solve_continuous_are(a, b, q, np.array([[self.effort_weight]]))
+        return (b.T @ p).ravel() / self.effort_weight
+
+    def delayed_measurement(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
+        """(C', o): each measurement row of the state a delay d ago, from the state now.
+
+        z(t - d) = Phi(-d) z(t) - Phi(-d) Gamma(d) r for the request r held over d, so a
+        sample of C z(t - d) reads C' z(t) - o r with C' = C Phi(-d), o = C Phi(-d)
+        Gamma(d): d = ``encoder_delay`` and ``accelerometer_delay`` (its low-pass).
+        A sensor's sample due at a communication point is made from the inputs its
+        step held: the plant's outputs at the step's start under a Jacobi master, at
+        its end under a Gauss-Seidel master that steps the plant first, so what it adds
+        depends on the master, not on the FMUs (the defaults count none).
+        """
+        h = check_positive("step_size", step_size, "s")
+        a, b, c, _ = self.continuous()
+        n = a.shape[0]
+        rows, offsets = [], []
+        for i, d in enumerate((self.encoder_delay, self.accelerometer_delay)):
+            m = np.zeros((n + 1, n + 1))
+            m[:n, :n], m[:n, n] = a * d, b * d
+            e = scipy.linalg.expm(m)
+            back = np.linalg.inv(e[:n, :n])
+            rows.append(c[i] @ back)
+            offsets.append(c[i] @ back @ e[:n, n])
+        return np.array(rows), np.array(offsets)
+
+    def reference_discrete(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
+        """(Phi, Gamma) of the reference model (x_t, v_t, y, y', a_d) driven by r_ff."""
+        phi, gamma, *_ = self.discrete(step_size)
+        keep = [0, 1, 2, 3, 4]
+        return phi[np.ix_(keep, keep)], gamma[keep]
+
+
+class ObserverState:
+    """The observer while it runs: estimate, covariance, reference and the stuck check.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+    stuck_detection_time : float
+        s, > 0.
+    initial_bias : float
+        Bias the estimate starts from, m/s^2 (with its variance ``bias_variance``).
+    """
+
+    def __init__(
+        self,
+        design: ObserverDesign,
+        stuck_detection_time: float = DEFAULT_STUCK_DETECTION,
+        initial_bias: float = 0.0,
+        bias_variance: float = 0.05**2,
+    ):
+        self.design = design
+        self.stuck_detection_time = check_positive(
+            "stuck_detection_time", stuck_detection_time, "s"
+        )
+        self.z = np.zeros(6)
+        self.z[5] = initial_bias
+        # a truck at rest and straight: small uncertainty, except the bias
+        self.p = np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, bias_variance])
+        self.ref = np.zeros(5)
+        self.gain = design.feedback_gain()
+        self._step = None
+        self._model = None
+        self.last_acc: float | None = None
+        self.unchanged_for = 0.0
+        self.accelerometer_used = True
+
+    def _models(self, h):
+        if h != self._step:
+            discrete = self.design.discrete(h)
+            self._model = (discrete, self.design.reference_discrete(h),
+                           self.design.delayed_measurement(h))
+            self._step = h
+        return self._model
+
+    def step(
+        self,
+        step_size: float,
+        encoder: float,
+        encoder_valid: bool,
+        accelerometer: float,
+        request: float,
+        feedforward: float,
+    ) -> None:
+        """Correct with the measurements at t, predict to t + h (module docstring)."""
+        (phi, gamma, qd, _, r), (phi_ref, gamma_ref), (c, offset) = self._models(step_size)
+        if accelerometer == self.last_acc:
+            self.unchanged_for += step_size
+        else:
+            self.unchanged_for = 0.0
+        self.last_acc = accelerometer
+        rows = []
+        if encoder_valid:
+            rows.append(0)
+        self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
+        if self.accelerometer_used:
+            rows.append(1)
+        if rows:
+            cm, rm = c[rows], r[np.ix_(rows, rows)]
+            # the samples are of the truck a delay ago: C z(t - d) = C' z(t) - offset r
+            meas = np.array([encoder, accelerometer])[rows] + offset[rows] * request
+            s = cm @ self.p @ cm.T + rm
+            k = np.linalg.solve(s, cm @ self.p).T
+            self.z = self.z + k @ (meas - cm @ self.z)
+            ikc = np.eye(6) - k @ cm
+            self.p = ikc @ self.p @ ikc.T + k @ rm @ k.T  # Joseph form: stays symmetric PSD
+        self.z = phi @ self.z + gamma * request
+        self.p = phi @ self.p @ phi.T + qd
+        self.p = 0.5 * (self.p + self.p.T)
+        self.ref = phi_ref @ self.ref + gamma_ref * feedforward
+        if not (np.all(np.isfinite(self.z)) and np.all(np.isfinite(self.p))):
+            raise ParameterError("the observer's estimate is not finite (inputs out of range)")
+
+    @property
+    def error(self) -> np.ndarray:
+        """(x^_t - x_ref, v^_t - v_ref, y^ - y_ref, y^' - y_ref', a^_d - a_ref)."""
+        return self.z[:5] - self.ref
+
+    @property
+    def feedback(self) -> float:
+        """u = -K error, m/s^2."""
+        return float(-self.gain @ self.error)
+
+    def state(self) -> dict:
+        return {
+            "z": self.z.tolist(),
+            "p": self.p.tolist(),
+            "ref": self.ref.tolist(),
+            "last": self.last_acc,
+            "unchanged": self.unchanged_for,
+        }
+
+    def restore(self, d: dict) -> None:
+        self.z, self.p = np.array(d["z"], float), np.array(d["p"], float)
+        self.ref = np.array(d["ref"], float)
+        self.last_acc = None if d["last"] is None else float(d["last"])
+        self.unchanged_for = float(d["unchanged"])

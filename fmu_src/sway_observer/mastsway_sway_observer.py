@@ -1,0 +1,63 @@
+"""FMU slave ``SwayObserver``: Kalman observer and 2-DOF LQG feedback.
+
+Model, filter and feedback: :mod:`mastsway.observer` (README.md here). Each
+step corrects the estimate with the measurements at the step's start and
+predicts it to the step's end, so no output depends directly on an input.
+"""
+
+from mastsway.configure import sway_observer_from_parameters
+from mastsway.interfaces import sway_observer_interface
+from mastsway.observer import ObserverState
+from mastsway.parameters import ParameterError
+from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
+from mastsway_fmi.base import MastswaySlave
+
+INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid", "drive_request",
+          "feedforward_acceleration")
+
+
+class SwayObserver(MastswaySlave):
+    """Estimates the sway from the truck's sensors; the LQG correction on what was not predicted."""
+
+    INTERFACE = sway_observer_interface()
+
+    def _getters(self):
+        z = lambda i: lambda: float(self._state.z[i])  # noqa: E731
+        return {
+            "tractor_velocity_estimate": z(1),
+            "tip_velocity_estimate": lambda: float(self._state.z[1] + self._state.z[3]),
+            "deflection_estimate": z(2),
+            "deflection_rate_estimate": z(3),
+            "drive_acceleration_estimate": z(4),
+            "bias_estimate": z(5),
+            "deflection_reference": lambda: float(self._state.ref[2]),
+            "unpredicted_tip_velocity": lambda: float(
+                self._state.z[1] + self._state.z[3] - self._state.ref[3]),
+            "state_feedback_acceleration": lambda: self._state.feedback,
+            "accelerometer_used": lambda: 1.0 if self._state.accelerometer_used else 0.0,
+            "design_frequency": lambda: self._frequency,
+            "design_damping_ratio": lambda: self._zeta,
+        }
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        values = [getattr(self, n) for n in INPUTS]
+        check_inputs_finite(self, INPUTS, values)
+        acc, enc, valid, request, ff = values
+        try:
+            self._state.step(step_size, enc, valid >= 0.5, acc, request, ff)
+        except ParameterError as error:
+            fail(self, str(error))
+        trace(self, current_time + step_size)
+        return True
+
+    def _dynamic_state(self):
+        return self._state.state()
+
+    def _restore_dynamic(self, dynamic):
+        self._state.restore(dynamic)
+
+    def _configure(self):
+        design, stuck, bias0, bias_std, self._frequency, self._zeta = \
+            sway_observer_from_parameters(parameter_values(self, self.INTERFACE))
+        self._state = ObserverState(design, stuck, bias0, bias_std**2)
