@@ -621,15 +621,22 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
     design, lags = {}, {}
     for name, model in models.items():
         p = _of(parameters, name)
-        if model in ("Dashpot", "InputShaper", "ProofMassActuator") and acts(
-            model, "fork_height", p
+        if model == "SwayObserver" or (
+            model in ("Dashpot", "InputShaper", "ProofMassActuator")
+            and acts(model, "fork_height", p)
         ):
             design[name] = {
                 "fork_height": {"m": p["fork_height"], "in": p["fork_height"] / M_PER_IN},
                 "payload": {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB},
             }
-        if model == "Dashpot":
+        if model == "Dashpot" or (model == "TractionDrive" and int(p["drive_order"]) == 1):
             lags[name] = p["lag_time_constant"]
+        if model == "TractionDrive":
+            out["corrective_budget"] = p["corrective_budget"]
+            if int(p["drive_order"]) == 2:
+                parts.append(
+                    f"second-order drive {p['bandwidth']:g} Hz, zeta {p['damping_ratio']:g}"
+                )
     if lags:
         lag = next(iter(lags.values()))
         out["drive_lag"] = {"s": lag, "ms": 1e3 * lag}
@@ -637,12 +644,14 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
         parts.append(f"drive lag {shown}" if lag > 0 else "ideal drive (no lag)")
     if design:
         out["design_point"] = design
-        name, d = next(iter(design.items()))
         fh = scenario.design_fork_height or scenario.fork_height or Quantity(0.0, "in", "length")
         pl = scenario.design_payload or scenario.payload or Quantity(0.0, "lb", "mass")
-        parts.append(
-            f"{name} designed for {fh.shown(d['fork_height']['m'])}, {pl.shown(d['payload']['kg'])}"
-        )
+        points: dict[str, list[str]] = {}
+        for name, d in design.items():  # one phrase per point, naming who was told it
+            told = f"{fh.shown(d['fork_height']['m'])}, {pl.shown(d['payload']['kg'])}"
+            points.setdefault(told, []).append(name)
+        for told, names in points.items():
+            parts.append(f"{' and '.join(names)} designed for {told}")
     operator = next((n for n, m in models.items() if m == "Operator"), None)
     if operator is not None:
         from mastsway.configure import operator_from_parameters

@@ -143,10 +143,12 @@ def test_a_dataframe_when_pandas_is_there(build_dir):
 def test_what_would_not_act_is_refused_in_one_line(options, message, capsys, tmp_path,
                                                    build_dir):
     if options[0].endswith(".ssp"):
-        options = [str(build_dir / "open_loop.ssp")] + options[1:]
+        # its own archive: build_dir's open_loop.ssp is the one the other tests read
+        archive = tmp_path / "open_loop.ssp"
+        options = [str(archive)] + options[1:]
         from cosim.ssp import write_archive
         from cosim.variants import load_variant
-        write_archive(build_dir / "open_loop.ssp", [load_variant("open_loop")], build_dir, [])
+        write_archive(archive, [load_variant("open_loop")], build_dir, [])
     code = main(["run", *options, "--stop", "1", "--step", "1e-2", "--build", str(build_dir),
                  "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err

@@ -168,6 +168,8 @@ def test_a_parameter_set_changes_the_plant(archives):
     assert plant == pytest.approx(expected)
 
 
+#: Variants whose controller reads sensors (tests/test_onboard.py).
+WITH_SENSORS = {"observer_lqg"}
 ENGINE_VARIANTS = sorted(variant_names()) + ["dashpot_continuous", "pma_active_continuous"]
 #: make test: every variant at one of the three sets in turn (so every set runs), 2.5 s
 #: (the acceleration and its end: every component's outputs change, every coupling acts);
@@ -190,6 +192,14 @@ def test_three_engines_agree(archives, variant, parameter_set, stop):
     # Our Gauss-Seidel: one step less delay on the controller's inputs; the
     # bound comes from the linear closed loop (python-control), the difference
     # from the co-simulations.
+    if variant in WITH_SENSORS:
+        # no linear model to bound the difference (seeded noise, a time-varying Kalman
+        # filter); the observer takes its samples to be of the Gauss-Seidel master's age,
+        # so under Jacobi they are a step older than it assumes: measured 0.4-0.7% of the
+        # peak deflection at 1 ms (seed default and 180 in / 3000 lb, 2.5 and 10 s)
+        gs = run_fmpy(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
+        assert np.max(np.abs(gs - jacobi)) <= 0.01 * np.max(np.abs(jacobi))
+        return
     difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop, jacobi)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")
     if variant == "open_loop":

@@ -13,6 +13,7 @@ A study file (examples in this folder: ``monte_carlo.toml``, ``gain_sweep.toml``
 
     [points]                                  # the operating points, one of:
     kind = "table_a2"                         # the 12 rows of Table A2
+    rows = ["h360in_load0lb", "h180in_load3000lb"]  # optional: only these rows
     # kind = "grid";   fork_height = ["180in", "270in", "360in"];  payload = ["0lb", "3000lb"]
     # kind = "random"; count = 1000
     #     fork_height = { distribution = "uniform", low = "180in", high = "360in" }
@@ -591,7 +592,7 @@ def parse_study(text: str, name: str = "study") -> Study:
     if kind not in POINT_KINDS:
         _fail("points.kind", f"{kind!r}: choose from {', '.join(POINT_KINDS)}")
     allowed = {
-        "table_a2": {"kind"},
+        "table_a2": {"kind", "rows"},
         "grid": {"kind", "fork_height_in", "payload_lb", "fork_height", "payload"},
         "random": {"kind", "count", "fork_height_in", "payload_lb", "fork_height", "payload"},
     }[kind]
@@ -610,6 +611,17 @@ def parse_study(text: str, name: str = "study") -> Study:
         from mastsway.schedule import table_a2_points
 
         points = [(p.name, p.fork_height, p.load) for p in table_a2_points()]
+        if "rows" in spec:
+            rows = spec["rows"]
+            names = [name for name, _, _ in points]
+            if not isinstance(rows, list) or not rows or not all(isinstance(r, str) for r in rows):
+                _fail("points.rows", "a non-empty list of Table A2 row names")
+            unknown = [r for r in rows if r not in names]
+            if unknown:
+                _fail(
+                    "points.rows", f"{unknown[0]!r} is not a Table A2 row; rows: {', '.join(names)}"
+                )
+            points = [p for p in points if p[0] in rows]
     elif kind == "grid":
         axes = []
         for key, lo, hi in (("fork_height_in", h_lo, h_hi), ("payload_lb", l_lo, l_hi)):

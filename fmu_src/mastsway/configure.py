@@ -539,6 +539,10 @@ def sway_observer_from_parameters(given: Mapping):
         encoder_noise_factor=check_positive("encoder_noise_factor", p["encoder_noise_factor"]),
         accelerometer_delay=check_finite("accelerometer_delay", p["accelerometer_delay"], "s"),
         encoder_delay=check_finite("encoder_delay", p["encoder_delay"], "s"),
+        deflection_weight=check_nonnegative("deflection_weight", p["deflection_weight"]),
+        delivered_noise=check_positive(
+            "delivered_acceleration_noise", p["delivered_acceleration_noise"], "m/s2"
+        ),
     )
     bias0 = check_finite("initial_bias", p["initial_bias"], "m/s2")
     bias_std = check_positive("initial_bias_std", p["initial_bias_std"], "m/s2")

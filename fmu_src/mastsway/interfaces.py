@@ -1455,9 +1455,10 @@ def sway_observer_interface() -> FmuInterface:
     """Interface of the Kalman observer and 2-DOF feedback FMU ``SwayObserver``."""
     from .observer import (
         DEFAULT_ACCELEROMETER_DELAY,
-        DEFAULT_ENCODER_DELAY,
+        DEFAULT_DELIVERED_NOISE,
         DEFAULT_DRIVE_NOISE,
         DEFAULT_EFFORT_WEIGHT,
+        DEFAULT_ENCODER_DELAY,
         DEFAULT_ENCODER_NOISE_FACTOR,
         DEFAULT_POSITION_WEIGHT,
         DEFAULT_STUCK_DETECTION,
@@ -1562,22 +1563,57 @@ def sway_observer_interface() -> FmuInterface:
         ),
         _p("initial_bias", "m/s2", "Bias estimate at the start time", 0.0, min=-100.0, max=100.0),
         _p("initial_bias_std", "m/s2", "Its standard deviation", 0.05, min=0.0, max=100.0),
-        _p("accelerometer_delay", "s", "How old an accelerometer sample is taken to be, "
-           "relative to the step's start: its low-pass 1 / (2 pi 250 Hz), less the 1 ms step "
-           "a Gauss-Seidel master that steps the plant first gives it", DEFAULT_ACCELEROMETER_DELAY,
-           min=-1.0, max=1.0),
-        _p("encoder_delay", "s", "How old an encoder sample is taken to be, relative to the "
-           "step's start (as accelerometer_delay)", DEFAULT_ENCODER_DELAY, min=-1.0, max=1.0),
+        _p(
+            "accelerometer_delay",
+            "s",
+            "How old an accelerometer sample is taken to be, "
+            "relative to the step's start: its low-pass 1 / (2 pi 250 Hz), less the 1 ms step "
+            "a Gauss-Seidel master that steps the plant first gives it",
+            DEFAULT_ACCELEROMETER_DELAY,
+            min=-1.0,
+            max=1.0,
+        ),
+        _p(
+            "encoder_delay",
+            "s",
+            "How old an encoder sample is taken to be, relative to the "
+            "step's start (as accelerometer_delay)",
+            DEFAULT_ENCODER_DELAY,
+            min=-1.0,
+            max=1.0,
+        ),
+        _p(
+            "delivered_acceleration_noise",
+            "m/s2",
+            "Standard deviation of the drive's report of its delivered acceleration",
+            DEFAULT_DELIVERED_NOISE,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "deflection_weight",
+            "1",
+            "LQR weight on the deflection deviation, in units of "
+            "omega^2 (1: the sway's potential and kinetic energy weighed alike)",
+            1.0,
+            min=0.0,
+            max=1.0e6,
+        ),
         *_operating_point_variables(),
         _in("measured_acceleration", "m/s2", "The mast-head accelerometer's output"),
         _in("encoder_position", "m", "The wheel encoder's measured_position"),
         _in("encoder_valid", "1", "The wheel encoder's signal_valid (< 0.5: not used)"),
-        _in("drive_request", "m/s2", "The drive's requested_acceleration"),
         _in(
             "feedforward_acceleration",
             "m/s2",
-            "The feedforward command (the shaped "
-            "operator command): what the reference model predicts the sway of",
+            "The feedforward command (the shaped operator command); the drive is taken to be "
+            "asked it plus this observer's state_feedback_acceleration",
+        ),
+        _in(
+            "delivered_acceleration",
+            "m/s2",
+            "The acceleration the drive reports it delivers (its tractor_acceleration: motor "
+            "current times the torque constant)",
         ),
         _out("tractor_velocity_estimate", "m/s", "Estimated tractor velocity"),
         _out("tip_velocity_estimate", "m/s", "Estimated mast-tip velocity"),
@@ -1588,7 +1624,8 @@ def sway_observer_interface() -> FmuInterface:
         _out(
             "deflection_reference",
             "m",
-            "Deflection the reference model predicts from the feedforward command",
+            "Deflection the reference model predicts: what the delivered acceleration less "
+            "the correction's share does",
         ),
         _out(
             "unpredicted_tip_velocity",

@@ -75,6 +75,9 @@ DEFAULT_ENCODER_NOISE_FACTOR = 30.0
 #: accelerometer's low-pass adds 1 / (2 pi 250 Hz). Measured on the noise-free variant:
 #: the correction the mismatch leaves drops from 0.7 to 0.3 mm/s2 (0 and 0.64 ms: 1.2).
 DEFAULT_ENCODER_DELAY = -1e-3
+#: Default noise of the drive's own report of the acceleration it delivers (from the
+#: motor current through the torque constant), m/s^2: about 1% of a 1 m/s^2 command.
+DEFAULT_DELIVERED_NOISE = 0.01
 DEFAULT_ACCELEROMETER_DELAY = -1e-3 + 1.0 / (2.0 * math.pi * 250.0)
 
 STATES = (
@@ -123,6 +126,8 @@ class ObserverDesign:
     encoder_noise_factor: float = DEFAULT_ENCODER_NOISE_FACTOR
     accelerometer_delay: float = DEFAULT_ACCELEROMETER_DELAY
     encoder_delay: float = DEFAULT_ENCODER_DELAY
+    delivered_noise: float = DEFAULT_DELIVERED_NOISE
+    deflection_weight: float = 1.0
 
     def __post_init__(self):
         check_positive("omega", self.omega, "rad/s")
@@ -146,9 +151,10 @@ class ObserverDesign:
         a[4, 4] = -1.0 / tau
         b = np.zeros(6)
         b[4] = 1.0 / tau
-        c = np.zeros((2, 6))
+        c = np.zeros((3, 6))
         c[0, 0] = 1.0
         c[1, 2], c[1, 3], c[1, 5] = -w * w, -2.0 * zeta * w, 1.0
+        c[2, 4] = 1.0
         g = np.zeros((6, 3))
         g[4, 0] = self.drive_noise
         g[3, 1] = self.sway_noise
@@ -175,6 +181,7 @@ class ObserverDesign:
             [
                 (self.encoder_noise_factor * self.encoder_resolution) ** 2 / 12.0,
                 self.accelerometer_noise**2,
+                self.delivered_noise**2,
             ]
         )
         return phi, gamma, qd, c, r
@@ -188,7 +195,9 @@ class ObserverDesign:
         a[4, 4] = -1.0 / tau
         b = np.zeros((5, 1))
         b[4, 0] = 1.0 / tau
-        q = np.diag([self.position_weight, self.velocity_weight, w * w, 1.0, 0.0])
+        q = np.diag(
+            [self.position_weight, self.velocity_weight, self.deflection_weight * w * w, 1.0, 0.0]
+        )
         p = scipy.linalg.solve_continuous_are(a, b, q, np.array([[self.effort_weight]]))
         return (b.T @ p).ravel() / self.effort_weight
 
@@ -201,13 +210,14 @@ class ObserverDesign:
         A sensor's sample due at a communication point is made from the inputs its
         step held: the plant's outputs at the step's start under a Jacobi master, at
         its end under a Gauss-Seidel master that steps the plant first, so what it adds
-        depends on the master, not on the FMUs (the defaults count none).
+        depends on the master, not on the FMUs (the defaults are the shipped variants'
+        Gauss-Seidel at 1 ms). The drive's report is of the step's start (its output).
         """
-        h = check_positive("step_size", step_size, "s")
+        check_positive("step_size", step_size, "s")
         a, b, c, _ = self.continuous()
         n = a.shape[0]
         rows, offsets = [], []
-        for i, d in enumerate((self.encoder_delay, self.accelerometer_delay)):
+        for i, d in enumerate((self.encoder_delay, self.accelerometer_delay, 0.0)):
             m = np.zeros((n + 1, n + 1))
             m[:n, :n], m[:n, n] = a * d, b * d
             e = scipy.linalg.expm(m)
@@ -216,11 +226,29 @@ class ObserverDesign:
             offsets.append(c[i] @ back @ e[:n, n])
         return np.array(rows), np.array(offsets)
 
-    def reference_discrete(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Phi, Gamma) of the reference model (x_t, v_t, y, y', a_d) driven by r_ff."""
-        phi, gamma, *_ = self.discrete(step_size)
-        keep = [0, 1, 2, 3, 4]
-        return phi[np.ix_(keep, keep)], gamma[keep]
+    def reference_discrete(self, step_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Gamma_a, Gamma_u) of the reference model, step ``step_size``.
+
+        States (x_ref, v_ref, y_ref, y_ref', a_c): the truck driven by the acceleration
+        the drive reports, less a_c, the model's share of it that the correction got
+        (the correction request u through the design lag). The acceleration is held
+        over the step, as the plant holds it: Gamma_a multiplies the reported
+        acceleration, Gamma_u the correction request.
+        """
+        h = check_positive("step_size", step_size, "s")
+        w, zeta, tau = self.omega, self.zeta, self.lag
+        a = np.zeros((5, 5))
+        a[0, 1] = a[2, 3] = 1.0
+        a[3, 2], a[3, 3] = -w * w, -2.0 * zeta * w
+        a[1, 4], a[3, 4] = -1.0, 1.0  # the input is a_reported - a_c
+        a[4, 4] = -1.0 / tau
+        b = np.zeros((5, 2))
+        b[1, 0], b[3, 0] = 1.0, -1.0
+        b[4, 1] = 1.0 / tau
+        m = np.zeros((7, 7))
+        m[:5, :5], m[:5, 5:] = a * h, b * h
+        e = scipy.linalg.expm(m)
+        return e[:5, :5], e[:5, 5], e[:5, 6]
 
 
 class ObserverState:
@@ -261,8 +289,11 @@ class ObserverState:
     def _models(self, h):
         if h != self._step:
             discrete = self.design.discrete(h)
-            self._model = (discrete, self.design.reference_discrete(h),
-                           self.design.delayed_measurement(h))
+            self._model = (
+                discrete,
+                self.design.reference_discrete(h),
+                self.design.delayed_measurement(h),
+            )
             self._step = h
         return self._model
 
@@ -272,11 +303,17 @@ class ObserverState:
         encoder: float,
         encoder_valid: bool,
         accelerometer: float,
-        request: float,
         feedforward: float,
+        delivered: float,
     ) -> None:
-        """Correct with the measurements at t, predict to t + h (module docstring)."""
-        (phi, gamma, qd, _, r), (phi_ref, gamma_ref), (c, offset) = self._models(step_size)
+        """Correct with the measurements at t, predict to t + h (module docstring).
+
+        The drive's request over the step is the feedforward plus this observer's own
+        correction output at t (the drive's report corrects what its limits cut).
+        """
+        correction = self.feedback
+        request = feedforward + correction
+        (phi, gamma, qd, _, r), (phi_ref, gamma_a, gamma_u), (c, offset) = self._models(step_size)
         if accelerometer == self.last_acc:
             self.unchanged_for += step_size
         else:
@@ -288,10 +325,11 @@ class ObserverState:
         self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
         if self.accelerometer_used:
             rows.append(1)
+        rows.append(2)
         if rows:
             cm, rm = c[rows], r[np.ix_(rows, rows)]
             # the samples are of the truck a delay ago: C z(t - d) = C' z(t) - offset r
-            meas = np.array([encoder, accelerometer])[rows] + offset[rows] * request
+            meas = np.array([encoder, accelerometer, delivered])[rows] + offset[rows] * request
             s = cm @ self.p @ cm.T + rm
             k = np.linalg.solve(s, cm @ self.p).T
             self.z = self.z + k @ (meas - cm @ self.z)
@@ -300,14 +338,17 @@ class ObserverState:
         self.z = phi @ self.z + gamma * request
         self.p = phi @ self.p @ phi.T + qd
         self.p = 0.5 * (self.p + self.p.T)
-        self.ref = phi_ref @ self.ref + gamma_ref * feedforward
+        # the reference: what the delivered acceleration less the correction's share does
+        self.ref = phi_ref @ self.ref + gamma_a * delivered + gamma_u * correction
         if not (np.all(np.isfinite(self.z)) and np.all(np.isfinite(self.p))):
             raise ParameterError("the observer's estimate is not finite (inputs out of range)")
 
     @property
     def error(self) -> np.ndarray:
-        """(x^_t - x_ref, v^_t - v_ref, y^ - y_ref, y^' - y_ref', a^_d - a_ref)."""
-        return self.z[:5] - self.ref
+        """(x^_t - x_ref, v^_t - v_ref, y^ - y_ref, y^' - y_ref', a_c): what was not predicted."""
+        e = self.z[:5] - self.ref
+        e[4] = self.ref[4]
+        return e
 
     @property
     def feedback(self) -> float:

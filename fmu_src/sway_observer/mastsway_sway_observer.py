@@ -12,8 +12,8 @@ from mastsway.parameters import ParameterError
 from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
 from mastsway_fmi.base import MastswaySlave
 
-INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid", "drive_request",
-          "feedforward_acceleration")
+INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
+          "feedforward_acceleration", "delivered_acceleration")
 
 
 class SwayObserver(MastswaySlave):
@@ -43,9 +43,9 @@ class SwayObserver(MastswaySlave):
         check_step_size(self, step_size)
         values = [getattr(self, n) for n in INPUTS]
         check_inputs_finite(self, INPUTS, values)
-        acc, enc, valid, request, ff = values
+        acc, enc, valid, ff, delivered = values
         try:
-            self._state.step(step_size, enc, valid >= 0.5, acc, request, ff)
+            self._state.step(step_size, enc, valid >= 0.5, acc, ff, delivered)
         except ParameterError as error:
             fail(self, str(error))
         trace(self, current_time + step_size)
