@@ -224,23 +224,21 @@ def test_observer_lqg_meets_the_targets_with_and_without_faults(build_dir, fault
     """Seed default point, seed manoeuvre. Targets (issue 22): 0.2% and 1.0 s without a fault,
     0.5% with one; the correction within the 0.5 m/s2 budget; no drift of the tractor.
 
-    The 0.05 m/s2 bias step misses the 0.5% target (3.6% measured; 0.9% with a slightly
-    different loop: it depends on when the phantom correction falls): the observer first
-    takes a step of the accelerometer for a sway until the encoder and the drive's report
-    disprove it. Its bound here is what it does meet (5%, the correction within budget, and
-    no runaway: the truck ends the go-stop within 1 cm/s of rest); detecting the jump (a
-    tip acceleration cannot step) is the open item (README)."""
+    The bias step is taken as a jump of the sensor (a tip acceleration cannot step); the
+    run also reads back that the observer took exactly one."""
     run = run_variant("observer_lqg", stop_time=11.0, build_dir=build_dir,
                       overrides=FAULTS[fault])
     m = run.metrics
-    limit = {"none": 0.2, "bias step": 5.0}.get(fault, 0.5)
+    limit = 0.2 if fault == "none" else 0.5
     assert m.residual_percent_of_braking <= limit
     if fault == "none":
         assert m.settling_time <= 1.0
     assert m.peak_corrective_acceleration <= 0.45
     v = run.result["plant.tractor_velocity"]
     # the operator's go-stop ends at rest: the correction leaves no speed behind
-    assert abs(v[-1]) < (1e-2 if fault == "bias step" else 2e-3)
+    assert abs(v[-1]) < 2e-3
+    jumps = run.result["controller.bias_jumps"][-1]
+    assert jumps == (1 if fault == "bias step" else 0)
 
 
 def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_dir):

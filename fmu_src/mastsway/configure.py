@@ -507,7 +507,8 @@ def wheel_encoder_from_parameters(given: Mapping):
 
 
 def sway_observer_from_parameters(given: Mapping):
-    """(design, stuck detection time s, initial bias, its std, f_n Hz, zeta) of ``SwayObserver``.
+    """(design, stuck time s, initial bias, its std, f_n Hz, zeta, outlier settings) of
+    ``SwayObserver``; the outlier settings are (threshold, samples of a bias jump).
 
     The sway mode is the schedule's at (``fork_height``, ``payload_mass``) times
     1 + ``frequency_error`` (:func:`designed_plant`), clamped base: the observer
@@ -546,4 +547,13 @@ def sway_observer_from_parameters(given: Mapping):
     )
     bias0 = check_finite("initial_bias", p["initial_bias"], "m/s2")
     bias_std = check_positive("initial_bias_std", p["initial_bias_std"], "m/s2")
-    return (design, p["stuck_detection_time"], bias0, bias_std, omega / (2.0 * math.pi), zeta)
+    outliers = (p["outlier_threshold"], p["bias_jump_samples"])
+    return (
+        design,
+        p["stuck_detection_time"],
+        bias0,
+        bias_std,
+        omega / (2.0 * math.pi),
+        zeta,
+        outliers,
+    )

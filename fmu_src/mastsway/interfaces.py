@@ -1455,11 +1455,13 @@ def sway_observer_interface() -> FmuInterface:
     """Interface of the Kalman observer and 2-DOF feedback FMU ``SwayObserver``."""
     from .observer import (
         DEFAULT_ACCELEROMETER_DELAY,
+        DEFAULT_BIAS_JUMP_SAMPLES,
         DEFAULT_DELIVERED_NOISE,
         DEFAULT_DRIVE_NOISE,
         DEFAULT_EFFORT_WEIGHT,
         DEFAULT_ENCODER_DELAY,
         DEFAULT_ENCODER_NOISE_FACTOR,
+        DEFAULT_OUTLIER_THRESHOLD,
         DEFAULT_POSITION_WEIGHT,
         DEFAULT_STUCK_DETECTION,
         DEFAULT_SWAY_NOISE,
@@ -1591,6 +1593,25 @@ def sway_observer_interface() -> FmuInterface:
             max=100.0,
         ),
         _p(
+            "outlier_threshold",
+            "1",
+            "An accelerometer sample this many standard deviations off the prediction is not "
+            "used (a tip acceleration cannot step)",
+            DEFAULT_OUTLIER_THRESHOLD,
+            min=0.0,
+            max=1.0e3,
+        ),
+        _p(
+            "bias_jump_samples",
+            "1",
+            "That many such samples in a row, of one sign, are a jump of the accelerometer's "
+            "bias: their mean innovation is added to the bias estimate",
+            DEFAULT_BIAS_JUMP_SAMPLES,
+            type="Integer",
+            min=1,
+            max=100000,
+        ),
+        _p(
             "deflection_weight",
             "1",
             "LQR weight on the deflection deviation, in units of "
@@ -1645,6 +1666,7 @@ def sway_observer_interface() -> FmuInterface:
             "1",
             "1 if the last accelerometer value was used, 0 if it was taken as stuck",
         ),
+        _out("bias_jumps", "1", "How many jumps of the accelerometer's bias were taken so far"),
         _cp("design_frequency", "Hz", "Clamped sway frequency the observer is designed for"),
         _cp("design_damping_ratio", "1", "Sway damping ratio it is designed for"),
     )

@@ -57,7 +57,7 @@ from .parameters import ParameterError, check_nonnegative, check_positive
 #: Default process noise: drive-model mismatch as an acceleration-rate density,
 #: m/s^2/sqrt(s), and unmodelled sway acceleration, m/s^2/sqrt(Hz).
 DEFAULT_DRIVE_NOISE = 0.05
-DEFAULT_SWAY_NOISE = 0.05
+DEFAULT_SWAY_NOISE = 0.02
 #: Default LQR weight on the corrective acceleration, s^2 (module docstring).
 DEFAULT_EFFORT_WEIGHT = 0.02
 #: Default LQR weights on the tractor's position (1/s^2) and velocity (1) deviation
@@ -78,6 +78,11 @@ DEFAULT_ENCODER_DELAY = -1e-3
 #: Default noise of the drive's own report of the acceleration it delivers (from the
 #: motor current through the torque constant), m/s^2: about 1% of a 1 m/s^2 command.
 DEFAULT_DELIVERED_NOISE = 0.01
+#: An accelerometer sample this many standard deviations off the prediction is not used
+#: (a false alarm every 1.7e6 samples of white noise, half an hour at 1 kHz), and this
+#: many in a row of one sign are a jump of its bias (by noise alone: (3e-7)^5).
+DEFAULT_OUTLIER_THRESHOLD = 5.0
+DEFAULT_BIAS_JUMP_SAMPLES = 5
 DEFAULT_ACCELEROMETER_DELAY = -1e-3 + 1.0 / (2.0 * math.pi * 250.0)
 
 STATES = (
@@ -269,6 +274,8 @@ class ObserverState:
         stuck_detection_time: float = DEFAULT_STUCK_DETECTION,
         initial_bias: float = 0.0,
         bias_variance: float = 0.05**2,
+        outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD,
+        bias_jump_samples: int = DEFAULT_BIAS_JUMP_SAMPLES,
     ):
         self.design = design
         self.stuck_detection_time = check_positive(
@@ -285,6 +292,14 @@ class ObserverState:
         self.last_acc: float | None = None
         self.unchanged_for = 0.0
         self.accelerometer_used = True
+        self.outlier_threshold = check_positive("outlier_threshold", outlier_threshold)
+        if int(bias_jump_samples) != bias_jump_samples or bias_jump_samples < 1:
+            raise ParameterError(
+                f"bias_jump_samples = {bias_jump_samples!r}: a whole number of samples >= 1"
+            )
+        self.bias_jump_samples = int(bias_jump_samples)
+        self.outliers: list[float] = []
+        self.bias_jumps = 0
 
     def _models(self, h):
         if h != self._step:
@@ -323,7 +338,9 @@ class ObserverState:
         if encoder_valid:
             rows.append(0)
         self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
-        if self.accelerometer_used:
+        if self.accelerometer_used and self._accelerometer_plausible(
+            c[1], r[1, 1], accelerometer + offset[1] * request
+        ):
             rows.append(1)
         rows.append(2)
         if rows:
@@ -342,6 +359,31 @@ class ObserverState:
         self.ref = phi_ref @ self.ref + gamma_a * delivered + gamma_u * correction
         if not (np.all(np.isfinite(self.z)) and np.all(np.isfinite(self.p))):
             raise ParameterError("the observer's estimate is not finite (inputs out of range)")
+
+    def _accelerometer_plausible(self, row: np.ndarray, variance: float, sample: float) -> bool:
+        """Whether to use this accelerometer sample; takes a jump of its bias when it persists.
+
+        The tip's acceleration -(k y + c y')/m_tip cannot step: y and y' are continuous.
+        A sample whose innovation exceeds ``outlier_threshold`` standard deviations is not
+        used; ``bias_jump_samples`` of them in a row, of one sign, are a jump of the sensor:
+        their mean innovation is added to the bias estimate (its variance grows by its
+        square), and the samples are used again from the next one.
+        """
+        innovation = float(sample - row @ self.z)
+        sigma = math.sqrt(row @ self.p @ row + variance)
+        if abs(innovation) <= self.outlier_threshold * sigma:
+            self.outliers = []
+            return True
+        if self.outliers and np.sign(self.outliers[-1]) != np.sign(innovation):
+            self.outliers = []
+        self.outliers.append(float(innovation))
+        if len(self.outliers) >= self.bias_jump_samples:
+            jump = float(np.mean(self.outliers))
+            self.z[5] += jump
+            self.p[5, 5] += jump * jump
+            self.bias_jumps += 1
+            self.outliers = []
+        return False
 
     @property
     def error(self) -> np.ndarray:
@@ -362,6 +404,8 @@ class ObserverState:
             "ref": self.ref.tolist(),
             "last": self.last_acc,
             "unchanged": self.unchanged_for,
+            "outliers": list(self.outliers),
+            "jumps": self.bias_jumps,
         }
 
     def restore(self, d: dict) -> None:
@@ -369,3 +413,5 @@ class ObserverState:
         self.ref = np.array(d["ref"], float)
         self.last_acc = None if d["last"] is None else float(d["last"])
         self.unchanged_for = float(d["unchanged"])
+        self.outliers = [float(v) for v in d["outliers"]]
+        self.bias_jumps = int(d["jumps"])

@@ -35,6 +35,7 @@ class SwayObserver(MastswaySlave):
                 self._state.z[1] + self._state.z[3] - self._state.ref[3]),
             "state_feedback_acceleration": lambda: self._state.feedback,
             "accelerometer_used": lambda: 1.0 if self._state.accelerometer_used else 0.0,
+            "bias_jumps": lambda: float(self._state.bias_jumps),
             "design_frequency": lambda: self._frequency,
             "design_damping_ratio": lambda: self._zeta,
         }
@@ -58,6 +59,6 @@ class SwayObserver(MastswaySlave):
         self._state.restore(dynamic)
 
     def _configure(self):
-        design, stuck, bias0, bias_std, self._frequency, self._zeta = \
+        design, stuck, bias0, bias_std, self._frequency, self._zeta, (threshold, jump) = \
             sway_observer_from_parameters(parameter_values(self, self.INTERFACE))
-        self._state = ObserverState(design, stuck, bias0, bias_std**2)
+        self._state = ObserverState(design, stuck, bias0, bias_std**2, threshold, jump)
