@@ -162,3 +162,24 @@ def test_the_report_prints_the_tables_again_from_the_csv(build_dir, tmp_path, ca
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     assert report_main([str(tmp_path / "other.csv")]) == 1
     assert "not a benchmark CSV" in capsys.readouterr().err
+
+
+def test_the_faults_study_times_each_fault_against_the_release():
+    """Only a variant that reads sensors has a faults study; each fault is timed from the
+    manoeuvre's release (seed 7.49 s, harsh 6.49 s: Manoeuvre and NAMED['harsh'])."""
+    from cosim.studies.benchmark import FAULTS
+
+    assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg"}
+    for manoeuvre, release in ((None, 7.49), ("harsh", 6.49)):
+        found = cases(["observer_lqg"], ["h360in_load0lb"], ["faults"], manoeuvre=manoeuvre)
+        assert [c.fault for c in found] == list(FAULTS)
+        variant = load_variant("observer_lqg")
+        times = {c.fault: {k: v for k, v in c.overrides(variant).items() if "fault" in k}
+                 for c in found}
+        assert times["stuck accelerometer"] == {"accelerometer.fault": 1,
+                                                "accelerometer.fault_time": pytest.approx(
+                                                    release - 0.3, abs=1e-12)}
+        assert times["twice the noise"]["accelerometer.fault_time"] == 0.0
+        assert times["lost encoder"] == {"encoder.fault": 1,
+                                         "encoder.fault_time": pytest.approx(release - 1.5,
+                                                                              abs=1e-12)}

@@ -30,9 +30,9 @@ def summary_table(rows: list[dict]) -> str:
         "the operator by the 'delay', which the operator waits on top",
         f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
         f"{'lag 40-120':^10} "
-        f"{'continuous':^10} {'all runs':^21}",
+        f"{'continuous':^10} {'faults':^8} {'all runs':^21}",
         f"{'variant':<22} {'residual':>16} {'settling':>10} {'residual':>9} {'settling':>9} "
-        f"{'residual':>10} {'residual':>10} {'acc. m/s2':>10} {'peak/(a/w2)':>11} "
+        f"{'residual':>10} {'residual':>10} {'residual':>8} {'acc. m/s2':>10} {'peak/(a/w2)':>11} "
         f"{'delay s':>7}  target",
         f"{'target':<22} {'<= ' + str(t['nominal']['residual_percent_of_braking']):>16} "
         f"{'<= ' + str(t['nominal']['settling_time']):>10} "
@@ -40,6 +40,7 @@ def summary_table(rows: list[dict]) -> str:
         f"{'<= ' + str(t['frequency_error']['settling_time']):>9} "
         f"{'<= ' + str(t['drive_lag']['residual_percent_of_braking']):>10} "
         f"{'<= ' + str(t['continuous']['residual_percent_of_braking']):>10} "
+        f"{'<= ' + str(t['faults']['residual_percent_of_braking']):>8} "
         f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10}",
     ]
     lines = list(head)
@@ -67,6 +68,7 @@ def summary_table(rows: list[dict]) -> str:
             f"{cell('frequency_error', 'settling_time', 9)} "
             f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
             f"{cell('continuous', 'residual_percent_of_braking', 10)} "
+            f"{cell('faults', 'residual_percent_of_braking', 8)} "
             f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {delay:>7}  "
             f"{'meets' if ok else 'misses'}"
         )

@@ -15,6 +15,10 @@ schedule's :func:`mastsway.schedule.table_a2_points`) in four studies:
 ``continuous``
     The continuous Euler-Bernoulli plant in place of the lumped one, the
     controllers designed on the schedule as before.
+``faults``
+    Variants whose controller reads sensors: each sensor fault of
+    :data:`FAULTS` (a stuck accelerometer, a bias step, twice the noise, a lost
+    encoder), timed against the manoeuvre's release.
 
 A row holds the case, the operating point, every metric of
 :mod:`cosim.metrics` and the residual in % of the open loop at the same point
@@ -44,7 +48,7 @@ from ..metrics import Metrics
 from ..variants import DEFAULT_BUILD_DIR, Variant, load_variant, run_variant, variant_names
 
 #: The studies, in report order.
-STUDIES = ("nominal", "frequency_error", "drive_lag", "continuous")
+STUDIES = ("nominal", "frequency_error", "drive_lag", "continuous", "faults")
 #: Frequency-estimate errors of the ``frequency_error`` study (0 is the nominal run).
 FREQUENCY_ERRORS = (-0.25, -0.10, 0.10, 0.25)
 #: True drive lags of the ``drive_lag`` study, s (80 ms is the nominal run).
@@ -59,6 +63,7 @@ TARGETS = {
     "frequency_error": {"residual_percent_of_braking": 1.5, "settling_time": 1.5},
     "drive_lag": {"residual_percent_of_braking": 2.0},
     "continuous": {"residual_percent_of_braking": 1.0},
+    "faults": {"residual_percent_of_braking": 0.5},
     "all": {"peak_corrective_acceleration": 0.45},
 }
 #: Models whose design follows the schedule, and their source parameter.
@@ -71,6 +76,20 @@ _SCHEDULED_SOURCES = {
 _SELF_SCHEDULED = {"SwayObserver"}
 #: Models that simulate the drive's lag (``lag_time_constant``).
 _DRIVE_MODELS = {"Dashpot", "TractionDrive"}
+
+#: The sensor faults of the ``faults`` study (issue 22): model -> its fault parameters;
+#: ``fault_time`` in seconds *before the release* of the manoeuvre (the sway event),
+#: negative: after the start. The stuck accelerometer holds for its 0.5 s across the
+#: release; the bias step comes during braking; the noise doubles from the start; the
+#: encoder is lost during braking.
+FAULTS: dict[str, dict[str, dict[str, float | None]]] = {
+    "stuck accelerometer": {"Accelerometer": {"fault": 1, "fault_time": 0.3}},
+    "bias step 0.05 m/s2": {"Accelerometer": {"fault": 2, "fault_time": 0.5}},
+    "twice the noise": {"Accelerometer": {"fault": 3, "fault_time": None}},
+    "lost encoder": {"WheelEncoder": {"fault": 1, "fault_time": 1.5}},
+}
+#: Models a ``faults`` study needs in a variant (sensors).
+_SENSORS = {"Accelerometer", "WheelEncoder"}
 
 METRIC_COLUMNS = tuple(f.name for f in fields(Metrics) if f.name != "stops")  # scalars
 #: Columns of a benchmark row, in CSV order (SI units, % where named; empty where None).
@@ -90,7 +109,7 @@ COLUMNS = (
         "linear_sway_damping",
     )
     + METRIC_COLUMNS
-    + ("residual_percent_of_open_loop",)
+    + ("residual_percent_of_open_loop", "fault")
 )
 
 
@@ -109,9 +128,13 @@ class Case:
     drive_lag: float | None = None
     #: A named manoeuvre (cosim.scenarios) instead of the seed's; None: the seed's.
     manoeuvre: str | None = None
+    #: A sensor fault of :data:`FAULTS`, by name.
+    fault: str | None = None
 
     @property
     def study(self) -> str:
+        if self.fault is not None:
+            return "faults"
         if self.plant != "LumpedPlant":
             return "continuous"
         if self.frequency_error:
@@ -128,12 +151,37 @@ class Case:
                 out[f"{name}.frequency_error"] = self.frequency_error
             if self.drive_lag is not None and model in _DRIVE_MODELS:
                 out[f"{name}.lag_time_constant"] = self.drive_lag
+            if self.fault is not None and model in FAULTS[self.fault]:
+                release = _release_time(self.manoeuvre)
+                for key, given in FAULTS[self.fault][model].items():
+                    # fault_time: before the release; None: from the start
+                    timed = (
+                        (0.0 if given is None else release - given)
+                        if key == "fault_time"
+                        else given
+                    )
+                    out[f"{name}.{key}"] = timed
             if self.manoeuvre is not None and model == "Operator":
                 from ..scenarios import manoeuvre_spec
 
                 for key, value in manoeuvre_spec(self.manoeuvre).overrides().items():
                     out[f"{name}.{key}"] = value
         return out
+
+
+def _release_time(manoeuvre: str | None) -> float:
+    """When the manoeuvre's command ends, s (the seed's 7.49 s by default)."""
+    from mastsway.manoeuvre import Manoeuvre
+
+    from ..scenarios import manoeuvre_spec
+
+    command = Manoeuvre() if manoeuvre is None else manoeuvre_spec(manoeuvre).command
+    table = command if not isinstance(command, Manoeuvre) else command.table()
+    return float(table.times[-1])
+
+
+def has_sensors(variant: Variant) -> bool:
+    return any(model in _SENSORS for _, model, _ in variant.components)
 
 
 def is_scheduled(variant: Variant) -> bool:
@@ -216,6 +264,13 @@ def cases(
                     ]
                 elif study == "drive_lag" and has_dashpot(loaded[v]):
                     out += [Case(v, c, drive_lag=lag, manoeuvre=manoeuvre) for lag in DRIVE_LAGS]
+                elif study == "faults" and has_sensors(loaded[v]):
+                    models = {m for _, m, _ in loaded[v].components}
+                    out += [
+                        Case(v, c, fault=f, manoeuvre=manoeuvre)
+                        for f, parts in FAULTS.items()
+                        if set(parts) <= models
+                    ]
     return out
 
 
@@ -244,7 +299,9 @@ def run_case(
     # the operating point: fork height from the continuous plant's set, the rest lumped
     point = {**by_model["ContinuousPlant"], **by_model["LumpedPlant"]}
     damping = (
-        linear_variant(variant, overrides).sway_damping() if case.plant == "LumpedPlant" else None
+        linear_variant(variant, overrides).sway_damping()
+        if case.plant == "LumpedPlant" and not has_sensors(variant)
+        else None  # no linear model of a Kalman filter on noisy sensors
     )
     return {
         "variant": case.variant,
@@ -261,6 +318,7 @@ def run_case(
         "linear_sway_damping": damping,
         **run.metrics.as_dict(),
         "residual_percent_of_open_loop": None,
+        "fault": case.fault,
     }
 
 
@@ -331,7 +389,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
     return path
 
 
-_TEXT_COLUMNS = {"variant", "study", "condition", "plant", "manoeuvre"}
+_TEXT_COLUMNS = {"variant", "study", "condition", "plant", "manoeuvre", "fault"}
 _INT_COLUMNS = {"stop_count", "measured_stops"}
 
 
@@ -383,6 +441,8 @@ def _describe(row: dict) -> str:
         where += f" {100 * row['frequency_error']:+.0f}%"
     if row["drive_lag"] is not None:
         where += f" lag {1e3 * row['drive_lag']:.0f} ms"
+    if row.get("fault"):
+        where += f" {row['fault']}"
     return where
 
 
@@ -422,6 +482,7 @@ def applicable(variant: str) -> set[str]:
         {"nominal", "continuous", "all"}
         | ({"frequency_error"} if is_scheduled(v) else set())
         | ({"drive_lag"} if has_dashpot(v) else set())
+        | ({"faults"} if has_sensors(v) else set())
     )
 
 
