@@ -272,3 +272,38 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
         assert np.max(np.abs(run.result["drive.corrective_acceleration"])) < 1e-3
     assert errors[1e-3] <= 3.5e-3
     assert 0.4 <= errors[5e-4] / errors[1e-3] <= 0.6
+
+
+def test_the_scenario_reaches_the_drive_and_the_observer(build_dir):
+    """--drive-lag sets the TractionDrive's lag (the observer keeps its 80 ms design, as a
+    dashpot does); the ran line, read back from the FMUs, says so."""
+    from cosim import simulate
+
+    sim = simulate("observer_lqg", fork_height="250in", payload="1000lb", drive_lag="100ms",
+                   stop=0.1, step=1e-2, build=build_dir)
+    ran = sim.run.result.parameters
+    assert ran["drive.lag_time_constant"] == pytest.approx(0.1, rel=1e-15)
+    assert ran["controller.design_lag_time_constant"] == pytest.approx(0.08, rel=1e-15)
+    assert "drive lag 100 ms" in sim.ran["text"]
+    assert "shaper and controller designed for 250 in" in sim.ran["text"]
+
+
+def test_the_shipped_studies_of_the_drive_parse_and_refuse_a_wrong_row(tmp_path):
+    """The actuator-limits studies: 4 corners x 5 budgets x 4 lags; the noise floor: 4 x 10."""
+    from pathlib import Path
+
+    from cosim.errors import CosimError
+    from cosim.studies.study import load_study
+
+    studies = Path(__file__).resolve().parent.parent / "cosim" / "studies"
+    for name, count in (("actuator_limits_seed", 80), ("actuator_limits_harsh", 80),
+                        ("noise_floor", 40)):
+        study = load_study(studies / f"{name}.toml")
+        assert len(study.cases) == count
+        assert {c.point for c in study.cases} == {
+            "h360in_load0lb", "h360in_load1500lb", "h180in_load0lb", "h180in_load3000lb"}
+    bad = (studies / "noise_floor.toml").read_text().replace('"h180in_load0lb"',
+                                                              '"h999in_load0lb"')
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(CosimError, match="points.rows.*'h999in_load0lb' is not a Table A2 row"):
+        load_study(tmp_path / "bad.toml")

@@ -187,7 +187,8 @@ def test_every_scheduled_component_is_told_the_point(build_dir):
     # Forgetting the controller used to keep its 360 in / 1500 lb design silently.
     for variant, instances in (("dashpot_scheduled", ["controller"]),
                                ("shaper_dashpot", ["controller", "shaper"]),
-                               ("pma_active_scheduled", ["actuator"])):
+                               ("pma_active_scheduled", ["actuator"]),
+                               ("observer_lqg", ["controller", "shaper"])):
         sim = simulate(variant, fork_height="200in", payload="500lb", stop=0.1, step=1e-2,
                        build=build_dir)
         ran = sim.run.result.parameters
