@@ -248,7 +248,7 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
     of the recorded shaped command, the plant's clamped sway mode at the seed default).
     What is left is the co-simulation's one-step exchange (the drive's output held over a
     step, the samples a step apart from the observer's clock): first order in h, measured
-    0.26% of the peak deflection at 1 ms and 0.14% at 0.5 ms. Bounds: 0.35% at 1 ms, and
+    0.25% of the peak deflection at 1 ms and 0.15% at 0.5 ms. Bounds: 0.35% at 1 ms, and
     the error at 0.5 ms between 0.4 and 0.6 of that at 1 ms (first order)."""
     from cosim.variants import load_variant
 
