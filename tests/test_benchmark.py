@@ -19,8 +19,8 @@ from cosim.analysis import linear_variant
 from cosim.fmu import CosimError
 from cosim.reports.benchmark_report import summary_table, worst_cases
 from cosim.studies.benchmark import (COLUMNS, DRIVE_LAGS, FREQUENCY_ERRORS, STUDIES, TARGETS,
-                                     Case, cases, run_case, run_cases, summary, verdict,
-                                     write_csv)
+                                     Case, applicable, cases, run_case, run_cases, summary,
+                                     verdict, write_csv)
 from cosim.variants import load_variant, run_variant, variant_names
 
 STEP = 1e-2  # short runs where the claim does not depend on the step
@@ -108,11 +108,13 @@ def test_the_recommended_variant_meets_the_sway_target_in_every_study(build_dir)
     ok, missed = verdict(RECOMMENDED, per)
     assert ok, missed
     for study, limits in TARGETS.items():
+        if study not in applicable(RECOMMENDED):  # e.g. faults: it reads no sensors
+            continue
         for key, limit in limits.items():
             assert per[study][key].worst <= limit, (study, key)
     # every run within the limit the drive allows, with a margin
     assert max(r["peak_corrective_acceleration"] for r in rows) <= 0.45
-    assert {r["study"] for r in rows} == set(studies)
+    assert {r["study"] for r in rows} == set(studies) & applicable(RECOMMENDED)
 
 
 def test_csv_table_and_command_line(build_dir, tmp_path, capsys):
