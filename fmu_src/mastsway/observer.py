@@ -11,37 +11,46 @@ Model (acceleration-mode plant of :mod:`mastsway.lumped`, the drive of
     \ddot y = -\omega^2 y - 2\zeta\omega \dot y - a_d, \quad
     \tau \dot a_d = r - a_d, \quad \dot b = w_b
 
-with r the drive's request (known to the controller), and the measurements
+with r the drive's request (the feedforward plus this observer's own
+correction), and the measurements
 
 .. math::
 
     m_{enc} = x_t + v_{enc}, \qquad
-    m_{acc} = a_t + \ddot y + b + v_{acc} = -\omega^2 y - 2\zeta\omega\dot y + b + v_{acc}
+    m_{acc} = a_t + \ddot y + b + v_{acc} = -\omega^2 y - 2\zeta\omega\dot y + b + v_{acc},
+    \qquad m_{drv} = a_d + v_{drv}
 
 (the mast-head accelerometer feels the tip's absolute acceleration; its bias b
-is a random walk). omega, zeta come from the operating-point schedule at the
-fork height and load the observer is told, times 1 + ``frequency_error``.
-Process noise: white accelerations on the drive state (what the lag model
-misses) and on the sway (forces and modes the lumped model misses), and the
-bias drift; measurement noise: the accelerometer's sample noise and the
-encoder's quantization d^2 / 12. The filter is the time-varying discrete
-Kalman filter on this model discretised exactly over the step (Van Loan), so
-a missing measurement is simply not used: the encoder when it reports itself
-invalid, the accelerometer when its value has not changed for
-``stuck_detection_time`` (a live sensor's noise changes every sample).
+is a random walk; the drive reports the acceleration it delivers). Each sample
+is taken to be ``encoder_delay`` / ``accelerometer_delay`` old
+(:meth:`ObserverDesign.delayed_measurement`). omega, zeta come from the
+operating-point schedule at the fork height and load the observer is told,
+times 1 + ``frequency_error``. Process noise: white accelerations on the drive
+state (what the lag model misses) and on the sway (forces and modes the lumped
+model misses), and the bias drift; measurement noise: the accelerometer's
+sample noise, the encoder's quantization (``encoder_noise_factor`` d / sqrt(12))
+and the drive report's. The filter is the time-varying discrete Kalman filter
+on this model discretised exactly over the step (Van Loan), so a missing
+measurement is simply not used: the encoder when it reports itself invalid,
+the accelerometer when its value has not changed for ``stuck_detection_time``
+or a sample is an outlier (:meth:`ObserverState._accelerometer_plausible`,
+which also takes a persistent jump as a jump of the bias).
 
 Two degrees of freedom
 ----------------------
-A reference model, the same sway and drive dynamics driven by the feedforward
-command r_ff alone (the shaped operator command), predicts the nominal sway
-(y_ref, y_ref', a_ref). The feedback acts on the difference between the
-estimate and that prediction, what the model did not predict:
+A reference model (:meth:`ObserverDesign.reference_discrete`) predicts the
+motion the delivered acceleration less the correction's share (the correction
+through the design lag) gives: the operator's part, whatever the drive's true
+lag. The feedback acts on the difference between the estimate and that
+prediction, what the model did not predict:
 
-.. math:: u = -K\,(\hat y - y_{ref},\; \hat{\dot y} - \dot y_{ref},\; \hat a_d - a_{ref})
+.. math:: u = -K\,(\hat x_t - x_{ref},\; \hat v_t - v_{ref},\; \hat y - y_{ref},\;
+          \hat{\dot y} - \dot y_{ref},\; a_c)
 
-K the LQR gain of the sway and drive states for the cost
-int (omega^2 e_y^2 + e_y'^2 + rho u^2) dt. A perfect model and feedforward
-leave u at the noise level, whatever the driver's command.
+K the LQR gain for the cost int (q_x e_x^2 + q_v e_v^2 + q_y omega^2 e_y^2 +
+e_y'^2 + rho u^2) dt (``position_weight``, ``velocity_weight``,
+``deflection_weight``, ``effort_weight``). A perfect model and feedforward leave
+u at the noise level, whatever the driver's command.
 """
 
 from __future__ import annotations
