@@ -23,6 +23,7 @@
 #include "python_api.h"
 
 #include <limits.h>
+#include <stdint.h>
 #include <math.h>
 #include <stdarg.h>
 #include <pthread.h>
@@ -95,7 +96,16 @@ typedef struct {
     size_t n_rates;
     fmi2ValueReference rate_vr[MAX_RATES];
     double *rates;
+    /* The slave's value buffer (see value_table): fmi2SetReal and fmi2GetReal of
+     * inputs and outputs during the steps read and write it without Python. */
+    double *values;
+    size_t n_table;
+    int32_t *slot;  /* by value reference: index into values, -1 if not there */
+    uint8_t *kind;  /* by value reference: K_* bits */
+    int stale;      /* an input an output depends on directly was set since publishing */
 } Comp;
+
+enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8 };
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
@@ -255,10 +265,10 @@ static int allowed(Comp *c, const char *function, int states) {
  * process (with the GIL held, which orders their creation) and kept: each
  * call then looks its method up without building a string. */
 enum { N_GET_REAL, N_GET_INTEGER, N_GET_BOOLEAN, N_GET_STRING, N_SET_REAL, N_SET_INTEGER,
-       N_SET_BOOLEAN, N_SET_STRING, N_DO_STEP, N_LOG_QUEUE, N_NAMES };
+       N_SET_BOOLEAN, N_SET_STRING, N_DO_STEP, N_LOG_QUEUE, N_STEP_AND_PUBLISH, N_NAMES };
 static const char *const name_text[N_NAMES] = {
     "get_real", "get_integer", "get_boolean", "get_string", "set_real", "set_integer",
-    "set_boolean", "set_string", "do_step", "log_queue"};
+    "set_boolean", "set_string", "do_step", "log_queue", "_step_and_publish"};
 static PyObject *name_object[N_NAMES];
 
 static PyObject *py_name(int which) { /* GIL held; NULL with an exception if out of memory */
@@ -415,10 +425,21 @@ static void free_strings(Comp *c) {
     c->n_strings = 0;
 }
 
+static void drop_value_table(Comp *c) {
+    free(c->slot);
+    free(c->kind);
+    c->slot = NULL;
+    c->kind = NULL;
+    c->values = NULL;
+    c->n_table = 0;
+    c->stale = 0;
+}
+
 static void free_comp(Comp *c) {
     if (c == NULL) return;
     live_remove(c);
     free_strings(c);
+    drop_value_table(c);
     free(c->name);
     free(c->resources);
     free(c);
@@ -617,6 +638,53 @@ static void rate_table(Comp *c) {
     PyGILState_Release(gil);
 }
 
+/* The slave's value buffer: its `_value_buffer()` returns [address of the float64
+ * data, n, slot of value reference 0..n-1 (-1: none), kind of each (K_* bits)]. The
+ * slave keeps the array for the instance's life, writes its outputs into it after
+ * every call that can change them, and reads its inputs from it; slot 0 counts the
+ * sets of inputs. A slave without the method, or an unusable answer: the Python path. */
+static void value_table(Comp *c) {
+    drop_value_table(c);
+    const char *off = getenv("MASTSWAY_FMU_NO_VALUE_BUFFER"); /* tests compare both paths */
+    if (off != NULL && off[0] != '\0' && strcmp(off, "0") != 0) return;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *r = PyObject_HasAttrString(c->inst, "_value_buffer")
+                      ? PyObject_CallMethod(c->inst, "_value_buffer", NULL)
+                      : NULL;
+    PyObject *seq = r ? PySequence_List(r) : NULL;
+    Py_ssize_t len = seq ? PyList_Size(seq) : -1;
+    long n = len >= 2 ? PyLong_AsLong(PyList_GetItem(seq, 1)) : -1;
+    if (!PyErr_Occurred() && n > 0 && n < 100000 && len == 2 + 2 * n) {
+        double *address = PyLong_AsVoidPtr(PyList_GetItem(seq, 0));
+        int32_t *slot = malloc((size_t)n * sizeof *slot);
+        uint8_t *kind = malloc((size_t)n);
+        int ok = address != NULL && slot != NULL && kind != NULL && !PyErr_Occurred();
+        for (long i = 0; ok && i < n; i++) {
+            long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
+            long k = PyLong_AsLong(PyList_GetItem(seq, 2 + n + i));
+            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 16 &&
+                 (sl >= 0) == (k != 0);
+            if (ok) {
+                slot[i] = (int32_t)sl;
+                kind[i] = (uint8_t)k;
+            }
+        }
+        if (ok) {
+            c->values = address;
+            c->slot = slot;
+            c->kind = kind;
+            c->n_table = (size_t)n;
+        } else {
+            free(slot);
+            free(kind);
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    PyErr_Clear();
+    PyGILState_Release(gil);
+}
+
 static fmi2Status call_method(Comp *c, const char *method, const char *function) {
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *r = PyObject_CallMethod(c->inst, method, NULL);
@@ -641,6 +709,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     if (st == fmi2OK) {
         c->state = ST_STEP;
         rate_table(c);
+        value_table(c);
     }
     return st;
 }
@@ -664,6 +733,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     } else {
         c->n_rates = 0; /* the old instance's rate array goes with it */
         c->rates = NULL;
+        drop_value_table(c); /* and its value buffer */
         Py_SETREF(c->inst, inst);
         drain_log(c);
         c->state = ST_INSTANTIATED;
@@ -780,9 +850,32 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
     return st;
 }
 
-EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+/* Whether every reference is in the value buffer with one of the `kinds` bits. */
+static int all_in_buffer(const Comp *c, const fmi2ValueReference vr[], size_t nvr, int kinds) {
+    if (c->values == NULL || c->state != ST_STEP || vr == NULL) return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= c->n_table || !(c->kind[vr[i]] & kinds)) return 0;
+    return 1;
+}
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               fmi2Real value[]) {
-    return get_values((Comp *)c, "fmi2GetReal", T_REAL, vr, nvr, value);
+    Comp *c = (Comp *)comp;
+    if (is_live(c) && value != NULL && all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED)) {
+        if (c->stale) { /* an output may depend on an input set since: publish first */
+            int fed = 0;
+            for (size_t i = 0; i < nvr && !fed; i++) fed = (c->kind[vr[i]] & K_FED) != 0;
+            if (fed) {
+                fmi2Status st = call_method(c, "_publish", "fmi2GetReal");
+                if (st != fmi2OK) return st;
+                c->stale = 0;
+            }
+        }
+        const double *v = c->values;
+        for (size_t i = 0; i < nvr; i++) value[i] = v[c->slot[vr[i]]];
+        return fmi2OK;
+    }
+    return get_values(c, "fmi2GetReal", T_REAL, vr, nvr, value);
 }
 EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  fmi2Integer value[]) {
@@ -796,9 +889,21 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
                                 fmi2String value[]) {
     return get_values((Comp *)c, "fmi2GetString", T_STRING, vr, nvr, value);
 }
-EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               const fmi2Real value[]) {
-    return set_values((Comp *)c, "fmi2SetReal", T_REAL, vr, nvr, value);
+    Comp *c = (Comp *)comp;
+    /* inputs during the steps: into the buffer (a non-finite value is refused by the
+     * step, naming the input, as when Python stores it) */
+    if (is_live(c) && value != NULL && all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS)) {
+        double *v = c->values;
+        for (size_t i = 0; i < nvr; i++) {
+            v[c->slot[vr[i]]] = value[i];
+            if (c->kind[vr[i]] & K_FEEDS) c->stale = 1;
+        }
+        if (nvr > 0) v[0] += 1.0;
+        return fmi2OK;
+    }
+    return set_values(c, "fmi2SetReal", T_REAL, vr, nvr, value);
 }
 EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  const fmi2Integer value[]) {
@@ -861,7 +966,10 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     fmi2Status st = finish(c, r, "fmi2SetFMUstate");
     Py_XDECREF(r);
     PyGILState_Release(gil);
-    if (st == fmi2OK) c->last_time = time; /* where the next step must start (NaN: unknown) */
+    if (st == fmi2OK) {
+        c->last_time = time; /* where the next step must start (NaN: unknown) */
+        c->stale = 0;        /* the slave published the restored outputs */
+    }
     return st;
 }
 
@@ -982,7 +1090,8 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *name = py_name(N_DO_STEP);
+    /* with a value buffer, the step also publishes the outputs in it */
+    PyObject *name = py_name(c->values != NULL ? N_STEP_AND_PUBLISH : N_DO_STEP);
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
     PyObject *r = (name && t && h) ? PyObject_CallMethodObjArgs(c->inst, name, t, h, NULL) : NULL;
@@ -993,6 +1102,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         int done = PyObject_IsTrue(r);
         if (done == 1) {
             c->last_time = currentCommunicationPoint + communicationStepSize;
+            c->stale = 0;
         } else {
             PyErr_Clear();
             log_fmt(c, fmi2Discard, "fmi2DoStep: the slave could not complete the step");

@@ -56,6 +56,10 @@ class InputShaper(MastswaySlave):
         self._history = CommandHistory(self._before_start(), self._shaper.duration)
         self._grid_for(self.INTERFACE.default_experiment[2])
 
+    def _fed_outputs(self):
+        # before the first step the output is the input it is read with
+        return {name: _INPUTS for name in ("shaped_acceleration", "shaped_force")}
+
     def _before_start(self):
         return np.array([self.initial_command_acceleration, self.initial_command_force],
                         dtype=float)

@@ -20,6 +20,20 @@ The input rates are one float64 array for the instance's life
 (``_input_rates``, read-only as an attribute): the C runtime writes valid
 fmi2SetRealInputDerivatives values straight into its memory during the steps
 (``_input_rate_buffer``), so that call costs no Python at all.
+
+The same holds for fmi2SetReal and fmi2GetReal during the steps: every Real
+input and output has a slot in one float64 array for the instance's life
+(``_value_buffer``). The inputs are properties over their slots; the outputs
+are written into theirs (``_publish``) at the end of each step, of
+initialization, of a state restore and of every set that goes through Python.
+The runtime then sets inputs and reads outputs in that memory, and calls into
+Python once per step (``_step_and_publish``). Slot 0 counts the sets of inputs
+(the runtime adds one at each of its sets), so that a slave caching anything
+computed from its inputs can tell when they changed (``_inputs_version``). An
+output that depends directly on an input (the interface's feedthrough) is
+published again before it is read after such a set. Anything else (a
+parameter, a bad reference, another state) takes the Python path with its
+messages.
 pythonfmu's builder takes the class with the longest inheritance chain in a
 slave's module: the subclass.
 """
@@ -47,11 +61,33 @@ class MastswaySlave(Fmi2Slave):
     license = "MIT"
     version = "0.1.0"
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        interface = cls.__dict__.get("INTERFACE")
+        if interface is None:
+            return
+        # the Real inputs as properties over their slots of the value buffer
+        slots = {}
+        for var in interface.variables:
+            if var.causality == "input" and var.type == "Real":
+                if hasattr(cls, var.name):
+                    raise TypeError(f"{cls.__name__}: input {var.name} shadows an attribute")
+                slot = slots[var.name] = len(slots) + 1
+                setattr(cls, var.name, _slot_property(slot))
+        cls._INPUT_SLOTS = slots
+
     def __init__(self, **kwargs):
         check_bundled(kwargs.get("resources"), type(self).__module__)
         super().__init__(**kwargs)
         self.description = self.INTERFACE.description
         self.__rates = np.zeros(len(self.RAMPED_INPUTS))
+        outputs = [v.name for v in self.INTERFACE.variables
+                   if v.causality == "output" and v.type == "Real"]
+        first = 1 + len(self._INPUT_SLOTS)
+        self.__values = np.zeros(first + len(outputs))
+        self.__outputs = (first, first + len(outputs))
+        self.__output_names = outputs
+        self.__publishing = False
         declare(self, self.INTERFACE, self._getters(), on_set=self._on_set)
         # Tables for the per-step calls, made once: value reference -> getter or
         # setter of each Real variable; the settable ones as a set, so that a
@@ -64,6 +100,8 @@ class MastswaySlave(Fmi2Slave):
         self._settable_reals = frozenset(self._real_setters)
         self._ramp_index = {vr: self.RAMPED_INPUTS.index(var.name)
                             for vr, var in self.vars.items() if var.name in self.RAMPED_INPUTS}
+        by_name = {var.name: vr for vr, var in reals.items()}
+        self.__output_getters = [self._real_getters[by_name[n]] for n in outputs]
         self._configure()
 
     # -- FMI callbacks -------------------------------------------------------
@@ -97,18 +135,22 @@ class MastswaySlave(Fmi2Slave):
         setters = self._real_setters
         for vr, value in zip(vrs, values):
             setters[vr](value)
+        self._publish()  # a parameter or an input changed: outputs as they are now
 
     def set_integer(self, vrs, values):
         check_settable(self, vrs)
         super().set_integer(vrs, values)
+        self._publish()
 
     def set_boolean(self, vrs, values):
         check_settable(self, vrs)
         super().set_boolean(vrs, values)
+        self._publish()
 
     def set_string(self, vrs, values):
         check_settable(self, vrs)
         super().set_string(vrs, values)
+        self._publish()
 
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
@@ -130,6 +172,73 @@ class MastswaySlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         restore(self, self.INTERFACE, state)
+        self._publish()
+
+    # -- the value buffer the C runtime reads and writes (module docstring) ------
+    def _publish(self):
+        """Write every Real output into its slot (once initialization has ended)."""
+        if self.__publishing:
+            first, end = self.__outputs
+            self.__values[first:end] = self._output_vector()
+
+    def _output_vector(self):
+        """Every Real output, in the order of :attr:`_output_names` (a slave may
+        compute them at once)."""
+        return [float(g()) for g in self.__output_getters]
+
+    @property
+    def _output_names(self) -> list[str]:
+        """The Real outputs, in the interface's order: the order of their slots."""
+        return self.__output_names
+
+    def _step_and_publish(self, current_time, step_size):
+        """fmi2DoStep as the runtime calls it: the step, then the outputs published."""
+        done = self.do_step(current_time, step_size)
+        self._publish()
+        return done
+
+    def _value_buffer(self) -> list[int]:
+        """For the C runtime, once initialization has ended: [address of the buffer's
+        data, n, slot of each value reference 0..n-1 (-1: not in the buffer), kind of
+        each (1 input, 2 input an output depends on directly, 4 output, 8 output
+        depending directly on an input: :meth:`_fed_outputs`)]."""
+        names = {var.name: vr for vr, var in self.vars.items()}
+        n = max(self.vars) + 1 if self.vars else 0
+        slot, kind = [-1] * n, [0] * n
+        fed = self._fed_outputs()
+        feeding = {i for deps in fed.values() for i in deps}
+        for name, s in self._INPUT_SLOTS.items():
+            slot[names[name]] = s
+            kind[names[name]] = 2 if name in feeding else 1
+        first = self.__outputs[0]
+        for k, name in enumerate(self.__output_names):
+            slot[names[name]] = first + k
+            kind[names[name]] = 8 if fed.get(name) else 4
+        # asked for once initialization has ended (the subclass's part included):
+        # from now on the outputs are published
+        self.__publishing = True
+        self._publish()
+        return [int(self.__values.ctypes.data), n, *slot, *kind]
+
+    def _fed_outputs(self) -> dict[str, tuple[str, ...]]:
+        """Outputs that may change when an input is set, and those inputs: the
+        interface's feedthrough; a slave adds any that depend on an input only in
+        some state (before its first step, with an ideal drive)."""
+        return dict(self.INTERFACE.feedthrough)
+
+    @property
+    def _inputs_version(self) -> float:
+        """Slot 0: changes at every set of an input (by the runtime or by Python)."""
+        return self.__values[0]
+
+    def _input_values(self, slots) -> np.ndarray:
+        """The inputs at ``slots`` (an index array) as a new array."""
+        return self.__values[slots]
+
+    def _store_inputs(self, slots, values) -> None:
+        """Set the inputs at ``slots`` (an index array) at once."""
+        self.__values[slots] = values
+        self.__values[0] += 1.0
 
     _fmu_state_to_bytes = staticmethod(state_to_bytes)
     _fmu_state_from_bytes = staticmethod(state_from_bytes)
@@ -163,3 +272,17 @@ class MastswaySlave(Fmi2Slave):
         rates = self.__rates.copy()
         self.__rates.fill(0.0)
         return rates
+
+
+def _slot_property(slot: int) -> property:
+    """An input as a property over slot ``slot`` of the slave's value buffer."""
+
+    def get(self):
+        return self._MastswaySlave__values.item(slot)
+
+    def set(self, value):
+        values = self._MastswaySlave__values
+        values[slot] = value
+        values[0] += 1.0
+
+    return property(get, set)

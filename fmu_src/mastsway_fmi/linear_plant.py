@@ -26,18 +26,22 @@ from . import (any_nonzero, check_inputs_finite, check_step_size, finite_or_fail
                parameter_values, trace)
 from .base import MastswaySlave
 
-_INPUT_INDEX = {name: i for i, name in enumerate(INPUTS)}
-
-
 class LinearPlantSlave(MastswaySlave):
     """Common FMI behaviour of the plant FMUs (see the module docstring)."""
 
     RAMPED_INPUTS = INPUTS
 
     def __init__(self, **kwargs):
-        self._inputs = np.zeros(len(INPUTS))
         self._extra = {}
+        self._outputs = None
+        # the plant inputs' slots in the value buffer, in the order of INPUTS
+        self._input_slots = np.array([self._INPUT_SLOTS[name] for name in INPUTS])
         super().__init__(**kwargs)
+
+    @property
+    def _inputs(self) -> np.ndarray:
+        """u, in the order of INPUTS (a new array)."""
+        return self._input_values(self._input_slots)
 
     def _getters(self):
         return {v.name: self._getter(v.name) for v in self.INTERFACE.variables
@@ -45,20 +49,19 @@ class LinearPlantSlave(MastswaySlave):
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
-        check_inputs_finite(self, INPUTS, self._inputs)
+        u = self._inputs
+        check_inputs_finite(self, INPUTS, u)
         rates = self._input_rates
         ramped = any_nonzero(rates)
-        new_state = self._propagator.step(self._state, self._inputs, step_size,
+        new_state = self._propagator.step(self._state, u, step_size,
                                           rates if ramped else None)
         finite_or_fail(self, "the plant state", new_state)
         self._state = new_state
         if ramped:
             # the inputs at the step's end, u + r h (element by element, as on floats)
-            inputs = self._inputs + rates * step_size
+            inputs = u + rates * step_size
             rates.fill(0.0)  # consumed: rates apply to one step (zero already if not ramped)
-            self._inputs = inputs
-            for name, value in zip(INPUTS, inputs.tolist()):
-                setattr(self, name, value)
+            self._store_inputs(self._input_slots, inputs)
         self._outputs = None
         trace(self, current_time + step_size)
         return True
@@ -70,14 +73,25 @@ class LinearPlantSlave(MastswaySlave):
             items = [table[vr] for vr in vrs]
         except KeyError:  # not a Real variable: pythonfmu's error
             return super().get_real(vrs)
-        outputs = self._outputs
-        if outputs is None:
-            outputs = self._outputs = self._output_values()
+        outputs = self._current_outputs()
         return [outputs[item] if item.__class__ is int else float(item()) for item in items]
 
-    def _output_values(self) -> list[float]:
-        """y = C x + D u as floats (one index per output read)."""
-        return (self._model.C @ self._state + self._model.D @ self._inputs).tolist()
+    def _current_outputs(self) -> list[float]:
+        """y = C x + D u as floats, computed once per change of the state or an input."""
+        version = self._inputs_version
+        if self._outputs is None or self._outputs_version != version:
+            self._outputs = (self._model.C @ self._state + self._model.D @ self._inputs).tolist()
+            self._outputs_version = version
+        return self._outputs
+
+    def _output_vector(self):
+        """Every output at once: the rows of C x + D u, then the extra ones."""
+        vector = np.empty(len(self._output_names))
+        vector[self._publish_positions] = (self._publish_c @ self._state
+                                           + self._publish_d @ self._inputs)
+        for k, getter in self._publish_others:
+            vector[k] = getter()
+        return vector
 
     def _dynamic_state(self):
         return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
@@ -85,7 +99,6 @@ class LinearPlantSlave(MastswaySlave):
     def _restore_dynamic(self, dynamic):
         self._state = np.array(dynamic["state"], dtype=float)
         self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
-        self._inputs = np.array([float(getattr(self, name)) for name in INPUTS])
         self._outputs = None
 
     # -- internals -----------------------------------------------------------
@@ -112,6 +125,18 @@ class LinearPlantSlave(MastswaySlave):
                 self._read_table[vr] = self._getter(var.name)
             elif var.name in self._rows and vr in self._read_table:
                 self._read_table[vr] = self._rows[var.name]
+        # the published outputs (base class): rows of C x + D u at their positions,
+        # the extra ones and any other through their getters
+        names = self._output_names
+        rows = [(k, self._rows[n]) for k, n in enumerate(names) if n in self._rows
+                and n not in extra]
+        self._publish_positions = np.array([k for k, _ in rows], dtype=int)
+        self._publish_c = model.C[[r for _, r in rows]]
+        self._publish_d = model.D[[r for _, r in rows]]
+        getters = {v.name: self._real_getters[vr] for vr, v in self.vars.items()
+                   if vr in self._real_getters}
+        self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
+                                if n not in self._rows or n in extra]
         self._propagator = ZohPropagator(model.A, model.B)
         self._state = np.array(initial, dtype=float)
         self._outputs = None
@@ -126,18 +151,12 @@ class LinearPlantSlave(MastswaySlave):
         return f"smallest {small} = {masses[small]!r}, largest {large} = {masses[large]!r}"
 
     def _on_set(self, name, value):
-        index = _INPUT_INDEX.get(name)
-        if index is not None:
-            self._inputs[index] = value
-            self._outputs = None
+        self._outputs = None  # a parameter may change the outputs (inputs: _inputs_version)
 
     def _getter(self, name):
         def getter():
             extra = self._extra.get(name)
             if extra is not None:
                 return float(extra(self._state))
-            outputs = self._outputs
-            if outputs is None:  # once per change of the state or an input
-                outputs = self._outputs = self._output_values()
-            return outputs[self._rows[name]]
+            return self._current_outputs()[self._rows[name]]
         return getter

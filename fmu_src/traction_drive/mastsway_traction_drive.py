@@ -31,6 +31,15 @@ class TractionDrive(MastswaySlave):
             "equivalent_lag": lambda: self._drive.equivalent_lag(),
         }
 
+    def _fed_outputs(self):
+        fed = super()._fed_outputs()
+        if self._ideal:  # no lag: the delivered acceleration follows the requests at once
+            inputs = fed["requested_acceleration"]
+            fed.update({name: inputs for name in ("tractor_acceleration",
+                                                  "operator_acceleration",
+                                                  "corrective_acceleration")})
+        return fed
+
     def _requests(self):
         corrective = self.corrective_request + self.corrective_force / self._driven_mass
         return self._state.request(self.command_acceleration, corrective), corrective
