@@ -130,6 +130,9 @@ class Case:
     manoeuvre: str | None = None
     #: A sensor fault of :data:`FAULTS`, by name.
     fault: str | None = None
+    #: Further parameter values, ("instance.parameter", value) pairs, set last (a
+    #: design tried by a tuning study such as :mod:`cosim.studies.observer_tuning`).
+    parameters: tuple[tuple[str, float], ...] = ()
 
     @property
     def study(self) -> str:
@@ -166,6 +169,7 @@ class Case:
 
                 for key, value in manoeuvre_spec(self.manoeuvre).overrides().items():
                     out[f"{name}.{key}"] = value
+        out.update(dict(self.parameters))
         return out
 
 

@@ -269,6 +269,8 @@ def case_id(case, settings: dict | None = None) -> str:
         del fields["scenario"]
     if "manoeuvre" in fields and fields["manoeuvre"] is None:
         del fields["manoeuvre"]
+    if "parameters" in fields and not fields["parameters"]:
+        del fields["parameters"]
     text = json.dumps(
         {"type": type(case).__name__, "case": fields, "settings": settings or {}},
         sort_keys=True,
