@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -201,6 +202,7 @@ def cosimulate(
     record: list[str] | None = None,
     input_extrapolation: bool = False,
     algorithm: str = "gauss-seidel",
+    timings: dict | None = None,
 ) -> Result:
     """Run ``system`` and return the recorded outputs.
 
@@ -219,6 +221,10 @@ def cosimulate(
         module docstring).
     algorithm : str
         ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    timings : dict, optional
+        Filled with ``setup_cpu``/``setup_wall`` (loading, initialization and the
+        initial exchange) and ``steps_cpu``/``steps_wall`` (the stepping loop
+        alone), s: ``time.process_time`` and ``time.perf_counter`` (benchmarks).
 
     Raises
     ------
@@ -231,6 +237,7 @@ def cosimulate(
         raise CosimError(f"algorithm {algorithm!r}: choose from {', '.join(ALGORITHMS)}")
     jacobi = algorithm == "jacobi"
     components: dict[str, FmuComponent] = {}
+    clock = (time.process_time(), time.perf_counter())
     try:
         with extraction_budget():  # every component's FMU against one limit
             for spec in system.components:
@@ -277,6 +284,9 @@ def cosimulate(
         take, times, rows = latest.take, data[:, 0], data[:, 1:]
         times[0] = start_time
         take(recorded, out=rows[0], mode="clip")
+        if timings is not None:
+            stepping = (time.process_time(), time.perf_counter())
+            timings.update(setup_cpu=stepping[0] - clock[0], setup_wall=stepping[1] - clock[1])
         for k in range(n_steps):
             t = start_time + k * step_size
             older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
@@ -294,6 +304,11 @@ def cosimulate(
                     component.get_port(read)
             times[k + 1] = start_time + (k + 1) * step_size
             take(recorded, out=rows[k + 1], mode="clip")
+        if timings is not None:
+            timings.update(
+                steps_cpu=time.process_time() - stepping[0],
+                steps_wall=time.perf_counter() - stepping[1],
+            )
     finally:
         for component in components.values():
             component.close()

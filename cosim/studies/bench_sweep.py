@@ -5,21 +5,18 @@
 
 Measured in one run:
 
-1. CPU per communication step (``time.process_time``), the dashpot variant,
-   ``--stop`` s at 1 ms, seed parameters:
-
-   - a bare fmpy loop over the same three FMUs (FMU2Slave getReal / setReal /
-     doStep on the five connected signals only, set up beforehand, the loop
-     alone timed), and the same loop also reading every Real output;
-   - our master as ``cosim run`` uses it (Gauss-Seidel with input ramps,
-     every output recorded), once with loading and initialization included
-     and once without (a one-step run subtracted);
-   - ecos on the same SSP archive (``build/dashpot.ssp``, one signal read per
-     step, load included);
-
-   with the ratios (targets: master <= 1.2 x the bare loop, < ecos).
-2. Instructions per step of the bare loops and the master, counted by
-   valgrind's callgrind (two runs of different length differenced), when
+1. The engines on one archive, like for like (:mod:`cosim.studies.engine_timing`):
+   our master as ``cosim run`` drives a variant (Gauss-Seidel, input ramps) and
+   in the SSP mode (zero-order hold), a bare fmpy loop, ecos, libcosim, each on
+   ``build/dashpot.ssp`` recording the same signals at every step, and the numpy
+   floor (the same closed loop by one mat-vec a step). Per step: CPU and wall
+   time of the stepping alone, and of the whole run, loading included. Each
+   measurement is a child process pinned to one core (``os.sched_setaffinity``),
+   ``--repeats`` rounds with the order rotated; a ratio is the median of the
+   ratios within a round. Targets (issue 24): master / numpy <= 9 (stepping
+   CPU), master / ecos <= 1.1.
+2. Instructions per step of each engine (valgrind's callgrind, two runs of
+   different length differenced, so loading and start-up drop out), when
    valgrind is installed: the figure the machine's load does not move.
 3. A study of ``--cases`` random operating points of ``dashpot_scheduled``
    (13 s at 1 ms, the benchmark's case): wall time of a bare loop of
@@ -59,129 +56,44 @@ from pathlib import Path
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
-from ..variants import DEFAULT_BUILD_DIR, load_variant  # noqa: E402
+from ..variants import DEFAULT_BUILD_DIR  # noqa: E402
+from .engine_timing import ENGINES, SIGNALS, measure  # noqa: E402
 
 STEP, STOP = 1e-3, 10.0
 
 
-def master_cpu_per_step(
-    build_dir: Path, step: float = STEP, stop: float = STOP
-) -> tuple[float, float]:
-    """(CPU, wall) s per step of our master as ``cosim run`` uses it (dashpot, seed set)."""
-    from ..master import cosimulate
+def pinned(engine: str, build_dir: Path, stop: float, core: int = 0) -> dict:
+    """:func:`cosim.studies.engine_timing.measure` in a child process pinned to ``core``."""
+    import json
+    import subprocess
 
-    system = load_variant("dashpot").system(build_dir)
-    start, wall = time.process_time(), time.perf_counter()
-    cosimulate(system, step, stop, input_extrapolation=True)
-    n = round(stop / step)
-    return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
-
-
-def master_loop_cpu_per_step(
-    build_dir: Path, step: float = STEP, stop: float = STOP
-) -> tuple[float, float]:
-    """(CPU, wall) s per step of our master, loading and initialization excluded.
-
-    A one-step run (load, initialization, one step) is subtracted from the
-    full run, so that the figure is comparable with the bare loop's, which is
-    set up before its timer starts.
-    """
-    full = master_cpu_per_step(build_dir, step, stop)
-    one = master_cpu_per_step(build_dir, step, step)
-    n = round(stop / step)
-    cpu, wall = ((f * n - o) / (n - 1) for f, o in zip(full, one))
-    return cpu, wall
-
-
-def bare_fmpy_cpu_per_step(
-    build_dir: Path, step: float = STEP, stop: float = STOP, every_output: bool = False
-) -> tuple[float, float]:
-    """(CPU, wall) s per step of a bare fmpy Gauss-Seidel loop over the dashpot variant's FMUs.
-
-    ``every_output``: also read every Real output of each FMU after its step
-    (one getReal per FMU), as a master that records them does.
-    """
-    from ..fmu import FmuComponent
-
-    variant = load_variant("dashpot")
-    system = variant.system(build_dir)
-    comps = {s.name: FmuComponent.load(s.fmu, s.name) for s in system.components}
-    try:
-        for s in system.components:
-            comps[s.name].initialize(0.0, stop, s.parameters)
-        # per target, in order: (source slave, source refs, target refs)
-        wiring: dict[str, list] = {name: [] for name in comps}
-        for c in system.connections:
-            (src, out), (dst, inp) = c.split()
-            wiring[dst].append(
-                (
-                    src,
-                    comps[src].variable(out).valueReference,
-                    comps[dst].variable(inp).valueReference,
-                )
-            )
-        plan = []
-        for name in comps:
-            by_source: dict[str, tuple[list, list]] = {}
-            for src, o, i in wiring[name]:
-                by_source.setdefault(src, ([], []))
-                by_source[src][0].append(o)
-                by_source[src][1].append(i)
-            outputs = (
-                [
-                    v.valueReference
-                    for v in comps[name].model_description.modelVariables
-                    if v.causality == "output" and v.type == "Real"
-                ]
-                if every_output
-                else []
-            )
-            plan.append(
-                (
-                    comps[name].slave,
-                    [(comps[s].slave, o, i) for s, (o, i) in by_source.items()],
-                    outputs,
-                )
-            )
-        n = round(stop / step)
-        start, wall = time.process_time(), time.perf_counter()
-        for k in range(n):
-            t = k * step
-            for slave, inputs, outputs in plan:
-                for source, outs, ins in inputs:
-                    slave.setReal(ins, source.getReal(outs))
-                slave.doStep(t, step)
-                if outputs:
-                    slave.getReal(outputs)
-        return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
-    finally:
-        for component in comps.values():
-            component.close()
-
-
-def ecos_cpu_per_step(
-    build_dir: Path, step: float = STEP, stop: float = STOP
-) -> tuple[float, float]:
-    """(CPU, wall) s per step of ecos on ``dashpot.ssp`` (seed set), one signal read per step."""
-    from ..engines import run_ecos
-    from ..ssp import DEFAULT_SET
-
-    start, wall = time.process_time(), time.perf_counter()
-    run_ecos(Path(build_dir) / "dashpot.ssp", DEFAULT_SET, step, stop, ["plant.deflection"])
-    n = round(stop / step)
-    return (time.process_time() - start) / n, (time.perf_counter() - wall) / n
-
-
-#: What ``--one`` runs (and ``--instructions`` counts): name -> (CPU, wall) per step.
-ONE = {
-    "master": lambda b, stop: master_cpu_per_step(b, STEP, stop),
-    "bare": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop),
-    "bare_every_output": lambda b, stop: bare_fmpy_cpu_per_step(b, STEP, stop, True),
-}
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim.studies.bench_sweep",
+            "--measure",
+            engine,
+            "--stop",
+            repr(stop),
+            "--build",
+            str(Path(build_dir).resolve()),
+            "--core",
+            str(core),
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"{engine}: {out.stderr.strip().splitlines()[-1:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> float:
-    """Instructions per step of ``engine`` (a key of ``ONE``), counted by valgrind.
+    """Instructions per step of ``engine`` (of :data:`engine_timing.ENGINES`), by valgrind.
 
     Two runs of different length under ``valgrind --tool=callgrind`` (in
     parallel), differenced: Python's start-up, the imports, loading and
@@ -203,7 +115,7 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
                     sys.executable,
                     "-m",
                     "cosim.studies.bench_sweep",
-                    "--one",
+                    "--measure",
                     engine,
                     "--stop",
                     repr(stop),
@@ -227,19 +139,18 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
     return (counts[1] - counts[0]) / (round(stops[1] / STEP) - round(stops[0] / STEP))
 
 
-def interleaved(functions: dict, repeats: int, *args) -> dict[str, list[tuple[float, float]]]:
-    """(CPU, wall) per step of each function, ``repeats`` rounds, the order rotated."""
-    names = list(functions)
-    runs: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
+def interleaved(engines, repeats: int, build_dir: Path, stop: float) -> dict[str, list[dict]]:
+    """:func:`pinned` runs of each engine, ``repeats`` rounds, the order rotated."""
+    runs: dict[str, list[dict]] = {name: [] for name in engines}
     for r in range(repeats):
-        for name in names[r % len(names) :] + names[: r % len(names)]:
-            runs[name].append(functions[name](*args))
+        for name in engines[r % len(engines) :] + engines[: r % len(engines)]:
+            runs[name].append(pinned(name, build_dir, stop))
     return runs
 
 
-def median_ratio(a: list, b: list) -> float:
-    """Median over rounds of the CPU ratio a / b measured within each round."""
-    return statistics.median(x[0] / y[0] for x, y in zip(a, b))
+def median_ratio(a: list, b: list, key: str = "stepping", which: int = 0) -> float:
+    """Median over rounds of the ratio a / b (CPU: ``which`` 0, wall: 1) within each round."""
+    return statistics.median(x[key][which] / y[key][which] for x, y in zip(a, b))
 
 
 def study_text(cases: int) -> str:
@@ -385,12 +296,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-instructions", action="store_true", help="skip the instruction counts (valgrind)"
     )
-    parser.add_argument("--one", choices=sorted(ONE), help=argparse.SUPPRESS)
+    parser.add_argument("--measure", choices=ENGINES, help=argparse.SUPPRESS)
+    parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     args = parser.parse_args(argv)
-    if args.one:  # one engine once (what --instructions runs under valgrind)
-        cpu, _wall = ONE[args.one](args.build, args.stop)
-        print(f"{args.one}: {1e6 * cpu:.1f} us CPU per step")
+    if args.measure:  # one engine once, in this process (what the rounds and valgrind run)
+        import json
+
+        if args.core is not None:
+            os.sched_setaffinity(0, {args.core})
+        print(json.dumps(measure(args.measure, Path(args.build) / "dashpot.ssp", args.stop)))
         return 0
     print(
         f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
@@ -406,49 +321,54 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def engines(args) -> None:
-    """The engine part of :func:`main`: CPU per step, then instruction counts."""
-    functions = {
-        "master": master_cpu_per_step,
-        "master_loop": master_loop_cpu_per_step,
-        "bare": bare_fmpy_cpu_per_step,
-        "bare_every_output": lambda b, h, t: bare_fmpy_cpu_per_step(b, h, t, True),
-        "ecos": ecos_cpu_per_step,
-    }
-    try:
-        ecos_cpu_per_step(args.build, STEP, 0.1)  # a short run: is ecos there at all?
-        ecos_note = ""
-    except (ImportError, OSError) as error:  # ecospy without Debian's libtbb12
-        del functions["ecos"]
-        ecos_note = f"ecos not run: {error} (apt-get install libtbb12)"
-    runs = interleaved(functions, args.repeats, args.build, STEP, args.stop)
-    med = {
-        name: (statistics.median(r[0] for r in rs), statistics.median(r[1] for r in rs))
-        for name, rs in runs.items()
-    }
+    """The engine part of :func:`main` (module docstring, items 1 and 2)."""
+    names = list(ENGINES)
+    notes = []
+    for optional in ("ecos", "libcosim"):
+        try:
+            pinned(optional, args.build, 0.01)
+        except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
+            names.remove(optional)
+            notes.append(f"{optional} not run: {error}")
+    runs = interleaved(names, args.repeats, args.build, args.stop)
+
+    def med(name, key, which):
+        return statistics.median(r[key][which] for r in runs[name])
+
     print(
-        f"CPU per step, dashpot variant, {args.stop:g} s at {STEP:g} s, {args.repeats} "
-        "interleaved rounds (medians; ratios: median of the ratios within a round):"
+        f"per step, dashpot.ssp, {args.stop:g} s at {STEP:g} s, every engine recording "
+        f"{len(SIGNALS)} signals ({', '.join(SIGNALS)}) at every step; each run a child "
+        f"process pinned to one core; {args.repeats} interleaved rounds (medians; ratios: "
+        "median of the ratios within a round):"
     )
-    print(f"  {'':<38} {'CPU':>9} {'(wall)':>9}")
-
-    def line(label, name, against=None, target=""):
-        cpu, wall = med[name]
-        ratio = (
-            f"   / {against} = {median_ratio(runs[name], runs[against]):.2f} {target}"
-            if against
-            else ""
+    labels = {
+        "master": "our master, as cosim run (ramps)",
+        "master_ssp": "our master, SSP mode (zero-order hold)",
+        "fmpy": "bare fmpy loop (zero-order hold)",
+        "ecos": "ecos",
+        "libcosim": "libcosim",
+        "numpy": "numpy floor (one mat-vec a step)",
+    }
+    print(f"  {'':<40} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
+    print(f"  {'':<40} {'CPU us':>10} {'wall us':>10} {'CPU us':>13} {'wall us':>13} {'CPU':>8}")
+    for name in names:
+        floor = median_ratio(runs[name], runs["numpy"]) if name != "numpy" else 1.0
+        print(
+            f"  {labels[name]:<40} {1e6 * med(name, 'stepping', 0):10.1f} "
+            f"{1e6 * med(name, 'stepping', 1):10.1f} {1e6 * med(name, 'whole', 0):13.1f} "
+            f"{1e6 * med(name, 'whole', 1):13.1f} {floor:8.1f}"
         )
-        print(f"  {label:<38} {1e6 * cpu:6.1f} us {1e6 * wall:6.1f} us{ratio}")
-
-    line("bare fmpy loop (connected signals)", "bare")
-    line("bare fmpy loop reading every output", "bare_every_output", "bare")
-    line("our master (cosim run, load included)", "master", "bare", "(target <= 1.2)")
-    line("our master, load excluded", "master_loop", "bare", "(target <= 1.2)")
-    if "ecos" in med:
-        line("ecos (dashpot.ssp, load included)", "ecos")
-        print(f"  master / ecos = {median_ratio(runs['master'], runs['ecos']):.2f} (target < 1)")
-    else:
-        print("  " + ecos_note)
+    print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
+    if "ecos" in names:
+        for name in ("master", "master_ssp", "fmpy"):
+            print(
+                f"  {name} / ecos: stepping CPU {median_ratio(runs[name], runs['ecos']):.2f}, "
+                f"wall {median_ratio(runs[name], runs['ecos'], which=1):.2f}; whole run CPU "
+                f"{median_ratio(runs[name], runs['ecos'], 'whole'):.2f}"
+                + ("  (target <= 1.1)" if name == "master" else "")
+            )
+    for note in notes:
+        print("  " + note)
     if args.no_instructions:
         return
     import shutil
@@ -456,18 +376,14 @@ def engines(args) -> None:
     if shutil.which("valgrind") is None:
         print("instructions: valgrind not found (apt-get install valgrind); not counted")
         return
-    counts = {name: instructions_per_step(name, args.build) for name in ONE}
+    counts = {name: instructions_per_step(name, args.build) for name in names}
     print(
         "instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
         "start-up and loading drop out; the load does not move them):"
     )
-    for name, label in (
-        ("bare", "bare fmpy loop (connected signals)"),
-        ("bare_every_output", "bare fmpy loop reading every output"),
-        ("master", "our master (cosim run)"),
-    ):
-        ratio = "" if name == "bare" else f"   / bare = {counts[name] / counts['bare']:.3f}"
-        print(f"  {label:<38} {counts[name] / 1e3:7.1f} k{ratio}")
+    for name in names:
+        ratio = "" if name == "numpy" else f"   / numpy = {counts[name] / counts['numpy']:.1f}"
+        print(f"  {labels[name]:<40} {counts[name] / 1e3:9.1f} k{ratio}")
 
 
 def study(args) -> None:

@@ -1,0 +1,251 @@
+"""One run of one engine on the dashpot archive, timed like for like (issue 24).
+
+Every engine runs the same work: ``build/dashpot.ssp`` at its default
+parameter set, ``STOP`` s at 1 ms, recording the same signals (:data:`SIGNALS`)
+at every step, and reports two figures, per communication step:
+
+- **stepping**: the step loop alone, the signals read and stored (loading,
+  instantiation, initialization and the first exchange excluded);
+- **whole**: the whole run from the archive, loading and freeing included
+  (not the Python interpreter's start or the imports).
+
+Engines (:data:`ENGINES`):
+
+``master``
+    our master as ``cosim run`` drives a variant: Gauss-Seidel with input ramps
+    (fmi2SetRealInputDerivatives), on the archive's system;
+``master_ssp``
+    our master on the archive as the other engines run it: Gauss-Seidel, zero-order
+    hold (``python -m cosim engines``);
+``fmpy``
+    a bare fmpy loop (FMU2Slave getReal / setReal / doStep on the connections,
+    one getReal of the recorded signals per FMU and step), Gauss-Seidel, zero-order
+    hold;
+``ecos``, ``libcosim``
+    the C++ engines through ecospy and libcosimpy (Jacobi: their algorithm);
+``numpy``
+    the floor: the same closed loop (plant, dashpot with its lag) as one linear
+    discrete model (:func:`cosim.analysis.linear_variant`), the next state and the
+    recorded plant signals by one mat-vec a step, the operator's command looked up
+    beforehand.
+
+:func:`measure` returns CPU (``time.process_time``, every thread of the process:
+ecos's and libcosim's worker threads count) and wall time (``time.perf_counter``).
+The caller pins the process to one core (``bench_sweep`` runs each measurement in
+a child process with ``os.sched_setaffinity``), so wall time is that of one core.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+STEP = 1e-3
+#: What every engine records at every step.
+SIGNALS = (
+    "plant.deflection",
+    "plant.tractor_velocity",
+    "plant.tip_velocity",
+    "controller.tractor_control_force",
+)
+ENGINES = ("master", "master_ssp", "fmpy", "ecos", "libcosim", "numpy")
+
+
+def _clock() -> tuple[float, float]:
+    return time.process_time(), time.perf_counter()
+
+
+def _since(start: tuple[float, float]) -> tuple[float, float]:
+    now = _clock()
+    return now[0] - start[0], now[1] - start[1]
+
+
+def _master(ssp: Path, stop: float, ramps: bool) -> dict:
+    from ..master import cosimulate
+    from ..ssp import load_system
+
+    whole = _clock()
+    system = load_system(ssp)
+    timings: dict = {}
+    try:
+        cosimulate(
+            system.system,
+            STEP,
+            stop,
+            record=list(SIGNALS),
+            input_extrapolation=ramps,
+            timings=timings,
+        )
+    finally:
+        system.close()
+    return {"stepping": (timings["steps_cpu"], timings["steps_wall"]), "whole": _since(whole)}
+
+
+def _fmpy(ssp: Path, stop: float) -> dict:
+    from ..fmu import FmuComponent
+    from ..ssp import load_system
+
+    whole = _clock()
+    loaded = load_system(ssp)
+    system = loaded.system
+    comps = {}
+    try:
+        for s in system.components:
+            comps[s.name] = FmuComponent.load(s.fmu, s.name)
+        for s in system.components:
+            comps[s.name].initialize(0.0, stop, s.parameters)
+        wiring: dict[str, dict[str, tuple[list, list]]] = {name: {} for name in comps}
+        for c in system.connections:
+            (src, out), (dst, inp) = c.split()
+            refs = wiring[dst].setdefault(src, ([], []))
+            refs[0].append(comps[src].variable(out).valueReference)
+            refs[1].append(comps[dst].variable(inp).valueReference)
+        recorded: dict[str, list[int]] = {}
+        for signal in SIGNALS:
+            name, var = signal.split(".", 1)
+            recorded.setdefault(name, []).append(comps[name].variable(var).valueReference)
+        plan = [
+            (
+                comps[name].slave,
+                [(comps[src].slave, o, i) for src, (o, i) in wiring[name].items()],
+                recorded.get(name, []),
+            )
+            for name in comps
+        ]
+        n = round(stop / STEP)
+        data = np.empty((n + 1, len(SIGNALS)))
+        stepping = _clock()
+        for k in range(n):
+            t = k * STEP
+            row, j = data[k + 1], 0
+            for slave, inputs, outputs in plan:
+                for source, outs, ins in inputs:
+                    slave.setReal(ins, source.getReal(outs))
+                slave.doStep(t, STEP)
+                if outputs:
+                    values = slave.getReal(outputs)
+                    row[j : j + len(values)] = values
+                    j += len(values)
+        steps = _since(stepping)
+    finally:
+        for component in comps.values():
+            component.close()
+        loaded.close()
+    return {"stepping": steps, "whole": _since(whole)}
+
+
+def _ecos(ssp: Path, stop: float) -> dict:
+    from cosim.tbb_runtime import load_tbb
+
+    load_tbb()  # before ecospy: its library needs libtbb.so.12
+    from ecospy import EcosSimulation
+
+    from ..ssp import DEFAULT_SET
+
+    whole = _clock()
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)
+    try:
+        if not sim.init(parameter_set=DEFAULT_SET):
+            raise RuntimeError("ecos: initialization failed")
+        ids = [s.replace(".", "::", 1) for s in SIGNALS]
+        n = round(stop / STEP)
+        data = np.empty((n + 1, len(SIGNALS)))
+        stepping = _clock()
+        for k in range(1, n + 1):
+            sim.step(1)
+            data[k] = [sim.get_real(i) for i in ids]
+        steps = _since(stepping)
+        sim.terminate()
+    finally:
+        sim.free()
+    return {"stepping": steps, "whole": _since(whole)}
+
+
+def _libcosim(ssp: Path, stop: float) -> dict:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    whole = _clock()
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(STEP * 1e9))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    refs = {
+        name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+        for name, i in index.items()
+    }
+    by_slave: dict[int, list[int]] = {}
+    for s in SIGNALS:
+        name, var = s.split(".", 1)
+        by_slave.setdefault(index[name], []).append(refs[name][var])
+    n = round(stop / STEP)
+    data = np.empty((n + 1, len(SIGNALS)))
+    stepping = _clock()
+    for k in range(1, n + 1):
+        if not execution.step():
+            raise RuntimeError(f"libcosim: step {k} failed")
+        row, j = data[k], 0
+        for i, r in by_slave.items():
+            values = observer.last_real_values(i, r)
+            row[j : j + len(values)] = values
+            j += len(values)
+    steps = _since(stepping)
+    del execution
+    return {"stepping": steps, "whole": _since(whole)}
+
+
+def _numpy(ssp: Path, stop: float) -> dict:
+    import scipy.linalg
+
+    from ..analysis import linear_variant
+
+    whole = _clock()
+    lv = linear_variant("dashpot")
+    model = lv.model
+    inp = model.input_index(
+        "drive_acceleration" if lv.drive_mode.name != "FORCE" else "drive_force"
+    )
+    a, b = model.A, model.B[:, inp]
+    n_x = a.shape[0]
+    m = np.zeros((n_x + 1, n_x + 1))
+    m[:n_x, :n_x], m[:n_x, n_x] = a * STEP, b * STEP
+    e = scipy.linalg.expm(m)
+    phi, gamma = e[:n_x, :n_x], e[:n_x, n_x]
+    outputs = [s.split(".", 1)[1] for s in SIGNALS if s.startswith("plant.")]
+    c = model.C[[model.output_index(o) for o in outputs]]
+    scale = lv.vehicle_mass if lv.drive_mode.name == "FORCE" else 1.0
+    n = round(stop / STEP)
+    command = [scale * lv.manoeuvre.acceleration_at(k * STEP) for k in range(n)]
+    # one mat-vec a step gives the next state and the recorded signals at once:
+    # [x'; y'] = [[Phi, Gamma], [C Phi, C Gamma]] [x; u]
+    step = np.block([[phi, gamma[:, None]], [c @ phi, (c @ gamma)[:, None]]])
+    z = np.zeros(n_x + 1)
+    z[: len(lv.initial_state)] = lv.initial_state
+    data = np.empty((n + 1, len(outputs)))
+    stepping = _clock()
+    for k in range(n):
+        z[n_x] = command[k]
+        out = step @ z
+        z[:n_x] = out[:n_x]
+        data[k + 1] = out[n_x:]
+    steps = _since(stepping)
+    return {"stepping": steps, "whole": _since(whole)}
+
+
+def measure(engine: str, ssp: str | Path, stop: float) -> dict:
+    """{"stepping": (cpu, wall), "whole": (cpu, wall)} per step of ``engine`` (module doc)."""
+    run = {
+        "master": lambda s, t: _master(s, t, True),
+        "master_ssp": lambda s, t: _master(s, t, False),
+        "fmpy": _fmpy,
+        "ecos": _ecos,
+        "libcosim": _libcosim,
+        "numpy": _numpy,
+    }[engine]
+    n = round(stop / STEP)
+    out = run(Path(ssp), stop)
+    return {key: (cpu / n, wall / n) for key, (cpu, wall) in out.items()}
