@@ -191,6 +191,22 @@ def test_feedback_gain_is_the_lqr_gain():
     assert np.all(np.real(poles) < 0)
 
 
+def test_no_feedback_on_a_coasting_estimate_while_the_accelerometer_is_stuck():
+    """While the accelerometer's value has not changed for stuck_detection_time the sway
+    estimate coasts on the model, and the correction is 0 (its model error is not sway:
+    issue 22's stuck fault at harsh went from 0.67% to 0.07% of a/w2); it acts again as
+    soon as the value changes."""
+    state = ObserverState(DESIGN, stuck_detection_time=0.02)
+    state.ref[2] = 1e-3  # the estimate 1 mm off the reference: a correction to make
+    state.step(H, 0.0, True, 0.01, 0.0, 0.0)
+    assert abs(state.feedback) > 1e-4
+    for _ in range(round(0.02 / H) + 1):  # the same value for longer than 20 ms
+        state.step(H, 0.0, True, 0.01, 0.0, 0.0)
+    assert not state.accelerometer_used and state.feedback == 0.0
+    state.step(H, 0.0, True, 0.011, 0.0, 0.0)
+    assert state.accelerometer_used and abs(state.feedback) > 1e-4
+
+
 # --- the variant: sensors in, drive out --------------------------------------------------
 PLANT_OUTPUTS = {"plant.tip_acceleration", "plant.tractor_position"}
 

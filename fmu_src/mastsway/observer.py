@@ -33,7 +33,7 @@ and the drive report's. The filter is the time-varying discrete Kalman filter
 on this model discretised exactly over the step (Van Loan), so a missing
 measurement is simply not used: the encoder when it reports itself invalid,
 the accelerometer when its value has not changed for ``stuck_detection_time``
-or a sample is an outlier (:meth:`ObserverState._accelerometer_plausible`,
+(the correction is then 0: :attr:`ObserverState.feedback`) or a sample is an outlier (:meth:`ObserverState._accelerometer_plausible`,
 which also takes a persistent jump as a jump of the bias).
 
 Two degrees of freedom
@@ -403,7 +403,14 @@ class ObserverState:
 
     @property
     def feedback(self) -> float:
-        """u = -K error, m/s^2."""
+        """u = -K error, m/s^2; 0 while the accelerometer counts as stuck.
+
+        The sway estimate then coasts on the model, and the model's own error
+        (a few % of the deflection during braking) would be fed back as if it
+        were sway; the feedforward alone drives the truck until the sensor is back.
+        """
+        if self.unchanged_for >= self.stuck_detection_time:
+            return 0.0
         return float(-self.gain @ self.error)
 
     def state(self) -> dict:
