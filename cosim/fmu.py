@@ -248,10 +248,13 @@ class FmuComponent:
         except Exception as error:  # noqa: BLE001  fmpy: "Failed to instantiate model"; log says why
             raise CosimError(self._error_line("instantiate", error, self.log)) from None
         functions = self.slave._functions
-        self._get_real = functions["fmi2GetReal"]
-        self._set_real = functions["fmi2SetReal"]
-        self._set_derivatives = functions["fmi2SetRealInputDerivatives"]
-        self._do_step = functions["fmi2DoStep"]
+        hot = [functions[f] for f in ("fmi2GetReal", "fmi2SetReal",
+                                      "fmi2SetRealInputDerivatives", "fmi2DoStep")]
+        if (self.unzip_dir / "resources" / "mastsway_guid.txt").is_file():
+            # our runtime takes the GIL for every call: keep it instead of releasing it
+            # in ctypes and taking it back at once (two thread switches per call)
+            hot = [_holding_the_gil(f) for f in hot]
+        self._get_real, self._set_real, self._set_derivatives, self._do_step = hot
         self._handle = self.slave.component
 
     def initialize(
@@ -516,6 +519,17 @@ MAX_DESCRIPTION = 32 * 2**20
 #: shared library's file name. fmpy joins it to the binaries folder as it is, so an
 #: absolute path or ``..`` in it would load a library from outside the FMU.
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,199}$")
+
+
+def _holding_the_gil(function):
+    """The C function ``function`` (ctypes, argtypes and restype set) called with the
+    GIL held (ctypes.PYFUNCTYPE), for FMUs whose runtime runs Python itself."""
+    from ctypes import PYFUNCTYPE, c_void_p, cast
+
+    prototype = PYFUNCTYPE(function.restype, *function.argtypes)
+    held = prototype(cast(function, c_void_p).value)
+    held.__keep = function  # the library handle's function object stays alive
+    return held
 
 
 def _check_library(unzip_dir: Path, identifier: str, what: str) -> None:
