@@ -161,12 +161,15 @@ def plot(lines: list[dict], path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
     for ln in lines:
-        ax.plot(ln["nominal_worst"], ln["robust_worst"], "o", color="C1" if ln["pareto"] else "0.6")
+        on = ln["pareto"]
+        ax.plot(ln["nominal_worst"], ln["robust_worst"], "o", color="C1" if on else "0.6")
+        # the front's labels left of their points, the others' right: they crowd
         ax.annotate(
             f"rho {ln['effort_weight']:g}, q {ln['sway_noise']:g}",
             (ln["nominal_worst"], ln["robust_worst"]),
             fontsize=7,
-            xytext=(4, 3),
+            xytext=(-5, -3) if on else (5, -3),
+            ha="right" if on else "left",
             textcoords="offset points",
         )
     front = sorted((ln for ln in lines if ln["pareto"]), key=lambda ln: ln["nominal_worst"])
@@ -185,8 +188,9 @@ def plot(lines: list[dict], path: Path) -> Path:
     ax.set_xlabel("nominal (seed, noise): worst residual, % of a/w^2")
     ax.set_ylabel("frequency error +-25% (harsh): worst residual, % of a/w^2")
     ax.set_title(
-        "observer_lqg: noise floor against robustness\n"
-        "FMU co-simulations at the 12 Table A2 points (cosim.studies.observer_tuning)",
+        "observer_lqg: noise floor against robustness (rho: effort weight s2, q: sway "
+        "noise m/s2/sqrt(Hz))\nworst of the FMU co-simulations at the 12 Table A2 points "
+        "(python -m cosim.studies.observer_tuning)",
         fontsize=9,
     )
     ax.legend(fontsize=8)

@@ -37,17 +37,21 @@ class Dashpot(MastswaySlave):
                      "damping", Fmi2Status.warning)
 
     def do_step(self, current_time, step_size):
-        check_step_size(self, step_size)
+        # the checks screen with one comparison or sum; the full ones name what is wrong
+        if not 0.0 < step_size < math.inf:
+            check_step_size(self, step_size)
         inputs = [self.tractor_velocity, self.tip_velocity]
-        check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
+        if not math.isfinite(inputs[0] + inputs[1]):
+            check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = self._command()
         rates = self._input_rates.tolist()
-        if any(rates):
+        if rates[0] or rates[1]:
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
             self._input_rates.fill(0.0)  # consumed: rates apply to one step
         # With ramped inputs the command ramps from its value at the start to the end.
         force = self._law.lag_step(self._force, start, step_size, self._command())
-        finite_or_fail(self, "the drive force", [force])
+        if not math.isfinite(force):
+            finite_or_fail(self, "the drive force", [force])
         self._force = force
         trace(self, current_time + step_size)
         return True
@@ -65,14 +69,14 @@ class Dashpot(MastswaySlave):
             parameter_values(self, self.INTERFACE))
 
     def _command(self):
-        inputs = (self.tractor_velocity, self.tip_velocity)
         cached = self._cached_command
-        # the same input objects (a set or a ramp makes new ones): the same command
-        if cached is not None and cached[0] is inputs[0] and cached[1] is inputs[1]:
-            return cached[2]
-        value = self._law.command(*inputs)
+        # no set of an input since (the runtime's or Python's): the same command
+        version = self._inputs_version
+        if cached is not None and cached[0] == version:
+            return cached[1]
+        value = self._law.command(self.tractor_velocity, self.tip_velocity)
         value = value if math.isfinite(value) else 0.0
-        self._cached_command = (*inputs, value)
+        self._cached_command = (version, value)
         return value
 
     def _output_force(self):

@@ -64,9 +64,12 @@ import scipy.linalg
 from .parameters import ParameterError, check_nonnegative, check_positive
 
 #: Default process noise: drive-model mismatch as an acceleration-rate density,
-#: m/s^2/sqrt(s), and unmodelled sway acceleration, m/s^2/sqrt(Hz).
+#: m/s^2/sqrt(s), and unmodelled sway acceleration, m/s^2/sqrt(Hz). The sway's, with
+#: the effort weight, is a point of the Pareto front of noise floor against a 25%
+#: frequency error (python -m cosim.studies.observer_tuning): the one that meets the
+#: frequency-error target (1.48% at harsh) with the lowest noise floor.
 DEFAULT_DRIVE_NOISE = 0.05
-DEFAULT_SWAY_NOISE = 0.02
+DEFAULT_SWAY_NOISE = 0.04
 #: Default LQR weight on the corrective acceleration, s^2 (module docstring).
 DEFAULT_EFFORT_WEIGHT = 0.02
 #: Default LQR weights on the tractor's position (1/s^2) and velocity (1) deviation

@@ -5,9 +5,10 @@ A subclass names its interface (``INTERFACE``), and implements
 the interface's outputs, its inputs the plant inputs), the initial state and
 a dict of extra getters (energy, momentum, calculated parameters). The base
 holds the inputs and their ramps, steps with the exact zero-order-hold or
-first-order-hold map (matrix exponentials cached per step size), computes the
-outputs on demand (y = C x + D u once per change of the state or an input, so
-that each output read is an index), checks everything FMI requires, and saves
+first-order-hold map (matrix exponentials cached per step size) and the
+outputs at the step's end in one mat-vec, computes them again on demand
+after a set (y = C x + D u once per change of the state or an input, so that
+each output read is an index), checks everything FMI requires, and saves
 and restores its state.
 
 The subclass must not import this class under the name of its own class:
@@ -16,6 +17,8 @@ slave's module, which is the subclass.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -48,23 +51,54 @@ class LinearPlantSlave(MastswaySlave):
                 if v.causality in ("output", "calculatedParameter")}
 
     def do_step(self, current_time, step_size):
-        check_step_size(self, step_size)
+        # the checks screen with one sum (finite values cannot sum to NaN; a sum that
+        # overflows takes the full check, which names what is not finite, if anything)
+        if not 0.0 < step_size < math.inf:
+            check_step_size(self, step_size)
+        n, m = self._n_states, len(INPUTS)
         u = self._inputs
-        check_inputs_finite(self, INPUTS, u)
+        if not math.isfinite(sum(u.tolist())):
+            check_inputs_finite(self, INPUTS, u)
         rates = self._input_rates
-        ramped = any_nonzero(rates)
-        new_state = self._propagator.step(self._state, u, step_size,
-                                          rates if ramped else None)
-        finite_or_fail(self, "the plant state", new_state)
-        self._state = new_state
-        if ramped:
+        z = self._z
+        z[:n] = self._state
+        z[n:n + m] = u
+        z[n + m:] = rates
+        # one mat-vec: the state and the published rows at the step's end
+        out = self._step_matrix(step_size) @ z
+        if not math.isfinite(sum(out.tolist())):
+            finite_or_fail(self, "the plant state", out[:n])
+        self._state = out[:n]
+        if any_nonzero(rates):
             # the inputs at the step's end, u + r h (element by element, as on floats)
             inputs = u + rates * step_size
-            rates.fill(0.0)  # consumed: rates apply to one step (zero already if not ramped)
+            rates.fill(0.0)  # consumed: rates apply to one step
             self._store_inputs(self._input_slots, inputs)
+        self._rows_after_step = (out[n:], self._state, self._inputs_version,
+                                 self._inputs.copy())
         self._outputs = None
         trace(self, current_time + step_size)
         return True
+
+    def _step_matrix(self, step_size: float) -> np.ndarray:
+        """M with [x'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
+
+        x' = Phi x + Gamma_0 u + Gamma_1 r (:class:`mastsway.lumped.ZohPropagator`);
+        the outputs y' = C x' + D u' with u' = u + h r:
+        [C Phi, C Gamma_0 + D, C Gamma_1 + h D].
+        """
+        cached = self._step_matrices.get(step_size)
+        if cached is None:
+            phi, gamma0, gamma1 = self._propagator.matrices(step_size)
+            c, d = self._model.C, self._model.D
+            cached = np.vstack([
+                np.hstack([phi, gamma0, gamma1]),
+                np.hstack([c @ phi, c @ gamma0 + d, c @ gamma1 + step_size * d]),
+            ])
+            if len(self._step_matrices) >= 8:  # a master changing its step size often
+                self._step_matrices.clear()
+            self._step_matrices[step_size] = cached
+        return cached
 
     def get_real(self, vrs):
         """fmi2GetReal: rows of the output vector (computed once) or the getters."""
@@ -76,19 +110,31 @@ class LinearPlantSlave(MastswaySlave):
         outputs = self._current_outputs()
         return [outputs[item] if item.__class__ is int else float(item()) for item in items]
 
+    def _output_rows(self) -> np.ndarray:
+        """y = C x + D u: the step's own when the state did not change since (so every
+        path reads the same numbers), else computed."""
+        rows, state, version, inputs = self._rows_after_step
+        if state is not self._state:
+            return self._model.C @ self._state + self._model.D @ self._inputs
+        if version == self._inputs_version:
+            return rows
+        # an input set since the step: y + D (u - u_step), so that an output no input
+        # feeds keeps its value to the bit (its row of D is zero)
+        return rows + self._model.D @ (self._inputs - inputs)
+
     def _current_outputs(self) -> list[float]:
         """y = C x + D u as floats, computed once per change of the state or an input."""
         version = self._inputs_version
         if self._outputs is None or self._outputs_version != version:
-            self._outputs = (self._model.C @ self._state + self._model.D @ self._inputs).tolist()
+            self._outputs = self._output_rows().tolist()
             self._outputs_version = version
         return self._outputs
 
     def _output_vector(self):
-        """Every output at once: the rows of C x + D u, then the extra ones."""
+        """Every output at once: the rows of C x + D u (from the step's mat-vec when
+        neither the state nor an input changed since), then the extra ones."""
         vector = np.empty(len(self._output_names))
-        vector[self._publish_positions] = (self._publish_c @ self._state
-                                           + self._publish_d @ self._inputs)
+        vector[self._publish_positions] = self._output_rows()[self._publish_rows]
         for k, getter in self._publish_others:
             vector[k] = getter()
         return vector
@@ -99,6 +145,7 @@ class LinearPlantSlave(MastswaySlave):
     def _restore_dynamic(self, dynamic):
         self._state = np.array(dynamic["state"], dtype=float)
         self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
+        self._rows_after_step = (None, None, None, None)
         self._outputs = None
 
     # -- internals -----------------------------------------------------------
@@ -131,14 +178,17 @@ class LinearPlantSlave(MastswaySlave):
         rows = [(k, self._rows[n]) for k, n in enumerate(names) if n in self._rows
                 and n not in extra]
         self._publish_positions = np.array([k for k, _ in rows], dtype=int)
-        self._publish_c = model.C[[r for _, r in rows]]
-        self._publish_d = model.D[[r for _, r in rows]]
+        self._publish_rows = np.array([r for _, r in rows], dtype=int)
         getters = {v.name: self._real_getters[vr] for vr, v in self.vars.items()
                    if vr in self._real_getters}
         self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
                                 if n not in self._rows or n in extra]
         self._propagator = ZohPropagator(model.A, model.B)
         self._state = np.array(initial, dtype=float)
+        self._n_states = self._state.size
+        self._z = np.zeros(self._n_states + 2 * len(INPUTS))
+        self._step_matrices: dict[float, np.ndarray] = {}
+        self._rows_after_step = (None, None, None, None)
         self._outputs = None
 
     @staticmethod
