@@ -284,7 +284,7 @@ static int drain_log(Comp *c) {
     PyObject *name = py_name(N_LOG_QUEUE);
     PyObject *queue = name ? PyObject_GetAttr(c->inst, name) : NULL;
     Py_ssize_t n = queue != NULL ? PyList_Size(queue) : -1; /* -1: not a list */
-    if (n < 0) {
+    if (n <= 0) { /* nothing logged (every step, nearly always), or not a list */
         PyErr_Clear();
         Py_XDECREF(queue);
         return 0;

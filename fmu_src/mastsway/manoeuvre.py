@@ -118,8 +118,19 @@ class Manoeuvre:
         return 0.0
 
     def velocity_at(self, time: float) -> float:
-        """Velocity the command would give a rigid truck starting at rest, m/s."""
-        return sum(da * max(0.0, time - ti) for ti, da in self.steps())
+        """Velocity the command would give a rigid truck starting at rest, m/s.
+
+        The sum over :meth:`steps` of delta_a_i max(0, t - t_i), written out (the
+        Operator FMU reads it every step; the same terms in the same order).
+        """
+        a, d = self.acceleration, self.deceleration
+        return (
+            0
+            + a * max(0.0, time - self.acceleration_start)
+            + -a * max(0.0, time - self.acceleration_end)
+            + -d * max(0.0, time - self.braking_start)
+            + d * max(0.0, time - self.braking_end)
+        )
 
     def is_finished(self, time: float) -> bool:
         """True once the last switch (end of braking) has passed."""

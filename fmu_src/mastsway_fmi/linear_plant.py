@@ -64,35 +64,35 @@ class LinearPlantSlave(MastswaySlave):
         z[:n] = self._state
         z[n:n + m] = u
         z[n + m:] = rates
-        # one mat-vec: the state and the published rows at the step's end
+        # one mat-vec: the state, the inputs and the outputs at the step's end
         out = self._step_matrix(step_size) @ z
         if not math.isfinite(sum(out.tolist())):
             finite_or_fail(self, "the plant state", out[:n])
         self._state = out[:n]
+        inputs = out[n:n + m]
         if any_nonzero(rates):
-            # the inputs at the step's end, u + r h (element by element, as on floats)
-            inputs = u + rates * step_size
             rates.fill(0.0)  # consumed: rates apply to one step
-            self._store_inputs(self._input_slots, inputs)
-        self._rows_after_step = (out[n:], self._state, self._inputs_version,
-                                 self._inputs.copy())
+            self._store_inputs(self._input_slots, inputs)  # u + r h
+        self._rows_after_step = (out[n + m:], self._state, self._inputs_version, inputs)
         self._outputs = None
         trace(self, current_time + step_size)
         return True
 
     def _step_matrix(self, step_size: float) -> np.ndarray:
-        """M with [x'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
+        """M with [x'; u'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
 
-        x' = Phi x + Gamma_0 u + Gamma_1 r (:class:`mastsway.lumped.ZohPropagator`);
-        the outputs y' = C x' + D u' with u' = u + h r:
+        x' = Phi x + Gamma_0 u + Gamma_1 r (:class:`mastsway.lumped.ZohPropagator`),
+        the inputs at the step's end u' = u + h r, and the outputs y' = C x' + D u':
         [C Phi, C Gamma_0 + D, C Gamma_1 + h D].
         """
         cached = self._step_matrices.get(step_size)
         if cached is None:
             phi, gamma0, gamma1 = self._propagator.matrices(step_size)
             c, d = self._model.C, self._model.D
+            m = d.shape[1]
             cached = np.vstack([
                 np.hstack([phi, gamma0, gamma1]),
+                np.hstack([np.zeros((m, phi.shape[0])), np.eye(m), step_size * np.eye(m)]),
                 np.hstack([c @ phi, c @ gamma0 + d, c @ gamma1 + step_size * d]),
             ])
             if len(self._step_matrices) >= 8:  # a master changing its step size often
