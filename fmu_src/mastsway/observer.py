@@ -33,8 +33,9 @@ and the drive report's. The filter is the time-varying discrete Kalman filter
 on this model discretised exactly over the step (Van Loan), so a missing
 measurement is simply not used: the encoder when it reports itself invalid,
 the accelerometer when its value has not changed for ``stuck_detection_time``
-(the correction is then 0: :attr:`ObserverState.feedback`) or a sample is an outlier (:meth:`ObserverState._accelerometer_plausible`,
-which also takes a persistent jump as a jump of the bias).
+(the correction is then 0: :attr:`ObserverState.feedback`) or a sample is an
+outlier (:meth:`ObserverState._accelerometer_plausible`, which also takes a
+persistent jump as a jump of the bias).
 
 Two degrees of freedom
 ----------------------
