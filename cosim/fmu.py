@@ -248,8 +248,10 @@ class FmuComponent:
         except Exception as error:  # noqa: BLE001  fmpy: "Failed to instantiate model"; log says why
             raise CosimError(self._error_line("instantiate", error, self.log)) from None
         functions = self.slave._functions
-        hot = [functions[f] for f in ("fmi2GetReal", "fmi2SetReal",
-                                      "fmi2SetRealInputDerivatives", "fmi2DoStep")]
+        hot = [
+            functions[f]
+            for f in ("fmi2GetReal", "fmi2SetReal", "fmi2SetRealInputDerivatives", "fmi2DoStep")
+        ]
         if (self.unzip_dir / "resources" / "mastsway_guid.txt").is_file():
             # our runtime takes the GIL for every call: keep it instead of releasing it
             # in ctypes and taking it back at once (two thread switches per call)
