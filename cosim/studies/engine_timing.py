@@ -70,7 +70,7 @@ def _master(ssp: Path, stop: float, ramps: bool) -> dict:
     system = load_system(ssp)
     timings: dict = {}
     try:
-        cosimulate(
+        result = cosimulate(
             system.system,
             STEP,
             stop,
@@ -80,7 +80,12 @@ def _master(ssp: Path, stop: float, ramps: bool) -> dict:
         )
     finally:
         system.close()
-    return {"stepping": (timings["steps_cpu"], timings["steps_wall"]), "whole": _since(whole)}
+    data = np.column_stack([result[s] for s in SIGNALS])
+    return {
+        "stepping": (timings["steps_cpu"], timings["steps_wall"]),
+        "whole": _since(whole),
+        "data": data,
+    }
 
 
 def _fmpy(ssp: Path, stop: float) -> dict:
@@ -133,7 +138,7 @@ def _fmpy(ssp: Path, stop: float) -> dict:
         for component in comps.values():
             component.close()
         loaded.close()
-    return {"stepping": steps, "whole": _since(whole)}
+    return {"stepping": steps, "whole": _since(whole), "data": data}
 
 
 def _ecos(ssp: Path, stop: float) -> dict:
@@ -160,7 +165,7 @@ def _ecos(ssp: Path, stop: float) -> dict:
         sim.terminate()
     finally:
         sim.free()
-    return {"stepping": steps, "whole": _since(whole)}
+    return {"stepping": steps, "whole": _since(whole), "data": data}
 
 
 def _libcosim(ssp: Path, stop: float) -> dict:
@@ -195,7 +200,7 @@ def _libcosim(ssp: Path, stop: float) -> dict:
             j += len(values)
     steps = _since(stepping)
     del execution
-    return {"stepping": steps, "whole": _since(whole)}
+    return {"stepping": steps, "whole": _since(whole), "data": data}
 
 
 def _numpy(ssp: Path, stop: float) -> dict:
@@ -233,11 +238,15 @@ def _numpy(ssp: Path, stop: float) -> dict:
         z[:n_x] = out[:n_x]
         data[k + 1] = out[n_x:]
     steps = _since(stepping)
-    return {"stepping": steps, "whole": _since(whole)}
+    return {"stepping": steps, "whole": _since(whole), "data": data}
 
 
-def measure(engine: str, ssp: str | Path, stop: float) -> dict:
-    """{"stepping": (cpu, wall), "whole": (cpu, wall)} per step of ``engine`` (module doc)."""
+def measure(engine: str, ssp: str | Path, stop: float, with_data: bool = False) -> dict:
+    """{"stepping": (cpu, wall), "whole": (cpu, wall)} per step of ``engine`` (module doc).
+
+    ``with_data``: also "data", the recorded signals (rows 1..n, the steps' ends; the
+    numpy floor records the plant's signals only).
+    """
     run = {
         "master": lambda s, t: _master(s, t, True),
         "master_ssp": lambda s, t: _master(s, t, False),
@@ -248,4 +257,8 @@ def measure(engine: str, ssp: str | Path, stop: float) -> dict:
     }[engine]
     n = round(stop / STEP)
     out = run(Path(ssp), stop)
-    return {key: (cpu / n, wall / n) for key, (cpu, wall) in out.items()}
+    data = out.pop("data")
+    figures: dict = {key: (cpu / n, wall / n) for key, (cpu, wall) in out.items()}
+    if with_data:
+        figures["data"] = data[1:]
+    return figures

@@ -1,0 +1,59 @@
+"""The engines of the performance benchmark do the same work (issue 24: like for like).
+
+``cosim.studies.engine_timing`` times each engine on the dashpot archive recording
+the same signals. Its figures are printed by ``python -m cosim.studies.bench_sweep``
+(speed is not asserted here: machines are shared and noisy). What is asserted is
+that the work is the same: every engine records the same signals, and they agree.
+
+References and tolerances:
+- our master in the SSP mode and the bare fmpy loop are the same algorithm
+  (Gauss-Seidel, zero-order hold) on the same FMUs: equal bit for bit;
+- ecos and libcosim are Jacobi (a one-step delay on the coupling): within 2% of the
+  peak of each signal of the Gauss-Seidel run (tests/test_ssp.py bounds the
+  difference of the algorithms the same way);
+- the numpy floor is the exact discrete solution of the same closed loop: within
+  2% of the peak deflection of the co-simulations (their exchange error).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.studies.engine_timing import ENGINES, SIGNALS, measure
+
+STOP = 1.0
+
+
+@pytest.fixture(scope="module")
+def runs(archives):
+    return {e: measure(e, archives["dashpot"], STOP, with_data=True) for e in ENGINES}
+
+
+def test_every_engine_reports_positive_finite_figures(runs):
+    for engine, figures in runs.items():
+        for key in ("stepping", "whole"):
+            cpu, wall = figures[key]
+            assert math.isfinite(cpu) and cpu > 0 and math.isfinite(wall) and wall > 0, engine
+        # a whole run includes its stepping (CPU within rounding of the clocks)
+        assert figures["whole"][1] >= figures["stepping"][1], engine
+
+
+def test_every_engine_records_the_same_signals_and_they_agree(runs):
+    n = round(STOP / 1e-3)
+    reference = runs["master_ssp"]["data"]
+    assert reference.shape == (n, len(SIGNALS))
+    assert np.array_equal(runs["fmpy"]["data"], reference)
+    peak = np.max(np.abs(reference), axis=0)
+    for engine in ("master", "ecos", "libcosim"):
+        data = runs[engine]["data"]
+        assert data.shape == reference.shape, engine
+        assert np.all(np.abs(data - reference) <= 0.02 * peak), engine
+    plant = [i for i, s in enumerate(SIGNALS) if s.startswith("plant.")]
+    floor = runs["numpy"]["data"]
+    assert floor.shape == (n, len(plant))
+    deflection = SIGNALS.index("plant.deflection")
+    assert np.max(np.abs(floor[:, deflection] - reference[:, deflection])) <= 0.02 * peak[
+        deflection]
