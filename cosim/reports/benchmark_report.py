@@ -143,7 +143,7 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
     cols = min(4, len(variants))
     nrows = math.ceil(len(variants) / cols)
     fig, axes = new_figure(
-        nrows, cols, size=(3.3 * cols, 2.9 * nrows + 0.6), sharex=True, sharey=True
+        nrows, cols, size=(max(3.3 * cols, 5.2), 2.9 * nrows + 0.8), sharex=True, sharey=True
     )
     axes = np.atleast_1d(axes).ravel()
     import matplotlib.colors as mcolors
@@ -182,8 +182,9 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
         shrink=0.8,
     )
     points = len({r["condition"] for r in chosen})
+    # two lines: a figure of one panel is narrower than the title on one line
     fig.suptitle(
-        f"Residual sway at {points} operating points (lumped plant, nominal design; "
+        f"Residual sway at {points} operating points\n(lumped plant, nominal design; "
         "python -m cosim benchmark)"
     )
     return save(fig, path)
