@@ -998,13 +998,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.command in ("run", "demo") and getattr(args, "ssp", None) is None:
         args.step = 1e-3 if args.step is None else args.step
         args.stop = 30.0 if args.stop is None else args.stop
-    from .archive import Terminated, install_signal_handlers
+    from .archive import Terminated, install_signal_handlers, raise_if_signalled
     from .fmu import WARNINGS
 
     install_signal_handlers()  # SIGTERM unwinds like SIGINT: temporary files removed
     WARNINGS.clear()  # each command reports the warnings of its own runs
     try:
         COMMANDS[args.command](args)
+        raise_if_signalled()  # one whose exception a library swallowed: not a success
     except (CosimError, ParameterError) as error:
         _show_warnings()
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)

@@ -409,18 +409,45 @@ class Terminated(SystemExit):
     """Raised in the main thread on SIGTERM, so that cleanup code runs."""
 
 
+#: Signals received since :func:`install_signal_handlers`: a library that catches
+#: every exception (a bare ``except``) can swallow the one a handler raises, and the
+#: run must still not put its files in place (:func:`raise_if_signalled`).
+_SIGNALLED: list[int] = []
+
+
 def _on_sigterm(signum, frame):
+    _SIGNALLED.append(signum)
     raise Terminated(128 + signum)
 
 
+def _on_sigint(signum, frame):
+    _SIGNALLED.append(signum)
+    raise KeyboardInterrupt
+
+
+def raise_if_signalled() -> None:
+    """Raise again the exception of a SIGINT or SIGTERM received, if one was.
+
+    Called before results are put in place, so that a signal whose exception some
+    library swallowed still stops the run with its files left as they were.
+    """
+    if _SIGNALLED:
+        if _SIGNALLED[-1] == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Terminated(128 + _SIGNALLED[-1])
+
+
 def install_signal_handlers() -> None:
-    """SIGTERM raises :class:`Terminated` (SIGINT already raises KeyboardInterrupt).
+    """SIGTERM raises :class:`Terminated`, SIGINT KeyboardInterrupt; both are remembered.
 
     Call from the command line's main, in the main thread; both exceptions
     unwind through ``finally`` blocks, which remove folders and partial files.
     """
+    _SIGNALLED.clear()
     try:
-        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None, _on_sigterm):
             signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _on_sigint):
+            signal.signal(signal.SIGINT, _on_sigint)  # KeyboardInterrupt, remembered
     except (ValueError, OSError):  # not the main thread, or no signals here
         pass

@@ -151,6 +151,9 @@ def atomic_paths(*finals: str | Path):
                 os.close(fd)
             temps.append(Path(name))
         yield temps
+        from .archive import raise_if_signalled
+
+        raise_if_signalled()  # a signal whose exception a library swallowed
         for t in temps:
             if t.exists():
                 with open(t, "rb+") as handle:

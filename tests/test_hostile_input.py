@@ -621,3 +621,35 @@ def test_a_full_disk_keeps_the_previous_result(build_dir, tmp_path, capsys, monk
     line = one_line_error(capsys, argv)
     assert "No space left on device" in line and "previous files are kept" in line
     assert tree_snapshot(out) == before
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_a_library_swallowed_still_keeps_the_previous_files(tmp_path, sig):
+    """A library with a bare ``except`` can swallow the exception a signal handler raises
+    (the race behind a CI run where SIGTERM during writing ended with status 0): the
+    files are still not put in place, and the exception comes again."""
+    from cosim.archive import Terminated, install_signal_handlers
+    from cosim.outputs import atomic_paths
+
+    final = tmp_path / "result.csv"
+    final.write_text("previous\n")
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        install_signal_handlers()
+        expected = KeyboardInterrupt if sig == signal.SIGINT else Terminated
+        with pytest.raises(expected):
+            with atomic_paths(final) as (part,):
+                part.write_text("new\n")
+                try:  # what a careless library does
+                    os.kill(os.getpid(), sig)
+                    time.sleep(0.1)  # the handler runs here and its exception is lost
+                except BaseException:  # noqa: BLE001
+                    pass
+        assert final.read_text() == "previous\n"
+        assert not part.exists()
+    finally:
+        from cosim import archive
+
+        archive._SIGNALLED.clear()  # this process goes on with other tests
+        for s, handler in saved.items():
+            signal.signal(s, handler)
