@@ -307,9 +307,16 @@ def test_unwritable_out_is_refused_before_simulating(tmp_path, capsys, build_dir
         target.chmod(0o700)
 
 
+def _default_sigint():
+    # a test runner started in the background without job control ignores SIGINT, and a
+    # child inherits that (Python then keeps it ignored): the run must see Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _run_cosim(*args, **kwargs):
     return subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO, **kwargs)
+                            stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            preexec_fn=_default_sigint, **kwargs)
 
 
 def _wait_for_part(out: Path, process, timeout=300.0) -> Path:
@@ -635,6 +642,7 @@ def test_a_signal_a_library_swallowed_still_keeps_the_previous_files(tmp_path, s
     final.write_text("previous\n")
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
         install_signal_handlers()
         expected = KeyboardInterrupt if sig == signal.SIGINT else Terminated
         with pytest.raises(expected):
