@@ -304,15 +304,17 @@ def test_a_case_that_kills_its_worker_is_an_error_row(tmp_path):
     # a KilledWorker traceback and no row; a rerun retried the same batch forever.
     import cloudpickle
     import dask
+    import distributed  # noqa: F401  loads the distributed.* defaults into dask.config
 
     import deadly_task
     from cosim.studies.sweep import run_cases
 
     cloudpickle.register_pickle_by_value(deadly_task)
     cases = [deadly_task.Case(i) for i in range(6)]
-    # dask's default: a task is retried on another worker after 3 deaths of its worker,
-    # so the cases that only shared a worker with the poison run; the poison itself is
-    # first a batch, then a single case, that kills 4 workers each time
+    # dask's default: a task is retried on another worker after 3 deaths of its worker.
+    # The poison is first a batch, then a single case, then a single case alone on the
+    # cluster, killing 4 workers each time; a case queued beside it on a dying worker is
+    # blamed too (a CI run once gave [1, 2]) and runs when tried alone
     assert dask.config.get("distributed.scheduler.allowed-failures") == 3
     result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
                        batch_size=3, progress=False)

@@ -368,10 +368,13 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
     """Submit every batch and record each as it completes.
 
     A batch whose worker died (``KilledWorker``: the case crashed the process,
-    or hit the worker's memory limit) is split into single cases; a single
-    case that kills its worker is recorded as an error row, so that the study
-    finishes and a rerun does not try it forever. Losing the scheduler or the
-    connection ends the study in one line; the rows written are kept.
+    or hit the worker's memory limit) is split into single cases. A single case
+    that dies with its worker is tried once more at the end, alone on the
+    cluster: the scheduler also blames the tasks queued beside a killer on the
+    same worker, so only a case that kills its worker while nothing else runs
+    is recorded as an error row. The study finishes and a rerun does not try it
+    forever. Losing the scheduler or the connection ends the study in one line;
+    the rows written are kept.
     """
     import asyncio
 
@@ -387,31 +390,43 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
         key = f"mastsway-batch-{batch[0][0]}-{len(batch)}-{time.time_ns():x}"
         return client.submit(run_batch, task, batch, fmu_arg, pure=False, key=key)
 
+    def killed_row(one, error):
+        cid, case = one
+        reason = " ".join(str(error).split())[:160]
+        return {
+            "case_id": cid,
+            **case_inputs(case),
+            "error": f"its worker died while running it (KilledWorker: {reason})",
+            "wall_time": None,
+            "worker": None,
+        }
+
     pending = {submit(batch): batch for batch in batches}
     queue = as_completed(list(pending))
+    suspects = []
     try:
         for future in queue:
             batch = pending.pop(future)
             try:
                 rows = future.result()
-            except KilledWorker as error:
+            except KilledWorker:
                 if len(batch) > 1:
                     for one in batch:
                         new = submit([one])
                         pending[new] = [one]
                         queue.add(new)
-                    continue
-                cid, case = batch[0]
-                reason = " ".join(str(error).split())[:160]
-                rows = [
-                    {
-                        "case_id": cid,
-                        **case_inputs(case),
-                        "error": f"its worker died while running it (KilledWorker: {reason})",
-                        "wall_time": None,
-                        "worker": None,
-                    }
-                ]
+                else:
+                    suspects.append(batch[0])
+                continue
+            finished(rows)
+        for one in suspects:  # alone now: nothing else of this study is pending
+            future = submit([one])
+            pending[future] = [one]
+            try:
+                rows = future.result()
+            except KilledWorker as error:
+                rows = [killed_row(one, error)]
+            pending.pop(future)
             finished(rows)
     except (FutureCancelledError, asyncio.CancelledError, OSError, TimeoutError) as error:
         _quietly(lambda: client.cancel(list(pending)))
