@@ -61,10 +61,19 @@ class LinearVariant:
             for a, tj in zip(self.shaper.amplitudes, self.shaper.times)
         ]
 
+    @property
+    def drive_input(self) -> str:
+        """The model's input the operator's command drives: force or acceleration."""
+        return "drive_force" if self.drive_mode is DriveMode.FORCE else "drive_acceleration"
+
+    @property
+    def command_scale(self) -> float:
+        """Drive input per m/s2 of the operator's command: the vehicle mass for a force."""
+        return self.vehicle_mass if self.drive_mode is DriveMode.FORCE else 1.0
+
     def control_system(self, output: str = "deflection") -> control.StateSpace:
         """SISO python-control system from the active drive input to ``output``."""
-        inp = "drive_force" if self.drive_mode is DriveMode.FORCE else "drive_acceleration"
-        i, j = self.model.output_index(output), self.model.input_index(inp)
+        i, j = self.model.output_index(output), self.model.input_index(self.drive_input)
         return control.ss(
             self.model.A, self.model.B[:, [j]], self.model.C[[i]], self.model.D[[i]][:, [j]]
         )
@@ -83,7 +92,7 @@ class LinearVariant:
         for a piecewise-constant input) and the initial-condition response.
         """
         times = np.asarray(times, dtype=float)
-        scale = self.vehicle_mass if self.drive_mode is DriveMode.FORCE else 1.0
+        scale = self.command_scale
         system = self.control_system(output)
         y = np.zeros_like(times)
         for t_i, da in self.command_steps():
@@ -347,7 +356,7 @@ def jacobi_delay_bound(
     if shapers and "LumpedPlant" in {m for _, m, _ in variant.components}:
         linear = linear_variant(variant, overrides)
         (l1,) = impulse_l1_norms(linear.control_system(), times)
-        scale = linear.vehicle_mass if linear.drive_mode is DriveMode.FORCE else 1.0
+        scale = linear.command_scale
         command = np.asarray(result[f"{shapers[0]}.shaped_acceleration"])
         bound += l1 * scale * float(np.max(np.abs(np.diff(command))))
     system = interconnected(variant, overrides)

@@ -37,6 +37,7 @@ import csv
 import shutil
 import sys
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 
@@ -201,14 +202,25 @@ def archives_listing(folder: str | Path) -> str:
 
 
 def run_libcosim(
-    ssp: Path, parameter_set: str, step_size: float, stop_time: float, signals: list[str]
+    ssp: Path,
+    parameter_set: str,
+    step_size: float,
+    stop_time: float,
+    signals: list[str],
+    timings: dict | None = None,
 ) -> np.ndarray:
-    """libcosim on the SSD of ``parameter_set`` (:func:`libcosim_path`)."""
+    """libcosim on the SSD of ``parameter_set`` (:func:`libcosim_path`).
+
+    ``timings``, if given, receives ``stepping`` and ``whole``: (CPU, wall) seconds
+    of the step loop (the signals read and stored) and of the whole run
+    (loading and freeing included).
+    """
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
+    whole = _clock()
     n = _steps(step_size, stop_time)
     entry = find_ssd(ssp, parameter_set=parameter_set)
     with tempfile.TemporaryDirectory(prefix="cosim_libcosim_") as workdir:
@@ -221,28 +233,48 @@ def run_libcosim(
             name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
             for name, i in index.items()
         }
-        wanted = [
-            (index[s.split(".")[0]], refs[s.split(".")[0]][s.split(".", 1)[1]]) for s in signals
-        ]
+        # one observer call per slave and step: (slave, references, columns)
+        by_slave: dict[int, tuple[list[int], list[int]]] = {}
+        for column, s in enumerate(signals):
+            name, var = s.split(".", 1)
+            r, c = by_slave.setdefault(index[name], ([], []))
+            r.append(refs[name][var])
+            c.append(column)
+        reads = [(i, r, c) for i, (r, c) in by_slave.items()]
         data = np.empty((n + 1, len(signals)))
         data[0] = np.nan  # libcosim initializes on its first step; t0 is not observed
+        stepping = _clock()
         for k in range(1, n + 1):
             if not execution.step():
                 raise CosimError(f"libcosim: step {k} failed")
-            data[k] = [observer.last_real_values(i, [r])[0] for i, r in wanted]
+            row = data[k]
+            for i, r, c in reads:
+                row[c] = observer.last_real_values(i, r)
+        stepped = _since(stepping)
         del execution
+    if timings is not None:
+        timings.update(stepping=stepped, whole=_since(whole))
     return data
 
 
 def run_ecos(
-    ssp: Path, parameter_set: str, step_size: float, stop_time: float, signals: list[str]
+    ssp: Path,
+    parameter_set: str,
+    step_size: float,
+    stop_time: float,
+    signals: list[str],
+    timings: dict | None = None,
 ) -> np.ndarray:
-    """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named."""
+    """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named.
+
+    ``timings``: as for :func:`run_libcosim`.
+    """
     from cosim.tbb_runtime import load_tbb
 
     load_tbb()  # before ecospy: its library needs libtbb.so.12
     from ecospy import EcosSimulation
 
+    whole = _clock()
     n = _steps(step_size, stop_time)
     entry = find_ssd(ssp, parameter_set=parameter_set)
     with tempfile.TemporaryDirectory(prefix="cosim_ecos_") as workdir:
@@ -257,13 +289,27 @@ def run_ecos(
             ids = [s.replace(".", "::", 1) for s in signals]
             data = np.empty((n + 1, len(signals)))
             data[0] = [sim.get_real(i) for i in ids]
+            stepping = _clock()
             for k in range(1, n + 1):
                 sim.step(1)
                 data[k] = [sim.get_real(i) for i in ids]
+            stepped = _since(stepping)
             sim.terminate()
         finally:
             sim.free()
+    if timings is not None:
+        timings.update(stepping=stepped, whole=_since(whole))
     return data
+
+
+def _clock() -> tuple[float, float]:
+    """(CPU of every thread of the process, wall) now, in seconds."""
+    return time.process_time(), time.perf_counter()
+
+
+def _since(start: tuple[float, float]) -> tuple[float, float]:
+    now = _clock()
+    return now[0] - start[0], now[1] - start[1]
 
 
 def run_engines(

@@ -62,27 +62,29 @@ from .engine_timing import ENGINES, SIGNALS, measure  # noqa: E402
 STEP, STOP = 1e-3, 10.0
 
 
+def _measure_command(engine: str, build_dir: Path, stop: float) -> list[str]:
+    """The command line of one ``--measure`` child: ``engine`` once, ``stop`` s."""
+    return [
+        sys.executable,
+        "-m",
+        "cosim.studies.bench_sweep",
+        "--measure",
+        engine,
+        "--stop",
+        repr(stop),
+        "--build",
+        str(Path(build_dir).resolve()),
+    ]
+
+
 def pinned(engine: str, build_dir: Path, stop: float, core: int = 0) -> dict:
     """:func:`cosim.studies.engine_timing.measure` in a child process pinned to ``core``."""
     import json
     import subprocess
 
-    root = Path(__file__).resolve().parents[2]
     out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "cosim.studies.bench_sweep",
-            "--measure",
-            engine,
-            "--stop",
-            repr(stop),
-            "--build",
-            str(Path(build_dir).resolve()),
-            "--core",
-            str(core),
-        ],
-        cwd=root,
+        [*_measure_command(engine, build_dir, stop), "--core", str(core)],
+        cwd=Path(__file__).resolve().parents[2],
         capture_output=True,
         text=True,
         check=False,
@@ -112,15 +114,7 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
                     "valgrind",
                     "--tool=callgrind",
                     f"--callgrind-out-file={tmp}/{i}.out",
-                    sys.executable,
-                    "-m",
-                    "cosim.studies.bench_sweep",
-                    "--measure",
-                    engine,
-                    "--stop",
-                    repr(stop),
-                    "--build",
-                    str(Path(build_dir).resolve()),
+                    *_measure_command(engine, build_dir, stop),
                 ],
                 cwd=root,
                 stdout=subprocess.DEVNULL,

@@ -141,66 +141,13 @@ def _fmpy(ssp: Path, stop: float) -> dict:
     return {"stepping": steps, "whole": _since(whole), "data": data}
 
 
-def _ecos(ssp: Path, stop: float) -> dict:
-    from cosim.tbb_runtime import load_tbb
-
-    load_tbb()  # before ecospy: its library needs libtbb.so.12
-    from ecospy import EcosSimulation
-
+def _engine(run, ssp: Path, stop: float) -> dict:
+    """``run`` (:func:`cosim.engines.run_ecos` or ``run_libcosim``) at the default set."""
     from ..ssp import DEFAULT_SET
 
-    whole = _clock()
-    sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)
-    try:
-        if not sim.init(parameter_set=DEFAULT_SET):
-            raise RuntimeError("ecos: initialization failed")
-        ids = [s.replace(".", "::", 1) for s in SIGNALS]
-        n = round(stop / STEP)
-        data = np.empty((n + 1, len(SIGNALS)))
-        stepping = _clock()
-        for k in range(1, n + 1):
-            sim.step(1)
-            data[k] = [sim.get_real(i) for i in ids]
-        steps = _since(stepping)
-        sim.terminate()
-    finally:
-        sim.free()
-    return {"stepping": steps, "whole": _since(whole), "data": data}
-
-
-def _libcosim(ssp: Path, stop: float) -> dict:
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.ERROR)
-    whole = _clock()
-    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(STEP * 1e9))
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    index = {info.name.decode(): info.index for info in execution.slave_infos()}
-    refs = {
-        name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
-        for name, i in index.items()
-    }
-    by_slave: dict[int, list[int]] = {}
-    for s in SIGNALS:
-        name, var = s.split(".", 1)
-        by_slave.setdefault(index[name], []).append(refs[name][var])
-    n = round(stop / STEP)
-    data = np.empty((n + 1, len(SIGNALS)))
-    stepping = _clock()
-    for k in range(1, n + 1):
-        if not execution.step():
-            raise RuntimeError(f"libcosim: step {k} failed")
-        row, j = data[k], 0
-        for i, r in by_slave.items():
-            values = observer.last_real_values(i, r)
-            row[j : j + len(values)] = values
-            j += len(values)
-    steps = _since(stepping)
-    del execution
-    return {"stepping": steps, "whole": _since(whole), "data": data}
+    timings: dict = {}
+    data = run(ssp, DEFAULT_SET, STEP, stop, list(SIGNALS), timings=timings)
+    return {**timings, "data": data}
 
 
 def _numpy(ssp: Path, stop: float) -> dict:
@@ -211,9 +158,7 @@ def _numpy(ssp: Path, stop: float) -> dict:
     whole = _clock()
     lv = linear_variant("dashpot")
     model = lv.model
-    inp = model.input_index(
-        "drive_acceleration" if lv.drive_mode.name != "FORCE" else "drive_force"
-    )
+    inp = model.input_index(lv.drive_input)
     a, b = model.A, model.B[:, inp]
     n_x = a.shape[0]
     m = np.zeros((n_x + 1, n_x + 1))
@@ -222,7 +167,7 @@ def _numpy(ssp: Path, stop: float) -> dict:
     phi, gamma = e[:n_x, :n_x], e[:n_x, n_x]
     outputs = [s.split(".", 1)[1] for s in SIGNALS if s.startswith("plant.")]
     c = model.C[[model.output_index(o) for o in outputs]]
-    scale = lv.vehicle_mass if lv.drive_mode.name == "FORCE" else 1.0
+    scale = lv.command_scale
     n = round(stop / STEP)
     command = [scale * lv.manoeuvre.acceleration_at(k * STEP) for k in range(n)]
     # one mat-vec a step gives the next state and the recorded signals at once:
@@ -247,12 +192,14 @@ def measure(engine: str, ssp: str | Path, stop: float, with_data: bool = False) 
     ``with_data``: also "data", the recorded signals (rows 1..n, the steps' ends; the
     numpy floor records the plant's signals only).
     """
+    from ..engines import run_ecos, run_libcosim
+
     run = {
         "master": lambda s, t: _master(s, t, True),
         "master_ssp": lambda s, t: _master(s, t, False),
         "fmpy": _fmpy,
-        "ecos": _ecos,
-        "libcosim": _libcosim,
+        "ecos": lambda s, t: _engine(run_ecos, s, t),
+        "libcosim": lambda s, t: _engine(run_libcosim, s, t),
         "numpy": _numpy,
     }[engine]
     n = round(stop / STEP)
