@@ -262,10 +262,11 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
     model, the feedback has next to nothing to act on: the plant's deflection is the shaped
     command through the 80 ms drive lag, solved exactly (scipy.signal.lsim, zero-order hold
     of the recorded shaped command, the plant's clamped sway mode at the seed default).
-    What is left is the co-simulation's one-step exchange (the drive's output held over a
-    step, the samples a step apart from the observer's clock): first order in h, measured
-    0.25% of the peak deflection at 1 ms and 0.15% at 0.5 ms. Bounds: 0.35% at 1 ms, and
-    the error at 0.5 ms between 0.4 and 0.6 of that at 1 ms (first order)."""
+    The variant steps the drive before the shaper, so the drive holds the shaped command of
+    each step's start, as lsim does. What is left is the feedback acting on the samples'
+    timing: measured 0.046% of the peak deflection at 1 ms and 0.036% at 0.5 ms (0.25% and
+    0.15%, first order in h, when the drive was stepped after the shaper and took every
+    impulse but the first one step early). Bound: 0.1% at both steps."""
     from cosim.variants import load_variant
 
     ideal = {"accelerometer.noise_psd": 0.0, "accelerometer.bias": 0.0,
@@ -286,8 +287,7 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
                                     run.result.time, interp=False)
         errors[h] = np.max(np.abs(run.result["plant.deflection"] - y)) / np.max(np.abs(y))
         assert np.max(np.abs(run.result["drive.corrective_acceleration"])) < 1e-3
-    assert errors[1e-3] <= 3.5e-3
-    assert 0.4 <= errors[5e-4] / errors[1e-3] <= 0.6
+    assert errors[1e-3] <= 1e-3 and errors[5e-4] <= 1e-3
 
 
 def test_the_scenario_reaches_the_drive_and_the_observer(build_dir):
@@ -301,7 +301,7 @@ def test_the_scenario_reaches_the_drive_and_the_observer(build_dir):
     assert ran["drive.lag_time_constant"] == pytest.approx(0.1, rel=1e-15)
     assert ran["controller.design_lag_time_constant"] == pytest.approx(0.08, rel=1e-15)
     assert "drive lag 100 ms" in sim.ran["text"]
-    assert "shaper and controller designed for 250 in" in sim.ran["text"]
+    assert "controller and shaper designed for 250 in" in sim.ran["text"]
 
 
 def test_the_shipped_studies_of_the_drive_parse_and_refuse_a_wrong_row(tmp_path):
