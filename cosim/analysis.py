@@ -404,3 +404,147 @@ def impulse_l1_norms(system, times: np.ndarray) -> list[float]:
         rows[start : start + count] = np.einsum("i,kij->kj", left[0], first[:count])
         left = left @ jump
     return [float(np.trapezoid(np.abs(rows[:, j]), times)) for j in range(b.shape[1])]
+
+
+# -- the observer's noise floor ------------------------------------------------------
+
+
+def lqg_noise_covariance(
+    design,
+    step_size: float,
+    accelerometer_sigma: float,
+    encoder_resolution: float,
+    bias_drift: float,
+) -> np.ndarray:
+    r"""Stationary covariance of the true sway (y, y') that the sensors' noise leaves
+    under ``observer_lqg``'s loop, in the observer's own model.
+
+    The truth is the model of :class:`mastsway.observer.ObserverDesign` (the
+    lumped mast at the design's omega, zeta, the drive's lag tau, the samples as
+    old as the design assumes), the truck standing after a manoeuvre, the
+    feedforward zero: what is left to move the mast is the feedback acting on
+    the noise. Per step h, with the filter's converged gain L (the measurement
+    update of the time-varying filter once its covariance has settled) and the
+    LQR gain K:
+
+    .. math::
+
+        u_k &= -K\,E\,(\hat z_k, r_k) \\
+        z_{k+1} &= \Phi z_k + \Gamma u_k + (0, \dots, 0, w_{b,k}) \\
+        \hat z_{k+1} &= \Phi\,(\hat z_k + L\,(C'(z_k - \hat z_k) + v_k)) + \Gamma u_k \\
+        r_{k+1} &= \Phi_r r_k + \Gamma_a a_{d,k} + \Gamma_u u_k
+
+    (E the unpredicted part, :attr:`mastsway.observer.ObserverState.error`;
+    r the reference model). The noise: the accelerometer's white sample noise
+    (``accelerometer_sigma``, m/s^2), the encoder's rounding as white noise of
+    variance d^2 / 12 (``encoder_resolution`` d, m), the bias's random walk
+    (density ``bias_drift``, m/s^2/sqrt(s)); the drive's report is exact. The
+    loop does not care where the truck is, how fast it goes or what the bias is,
+    only how far the estimate and the reference are from them: in those
+    differences the system is stable, and its covariance solves the discrete
+    Lyapunov equation P = F P F^T + G S G^T (scipy).
+
+    Returns
+    -------
+    numpy.ndarray
+        2 x 2 covariance of (y, y'), m^2, m^2/s, m^2/s^2.
+    """
+    import scipy.linalg
+
+    h = float(step_size)
+    phi, gamma, qd, _, r = design.discrete(h)
+    phi_r, gamma_a, gamma_u = design.reference_discrete(h)
+    c, _ = design.delayed_measurement(h)
+    prior = scipy.linalg.solve_discrete_are(phi.T, c.T, qd, r)
+    gain = np.linalg.solve(c @ prior @ c.T + r, c @ prior).T
+    k = design.feedback_gain()
+    # X = (z: 0-5, z^: 6-11, r: 12-16)
+    n = 17
+    z, zh, ref = slice(0, 6), slice(6, 12), slice(12, 17)
+    e = np.zeros((5, n))
+    for i in range(4):
+        e[i, 6 + i], e[i, 12 + i] = 1.0, -1.0
+    e[4, 16] = 1.0
+    u = -(k @ e)
+    f = np.zeros((n, n))
+    f[z, z] = phi
+    f[zh, zh] = phi @ (np.eye(6) - gain @ c)
+    f[zh, z] = phi @ gain @ c
+    f[ref, ref] = phi_r
+    f[ref, 4] += gamma_a
+    f[z] += np.outer(gamma, u)
+    f[zh] += np.outer(gamma, u)
+    f[ref] += np.outer(gamma_u, u)
+    g = np.zeros((n, 3))
+    g[zh, :2] = (phi @ gain)[:, :2]
+    g[5, 2] = 1.0
+    noise = np.diag([encoder_resolution**2 / 12.0, accelerometer_sigma**2, bias_drift**2 * h])
+    # differences: x - x_ref, v - v_ref, y, y', a_d, z^ - z, r_y, r_y', r_a (b dropped)
+    t = np.zeros((14, n))
+    t[0, 0], t[0, 12], t[1, 1], t[1, 13] = 1.0, -1.0, 1.0, -1.0
+    t[2, 2] = t[3, 3] = t[4, 4] = 1.0
+    for i in range(6):
+        t[5 + i, 6 + i], t[5 + i, i] = 1.0, -1.0
+    t[11:, 14:] = np.eye(3)
+    s = np.zeros((n, 14))
+    s[:5, :5] = np.eye(5)
+    s[6:12, 5:11] = np.eye(6)
+    s[6:11, :5] += np.eye(5)
+    s[14:, 11:] = np.eye(3)
+    # the loop is blind to a common shift of (x, x^, x_ref), (v, v^, v_ref) and (b, b^)
+    shifts = np.zeros((n, 3))
+    shifts[[0, 6, 12], 0] = shifts[[1, 7, 13], 1] = shifts[[5, 11], 2] = 1.0
+    if np.max(np.abs(t @ f @ shifts)) > 1e-9 * np.max(np.abs(f)):
+        raise ValueError("the loop depends on where the truck is: the reduction does not hold")
+    reduced = t @ f @ s
+    if np.max(np.abs(np.linalg.eigvals(reduced))) >= 1.0:
+        raise ValueError("the observer's loop is not stable in its own model")
+    cov = scipy.linalg.solve_discrete_lyapunov(reduced, t @ g @ noise @ g.T @ t.T)
+    return cov[2:4, 2:4]
+
+
+def residual_amplitude_covariance(cov: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+    r"""Covariance of (x, (x' + sigma x) / w_d), whose length is the residual amplitude
+    A_r of :mod:`cosim.metrics`, from that of (y, y') (static deflection 0)."""
+    sigma = zeta * omega
+    wd = omega * math.sqrt(1.0 - zeta * zeta)
+    m = np.array([[1.0, 0.0], [sigma / wd, 1.0 / wd]])
+    return m @ np.asarray(cov) @ m.T
+
+
+def amplitude_exceedance(cov2: np.ndarray, level: float) -> float:
+    r"""P(|x| > level) for x zero-mean Gaussian in the plane with covariance ``cov2``.
+
+    With eigenvalues l1, l2 of the covariance, in polar coordinates the radial
+    integral is closed, leaving one over the angle (scipy.integrate.quad):
+
+    .. math:: P(|x| \le r) = \frac{1}{2\pi\sqrt{l_1 l_2}} \int_0^{2\pi}
+              \frac{1 - e^{-r^2 q(\theta)/2}}{q(\theta)}\,d\theta, \quad
+              q = \frac{\cos^2\theta}{l_1} + \frac{\sin^2\theta}{l_2}
+
+    (for l1 = l2 the Rayleigh law 1 - exp(-r^2 / 2 l)).
+    """
+    import scipy.integrate
+
+    l1, l2 = np.linalg.eigvalsh(np.asarray(cov2, dtype=float))
+    if level <= 0.0:
+        return 1.0
+    if l1 <= 0.0:
+        raise ValueError(f"covariance {cov2!r} is not positive definite")
+
+    def inside(theta):
+        q = math.cos(theta) ** 2 / l1 + math.sin(theta) ** 2 / l2
+        return -math.expm1(-level * level * q / 2.0) / q
+
+    value, _ = scipy.integrate.quad(inside, 0.0, 2.0 * math.pi, limit=200)
+    return min(1.0, max(0.0, 1.0 - value / (2.0 * math.pi * math.sqrt(l1 * l2))))
+
+
+def amplitude_quantile(cov2: np.ndarray, p: float) -> float:
+    """The level |x| stays below with probability ``p`` (:func:`amplitude_exceedance`)."""
+    import scipy.optimize
+
+    top = 10.0 * math.sqrt(float(np.trace(cov2)))
+    return scipy.optimize.brentq(
+        lambda r: amplitude_exceedance(cov2, r) - (1.0 - p), 0.0, top, xtol=1e-14 * top
+    )
