@@ -69,11 +69,11 @@ class PointLaw:
 
 
 def braking_acceleration(manoeuvre: str) -> float:
-    """a of a/w^2: the larger of the manoeuvre's acceleration and deceleration, m/s^2."""
+    """a of a/w^2: the largest |command| of the manoeuvre, m/s^2 (:mod:`cosim.metrics`)."""
     from ..scenarios import manoeuvre_spec
 
-    command = manoeuvre_spec(manoeuvre).command
-    return max(abs(command.acceleration), abs(command.deceleration))
+    steps = manoeuvre_spec(manoeuvre).command.steps()
+    return float(np.max(np.abs(np.cumsum([da for _, da in steps]))))
 
 
 def point_laws(
