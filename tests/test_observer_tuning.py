@@ -71,3 +71,61 @@ def test_the_front_and_the_targets():
     assert met[0]["meets"] and met[0]["pareto"]
     slow = summarize([(1, 1)] * 3, _rows([0.1, 0.2], [1.5], robust_settling=1.6))
     assert not slow[0]["meets"]
+
+
+def _runs():
+    rows = []
+    for (rho, q), nominal, robust in (
+        ((0.01, 0.01), [0.1, 0.3], [1.0]),
+        ((0.02, 0.01), [0.1, 0.15], [1.6]),
+    ):
+        for r in _rows(nominal, robust):
+            rows.append(
+                {
+                    "effort_weight": rho,
+                    "sway_noise": q,
+                    "accelerometer_seed": "1.0",
+                    "condition": "h360in_load0lb",
+                    "frequency_error": 0.0,
+                    "manoeuvre": "seed",
+                    **r,
+                }
+            )
+    return rows
+
+
+def test_the_report_is_written_whole_and_read_back(tmp_path, capsys):
+    from cosim.studies.observer_tuning import main, read_rows, report
+
+    rows = _runs()
+    assert report(rows, tmp_path) == 0
+    first = capsys.readouterr().out
+    assert (tmp_path / "observer_tuning.png").stat().st_size > 0
+    assert read_rows(tmp_path / "observer_tuning.csv") == rows
+    # --report draws the same table again from the CSV, without running anything
+    assert main(["--report", "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.splitlines()[:-1] == first.splitlines()[:-1]
+
+
+def test_a_failed_figure_leaves_neither_file(tmp_path, monkeypatch):
+    import pytest
+
+    from cosim.studies import observer_tuning
+
+    def broken(lines, path):
+        raise RuntimeError("disk gone")
+
+    monkeypatch.setattr(observer_tuning, "plot", broken)
+    with pytest.raises(RuntimeError):
+        observer_tuning.report(_runs(), tmp_path)
+    assert not list(tmp_path.glob("observer_tuning.*"))
+
+
+def test_a_report_from_a_bad_csv_is_one_line(tmp_path, capsys):
+    from cosim.studies.observer_tuning import main
+
+    assert main(["--report", "--out", str(tmp_path)]) == 1
+    assert "observer_tuning.csv: cannot read" in capsys.readouterr().err
+    (tmp_path / "observer_tuning.csv").write_text("a,b\n1,2\n")
+    assert main(["--report", "--out", str(tmp_path)]) == 1
+    assert "not a tuning study's rows (no column effort_weight)" in capsys.readouterr().err

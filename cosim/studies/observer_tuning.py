@@ -21,7 +21,8 @@ runs exceed 0.2%, the worst residual and settling with the frequency error, the
 peak correction, and whether the design is on the Pareto front of (worst nominal
 residual, worst frequency-error residual): no other design of the grid is at
 least as good in both and better in one. ``--out`` gets ``observer_tuning.csv``
-(every run, with its design) and ``observer_tuning.png`` (the front).
+(every run, with its design) and ``observer_tuning.png`` (the front), both or
+neither; ``--report`` prints and draws them again from that CSV without running.
 
 The figures are whole co-simulations of the FMUs (the benchmark's
 :func:`cosim.studies.benchmark.run_case`), not a linear model: the filter is
@@ -210,7 +211,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--conditions", nargs="+", default=None, help="Table A2 rows")
     parser.add_argument("--build", default=str(DEFAULT_BUILD_DIR))
     parser.add_argument("--out", default="results/observer_tuning")
+    parser.add_argument(
+        "--report",
+        action="store_true",
+        help="no runs: the table and figure again from --out's observer_tuning.csv",
+    )
     args = parser.parse_args(argv)
+    out = Path(args.out)
+    if args.report:
+        try:
+            return report(read_rows(out / "observer_tuning.csv"), out)
+        except CosimError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
     for name, values in (("--effort", args.effort), ("--sway-noise", args.sway_noise)):
         bad = [v for v in values if not (math.isfinite(v) and v > 0)]
         if bad:
@@ -221,7 +234,6 @@ def main(argv: list[str] | None = None) -> int:
 
     pairs = study_cases(args.effort, args.sway_noise, args.seeds, args.conditions)
     designs, cases = [d for d, _ in pairs], [c for _, c in pairs]
-    out = Path(args.out)
     task = partial(run_case, stop_time=STOP_TIME, build_dir=str(args.build))
     try:
         result = run_cases(
@@ -240,41 +252,81 @@ def main(argv: list[str] | None = None) -> int:
             f"error: {result.errors[0]['condition']}: {result.errors[0]['error']}", file=sys.stderr
         )
         return 1
-    lines = summarize(designs, result.rows)
+    rows = [
+        {
+            "effort_weight": rho,
+            "sway_noise": q,
+            "accelerometer_seed": dict(case.parameters).get("accelerometer.seed", ""),
+            **{k: r[k] for k in CSV_COLUMNS[3:]},
+        }
+        for (rho, q), case, r in zip(designs, cases, result.rows)
+    ]
+    return report(rows, out)
+
+
+#: The columns of ``observer_tuning.csv``: one row per run.
+CSV_COLUMNS = (
+    "effort_weight",
+    "sway_noise",
+    "accelerometer_seed",
+    "study",
+    "condition",
+    "frequency_error",
+    "manoeuvre",
+    "residual_percent_of_braking",
+    "settling_time",
+    "peak_corrective_acceleration",
+)
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The runs of an ``observer_tuning.csv`` (numbers as floats; a bad file: CosimError)."""
+    text = {"study", "condition", "manoeuvre", "accelerometer_seed"}
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or [])]
+            if missing:
+                raise CosimError(f"{path}: not a tuning study's rows (no column {missing[0]})")
+            rows = []
+            for n, row in enumerate(reader, start=2):
+                try:
+                    rows.append({k: _cell(k, row[k], k in text) for k in CSV_COLUMNS})
+                except (TypeError, ValueError):
+                    raise CosimError(f"{path}, line {n}: not a number where one belongs") from None
+    except OSError as error:
+        raise CosimError(f"{path}: cannot read ({error.strerror})") from None
+    except UnicodeDecodeError:
+        raise CosimError(f"{path}: not a text file") from None
+    if not rows:
+        raise CosimError(f"{path}: no runs")
+    return rows
+
+
+def _cell(column: str, value: str, is_text: bool):
+    if is_text:
+        return value
+    if value == "" and column not in ("effort_weight", "sway_noise"):
+        return None  # a figure the run did not reach (as the benchmark's rows have it)
+    return float(value)
+
+
+def report(rows: list[dict], out: Path) -> int:
+    """Print the table of ``rows`` and write ``observer_tuning.csv`` and the front's
+    figure into ``out``, both or neither (:func:`cosim.outputs.atomic_paths`)."""
+    from ..outputs import atomic_paths
+
+    designs = [(r["effort_weight"], r["sway_noise"]) for r in rows]
+    lines = summarize(designs, rows)
     print(format_table(lines))
-    with (out / "observer_tuning.csv").open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(
-            [
-                "effort_weight",
-                "sway_noise",
-                "accelerometer_seed",
-                "study",
-                "condition",
-                "frequency_error",
-                "manoeuvre",
-                "residual_percent_of_braking",
-                "settling_time",
-                "peak_corrective_acceleration",
-            ]
-        )
-        for (rho, q), case, r in zip(designs, cases, result.rows):
-            seed = dict(case.parameters).get("accelerometer.seed", "")
-            writer.writerow(
-                [
-                    rho,
-                    q,
-                    seed,
-                    r["study"],
-                    r["condition"],
-                    r["frequency_error"],
-                    r["manoeuvre"],
-                    r["residual_percent_of_braking"],
-                    r["settling_time"],
-                    r["peak_corrective_acceleration"],
-                ]
-            )
-    print(f"wrote {out / 'observer_tuning.csv'}, {plot(lines, out / 'observer_tuning.png')}")
+    finals = (out / "observer_tuning.csv", out / "observer_tuning.png")
+    with atomic_paths(*finals) as (table, figure):
+        with open(table, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        plot(lines, figure)
+    print(f"wrote {finals[0]}, {finals[1]}")
     return 0
 
 
