@@ -129,3 +129,23 @@ def test_a_report_from_a_bad_csv_is_one_line(tmp_path, capsys):
     (tmp_path / "observer_tuning.csv").write_text("a,b\n1,2\n")
     assert main(["--report", "--out", str(tmp_path)]) == 1
     assert "not a tuning study's rows (no column effort_weight)" in capsys.readouterr().err
+
+
+def test_a_case_parameter_no_fmu_takes_is_refused_naming_it():
+    import pytest
+
+    from cosim.fmu import CosimError
+    from cosim.studies.benchmark import Case
+    from cosim.variants import load_variant
+
+    variant = load_variant("observer_lqg")
+    Case("observer_lqg", "h360in_load0lb", parameters=design_parameters(0.02, 0.04)).overrides(
+        variant
+    )
+    for key, expected in (
+        ("controller.efort_weight", "SwayObserver has no parameter 'efort_weight'"),
+        ("observer.effort_weight", "observer_lqg has no component 'observer'"),
+    ):
+        case = Case("observer_lqg", "h360in_load0lb", parameters=((key, 1.0),))
+        with pytest.raises(CosimError, match=expected):
+            case.overrides(variant)

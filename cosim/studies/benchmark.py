@@ -169,8 +169,37 @@ class Case:
 
                 for key, value in manoeuvre_spec(self.manoeuvre).overrides().items():
                     out[f"{name}.{key}"] = value
+        self.check_parameters(variant)
         out.update(dict(self.parameters))
         return out
+
+    def check_parameters(self, variant: Variant) -> None:
+        """Refuse a ``parameters`` key that names no parameter of ``variant``'s FMUs.
+
+        Raises
+        ------
+        CosimError
+            Naming the key and what the component takes.
+        """
+        from mastsway.interfaces import all_interfaces
+
+        models = {name: model for name, model, _ in variant.components}
+        for key, _ in self.parameters:
+            instance, _, parameter = key.partition(".")
+            if instance not in models:
+                raise CosimError(
+                    f"case parameter {key}: {variant.name} has no component {instance!r} "
+                    f"(it has {', '.join(models)})"
+                )
+            names = [
+                v.name
+                for v in all_interfaces()[models[instance]].variables
+                if v.causality == "parameter"
+            ]
+            if parameter not in names:
+                raise CosimError(
+                    f"case parameter {key}: {models[instance]} has no parameter {parameter!r}"
+                )
 
 
 def _release_time(manoeuvre: str | None) -> float:

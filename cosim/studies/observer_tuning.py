@@ -234,6 +234,15 @@ def main(argv: list[str] | None = None) -> int:
 
     pairs = study_cases(args.effort, args.sway_noise, args.seeds, args.conditions)
     designs, cases = [d for d, _ in pairs], [c for _, c in pairs]
+    try:  # every design's keys before the first run, not in a worker
+        from ..variants import load_variant
+
+        variant = load_variant(VARIANT)
+        for case in {c.parameters: c for c in cases}.values():
+            case.check_parameters(variant)
+    except CosimError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     task = partial(run_case, stop_time=STOP_TIME, build_dir=str(args.build))
     try:
         result = run_cases(
