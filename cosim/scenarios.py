@@ -384,6 +384,9 @@ class Scenario:
         h, L = self.truck_point()
         dh, dL = self.design_point()
         point_given = self.gives_point or self.gives_design
+        # with a TractionDrive, the drive is the lag; a Dashpot's own lag then stays as
+        # the variant set it (0), else the lag would count twice
+        has_drive = any(model == "TractionDrive" for _, model, _ in variant.components)
         for name, model, file_params in variant.components:
             values = {**interfaces[model].start_values(), **file_params}
 
@@ -407,7 +410,7 @@ class Scenario:
                     put("fork_height", dh)
                     put("payload_mass", dL)
                     acted["design"] = True
-                if self.drive_lag is not None:
+                if self.drive_lag is not None and not has_drive:
                     put("lag_time_constant", self.drive_lag.si)
                     acted["drive_lag"] = True
             elif model == "TractionDrive":
@@ -629,7 +632,9 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
                 "fork_height": {"m": p["fork_height"], "in": p["fork_height"] / M_PER_IN},
                 "payload": {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB},
             }
-        if model == "Dashpot" or (model == "TractionDrive" and int(p["drive_order"]) == 1):
+        if (model == "Dashpot" and "TractionDrive" not in models.values()) or (
+            model == "TractionDrive" and int(p["drive_order"]) == 1
+        ):
             lags[name] = p["lag_time_constant"]
         if model == "TractionDrive":
             out["corrective_budget"] = p["corrective_budget"]

@@ -35,9 +35,10 @@ def test_the_studies_are_built_from_the_variants():
     scheduled = {c.variant for c in all_cases if c.study == "frequency_error"}
     assert scheduled == {"dashpot_scheduled", "pma_passive_scheduled", "pma_active_scheduled",
                          "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot",
-                         "observer_lqg"}
+                         "observer_lqg", "observer_dashpot"}
     lagged = {c.variant for c in all_cases if c.study == "drive_lag"}
-    assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot", "observer_lqg"}
+    assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot", "observer_lqg",
+                      "observer_dashpot"}
     mine = cases([RECOMMENDED])
     assert len(mine) == 12 * (1 + len(FREQUENCY_ERRORS) + len(DRIVE_LAGS) + 1)
     assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"], ["nominal"]) == \
@@ -171,7 +172,7 @@ def test_the_faults_study_times_each_fault_against_the_release():
     manoeuvre's release (seed 7.49 s, harsh 6.49 s: Manoeuvre and NAMED['harsh'])."""
     from cosim.studies.benchmark import FAULTS
 
-    assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg"}
+    assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg", "observer_dashpot"}
     for manoeuvre, release in ((None, 7.49), ("harsh", 6.49)):
         found = cases(["observer_lqg"], ["h360in_load0lb"], ["faults"], manoeuvre=manoeuvre)
         assert [c.fault for c in found] == list(FAULTS)

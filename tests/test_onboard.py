@@ -211,14 +211,17 @@ def test_no_feedback_on_a_coasting_estimate_while_the_accelerometer_is_stuck():
 PLANT_OUTPUTS = {"plant.tip_acceleration", "plant.tractor_position"}
 
 
-def test_the_controller_reads_only_sensors_and_acts_only_through_the_drive():
-    variant = load_variant("observer_lqg")
+@pytest.mark.parametrize("name", ["observer_lqg", "observer_dashpot"])
+def test_the_controller_reads_only_sensors_and_acts_only_through_the_drive(name):
+    variant = load_variant(name)
     models = {name: model for name, model, _ in variant.components}
     for c in variant.connections:
         target = c.target.partition(".")[0]
         if models[target] == "SwayObserver":
             assert models[c.source.partition(".")[0]] in {
                 "Accelerometer", "WheelEncoder", "TractionDrive", "InputShaper"}, c
+        if models[target] == "Dashpot":  # the estimates, never the plant's velocities
+            assert models[c.source.partition(".")[0]] == "SwayObserver", c
         if models[target] in ("LumpedPlant", "ContinuousPlant"):
             assert models[c.source.partition(".")[0]] == "TractionDrive", c
         if models[c.source.partition(".")[0]] in ("LumpedPlant",):
@@ -288,6 +291,52 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
         errors[h] = np.max(np.abs(run.result["plant.deflection"] - y)) / np.max(np.abs(y))
         assert np.max(np.abs(run.result["drive.corrective_acceleration"])) < 1e-3
     assert errors[1e-3] <= 1e-3 and errors[5e-4] <= 1e-3
+
+
+def test_noise_free_observer_dashpot_is_the_exact_dashpot_through_the_drive(build_dir, tmp_path):
+    """The observer-fed dashpot with ideal sensors against the same dashpot fed the plant's
+    exact velocities through the same drive (the variant file with those two connections
+    changed): the estimates' error on the deflection, measured 0.046% of the peak at 1 ms
+    and 0.057% at 0.5 ms (the observer's model of the samples' age and its process noise);
+    bound 0.2%. The observer's own correction stays 0 (feedback_source = 0)."""
+    from cosim.variants import VARIANT_DIR
+
+    ideal = {"accelerometer.noise_psd": 0.0, "accelerometer.bias": 0.0,
+             "accelerometer.bias_drift_psd": 0.0, "accelerometer.resolution": 0.0,
+             "encoder.counts_per_revolution": 2.56e6}
+    text = (VARIANT_DIR / "observer_dashpot.toml").read_text()
+    exact = tmp_path / "exact_dashpot_through_the_drive.toml"
+    exact.write_text(text.replace('from = "observer.tractor_velocity_estimate"',
+                                  'from = "plant.tractor_velocity"')
+                     .replace('from = "observer.tip_velocity_estimate"', 'from = "plant.tip_velocity"'))
+    assert exact.read_text().count('from = "plant.') == 4  # both replaced
+    for h in (1e-3, 5e-4):
+        fed = run_variant("observer_dashpot", step_size=h, stop_time=10.0,
+                          build_dir=build_dir, overrides=ideal)
+        reference = run_variant(exact, step_size=h, stop_time=10.0, build_dir=build_dir,
+                                overrides=ideal)
+        y, y_ref = fed.result["plant.deflection"], reference.result["plant.deflection"]
+        assert np.max(np.abs(y - y_ref)) <= 2e-3 * np.max(np.abs(y_ref))
+        assert np.max(np.abs(fed.result["observer.state_feedback_acceleration"])) == 0.0
+        # the dashpot does act: the correction is the dashpot's force over the driven mass
+        assert np.max(np.abs(fed.result["drive.corrective_acceleration"])) > 0.1
+
+
+def test_the_drive_lag_is_the_traction_drive_s_alone(build_dir):
+    """With a TractionDrive, --drive-lag and the benchmark's drive_lag study set its lag
+    only: the dashpot's own simulated lag stays 0, else the lag would count twice."""
+    from cosim import simulate
+    from cosim.studies.benchmark import Case
+
+    variant = load_variant("observer_dashpot")
+    overrides = Case("observer_dashpot", "h360in_load0lb", drive_lag=0.12).overrides(variant)
+    assert overrides["drive.lag_time_constant"] == 0.12
+    assert "controller.lag_time_constant" not in overrides
+    sim = simulate("observer_dashpot", drive_lag="120ms", stop=0.1, step=1e-2, build=build_dir)
+    ran = sim.run.result.parameters
+    assert ran["drive.lag_time_constant"] == pytest.approx(0.12, rel=1e-15)
+    assert ran["controller.lag_time_constant"] == 0.0
+    assert "drive lag 120 ms" in sim.ran["text"]
 
 
 def test_the_scenario_reaches_the_drive_and_the_observer(build_dir):

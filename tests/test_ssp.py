@@ -169,7 +169,7 @@ def test_a_parameter_set_changes_the_plant(archives):
 
 
 #: Variants whose controller reads sensors (tests/test_onboard.py).
-WITH_SENSORS = {"observer_lqg"}
+WITH_SENSORS = {"observer_lqg", "observer_dashpot"}
 ENGINE_VARIANTS = sorted(variant_names()) + ["dashpot_continuous", "pma_active_continuous"]
 #: make test: every variant at one of the three sets in turn (so every set runs), 2.5 s
 #: (the acceleration and its end: every component's outputs change, every coupling acts);

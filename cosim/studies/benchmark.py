@@ -118,7 +118,8 @@ class Case:
     """One co-simulation: a variant at an operating point, with a perturbation.
 
     ``frequency_error`` is set on every scheduled component; ``drive_lag``
-    (s), if given, replaces every dashpot's simulated ``lag_time_constant``.
+    (s), if given, replaces the simulated ``lag_time_constant`` of the
+    ``TractionDrive``, or of every dashpot in a variant without one.
     """
 
     variant: str
@@ -149,10 +150,16 @@ class Case:
     def overrides(self, variant: Variant) -> dict:
         """The condition's parameter set and the perturbation, as overrides."""
         out: dict = variant.condition(self.condition)
+        # with a TractionDrive the drive is the lag: a Dashpot's own stays (no double lag)
+        lagging = (
+            {"TractionDrive"}
+            if any(m == "TractionDrive" for _, m, _ in variant.components)
+            else _DRIVE_MODELS
+        )
         for name, model, _ in variant.components:
             if self.frequency_error and (model in _SCHEDULED_SOURCES or model in _SELF_SCHEDULED):
                 out[f"{name}.frequency_error"] = self.frequency_error
-            if self.drive_lag is not None and model in _DRIVE_MODELS:
+            if self.drive_lag is not None and model in lagging:
                 out[f"{name}.lag_time_constant"] = self.drive_lag
             if self.fault is not None and model in FAULTS[self.fault]:
                 release = _release_time(self.manoeuvre)

@@ -507,8 +507,9 @@ def wheel_encoder_from_parameters(given: Mapping):
 
 
 def sway_observer_from_parameters(given: Mapping):
-    """(design, stuck time s, initial bias, its std, f_n Hz, zeta, outlier settings) of
-    ``SwayObserver``; the outlier settings are (threshold, samples of a bias jump).
+    """(design, stuck time s, initial bias, its std, f_n Hz, zeta, outlier settings,
+    own feedback) of ``SwayObserver``; the outlier settings are (threshold, samples of
+    a bias jump), own feedback whether ``feedback_source`` is 1 (its LQG correction).
 
     The sway mode is the schedule's at (``fork_height``, ``payload_mass``) times
     1 + ``frequency_error`` (:func:`designed_plant`), clamped base: the observer
@@ -548,6 +549,11 @@ def sway_observer_from_parameters(given: Mapping):
     bias0 = check_finite("initial_bias", p["initial_bias"], "m/s2")
     bias_std = check_positive("initial_bias_std", p["initial_bias_std"], "m/s2")
     outliers = (p["outlier_threshold"], p["bias_jump_samples"])
+    if p["feedback_source"] not in (0, 1):
+        raise ParameterError(
+            f"feedback_source = {p['feedback_source']!r}: 1 (its LQG correction) or 0 (none: "
+            "an estimator for another controller)"
+        )
     return (
         design,
         p["stuck_detection_time"],
@@ -556,4 +562,5 @@ def sway_observer_from_parameters(given: Mapping):
         omega / (2.0 * math.pi),
         zeta,
         outliers,
+        p["feedback_source"] == 1,
     )

@@ -1669,6 +1669,20 @@ def sway_observer_interface() -> FmuInterface:
         _out("bias_jumps", "1", "How many jumps of the accelerometer's bias were taken so far"),
         _cp("design_frequency", "Hz", "Clamped sway frequency the observer is designed for"),
         _cp("design_damping_ratio", "1", "Sway damping ratio it is designed for"),
+        # appended: value references stay as they were
+        _p(
+            "feedback_source",
+            "1",
+            "1 = its LQG correction (state_feedback_acceleration; the drive is taken to be "
+            "asked feedforward_acceleration plus it); 0 = none: an estimator for another "
+            "controller (a Dashpot on the estimates), state_feedback_acceleration is 0 and "
+            "feedforward_acceleration must be the drive's whole request (its "
+            "requested_acceleration)",
+            1,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
     )
     return FmuInterface(
         model_identifier="SwayObserver",

@@ -277,6 +277,9 @@ class ObserverState:
     design : ObserverDesign
     stuck_detection_time : float
         s, > 0.
+    own_feedback : bool
+        False: estimate only (:attr:`feedback` 0), for a controller acting on the
+        estimates through the drive, whose whole request is then the feedforward input.
     initial_bias : float
         Bias the estimate starts from, m/s^2 (with its variance ``bias_variance``).
     """
@@ -289,8 +292,12 @@ class ObserverState:
         bias_variance: float = 0.05**2,
         outlier_threshold: float = DEFAULT_OUTLIER_THRESHOLD,
         bias_jump_samples: int = DEFAULT_BIAS_JUMP_SAMPLES,
+        own_feedback: bool = True,
     ):
         self.design = design
+        #: False: an estimator only; the correction is 0 and the drive is taken to be
+        #: asked the feedforward alone (another controller's share included in it).
+        self.own_feedback = bool(own_feedback)
         self.stuck_detection_time = check_positive(
             "stuck_detection_time", stuck_detection_time, "s"
         )
@@ -413,7 +420,7 @@ class ObserverState:
         (a few % of the deflection during braking) would be fed back as if it
         were sway; the feedforward alone drives the truck until the sensor is back.
         """
-        if self.unchanged_for >= self.stuck_detection_time:
+        if not self.own_feedback or self.unchanged_for >= self.stuck_detection_time:
             return 0.0
         return float(-self.gain @ self.error)
 

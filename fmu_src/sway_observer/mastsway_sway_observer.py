@@ -59,6 +59,6 @@ class SwayObserver(MastswaySlave):
         self._state.restore(dynamic)
 
     def _configure(self):
-        design, stuck, bias0, bias_std, self._frequency, self._zeta, (threshold, jump) = \
+        design, stuck, bias0, bias_std, self._frequency, self._zeta, (threshold, jump), own = \
             sway_observer_from_parameters(parameter_values(self, self.INTERFACE))
-        self._state = ObserverState(design, stuck, bias0, bias_std**2, threshold, jump)
+        self._state = ObserverState(design, stuck, bias0, bias_std**2, threshold, jump, own)
