@@ -232,11 +232,11 @@ class MastswaySlave(Fmi2Slave):
         return self.__values[0]
 
     def _input_values(self, slots) -> np.ndarray:
-        """The inputs at ``slots`` (an index array) as a new array."""
+        """The inputs at ``slots``: a new array for an index array, a view for a slice."""
         return self.__values[slots]
 
     def _store_inputs(self, slots, values) -> None:
-        """Set the inputs at ``slots`` (an index array) at once."""
+        """Set the inputs at ``slots`` (an index array or a slice) at once."""
         self.__values[slots] = values
         self.__values[0] += 1.0
 

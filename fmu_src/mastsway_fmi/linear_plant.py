@@ -37,13 +37,20 @@ class LinearPlantSlave(MastswaySlave):
     def __init__(self, **kwargs):
         self._extra = {}
         self._outputs = None
-        # the plant inputs' slots in the value buffer, in the order of INPUTS
-        self._input_slots = np.array([self._INPUT_SLOTS[name] for name in INPUTS])
+        # the plant inputs' slots in the value buffer, in the order of INPUTS: a slice
+        # when they are contiguous (the interface declares them in that order), so
+        # that reading u is a view, not a gather
+        slots = [self._INPUT_SLOTS[name] for name in INPUTS]
+        first = slots[0]
+        self._input_slots = (slice(first, first + len(slots))
+                             if slots == list(range(first, first + len(slots)))
+                             else np.array(slots))
         super().__init__(**kwargs)
 
     @property
     def _inputs(self) -> np.ndarray:
-        """u, in the order of INPUTS (a new array)."""
+        """u, in the order of INPUTS: a view of the value buffer (slots contiguous) or a
+        new array; use it before the inputs are set again."""
         return self._input_values(self._input_slots)
 
     def _getters(self):

@@ -37,6 +37,10 @@ class Operator(MastswaySlave):
                             self._manoeuvre.velocity_at(self._time))
         return self._values
 
+    def _output_vector(self):
+        # the published outputs are the three of _outputs, in the interface's order
+        return self._outputs()
+
     def setup_experiment(self, start_time, *args, **kwargs):
         self._time = float(start_time)
         self._values = None
