@@ -101,7 +101,7 @@ def test_the_command_prints_the_law_at_every_point(capsys):
 
     for p in table_a2_points():
         assert p.name in out
-    assert "seed: one run meets 0.2% at all 12 points with probability" in out
+    assert "seed: 12 independent draws, one per point, all meet 0.2% with probability" in out
 
 
 def test_a_larger_effort_weight_lowers_the_noise_floor():

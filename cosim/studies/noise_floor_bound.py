@@ -15,9 +15,11 @@ sampling it with co-simulations:
 
 Per Table A2 point it prints, for the seed and the harsh manoeuvres (their a/w^2),
 the median and 95% quantile of A_r and P(A_r > 0.2% of a/w^2); then the chance
-that one benchmark run (one noise draw per point, independent) meets the target at
-all 12 points, for the shipped design and for a grid of designs (effort weight x
-sway process noise, wider than :mod:`cosim.studies.observer_tuning`'s). With
+that 12 independent draws, one per point, all meet the target, for the shipped
+design and for a grid of designs (effort weight x sway process noise, wider than
+:mod:`cosim.studies.observer_tuning`'s). (The benchmark runs every point with the
+same accelerometer seed: its 12 draws are one noise record through 12 plants,
+correlated, not independent.) With
 ``--measured FOLDER`` (the output of ``python -m cosim sweep
 cosim/studies/noise_floor.toml``) it sets the law beside the co-simulated runs:
 per point the measured median and count above the target, and the computed ones.
@@ -191,9 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         for j, m in enumerate(MANOEUVRES):
             one = [pair[j] for pair in laws.values()]
             print(
-                f"{m}: one run meets {args.target:g}% at all {len(one)} points with "
-                f"probability {all_points_pass(one):.1%}; expected points above: "
-                f"{sum(law.exceedance for law in one):.2f}"
+                f"{m}: {len(one)} independent draws, one per point, all meet "
+                f"{args.target:g}% with probability {all_points_pass(one):.1%}; expected "
+                f"points above: {sum(law.exceedance for law in one):.2f}"
             )
         if args.measured is not None:
             measured = _measured(args.measured, args.target)
@@ -212,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_grid:
             print(
                 "\ndesigns (effort weight rho s2, sway noise q m/s2/sqrt(Hz)), seed manoeuvre: "
-                "worst point's P(> target), P(one run meets it at all 12 points)"
+                "worst point's P(> target), P(12 independent draws all meet it)"
             )
             for rho in EFFORT_WEIGHTS:
                 for q in SWAY_NOISES:
