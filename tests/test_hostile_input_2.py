@@ -312,9 +312,9 @@ def test_a_case_that_kills_its_worker_is_an_error_row(tmp_path):
     cloudpickle.register_pickle_by_value(deadly_task)
     cases = [deadly_task.Case(i) for i in range(6)]
     # dask's default: a task is retried on another worker after 3 deaths of its worker.
-    # The poison is first a batch, then a single case, then a single case alone on the
-    # cluster, killing 4 workers each time; a case queued beside it on a dying worker is
-    # blamed too (a CI run once gave [1, 2]) and runs when tried alone
+    # The poison is first a batch, then a single case, killing 4 workers each time; a case
+    # queued beside it on a dying worker is blamed too (a CI run once gave [1, 2]), and
+    # then each blamed case is tried alone, where only the poison dies
     assert dask.config.get("distributed.scheduler.allowed-failures") == 3
     result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
                        batch_size=3, progress=False)
@@ -473,3 +473,21 @@ def test_a_binding_part_the_master_would_not_apply_is_refused(fmu_paths, tmp_pat
     edited = edit_ssd(archive, tmp_path / "e.ssp", edit)
     line = one_line_error(capsys, ["run", str(edited), "--out", str(tmp_path / "out")])
     assert message in line and "ParameterBinding" in line
+
+
+def test_a_cluster_left_without_workers_is_one_line_not_a_wait_forever():
+    # A case tried alone after its worker died waits for its result; if the nannies gave
+    # up restarting the workers (a CI machine under load once), nothing would ever come.
+    from cosim.fmu import CosimError
+    from cosim.studies.sweep import _alone_result
+
+    class Never:
+        def result(self, timeout=None):
+            raise TimeoutError
+
+    class NoWorkers:
+        def nthreads(self):
+            return {}
+
+    with pytest.raises(CosimError, match="the cluster has had no worker for 2 s"):
+        _alone_result(NoWorkers(), Never(), patience=2.0)

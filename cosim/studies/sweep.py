@@ -369,12 +369,13 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
 
     A batch whose worker died (``KilledWorker``: the case crashed the process,
     or hit the worker's memory limit) is split into single cases. A single case
-    that dies with its worker is tried once more at the end, alone on the
-    cluster: the scheduler also blames the tasks queued beside a killer on the
-    same worker, so only a case that kills its worker while nothing else runs
-    is recorded as an error row. The study finishes and a rerun does not try it
-    forever. Losing the scheduler or the connection ends the study in one line;
-    the rows written are kept.
+    that dies with its worker is recorded as an error row, so that the study
+    finishes and a rerun does not try it forever; but the scheduler also blames
+    a task queued beside a killer on the same worker, so when several single
+    cases died, each is tried once more at the end, alone on the cluster, and
+    only one that kills its worker there is an error row. Losing the scheduler
+    or the connection, or every worker for a minute, ends the study in one
+    line; the rows written are kept.
     """
     import asyncio
 
@@ -409,21 +410,24 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
             batch = pending.pop(future)
             try:
                 rows = future.result()
-            except KilledWorker:
+            except KilledWorker as error:
                 if len(batch) > 1:
                     for one in batch:
                         new = submit([one])
                         pending[new] = [one]
                         queue.add(new)
                 else:
-                    suspects.append(batch[0])
+                    suspects.append((batch[0], error))
                 continue
             finished(rows)
-        for one in suspects:  # alone now: nothing else of this study is pending
+        if len(suspects) == 1:  # the one that died: nobody else was blamed
+            finished([killed_row(*suspects[0])])
+            suspects = []
+        for one, _ in suspects:  # alone now: nothing else of this study is pending
             future = submit([one])
             pending[future] = [one]
             try:
-                rows = future.result()
+                rows = _alone_result(client, future)
             except KilledWorker as error:
                 rows = [killed_row(one, error)]
             pending.pop(future)
@@ -439,6 +443,24 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
     except BaseException:
         _quietly(lambda: client.cancel(list(pending)))
         raise
+
+
+def _alone_result(client, future, patience: float = 60.0):
+    """``future.result()``, but a cluster left without a worker for ``patience`` s (its
+    nannies gave up restarting them) is one CosimError instead of a wait forever."""
+    idle = 0.0
+    while True:
+        try:
+            return future.result(timeout=1.0)
+        except TimeoutError:
+            if client.nthreads():
+                idle = 0.0
+            else:
+                idle += 1.0
+                if idle >= patience:
+                    raise CosimError(
+                        f"dask: the cluster has had no worker for {patience:g} s"
+                    ) from None
 
 
 def _client(workers: int | None, scheduler: str | None):
