@@ -37,7 +37,7 @@ from mastsway.parameters import SEED_DEFAULT_CONDITION, ParameterError, TruckPar
 from mastsway.units import KG_PER_LB, M_PER_IN
 
 from .fmu import CosimError
-from .variants import DEFAULT_BUILD_DIR, PLANTS, Run, Variant, run_variant
+from .variants import DEFAULT_BUILD_DIR, PLANTS, Run, Variant, drive_lag_models, run_variant
 
 __all__ = [
     "DEFAULT_BUILD_DIR",
@@ -384,9 +384,7 @@ class Scenario:
         h, L = self.truck_point()
         dh, dL = self.design_point()
         point_given = self.gives_point or self.gives_design
-        # with a TractionDrive, the drive is the lag; a Dashpot's own lag then stays as
-        # the variant set it (0), else the lag would count twice
-        has_drive = any(model == "TractionDrive" for _, model, _ in variant.components)
+        lagging = drive_lag_models(model for _, model, _ in variant.components)
         for name, model, file_params in variant.components:
             values = {**interfaces[model].start_values(), **file_params}
 
@@ -410,7 +408,7 @@ class Scenario:
                     put("fork_height", dh)
                     put("payload_mass", dL)
                     acted["design"] = True
-                if self.drive_lag is not None and not has_drive:
+                if self.drive_lag is not None and model in lagging:
                     put("lag_time_constant", self.drive_lag.si)
                     acted["drive_lag"] = True
             elif model == "TractionDrive":
@@ -632,8 +630,8 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
                 "fork_height": {"m": p["fork_height"], "in": p["fork_height"] / M_PER_IN},
                 "payload": {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB},
             }
-        if (model == "Dashpot" and "TractionDrive" not in models.values()) or (
-            model == "TractionDrive" and int(p["drive_order"]) == 1
+        if model in drive_lag_models(models.values()) and (
+            model == "Dashpot" or int(p["drive_order"]) == 1
         ):
             lags[name] = p["lag_time_constant"]
         if model == "TractionDrive":

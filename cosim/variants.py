@@ -228,6 +228,14 @@ def _through_drive(models: dict[str, str], connections, link):
     return link
 
 
+def drive_lag_models(models) -> frozenset[str]:
+    """Of the FMU models ``models`` (of one variant), those whose ``lag_time_constant``
+    is the drive's lag: the TractionDrive when there is one (a Dashpot's own lag then
+    stays as the variant set it, else the lag would count twice), else every Dashpot."""
+    models = set(models)
+    return frozenset({"TractionDrive"} if "TractionDrive" in models else {"Dashpot"} & models)
+
+
 def variant_names() -> list[str]:
     """Names of the variants shipped in ``cosim/variants``."""
     return sorted(p.stem for p in VARIANT_DIR.glob("*.toml"))

@@ -45,7 +45,14 @@ import numpy as np
 
 from ..fmu import CosimError
 from ..metrics import Metrics
-from ..variants import DEFAULT_BUILD_DIR, Variant, load_variant, run_variant, variant_names
+from ..variants import (
+    DEFAULT_BUILD_DIR,
+    Variant,
+    drive_lag_models,
+    load_variant,
+    run_variant,
+    variant_names,
+)
 
 #: The studies, in report order.
 STUDIES = ("nominal", "frequency_error", "drive_lag", "continuous", "faults")
@@ -150,12 +157,7 @@ class Case:
     def overrides(self, variant: Variant) -> dict:
         """The condition's parameter set and the perturbation, as overrides."""
         out: dict = variant.condition(self.condition)
-        # with a TractionDrive the drive is the lag: a Dashpot's own stays (no double lag)
-        lagging = (
-            {"TractionDrive"}
-            if any(m == "TractionDrive" for _, m, _ in variant.components)
-            else _DRIVE_MODELS
-        )
+        lagging = drive_lag_models(m for _, m, _ in variant.components)
         for name, model, _ in variant.components:
             if self.frequency_error and (model in _SCHEDULED_SOURCES or model in _SELF_SCHEDULED):
                 out[f"{name}.frequency_error"] = self.frequency_error

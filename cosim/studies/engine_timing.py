@@ -37,10 +37,11 @@ a child process with ``os.sched_setaffinity``), so wall time is that of one core
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
+
+from ..engines import _clock, _since  # (CPU of every thread, wall) now / since
 
 STEP = 1e-3
 #: What every engine records at every step.
@@ -51,15 +52,6 @@ SIGNALS = (
     "controller.tractor_control_force",
 )
 ENGINES = ("master", "master_ssp", "fmpy", "ecos", "libcosim", "numpy")
-
-
-def _clock() -> tuple[float, float]:
-    return time.process_time(), time.perf_counter()
-
-
-def _since(start: tuple[float, float]) -> tuple[float, float]:
-    now = _clock()
-    return now[0] - start[0], now[1] - start[1]
 
 
 def _master(ssp: Path, stop: float, ramps: bool) -> dict:
