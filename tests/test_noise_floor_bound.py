@@ -119,3 +119,6 @@ def test_bad_options_are_one_line(capsys, tmp_path):
     assert "--step 0.0" in capsys.readouterr().err
     assert noise_floor_bound.main(["--no-grid", "--measured", str(tmp_path)]) == 2
     assert "no results.parquet" in capsys.readouterr().err
+    (tmp_path / "results.parquet").write_bytes(b"PAR1 not really")
+    assert noise_floor_bound.main(["--no-grid", "--measured", str(tmp_path)]) == 2
+    assert "results.parquet is not readable" in capsys.readouterr().err

@@ -135,12 +135,17 @@ def all_points_pass(laws: list[PointLaw]) -> float:
 
 def _measured(folder: Path, target: float) -> dict[str, tuple[float, int, int]]:
     """Per point of a noise_floor sweep: (median %, runs above target, runs)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = folder / "results.parquet"
     if not path.is_file():
         raise CosimError(f"--measured {folder}: no results.parquet (run the noise_floor study)")
-    table = pq.read_table(path).to_pydict()
+    try:
+        table = pq.read_table(path).to_pydict()
+    except (OSError, pa.ArrowException) as error:  # not a Parquet file, or unreadable
+        text = " ".join(str(error).split())[:120]
+        raise CosimError(f"--measured {folder}: results.parquet is not readable ({text})") from None
     if "point" not in table or "residual_percent_of_braking" not in table:
         raise CosimError(f"--measured {folder}: results.parquet has no point or residual column")
     by_point: dict[str, list[float]] = {}
