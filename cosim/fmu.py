@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import fmpy
+import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -37,6 +38,9 @@ _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 # callback, and messages are routed to their instance by the componentEnvironment
 # pointer, which the FMU passes back unchanged: a key into this table.
 _LOGS: dict[int, list] = {}
+#: Messages routed to each instance so far (a one-element int64 array the C step
+#: loop reads before each call: which messages a failing call logged).
+_COUNTS: dict[int, Any] = {}
 _KEYS = itertools.count(1)
 _NAMES: dict[int, str] = {}
 #: Every distinct warning an FMU of this process logged: (instance, message) -> count.
@@ -61,6 +65,9 @@ def _route(environment, _instance, status, category, message):
         WARNINGS[key] = WARNINGS.get(key, 0) + 1
     log = _LOGS.get(environment or 0)
     if log is not None:
+        count = _COUNTS.get(environment or 0)
+        if count is not None:
+            count[0] += 1
         log.append(
             LogRecord(
                 status,
@@ -132,6 +139,7 @@ class FmuComponent:
     _set_derivatives: Any = None
     _do_step: Any = None
     _handle: Any = None
+    _log_count: Any = None  # see _COUNTS
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> FmuComponent:
@@ -216,6 +224,7 @@ class FmuComponent:
             except BaseException:
                 component._closed = True
                 _LOGS.pop(component._log_key, None)
+                _COUNTS.pop(component._log_key, None)
                 raise
         except BaseException:
             remove_folder(unzip_dir)
@@ -227,6 +236,8 @@ class FmuComponent:
         self._log_key = next(_KEYS)
         _LOGS[self._log_key] = self.log
         _NAMES[self._log_key] = self.name
+        self._log_count = np.zeros(1, dtype=np.int64)
+        _COUNTS[self._log_key] = self._log_count
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _ROUTER
         callbacks.componentEnvironment = c_void_p(self._log_key)
@@ -252,12 +263,17 @@ class FmuComponent:
             functions[f]
             for f in ("fmi2GetReal", "fmi2SetReal", "fmi2SetRealInputDerivatives", "fmi2DoStep")
         ]
-        if (self.unzip_dir / "resources" / "mastsway_guid.txt").is_file():
+        if self.runs_python:
             # our runtime takes the GIL for every call: keep it instead of releasing it
             # in ctypes and taking it back at once (two thread switches per call)
             hot = [_holding_the_gil(f) for f in hot]
         self._get_real, self._set_real, self._set_derivatives, self._do_step = hot
         self._handle = self.slave.component
+
+    @property
+    def runs_python(self) -> bool:
+        """Built by this project: its runtime runs Python itself and takes the GIL."""
+        return (self.unzip_dir / "resources" / "mastsway_guid.txt").is_file()
 
     def initialize(
         self,
@@ -325,6 +341,7 @@ class FmuComponent:
             self.slave.freeInstance()
         finally:
             _LOGS.pop(self._log_key, None)
+            _COUNTS.pop(self._log_key, None)
             if self._owns_unzip_dir:
                 remove_folder(self.unzip_dir)
 

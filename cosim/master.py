@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +54,7 @@ from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, FmuComponent, RealPort
 from .outputs import atomic_paths
 from .recording import allocate_rows
+from .step_loop import CLoop, loop_unavailable
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,8 @@ class Result:
     columns: dict[str, np.ndarray]
     units: dict[str, str]
     parameters: dict[str, float | int | str] = field(default_factory=dict)
+    #: Which step loop ran: ``"c"`` or ``"python"`` (:mod:`cosim.step_loop`).
+    loop: str = "python"
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -203,6 +207,7 @@ def cosimulate(
     input_extrapolation: bool = False,
     algorithm: str = "gauss-seidel",
     timings: dict | None = None,
+    loop: str | None = None,
 ) -> Result:
     """Run ``system`` and return the recorded outputs.
 
@@ -224,7 +229,13 @@ def cosimulate(
     timings : dict, optional
         Filled with ``setup_cpu``/``setup_wall`` (loading, initialization and the
         initial exchange) and ``steps_cpu``/``steps_wall`` (the stepping loop
-        alone), s: ``time.process_time`` and ``time.perf_counter`` (benchmarks).
+        alone), s: ``time.process_time`` and ``time.perf_counter`` (benchmarks),
+        and ``loop``: which loop ran, with the reason when it is not the C one.
+    loop : str, optional
+        The step loop: ``"c"`` (:mod:`cosim.step_loop`; an error if it cannot
+        be built here), ``"python"``, or ``"auto"``: the C loop, or the Python
+        one when the C one cannot be built. Default: ``$MASTSWAY_LOOP``, else
+        ``"auto"``. Both give the same numbers to the bit.
 
     Raises
     ------
@@ -235,6 +246,7 @@ def cosimulate(
     n_steps = step_count(start_time, stop_time, step_size)
     if algorithm not in ALGORITHMS:
         raise CosimError(f"algorithm {algorithm!r}: choose from {', '.join(ALGORITHMS)}")
+    use_c, loop_note = choose_loop(loop)
     jacobi = algorithm == "jacobi"
     components: dict[str, FmuComponent] = {}
     clock = (time.process_time(), time.perf_counter())
@@ -284,26 +296,35 @@ def cosimulate(
         take, times, rows = latest.take, data[:, 0], data[:, 1:]
         times[0] = start_time
         take(recorded, out=rows[0], mode="clip")
+        if use_c:
+            stepper = CLoop(plan, data, jacobi)
         if timings is not None:
             stepping = (time.process_time(), time.perf_counter())
-            timings.update(setup_cpu=stepping[0] - clock[0], setup_wall=stepping[1] - clock[1])
-        for k in range(n_steps):
-            t = start_time + k * step_size
-            older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
-            start[:] = latest  # outputs at t_k
-            source = start if jacobi else latest
-            for component, target_port, values_from, rates, rates_from, read in steps:
-                if target_port is not None:
-                    values_from(source, start)
-                    component.set_port(target_port)
-                    if rates is not None:
-                        rates_from(source, start, older, step_size, k > 0)
-                        component.set_port_derivatives(rates)
-                component.step(t, step_size)
-                if read is not None:
-                    component.get_port(read)
-            times[k + 1] = start_time + (k + 1) * step_size
-            take(recorded, out=rows[k + 1], mode="clip")
+            timings.update(
+                setup_cpu=stepping[0] - clock[0],
+                setup_wall=stepping[1] - clock[1],
+                loop=loop_note,
+            )
+        if use_c:
+            stepper.run(n_steps, start_time, step_size)
+        else:
+            for k in range(n_steps):
+                t = start_time + k * step_size
+                older, start = start, older  # outputs at t_{k-1} (unused while k = 0)
+                start[:] = latest  # outputs at t_k
+                source = start if jacobi else latest
+                for component, target_port, values_from, rates, rates_from, read in steps:
+                    if target_port is not None:
+                        values_from(source, start)
+                        component.set_port(target_port)
+                        if rates is not None:
+                            rates_from(source, start, older, step_size, k > 0)
+                            component.set_port_derivatives(rates)
+                    component.step(t, step_size)
+                    if read is not None:
+                        component.get_port(read)
+                times[k + 1] = start_time + (k + 1) * step_size
+                take(recorded, out=rows[k + 1], mode="clip")
         if timings is not None:
             timings.update(
                 steps_cpu=time.process_time() - stepping[0],
@@ -313,7 +334,31 @@ def cosimulate(
         for component in components.values():
             component.close()
     columns = {f"{c}.{v}": data[:, i + 1] for i, (c, v) in enumerate(plan.recorded)}
-    return Result(data[:, 0], columns, plan.units, parameters)
+    return Result(data[:, 0], columns, plan.units, parameters, "c" if use_c else "python")
+
+
+#: The values of ``cosimulate``'s ``loop`` (and of ``$MASTSWAY_LOOP``).
+LOOPS = ("auto", "c", "python")
+
+
+def choose_loop(loop: str | None = None) -> tuple[bool, str]:
+    """Whether the C step loop runs, and what a run's ``loop`` timing says.
+
+    ``loop``: one of :data:`LOOPS`, default ``$MASTSWAY_LOOP`` or ``"auto"``.
+    """
+    source = "loop"
+    if loop is None:
+        loop, source = os.environ.get("MASTSWAY_LOOP") or "auto", "MASTSWAY_LOOP"
+    if loop not in LOOPS:
+        raise CosimError(f"{source} = {loop!r}: choose from {', '.join(LOOPS)}")
+    if loop == "python":
+        return False, "python"
+    reason = loop_unavailable()
+    if reason is None:
+        return True, "c"
+    if loop == "c":
+        raise CosimError(f"{source} = 'c': the C step loop cannot be built here: {reason}")
+    return False, f"python (the C step loop cannot be built here: {reason})"
 
 
 class _Target:

@@ -1,0 +1,298 @@
+"""The master's step loop in C: the same loop as :func:`cosim.master.cosimulate`'s
+Python one, without the Python interpreter between the FMI calls.
+
+Why: per step the master makes about four FMI calls per component (inputs,
+input rates, step, outputs) and the arithmetic between them. In Python each
+ctypes call and each input costs about a microsecond, several times what our
+FMUs' runtime spends on a set or a get, so the Python loop cost more than the
+FMUs' own steps (issue 24). ``step_loop.c`` does the same arithmetic in the
+same order on the same doubles (no fused multiply-add), so the two loops give
+the same numbers to the bit; ``tests/test_step_loop.py`` holds them to that.
+
+The C source is compiled once per source and compiler version with Zig's C
+compiler (the ``ziglang`` package the FMU build uses) into a cache folder:
+``$MASTSWAY_CACHE``, else ``$XDG_CACHE_HOME/mastsway``, else
+``~/.cache/mastsway`` (a temporary folder if that is not writable). Which
+loop ran is part of every run's timings (``loop``): ``"c"``, or ``"python"``
+with the reason (:func:`loop_unavailable`), for example no compiler.
+
+The loop runs in chunks of :data:`CHUNK` steps, so a Ctrl-C (or a study's
+deadline) is seen within a chunk, not at the end of the run. With only our
+FMUs (their runtime runs Python itself and takes the GIL) the chunk is called
+holding the GIL; with any other FMU it releases the GIL as ctypes does for
+the Python loop's calls.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+from ctypes import POINTER, Structure, c_double, c_int, c_longlong, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CosimError
+
+SOURCE = Path(__file__).with_name("step_loop.c")
+#: Steps per call into C: about 5-50 ms of a typical run, so an interrupt waits no longer.
+CHUNK = 1000
+#: The FMI call of each failure code of step_loop.c, and its name in messages.
+_CALLS = (
+    ("setReal", "fmi2SetReal"),
+    ("setRealInputDerivatives", "fmi2SetRealInputDerivatives"),
+    ("doStep", "fmi2DoStep"),
+    ("getReal", "fmi2GetReal"),
+)
+
+
+class _Term(Structure):
+    _fields_ = [
+        ("to", c_longlong),
+        ("source", c_longlong),
+        ("interpolated", c_longlong),
+        ("factor", c_double),
+        ("offset", c_double),
+    ]
+
+
+class _Target(Structure):
+    _fields_ = [
+        ("instance", c_void_p),
+        ("set_real", c_void_p),
+        ("get_real", c_void_p),
+        ("set_derivatives", c_void_p),
+        ("do_step", c_void_p),
+        ("log_count", c_void_p),
+        ("n_inputs", c_longlong),
+        ("n_terms", c_longlong),
+        ("input_refs", c_void_p),
+        ("input_values", c_void_p),
+        ("terms", c_void_p),
+        ("n_rates", c_longlong),
+        ("rate_refs", c_void_p),
+        ("rate_orders", c_void_p),
+        ("rate_values", c_void_p),
+        ("rate_terms", c_void_p),
+        ("n_reads", c_longlong),
+        ("read_refs", c_void_p),
+        ("read_values", c_void_p),
+    ]
+
+
+class _Failure(Structure):
+    _fields_ = [(name, c_longlong) for name in ("step", "target", "call", "status", "first_log")]
+
+
+_LIBRARY: list = []  # [(held, released) functions] once loaded, or [reason]
+
+
+def _cache_folder() -> Path:
+    chosen = os.environ.get("MASTSWAY_CACHE")
+    if chosen:
+        return Path(chosen)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "mastsway"
+
+
+def _compile(target: Path) -> None:
+    if importlib.util.find_spec("ziglang") is None:
+        raise OSError("the ziglang package (its C compiler) is not installed")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, partial = tempfile.mkstemp(dir=target.parent, suffix=".so.partial")
+    os.close(fd)
+    try:
+        command = [
+            sys.executable,
+            "-m",
+            "ziglang",
+            "cc",
+            "-target",
+            "x86_64-linux-gnu.2.17",
+            "-O2",
+            "-std=c11",
+            "-ffp-contract=off",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            "-fvisibility=hidden",
+            str(SOURCE),
+            "-o",
+            partial,
+        ]
+        done = subprocess.run(command, check=False, capture_output=True, text=True, timeout=300)
+        if done.returncode != 0:
+            raise OSError(f"compiling {SOURCE.name} failed: {' '.join(done.stderr.split())[:300]}")
+        os.replace(partial, target)  # whole or absent: another process may load it
+    finally:
+        if os.path.exists(partial):
+            os.unlink(partial)
+
+
+def _load():
+    if _LIBRARY:
+        return _LIBRARY[0]
+    key = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
+    name = f"step_loop-{key}.so"
+    reason = None
+    for folder in (_cache_folder(), Path(tempfile.gettempdir()) / "mastsway-cache"):
+        target = folder / name
+        try:
+            if not target.is_file():
+                _compile(target)
+            held = ctypes.PyDLL(str(target)).mastsway_steps
+            released = ctypes.CDLL(str(target)).mastsway_steps
+            break
+        except (OSError, subprocess.SubprocessError) as error:
+            reason = reason or f"{folder}: {' '.join(str(error).split())[:300]}"
+    else:
+        _LIBRARY.append(reason or "no cache folder")
+        return _LIBRARY[0]
+    for function in (held, released):
+        function.restype = c_int
+        function.argtypes = [
+            POINTER(_Target),
+            c_longlong,
+            c_void_p,
+            c_void_p,
+            c_void_p,
+            c_longlong,
+            c_longlong,
+            c_longlong,
+            c_double,
+            c_double,
+            c_int,
+            c_void_p,
+            c_longlong,
+            c_void_p,
+            POINTER(_Failure),
+        ]
+    _LIBRARY.append((held, released))
+    return _LIBRARY[0]
+
+
+def loop_unavailable() -> str | None:
+    """None when the C loop can run here, else why not (one line)."""
+    loaded = _load()
+    return loaded if isinstance(loaded, str) else None
+
+
+def _address(array) -> int:
+    return ctypes.cast(array, c_void_p).value or 0
+
+
+def _function(component, name: str) -> int:
+    return ctypes.cast(component.slave._functions[name], c_void_p).value or 0
+
+
+def _terms(rows) -> ctypes.Array:
+    """A ctypes array of terms (to, from, interpolated, factor, offset)."""
+    return (_Term * max(1, len(rows)))(*[_Term(*row) for row in rows])
+
+
+class CLoop:
+    """The C loop over a master's plan (:class:`cosim.master._Plan`).
+
+    Parameters
+    ----------
+    plan
+        The resolved plan: its targets, value vectors and recorded indices.
+    rows : numpy.ndarray
+        The recorded rows, (n_steps + 1) x (1 + recorded), C-contiguous float64.
+    jacobi : bool
+        Jacobi (every input from t_k) instead of Gauss-Seidel.
+    """
+
+    def __init__(self, plan, rows: np.ndarray, jacobi: bool):
+        loaded = _load()
+        if isinstance(loaded, str):
+            raise CosimError(f"the C step loop is not available: {loaded}")
+        if not (rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2):
+            raise CosimError("the C step loop needs C-contiguous float64 rows")
+        held, released = loaded
+        ours = all(t.component.runs_python for t in plan.targets)
+        self._function = held if ours else released
+        self._keep: list = []  # every ctypes array the targets point into
+        self._plan, self._rows, self._jacobi = plan, rows, jacobi
+        targets = []
+        for target in plan.targets:
+            component = target.component
+            t = _Target()
+            t.instance = component.slave.component
+            t.set_real = _function(component, "fmi2SetReal")
+            t.get_real = _function(component, "fmi2GetReal")
+            t.set_derivatives = _function(component, "fmi2SetRealInputDerivatives")
+            t.do_step = _function(component, "fmi2DoStep")
+            t.log_count = component._log_count.ctypes.data
+            if target.port is not None:
+                terms = [(j, i, 0, f, o) for j, i, f, o in target.plain]
+                terms += [(j, i, 1, f, o) for j, i, f, o in target.interpolated]
+                array = _terms(terms)
+                self._keep.append(array)
+                t.n_inputs, t.n_terms = target.port.size, len(terms)
+                t.input_refs = _address(target.port.refs)
+                t.input_values = target.port.values.ctypes.data
+                t.terms = _address(array)
+                if target.rates is not None:
+                    rates = _terms(
+                        [(r, i, int(interp), f, 0.0) for r, i, f, interp in target.rate_terms]
+                    )
+                    self._keep.append(rates)
+                    t.n_rates = target.rates.size
+                    t.rate_refs = _address(target.rates.refs)
+                    t.rate_orders = _address(target.rates.orders)
+                    t.rate_values = target.rates.values.ctypes.data
+                    t.rate_terms = _address(rates)
+            if target.read is not None:
+                t.n_reads = target.read.size
+                t.read_refs = _address(target.read.refs)
+                t.read_values = target.read.values.ctypes.data
+            targets.append(t)
+        self._targets = (_Target * max(1, len(targets)))(*targets)
+        self._recorded = np.ascontiguousarray(plan.recorded_index, dtype=np.int64)
+        for vector in (plan.latest, plan.start, plan.older):
+            if not vector.flags.c_contiguous or vector.dtype != np.float64:
+                raise CosimError("the C step loop needs contiguous float64 value vectors")
+
+    def run(self, n_steps: int, start_time: float, step_size: float) -> None:
+        """Steps 0 .. n_steps-1, in chunks; a failure is the Python loop's CosimError."""
+        plan, failure = self._plan, _Failure()
+        args = [
+            self._targets,
+            len(plan.targets),
+            plan.latest.ctypes.data,
+            plan.start.ctypes.data,
+            plan.older.ctypes.data,
+            plan.latest.size,
+        ]
+        tail = [
+            float(start_time),
+            float(step_size),
+            int(self._jacobi),
+            self._rows.ctypes.data,
+            self._rows.shape[1],
+            self._recorded.ctypes.data,
+            ctypes.byref(failure),
+        ]
+        for k0 in range(0, n_steps, CHUNK):
+            k1 = min(n_steps, k0 + CHUNK)
+            if self._function(*args, k0, k1, *tail):
+                self._raise(failure, start_time, step_size)
+
+    def _raise(self, failure: _Failure, start_time: float, step_size: float):
+        component = self._plan.targets[failure.target].component
+        what, function = _CALLS[failure.call]
+        if failure.call == 2:
+            what = f"doStep(t={start_time + failure.step * step_size:.9g} s)"
+        since = int(component._log_count[0]) - int(failure.first_log)
+        component._fail(what, function, int(failure.status), max(0, len(component.log) - since))
+
+
+__all__ = ["CHUNK", "CLoop", "loop_unavailable"]
