@@ -57,3 +57,9 @@ def test_every_engine_records_the_same_signals_and_they_agree(runs):
     deflection = SIGNALS.index("plant.deflection")
     assert np.max(np.abs(floor[:, deflection] - reference[:, deflection])) <= 0.02 * peak[
         deflection]
+
+
+def test_our_master_says_which_step_loop_ran(runs):
+    # read back from the run's timings (cosim.step_loop): the C loop, where it can be built
+    assert runs["master"]["loop"] == "c" and runs["master_ssp"]["loop"] == "c"
+    assert all("loop" not in runs[e] for e in ("fmpy", "ecos", "libcosim", "numpy"))

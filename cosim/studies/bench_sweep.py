@@ -352,6 +352,10 @@ def engines(args) -> None:
             f"{1e6 * med(name, 'stepping', 1):10.1f} {1e6 * med(name, 'whole', 0):13.1f} "
             f"{1e6 * med(name, 'whole', 1):13.1f} {floor:8.1f}"
         )
+    for name in ("master", "master_ssp"):
+        if name in names:  # what ran, read back from each run
+            loops = sorted({r["loop"] for r in runs[name]})
+            print(f"  {labels[name]}: step loop {', '.join(loops)} (cosim.step_loop)")
     print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
     if "ecos" in names:
         for name in ("master", "master_ssp", "fmpy"):

@@ -77,6 +77,7 @@ def _master(ssp: Path, stop: float, ramps: bool) -> dict:
         "stepping": (timings["steps_cpu"], timings["steps_wall"]),
         "whole": _since(whole),
         "data": data,
+        "loop": timings["loop"],
     }
 
 
@@ -197,7 +198,10 @@ def measure(engine: str, ssp: str | Path, stop: float, with_data: bool = False) 
     n = round(stop / STEP)
     out = run(Path(ssp), stop)
     data = out.pop("data")
+    loop = out.pop("loop", None)  # our master's: which step loop ran (cosim.step_loop)
     figures: dict = {key: (cpu / n, wall / n) for key, (cpu, wall) in out.items()}
+    if loop is not None:
+        figures["loop"] = loop
     if with_data:
         figures["data"] = data[1:]
     return figures

@@ -103,9 +103,19 @@ typedef struct {
     int32_t *slot;  /* by value reference: index into values, -1 if not there */
     uint8_t *kind;  /* by value reference: K_* bits */
     int stale;      /* an input an output depends on directly was set since publishing */
+    /* A linear slave's step as one mat-vec done here (see linear_kernel), for the
+     * step size kernel_h; kernel_M NULL with kernel_h set: the slave declined it. */
+    double kernel_h;
+    const double *kernel_M;
+    size_t kernel_rows, kernel_n, kernel_m;
+    double *kernel_state, *kernel_rates, *kernel_rows_out, *kernel_inputs, *kernel_meta;
+    int32_t *kernel_in;   /* slot of each of the m inputs */
+    int32_t *kernel_out;  /* slot of each output row (-1: not published) */
+    double *kernel_z;     /* scratch: z (n + 2m), then the product (rows) */
+    int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
-enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8 };
+enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16 };
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
@@ -425,7 +435,19 @@ static void free_strings(Comp *c) {
     c->n_strings = 0;
 }
 
+static void drop_kernel(Comp *c) {
+    free(c->kernel_in);
+    free(c->kernel_out);
+    free(c->kernel_z);
+    c->kernel_in = c->kernel_out = NULL;
+    c->kernel_z = NULL;
+    c->kernel_M = NULL;
+    c->kernel_h = NAN;
+    c->lazy_stale = 0;
+}
+
 static void drop_value_table(Comp *c) {
+    drop_kernel(c);
     free(c->slot);
     free(c->kind);
     c->slot = NULL;
@@ -662,7 +684,7 @@ static void value_table(Comp *c) {
         for (long i = 0; ok && i < n; i++) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
             long k = PyLong_AsLong(PyList_GetItem(seq, 2 + n + i));
-            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 16 &&
+            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 32 &&
                  (sl >= 0) == (k != 0);
             if (ok) {
                 slot[i] = (int32_t)sl;
@@ -862,13 +884,16 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
                               fmi2Real value[]) {
     Comp *c = (Comp *)comp;
     if (is_live(c) && value != NULL && all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED)) {
-        if (c->stale) { /* an output may depend on an input set since: publish first */
-            int fed = 0;
-            for (size_t i = 0; i < nvr && !fed; i++) fed = (c->kind[vr[i]] & K_FED) != 0;
-            if (fed) {
+        if (c->stale || c->lazy_stale) {
+            /* an output may depend on an input set since, or a native step left it to
+             * Python: publish first */
+            int need = (c->stale ? K_FED : 0) | (c->lazy_stale ? K_LAZY : 0), publish = 0;
+            for (size_t i = 0; i < nvr && !publish; i++) publish = (c->kind[vr[i]] & need) != 0;
+            if (publish) {
                 fmi2Status st = call_method(c, "_publish", "fmi2GetReal");
                 if (st != fmi2OK) return st;
                 c->stale = 0;
+                c->lazy_stale = 0;
             }
         }
         const double *v = c->values;
@@ -969,6 +994,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     if (st == fmi2OK) {
         c->last_time = time; /* where the next step must start (NaN: unknown) */
         c->stale = 0;        /* the slave published the restored outputs */
+        drop_kernel(c);      /* the restore rebuilt the slave's arrays: ask again */
     }
     return st;
 }
@@ -1065,6 +1091,120 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
 }
 
 /* ---- co-simulation ------------------------------------------------------ */
+
+/* A linear slave (the plants) can have its step done here: its
+ * `_linear_kernel(h)` returns [address of M (rows x (n + 2m), row-major), rows, n, m,
+ * addresses of its state (n), rate (m), step-rows (rows - n - m), step-inputs (m)
+ * and meta (3) arrays, the slot of each input (m), the slot of each output row
+ * (rows - n - m, -1: not in the buffer)], or [] to decline (e.g. while tracing).
+ * The arrays are the slave's for the instance's life; M stays alive until the
+ * next call. Asked once per step size, after a step in Python. */
+static void linear_kernel(Comp *c, double h) {
+    drop_kernel(c);
+    c->kernel_h = h; /* asked for h: no second call for it, whatever the answer */
+    PyObject *r = PyObject_HasAttrString(c->inst, "_linear_kernel")
+                      ? PyObject_CallMethod(c->inst, "_linear_kernel", "d", h)
+                      : NULL;
+    PyObject *seq = r ? PySequence_List(r) : NULL;
+    Py_ssize_t len = seq ? PyList_Size(seq) : -1;
+    long rows = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 1)) : -1;
+    long n = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 2)) : -1;
+    long m = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 3)) : -1;
+    if (!PyErr_Occurred() && n > 0 && m > 0 && rows > n + m && rows < 10000 &&
+        len == 9 + m + (rows - n - m)) {
+        void *address[9];
+        int ok = 1;
+        for (int i = 0; i < 9 && ok; i++) {
+            int count = i >= 1 && i <= 3; /* rows, n, m: numbers, not addresses */
+            address[i] = count ? NULL : PyLong_AsVoidPtr(PyList_GetItem(seq, i));
+            ok = !PyErr_Occurred() && (count || address[i] != NULL);
+        }
+        int32_t *in = ok ? malloc((size_t)m * sizeof *in) : NULL;
+        int32_t *out = ok ? malloc((size_t)(rows - n - m) * sizeof *out) : NULL;
+        double *z = ok ? malloc((size_t)(n + 2 * m + rows) * sizeof *z) : NULL;
+        ok = ok && in != NULL && out != NULL && z != NULL;
+        for (long i = 0; ok && i < m + rows - n - m; i++) {
+            long sl = PyLong_AsLong(PyList_GetItem(seq, 9 + i));
+            /* an input slot must be an input's, an output slot an output's */
+            ok = !PyErr_Occurred() && sl >= -1 && (i >= m || sl >= 0);
+            if (ok && sl >= 0) {
+                size_t vr = 0;
+                while (vr < c->n_table && c->slot[vr] != sl) vr++;
+                ok = vr < c->n_table &&
+                     (i < m ? (c->kind[vr] & (K_INPUT | K_FEEDS)) != 0
+                            : (c->kind[vr] & (K_OUTPUT | K_FED)) != 0);
+            }
+            if (ok && i < m) in[i] = (int32_t)sl;
+            else if (ok) out[i - m] = (int32_t)sl;
+        }
+        if (ok) {
+            c->kernel_M = address[0];
+            c->kernel_rows = (size_t)rows;
+            c->kernel_n = (size_t)n;
+            c->kernel_m = (size_t)m;
+            c->kernel_state = address[4];
+            c->kernel_rates = address[5];
+            c->kernel_rows_out = address[6];
+            c->kernel_inputs = address[7];
+            c->kernel_meta = address[8];
+            c->kernel_in = in;
+            c->kernel_out = out;
+            c->kernel_z = z;
+        } else {
+            free(in);
+            free(out);
+            free(z);
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    PyErr_Clear();
+}
+
+/* The step [x'; u'; y'] = M [x; u; r] without Python, as the slave's do_step computes
+ * it (mastsway_fmi.linear_plant). Returns 0 without changing anything when an input
+ * or a result is not finite: the slave's own step then names it. */
+static int native_step(Comp *c) {
+    size_t n = c->kernel_n, m = c->kernel_m, rows = c->kernel_rows, cols = n + 2 * m;
+    double *z = c->kernel_z, *y = z + cols, *v = c->values;
+    double total = 0.0;
+    for (size_t i = 0; i < n; i++) z[i] = c->kernel_state[i];
+    for (size_t i = 0; i < m; i++) {
+        z[n + i] = v[c->kernel_in[i]];
+        total += z[n + i];
+        z[n + m + i] = c->kernel_rates[i];
+    }
+    if (!isfinite(total)) return 0;
+    total = 0.0;
+    for (size_t r = 0; r < rows; r++) {
+        const double *row = c->kernel_M + r * cols;
+        double sum = 0.0;
+        for (size_t k = 0; k < cols; k++) sum += row[k] * z[k];
+        y[r] = sum;
+        total += sum;
+    }
+    if (!isfinite(total)) return 0;
+    for (size_t i = 0; i < n; i++) c->kernel_state[i] = y[i];
+    int ramped = 0;
+    for (size_t i = 0; i < m; i++) ramped |= c->kernel_rates[i] != 0.0;
+    if (ramped) { /* the rates are consumed: the inputs are now u + r h */
+        for (size_t i = 0; i < m; i++) {
+            c->kernel_rates[i] = 0.0;
+            v[c->kernel_in[i]] = y[n + i];
+        }
+        v[0] += 1.0;
+    }
+    for (size_t i = 0; i < m; i++) c->kernel_inputs[i] = y[n + i];
+    for (size_t r = n + m; r < rows; r++) {
+        c->kernel_rows_out[r - n - m] = y[r];
+        if (c->kernel_out[r - n - m] >= 0) v[c->kernel_out[r - n - m]] = y[r];
+    }
+    c->kernel_meta[0] = 1.0;  /* the step rows are valid ... */
+    c->kernel_meta[1] = v[0]; /* ... for the inputs as they are now */
+    c->kernel_meta[2] += 1.0; /* one more step */
+    return 1;
+}
+
 EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize,
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
@@ -1089,6 +1229,12 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
                 currentCommunicationPoint, c->last_time);
         return fmi2Error;
     }
+    if (c->kernel_M != NULL && communicationStepSize == c->kernel_h && native_step(c)) {
+        c->last_time = currentCommunicationPoint + communicationStepSize;
+        c->stale = 0;      /* every output of the mat-vec is written ... */
+        c->lazy_stale = 1; /* ... the others are published when read */
+        return fmi2OK;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
     /* with a value buffer, the step also publishes the outputs in it */
     PyObject *name = py_name(c->values != NULL ? N_STEP_AND_PUBLISH : N_DO_STEP);
@@ -1103,6 +1249,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         if (done == 1) {
             c->last_time = currentCommunicationPoint + communicationStepSize;
             c->stale = 0;
+            c->lazy_stale = 0;
+            if (c->values != NULL && communicationStepSize != c->kernel_h)
+                linear_kernel(c, communicationStepSize);
         } else {
             PyErr_Clear();
             log_fmt(c, fmi2Discard, "fmi2DoStep: the slave could not complete the step");

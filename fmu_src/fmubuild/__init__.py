@@ -102,7 +102,7 @@ def compile_runtime(target: Path) -> Path:
     is instantiated (fmu_src/fmi_runtime/README.md). No Python headers are
     needed: the C API it uses is declared in ``python_api.h``.
     """
-    command = [*runtime_compiler(), "-O2", "-std=c11", "-D_GNU_SOURCE", "-Wall", "-Wextra",
+    command = [*runtime_compiler(), "-O2", "-std=c11", "-ffp-contract=off", "-D_GNU_SOURCE", "-Wall", "-Wextra",
                "-Werror", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{RUNTIME_DIR}",
                *map(str, RUNTIME_SOURCES), "-o", str(target), "-ldl", "-lpthread"]
     try:

@@ -186,6 +186,10 @@ class MastswaySlave(Fmi2Slave):
         compute them at once)."""
         return [float(g()) for g in self.__output_getters]
 
+    def _output_slots(self) -> range:
+        """The value-buffer slot of each of :attr:`_output_names`."""
+        return range(*self.__outputs)
+
     @property
     def _output_names(self) -> list[str]:
         """The Real outputs, in the interface's order: the order of their slots."""
@@ -201,7 +205,8 @@ class MastswaySlave(Fmi2Slave):
         """For the C runtime, once initialization has ended: [address of the buffer's
         data, n, slot of each value reference 0..n-1 (-1: not in the buffer), kind of
         each (1 input, 2 input an output depends on directly, 4 output, 8 output
-        depending directly on an input: :meth:`_fed_outputs`)]."""
+        depending directly on an input: :meth:`_fed_outputs`; plus 16, published by
+        Python only: :meth:`_lazy_outputs`)]."""
         names = {var.name: vr for vr, var in self.vars.items()}
         n = max(self.vars) + 1 if self.vars else 0
         slot, kind = [-1] * n, [0] * n
@@ -211,14 +216,20 @@ class MastswaySlave(Fmi2Slave):
             slot[names[name]] = s
             kind[names[name]] = 2 if name in feeding else 1
         first = self.__outputs[0]
+        lazy = self._lazy_outputs()
         for k, name in enumerate(self.__output_names):
             slot[names[name]] = first + k
-            kind[names[name]] = 8 if fed.get(name) else 4
+            kind[names[name]] = (8 if fed.get(name) else 4) + (16 if name in lazy else 0)
         # asked for once initialization has ended (the subclass's part included):
         # from now on the outputs are published
         self.__publishing = True
         self._publish()
         return [int(self.__values.ctypes.data), n, *slot, *kind]
+
+    def _lazy_outputs(self) -> frozenset[str]:
+        """Outputs a step the runtime does itself (a linear slave's ``_linear_kernel``)
+        does not write: the runtime publishes them through Python when one is read."""
+        return frozenset()
 
     def _fed_outputs(self) -> dict[str, tuple[str, ...]]:
         """Outputs that may change when an input is set, and those inputs: the

@@ -67,23 +67,53 @@ class LinearPlantSlave(MastswaySlave):
         if not math.isfinite(sum(u.tolist())):
             check_inputs_finite(self, INPUTS, u)
         rates = self._input_rates
-        z = self._z
-        z[:n] = self._state
-        z[n:n + m] = u
-        z[n + m:] = rates
-        # one mat-vec: the state, the inputs and the outputs at the step's end
-        out = self._step_matrix(step_size) @ z
+        self._step_matrix(step_size)
+        # one mat-vec: the state, the inputs and the outputs at the step's end, summed
+        # in the order the runtime's native step sums them (the same numbers to the bit)
+        out = np.array(sequential_matvec(self._step_lists[step_size],
+                                         self._state.tolist() + u.tolist() + rates.tolist()))
         if not math.isfinite(sum(out.tolist())):
             finite_or_fail(self, "the plant state", out[:n])
-        self._state = out[:n]
+        self._state[:] = out[:n]
         inputs = out[n:n + m]
         if any_nonzero(rates):
             rates.fill(0.0)  # consumed: rates apply to one step
             self._store_inputs(self._input_slots, inputs)  # u + r h
-        self._rows_after_step = (out[n + m:], self._state, self._inputs_version, inputs)
-        self._outputs = None
+        # what the runtime's native step writes too (_linear_kernel)
+        self._step_inputs[:] = inputs
+        self._step_rows[:] = out[n + m:]
+        meta = self._step_meta
+        meta[0], meta[1], meta[2] = 1.0, self._inputs_version, meta[2] + 1.0
         trace(self, current_time + step_size)
         return True
+
+    def _linear_kernel(self, step_size: float) -> list[int]:
+        """For the C runtime: this step as its own mat-vec, at ``step_size`` (the
+        fmi_runtime README). [address of M, rows, n, m, addresses of the state, the
+        input rates, the step's output rows, the step's inputs and the meta array
+        (rows valid, inputs version, steps), the slot of each input, the slot of each
+        output row (-1: none)]; [] while a trace is written (the trace is Python's)."""
+        if getattr(self, "_trace", None) is not None:
+            return []
+        matrix = self._step_matrix(step_size)
+        self._kernel_matrix = matrix  # alive while the runtime holds its address
+        slots = self._input_slots
+        inputs = (list(range(slots.start, slots.stop)) if isinstance(slots, slice)
+                  else [int(s) for s in slots])
+        published = dict(zip(self._output_names, self._output_slots()))
+        lazy = self._lazy_outputs()
+        rows = [published[name] if name in published and name not in lazy else -1
+                for name in self._model.outputs]
+        n, m = self._n_states, len(INPUTS)
+        return [int(matrix.ctypes.data), matrix.shape[0], n, m,
+                *(int(a.ctypes.data) for a in (self._state, self._input_rates,
+                                               self._step_rows, self._step_inputs,
+                                               self._step_meta)),
+                *inputs, *rows]
+
+    def _lazy_outputs(self) -> frozenset[str]:
+        """The outputs the mat-vec does not give (energy, momentum, ...)."""
+        return frozenset(self._output_names[k] for k, _ in self._publish_others)
 
     def _step_matrix(self, step_size: float) -> np.ndarray:
         """M with [x'; u'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
@@ -104,7 +134,9 @@ class LinearPlantSlave(MastswaySlave):
             ])
             if len(self._step_matrices) >= 8:  # a master changing its step size often
                 self._step_matrices.clear()
+                self._step_lists.clear()
             self._step_matrices[step_size] = cached
+            self._step_lists[step_size] = cached.tolist()
         return cached
 
     def get_real(self, vrs):
@@ -118,23 +150,23 @@ class LinearPlantSlave(MastswaySlave):
         return [outputs[item] if item.__class__ is int else float(item()) for item in items]
 
     def _output_rows(self) -> np.ndarray:
-        """y = C x + D u: the step's own when the state did not change since (so every
-        path reads the same numbers), else computed."""
-        rows, state, version, inputs = self._rows_after_step
-        if state is not self._state:
+        """y = C x + D u: the last step's own rows when the state did not change since
+        (so every path reads the same numbers), else computed."""
+        valid, version, _ = self._step_meta.tolist()
+        if not valid:
             return self._model.C @ self._state + self._model.D @ self._inputs
         if version == self._inputs_version:
-            return rows
+            return self._step_rows.copy()
         # an input set since the step: y + D (u - u_step), so that an output no input
         # feeds keeps its value to the bit (its row of D is zero)
-        return rows + self._model.D @ (self._inputs - inputs)
+        return self._step_rows + self._model.D @ (self._inputs - self._step_inputs)
 
     def _current_outputs(self) -> list[float]:
         """y = C x + D u as floats, computed once per change of the state or an input."""
-        version = self._inputs_version
-        if self._outputs is None or self._outputs_version != version:
+        key = (self._inputs_version, self._step_meta.item(2), self._step_meta.item(0))
+        if self._outputs is None or self._outputs_version != key:
             self._outputs = self._output_rows().tolist()
-            self._outputs_version = version
+            self._outputs_version = key
         return self._outputs
 
     def _output_vector(self):
@@ -150,9 +182,11 @@ class LinearPlantSlave(MastswaySlave):
         return {"state": self._state.tolist(), "rates": self._input_rates.tolist()}
 
     def _restore_dynamic(self, dynamic):
-        self._state = np.array(dynamic["state"], dtype=float)
+        # in place: the runtime holds the arrays' addresses (_linear_kernel)
+        self._state[:] = np.array(dynamic["state"], dtype=float)
         self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
-        self._rows_after_step = (None, None, None, None)
+        self._step_meta[0] = 0.0  # the rows of the last step no longer apply
+        self._step_meta[2] += 1.0
         self._outputs = None
 
     # -- internals -----------------------------------------------------------
@@ -191,11 +225,16 @@ class LinearPlantSlave(MastswaySlave):
         self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
                                 if n not in self._rows or n in extra]
         self._propagator = ZohPropagator(model.A, model.B)
+        # The state, the last step's rows and inputs and the meta array (rows valid,
+        # the inputs' version they are for, steps taken) are written in place, never
+        # rebound: the runtime's native step writes them too (_linear_kernel).
         self._state = np.array(initial, dtype=float)
         self._n_states = self._state.size
-        self._z = np.zeros(self._n_states + 2 * len(INPUTS))
         self._step_matrices: dict[float, np.ndarray] = {}
-        self._rows_after_step = (None, None, None, None)
+        self._step_lists: dict[float, list[list[float]]] = {}
+        self._step_rows = np.zeros(len(model.outputs))
+        self._step_inputs = np.zeros(len(INPUTS))
+        self._step_meta = np.zeros(3)
         self._outputs = None
 
     @staticmethod
@@ -217,3 +256,20 @@ class LinearPlantSlave(MastswaySlave):
                 return float(extra(self._state))
             return self._current_outputs()[self._rows[name]]
         return getter
+
+
+def sequential_matvec(rows: list[list[float]], z: list[float]) -> list[float]:
+    """y_r = sum_k M_rk z_k, each sum taken from k = 0 up in double precision.
+
+    The order the C runtime's native step uses (fmu_src/fmi_runtime), so that a
+    step taken in Python and one taken there give the same numbers to the bit;
+    numpy's product (BLAS) sums in an order of its own. Python's ``sum`` is not
+    used: since 3.12 it compensates the rounding of floats.
+    """
+    out = []
+    for row in rows:
+        acc = 0.0
+        for a, b in zip(row, z):
+            acc += a * b
+        out.append(acc)
+    return out

@@ -1,0 +1,174 @@
+"""The plants' step done by the C runtime itself (``_linear_kernel``), against Python.
+
+A plant's step is one mat-vec, [x'; u'; y'] = M [x; u; r]. After the first step
+at a step size the runtime asks the slave for M and the addresses of its arrays,
+and from then on steps without calling into Python (fmu_src/fmi_runtime/README.md).
+Python sums each row in the same order (``sequential_matvec``), so both paths give
+the same numbers to the bit; the random call sequences of ``test_value_buffer.py``
+hold them to that with the native step on one side and the Python path on the
+other. These tests check that the step really leaves Python, and each way back
+to it: another step size, an output only Python computes, a restored state, a
+non-finite input or result, a trace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.errors import CosimError
+from cosim.fmu import FmuComponent
+from mastsway_fmi.linear_plant import sequential_matvec
+
+PLANTS = ("LumpedPlant", "ContinuousPlant")
+
+
+def _slave_object(instance_name):
+    """The Python slave behind an instance of this process (fmpy loads it here)."""
+    import gc
+
+    from pythonfmu import Fmi2Slave
+
+    gc.collect()
+    found = [o for o in gc.get_objects()
+             if isinstance(o, Fmi2Slave) and o.instance_name == instance_name]
+    assert len(found) == 1, found
+    return found[0]
+
+
+def _counted(component, methods=("do_step", "_publish", "_linear_kernel")):
+    """Count the calls into the slave's ``methods`` (wrapped on the instance)."""
+    slave = _slave_object(component.name)
+    calls = dict.fromkeys(methods, 0)
+    for method in methods:
+        def counted(*args, _method=getattr(slave, method), _name=method):
+            calls[_name] += 1
+            return _method(*args)
+        setattr(slave, method, counted)
+    return calls
+
+
+def _refs(component, names):
+    return component.value_references(names)
+
+
+@pytest.mark.parametrize("model", PLANTS)
+def test_after_the_first_step_a_plant_steps_without_python(fmu_paths, model):
+    plant = FmuComponent.load(fmu_paths[model], f"native {model}")
+    try:
+        plant.initialize(0.0, 10.0)
+        calls = _counted(plant)
+        force = _refs(plant, ["drive_force"])
+        read = _refs(plant, ["deflection", "tip_velocity", "tractor_acceleration"])
+        for k in range(50):
+            plant.set_reals(force, [1000.0 * math.sin(0.1 * k)])
+            plant.do_step(k * 1e-3, 1e-3)
+            plant.get_reals(read)
+        # one step in Python (which publishes), then the kernel for 1 ms, then none
+        assert calls == {"do_step": 1, "_publish": 1, "_linear_kernel": 1}
+    finally:
+        plant.close()
+
+
+def test_an_output_only_python_computes_is_published_once_when_read(fmu_paths):
+    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "lazy plant")
+    try:
+        plant.initialize(0.0, 10.0)
+        calls = _counted(plant)
+        energy = _refs(plant, ["mechanical_energy"])
+        plant.set_reals(_refs(plant, ["drive_force", "drive_acceleration"]), [2000.0, 0.5])
+        values = []
+        for k in range(5):
+            plant.do_step(k * 1e-3, 1e-3)
+            values.append(plant.get_reals(energy + energy)[0])
+            plant.get_reals(energy)  # read again: no second publish
+        # the Python step publishes everything; each native one leaves the energy
+        # to one publish at its first read
+        assert calls["do_step"] == 1 and calls["_publish"] == 1 + 4
+        assert all(b > a for a, b in zip(values, values[1:])), values  # pushed: energy grows
+    finally:
+        plant.close()
+
+
+def test_another_step_size_is_one_python_step_then_native_again(fmu_paths):
+    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "resized plant")
+    try:
+        plant.initialize(0.0, 10.0)
+        calls = _counted(plant)
+        t = 0.0
+        for h in (1e-3, 1e-3, 2e-3, 2e-3, 2e-3, 1e-3, 1e-3):
+            plant.do_step(t, h)
+            t += h
+        # Python at the first 1 ms, the first 2 ms and the return to 1 ms: each asks anew
+        assert calls["do_step"] == 3 and calls["_linear_kernel"] == 3
+    finally:
+        plant.close()
+
+
+def test_a_restored_state_steps_on_as_the_python_path_does(fmu_paths, monkeypatch):
+    runs = []
+    for off in ("", "1"):
+        if off:
+            monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", off)
+        plant = FmuComponent.load(fmu_paths["LumpedPlant"], f"restored {off or 'native'}")
+        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+        try:
+            plant.initialize(0.0, 10.0)
+            force, out = _refs(plant, ["drive_force"]), _refs(plant, ["deflection"])
+            plant.set_reals(force, [3000.0])
+            for k in range(20):
+                plant.do_step(k * 1e-3, 1e-3)
+            saved = plant.slave.getFMUstate()
+            trace = []
+            for _ in range(2):  # from the saved state twice: the same numbers
+                plant.slave.setFMUstate(saved)
+                for k in range(20, 40):
+                    plant.do_step(k * 1e-3, 1e-3)
+                    trace.append(plant.get_reals(out)[0])
+            plant.slave.freeFMUstate(saved)
+            runs.append(trace)
+        finally:
+            plant.close()
+    assert runs[0][:20] == runs[0][20:]
+    assert runs[0] == runs[1]  # native against the Python path, bit for bit
+
+
+def test_a_non_finite_input_after_native_steps_is_refused_naming_it(fmu_paths):
+    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "refusing plant")
+    try:
+        plant.initialize(0.0, 10.0)
+        for k in range(5):
+            plant.do_step(k * 1e-3, 1e-3)
+        calls = _counted(plant)
+        plant.set_reals(_refs(plant, ["tractor_control_force"]), [math.nan])
+        with pytest.raises(CosimError, match=r"input tractor_control_force = nan: must be finite"):
+            plant.do_step(5e-3, 1e-3)
+        assert calls["do_step"] == 1  # the runtime handed the step to Python, which refused
+    finally:
+        plant.close()
+
+
+def test_a_trace_keeps_every_step_in_python(fmu_paths, tmp_path, monkeypatch):
+    monkeypatch.setenv("MASTSWAY_FMU_TRACE", str(tmp_path))
+    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "traced plant")
+    try:
+        plant.initialize(0.0, 10.0)
+        calls = _counted(plant)
+        for k in range(10):
+            plant.do_step(k * 1e-3, 1e-3)
+        assert calls["do_step"] == 10
+    finally:
+        plant.close()
+    lines = (tmp_path / "traced_plant.csv").read_text().splitlines()
+    assert len(lines) == 1 + 10  # header and every step
+
+
+def test_sequential_matvec_sums_in_order():
+    # 1e16 + 1 - 1e16 in order is 0 (the 1 is lost), not 1: no compensation
+    assert sequential_matvec([[1.0, 1.0, -1.0]], [1e16, 1.0, 1e16]) == [0.0]
+    rng = np.random.default_rng(1)
+    m, z = rng.normal(size=(5, 7)), rng.normal(size=7)
+    np.testing.assert_allclose(sequential_matvec(m.tolist(), z.tolist()), m @ z,
+                               rtol=1e-14, atol=1e-14)
