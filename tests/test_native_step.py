@@ -76,7 +76,7 @@ def test_an_output_only_python_computes_is_published_once_when_read(fmu_paths):
     plant = FmuComponent.load(fmu_paths["LumpedPlant"], "lazy plant")
     try:
         plant.initialize(0.0, 10.0)
-        calls = _counted(plant)
+        calls = _counted(plant, ("do_step", "_publish", "_publish_lazy"))
         energy = _refs(plant, ["mechanical_energy"])
         plant.set_reals(_refs(plant, ["drive_force", "drive_acceleration"]), [2000.0, 0.5])
         values = []
@@ -85,8 +85,8 @@ def test_an_output_only_python_computes_is_published_once_when_read(fmu_paths):
             values.append(plant.get_reals(energy + energy)[0])
             plant.get_reals(energy)  # read again: no second publish
         # the Python step publishes everything; each native one leaves the energy
-        # to one publish at its first read
-        assert calls["do_step"] == 1 and calls["_publish"] == 1 + 4
+        # (and the momentum) to one publish of those only, at the first read
+        assert calls == {"do_step": 1, "_publish": 1, "_publish_lazy": 4}
         assert all(b > a for a, b in zip(values, values[1:])), values  # pushed: energy grows
     finally:
         plant.close()

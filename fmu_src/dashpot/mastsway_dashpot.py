@@ -43,13 +43,14 @@ class Dashpot(MastswaySlave):
         inputs = [self.tractor_velocity, self.tip_velocity]
         if not math.isfinite(inputs[0] + inputs[1]):
             check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
-        start = self._command()
+        start = end = self._command()
         rates = self._input_rates.tolist()
         if rates[0] or rates[1]:
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
             self._input_rates.fill(0.0)  # consumed: rates apply to one step
+            end = self._command()
         # With ramped inputs the command ramps from its value at the start to the end.
-        force = self._law.lag_step(self._force, start, step_size, self._command())
+        force = self._law.lag_step(self._force, start, step_size, end)
         if not math.isfinite(force):
             finite_or_fail(self, "the drive force", [force])
         self._force = force
@@ -78,6 +79,11 @@ class Dashpot(MastswaySlave):
         value = value if math.isfinite(value) else 0.0
         self._cached_command = (version, value)
         return value
+
+    def _output_vector(self):
+        # the two outputs of the interface's order from one command (the getters' values)
+        command = self._command()
+        return [command if self._law.lag_time_constant == 0.0 else self._force, command]
 
     def _output_force(self):
         # Ideal drive: the force follows the measured velocities at once.

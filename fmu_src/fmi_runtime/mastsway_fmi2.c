@@ -889,8 +889,9 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
              * Python: publish first */
             int need = (c->stale ? K_FED : 0) | (c->lazy_stale ? K_LAZY : 0), publish = 0;
             for (size_t i = 0; i < nvr && !publish; i++) publish = (c->kind[vr[i]] & need) != 0;
-            if (publish) {
-                fmi2Status st = call_method(c, "_publish", "fmi2GetReal");
+            if (publish) { /* only the lazy ones if no input feeds an output since */
+                fmi2Status st = call_method(c, c->stale ? "_publish" : "_publish_lazy",
+                                            "fmi2GetReal");
                 if (st != fmi2OK) return st;
                 c->stale = 0;
                 c->lazy_stale = 0;

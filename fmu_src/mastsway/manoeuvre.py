@@ -124,12 +124,18 @@ class Manoeuvre:
         Operator FMU reads it every step; the same terms in the same order).
         """
         a, d = self.acceleration, self.deceleration
+        # max(0, s) written as a conditional (the same value, NaN and -0 included: it
+        # is read every step)
+        s1 = time - self.acceleration_start
+        s2 = time - self.acceleration_end
+        s3 = time - self.braking_start
+        s4 = time - self.braking_end
         return (
             0
-            + a * max(0.0, time - self.acceleration_start)
-            + -a * max(0.0, time - self.acceleration_end)
-            + -d * max(0.0, time - self.braking_start)
-            + d * max(0.0, time - self.braking_end)
+            + a * (s1 if s1 > 0.0 else 0.0)
+            + -a * (s2 if s2 > 0.0 else 0.0)
+            + -d * (s3 if s3 > 0.0 else 0.0)
+            + d * (s4 if s4 > 0.0 else 0.0)
         )
 
     def is_finished(self, time: float) -> bool:

@@ -181,6 +181,17 @@ class MastswaySlave(Fmi2Slave):
             first, end = self.__outputs
             self.__values[first:end] = self._output_vector()
 
+    def _publish_lazy(self):
+        """Publish the :meth:`_lazy_outputs` after a step the runtime took itself (the
+        others are in place); by default, every output."""
+        self._publish()
+
+    def _write_slots(self, pairs) -> None:
+        """Write ``(slot, value)`` pairs into the value buffer."""
+        values = self.__values
+        for slot, value in pairs:
+            values[slot] = value
+
     def _output_vector(self):
         """Every Real output, in the order of :attr:`_output_names` (a slave may
         compute them at once)."""

@@ -115,6 +115,10 @@ class LinearPlantSlave(MastswaySlave):
         """The outputs the mat-vec does not give (energy, momentum, ...)."""
         return frozenset(self._output_names[k] for k, _ in self._publish_others)
 
+    def _publish_lazy(self):
+        """After a native step: only the outputs the mat-vec does not give."""
+        self._write_slots([(slot, getter()) for slot, getter in self._lazy_slots])
+
     def _step_matrix(self, step_size: float) -> np.ndarray:
         """M with [x'; u'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
 
@@ -224,6 +228,8 @@ class LinearPlantSlave(MastswaySlave):
                    if vr in self._real_getters}
         self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
                                 if n not in self._rows or n in extra]
+        slots = self._output_slots()
+        self._lazy_slots = [(slots[k], getter) for k, getter in self._publish_others]
         self._propagator = ZohPropagator(model.A, model.B)
         # The state, the last step's rows and inputs and the meta array (rows valid,
         # the inputs' version they are for, steps taken) are written in place, never

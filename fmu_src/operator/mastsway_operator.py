@@ -6,6 +6,8 @@ held by the plant over the next step; switching times are resolved to 1 ns so
 that a master's t0 + k h lands on them.
 """
 
+import math
+
 from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
 from mastsway_fmi import check_step_size, parameter_values, trace
@@ -46,7 +48,8 @@ class Operator(MastswaySlave):
         self._values = None
 
     def do_step(self, current_time, step_size):
-        check_step_size(self, step_size)
+        if not 0.0 < step_size < math.inf:  # the screen; the check names what is wrong
+            check_step_size(self, step_size)
         self._time = current_time + step_size
         self._values = None
         trace(self, self._time)
