@@ -33,7 +33,9 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import os
 import shutil
 import sys
 import tempfile
@@ -264,11 +266,18 @@ def run_ecos(
     stop_time: float,
     signals: list[str],
     timings: dict | None = None,
+    recorder: str = "python",
 ) -> np.ndarray:
     """ecos on the SSD of ``parameter_set`` (:func:`ecos_path`), the set named.
 
-    ``timings``: as for :func:`run_libcosim`.
+    ``timings``: as for :func:`run_libcosim`. ``recorder``: ``"python"`` reads the
+    signals through ecospy after every ``step(1)``; ``"csv"`` lets ecos's own CSV
+    writer record them (C++, every step) during one ``step(n)`` call, and reads
+    the file afterwards (outside the stepping figure). That writer prints six
+    decimals (``%f``): a timing mode, not a way to get results.
     """
+    if recorder not in ("python", "csv"):
+        raise CosimError(f"ecos recorder {recorder!r}: choose python or csv")
     from cosim.tbb_runtime import load_tbb
 
     load_tbb()  # before ecospy: its library needs libtbb.so.12
@@ -277,29 +286,108 @@ def run_ecos(
     whole = _clock()
     n = _steps(step_size, stop_time)
     entry = find_ssd(ssp, parameter_set=parameter_set)
-    with tempfile.TemporaryDirectory(prefix="cosim_ecos_") as workdir:
+    with (
+        tempfile.TemporaryDirectory(prefix="cosim_ecos_") as workdir,
+        _ecos_fmu_errors() as fmu_errors,
+    ):
         sim = EcosSimulation(
             ssp_path=str(ecos_path(ssp, entry, Path(workdir))), step_size=step_size
         )
         try:
+            ids = [s.replace(".", "::", 1) for s in signals]
+            csv_file = Path(workdir) / "ecos_result.csv"
+            if recorder == "csv":  # before init: the writer writes its header there
+                sim.add_csv_writer(str(csv_file), identifiers=ids)
             if not sim.init(parameter_set=entry.parameter_set):
                 raise CosimError(
                     f"ecos: initialization with parameter set {parameter_set!r} failed"
                 )
-            ids = [s.replace(".", "::", 1) for s in signals]
             data = np.empty((n + 1, len(signals)))
             data[0] = [sim.get_real(i) for i in ids]
-            stepping = _clock()
-            for k in range(1, n + 1):
-                sim.step(1)
-                data[k] = [sim.get_real(i) for i in ids]
-            stepped = _since(stepping)
+            if recorder == "csv":
+                stepping = _clock()
+                sim.step(n)
+                stepped = _since(stepping)
+            else:
+                stepping = _clock()
+                for k in range(1, n + 1):
+                    sim.step(1)
+                    data[k] = [sim.get_real(i) for i in ids]
+                stepped = _since(stepping)
             sim.terminate()
+            if recorder == "csv":
+                data = _ecos_csv(csv_file, ids, n, data[0])
         finally:
             sim.free()
+    if fmu_errors:  # ecos logs an FMU's error and goes on: the numbers are not results
+        raise CosimError(
+            f"ecos: an FMU reported an error, so ecos's numbers are void: {fmu_errors[0]}"
+        )
     if timings is not None:
         timings.update(stepping=stepped, whole=_since(whole))
     return data
+
+
+@contextlib.contextmanager
+def _ecos_fmu_errors():
+    """The FMU error messages ecos logs while the block runs (a list, filled at exit).
+
+    ecos (ecospy 0.7) logs an FMU's fmi2Error, at instantiation or in a step, at
+    debug level only and carries on with the instance it does not have: every
+    value it then reports is 0. So its log is raised to debug and the process's
+    standard output and error (where its logger writes) are read for those lines
+    while it runs; every other line is passed on to standard error.
+    """
+    from ecospy.lib import EcosLib
+
+    found: list[str] = []
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 1)
+        os.dup2(captured.fileno(), 2)
+        EcosLib.set_log_level("debug")
+        try:
+            yield found
+        finally:
+            EcosLib.set_log_level("info")
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            captured.seek(0)
+            passed = []
+            for line in captured.read().decode("utf-8", "replace").splitlines():
+                if "fmi2Error" in line or "fmi2Fatal" in line:
+                    found.append(" ".join(line.split("] ", 3)[-1].split())[:400])
+                elif "[debug]" not in line:
+                    passed.append(line)
+            if passed:
+                sys.stderr.write("\n".join(passed) + "\n")
+
+
+def _ecos_csv(path: Path, ids: list[str], n: int, first: np.ndarray) -> np.ndarray:
+    """The rows ecos's CSV writer wrote: the signals ``ids`` at t_0 .. t_n."""
+    import csv as csv_module
+
+    with open(path, newline="") as handle:
+        rows = list(csv_module.reader(handle))
+    header = [h.strip() for h in rows[0]]
+    # ecos names a column by its identifier, with or without a unit in brackets
+    names = [h.split("[", 1)[0].strip() for h in header]
+    try:
+        columns = [names.index(i) for i in ids]
+    except ValueError:
+        raise CosimError(f"ecos's CSV has columns {header}, not all of {ids}") from None
+    body = np.array([[float(r[j]) for j in columns] for r in rows[1:] if r], dtype=float)
+    if body.shape[0] == n:  # the writer starts after the first step
+        body = np.vstack([first, body])
+    if body.shape != (n + 1, len(ids)):
+        raise CosimError(f"ecos's CSV has {body.shape[0]} rows for {n} steps")
+    return body
 
 
 def _clock() -> tuple[float, float]:

@@ -353,3 +353,35 @@ def test_engines_command_line(archives, tmp_path, capsys):
     assert all(r.split()[1] == "seed_default" for r in rows)
     assert engines_main([str(tmp_path), "--bound"]) == 1  # no archives there
     assert "no .ssp archives" in capsys.readouterr().err
+
+
+def _with_inner_file(ssp: Path, target: Path, fmu: str, member: str, text: str) -> Path:
+    """A copy of ``ssp`` whose ``resources/<fmu>`` has ``member`` replaced by ``text``."""
+    with zipfile.ZipFile(ssp) as outer, zipfile.ZipFile(target, "w") as out:
+        for item in outer.infolist():
+            data = outer.read(item)
+            if item.filename == f"resources/{fmu}":
+                inner_path = target.parent / fmu
+                with zipfile.ZipFile(outer.open(item)) as inner, \
+                        zipfile.ZipFile(inner_path, "w") as rewritten:
+                    for entry in inner.infolist():
+                        body = text.encode() if entry.filename == member else inner.read(entry)
+                        rewritten.writestr(entry, body)
+                data = inner_path.read_bytes()
+            out.writestr(item, data)
+    return target
+
+
+@pytest.mark.parametrize("recorder", ["python", "csv"])
+def test_ecos_with_an_fmu_that_fails_is_an_error_not_zeros(archives, tmp_path, recorder):
+    # ecos logs an FMU's failed fmi2Instantiate at debug level and reports 0 for every
+    # value of the instance it does not have; run_ecos must say so instead
+    broken = _with_inner_file(archives["dashpot"], tmp_path / "broken.ssp", "LumpedPlant.fmu",
+                              "resources/mastsway_guid.txt", "{not-this-build}\n")
+    with pytest.raises(CosimError, match=r"ecos: an FMU reported an error, so ecos's numbers "
+                                         r"are void: .*LumpedPlant.*GUID"):
+        run_ecos(broken, "seed_default", 1e-3, 0.01, ["plant.deflection"], recorder=recorder)
+    # the archive itself runs
+    data = run_ecos(archives["dashpot"], "seed_default", 1e-3, 0.01, ["plant.deflection"],
+                    recorder=recorder)
+    assert data.shape == (11, 1) and data[-1, 0] != 0.0

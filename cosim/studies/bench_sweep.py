@@ -77,24 +77,52 @@ def _measure_command(engine: str, build_dir: Path, stop: float) -> list[str]:
     ]
 
 
-def pinned(engine: str, build_dir: Path, stop: float, core: int = 0) -> dict:
+#: The suffix of an engine measured on the ``--baseline`` checkout's FMUs.
+BASELINE = "@baseline"
+
+
+def _child_environment(engine: str, baseline: Path | None) -> tuple[str, Path | None, dict]:
+    """(engine, FMU folder or None for ``--build``, environment) of one child run.
+
+    An engine named ``<engine>@baseline`` runs on ``<baseline>/build`` with that
+    checkout's ``fmu_src`` first on the path: the FMUs refuse to run beside another
+    version of the packages they bundle (``mastsway_fmi.check_bundled``).
+    """
+    env = dict(os.environ)
+    if not engine.endswith(BASELINE):
+        return engine, None, env
+    if baseline is None:
+        raise RuntimeError(f"{engine}: no --baseline checkout given")
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(baseline / "fmu_src"), *filter(None, [env.get("PYTHONPATH")])]
+    )
+    return engine[: -len(BASELINE)], baseline / "build", env
+
+
+def pinned(
+    engine: str, build_dir: Path, stop: float, core: int = 0, baseline: Path | None = None
+) -> dict:
     """:func:`cosim.studies.engine_timing.measure` in a child process pinned to ``core``."""
     import json
     import subprocess
 
+    name, other_build, env = _child_environment(engine, baseline)
     out = subprocess.run(
-        [*_measure_command(engine, build_dir, stop), "--core", str(core)],
+        [*_measure_command(name, other_build or build_dir, stop), "--core", str(core)],
         cwd=Path(__file__).resolve().parents[2],
         capture_output=True,
         text=True,
         check=False,
+        env=env,
     )
     if out.returncode != 0:
         raise RuntimeError(f"{engine}: {out.stderr.strip().splitlines()[-1:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> float:
+def instructions_per_step(
+    engine: str, build_dir: Path, stops=(0.5, 2.5), baseline: Path | None = None
+) -> float:
     """Instructions per step of ``engine`` (of :data:`engine_timing.ENGINES`), by valgrind.
 
     Two runs of different length under ``valgrind --tool=callgrind`` (in
@@ -107,6 +135,7 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
     import subprocess
 
     root = Path(__file__).resolve().parents[2]
+    name, other_build, env = _child_environment(engine, baseline)
     with tempfile.TemporaryDirectory() as tmp:
         procs = [
             subprocess.Popen(
@@ -114,9 +143,10 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
                     "valgrind",
                     "--tool=callgrind",
                     f"--callgrind-out-file={tmp}/{i}.out",
-                    *_measure_command(engine, build_dir, stop),
+                    *_measure_command(name, other_build or build_dir, stop),
                 ],
                 cwd=root,
+                env=env,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE,
                 text=True,
@@ -133,12 +163,14 @@ def instructions_per_step(engine: str, build_dir: Path, stops=(0.5, 2.5)) -> flo
     return (counts[1] - counts[0]) / (round(stops[1] / STEP) - round(stops[0] / STEP))
 
 
-def interleaved(engines, repeats: int, build_dir: Path, stop: float) -> dict[str, list[dict]]:
+def interleaved(
+    engines, repeats: int, build_dir: Path, stop: float, baseline: Path | None = None
+) -> dict[str, list[dict]]:
     """:func:`pinned` runs of each engine, ``repeats`` rounds, the order rotated."""
     runs: dict[str, list[dict]] = {name: [] for name in engines}
     for r in range(repeats):
         for name in engines[r % len(engines) :] + engines[: r % len(engines)]:
-            runs[name].append(pinned(name, build_dir, stop))
+            runs[name].append(pinned(name, build_dir, stop, baseline=baseline))
     return runs
 
 
@@ -293,7 +325,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--measure", choices=ENGINES, help=argparse.SUPPRESS)
     parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="a checkout of another commit with its FMUs and archives built in its build/ "
+        "(see cosim/studies/README.md): our master and ecos also run on those FMUs, "
+        "interleaved, and their ratio is printed",
+    )
     args = parser.parse_args(argv)
+    if args.baseline is not None and not (args.baseline / "build" / "dashpot.ssp").is_file():
+        parser.error(f"--baseline {args.baseline}: no build/dashpot.ssp in it (build it first)")
     if args.measure:  # one engine once, in this process (what the rounds and valgrind run)
         import json
 
@@ -318,13 +360,16 @@ def engines(args) -> None:
     """The engine part of :func:`main` (module docstring, items 1 and 2)."""
     names = list(ENGINES)
     notes = []
-    for optional in ("ecos", "libcosim"):
+    for optional in ("ecos", "ecos_csv", "libcosim"):
         try:
             pinned(optional, args.build, 0.01)
         except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
             names.remove(optional)
             notes.append(f"{optional} not run: {error}")
-    runs = interleaved(names, args.repeats, args.build, args.stop)
+    compared: list[str] = [n for n in ("master", "ecos", "ecos_csv") if n in names]
+    if args.baseline is not None:
+        names += [n + BASELINE for n in compared]
+    runs = interleaved(names, args.repeats, args.build, args.stop, args.baseline)
 
     def med(name, key, which):
         return statistics.median(r[key][which] for r in runs[name])
@@ -339,16 +384,19 @@ def engines(args) -> None:
         "master": "our master, as cosim run (ramps)",
         "master_ssp": "our master, SSP mode (zero-order hold)",
         "fmpy": "bare fmpy loop (zero-order hold)",
-        "ecos": "ecos",
+        "ecos": "ecos (signals read in Python)",
+        "ecos_csv": "ecos (its CSV writer, one step(n))",
         "libcosim": "libcosim",
         "numpy": "numpy floor (one mat-vec a step)",
     }
-    print(f"  {'':<40} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
-    print(f"  {'':<40} {'CPU us':>10} {'wall us':>10} {'CPU us':>13} {'wall us':>13} {'CPU':>8}")
+    for name in compared:
+        labels[name + BASELINE] = f"{labels[name]}, baseline FMUs"
+    print(f"  {'':<52} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
+    print(f"  {'':<52} {'CPU us':>10} {'wall us':>10} {'CPU us':>13} {'wall us':>13} {'CPU':>8}")
     for name in names:
         floor = median_ratio(runs[name], runs["numpy"]) if name != "numpy" else 1.0
         print(
-            f"  {labels[name]:<40} {1e6 * med(name, 'stepping', 0):10.1f} "
+            f"  {labels[name]:<52} {1e6 * med(name, 'stepping', 0):10.1f} "
             f"{1e6 * med(name, 'stepping', 1):10.1f} {1e6 * med(name, 'whole', 0):13.1f} "
             f"{1e6 * med(name, 'whole', 1):13.1f} {floor:8.1f}"
         )
@@ -357,13 +405,23 @@ def engines(args) -> None:
             loops = sorted({r["loop"] for r in runs[name]})
             print(f"  {labels[name]}: step loop {', '.join(loops)} (cosim.step_loop)")
     print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
-    if "ecos" in names:
+    for ecos in ("ecos", "ecos_csv"):
+        if ecos not in names:
+            continue
         for name in ("master", "master_ssp", "fmpy"):
             print(
-                f"  {name} / ecos: stepping CPU {median_ratio(runs[name], runs['ecos']):.2f}, "
-                f"wall {median_ratio(runs[name], runs['ecos'], which=1):.2f}; whole run CPU "
-                f"{median_ratio(runs[name], runs['ecos'], 'whole'):.2f}"
+                f"  {name} / {ecos}: stepping CPU {median_ratio(runs[name], runs[ecos]):.2f}, "
+                f"wall {median_ratio(runs[name], runs[ecos], which=1):.2f}; whole run CPU "
+                f"{median_ratio(runs[name], runs[ecos], 'whole'):.2f}"
                 + ("  (target <= 1.1)" if name == "master" else "")
+            )
+    if args.baseline is not None:
+        print(f"  baseline: the FMUs of {args.baseline} ({_commit(args.baseline)})")
+        for name in compared:
+            print(
+                f"  {name}, these FMUs / baseline FMUs: stepping CPU "
+                f"{median_ratio(runs[name], runs[name + BASELINE]):.2f}, whole run CPU "
+                f"{median_ratio(runs[name], runs[name + BASELINE], 'whole'):.2f}"
             )
     for note in notes:
         print("  " + note)
@@ -374,14 +432,35 @@ def engines(args) -> None:
     if shutil.which("valgrind") is None:
         print("instructions: valgrind not found (apt-get install valgrind); not counted")
         return
-    counts = {name: instructions_per_step(name, args.build) for name in names}
+    counts = {
+        name: instructions_per_step(name, args.build, baseline=args.baseline) for name in names
+    }
     print(
         "instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
         "start-up and loading drop out; the load does not move them):"
     )
     for name in names:
         ratio = "" if name == "numpy" else f"   / numpy = {counts[name] / counts['numpy']:.1f}"
-        print(f"  {labels[name]:<40} {counts[name] / 1e3:9.1f} k{ratio}")
+        print(f"  {labels[name]:<52} {counts[name] / 1e3:9.1f} k{ratio}")
+    if args.baseline is not None:
+        for name in compared:
+            print(
+                f"  {name}, these FMUs / baseline FMUs: "
+                f"{counts[name] / counts[name + BASELINE]:.2f} of the instructions"
+            )
+
+
+def _commit(checkout: Path) -> str:
+    """The commit a checkout is at, or a note that it is not a git checkout."""
+    import subprocess
+
+    done = subprocess.run(
+        ["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    return done.stdout.strip() if done.returncode == 0 else "not a git checkout"
 
 
 def study(args) -> None:

@@ -22,7 +22,11 @@ Engines (:data:`ENGINES`):
     one getReal of the recorded signals per FMU and step), Gauss-Seidel, zero-order
     hold;
 ``ecos``, ``libcosim``
-    the C++ engines through ecospy and libcosimpy (Jacobi: their algorithm);
+    the C++ engines through ecospy and libcosimpy (Jacobi: their algorithm), the
+    signals read through their Python API after every step;
+``ecos_csv``
+    ecos recording with its own CSV writer (C++) during one ``step(n)`` call: no
+    Python between its steps, as in our master's C loop;
 ``numpy``
     the floor: the same closed loop (plant, dashpot with its lag) as one linear
     discrete model (:func:`cosim.analysis.linear_variant`), the next state and the
@@ -37,6 +41,7 @@ a child process with ``os.sched_setaffinity``), so wall time is that of one core
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +56,7 @@ SIGNALS = (
     "plant.tip_velocity",
     "controller.tractor_control_force",
 )
-ENGINES = ("master", "master_ssp", "fmpy", "ecos", "libcosim", "numpy")
+ENGINES = ("master", "master_ssp", "fmpy", "ecos", "ecos_csv", "libcosim", "numpy")
 
 
 def _master(ssp: Path, stop: float, ramps: bool) -> dict:
@@ -192,6 +197,7 @@ def measure(engine: str, ssp: str | Path, stop: float, with_data: bool = False) 
         "master_ssp": lambda s, t: _master(s, t, False),
         "fmpy": _fmpy,
         "ecos": lambda s, t: _engine(run_ecos, s, t),
+        "ecos_csv": lambda s, t: _engine(partial(run_ecos, recorder="csv"), s, t),
         "libcosim": lambda s, t: _engine(run_libcosim, s, t),
         "numpy": _numpy,
     }[engine]
