@@ -85,6 +85,7 @@ class MastswaySlave(Fmi2Slave):
                    if v.causality == "output" and v.type == "Real"]
         first = 1 + len(self._INPUT_SLOTS)
         self.__values = np.zeros(first + len(outputs))
+        self.__view = memoryview(self.__values)  # the same memory, for item writes
         self.__outputs = (first, first + len(outputs))
         self.__output_names = outputs
         self.__publishing = False
@@ -179,7 +180,13 @@ class MastswaySlave(Fmi2Slave):
         """Write every Real output into its slot (once initialization has ended)."""
         if self.__publishing:
             first, end = self.__outputs
-            self.__values[first:end] = self._output_vector()
+            vector = self._output_vector()
+            if vector.__class__ is np.ndarray:
+                self.__values[first:end] = vector
+            else:  # a few floats: one by one through a memoryview, several times
+                view = self.__view  # cheaper than numpy's slice assignment of a sequence
+                for k, value in enumerate(vector, first):
+                    view[k] = value
 
     def _publish_lazy(self):
         """Publish the :meth:`_lazy_outputs` after a step the runtime took itself (the
@@ -188,9 +195,9 @@ class MastswaySlave(Fmi2Slave):
 
     def _write_slots(self, pairs) -> None:
         """Write ``(slot, value)`` pairs into the value buffer."""
-        values = self.__values
+        view = self.__view
         for slot, value in pairs:
-            values[slot] = value
+            view[slot] = value
 
     def _output_vector(self):
         """Every Real output, in the order of :attr:`_output_names` (a slave may
