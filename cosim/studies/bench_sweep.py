@@ -2,14 +2,20 @@
 
     python -m cosim.studies.bench_sweep [--repeats 7] [--stop 10] [--cases 48]
                                         [--skip-engines] [--skip-study] [--no-instructions]
+                                        [--baseline CHECKOUT]
 
 Measured in one run:
 
 1. The engines on one archive, like for like (:mod:`cosim.studies.engine_timing`):
    our master as ``cosim run`` drives a variant (Gauss-Seidel, input ramps) and
-   in the SSP mode (zero-order hold), a bare fmpy loop, ecos, libcosim, each on
-   ``build/dashpot.ssp`` recording the same signals at every step, and the numpy
-   floor (the same closed loop by one mat-vec a step). Per step: CPU and wall
+   in the SSP mode (zero-order hold), a bare fmpy loop, ecos (reading the signals
+   in Python after each step, and with its own CSV writer in one ``step(n)``),
+   libcosim, each on ``build/dashpot.ssp`` recording the same signals at every
+   step, and the numpy floor (the same closed loop by one mat-vec a step). Which
+   step loop our master ran is printed, read back from its runs. With
+   ``--baseline CHECKOUT``, our master and ecos also run on the FMUs in
+   ``CHECKOUT/build`` (another commit's), interleaved, and the ratios of these
+   FMUs to those are printed. Per step: CPU and wall
    time of the stepping alone, and of the whole run, loading included. Each
    measurement is a child process pinned to one core (``os.sched_setaffinity``),
    ``--repeats`` rounds with the order rotated; a ratio is the median of the
