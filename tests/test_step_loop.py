@@ -119,3 +119,18 @@ def test_a_failed_build_is_a_reason_not_a_traceback(tmp_path, monkeypatch):
     reason = step_loop.loop_unavailable()
     assert reason is not None and "compiling step_loop.c failed" in reason, reason
     assert not list((tmp_path / "cache").glob("*.so")), "no half-built library is left"
+
+
+def test_with_an_fmu_that_is_not_ours_the_loop_releases_the_gil_and_agrees(build_dir,
+                                                                           monkeypatch):
+    # an FMU not built here gets the GIL released around the C loop, as ctypes releases
+    # it around each call of the Python loop; ours take it back in their runtime, so the
+    # same numbers come out either way
+    from cosim.fmu import FmuComponent
+
+    system = load_variant("dashpot").system(build_dir)
+    held = cosimulate(system, STEP, 0.5, loop="c")
+    monkeypatch.setattr(FmuComponent, "runs_python", property(lambda self: False))
+    released = cosimulate(system, STEP, 0.5, loop="c")
+    for column in held.columns:
+        assert np.array_equal(held[column], released[column]), column
