@@ -22,20 +22,9 @@ from cosim.errors import CosimError
 from cosim.fmu import FmuComponent
 from mastsway_fmi.linear_plant import sequential_matvec
 
+from test_value_buffer import _slave_object
+
 PLANTS = ("LumpedPlant", "ContinuousPlant")
-
-
-def _slave_object(instance_name):
-    """The Python slave behind an instance of this process (fmpy loads it here)."""
-    import gc
-
-    from pythonfmu import Fmi2Slave
-
-    gc.collect()
-    found = [o for o in gc.get_objects()
-             if isinstance(o, Fmi2Slave) and o.instance_name == instance_name]
-    assert len(found) == 1, found
-    return found[0]
 
 
 def _counted(component, methods=("do_step", "_publish", "_linear_kernel")):
