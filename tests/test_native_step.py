@@ -102,9 +102,9 @@ def test_a_restored_state_steps_on_as_the_python_path_does(fmu_paths, monkeypatc
         if off:
             monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", off)
         plant = FmuComponent.load(fmu_paths["LumpedPlant"], f"restored {off or 'native'}")
-        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
         try:
-            plant.initialize(0.0, 10.0)
+            plant.initialize(0.0, 10.0)  # the switch is read when it ends
+            monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
             force, out = _refs(plant, ["drive_force"]), _refs(plant, ["deflection"])
             plant.set_reals(force, [3000.0])
             for k in range(20):
@@ -161,3 +161,39 @@ def test_sequential_matvec_sums_in_order():
     m, z = rng.normal(size=(5, 7)), rng.normal(size=7)
     np.testing.assert_allclose(sequential_matvec(m.tolist(), z.tolist()), m @ z,
                                rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize(("model", "parameters"), [
+    ("LumpedPlant", {}),
+    ("Dashpot", {"lag_time_constant": 0.08}),
+    ("Dashpot", {"lag_time_constant": 0.0}),
+    ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0}),  # the limit acts
+], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited"])
+def test_ramped_native_steps_match_the_python_path_to_the_bit(fmu_paths, monkeypatch, model,
+                                                              parameters):
+    runs, calls = [], []
+    for off in ("", "1"):
+        if off:
+            monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", off)
+        c = FmuComponent.load(fmu_paths[model], f"ramped {model} {off or 'native'}")
+        try:
+            c.initialize(0.0, 10.0, parameters)  # the switch is read when it ends
+            monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+            calls.append(_counted(c, ("do_step",)))
+            inputs = [v.valueReference for v in c.model_description.modelVariables
+                      if v.causality == "input" and v.type == "Real"]
+            outputs = [v.valueReference for v in c.model_description.modelVariables
+                       if v.causality == "output" and v.type == "Real"]
+            rng = np.random.default_rng(7)
+            trace = []
+            for k in range(200):
+                c.set_reals(inputs, rng.normal(0.0, 0.3, len(inputs)).tolist())
+                if k % 3:  # ramps on two steps of three
+                    c.set_input_derivatives(inputs, rng.normal(0.0, 5.0, len(inputs)).tolist())
+                c.do_step(k * 1e-3, 1e-3)
+                trace.append(c.get_reals(inputs + outputs))
+            runs.append(trace)
+        finally:
+            c.close()
+    assert np.array_equal(np.array(runs[0]), np.array(runs[1]))
+    assert calls[0]["do_step"] == 1 and calls[1]["do_step"] == 200

@@ -24,6 +24,20 @@ class Dashpot(MastswaySlave):
     INTERFACE = dashpot_interface()
     RAMPED_INPUTS = ("tractor_velocity", "tip_velocity")
 
+    def __init__(self, **kwargs):
+        # the drive force lives in an array the runtime's native step writes too
+        # (_lag_kernel): never rebound
+        self._force_state = np.zeros(1)
+        super().__init__(**kwargs)
+
+    @property
+    def _force(self) -> float:
+        return self._force_state.item(0)
+
+    @_force.setter
+    def _force(self, value: float) -> None:
+        self._force_state[0] = value
+
     def _getters(self):
         return {"tractor_control_force": self._output_force, "force_command": self._command,
                 "applied_gain": lambda: self._law.gain,
@@ -56,6 +70,25 @@ class Dashpot(MastswaySlave):
         self._force = force
         trace(self, current_time + step_size)
         return True
+
+    def _lag_kernel(self, step_size: float) -> list:
+        """For the C runtime (fmu_src/fmi_runtime/README.md): this step without Python
+        at ``step_size``, the same arithmetic as :meth:`do_step` and
+        :meth:`mastsway.dashpot.Dashpot.lag_step`. [address of [gain, limit, tau, h,
+        exp(-h / tau)], address of the force, address of the input rates, slots of
+        tractor_velocity, tip_velocity, tractor_control_force, force_command]; []
+        while a trace is written."""
+        if getattr(self, "_trace", None) is not None:
+            return []
+        law = self._law
+        tau = law.lag_time_constant
+        decay = math.exp(-step_size / tau) if tau != 0.0 else 0.0
+        self._kernel_parameters = np.array([law.gain, law.force_limit, tau, step_size, decay])
+        slots = dict(zip(self._output_names, self._output_slots()))
+        return [int(self._kernel_parameters.ctypes.data), int(self._force_state.ctypes.data),
+                int(self._input_rates.ctypes.data),
+                self._INPUT_SLOTS["tractor_velocity"], self._INPUT_SLOTS["tip_velocity"],
+                slots["tractor_control_force"], slots["force_command"]]
 
     def _dynamic_state(self):
         return {"force": self._force, "rates": self._input_rates.tolist()}

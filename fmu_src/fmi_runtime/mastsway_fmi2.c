@@ -112,6 +112,11 @@ typedef struct {
     int32_t *kernel_in;   /* slot of each of the m inputs */
     int32_t *kernel_out;  /* slot of each output row (-1: not published) */
     double *kernel_z;     /* scratch: z (n + 2m), then the product (rows) */
+    /* Or the dashpot's step (see lag_kernel): [gain, limit, tau, h, exp(-h/tau)], its
+     * force, its two input rates, and the slots of its two inputs and two outputs. */
+    const double *lag_P;
+    double *lag_F, *lag_rates;
+    int32_t lag_slot[4];
     int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
@@ -442,6 +447,8 @@ static void drop_kernel(Comp *c) {
     c->kernel_in = c->kernel_out = NULL;
     c->kernel_z = NULL;
     c->kernel_M = NULL;
+    c->lag_P = NULL;
+    c->lag_F = c->lag_rates = NULL;
     c->kernel_h = NAN;
     c->lazy_stale = 0;
 }
@@ -1162,6 +1169,104 @@ static void linear_kernel(Comp *c, double h) {
     PyErr_Clear();
 }
 
+/* The dashpot's step done here: its `_lag_kernel(h)` returns [address of [gain, limit,
+ * tau, h, exp(-h / tau)], address of its force (1), address of its input rates (2),
+ * slots of tractor_velocity, tip_velocity, tractor_control_force, force_command], or
+ * [] to decline. The arrays are the slave's for the instance's life. */
+static void lag_kernel(Comp *c, double h) {
+    drop_kernel(c);
+    c->kernel_h = h;
+    PyObject *r = PyObject_CallMethod(c->inst, "_lag_kernel", "d", h);
+    PyObject *seq = r ? PySequence_List(r) : NULL;
+    if (seq != NULL && PyList_Size(seq) == 7) {
+        void *address[3];
+        int ok = 1;
+        for (int i = 0; i < 3 && ok; i++) {
+            address[i] = PyLong_AsVoidPtr(PyList_GetItem(seq, i));
+            ok = !PyErr_Occurred() && address[i] != NULL;
+        }
+        int32_t slot[4];
+        for (int i = 0; i < 4 && ok; i++) {
+            long sl = PyLong_AsLong(PyList_GetItem(seq, 3 + i));
+            size_t vr = 0;
+            ok = !PyErr_Occurred() && sl >= 0;
+            while (ok && vr < c->n_table && c->slot[vr] != sl) vr++;
+            ok = ok && vr < c->n_table &&
+                 (c->kind[vr] & (i < 2 ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED))) != 0;
+            slot[i] = (int32_t)sl;
+        }
+        const double *P = ok ? address[0] : NULL;
+        ok = ok && P[3] == h; /* the parameters are for this step size */
+        if (ok) {
+            c->lag_P = P;
+            c->lag_F = address[1];
+            c->lag_rates = address[2];
+            memcpy(c->lag_slot, slot, sizeof slot);
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    PyErr_Clear();
+}
+
+/* The command of mastsway.dashpot.Dashpot.command, and 0 where it is not finite
+ * (the slave's _command): min(max(g (b - a), -F), F) with Python's min and max. */
+static double lag_command(const double *P, double a, double b) {
+    double raw = P[0] * (b - a);
+    double x = -P[1] > raw ? -P[1] : raw;
+    x = P[1] < x ? P[1] : x;
+    return isfinite(x) ? x : 0.0;
+}
+
+/* The dashpot's do_step without Python (mastsway_dashpot.Dashpot.do_step and
+ * mastsway.dashpot.Dashpot.lag_step, the same operations in the same order).
+ * Returns 0 without changing anything when an input or the force is not finite:
+ * the slave's own step then names it. */
+static int native_lag_step(Comp *c) {
+    const double *P = c->lag_P;
+    double *v = c->values, h = P[3], tau = P[2];
+    double a = v[c->lag_slot[0]], b = v[c->lag_slot[1]];
+    if (!isfinite(a + b)) return 0;
+    double start = lag_command(P, a, b), end = start;
+    double r0 = c->lag_rates[0], r1 = c->lag_rates[1];
+    int ramped = r0 != 0.0 || r1 != 0.0;
+    if (ramped) { /* the inputs at the step's end (advance_ramped_inputs) */
+        a = a + r0 * h;
+        b = b + r1 * h;
+        end = lag_command(P, a, b);
+    }
+    double force = end;
+    if (tau != 0.0) {
+        double rate = (end - start) / h;
+        double value = start + rate * (h - tau) + (*c->lag_F - start + rate * tau) * P[4];
+        double x = -P[1] > value ? -P[1] : value;
+        force = P[1] < x ? P[1] : x;
+    }
+    if (!isfinite(force)) return 0;
+    if (ramped) { /* each input set once, as the slave's properties count it */
+        v[c->lag_slot[0]] = a;
+        v[0] += 1.0;
+        v[c->lag_slot[1]] = b;
+        v[0] += 1.0;
+        c->lag_rates[0] = c->lag_rates[1] = 0.0;
+    }
+    *c->lag_F = force;
+    v[c->lag_slot[2]] = tau == 0.0 ? end : force;
+    v[c->lag_slot[3]] = end;
+    return 1;
+}
+
+/* A native step for this slave at step size h, if it offers one. */
+static void native_kernel(Comp *c, double h) {
+    if (PyObject_HasAttrString(c->inst, "_linear_kernel")) linear_kernel(c, h);
+    else if (PyObject_HasAttrString(c->inst, "_lag_kernel")) lag_kernel(c, h);
+    else {
+        drop_kernel(c);
+        c->kernel_h = h; /* asked: none */
+    }
+    PyErr_Clear();
+}
+
 /* The step [x'; u'; y'] = M [x; u; r] without Python, as the slave's do_step computes
  * it (mastsway_fmi.linear_plant). Returns 0 without changing anything when an input
  * or a result is not finite: the slave's own step then names it. */
@@ -1230,7 +1335,8 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
                 currentCommunicationPoint, c->last_time);
         return fmi2Error;
     }
-    if (c->kernel_M != NULL && communicationStepSize == c->kernel_h && native_step(c)) {
+    if (communicationStepSize == c->kernel_h &&
+        ((c->kernel_M != NULL && native_step(c)) || (c->lag_P != NULL && native_lag_step(c)))) {
         c->last_time = currentCommunicationPoint + communicationStepSize;
         c->stale = 0;      /* every output of the mat-vec is written ... */
         c->lazy_stale = 1; /* ... the others are published when read */
@@ -1252,7 +1358,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
             c->stale = 0;
             c->lazy_stale = 0;
             if (c->values != NULL && communicationStepSize != c->kernel_h)
-                linear_kernel(c, communicationStepSize);
+                native_kernel(c, communicationStepSize);
         } else {
             PyErr_Clear();
             log_fmt(c, fmi2Discard, "fmi2DoStep: the slave could not complete the step");
