@@ -62,7 +62,8 @@ def test_after_the_first_step_a_plant_steps_without_python(fmu_paths, model):
 
 
 def test_an_output_only_python_computes_is_published_once_when_read(fmu_paths):
-    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "lazy plant")
+    # the continuous plant's energy and momentum are Python's (modal sums)
+    plant = FmuComponent.load(fmu_paths["ContinuousPlant"], "lazy plant")
     try:
         plant.initialize(0.0, 10.0)
         calls = _counted(plant, ("do_step", "_publish", "_publish_lazy"))
@@ -197,3 +198,31 @@ def test_ramped_native_steps_match_the_python_path_to_the_bit(fmu_paths, monkeyp
             c.close()
     assert np.array_equal(np.array(runs[0]), np.array(runs[1]))
     assert calls[0]["do_step"] == 1 and calls[1]["do_step"] == 200
+
+
+def test_the_lumped_plants_energy_and_momentum_are_forms_the_runtime_computes(fmu_paths):
+    plant = FmuComponent.load(fmu_paths["LumpedPlant"], "formed plant")
+    try:
+        plant.initialize(0.0, 10.0)
+        calls = _counted(plant, ("do_step", "_publish", "_publish_lazy"))
+        plant.set_reals(_refs(plant, ["drive_force", "drive_acceleration"]), [2000.0, 0.5])
+        names = ["mechanical_energy", "momentum", "tractor_velocity", "deflection",
+                 "deflection_rate"]
+        for k in range(30):
+            plant.do_step(k * 1e-3, 1e-3)
+        energy, momentum, v_t, y, y_rate = plant.get_reals(_refs(plant, names))
+        # no call into Python after the first step, for these outputs either
+        assert calls == {"do_step": 1, "_publish": 1, "_publish_lazy": 0}
+        # against the physics' own functions (mastsway.lumped; v**2 there, v*v in the
+        # form: equal within one rounding), at the state the plant reports
+        from mastsway.configure import plant_from_parameters
+        from mastsway.lumped import mechanical_energy
+        from mastsway.lumped import momentum as momentum_of
+
+        mast = plant_from_parameters({})[0]
+        state = [0.0, v_t, y, y_rate]
+        assert energy == pytest.approx(mechanical_energy(mast, state), rel=1e-15)
+        assert momentum == pytest.approx(momentum_of(mast, state), rel=1e-15)
+        assert energy > 0.0
+    finally:
+        plant.close()

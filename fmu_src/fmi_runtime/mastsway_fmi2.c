@@ -112,6 +112,8 @@ typedef struct {
     int32_t *kernel_in;   /* slot of each of the m inputs */
     int32_t *kernel_out;  /* slot of each output row (-1: not published) */
     double *kernel_z;     /* scratch: z (n + 2m), then the product (rows) */
+    const double *kernel_forms; /* forms of the state to publish (see linear_kernel) */
+    size_t kernel_forms_len;
     /* Or the dashpot's step (see lag_kernel): [gain, limit, tau, h, exp(-h/tau)], its
      * force, its two input rates, and the slots of its two inputs and two outputs. */
     const double *lag_P;
@@ -447,6 +449,8 @@ static void drop_kernel(Comp *c) {
     c->kernel_in = c->kernel_out = NULL;
     c->kernel_z = NULL;
     c->kernel_M = NULL;
+    c->kernel_forms = NULL;
+    c->kernel_forms_len = 0;
     c->lag_P = NULL;
     c->lag_F = c->lag_rates = NULL;
     c->kernel_h = NAN;
@@ -1119,7 +1123,7 @@ static void linear_kernel(Comp *c, double h) {
     long n = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 2)) : -1;
     long m = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 3)) : -1;
     if (!PyErr_Occurred() && n > 0 && m > 0 && rows > n + m && rows < 10000 &&
-        len == 9 + m + (rows - n - m)) {
+        len == 11 + m + (rows - n - m)) {
         void *address[9];
         int ok = 1;
         for (int i = 0; i < 9 && ok; i++) {
@@ -1145,7 +1149,24 @@ static void linear_kernel(Comp *c, double h) {
             if (ok && i < m) in[i] = (int32_t)sl;
             else if (ok) out[i - m] = (int32_t)sl;
         }
+        /* the forms: [slot, kind 1 or 2, scale, T, then T x (weight, n coefficients)] */
+        const double *forms = ok ? PyLong_AsVoidPtr(PyList_GetItem(seq, len - 2)) : NULL;
+        long forms_len = ok ? PyLong_AsLong(PyList_GetItem(seq, len - 1)) : -1;
+        ok = ok && !PyErr_Occurred() && forms != NULL && forms_len >= 0 && forms_len < 100000;
+        for (long pos = 0; ok && pos < forms_len;) {
+            ok = pos + 4 <= forms_len && (forms[pos + 1] == 1.0 || forms[pos + 1] == 2.0) &&
+                 forms[pos + 3] >= 1.0 && forms[pos + 3] < 1000.0;
+            long slot = ok ? (long)forms[pos] : -1, terms = ok ? (long)forms[pos + 3] : 0;
+            size_t vr = 0;
+            ok = ok && slot >= 0 && (double)slot == forms[pos];
+            while (ok && vr < c->n_table && c->slot[vr] != slot) vr++;
+            ok = ok && vr < c->n_table && (c->kind[vr] & (K_OUTPUT | K_FED)) != 0;
+            pos += 4 + terms * (1 + n);
+            ok = ok && pos <= forms_len;
+        }
         if (ok) {
+            c->kernel_forms = forms;
+            c->kernel_forms_len = (size_t)forms_len;
             c->kernel_M = address[0];
             c->kernel_rows = (size_t)rows;
             c->kernel_n = (size_t)n;
@@ -1304,6 +1325,21 @@ static int native_step(Comp *c) {
     for (size_t r = n + m; r < rows; r++) {
         c->kernel_rows_out[r - n - m] = y[r];
         if (c->kernel_out[r - n - m] >= 0) v[c->kernel_out[r - n - m]] = y[r];
+    }
+    /* the forms of the new state, as mastsway.lumped.StateForm.value sums them */
+    const double *f = c->kernel_forms, *x = c->kernel_state;
+    for (size_t pos = 0; pos < c->kernel_forms_len;) {
+        int quadratic = f[pos + 1] == 2.0;
+        double scale = f[pos + 2], total = 0.0;
+        size_t slot = (size_t)f[pos], terms = (size_t)f[pos + 3];
+        pos += 4;
+        for (size_t t = 0; t < terms; t++, pos += 1 + n) {
+            double s = 0.0;
+            for (size_t k = 0; k < n; k++) s += f[pos + 1 + k] * x[k];
+            double term = f[pos] * (quadratic ? s * s : s);
+            total = t == 0 ? term : total + term;
+        }
+        v[slot] = scale * total;
     }
     c->kernel_meta[0] = 1.0;  /* the step rows are valid ... */
     c->kernel_meta[1] = v[0]; /* ... for the inputs as they are now */

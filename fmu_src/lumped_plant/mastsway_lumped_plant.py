@@ -10,7 +10,7 @@ import math
 
 from mastsway.configure import plant_from_parameters
 from mastsway.interfaces import lumped_plant_interface
-from mastsway.lumped import mechanical_energy, momentum, state_space, sway_mode
+from mastsway.lumped import energy_form, momentum_form, state_space, sway_mode
 from mastsway_fmi.linear_plant import LinearPlantSlave
 
 
@@ -23,8 +23,9 @@ class LumpedPlant(LinearPlantSlave):
         mast, drive_mode, initial = plant_from_parameters(parameters)
         omega, zeta = sway_mode(mast, drive_mode)
         extra = {
-            "mechanical_energy": lambda x: _energy(mast, x),
-            "momentum": lambda x: momentum(mast, x.tolist()),
+            # forms of the state: the runtime computes them after its own steps too
+            "mechanical_energy": energy_form(mast),
+            "momentum": momentum_form(mast),
             "lumped_tractor_mass": lambda x: mast.tractor_mass,
             "tip_mass": lambda x: mast.tip_mass,
             "mast_stiffness": lambda x: mast.stiffness,
@@ -34,11 +35,3 @@ class LumpedPlant(LinearPlantSlave):
         }
         return state_space(mast, drive_mode), initial, extra
 
-
-def _energy(mast, state):
-    """:func:`mechanical_energy` on Python floats (the same operations, faster than on
-    numpy scalars); on the numpy state where a float power overflows (numpy gives inf)."""
-    try:
-        return mechanical_energy(mast, state.tolist())
-    except OverflowError:
-        return mechanical_energy(mast, state)

@@ -364,6 +364,54 @@ def momentum(mast: LumpedMast, state: np.ndarray) -> float:
     return mast.tractor_mass * v_t + mast.tip_mass * (v_t + y_rate)
 
 
+@dataclass(frozen=True)
+class StateForm:
+    """A linear or quadratic form of the state, as sums taken in a fixed order.
+
+    ``value(x) = scale * sum_i w_i * f(a_i . x)``, f(s) = s (``quadratic`` False)
+    or s s (True); each a_i . x is summed from the first state up, starting at 0,
+    and the terms from the first. Written so that the FMU runtime can compute it
+    in C with the same operations (fmu_src/fmi_runtime/README.md).
+    """
+
+    terms: tuple[tuple[float, tuple[float, ...]], ...]
+    quadratic: bool
+    scale: float = 1.0
+
+    def value(self, state) -> float:
+        """The form at ``state`` (a sequence of floats), on Python floats."""
+        total = 0.0
+        for i, (weight, row) in enumerate(self.terms):
+            s = 0.0
+            for a, x in zip(row, state):
+                s += a * x
+            term = weight * (s * s if self.quadratic else s)
+            total = term if i == 0 else total + term
+        return self.scale * total
+
+
+def energy_form(mast: LumpedMast) -> StateForm:
+    """:func:`mechanical_energy` as a :class:`StateForm` of (x_t, v_t, y, y'):
+    0.5 (m_t v_t^2 + m_tip (v_t + y')^2 + k y^2)."""
+    return StateForm(
+        (
+            (mast.tractor_mass, (0.0, 1.0, 0.0, 0.0)),
+            (mast.tip_mass, (0.0, 1.0, 0.0, 1.0)),
+            (mast.stiffness, (0.0, 0.0, 1.0, 0.0)),
+        ),
+        quadratic=True,
+        scale=0.5,
+    )
+
+
+def momentum_form(mast: LumpedMast) -> StateForm:
+    """:func:`momentum` as a :class:`StateForm`: m_t v_t + m_tip (v_t + y')."""
+    return StateForm(
+        ((mast.tractor_mass, (0.0, 1.0, 0.0, 0.0)), (mast.tip_mass, (0.0, 1.0, 0.0, 1.0))),
+        quadratic=False,
+    )
+
+
 def sway_mode(mast: LumpedMast, drive_mode: DriveMode) -> tuple[float, float]:
     """Undamped natural frequency (rad/s) and damping ratio of the sway mode.
 

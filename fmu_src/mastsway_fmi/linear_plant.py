@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from mastsway.lumped import INPUTS, ZohPropagator
+from mastsway.lumped import INPUTS, StateForm, ZohPropagator
 from mastsway.parameters import ParameterError
 
 from . import (any_nonzero, check_inputs_finite, check_step_size, finite_or_fail,
@@ -102,18 +102,29 @@ class LinearPlantSlave(MastswaySlave):
                   else [int(s) for s in slots])
         published = dict(zip(self._output_names, self._output_slots()))
         lazy = self._lazy_outputs()
-        rows = [published[name] if name in published and name not in lazy else -1
-                for name in self._model.outputs]
+        rows = [published[name] if name in published and name not in lazy
+                and name not in self._forms else -1 for name in self._model.outputs]
         n, m = self._n_states, len(INPUTS)
+        # the published forms of the state: [slot, 1 linear / 2 quadratic, scale, terms,
+        # then per term its weight and its n coefficients], one after the other
+        forms = []
+        for name, form in self._forms.items():
+            if name in published:
+                forms += [published[name], 2.0 if form.quadratic else 1.0, form.scale,
+                          len(form.terms)]
+                for weight, row in form.terms:
+                    forms += [weight, *row]
+        self._kernel_forms = np.array(forms + [0.0])  # never empty: its address is read
         return [int(matrix.ctypes.data), matrix.shape[0], n, m,
                 *(int(a.ctypes.data) for a in (self._state, self._input_rates,
                                                self._step_rows, self._step_inputs,
                                                self._step_meta)),
-                *inputs, *rows]
+                *inputs, *rows, int(self._kernel_forms.ctypes.data), len(forms)]
 
     def _lazy_outputs(self) -> frozenset[str]:
-        """The outputs the mat-vec does not give (energy, momentum, ...)."""
-        return frozenset(self._output_names[k] for k, _ in self._publish_others)
+        """The outputs neither the mat-vec nor a form of the state gives."""
+        return frozenset(self._output_names[k] for k, _ in self._publish_others
+                         if self._output_names[k] not in self._forms)
 
     def _publish_lazy(self):
         """After a native step: only the outputs the mat-vec does not give."""
@@ -209,6 +220,9 @@ class LinearPlantSlave(MastswaySlave):
         self._model = model
         self._rows = {name: i for i, name in enumerate(model.outputs)}
         self._extra = extra
+        # extra outputs that are forms of the state (StateForm): the runtime's native
+        # step computes them too, with the same operations
+        self._forms = {name: f for name, f in extra.items() if isinstance(f, StateForm)}
         # fmi2GetReal's table: value reference -> row of y = C x + D u (an int), or
         # the getter of an extra output or of any other Real variable
         self._read_table = dict(self._real_getters)
@@ -229,7 +243,8 @@ class LinearPlantSlave(MastswaySlave):
         self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
                                 if n not in self._rows or n in extra]
         slots = self._output_slots()
-        self._lazy_slots = [(slots[k], getter) for k, getter in self._publish_others]
+        self._lazy_slots = [(slots[k], getter) for k, getter in self._publish_others
+                            if names[k] not in self._forms]
         self._propagator = ZohPropagator(model.A, model.B)
         # The state, the last step's rows and inputs and the meta array (rows valid,
         # the inputs' version they are for, steps taken) are written in place, never
@@ -258,6 +273,8 @@ class LinearPlantSlave(MastswaySlave):
     def _getter(self, name):
         def getter():
             extra = self._extra.get(name)
+            if extra.__class__ is StateForm:
+                return extra.value(self._state.tolist())
             if extra is not None:
                 return float(extra(self._state))
             return self._current_outputs()[self._rows[name]]
