@@ -70,7 +70,9 @@ def test_random_call_sequences_read_the_same_as_the_python_path(fmu_paths, monke
     fast, slow = _pair(fmu_paths, model, monkeypatch, parameters)
     rng = np.random.default_rng(sum(map(ord, model)) + bool(parameters))
     inputs, outputs = _refs(fast, "input"), _refs(fast, "output")
-    everything = inputs + outputs
+    # parameters and calculated parameters too: the buffer holds the Real ones
+    everything = (inputs + outputs + _refs(fast, "parameter")
+                  + _refs(fast, "calculatedParameter"))
     t, h, saved = 0.0, 1e-3, None
     try:
         # read first: what initialization left

@@ -122,7 +122,7 @@ typedef struct {
     int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
-enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16 };
+enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16, K_CONST = 32 };
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
@@ -695,7 +695,7 @@ static void value_table(Comp *c) {
         for (long i = 0; ok && i < n; i++) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
             long k = PyLong_AsLong(PyList_GetItem(seq, 2 + n + i));
-            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 32 &&
+            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 64 &&
                  (sl >= 0) == (k != 0);
             if (ok) {
                 slot[i] = (int32_t)sl;
@@ -894,7 +894,8 @@ static int all_in_buffer(const Comp *c, const fmi2ValueReference vr[], size_t nv
 EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               fmi2Real value[]) {
     Comp *c = (Comp *)comp;
-    if (is_live(c) && value != NULL && all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED)) {
+    if (is_live(c) && value != NULL &&
+        all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED | K_CONST)) {
         if (c->stale || c->lazy_stale) {
             /* an output may depend on an input set since, or a native step left it to
              * Python: publish first */

@@ -83,10 +83,15 @@ class MastswaySlave(Fmi2Slave):
         self.__rates = np.zeros(len(self.RAMPED_INPUTS))
         outputs = [v.name for v in self.INTERFACE.variables
                    if v.causality == "output" and v.type == "Real"]
+        # Real parameters and calculated parameters: constant during the steps except
+        # where a set or a restore goes through Python, which publishes them again
+        constants = [v.name for v in self.INTERFACE.variables
+                     if v.causality in ("parameter", "calculatedParameter") and v.type == "Real"]
         first = 1 + len(self._INPUT_SLOTS)
-        self.__values = np.zeros(first + len(outputs))
+        self.__values = np.zeros(first + len(outputs) + len(constants))
         self.__view = memoryview(self.__values)  # the same memory, for item writes
         self.__outputs = (first, first + len(outputs))
+        self.__constant_names = constants
         self.__output_names = outputs
         self.__publishing = False
         declare(self, self.INTERFACE, self._getters(), on_set=self._on_set)
@@ -103,6 +108,7 @@ class MastswaySlave(Fmi2Slave):
                             for vr, var in self.vars.items() if var.name in self.RAMPED_INPUTS}
         by_name = {var.name: vr for vr, var in reals.items()}
         self.__output_getters = [self._real_getters[by_name[n]] for n in outputs]
+        self.__constant_getters = [self._real_getters[by_name[n]] for n in constants]
         self._configure()
 
     # -- FMI callbacks -------------------------------------------------------
@@ -137,21 +143,25 @@ class MastswaySlave(Fmi2Slave):
         for vr, value in zip(vrs, values):
             setters[vr](value)
         self._publish()  # a parameter or an input changed: outputs as they are now
+        self._publish_constants()
 
     def set_integer(self, vrs, values):
         check_settable(self, vrs)
         super().set_integer(vrs, values)
         self._publish()
+        self._publish_constants()
 
     def set_boolean(self, vrs, values):
         check_settable(self, vrs)
         super().set_boolean(vrs, values)
         self._publish()
+        self._publish_constants()
 
     def set_string(self, vrs, values):
         check_settable(self, vrs)
         super().set_string(vrs, values)
         self._publish()
+        self._publish_constants()
 
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
@@ -174,6 +184,7 @@ class MastswaySlave(Fmi2Slave):
     def _set_fmu_state(self, state):
         restore(self, self.INTERFACE, state)
         self._publish()
+        self._publish_constants()
 
     # -- the value buffer the C runtime reads and writes (module docstring) ------
     def _publish(self):
@@ -187,6 +198,14 @@ class MastswaySlave(Fmi2Slave):
                 view = self.__view  # cheaper than numpy's slice assignment of a sequence
                 for k, value in enumerate(vector, first):
                     view[k] = value
+
+    def _publish_constants(self):
+        """Write every Real parameter and calculated parameter into its slot (after
+        initialization, a restore, or a set through Python: nothing else changes them)."""
+        if self.__publishing:
+            view, first = self.__view, self.__outputs[1]
+            for k, getter in enumerate(self.__constant_getters, first):
+                view[k] = float(getter())
 
     def _publish_lazy(self):
         """Publish the :meth:`_lazy_outputs` after a step the runtime took itself (the
@@ -224,7 +243,8 @@ class MastswaySlave(Fmi2Slave):
         data, n, slot of each value reference 0..n-1 (-1: not in the buffer), kind of
         each (1 input, 2 input an output depends on directly, 4 output, 8 output
         depending directly on an input: :meth:`_fed_outputs`; plus 16, published by
-        Python only: :meth:`_lazy_outputs`)]."""
+        Python only: :meth:`_lazy_outputs`; 32, a Real parameter or calculated
+        parameter, read there and set through Python)]."""
         names = {var.name: vr for vr, var in self.vars.items()}
         n = max(self.vars) + 1 if self.vars else 0
         slot, kind = [-1] * n, [0] * n
@@ -238,10 +258,14 @@ class MastswaySlave(Fmi2Slave):
         for k, name in enumerate(self.__output_names):
             slot[names[name]] = first + k
             kind[names[name]] = (8 if fed.get(name) else 4) + (16 if name in lazy else 0)
+        for k, name in enumerate(self.__constant_names, self.__outputs[1]):
+            slot[names[name]] = k
+            kind[names[name]] = 32  # read there; set through Python
         # asked for once initialization has ended (the subclass's part included):
         # from now on the outputs are published
         self.__publishing = True
         self._publish()
+        self._publish_constants()
         return [int(self.__values.ctypes.data), n, *slot, *kind]
 
     def _lazy_outputs(self) -> frozenset[str]:
