@@ -1105,6 +1105,15 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
 
 /* ---- co-simulation ------------------------------------------------------ */
 
+/* Whether `slot` is the value-buffer slot of a variable with one of the `kinds` bits
+ * (a kernel's slots must be those of its inputs and outputs). */
+static int slot_has(const Comp *c, long slot, int kinds) {
+    if (slot < 0) return 0;
+    for (size_t vr = 0; vr < c->n_table; vr++)
+        if (c->slot[vr] == slot) return (c->kind[vr] & kinds) != 0;
+    return 0;
+}
+
 /* A linear slave (the plants) can have its step done here: its
  * `_linear_kernel(h)` returns [address of M (rows x (n + 2m), row-major), rows, n, m,
  * addresses of its state (n), rate (m), step-rows (rows - n - m), step-inputs (m)
@@ -1140,13 +1149,8 @@ static void linear_kernel(Comp *c, double h) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 9 + i));
             /* an input slot must be an input's, an output slot an output's */
             ok = !PyErr_Occurred() && sl >= -1 && (i >= m || sl >= 0);
-            if (ok && sl >= 0) {
-                size_t vr = 0;
-                while (vr < c->n_table && c->slot[vr] != sl) vr++;
-                ok = vr < c->n_table &&
-                     (i < m ? (c->kind[vr] & (K_INPUT | K_FEEDS)) != 0
-                            : (c->kind[vr] & (K_OUTPUT | K_FED)) != 0);
-            }
+            if (ok && sl >= 0)
+                ok = slot_has(c, sl, i < m ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED));
             if (ok && i < m) in[i] = (int32_t)sl;
             else if (ok) out[i - m] = (int32_t)sl;
         }
@@ -1158,10 +1162,7 @@ static void linear_kernel(Comp *c, double h) {
             ok = pos + 4 <= forms_len && (forms[pos + 1] == 1.0 || forms[pos + 1] == 2.0) &&
                  forms[pos + 3] >= 1.0 && forms[pos + 3] < 1000.0;
             long slot = ok ? (long)forms[pos] : -1, terms = ok ? (long)forms[pos + 3] : 0;
-            size_t vr = 0;
-            ok = ok && slot >= 0 && (double)slot == forms[pos];
-            while (ok && vr < c->n_table && c->slot[vr] != slot) vr++;
-            ok = ok && vr < c->n_table && (c->kind[vr] & (K_OUTPUT | K_FED)) != 0;
+            ok = ok && (double)slot == forms[pos] && slot_has(c, slot, K_OUTPUT | K_FED);
             pos += 4 + terms * (1 + n);
             ok = ok && pos <= forms_len;
         }
@@ -1210,11 +1211,8 @@ static void lag_kernel(Comp *c, double h) {
         int32_t slot[4];
         for (int i = 0; i < 4 && ok; i++) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 3 + i));
-            size_t vr = 0;
-            ok = !PyErr_Occurred() && sl >= 0;
-            while (ok && vr < c->n_table && c->slot[vr] != sl) vr++;
-            ok = ok && vr < c->n_table &&
-                 (c->kind[vr] & (i < 2 ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED))) != 0;
+            ok = !PyErr_Occurred() &&
+                 slot_has(c, sl, i < 2 ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED));
             slot[i] = (int32_t)sl;
         }
         const double *P = ok ? address[0] : NULL;

@@ -142,26 +142,22 @@ class MastswaySlave(Fmi2Slave):
         setters = self._real_setters
         for vr, value in zip(vrs, values):
             setters[vr](value)
-        self._publish()  # a parameter or an input changed: outputs as they are now
-        self._publish_constants()
+        self._publish_everything()  # a parameter or an input changed
 
     def set_integer(self, vrs, values):
         check_settable(self, vrs)
         super().set_integer(vrs, values)
-        self._publish()
-        self._publish_constants()
+        self._publish_everything()
 
     def set_boolean(self, vrs, values):
         check_settable(self, vrs)
         super().set_boolean(vrs, values)
-        self._publish()
-        self._publish_constants()
+        self._publish_everything()
 
     def set_string(self, vrs, values):
         check_settable(self, vrs)
         super().set_string(vrs, values)
-        self._publish()
-        self._publish_constants()
+        self._publish_everything()
 
     def set_real_input_derivatives(self, vrs, orders, values):
         """fmi2SetRealInputDerivatives: first derivatives of inputs, for the next step."""
@@ -183,8 +179,7 @@ class MastswaySlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         restore(self, self.INTERFACE, state)
-        self._publish()
-        self._publish_constants()
+        self._publish_everything()
 
     # -- the value buffer the C runtime reads and writes (module docstring) ------
     def _publish(self):
@@ -198,6 +193,12 @@ class MastswaySlave(Fmi2Slave):
                 view = self.__view  # cheaper than numpy's slice assignment of a sequence
                 for k, value in enumerate(vector, first):
                     view[k] = value
+
+    def _publish_everything(self):
+        """The outputs and the parameters: after initialization, a restore or a set
+        through Python."""
+        self._publish()
+        self._publish_constants()
 
     def _publish_constants(self):
         """Write every Real parameter and calculated parameter into its slot (after
@@ -264,8 +265,7 @@ class MastswaySlave(Fmi2Slave):
         # asked for once initialization has ended (the subclass's part included):
         # from now on the outputs are published
         self.__publishing = True
-        self._publish()
-        self._publish_constants()
+        self._publish_everything()
         return [int(self.__values.ctypes.data), n, *slot, *kind]
 
     def _lazy_outputs(self) -> frozenset[str]:

@@ -123,12 +123,11 @@ class LinearPlantSlave(MastswaySlave):
 
     def _lazy_outputs(self) -> frozenset[str]:
         """The outputs neither the mat-vec nor a form of the state gives."""
-        return frozenset(self._output_names[k] for k, _ in self._publish_others
-                         if self._output_names[k] not in self._forms)
+        return frozenset(name for name, _, _ in self._lazy_slots)
 
     def _publish_lazy(self):
         """After a native step: only the outputs the mat-vec does not give."""
-        self._write_slots([(slot, getter()) for slot, getter in self._lazy_slots])
+        self._write_slots([(slot, getter()) for _, slot, getter in self._lazy_slots])
 
     def _step_matrix(self, step_size: float) -> np.ndarray:
         """M with [x'; u'; y'] = M [x; u; r] over ``step_size`` (cached per step size).
@@ -243,7 +242,8 @@ class LinearPlantSlave(MastswaySlave):
         self._publish_others = [(k, getters[n]) for k, n in enumerate(names)
                                 if n not in self._rows or n in extra]
         slots = self._output_slots()
-        self._lazy_slots = [(slots[k], getter) for k, getter in self._publish_others
+        # (name, slot, getter) of the outputs only Python computes (_lazy_outputs)
+        self._lazy_slots = [(names[k], slots[k], getter) for k, getter in self._publish_others
                             if names[k] not in self._forms]
         self._propagator = ZohPropagator(model.A, model.B)
         # The state, the last step's rows and inputs and the meta array (rows valid,
