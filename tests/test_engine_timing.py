@@ -18,6 +18,7 @@ References and tolerances:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,3 +64,38 @@ def test_our_master_says_which_step_loop_ran(runs):
     # read back from the run's timings (cosim.step_loop): the C loop, where it can be built
     assert runs["master"]["loop"] == "c" and runs["master_ssp"]["loop"] == "c"
     assert all("loop" not in runs[e] for e in ("fmpy", "ecos", "libcosim", "numpy"))
+
+
+def test_a_baseline_without_its_build_is_refused_in_one_line(tmp_path, capsys):
+    from cosim.studies.bench_sweep import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--skip-study", "--baseline", str(tmp_path)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"--baseline {tmp_path}: no build/dashpot.ssp in it" in err
+
+
+def test_an_ecos_recorder_that_is_not_one_is_refused(archives):
+    from cosim.engines import run_ecos
+    from cosim.fmu import CosimError
+
+    with pytest.raises(CosimError, match=r"ecos recorder 'json': choose python or csv"):
+        run_ecos(archives["dashpot"], "seed_default", 1e-3, 0.01, ["plant.deflection"],
+                 recorder="json")
+
+
+def test_a_baseline_engine_runs_on_the_other_checkouts_fmus(archives, tmp_path):
+    # the same build as a "baseline" checkout: the child runs there with its fmu_src
+    # first on the path, and gives the same recorded numbers
+    import shutil
+
+    from cosim.studies.bench_sweep import BASELINE, pinned
+
+    here = archives["dashpot"].parent
+    checkout = tmp_path / "checkout"
+    shutil.copytree(here, checkout / "build")
+    shutil.copytree(Path(__file__).resolve().parents[1] / "fmu_src", checkout / "fmu_src",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    figures = pinned("master" + BASELINE, here, 0.01, baseline=checkout)
+    assert figures["loop"] == "c" and figures["stepping"][0] > 0
