@@ -226,3 +226,84 @@ def test_the_lumped_plants_energy_and_momentum_are_forms_the_runtime_computes(fm
         assert energy > 0.0
     finally:
         plant.close()
+
+
+# -- the operator: a go-stop is a function of time, computed here too (_clock_kernel)
+OPERATOR_OUTPUTS = ["drive_acceleration", "drive_force", "reference_velocity"]
+
+
+def _operator_run(fmu_paths, monkeypatch, native, parameters, steps, h=1e-3, restore_at=None):
+    """The operator's outputs after each of ``steps`` steps of ``h`` from t = 0 (the
+    master's t = k h), natively or on the Python path; optionally a state saved at
+    step ``restore_at`` and restored once at the end, then the same steps again."""
+    if not native:
+        monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    c = FmuComponent.load(fmu_paths["Operator"], f"operator {'native' if native else 'py'}")
+    try:
+        c.initialize(0.0, 20.0, parameters)
+        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+        calls = _counted(c, ("do_step", "_clock_kernel"))
+        refs = _refs(c, OPERATOR_OUTPUTS)
+        trace, saved = [], None
+        for k in range(steps):
+            if k == restore_at:
+                saved = c.slave.getFMUstate()
+            c.do_step(k * h, h)
+            trace.append(c.get_reals(refs))
+        if saved is not None:
+            c.slave.setFMUstate(saved)
+            c.slave.freeFMUstate(saved)
+            for k in range(restore_at, steps):
+                c.do_step(k * h, h)
+                trace.append(c.get_reals(refs))
+        return trace, calls
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize(("parameters", "h"), [
+    ({}, 1e-3),  # the seed's go-stop: braking from 5.49 s, on a 1 ms grid's point
+    ({}, 0.7e-3),  # switches between grid points
+    ({"acceleration": -0.8, "acceleration_start": 0.25, "deceleration": -0.3,
+      "braking_start": 3.0, "braking_duration": 0.5, "vehicle_mass": 1234.5}, 1e-3),
+], ids=["seed", "off grid", "reversing"])
+def test_an_operators_go_stop_steps_without_python_to_the_bit(fmu_paths, monkeypatch,
+                                                              parameters, h):
+    steps = int(round(8.5 / h))  # past every switch
+    native, calls = _operator_run(fmu_paths, monkeypatch, True, parameters, steps, h)
+    python, python_calls = _operator_run(fmu_paths, monkeypatch, False, parameters, steps, h)
+    assert calls == {"do_step": 1, "_clock_kernel": 1}
+    assert python_calls["do_step"] == steps
+    assert np.array_equal(np.array(native), np.array(python))
+    # and against the physics' own function (mastsway.manoeuvre), at the master's t = k h
+    from mastsway.configure import operator_from_parameters
+    from mastsway.interfaces import operator_interface
+
+    defaults = {v.name: v.start for v in operator_interface().variables
+                if v.causality == "parameter"}
+    manoeuvre, mass = operator_from_parameters({**defaults, **parameters})
+    expected = [[manoeuvre.acceleration_at((k + 1) * h),
+                 mass * manoeuvre.acceleration_at((k + 1) * h),
+                 manoeuvre.velocity_at((k + 1) * h)] for k in range(steps)]
+    # the FMU's time is the running sum t_k + h, (k + 1) h is one rounding away: the
+    # accelerations agree exactly (switches resolved to 1 ns), the velocity within
+    # 1e-12 m/s (a few roundings of 10 s)
+    got = np.array(native)
+    np.testing.assert_array_equal(got[:, :2], np.array(expected)[:, :2])
+    np.testing.assert_allclose(got[:, 2], np.array(expected)[:, 2], rtol=0, atol=1e-12)
+    assert {a for a, _, _ in native} >= {0.0, manoeuvre.acceleration, -manoeuvre.deceleration}
+
+
+def test_an_operator_restored_steps_on_as_the_python_path_does(fmu_paths, monkeypatch):
+    native, calls = _operator_run(fmu_paths, monkeypatch, True, {}, 3000, restore_at=1500)
+    python, _ = _operator_run(fmu_paths, monkeypatch, False, {}, 3000, restore_at=1500)
+    assert native[1500:3000] == native[3000:]  # from the saved time again
+    assert native == python
+    assert calls == {"do_step": 2, "_clock_kernel": 2}  # the restore drops the kernel
+
+
+def test_an_operators_table_stays_in_python(fmu_paths, monkeypatch):
+    table = {"manoeuvre_source": 1, "manoeuvre_table": "0,0.5;2,0;5.49,-0.5;7.49,0"}
+    native, calls = _operator_run(fmu_paths, monkeypatch, True, table, 100)
+    assert calls == {"do_step": 100, "_clock_kernel": 1}  # asked once, declined
+    assert native[-1][0] == 0.5

@@ -119,6 +119,11 @@ typedef struct {
     const double *lag_P;
     double *lag_F, *lag_rates;
     int32_t lag_slot[4];
+    /* Or the operator's go-stop (see clock_kernel): its parameters, its time and the
+     * slots of its three outputs. */
+    const double *clock_P;
+    double *clock_T;
+    int32_t clock_slot[3];
     int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
@@ -453,6 +458,8 @@ static void drop_kernel(Comp *c) {
     c->kernel_forms_len = 0;
     c->lag_P = NULL;
     c->lag_F = c->lag_rates = NULL;
+    c->clock_P = NULL;
+    c->clock_T = NULL;
     c->kernel_h = NAN;
     c->lazy_stale = 0;
 }
@@ -1276,10 +1283,63 @@ static int native_lag_step(Comp *c) {
     return 1;
 }
 
+/* The operator's step done here: its `_clock_kernel(h)` returns [address of [h,
+ * resolution, vehicle_mass, acceleration_start, acceleration_end, acceleration,
+ * braking_start, braking_end, -deceleration, deceleration], address of its time,
+ * slots of drive_acceleration, drive_force, reference_velocity], or [] to decline. */
+static void clock_kernel(Comp *c, double h) {
+    drop_kernel(c);
+    c->kernel_h = h;
+    PyObject *r = PyObject_CallMethod(c->inst, "_clock_kernel", "d", h);
+    PyObject *seq = r ? PySequence_List(r) : NULL;
+    if (seq != NULL && PyList_Size(seq) == 5) {
+        void *address[2];
+        int ok = 1;
+        for (int i = 0; i < 2 && ok; i++) {
+            address[i] = PyLong_AsVoidPtr(PyList_GetItem(seq, i));
+            ok = !PyErr_Occurred() && address[i] != NULL;
+        }
+        int32_t slot[3];
+        for (int i = 0; i < 3 && ok; i++) {
+            long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
+            ok = !PyErr_Occurred() && slot_has(c, sl, K_OUTPUT);
+            slot[i] = (int32_t)sl;
+        }
+        const double *P = ok ? address[0] : NULL;
+        ok = ok && P[0] == h; /* the parameters are for this step size */
+        if (ok) {
+            c->clock_P = P;
+            c->clock_T = address[1];
+            memcpy(c->clock_slot, slot, sizeof slot);
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    PyErr_Clear();
+}
+
+/* The operator's do_step and its outputs at the step's end without Python
+ * (mastsway_operator.Operator, mastsway.manoeuvre.Manoeuvre.acceleration_at and
+ * velocity_at: the same operations in the same order). */
+static void native_clock_step(Comp *c, double t) {
+    const double *P = c->clock_P;
+    double *v = c->values;
+    *c->clock_T = t;
+    double tr = t + P[1]; /* a switch within the resolution counts as reached */
+    double acc = (P[3] <= tr && tr < P[4]) ? P[5] : (P[6] <= tr && tr < P[7]) ? P[8] : 0.0;
+    double s1 = t - P[3], s2 = t - P[4], s3 = t - P[6], s4 = t - P[7];
+    double a = P[5], d = P[9];
+    v[c->clock_slot[0]] = acc;
+    v[c->clock_slot[1]] = P[2] * acc;
+    v[c->clock_slot[2]] = 0.0 + a * (s1 > 0.0 ? s1 : 0.0) + -a * (s2 > 0.0 ? s2 : 0.0) +
+                          -d * (s3 > 0.0 ? s3 : 0.0) + d * (s4 > 0.0 ? s4 : 0.0);
+}
+
 /* A native step for this slave at step size h, if it offers one. */
 static void native_kernel(Comp *c, double h) {
     if (PyObject_HasAttrString(c->inst, "_linear_kernel")) linear_kernel(c, h);
     else if (PyObject_HasAttrString(c->inst, "_lag_kernel")) lag_kernel(c, h);
+    else if (PyObject_HasAttrString(c->inst, "_clock_kernel")) clock_kernel(c, h);
     else {
         drop_kernel(c);
         c->kernel_h = h; /* asked: none */
@@ -1369,6 +1429,13 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
                               "%.17g s: steps must follow on (or restore a state first)",
                 currentCommunicationPoint, c->last_time);
         return fmi2Error;
+    }
+    if (communicationStepSize == c->kernel_h && c->clock_P != NULL) {
+        native_clock_step(c, currentCommunicationPoint + communicationStepSize);
+        c->last_time = currentCommunicationPoint + communicationStepSize;
+        c->stale = 0;
+        c->lazy_stale = 1;
+        return fmi2OK;
     }
     if (communicationStepSize == c->kernel_h &&
         ((c->kernel_M != NULL && native_step(c)) || (c->lag_P != NULL && native_lag_step(c)))) {

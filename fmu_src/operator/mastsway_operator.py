@@ -8,8 +8,11 @@ that a master's t0 + k h lands on them.
 
 import math
 
+import numpy as np
+
 from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
+from mastsway.manoeuvre import TIME_RESOLUTION, Manoeuvre
 from mastsway_fmi import check_step_size, parameter_values, trace
 from mastsway_fmi.base import MastswaySlave
 
@@ -20,9 +23,19 @@ class Operator(MastswaySlave):
     INTERFACE = operator_interface()
 
     def __init__(self, **kwargs):
-        self._time = 0.0
+        # the time lives in an array the runtime's native step writes too
+        # (_clock_kernel): never rebound
+        self._time_state = np.zeros(1)
         self._values = None
         super().__init__(**kwargs)
+
+    @property
+    def _time(self) -> float:
+        return self._time_state.item(0)
+
+    @_time.setter
+    def _time(self, value: float) -> None:
+        self._time_state[0] = value
 
     def _getters(self):
         return {
@@ -32,12 +45,15 @@ class Operator(MastswaySlave):
         }
 
     def _outputs(self):
-        # the outputs depend on the time and the manoeuvre only: computed once per step
-        if self._values is None:
-            acceleration = self._manoeuvre.acceleration_at(self._time)
-            self._values = (acceleration, self._vehicle_mass * acceleration,
-                            self._manoeuvre.velocity_at(self._time))
-        return self._values
+        # the outputs depend on the time and the manoeuvre only: computed once per time
+        # (the runtime's native step moves the time without Python)
+        time = self._time
+        cached = self._values
+        if cached is None or cached[0] != time:
+            acceleration = self._manoeuvre.acceleration_at(time)
+            cached = self._values = (time, (acceleration, self._vehicle_mass * acceleration,
+                                            self._manoeuvre.velocity_at(time)))
+        return cached[1]
 
     def _output_vector(self):
         # the published outputs are the three of _outputs, in the interface's order
@@ -54,6 +70,26 @@ class Operator(MastswaySlave):
         self._values = None
         trace(self, self._time)
         return True
+
+    def _clock_kernel(self, step_size: float) -> list:
+        """For the C runtime (fmu_src/fmi_runtime/README.md): this step without Python
+        at ``step_size``, the same arithmetic as :meth:`do_step`,
+        :meth:`mastsway.manoeuvre.Manoeuvre.acceleration_at` and
+        :meth:`~mastsway.manoeuvre.Manoeuvre.velocity_at`. [address of [h, resolution,
+        vehicle_mass, acceleration_start, acceleration_end, acceleration, braking_start,
+        braking_end, -deceleration, deceleration], address of the time, slots of
+        drive_acceleration, drive_force, reference_velocity]; [] for a command table
+        (its search stays Python's) and while a trace is written."""
+        m = self._manoeuvre
+        if getattr(self, "_trace", None) is not None or type(m) is not Manoeuvre:
+            return []
+        self._kernel_parameters = np.array([
+            step_size, TIME_RESOLUTION, self._vehicle_mass, m.acceleration_start,
+            m.acceleration_end, m.acceleration, m.braking_start, m.braking_end,
+            -m.deceleration, m.deceleration])
+        slots = dict(zip(self._output_names, self._output_slots()))
+        return [int(self._kernel_parameters.ctypes.data), int(self._time_state.ctypes.data),
+                slots["drive_acceleration"], slots["drive_force"], slots["reference_velocity"]]
 
     def _dynamic_state(self):
         return {"time": self._time}
