@@ -307,3 +307,33 @@ def test_an_operators_table_stays_in_python(fmu_paths, monkeypatch):
     native, calls = _operator_run(fmu_paths, monkeypatch, True, table, 100)
     assert calls == {"do_step": 100, "_clock_kernel": 1}  # asked once, declined
     assert native[-1][0] == 0.5
+
+
+@pytest.mark.parametrize("lag", [0.08, 0.0], ids=["lag", "ideal"])
+def test_a_dashpot_read_after_its_inputs_are_set_calls_no_python(fmu_paths, monkeypatch, lag):
+    # a host that sets the inputs after the step and reads the outputs before the next
+    # (ecos's order): the outputs that follow the inputs directly are computed here
+    runs, calls = [], []
+    for native in (True, False):
+        if not native:
+            monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+        c = FmuComponent.load(fmu_paths["Dashpot"], f"fed dashpot {native}")
+        try:
+            c.initialize(0.0, 10.0, {"lag_time_constant": lag})
+            monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+            calls.append(_counted(c, ("do_step", "_publish")))
+            inputs = _refs(c, ["tractor_velocity", "tip_velocity"])
+            outputs = _refs(c, ["tractor_control_force", "force_command"])
+            rng = np.random.default_rng(3)
+            trace = []
+            for k in range(100):
+                c.do_step(k * 1e-3, 1e-3)
+                c.set_reals(inputs, rng.normal(0.0, 0.02, 2).tolist())  # below the limit
+                trace.append(c.get_reals(outputs))
+            runs.append(trace)
+        finally:
+            c.close()
+    assert runs[0] == runs[1]
+    assert calls[0] == {"do_step": 1, "_publish": 1}  # the first (Python) step's only
+    assert calls[1]["do_step"] == 100  # the Python path
+    assert len({tuple(r) for r in runs[0]}) == 100  # the outputs did follow the inputs

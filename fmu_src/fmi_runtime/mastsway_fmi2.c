@@ -890,6 +890,8 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
     return st;
 }
 
+static void native_lag_publish(Comp *c);
+
 /* Whether every reference is in the value buffer with one of the `kinds` bits. */
 static int all_in_buffer(const Comp *c, const fmi2ValueReference vr[], size_t nvr, int kinds) {
     if (c->values == NULL || c->state != ST_STEP || vr == NULL) return 0;
@@ -903,6 +905,10 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
     Comp *c = (Comp *)comp;
     if (is_live(c) && value != NULL &&
         all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED | K_CONST)) {
+        if (c->stale && c->lag_P != NULL) { /* the dashpot's outputs, computed here */
+            native_lag_publish(c);
+            c->stale = 0;
+        }
         if (c->stale || c->lazy_stale) {
             /* an output may depend on an input set since, or a native step left it to
              * Python: publish first */
@@ -1333,6 +1339,17 @@ static void native_clock_step(Comp *c, double t) {
     v[c->clock_slot[1]] = P[2] * acc;
     v[c->clock_slot[2]] = 0.0 + a * (s1 > 0.0 ? s1 : 0.0) + -a * (s2 > 0.0 ? s2 : 0.0) +
                           -d * (s3 > 0.0 ? s3 : 0.0) + d * (s4 > 0.0 ? s4 : 0.0);
+}
+
+/* The dashpot's outputs for the inputs as they are now, after an input was set
+ * (mastsway_dashpot.Dashpot._output_vector: the command, and the force the lag
+ * holds or, with no lag, the command), so that a host setting its inputs and then
+ * reading its outputs before the step calls no Python. */
+static void native_lag_publish(Comp *c) {
+    double *v = c->values;
+    double command = lag_command(c->lag_P, v[c->lag_slot[0]], v[c->lag_slot[1]]);
+    v[c->lag_slot[2]] = c->lag_P[2] == 0.0 ? command : *c->lag_F;
+    v[c->lag_slot[3]] = command;
 }
 
 /* A native step for this slave at step size h, if it offers one. */
