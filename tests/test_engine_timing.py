@@ -99,3 +99,25 @@ def test_a_baseline_engine_runs_on_the_other_checkouts_fmus(archives, tmp_path):
                     ignore=shutil.ignore_patterns("__pycache__"))
     figures = pinned("master" + BASELINE, here, 0.01, baseline=checkout)
     assert figures["loop"] == "c" and figures["stepping"][0] > 0
+
+
+def test_the_instructions_inside_the_fmus_are_read_from_callgrinds_annotation():
+    # the shape of `callgrind_annotate --inclusive=yes` lines (valgrind 3.19): count,
+    # share, file:function, [object]; a function listed with and without its source
+    # file counts once (the larger), a host's own fmi2 wrapper and the calls made
+    # once a run do not count
+    from cosim.studies.bench_sweep import fmu_call_instructions
+
+    annotated = "\n".join([
+        "2,446,922,054 (100.0%)  PROGRAM TOTALS",
+        "    7,351,114 ( 0.30%)  ???:fmi2DoStep [/tmp/x/binaries/linux64/LumpedPlant.so]",
+        "    7,268,548 ( 0.29%)  /src/fmu_src/fmi_runtime/mastsway_fmi2.c:fmi2DoStep",
+        "   87,660,904 ( 3.52%)  ???:fmi2GetReal [/tmp/x/binaries/linux64/Dashpot.so]",
+        "      615,395 ( 0.02%)  /src/fmu_src/fmi_runtime/mastsway_fmi2.c:fmi2SetReal "
+        "[/tmp/x/binaries/linux64/Dashpot.so]",
+        "  184,808,813 ( 7.42%)  ???:fmi2Instantiate [/tmp/x/binaries/linux64/LumpedPlant.so]",
+        "    9,000,000 ( 0.40%)  ???:fmi2DoStep'2 [/usr/lib/libhost.so]",
+        "    1,000,000 ( 0.04%)  ???:PyObject_Call [/usr/lib/libpython3.11.so.1.0]",
+    ])
+    assert fmu_call_instructions(annotated) == 7_351_114 + 87_660_904 + 615_395
+    assert fmu_call_instructions("") == 0

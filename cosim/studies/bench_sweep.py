@@ -23,7 +23,10 @@ Measured in one run:
    CPU), master / ecos <= 1.1.
 2. Instructions per step of each engine (valgrind's callgrind, two runs of
    different length differenced, so loading and start-up drop out), when
-   valgrind is installed: the figure the machine's load does not move.
+   valgrind is installed: the figure the machine's load does not move. Of
+   them, those inside the FMUs' FMI calls of the steps, the slaves' Python
+   included (``callgrind_annotate --inclusive``, :func:`fmu_call_instructions`):
+   what the FMUs cost a host, apart from the host's own work.
 3. A study of ``--cases`` random operating points of ``dashpot_scheduled``
    (13 s at 1 ms, the benchmark's case): wall time of a bare loop of
    ``run_study_case`` in this process; of the sweep machinery in this process
@@ -51,6 +54,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import statistics
 import sys
 import tempfile
@@ -129,7 +133,66 @@ def pinned(
 def instructions_per_step(
     engine: str, build_dir: Path, stops=(0.5, 2.5), baseline: Path | None = None
 ) -> float:
-    """Instructions per step of ``engine`` (of :data:`engine_timing.ENGINES`), by valgrind.
+    """Instructions per step of ``engine`` (:func:`instruction_counts`'s "total")."""
+    return instruction_counts(engine, build_dir, stops, baseline)["total"]
+
+
+#: A line of ``callgrind_annotate --inclusive=yes``: count, share, file:function [object].
+_ANNOTATED = re.compile(
+    r"^\s*([\d,]+)\s+\([^)]*\)\s+(\S*?):(fmi2[A-Za-z]+)(?:'\d+)?(?:\s+\[(.*)\])?\s*$"
+)
+
+
+#: FMI calls made once a run: they cancel in the difference of two runs (up to noise).
+_ONCE_A_RUN = frozenset(
+    {
+        "fmi2Instantiate",
+        "fmi2FreeInstance",
+        "fmi2SetupExperiment",
+        "fmi2Reset",
+        "fmi2EnterInitializationMode",
+        "fmi2ExitInitializationMode",
+        "fmi2Terminate",
+    }
+)
+
+
+def fmu_call_instructions(annotated: str) -> int:
+    """Instructions spent inside the FMUs' FMI calls of the steps, from
+    ``callgrind_annotate --inclusive=yes`` output: their own code and all they call
+    (the Python of a slave included); the calls of a run's start and end
+    (:data:`_ONCE_A_RUN`) are left out.
+
+    Only functions named ``fmi2...`` in a shared object under a ``binaries/linux64``
+    folder count (an FMU's binary, not a host's wrappers of the same names), or, where
+    the annotation names no object, in our runtime's source (``fmi_runtime/``). The
+    annotation merges a function of one name and source file over the objects that
+    hold it (our FMUs share one runtime source) and lists it once per source file its
+    code came from ("???" for code without line information), each line with nearly
+    all of its inclusive count: the largest count of each name is taken, a slight
+    undercount. FMI calls do not nest (an FMU calls no other FMU), so the sum over
+    names counts nothing twice.
+    """
+    best: dict[str, int] = {}
+    for line in annotated.splitlines():
+        found = _ANNOTATED.match(line)
+        if found is None:
+            continue
+        _, source, name, obj = found.groups()
+        if name in _ONCE_A_RUN:
+            continue
+        if not ("/binaries/linux64/" in (obj or "") or (obj is None and "fmi_runtime/" in source)):
+            continue
+        best[name] = max(best.get(name, 0), int(found.group(1).replace(",", "")))
+    return sum(best.values())
+
+
+def instruction_counts(
+    engine: str, build_dir: Path, stops=(0.5, 2.5), baseline: Path | None = None
+) -> dict[str, float]:
+    """Instructions per step of ``engine`` (of :data:`engine_timing.ENGINES`), by valgrind:
+    {"total": all of them, "fmus": those inside the FMUs' FMI calls
+    (:func:`fmu_call_instructions`; absent without ``callgrind_annotate``)}.
 
     Two runs of different length under ``valgrind --tool=callgrind`` (in
     parallel), differenced: Python's start-up, the imports, loading and
@@ -137,11 +200,12 @@ def instructions_per_step(
     the count does not move with the machine's load (it does not see cache
     misses or contention either).
     """
-    import re
+    import shutil
     import subprocess
 
     root = Path(__file__).resolve().parents[2]
     name, other_build, env = _child_environment(engine, baseline)
+    annotate = shutil.which("callgrind_annotate")
     with tempfile.TemporaryDirectory() as tmp:
         procs = [
             subprocess.Popen(
@@ -159,14 +223,26 @@ def instructions_per_step(
             )
             for i, stop in enumerate(stops)
         ]
-        counts = []
-        for proc in procs:
+        counts, inside = [], []
+        for i, proc in enumerate(procs):
             _, err = proc.communicate()
             found = re.search(r"Collected\s*:\s*(\d+)", err)
             if proc.returncode != 0 or found is None:
                 raise RuntimeError(f"valgrind run of {engine!r} failed: {err.strip()[-300:]}")
             counts.append(int(found.group(1)))
-    return (counts[1] - counts[0]) / (round(stops[1] / STEP) - round(stops[0] / STEP))
+            if annotate is not None:
+                listed = subprocess.run(
+                    [annotate, "--inclusive=yes", "--threshold=100", f"{tmp}/{i}.out"],
+                    capture_output=True,
+                    text=True,
+                    check=False,
+                )
+                inside.append(fmu_call_instructions(listed.stdout))
+    steps = round(stops[1] / STEP) - round(stops[0] / STEP)
+    out = {"total": (counts[1] - counts[0]) / steps}
+    if len(inside) == 2:
+        out["fmus"] = (inside[1] - inside[0]) / steps
+    return out
 
 
 def interleaved(
@@ -438,16 +514,24 @@ def engines(args) -> None:
     if shutil.which("valgrind") is None:
         print("instructions: valgrind not found (apt-get install valgrind); not counted")
         return
-    counts = {
-        name: instructions_per_step(name, args.build, baseline=args.baseline) for name in names
+    measured = {
+        name: instruction_counts(name, args.build, baseline=args.baseline) for name in names
     }
+    counts = {name: m["total"] for name, m in measured.items()}
     print(
         "instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
-        "start-up and loading drop out; the load does not move them):"
+        "start-up and loading drop out; the load does not move them); in the FMUs: inside "
+        "their fmi2 calls, the slaves' Python included (callgrind_annotate --inclusive):"
     )
     for name in names:
         ratio = "" if name == "numpy" else f"   / numpy = {counts[name] / counts['numpy']:.1f}"
-        print(f"  {labels[name]:<52} {counts[name] / 1e3:9.1f} k{ratio}")
+        fmus = measured[name].get("fmus")
+        share = (
+            ""
+            if name == "numpy" or fmus is None
+            else f"   in the FMUs {fmus / 1e3:6.1f} k ({fmus / counts[name]:.0%})"
+        )
+        print(f"  {labels[name]:<52} {counts[name] / 1e3:9.1f} k{ratio}{share}")
     if args.baseline is not None:
         for name in compared:
             print(
