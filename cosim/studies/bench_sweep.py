@@ -240,7 +240,7 @@ def instruction_counts(
                 inside.append(fmu_call_instructions(listed.stdout))
     steps = round(stops[1] / STEP) - round(stops[0] / STEP)
     out = {"total": (counts[1] - counts[0]) / steps}
-    if len(inside) == 2:
+    if len(inside) == 2 and inside[1] > 0:  # 0: the profile names no FMI call of ours
         out["fmus"] = (inside[1] - inside[0]) / steps
     return out
 
@@ -526,11 +526,12 @@ def engines(args) -> None:
     for name in names:
         ratio = "" if name == "numpy" else f"   / numpy = {counts[name] / counts['numpy']:.1f}"
         fmus = measured[name].get("fmus")
-        share = (
-            ""
-            if name == "numpy" or fmus is None
-            else f"   in the FMUs {fmus / 1e3:6.1f} k ({fmus / counts[name]:.0%})"
-        )
+        if name == "numpy":
+            share = ""
+        elif fmus is None:  # seen with fmpy's ctypes calls: callgrind names them otherwise
+            share = "   in the FMUs: not named in the profile"
+        else:
+            share = f"   in the FMUs {fmus / 1e3:6.1f} k ({fmus / counts[name]:.0%})"
         print(f"  {labels[name]:<52} {counts[name] / 1e3:9.1f} k{ratio}{share}")
     if args.baseline is not None:
         for name in compared:
