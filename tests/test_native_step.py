@@ -337,3 +337,62 @@ def test_a_dashpot_read_after_its_inputs_are_set_calls_no_python(fmu_paths, monk
     assert calls[0] == {"do_step": 1, "_publish": 1}  # the first (Python) step's only
     assert calls[1]["do_step"] == 100  # the Python path
     assert len({tuple(r) for r in runs[0]}) == 100  # the outputs did follow the inputs
+
+
+@pytest.mark.parametrize("base", [1e-3, 1e-3 / 3], ids=["1 ms", "1/3 ms"])
+@pytest.mark.parametrize(("model", "parameters"), [
+    ("LumpedPlant", {}),
+    ("ContinuousPlant", {}),
+    ("Dashpot", {"lag_time_constant": 0.08}),
+], ids=["lumped", "continuous", "dashpot"])
+def test_a_hosts_jittered_step_size_keeps_the_native_step_and_the_exact_numbers(
+        fmu_paths, monkeypatch, model, parameters, base):
+    # communication points as libcosim makes them (integer nanoseconds to seconds, here
+    # k * base): the step sizes t_{k+1} - t_k are base give or take a few ulps
+    times = [k * base for k in range(3001)]
+    steps = [b - a for a, b in zip(times, times[1:])]
+    assert len(set(steps)) > 5  # the jitter this is about
+    runs, calls = {}, {}
+    for label, grid, off in (("native", times, ""), ("python", times, "1"),
+                             ("exact", times, "")):
+        if off:
+            monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", off)
+        c = FmuComponent.load(fmu_paths[model], f"jitter {model} {label}")
+        try:
+            c.initialize(0.0, 10.0, parameters)
+            monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+            calls[label] = _counted(c, ("do_step",))
+            inputs = [v.valueReference for v in c.model_description.modelVariables
+                      if v.causality == "input" and v.type == "Real"]
+            outputs = [v.valueReference for v in c.model_description.modelVariables
+                       if v.causality == "output" and v.type == "Real"]
+            rng = np.random.default_rng(11)
+            trace = []
+            for k in range(3000):
+                c.set_reals(inputs, rng.normal(0.0, 0.05, len(inputs)).tolist())
+                if k % 2:
+                    c.set_input_derivatives(inputs, rng.normal(0.0, 1.0, len(inputs)).tolist())
+                # the exact run steps by base itself (the FMU allows the points' drift)
+                c.do_step(grid[k], grid[k + 1] - grid[k] if label != "exact" else base)
+                trace.append(c.get_reals(outputs))
+            runs[label] = np.array(trace)
+        finally:
+            c.close()
+    # every jittered step size resolves as base does (mastsway_fmi.resolved_step, and
+    # the runtime's own rounding in C): one Python step, then native; the numbers are
+    # the Python path's and those of steps of base
+    assert calls["native"]["do_step"] == 1 and calls["python"]["do_step"] == 3000
+    assert np.array_equal(runs["native"], runs["python"])
+    assert np.array_equal(runs["native"], runs["exact"])
+
+
+def test_step_sizes_resolve_to_ten_digits_as_c_rounds_them():
+    from mastsway_fmi import resolved_step
+
+    assert resolved_step(1e-3) == 1e-3
+    assert resolved_step(0.0010000000000000009) == 1e-3
+    assert resolved_step(0.0009999999999994458) == 1e-3
+    assert resolved_step(1e-3 / 3) == 3.333333333e-4  # a step of 1/3 ms: 1e-10 shorter
+    rng = np.random.default_rng(5)
+    for h in 10.0 ** rng.uniform(-6, 0, 200):  # within half a unit of the 10th digit
+        assert abs(resolved_step(float(h)) - h) <= 5e-10 * h

@@ -14,7 +14,8 @@ from pythonfmu.enums import Fmi2Status
 from mastsway.configure import dashpot_configuration
 from mastsway.interfaces import dashpot_interface
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite,
-                          check_step_size, finite_or_fail, parameter_values, trace)
+                          check_step_size, finite_or_fail, parameter_values,
+                          resolved_step, trace)
 from mastsway_fmi.base import MastswaySlave
 
 
@@ -58,13 +59,14 @@ class Dashpot(MastswaySlave):
         if not math.isfinite(inputs[0] + inputs[1]):
             check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = end = self._command()
+        h = resolved_step(step_size)  # to 10 digits, as the runtime's native step
         rates = self._input_rates.tolist()
         if rates[0] or rates[1]:
-            advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, step_size)
+            advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, h)
             self._input_rates.fill(0.0)  # consumed: rates apply to one step
             end = self._command()
         # With ramped inputs the command ramps from its value at the start to the end.
-        force = self._law.lag_step(self._force, start, step_size, end)
+        force = self._law.lag_step(self._force, start, h, end)
         if not math.isfinite(force):
             finite_or_fail(self, "the drive force", [force])
         self._force = force
@@ -82,8 +84,9 @@ class Dashpot(MastswaySlave):
             return []
         law = self._law
         tau = law.lag_time_constant
-        decay = math.exp(-step_size / tau) if tau != 0.0 else 0.0
-        self._kernel_parameters = np.array([law.gain, law.force_limit, tau, step_size, decay])
+        h = resolved_step(step_size)
+        decay = math.exp(-h / tau) if tau != 0.0 else 0.0
+        self._kernel_parameters = np.array([law.gain, law.force_limit, tau, h, decay])
         slots = dict(zip(self._output_names, self._output_slots()))
         return [int(self._kernel_parameters.ctypes.data), int(self._force_state.ctypes.data),
                 int(self._input_rates.ctypes.data),

@@ -106,6 +106,7 @@ typedef struct {
     /* A linear slave's step as one mat-vec done here (see linear_kernel), for the
      * step size kernel_h; kernel_M NULL with kernel_h set: the slave declined it. */
     double kernel_h;
+    double kernel_lo, kernel_hi; /* step sizes that resolve as kernel_h (set_kernel_step) */
     const double *kernel_M;
     size_t kernel_rows, kernel_n, kernel_m;
     double *kernel_state, *kernel_rates, *kernel_rows_out, *kernel_inputs, *kernel_meta;
@@ -460,7 +461,7 @@ static void drop_kernel(Comp *c) {
     c->lag_F = c->lag_rates = NULL;
     c->clock_P = NULL;
     c->clock_T = NULL;
-    c->kernel_h = NAN;
+    c->kernel_h = c->kernel_lo = c->kernel_hi = NAN;
     c->lazy_stale = 0;
 }
 
@@ -1127,6 +1128,40 @@ static int slot_has(const Comp *c, long slot, int kinds) {
     return 0;
 }
 
+/* h to 10 significant digits, correctly rounded: the value of
+ * mastsway_fmi.resolved_step, whose map the slaves' kernels are built for. */
+static double resolved_step(double h) {
+    char text[40];
+    snprintf(text, sizeof text, "%.10g", h);
+    return strtod(text, NULL);
+}
+
+/* The kernel's step size: h as asked, and the range of step sizes that resolve to
+ * the same 10 digits c (a host computing h from its time points passes 1 ms with a
+ * jitter of a few ulps): c - half a unit of the 10th digit below c (a tenth of it
+ * below a power of ten, where the digits step down) to c + half a unit, each side
+ * narrowed by 1 % to stay clear of the boundaries' rounding. */
+static void set_kernel_step(Comp *c, double h) {
+    c->kernel_h = h;
+    c->kernel_lo = c->kernel_hi = NAN;
+    double r = resolved_step(h);
+    char text[40];
+    snprintf(text, sizeof text, "%.9e", r); /* d.ddddddddde[+-]XX */
+    const char *e = strchr(text, 'e');
+    if (!isfinite(r) || !(r > 0.0) || e == NULL) return;
+    long exponent = strtol(e + 1, NULL, 10);
+    int power_of_ten = strncmp(text, "1.000000000e", 12) == 0;
+    snprintf(text, sizeof text, "5e%ld", exponent - 10);
+    double half = strtod(text, NULL); /* half a unit of the 10th digit */
+    c->kernel_lo = r - 0.99 * (power_of_ten ? half / 10.0 : half);
+    c->kernel_hi = r + 0.99 * half;
+}
+
+/* Whether a step of h may use the kernel asked for kernel_h (set_kernel_step). */
+static int step_matches(const Comp *c, double h) {
+    return h == c->kernel_h || (h >= c->kernel_lo && h <= c->kernel_hi);
+}
+
 /* A linear slave (the plants) can have its step done here: its
  * `_linear_kernel(h)` returns [address of M (rows x (n + 2m), row-major), rows, n, m,
  * addresses of its state (n), rate (m), step-rows (rows - n - m), step-inputs (m)
@@ -1136,7 +1171,7 @@ static int slot_has(const Comp *c, long slot, int kinds) {
  * next call. Asked once per step size, after a step in Python. */
 static void linear_kernel(Comp *c, double h) {
     drop_kernel(c);
-    c->kernel_h = h; /* asked for h: no second call for it, whatever the answer */
+    set_kernel_step(c, h); /* asked for h: no second call for it, whatever the answer */
     PyObject *r = PyObject_HasAttrString(c->inst, "_linear_kernel")
                       ? PyObject_CallMethod(c->inst, "_linear_kernel", "d", h)
                       : NULL;
@@ -1211,7 +1246,7 @@ static void linear_kernel(Comp *c, double h) {
  * [] to decline. The arrays are the slave's for the instance's life. */
 static void lag_kernel(Comp *c, double h) {
     drop_kernel(c);
-    c->kernel_h = h;
+    set_kernel_step(c, h);
     PyObject *r = PyObject_CallMethod(c->inst, "_lag_kernel", "d", h);
     PyObject *seq = r ? PySequence_List(r) : NULL;
     if (seq != NULL && PyList_Size(seq) == 7) {
@@ -1229,7 +1264,7 @@ static void lag_kernel(Comp *c, double h) {
             slot[i] = (int32_t)sl;
         }
         const double *P = ok ? address[0] : NULL;
-        ok = ok && P[3] == h; /* the parameters are for this step size */
+        ok = ok && P[3] == resolved_step(h); /* the parameters are for this step size */
         if (ok) {
             c->lag_P = P;
             c->lag_F = address[1];
@@ -1295,7 +1330,7 @@ static int native_lag_step(Comp *c) {
  * slots of drive_acceleration, drive_force, reference_velocity], or [] to decline. */
 static void clock_kernel(Comp *c, double h) {
     drop_kernel(c);
-    c->kernel_h = h;
+    set_kernel_step(c, h);
     PyObject *r = PyObject_CallMethod(c->inst, "_clock_kernel", "d", h);
     PyObject *seq = r ? PySequence_List(r) : NULL;
     if (seq != NULL && PyList_Size(seq) == 5) {
@@ -1359,7 +1394,7 @@ static void native_kernel(Comp *c, double h) {
     else if (PyObject_HasAttrString(c->inst, "_clock_kernel")) clock_kernel(c, h);
     else {
         drop_kernel(c);
-        c->kernel_h = h; /* asked: none */
+        set_kernel_step(c, h); /* asked: none */
     }
     PyErr_Clear();
 }
@@ -1447,14 +1482,15 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
                 currentCommunicationPoint, c->last_time);
         return fmi2Error;
     }
-    if (communicationStepSize == c->kernel_h && c->clock_P != NULL) {
+    int matches = step_matches(c, communicationStepSize);
+    if (matches && c->clock_P != NULL) {
         native_clock_step(c, currentCommunicationPoint + communicationStepSize);
         c->last_time = currentCommunicationPoint + communicationStepSize;
         c->stale = 0;
         c->lazy_stale = 1;
         return fmi2OK;
     }
-    if (communicationStepSize == c->kernel_h &&
+    if (matches &&
         ((c->kernel_M != NULL && native_step(c)) || (c->lag_P != NULL && native_lag_step(c)))) {
         c->last_time = currentCommunicationPoint + communicationStepSize;
         c->stale = 0;      /* every output of the mat-vec is written ... */
@@ -1476,8 +1512,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
             c->last_time = currentCommunicationPoint + communicationStepSize;
             c->stale = 0;
             c->lazy_stale = 0;
-            if (c->values != NULL && communicationStepSize != c->kernel_h)
-                native_kernel(c, communicationStepSize);
+            if (c->values != NULL && !matches) native_kernel(c, communicationStepSize);
         } else {
             PyErr_Clear();
             log_fmt(c, fmi2Discard, "fmi2DoStep: the slave could not complete the step");

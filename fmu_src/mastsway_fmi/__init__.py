@@ -204,6 +204,28 @@ def check_step_size(slave, step_size: float) -> None:
         fail(slave, f"communication step size = {step_size!r} s: must be finite and > 0")
 
 
+#: Significant digits the step size of a plant's and the dashpot's exact step is
+#: resolved to: hosts that compute h from their time points pass 1 ms as
+#: 0.0010000000000000009, 0.0009999999999994458, ... (libcosim: 13 values in 10 s),
+#: which would each need their own matrix exponential and native kernel. Two step
+#: sizes that agree to 10 digits use the same map; the length of a step so
+#: changes by at most 5e-11 of it.
+STEP_DIGITS = 10
+_RESOLVED: dict[float, float] = {}
+
+
+def resolved_step(step_size: float) -> float:
+    """``step_size`` rounded to :data:`STEP_DIGITS` significant digits (correctly
+    rounded, as C's ``printf("%.10g")`` and ``strtod`` give it: the runtime's native
+    step resolves it the same way). 1 ms stays 1 ms to the bit."""
+    resolved = _RESOLVED.get(step_size)
+    if resolved is None:
+        if len(_RESOLVED) > 256:  # a host changing its step size at every step
+            _RESOLVED.clear()
+        resolved = _RESOLVED[step_size] = float(f"{step_size:.{STEP_DIGITS}g}")
+    return resolved
+
+
 def _floats(values):
     """``values`` as Python floats when a numpy array (faster to loop over)."""
     return values.tolist() if hasattr(values, "tolist") else values

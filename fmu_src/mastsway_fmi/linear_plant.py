@@ -26,7 +26,7 @@ from mastsway.lumped import INPUTS, StateForm, ZohPropagator
 from mastsway.parameters import ParameterError
 
 from . import (any_nonzero, check_inputs_finite, check_step_size, finite_or_fail,
-               parameter_values, trace)
+               parameter_values, resolved_step, trace)
 from .base import MastswaySlave
 
 class LinearPlantSlave(MastswaySlave):
@@ -67,10 +67,11 @@ class LinearPlantSlave(MastswaySlave):
         if not math.isfinite(sum(u.tolist())):
             check_inputs_finite(self, INPUTS, u)
         rates = self._input_rates
-        self._step_matrix(step_size)
+        h = resolved_step(step_size)  # the map of h to 10 digits (resolved_step)
+        self._step_matrix(h)
         # one mat-vec: the state, the inputs and the outputs at the step's end, summed
         # in the order the runtime's native step sums them (the same numbers to the bit)
-        out = np.array(sequential_matvec(self._step_lists[step_size],
+        out = np.array(sequential_matvec(self._step_lists[h],
                                          self._state.tolist() + u.tolist() + rates.tolist()))
         if not math.isfinite(sum(out.tolist())):
             finite_or_fail(self, "the plant state", out[:n])
@@ -136,6 +137,7 @@ class LinearPlantSlave(MastswaySlave):
         the inputs at the step's end u' = u + h r, and the outputs y' = C x' + D u':
         [C Phi, C Gamma_0 + D, C Gamma_1 + h D].
         """
+        step_size = resolved_step(step_size)  # to 10 digits, as the runtime resolves it
         cached = self._step_matrices.get(step_size)
         if cached is None:
             phi, gamma0, gamma1 = self._propagator.matrices(step_size)
