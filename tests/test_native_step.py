@@ -396,3 +396,34 @@ def test_step_sizes_resolve_to_ten_digits_as_c_rounds_them():
     rng = np.random.default_rng(5)
     for h in 10.0 ** rng.uniform(-6, 0, 200):  # within half a unit of the 10th digit
         assert abs(resolved_step(float(h)) - h) <= 5e-10 * h
+
+
+def test_non_real_parameters_read_at_every_step_are_kept_by_the_runtime(fmu_paths):
+    # libcosim reads every Integer and String variable at every step; they change only
+    # through a set or a restore, which drop what the runtime kept
+    table = "0,0.5;2,0;5.49,-0.5;7.49,0"
+    c = FmuComponent.load(fmu_paths["Operator"], "kept operator")
+    try:
+        c.initialize(0.0, 20.0, {"manoeuvre_source": 1, "manoeuvre_table": table})
+        calls = _counted(c, ("get_integer", "get_string"))
+        source = [c.variable("manoeuvre_source").valueReference]
+        text = [c.variable("manoeuvre_table").valueReference]
+        read = []
+        for k in range(20):
+            c.do_step(k * 1e-3, 1e-3)
+            read.append((c.slave.getInteger(source)[0], c.slave.getString(text)[0]))
+        assert set(read) == {(1, table.encode())}
+        assert calls == {"get_integer": 1, "get_string": 1}  # the first read only
+        saved = c.slave.getFMUstate()
+        c.slave.setFMUstate(saved)  # a restore may change them: read again
+        c.slave.freeFMUstate(saved)
+        assert c.slave.getInteger(source) == [1] and calls["get_integer"] == 2
+        # another request is another read (and kept in its place)
+        both = source + source
+        assert c.slave.getInteger(both) == [1, 1] and calls["get_integer"] == 3
+        assert c.slave.getInteger(both) == [1, 1] and calls["get_integer"] == 3
+        with pytest.raises(Exception):  # a set of a fixed parameter is refused ...
+            c.slave.setInteger(source, [0])
+        assert c.slave.getInteger(both) == [1, 1] and calls["get_integer"] == 4  # read anew
+    finally:
+        c.close()

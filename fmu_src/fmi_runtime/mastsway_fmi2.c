@@ -91,6 +91,15 @@ typedef struct {
     PyObject *inst;
     char **strings; /* buffers returned by fmi2GetString, valid until the next call */
     size_t n_strings;
+    /* The last fmi2GetInteger, fmi2GetBoolean and fmi2GetString during the steps whose
+     * references are all of kind K_KEPT (non-Real parameters): the references and the
+     * values, returned again for the same request without Python (see keep_values). */
+    struct {
+        fmi2ValueReference *vr;
+        size_t n;
+        int *ints;     /* Integer, Boolean */
+        char **strs;   /* String: ours until dropped */
+    } kept[3];
     /* Input rates written here by fmi2SetRealInputDerivatives without a call into
      * Python (see rate_table): the slave's rate array, one entry per ramped input. */
     size_t n_rates;
@@ -128,7 +137,8 @@ typedef struct {
     int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
-enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16, K_CONST = 32 };
+enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16, K_CONST = 32,
+       K_KEPT = 64 };
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
@@ -448,7 +458,24 @@ static void free_strings(Comp *c) {
     c->n_strings = 0;
 }
 
+static void drop_kept_type(Comp *c, int t) {
+    for (size_t i = 0; c->kept[t].strs != NULL && i < c->kept[t].n; i++)
+        free(c->kept[t].strs[i]);
+    free(c->kept[t].vr);
+    free(c->kept[t].ints);
+    free(c->kept[t].strs);
+    c->kept[t].vr = NULL;
+    c->kept[t].ints = NULL;
+    c->kept[t].strs = NULL;
+    c->kept[t].n = 0;
+}
+
+static void drop_kept(Comp *c) {
+    for (int t = 0; t < 3; t++) drop_kept_type(c, t);
+}
+
 static void drop_kernel(Comp *c) {
+    drop_kept(c); /* whatever drops a kernel (a restore, a reset) may change them too */
     free(c->kernel_in);
     free(c->kernel_out);
     free(c->kernel_z);
@@ -703,8 +730,8 @@ static void value_table(Comp *c) {
         for (long i = 0; ok && i < n; i++) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
             long k = PyLong_AsLong(PyList_GetItem(seq, 2 + n + i));
-            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 64 &&
-                 (sl >= 0) == (k != 0);
+            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 128 &&
+                 (sl >= 0) == ((k & 63) != 0) && (k < 64 || k == K_KEPT);
             if (ok) {
                 slot[i] = (int32_t)sl;
                 kind[i] = (uint8_t)k;
@@ -800,6 +827,60 @@ typedef enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING } VarType;
 static const int getter_name[] = {N_GET_REAL, N_GET_INTEGER, N_GET_BOOLEAN, N_GET_STRING};
 static const int setter_name[] = {N_SET_REAL, N_SET_INTEGER, N_SET_BOOLEAN, N_SET_STRING};
 
+/* Whether every reference is of kind K_KEPT, during the steps. */
+static int all_kept(const Comp *c, const fmi2ValueReference vr[], size_t nvr) {
+    if (c->values == NULL || c->state != ST_STEP) return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= c->n_table || !(c->kind[vr[i]] & K_KEPT)) return 0;
+    return 1;
+}
+
+/* The values of the last request of this type, if it was this one (kept_values). */
+static int kept_values(Comp *c, VarType type, const fmi2ValueReference vr[], size_t nvr,
+                       void *out) {
+    int t = (int)type - 1;
+    if (t < 0 || c->kept[t].vr == NULL || c->kept[t].n != nvr || c->state != ST_STEP ||
+        memcmp(c->kept[t].vr, vr, nvr * sizeof *vr) != 0)
+        return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (type == T_STRING) ((fmi2String *)out)[i] = c->kept[t].strs[i];
+        else ((int *)out)[i] = c->kept[t].ints[i];
+    }
+    return 1;
+}
+
+/* Keep what a request of non-Real parameters read (hosts such as libcosim read every
+ * Integer and String variable at every step; these change only through a set or a
+ * restore, both of which drop what is kept). Nothing is kept if memory runs out. */
+static void keep_values(Comp *c, VarType type, const fmi2ValueReference vr[], size_t nvr,
+                        const void *out) {
+    int t = (int)type - 1;
+    if (t < 0 || !all_kept(c, vr, nvr)) return;
+    drop_kept_type(c, t);
+    fmi2ValueReference *refs = malloc(nvr * sizeof *refs);
+    int *ints = type == T_STRING ? NULL : malloc(nvr * sizeof *ints);
+    char **strs = type == T_STRING ? calloc(nvr, sizeof *strs) : NULL;
+    int ok = refs != NULL && (type == T_STRING ? strs != NULL : ints != NULL);
+    for (size_t i = 0; ok && i < nvr; i++) {
+        refs[i] = vr[i];
+        if (type == T_STRING) ok = (strs[i] = strdup(((const fmi2String *)out)[i])) != NULL;
+        else ints[i] = ((const int *)out)[i];
+    }
+    if (!ok) {
+        for (size_t i = 0; strs != NULL && i < nvr; i++) free(strs[i]);
+        free(refs);
+        free(ints);
+        free(strs);
+        return;
+    }
+    c->kept[t].vr = refs;
+    c->kept[t].n = nvr;
+    c->kept[t].ints = ints;
+    c->kept[t].strs = strs;
+    /* a String request returns the kept copies from now on: the same text */
+    for (size_t i = 0; type == T_STRING && i < nvr; i++) ((fmi2String *)out)[i] = strs[i];
+}
+
 static fmi2Status get_values(Comp *c, const char *function, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, void *out) {
     if (!allowed(c, function, GET_STATES)) return fmi2Error;
@@ -808,6 +889,7 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
         log_fmt(c, fmi2Error, "%s: null array", function);
         return fmi2Error;
     }
+    if (type != T_REAL && kept_values(c, type, vr, nvr, out)) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *refs = vr_list(vr, nvr);
     PyObject *name = py_name(getter_name[type]);
@@ -851,12 +933,14 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
     }
     Py_XDECREF(r);
     PyGILState_Release(gil);
+    if (st == fmi2OK && type != T_REAL) keep_values(c, type, vr, nvr, out);
     return st;
 }
 
 static fmi2Status set_values(Comp *c, const char *function, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *in) {
     if (!allowed(c, function, SET_STATES)) return fmi2Error;
+    drop_kept(c); /* a set through Python may change a kept value */
     if (nvr == 0) return fmi2OK;
     if (vr == NULL || in == NULL) {
         log_fmt(c, fmi2Error, "%s: null array", function);

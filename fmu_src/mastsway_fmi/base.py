@@ -245,7 +245,10 @@ class MastswaySlave(Fmi2Slave):
         each (1 input, 2 input an output depends on directly, 4 output, 8 output
         depending directly on an input: :meth:`_fed_outputs`; plus 16, published by
         Python only: :meth:`_lazy_outputs`; 32, a Real parameter or calculated
-        parameter, read there and set through Python)]."""
+        parameter, read there and set through Python; 64, an Integer, Boolean or String
+        parameter or calculated parameter: not in the buffer, but constant during the
+        steps except where a set or a restore goes through Python, so the runtime keeps
+        the values it last read)]."""
         names = {var.name: vr for vr, var in self.vars.items()}
         n = max(self.vars) + 1 if self.vars else 0
         slot, kind = [-1] * n, [0] * n
@@ -262,6 +265,9 @@ class MastswaySlave(Fmi2Slave):
         for k, name in enumerate(self.__constant_names, self.__outputs[1]):
             slot[names[name]] = k
             kind[names[name]] = 32  # read there; set through Python
+        for v in self.INTERFACE.variables:  # no slot: the runtime keeps what it read
+            if v.causality in ("parameter", "calculatedParameter") and v.type != "Real":
+                kind[names[v.name]] = 64
         # asked for once initialization has ended (the subclass's part included):
         # from now on the outputs are published
         self.__publishing = True
