@@ -258,9 +258,8 @@ class FmuComponent:
             raise
         except Exception as error:  # noqa: BLE001  fmpy: "Failed to instantiate model"; log says why
             raise CosimError(self._error_line("instantiate", error, self.log)) from None
-        functions = self.slave._functions
         hot = [
-            functions[f]
+            self.fmi_function(f)
             for f in ("fmi2GetReal", "fmi2SetReal", "fmi2SetRealInputDerivatives", "fmi2DoStep")
         ]
         if self.runs_python:
@@ -269,6 +268,26 @@ class FmuComponent:
             hot = [_holding_the_gil(f) for f in hot]
         self._get_real, self._set_real, self._set_derivatives, self._do_step = hot
         self._handle = self.slave.component
+
+    def fmi_function(self, name: str):
+        """The FMU's C function ``name`` (e.g. ``"fmi2DoStep"``) as fmpy typed it.
+
+        fmpy keeps these in its slave's ``_functions`` (not public API); this is the
+        one place the project reads them. Without that table (another fmpy), the
+        library's own symbol, untyped.
+
+        Raises
+        ------
+        CosimError
+            When the FMU's library does not export ``name``.
+        """
+        table = getattr(self.slave, "_functions", None)
+        if isinstance(table, dict) and name in table:
+            return table[name]
+        try:
+            return getattr(self.slave.dll, name)
+        except AttributeError:
+            raise CosimError(f"{self.name}: its library exports no {name}") from None
 
     @property
     def runs_python(self) -> bool:

@@ -189,7 +189,7 @@ def _address(array) -> int:
 
 
 def _function(component, name: str) -> int:
-    return ctypes.cast(component.slave._functions[name], c_void_p).value or 0
+    return ctypes.cast(component.fmi_function(name), c_void_p).value or 0
 
 
 def _terms(rows) -> ctypes.Array:

@@ -134,3 +134,25 @@ def test_with_an_fmu_that_is_not_ours_the_loop_releases_the_gil_and_agrees(build
     released = cosimulate(system, STEP, 0.5, loop="c")
     for column in held.columns:
         assert np.array_equal(held[column], released[column]), column
+
+
+def test_the_fmus_c_functions_come_from_one_accessor(fmu_paths, monkeypatch):
+    # the C loop takes the FMUs' function addresses through FmuComponent.fmi_function,
+    # the one reader of fmpy's typed table (not public API), with the library's own
+    # symbol as the fallback
+    import ctypes
+
+    from cosim.fmu import FmuComponent
+
+    c = FmuComponent.load(fmu_paths["Dashpot"], "functions")
+    try:
+        typed = c.fmi_function("fmi2DoStep")
+        address = ctypes.cast(typed, ctypes.c_void_p).value
+        assert address == ctypes.cast(getattr(c.slave.dll, "fmi2DoStep"), ctypes.c_void_p).value
+        monkeypatch.setattr(c.slave, "_functions", None)  # an fmpy without the table
+        assert ctypes.cast(c.fmi_function("fmi2DoStep"), ctypes.c_void_p).value == address
+        with pytest.raises(CosimError, match=r"functions: its library exports no fmi2Nothing"):
+            c.fmi_function("fmi2Nothing")
+    finally:
+        monkeypatch.undo()
+        c.close()
