@@ -20,11 +20,15 @@ all: build
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# setup.py builds the master's C step loop (cosim/step_loop_build.py) at the install
+$(STAMP): pyproject.toml setup.py cosim/step_loop.c cosim/step_loop_build.py
 	@# tests/test_relocation.py renames .venv while it runs; if it was killed, rename it back.
 	@if [ ! -e $(VENV) ] && [ -d $(VENV).hidden-by-test ]; then mv $(VENV).hidden-by-test $(VENV); fi
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	@# the build requirements (pyproject.toml) into .venv first, so that the install
+	@# builds with them there instead of unpacking a second Zig into an isolated env
+	$(PY) -m pip install --quiet --disable-pip-version-check 'setuptools>=68' 'ziglang>=0.11'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[test]'
 	@touch $(STAMP)
 
 build: $(FMUS)
@@ -58,7 +62,7 @@ test-long: build
 CHECKED := cosim fmu_src/mastsway
 DEV_STAMP := $(VENV)/.dev-installed
 $(DEV_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,dev]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[test,dev]'
 	@touch $(DEV_STAMP)
 
 check: $(DEV_STAMP)

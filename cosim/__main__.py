@@ -73,6 +73,7 @@ from pathlib import Path
 
 from mastsway.lumped import DriveMode
 from mastsway.parameters import ParameterError
+from mastsway.units import parse_decimal
 
 from .fmu import CosimError
 from .studies.benchmark import STOP_TIME as BENCHMARK_STOP
@@ -92,15 +93,28 @@ def _drive_mode(text: str) -> DriveMode:
 def _assignment(text: str) -> tuple[str, float]:
     key, eq, value = text.partition("=")
     try:
-        number = float(value)
+        number = parse_decimal(value)  # plain ASCII decimal, finite: no 1_0, nan, inf
     except ValueError:
         number = None
     if not eq or number is None or "." not in key:
         shown = text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
-        raise argparse.ArgumentTypeError(f"--set {shown!r}: expected instance.parameter=number")
+        raise argparse.ArgumentTypeError(
+            f"--set {shown!r}: expected instance.parameter=number (a finite decimal number)"
+        )
     return key, (
         int(number) if number.is_integer() and "." not in value and "e" not in value else number
     )
+
+
+def _number(text: str) -> float:
+    """An option's number: a plain finite decimal (no ``1_0``, ``nan``, ``inf``)."""
+    try:
+        return parse_decimal(text)
+    except ValueError:
+        shown = text if len(text) <= 40 else text[:40] + "..."
+        raise argparse.ArgumentTypeError(
+            f"{shown!r}: expected a finite decimal number, e.g. 1e-3"
+        ) from None
 
 
 def _names(text: str) -> list[str]:
@@ -110,12 +124,12 @@ def _names(text: str) -> list[str]:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--step",
-        type=float,
+        type=_number,
         default=None,
         help="communication step, s (default 1e-3, or the SSP's)",
     )
     p.add_argument(
-        "--stop", type=float, default=None, help="stop time, s (default 30, or the SSP's)"
+        "--stop", type=_number, default=None, help="stop time, s (default 30, or the SSP's)"
     )
     p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
@@ -229,8 +243,8 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
     export.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     export.add_argument("--parameters", default=None, help="a parameter set's fork height and load")
-    export.add_argument("--step", type=float, default=1e-3, help="default experiment's step, s")
-    export.add_argument("--stop", type=float, default=30.0, help="default experiment's stop, s")
+    export.add_argument("--step", type=_number, default=1e-3, help="default experiment's step, s")
+    export.add_argument("--stop", type=_number, default=30.0, help="default experiment's stop, s")
     export.add_argument(
         "--set",
         type=_assignment,
@@ -245,20 +259,20 @@ def _parser() -> argparse.ArgumentParser:
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
     analyze.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     analyze.add_argument(
-        "--lag", type=float, default=0.08, help="drive lag for the best dashpot gain, s"
+        "--lag", type=_number, default=0.08, help="drive lag for the best dashpot gain, s"
     )
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
     ident = sub.add_parser("identify", help="f_n and zeta from a free-decay record")
     ident.add_argument("record", type=Path, help="CSV: time, then signal columns")
-    ident.add_argument("--tip-mass", type=float, default=None, help="kg, for k and c")
+    ident.add_argument("--tip-mass", type=_number, default=None, help="kg, for k and c")
     ident.add_argument("--column", default=None, help="signal column (default: *deflection*)")
     ident.add_argument(
         "--start",
-        type=float,
+        type=_number,
         default=None,
         help="start of the free decay, s (default: found in the record)",
     )
-    ident.add_argument("--stop", type=float, default=None, help="end of the free decay, s")
+    ident.add_argument("--stop", type=_number, default=None, help="end of the free decay, s")
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
     bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
@@ -300,8 +314,8 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also the nominal residual and settling at every point",
     )
-    bench_all.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    bench_all.add_argument("--stop", type=float, default=BENCHMARK_STOP, help="stop time, s")
+    bench_all.add_argument("--step", type=_number, default=1e-3, help="communication step, s")
+    bench_all.add_argument("--stop", type=_number, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     bench_all.add_argument(
         "--scheduler",
@@ -351,12 +365,12 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
     cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    cmp_.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    cmp_.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    cmp_.add_argument("--step", type=_number, default=1e-3, help="communication step, s")
+    cmp_.add_argument("--stop", type=_number, default=30.0, help="stop time, s")
     cmp_.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     conv = sub.add_parser("convergence", help="co-simulation error against the linear model")
     conv.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    conv.add_argument("--stop", type=float, default=30.0, help="stop time, s")
+    conv.add_argument("--stop", type=_number, default=30.0, help="stop time, s")
     return parser
 
 

@@ -89,18 +89,20 @@ def prepare(
     scenario: Scenario,
     overrides: dict | None = None,
     plant: str = "LumpedPlant",
+    what: str = "--set",
 ) -> tuple[Variant, dict]:
     """The variant with ``plant`` and every parameter value the run sets.
 
     The scenario's values (:meth:`Scenario.overrides`), then ``overrides``
-    (``--set``), refused where the scenario owns them or they would not act
+    (``--set``; ``what`` names them in messages), refused where the scenario owns
+    them, they would not act or are not of the parameter's type
     (:func:`cosim.scenarios.check_acting`).
     """
     chosen = load_variant(variant) if not isinstance(variant, Variant) else variant
     chosen = chosen.with_plant(plant)
     owned = scenario.overrides(chosen)
     user = dict(overrides or {})
-    check_acting(chosen, user, owned)
+    check_acting(chosen, user, owned, what)
     return chosen, {**owned, **user}
 
 
@@ -155,6 +157,16 @@ def simulate(
     CosimError
         One line naming a bad or ineffective value, or the FMU that failed.
     """
+    _check_arguments(
+        step=step,
+        stop=stop,
+        set=set,
+        plant=plant,
+        algorithm=algorithm,
+        zero_order_hold=zero_order_hold,
+        parameters=parameters,
+        scenario=scenario,
+    )
     if scenario is None:
         scenario = Scenario.from_options(
             fork_height, payload, drive_lag, design_fork_height, design_payload, manoeuvre
@@ -181,6 +193,41 @@ def simulate(
     ran = what_ran(models, run.result.parameters, scenario)
     warnings = _new_warnings(before)
     return Simulation(chosen, scenario, run, ran, overrides, warnings)
+
+
+def _check_arguments(**arguments) -> None:
+    """Refuse an argument of :func:`simulate` of the wrong type, in one CosimError naming it.
+
+    (The values themselves are checked where they act: a step the FMUs refuse, an
+    unknown plant or parameter.)
+    """
+    from collections.abc import Mapping
+
+    def refuse(name: str, expected: str) -> None:
+        shown = repr(arguments[name])
+        shown = shown if len(shown) <= 60 else shown[:60] + "..."
+        raise CosimError(f"simulate({name}={shown}): {expected}")
+
+    for name in ("step", "stop"):
+        value = arguments[name]
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool)):
+            refuse(name, "a number of seconds, e.g. 1e-3 (not text)")
+    given = arguments["set"]
+    if given is not None:
+        if not isinstance(given, Mapping):
+            refuse("set", "a dict of 'instance.parameter' -> value")
+        for key in given:
+            if not (isinstance(key, str) and "." in key):
+                refuse("set", f"its key {key!r} is not 'instance.parameter' text")
+    for name in ("plant", "algorithm"):
+        if not isinstance(arguments[name], str):
+            refuse(name, "text")
+    if arguments["parameters"] is not None and not isinstance(arguments["parameters"], str):
+        refuse("parameters", "a parameter set's name, e.g. 'h180in_load0lb'")
+    if not isinstance(arguments["zero_order_hold"], bool):
+        refuse("zero_order_hold", "True or False")
+    if arguments["scenario"] is not None and not isinstance(arguments["scenario"], Scenario):
+        refuse("scenario", "a cosim.scenarios.Scenario")
 
 
 def _with_point(scenario: Scenario, point: Scenario) -> Scenario:

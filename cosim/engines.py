@@ -40,7 +40,6 @@ import shutil
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -92,11 +91,12 @@ def run_fmpy(
 
 
 def _unpack(ssp: Path, target: Path) -> Path:
-    try:
-        with zipfile.ZipFile(ssp) as z:
-            z.extractall(target)
-    except (zipfile.BadZipFile, OSError) as error:
-        raise CosimError(f"{ssp}: not a valid SSP archive ({error})") from None
+    """Every member of the archive below ``target``, as untrusted input
+    (:class:`cosim.archive.SafeArchive`: names inside, the extraction budget)."""
+    from .archive import SafeArchive
+
+    with SafeArchive(ssp, Path(ssp).name, kind="SSP archive") as archive:
+        archive.extract_all(Path(target))
     return target
 
 
@@ -491,10 +491,11 @@ def write_side_by_side(
     path: Path, results: dict[str, np.ndarray], signals: list[str], step_size: float
 ) -> Path:
     """CSV: time, then each signal in each engine (units from the plant: m)."""
+    from .outputs import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     n = next(iter(results.values())).shape[0]
-    with path.open("w", newline="") as f:
+    with atomic_file(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["time [s]"] + [f"{e}:{s}" for s in signals for e in results])
         for k in range(n):

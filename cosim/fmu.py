@@ -84,18 +84,20 @@ _ROUTER = fmi2CallbackLoggerTYPE(_route)
 _EXTRACTED: dict[Path, tuple[Path, Any]] = {}
 
 
-def use_extracted(path: str | Path, folder: str | Path | None) -> None:
-    """Instantiate the FMU ``path`` from the already extracted ``folder`` from now on.
+def use_extracted(path: str | Path, extracted: tuple[Path, Any] | None) -> None:
+    """Instantiate the FMU ``path`` from a folder :func:`extract_fmu` made, from now on.
 
-    fmpy's FMU2Slave can be instantiated any number of times from one folder;
-    :meth:`FmuComponent.close` leaves such a folder in place. ``folder`` None
-    forgets ``path``.
+    ``extracted``: what :func:`extract_fmu` returned for ``path`` (the folder and the
+    model description it checked), or None to forget ``path``. fmpy's FMU2Slave can
+    be instantiated any number of times from one folder; :meth:`FmuComponent.close`
+    leaves such a folder in place.
     """
     key = Path(path).resolve()
-    if folder is None:
+    if extracted is None:
         _EXTRACTED.pop(key, None)
     else:
-        _EXTRACTED[key] = (Path(folder), read_model_description(str(folder)))
+        folder, model_description = extracted
+        _EXTRACTED[key] = (Path(folder), model_description)
 
 
 @dataclass
@@ -143,80 +145,35 @@ class FmuComponent:
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> FmuComponent:
-        """Extract (:mod:`cosim.archive`) and instantiate the FMU at ``path`` as ``name``.
+        """Extract (:func:`extract_fmu`) and instantiate the FMU at ``path`` as ``name``.
 
         ``limit``: bytes the FMU may extract (default :func:`cosim.archive.extraction_limit`).
-        The extracted folder is removed on every error, and by :meth:`close`.
+        The extracted folder is removed on every error, and by :meth:`close`. An FMU
+        that :func:`use_extracted` named is instantiated from its folder instead,
+        after the same checks of its model description and library.
         """
         path = Path(path)
         if not path.is_file():
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
-        if path.resolve() in _EXTRACTED:  # see use_extracted
-            unzip_dir, model_description = _EXTRACTED[path.resolve()]
-            component = cls(
-                name=name,
-                path=path,
-                model_description=model_description,
-                slave=FMU2Slave(
-                    guid=model_description.guid,
-                    unzipDirectory=str(unzip_dir),
-                    modelIdentifier=model_description.coSimulation.modelIdentifier,
-                    instanceName=name,
-                ),
-                unzip_dir=unzip_dir,
-                _owns_unzip_dir=False,
-                variables={v.name: v for v in model_description.modelVariables},
-            )
-            component._instantiate()
-            return component
-        unzip_dir = run_folder(f"fmu-{name}")
+        known = _EXTRACTED.get(path.resolve())  # see use_extracted
+        if known is not None:
+            unzip_dir, model_description = known
+            owns = False
+            what = f"{name}: {path.name}"
+            check_model_description(model_description, what)
+            _check_library(unzip_dir, model_description.coSimulation.modelIdentifier, what)
+        else:
+            unzip_dir, model_description = extract_fmu(path, name, limit)
+            owns = True
         try:
-            with SafeArchive(path, f"{name}: {path}", limit, kind="FMU") as archive:
-                if not archive.has("modelDescription.xml"):
-                    raise CosimError(
-                        f"{name}: {path.name} is not a valid FMU (no modelDescription.xml)"
-                    )
-                if archive.members["modelDescription.xml"].file_size > MAX_DESCRIPTION:
-                    raise CosimError(
-                        f"{name}: {path.name}: modelDescription.xml is "
-                        f"{archive.members['modelDescription.xml'].file_size / 2**20:.1f} MiB, "
-                        f"more than {MAX_DESCRIPTION / 2**20:g} MiB"
-                    )
-                archive.extract_all(unzip_dir)
-            if (unzip_dir / "modelDescription.xml").stat().st_size > MAX_DESCRIPTION:
-                raise CosimError(f"{name}: {path.name}: modelDescription.xml is too large")
-            try:
-                model_description = read_model_description(str(unzip_dir))
-            except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions for bad XML
-                text = " ".join(str(error).split())[:300]
-                raise CosimError(f"{name}: {path.name} is not a valid FMU ({text})") from None
-            check_model_description(model_description, f"{name}: {path.name}")
-            if model_description.coSimulation is None:
-                raise CosimError(f"{name}: {path.name} has no co-simulation interface")
-            identifier = model_description.coSimulation.modelIdentifier
-            _check_library(unzip_dir, identifier, f"{name}: {path.name}")
-            cwd = os.getcwd()
-            try:
-                slave = FMU2Slave(
-                    guid=model_description.guid,
-                    unzipDirectory=str(unzip_dir),
-                    modelIdentifier=identifier,
-                    instanceName=name,
-                )
-            except Exception as error:  # noqa: BLE001  fmpy: Exception; ctypes: OSError, AttributeError
-                text = " ".join(str(error).replace(str(unzip_dir), "<fmu>").split())[:300]
-                raise CosimError(
-                    f"{name}: {path.name}: cannot load its shared library for "
-                    f"{identifier!r} ({text})"
-                ) from None
-            finally:
-                os.chdir(cwd)  # fmpy changes into binaries/ and stays there when loading fails
+            slave = _open_library(unzip_dir, model_description, name, path)
             component = cls(
                 name=name,
                 path=path,
                 model_description=model_description,
                 slave=slave,
                 unzip_dir=unzip_dir,
+                _owns_unzip_dir=owns,
                 variables={v.name: v for v in model_description.modelVariables},
             )
             try:
@@ -227,7 +184,8 @@ class FmuComponent:
                 _COUNTS.pop(component._log_key, None)
                 raise
         except BaseException:
-            remove_folder(unzip_dir)
+            if owns:
+                remove_folder(unzip_dir)
             raise
         return component
 
@@ -510,6 +468,101 @@ class FmuComponent:
         reason = errors[0].message if errors else str(error)
         reason = " ".join(reason.split())
         return f"{self.name}: {what} failed: {reason}"
+
+
+def extract_fmu(path: str | Path, name: str, limit: int | None = None):
+    """The FMU at ``path`` extracted and checked: (folder, model description).
+
+    The one way the masters, the studies' FMU cache, the API and the benchmarks
+    open an FMU file (it is untrusted input): every member through
+    :class:`cosim.archive.SafeArchive` (names inside the folder, at most ``limit``
+    bytes, the run's budget inside :func:`cosim.archive.extraction_budget`) into a
+    new private folder with a random name (:func:`cosim.archive.run_folder`), a
+    model description of at most :data:`MAX_DESCRIPTION` bytes that
+    :func:`check_model_description` accepts (its modelIdentifier a C identifier),
+    and a shared library that is a regular file inside the folder. Nothing of the
+    FMU's code is loaded here. ``name`` labels messages. The folder is removed on
+    any error; else it is the caller's (:func:`cosim.archive.remove_folder`).
+    """
+    path = Path(path)
+    what = f"{name}: {path.name}"
+    unzip_dir = run_folder(f"fmu-{name}")
+    try:
+        with SafeArchive(path, f"{name}: {path}", limit, kind="FMU") as archive:
+            if not archive.has("modelDescription.xml"):
+                raise CosimError(f"{what} is not a valid FMU (no modelDescription.xml)")
+            if archive.members["modelDescription.xml"].file_size > MAX_DESCRIPTION:
+                raise CosimError(
+                    f"{what}: modelDescription.xml is "
+                    f"{archive.members['modelDescription.xml'].file_size / 2**20:.1f} MiB, "
+                    f"more than {MAX_DESCRIPTION / 2**20:g} MiB"
+                )
+            archive.extract_all(unzip_dir)
+        if (unzip_dir / "modelDescription.xml").stat().st_size > MAX_DESCRIPTION:
+            raise CosimError(f"{what}: modelDescription.xml is too large")
+        try:
+            model_description = read_model_description(str(unzip_dir))
+        except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions for bad XML
+            text = " ".join(str(error).split())[:300]
+            raise CosimError(f"{what} is not a valid FMU ({text})") from None
+        check_model_description(model_description, what)
+        if model_description.coSimulation is None:
+            raise CosimError(f"{what} has no co-simulation interface")
+        _check_library(unzip_dir, model_description.coSimulation.modelIdentifier, what)
+    except BaseException:
+        remove_folder(unzip_dir)
+        raise
+    return unzip_dir, model_description
+
+
+def read_description(path: str | Path, what: str | None = None):
+    """The model description of the FMU file ``path``, read without extracting it.
+
+    Read through :class:`cosim.archive.SafeArchive` (at most
+    :data:`MAX_DESCRIPTION` bytes, whatever its header says) and checked by
+    :func:`check_model_description`; a file that is not such an FMU is one
+    CosimError naming it (``what``, default its path).
+    """
+    import io
+    import zipfile
+
+    path = Path(path)
+    what = what or str(path)
+    with SafeArchive(path, what, MAX_DESCRIPTION, kind="FMU") as archive:
+        if not archive.has("modelDescription.xml"):
+            raise CosimError(f"{what} is not a valid FMU (no modelDescription.xml)")
+        data = archive.read("modelDescription.xml", MAX_DESCRIPTION)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as only:  # fmpy reads a description from a zip
+        only.writestr("modelDescription.xml", data)
+    buffer.seek(0)
+    try:
+        description = read_model_description(buffer)
+    except Exception as error:  # noqa: BLE001  fmpy raises plain exceptions for bad XML
+        text = " ".join(str(error).split())[:300]
+        raise CosimError(f"{what} is not a valid FMU ({text})") from None
+    check_model_description(description, what)
+    return description
+
+
+def _open_library(unzip_dir: Path, model_description, name: str, path: Path) -> FMU2Slave:
+    """fmpy's FMU2Slave over the checked folder: loads the FMU's shared library."""
+    identifier = model_description.coSimulation.modelIdentifier
+    cwd = os.getcwd()
+    try:
+        return FMU2Slave(
+            guid=model_description.guid,
+            unzipDirectory=str(unzip_dir),
+            modelIdentifier=identifier,
+            instanceName=name,
+        )
+    except Exception as error:  # noqa: BLE001  fmpy: Exception; ctypes: OSError, AttributeError
+        text = " ".join(str(error).replace(str(unzip_dir), "<fmu>").split())[:300]
+        raise CosimError(
+            f"{name}: {path.name}: cannot load its shared library for {identifier!r} ({text})"
+        ) from None
+    finally:
+        os.chdir(cwd)  # fmpy changes into binaries/ and stays there when loading fails
 
 
 class RealPort:

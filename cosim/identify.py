@@ -439,9 +439,10 @@ def benchmark_rows_table(rows) -> str:
 
 def write_benchmark_csv(rows, path: Path) -> Path:
     """The benchmark rows as CSV: condition, snr_db, method, f_n and zeta relative errors."""
+    from .outputs import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
+    with atomic_file(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(
             ["condition", "snr_db", "method", "natural_frequency_error", "damping_ratio_error"]

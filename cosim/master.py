@@ -52,7 +52,7 @@ import numpy as np
 from .archive import extraction_budget
 from .checks import check_conversion, check_feedthrough_loops
 from .fmu import CosimError, FmuComponent, RealPort
-from .outputs import atomic_paths
+from .outputs import Part, atomic_paths
 from .recording import allocate_rows
 from .step_loop import CLoop, loop_unavailable
 
@@ -131,18 +131,18 @@ class Result:
 
     def write_csv(
         self,
-        path: str | Path,
+        part: Part,
         columns: list[str] | None = None,
         chunk: int = 20000,
         comment: str | None = None,
     ) -> None:
-        """:meth:`to_csv` without the atomic rename: rows written in chunks.
+        """:meth:`to_csv` into a :class:`cosim.outputs.Part` (renamed by its caller), in chunks.
 
         ``comment``: a first line ``# comment`` before the header (readers skip
         lines that start with ``#``).
         """
         names = list(self.columns) if columns is None else list(columns)
-        with Path(path).open("w", newline="") as f:
+        with part.open("w", newline="") as f:
             if comment is not None:
                 f.write("# " + " ".join(str(comment).split()) + "\n")
             writer = csv.writer(f)
@@ -234,7 +234,7 @@ def cosimulate(
     loop : str, optional
         The step loop: ``"c"`` (:mod:`cosim.step_loop`; an error if it cannot
         be built here), ``"python"``, or ``"auto"``: the C loop, or the Python
-        one when the C one cannot be built. Default: ``$MASTSWAY_LOOP``, else
+        one when the C one is not available. Default: ``$MASTSWAY_LOOP``, else
         ``"auto"``. Both give the same numbers to the bit.
 
     Raises
@@ -357,8 +357,8 @@ def choose_loop(loop: str | None = None) -> tuple[bool, str]:
     if reason is None:
         return True, "c"
     if loop == "c":
-        raise CosimError(f"{source} = 'c': the C step loop cannot be built here: {reason}")
-    return False, f"python (the C step loop cannot be built here: {reason})"
+        raise CosimError(f"{source} = 'c': the C step loop is not available: {reason}")
+    return False, f"python (the C step loop is not available: {reason})"
 
 
 class _Target:

@@ -9,10 +9,14 @@
 * :func:`output_lock`: an exclusive ``fcntl.flock`` on ``<out>/.cosim.lock``
   while a run writes; a second run into the same folder waits for it, so
   the two never interleave (and each file is written whole anyway);
-* :func:`atomic_paths`: files are written under temporary names in the
-  target folder (``.<name>.<pid>.<random>.part<suffix>``, made with
-  ``O_CREAT | O_EXCL`` and never a link: a name that exists, a symbolic link
-  planted there included, is never opened) and renamed into place
+* :func:`atomic_paths` (and :func:`atomic_file`, :func:`write_atomic` on top
+  of it), the one way the masters, the studies and the reports write a file:
+  files are written under temporary names in the target folder
+  (``.<name>.<pid>.<random>.part<suffix>``, made with ``O_CREAT | O_EXCL``:
+  a name that exists, a symbolic link planted there included, is never
+  opened), through :meth:`Part.open`, which opens that file again without
+  following a link and checks it is the one made (a file swapped in meanwhile
+  is refused), and renamed into place
   (``os.replace``, atomic on one file system) only when all of them are
   complete; on an exception, SIGINT or SIGTERM the temporary files are
   removed, and after a SIGKILL the next run into that folder removes those
@@ -23,6 +27,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 from pathlib import Path
@@ -63,15 +68,15 @@ def check_out_dir(out: str | Path) -> Path:
     if out.exists():
         if not out.is_dir():
             raise CosimError(f"--out {out}: exists and is not a folder")
-        probe = out / f".cosim-probe.{os.getpid()}"
+        import tempfile
+
         try:
-            with open(probe, "wb") as f:
-                f.write(b"\0")
+            # a file without a name (O_TMPFILE, else a fresh exclusive name unlinked at
+            # once): nothing planted in the folder is ever opened or truncated
+            with tempfile.TemporaryFile(dir=out) as probe:
+                probe.write(b"\0")
         except OSError as error:
             raise CosimError(f"--out {out}: not writable ({_reason(error)})") from None
-        finally:
-            with contextlib.suppress(OSError):
-                probe.unlink()
         return out
     parent = out.absolute().parent
     while not parent.exists():
@@ -108,7 +113,7 @@ def output_lock(out: str | Path):
     out = check_out_dir(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = open_lock(out / LOCK_NAME)
     except OSError as error:
         raise CosimError(
             f"--out {out}: cannot create the folder or its lock file ({_reason(error)})"
@@ -124,20 +129,61 @@ def output_lock(out: str | Path):
         os.close(fd)  # releases the lock
 
 
+def open_lock(path: str | Path) -> int:
+    """A lock file opened for ``fcntl.flock`` (made if missing), never through a link."""
+    try:
+        return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            raise OSError(errno.ELOOP, f"{path} is a symbolic link, not a lock file") from None
+        raise
+
+
+class Part:
+    """The temporary file of one final file, made by :func:`atomic_paths`.
+
+    Write it only through :meth:`open`; ``path`` is its name (for messages and
+    tests), ``final`` the file it becomes.
+    """
+
+    def __init__(self, path: Path, final: Path, identity: tuple[int, int]):
+        self.path, self.final, self._identity = path, final, identity
+
+    @property
+    def suffix(self) -> str:
+        """The final file's suffix (the format a writer such as matplotlib picks)."""
+        return self.final.suffix
+
+    def open(self, mode: str = "w", **kwargs):
+        """The temporary file opened for writing (``mode`` "w" or "wb", truncating it).
+
+        Opened without following a link, and refused (OSError) unless it is still the
+        file :func:`atomic_paths` made: a file or link swapped in under its name by
+        someone who can write the folder is never written through.
+        """
+        if mode not in ("w", "wb"):
+            raise ValueError(f"Part.open: mode {mode!r}; use 'w' or 'wb'")
+        fd = os.open(self.path, os.O_WRONLY | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC)
+        status = os.fstat(fd)
+        if (status.st_dev, status.st_ino) != self._identity:
+            os.close(fd)
+            raise OSError(errno.EEXIST, f"{self.path} was replaced while it was written")
+        return os.fdopen(fd, mode, **kwargs)
+
+
 @contextlib.contextmanager
 def atomic_paths(*finals: str | Path):
-    """Temporary paths for ``finals``; renamed into place together on success.
+    """:class:`Part` temporaries for ``finals``; renamed into place together on success.
 
-    Each temporary path is in its final folder and keeps the final suffix
-    (so that e.g. matplotlib picks the format). On any exception (also
-    KeyboardInterrupt, SystemExit) the temporary files are removed and the
-    final files are left as they were. A write error (disk full) becomes a
-    one-line CosimError.
+    Each temporary is in its final folder and keeps the final suffix. On any
+    exception (also KeyboardInterrupt, SystemExit) the temporary files are
+    removed and the final files are left as they were. A write error (disk
+    full) becomes a one-line CosimError.
     """
     import tempfile
 
     paths = [Path(f) for f in finals]
-    temps: list[Path] = []
+    temps: list[Part] = []
     try:
         for f in paths:
             f.parent.mkdir(parents=True, exist_ok=True)
@@ -147,19 +193,24 @@ def atomic_paths(*finals: str | Path):
             )
             try:
                 os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not 0600
+                status = os.fstat(fd)
             finally:
                 os.close(fd)
-            temps.append(Path(name))
+            temps.append(Part(Path(name), f, (status.st_dev, status.st_ino)))
         yield temps
         from .archive import raise_if_signalled
 
         raise_if_signalled()  # a signal whose exception a library swallowed
         for t in temps:
-            if t.exists():
-                with open(t, "rb+") as handle:
-                    os.fsync(handle.fileno())
-        for t, f in zip(temps, paths):
-            os.replace(t, f)
+            fd = os.open(t.path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        while temps:
+            t = temps[0]
+            os.replace(t.path, t.final)
+            temps.pop(0)  # its name is the final file's now: nothing left to remove
     except OSError as error:
         raise CosimError(
             f"writing {finals[0] if finals else ''}: {_reason(error)} (the previous files are kept)"
@@ -167,4 +218,18 @@ def atomic_paths(*finals: str | Path):
     finally:
         for t in temps:
             with contextlib.suppress(OSError):
-                t.unlink()
+                t.path.unlink()
+
+
+@contextlib.contextmanager
+def atomic_file(final: str | Path, mode: str = "w", **kwargs):
+    """An open file (``mode`` "w" or "wb") that becomes ``final`` whole, or not at all."""
+    with atomic_paths(final) as (part,), part.open(mode, **kwargs) as handle:
+        yield handle
+
+
+def write_atomic(final: str | Path, data: str | bytes) -> Path:
+    """Write ``data`` to ``final`` through :func:`atomic_file`; the final path."""
+    with atomic_file(final, "wb" if isinstance(data, bytes) else "w") as handle:
+        handle.write(data)
+    return Path(final)

@@ -14,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only; no screen on CI
 import matplotlib.pyplot as plt
 
+from .outputs import Part, atomic_file
+
 #: The project's figure style (matplotlib rc parameters).
 STYLE: dict[str, Any] = {
     "figure.dpi": 120,
@@ -36,14 +38,21 @@ def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (9, 4
     return fig, axes
 
 
-def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG to ``path`` (folders made) and close it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with plt.rc_context(STYLE):  # type: ignore[arg-type]  # rc keys are typed as Literals
-        fig.savefig(path)
-    plt.close(fig)
-    return path
+def save(fig, path: str | Path | Part) -> Path:
+    """Write ``fig`` as PNG to ``path`` (folders made; whole or not at all) and close it.
+
+    ``path`` may be a :class:`cosim.outputs.Part` of a set of files written together.
+    """
+    try:
+        if isinstance(path, Part):
+            with path.open("wb") as handle, plt.rc_context(STYLE):  # type: ignore[arg-type]
+                fig.savefig(handle, format="png")
+            return path.final
+        with atomic_file(path, "wb") as handle, plt.rc_context(STYLE):  # type: ignore[arg-type]
+            fig.savefig(handle, format="png")
+        return Path(path)
+    finally:
+        plt.close(fig)
 
 
 def shade_command(ax, manoeuvre, end: float) -> None:
@@ -64,7 +73,7 @@ def shade_command(ax, manoeuvre, end: float) -> None:
 
 def plot_deflection(
     runs,
-    path: str | Path,
+    path: str | Path | Part,
     title: str = "Mast deflection",
     manoeuvre=None,
     reference=None,

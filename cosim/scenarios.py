@@ -34,7 +34,7 @@ from mastsway.interfaces import acts, acts_when, all_interfaces
 from mastsway.lumped import DriveMode
 from mastsway.manoeuvre import NAMED, CommandTable, Manoeuvre
 from mastsway.parameters import SEED_DEFAULT_CONDITION, ParameterError, TruckParameters
-from mastsway.units import KG_PER_LB, M_PER_IN
+from mastsway.units import KG_PER_LB, M_PER_IN, parse_decimal
 
 from .fmu import CosimError
 from .variants import DEFAULT_BUILD_DIR, PLANTS, Run, Variant, drive_lag_models, run_variant
@@ -62,7 +62,10 @@ UNITS: dict[str, dict[str, float]] = {
 }
 #: The SI unit of each kind.
 SI_UNIT = {"length": "m", "mass": "kg", "time": "s"}
-_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z]+)\s*$")
+_NUMBER = re.compile(
+    r"^[ \t]*([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)[ \t]*([A-Za-z]+)[ \t]*$",
+    re.ASCII,
+)
 
 
 @dataclass(frozen=True)
@@ -229,13 +232,13 @@ def read_manoeuvre_csv(path: str | Path) -> CommandTable:
         try:
             if len(fields) != 2:
                 raise ValueError
-            times.append(float(fields[0]))
-            accelerations.append(float(fields[1]))
+            times.append(parse_decimal(fields[0]))
+            accelerations.append(parse_decimal(fields[1]))
         except ValueError:
             shown = line.strip() if len(line.strip()) <= 40 else line.strip()[:40] + "..."
             raise CosimError(
-                f"--manoeuvre {path} line {n}: {shown!r}: expected two numbers, "
-                "time and acceleration"
+                f"--manoeuvre {path} line {n}: {shown!r}: expected two numbers, time and "
+                "acceleration, each a plain decimal (ASCII digits, '.', an exponent)"
             ) from None
         if len(times) > 100_000:
             break  # the table's own check names the limit
@@ -529,12 +532,15 @@ def check_acting(
         if instance in merged:
             merged[instance][parameter] = value
     for key, value in user.items():
+        if not isinstance(key, str):
+            raise CosimError(f"{what} {key!r}: a key is 'instance.parameter' text")
         if key in owned:
             raise CosimError(f"{what} {key}: set by the scenario ({_owner(key)}); give it there")
         instance, _, parameter = key.partition(".")
         model = models.get(instance)
         if model is None or parameter not in merged[instance]:
             continue  # the master names an unknown instance or parameter
+        check_value_type(interfaces[model], parameter, value, f"{what} {key}")
         if not acts(model, parameter, merged[instance]):
             condition = acts_when(model, parameter) or ""
             now = ", ".join(
@@ -544,6 +550,29 @@ def check_acting(
                 f"{what} {key} = {_short(value)}: does not act in this run: it acts when "
                 f"{_qualified(instance, condition)}, and {now}" + _hint(model, parameter)
             )
+
+
+def check_value_type(interface, parameter: str, value, what: str) -> None:
+    """Refuse ``value`` for ``parameter`` of ``interface`` unless it is of its type.
+
+    Real: a finite int or float (not a bool); Integer: an int (or an integral
+    float); Boolean: a bool; String: a str. One CosimError line naming ``what``.
+    """
+    var = next((v for v in interface.variables if v.name == parameter), None)
+    if var is None:
+        return
+    shown = _short(value)
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if var.type == "Real" and not (number and math.isfinite(value)):
+        raise CosimError(
+            f"{what} = {shown}: {parameter} is a Real ({var.unit}): give a finite number"
+        )
+    if var.type == "Integer" and not (number and math.isfinite(value) and value == int(value)):
+        raise CosimError(f"{what} = {shown}: {parameter} is an Integer: give a whole number")
+    if var.type == "Boolean" and not isinstance(value, bool):
+        raise CosimError(f"{what} = {shown}: {parameter} is a Boolean: give true or false")
+    if var.type == "String" and not isinstance(value, str):
+        raise CosimError(f"{what} = {shown}: {parameter} is a String: give text")
 
 
 def _switches(condition: str) -> list[str]:

@@ -51,9 +51,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
-import os
 import posixpath
-import shutil
 import sys
 import zipfile
 from collections.abc import Iterable
@@ -118,14 +116,14 @@ def _fmt(value) -> str:
 
 # --------------------------------------------------------------------------- writing
 def _model_descriptions(variant: Variant, build_dir: Path) -> dict:
-    from fmpy import read_model_description
+    from .fmu import read_description
 
     out = {}
     for _, model, _ in variant.components:
         path = build_dir / f"{model}.fmu"
         if not path.is_file():
             raise CosimError(f"{path} does not exist: build the FMUs first (make build)")
-        out[model] = read_model_description(str(path))
+        out[model] = read_description(path)
     return out
 
 
@@ -269,8 +267,17 @@ def _oms_system_annotation(system, step_size: float) -> None:
     )
 
 
-def ssv_xml(set_name: str, values: dict, variables: dict) -> bytes:
-    """One component's parameter set, with units."""
+def ssv_xml(
+    set_name: str, values: dict, variables: dict, what: str | None = None, validate: bool = False
+) -> bytes:
+    """One component's parameter set, with units.
+
+    Each value must be of its variable's type (a finite number for a Real, a whole
+    number for an Integer, a bool, text), else one CosimError naming ``what``
+    (default: the set) and the parameter; ``validate`` also checks the document
+    against the SSP 1.0 schema before it is returned.
+    """
+    what = what or f"parameter set {set_name}"
     root = etree.Element(
         _q("ssv", "ParameterSet"),
         nsmap={k: NS[k] for k in ("ssc", "ssv")},
@@ -282,19 +289,34 @@ def ssv_xml(set_name: str, values: dict, variables: dict) -> bytes:
     for name, value in values.items():
         var = variables.get(name)
         if var is None or var.causality != "parameter":
-            raise CosimError(f"parameter set {set_name}: {name!r} is not a parameter of the FMU")
+            raise CosimError(f"{what}: {name!r} is not a parameter of the FMU")
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
         p = etree.SubElement(params, _q("ssv", "Parameter"), name=name)
         if var.type == "Real":
+            if not (number and math.isfinite(value)):
+                raise CosimError(f"{what}: {name} = {shown}: a Real needs a finite number")
             etree.SubElement(p, _q("ssv", "Real"), value=_fmt(float(value)), unit=var.unit)
             units.add(var.unit)
         elif var.type == "Integer":
+            if not (number and math.isfinite(value) and value == int(value)):
+                raise CosimError(f"{what}: {name} = {shown}: an Integer needs a whole number")
             etree.SubElement(p, _q("ssv", "Integer"), value=str(int(value)))
         elif var.type == "Boolean":
+            if not isinstance(value, bool):
+                raise CosimError(f"{what}: {name} = {shown}: a Boolean needs true or false")
             etree.SubElement(p, _q("ssv", "Boolean"), value=_fmt(bool(value)))
         else:
-            etree.SubElement(p, _q("ssv", "String"), value=str(value))
+            if not isinstance(value, str):
+                raise CosimError(f"{what}: {name} = {shown}: a String needs text")
+            etree.SubElement(p, _q("ssv", "String"), value=value)
     if units:
         _units_element(root, "ssv", units)
+    if validate:
+        try:
+            validate_ssv(root)
+        except CosimError as error:
+            raise CosimError(f"{what}: {error}") from None
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -340,13 +362,16 @@ def write_archive(
                 path = ssv_member(variant.name, set_name, name)
                 files[path] = ssv_xml(set_name, by_component[name], variables)
         fmus.update(model for _, model, _ in variant.components)
-    tmp = target.with_suffix(".ssp.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+    from .outputs import atomic_file
+
+    with (
+        atomic_file(target, "wb") as handle,
+        zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as z,
+    ):
         for name, content in files.items():
             z.writestr(name, content)
         for model in sorted(fmus):
             z.write(build_dir / f"{model}.fmu", f"resources/{model}.fmu")
-    shutil.move(tmp, target)
     return target
 
 
@@ -386,22 +411,19 @@ def write_scenario_archive(
     for name, model, _ in variant.components:
         variables = {v.name: v for v in descriptions[model].modelVariables}
         files[ssv_member(variant.name, SCENARIO_SET, name)] = ssv_xml(
-            SCENARIO_SET, by_instance[name], variables
+            SCENARIO_SET, by_instance[name], variables, f"component {name}", validate=True
         )
     target = Path(target)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for member, content in files.items():
-                z.writestr(member, content)
-            for model in sorted({m for _, m, _ in variant.components}):
-                z.write(Path(build_dir) / f"{model}.fmu", f"resources/{model}.fmu")
-        os.replace(tmp, target)
-    except OSError as error:
-        raise CosimError(f"writing {target}: {error.strerror or error}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    from .outputs import atomic_file
+
+    with (
+        atomic_file(target, "wb") as handle,
+        zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as z,
+    ):
+        for member, content in files.items():
+            z.writestr(member, content)
+        for model in sorted({m for _, m, _ in variant.components}):
+            z.write(Path(build_dir) / f"{model}.fmu", f"resources/{model}.fmu")
     return target
 
 

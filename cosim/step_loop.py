@@ -9,12 +9,19 @@ FMUs' own steps (issue 24). ``step_loop.c`` does the same arithmetic in the
 same order on the same doubles (no fused multiply-add), so the two loops give
 the same numbers to the bit; ``tests/test_step_loop.py`` holds them to that.
 
-The C source is compiled once per source and compiler version with Zig's C
-compiler (the ``ziglang`` package the FMU build uses) into a cache folder:
-``$MASTSWAY_CACHE``, else ``$XDG_CACHE_HOME/mastsway``, else
-``~/.cache/mastsway`` (a temporary folder if that is not writable). Which
-loop ran is part of every run's timings (``loop``): ``"c"``, or ``"python"``
-with the reason (:func:`loop_unavailable`), for example no compiler.
+The C source is compiled when the package is installed (``pip install``; in a
+checkout, ``make build`` runs that install) by :mod:`cosim.step_loop_build`,
+never when a run starts, and nothing is loaded from a cache or a temporary
+folder. Before the library is loaded it is checked (:func:`check_library`):
+it and its record ``_step_loop.json`` are regular files, not links, owned by
+this user or root and writable by nobody else, in a folder of the same kind;
+its SHA-256 is the one recorded when it was written and the record names the
+``step_loop.c`` beside it. The bytes checked are the bytes loaded (the library
+is opened once and loaded through that descriptor). A library that fails any
+check is not loaded: the run takes the Python loop and says why (``loop``),
+or ``loop="c"`` is refused with the reason, in one line. Which loop ran is
+part of every run's timings (``loop``): ``"c"``, or ``"python"`` with the
+reason (:func:`loop_unavailable`).
 
 The loop runs in chunks of :data:`CHUNK` steps, so a Ctrl-C (or a study's
 deadline) is seen within a chunk, not at the end of the run. With only our
@@ -27,11 +34,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import importlib.util
 import os
-import subprocess
-import sys
-import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_longlong, c_void_p
 from pathlib import Path
 
@@ -90,71 +93,115 @@ class _Failure(Structure):
 
 
 _LIBRARY: list = []  # [(held, released) functions] once loaded, or [reason]
+#: The library the install built, and what it recorded of it (cosim.step_loop_build).
+LIBRARY = Path(__file__).with_name("_step_loop.so")
+RECORD = Path(__file__).with_name("_step_loop.json")
+#: Largest record accepted (a few hundred bytes when written).
+_MAX_RECORD = 4096
+_NOT_BUILT = "reinstall mastsway (pip install), or run `make build` in a checkout"
 
 
-def _cache_folder() -> Path:
-    chosen = os.environ.get("MASTSWAY_CACHE")
-    if chosen:
-        return Path(chosen)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "mastsway"
+def _trusted(fd: int, path: Path) -> str | None:
+    """Why the open file ``fd`` (at ``path``) or its folder cannot be trusted, or None.
+
+    Trusted: a regular file owned by this user or root, writable by nobody else, in
+    a folder owned by this user or root that nobody else can write.
+    """
+    import stat
+
+    me = os.geteuid()
+    status = os.fstat(fd)
+    if not stat.S_ISREG(status.st_mode):
+        return f"{path} is not a regular file"
+    if status.st_uid not in (me, 0):
+        return f"{path} belongs to another user (uid {status.st_uid})"
+    if status.st_mode & 0o022:
+        return f"{path} is writable by other users (mode {stat.S_IMODE(status.st_mode):o})"
+    folder = os.stat(path.parent)
+    if folder.st_uid not in (me, 0) or folder.st_mode & 0o022:
+        return f"its folder {path.parent} can be written by another user"
+    return None
 
 
-def _compile(target: Path) -> None:
-    if importlib.util.find_spec("ziglang") is None:
-        raise OSError("the ziglang package (its C compiler) is not installed")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, partial = tempfile.mkstemp(dir=target.parent, suffix=".so.partial")
-    os.close(fd)
+def _open_checked(path: Path) -> int:
+    """``path`` opened read-only without following a link; OSError with the reason."""
     try:
-        command = [
-            sys.executable,
-            "-m",
-            "ziglang",
-            "cc",
-            "-target",
-            "x86_64-linux-gnu.2.17",
-            "-O2",
-            "-std=c11",
-            "-ffp-contract=off",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            "-fvisibility=hidden",
-            str(SOURCE),
-            "-o",
-            partial,
-        ]
-        done = subprocess.run(command, check=False, capture_output=True, text=True, timeout=300)
-        if done.returncode != 0:
-            raise OSError(f"compiling {SOURCE.name} failed: {' '.join(done.stderr.split())[:300]}")
-        os.replace(partial, target)  # whole or absent: another process may load it
+        return os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise OSError(f"{path.name} is not built: {_NOT_BUILT}") from None
+    except OSError as error:
+        raise OSError(f"{path} cannot be opened ({error.strerror})") from None
+
+
+def check_library(library: Path | None = None, record: Path | None = None) -> int:
+    """Open the step loop's library and check it (module docstring); its descriptor.
+
+    Raises
+    ------
+    OSError
+        With a one-line reason when it is missing, stale, damaged or not safe to load.
+    """
+    import json
+
+    library = LIBRARY if library is None else Path(library)
+    record = RECORD if record is None else Path(record)
+    fd = _open_checked(record)
+    try:
+        why = _trusted(fd, record)
+        text = b"" if why else os.read(fd, _MAX_RECORD + 1)
     finally:
-        if os.path.exists(partial):
-            os.unlink(partial)
+        os.close(fd)
+    if why:
+        raise OSError(why)
+    try:
+        recorded: dict = json.loads(text) if len(text) <= _MAX_RECORD else {}
+        sha, size, source = recorded["sha256"], recorded["size"], recorded["source_sha256"]
+    except (ValueError, TypeError, KeyError):
+        raise OSError(f"{record} is not a record of the build: {_NOT_BUILT}") from None
+    if source != hashlib.sha256(SOURCE.read_bytes()).hexdigest():
+        raise OSError(
+            f"{library.name} was built from another {SOURCE.name} (edited since): {_NOT_BUILT}"
+        )
+    fd = _open_checked(library)
+    try:
+        why = _trusted(fd, library)
+        if why is None:
+            digest, seen = hashlib.sha256(), 0
+            while block := os.read(fd, 1 << 20):
+                digest.update(block)
+                seen += len(block)
+            if seen != size or digest.hexdigest() != sha:
+                why = (
+                    f"{library} is damaged: {seen} bytes whose SHA-256 is not the one "
+                    f"recorded when it was built ({size} bytes); {_NOT_BUILT}"
+                )
+        if why:
+            raise OSError(why)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
 
 
 def _load():
     if _LIBRARY:
         return _LIBRARY[0]
-    key = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
-    name = f"step_loop-{key}.so"
-    reason = None
-    for folder in (_cache_folder(), Path(tempfile.gettempdir()) / "mastsway-cache"):
-        target = folder / name
-        try:
-            if not target.is_file():
-                _compile(target)
-            held = ctypes.PyDLL(str(target)).mastsway_steps
-            released = ctypes.CDLL(str(target)).mastsway_steps
-            break
-        except (OSError, subprocess.SubprocessError) as error:
-            reason = reason or f"{folder}: {' '.join(str(error).split())[:300]}"
-    else:
-        _LIBRARY.append(reason or "no cache folder")
+    try:
+        fd = check_library()
+    except OSError as error:
+        _LIBRARY.append(" ".join(str(error).split())[:400])
         return _LIBRARY[0]
+    try:
+        # loaded through the descriptor that was checked: the bytes hashed are the
+        # bytes mapped, whatever happens to the name meanwhile
+        where = f"/proc/self/fd/{fd}" if os.path.isdir("/proc/self/fd") else str(LIBRARY)
+        held = ctypes.PyDLL(where).mastsway_steps
+        released = ctypes.CDLL(where).mastsway_steps
+    except (OSError, AttributeError) as error:
+        _LIBRARY.append(f"{LIBRARY} cannot be loaded ({' '.join(str(error).split())[:200]})")
+        return _LIBRARY[0]
+    finally:
+        os.close(fd)
     for function in (held, released):
         function.restype = c_int
         function.argtypes = [

@@ -619,9 +619,9 @@ def test_a_full_disk_keeps_the_previous_result(build_dir, tmp_path, capsys, monk
     from cosim.master import Result
     original = Result.write_csv
 
-    def full(self, path, *args, **kwargs):
-        original(self, path, *args, **kwargs)
-        with open(path, "a") as f:
+    def full(self, part, *args, **kwargs):
+        original(self, part, *args, **kwargs)
+        with open(part.path, "a") as f:
             f.write("0.5,1")  # half a row, then the disk is full
         raise OSError(28, "No space left on device")
     monkeypatch.setattr(Result, "write_csv", full)
@@ -647,14 +647,15 @@ def test_a_signal_a_library_swallowed_still_keeps_the_previous_files(tmp_path, s
         expected = KeyboardInterrupt if sig == signal.SIGINT else Terminated
         with pytest.raises(expected):
             with atomic_paths(final) as (part,):
-                part.write_text("new\n")
+                with part.open("w") as handle:
+                    handle.write("new\n")
                 try:  # what a careless library does
                     os.kill(os.getpid(), sig)
                     time.sleep(0.1)  # the handler runs here and its exception is lost
                 except BaseException:  # noqa: BLE001
                     pass
         assert final.read_text() == "previous\n"
-        assert not part.exists()
+        assert not part.path.exists()
     finally:
         from cosim import archive
 

@@ -238,7 +238,7 @@ def test_a_full_disk_during_a_study_is_one_line(build_dir, tmp_path, capsys, mon
     line = one_line_error(capsys, _sweep(tmp_path, build_dir, _study_file(tmp_path),
                                          tmp_path / "out"))
     assert "No space left on device" in line and "the same command resumes" in line
-    assert not list((tmp_path / "out" / "rows").glob("*.tmp"))
+    assert not list((tmp_path / "out" / "rows").glob(".*"))  # no temporary left
 
 
 def test_two_sweeps_into_one_folder_are_refused(build_dir, tmp_path, capsys):

@@ -232,8 +232,14 @@ def test_named_manoeuvres_are_what_they_say():
     ("speed,acceleration\n0,1\n", "header"),
     ("time [ms],acceleration [m/s2]\n0,1\n", "header"),
     ("time,acceleration\n0,1\n0,2\n", "row 2: time = 0.0 s: times must increase"),
-    ("time,acceleration\n0,1\n1,nan\n", "row 2: acceleration = nan"),
-    ("time,acceleration\n0,1\n1,inf\n", "acceleration = inf"),
+    # numbers are plain ASCII decimals: nan, inf, 1_0 and other scripts' digits are
+    # refused by the parser, naming the line
+    ("time,acceleration\n0,1\n1,nan\n", "line 3: '1,nan': expected two numbers"),
+    ("time,acceleration\n0,1\n1,inf\n", "line 3: '1,inf': expected two numbers"),
+    ("time,acceleration\n0,0_5\n", "line 2: '0,0_5': expected two numbers"),
+    ("time,acceleration\n1_0,0\n", "line 2: '1_0,0': expected two numbers"),
+    ("time,acceleration\n0,\u0665\n", "line 2: '0,\u0665': expected two numbers"),
+    ("time,acceleration\n0,1e999\n", "line 2: '0,1e999': expected two numbers"),
     ("time,acceleration\n0,1\n1,2,3\n", "line 3: '1,2,3': expected two numbers"),
     ("time,acceleration\n-1,1\n", "time = -1.0 s"),
     ("time,acceleration\n0,100\n", "within +-50 m/s2"),

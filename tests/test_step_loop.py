@@ -90,35 +90,31 @@ def test_a_loop_that_names_no_loop_is_refused_in_one_line(build_dir, monkeypatch
     assert cosimulate(system, STEP, 0.01).loop == "python"
 
 
-def test_without_a_compiler_auto_says_it_ran_python_and_c_is_refused(build_dir, monkeypatch):
+def test_without_a_usable_library_auto_says_it_ran_python_and_c_is_refused(build_dir,
+                                                                          monkeypatch):
     monkeypatch.delenv("MASTSWAY_LOOP", raising=False)
-    monkeypatch.setattr(step_loop, "_LIBRARY", ["the ziglang package is not installed"])
+    monkeypatch.setattr(step_loop, "_LIBRARY", ["_step_loop.so is not built: reinstall"])
     system = load_variant("dashpot").system(build_dir)
     timings: dict = {}
     result = cosimulate(system, STEP, 0.01, timings=timings)
     assert result.loop == "python"
-    assert timings["loop"] == ("python (the C step loop cannot be built here: the ziglang "
-                               "package is not installed)")
-    with pytest.raises(CosimError, match=r"loop = 'c': the C step loop cannot be built here: "
-                                         r"the ziglang package is not installed"):
+    assert timings["loop"] == ("python (the C step loop is not available: _step_loop.so is "
+                               "not built: reinstall)")
+    with pytest.raises(CosimError, match=r"loop = 'c': the C step loop is not available: "
+                                         r"_step_loop.so is not built: reinstall"):
         cosimulate(system, STEP, 0.01, loop="c")
 
 
-def test_a_failed_build_is_a_reason_not_a_traceback(tmp_path, monkeypatch):
-    # a source that does not compile: the reason names the file and the compiler's words
+def test_a_failed_build_is_a_reason_not_a_traceback(tmp_path):
+    # a source that does not compile: the install stops with the file and the compiler's
+    # words, and leaves no library behind
+    from cosim import step_loop_build
+
     bad = tmp_path / "step_loop.c"
     bad.write_text("this is not C;\n")
-    monkeypatch.setattr(step_loop, "SOURCE", bad)
-    monkeypatch.setattr(step_loop, "_LIBRARY", [])
-    monkeypatch.setenv("MASTSWAY_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
-    (tmp_path / "tmp").mkdir()
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", None)
-    reason = step_loop.loop_unavailable()
-    assert reason is not None and "compiling step_loop.c failed" in reason, reason
-    assert not list((tmp_path / "cache").glob("*.so")), "no half-built library is left"
+    with pytest.raises(RuntimeError, match=r"compiling step_loop.c failed: .*error"):
+        step_loop_build.build(tmp_path / "out", bad)
+    assert list((tmp_path / "out").iterdir()) == [], "no half-built library is left"
 
 
 def test_with_an_fmu_that_is_not_ours_the_loop_releases_the_gil_and_agrees(build_dir,

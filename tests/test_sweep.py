@@ -182,7 +182,9 @@ def test_scheduler_and_two_worker_processes_give_the_same_rows(study, by_hand, b
 def test_a_killed_worker_loses_and_duplicates_no_case(study, build_dir, tmp_path):
     from distributed import Client, LocalCluster
 
-    short, todo = _short(study, stop=4.0, count=16)
+    # cases long enough (about 0.4 s each) that batches are still running when the
+    # first one is reported, even when the client is slow to see it
+    short, todo = _short(study, stop=30.0, count=16)
     killed = []
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
@@ -191,10 +193,16 @@ def test_a_killed_worker_loses_and_duplicates_no_case(study, build_dir, tmp_path
         def kill_a_busy_worker(done):
             if killed:
                 return
-            busy = [w for w, tasks in client.processing().items() if tasks]
-            if busy:
-                os.kill(pids[busy[0]], signal.SIGKILL)
-                killed.append(busy[0])
+            # on a loaded machine the scheduler may not yet have handed out the next
+            # batch when this one is reported: look for a busy worker for a while
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                if busy:
+                    os.kill(pids[busy[0]], signal.SIGKILL)
+                    killed.append(busy[0])
+                    return
+                time.sleep(0.01)
 
         result = run_cases(todo, short.task(build_dir), short.settings, tmp_path / "out",
                            client=client, batch_size=2,

@@ -26,7 +26,9 @@ def write_record(path: Path, rows: int, seed: int = 12) -> None:
     wn, zeta, dt = 2 * np.pi * 0.5812, 0.0239, 1e-3
     wd = wn * np.sqrt(1 - zeta**2)
     rng = np.random.default_rng(seed)
-    with path.open("w") as f:
+    from ..outputs import atomic_file
+
+    with atomic_file(path, "w") as f:
         f.write("time [s],plant.deflection [m]\n")
         for first in range(0, rows, 500_000):
             t = np.arange(first, min(rows, first + 500_000)) * dt

@@ -421,9 +421,10 @@ def run_cases(
 
 def write_csv(rows: list[dict], path: Path) -> Path:
     """Every row, every column of :data:`COLUMNS`; empty where None."""
+    from ..outputs import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
+    with atomic_file(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
         for row in rows:

@@ -154,7 +154,8 @@ def format_table(lines: list[dict]) -> str:
     return "\n".join(out)
 
 
-def plot(lines: list[dict], path: Path) -> Path:
+def plot(lines: list[dict], path) -> Path:
+    """The front's figure at ``path`` (a path, or a :class:`cosim.outputs.Part`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,9 +196,9 @@ def plot(lines: list[dict], path: Path) -> Path:
         fontsize=9,
     )
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from ..plotting import save
+
+    return save(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -330,7 +331,7 @@ def report(rows: list[dict], out: Path) -> int:
     print(format_table(lines))
     finals = (out / "observer_tuning.csv", out / "observer_tuning.png")
     with atomic_paths(*finals) as (table, figure):
-        with open(table, "w", newline="") as f:
+        with table.open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
             writer.writeheader()
             writer.writerows(rows)

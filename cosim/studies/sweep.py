@@ -22,9 +22,10 @@ per core, one thread each) or the existing cluster at ``scheduler``
 four batches per worker, at most 16 cases each) so that dask's per-task cost
 stays small against a co-simulation.
 
-FMUs. Each process extracts each FMU of the build folder once (into the dask
-worker's local directory, which dask removes) and instantiates every case's
-FMUs from there (:func:`cosim.fmu.use_extracted`).
+FMUs. Each process extracts each FMU of the build folder once, checked as
+``cosim run`` checks it, into a private folder with a random name
+(:func:`cosim.fmu.extract_fmu`), and instantiates every case's FMUs from
+there (:func:`cosim.fmu.use_extracted`); the folders go with the process.
 
 Results (with ``out``). Each finished batch is written at once as one
 Parquet file ``out/rows/part-*.parquet`` (written to a temporary name, then
@@ -39,13 +40,11 @@ the task is run again elsewhere: so every case has exactly one row.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -64,56 +63,43 @@ MAX_BATCH = 16
 _CACHE: dict[Path, tuple[int, int, Path]] = {}  # FMU file -> (mtime_ns, size, folder)
 
 
-def _cache_root() -> Path:
-    try:
-        from distributed import get_worker
-
-        return Path(get_worker().local_directory) / "mastsway-fmus"
-    except (ImportError, ValueError):
-        root = Path(tempfile.gettempdir()) / f"mastsway-fmus-{os.getpid()}"
-        return root
-
-
 def use_fmu_cache(fmu_dir: str | Path | None) -> None:
     """Extract every FMU of ``fmu_dir`` once per process and instantiate from there.
 
-    An FMU file that changed (time or size) since it was extracted is
-    extracted again.
+    Each FMU goes through :func:`cosim.fmu.extract_fmu`, as in ``cosim run``: the
+    same checks (member names, modelIdentifier, library inside the FMU), a new
+    private folder with a random name, and one extraction budget for the whole
+    build folder (:func:`cosim.archive.extraction_budget`). An FMU file that
+    changed (time or size) since it was extracted is extracted again.
     """
-    import fmpy
-
-    from ..fmu import use_extracted
+    from ..archive import extraction_budget, remove_folder
+    from ..fmu import extract_fmu, use_extracted
 
     if fmu_dir is None:
         return
-    for found in sorted(Path(fmu_dir).glob("*.fmu")):
-        path = found.resolve()
-        stat = path.stat()
-        known = _CACHE.get(path)
-        if known and known[:2] == (stat.st_mtime_ns, stat.st_size) and known[2].is_dir():
-            continue
-        tag = hashlib.sha256(f"{path}{stat.st_mtime_ns}{stat.st_size}".encode()).hexdigest()[:12]
-        folder = _cache_root() / f"{path.stem}-{tag}"
-        if not (folder / "modelDescription.xml").is_file():
-            folder.parent.mkdir(parents=True, exist_ok=True)
-            fmpy.extract(str(path), unzipdir=str(folder))
-        use_extracted(path, folder)
-        _CACHE[path] = (stat.st_mtime_ns, stat.st_size, folder)
+    with extraction_budget():
+        for found in sorted(Path(fmu_dir).glob("*.fmu")):
+            path = found.resolve()
+            stat = path.stat()
+            known = _CACHE.get(path)
+            if known and known[:2] == (stat.st_mtime_ns, stat.st_size) and known[2].is_dir():
+                continue
+            if known:
+                use_extracted(path, None)
+                remove_folder(known[2])
+            folder, description = extract_fmu(path, f"cache-{path.stem}")
+            use_extracted(path, (folder, description))
+            _CACHE[path] = (stat.st_mtime_ns, stat.st_size, folder)
 
 
 def clear_fmu_cache() -> None:
     """Forget this process's extracted FMUs and remove their folders."""
-    import shutil
-
+    from ..archive import remove_folder
     from ..fmu import use_extracted
 
     for path, (_, _, folder) in list(_CACHE.items()):
         use_extracted(path, None)
-        shutil.rmtree(folder, ignore_errors=True)
-        try:
-            folder.parent.rmdir()  # the process's cache folder, once empty
-        except OSError:
-            pass
+        remove_folder(folder)
     _CACHE.clear()
 
 
@@ -180,38 +166,27 @@ def write_part(out: Path, rows: list[dict], meta: dict | None = None) -> Path:
     """One batch's rows as a new Parquet file in ``out/rows`` (whole or absent)."""
     import pyarrow.parquet as pq
 
+    from ..outputs import atomic_file
+
     folder = Path(out) / ROWS_DIR
     name = f"part-{time.time_ns():x}-{rows[0]['case_id']}.parquet"
-    tmp = folder / (name + ".tmp")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        pq.write_table(_table(rows, meta), tmp)
-        os.replace(tmp, folder / name)
-    except OSError as error:
-        _discard(tmp)
+        with atomic_file(folder / name, "wb") as handle:
+            pq.write_table(_table(rows, meta), handle)
+    except (CosimError, OSError) as error:
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
         raise CosimError(
-            f"writing rows into {folder}: {error.strerror or error}; the rows written so "
+            f"writing rows into {folder}: {reason}; the rows written so "
             "far are kept, and the same command resumes from them"
         ) from None
     return folder / name
 
 
-def _discard(path: Path) -> None:
-    try:
-        path.unlink()
-    except OSError:
-        pass
-
-
 def write_json(path: Path, data: dict) -> None:
     """``data`` as JSON at ``path``, whole or not at all (a full disk leaves the old file)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(data, indent=1))
-        os.replace(tmp, path)
-    except OSError as error:
-        _discard(tmp)
-        raise CosimError(f"writing {path}: {error.strerror or error}") from None
+    from ..outputs import write_atomic
+
+    write_atomic(path, json.dumps(data, indent=1))
 
 
 def _read_meta(out: Path) -> dict | None:
@@ -269,12 +244,10 @@ def read_results(out: str | Path) -> list[dict]:
 
 
 def fmu_guids(fmu_dir: str | Path) -> dict[str, str]:
-    """Model identifier -> GUID of every FMU in ``fmu_dir``."""
-    from fmpy import read_model_description
+    """Model identifier -> GUID of every FMU in ``fmu_dir`` (read as untrusted input)."""
+    from ..fmu import read_description
 
-    return {
-        p.stem: read_model_description(str(p)).guid for p in sorted(Path(fmu_dir).glob("*.fmu"))
-    }
+    return {p.stem: read_description(p).guid for p in sorted(Path(fmu_dir).glob("*.fmu"))}
 
 
 def project_version() -> str:
@@ -645,14 +618,15 @@ def run_cases(
     if out is not None:
         import pyarrow.parquet as pq
 
-        tmp = out / (RESULTS_FILE + ".tmp")
+        from ..outputs import atomic_file
+
         try:
-            pq.write_table(_table(rows, meta), tmp)
-            os.replace(tmp, out / RESULTS_FILE)
-        except OSError as error:
-            _discard(tmp)
+            with atomic_file(out / RESULTS_FILE, "wb") as handle:
+                pq.write_table(_table(rows, meta), handle)
+        except (CosimError, OSError) as error:
+            reason = error.strerror if isinstance(error, OSError) and error.strerror else error
             raise CosimError(
-                f"writing {out / RESULTS_FILE}: {error.strerror or error}; every case's row "
+                f"writing {out / RESULTS_FILE}: {reason}; every case's row "
                 f"is in {out / ROWS_DIR}, and the same command writes it again"
             ) from None
     return SweepResult(
@@ -699,7 +673,9 @@ def run_study(
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "study.toml").write_text(study.source)
+        from ..outputs import write_atomic
+
+        write_atomic(out / "study.toml", study.source)
     except OSError as error:
         raise CosimError(f"--out {out}: {error.strerror}") from None
     result = run_cases(

@@ -21,7 +21,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -92,7 +91,9 @@ def runtime_compiler() -> list[str]:
         raise RuntimeError("the ziglang package is missing (pip install ziglang): it compiles "
                            f"the FMU runtime for glibc {GLIBC_BASELINE}; or set MASTSWAY_FMU_CC "
                            "to a C compiler command")
-    return [sys.executable, "-m", "ziglang", "cc", "-target", f"x86_64-linux-gnu.{GLIBC_BASELINE}"]
+    # -P: the folder the build runs in is not on sys.path (a ziglang.py there is not run)
+    return [sys.executable, "-P", "-m", "ziglang", "cc", "-target",
+            f"x86_64-linux-gnu.{GLIBC_BASELINE}"]
 
 
 def compile_runtime(target: Path) -> Path:
@@ -138,12 +139,16 @@ def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path,
 def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -> None:
     """Copy pythonfmu's FMU, swapping in the runtime and the full model description."""
     identifier = interface.model_identifier
-    with zipfile.ZipFile(raw) as zin:
-        generated = ET.fromstring(zin.read("modelDescription.xml"))
-        _check_matches_interface(generated, interface)
-        xml = model_description_xml(interface, generated)
-        tmp_target = target.with_suffix(".fmu.part")
-        with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
+    # a fresh exclusive name beside the target (never a planted file or link), renamed
+    # into place whole
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    tmp_target = Path(name)
+    try:
+        with zipfile.ZipFile(raw) as zin, os.fdopen(fd, "wb") as handle, \
+                zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as zout:
+            generated = ET.fromstring(zin.read("modelDescription.xml"))
+            _check_matches_interface(generated, interface)
+            xml = model_description_xml(interface, generated)
             for item in zin.infolist():
                 # pythonfmu's binaries are replaced by the runtime (linux64 only).
                 if item.filename == "modelDescription.xml" or item.filename.startswith("binaries/"):
@@ -157,7 +162,10 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
             # non-Python host, after MASTSWAY_FMU_PYTHON (fmi_runtime/README.md).
             zout.writestr("resources/mastsway_python.txt", sys.executable + "\n")
             zout.writestr("modelDescription.xml", xml)
-    shutil.move(tmp_target, target)
+        os.chmod(tmp_target, 0o644)
+        os.replace(tmp_target, target)
+    finally:
+        tmp_target.unlink(missing_ok=True)
 
 
 def _check_matches_interface(generated: ET.Element, interface: FmuInterface) -> None:

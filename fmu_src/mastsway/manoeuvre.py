@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass, field
 
 from .parameters import ParameterError, check_finite, check_nonnegative
+from .units import parse_decimal
 
 #: Times closer than this to a switching time count as reaching it, s.
 TIME_RESOLUTION: float = 1e-9
@@ -268,7 +269,7 @@ class CommandTable:
             try:
                 if len(fields) != 2:
                     raise ValueError
-                t, a = float(fields[0]), float(fields[1])
+                t, a = parse_decimal(fields[0]), parse_decimal(fields[1])
             except ValueError:
                 shown = row.strip() if len(row.strip()) <= 40 else row.strip()[:40] + "..."
                 raise ParameterError(

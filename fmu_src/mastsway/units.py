@@ -13,6 +13,7 @@ seed's factor lets its figures be reproduced digit for digit.
 from __future__ import annotations
 
 import math
+import re
 
 #: kilograms per pound (avoirdupois), the factor used by the seed's script
 KG_PER_LB: float = 0.45359
@@ -53,3 +54,36 @@ def hz_to_rad_per_s(frequency_hz: float) -> float:
 def rad_per_s_to_hz(angular_frequency: float) -> float:
     """Convert an angular frequency in rad/s to a frequency in Hz (f = w / 2 pi)."""
     return angular_frequency / (2.0 * math.pi)
+
+
+#: A plain decimal number in ASCII: an optional sign, digits with an optional
+#: decimal point (or a point and digits), an optional exponent. No underscores
+#: (Python's ``float("1_0")`` is 10), no other scripts' digits, no ``nan``/``inf``.
+DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+
+
+def parse_decimal(text: str) -> float:
+    """``text`` (spaces and tabs around it allowed) as a finite float, strictly.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not a plain decimal number (:data:`DECIMAL`) or is out of
+        the range of a double.
+
+    Examples
+    --------
+    >>> parse_decimal(" -2.5e-1 ")
+    -0.25
+    >>> parse_decimal("1_0")
+    Traceback (most recent call last):
+    ...
+    ValueError: '1_0' is not a plain decimal number
+    """
+    stripped = text.strip(" \t") if isinstance(text, str) else None
+    if stripped is None or DECIMAL.fullmatch(stripped) is None:
+        raise ValueError(f"{text!r} is not a plain decimal number")
+    value = float(stripped)
+    if not math.isfinite(value):
+        raise ValueError(f"{text!r} is out of the range of a double")
+    return value

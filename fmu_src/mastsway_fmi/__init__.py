@@ -337,7 +337,10 @@ def start_trace(slave, interface: FmuInterface) -> None:
         os.makedirs(folder, exist_ok=True)
         # Instance names may be paths (ecos passes the FMU's): flatten to a file name.
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", slave.instance_name).strip("_") or "instance"
-        handle = open(os.path.join(folder, f"{stem}.csv"), "w")
+        # never through a link planted at that name (the folder may be shared)
+        fd = os.open(os.path.join(folder, f"{stem}.csv"),
+                     os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+        handle = os.fdopen(fd, "w")
     except OSError as error:
         fail(slave, f"cannot write the trace asked for by {TRACE_VARIABLE}: {error}")
     handle.write(",".join(["time"] + names) + "\n")
