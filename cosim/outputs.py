@@ -142,12 +142,14 @@ def open_lock(path: str | Path) -> int:
 class Part:
     """The temporary file of one final file, made by :func:`atomic_paths`.
 
-    Write it only through :meth:`open`; ``path`` is its name (for messages and
-    tests), ``final`` the file it becomes.
+    It holds the descriptor of the file it created exclusively; :meth:`open` writes
+    through that descriptor, never through the name, and before the rename the name
+    must still be that file (:meth:`check`). ``path`` is the temporary name (for
+    messages and tests), ``final`` the file it becomes.
     """
 
-    def __init__(self, path: Path, final: Path, identity: tuple[int, int]):
-        self.path, self.final, self._identity = path, final, identity
+    def __init__(self, path: Path, final: Path, fd: int):
+        self.path, self.final, self._fd = path, final, fd
 
     @property
     def suffix(self) -> str:
@@ -155,20 +157,34 @@ class Part:
         return self.final.suffix
 
     def open(self, mode: str = "w", **kwargs):
-        """The temporary file opened for writing (``mode`` "w" or "wb", truncating it).
-
-        Opened without following a link, and refused (OSError) unless it is still the
-        file :func:`atomic_paths` made: a file or link swapped in under its name by
-        someone who can write the folder is never written through.
-        """
+        """The temporary file, emptied and opened for writing (``mode`` "w" or "wb")."""
         if mode not in ("w", "wb"):
             raise ValueError(f"Part.open: mode {mode!r}; use 'w' or 'wb'")
-        fd = os.open(self.path, os.O_WRONLY | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC)
-        status = os.fstat(fd)
-        if (status.st_dev, status.st_ino) != self._identity:
+        fd = os.dup(self._fd)
+        try:
+            os.ftruncate(fd, 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+        except OSError:
             os.close(fd)
-            raise OSError(errno.EEXIST, f"{self.path} was replaced while it was written")
+            raise
         return os.fdopen(fd, mode, **kwargs)
+
+    def check(self) -> None:
+        """Flush the file to disk and make sure its name is still this file (OSError if
+        someone who can write the folder swapped another file or a link in)."""
+        os.fsync(self._fd)
+        mine = os.fstat(self._fd)
+        try:
+            there = os.lstat(self.path)
+        except FileNotFoundError:
+            there = None
+        if there is None or (there.st_dev, there.st_ino) != (mine.st_dev, mine.st_ino):
+            raise OSError(errno.EEXIST, f"{self.path} was replaced while it was written")
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
 
 
 @contextlib.contextmanager
@@ -184,6 +200,7 @@ def atomic_paths(*finals: str | Path):
 
     paths = [Path(f) for f in finals]
     temps: list[Part] = []
+    pending: list[Part] = []  # created and not yet renamed into place
     try:
         for f in paths:
             f.parent.mkdir(parents=True, exist_ok=True)
@@ -191,32 +208,26 @@ def atomic_paths(*finals: str | Path):
             fd, name = tempfile.mkstemp(
                 prefix=f".{f.name}.{os.getpid()}.", suffix=f".part{f.suffix}", dir=f.parent
             )
-            try:
-                os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not 0600
-                status = os.fstat(fd)
-            finally:
-                os.close(fd)
-            temps.append(Part(Path(name), f, (status.st_dev, status.st_ino)))
+            temps.append(Part(Path(name), f, fd))
+            pending.append(temps[-1])
+            os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not 0600
         yield temps
         from .archive import raise_if_signalled
 
         raise_if_signalled()  # a signal whose exception a library swallowed
         for t in temps:
-            fd = os.open(t.path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-        while temps:
-            t = temps[0]
-            os.replace(t.path, t.final)
-            temps.pop(0)  # its name is the final file's now: nothing left to remove
+            t.check()
+        while pending:
+            os.replace(pending[0].path, pending[0].final)
+            pending.pop(0)  # its name is the final file's now: nothing left to remove
     except OSError as error:
         raise CosimError(
             f"writing {finals[0] if finals else ''}: {_reason(error)} (the previous files are kept)"
         ) from None
     finally:
         for t in temps:
+            t.close()
+        for t in pending:
             with contextlib.suppress(OSError):
                 t.path.unlink()
 
