@@ -211,11 +211,24 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="parameter set: an archive's SSD, or with --variant a set's fork height and load",
     )
-    run.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"])
+    run.add_argument(
+        "--algorithm",
+        default=None,
+        choices=["gauss-seidel", "jacobi"],
+        help="the master's algorithm (default: gauss-seidel for --variant; jacobi for an "
+        "archive, as libcosim and ecos run it)",
+    )
     run.add_argument(
         "--zero-order-hold",
         action="store_true",
-        help="plain coupling: no input ramps (as libcosim and ecos)",
+        help="--variant: hold the inputs over each step instead of ramping them (an "
+        "archive holds them unless --input-ramps, as libcosim and ecos)",
+    )
+    run.add_argument(
+        "--input-ramps",
+        action="store_true",
+        help="an archive: ramp the inputs of FMUs that can interpolate them (as --variant "
+        "runs do by default; libcosim and ecos hold them)",
     )
     run.add_argument(
         "--plant",
@@ -575,6 +588,11 @@ def _run(args) -> None:
 
     if args.system is not None:
         raise CosimError("--system picks a variant SSD inside an archive; give the archive")
+    if args.input_ramps:
+        raise CosimError(
+            "--input-ramps: a --variant run ramps its inputs already (--zero-order-hold "
+            "holds them); --input-ramps is for an archive"
+        )
     plant = None if args.plant == "LumpedPlant" else args.plant
     user = _overrides(args)
     # refused before simulating: the folder the run will have (named again from what ran)
@@ -594,7 +612,7 @@ def _run(args) -> None:
         step=args.step,
         stop=args.stop,
         build=args.build,
-        algorithm=args.algorithm,
+        algorithm=args.algorithm or "gauss-seidel",
         zero_order_hold=args.zero_order_hold,
     )
     ran_folder = args.out / run_folder_name(sim.name, plant=plant, overrides=user)
@@ -666,22 +684,30 @@ def _run_ssp(args, scenario) -> None:
             "--variant runs; an archive's operating points are its SSDs (--parameters), "
             "and `cosim export --variant V --fork-height ...` writes one for yours"
         )
+    if args.zero_order_hold and args.input_ramps:
+        raise CosimError("--zero-order-hold and --input-ramps: choose one")
     label = args.ssp.stem
     folder = claim_run_folder(
         args.out / run_folder_name(label, args.system, args.parameters, None, {}), args.force
     )
+    # an archive runs as the SSP engines run it (libcosim, ecos: Jacobi, inputs held)
+    # unless told otherwise; the ran line says which coupling ran
     run = run_ssp(
         args.ssp,
         args.system,
         args.parameters,
         args.step,
         args.stop,
-        not args.zero_order_hold,
-        args.algorithm,
+        args.input_ramps,
+        args.algorithm or "jacobi",
     )
     from .scenarios import what_ran
 
-    ran = what_ran(_ssp_models(args.ssp, args.system, args.parameters), run.result.parameters)
+    ran = what_ran(
+        _ssp_models(args.ssp, args.system, args.parameters),
+        run.result.parameters,
+        coupling=run.result.coupling,
+    )
     described = describe_run(
         label if args.system is None else f"{label}/{args.system}",
         args.parameters,

@@ -190,7 +190,7 @@ def simulate(
         algorithm=algorithm,
     )
     models = {name: model for name, model, _ in chosen.components}
-    ran = what_ran(models, run.result.parameters, scenario)
+    ran = what_ran(models, run.result.parameters, scenario, run.result.coupling)
     warnings = _new_warnings(before)
     return Simulation(chosen, scenario, run, ran, overrides, warnings)
 

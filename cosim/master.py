@@ -113,6 +113,19 @@ class Result:
     parameters: dict[str, float | int | str] = field(default_factory=dict)
     #: Which step loop ran: ``"c"`` or ``"python"`` (:mod:`cosim.step_loop`).
     loop: str = "python"
+    #: The coupling that ran: ``"gauss-seidel"`` or ``"jacobi"``, and whether the
+    #: inputs were ramped over each step (``input_extrapolation``) or held.
+    algorithm: str = "gauss-seidel"
+    input_ramps: bool = False
+
+    @property
+    def coupling(self) -> str:
+        """The coupling in words, for a run's ``ran:`` line."""
+        name = "Gauss-Seidel" if self.algorithm == "gauss-seidel" else "Jacobi"
+        if self.input_ramps:
+            return f"{name} with input ramps"
+        held = f"{name}, inputs held"
+        return f"{held} (as libcosim and ecos)" if self.algorithm == "jacobi" else held
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -334,7 +347,15 @@ def cosimulate(
         for component in components.values():
             component.close()
     columns = {f"{c}.{v}": data[:, i + 1] for i, (c, v) in enumerate(plan.recorded)}
-    return Result(data[:, 0], columns, plan.units, parameters, "c" if use_c else "python")
+    return Result(
+        data[:, 0],
+        columns,
+        plan.units,
+        parameters,
+        "c" if use_c else "python",
+        algorithm,
+        bool(input_extrapolation) and any(t.rates is not None for t in plan.targets),
+    )
 
 
 #: The values of ``cosimulate``'s ``loop`` (and of ``$MASTSWAY_LOOP``).

@@ -612,11 +612,17 @@ def _short(value) -> str:
 
 
 # --- what ran -----------------------------------------------------------------------
-def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None = None) -> dict:
+def what_ran(
+    models: dict[str, str],
+    parameters: dict,
+    scenario: Scenario | None = None,
+    coupling: str | None = None,
+) -> dict:
     """What a run ran with, from the parameters read back from its FMUs.
 
     ``models``: instance -> model identifier; ``parameters``:
-    :attr:`cosim.master.Result.parameters`. Values in SI, and in the
+    :attr:`cosim.master.Result.parameters`; ``coupling``: the master's
+    (:attr:`cosim.master.Result.coupling`), added last. Values in SI, and in the
     scenario's units where it gave them. Returns a dict (JSON, Parquet rows)
     with a one-line ``text``.
     """
@@ -701,6 +707,9 @@ def what_ran(models: dict[str, str], parameters: dict, scenario: Scenario | None
             "last_change": table.times[-1],
         }
         parts.append(f"manoeuvre {manoeuvre_name or 'custom'}")
+    if coupling is not None:
+        out["coupling"] = coupling
+        parts.append(f"coupling {coupling}")
     out["text"] = "; ".join(parts)
     return out
 

@@ -987,12 +987,16 @@ def run_ssp(
     parameter_set: str | None = None,
     step_size: float | None = None,
     stop_time: float | None = None,
-    input_extrapolation: bool = True,
-    algorithm: str = "gauss-seidel",
+    input_extrapolation: bool = False,
+    algorithm: str = "jacobi",
 ):
     """Run one SSD of an archive with one parameter set; a :class:`cosim.variants.Run`.
 
-    Step and stop time default to the SSD's DefaultExperiment.
+    Step and stop time default to the SSD's DefaultExperiment. The coupling
+    defaults to the SSP engines' (libcosim, ecos): Jacobi with the inputs held
+    over each step, so that an archive gives the same numbers here as there;
+    ``algorithm="gauss-seidel"`` and ``input_extrapolation=True`` give this
+    master's more accurate coupling (cosim/README_ssp.md: how much they differ).
     """
     from mastsway.configure import operator_from_parameters
 

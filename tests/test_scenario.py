@@ -171,7 +171,8 @@ def test_parameters_with_a_variant_run_that_set(capsys, tmp_path, build_dir):
     from cosim.ssp import run_ssp, write_archive
     from cosim.variants import load_variant
     archive = write_archive(tmp_path / "ol.ssp", [load_variant("open_loop")], build_dir)
-    by_set = run_ssp(archive, None, "h180in_load0lb", 1e-3, STOP)
+    by_set = run_ssp(archive, None, "h180in_load0lb", 1e-3, STOP,  # --variant's coupling
+                     input_extrapolation=True, algorithm="gauss-seidel")
     _, values = read_csv(csv_file)
     y = by_set.result["plant.deflection"]
     assert np.max(np.abs(values[:, 1 + _column(csv_file, "plant.deflection")] - y)) <= (

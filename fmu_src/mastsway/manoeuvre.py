@@ -36,8 +36,27 @@ from dataclasses import dataclass, field
 from .parameters import ParameterError, check_finite, check_nonnegative
 from .units import parse_decimal
 
-#: Times closer than this to a switching time count as reaching it, s.
+#: Times closer than this to a switching time count as reaching it, s, near t = 0; at
+#: larger times this much of |t| (:func:`time_slack`).
 TIME_RESOLUTION: float = 1e-9
+
+
+def time_slack(time: float) -> float:
+    """How far short of an instant a time may fall and still count as reaching it, s.
+
+    ``TIME_RESOLUTION max(1 s, |t|)``: the FMU runtime's own tolerance for a
+    communication point that follows on from the last (1e-9 of max(1 s, t)), so
+    that every host time the runtime accepts as continuous lands on the same
+    sample, switch or impulse: a master computing t0 + k h, and one keeping time as
+    t += h (OMSimulator; 60 s of 0.5 ms steps drift by about 4e-10 s), alike.
+    Clocks of the sensors, the Operator and the InputShaper use it.
+
+    >>> time_slack(0.5), time_slack(10.0)
+    (1e-09, 1e-08)
+    """
+    return TIME_RESOLUTION * max(1.0, abs(time))
+
+
 #: Most rows a command table may have (a measured profile: 1000 s at 10 ms).
 MAX_TABLE_ROWS: int = 100_000
 #: Largest |acceleration| a command may ask for, m/s^2 (5 g: far beyond any tyre).

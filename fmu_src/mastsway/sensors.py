@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .manoeuvre import time_slack
 from .parameters import (
     ParameterError,
     check_finite,
@@ -94,9 +95,14 @@ class EncoderFault(enum.IntEnum):
     LOST = 1
 
 
-def _sample_index(time: float, rate: float) -> int:
-    """Index of the last sample due at or before ``time`` (1e-9 of a period slack)."""
-    return math.floor(time * rate + 1e-9)
+def _sample_index(time: float, start: float, rate: float) -> int:
+    """Index of the last sample due at or before ``time``, the first due at ``start``.
+
+    A sample due within :func:`mastsway.manoeuvre.time_slack` after ``time`` counts
+    as due: a host that keeps time as t += h is a few 1e-13 s short of t0 + k h after
+    seconds (1e-12 s at 11.6 s at 1 ms), and must get the same samples.
+    """
+    return math.floor((time - start + time_slack(time)) * rate)
 
 
 @dataclass(frozen=True)
@@ -188,7 +194,7 @@ class AccelerometerState:
         """Advance over (time, time + h] with ``true_acceleration`` held."""
         s = self.sensor
         rate = 2.0 * math.pi * s.bandwidth
-        last = _sample_index(time + step_size - self.start, s.sample_rate)
+        last = _sample_index(time + step_size, self.start, s.sample_rate)
         t = time
         while self.index < last:
             t_n = self.start + (self.index + 1) / s.sample_rate
@@ -275,7 +281,7 @@ class EncoderState:
 
     def step(self, time: float, step_size: float, position: float) -> None:
         s = self.sensor
-        last = _sample_index(time + step_size - self.start, s.sample_rate)
+        last = _sample_index(time + step_size, self.start, s.sample_rate)
         while self.index < last:
             self.index += 1
             t_n = self.start + self.index / s.sample_rate

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .manoeuvre import time_slack
 from .parameters import ParameterError, check_finite, check_nonnegative, check_positive
 
 
@@ -342,12 +343,11 @@ class CommandHistory:
     """Piecewise-constant history of a vector command, for delayed lookups.
 
     ``record(t, u)`` notes the value u from time t on; ``at(t)`` is the value
-    at t (right-continuous, to 1 ns); before the first record, the initial
-    value. Breakpoints older than ``horizon`` before the latest are dropped,
+    at t (right-continuous, to :func:`mastsway.manoeuvre.time_slack`: a host that
+    keeps time by addition lands on the same breakpoints); before the first
+    record, the initial value. Breakpoints older than ``horizon`` before the latest are dropped,
     so memory stays bounded.
     """
-
-    RESOLUTION = 1e-9
 
     def __init__(self, initial, horizon: float):
         self.initial = np.array(initial, dtype=float)
@@ -359,7 +359,7 @@ class CommandHistory:
         value = np.array(value, dtype=float)
         if self.values and np.array_equal(self.values[-1], value):
             return
-        if self.times and time <= self.times[-1] + self.RESOLUTION:
+        if self.times and time <= self.times[-1] + time_slack(self.times[-1]):
             self.times[-1], self.values[-1] = time, value
         else:
             self.times.append(float(time))
@@ -373,7 +373,7 @@ class CommandHistory:
     def at(self, time: float) -> np.ndarray:
         from bisect import bisect_right
 
-        i = bisect_right(self.times, time + self.RESOLUTION)
+        i = bisect_right(self.times, time + time_slack(time))
         return self.initial if i == 0 else self.values[i - 1]
 
     def state(self) -> dict:
