@@ -267,6 +267,27 @@ def _parser() -> argparse.ArgumentParser:
         help="override a parameter (repeatable)",
     )
     _scenario_options(export)
+    ecos = sub.add_parser(
+        "ecos", help="run an SSP archive in the ecos program (the ecospy wheel's), as from a shell"
+    )
+    ecos.add_argument("ssp", type=Path, help="an .ssp archive (cosim export, build/)")
+    ecos.add_argument("--system", default=None, help="variant SSD inside the archive")
+    ecos.add_argument(
+        "--parameters", default=None, help="parameter set (default: the default SSD's)"
+    )
+    ecos.add_argument(
+        "--step", type=_number, default=None, help="step, s (default: the SSD's DefaultExperiment)"
+    )
+    ecos.add_argument(
+        "--stop", type=_number, default=None, help="stop, s (default: the SSD's DefaultExperiment)"
+    )
+    ecos.add_argument(
+        "--variables",
+        type=_names,
+        default=None,
+        help="instance.variable,... to record (default: every Real output)",
+    )
+    ecos.add_argument("--out", type=Path, default=Path("results"), help="folder of the CSV")
     demo = sub.add_parser("demo", help="what `make demo` runs")
     _common(demo)
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
@@ -1010,11 +1031,39 @@ def _demo(args) -> None:
     print(f"wrote {len(runs)} CSV files ({', '.join(r.name for r in runs[:2])}, ...) and {png}")
 
 
+def _ecos(args) -> None:
+    from .engines import run_ecos_program
+    from .outputs import atomic_file, check_out_dir, safe_name
+
+    check_out_dir(args.out)
+    rows, header, command, ran = run_ecos_program(
+        args.ssp, args.parameters, args.step, args.stop, args.variables, args.system
+    )
+    path = args.out / f"{safe_name(args.ssp.stem)}-ecos.csv"
+    with atomic_file(path, "w", newline="") as handle:
+        import csv
+
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        writer.writerows(rows.tolist())
+    print(
+        f"ran: ecos {ran['version']} on {args.ssp.name}: {ran['ssd']}, parameter set "
+        f"{ran['parameter_set']}, step {ran['step_size']:g} s, stop {ran['stop_time']:g} s "
+        "(Jacobi, inputs held)"
+    )
+    print(f"  {' '.join(command)}")
+    print(
+        f"wrote {path}: {rows.shape[0]} rows of {', '.join(header[:4])}"
+        f"{', ...' if len(header) > 4 else ''} (ecos's own CSV writer: six decimals)"
+    )
+
+
 #: Sub-command -> the function that carries it out (each prints its own report).
 COMMANDS = {
     "list": _list,
     "run": _run,
     "export": _export,
+    "ecos": _ecos,
     "demo": _demo,
     "analyze": _analyze_command,
     "identify": _identify,

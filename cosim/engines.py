@@ -37,6 +37,7 @@ import contextlib
 import csv
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -136,6 +137,10 @@ def engine_routes(ssp: str | Path, entry: SsdEntry) -> dict[str, str]:
         oms = f"{ssp.name}, variant {entry.name}"
     if entry.parameter_set is not None:
         ecos += f" --parameterSet {entry.parameter_set}"
+    runner = f"python -m cosim ecos {ssp.name}" + ("" if first else f" --system {entry.system}")
+    if not entry.default:
+        runner += f" --parameters {entry.parameter_set}"
+    ecos += f"  (or: {runner})"
     return {"fmpy": ours, "libcosim": libcosim, "ecos": ecos, "OMSimulator": oms}
 
 
@@ -326,6 +331,173 @@ def run_ecos(
     if timings is not None:
         timings.update(stepping=stepped, whole=_since(whole))
     return data
+
+
+#: The ``ecos`` program's exit within this many seconds per simulated second (and at
+#: least ``ECOS_MIN_TIMEOUT``), or it is stopped: no wait without end.
+ECOS_TIMEOUT_FACTOR = 60.0
+ECOS_MIN_TIMEOUT = 300.0
+
+
+def ecos_program(folder: Path) -> Path:
+    """ecospy's ``ecos`` program, copied into ``folder`` (private) with its execute bit.
+
+    The wheel ships it without one, and its folder may not be the user's to change.
+    """
+    import importlib.util
+    import stat
+
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or not spec.submodule_search_locations:
+        raise CosimError("ecos: the ecospy package is not installed (pip install ecospy)")
+    source = Path(next(iter(spec.submodule_search_locations))) / "binaries" / "ecos"
+    if not source.is_file():
+        raise CosimError(f"ecos: {source} is missing from the ecospy package")
+    target = Path(folder) / "ecos"
+    shutil.copyfile(source, target)
+    target.chmod(stat.S_IRWXU)
+    return target
+
+
+def _csv_config(path: Path, variables: list[str]) -> Path:
+    """An ecos CSV configuration (``--csvConfig``) that logs ``variables`` only."""
+    from lxml import etree
+
+    root = etree.Element("CsvConfig")  # ecos matches the prefixed names literally
+    components = etree.SubElement(root, "components")
+    by_instance: dict[str, list[str]] = {}
+    for name in variables:
+        instance, _, variable = name.partition(".")
+        by_instance.setdefault(instance, []).append(variable)
+    for instance, names in by_instance.items():
+        element = etree.SubElement(components, "component", name=instance)
+        for variable in names:
+            etree.SubElement(element, "variable", name=variable)
+    text = etree.tostring(root, encoding="unicode").replace("<", "<ecos:").replace(
+        "<ecos:/", "</ecos:"
+    )
+    text = text.replace("<ecos:CsvConfig", '<ecos:CsvConfig xmlns:ecos="https://ecos.example/csv"', 1)
+    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
+    return path
+
+
+def run_ecos_program(
+    ssp: str | Path,
+    parameter_set: str | None = None,
+    step_size: float | None = None,
+    stop_time: float | None = None,
+    variables: list[str] | None = None,
+    system: str | None = None,
+) -> tuple[np.ndarray, list[str], list[str], dict]:
+    """The ``ecos`` program on one SSD of ``ssp``, as a user runs it from the shell.
+
+    ecos reads only ``SystemStructure.ssd`` and applies a parameter set only when it
+    is named (:func:`ecos_path`); its CSV writer logs every variable, text included
+    and unquoted (an Operator's ``manoeuvre_table`` shifts every later column), so
+    it is given a CSV configuration of the Real ``variables`` only (default: every
+    Real output of every component). Step and stop time default to the SSD's
+    DefaultExperiment.
+
+    Returns
+    -------
+    (rows, header, command, run)
+        ecos's rows (iterations, time, the variables; six decimals, ecos's
+        ``std::to_string``), its header, the command line it ran with (the
+        program and the files named as the user would see them) and what ran.
+
+    Raises
+    ------
+    CosimError
+        One line: no ecospy, an unknown set, a failed or stalled run, a CSV that
+        is not the variables asked for.
+    """
+    from .archive import remove_folder, run_folder
+    from .tbb_runtime import tbb_environment
+
+    ssp = Path(ssp).resolve()  # ecos runs in a folder of its own
+    entry = find_ssd(ssp, system, parameter_set)
+    from .fmu import read_description
+
+    loaded = load_system(ssp, entry.system, entry.parameter_set)
+    try:
+        outputs = [
+            f"{c.name}.{v.name}"
+            for c in loaded.system.components
+            for v in read_description(c.fmu).modelVariables
+            if v.causality == "output" and v.type == "Real"
+        ]
+    finally:
+        loaded.close()
+    step = step_size if step_size is not None else loaded.step_size or 1e-3
+    stop = stop_time if stop_time is not None else loaded.stop_time or 30.0
+    _steps(step, stop)
+    if variables is None:
+        variables = outputs
+    unknown = [v for v in variables if v not in outputs]
+    if unknown:
+        raise CosimError(f"ecos: {unknown[0]!r} is not a Real output of {ssp.name}")
+    work = run_folder("ecos")
+    try:
+        program = ecos_program(work)
+        path = ecos_path(ssp, entry, work / ssp.stem)
+        config = _csv_config(work / "csv_config.xml", variables)
+        # ecos keeps time as t += h and steps while t + h <= stop: the running sum can
+        # pass stop by a rounding error and drop the last step (4999 of 5000 at 1 ms to
+        # 5 s), so it is given half a step more and the rows are checked below
+        command = [str(program), "simulate", "--path", str(path), "--stepSize", repr(step),
+                   "--stopTime", repr(stop + 0.5 * step), "--csvConfig", str(config),
+                   "-l", "warn"]
+        if entry.parameter_set is not None:
+            command += ["--parameterSet", entry.parameter_set]
+        limit = max(ECOS_MIN_TIMEOUT, ECOS_TIMEOUT_FACTOR * stop)
+        results = work / "results"
+        results.mkdir()
+        try:
+            done = subprocess.run(command, cwd=results, env=tbb_environment(),
+                                  capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            raise CosimError(f"ecos: no end within {limit:g} s; stopped") from None
+        lines = (done.stdout + done.stderr).strip().splitlines()
+        errors = [line for line in lines if "error" in line.lower()]
+        if done.returncode != 0 or errors:
+            reason = " ".join((errors or lines or [f"exit status {done.returncode}"])[0].split())
+            raise CosimError(f"ecos: the run failed: {reason[:300]}")
+        found = sorted(results.glob("*.csv"))
+        if len(found) != 1:
+            raise CosimError(f"ecos: expected one CSV file of results, found {len(found)}")
+        with found[0].open(newline="") as handle:
+            reader = csv.reader(handle)
+            header = [h.strip() for h in next(reader)]
+            rows = np.array([[float(x) for x in row] for row in reader])
+        wanted = ["iterations", "time"] + [v.replace(".", "::", 1) + "[REAL]" for v in variables]
+        if sorted(header) != sorted(wanted):
+            raise CosimError(f"ecos: its CSV has columns {header[:6]}..., not the ones asked for")
+        n = _steps(step, stop)
+        times = rows[:, header.index("time")] if rows.size else np.zeros(0)
+        if rows.shape[0] != n + 1 or abs(times[-1] - stop) > 1e-6 * max(1.0, stop):
+            raise CosimError(
+                f"ecos: {rows.shape[0]} rows to {times[-1] if times.size else 0:g} s; expected "
+                f"{n + 1} to {stop:g} s"
+            )
+        shown = ["ecos", *[("<work>/" + Path(c).name) if c.startswith(str(work)) else c
+                           for c in command[1:]]]
+        ran = {"engine": "ecos", "version": _ecos_version(program), "ssd": entry.member,
+               "system": entry.system,
+               "parameter_set": entry.parameter_set, "step_size": step, "stop_time": stop}
+        return rows, header, shown, ran
+    finally:
+        remove_folder(work)
+
+
+def _ecos_version(program: Path) -> str:
+    from .tbb_runtime import tbb_environment
+
+    try:
+        done = subprocess.run([str(program), "--version"], env=tbb_environment(),
+                              capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return done.stdout.strip() or "unknown"
 
 
 @contextlib.contextmanager

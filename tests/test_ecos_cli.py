@@ -17,6 +17,7 @@ import os
 import shutil
 import stat
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -81,3 +82,42 @@ def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, v
     assert trace.shape[0] == n
     assert np.max(np.abs(trace[:, names.index("deflection")] - ours[1:])) < 1e-9
     assert np.max(np.abs(ours)) > 0.01
+
+
+def test_cosim_ecos_runs_an_exported_archive_as_the_docs_write_it(build_dir, tmp_path):
+    # `ecos simulate --path mine.ssp --parameterSet scenario` was documented, but `ecos`
+    # is not on PATH, has no execute bit in the wheel and needs the tbb wheel's library;
+    # and ecos's own CSV wrote the Operator's manoeuvre table unquoted, shifting every
+    # later column. `python -m cosim ecos` runs the program as documented, records the
+    # Real outputs only, and gets every step (ecos's t += h dropped the last one).
+    archive = tmp_path / "mine.ssp"
+    export = subprocess.run(
+        [sys.executable, "-m", "cosim", "export", "--variant", "observer_lqg", "--fork-height",
+         "250in", "--payload", "1000lb", "--manoeuvre", "double", "--stop", "3", "--build",
+         str(build_dir), "--out", str(archive)], capture_output=True, text=True, timeout=600)
+    assert export.returncode == 0, export.stderr
+    done = subprocess.run([sys.executable, "-m", "cosim", "ecos", str(archive), "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("ran: ecos v") and "parameter set scenario" in done.stdout
+    assert "ecos simulate --path" in done.stdout  # the command, to run again by hand
+    with (tmp_path / "out" / "mine-ecos.csv").open(newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        rows = np.array([[float(x) for x in row] for row in reader])  # every cell a number
+    assert all(h.endswith("[REAL]") for h in header[2:]) and rows.shape == (3001, len(header))
+    ours = run_fmpy(archive, "scenario", 1e-3, 3.0, ["plant.deflection"], algorithm="jacobi")
+    ecos = rows[:, header.index("plant::deflection[REAL]")]
+    assert np.max(np.abs(ecos - ours[:, 0])) <= 5.1e-7  # six decimals
+    assert np.max(np.abs(ours)) > 1e-3
+
+
+def test_cosim_ecos_refuses_what_it_cannot_run_in_one_line(archives, tmp_path):
+    for extra, message in ((["--parameters", "nope"], "nope"),
+                           (["--variables", "plant.nothing"], "'plant.nothing' is not a Real"),
+                           (["--step", "1e-3", "--stop", "0.0015"], "not a whole number")):
+        done = subprocess.run([sys.executable, "-m", "cosim", "ecos",
+                               str(archives["dashpot"]), "--out", str(tmp_path), *extra],
+                              capture_output=True, text=True, timeout=300)
+        lines = done.stderr.strip().splitlines()
+        assert done.returncode == 1 and len(lines) == 1 and message in lines[0], done.stderr
