@@ -336,6 +336,14 @@ def _parser() -> argparse.ArgumentParser:
         metavar="N",
         help="only the study's first N cases (a later run without it goes on)",
     )
+    sweep.add_argument(
+        "--patience",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end the study (rows kept) once its cluster has had no worker for S seconds "
+        "(default 60; more for a cluster whose workers come later)",
+    )
     sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
     sched = sub.add_parser(
         "schedule",
@@ -822,7 +830,7 @@ def _sweep(args) -> None:
     import signal
 
     from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
-    from .studies.sweep import run_study
+    from .studies.sweep import PATIENCE, run_study
 
     if args.batch_size is not None and args.batch_size < 1:
         raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
@@ -843,6 +851,7 @@ def _sweep(args) -> None:
             build_dir=args.build,
             batch_size=args.batch_size,
             limit=args.limit,
+            patience=PATIENCE if args.patience is None else args.patience,
         )
     finally:
         signal.signal(signal.SIGTERM, previous)

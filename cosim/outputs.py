@@ -8,7 +8,9 @@
   creatable) *before* anything is simulated;
 * :func:`output_lock`: an exclusive ``fcntl.flock`` on ``<out>/.cosim.lock``
   while a run writes; a second run into the same folder waits for it, so
-  the two never interleave (and each file is written whole anyway);
+  the two never interleave (and each file is written whole anyway); the
+  lock is opened with ``O_NOFOLLOW``, so a symbolic link planted at its name
+  is refused in one line and what it points to is never opened;
 * :func:`atomic_paths`: files are written under temporary names in the
   target folder (``.<name>.<pid>.<random>.part<suffix>``, made with
   ``O_CREAT | O_EXCL`` and never a link: a name that exists, a symbolic link
@@ -23,6 +25,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 from pathlib import Path
@@ -108,10 +111,16 @@ def output_lock(out: str | Path):
     out = check_out_dir(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        # O_NOFOLLOW: a symbolic link planted at the lock's name is refused, never opened
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
     except OSError as error:
+        reason = (
+            f"{LOCK_NAME} is a symbolic link; remove it"
+            if error.errno == errno.ELOOP and (out / LOCK_NAME).is_symlink()
+            else _reason(error)
+        )
         raise CosimError(
-            f"--out {out}: cannot create the folder or its lock file ({_reason(error)})"
+            f"--out {out}: cannot create the folder or its lock file ({reason})"
         ) from None
     try:
         try:

@@ -10,6 +10,10 @@ Tiers (tests/README.md): ``make test`` runs every test not marked
 ``long``; ``make test-long`` runs the ``long`` ones (the full-size studies,
 fuzzing and soaks), and those marked ``exclusive`` alone, after the others,
 because they change what other test processes rely on.
+
+Time limits (pytest-timeout, ``pyproject.toml``): a quick test that runs
+more than 300 s fails with the traceback of where it waits; a ``long`` one
+gets :data:`LONG_TIMEOUT` unless it sets its own ``@pytest.mark.timeout``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,16 @@ import pytest
 from fmubuild import build_all
 
 REPO = Path(__file__).resolve().parent.parent
+#: Seconds a test marked ``long`` may take (the quick tier's limit is in pyproject.toml);
+#: the longest, a plain clone's ``make demo`` and the full-size studies, take minutes.
+LONG_TIMEOUT = 1800
+
+
+def pytest_collection_modifyitems(config, items):
+    """Give each ``long`` test :data:`LONG_TIMEOUT` unless it has its own time limit."""
+    for item in items:
+        if item.get_closest_marker("long") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(LONG_TIMEOUT))
 
 
 def shared_folder(tmp_path_factory) -> Path:

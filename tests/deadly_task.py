@@ -18,3 +18,8 @@ def run(case: Case) -> dict:
     if case.n == POISON:
         os._exit(1)  # as a segfault or the worker's memory limit would end it
     return {"n": case.n, "value": case.n**2}
+
+
+def harmless(case: Case) -> dict:
+    """The same rows without the poison: a rerun that resumes a study killed half-way."""
+    return {"n": case.n, "value": case.n**2}

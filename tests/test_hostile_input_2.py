@@ -256,6 +256,59 @@ def test_two_sweeps_into_one_folder_are_refused(build_dir, tmp_path, capsys):
     assert not (out / "rows").exists()
 
 
+def _plant_lock_link(folder: Path, name: str, target: Path, existing: bool) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    if existing:
+        target.write_bytes(b"keep me\n")
+    (folder / name).symlink_to(target)
+
+
+def _target_untouched(target: Path, existing: bool) -> None:
+    if existing:
+        assert target.read_bytes() == b"keep me\n"
+    else:
+        assert not target.exists() and not target.is_symlink()  # never created through it
+
+
+@pytest.mark.parametrize("existing", [True, False], ids=["to-a-file", "dangling"])
+def test_a_link_planted_at_the_study_lock_is_refused(build_dir, tmp_path, capsys, existing):
+    # Issue 31: .study.lock was opened with open(..., "a+"), which follows a symbolic
+    # link: a planted one made the sweep create or append to the file it points to.
+    out, target = tmp_path / "out", tmp_path / "elsewhere"
+    _plant_lock_link(out, ".study.lock", target, existing)
+    before = target.stat() if existing else None
+    line = one_line_error(capsys, _sweep(tmp_path, build_dir, _study_file(tmp_path), out))
+    assert "cannot lock it (.study.lock is a symbolic link; remove it)" in line
+    _target_untouched(target, existing)
+    if before is not None:
+        assert target.stat().st_mtime_ns == before.st_mtime_ns
+    assert not (out / "rows").exists()
+
+
+@pytest.mark.parametrize("existing", [True, False], ids=["to-a-file", "dangling"])
+def test_a_link_planted_at_the_run_lock_is_refused(archives, tmp_path, capsys, existing):
+    # The same for a run's .cosim.lock (cosim/outputs.py, output_lock): os.open with
+    # O_CREAT but without O_NOFOLLOW created the file a dangling link named.
+    out, target = tmp_path / "out", tmp_path / "elsewhere"
+    _plant_lock_link(out / "dashpot", ".cosim.lock", target, existing)
+    line = one_line_error(capsys, ["run", str(archives["dashpot"]), "--out", str(out),
+                                   "--stop", "0.5", "--step", "1e-2"])
+    assert ".cosim.lock is a symbolic link; remove it" in line
+    _target_untouched(target, existing)
+    assert sorted(p.name for p in (out / "dashpot").iterdir()) == [".cosim.lock"]
+
+
+def test_the_lock_files_are_the_users_own(build_dir, archives, tmp_path, capsys):
+    # created 0o600 (the umask may only take away): nobody else can hold them
+    study_out, run_out = tmp_path / "study", tmp_path / "run"
+    assert main(_sweep(tmp_path, build_dir, _study_file(tmp_path), study_out)) == 0
+    assert main(["run", str(archives["dashpot"]), "--out", str(run_out), "--stop", "0.5",
+                 "--step", "1e-2"]) == 0
+    capsys.readouterr()
+    for lock in (study_out / ".study.lock", run_out / "dashpot" / ".cosim.lock"):
+        assert lock.stat().st_mode & 0o077 == 0, oct(lock.stat().st_mode)
+
+
 @pytest.mark.parametrize("text,message", [
     ('variants = ["dashpot"]\nstep_size = 1e-300\nstop_time = 1e300',
      "steps, more than 1e+12 in one case"),
@@ -476,21 +529,3 @@ def test_a_binding_part_the_master_would_not_apply_is_refused(fmu_paths, tmp_pat
     edited = edit_ssd(archive, tmp_path / "e.ssp", edit)
     line = one_line_error(capsys, ["run", str(edited), "--out", str(tmp_path / "out")])
     assert message in line and "ParameterBinding" in line
-
-
-def test_a_cluster_left_without_workers_is_one_line_not_a_wait_forever():
-    # A case tried alone after its worker died waits for its result; if the nannies gave
-    # up restarting the workers (a CI machine under load once), nothing would ever come.
-    from cosim.fmu import CosimError
-    from cosim.studies.sweep import _alone_result
-
-    class Never:
-        def result(self, timeout=None):
-            raise TimeoutError
-
-    class NoWorkers:
-        def nthreads(self):
-            return {}
-
-    with pytest.raises(CosimError, match="the cluster has had no worker for 2 s"):
-        _alone_result(NoWorkers(), Never(), patience=2.0)

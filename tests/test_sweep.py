@@ -182,7 +182,13 @@ def test_scheduler_and_two_worker_processes_give_the_same_rows(study, by_hand, b
 def test_a_killed_worker_loses_and_duplicates_no_case(study, build_dir, tmp_path):
     from distributed import Client, LocalCluster
 
-    short, todo = _short(study, stop=4.0, count=16)
+    from cosim.studies.sweep import write_part
+
+    # Cases of 120 s (0.1-0.5 s each), and the first row file's cost (0.8 s: pyarrow's
+    # first table) paid before: with 4 s cases every batch was done before the first
+    # batch's rows were written, and no worker was busy to kill
+    write_part(tmp_path / "warm-up", [{"case_id": "0", "x": 1.0}])
+    short, todo = _short(study, stop=120.0, count=16)
     killed = []
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster, \
             Client(cluster) as client:

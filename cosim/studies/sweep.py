@@ -59,6 +59,16 @@ RESULTS_FILE = "results.parquet"
 META_FILE = "meta.json"
 #: Largest default batch, cases.
 MAX_BATCH = 16
+#: Seconds a study waits while its cluster has no worker (or its scheduler gives no
+#: answer) before it ends in one line, its rows kept (``run_cases(patience=...)``,
+#: ``cosim sweep --patience``).
+PATIENCE = 60.0
+#: Seconds of one wait between two looks at the cluster's workers.
+TICK = 1.0
+#: Seconds between two looks at the futures' states within a wait.
+POLL = 0.02
+#: The study folder's lock file (one sweep writes into a folder at a time).
+LOCK_FILE = ".study.lock"
 
 # --- worker side ---------------------------------------------------------------------
 _CACHE: dict[Path, tuple[int, int, Path]] = {}  # FMU file -> (mtime_ns, size, folder)
@@ -319,10 +329,16 @@ def _has_bokeh() -> bool:
 
 
 def quiet_dask_logs() -> dict:
-    """Raise every ``distributed`` logger to CRITICAL; their previous levels, to restore."""
+    """Raise every ``distributed`` logger, and ``asyncio``'s, to CRITICAL; their previous
+    levels, to restore.
+
+    ``asyncio``: dask's event loop reports through it the tasks dask itself left
+    behind, e.g. the fetch of a result whose worker died, abandoned at its timeout
+    ("Task exception was never retrieved ... AllExit" as the client closes).
+    """
     import distributed.client  # noqa: F401  its import configures dask's loggers: after that
 
-    names = ["distributed"] + [
+    names = ["distributed", "asyncio"] + [
         n for n in logging.root.manager.loggerDict if n.startswith("distributed.")
     ]
     levels = {}
@@ -337,14 +353,19 @@ def _lock_study(out: Path):
     """Hold ``out/.study.lock`` while this process writes the study (one writer at a time).
 
     Two sweeps into one folder would both run every missing case and write
-    duplicate rows; the second is refused in one line.
+    duplicate rows; the second is refused in one line. The lock file is
+    opened with ``O_NOFOLLOW``: a symbolic link planted at its name is refused,
+    and what it points to is never opened.
     """
     import fcntl
 
     try:
-        handle = open(out / ".study.lock", "a+")
+        fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
     except OSError as error:
-        raise CosimError(f"--out {out}: cannot lock it ({error.strerror})") from None
+        raise CosimError(
+            f"--out {out}: cannot lock it ({_lock_refusal(out / LOCK_FILE, error)})"
+        ) from None
+    handle = os.fdopen(fd, "a+")
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -356,6 +377,15 @@ def _lock_study(out: Path):
     return handle
 
 
+def _lock_refusal(path: Path, error: OSError) -> str:
+    """Why a lock file could not be opened: ELOOP from O_NOFOLLOW said as what it means."""
+    import errno
+
+    if error.errno == errno.ELOOP and path.is_symlink():
+        return f"{path.name} is a symbolic link; remove it"
+    return error.strerror or str(error)
+
+
 def _quietly(close) -> None:
     """Close a dask client or cluster whose scheduler may be gone, without its noise."""
     try:
@@ -364,7 +394,71 @@ def _quietly(close) -> None:
         pass
 
 
-def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
+class NoWorkers(CosimError):
+    """The cluster has had no worker for the patience (or its scheduler did not answer)."""
+
+
+def _worker_count(client, patience: float) -> int:
+    """Workers the scheduler knows now; 0 if it does not answer within ``patience`` s."""
+    try:
+        return len(client.nthreads(callback_timeout=patience))
+    except (OSError, TimeoutError):  # a scheduler gone or stuck: no worker to be had there
+        return 0
+
+
+def _patiently(client, attempt: Callable[[float], object], patience: float):
+    """``attempt(TICK)`` until it returns, for as long as the cluster has a worker.
+
+    ``attempt`` waits at most the time it is given and raises TimeoutError
+    when nothing came. Between attempts the scheduler is asked for its
+    workers; once it has had none for ``patience`` s (their nannies gave up
+    restarting them, they were killed from outside, none ever came, or the
+    scheduler stopped answering), :class:`NoWorkers` ends the wait.
+    Every wait of a study on its tasks goes through here.
+    """
+    idle_since = None
+    while True:
+        try:
+            return attempt(TICK)
+        except TimeoutError:
+            pass
+        if _worker_count(client, patience):
+            idle_since = None
+            continue
+        now = time.monotonic()
+        if idle_since is None:
+            idle_since = now
+        elif now - idle_since >= patience:
+            raise NoWorkers(
+                f"dask: the cluster has had no worker for {patience:g} s (they died and "
+                "none was restarted, or none came)"
+            )
+
+
+def _first_done(pending) -> Callable[[float], list]:
+    """An ``attempt`` for :func:`_patiently`: the futures of ``pending`` that are done."""
+
+    def attempt(seconds: float) -> list:
+        end = time.monotonic() + seconds
+        while True:
+            # Future.done() reads the client's own state: no call to the scheduler
+            done = [f for f in pending if f.done()]
+            if done:
+                return done
+            if time.monotonic() >= end:
+                raise TimeoutError
+            time.sleep(POLL)
+
+    return attempt
+
+
+def _resume_hint(out, done) -> str:
+    if out is None:
+        return ""
+    return f"; the {len(done)} cases done are in {out}, and the same command resumes"
+
+
+def _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience) -> None:
     """Submit every batch and record each as it completes.
 
     A batch whose worker died (``KilledWorker``: the case crashed the process,
@@ -374,12 +468,11 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
     a task queued beside a killer on the same worker, so when several single
     cases died, each is tried once more at the end, alone on the cluster, and
     only one that kills its worker there is an error row. Losing the scheduler
-    or the connection, or every worker for a minute, ends the study in one
-    line; the rows written are kept.
+    or the connection, or every worker for ``patience`` s, ends the study in
+    one line; the rows written are kept.
     """
     import asyncio
 
-    from distributed import as_completed
     from distributed.client import FutureCancelledError
 
     try:
@@ -403,88 +496,112 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done) -> None:
         }
 
     pending = {submit(batch): batch for batch in batches}
-    queue = as_completed(list(pending))
+
+    def completed():
+        """(batch, its rows or the KilledWorker) of each pending future as it completes."""
+        while pending:
+            for future in _patiently(client, _first_done(pending), patience):
+                if not future.done():  # pending again: its rows were lost with their worker
+                    continue
+                try:
+                    # its rows are fetched from its worker, at once unless that one died
+                    # with them: then dask runs the task again, and after the patience
+                    # this reads the states again (dask resets each whose rows were lost)
+                    got = future.result(timeout=patience)
+                except TimeoutError:
+                    break
+                except KilledWorker as error:
+                    got = error
+                yield pending.pop(future), got
+
     suspects = []
     try:
-        for future in queue:
-            batch = pending.pop(future)
-            try:
-                rows = future.result()
-            except KilledWorker as error:
-                if len(batch) > 1:
-                    for one in batch:
-                        new = submit([one])
-                        pending[new] = [one]
-                        queue.add(new)
-                else:
-                    suspects.append((batch[0], error))
-                continue
-            finished(rows)
+        for batch, got in completed():
+            if not isinstance(got, KilledWorker):
+                finished(got)
+            elif len(batch) > 1:
+                for one in batch:
+                    pending[submit([one])] = [one]
+            else:
+                suspects.append((batch[0], got))
         if len(suspects) == 1:  # the one that died: nobody else was blamed
             finished([killed_row(*suspects[0])])
             suspects = []
         for one, _ in suspects:  # alone now: nothing else of this study is pending
-            future = submit([one])
-            pending[future] = [one]
-            try:
-                rows = _alone_result(client, future)
-            except KilledWorker as error:
-                rows = [killed_row(one, error)]
-            pending.pop(future)
-            finished(rows)
+            pending[submit([one])] = [one]
+            for _, got in completed():
+                finished([killed_row(one, got)] if isinstance(got, KilledWorker) else got)
+    except NoWorkers as error:
+        _quietly(lambda: client.cancel(list(pending)))
+        raise NoWorkers(f"{error}{_resume_hint(out, done)}") from None
     except (FutureCancelledError, asyncio.CancelledError, OSError, TimeoutError) as error:
         _quietly(lambda: client.cancel(list(pending)))
-        where = (
-            f"; the {len(done)} cases done are in {out}, and the same command resumes"
-            if (out is not None)
-            else ""
-        )
-        raise CosimError(f"dask: the cluster went away ({type(error).__name__}){where}") from None
+        raise CosimError(
+            f"dask: the cluster went away ({type(error).__name__}){_resume_hint(out, done)}"
+        ) from None
     except BaseException:
         _quietly(lambda: client.cancel(list(pending)))
         raise
 
 
-def _alone_result(client, future, patience: float = 60.0):
-    """``future.result()``, but a cluster left without a worker for ``patience`` s (its
-    nannies gave up restarting them) is one CosimError instead of a wait forever."""
-    idle = 0.0
-    while True:
-        try:
-            return future.result(timeout=1.0)
-        except TimeoutError:
-            if client.nthreads():
-                idle = 0.0
-            else:
-                idle += 1.0
-                if idle >= patience:
-                    raise CosimError(
-                        f"dask: the cluster has had no worker for {patience:g} s"
-                    ) from None
+def _client(workers: int | None, scheduler: str | None, patience: float):
+    """A client of the cluster at ``scheduler``, or of a new LocalCluster; and that cluster.
 
-
-def _client(workers: int | None, scheduler: str | None):
+    Each wait is bounded: the connection by ``patience`` s, and a LocalCluster
+    starts with its scheduler only and then asks for its workers, whose start
+    (or failure to start) the study waits for as for a worker it lost
+    (:func:`_patiently`).
+    """
     from distributed import Client, LocalCluster
+    from distributed.worker_memory import parse_memory_limit
 
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="20s"), None
+            return Client(scheduler, timeout=patience), None
         except (OSError, TimeoutError, ValueError) as error:
             text = " ".join(str(error).split())[:160]
             raise CosimError(
                 f"--scheduler {scheduler[:80]}: cannot connect ({type(error).__name__}: {text}); "
                 "give tcp://HOST:PORT"
             ) from None
-    # ":0": a free port for the scheduler's HTTP server (it starts even without a
-    # dashboard), never a warning that 8787 is taken by another study
-    cluster = LocalCluster(
-        n_workers=workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
-    return Client(cluster), cluster
+    n = workers or os.cpu_count() or 1
+    cluster = None
+    try:
+        # ":0": a free port for the scheduler's HTTP server (it starts even without a
+        # dashboard), never a warning that 8787 is taken by another study
+        cluster = LocalCluster(
+            n_workers=0,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+            # what LocalCluster(n_workers=n) gives each worker: its share of the memory
+            memory_limit=parse_memory_limit("auto", 1, n, logger=logging.getLogger("distributed")),
+        )
+        cluster.scale(n)  # returns at once; the workers start in the background
+        return Client(cluster, timeout=patience), cluster
+    except (OSError, TimeoutError, RuntimeError) as error:
+        if cluster is not None:
+            _quietly(lambda: cluster.close(timeout=patience))
+        text = " ".join(str(error).split())[:160]
+        raise CosimError(
+            f"dask: cannot start a local cluster ({type(error).__name__}: {text})"
+        ) from None
+
+
+def _dashboard_link(client, cluster, patience: float) -> str | None:
+    """The dashboard's address, asking a remote scheduler at most ``patience`` s."""
+    from distributed.utils import format_dashboard_link
+
+    if cluster is not None or getattr(client, "cluster", None) is not None:
+        return client.dashboard_link  # the cluster object knows it: no call
+    try:
+        info = client.sync(client.scheduler.identity, n_workers=0, callback_timeout=patience)
+        port = info["services"]["dashboard"]
+    except (OSError, TimeoutError, KeyError, TypeError):
+        return None
+    host = client.scheduler.address.split("://")[-1].rsplit(":", 1)[0]
+    return format_dashboard_link(host, port)
 
 
 def run_cases(
@@ -501,6 +618,7 @@ def run_cases(
     meta: dict | None = None,
     on_batch: Callable | None = None,
     client=None,
+    patience: float = PATIENCE,
 ) -> SweepResult:
     """Run ``task`` on every case (module docstring); rows in case order.
 
@@ -526,11 +644,19 @@ def run_cases(
         Called with the number of cases done after each batch (for tests).
     client : distributed.Client, optional
         Run on this client's cluster (left open) instead of ``workers``/``scheduler``.
+    patience : float, optional
+        Seconds the study waits while the cluster has no worker (a LocalCluster's
+        workers starting included), and at most for the connection to its
+        scheduler, each of its answers, a result's fetch and the close, before
+        it ends (:data:`PATIENCE`).
 
     Raises
     ------
     CosimError
-        If ``out`` holds a study run with other FMUs (their GUIDs differ).
+        If ``out`` holds a study run with other FMUs (their GUIDs differ); if
+        the cluster cannot be started or reached, went away, or has had no
+        worker for ``patience`` s (:class:`NoWorkers`): the rows done are
+        kept in ``out`` and the same call resumes from them.
     """
     from tqdm import tqdm
 
@@ -587,10 +713,15 @@ def run_cases(
     try:
         if pending and not in_process:
             if own_client:
-                client, cluster = _client(workers, scheduler)
-            n_workers = max(1, len(client.scheduler_info()["workers"]))
+                client, cluster = _client(workers, scheduler, patience)
+            # a LocalCluster's workers are still starting: count those asked for
+            n_workers = (
+                max(1, _worker_count(client, patience))
+                if cluster is None
+                else len(cluster.worker_spec)
+            )
             if _has_bokeh() or not own_client or scheduler is not None:
-                dashboard = client.dashboard_link
+                dashboard = _dashboard_link(client, cluster, patience)
         else:
             n_workers = 1
         size = batch_size or default_batch_size(len(pending), n_workers)
@@ -629,14 +760,14 @@ def run_cases(
                 finally:
                     clear_fmu_cache()
             elif batches:
-                _run_on_dask(client, task, batches, fmu_arg, finished, out, done)
+                _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience)
         finally:
             bar.close()
     finally:
         if client is not None and own_client:
-            _quietly(client.close)
+            _quietly(lambda: client.close(timeout=patience))
         if cluster is not None:
-            _quietly(cluster.close)
+            _quietly(lambda: cluster.close(timeout=patience))
         if out is not None:
             lock.close()
         for logger, level in levels.items():
@@ -676,13 +807,14 @@ def run_study(
     batch_size: int | None = None,
     progress: bool | None = None,
     limit: int | None = None,
+    patience: float = PATIENCE,
 ):
     """Check the study file at ``path``, then run it into ``out`` (resuming).
 
     ``limit`` runs only the study's first cases (a sample of a large study
     on a busy machine): their ids are the full study's, so a later run
-    without it goes on from there. Returns (:class:`~cosim.studies.study.Study`,
-    :class:`SweepResult`);
+    without it goes on from there; ``patience`` is :func:`run_cases`'. Returns
+    (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
     ``out`` gets ``study.toml`` (the file as run) besides the rows.
     """
     from ..variants import DEFAULT_BUILD_DIR
@@ -696,6 +828,8 @@ def run_study(
         raise CosimError(f"--workers {workers}: must be at least 1")
     if limit is not None and limit < 1:
         raise CosimError(f"--limit {limit}: must be at least 1")
+    if not (patience > 0 and math.isfinite(patience)):
+        raise CosimError(f"--patience {patience:g}: must be a positive number of seconds")
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -713,5 +847,6 @@ def run_study(
         progress=progress,
         fmu_dir=build_dir,
         meta={"study": study.name, "study_file": str(Path(path).name)},
+        patience=patience,
     )
     return study, result
