@@ -85,6 +85,41 @@ def test_a_study_whose_workers_are_not_restarted_ends_in_one_line(tmp_path, monk
     _resumed_rows(out, kept)
 
 
+def test_a_slow_restart_does_not_cost_the_cluster_its_worker(tmp_path, monkeypatch):
+    # Why the nannies "stopped restarting": dask's cluster closes the nanny of a worker
+    # still gone `distributed.deploy.lost-worker-timeout` (15 s) after one of its losses.
+    # The poison kills 8 workers; on the loaded machine one of those checks fell between a
+    # death and the restart, and the nanny was closed for good. A study's own LocalCluster
+    # now leaves restarts to the nannies (sweep.LOST_WORKER_TIMEOUT): here restarts take
+    # 1 s more and the timeout is set to 0.3 s, and the study still gives its rows.
+    import asyncio
+
+    import cloudpickle
+    import dask
+    from distributed import Nanny
+
+    import deadly_task
+    from cosim.studies.sweep import run_cases
+
+    started = Nanny.instantiate
+
+    async def slowly(self):
+        if getattr(self, "_started_once", False):
+            await asyncio.sleep(1.0)  # a loaded machine's restart
+        self._started_once = True
+        return await started(self)
+
+    monkeypatch.setattr(Nanny, "instantiate", slowly)
+    cloudpickle.register_pickle_by_value(deadly_task)
+    cases = [deadly_task.Case(i) for i in range(6)]
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "0.3s"}):
+        result = run_cases(cases, deadly_task.run, {}, tmp_path / "out", workers=2,
+                           batch_size=3, progress=False, patience=30.0)
+        assert dask.config.get("distributed.deploy.lost-worker-timeout") == "0.3s"  # given back
+    assert [r["n"] for r in result.rows if r["error"]] == [deadly_task.POISON]
+    assert sorted(r["value"] for r in result.rows if not r["error"]) == [0, 1, 9, 16, 25]
+
+
 def _start(args):
     """``dask ARGS`` in a child process, this folder on its path (``deadly_task``)."""
     path = os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])

@@ -39,6 +39,7 @@ the task is run again elsewhere: so every case has exactly one row.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -69,6 +70,13 @@ TICK = 1.0
 POLL = 0.02
 #: The study folder's lock file (one sweep writes into a folder at a time).
 LOCK_FILE = ".study.lock"
+#: ``distributed.deploy.lost-worker-timeout`` while a study's own LocalCluster runs.
+#: A nanny restarts its worker after a crash, but the cluster also closes the nanny of a
+#: worker still gone when this timeout (dask's default: 15 s) has passed since one of
+#: its losses. On a loaded machine a case that kills its worker 8 times made that check
+#: fall between a death and the restart, the nanny was closed for good, and no worker
+#: was left (issue 31). The study's patience decides instead.
+LOST_WORKER_TIMEOUT = "30 days"
 
 # --- worker side ---------------------------------------------------------------------
 _CACHE: dict[Path, tuple[int, int, Path]] = {}  # FMU file -> (mtime_ns, size, folder)
@@ -710,9 +718,19 @@ def run_cases(
     # dask's own loggers print tracebacks on stderr when a worker or the scheduler dies;
     # what happened is told in one line here (an error row, or the study's end)
     levels = quiet_dask_logs()
+    settings_of_dask = contextlib.ExitStack()
     try:
         if pending and not in_process:
             if own_client:
+                if scheduler is None:
+                    import dask
+
+                    # read by the cluster whenever it loses a worker: kept until it is closed
+                    settings_of_dask.enter_context(
+                        dask.config.set(
+                            {"distributed.deploy.lost-worker-timeout": LOST_WORKER_TIMEOUT}
+                        )
+                    )
                 client, cluster = _client(workers, scheduler, patience)
             # a LocalCluster's workers are still starting: count those asked for
             n_workers = (
@@ -768,6 +786,7 @@ def run_cases(
             _quietly(lambda: client.close(timeout=patience))
         if cluster is not None:
             _quietly(lambda: cluster.close(timeout=patience))
+        settings_of_dask.close()
         if out is not None:
             lock.close()
         for logger, level in levels.items():
