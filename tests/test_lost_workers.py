@@ -252,6 +252,7 @@ def test_a_cluster_left_without_workers_is_one_line_not_a_wait_forever(monkeypat
 
 
 @pytest.mark.long
+@pytest.mark.exclusive  # its busy loops would slow every other test process
 @pytest.mark.timeout(1800)
 def test_the_kill_its_worker_study_is_right_ten_times_on_busy_cores(capsys):
     # Issue 31's soak: a busy loop on every core, the study of a case that kills its
