@@ -22,6 +22,13 @@ per core, one thread each) or the existing cluster at ``scheduler``
 four batches per worker, at most 16 cases each) so that dask's per-task cost
 stays small against a co-simulation.
 
+Lost workers. A case that kills its worker becomes an error row
+(:func:`_run_on_dask`); a study's own LocalCluster leaves restarts to its
+nannies (:data:`LOST_WORKER_TIMEOUT`). Every wait on dask is bounded: once
+the cluster has had no worker for ``patience`` s (:data:`PATIENCE`), or its
+scheduler gives no answer for as long, the study ends in one CosimError line,
+the rows written kept (cosim/studies/README.md).
+
 FMUs. Each process extracts each FMU of the build folder once (into the dask
 worker's local directory, which dask removes) and instantiates every case's
 FMUs from there (:func:`cosim.fmu.use_extracted`).
