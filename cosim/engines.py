@@ -360,24 +360,28 @@ def ecos_program(folder: Path) -> Path:
 
 
 def _csv_config(path: Path, variables: list[str]) -> Path:
-    """An ecos CSV configuration (``--csvConfig``) that logs ``variables`` only."""
-    from lxml import etree
+    """An ecos CSV configuration (``--csvConfig``) that logs ``variables`` only.
 
-    root = etree.Element("CsvConfig")  # ecos matches the prefixed names literally
-    components = etree.SubElement(root, "components")
+    ecos (its ``csv_config::load``) reads ``ecos:CsvConfig/ecos:components``, each
+    child a component by ``name`` whose children are its variables by ``name``.
+    """
+    from xml.sax.saxutils import quoteattr
+
     by_instance: dict[str, list[str]] = {}
     for name in variables:
         instance, _, variable = name.partition(".")
         by_instance.setdefault(instance, []).append(variable)
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<ecos:CsvConfig xmlns:ecos="https://github.com/Ecos-platform/ecos">',
+        "  <ecos:components>",
+    ]
     for instance, names in by_instance.items():
-        element = etree.SubElement(components, "component", name=instance)
-        for variable in names:
-            etree.SubElement(element, "variable", name=variable)
-    text = etree.tostring(root, encoding="unicode").replace("<", "<ecos:").replace(
-        "<ecos:/", "</ecos:"
-    )
-    text = text.replace("<ecos:CsvConfig", '<ecos:CsvConfig xmlns:ecos="https://ecos.example/csv"', 1)
-    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
+        lines.append(f"    <ecos:component name={quoteattr(instance)}>")
+        lines += [f"      <ecos:variable name={quoteattr(v)}/>" for v in names]
+        lines.append("    </ecos:component>")
+    lines += ["  </ecos:components>", "</ecos:CsvConfig>", ""]
+    path.write_text("\n".join(lines))
     return path
 
 
@@ -444,17 +448,35 @@ def run_ecos_program(
         # ecos keeps time as t += h and steps while t + h <= stop: the running sum can
         # pass stop by a rounding error and drop the last step (4999 of 5000 at 1 ms to
         # 5 s), so it is given half a step more and the rows are checked below
-        command = [str(program), "simulate", "--path", str(path), "--stepSize", repr(step),
-                   "--stopTime", repr(stop + 0.5 * step), "--csvConfig", str(config),
-                   "-l", "warn"]
+        command = [
+            str(program),
+            "simulate",
+            "--path",
+            str(path),
+            "--stepSize",
+            repr(step),
+            "--stopTime",
+            repr(stop + 0.5 * step),
+            "--csvConfig",
+            str(config),
+            "-l",
+            "warn",
+        ]
         if entry.parameter_set is not None:
             command += ["--parameterSet", entry.parameter_set]
         limit = max(ECOS_MIN_TIMEOUT, ECOS_TIMEOUT_FACTOR * stop)
         results = work / "results"
         results.mkdir()
         try:
-            done = subprocess.run(command, cwd=results, env=tbb_environment(),
-                                  capture_output=True, text=True, timeout=limit)
+            done = subprocess.run(
+                command,
+                check=False,
+                cwd=results,
+                env=tbb_environment(),
+                capture_output=True,
+                text=True,
+                timeout=limit,
+            )
         except subprocess.TimeoutExpired:
             raise CosimError(f"ecos: no end within {limit:g} s; stopped") from None
         lines = (done.stdout + done.stderr).strip().splitlines()
@@ -479,11 +501,19 @@ def run_ecos_program(
                 f"ecos: {rows.shape[0]} rows to {times[-1] if times.size else 0:g} s; expected "
                 f"{n + 1} to {stop:g} s"
             )
-        shown = ["ecos", *[("<work>/" + Path(c).name) if c.startswith(str(work)) else c
-                           for c in command[1:]]]
-        ran = {"engine": "ecos", "version": _ecos_version(program), "ssd": entry.member,
-               "system": entry.system,
-               "parameter_set": entry.parameter_set, "step_size": step, "stop_time": stop}
+        shown = [
+            "ecos",
+            *[("<work>/" + Path(c).name) if c.startswith(str(work)) else c for c in command[1:]],
+        ]
+        ran = {
+            "engine": "ecos",
+            "version": _ecos_version(program),
+            "ssd": entry.member,
+            "system": entry.system,
+            "parameter_set": entry.parameter_set,
+            "step_size": step,
+            "stop_time": stop,
+        }
         return rows, header, shown, ran
     finally:
         remove_folder(work)
@@ -493,8 +523,14 @@ def _ecos_version(program: Path) -> str:
     from .tbb_runtime import tbb_environment
 
     try:
-        done = subprocess.run([str(program), "--version"], env=tbb_environment(),
-                              capture_output=True, text=True, timeout=60)
+        done = subprocess.run(
+            [str(program), "--version"],
+            check=False,
+            env=tbb_environment(),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return "unknown"
     return done.stdout.strip() or "unknown"

@@ -8,15 +8,17 @@
   creatable) *before* anything is simulated;
 * :func:`output_lock`: an exclusive ``fcntl.flock`` on ``<out>/.cosim.lock``
   while a run writes; a second run into the same folder waits for it, so
-  the two never interleave (and each file is written whole anyway);
+  the two never interleave (and each file is written whole anyway); the
+  lock is opened with ``O_NOFOLLOW`` (:func:`open_lock`), so a symbolic link
+  planted at its name is refused in one line and what it points to is never
+  opened;
 * :func:`atomic_paths` (and :func:`atomic_file`, :func:`write_atomic` on top
   of it), the one way the masters, the studies and the reports write a file:
   files are written under temporary names in the target folder
   (``.<name>.<pid>.<random>.part<suffix>``, made with ``O_CREAT | O_EXCL``:
   a name that exists, a symbolic link planted there included, is never
-  opened), through :meth:`Part.open`, which opens that file again without
-  following a link and checks it is the one made (a file swapped in meanwhile
-  is refused), and renamed into place
+  opened), written through the descriptor that made them (:class:`Part`),
+  checked to still be that file under its name, and renamed into place
   (``os.replace``, atomic on one file system) only when all of them are
   complete; on an exception, SIGINT or SIGTERM the temporary files are
   removed, and after a SIGKILL the next run into that folder removes those
@@ -115,8 +117,13 @@ def output_lock(out: str | Path):
         out.mkdir(parents=True, exist_ok=True)
         fd = open_lock(out / LOCK_NAME)
     except OSError as error:
+        reason = (
+            f"{LOCK_NAME} is a symbolic link; remove it"
+            if error.errno == errno.ELOOP and (out / LOCK_NAME).is_symlink()
+            else _reason(error)
+        )
         raise CosimError(
-            f"--out {out}: cannot create the folder or its lock file ({_reason(error)})"
+            f"--out {out}: cannot create the folder or its lock file ({reason})"
         ) from None
     try:
         try:
@@ -130,13 +137,9 @@ def output_lock(out: str | Path):
 
 
 def open_lock(path: str | Path) -> int:
-    """A lock file opened for ``fcntl.flock`` (made if missing), never through a link."""
-    try:
-        return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
-    except OSError as error:
-        if error.errno == errno.ELOOP:
-            raise OSError(errno.ELOOP, f"{path} is a symbolic link, not a lock file") from None
-        raise
+    """A lock file opened for ``fcntl.flock`` (made if missing, mode 0600), never
+    through a link: a symbolic link at ``path`` is OSError ``ELOOP``."""
+    return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
 
 
 class Part:

@@ -357,7 +357,7 @@ def test_the_output_lock_is_never_a_planted_link(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / ".cosim.lock").symlink_to(tmp_path / "made-by-the-lock")
-    with pytest.raises(CosimError, match="is a symbolic link, not a lock file") as info:
+    with pytest.raises(CosimError, match="is a symbolic link") as info:
         with output_lock(out):
             pass
     assert "\n" not in str(info.value)
