@@ -301,6 +301,17 @@ class FmuComponent:
         parameters: dict | None = None,
     ) -> None:
         """Set up the experiment, apply ``parameters`` (name -> value), initialize."""
+        self.begin_initialization(start_time, stop_time, parameters)
+        self.end_initialization()
+
+    def begin_initialization(
+        self,
+        start_time: float = 0.0,
+        stop_time: float | None = None,
+        parameters: dict | None = None,
+    ) -> None:
+        """Set up the experiment, enter initialization mode and apply ``parameters``:
+        the inputs at the start time can then be set (:meth:`end_initialization`)."""
         self._call(
             "setupExperiment",
             lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
@@ -308,6 +319,9 @@ class FmuComponent:
         self._call("enterInitializationMode", self.slave.enterInitializationMode)
         for name, value in (parameters or {}).items():
             self.set(name, value)
+
+    def end_initialization(self) -> None:
+        """Exit initialization mode: the parameters are checked, the steps may begin."""
         self._call("exitInitializationMode", self.slave.exitInitializationMode)
         self._initialized = True
 

@@ -15,7 +15,10 @@ With the plant first and the operator and controllers after it, the plant
 holds the operator's command and the controllers' forces at t_k over the
 step (a zero-order hold, exact for a piecewise-constant command that switches
 on the grid), and each controller sees the plant's outputs at t_{k+1}, the
-freshest there are. Before the first step one pass in the same order sets
+freshest there are. Each component ends its initialization in the same order,
+with the inputs from sources that have ended theirs set in initialization mode
+(FMI's inputs at the start time: an FMU may keep them, as the InputShaper keeps
+the command from t0 on). Before the first step one pass in the same order sets
 every input from the initial outputs, so that the outputs recorded at t0
 (including direct feedthrough, such as accelerations) are consistent.
 
@@ -258,7 +261,8 @@ def cosimulate(
                 components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
         plan = _Plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
-            components[spec.name].initialize(start_time, stop_time, spec.parameters)
+            components[spec.name].begin_initialization(start_time, stop_time, spec.parameters)
+        _initial_inputs(plan, components)
         parameters = {
             f"{name}.{variable}": value
             for name, component in components.items()
@@ -416,6 +420,30 @@ class _Target:
                 rates[r] = f * (get(i) - at_older(i)) / step_size
             else:
                 rates[r] = 0.0
+
+
+def _initial_inputs(plan: _Plan, components: dict[str, FmuComponent]) -> None:
+    """End every component's initialization, in the order, with its inputs at the start
+    time set in initialization mode from the sources that have ended theirs.
+
+    FMI gives an input's value at the start time in initialization mode: an FMU that
+    keeps it (the InputShaper's command from the start time on, the WheelEncoder's
+    count origin) takes it when initialization ends. A source later in the order is
+    still being initialized: its inputs are set by the pass after (module docstring).
+    """
+    done = set()
+    for name, component in components.items():
+        refs, values = [], []
+        for (src, out), (f, o), ref in zip(
+            plan.inputs[name], plan.transforms[name], plan.input_refs[name]
+        ):
+            if src in done:
+                refs.append(ref)
+                values.append(f * components[src].get(out) + o)
+        if refs:
+            component.set_reals(refs, values)
+        component.end_initialization()
+        done.add(name)
 
 
 class _Plan:

@@ -8,8 +8,13 @@ Each sequence instantiates an FMU (sometimes wrongly) and makes random calls
 with random arguments: bad value references, NaN and infinities, steps that
 jump backwards or forwards, states that are bogus, freed twice or
 deserialized from garbage, calls on a freed or a bogus instance (issue 23,
-item 10). Reference: none needed; the claim is zero sanitizer reports, every
-status one of FMI's, and the program ending normally.
+item 10); and the sequences that found issue 31's: a string set from the
+pointer a get of it returned (the Operator's ``manoeuvre_table``: the set freed
+the kept copy, then read it), a state taken and set in initialization mode,
+and a deserialized state set, then a step that jumps from where it put the
+FMU (which must be refused: the harness exits 4 otherwise). Reference: none
+needed; the claim is zero sanitizer reports, every status one of FMI's, and
+the program ending normally.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ def fuzzer(tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("sequences", sizes(300, 10_000))
-@pytest.mark.parametrize("model", ["LumpedPlant", "Dashpot"])
+@pytest.mark.parametrize("model", ["LumpedPlant", "Dashpot", "Operator"])
 def test_random_call_sequences_give_no_sanitizer_report(fuzzer, fmu_paths, tmp_path, model,
                                                         sequences):
     unzip = tmp_path / model

@@ -28,11 +28,6 @@ class Accelerometer(MastswaySlave):
     def setup_experiment(self, start_time, *args, **kwargs):
         self._start = float(start_time)
 
-    def exit_initialization_mode(self):
-        super().exit_initialization_mode()
-        # the first sample is due at the start time, from the truck at rest
-        self._state = AccelerometerState(self._sensor, self._start, 0.0)
-
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         check_inputs_finite(self, ("true_acceleration",), [self.true_acceleration])
@@ -48,4 +43,5 @@ class Accelerometer(MastswaySlave):
 
     def _configure(self):
         self._sensor = accelerometer_from_parameters(parameter_values(self, self.INTERFACE))
+        # the first sample is due at the start time, from the truck at rest
         self._state = AccelerometerState(self._sensor, self._start, 0.0)

@@ -87,6 +87,7 @@ typedef struct {
     int visible;
     int state;
     double last_time;
+    double restored_time; /* time of a state set before fmi2SetupExperiment (NaN: none) */
     PyObject *cls;
     PyObject *inst;
     char **strings; /* buffers returned by fmi2GetString, valid until the next call */
@@ -191,10 +192,10 @@ static int is_live(const void *c) {
 
 /* ---- FMU states handed out ------------------------------------------------
  * Every fmi2FMUstate this library returned and has not freed, with the instance
- * that made it and the communication point it was taken at (NaN: unknown, from
- * a deserialized state). Like the instances, a state pointer is compared, never
- * dereferenced, until it is found here: a bogus or freed pointer is an fmi2Error,
- * never a crash or a double decref. */
+ * that made it and the communication point it was taken at (a deserialized state:
+ * the time its bytes carry, see STATE_MAGIC). Like the instances, a state pointer is
+ * compared, never dereferenced, until it is found here: a bogus or freed pointer is
+ * an fmi2Error, never a crash or a double decref. */
 typedef struct {
     const void *state;
     const void *owner;
@@ -284,6 +285,12 @@ static const char *state_name(int state) {
     case ST_ERROR: return "error";
     default: return "fatal";
     }
+}
+
+/* Two communication points that differ by rounding only (1e-9 relative, absolute
+ * below 1 s); false if either is not finite. */
+static int same_time(double a, double b) {
+    return isfinite(a) && isfinite(b) && fabs(a - b) <= 1e-9 * fmax(1.0, fabs(b));
 }
 
 /* Refuse a call that FMI 2.0 does not allow in the current state. */
@@ -550,6 +557,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     c->logging_on = loggingOn;
     c->visible = visible;
     c->state = ST_INSTANTIATED;
+    c->restored_time = NAN;
     if (fmuType != fmi2CoSimulation) {
         log_fmt(c, fmi2Error, "fmi2Instantiate: only co-simulation is supported");
         free_comp(c);
@@ -658,6 +666,14 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceD
     if (!isfinite(startTime)) {
         log_fmt(c, fmi2Error, "fmi2SetupExperiment: start time %g is not finite", startTime);
         c->state = ST_ERROR;
+        return fmi2Error;
+    }
+    if (isfinite(c->restored_time) && !same_time(startTime, c->restored_time)) {
+        /* the experiment would start at one time with a state taken at another */
+        log_fmt(c, fmi2Error, "fmi2SetupExperiment: start time %.17g s, but the FMU state set "
+                              "before puts the FMU at %.17g s: set the state after "
+                              "fmi2SetupExperiment, or start the experiment at its time",
+                startTime, c->restored_time);
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
@@ -806,6 +822,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
         drain_log(c);
         c->state = ST_INSTANTIATED;
         c->last_time = 0.0;
+        c->restored_time = NAN;
         st = fmi2OK;
     }
     PyGILState_Release(gil);
@@ -940,9 +957,9 @@ static fmi2Status get_values(Comp *c, const char *function, VarType type,
 static fmi2Status set_values(Comp *c, const char *function, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *in) {
     if (!allowed(c, function, SET_STATES)) return fmi2Error;
-    drop_kept(c); /* a set through Python may change a kept value */
-    if (nvr == 0) return fmi2OK;
-    if (vr == NULL || in == NULL) {
+    if (nvr == 0 || vr == NULL || in == NULL) {
+        drop_kept(c);
+        if (nvr == 0) return fmi2OK;
         log_fmt(c, fmi2Error, "%s: null array", function);
         return fmi2Error;
     }
@@ -963,6 +980,10 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
         }
         PyList_SetItem(values, (Py_ssize_t)i, v);
     }
+    /* A set through Python may change a kept value: dropped only now, when the
+     * arguments are Python's own copies (a String argument may be a pointer a kept
+     * fmi2GetString returned, freed by the drop). */
+    drop_kept(c);
     PyObject *name = py_name(setter_name[type]);
     PyObject *r = (refs && values && name)
                       ? PyObject_CallMethodObjArgs(c->inst, name, refs, values, NULL)
@@ -1103,7 +1124,8 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     Py_XDECREF(r);
     PyGILState_Release(gil);
     if (st == fmi2OK) {
-        c->last_time = time; /* where the next step must start (NaN: unknown) */
+        c->last_time = time; /* where the next step must start */
+        if (c->state == ST_INSTANTIATED) c->restored_time = time; /* see SetupExperiment */
         c->stale = 0;        /* the slave published the restored outputs */
         drop_kernel(c);      /* the restore rebuilt the slave's arrays: ask again */
     }
@@ -1126,6 +1148,13 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
+/* A serialized state is STATE_MAGIC, the communication time it was taken at (a
+ * double, this machine's byte order: linux64 only), then the slave's bytes; so a
+ * deserialized state restores the FMU to its time, and the step-continuity check of
+ * fmi2DoStep holds after it. */
+static const char STATE_MAGIC[8] = {'M', 'S', 'W', 'S', 'T', 'A', 'T', '1'};
+#define STATE_HEADER (sizeof STATE_MAGIC + sizeof(double))
+
 static PyObject *state_bytes(Comp *c, fmi2FMUstate state, const char *function) {
     PyObject *r = PyObject_CallMethod(c->cls, "_fmu_state_to_bytes", "O", (PyObject *)state);
     if (r != NULL && PyBytes_Size(r) < 0) { /* TypeError: not bytes */
@@ -1144,7 +1173,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate st
     if (!known_state(c, "fmi2SerializedFMUstateSize", state, NULL)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = state_bytes(c, state, "fmi2SerializedFMUstateSize");
-    if (b != NULL) *size = (size_t)PyBytes_Size(b);
+    if (b != NULL) *size = STATE_HEADER + (size_t)PyBytes_Size(b);
     Py_XDECREF(b);
     PyGILState_Release(gil);
     return b != NULL ? fmi2OK : fmi2Error;
@@ -1155,16 +1184,20 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state,
     Comp *c = (Comp *)comp;
     if (!allowed(c, "fmi2SerializeFMUstate", STATE_STATES)) return fmi2Error;
     if (state == NULL || serializedState == NULL) return fmi2Error;
-    if (!known_state(c, "fmi2SerializeFMUstate", state, NULL)) return fmi2Error;
+    double time = NAN;
+    if (!known_state(c, "fmi2SerializeFMUstate", state, &time)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *b = state_bytes(c, state, "fmi2SerializeFMUstate");
     fmi2Status st = fmi2Error;
     if (b != NULL) {
-        if ((size_t)PyBytes_Size(b) != size) {
-            log_fmt(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, state needs %zd",
-                    size, PyBytes_Size(b));
+        size_t need = STATE_HEADER + (size_t)PyBytes_Size(b);
+        if (need != size) {
+            log_fmt(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, state needs %zu",
+                    size, need);
         } else {
-            memcpy(serializedState, PyBytes_AsString(b), size);
+            memcpy(serializedState, STATE_MAGIC, sizeof STATE_MAGIC);
+            memcpy(serializedState + sizeof STATE_MAGIC, &time, sizeof time);
+            memcpy(serializedState + STATE_HEADER, PyBytes_AsString(b), size - STATE_HEADER);
             st = fmi2OK;
         }
     }
@@ -1184,12 +1217,22 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
         log_fmt(c, fmi2Error, "fmi2DeSerializeFMUstate: %zu bytes: too many", size);
         return fmi2Error;
     }
+    double time = NAN;
+    if (size >= STATE_HEADER) memcpy(&time, serializedState + sizeof STATE_MAGIC, sizeof time);
+    if (size < STATE_HEADER || memcmp(serializedState, STATE_MAGIC, sizeof STATE_MAGIC) != 0 ||
+        !isfinite(time)) {
+        log_fmt(c, fmi2Error, "fmi2DeSerializeFMUstate: %zu bytes that are not a state this "
+                              "FMU serialized (no mastsway state header with a finite time)",
+                size);
+        return fmi2Error;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *b = PyBytes_FromStringAndSize(serializedState, (Py_ssize_t)size);
+    PyObject *b = PyBytes_FromStringAndSize(serializedState + STATE_HEADER,
+                                            (Py_ssize_t)(size - STATE_HEADER));
     PyObject *r = b ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "O", b) : NULL;
     Py_XDECREF(b);
     fmi2Status st = finish(c, r, "fmi2DeSerializeFMUstate");
-    if (st == fmi2OK && !state_add(c, r, NAN)) {
+    if (st == fmi2OK && !state_add(c, r, time)) {
         log_fmt(c, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
         Py_DECREF(r);
         st = fmi2Error;
@@ -1556,11 +1599,10 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         c->state = ST_ERROR;
         return fmi2Error;
     }
-    /* Steps follow on: t_{k+1} = t_k + h (or where fmi2SetFMUstate put the FMU). A master
-     * computing t0 + k h differs from our running sum by rounding only. */
-    if (isfinite(c->last_time) &&
-        fabs(currentCommunicationPoint - c->last_time) >
-            1e-9 * fmax(1.0, fabs(c->last_time))) {
+    /* Steps follow on: t_{k+1} = t_k + h (or where fmi2SetFMUstate put the FMU: every
+     * state carries its time). A master computing t0 + k h differs from our running
+     * sum by rounding only. */
+    if (!same_time(currentCommunicationPoint, c->last_time)) {
         log_fmt(c, fmi2Error, "fmi2DoStep: communication point %.17g s, but the FMU is at "
                               "%.17g s: steps must follow on (or restore a state first)",
                 currentCommunicationPoint, c->last_time);

@@ -4,14 +4,15 @@ Physics: :mod:`mastsway.shaper` (README.md here). The output at a
 communication point t is sum A_i u(t - t_i) over the impulses moved onto
 the communication grid (:func:`mastsway.shaper.on_grid`), with u looked up in
 the history of the input: the value the input has at the end of each step is
-the command from that point on (at the start time, the value the output is
-first read with). The output depends on the history only, never on an input
-set after a step, so it does not depend on when or how often an engine reads
-it: a Gauss-Seidel master that steps the shaper after the operator gets the
-shaped command without delay, a Jacobi master (libcosim, ecos) gets every
-impulse one step late alike, which keeps their cancellation. The command
-before the start is given by the parameters ``initial_command_acceleration``
-and ``initial_command_force`` (0: the truck stood).
+the command from that point on (at the start time, the value it has when
+initialization ends). The output depends on the history only, never on an
+input set after a step, and reading it changes nothing, so it does not depend
+on when or how often an engine reads it: a Gauss-Seidel master that steps the
+shaper after the operator gets the shaped command without delay, a Jacobi
+master (libcosim, ecos) gets every impulse one step late alike, which keeps
+their cancellation. The command before the start is given by the parameters
+``initial_command_acceleration`` and ``initial_command_force`` (0: the truck
+stood).
 """
 
 import math
@@ -50,15 +51,15 @@ class InputShaper(MastswaySlave):
     def setup_experiment(self, start_time, *args, **kwargs):
         self._time = float(start_time)
 
-    def _initialized(self):
+    def _start_run(self):
         # the command before the start: parameters, not whatever an engine set the
-        # inputs to during initialization (libcosim and ecos set them from t0)
+        # inputs to during initialization (libcosim and ecos set them from t0); from
+        # the start time on, the inputs as initialization ends
         self._history = CommandHistory(self._before_start(), self._shaper.duration)
+        inputs = self._inputs()
+        if np.all(np.isfinite(inputs)):  # else the first step refuses them, naming one
+            self._history.record(self._time, inputs)
         self._grid_for(self.INTERFACE.default_experiment[2])
-
-    def _fed_outputs(self):
-        # before the first step the output is the input it is read with
-        return {name: _INPUTS for name in ("shaped_acceleration", "shaped_force")}
 
     def _before_start(self):
         return np.array([self.initial_command_acceleration, self.initial_command_force],
@@ -97,11 +98,6 @@ class InputShaper(MastswaySlave):
     def _shaped(self, channel):
         if self._history is None:  # before initialization ends: the command itself
             return float(self._inputs()[channel])
-        if not self._stepped:
-            # at the start time: the command is the input the output is read with
-            inputs = self._inputs()
-            if np.all(np.isfinite(inputs)):
-                self._history.record(self._time, inputs)
         value = 0.0
         for amplitude, delay in self._impulses:
             value += amplitude * self._history.at(self._time - delay)[channel]

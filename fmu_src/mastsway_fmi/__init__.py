@@ -117,9 +117,11 @@ def declare(slave, interface: FmuInterface,
     """Register every variable of ``interface`` on ``slave``, in order.
 
     Parameters and inputs become attributes of ``slave`` holding their start
-    values; setting one through FMI also calls ``on_set(name, value)``.
-    Fixed parameters are refused once :func:`lock_parameters` has been
-    called (at the end of initialization), as FMI 2.0 requires.
+    values; setting one through FMI also calls ``on_set(name, value)``, and
+    setting a parameter marks the slave's configuration stale
+    (``slave._configuration_stale``: the slave builds its model again before it
+    is next read). Fixed parameters are refused once :func:`lock_parameters`
+    has been called (at the end of initialization), as FMI 2.0 requires.
     Outputs and calculated parameters are read through ``getters[name]``.
     Value references are the positions in ``interface.variables``.
     """
@@ -132,7 +134,8 @@ def declare(slave, interface: FmuInterface,
             setattr(slave, var.name, var.start)
             fixed = var.effective_variability == "fixed"
             kwargs["getter"] = _attribute_getter(slave, var.name)
-            kwargs["setter"] = _attribute_setter(slave, var.name, on_set, fixed)
+            kwargs["setter"] = _attribute_setter(slave, var.name, on_set, fixed,
+                                                 var.causality == "parameter")
             scalar = kind(var.name, start=var.start, **kwargs)
         else:
             scalar = kind(var.name, getter=getters[var.name], **kwargs)
@@ -143,11 +146,13 @@ def _attribute_getter(slave, name):
     return lambda: getattr(slave, name)
 
 
-def _attribute_setter(slave, name, on_set, fixed):
+def _attribute_setter(slave, name, on_set, fixed, parameter):
     def setter(value):
         if fixed and getattr(slave, "_parameters_locked", False):
             fail(slave, f"parameter {name} is fixed: it cannot change after initialization")
         setattr(slave, name, value)
+        if parameter:  # what the slave built from the parameters no longer holds
+            slave._configuration_stale = True
         if on_set is not None:
             on_set(name, value)
     return setter
@@ -268,36 +273,42 @@ def advance_ramped_inputs(slave, input_names: tuple[str, ...], values, rates,
 
 
 # --- FMU state ---------------------------------------------------------------------
-# A slave's whole state is: its parameter and input values, whether the fixed
-# parameters are locked, and its dynamic state (integrator state, lag states,
-# input rates, end-stop contact, ...), which the slave gives as plain numbers
-# with _dynamic_state() and takes back with _restore_dynamic(). Everything
-# derived from parameters (state-space matrices, cached matrix exponentials)
-# is rebuilt from them by the slave's _configure(), deterministically, so a
-# restored FMU continues bit for bit.
+# A slave's whole state is: its parameter and input values, whether its dynamic
+# state is one of the steps (taken after the end of initialization, or restored
+# from such a state before it), and its dynamic state (integrator state, lag
+# states, input rates, end-stop contact, ...), which the slave gives as plain
+# numbers with _dynamic_state() and takes back with _restore_dynamic().
+# Everything derived from parameters (state-space matrices, cached matrix
+# exponentials) is rebuilt from them by the slave's _configure(),
+# deterministically, so a restored FMU continues bit for bit. Whether the fixed
+# parameters are locked is not part of it: that is where the FMU is in FMI's
+# calling sequence (after fmi2ExitInitializationMode), which a restore does not
+# change. The communication time is the runtime's (fmu_src/fmi_runtime: it
+# keeps it with the state and puts it in front of the serialized bytes).
 
 def snapshot(slave, interface: FmuInterface) -> dict:
     """The slave's complete state as JSON-compatible data."""
     values = {v.name: getattr(slave, v.name) for v in interface.variables
               if v.causality in ("parameter", "input")}
-    return {"values": values, "locked": bool(getattr(slave, "_parameters_locked", False)),
+    return {"values": values, "running": bool(getattr(slave, "_running", False)),
             "dynamic": slave._dynamic_state()}
 
 
-def restore(slave, interface: FmuInterface, state: dict) -> None:
-    """Restore a :func:`snapshot` (bypassing the parameter lock)."""
+def restore(slave, interface: FmuInterface, state: dict) -> bool:
+    """Restore a :func:`snapshot` (bypassing the parameter lock, which it leaves as it
+    is). Returns whether its dynamic state is one of the steps ("running")."""
     try:
-        values, locked, dynamic = state["values"], state["locked"], state["dynamic"]
+        values, running, dynamic = state["values"], state["running"], state["dynamic"]
     except (KeyError, TypeError):
         fail(slave, "FMU state is not one this FMU produced")
     known = {v.name for v in interface.variables if v.causality in ("parameter", "input")}
-    if set(values) != known:
+    if not isinstance(values, dict) or set(values) != known:
         fail(slave, "FMU state belongs to a different FMU or version")
     for name, value in values.items():
         setattr(slave, name, value)
     slave._configure()
     slave._restore_dynamic(dynamic)
-    slave._parameters_locked = locked
+    return bool(running)
 
 
 def state_to_bytes(state: dict) -> bytes:

@@ -40,6 +40,7 @@ slave's module: the subclass.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -94,6 +95,11 @@ class MastswaySlave(Fmi2Slave):
         self.__constant_names = constants
         self.__output_names = outputs
         self.__publishing = False
+        # the dynamic state is one of the steps (after initialization, or restored from
+        # one before its end: then kept here to be put back when initialization ends)
+        self._running = False
+        self._restored_running = None
+        self._configuration_stale = False  # a parameter set since _configure (declare)
         declare(self, self.INTERFACE, self._getters(), on_set=self._on_set)
         # Tables for the per-step calls, made once: value reference -> getter or
         # setter of each Real variable; the settable ones as a set, so that a
@@ -110,23 +116,64 @@ class MastswaySlave(Fmi2Slave):
         self.__output_getters = [self._real_getters[by_name[n]] for n in outputs]
         self.__constant_getters = [self._real_getters[by_name[n]] for n in constants]
         self._configure()
+        self._configuration_stale = False
 
     # -- FMI callbacks -------------------------------------------------------
     def exit_initialization_mode(self):
+        self._reconfigure()
+        self._initialized()
+        if self._restored_running is None:
+            self._start_run()
+        # else: a state of the steps was set in initialization mode, and holds
+        self._restored_running = None
+        self._running = True
+        lock_parameters(self)
+        start_trace(self, self.INTERFACE)
+
+    def _reconfigure(self):
+        """Build the model from the parameters as they are now (:meth:`_configure`),
+        refusing them with their message, and put back a state of the steps set
+        before the end of initialization (its dynamic state; the parameters set
+        after it act)."""
         try:
             self._configure()
         except ParameterError as error:
             fail(self, str(error))
         check_bounds(self, self.INTERFACE)
-        self._initialized()
-        lock_parameters(self)
-        start_trace(self, self.INTERFACE)
+        self._configuration_stale = False
+        if self._restored_running is not None:
+            try:
+                self._restore_dynamic(copy.deepcopy(self._restored_running))
+            except (KeyError, IndexError, TypeError, ValueError) as error:
+                fail(self, "the FMU state set in initialization mode does not fit the "
+                           f"parameters set after it ({type(error).__name__}: {error})")
+
+    def _fresh(self):
+        """Before a read: after a parameter was set (before the end of
+        initialization: later they are fixed), the calculated parameters and outputs
+        are those the parameters now give, or the read is refused naming the bad one."""
+        if self._configuration_stale:
+            self._reconfigure()
 
     def terminate(self):
         stop_trace(self)
 
+    def get_integer(self, vrs):
+        self._fresh()
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        self._fresh()
+        return super().get_boolean(vrs)
+
+    def get_string(self, vrs):
+        self._fresh()
+        return super().get_string(vrs)
+
     def get_real(self, vrs):
         """fmi2GetReal: pythonfmu's get_real with the getters looked up in one table."""
+        if self._configuration_stale:
+            self._fresh()
         try:
             getters = [self._real_getters[vr] for vr in vrs]
         except KeyError:  # not a Real variable: pythonfmu's error
@@ -175,10 +222,20 @@ class MastswaySlave(Fmi2Slave):
 
     # -- FMU state (mastsway_fmi.snapshot) -------------------------------------
     def _get_fmu_state(self):
+        self._fresh()
         return snapshot(self, self.INTERFACE)
 
     def _set_fmu_state(self, state):
-        restore(self, self.INTERFACE, state)
+        running = restore(self, self.INTERFACE, state)
+        self._configuration_stale = False
+        if getattr(self, "_parameters_locked", False):  # during the steps
+            self._restored_running = None
+            if not running:  # taken before initialization ended: start from it as its end
+                self._start_run()
+            self._running = True
+        else:  # kept through the end of initialization (exit_initialization_mode)
+            self._restored_running = copy.deepcopy(state["dynamic"]) if running else None
+            self._running = running
         self._publish_everything()
 
     # -- the value buffer the C runtime reads and writes (module docstring) ------
@@ -304,7 +361,15 @@ class MastswaySlave(Fmi2Slave):
 
     # -- hooks -----------------------------------------------------------------
     def _initialized(self):
-        """Called once the parameters are accepted (e.g. to log a warning)."""
+        """Called once the parameters are accepted at the end of initialization (e.g.
+        to log a warning)."""
+
+    def _start_run(self):
+        """Make the dynamic state at the start time from the parameters and the inputs
+        as initialization ends (what :meth:`_configure` cannot: e.g. a count origin at
+        the position then). Called when initialization ends, unless a state of the
+        steps was set before, and when a state taken before that end is restored
+        during the steps. Reads of outputs never change the dynamic state."""
 
     def _on_set(self, name, value):
         """Called when FMI sets a parameter or an input."""

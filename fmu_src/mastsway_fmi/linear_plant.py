@@ -157,6 +157,8 @@ class LinearPlantSlave(MastswaySlave):
 
     def get_real(self, vrs):
         """fmi2GetReal: rows of the output vector (computed once) or the getters."""
+        if self._configuration_stale:  # a parameter set in initialization mode
+            self._fresh()
         table = self._read_table
         try:
             items = [table[vr] for vr in vrs]

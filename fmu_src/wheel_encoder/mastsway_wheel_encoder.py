@@ -29,8 +29,8 @@ class WheelEncoder(MastswaySlave):
     def setup_experiment(self, start_time, *args, **kwargs):
         self._start = float(start_time)
 
-    def exit_initialization_mode(self):
-        super().exit_initialization_mode()
+    def _start_run(self):
+        # the count origin: the position as initialization ends
         self._state = EncoderState(self._sensor, self._start, self.true_position)
 
     def do_step(self, current_time, step_size):

@@ -5,12 +5,17 @@
  *
  *   fmi2_fuzz RESOURCE_URI GUID N_SEQUENCES SEED N_VARIABLES
  *
- * Each sequence instantiates (sometimes with a wrong GUID, type or location), makes
- * 3 to 30 calls chosen at random with random arguments (valid and invalid value
- * references, NaN, infinities, steps that jump, states that are bogus, freed twice
- * or deserialized from garbage, calls out of order, on a freed or a bogus instance),
- * then frees the instance (sometimes twice). Every status must be one of FMI's
- * (fmi2OK .. fmi2Pending); prints the counts and exits 0. */
+ * Each sequence instantiates (sometimes with a wrong GUID, type or location), half
+ * of them go through initialization properly (with, at random, sets, a state taken
+ * and set in initialization mode and strings read and set back), then makes 3 to 30
+ * calls chosen at random with random arguments (valid and invalid value references,
+ * NaN, infinities, steps that jump, states that are bogus, freed twice or
+ * deserialized from garbage, calls out of order, on a freed or a bogus instance, a
+ * string set from the very pointer a get of it returned, a state set in
+ * initialization mode, a deserialized state set and then a step that jumps), then
+ * frees the instance (sometimes twice). Every status must be one of FMI's (fmi2OK ..
+ * fmi2Pending), and a step that jumps from where a deserialized state put the FMU
+ * must be refused; prints the counts and exits 0. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -48,6 +53,8 @@ int fmi2FreeFMUstate(Comp, State *);
 int fmi2SerializedFMUstateSize(Comp, State, size_t *);
 int fmi2SerializeFMUstate(Comp, State, char *, size_t);
 int fmi2DeSerializeFMUstate(Comp, const char *, size_t, State *);
+int fmi2GetRealStatus(Comp, int, double *);
+#define LAST_SUCCESSFUL_TIME 2 /* fmi2LastSuccessfulTime */
 
 static uint64_t rng = 88172645463325252ULL;
 static uint64_t next(void) {
@@ -73,6 +80,56 @@ static void seen(int status) {
         exit(3);
     }
     statuses[status]++;
+}
+
+/* A get of a string (a random value reference: one that is not a String is refused
+ * and ends the sequence's valid calls), then a set with the pointer that get
+ * returned (issue 31: the set had freed the kept copy before reading it). */
+static void string_round_trip(Comp c, int n_vars) {
+    unsigned vr[1] = {(unsigned)below(n_vars)};
+    const char *out[1] = {NULL};
+    int st = fmi2GetString(c, vr, 1, out);
+    seen(st);
+    if (st == 0 && below(2)) seen(st = fmi2GetString(c, vr, 1, out)); /* the kept copy */
+    if (st == 0) seen(fmi2SetString(c, vr, 1, out));
+}
+
+/* Serialize a state of the instance, deserialize and set it, then step from three
+ * seconds before where it put the FMU: refused, whatever the state (issue 31: a
+ * deserialized state had no time, so any communication point was accepted). */
+static void deserialized_then_jump(Comp c) {
+    State state = NULL, copy = NULL;
+    int st = fmi2GetFMUstate(c, &state);
+    seen(st);
+    if (st != 0) return;
+    size_t size = 0;
+    st = fmi2SerializedFMUstateSize(c, state, &size);
+    seen(st);
+    if (st == 0 && size < (1u << 24)) {
+        char *bytes = malloc(size ? size : 1);
+        st = fmi2SerializeFMUstate(c, state, bytes, size);
+        seen(st);
+        if (st == 0) seen(st = fmi2DeSerializeFMUstate(c, bytes, size, &copy));
+        free(bytes);
+        if (st == 0 && copy != NULL && (st = fmi2SetFMUstate(c, copy)) == 0) {
+            double at = NAN;
+            seen(fmi2GetRealStatus(c, LAST_SUCCESSFUL_TIME, &at));
+            if (!isfinite(at)) {
+                fprintf(stderr, "a deserialized state put the FMU at time %g\n", at);
+                exit(4);
+            }
+            if (fmi2DoStep(c, at - 3.0, 0.5, 0) == 0) {
+                fprintf(stderr, "a step from %g s was accepted after a deserialized state put "
+                                "the FMU at %g s\n", at - 3.0, at);
+                exit(4);
+            }
+            statuses[3]++;
+        } else if (copy != NULL) {
+            seen(st);
+        }
+    }
+    if (copy != NULL) seen(fmi2FreeFMUstate(c, &copy));
+    seen(fmi2FreeFMUstate(c, &state));
 }
 
 static double number(void) {
@@ -104,6 +161,33 @@ int main(int argc, char **argv) {
         State states[4] = {NULL, NULL, NULL, NULL};
         State freed = NULL;
         double t = 0.0, h = 1e-3;
+        if (below(2)) { /* initialization as a host does it, with what issue 31 found */
+            seen(fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 10.0));
+            seen(fmi2EnterInitializationMode(c));
+            for (int k = below(4); k > 0; k--) {
+                unsigned vr[1] = {(unsigned)below(n_vars)};
+                double value[1] = {(double)(next() % 2001) / 1000.0 - 1.0};
+                switch (below(4)) {
+                case 0: seen(fmi2SetReal(c, vr, 1, value)); break;
+                case 1: { /* a state taken and set in initialization mode */
+                    State early = NULL;
+                    seen(fmi2GetFMUstate(c, &early));
+                    seen(fmi2SetReal(c, vr, 1, value));
+                    seen(fmi2SetFMUstate(c, early));
+                    states[0] = early; /* freed with the instance, or set again later */
+                    break;
+                }
+                case 2: string_round_trip(c, n_vars); break;
+                default: seen(fmi2GetReal(c, vr, 1, value)); break;
+                }
+            }
+            seen(fmi2ExitInitializationMode(c));
+            for (int k = below(3); k > 0; k--) {
+                int st = fmi2DoStep(c, t, h, 0);
+                seen(st);
+                if (st == 0) t += h;
+            }
+        }
         int calls = 3 + below(28);
         for (int k = 0; k < calls; k++) {
             Comp target = below(40) == 0 ? bogus_comp : c;
@@ -118,7 +202,7 @@ int main(int argc, char **argv) {
                 orders[i] = below(4) - 1;
             }
             State *slot = &states[below(4)];
-            switch (below(22)) {
+            switch (below(25)) {
             case 0: seen(fmi2SetupExperiment(target, below(2), 1e-6, below(8) ? 0.0 : number(),
                                              below(2), 10.0)); t = 0.0; break;
             case 1: seen(fmi2EnterInitializationMode(target)); break;
@@ -194,6 +278,25 @@ int main(int argc, char **argv) {
             }
             case 19: seen(fmi2Terminate(target)); break;
             case 20: seen(fmi2Reset(target)); t = 0.0; break;
+            case 22: string_round_trip(target, n_vars); break;
+            case 23: { /* a state set in initialization mode, then the steps */
+                State early = NULL;
+                seen(fmi2GetFMUstate(target, &early));
+                seen(fmi2EnterInitializationMode(target));
+                if (early != NULL) seen(fmi2SetFMUstate(target, early));
+                seen(fmi2ExitInitializationMode(target));
+                double at = NAN;
+                if (fmi2GetRealStatus(target, LAST_SUCCESSFUL_TIME, &at) == 0 && isfinite(at)) {
+                    int st = fmi2DoStep(target, at, h, 0);
+                    seen(st);
+                    if (st == 0) t = at + h;
+                }
+                if (early != NULL) seen(fmi2FreeFMUstate(target, &early));
+                break;
+            }
+            case 24:
+                if (target == c) deserialized_then_jump(c);
+                break;
             default: seen(fmi2GetReal(target, NULL, 0, NULL)); break;
             }
         }
