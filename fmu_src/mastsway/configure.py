@@ -33,6 +33,7 @@ from .interfaces import (
 from .lumped import DriveMode, LumpedMast, drive_mode_from_value, sway_mode
 from .manoeuvre import CommandTable, Manoeuvre
 from .parameters import (
+    NumericalError,
     OperatingPoint,
     ParameterError,
     TruckParameters,
@@ -156,7 +157,26 @@ def designed_plant(p: Mapping) -> tuple[LumpedMast, DriveMode]:
     mast = LumpedMast.from_truck(
         truck.replace(natural_frequency=f_n * (1.0 + error), damping_ratio=zeta)
     )
-    return mast, drive_mode_from_value(p["drive_mode"])
+    mode = drive_mode_from_value(p["drive_mode"])
+    omega, damping = sway_mode(mast, mode)
+    if not (0.0 < omega < math.inf and math.isfinite(damping)):  # masses near 0 kg
+        masses = ", ".join(
+            f"{name} = {p[name]!r} kg"
+            if name != "mast_tip_mass_fraction"
+            else f"{name} = {p[name]!r}"
+            for name in (
+                "tractor_mass",
+                "payload_mass",
+                "carriage_mass",
+                "mast_mass",
+                "mast_tip_mass_fraction",
+            )
+        )
+        raise ParameterError(
+            f"{masses}: a sway mode of the plant designed for that is not finite "
+            f"({omega!r} rad/s, damping ratio {damping!r})"
+        )
+    return mast, mode
 
 
 def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign]:
@@ -506,6 +526,49 @@ def wheel_encoder_from_parameters(given: Mapping):
     )
 
 
+#: The smallest standard deviation of a noise the SwayObserver's filter takes (a
+#: variance of 1e-24 in SI units): anything finer is nothing next to the covariance of
+#: the truck's state (1e-6 at the start) in double precision, and a measurement
+#: without noise makes the filter's matrices singular (a non-finite estimate mid-run).
+MIN_NOISE = 1e-12
+
+
+def _noise(name: str, value, unit: str, psd: bool = False, zero: bool = False) -> float:
+    """A noise parameter of the SwayObserver (a standard deviation, or with ``psd`` a
+    power spectral density): > 0 (or 0 with ``zero``), and not below
+    :data:`MIN_NOISE` (its square with ``psd``)."""
+    value = (check_nonnegative if zero else check_positive)(name, value, unit)
+    smallest = MIN_NOISE**2 if psd else MIN_NOISE
+    if value != 0.0 and value < smallest:
+        raise ParameterError(
+            f"{name} = {value!r} {unit}: below {smallest!r} {unit}, a noise the filter's "
+            "arithmetic cannot tell from none" + (" (0 turns it off)" if zero else "")
+        )
+    return value
+
+
+#: The SwayObserver's parameters its LQR gain and its filter's model depend on.
+_FEEDBACK_PARAMETERS = (
+    "design_lag_time_constant",
+    "effort_weight",
+    "position_weight",
+    "velocity_weight",
+    "deflection_weight",
+)
+_FILTER_PARAMETERS = (
+    "design_lag_time_constant",
+    "accelerometer_noise",
+    "accelerometer_bias_drift_psd",
+    "encoder_resolution",
+    "encoder_noise_factor",
+    "drive_noise_psd",
+    "sway_noise_psd",
+    "accelerometer_delay",
+    "encoder_delay",
+    "delivered_acceleration_noise",
+)
+
+
 def sway_observer_from_parameters(given: Mapping):
     """(design, stuck time s, initial bias, its std, f_n Hz, zeta, outlier settings,
     own feedback) of ``SwayObserver``; the outlier settings are (threshold, samples of
@@ -530,11 +593,20 @@ def sway_observer_from_parameters(given: Mapping):
         omega=omega,
         zeta=zeta,
         lag=p["design_lag_time_constant"],
-        accelerometer_noise=p["accelerometer_noise"],
+        accelerometer_noise=_noise("accelerometer_noise", p["accelerometer_noise"], "m/s2"),
         encoder_resolution=p["encoder_resolution"],
-        bias_drift=_root_of_psd("accelerometer_bias_drift_psd", p["accelerometer_bias_drift_psd"]),
-        drive_noise=_root_of_psd("drive_noise_psd", p["drive_noise_psd"]),
-        sway_noise=_root_of_psd("sway_noise_psd", p["sway_noise_psd"]),
+        bias_drift=math.sqrt(
+            _noise(
+                "accelerometer_bias_drift_psd",
+                p["accelerometer_bias_drift_psd"],
+                "m2/s5",
+                psd=True,
+                zero=True,
+            )
+        ),
+        # > 0: the filter's process noise (named as the parameter, not its root)
+        drive_noise=math.sqrt(_noise("drive_noise_psd", p["drive_noise_psd"], "m2/s5", psd=True)),
+        sway_noise=math.sqrt(_noise("sway_noise_psd", p["sway_noise_psd"], "m2/s3", psd=True)),
         effort_weight=p["effort_weight"],
         position_weight=check_nonnegative("position_weight", p["position_weight"]),
         velocity_weight=check_nonnegative("velocity_weight", p["velocity_weight"]),
@@ -542,12 +614,37 @@ def sway_observer_from_parameters(given: Mapping):
         accelerometer_delay=check_finite("accelerometer_delay", p["accelerometer_delay"], "s"),
         encoder_delay=check_finite("encoder_delay", p["encoder_delay"], "s"),
         deflection_weight=check_nonnegative("deflection_weight", p["deflection_weight"]),
-        delivered_noise=check_positive(
+        delivered_noise=_noise(
             "delivered_acceleration_noise", p["delivered_acceleration_noise"], "m/s2"
         ),
     )
+    encoder_std = design.encoder_noise_factor * design.encoder_resolution / math.sqrt(12.0)
+    if design.encoder_resolution > 0.0 and not encoder_std >= MIN_NOISE:
+        raise ParameterError(
+            f"encoder_resolution = {p['encoder_resolution']!r} m, encoder_noise_factor = "
+            f"{p['encoder_noise_factor']!r}: an encoder noise of {encoder_std!r} m, below "
+            f"{MIN_NOISE!r} m, is none to the filter's arithmetic and makes it singular"
+        )
+    # values each in range can still fail in floating point together: refused here,
+    # naming them, not mid-run (the model over the DefaultExperiment's step; another
+    # step is checked at the first step)
+    for names, check in (
+        (_FEEDBACK_PARAMETERS, design.checked_feedback_gain),
+        (
+            _FILTER_PARAMETERS,
+            lambda: design.checked_models(sway_observer_interface().default_experiment[2]),
+        ),
+    ):
+        try:
+            check()
+        except NumericalError as error:
+            values = ", ".join(f"{name} = {p[name]!r}" for name in names)
+            raise ParameterError(
+                f"{values} (sway mode {omega / (2.0 * math.pi)!r} Hz, damping ratio "
+                f"{zeta!r}): {error}"
+            ) from None
     bias0 = check_finite("initial_bias", p["initial_bias"], "m/s2")
-    bias_std = check_positive("initial_bias_std", p["initial_bias_std"], "m/s2")
+    bias_std = _noise("initial_bias_std", p["initial_bias_std"], "m/s2")
     outliers = (p["outlier_threshold"], p["bias_jump_samples"])
     if p["feedback_source"] not in (0, 1):
         raise ParameterError(

@@ -56,13 +56,20 @@ u at the noise level, whatever the driver's command.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
-from .parameters import ParameterError, check_nonnegative, check_positive
+from .parameters import (
+    NumericalError,
+    ParameterError,
+    check_nonnegative,
+    check_positive,
+    numerically,
+)
 
 #: Default process noise: drive-model mismatch as an acceleration-rate density,
 #: m/s^2/sqrt(s), and unmodelled sway acceleration, m/s^2/sqrt(Hz). The sway's, with
@@ -204,8 +211,8 @@ class ObserverDesign:
         )
         return phi, gamma, qd, c, r
 
-    def feedback_gain(self) -> np.ndarray:
-        """LQR gain K on (e_x, e_v, e_y, e_y', e_a) for the corrective request (module doc)."""
+    def _feedback_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of the error the feedback acts on, (e_x, e_v, e_y, e_y', e_a)."""
         w, zeta, tau = self.omega, self.zeta, self.lag
         a = np.zeros((5, 5))
         a[0, 1] = a[1, 4] = a[2, 3] = 1.0
@@ -213,11 +220,74 @@ class ObserverDesign:
         a[4, 4] = -1.0 / tau
         b = np.zeros((5, 1))
         b[4, 0] = 1.0 / tau
+        return a, b
+
+    def feedback_gain(self) -> np.ndarray:
+        """LQR gain K on (e_x, e_v, e_y, e_y', e_a) for the corrective request (module doc)."""
+        a, b = self._feedback_model()
         q = np.diag(
-            [self.position_weight, self.velocity_weight, self.deflection_weight * w * w, 1.0, 0.0]
+            [
+                self.position_weight,
+                self.velocity_weight,
+                self.deflection_weight * self.omega * self.omega,
+                1.0,
+                0.0,
+            ]
         )
         p = scipy.linalg.solve_continuous_are(a, b, q, np.array([[self.effort_weight]]))
         return (b.T @ p).ravel() / self.effort_weight
+
+    def checked_feedback_gain(self) -> np.ndarray:
+        """:func:`_checked_feedback_gain` of this design (computed once per design)."""
+        return _checked_feedback_gain(self)
+
+    def checked_models(self, step_size: float):
+        """:func:`_checked_models` of this design over ``step_size`` (computed once)."""
+        return _checked_models(self, step_size)
+
+    def _checked_feedback_gain(self) -> np.ndarray:
+        """:meth:`feedback_gain`, refused when its numbers fail: the Riccati equation
+        in floating point (an effort weight of 1e-15 s^2 gives a gain that makes the
+        loop unstable), or a closed loop A - B K that is not stable to rounding (the
+        uncosted integrators of the position stay at 0).
+
+        Raises
+        ------
+        NumericalError
+            Saying what failed (the caller names the parameters).
+        """
+        k = numerically("the LQR design", self.feedback_gain)
+        a, b = self._feedback_model()
+        poles = numerically("the LQR design", np.linalg.eigvals, a - b @ k[None, :])
+        if poles.real.max() > 1e-9 * max(1.0, float(np.abs(poles).max())):
+            raise NumericalError(
+                "the LQR design fails (a closed loop that is not stable: a pole at "
+                f"{complex(poles[np.argmax(poles.real)])!r} rad/s)"
+            )
+        return k
+
+    def _checked_models(self, step_size: float):
+        """The filter's models over ``step_size`` (:meth:`discrete`,
+        :meth:`reference_discrete`, :meth:`delayed_measurement`), refused when their
+        numbers fail in floating point (the Van Loan exponential overflows for a lag
+        much shorter than the step, e.g. 1 us at 1 ms).
+
+        Raises
+        ------
+        NumericalError
+            Saying what failed and the step (the caller names the parameters).
+        """
+
+        def models():
+            return (
+                self.discrete(step_size),
+                self.reference_discrete(step_size),
+                self.delayed_measurement(step_size),
+            )
+
+        return numerically(
+            f"the observer's model over a communication step of {step_size!r} s", models
+        )
 
     def delayed_measurement(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
         """(C', o): each measurement row of the state a delay d ago, from the state now.
@@ -269,6 +339,29 @@ class ObserverDesign:
         return e[:5, :5], e[:5, 5], e[:5, 6]
 
 
+@functools.lru_cache(maxsize=16)
+def _checked_feedback_gain(design: ObserverDesign) -> np.ndarray:
+    """The checked LQR gain (:meth:`ObserverDesign._checked_feedback_gain`), read-only:
+    the end of initialization checks it and the observer then uses it."""
+    return _read_only(design._checked_feedback_gain())
+
+
+@functools.lru_cache(maxsize=16)
+def _checked_models(design: ObserverDesign, step_size: float):
+    """The checked models over ``step_size`` (:meth:`ObserverDesign._checked_models`),
+    read-only."""
+    return _read_only(design._checked_models(step_size))
+
+
+def _read_only(value):
+    """``value`` (an array, or tuples of them) with every array made read-only: cached
+    results are shared."""
+    if isinstance(value, tuple):
+        return tuple(_read_only(part) for part in value)
+    value.flags.writeable = False
+    return value
+
+
 class ObserverState:
     """The observer while it runs: estimate, covariance, reference and the stuck check.
 
@@ -306,7 +399,7 @@ class ObserverState:
         # a truck at rest and straight: small uncertainty, except the bias
         self.p = np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, bias_variance])
         self.ref = np.zeros(5)
-        self.gain = design.feedback_gain()
+        self.gain = design.checked_feedback_gain()
         self._step = None
         self._model = None
         self.last_acc: float | None = None
@@ -323,12 +416,7 @@ class ObserverState:
 
     def _models(self, h):
         if h != self._step:
-            discrete = self.design.discrete(h)
-            self._model = (
-                discrete,
-                self.design.reference_discrete(h),
-                self.design.delayed_measurement(h),
-            )
+            self._model = self.design.checked_models(h)
             self._step = h
         return self._model
 

@@ -40,6 +40,54 @@ class ParameterError(ValueError):
     """
 
 
+class NumericalError(ParameterError):
+    """Parameter values that are each valid, for which a computation of the model fails
+    in floating point (an overflow, a matrix exponential or a Riccati equation that
+    does not converge). The message says what failed; the caller, who knows the
+    parameters' names, names them (:func:`numerically`)."""
+
+
+def numerically(what: str, function, *args):
+    """``function(*args)``, with numpy's overflow, invalid-value and division errors
+    and every warning raised as errors, and each array or number of the result
+    checked finite.
+
+    A value inside a parameter's declared range can still make a model's numbers
+    overflow; such a value is refused where the model is built, never met mid-run or
+    as a warning printed on stderr.
+
+    Raises
+    ------
+    NumericalError
+        ``"{what} fails (the reason)"``.
+    """
+    import warnings
+
+    import numpy as np
+
+    try:
+        with warnings.catch_warnings(), np.errstate(over="raise", invalid="raise", divide="raise"):
+            warnings.simplefilter("error")
+            result = function(*args)
+    except ParameterError:
+        raise
+    except (ArithmeticError, ValueError, Warning, np.linalg.LinAlgError) as error:
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise NumericalError(f"{what} fails ({type(error).__name__}: {reason})") from None
+    if not _finite(result):
+        raise NumericalError(f"{what} fails (a result that is not finite)")
+    return result
+
+
+def _finite(result) -> bool:
+    """Every number of ``result`` (an array, a number, or tuples of them) finite."""
+    import numpy as np
+
+    if isinstance(result, tuple):
+        return all(_finite(part) for part in result)
+    return bool(np.all(np.isfinite(result)))
+
+
 def check_positive(name: str, value: float, unit: str = "") -> float:
     """Return ``value`` as float if it is finite and > 0, else raise.
 

@@ -70,12 +70,18 @@ DEFAULT_SAMPLE_RATE = 1000.0  # Hz
 DEFAULT_BANDWIDTH = 250.0  # Hz, a quarter of the output data rate
 DEFAULT_RANGE = 2.0 * 9.80665  # m/s^2, +-2 g
 DEFAULT_RESOLUTION = 2.0 * DEFAULT_RANGE / 2**20  # m/s^2, 20 bit over the range
+#: Most steps of the quantizer over the range: 2^53, the integers a double holds
+#: exactly (a finer resolution overflows, or rounds to nothing a double can tell).
+MAX_QUANTIZATION_STEPS = 2.0**53
 # Encoder defaults
 DEFAULT_COUNTS_PER_REVOLUTION = 256.0
 DEFAULT_GEAR_RATIO = 20.0
 DEFAULT_WHEEL_RADIUS = 0.17  # m
 DEFAULT_ENCODER_RATE = 1000.0  # Hz
 DEFAULT_VELOCITY_WINDOW = 0.01  # s
+#: Smallest travel per count, m: 2^53 counts (what a double counts exactly) of it are
+#: 9 km of travel; a finer one would count a truck's travel inexactly, or overflow.
+MIN_DISTANCE_PER_COUNT = 1e-12
 
 
 class AccelerometerFault(enum.IntEnum):
@@ -126,6 +132,16 @@ class Accelerometer:
         check_positive("bandwidth", self.bandwidth, "Hz")
         check_positive("measurement_range", self.measurement_range, "m/s2")
         check_nonnegative("resolution", self.resolution, "m/s2")
+        # the output is rounded to a whole number of steps within the range: that
+        # number must be one a double holds (1e-308 overflowed mid-run)
+        if self.resolution > 0.0 and not (
+            self.measurement_range / self.resolution <= MAX_QUANTIZATION_STEPS
+        ):
+            raise ParameterError(
+                f"resolution = {self.resolution!r} m/s2: more than 2^53 steps over "
+                f"measurement_range = {self.measurement_range!r} m/s2, finer than a double "
+                "counts (0: no quantization)"
+            )
         if not 0 <= int(self.seed) < 2**31 or int(self.seed) != self.seed:
             raise ParameterError(f"seed = {self.seed!r}: an integer from 0 to 2^31 - 1")
         check_finite("fault_time", self.fault_time, "s")
@@ -247,6 +263,17 @@ class WheelEncoder:
             raise ParameterError(
                 f"velocity_window = {self.velocity_window!r} s: more than 100 000 samples"
             )
+        try:
+            d = self.distance_per_count
+        except ZeroDivisionError:  # counts_per_revolution gear_ratio underflows to 0
+            d = math.inf
+        if not (MIN_DISTANCE_PER_COUNT <= d < math.inf):  # 0 or inf: a division mid-run
+            raise ParameterError(
+                f"wheel_radius = {self.wheel_radius!r} m, counts_per_revolution = "
+                f"{self.counts_per_revolution!r}, gear_ratio = {self.gear_ratio!r}: a travel "
+                f"of {d!r} m per count, which must be finite and at least "
+                f"{MIN_DISTANCE_PER_COUNT!r} m (2^53 counts of it: 9 km)"
+            )
 
     @property
     def distance_per_count(self) -> float:
@@ -271,7 +298,13 @@ class EncoderState:
         self.valid = True
 
     def _count(self, position: float) -> int:
-        return math.floor((position - self.origin) / self.sensor.distance_per_count + 1e-9)
+        counts = (position - self.origin) / self.sensor.distance_per_count + 1e-9
+        if not abs(counts) <= MAX_QUANTIZATION_STEPS:  # inf would overflow mid-run
+            raise ParameterError(
+                f"input true_position = {position!r} m: more than 2^53 counts of "
+                f"{self.sensor.distance_per_count!r} m from the origin {self.origin!r} m"
+            )
+        return math.floor(counts)
 
     def step(self, time: float, step_size: float, position: float) -> None:
         s = self.sensor

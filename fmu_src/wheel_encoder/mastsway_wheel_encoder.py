@@ -7,7 +7,8 @@ Counting, velocity and the lost-encoder fault: :mod:`mastsway.sensors`
 from mastsway.configure import wheel_encoder_from_parameters
 from mastsway.interfaces import wheel_encoder_interface
 from mastsway.sensors import EncoderState
-from mastsway_fmi import check_inputs_finite, check_step_size, parameter_values, trace
+from mastsway.parameters import ParameterError
+from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
 from mastsway_fmi.base import MastswaySlave
 
 
@@ -36,7 +37,10 @@ class WheelEncoder(MastswaySlave):
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         check_inputs_finite(self, ("true_position",), [self.true_position])
-        self._state.step(current_time, step_size, self.true_position)
+        try:
+            self._state.step(current_time, step_size, self.true_position)
+        except ParameterError as error:  # a position too far to count
+            fail(self, str(error))
         trace(self, current_time + step_size)
         return True
 
