@@ -23,10 +23,10 @@ import random
 import warnings
 
 import pytest
+from tiers import sizes
 
 from cosim.fmu import CosimError, FmuComponent
 from mastsway.interfaces import all_interfaces
-from tiers import sizes
 
 MODELS = ("Accelerometer", "WheelEncoder", "SwayObserver")
 #: The faults each sensor can run with (the observer has none).
