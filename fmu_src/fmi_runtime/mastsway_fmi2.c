@@ -421,6 +421,37 @@ static int ensure_python(const char *resources, char *report, size_t n_report, i
     return rc;
 }
 
+/* The slave's module, with the packages the FMU bundles, imported from its own folder
+ * by its bundle loader (resources/mastsway_bundle.py, fmu_src/fmubuild/bundle_loader.py),
+ * run as a private module: each package whole at its first use in the process (the
+ * host may delete the folder while the modules stay imported for the next FMU), a copy
+ * imported before compared with the FMU's own, and sys.path left as it is (a folder of
+ * an FMU on it, deleted, could be made again by another user and imported from).
+ * NULL with a Python exception on failure. GIL held. */
+static PyObject *load_slave_module(const char *resources, const char *module_name) {
+    size_t n = strlen(resources) + sizeof "/mastsway_bundle.py";
+    char *path = malloc(n);
+    if (path == NULL) return NULL; /* reported as an unknown error */
+    snprintf(path, n, "%s/mastsway_bundle.py", resources);
+    PyObject *util = PyImport_ImportModule("importlib.util");
+    PyObject *spec = util ? PyObject_CallMethod(util, "spec_from_file_location", "ss",
+                                                "_mastsway_bundle", path)
+                          : NULL;
+    free(path);
+    PyObject *loader_module =
+        spec && spec != Py_None ? PyObject_CallMethod(util, "module_from_spec", "O", spec) : NULL;
+    PyObject *loader = loader_module ? PyObject_GetAttrString(spec, "loader") : NULL;
+    PyObject *done = loader ? PyObject_CallMethod(loader, "exec_module", "O", loader_module) : NULL;
+    PyObject *module =
+        done ? PyObject_CallMethod(loader_module, "load", "ss", resources, module_name) : NULL;
+    Py_XDECREF(done);
+    Py_XDECREF(loader);
+    Py_XDECREF(loader_module);
+    Py_XDECREF(spec);
+    Py_XDECREF(util);
+    return module;
+}
+
 /* Create the slave object: cls(instance_name=..., resources=..., visible=...). */
 static PyObject *new_instance(Comp *c) {
     PyObject *args = PyTuple_New(0);
@@ -598,11 +629,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     }
     PyGILState_STATE gil = PyGILState_Ensure();
     int ok = 0;
-    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
-    PyObject *res = PyUnicode_FromString(c->resources);
-    if (sys_path && res && PySequence_Contains(sys_path, res) == 0) PyList_Insert(sys_path, 0, res);
-    Py_XDECREF(res);
-    PyObject *module = PyImport_ImportModule(module_name);
+    PyObject *module = load_slave_module(c->resources, module_name);
     if (module != NULL) c->cls = PyObject_GetAttrString(module, class_name);
     Py_XDECREF(module);
     if (c->cls != NULL) c->inst = new_instance(c);

@@ -13,7 +13,9 @@ replaces pythonfmu's model description with a complete one written from
 
 Each FMU bundles the physics package :mod:`mastsway` and the slave glue
 :mod:`mastsway_fmi` in its resources, so it needs nothing from this
-repository at run time, only a Python with numpy and scipy (README).
+repository at run time, only a Python with numpy and scipy (README); the
+runtime imports them, and pythonfmu's copy, from the FMU's own folder with
+``resources/mastsway_bundle.py`` (:mod:`fmubuild.bundle_loader`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ from mastsway.interfaces import UNITS, FmuInterface, all_interfaces
 SRC = Path(__file__).resolve().parent.parent
 #: Packages copied into every FMU's resources folder.
 BUNDLED_PACKAGES = (SRC / "mastsway", SRC / "mastsway_fmi")
+#: What the runtime runs to import them (and pythonfmu's, which its builder bundles)
+#: from the FMU's own folder, whole, without sys.path (bundle_loader.py): the loader
+#: and the names, in import order.
+BUNDLE_LOADER = Path(__file__).resolve().parent / "bundle_loader.py"
+BUNDLED_NAMES = ("pythonfmu", "mastsway", "mastsway_fmi")
 #: The FMI runtime (C) that replaces pythonfmu's binary, see fmu_src/fmi_runtime/README.md.
 RUNTIME_DIR = SRC / "fmi_runtime"
 RUNTIME_SOURCES = (RUNTIME_DIR / "mastsway_fmi2.c", RUNTIME_DIR / "python_loader.c")
@@ -151,6 +158,8 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
                 zout.writestr(item, zin.read(item.filename))
             zout.write(runtime, f"binaries/linux64/{identifier}.so")
             zout.writestr("resources/slaveclass.txt", identifier + "\n")
+            zout.write(BUNDLE_LOADER, "resources/mastsway_bundle.py")
+            zout.writestr("resources/mastsway_bundle.txt", "\n".join(BUNDLED_NAMES) + "\n")
             # The runtime refuses an fmi2Instantiate whose GUID is not this build's.
             zout.writestr("resources/mastsway_guid.txt", generated.get("guid") + "\n")
             # The build's Python environment: the runtime's second choice in a

@@ -45,7 +45,8 @@ _DIGESTS: dict[str, str] = {}
 
 
 def _digest(path: str) -> str:
-    """SHA-256 over a module file, or over every .py file of a package folder."""
+    """SHA-256 over a module file, or over every .py file of a package folder (the
+    bundle loader's ``digest``, resources/mastsway_bundle.py, computes the same)."""
     import hashlib
 
     key = os.path.realpath(path)
@@ -96,6 +97,11 @@ def check_bundled(resources: str | None, slave_module: str) -> None:
         if os.path.realpath(ours) == os.path.realpath(loaded):
             _digest(ours)  # kept: a later FMU compares with it after this folder is gone
             continue
+        # imported by an FMU's bundle loader, which recorded its digest (its folder may
+        # be gone since: fmpy.simulate_fmu deletes it)
+        recorded = getattr(module, "__mastsway_digest__", None)
+        if recorded is not None:
+            _DIGESTS.setdefault(os.path.realpath(loaded), recorded)
         if os.path.realpath(loaded) not in _DIGESTS and not os.path.exists(loaded):
             raise RuntimeError(
                 f"this Python process runs a {name} from {loaded}, which is gone, so it "
