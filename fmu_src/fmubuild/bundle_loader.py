@@ -35,6 +35,8 @@ import importlib.util
 import os
 import pkgutil
 import sys
+import threading
+import types
 
 #: Names whose copy in the host is used as it is (not compared).
 HOSTS_COPY = ("pythonfmu",)
@@ -43,10 +45,28 @@ HOSTS_COPY = ("pythonfmu",)
 DIGEST_ATTRIBUTE = "__mastsway_digest__"
 
 
+def _shared() -> types.ModuleType:
+    """What every FMU's loader in this process shares (each runs as a private module of
+    its own): one lock, so that two threads instantiating FMUs at once never see a
+    package half imported, and the digests of the folders already read."""
+    holder = types.ModuleType("_mastsway_bundle_shared")
+    holder.lock = threading.RLock()  # type: ignore[attr-defined]
+    holder.digests = {}  # type: ignore[attr-defined]
+    return sys.modules.setdefault(holder.__name__, holder)  # atomic: the first one stays
+
+
 def digest(path: str) -> str:
     """SHA-256 over a module file, or over every .py file of a package folder (their
-    paths relative to it and their bytes, in sorted order; ``__pycache__`` left out)."""
+    paths relative to it and their bytes, in sorted order; ``__pycache__`` left out).
+    Read once per folder and process."""
     key = os.path.realpath(path)
+    known = _shared().digests
+    if key not in known:
+        known[key] = _digest_files(key)
+    return known[key]
+
+
+def _digest_files(key: str) -> str:
     h = hashlib.sha256()
     if os.path.isdir(key):
         files = sorted(
@@ -150,6 +170,7 @@ def _names(resources: str) -> list[str]:
 def load(resources: str, slave_module: str):
     """Import this FMU's bundled packages and its slave's module (see the module
     docstring); returns the slave's module."""
-    for name in _names(resources):
-        _ensure(resources, name)
-    return _ensure(resources, slave_module)
+    with _shared().lock:
+        for name in _names(resources):
+            _ensure(resources, name)
+        return _ensure(resources, slave_module)
