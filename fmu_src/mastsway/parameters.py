@@ -206,8 +206,10 @@ class TruckParameters:
             check_positive(f"telescope_lengths[{i}]", length, "m")
         if self.tip_mass <= 0.0:
             raise ParameterError(
-                "tip_mass = 0.0 kg: payload, carriage and the tip share of the mast "
-                "are all zero, so the mast tip has no mass"
+                f"tip_mass = {self.tip_mass!r} kg: payload_mass = {self.payload_mass!r} kg, "
+                f"carriage_mass = {self.carriage_mass!r} kg and the tip share of "
+                f"mast_mass = {self.mast_mass!r} kg (mast_tip_mass_fraction = "
+                f"{self.mast_tip_mass_fraction!r}) leave the mast tip no mass"
             )
 
     # Derived quantities: properties, so they can never disagree with the fields.
