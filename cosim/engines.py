@@ -695,6 +695,78 @@ def bound_table(
     return "\n".join(lines)
 
 
+def coupling_table(
+    build_dir: str | Path,
+    parameter_set: str = DEFAULT_SET,
+    step_size: float = 1e-3,
+    stop_time: float = 12.0,
+) -> str:
+    """How much our master's couplings differ from the engines', every variant archive.
+
+    For each shipped variant at ``parameter_set``: the deflection of our Gauss-Seidel
+    with input ramps (``cosim run --variant``'s coupling), of our Gauss-Seidel with
+    the inputs held and of Jacobi with the inputs held (``cosim run ARCHIVE``'s, and
+    libcosim's and ecos's: tests/test_ssp.py holds them to 1e-9 m) run on the same
+    archive; the largest difference from Jacobi as a share of the peak, and each
+    run's residual (% of a/w^2, cosim.metrics).
+    """
+    from .variants import load_variant, variant_metrics
+
+    archives = [
+        p
+        for p in sorted(Path(build_dir).glob("*.ssp"))
+        if p.stem != "variants" and not p.stem.endswith("_continuous")
+    ]
+    if not archives:
+        raise CosimError(f"{build_dir}: no .ssp archives (run `make build`)")
+    lines = [
+        f"coupling against Jacobi with the inputs held (libcosim, ecos, cosim run ARCHIVE), "
+        f"{parameter_set}, step {step_size:g} s, {stop_time:g} s: max |deflection difference| "
+        "/ peak deflection, and the residual, % of a/w^2",
+        f"  {'variant':<24} {'GS ramps':>9} {'GS held':>9}   {'residual: Jacobi':>16} "
+        f"{'GS ramps':>9} {'GS held':>9}",
+    ]
+    for ssp in archives:
+        variant = load_variant(ssp.stem)
+        loaded = load_system(ssp, parameter_set=parameter_set)
+        try:
+            runs = {
+                name: cosimulate(
+                    loaded.system,
+                    step_size,
+                    stop_time,
+                    algorithm=algorithm,
+                    input_extrapolation=ramps,
+                )
+                for name, algorithm, ramps in (
+                    ("jacobi", "jacobi", False),
+                    ("gs_ramps", "gauss-seidel", True),
+                    ("gs_held", "gauss-seidel", False),
+                )
+            }
+        finally:
+            loaded.close()
+        overrides = {
+            f"{c.name}.{k}": v for c in loaded.system.components for k, v in c.parameters.items()
+        }
+        reference = runs["jacobi"]["plant.deflection"]
+        peak = float(np.max(np.abs(reference)))
+        shares = {
+            name: float(np.max(np.abs(run["plant.deflection"] - reference))) / peak
+            for name, run in runs.items()
+        }
+        residual = {
+            name: variant_metrics(variant, run, overrides).residual_percent_of_braking
+            for name, run in runs.items()
+        }
+        lines.append(
+            f"  {ssp.stem:<24} {100 * shares['gs_ramps']:>8.3f}% {100 * shares['gs_held']:>8.3f}%"
+            f"   {residual['jacobi']:>16.4f} {residual['gs_ramps']:>9.4f} "
+            f"{residual['gs_held']:>9.4f}"
+        )
+    return "\n".join(lines)
+
+
 def write_side_by_side(
     path: Path, results: dict[str, np.ndarray], signals: list[str], step_size: float
 ) -> Path:
@@ -742,7 +814,28 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also our Gauss-Seidel against Jacobi and its derived bound",
     )
+    parser.add_argument(
+        "--couplings",
+        action="store_true",
+        help="with a folder: every variant archive in our couplings against the engines'",
+    )
     args = parser.parse_args(argv)
+    if args.couplings:
+        if not args.ssp.is_dir() or args.bound or args.out is not None:
+            parser.error("--couplings takes the folder of the archives, without --bound, --out")
+        try:
+            print(
+                coupling_table(
+                    args.ssp,
+                    args.parameters or DEFAULT_SET,
+                    args.step,
+                    12.0 if args.stop is None else args.stop,
+                )
+            )
+        except (CosimError, ParameterError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        return 0
     if args.ssp.is_dir():
         if not args.bound:
             parser.error(f"{args.ssp} is a folder: give an archive, or --bound for all of them")

@@ -15,10 +15,11 @@ With the plant first and the operator and controllers after it, the plant
 holds the operator's command and the controllers' forces at t_k over the
 step (a zero-order hold, exact for a piecewise-constant command that switches
 on the grid), and each controller sees the plant's outputs at t_{k+1}, the
-freshest there are. Each component ends its initialization in the same order,
-with the inputs from sources that have ended theirs set in initialization mode
-(FMI's inputs at the start time: an FMU may keep them, as the InputShaper keeps
-the command from t0 on). Before the first step one pass in the same order sets
+freshest there are. Each component ends its initialization after the sources of its
+inputs (the order of the connections, a loop entered in the stepping order), with
+the inputs from them set in initialization mode (FMI's inputs at the start time: an
+FMU may keep them, as the InputShaper keeps the command from t0 on). Before the
+first step one pass in the stepping order sets
 every input from the initial outputs, so that the outputs recorded at t0
 (including direct feedthrough, such as accelerations) are consistent.
 
@@ -444,16 +445,21 @@ class _Target:
 
 
 def _initial_inputs(plan: _Plan, components: dict[str, FmuComponent]) -> None:
-    """End every component's initialization, in the order, with its inputs at the start
-    time set in initialization mode from the sources that have ended theirs.
+    """End every component's initialization, sources first, each with its inputs at the
+    start time set in initialization mode from the sources that have ended theirs.
 
     FMI gives an input's value at the start time in initialization mode: an FMU that
     keeps it (the InputShaper's command from the start time on, the WheelEncoder's
-    count origin) takes it when initialization ends. A source later in the order is
-    still being initialized: its inputs are set by the pass after (module docstring).
+    count origin) takes it when initialization ends. So the components end it in the
+    order of the connections (:func:`initialization_order`: a source before what it
+    feeds, wherever the two are in the stepping order; a loop is entered in the
+    stepping order), as libcosim and ecos give every input its source's start value;
+    a source's outputs are read only once it has ended its initialization (its
+    parameters checked, a refusal in the line of that end).
     """
     done = set()
-    for name, component in components.items():
+    for name in initialization_order(plan, list(components)):
+        component = components[name]
         refs, values = [], []
         for (src, out), (f, o), ref in zip(
             plan.inputs[name], plan.transforms[name], plan.input_refs[name]
@@ -465,6 +471,19 @@ def _initial_inputs(plan: _Plan, components: dict[str, FmuComponent]) -> None:
             component.set_reals(refs, values)
         component.end_initialization()
         done.add(name)
+
+
+def initialization_order(plan: _Plan, order: list[str]) -> list[str]:
+    """The components, each after the sources of its inputs (a topological order of the
+    connections); where a loop leaves none without a pending source, the first left in
+    the stepping order ``order`` goes next."""
+    sources = {name: {src for src, _ in plan.inputs[name]} - {name} for name in order}
+    left, out = list(order), []
+    while left:
+        ready = next((n for n in left if not (sources[n] & set(left))), left[0])
+        out.append(ready)
+        left.remove(ready)
+    return out
 
 
 class _Plan:

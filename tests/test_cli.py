@@ -45,12 +45,13 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
 
 
 def test_demo_prints_figures_and_writes_csv_and_png(build_dir, tmp_path):
-    done = run_cli("demo", "--step", "1e-2", "--stop", "10", "--build", str(build_dir),
+    # 1 ms: the observer variants refuse a step longer than their sensors' sample period
+    done = run_cli("demo", "--step", "1e-3", "--stop", "10", "--build", str(build_dir),
                    "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     assert "residual" in done.stdout and "settling" in done.stdout and "% a/w2" in done.stdout
     variants = ("open_loop", "dashpot", "pma_passive", "pma_active", "dashpot_scheduled",
-                "shaper_zv", "shaper_dashpot")
+                "shaper_zv", "shaper_dashpot", "observer_lqg", "observer_dashpot")
     for name in variants:
         assert name in done.stdout
         assert (tmp_path / f"{name}.csv").stat().st_size > 1000, name

@@ -267,9 +267,11 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
     of the recorded shaped command, the plant's clamped sway mode at the seed default).
     The variant steps the drive before the shaper, so the drive holds the shaped command of
     each step's start, as lsim does. What is left is the feedback acting on the samples'
-    timing: measured 0.046% of the peak deflection at 1 ms and 0.036% at 0.5 ms (0.25% and
-    0.15%, first order in h, when the drive was stepped after the shaper and took every
-    impulse but the first one step early). Bound: 0.1% at both steps."""
+    timing, whose ages the observer learns from their sample times: measured 0.078% of the
+    peak deflection at 1 ms and 0.039% at 0.5 ms (0.046% and 0.036% with the fixed ages of
+    a Gauss-Seidel master stepping the plant first; 0.25% and 0.15%, first order in h, when
+    the drive was stepped after the shaper and took every impulse but the first one step
+    early). Bound: 0.1% at both steps."""
     from cosim.variants import load_variant
 
     ideal = {"accelerometer.noise_psd": 0.0, "accelerometer.bias": 0.0,
@@ -282,10 +284,9 @@ def test_noise_free_observer_lqg_is_the_shaped_command_through_the_drive(build_d
     system = scipy.signal.lti([-1.0], np.polymul([tau, 1.0], [1.0, 2 * zeta * w, w * w]))
     errors = {}
     for h in (1e-3, 5e-4):
-        # the samples' age is one step (the observer's delays follow the step)
-        delays = {"controller.encoder_delay": -h, "controller.accelerometer_delay": -h + 0.00064}
+        # the samples' age is one step: the observer learns it from their sample times
         run = run_variant("observer_lqg", step_size=h, stop_time=10.0, build_dir=build_dir,
-                          overrides={**ideal, **delays})
+                          overrides=ideal)
         _, y, _ = scipy.signal.lsim(system, run.result["shaper.shaped_acceleration"],
                                     run.result.time, interp=False)
         errors[h] = np.max(np.abs(run.result["plant.deflection"] - y)) / np.max(np.abs(y))
@@ -345,7 +346,7 @@ def test_the_scenario_reaches_the_drive_and_the_observer(build_dir):
     from cosim import simulate
 
     sim = simulate("observer_lqg", fork_height="250in", payload="1000lb", drive_lag="100ms",
-                   stop=0.1, step=1e-2, build=build_dir)
+                   stop=0.1, step=1e-3, build=build_dir)
     ran = sim.run.result.parameters
     assert ran["drive.lag_time_constant"] == pytest.approx(0.1, rel=1e-15)
     assert ran["controller.design_lag_time_constant"] == pytest.approx(0.08, rel=1e-15)

@@ -190,7 +190,9 @@ def test_every_scheduled_component_is_told_the_point(build_dir):
                                ("shaper_dashpot", ["controller", "shaper"]),
                                ("pma_active_scheduled", ["actuator"]),
                                ("observer_lqg", ["controller", "shaper"])):
-        sim = simulate(variant, fork_height="200in", payload="500lb", stop=0.1, step=1e-2,
+        # a step the sensors' 1 kHz serves (the observer refuses one that loses samples)
+        step = 1e-3 if variant == "observer_lqg" else 1e-2
+        sim = simulate(variant, fork_height="200in", payload="500lb", stop=0.1, step=step,
                        build=build_dir)
         ran = sim.run.result.parameters
         assert ran["plant.mast_parameter_source"] == 2

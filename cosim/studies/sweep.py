@@ -553,28 +553,36 @@ def _client(workers: int | None, scheduler: str | None, patience: float):
                 "give tcp://HOST:PORT"
             ) from None
     n = workers or os.cpu_count() or 1
-    cluster = None
-    try:
-        # ":0": a free port for the scheduler's HTTP server (it starts even without a
-        # dashboard), never a warning that 8787 is taken by another study
-        cluster = LocalCluster(
-            n_workers=0,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            silence_logs=logging.ERROR,
-            # what LocalCluster(n_workers=n) gives each worker: its share of the memory
-            memory_limit=parse_memory_limit("auto", 1, n, logger=logging.getLogger("distributed")),
-        )
-        cluster.scale(n)  # returns at once; the workers start in the background
-        return Client(cluster, timeout=patience), cluster
-    except (OSError, TimeoutError, RuntimeError) as error:
-        if cluster is not None:
-            _quietly(lambda: cluster.close(timeout=patience))
-        text = " ".join(str(error).split())[:160]
-        raise CosimError(
-            f"dask: cannot start a local cluster ({type(error).__name__}: {text})"
-        ) from None
+    for attempt in (1, 2):
+        cluster = None
+        try:
+            # ":0": a free port for the scheduler's HTTP server (it starts even without a
+            # dashboard), never a warning that 8787 is taken by another study
+            cluster = LocalCluster(
+                n_workers=0,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",
+                silence_logs=logging.ERROR,
+                # what LocalCluster(n_workers=n) gives each worker: its share of the memory
+                memory_limit=parse_memory_limit(
+                    "auto", 1, n, logger=logging.getLogger("distributed")
+                ),
+            )
+            cluster.scale(n)  # returns at once; the workers start in the background
+            return Client(cluster, timeout=patience), cluster
+        except (OSError, TimeoutError, RuntimeError, AssertionError) as error:
+            if cluster is not None:
+                _quietly(lambda c=cluster: c.close(timeout=patience))
+            # dask waits a fixed 10 s for its event loop's thread, and asserts it came:
+            # on a machine whose cores are busy it may not have; once more, then one line
+            if isinstance(error, AssertionError) and attempt == 1:
+                continue
+            text = " ".join(str(error).split())[:160] or "its event loop did not start in 10 s"
+            raise CosimError(
+                f"dask: cannot start a local cluster ({type(error).__name__}: {text})"
+            ) from None
+    raise AssertionError("unreachable")
 
 
 def _dashboard_link(client, cluster, patience: float) -> str | None:

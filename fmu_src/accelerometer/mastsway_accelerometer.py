@@ -23,7 +23,9 @@ class Accelerometer(MastswaySlave):
 
     def _getters(self):
         return {"measured_acceleration": lambda: self._state.value,
-                "noise_std": lambda: self._sensor.noise_std}
+                "noise_std": lambda: self._sensor.noise_std,
+                "sample_time": lambda: self._state.sample_time,
+                "samples": lambda: float(self._state.index + 1)}
 
     def setup_experiment(self, start_time, *args, **kwargs):
         self._start = float(start_time)

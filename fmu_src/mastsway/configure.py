@@ -566,7 +566,21 @@ _FILTER_PARAMETERS = (
     "accelerometer_delay",
     "encoder_delay",
     "delivered_acceleration_noise",
+    "sample_age_source",
+    "accelerometer_filter_time_constant",
 )
+
+
+def _age_source(value) -> int:
+    """``sample_age_source``: 0 (fixed ages) or 1 (learnt from the sample times)."""
+    from .observer import AGES_FIXED, AGES_FROM_SAMPLE_TIMES
+
+    if value not in (AGES_FIXED, AGES_FROM_SAMPLE_TIMES):
+        raise ParameterError(
+            f"sample_age_source = {value!r}: 0 (accelerometer_delay and encoder_delay) or 1 "
+            "(learnt from the sensors' sample_time)"
+        )
+    return int(value)
 
 
 def sway_observer_from_parameters(given: Mapping):
@@ -616,6 +630,10 @@ def sway_observer_from_parameters(given: Mapping):
         deflection_weight=check_nonnegative("deflection_weight", p["deflection_weight"]),
         delivered_noise=_noise(
             "delivered_acceleration_noise", p["delivered_acceleration_noise"], "m/s2"
+        ),
+        sample_age_source=_age_source(p["sample_age_source"]),
+        accelerometer_filter_time_constant=check_nonnegative(
+            "accelerometer_filter_time_constant", p["accelerometer_filter_time_constant"], "s"
         ),
     )
     encoder_std = design.encoder_noise_factor * design.encoder_resolution / math.sqrt(12.0)

@@ -223,3 +223,55 @@ class DriveState:
     def corrective_acceleration(self) -> float:
         """The controllers' share of the delivered acceleration, m/s^2."""
         return float(self.x[0, 0] - self.x[1, 0])
+
+
+class StampedRequests:
+    """Corrective requests with the times they are for (``corrective_timing = 1``).
+
+    A controller stepped before the drive by a Gauss-Seidel master hands it, in the
+    step from t, the request it computed for t + h; a Jacobi master (libcosim, ecos)
+    hands it the one for t. With each request's time stamp the drive acts, over the
+    step from t, on the last request stamped at or before t (to
+    :func:`mastsway.manoeuvre.time_slack`): the same request at the same time under
+    either master, so the loop does not depend on the master's algorithm.
+
+    Parameters
+    ----------
+    start_time : float
+        s; the request before any is received is ``initial`` from then on.
+    initial : float
+        m/s^2.
+    """
+
+    def __init__(self, start_time: float, initial: float = 0.0):
+        self.held: list[tuple[float, float]] = [(float(start_time), float(initial))]
+
+    def receive(self, stamp: float, value: float) -> None:
+        """Note the request ``value`` for time ``stamp`` (one already held for a time
+        within the slack is replaced; an older one than the newest is ignored)."""
+        from .manoeuvre import time_slack
+
+        last = self.held[-1][0]
+        if abs(stamp - last) <= time_slack(last):
+            self.held[-1] = (last, float(value))
+        elif stamp > last:
+            self.held.append((float(stamp), float(value)))
+
+    def at(self, time: float) -> float:
+        """The request that acts from ``time`` on: the last stamped at or before it.
+
+        Requests older than it are dropped (the next step starts later)."""
+        from .manoeuvre import time_slack
+
+        reach = time + time_slack(time)
+        i = 0
+        while i + 1 < len(self.held) and self.held[i + 1][0] <= reach:
+            i += 1
+        del self.held[:i]
+        return self.held[0][1]
+
+    def state(self) -> list[list[float]]:
+        return [list(pair) for pair in self.held]
+
+    def restore(self, held) -> None:
+        self.held = [(float(t), float(v)) for t, v in held]

@@ -1243,6 +1243,26 @@ def traction_drive_interface() -> FmuInterface:
             "First-order lag with the same low-frequency delay "
             "(the lag itself, or 2 zeta / omega for the second order)",
         ),
+        # appended: value references stay as they were
+        _p(
+            "corrective_timing",
+            "1",
+            "0 = corrective_request acts over the step it is received for; 1 = it is "
+            "time-stamped (corrective_request_time): over a step from t the drive acts on "
+            "the last request stamped at or before t, so a master that steps the controller "
+            "before the drive (Gauss-Seidel) and one that steps all from t (Jacobi: libcosim, "
+            "ecos) give the drive the same requests at the same times",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _in(
+            "corrective_request_time",
+            "s",
+            "The time corrective_request is for (the SwayObserver's state_feedback_time); "
+            "used when corrective_timing = 1",
+        ),
     )
     return FmuInterface(
         model_identifier="TractionDrive",
@@ -1372,6 +1392,14 @@ def accelerometer_interface() -> FmuInterface:
             "The last sample: filtered, biased, noisy, saturated and quantized",
         ),
         _cp("noise_std", "m/s2", "Standard deviation of one sample's noise"),
+        # appended: value references stay as they were
+        _out(
+            "sample_time",
+            "s",
+            "Time of the input the last sample was made from: the start of the "
+            "communication step it fell in (a sensor holds its input over a step)",
+        ),
+        _out("samples", "1", "Samples made so far, the one at the start time included"),
     )
     return FmuInterface(
         model_identifier="Accelerometer",
@@ -1441,6 +1469,14 @@ def wheel_encoder_interface() -> FmuInterface:
             "m",
             "Travel per count: 2 pi wheel_radius / (counts_per_revolution gear_ratio)",
         ),
+        # appended: value references stay as they were
+        _out(
+            "sample_time",
+            "s",
+            "Time of the input the last sample was made from: the start of the "
+            "communication step it fell in (a sensor holds its input over a step)",
+        ),
+        _out("samples", "1", "Samples made so far, the one at the start time included"),
     )
     return FmuInterface(
         model_identifier="WheelEncoder",
@@ -1455,6 +1491,7 @@ def sway_observer_interface() -> FmuInterface:
     """Interface of the Kalman observer and 2-DOF feedback FMU ``SwayObserver``."""
     from .observer import (
         DEFAULT_ACCELEROMETER_DELAY,
+        DEFAULT_ACCELEROMETER_TIME_CONSTANT,
         DEFAULT_BIAS_JUMP_SAMPLES,
         DEFAULT_DELIVERED_NOISE,
         DEFAULT_DRIVE_NOISE,
@@ -1683,6 +1720,49 @@ def sway_observer_interface() -> FmuInterface:
             min=0,
             max=1,
         ),
+        _p(
+            "sample_age_source",
+            "1",
+            "0 = every sample is taken to be accelerometer_delay / encoder_delay old, "
+            "relative to the step's start; 1 = its age is learnt from the sensors' "
+            "sample_time (accelerometer_sample_time, encoder_sample_time): the step's start "
+            "less it, plus what the accelerometer's low-pass adds to it (with "
+            "accelerometer_filter_time_constant), and a sample is "
+            "used once however many steps it is held for",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "accelerometer_filter_time_constant",
+            "s",
+            "Time constant tau of the accelerometer's low-pass, 1 / (2 pi bandwidth): with "
+            "sample_age_source = 1 a sample made from an input held over steps of h is "
+            "taken to be h / (e^(h/tau) - 1) older than its input",
+            DEFAULT_ACCELEROMETER_TIME_CONSTANT,
+            min=0.0,
+            max=1.0,
+        ),
+        _in(
+            "accelerometer_sample_time",
+            "s",
+            "The Accelerometer's sample_time (used when sample_age_source = 1)",
+        ),
+        _in("encoder_sample_time", "s", "The WheelEncoder's sample_time (likewise)"),
+        _in(
+            "accelerometer_samples",
+            "1",
+            "The Accelerometer's samples (when sample_age_source = 1: more than one new "
+            "sample in a step, a step longer than its sample period, is refused)",
+        ),
+        _in("encoder_samples", "1", "The WheelEncoder's samples (likewise)"),
+        _out(
+            "state_feedback_time",
+            "s",
+            "The time state_feedback_acceleration is for: the end of the observer's last "
+            "step (connect to the drive's corrective_request_time)",
+        ),
     )
     return FmuInterface(
         model_identifier="SwayObserver",
@@ -1797,6 +1877,11 @@ ACTS_WHEN: dict[str, dict[str, str]] = {
         "fault_noise_factor": "fault = 3",
     },
     "WheelEncoder": {"fault_time": "fault = 1"},
+    "SwayObserver": {
+        "accelerometer_delay": "sample_age_source = 0",
+        "encoder_delay": "sample_age_source = 0",
+        "accelerometer_filter_time_constant": "sample_age_source = 1",
+    },
 }
 
 

@@ -104,6 +104,15 @@ DEFAULT_DELIVERED_NOISE = 0.01
 DEFAULT_OUTLIER_THRESHOLD = 5.0
 DEFAULT_BIAS_JUMP_SAMPLES = 5
 DEFAULT_ACCELEROMETER_DELAY = -1e-3 + 1.0 / (2.0 * math.pi * 250.0)
+#: Default time constant of the accelerometer's low-pass, 1 / (2 pi 250 Hz), s: with the
+#: ages learnt from the sensors' sample times, what its filter adds to a sample's age
+#: (:func:`held_filter_delay`).
+DEFAULT_ACCELEROMETER_TIME_CONSTANT = 1.0 / (2.0 * math.pi * 250.0)
+#: Where the samples' ages come from (the FMU parameter ``sample_age_source``).
+AGES_FIXED, AGES_FROM_SAMPLE_TIMES = 0, 1
+#: Ages are resolved to this, s: a host keeping time as t += h and one computing t0 + k h
+#: give the same ages, hence the same models (a few 1e-13 s apart before).
+AGE_RESOLUTION = 1e-9
 
 STATES = (
     "tractor_position",
@@ -153,6 +162,8 @@ class ObserverDesign:
     encoder_delay: float = DEFAULT_ENCODER_DELAY
     delivered_noise: float = DEFAULT_DELIVERED_NOISE
     deflection_weight: float = 1.0
+    sample_age_source: int = AGES_FIXED
+    accelerometer_filter_time_constant: float = DEFAULT_ACCELEROMETER_TIME_CONSTANT
 
     def __post_init__(self):
         check_positive("omega", self.omega, "rad/s")
@@ -245,6 +256,10 @@ class ObserverDesign:
         """:func:`_checked_models` of this design over ``step_size`` (computed once)."""
         return _checked_models(self, step_size)
 
+    def checked_measurement(self, encoder_age: float, accelerometer_age: float):
+        """:meth:`delayed_measurement_at` for these ages, checked (computed once)."""
+        return _checked_measurement(self, encoder_age, accelerometer_age)
+
     def _checked_feedback_gain(self) -> np.ndarray:
         """:meth:`feedback_gain`, refused when its numbers fail: the Riccati equation
         in floating point (an effort weight of 1e-15 s^2 gives a gain that makes the
@@ -289,23 +304,47 @@ class ObserverDesign:
             f"the observer's model over a communication step of {step_size!r} s", models
         )
 
+    def nominal_ages(self, step_size: float) -> tuple[float, float]:
+        """(encoder, accelerometer) age of a sample, s, as the design assumes it at a step.
+
+        Fixed ages: ``encoder_delay`` and ``accelerometer_delay``. Ages learnt from
+        the sample times (``sample_age_source`` 1): what the shipped variants give
+        them, whatever the master's algorithm: a sensor stepped before the plant, or
+        by a Jacobi master, samples the plant's outputs of the step's start, and the
+        observer corrects from its own step's start one step later: h, plus the
+        accelerometer's filter (:func:`held_filter_delay`).
+        """
+        if self.sample_age_source == AGES_FROM_SAMPLE_TIMES:
+            return step_size, step_size + held_filter_delay(
+                step_size, self.accelerometer_filter_time_constant
+            )
+        return self.encoder_delay, self.accelerometer_delay
+
     def delayed_measurement(self, step_size: float) -> tuple[np.ndarray, np.ndarray]:
         """(C', o): each measurement row of the state a delay d ago, from the state now.
 
         z(t - d) = Phi(-d) z(t) - Phi(-d) Gamma(d) r for the request r held over d, so a
         sample of C z(t - d) reads C' z(t) - o r with C' = C Phi(-d), o = C Phi(-d)
-        Gamma(d): d = ``encoder_delay`` and ``accelerometer_delay`` (its low-pass).
-        A sensor's sample due at a communication point is made from the inputs its
-        step held: the plant's outputs at the step's start under a Jacobi master, at
-        its end under a Gauss-Seidel master that steps the plant first, so what it adds
-        depends on the master, not on the FMUs (the defaults are the shipped variants'
-        Gauss-Seidel at 1 ms). The drive's report is of the step's start (its output).
+        Gamma(d): d the :meth:`nominal_ages` at ``step_size`` (the accelerometer's
+        includes its low-pass). A sensor's sample due at a communication point is made
+        from the inputs its step held: the plant's outputs at the step's start under a
+        Jacobi master, at its end under a Gauss-Seidel master that steps the plant
+        first, so what it adds depends on the master, not on the FMUs: the fixed
+        defaults are a Gauss-Seidel master's that steps the plant first, at 1 ms; the
+        shipped variants learn the ages instead (:meth:`delayed_measurement_at`). The
+        drive's report is of the step's start (its output).
         """
         check_positive("step_size", step_size, "s")
+        return self.delayed_measurement_at(*self.nominal_ages(step_size))
+
+    def delayed_measurement_at(
+        self, encoder_age: float, accelerometer_age: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(C', o) of :meth:`delayed_measurement` for samples of these ages, s."""
         a, b, c, _ = self.continuous()
         n = a.shape[0]
         rows, offsets = [], []
-        for i, d in enumerate((self.encoder_delay, self.accelerometer_delay, 0.0)):
+        for i, d in enumerate((encoder_age, accelerometer_age, 0.0)):
             m = np.zeros((n + 1, n + 1))
             m[:n, :n], m[:n, n] = a * d, b * d
             e = scipy.linalg.expm(m)
@@ -353,6 +392,20 @@ def _checked_models(design: ObserverDesign, step_size: float):
     return _read_only(design._checked_models(step_size))
 
 
+@functools.lru_cache(maxsize=16)
+def _checked_measurement(design: ObserverDesign, encoder_age: float, accelerometer_age: float):
+    """The checked (C', o) for samples of these ages, read-only."""
+    return _read_only(
+        numerically(
+            f"the observer's measurement model for samples {encoder_age!r} s and "
+            f"{accelerometer_age!r} s old",
+            design.delayed_measurement_at,
+            encoder_age,
+            accelerometer_age,
+        )
+    )
+
+
 def _read_only(value):
     """``value`` (an array, or tuples of them) with every array made read-only: cached
     results are shared."""
@@ -360,6 +413,26 @@ def _read_only(value):
         return tuple(_read_only(part) for part in value)
     value.flags.writeable = False
     return value
+
+
+def held_filter_delay(step_size: float, time_constant: float) -> float:
+    r"""How much older than its input a first-order low-pass's sample is, s, when the
+    input is held over steps of h and the sample taken at a step's end.
+
+    A ramp a(t) = t through the hold and the filter tau a_f' + a_f = a settles to
+    a_f(t_k) = t_k - d with d = h / (1 - q), q = e^{-h / tau}: the hold's h plus
+
+    .. math:: \frac{h q}{1 - q} = \frac{h}{e^{h/\tau} - 1}
+
+    which this returns (tau as h goes to 0, the continuous filter's delay; 0 for no
+    filter). At 1 ms and 250 Hz: 0.26 ms, where tau is 0.64 ms.
+
+    >>> round(held_filter_delay(1e-3, 1.0 / (2.0 * math.pi * 250.0)) * 1e3, 3)
+    0.262
+    """
+    if time_constant <= 0.0:
+        return 0.0
+    return step_size / math.expm1(step_size / time_constant)
 
 
 class ObserverState:
@@ -403,6 +476,11 @@ class ObserverState:
         self._step = None
         self._model = None
         self.last_acc: float | None = None
+        self.acc_time: float | None = None  # the sample times last used (learnt ages)
+        self.enc_time: float | None = None
+        self.counts: tuple[float, float] | None = None  # and the sensors' sample counts
+        self._filter_step: float | None = None
+        self._filter = 0.0
         self.unchanged_for = 0.0
         self.accelerometer_used = True
         self.outlier_threshold = check_positive("outlier_threshold", outlier_threshold)
@@ -413,6 +491,13 @@ class ObserverState:
         self.bias_jump_samples = int(bias_jump_samples)
         self.outliers: list[float] = []
         self.bias_jumps = 0
+
+    def _filter_delay(self, h: float) -> float:
+        """:func:`held_filter_delay` of the accelerometer at step h (cached)."""
+        if self._filter_step != h:
+            self._filter_step = h
+            self._filter = held_filter_delay(h, self.design.accelerometer_filter_time_constant)
+        return self._filter
 
     def _models(self, h):
         if h != self._step:
@@ -428,29 +513,70 @@ class ObserverState:
         accelerometer: float,
         feedforward: float,
         delivered: float,
+        time: float = 0.0,
+        accelerometer_time: float = 0.0,
+        encoder_time: float = 0.0,
+        accelerometer_samples: float = 0.0,
+        encoder_samples: float = 0.0,
     ) -> None:
         """Correct with the measurements at t, predict to t + h (module docstring).
 
         The drive's request over the step is the feedforward plus this observer's own
         correction output at t (the drive's report corrects what its limits cut).
+
+        With ages learnt from the sample times (``sample_age_source`` 1), ``time`` is
+        the step's start t and ``accelerometer_time``, ``encoder_time`` the sensors'
+        ``sample_time``: a sample is t - sample_time old (the accelerometer's plus its
+        low-pass delay), resolved to :data:`AGE_RESOLUTION`, and is used once: a step
+        whose sensors made no new sample (``accelerometer_samples``, ``encoder_samples``:
+        their counts; a step shorter than the sample period) only predicts, and one in
+        which a sensor made more than one (a step longer than its period: the others
+        are lost) is refused (ParameterError). Else every step corrects with the fixed
+        ages.
         """
         correction = self.feedback
         request = feedforward + correction
         (phi, gamma, qd, _, r), (phi_ref, gamma_a, gamma_u), (c, offset) = self._models(step_size)
-        if accelerometer == self.last_acc:
-            self.unchanged_for += step_size
+        if self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES:
+            counts = (accelerometer_samples, encoder_samples)
+            if self.counts is not None:
+                for name, now, before in zip(("accelerometer", "encoder"), counts, self.counts):
+                    if now - before > 1.0:
+                        raise ParameterError(
+                            f"the {name} made {now - before:g} samples in one step of "
+                            f"{step_size!r} s, and the observer sees only the last: a "
+                            "communication step longer than the sensors' sample period "
+                            "loses samples; step at most 1 / sample_rate"
+                        )
+            new_acc = self.counts is None or counts[0] != self.counts[0]
+            new_enc = self.counts is None or counts[1] != self.counts[1]
+            interval = step_size if self.acc_time is None else accelerometer_time - self.acc_time
+            self.acc_time, self.enc_time, self.counts = accelerometer_time, encoder_time, counts
+            c, offset = self.design.checked_measurement(
+                round(time - encoder_time, 9),
+                round(time - accelerometer_time + self._filter_delay(step_size), 9),
+            )
         else:
-            self.unchanged_for = 0.0
-        self.last_acc = accelerometer
+            new_acc = new_enc = True
+            interval = step_size
+        if new_acc:
+            if accelerometer == self.last_acc:
+                self.unchanged_for += interval
+            else:
+                self.unchanged_for = 0.0
+            self.last_acc = accelerometer
+            self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
         rows = []
-        if encoder_valid:
+        if encoder_valid and new_enc:
             rows.append(0)
-        self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
-        if self.accelerometer_used and self._accelerometer_plausible(
-            c[1], r[1, 1], accelerometer + offset[1] * request
+        if (
+            new_acc
+            and self.accelerometer_used
+            and self._accelerometer_plausible(c[1], r[1, 1], accelerometer + offset[1] * request)
         ):
             rows.append(1)
-        rows.append(2)
+        if new_acc or new_enc:  # the drive's report with the samples, once per sample
+            rows.append(2)
         if rows:
             cm, rm = c[rows], r[np.ix_(rows, rows)]
             # the samples are of the truck a delay ago: C z(t - d) = C' z(t) - offset r
@@ -518,6 +644,9 @@ class ObserverState:
             "p": self.p.tolist(),
             "ref": self.ref.tolist(),
             "last": self.last_acc,
+            "acc_time": self.acc_time,
+            "enc_time": self.enc_time,
+            "counts": None if self.counts is None else list(self.counts),
             "unchanged": self.unchanged_for,
             "outliers": list(self.outliers),
             "jumps": self.bias_jumps,
@@ -527,6 +656,10 @@ class ObserverState:
         self.z, self.p = np.array(d["z"], float), np.array(d["p"], float)
         self.ref = np.array(d["ref"], float)
         self.last_acc = None if d["last"] is None else float(d["last"])
+        self.acc_time = None if d["acc_time"] is None else float(d["acc_time"])
+        self.enc_time = None if d["enc_time"] is None else float(d["enc_time"])
+        counts = d["counts"]
+        self.counts = None if counts is None else (float(counts[0]), float(counts[1]))
         self.unchanged_for = float(d["unchanged"])
         self.outliers = [float(v) for v in d["outliers"]]
         self.bias_jumps = int(d["jumps"])

@@ -173,6 +173,8 @@ class AccelerometerState:
         self.index = -1
         self.time = self.start
         self.value = 0.0
+        #: time of the input the last sample was made from (the start of its step)
+        self.sample_time = self.start
         self.stuck_value: float | None = None
         self._sample(self.start)
 
@@ -220,6 +222,7 @@ class AccelerometerState:
             )
             t = t_n
             self._sample(t_n)
+            self.sample_time = time  # made from the input held from the step's start
         dt = max(time + step_size - t, 0.0)
         self.filtered = true_acceleration + (self.filtered - true_acceleration) * math.exp(
             -rate * dt
@@ -234,6 +237,7 @@ class AccelerometerState:
             "index": self.index,
             "time": self.time,
             "value": self.value,
+            "sample_time": self.sample_time,
             "stuck": self.stuck_value,
             "rng": self.rng.bit_generator.state,
         }
@@ -241,6 +245,7 @@ class AccelerometerState:
     def restore(self, d: dict) -> None:
         self.filtered, self.bias = float(d["filtered"]), float(d["bias"])
         self.index, self.time, self.value = int(d["index"]), float(d["time"]), float(d["value"])
+        self.sample_time = float(d["sample_time"])
         self.stuck_value = None if d["stuck"] is None else float(d["stuck"])
         self.rng.bit_generator.state = d["rng"]
 
@@ -302,6 +307,8 @@ class EncoderState:
         self.index = 0
         self.counts = [0] * (sensor.window_samples + 1)
         self.valid = True
+        #: time of the input the last sample was made from (the start of its step)
+        self.sample_time = self.start
 
     def _count(self, position: float) -> int:
         counts = (position - self.origin) / self.sensor.distance_per_count + 1e-9
@@ -322,6 +329,7 @@ class EncoderState:
                 self.valid = False
             count = self.counts[-1] if not self.valid else self._count(position)
             self.counts = self.counts[1:] + [count]
+            self.sample_time = time
 
     @property
     def position(self) -> float:
@@ -343,8 +351,10 @@ class EncoderState:
             "counts": list(self.counts),
             "valid": self.valid,
             "origin": self.origin,
+            "sample_time": self.sample_time,
         }
 
     def restore(self, d: dict) -> None:
         self.index, self.counts = int(d["index"]), [int(c) for c in d["counts"]]
         self.valid, self.origin = bool(d["valid"]), float(d["origin"])
+        self.sample_time = float(d["sample_time"])

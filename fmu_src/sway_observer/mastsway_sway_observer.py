@@ -13,13 +13,21 @@ from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_v
 from mastsway_fmi.base import MastswaySlave
 
 INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
-          "feedforward_acceleration", "delivered_acceleration")
+          "feedforward_acceleration", "delivered_acceleration", "accelerometer_sample_time",
+          "encoder_sample_time", "accelerometer_samples", "encoder_samples")
 
 
 class SwayObserver(MastswaySlave):
     """Estimates the sway from the truck's sensors; the LQG correction on what was not predicted."""
 
     INTERFACE = sway_observer_interface()
+
+    def __init__(self, **kwargs):
+        self._time = 0.0  # the time its outputs are for (state_feedback_time)
+        super().__init__(**kwargs)
+
+    def setup_experiment(self, start_time, *args, **kwargs):
+        self._time = float(start_time)
 
     def _getters(self):
         z = lambda i: lambda: float(self._state.z[i])  # noqa: E731
@@ -38,25 +46,29 @@ class SwayObserver(MastswaySlave):
             "bias_jumps": lambda: float(self._state.bias_jumps),
             "design_frequency": lambda: self._frequency,
             "design_damping_ratio": lambda: self._zeta,
+            "state_feedback_time": lambda: self._time,
         }
 
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         values = [getattr(self, n) for n in INPUTS]
         check_inputs_finite(self, INPUTS, values)
-        acc, enc, valid, ff, delivered = values
+        acc, enc, valid, ff, delivered, acc_time, enc_time, acc_n, enc_n = values
         try:
-            self._state.step(step_size, enc, valid >= 0.5, acc, ff, delivered)
+            self._state.step(step_size, enc, valid >= 0.5, acc, ff, delivered,
+                             current_time, acc_time, enc_time, acc_n, enc_n)
         except ParameterError as error:
             fail(self, str(error))
+        self._time = current_time + step_size
         trace(self, current_time + step_size)
         return True
 
     def _dynamic_state(self):
-        return self._state.state()
+        return {**self._state.state(), "time": self._time}
 
     def _restore_dynamic(self, dynamic):
         self._state.restore(dynamic)
+        self._time = float(dynamic["time"])
 
     def _configure(self):
         design, stuck, bias0, bias_std, self._frequency, self._zeta, (threshold, jump), own = \

@@ -7,19 +7,30 @@ the request held.
 """
 
 from mastsway.configure import traction_drive_from_parameters
-from mastsway.drive import DriveOrder, DriveState
+from mastsway.drive import DriveOrder, DriveState, StampedRequests
 from mastsway.interfaces import traction_drive_interface
+from mastsway.parameters import ParameterError
 from mastsway_fmi import check_inputs_finite, check_step_size, finite_or_fail, \
     parameter_values, trace
 from mastsway_fmi.base import MastswaySlave
 
-INPUTS = ("command_acceleration", "corrective_request", "corrective_force")
+INPUTS = ("command_acceleration", "corrective_request", "corrective_force",
+          "corrective_request_time")
 
 
 class TractionDrive(MastswaySlave):
     """Traction drive between the operator, the controllers and the plant."""
 
     INTERFACE = traction_drive_interface()
+
+    def __init__(self, **kwargs):
+        self._start = 0.0
+        super().__init__(**kwargs)
+
+    def setup_experiment(self, start_time, *args, **kwargs):
+        self._start = float(start_time)
+        if self._stamped is not None:
+            self._stamped = StampedRequests(self._start)
 
     def _getters(self):
         return {
@@ -40,8 +51,15 @@ class TractionDrive(MastswaySlave):
                                                   "corrective_acceleration")})
         return fed
 
+    def _corrective_request(self):
+        """The corrective request that acts now: the input, or with corrective_timing 1
+        the stamped one of the last step's start (StampedRequests)."""
+        if self._stamped is None:
+            return self.corrective_request
+        return self._acting
+
     def _requests(self):
-        corrective = self.corrective_request + self.corrective_force / self._driven_mass
+        corrective = self._corrective_request() + self.corrective_force / self._driven_mass
         return self._state.request(self.command_acceleration, corrective), corrective
 
     def _now(self):
@@ -54,6 +72,9 @@ class TractionDrive(MastswaySlave):
     def do_step(self, current_time, step_size):
         check_step_size(self, step_size)
         check_inputs_finite(self, INPUTS, [getattr(self, n) for n in INPUTS])
+        if self._stamped is not None:
+            self._stamped.receive(self.corrective_request_time, self.corrective_request)
+            self._acting = self._stamped.at(current_time)
         _, corrective = self._requests()
         finite_or_fail(self, "the corrective request", [corrective])
         if not self._ideal:
@@ -62,12 +83,16 @@ class TractionDrive(MastswaySlave):
         return True
 
     def _dynamic_state(self):
-        return {"x": self._state.x.tolist()}
+        held = None if self._stamped is None else self._stamped.state()
+        return {"x": self._state.x.tolist(), "held": held, "acting": self._acting}
 
     def _restore_dynamic(self, dynamic):
         import numpy as np
 
         self._state.x = np.array(dynamic["x"], dtype=float)
+        if self._stamped is not None and dynamic["held"] is not None:
+            self._stamped.restore(dynamic["held"])
+        self._acting = float(dynamic["acting"])
 
     def _configure(self):
         self._drive, self._driven_mass = traction_drive_from_parameters(
@@ -75,3 +100,13 @@ class TractionDrive(MastswaySlave):
         self._state = DriveState(self._drive)
         self._ideal = self._drive.order == DriveOrder.FIRST and \
             self._drive.lag_time_constant == 0.0
+        timing = self.corrective_timing
+        if timing not in (0, 1):
+            raise ParameterError(f"corrective_timing = {timing!r}: 0 (as received) or 1 "
+                                 "(time-stamped, corrective_request_time)")
+        if timing == 1 and self._ideal:
+            raise ParameterError("corrective_timing = 1 needs a drive with dynamics "
+                                 "(lag_time_constant > 0 or drive_order = 2): an ideal drive "
+                                 "delivers a request the moment it is received")
+        self._stamped = StampedRequests(self._start) if timing == 1 else None
+        self._acting = 0.0

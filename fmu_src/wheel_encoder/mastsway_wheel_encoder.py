@@ -25,6 +25,8 @@ class WheelEncoder(MastswaySlave):
         return {"measured_position": lambda: self._state.position,
                 "measured_velocity": lambda: self._state.velocity,
                 "signal_valid": lambda: 1.0 if self._state.valid else 0.0,
+                "sample_time": lambda: self._state.sample_time,
+                "samples": lambda: float(self._state.index + 1),
                 "distance_per_count": lambda: self._sensor.distance_per_count}
 
     def setup_experiment(self, start_time, *args, **kwargs):
