@@ -1520,7 +1520,9 @@ static void native_clock_step(Comp *c, double t) {
     const double *P = c->clock_P;
     double *v = c->values;
     *c->clock_T = t;
-    double tr = t + P[1]; /* a switch within the resolution counts as reached */
+    /* a switch within the resolution, 1e-9 of max(1 s, |t|), counts as reached
+     * (mastsway.manoeuvre.time_slack, the same operations) */
+    double tr = t + P[1] * fmax(1.0, fabs(t));
     double acc = (P[3] <= tr && tr < P[4]) ? P[5] : (P[6] <= tr && tr < P[7]) ? P[8] : 0.0;
     double s1 = t - P[3], s2 = t - P[4], s3 = t - P[6], s4 = t - P[7];
     double a = P[5], d = P[9];

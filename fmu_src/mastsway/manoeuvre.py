@@ -17,10 +17,10 @@ makes that manoeuvre a parameterized, piecewise-constant acceleration command
 (t_i, a_i), a_i held from t_i to t_{i+1} (zero before the first row, the last
 value after the last), such as the named manoeuvres of :data:`NAMED` (two
 go-stops, a warehouse cycle) or a measured profile read from a CSV file.
-Switching times are resolved to :data:`TIME_RESOLUTION`: a time within 1 ns
-of a switch counts as at or after it, so that a master computing
-t = t0 + k h lands on the switch even when k h is one rounding error short
-of it.
+Switching times are resolved to :func:`time_slack` (1 ns, or 1e-9 of the time
+beyond 1 s): a time that close before a switch counts as at or after it, so
+that a master computing t = t0 + k h, or one keeping time as t += h, lands on
+the switch even when its time is a few rounding errors short of it.
 
 Both kinds answer the same questions (``acceleration_at``, ``velocity_at``,
 ``steps``, ``phases``, ``is_finished``), so the Operator FMU, the linear
@@ -129,8 +129,9 @@ class Manoeuvre:
         )
 
     def acceleration_at(self, time: float) -> float:
-        """Commanded acceleration at ``time``, m/s^2 (right-continuous)."""
-        t = time + TIME_RESOLUTION
+        """Commanded acceleration at ``time``, m/s^2 (right-continuous, to
+        :func:`time_slack`: a switch that far after ``time`` counts as reached)."""
+        t = time + time_slack(time)
         if self.acceleration_start <= t < self.acceleration_end:
             return self.acceleration
         if self.braking_start <= t < self.braking_end:
@@ -160,7 +161,7 @@ class Manoeuvre:
 
     def is_finished(self, time: float) -> bool:
         """True once the last switch (end of braking) has passed."""
-        return time + TIME_RESOLUTION >= max(self.braking_end, self.acceleration_end)
+        return time + time_slack(time) >= max(self.braking_end, self.acceleration_end)
 
     def phases(self) -> tuple[tuple[float, float, float], ...]:
         """The stretches of non-zero command: ((start, end, acceleration), ...)."""
@@ -305,7 +306,7 @@ class CommandTable:
     # -- the command ------------------------------------------------------------
     def acceleration_at(self, time: float) -> float:
         """Commanded acceleration at ``time``, m/s^2 (right-continuous)."""
-        row = bisect.bisect_right(self.times, time + TIME_RESOLUTION) - 1
+        row = bisect.bisect_right(self.times, time + time_slack(time)) - 1
         return 0.0 if row < 0 else self.accelerations[row]
 
     def steps(self) -> tuple[tuple[float, float], ...]:
@@ -326,7 +327,7 @@ class CommandTable:
 
     def is_finished(self, time: float) -> bool:
         """True once the last row has passed."""
-        return time + TIME_RESOLUTION >= self.times[-1]
+        return time + time_slack(time) >= self.times[-1]
 
     def phases(self) -> tuple[tuple[float, float, float], ...]:
         """The stretches of non-zero command: ((start, end, acceleration), ...); a last
