@@ -69,18 +69,33 @@ def _values(kind: str, interface_factory, given: Mapping) -> dict:
     return {**defaults, **given}
 
 
+def _fields(cls, p: Mapping, **renamed):
+    """An instance of the dataclass ``cls`` from the parameters ``p``: each field from
+    the parameter of its name, or of the name ``renamed`` gives it (``field="param"``);
+    a field no parameter names keeps its default."""
+    import dataclasses
+
+    values = {}
+    for f in dataclasses.fields(cls):
+        name = renamed.get(f.name, f.name)
+        if f.init and name in p:
+            values[f.name] = p[name]
+    return cls(**values)
+
+
+#: The truck's parameters every FMU that models or designs for the mast has.
+_TRUCK = ("tractor_mass", "payload_mass", "carriage_mass", "mast_mass")
+
+
+def _truck(p: Mapping, *more: str) -> TruckParameters:
+    """The :class:`TruckParameters` of the parameters ``p``: its masses and ``more``."""
+    return TruckParameters(**{name: p[name] for name in (*_TRUCK, *more)})
+
+
 def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.ndarray]:
     """(model, drive mode, initial state x_t, v_t, y, y') of ``LumpedPlant``."""
     p = _values("LumpedPlant", lumped_plant_interface, given)
-    truck = TruckParameters(
-        tractor_mass=p["tractor_mass"],
-        payload_mass=p["payload_mass"],
-        carriage_mass=p["carriage_mass"],
-        mast_mass=p["mast_mass"],
-        mast_tip_mass_fraction=p["mast_tip_mass_fraction"],
-        natural_frequency=p["natural_frequency"],
-        damping_ratio=p["damping_ratio"],
-    )
+    truck = _truck(p, "mast_tip_mass_fraction", "natural_frequency", "damping_ratio")
     drive_mode = drive_mode_from_value(p["drive_mode"])
     source = p["mast_parameter_source"]
     if source == MAST_FROM_OPERATING_POINT:
@@ -146,13 +161,7 @@ def designed_plant(p: Mapping) -> tuple[LumpedMast, DriveMode]:
     lo, hi = FREQUENCY_ERROR_RANGE
     if not lo <= error <= hi:
         raise ParameterError(f"frequency_error = {error!r}: must lie in [{lo}, {hi}]")
-    truck = TruckParameters(
-        tractor_mass=p["tractor_mass"],
-        payload_mass=p["payload_mass"],
-        carriage_mass=p["carriage_mass"],
-        mast_mass=p["mast_mass"],
-        mast_tip_mass_fraction=p["mast_tip_mass_fraction"],
-    )
+    truck = _truck(p, "mast_tip_mass_fraction")
     f_n, zeta = operating_point(p["fork_height"], p["payload_mass"])
     mast = LumpedMast.from_truck(
         truck.replace(natural_frequency=f_n * (1.0 + error), damping_ratio=zeta)
@@ -409,12 +418,7 @@ def continuous_plant_from_parameters(given: Mapping):
     from .interfaces import continuous_plant_interface
 
     p = _values("ContinuousPlant", continuous_plant_interface, given)
-    truck = TruckParameters(
-        tractor_mass=p["tractor_mass"],
-        payload_mass=p["payload_mass"],
-        carriage_mass=p["carriage_mass"],
-        mast_mass=p["mast_mass"],
-    )
+    truck = _truck(p)
     if float(p["n_modes"]) != int(p["n_modes"]):
         raise ParameterError(f"n_modes = {p['n_modes']!r}: must be an integer")
     source = p["mast_parameter_source"]
@@ -468,17 +472,7 @@ def traction_drive_from_parameters(given: Mapping):
     from .interfaces import traction_drive_interface
 
     p = _values("TractionDrive", traction_drive_interface, given)
-    drive = TractionDrive(
-        order=p["drive_order"],
-        lag_time_constant=p["lag_time_constant"],
-        bandwidth=p["bandwidth"],
-        damping_ratio=p["damping_ratio"],
-        rate_limit=p["rate_limit"],
-        max_acceleration=p["max_acceleration"],
-        friction_coefficient=p["friction_coefficient"],
-        driven_fraction=p["driven_fraction"],
-        corrective_budget=p["corrective_budget"],
-    )
+    drive = _fields(TractionDrive, p, order="drive_order")
     return drive, check_positive("driven_mass", p["driven_mass"], "kg")
 
 
@@ -492,20 +486,13 @@ def accelerometer_from_parameters(given: Mapping):
     from .sensors import Accelerometer
 
     p = _values("Accelerometer", accelerometer_interface, given)
-    return Accelerometer(
-        noise_density=_root_of_psd("noise_psd", p["noise_psd"]),
-        bias=p["bias"],
-        bias_drift=_root_of_psd("bias_drift_psd", p["bias_drift_psd"]),
-        sample_rate=p["sample_rate"],
-        bandwidth=p["bandwidth"],
-        measurement_range=p["measurement_range"],
-        resolution=p["resolution"],
-        seed=p["seed"],
-        fault=p["fault"],
-        fault_time=p["fault_time"],
-        fault_duration=p["fault_duration"],
-        fault_bias_step=p["fault_bias_step"],
-        fault_noise_factor=p["fault_noise_factor"],
+    return _fields(
+        Accelerometer,
+        {
+            **p,  # the densities as given, the physics' as their roots
+            "noise_density": _root_of_psd("noise_psd", p["noise_psd"]),
+            "bias_drift": _root_of_psd("bias_drift_psd", p["bias_drift_psd"]),
+        },
     )
 
 
@@ -515,15 +502,7 @@ def wheel_encoder_from_parameters(given: Mapping):
     from .sensors import WheelEncoder
 
     p = _values("WheelEncoder", wheel_encoder_interface, given)
-    return WheelEncoder(
-        counts_per_revolution=p["counts_per_revolution"],
-        gear_ratio=p["gear_ratio"],
-        wheel_radius=p["wheel_radius"],
-        sample_rate=p["sample_rate"],
-        velocity_window=p["velocity_window"],
-        fault=p["fault"],
-        fault_time=p["fault_time"],
-    )
+    return _fields(WheelEncoder, p)
 
 
 #: The smallest standard deviation of a noise the SwayObserver's filter takes (a

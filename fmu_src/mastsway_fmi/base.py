@@ -48,7 +48,8 @@ from pythonfmu import Fmi2Slave, Real
 
 from mastsway.parameters import ParameterError
 
-from . import (check_bounds, check_bundled, check_settable, declare, fail, lock_parameters,
+from . import (check_bounds, check_bundled, check_inputs_finite, check_settable,
+               check_step_size, declare, fail, lock_parameters, trace,
                restore, snapshot, start_trace, state_from_bytes, state_to_bytes, stop_trace,
                store_input_rates)
 
@@ -396,6 +397,46 @@ class MastswaySlave(Fmi2Slave):
         rates = self.__rates.copy()
         self.__rates.fill(0.0)
         return rates
+
+
+class StateSlave(MastswaySlave):
+    """A slave whose dynamic state is one object, ``self._state``, with ``state()`` and
+    ``restore(d)`` (the sensors and the observer), stepped from its checked inputs.
+
+    A subclass sets ``INPUTS`` (the inputs each step checks finite, in the order
+    :meth:`_advance` gets their values) and implements ``_advance(time, step_size,
+    values)``, which raises ``ParameterError`` for what it cannot use (the step is
+    then refused with that line). ``self._start`` is the experiment's start time.
+    """
+
+    INPUTS: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        self._start = 0.0
+        super().__init__(**kwargs)
+
+    def setup_experiment(self, start_time, *args, **kwargs):
+        self._start = float(start_time)
+
+    def do_step(self, current_time, step_size):
+        check_step_size(self, step_size)
+        values = [getattr(self, name) for name in self.INPUTS]
+        check_inputs_finite(self, self.INPUTS, values)
+        try:
+            self._advance(current_time, step_size, values)
+        except ParameterError as error:
+            fail(self, str(error))
+        trace(self, current_time + step_size)
+        return True
+
+    def _advance(self, time: float, step_size: float, values: list) -> None:
+        raise NotImplementedError
+
+    def _dynamic_state(self):
+        return self._state.state()
+
+    def _restore_dynamic(self, dynamic):
+        self._state.restore(dynamic)
 
 
 def _slot_property(slot: int) -> property:

@@ -8,26 +8,25 @@ predicts it to the step's end, so no output depends directly on an input.
 from mastsway.configure import sway_observer_from_parameters
 from mastsway.interfaces import sway_observer_interface
 from mastsway.observer import ObserverState
-from mastsway.parameters import ParameterError
-from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
-from mastsway_fmi.base import MastswaySlave
-
-INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
-          "feedforward_acceleration", "delivered_acceleration", "accelerometer_sample_time",
-          "encoder_sample_time", "accelerometer_samples", "encoder_samples")
+from mastsway_fmi import parameter_values
+from mastsway_fmi.base import StateSlave
 
 
-class SwayObserver(MastswaySlave):
+class SwayObserver(StateSlave):
     """Estimates the sway from the truck's sensors; the LQG correction on what was not predicted."""
 
     INTERFACE = sway_observer_interface()
+    INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
+              "feedforward_acceleration", "delivered_acceleration", "accelerometer_sample_time",
+              "encoder_sample_time", "accelerometer_samples", "encoder_samples")
 
     def __init__(self, **kwargs):
         self._time = 0.0  # the time its outputs are for (state_feedback_time)
         super().__init__(**kwargs)
 
     def setup_experiment(self, start_time, *args, **kwargs):
-        self._time = float(start_time)
+        super().setup_experiment(start_time, *args, **kwargs)
+        self._time = self._start
 
     def _getters(self):
         z = lambda i: lambda: float(self._state.z[i])  # noqa: E731
@@ -49,19 +48,11 @@ class SwayObserver(MastswaySlave):
             "state_feedback_time": lambda: self._time,
         }
 
-    def do_step(self, current_time, step_size):
-        check_step_size(self, step_size)
-        values = [getattr(self, n) for n in INPUTS]
-        check_inputs_finite(self, INPUTS, values)
+    def _advance(self, time, step_size, values):
         acc, enc, valid, ff, delivered, acc_time, enc_time, acc_n, enc_n = values
-        try:
-            self._state.step(step_size, enc, valid >= 0.5, acc, ff, delivered,
-                             current_time, acc_time, enc_time, acc_n, enc_n)
-        except ParameterError as error:
-            fail(self, str(error))
-        self._time = current_time + step_size
-        trace(self, current_time + step_size)
-        return True
+        self._state.step(step_size, enc, valid >= 0.5, acc, ff, delivered,
+                         time, acc_time, enc_time, acc_n, enc_n)
+        self._time = time + step_size
 
     def _dynamic_state(self):
         return {**self._state.state(), "time": self._time}
