@@ -15,8 +15,11 @@ Examples
     Co-simulate one variant; write ``results/<run>/<variant>.csv`` and ``.png``,
     ``<run>`` named after the variant or archive, the parameter set and a hash
     of the overrides (cosim.run_outputs; the same again needs ``--force``);
-    print the metrics (``--json`` for scripts). ``--set plant.payload_mass=0``
-    overrides a parameter; ``--drive-mode force`` is ``--set plant.drive_mode=0``.
+    print the metrics (``--json`` for scripts). ``--set plant.damping_ratio=0.03``
+    overrides a parameter (the truck's height and load are ``--fork-height`` and
+    ``--payload``, which move its sway frequency too: ``--set plant.payload_mass``
+    alone changes the mass, not the frequency); ``--drive-mode force`` is
+    ``--set plant.drive_mode=0``.
 ``python -m cosim analyze --out results``
     Linear analysis: poles and sway damping of every variant, the dashpot's
     root locus and its best gain with an 80 ms drive lag.
@@ -78,7 +81,14 @@ from mastsway.units import parse_decimal
 from .fmu import CosimError
 from .studies.benchmark import STOP_TIME as BENCHMARK_STOP
 from .studies.benchmark import STUDIES as BENCHMARK_STUDIES
-from .variants import DEFAULT_BUILD_DIR, load_variant, parse_numbers, run_variant, variant_names
+from .variants import (
+    DEFAULT_BUILD_DIR,
+    load_variant,
+    parse_heights,
+    parse_loads,
+    run_variant,
+    variant_names,
+)
 
 
 def _drive_mode(text: str) -> DriveMode:
@@ -117,24 +127,64 @@ def _number(text: str) -> float:
         ) from None
 
 
+def _quantity_or_number(text: str, kind: str, unit: str) -> float:
+    """A bare plain decimal in ``unit``, or a value with any unit of ``kind`` (``60s``,
+    ``100ms``; cosim.scenarios.quantity), in ``unit``."""
+    try:
+        return parse_decimal(text)
+    except ValueError:
+        pass
+    from .scenarios import UNITS, quantity
+
+    try:
+        return quantity(text, kind, "").si / UNITS[kind][unit]
+    except CosimError:
+        shown = text if len(text) <= 40 else text[:40] + "..."
+        raise argparse.ArgumentTypeError(
+            f"{shown!r}: expected a finite decimal number, e.g. 1e-3 ({unit}), or one "
+            f"with a unit of {', '.join(UNITS[kind])}"
+        ) from None
+
+
+def _seconds(text: str) -> float:
+    """A time option: seconds (``30``) or with its unit (``30s``, ``500ms``)."""
+    return _quantity_or_number(text, "time", "s")
+
+
+def _kilograms(text: str) -> float:
+    """A mass option: kilograms (``70``) or with its unit (``70kg``, ``154lb``)."""
+    return _quantity_or_number(text, "mass", "kg")
+
+
 def _names(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
+
+
+#: ``--build``'s help (its default is the checkout's folder, not a path to print).
+BUILD_HELP = "folder of the FMUs (default: build/ of this checkout, where make build puts them)"
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--step",
-        type=_number,
+        type=_seconds,
         default=None,
-        help="communication step, s (default 1e-3, or the SSP's)",
+        help="communication step, s or with its unit (default 1e-3, or the SSP's)",
     )
     p.add_argument(
-        "--stop", type=_number, default=None, help="stop time, s (default 30, or the SSP's)"
+        "--stop",
+        type=_seconds,
+        default=None,
+        help="stop time, s or with its unit (default 30, or the SSP's); a manoeuvre's stops "
+        "after it are named on the ran: line",
     )
-    p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    p.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     p.add_argument(
-        "--drive-mode", type=_drive_mode, default=None, help="acceleration (plant default) or force"
+        "--drive-mode",
+        type=_drive_mode,
+        default=None,
+        help="acceleration or force (default: the plant's, acceleration)",
     )
     p.add_argument(
         "--set",
@@ -142,7 +192,9 @@ def _common(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="X.P=V",
-        help="override a parameter, e.g. plant.payload_mass=0 (repeatable)",
+        help="override a parameter, e.g. plant.damping_ratio=0.03 (repeatable; default: "
+        "none). The truck's point is --fork-height and --payload, which move the sway "
+        "frequency too: plant.payload_mass alone changes the mass, not the frequency",
     )
 
 
@@ -151,9 +203,25 @@ def _scenario_options(p: argparse.ArgumentParser, design: bool = True) -> None:
     g = p.add_argument_group(
         "scenario", "your truck, given once with units, applied to every component"
     )
-    g.add_argument("--fork-height", metavar="H", help="fork height, e.g. 250in, 6.35m, 6350mm")
-    g.add_argument("--payload", metavar="L", help="load on the forks, e.g. 1000lb, 453kg")
-    g.add_argument("--drive-lag", metavar="T", help="traction drive lag, e.g. 100ms, 0.1s")
+    g.add_argument(
+        "--fork-height",
+        metavar="H",
+        help="fork height with its unit, e.g. 250in, 6.35m, 6350mm (default: the "
+        "variant as it is, at the seed default point 360in, 1500lb)",
+    )
+    g.add_argument(
+        "--payload",
+        metavar="L",
+        help="load on the forks with its unit, e.g. 1000lb, 453kg (default: 1500lb, the "
+        "seed default point)",
+    )
+    g.add_argument(
+        "--drive-lag",
+        metavar="T",
+        help="the drive's first-order lag with its unit, e.g. 100ms, 0.1s: the "
+        "TractionDrive's lag_time_constant where the variant has one (observer_*), else "
+        "its Dashpot's; refused for a variant with neither (default: the variant's own)",
+    )
     if design:
         g.add_argument(
             "--design-fork-height",
@@ -185,10 +253,35 @@ def _scenario(args):
     )
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """``--help`` as plain text: every option's default said (appended where its help
+    does not say it already)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (
+            action.option_strings
+            and "default" not in text
+            and default not in (None, False, [], argparse.SUPPRESS)
+        ):
+            text += " (default: %(default)s)"
+        return text
+
+
+def plain(text: str) -> str:
+    """Text of a docstring as ``--help`` prints it: without RST's double backticks.
+
+    >>> plain("``python -m cosim list``")
+    'python -m cosim list'
+    """
+    return text.replace("``", "")
+
+
 def _parser() -> argparse.ArgumentParser:
     prog = "mastsway" if Path(sys.argv[0]).name == "mastsway" else "python -m cosim"
     parser = argparse.ArgumentParser(
-        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog=prog, description=plain(__doc__ or ""), formatter_class=_HelpFormatter
     )
     from mastsway import __version__
 
@@ -205,11 +298,16 @@ def _parser() -> argparse.ArgumentParser:
         default="open_loop",
         help=f"one of {', '.join(variant_names())}, or a .toml file",
     )
-    run.add_argument("--system", default=None, help="variant SSD inside the archive")
+    run.add_argument(
+        "--system",
+        default=None,
+        help="variant SSD inside the archive (default: the archive's default SSD)",
+    )
     run.add_argument(
         "--parameters",
         default=None,
-        help="parameter set: an archive's SSD, or with --variant a set's fork height and load",
+        help="parameter set: an archive's SSD, or with --variant a set's fork height and load "
+        "(default: an archive's default SSD; a variant at the seed default point)",
     )
     run.add_argument(
         "--algorithm",
@@ -251,13 +349,21 @@ def _parser() -> argparse.ArgumentParser:
         "--variant", required=True, help=f"one of {', '.join(variant_names())}, or a .toml file"
     )
     export.add_argument(
-        "--plant", default="LumpedPlant", choices=["LumpedPlant", "ContinuousPlant"]
+        "--plant",
+        default="LumpedPlant",
+        choices=["LumpedPlant", "ContinuousPlant"],
+        help="plant FMU of the variant (the controllers stay as they are)",
     )
     export.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
-    export.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    export.add_argument("--parameters", default=None, help="a parameter set's fork height and load")
-    export.add_argument("--step", type=_number, default=1e-3, help="default experiment's step, s")
-    export.add_argument("--stop", type=_number, default=30.0, help="default experiment's stop, s")
+    export.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
+    export.add_argument(
+        "--parameters",
+        default=None,
+        help="a parameter set's fork height and load (default: --fork-height and --payload, "
+        "or the seed default point)",
+    )
+    export.add_argument("--step", type=_seconds, default=1e-3, help="default experiment's step, s")
+    export.add_argument("--stop", type=_seconds, default=30.0, help="default experiment's stop, s")
     export.add_argument(
         "--set",
         type=_assignment,
@@ -271,15 +377,19 @@ def _parser() -> argparse.ArgumentParser:
         "ecos", help="run an SSP archive in the ecos program (the ecospy wheel's), as from a shell"
     )
     ecos.add_argument("ssp", type=Path, help="an .ssp archive (cosim export, build/)")
-    ecos.add_argument("--system", default=None, help="variant SSD inside the archive")
+    ecos.add_argument(
+        "--system",
+        default=None,
+        help="variant SSD inside the archive (default: the archive's default SSD)",
+    )
     ecos.add_argument(
         "--parameters", default=None, help="parameter set (default: the default SSD's)"
     )
     ecos.add_argument(
-        "--step", type=_number, default=None, help="step, s (default: the SSD's DefaultExperiment)"
+        "--step", type=_seconds, default=None, help="step, s (default: the SSD's DefaultExperiment)"
     )
     ecos.add_argument(
-        "--stop", type=_number, default=None, help="stop, s (default: the SSD's DefaultExperiment)"
+        "--stop", type=_seconds, default=None, help="stop, s (default: the SSD's DefaultExperiment)"
     )
     ecos.add_argument(
         "--variables",
@@ -293,23 +403,33 @@ def _parser() -> argparse.ArgumentParser:
     analyze = sub.add_parser("analyze", help="linear analysis with python-control")
     analyze.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     analyze.add_argument(
-        "--lag", type=_number, default=0.08, help="drive lag for the best dashpot gain, s"
+        "--lag", type=_seconds, default=0.08, help="drive lag for the best dashpot gain, s"
     )
     analyze.add_argument("--json", action="store_true", help="print the results as JSON")
     ident = sub.add_parser("identify", help="f_n and zeta from a free-decay record")
     ident.add_argument("record", type=Path, help="CSV: time, then signal columns")
-    ident.add_argument("--tip-mass", type=_number, default=None, help="kg, for k and c")
+    ident.add_argument(
+        "--tip-mass",
+        type=_kilograms,
+        default=None,
+        help="kg or with its unit, for k and c (default: none, f_n and zeta only)",
+    )
     ident.add_argument("--column", default=None, help="signal column (default: *deflection*)")
     ident.add_argument(
         "--start",
-        type=_number,
+        type=_seconds,
         default=None,
         help="start of the free decay, s (default: found in the record)",
     )
-    ident.add_argument("--stop", type=_number, default=None, help="end of the free decay, s")
+    ident.add_argument(
+        "--stop",
+        type=_seconds,
+        default=None,
+        help="end of the free decay, s (default: found in the record)",
+    )
     ident.add_argument("--json", action="store_true", help="print JSON")
     bench = sub.add_parser("identify-benchmark", help="identification errors on Table A2 decays")
-    bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    bench.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
     bench.add_argument(
         "--per-row", action="store_true", help="also every row's errors, method by method"
     )
@@ -317,7 +437,7 @@ def _parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         default=None,
-        help="write identify_benchmark.csv (every row) into this folder",
+        help="write identify_benchmark.csv (every row) into this folder (default: no CSV)",
     )
     bench_all = sub.add_parser("benchmark", help="every variant at every operating point")
     bench_all.add_argument(
@@ -348,19 +468,17 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also the nominal residual and settling at every point",
     )
-    bench_all.add_argument("--step", type=_number, default=1e-3, help="communication step, s")
-    bench_all.add_argument("--stop", type=_number, default=BENCHMARK_STOP, help="stop time, s")
+    bench_all.add_argument("--step", type=_seconds, default=1e-3, help="communication step, s")
+    bench_all.add_argument("--stop", type=_seconds, default=BENCHMARK_STOP, help="stop time, s")
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     bench_all.add_argument(
         "--scheduler",
         default=None,
         metavar="tcp://HOST:PORT",
-        help="run on this dask cluster instead",
+        help="run on this dask cluster instead (default: --workers local processes)",
     )
     bench_all.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    bench_all.add_argument(
-        "--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs"
-    )
+    bench_all.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
     sweep = sub.add_parser("sweep", help="run a study file on dask (cosim/studies/README.md)")
     sweep.add_argument("study", type=Path, help="study TOML file")
     sweep.add_argument("--out", type=Path, required=True, help="study folder (rows, resume)")
@@ -374,15 +492,20 @@ def _parser() -> argparse.ArgumentParser:
         "--scheduler",
         default=None,
         metavar="tcp://HOST:PORT",
-        help="an existing dask scheduler instead of a local cluster",
+        help="an existing dask scheduler instead of a local cluster (default: a local one)",
     )
-    sweep.add_argument("--batch-size", type=int, default=None, help="cases per dask task")
+    sweep.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        help="cases per dask task (default: from the number of cases and workers)",
+    )
     sweep.add_argument(
         "--limit",
         type=int,
         default=None,
         metavar="N",
-        help="only the study's first N cases (a later run without it goes on)",
+        help="only the study's first N cases (a later run without it goes on; default: all)",
     )
     sweep.add_argument(
         "--patience",
@@ -392,27 +515,39 @@ def _parser() -> argparse.ArgumentParser:
         help="end the study (rows kept) once its cluster has had no worker for S seconds "
         "(default 60; more for a cluster whose workers come later)",
     )
-    sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    sweep.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
     sched = sub.add_parser(
         "schedule",
         help="operating-point schedule: fit, residual at every Table A2 row, optional grid",
     )
     sched.add_argument(
         "--heights",
-        type=parse_numbers,
-        metavar="IN,IN,...",
-        help="with --loads: print the schedule on this grid, fork heights in inches",
+        type=parse_heights,
+        metavar="H,H,...",
+        help="with --loads: print the schedule on this grid of fork heights, each with its "
+        "unit (290in, 7.366m) or a bare number in inches (default: no grid)",
     )
-    sched.add_argument("--loads", type=parse_numbers, metavar="LB,LB,...", help="loads in pounds")
+    sched.add_argument(
+        "--loads",
+        type=parse_loads,
+        metavar="L,L,...",
+        help="with --heights: the loads, each with its unit (1000lb, 453kg) or a bare "
+        "number in pounds (default: no grid)",
+    )
     sub.add_parser("continuous", help="calibration and convergence of the continuous mast")
     cmp_ = sub.add_parser("compare-plants", help="lumped against continuous plant")
     cmp_.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    cmp_.add_argument("--step", type=_number, default=1e-3, help="communication step, s")
-    cmp_.add_argument("--stop", type=_number, default=30.0, help="stop time, s")
-    cmp_.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
+    cmp_.add_argument("--step", type=_seconds, default=1e-3, help="communication step, s")
+    cmp_.add_argument("--stop", type=_seconds, default=30.0, help="stop time, s")
+    cmp_.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
     conv = sub.add_parser("convergence", help="co-simulation error against the linear model")
-    conv.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help="folder of the FMUs")
-    conv.add_argument("--stop", type=_number, default=30.0, help="stop time, s")
+    conv.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR, help=BUILD_HELP)
+    conv.add_argument("--stop", type=_seconds, default=30.0, help="stop time, s")
+    helps = {choice.dest: choice.help for choice in sub._choices_actions}
+    for command, subparser in sub.choices.items():
+        subparser.formatter_class = _HelpFormatter
+        if subparser.description is None:  # `cosim run --help` says what run does
+            subparser.description = helps.get(command)
     return parser
 
 
@@ -464,8 +599,12 @@ def _fmt(value, scale=1.0, digits=2) -> str:
     return f"{scale * value:.{digits}f}"
 
 
-def metrics_table(runs, damping: dict | None = None) -> str:
-    """The run's and the demo's table: one row per run (cosim.metrics definitions)."""
+def metrics_table(runs, damping: dict | None = None, marked: frozenset = frozenset()) -> str:
+    """The run's and the demo's table: one row per run (cosim.metrics definitions).
+
+    ``damping``: run name -> the sway damping ratio of its linear model (a last
+    column); ``marked``: runs whose linear model is not their loop (a ``*``).
+    """
     open_loop = next((r.metrics.residual_amplitude for r in runs if r.name == "open_loop"), None)
     head = (
         f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
@@ -497,17 +636,18 @@ def metrics_table(runs, damping: dict | None = None) -> str:
             f"{_fmt(m.command_end_delay):>5}"
         )
         if damping is not None:
-            line += f" {damping[run.name]:>6.3f}"
+            line += f" {damping[run.name]:>6.3f}" + ("*" if run.name in marked else "")
         lines.append(line)
     return "\n".join(lines)
 
 
 METRICS_NOTE = (
-    "residual: free-vibration amplitude of the sway at release + 2 s (release = "
-    "a stop of the command the plant received), in mm, % of the braking deflection "
-    "a/w^2 and % of the open loop; settling: s from release until |y| stays within "
-    "5% of a/w^2; 'after rel. max' is max |y| from release on; delay: how much later a "
-    "shaper ends the command than the operator (the operator waits it on top of settling)"
+    "release: the end of the driver's command, for every variant (cosim.metrics); "
+    "residual: free-vibration amplitude of the sway at release + 2 s, in mm, % of the "
+    "braking deflection a/w^2 and % of the open loop; settling: s from release until |y| "
+    "stays within 5% of a/w^2 (a shaper's delay is inside it); 'after rel. max' is max |y| "
+    "from release on; delay: how much later the command the plant received ends than the "
+    "driver's (informational: inside the settling, not added to it)"
 )
 
 
@@ -560,6 +700,7 @@ def _analyze(args) -> dict:
         poles = lv.poles()
         entry: dict = {
             "sway_damping_ratio": lv.sway_damping(),
+            "linear_model": lv.note,
             "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=abs)],
         }
         if "stroke" in lv.model.outputs:
@@ -736,6 +877,7 @@ def _run_ssp(args, scenario) -> None:
         _ssp_models(args.ssp, args.system, args.parameters),
         run.result.parameters,
         coupling=run.result.coupling,
+        stop_time=float(run.result.time[-1]),
     )
     described = describe_run(
         label if args.system is None else f"{label}/{args.system}",
@@ -853,6 +995,7 @@ def _benchmark(args) -> None:
 
     if args.workers < 1:
         raise CosimError(f"--workers {args.workers}: must be at least 1")
+    _check_benchmark_stop(args.manoeuvre, args.stop)
     todo = cases(args.variants, args.conditions, args.studies, args.manoeuvre)
     try:  # before the runs, so that a bad folder does not waste them
         args.out.mkdir(parents=True, exist_ok=True)
@@ -885,6 +1028,22 @@ def _benchmark(args) -> None:
     if any(r["study"] == "frequency_error" for r in rows):
         paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
     print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _check_benchmark_stop(manoeuvre: str | None, stop: float) -> None:
+    """Refuse a benchmark ``--stop`` that ends before the manoeuvre's last stop is scored
+    (its residual 2 s after it): every case would leave a stop out, in one line."""
+    from .metrics import RESIDUAL_DELAY
+    from .scenarios import command_stops, manoeuvre_spec
+
+    spec = manoeuvre_spec(manoeuvre or "seed")
+    stops = command_stops(spec.command)
+    if stops and stop + 1e-9 < stops[-1] + RESIDUAL_DELAY:
+        raise CosimError(
+            f"--stop {stop:g} s: manoeuvre {spec.name}'s last stop is at {stops[-1]:.4g} s and "
+            f"its residual {RESIDUAL_DELAY:g} s later; give --stop "
+            f"{stops[-1] + RESIDUAL_DELAY:.4g} or more"
+        )
 
 
 def _sweep(args) -> None:
@@ -974,6 +1133,8 @@ def _analyze_command(args) -> None:
                 f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
                 "per metre of stroke"
             )
+        if entry["linear_model"]:  # a sensor-based variant: the model is not its loop
+            line += f" ({entry['linear_model']})"
         print(line)
     best = report["dashpot_best_gain"]
     print(
@@ -984,11 +1145,13 @@ def _analyze_command(args) -> None:
     print("wrote " + " and ".join(report["root_locus"]))
 
 
-#: Variants drawn in the demo's figure (the table has every variant).
+#: Variants drawn in the demo's figure (the table has every variant): open loop, the
+#: seed's dashpot, the recommended ones (README), a proof mass and two shapers.
 DEMO_PLOTTED = (
     "open_loop",
     "dashpot",
     "dashpot_scheduled",
+    "observer_lqg",
     "shaper_zv",
     "shaper_dashpot",
     "pma_active_scheduled",
@@ -1009,7 +1172,9 @@ def _demo(args) -> None:
         run_variant(name, args.step, args.stop, args.build, overrides)
         for name in progress(names, len(names), "demo")
     ]
-    damping = {run.name: linear_variant(run.name, overrides).sway_damping() for run in runs}
+    linear = {run.name: linear_variant(run.name, overrides) for run in runs}
+    damping = {name: lv.sway_damping() for name, lv in linear.items()}
+    marked = frozenset(name for name, lv in linear.items() if lv.note)
     base = load_variant("open_loop")
     manoeuvre = base.manoeuvre(overrides)
     png = args.out / "deflection.png"
@@ -1019,13 +1184,15 @@ def _demo(args) -> None:
     ):
         for run, part in zip(runs, parts):
             run.result.write_csv(part, comment=describe_run(run.name, None, overrides, args.step))
-        from .plotting import plot_deflection
+        from .plotting import plot_variants
 
-        plot_deflection(
-            [r for r in runs if r.name in DEMO_PLOTTED],
+        plotted = [r for r in runs if r.name in DEMO_PLOTTED]
+        plot_variants(
+            plotted,
             parts[-1],
-            title="Seed manoeuvre at the seed default (360 in, 1500 lb): mast "
-            "deflection\n" + describe_run("every variant", None, overrides, args.step, kind=""),
+            title=f"Seed manoeuvre at the seed default (360 in, 1500 lb): mast deflection of "
+            f"{len(plotted)} of the {len(runs)} variants (the table has every one)\n"
+            + describe_run(f"{len(runs)} variants run", None, overrides, args.step, kind=""),
             manoeuvre=manoeuvre,
             reference=base.reference(overrides),
         )
@@ -1036,7 +1203,12 @@ def _demo(args) -> None:
         f"{args.stop:g} s"
     )
     print(METRICS_NOTE)
-    print(metrics_table(runs, damping))
+    print(metrics_table(runs, damping, marked))
+    if marked:
+        print(
+            f"* {', '.join(sorted(marked))}: sway zeta of a linear model without the "
+            "sensors, the observer and the drive (`cosim analyze` says what it holds)"
+        )
     print(f"wrote {len(runs)} CSV files ({', '.join(r.name for r in runs[:2])}, ...) and {png}")
 
 

@@ -44,6 +44,31 @@ class LinearVariant:
     vehicle_mass: float
     #: The input shaper between operator and plant (continuous-time impulses), if any.
     shaper: Any = None
+    #: The variant's components this model leaves out (the sensors, observer and drive
+    #: of a sensor-based variant), by model identifier.
+    left_out: tuple[str, ...] = ()
+    #: What the model holds, in words ("the plant", "the plant and its Dashpot").
+    holds: str = "the plant"
+
+    @property
+    def note(self) -> str | None:
+        """What this model is and is not, for a variant it does not hold whole (else None).
+
+        The sensors (Accelerometer, WheelEncoder), the SwayObserver and the
+        TractionDrive are not in it: ``observer_lqg``'s model is the plant with its
+        feedforward shaper (the sway damping is open loop's: its LQG feedback acts only
+        in the co-simulation), ``observer_dashpot``'s the Dashpot on the exact
+        velocities through an ideal drive (``dashpot_scheduled``'s loop without the lag,
+        not the Dashpot on the observer's estimates through the drive).
+        """
+        if not self.left_out:
+            return None
+        shaper = " and its feedforward shaper" if self.shaper is not None else ""
+        return (
+            f"the linear model leaves out its {', '.join(self.left_out)}: it is {self.holds}"
+            f"{shaper}; the loop through the sensors, the observer and the drive is "
+            "co-simulated only"
+        )
 
     def command_steps(self) -> list[tuple[float, float]]:
         """The plant's command as steps (t_i, delta a_i): the manoeuvre's, shaped.
@@ -152,6 +177,11 @@ def _parameters(variant: Variant, model: str, overrides: dict | None) -> dict:
     return variant.parameters_of(model, overrides)
 
 
+#: Components the linear model of a variant does not hold (:attr:`LinearVariant.note`):
+#: the sensors, the observer and the traction drive of a sensor-based variant.
+NOT_IN_THE_LINEAR_MODEL = ("TractionDrive", "Accelerometer", "WheelEncoder", "SwayObserver")
+
+
 def linear_variant(variant: str | Variant, overrides: dict | None = None) -> LinearVariant:
     """The closed loop of a variant (plant with the controller it holds)."""
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
@@ -160,9 +190,13 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         _parameters(variant, "LumpedPlant", overrides)
     )
     manoeuvre, vehicle_mass = operator_from_parameters(_parameters(variant, "Operator", overrides))
+    holds = "the plant (open loop's damping)"
     if "Dashpot" in identifiers:
         dashpot, _ = dashpot_from_parameters(_parameters(variant, "Dashpot", overrides))
         model = dashpot_physics.closed_loop(mast, drive_mode, dashpot)
+        holds = "the plant with its Dashpot on the exact velocities through an ideal drive"
+        if dashpot.lag_time_constant > 0:
+            holds += f" with a {1e3 * dashpot.lag_time_constant:g} ms lag"
     elif "ProofMassActuator" in identifiers:
         pma, stroke0 = proof_mass_from_parameters(
             _parameters(variant, "ProofMassActuator", overrides)
@@ -178,8 +212,20 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         _, shaper, _, _ = input_shaper_from_parameters(
             _parameters(variant, "InputShaper", overrides)
         )
+    left_out = tuple(
+        dict.fromkeys(m for _, m, _ in variant.components if m in NOT_IN_THE_LINEAR_MODEL)
+    )
     return LinearVariant(
-        variant.name, model, mast, drive_mode, initial, manoeuvre, vehicle_mass, shaper
+        variant.name,
+        model,
+        mast,
+        drive_mode,
+        initial,
+        manoeuvre,
+        vehicle_mass,
+        shaper,
+        left_out,
+        holds,
     )
 
 
@@ -232,9 +278,12 @@ def dashpot_root_locus(
     loop = -control.ss(plant.A, B, c, [[0.0]])
     from .reports.root_locus_figure import plot_root_locus
 
-    marked = {"chosen": 5000.0}
+    # the seed's gain (the dashpot variant's) and, with a lag, the best one for it (what
+    # dashpot_scheduled designs at this point)
+    marked = {"dashpot (the seed's gain)": 5000.0}
     if lag > 0:
-        marked[f"best with {lag * 1e3:g} ms lag"] = best_dashpot_gain(mast, drive_mode, lag)[0]
+        best = best_dashpot_gain(mast, drive_mode, lag)[0]
+        marked[f"dashpot_scheduled (the best for the {lag * 1e3:g} ms lag)"] = best
     title = f"Dashpot root locus, {drive_mode.name.lower()} mode" + (
         f", drive lag {lag * 1e3:g} ms" if lag > 0 else ", ideal drive"
     )

@@ -103,7 +103,34 @@ def prepare(
     owned = scenario.overrides(chosen)
     user = dict(overrides or {})
     check_acting(chosen, user, owned, what)
-    return chosen, {**owned, **user}
+    merged = {**owned, **user}
+    _check_command_ends_at_rest(chosen, scenario, merged, what)
+    return chosen, merged
+
+
+def _check_command_ends_at_rest(variant: Variant, scenario: Scenario, merged: dict, what: str):
+    """Refuse an Operator command that does not leave the truck at rest (a ``--set`` of
+    its go-stop, as a table is at ``--manoeuvre``): its last move has no stop to score."""
+    from mastsway.parameters import ParameterError
+
+    from .scenarios import check_ends_at_rest
+
+    operator = next((n for n, m, _ in variant.components if m == "Operator"), None)
+    if operator is None:
+        return
+    try:
+        command = variant.manoeuvre(merged)
+    except ParameterError:
+        return  # a bad value: the Operator FMU refuses it with its own line
+    # vehicle_mass, which the scenario sets, does not change the command
+    keys = [k for k in merged if k.startswith(f"{operator}.") and not k.endswith(".vehicle_mass")]
+    if scenario.manoeuvre is not None:
+        shown = f"--manoeuvre {scenario.manoeuvre.name}"
+    elif keys:
+        shown = f"the manoeuvre of {what} {', '.join(keys)}"
+    else:
+        shown = f"variant {variant.name}'s manoeuvre"
+    check_ends_at_rest(command, shown)
 
 
 def simulate(
@@ -190,7 +217,13 @@ def simulate(
         algorithm=algorithm,
     )
     models = {name: model for name, model, _ in chosen.components}
-    ran = what_ran(models, run.result.parameters, scenario, run.result.coupling)
+    ran = what_ran(
+        models,
+        run.result.parameters,
+        scenario,
+        run.result.coupling,
+        stop_time=float(run.result.time[-1]),
+    )
     warnings = _new_warnings(before)
     return Simulation(chosen, scenario, run, ran, overrides, warnings)
 

@@ -1,18 +1,39 @@
 r"""Figures of merit of one run: how much the mast sways, the same for every variant.
 
 Every figure is measured against what does not depend on the controller:
-the plant's sway mode (a :class:`SwayReference`) and the drive command the
-plant received, recorded in the run. Each *stop* of that command (the end of
-a stretch of non-zero command that leaves the truck at rest; :func:`stops`)
-is a *release*, with its braking deflection a / w_n^2 (a the largest |command|
-of the move it ends) and its stand (until the next move or the end of the
-run); residual and settling are measured per stop and reported as the worst
-over the stops whose stand lasts at least :data:`RESIDUAL_DELAY`. So one band
-and one instant serve every controller at a point, a controller cannot look
-better by lowering its own peak, and a command shaped or built outside the
-Operator scores as the same command from the Operator would. (Without a
+the plant's sway mode (a :class:`SwayReference`) and the driver's command,
+recorded in the run. Each *stop* of that command (the end of a stretch of
+non-zero command that leaves the truck at rest; :func:`stops`) is a
+*release*, with its braking deflection a / w_n^2 (a the largest |command| of
+the move it ends) and its stand (until the next move or the end of the run);
+residual and settling are measured per stop and reported as the worst over
+the stops whose stand lasts at least :data:`RESIDUAL_DELAY`. So one band and
+one instant serve every controller at a point, and a controller cannot look
+better by lowering its own peak or by ending the command later. (Without a
 recorded command, the reference's own release time and braking deflection
 are used: a free decay, or a caller that knows them.)
+
+Release and delay (one definition for every variant)
+----------------------------------------------------
+release
+    The end of the driver's command: the instant the operator's command
+    makes its last change of a move and the truck is to stand. It is read
+    from the command that reaches the plant, followed back through every
+    component that only passes it on or reshapes it (a ``TractionDrive``'s
+    command input, an ``InputShaper``'s command input) to the driver's
+    command, so a command played by the Operator or built outside it counts
+    alike, and a shaper's release is the operator's, as is ``observer_lqg``'s
+    (whose feedforward is a ZV shaper).
+settling, residual
+    Measured from that release, for every variant: whatever a controller does
+    after the driver's release, a shaper finishing its command included, is
+    inside its settling time. The operator waits the settling time, nothing
+    on top.
+delay (``command_end_delay``)
+    How much later the command the plant received (a shaper's output) makes
+    its last change than the driver's command, s: an informational column
+    that says how much of the settling a shaper's own delay takes; it is
+    never added to the settling.
 
 Definitions (SI units; README's "Metrics" table repeats them)
 -------------------------------------------------------------
@@ -28,7 +49,8 @@ residual amplitude
     x = A e^{-sigma t} cos(w_d t + phi) this is A e^{-sigma t_r} whatever
     phi (the sigma x term makes it exact with damping; without damping it is
     sqrt(y^2 + (y'/w_d)^2)). y_s = -a(t_r) / w_n^2 for the acceleration
-    command a applied at t_r (zero once the truck stands). Reported in m, in %
+    command a the plant received at t_r (a shaper's may still run; zero once
+    the truck stands). Reported in m, in %
     of the braking deflection and (by the benchmark) in % of the open loop at
     the same point.
 braking deflection
@@ -37,7 +59,7 @@ braking deflection
     operator's acceleration and deceleration.
 settling time
     From release until |y| stays inside the band 5% of the braking
-    deflection for the rest of the run (``inf`` if it is outside at the
+    deflection for the rest of the stand (``inf`` if it is outside at the
     end); the same band for every controller at a point. (A run without a
     command, such as a free decay, has no braking deflection; its band is 5%
     of its own peak.)
@@ -54,8 +76,8 @@ peak controller force, peak stroke
     max |F| of the controller (dashpot drive force or proof-mass generator),
     max |stroke| of the proof mass.
 command end delay
-    How much later the shaped command makes its last change than the
-    operator's command, s.
+    The delay above: how much later the shaped command makes its last change
+    than the driver's command, s (inside the settling, never added to it).
 peak command change
     max |a_shaped - a_command|: the largest change a shaper makes, m/s^2.
 """
@@ -246,14 +268,42 @@ class Stop:
     stopped: bool = True
 
 
+def rest_tolerance(step: float, command_changes: float) -> float:
+    """How far from zero the sampled command's velocity may end a move and still stop it, m/s.
+
+    ``h sum |delta a|`` (plus 1e-9 m/s for rounding): a command whose switches
+    fall between communication points is played from the first point at or
+    after each switch (:mod:`mastsway.manoeuvre`), so each change delta a acts
+    up to one step h late and moves the velocity the sampled command gives by
+    up to |delta a| h. The warehouse manoeuvre's 4th braking lasts 5/3 s:
+    off a 1 ms grid it leaves about 2e-4 m/s, inside h sum |delta a| =
+    1e-3 (0.5 + 0.5 + 0.6 + 0.6) = 2.2e-3 m/s; a truck left cruising (1.2 m/s
+    after 2 s at 0.6 m/s^2) is far outside it.
+
+    Parameters
+    ----------
+    step : float
+        h, the largest communication step of the move, s.
+    command_changes : float
+        sum |delta a| over the move's changes of command (into and out of
+        every phase), m/s^2.
+
+    >>> round(rest_tolerance(1e-3, 2.2), 12)
+    0.002200001
+    """
+    return step * command_changes + 1e-9
+
+
 def stops(time, command) -> list[Stop]:
     """The stops of a piecewise-constant command sampled at ``time`` (held over each step).
 
     A release is the first sample of a zero stretch after a non-zero one
     (|a| <= 1e-12 max|a| counts as zero); it is a stop where the velocity the
-    command gives a rigid truck, sum of a_k (t_{k+1} - t_k), is zero (within
-    1e-9 of its largest magnitude, and 1e-9 m/s). A command without a stop
-    gives its last release (not stopped); one that never changes, none.
+    command gives a rigid truck since the previous stop (or the start), the
+    sum of a_k (t_{k+1} - t_k), is zero within :func:`rest_tolerance` of the
+    move (its largest step, the sum of its changes |a_{k+1} - a_k|): a stop is
+    found whatever the step, a switch on the grid or not. A command without a
+    stop gives its last release (not stopped); one that never changes, none.
 
     Examples
     --------
@@ -271,20 +321,23 @@ def stops(time, command) -> list[Stop]:
     if peak == 0.0:
         return []
     moving = np.abs(a) > 1e-12 * peak
-    velocity = np.concatenate(([0.0], np.cumsum(a[:-1] * np.diff(time))))
-    v_tol = 1e-9 * max(float(np.max(np.abs(velocity))), 1.0)
+    steps = np.diff(time)
+    velocity = np.concatenate(([0.0], np.cumsum(a[:-1] * steps)))
+    changes = np.concatenate(([abs(a[0])], np.abs(np.diff(a))))  # a_0 - 0: the first change
     (releases,) = np.nonzero(moving[:-1] & ~moving[1:])
     releases = releases + 1
     (starts,) = np.nonzero(~moving[:-1] & moving[1:])
     starts = starts + 1
     if moving[0]:
         starts = np.concatenate(([0], starts))
-    out, move_start = [], 0
+    out, move_start, rest = [], 0, 0  # rest: the sample of the last stop (the truck at rest)
     for index in releases:
         r = int(index)
         later = starts[starts > r]
         stand_end = int(later[0]) if later.size else time.size - 1
-        if abs(velocity[r]) <= v_tol:
+        h = float(np.max(steps[rest:r])) if r > rest else 0.0
+        tolerance = rest_tolerance(h, float(np.sum(changes[rest + 1 if rest else 0 : r + 1])))
+        if abs(velocity[r] - velocity[rest]) <= tolerance:
             out.append(
                 Stop(
                     float(time[r]),
@@ -292,7 +345,7 @@ def stops(time, command) -> list[Stop]:
                     float(np.max(np.abs(a[move_start:r]))),
                 )
             )
-            move_start = stand_end
+            move_start, rest = stand_end, r
     if not out and releases.size:  # no stop: the end of the last command
         last = int(releases[-1])
         out.append(Stop(float(time[last]), float(time[-1]), peak, stopped=False))
@@ -342,6 +395,7 @@ def compute_metrics(
     command=None,
     shaped_command=None,
     plant_command=None,
+    driver_command=None,
 ) -> Metrics:
     """Compute :class:`Metrics` for one run.
 
@@ -363,10 +417,15 @@ def compute_metrics(
         m/s^2: the operator's acceleration command and what the plant gets
         from a shaper (the command end delay and the peak command change).
     plant_command : array, optional
-        m/s^2: the tractor acceleration the plant was commanded, as recorded.
-        Given, the releases, stands and braking deflections are its stops
-        (:func:`stops`); otherwise the reference's release time and braking
-        deflection.
+        m/s^2: the tractor acceleration the plant was commanded, as recorded (a
+        shaper's output; before a drive's correction): the static deflection at
+        release + 2 s. Given, and without ``driver_command``, its stops are the
+        releases; with neither, the reference's release time and braking
+        deflection are used.
+    driver_command : array, optional
+        m/s^2: the driver's command (before any shaper: module docstring,
+        "release"). Its stops (:func:`stops`) are the releases, stands and
+        braking deflections.
 
     Raises
     ------
@@ -401,17 +460,16 @@ def compute_metrics(
         command_end_delay=delay,
         peak_command_change=change,
     )
-    found = [] if plant_command is None else stops(time, plant_command)
+    releasing = plant_command if driver_command is None else driver_command
+    found = [] if releasing is None else stops(time, releasing)
     if found:
         w_n2 = (
             reference.clamped_frequency**2
             if reference.clamped_frequency
             else reference.braking_acceleration / reference.braking_deflection
         )
-        per = [
-            _stop_figures(time, y, v, np.asarray(plant_command, float), reference, s, w_n2)
-            for s in found
-        ]
+        applied = np.asarray(releasing if plant_command is None else plant_command, float)
+        per = [_stop_figures(time, y, v, applied, reference, s, w_n2) for s in found]
         chosen = [p for p in per if p["measured"]] or per
         worst = max(
             chosen,
@@ -462,7 +520,7 @@ def compute_metrics(
         max_deflection_after_release=float(np.max(np.abs(y[after]))) if np.any(after) else None,
         braking_deflection=reference.braking_deflection,
         release_time=reference.release_time,
-        stop_count=0 if plant_command is not None else 1,
-        measured_stops=0 if plant_command is not None else 1,
+        stop_count=0 if releasing is not None else 1,
+        measured_stops=0 if releasing is not None else 1,
         **common,
     )

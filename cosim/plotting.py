@@ -143,19 +143,121 @@ def plot_deflection(
     for run in runs:
         ax.plot(run.result.time, 1e3 * run.result["plant.deflection"], label=run.name, lw=1.2)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("deflection y = x_tip - x_tractor [mm]")
+    ax.set_ylabel(DEFLECTION_LABEL)
     ax.set_xlim(0.0, end)
     head, _, rest = title.partition("\n")
     fig.suptitle(head, fontsize=10)  # over the whole figure: the legend is beside the axes
     if rest:
         ax.set_title(rest, fontsize=7.5, loc="left")
-    ax.annotate(
-        "y < 0: mast tip behind the tractor (accelerating);  y > 0: ahead (braking)",
-        xy=(0.01, 0.02),
-        xycoords="axes fraction",
-        fontsize=7.5,
-        color="0.3",
-    )
     # beside the axes: inside, it hid the sway it labels
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7.5, borderaxespad=0.0)
+    return save(fig, path)
+
+
+#: The deflection axis's label, with its sign (in the label: a note inside the axes
+#: was crossed by the release line and the curves).
+DEFLECTION_LABEL = (
+    "deflection y = x_tip - x_tractor [mm]\ny < 0: tip behind (accelerating), > 0: ahead"
+)
+#: Line styles of the variants in the comparison figure: the recommended ones wide and
+#: drawn last, the shapers dashed, so that curves that coincide stay visible.
+VARIANT_STYLES: dict[str, dict[str, Any]] = {
+    "open_loop": {"color": "C0", "lw": 1.0},
+    "dashpot": {"color": "C1", "lw": 1.0},
+    "pma_active_scheduled": {"color": "C4", "lw": 1.0},
+    "shaper_zv": {"color": "C8", "lw": 1.3, "ls": (0, (1, 1.5))},
+    "shaper_dashpot": {"color": "C6", "lw": 1.3, "ls": "--"},
+    "dashpot_scheduled": {"color": "k", "lw": 2.2, "zorder": 6},
+    "observer_lqg": {"color": "C3", "lw": 2.2, "zorder": 5},
+}
+#: The recommended variants (README) and why, for the legend.
+RECOMMENDED = {
+    "dashpot_scheduled": "recommended",
+    "observer_lqg": "recommended on a truck's own sensors",
+}
+
+
+def plot_variants(
+    runs,
+    path: str | Path | Part,
+    title: str,
+    manoeuvre=None,
+    reference=None,
+    zoom: float = 4.5,
+) -> Path:
+    """The deflection of several variants: the whole run, and a zoom after release.
+
+    The recommended variants (:data:`RECOMMENDED`) are drawn wide and last, the
+    shapers dashed (:data:`VARIANT_STYLES`): several curves coincide while the truck
+    brakes and differ only after release, which the lower panel shows (from 0.5 s
+    before release to ``zoom`` s after it, the band at its scale).
+
+    Parameters
+    ----------
+    runs : iterable
+        Runs (objects with .name and .result) to overlay.
+    path : path
+        PNG file to write.
+    title : str
+        First line over the figure; further lines over the upper panel.
+    manoeuvre : Manoeuvre or CommandTable, optional
+        Shades the stretches of acceleration and braking.
+    reference : cosim.metrics.SwayReference, optional
+        The settling band and the residual's instant (release + 2 s).
+    """
+    runs = sorted(runs, key=lambda r: VARIANT_STYLES.get(r.name, {}).get("zorder", 2))
+    fig, (top, low) = new_figure(2, 1, size=(9, 7.4), height_ratios=(3, 2))
+    end = max(float(run.result.time[-1]) for run in runs)
+    release = reference.release_time if reference is not None else 0.0
+    window = (max(release - 0.5, 0.0), min(release + zoom, end))
+    for ax in (top, low):
+        if manoeuvre is not None:
+            shade_command(ax, manoeuvre, end)
+        if reference is not None:
+            band = 1e3 * reference.band
+            ax.fill_between(
+                [reference.release_time, end],
+                -band,
+                band,
+                color="C2",
+                alpha=0.3,
+                lw=0,
+                label=f"settling band ±{band:.2g} mm (5% of a/w²)",
+            )
+            ax.axvline(
+                reference.evaluation_time,
+                color="0.3",
+                lw=0.8,
+                ls="--",
+                label="residual measured (release + 2 s)",
+            )
+        for run in runs:
+            style = {"lw": 1.2, **VARIANT_STYLES.get(run.name, {})}
+            why = RECOMMENDED.get(run.name)
+            ax.plot(
+                run.result.time,
+                1e3 * run.result["plant.deflection"],
+                label=run.name + (f" ({why})" if why else ""),
+                **style,
+            )
+        ax.set_ylabel(DEFLECTION_LABEL)
+    top.set_xlim(0.0, end)
+    low.set_xlim(*window)
+    if reference is not None:
+        # the band's scale (8 half-widths): the controllers settling into it; the
+        # braking deflection and open loop's swing run off it
+        half = 8e3 * reference.band
+        low.set_ylim(-half, half)
+    low.set_xlabel("time [s]")
+    low.set_title(
+        f"after release at {release:g} s (the end of the driver's command), at the "
+        "settling band's scale",
+        fontsize=8,
+        loc="left",
+    )
+    head, _, rest = title.partition("\n")
+    fig.suptitle(head, fontsize=10)
+    if rest:
+        top.set_title(rest, fontsize=7.5, loc="left")
+    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7.5, borderaxespad=0.0)
     return save(fig, path)

@@ -62,6 +62,23 @@ UNITS: dict[str, dict[str, float]] = {
 }
 #: The SI unit of each kind.
 SI_UNIT = {"length": "m", "mass": "kg", "time": "s"}
+#: Other spellings of the units, by kind, taken as the unit they name (the case of a
+#: unit does not matter either: ``250IN``, ``1000Lb``; no two units here differ only
+#: by case).
+ALIASES: dict[str, dict[str, str]] = {
+    "length": {
+        "inch": "in",
+        "inches": "in",
+        "foot": "ft",
+        "feet": "ft",
+        "metre": "m",
+        "meter": "m",
+        "metres": "m",
+        "meters": "m",
+    },
+    "mass": {"lbs": "lb", "pound": "lb", "pounds": "lb", "kgs": "kg", "tonne": "t", "tonnes": "t"},
+    "time": {"sec": "s", "secs": "s", "second": "s", "seconds": "s", "msec": "ms"},
+}
 _NUMBER = re.compile(
     r"^[ \t]*([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)[ \t]*([A-Za-z]+)[ \t]*$",
     re.ASCII,
@@ -138,12 +155,38 @@ def quantity(text: str | Quantity, kind: str, option: str) -> Quantity:
         raise CosimError(
             f"{option} {shown!r}: expected a number and a unit, e.g. '{_example(kind)}' ({units})"
         )
-    value, unit = float(match.group(1)), match.group(2)
-    if unit not in UNITS[kind]:
-        raise CosimError(f"{option} {shown!r}: unit {unit!r} is not one of {units}")
+    value, unit = float(match.group(1)), canonical_unit(match.group(2), kind)
+    if unit is None:
+        raise CosimError(
+            f"{option} {shown!r}: unit {match.group(2)!r} is not one of {units}"
+            + _suggestion(match.group(2), kind)
+        )
     if not math.isfinite(value):
         raise CosimError(f"{option} {shown!r}: not a finite number")
     return Quantity(value, unit, kind)
+
+
+def canonical_unit(text: str, kind: str) -> str | None:
+    """The unit of ``kind`` that ``text`` spells (``"lbs"``, ``"IN"``, ``"Lb"``), or None.
+
+    >>> canonical_unit("lbs", "mass"), canonical_unit("IN", "length"), canonical_unit("g", "mass")
+    ('lb', 'in', None)
+    """
+    lower = text.lower()
+    if lower in UNITS[kind]:
+        return lower
+    return ALIASES[kind].get(lower)
+
+
+def _suggestion(text: str, kind: str) -> str:
+    """``; did you mean 'lb'?`` for a unit of another kind or a near miss, else ''."""
+    import difflib
+
+    for other in UNITS:
+        if other != kind and canonical_unit(text, other) is not None:
+            return f" ({text} is a {other}; this option takes a {kind})"
+    near = difflib.get_close_matches(text.lower(), [*UNITS[kind], *ALIASES[kind]], n=1)
+    return f"; did you mean {canonical_unit(near[0], kind)!r}?" if near else ""
 
 
 def _example(kind: str) -> str:
@@ -258,17 +301,75 @@ def manoeuvre_spec(spec: str | Path | Manoeuvre | CommandTable | ManoeuvreSpec) 
     if isinstance(spec, ManoeuvreSpec):
         return spec
     if isinstance(spec, (Manoeuvre, CommandTable)):
+        check_ends_at_rest(spec, f"--manoeuvre {_name_of(spec) or 'custom'}")
         return ManoeuvreSpec(_name_of(spec) or "custom", spec, "object")
     text = str(spec)
     if text in NAMED:
         return ManoeuvreSpec(text, NAMED[text])
     if text.lower().endswith(".csv"):
-        return ManoeuvreSpec(Path(text).stem, read_manoeuvre_csv(text), text)
+        table = read_manoeuvre_csv(text)
+        check_ends_at_rest(table, f"--manoeuvre {text}")
+        return ManoeuvreSpec(Path(text).stem, table, text)
     shown = text if len(text) <= 60 else text[:60] + "..."
     raise CosimError(
         f"--manoeuvre {shown!r}: choose from {', '.join(NAMED)}, or give a .csv file "
         "of time [s], acceleration [m/s2]"
     )
+
+
+def command_stops(command: Manoeuvre | CommandTable) -> tuple[float, ...]:
+    """The exact times of the command's stops, s: where a stretch of non-zero command
+    ends and the truck it drives is at rest (from the rows, exactly, not from a sampled
+    record; :func:`cosim.metrics.stops` finds the same stops in a run).
+
+    >>> command_stops(NAMED["double"])
+    (7.49, 15.18)
+    """
+    table = command if isinstance(command, CommandTable) else command.table()
+    out, velocity, scale, previous = [], 0.0, 0.0, 0.0
+    for i, (t, a) in enumerate(zip(table.times, table.accelerations)):
+        if i:
+            velocity += previous * (t - table.times[i - 1])
+            scale = max(scale, abs(velocity))
+        # a rest within rounding of the rows' sums (1e-9 of the largest speed)
+        if a == 0.0 and previous != 0.0 and abs(velocity) <= 1e-9 * max(scale, 1.0):
+            out.append(t)
+        previous = a
+    return tuple(out)
+
+
+def check_ends_at_rest(command: Manoeuvre | CommandTable, what: str) -> None:
+    """Refuse, in one CosimError line naming ``what``, a command that does not leave the
+    truck at rest: a last row that holds a non-zero acceleration for ever, or a last
+    stretch at zero acceleration that is cruising, not standing. (Its last move has no
+    stop to score: the metrics score stops.)"""
+    table = command if isinstance(command, CommandTable) else command.table()
+    t, a = table.times[-1], table.accelerations[-1]
+    if a != 0.0:
+        raise CosimError(
+            f"{what}: does not end at rest: its last row ({t:g} s, {a:g} m/s2) holds "
+            f"{a:g} m/s2 for ever (a table holds its last value); end it with a row "
+            "time,0 once the truck stands"
+        )
+    speeds = [abs(table.velocity_at(row)) for row in table.times]
+    velocity = table.velocity_at(t)
+    if abs(velocity) > 1e-9 * max(*speeds, 1.0):  # rest within the rows' rounding
+        stops = command_stops(table)
+        after = f", after its last stop at {stops[-1]:g} s" if stops else ""
+        raise CosimError(
+            f"{what}: does not end at rest: from {t:g} s the truck cruises at "
+            f"{velocity:.4g} m/s{after} (the accelerations times their durations do not "
+            "sum to zero); the metrics score the stops of a command, so its last move "
+            "must stop"
+        )
+
+
+def cut_stops(command: Manoeuvre | CommandTable, stop_time: float) -> tuple[float, ...]:
+    """The command's stops (:func:`command_stops`) that a run ending at ``stop_time`` s
+    does not reach: not scored (the ``ran:`` line names them)."""
+    from mastsway.manoeuvre import time_slack
+
+    return tuple(t for t in command_stops(command) if t > stop_time + time_slack(stop_time))
 
 
 def _name_of(command) -> str | None:
@@ -465,11 +566,17 @@ class Scenario:
 
     def _refuse_what_did_not_act(self, variant: Variant, acted: dict) -> None:
         if self.drive_lag is not None and not acted["drive_lag"]:
-            raise CosimError(
-                f"--drive-lag {self.drive_lag.shown()}: variant {variant.name} has no drive "
-                "model (its operator's command reaches the wheels ideally); a variant with "
-                "a dashpot models the drive's lag"
-            )
+            if any(model == "TractionDrive" for _, model, _ in variant.components):
+                reason = (
+                    f"variant {variant.name}'s TractionDrive is second order (drive_order = "
+                    "2): its bandwidth and damping_ratio set its response, not a lag"
+                )
+            else:
+                reason = (
+                    f"variant {variant.name} has no drive model (its operator's command "
+                    "reaches the wheels ideally)"
+                )
+            raise CosimError(f"--drive-lag {self.drive_lag.shown()}: {reason}; " + lag_setters())
         if self.gives_design and not acted["design"]:
             option = "--design-fork-height" if self.design_fork_height else "--design-payload"
             raise CosimError(
@@ -494,6 +601,24 @@ class Scenario:
         if self.manoeuvre is not None:
             out["manoeuvre"] = {"name": self.manoeuvre.name, "source": self.manoeuvre.source}
         return out
+
+
+def lag_setters() -> str:
+    """What ``--drive-lag`` sets in each shipped variant that takes it, as one phrase
+    (from :func:`cosim.variants.drive_lag_models`: the TractionDrive where there is one,
+    else the Dashpot)."""
+    from .variants import load_variant, variant_names
+
+    by_model: dict[str, list[str]] = {}
+    for name in variant_names():
+        models = [model for _, model, _ in load_variant(name).components]
+        for model in sorted(drive_lag_models(models)):
+            by_model.setdefault(model, []).append(name)
+    parts = [
+        f"the {model}'s lag_time_constant in {', '.join(names)}"
+        for model, names in sorted(by_model.items(), key=lambda kv: kv[0] != "TractionDrive")
+    ]
+    return "--drive-lag sets " + " and ".join(parts) if parts else "no variant takes --drive-lag"
 
 
 def _tuned_proof_mass(fork_height: float, payload: float) -> dict[str, float]:
@@ -550,6 +675,25 @@ def check_acting(
                 f"{what} {key} = {_short(value)}: does not act in this run: it acts when "
                 f"{_qualified(instance, condition)}, and {now}" + _hint(model, parameter)
             )
+    # a switch given by hand may stop a scenario option from acting anywhere: refused
+    idle: dict[str, list[str]] = {}
+    for key in owned:
+        instance, _, parameter = key.partition(".")
+        model = models.get(instance)
+        acting = model is None or acts(model, parameter, merged[instance])
+        idle.setdefault(_owner(key), []).append("" if acting else key)
+    for keys in idle.values():
+        if not keys or any(k == "" for k in keys):
+            continue  # the option acts on some component
+        key = keys[0]
+        instance, _, parameter = key.partition(".")
+        condition = acts_when(models[instance], parameter) or ""
+        switches = [s for s in _switches(condition) if f"{instance}.{s}" in user]
+        now = ", ".join(f"{what} {instance}.{s} = {merged[instance][s]!r}" for s in switches)
+        raise CosimError(
+            f"{_owner(key).split(',')[0]} (sets {key}): does not act in this run: it acts "
+            f"when {_qualified(instance, condition)}, and {now or 'it does not'}"
+        )
 
 
 def check_value_type(interface, parameter: str, value, what: str) -> None:
@@ -617,14 +761,16 @@ def what_ran(
     parameters: dict,
     scenario: Scenario | None = None,
     coupling: str | None = None,
+    stop_time: float | None = None,
 ) -> dict:
     """What a run ran with, from the parameters read back from its FMUs.
 
     ``models``: instance -> model identifier; ``parameters``:
     :attr:`cosim.master.Result.parameters`; ``coupling``: the master's
-    (:attr:`cosim.master.Result.coupling`), added last. Values in SI, and in the
-    scenario's units where it gave them. Returns a dict (JSON, Parquet rows)
-    with a one-line ``text``.
+    (:attr:`cosim.master.Result.coupling`), added last; ``stop_time``: where the
+    run ended, s (the manoeuvre's stops after it are named: cut, not scored).
+    Values in SI, and in the scenario's units where it gave them. Returns a dict
+    (JSON, Parquet rows) with a one-line ``text``.
     """
     scenario = Scenario() if scenario is None else scenario
     out: dict = {}
@@ -643,6 +789,9 @@ def what_ran(
             parts.append(f"fork height {fh.shown(p['fork_height'])}")
         out["payload"] = {"kg": p["payload_mass"], "lb": p["payload_mass"] / KG_PER_LB}
         parts.append(f"payload {pl.shown(p['payload_mass'])}")
+        beyond = extrapolation(p["fork_height"], p["payload_mass"]) if uses_height else None
+        if beyond is not None:
+            out["extrapolated"] = beyond
         if "sway_frequency" in p:
             out["sway_frequency_hz"] = p["sway_frequency"]
             zeta = p.get("sway_damping_ratio", p.get("applied_damping_ratio"))
@@ -650,7 +799,10 @@ def what_ran(
             parts.append(
                 f"sway {p['sway_frequency']:.4g} Hz"
                 + ("" if zeta is None else f", zeta {zeta:.3g}")
+                + ("" if beyond is None else f" ({beyond['text']})")
             )
+        elif beyond is not None:
+            parts[-1] += f" ({beyond['text']})"
         if not uses_height:
             parts.append(f"mast from {_SOURCES.get(source, source)}")
         out["drive_mode"] = DriveMode(int(p.get("drive_mode", 1))).name.lower()
@@ -687,6 +839,8 @@ def what_ran(
         points: dict[str, list[str]] = {}
         for name, d in design.items():  # one phrase per point, naming who was told it
             told = f"{fh.shown(d['fork_height']['m'])}, {pl.shown(d['payload']['kg'])}"
+            if extrapolation(d["fork_height"]["m"], d["payload"]["kg"]) is not None:
+                told += " (extrapolated: outside the loads measured there)"
             points.setdefault(told, []).append(name)
         for told, names in points.items():
             parts.append(f"{' and '.join(names)} designed for {told}")
@@ -701,17 +855,76 @@ def what_ran(
         if manoeuvre_name is None and scenario.manoeuvre is not None:
             manoeuvre_name = scenario.manoeuvre.name
         table = command if isinstance(command, CommandTable) else command.table()
+        stops = command_stops(table)
         out["manoeuvre"] = {
             "name": manoeuvre_name or "custom",
             "rows": len(table.times),
             "last_change": table.times[-1],
+            "stops": list(stops),
         }
-        parts.append(f"manoeuvre {manoeuvre_name or 'custom'}")
+        text = f"manoeuvre {manoeuvre_name or 'custom'}"
+        cut = () if stop_time is None else cut_stops(table, stop_time)
+        if cut:
+            out["manoeuvre"]["cut_stops"] = list(cut)
+            times = ", ".join(f"{t:.4g}" for t in cut)
+            text += (
+                f" (cut: the run stops at {stop_time:g} s, before {len(cut)} of its "
+                f"{len(stops)} stops, at {times} s: not scored)"
+            )
+        parts.append(text)
     if coupling is not None:
         out["coupling"] = coupling
         parts.append(f"coupling {coupling}")
     out["text"] = "; ".join(parts)
     return out
+
+
+def extrapolation(fork_height: float, payload: float) -> dict | None:
+    """What the schedule extrapolates at (h m, L kg), or None inside the measured loads.
+
+    Table A2 measured 0-1500 lb at 300 and 360 in (:func:`mastsway.schedule.
+    measured_load_range`); beyond the loads measured at the heights around h the
+    frequency is the physical model k / (m + L) with its correction, and zeta, held at
+    the last measured load (``cosim schedule`` marks such a point ``*``). Returns the
+    limiting load (kg, lb), the measured heights that limit it (in) and a ``text`` for
+    the ``ran:`` line.
+
+    >>> extrapolation(290 * 0.0254, 2400 * 0.45359)["text"][:62]
+    'extrapolated: 2400 lb is above the 1500 lb Table A2 measured a'
+    >>> extrapolation(290 * 0.0254, 1000 * 0.45359) is None
+    True
+    """
+    from bisect import bisect_left
+
+    from mastsway.schedule import fits, measured_load_range
+
+    try:
+        low, high = measured_load_range(fork_height)
+    except ParameterError:
+        return None  # outside the schedule: refused where it is given
+    slack = 1e-9 * max(1.0, high)
+    if low - slack <= payload <= high + slack:
+        return None
+    above = payload > high
+    bound = high if above else low
+    heights = [f.fork_height for f in fits()]
+    i = bisect_left(heights, fork_height)
+    exact = i < len(heights) and abs(heights[i] - fork_height) <= 1e-9
+    near = fits()[i : i + 1] if exact else fits()[max(i - 1, 0) : i + 1]
+    limiting = [
+        f.fork_height / M_PER_IN for f in near if (f.loads[-1] if above else f.loads[0]) == bound
+    ]
+    at = " and ".join(f"{h:g} in" for h in limiting)
+    text = (
+        f"extrapolated: {payload / KG_PER_LB:.6g} lb is {'above' if above else 'below'} the "
+        f"{bound / KG_PER_LB:.6g} lb Table A2 measured at {at}; there the schedule holds "
+        f"the correction to f_n and zeta at their {bound / KG_PER_LB:.6g} lb values"
+    )
+    return {
+        "limit": {"kg": bound, "lb": bound / KG_PER_LB},
+        "measured_at": {"in": limiting},
+        "text": text,
+    }
 
 
 _SOURCES = {0: "natural_frequency, damping_ratio", 1: "stiffness, damping"}

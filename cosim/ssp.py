@@ -74,7 +74,8 @@ from .variants import (
     Variant,
     grid_points,
     load_variant,
-    parse_numbers,
+    parse_heights,
+    parse_loads,
     variant_names,
 )
 
@@ -1001,7 +1002,7 @@ def run_ssp(
     from mastsway.configure import operator_from_parameters
 
     from .metrics import compute_metrics
-    from .variants import PLANTS, Run, plant_command, sway_reference
+    from .variants import PLANTS, Run, driver_command, plant_command, sway_reference
 
     with extraction_budget():  # the archive and every component's FMU: one limit
         loaded = load_system(ssp_path, system, parameter_set)
@@ -1039,6 +1040,7 @@ def run_ssp(
         signals.pop("deflection_rate"),
         sway_reference(plant[0], plant[1], manoeuvre),
         plant_command=plant_command(models, loaded.system.connections, result),
+        driver_command=driver_command(models, loaded.system.connections, result),
         **signals,
     )
     return Run(loaded.name, result, metrics)
@@ -1080,13 +1082,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--heights",
-        type=parse_numbers,
-        metavar="IN,IN,...",
+        type=parse_heights,
+        metavar="H,H,...",
         help="with --loads: also a parameter set at every scheduled grid point, "
-        "fork heights in inches (180 to 360)",
+        "fork heights (180 to 360 in) with their unit (290in) or bare in inches",
     )
     parser.add_argument(
-        "--loads", type=parse_numbers, metavar="LB,LB,...", help="loads in pounds (0 to 3000)"
+        "--loads",
+        type=parse_loads,
+        metavar="L,L,...",
+        help="loads (0 to 3000 lb) with their unit (1000lb) or bare in pounds",
     )
     args = parser.parse_args(argv)
     if (args.heights is None) != (args.loads is None):

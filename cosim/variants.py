@@ -170,21 +170,51 @@ def sway_reference(
     )
 
 
+#: Components that pass the driver's command on to the plant: model -> output -> the
+#: input that output carries the command from (a drive adds only its correction, a
+#: shaper only reshapes the command).
+COMMAND_PATHS = {
+    "TractionDrive": {"tractor_acceleration": "command_acceleration"},
+    "InputShaper": {
+        "shaped_acceleration": "command_acceleration",
+        "shaped_force": "command_force",
+    },
+}
+
+
 def plant_command(models: dict[str, str], connections, result: Result):
     """The tractor acceleration the plant was commanded, m/s^2, from the recorded run.
 
     The source of the connection into the plant's drive input
     (``drive_acceleration`` in drive mode 1, ``drive_force`` divided by the
-    truck's mass in mode 0), with the connection's factor and offset; None
-    if the plant's drive input is not connected or its source not recorded.
+    truck's mass in mode 0), with the connection's factor and offset, followed
+    back through a ``TractionDrive`` to its command (the drive's output carries the
+    controllers' correction); None if the plant's drive input is not connected
+    or its source not recorded. A shaper's output is what the plant received.
     """
+    return _command(models, connections, result, ("TractionDrive",))
+
+
+def driver_command(models: dict[str, str], connections, result: Result):
+    """The driver's command, m/s^2: :func:`plant_command` followed back through every
+    ``TractionDrive`` and ``InputShaper`` (:data:`COMMAND_PATHS`) to what the driver
+    (the Operator, or whatever fills the first one's command input) commanded.
+
+    Its stops are every variant's releases (:mod:`cosim.metrics`, "Release and
+    delay"): a shaper's release is the operator's, and its delay is inside its
+    settling.
+    """
+    return _command(models, connections, result, tuple(COMMAND_PATHS))
+
+
+def _command(models: dict[str, str], connections, result: Result, through: tuple[str, ...]):
     plant = next((name for name, model in models.items() if model in PLANTS), None)
     if plant is None:
         return None
     mode = int(result.parameters.get(f"{plant}.drive_mode", 1))
     target = f"{plant}.{'drive_acceleration' if mode == 1 else 'drive_force'}"
     link = next((c for c in connections if c.target == target), None)
-    link = _through_drive(models, connections, link)
+    link = _upstream(models, connections, link, through)
     if link is None or link.source not in result.columns:
         return None
     command = link.factor * result[link.source] + link.offset
@@ -197,26 +227,19 @@ def plant_command(models: dict[str, str], connections, result: Result):
     return command / mass
 
 
-def _through_drive(models: dict[str, str], connections, link):
-    """A plant fed by a ``TractionDrive``: the connection of the driver's command instead.
-
-    The drive's output carries the controllers' correction; the stops (releases)
-    are those of what the driver commanded: the drive's ``command_acceleration``,
-    and, when a shaper fills it, the shaper's own command (so that release is the
-    operator's, and a shaper's delay counts against its settling).
-    """
-    for model, port in (
-        ("TractionDrive", "command_acceleration"),
-        ("InputShaper", "command_acceleration"),
-    ):
+def _upstream(models: dict[str, str], connections, link, through: tuple[str, ...]):
+    """``link`` followed back through the components of ``through`` (:data:`COMMAND_PATHS`)
+    to the connection that carries the command into the first of them; None where
+    such a component's command input is not connected."""
+    for _ in range(len(models) + 1):  # each component at most once: no loop runs for ever
         if link is None:
             return None
-        instance = link.source.partition(".")[0]
-        if models.get(instance) != model:
-            if model == "TractionDrive":
-                return link
-            continue
-        inner = next((c for c in connections if c.target == f"{instance}.{port}"), None)
+        instance, _, port = link.source.partition(".")
+        model = models.get(instance)
+        inner_port = COMMAND_PATHS.get(model, {}).get(port) if model in through else None
+        if inner_port is None:
+            return link
+        inner = next((c for c in connections if c.target == f"{instance}.{inner_port}"), None)
         if inner is None:
             return None
         link = type(link)(
@@ -337,6 +360,7 @@ def variant_metrics(
         command=signal("command"),
         shaped_command=signal("shaped_command"),
         plant_command=plant_command(models, variant.connections, result),
+        driver_command=driver_command(models, variant.connections, result),
     )
 
 
@@ -349,6 +373,51 @@ def parse_numbers(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected numbers separated by commas"
         ) from None
+
+
+_UNIT_NAMES = {"in": "inches", "lb": "pounds"}
+
+
+def _parse_axis(text: str, kind: str, unit: str, option: str) -> list[float]:
+    """Comma-separated values in ``unit`` (a bare number) or with any unit of ``kind``
+    (``290in``, ``7.366m``, ``1000lbs``: :func:`cosim.scenarios.quantity`), in ``unit``."""
+    from mastsway.units import parse_decimal
+
+    from .scenarios import UNITS, quantity
+
+    out = []
+    for item in text.split(","):
+        try:
+            out.append(parse_decimal(item.strip()))
+            continue
+        except ValueError:
+            pass
+        try:
+            # rounded to 1e-9: 7.366 m is 290 in, not 290.00000000000006 (a set's name)
+            out.append(round(quantity(item, kind, option).si / UNITS[kind][unit], 9))
+        except CosimError as error:
+            raise argparse.ArgumentTypeError(
+                f"{error} (or a bare number in {_UNIT_NAMES[unit]}, as Table A2 gives it)"
+            ) from None
+    return out
+
+
+def parse_heights(text: str) -> list[float]:
+    """``"180,270in,7.366m"`` -> fork heights in inches; an argparse type.
+
+    A bare number is in inches (Table A2's unit); a value with a unit is converted
+    (every unit ``--fork-height`` takes).
+
+    >>> [round(h, 9) for h in parse_heights("180,290in,7.366m")]
+    [180.0, 290.0, 290.0]
+    """
+    return _parse_axis(text, "length", "in", "--heights")
+
+
+def parse_loads(text: str) -> list[float]:
+    """``"0,1000lb,453.59kg"`` -> loads in pounds (a bare number is in pounds); an
+    argparse type, as :func:`parse_heights`."""
+    return _parse_axis(text, "mass", "lb", "--loads")
 
 
 def grid_points(heights_in, loads_lb) -> tuple[OperatingPoint, ...]:

@@ -26,8 +26,8 @@ def summary_table(rows: list[dict]) -> str:
     head = [
         "residual: % of the braking deflection a/w^2 at release + 2 s; settling: s from "
         "release into 5% of a/w^2; worst over the runs (median in brackets)",
-        "release: the end of the command the plant received; a shaper ends it later than "
-        "the operator by the 'delay', which the operator waits on top",
+        "release: the end of the driver's command, for every variant; a shaper's 'delay' "
+        "(how much later the command the plant received ends) is inside its settling",
         f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
         f"{'lag 40-120':^10} "
         f"{'continuous':^10} {'faults':^8} {'all runs':^21}",

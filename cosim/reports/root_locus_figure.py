@@ -35,6 +35,27 @@ def adaptive_locus(
     return gains, loci
 
 
+def _unstack(fig, labels, top: float) -> None:
+    """Move each label down its ray until it overlaps none before it (the rays of small
+    zeta leave the view close together)."""
+    fig.canvas.draw()  # the constrained layout places the axes: positions are final
+    renderer = fig.canvas.get_renderer()
+    placed: list = []
+    for label in labels:
+        x0, y0 = label.xy
+        box = label.get_window_extent(renderer)
+        start = label.axes.transData.transform((x0, y0))
+        for step in range(8):
+            y = top * (1.0 - 0.08 * step)
+            x = x0 * y / y0  # along the ray
+            dx, dy = label.axes.transData.transform((x, y)) - start
+            moved = box.translated(dx, dy)
+            if not any(moved.overlaps(other) for other in placed):
+                break
+        label.xy = label.xyann = (x, y)  # xyann: where the text is drawn
+        placed.append(moved)
+
+
 def plot_root_locus(
     loop: control.StateSpace,
     closed_loop,
@@ -72,19 +93,29 @@ def plot_root_locus(
     ax.set_ylim(-half, half)
     ax.set_aspect("equal", adjustable="box")
     radius = 3 * half
+    top = 0.97 * half  # each label left of where its ray leaves the view at the top
+    labels = []
     for zeta in (0.1, 0.2, 0.4, 0.7):
         d = np.array([-zeta, np.sqrt(1 - zeta**2)]) * radius
         ax.plot([0, d[0]], [0, d[1]], color="0.6", lw=0.6, ls=":", zorder=1)
         ax.plot([0, d[0]], [0, -d[1]], color="0.6", lw=0.6, ls=":", zorder=1)
-        r = 0.92 * half
-        x, y = -zeta * r, np.sqrt(1 - zeta**2) * r
+        x = -zeta / np.sqrt(1 - zeta**2) * top
         if centre - half < x < centre + half:
-            ax.annotate(f"ζ={zeta:g}", (x, y), fontsize=7, color="0.4", ha="right")
+            labels.append(
+                ax.annotate(
+                    f"ζ = {zeta:g}", (x, top), fontsize=7, color="0.4", ha="right", va="top"
+                )
+            )
     ax.axvline(0.0, color="0.4", lw=0.8)
     poles = closed_loop(0.0)
     ax.plot(poles.real, poles.imag, "kx", ms=9, mew=1.6, label="open loop (g = 0)", zorder=5)
-    styles = (("o", "C3", (16, 8) if len(marked) > 1 else (12, -32)), ("s", "C2", (-95, 16)))
-    for (label, g), (marker, colour, offset) in zip(marked.items(), styles):
+    # (marker, colour, text offset in points, alignment): the first label right of its
+    # pole, the second left of it, each clear of the other and of its leader line
+    styles = (
+        ("o", "C3", (14, 10) if len(marked) > 1 else (12, -32), "left"),
+        ("s", "C2", (-18, 22), "right"),
+    )
+    for (label, g), (marker, colour, offset, align) in zip(marked.items(), styles):
         cl = closed_loop(g)
         ax.plot(
             cl.real,
@@ -106,10 +137,12 @@ def plot_root_locus(
                 textcoords="offset points",
                 fontsize=7.5,
                 color=colour,
+                ha=align,
                 arrowprops={"arrowstyle": "-", "color": colour},
             )
     ax.set_xlabel("real part [1/s]")
     ax.set_ylabel("imaginary part [rad/s]")
     ax.set_title(title)
     ax.legend(loc="lower left", fontsize=7.5)
+    _unstack(fig, labels, top)  # last: every other artist is in place
     return save(fig, path)

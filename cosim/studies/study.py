@@ -186,7 +186,14 @@ def run_study_case(
     return {
         **case.inputs(),
         **{k: values[k] for k in metrics},
-        **ran_columns(what_ran(models, run.result.parameters, case.as_scenario())),
+        **ran_columns(
+            what_ran(
+                models,
+                run.result.parameters,
+                case.as_scenario(),
+                stop_time=float(run.result.time[-1]),
+            )
+        ),
     }
 
 
@@ -499,6 +506,25 @@ def _points_in_units(spec: dict) -> dict:
     return out
 
 
+def _cut_note(manoeuvre: str, stop: float) -> str | None:
+    """A note when ``stop_time`` ends a case before the manoeuvre's last stop is scored
+    (its residual is taken 2 s after the stop), naming the stops left out; else None."""
+    from ..metrics import RESIDUAL_DELAY
+    from ..scenarios import command_stops, manoeuvre_spec
+
+    spec = manoeuvre_spec(manoeuvre)
+    stops = command_stops(spec.command)
+    late = [t for t in stops if t + RESIDUAL_DELAY > stop + 1e-9]
+    if not late:
+        return None
+    return (
+        f"stop_time {stop:g} s: manoeuvre {spec.name}'s stops at "
+        f"{', '.join(f'{t:.4g}' for t in late)} s are not scored (a residual is taken "
+        f"{RESIDUAL_DELAY:g} s after its stop: stop_time {late[-1] + RESIDUAL_DELAY:.4g} "
+        "or more scores every stop)"
+    )
+
+
 def _scenario_values(key: str, value, kind: str | None) -> list | dict:
     """A [scenario] entry: one value, a list (a grid axis) or a distribution (SI)."""
     from ..scenarios import manoeuvre_spec, quantity
@@ -686,6 +712,10 @@ def parse_study(text: str, name: str = "study") -> Study:
         else:
             grids[key] = values
 
+    for manoeuvre in scenario_grids.get("manoeuvre", ["seed"]):
+        note = _cut_note(manoeuvre, stop)
+        if note:
+            notes.append(note)
     combos = list(itertools.product(*grids.values())) if grids else [()]
     scenario_combos = list(itertools.product(*scenario_grids.values())) if scenario_grids else [()]
     n_cases = (
