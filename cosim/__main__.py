@@ -370,7 +370,7 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="X.P=V",
-        help="override a parameter (repeatable)",
+        help="override a parameter, e.g. plant.damping_ratio=0.03 (repeatable; default: none)",
     )
     _scenario_options(export)
     ecos = sub.add_parser(

@@ -168,3 +168,96 @@ def test_overrides_get_their_own_folder_and_title(build_dir, tmp_path):
         "dashpot", hashed]
     assert "controller.gain=4000" in describe_run("dashpot", None, {"controller.gain": 4000},
                                                  1e-2)
+
+
+# --- issue 33: help, analyze, the demo's figure ---------------------------------------
+def _subparsers():
+    from cosim.__main__ import _parser
+
+    parser = _parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return parser, sub.choices
+
+
+def test_help_is_plain_text_and_says_every_options_default():
+    parser, subparsers = _subparsers()
+    assert "``" not in parser.format_help()  # the module docstring without RST markup
+    for name, sub in subparsers.items():
+        text = sub.format_help()
+        assert "``" not in text, name
+        assert sub.description, f"{name}: no description"
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction) or not action.option_strings:
+                continue
+            flag = isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction))
+            assert action.help, f"{name} {action.option_strings}: no description"
+            shown = sub._get_formatter()._expand_help(action)
+            if not (flag or action.required):
+                assert "default" in shown, f"{name} {action.option_strings}: no default said"
+    # the --set example does not suggest a mass without its frequency (issue 33)
+    run_help = subparsers["run"].format_help()
+    assert "plant.payload_mass=" not in run_help
+    assert "plant.payload_mass alone changes the mass, not the frequency" in " ".join(
+        run_help.split())
+    assert "payload_mass=0" not in parser.format_help()
+
+
+def test_help_on_the_command_line_is_plain(tmp_path):
+    for args in (["--help"], ["run", "--help"], ["schedule", "--help"]):
+        done = run_cli(*args)
+        assert done.returncode == 0 and "``" not in done.stdout, args
+
+
+def test_analyze_says_what_a_sensor_based_variants_linear_model_is(tmp_path, capsys):
+    from cosim.__main__ import main
+
+    assert main(["analyze", "--out", str(tmp_path)]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    # observer_lqg's zeta is open loop's: its model holds the plant and its shaper only
+    assert "sway damping ratio 0.0239 (the linear model leaves out its TractionDrive, " \
+           "Accelerometer, WheelEncoder, SwayObserver: it is the plant (open loop's damping) " \
+           "and its feedforward shaper" in lines["observer_lqg"]
+    assert "it is the plant with its Dashpot on the exact velocities through an ideal drive" \
+        in lines["observer_dashpot"]
+    for name in ("open_loop", "dashpot_scheduled", "shaper_zv", "pma_active"):
+        assert "leaves out" not in lines[name], name
+
+
+def test_the_demo_figure_shows_what_its_title_says(build_dir, tmp_path, monkeypatch, capsys):
+    import cosim.plotting
+    from cosim.__main__ import DEMO_PLOTTED, main
+    from cosim.variants import variant_names
+
+    drawn = []
+    real_save = cosim.plotting.save
+
+    def keep(fig, path):
+        drawn.append(fig)
+        fig.canvas.draw()  # the layout, as saved
+        return real_save(fig, path)
+
+    monkeypatch.setattr(cosim.plotting, "save", keep)
+    assert main(["demo", "--step", "1e-2", "--stop", "10", "--build", str(build_dir),
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "* observer_dashpot, observer_lqg: sway zeta of a linear model without" in out
+    (fig,) = drawn
+    top, low = fig.axes
+    title = fig._suptitle.get_text()
+    assert (f"mast deflection of {len(DEMO_PLOTTED)} of the {len(variant_names())} variants"
+            in title)
+    for ax in (top, low):
+        labels = [line.get_label() for line in ax.get_lines() if not line.get_label()[0] == "_"]
+        names = [label.split(" ")[0] for label in labels]
+        assert sorted(n for n in names if n in DEMO_PLOTTED) == sorted(DEMO_PLOTTED)
+        lines = {line.get_label().split(" ")[0]: line for line in ax.get_lines()}
+        for recommended in ("dashpot_scheduled", "observer_lqg"):  # wide and on top
+            line = lines[recommended]
+            others = [v for k, v in lines.items() if k in DEMO_PLOTTED and k != recommended
+                      and k not in ("dashpot_scheduled", "observer_lqg")]
+            assert line.get_linewidth() > max(o.get_linewidth() for o in others)
+            assert line.get_zorder() > max(o.get_zorder() for o in others)
+        assert not ax.texts  # no note inside the axes for the release line to cross
+    assert "tip behind" in top.get_ylabel()
+    legend = top.get_legend().get_window_extent()
+    assert legend.x0 >= top.get_window_extent().x1  # beside the axes, over no curve

@@ -116,3 +116,34 @@ def test_root_locus_plot(tmp_path):
     for lag in (0.0, 0.08):
         path = dashpot_root_locus(MAST, DriveMode.ACCELERATION, tmp_path / f"rl{lag}.png", lag)
         assert path.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("lag", [0.0, 0.08])
+def test_root_locus_labels_overlap_nothing_and_name_the_gains(tmp_path, monkeypatch, lag):
+    # Issue 33: the zeta = 0.1 and 0.2 labels overlapped, and "chosen" beside "best" named
+    # neither gain's variant. Every text of the figure, in the layout it is saved with,
+    # must be clear of every other.
+    import cosim.reports.root_locus_figure as figure
+
+    drawn = []
+    real_save = figure.save
+
+    def keep(fig, path):
+        fig.canvas.draw()  # the layout it is saved with
+        renderer = fig.canvas.get_renderer()
+        drawn.append([(t.get_text(), t.get_window_extent(renderer))
+                      for ax in fig.axes for t in ax.texts])
+        return real_save(fig, path)
+
+    monkeypatch.setattr(figure, "save", keep)
+    dashpot_root_locus(MAST, DriveMode.ACCELERATION, tmp_path / "rl.png", lag)
+    boxes = drawn[-1]
+    names = [name for name, _ in boxes]
+    assert sum(name.startswith("ζ = ") for name in names) == 4
+    assert any(name.startswith("dashpot (the seed's gain)") for name in names)
+    if lag:
+        assert any(name.startswith("dashpot_scheduled (the best for the 80 ms lag)")
+                   for name in names)
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1:]:
+            assert not box_a.overlaps(box_b), f"{a!r} over {b!r}"

@@ -7,8 +7,9 @@ References:
 - the issue's figures, measured by hand at 250 in / 1000 lb with a 100 ms drive:
   dashpot_scheduled 0.099% of a/w^2 and 0.77 s, open loop 45.9% (three significant
   figures, as quoted);
-- the same command played by the Operator (a table) and built by a shaper must score
-  the same per stop (the plant receives the same numbers, so exactly);
+- the same command played by the Operator (a table) and built by a shaper gives the
+  plant the same numbers (exactly), and each run is scored from its driver's command
+  (cosim.metrics, "Release and delay"): the table's two stops, the shaper's driver's one;
 - libcosim and ecos, on an exported archive, against our master's Jacobi mode (1e-9 m,
   the three-engine tolerance of test_ssp.py);
 - the archive route (``cosim run X.ssp --parameters SET``) for ``--variant
@@ -127,6 +128,18 @@ def test_a_dataframe_when_pandas_is_there(build_dir):
     (["--variant", "dashpot", "--drive-lag", "100ms", "--set",
       "controller.lag_time_constant=0.2"], "--set controller.lag_time_constant: set by the scen"),
     (["--variant", "open_loop", "--drive-lag", "100ms"], "variant open_loop has no drive model"),
+    # what --drive-lag sets in today's variants (cosim.variants.drive_lag_models)
+    (["--variant", "open_loop", "--drive-lag", "100ms"],
+     "--drive-lag sets the TractionDrive's lag_time_constant in observer_dashpot, "
+     "observer_lqg and the Dashpot's lag_time_constant in dashpot, dashpot_scheduled, "
+     "shaper_dashpot"),
+    # a switch given by hand that stops a scenario option from acting
+    (["--variant", "observer_lqg", "--drive-lag", "100ms", "--set", "drive.drive_order=2"],
+     "--drive-lag (sets drive.lag_time_constant): does not act in this run: it acts when "
+     "drive.drive_order = 1, and --set drive.drive_order = 2"),
+    (["--variant", "dashpot_scheduled", "--payload", "1000lbz"], "did you mean 'lb'?"),
+    (["--variant", "dashpot_scheduled", "--fork-height", "100ms"],
+     "(ms is a time; this option takes a length)"),
     (["--variant", "open_loop", "--design-payload", "0lb"],
      "--design-payload: variant open_loop has no component designed for an operating point"),
     (["--variant", "dashpot_scheduled", "--fork-height", "250"], "give the unit"),
@@ -310,11 +323,16 @@ def test_a_manoeuvre_runs_the_same_in_cosim_run_a_study_and_three_engines(
     assert np.max(np.abs(ecos - ours)) < 1e-9
 
 
-def test_a_command_built_by_a_shaper_scores_as_the_operators(build_dir):
+def test_a_command_built_by_a_shaper_is_scored_from_the_drivers_release(build_dir):
     # A ZV shaper tuned to an undamped 1/(2 * 7.69 s) mode splits the seed go-stop into
     # two half-size go-stops 7.69 s apart, a 0.2 s stand between them; the Operator can
-    # play the same command as a table. The plant receives the same numbers: the
-    # per-stop metrics must be equal, and the releases are the shaped command's.
+    # play the same command as a table. The plant receives the same numbers; what is
+    # scored is the driver's command (cosim.metrics, "Release and delay"): through the
+    # shaper the driver released once, at 7.49 s, and the shaper's second go-stop (its
+    # delay, 7.69 s) is inside that stop's settling; the Operator playing the table
+    # released twice.
+    from cosim.metrics import SETTLING_BAND, settling_time
+
     half = CommandTable(DOUBLE.times, tuple(0.5 * a for a in DOUBLE.accelerations))
     shaped = simulate("shaper_zv", set={"shaper.tuning_source": 0,
                                         "shaper.frequency": 1 / (2 * 7.69),
@@ -325,11 +343,18 @@ def test_a_command_built_by_a_shaper_scores_as_the_operators(build_dir):
                           played["operator.drive_acceleration"])
     assert np.array_equal(shaped["plant.deflection"], played["plant.deflection"])
     a, b = shaped.run.metrics, played.run.metrics
-    assert a.stop_count == b.stop_count == 2
-    assert a.stops == b.stops
-    assert [s["release_time"] for s in a.stops] == pytest.approx([7.49, 15.18])
-    assert a.stops[0]["measured"] is False  # a 0.2 s stand: no residual 2 s later
-    assert a.residual_percent_of_braking == b.residual_percent_of_braking
+    assert a.stop_count == 1 and b.stop_count == 2
+    assert a.release_time == pytest.approx(7.49)
+    assert [s["release_time"] for s in b.stops] == pytest.approx([7.49, 15.18])
+    assert b.stops[0]["measured"] is False  # a 0.2 s stand: no residual 2 s later
+    assert a.command_end_delay == pytest.approx(7.69, abs=1e-9)
+    (stop,) = a.stops
+    assert stop["stand_end"] == 17.0  # the driver stands from 7.49 s to the end
+    # the settling from the driver's release, the shaper's go-stop inside it
+    band = SETTLING_BAND * stop["braking_deflection"]
+    assert a.settling_time == settling_time(shaped.time, shaped["plant.deflection"], 7.49, band)
+    assert a.max_deflection_after_release == pytest.approx(
+        np.max(np.abs(shaped["plant.deflection"][shaped.time >= 7.49 - 1e-9])), rel=1e-12)
 
 
 def test_per_stop_metrics_of_the_double(build_dir, capsys, tmp_path):
@@ -403,6 +428,69 @@ def test_quantities_carry_their_units():
     assert Scenario().is_empty() and not Scenario.from_options(drive_lag="1s").is_empty()
     assert math.isclose(Scenario.from_parameter_set("h180in_load0lb").truck_point()[0],
                         180 * 0.0254)
+
+
+@pytest.mark.parametrize("spelling,canonical,kind", [
+    ("1000lbs", "1000lb", "mass"), ("1000Lb", "1000lb", "mass"), ("1000 LB", "1000lb", "mass"),
+    ("1000 pounds", "1000lb", "mass"), ("250IN", "250in", "length"),
+    ("250 in", "250in", "length"), ("250 inches", "250in", "length"),
+    ("20.8333 ft", "20.8333ft", "length"), ("20.8333 feet", "20.8333ft", "length"),
+    ("6.35 M", "6.35m", "length"), ("100MS", "100ms", "time"), ("0.1 sec", "0.1s", "time"),
+])
+def test_common_spellings_of_the_units_are_taken(spelling, canonical, kind):
+    assert quantity(spelling, kind, "x") == quantity(canonical, kind, "x")
+
+
+def test_every_command_takes_heights_and_loads_alike(capsys, tmp_path, build_dir):
+    # run (the API is cosim run's), export, a study and `cosim schedule`: the same
+    # spellings, the same point (issue 33: `schedule --heights 290in` was refused)
+    spelled = {"fork_height": "290 IN", "payload": "1000lbs"}
+    a = Scenario.from_options(**spelled).truck_point()
+    assert a == Scenario.from_options(fork_height="290in", payload="1000lb").truck_point()
+    study = parse_study('variants = ["open_loop"]\n[points]\nkind = "grid"\n'
+                        'fork_height = ["290 IN"]\npayload = ["1000lbs"]\n')
+    (case,) = study.cases
+    assert (case.fork_height, case.payload_mass) == pytest.approx(a, rel=1e-15)
+    assert main(["export", "--variant", "dashpot_scheduled", "--fork-height", "290 IN",
+                 "--payload", "1000lbs", "--build", str(build_dir), "--out",
+                 str(tmp_path / "mine.ssp")]) == 0
+    capsys.readouterr()
+    assert main(["schedule", "--heights", "290in,290IN,7.366m,290", "--loads",
+                 "1000lbs,1000 Lb,453.59kg,1000"]) == 0
+    grid = capsys.readouterr().out.split("calibrated schedule, f_n")[-1].splitlines()
+    rows = [line.split() for line in grid if line.strip().startswith("290 in")]
+    assert len(rows) == 4 and len({tuple(r) for r in rows}) == 1  # four spellings, one row
+    assert len(set(rows[0][2:])) == 3  # 1000 lb four ways: one cell, "f / zeta" (3 fields)
+    with pytest.raises(SystemExit) as usage:  # argparse's usage error
+        main(["schedule", "--heights", "290furlong", "--loads", "0"])
+    assert usage.value.code == 2
+    assert "unit 'furlong' is not one of m, cm, mm, in, ft (or a bare number in inches" in (
+        capsys.readouterr().err)
+
+
+def test_an_extrapolated_point_is_named_on_the_ran_line(capsys, tmp_path, build_dir):
+    # Issue 33: at 290 in / 2400 lb, above the 1500 lb Table A2 measured at 300 in (the
+    # neighbouring heights are 240 in, measured to 3000 lb, and 300 in), `cosim
+    # schedule` marks the point * and the ran line said nothing.
+    code = main(["run", "--variant", "dashpot_scheduled", "--fork-height", "290in",
+                 "--payload", "2400lb", "--stop", "1", "--step", "1e-2", "--build",
+                 str(build_dir), "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0
+    ran = out.splitlines()[0]
+    assert ("sway 0.7553 Hz, zeta 0.0411 (extrapolated: 2400 lb is above the 1500 lb Table A2 "
+            "measured at 300 in; there the schedule holds the correction to f_n and zeta at "
+            "their 1500 lb values)") in ran
+    assert "controller designed for 290 in (7.366 m), 2400 lb (1088.62 kg) (extrapolated" in ran
+    sim = simulate("dashpot_scheduled", fork_height="290in", payload="2400lb", stop=1.0,
+                   step=1e-2, build=build_dir)
+    assert sim.ran["extrapolated"]["limit"]["lb"] == pytest.approx(1500.0)
+    assert sim.ran["extrapolated"]["measured_at"]["in"] == [pytest.approx(300.0)]
+    assert main(["schedule", "--heights", "290", "--loads", "2400"]) == 0
+    assert "0.7553 / 0.0411*" in capsys.readouterr().out  # the same point, marked there
+    inside = simulate("dashpot_scheduled", fork_height="290in", payload="1000lb", stop=1.0,
+                      step=1e-2, build=build_dir)
+    assert "extrapolated" not in inside.ran["text"] and "extrapolated" not in inside.ran
 
 
 # --- README's "Your truck" ------------------------------------------------------------
