@@ -383,7 +383,7 @@ def _parse_axis(text: str, kind: str, unit: str, option: str) -> list[float]:
     (``290in``, ``7.366m``, ``1000lbs``: :func:`cosim.scenarios.quantity`), in ``unit``."""
     from mastsway.units import parse_decimal
 
-    from .scenarios import UNITS, quantity
+    from .scenarios import _NUMBER, UNITS, quantity
 
     out = []
     for item in text.split(","):
@@ -396,8 +396,15 @@ def _parse_axis(text: str, kind: str, unit: str, option: str) -> list[float]:
             # rounded to 1e-9: 7.366 m is 290 in, not 290.00000000000006 (a set's name)
             out.append(round(quantity(item, kind, option).si / UNITS[kind][unit], 9))
         except CosimError as error:
+            if _NUMBER.match(item):  # a number with a unit this kind does not know
+                raise argparse.ArgumentTypeError(
+                    f"{error} (or a bare number in {_UNIT_NAMES[unit]}, as Table A2 gives it)"
+                ) from None
+            shown = item.strip() if len(item.strip()) <= 40 else item.strip()[:40] + "..."
             raise argparse.ArgumentTypeError(
-                f"{error} (or a bare number in {_UNIT_NAMES[unit]}, as Table A2 gives it)"
+                f"{option} {shown!r}: expected numbers separated by commas, in "
+                f"{_UNIT_NAMES[unit]} (Table A2's unit) or each with its unit "
+                f"({', '.join(UNITS[kind])})"
             ) from None
     return out
 
