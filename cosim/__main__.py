@@ -806,6 +806,7 @@ def _run(args) -> None:
         print(metrics_table([sim.run]))
         if sim.run.metrics.stop_count > 1:
             print(stops_table(sim.run.metrics))
+        _note_no_stop(sim.run.metrics)
         print(f"wrote {csv_path} and {png_path}")
 
 
@@ -835,6 +836,25 @@ def _export(args) -> None:
     print(
         f"wrote {path}: variant {variant.name}, parameter set {SCENARIO_SET!r} in "
         f"SystemStructure.ssd, {len(overrides)} values set by the scenario and --set"
+        + _cut_note(variant, overrides, args.stop)
+    )
+
+
+def _cut_note(variant, overrides: dict, stop: float) -> str:
+    """``; its default experiment stops at 30 s, before ...`` when the archive's stop time
+    cuts stops of its manoeuvre (cosim.scenarios.cut_stops), else ''."""
+    from .scenarios import command_stops, cut_stops
+
+    if not any(model == "Operator" for _, model, _ in variant.components):
+        return ""
+    command = variant.manoeuvre(overrides)
+    cut = cut_stops(command, stop)
+    if not cut:
+        return ""
+    return (
+        f"; its default experiment stops at {stop:g} s, before {len(cut)} of the "
+        f"manoeuvre's {len(command_stops(command))} stops, at "
+        f"{', '.join(f'{t:.4g}' for t in cut)} s (--stop)"
     )
 
 
@@ -910,6 +930,7 @@ def _run_ssp(args, scenario) -> None:
     else:
         print(f"ran: {ran['text']}")
         print(metrics_table([run]))
+        _note_no_stop(run.metrics)
         print(f"wrote {csv_path} and {png_path}")
 
 
@@ -941,6 +962,18 @@ def _warnings() -> list[str]:
     from .fmu import logged_warnings
 
     return logged_warnings()
+
+
+def _note_no_stop(metrics) -> None:
+    """One line when the command never left the truck at rest (an archive's table; a
+    ``--manoeuvre`` or ``--set`` that does so is refused): what was scored instead."""
+    for stop in metrics.stops:
+        if not stop["stopped"]:
+            print(
+                f"note: the command never leaves the truck at rest: no stop to score; the "
+                f"figures are taken from the end of its last command, at "
+                f"{stop['release_time']:g} s, with the truck still moving"
+            )
 
 
 def stops_table(metrics) -> str:

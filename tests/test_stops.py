@@ -224,3 +224,25 @@ def test_the_definition_is_stated_once_and_the_tables_follow_it(build_dir, capsy
                  "--out", str(tmp_path), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["release_time"] == pytest.approx(7.49) and report["command_end_delay"] > 0
+
+
+def test_a_run_without_a_stop_says_so(build_dir, capsys):
+    # what the refusals leave: an archive's own table, or run_variant called directly
+    from cosim.__main__ import _note_no_stop
+    from cosim.variants import run_variant
+
+    run = run_variant("open_loop", 1e-2, 10.0, build_dir, {"operator.deceleration": 0.3})
+    (only,) = run.metrics.stops
+    assert not only["stopped"]
+    _note_no_stop(run.metrics)
+    assert capsys.readouterr().out == (
+        "note: the command never leaves the truck at rest: no stop to score; the figures are "
+        "taken from the end of its last command, at 7.49 s, with the truck still moving\n")
+
+
+def test_an_archive_whose_stop_time_cuts_stops_says_so(build_dir, capsys, tmp_path):
+    assert main(["export", "--variant", "open_loop", "--manoeuvre", "warehouse", "--build",
+                 str(build_dir), "--out", str(tmp_path / "w.ssp")]) == 0
+    assert capsys.readouterr().out.rstrip().endswith(
+        "; its default experiment stops at 30 s, before 2 of the manoeuvre's 5 stops, at "
+        "43.62, 53.42 s (--stop)")
