@@ -715,10 +715,12 @@ def write_side_by_side(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .__main__ import _HelpFormatter, plain  # the command line's plain help
+
     parser = argparse.ArgumentParser(
         prog="python -m cosim.engines",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=plain(__doc__ or ""),
+        formatter_class=_HelpFormatter,
     )
     parser.add_argument(
         "ssp",
@@ -736,7 +738,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stop", type=float, default=None, help="stop time, s (default 30, with a folder 10)"
     )
-    parser.add_argument("--out", type=Path, default=None, help="CSV to write")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="CSV to write (default: none, a summary only)"
+    )
     parser.add_argument(
         "--bound",
         action="store_true",

@@ -1071,14 +1071,18 @@ def describe(ssp_path: str | Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .__main__ import _HelpFormatter
+
     parser = argparse.ArgumentParser(
-        prog="python -m cosim.ssp", description="write the SSP archives of every variant"
+        prog="python -m cosim.ssp",
+        description="write the SSP archives of every variant",
+        formatter_class=_HelpFormatter,
     )
     parser.add_argument(
         "--build",
         type=Path,
         default=DEFAULT_BUILD_DIR,
-        help="folder of the FMUs, where the archives go",
+        help="folder of the FMUs, where the archives go (default: build/ of this checkout)",
     )
     parser.add_argument(
         "--heights",
