@@ -56,16 +56,21 @@ def save(fig, path: str | Path | Part) -> Path:
 
 
 def shade_command(ax, manoeuvre, end: float) -> None:
-    """Shade the stretches of non-zero command (a go-stop or a table), up to ``end`` s."""
+    """Shade the stretches of non-zero command (a go-stop or a table), up to ``end`` s:
+    light where the truck speeds up (forward or in reverse), dark where it brakes."""
+    import math
+
     labelled = set()
     for start, stop, value in manoeuvre.phases():
         if start >= end:
             continue
-        kind = "accelerating" if value > 0 else "braking"
+        # braking: the command against the motion (a reverse's first phase accelerates)
+        middle = 0.5 * (start + (stop if math.isfinite(stop) else start + 2.0))
+        kind = "braking" if value * manoeuvre.velocity_at(middle) < 0 else "accelerating"
         ax.axvspan(
             start,
             min(stop, end),
-            color="0.93" if value > 0 else "0.85",
+            color="0.93" if kind == "accelerating" else "0.85",
             label=None if kind in labelled else kind,
         )
         labelled.add(kind)
@@ -157,7 +162,7 @@ def plot_deflection(
 #: The deflection axis's label, with its sign (in the label: a note inside the axes
 #: was crossed by the release line and the curves).
 DEFLECTION_LABEL = (
-    "deflection y = x_tip - x_tractor [mm]\ny < 0: tip behind (accelerating), > 0: ahead"
+    "deflection y = x_tip - x_tractor [mm]\ny < 0: tip behind (forward speeding up), > 0: ahead"
 )
 #: Line styles of the variants in the comparison figure: the recommended ones wide and
 #: drawn last, the shapers dashed, so that curves that coincide stay visible.

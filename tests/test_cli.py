@@ -261,3 +261,25 @@ def test_the_demo_figure_shows_what_its_title_says(build_dir, tmp_path, monkeypa
     assert "tip behind" in top.get_ylabel()
     legend = top.get_legend().get_window_extent()
     assert legend.x0 >= top.get_window_extent().x1  # beside the axes, over no curve
+
+
+def test_the_shading_says_braking_where_the_truck_slows_down():
+    # The warehouse cycle reverses (its 4th move: -0.5 m/s^2, then +0.6 m/s^2): the shading
+    # went by the command's sign and called the reverse's start braking.
+    import numpy as np
+
+    from cosim.plotting import new_figure, shade_command
+    from mastsway.manoeuvre import NAMED
+
+    warehouse = NAMED["warehouse"]
+    fig, ax = new_figure()
+    shade_command(ax, warehouse, 60.0)
+    spans = [p for p in ax.patches]
+    assert len(spans) == len(warehouse.phases())
+    for patch, (start, stop, value) in zip(spans, warehouse.phases()):
+        speed = [abs(warehouse.velocity_at(t)) for t in (start, stop)]
+        slowing = speed[1] < speed[0]
+        grey = float(np.mean(patch.get_facecolor()[:3]))
+        assert (grey < 0.9) == slowing, (start, value)  # dark: braking
+    labels = ax.get_legend_handles_labels()[1]
+    assert labels == ["accelerating", "braking"]
