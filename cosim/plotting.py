@@ -161,9 +161,7 @@ def plot_deflection(
 
 #: The deflection axis's label, with its sign (in the label: a note inside the axes
 #: was crossed by the release line and the curves).
-DEFLECTION_LABEL = (
-    "deflection y = x_tip - x_tractor [mm]\ny < 0: tip behind, y > 0: ahead"
-)
+DEFLECTION_LABEL = "deflection y = x_tip - x_tractor [mm]\ny < 0: tip behind, y > 0: ahead"
 #: Line styles of the variants in the comparison figure: the recommended ones wide and
 #: drawn last, the shapers dashed, so that curves that coincide stay visible.
 VARIANT_STYLES: dict[str, dict[str, Any]] = {
