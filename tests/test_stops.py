@@ -2,11 +2,13 @@
 variant (issue 33, metrics items).
 
 References:
-- the stops of a command are exact from its rows (``cosim.scenarios.command_stops``:
-  seed 7.49 s; harsh 6.49 s; double 7.49 and 15.18 s; warehouse 6.5, 20.7, 29.95,
-  43.6167 and 53.4167 s, the go-stops of ``mastsway.manoeuvre.NAMED`` added up by hand
-  in ``test_operator.py``'s style); a sampled run has each at the first communication
-  point at or after it (the Operator's right-continuous command), so within one step;
+- the stops of the shipped manoeuvres, added up by hand from their definitions in
+  ``mastsway.manoeuvre``: seed 5.49 + 2 = 7.49 s; harsh 5.49 + 1 = 6.49 s; double
+  7.49 and 7.49 + 0.2 + 7.49 = 15.18 s; warehouse (from 1 s, 7 s stands, each move's
+  braking end) 1 + 5.5 = 6.5, 6.5 + 7 + 7.2 = 20.7, 20.7 + 7 + 2.25 = 29.95,
+  29.95 + 7 + 5 + 5/3 = 43.617 and 43.617 + 7 + 2.8 = 53.417 s; a sampled run has each
+  at the first communication point at or after it (the Operator's right-continuous
+  command), so within one step;
 - the tolerance on "at rest" (``cosim.metrics.rest_tolerance``): each switch of the
   command acts up to one step h late on the grid, so a command that stops leaves at
   most h sum |delta a| in the sampled velocity (the warehouse's 4th braking, 5/3 s,
