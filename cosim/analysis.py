@@ -212,9 +212,9 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         _, shaper, _, _ = input_shaper_from_parameters(
             _parameters(variant, "InputShaper", overrides)
         )
-    left_out = tuple(
-        dict.fromkeys(m for _, m, _ in variant.components if m in NOT_IN_THE_LINEAR_MODEL)
-    )
+    # in the order of the signal's path (drive, sensors, observer), whatever the variant's
+    models = {m for _, m, _ in variant.components}
+    left_out = tuple(m for m in NOT_IN_THE_LINEAR_MODEL if m in models)
     return LinearVariant(
         variant.name,
         model,

@@ -238,7 +238,8 @@ def test_the_demo_figure_shows_what_its_title_says(build_dir, tmp_path, monkeypa
         return real_save(fig, path)
 
     monkeypatch.setattr(cosim.plotting, "save", keep)
-    assert main(["demo", "--step", "1e-2", "--stop", "10", "--build", str(build_dir),
+    # 1 ms: the observer variants refuse a step longer than their sensors' sample period
+    assert main(["demo", "--step", "1e-3", "--stop", "10", "--build", str(build_dir),
                  "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "* observer_dashpot, observer_lqg: sway zeta of a linear model without" in out
