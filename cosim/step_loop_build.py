@@ -144,9 +144,18 @@ def build(folder: str | Path = HERE, source: str | Path = SOURCE) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m cosim.step_loop_build [FOLDER]``: build into FOLDER (default: the package)."""
-    args = sys.argv[1:] if argv is None else argv
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.step_loop_build",
+        description="Build the master's C step loop (the install does it: pip install).",
+    )
+    parser.add_argument(
+        "folder", nargs="?", type=Path, default=HERE, help="where to write it (default: cosim/)"
+    )
+    args = parser.parse_args(argv)
     try:
-        path = build(Path(args[0]) if args else HERE)
+        path = build(args.folder)
     except (RuntimeError, OSError, subprocess.SubprocessError) as error:
         print(f"cosim.step_loop_build: {error}", file=sys.stderr)
         return 1

@@ -100,3 +100,23 @@ def test_console_script_after_pip_install_in_a_fresh_venv(tmp_path):
     where = subprocess.run([str(python), "-c", "import cosim; print(cosim.__file__)"],
                            capture_output=True, text=True, cwd=tmp_path, env=env)
     assert str(env_dir) in where.stdout  # the installed copy, not the checkout
+
+
+def _modules_with_a_command_line() -> list[str]:
+    """Every cosim module that runs as ``python -m`` (it has a ``__main__`` block)."""
+    root = Path(__file__).resolve().parent.parent
+    found = []
+    for path in sorted((root / "cosim").rglob("*.py")):
+        if 'if __name__ == "__main__"' in path.read_text():
+            parts = path.relative_to(root).with_suffix("").parts
+            found.append(".".join(parts[:-1] if parts[-1] == "__main__" else parts))
+    return found
+
+
+@pytest.mark.parametrize("module", _modules_with_a_command_line())
+def test_every_command_line_answers_help(module):
+    # noise_floor_bound's --help died of a '%' in a help text (argparse formats them)
+    done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-500:]
+    assert done.stdout.startswith("usage: ") and "Traceback" not in done.stderr

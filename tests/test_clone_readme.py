@@ -1,9 +1,13 @@
-"""issue 15: README is true of a plain clone.
+"""README is true of a plain clone.
 
 A clone of the committed HEAD in a temporary folder (no ``../shared`` beside it) runs
-``make demo``; then every command of README's shell code blocks runs there and must exit 0
-(``make test`` only is not run: it is this suite); and every path README names (backticked
-``path/like/this``, markdown links and images) must exist in the clone after ``make demo``.
+``make demo``; then every command of the shell code blocks of README and of the READMEs
+it links runs there, as written, with no virtual environment activated (the commands
+name ``.venv/bin/python``), and must exit 0 (but for :data:`NOT_RUN`, each with its
+reason, and :data:`SHORTENED`, run with narrowing options that say why); the table
+README shows is what the clone's ``make demo`` prints; and every path README names
+(backticked ``path/like/this``, markdown links and images) must exist in the clone after
+``make demo``. The Python versions README states are those the project checks.
 
 To keep the clone's ``make demo`` quick, its ``.venv`` is made beforehand as a fresh venv
 that reaches this interpreter's installed packages through a ``.pth`` line; ``make demo``
@@ -25,8 +29,38 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 README = REPO / "README.md"
 
-#: Commands of README that are not run, with the reason.
-NOT_RUN = {"make test": "the test suite itself"}
+#: Commands of the READMEs that are not run, with the reason.
+NOT_RUN = {
+    "make test": "the test suite itself",
+    "git clone --quiet --branch main . ../ci-clone && (cd ../ci-clone && CI=true bash .ci/run "
+    "</dev/null)": "CI's script: it runs this suite",
+    "dask scheduler --port 8786": "a cluster's own scheduler (SCHEDULER is yours): "
+    "test_sweep.py runs a study on a real `dask scheduler` and two workers",
+    "dask worker tcp://SCHEDULER:8786 --nthreads 1 --nworkers 4": "likewise",
+    ".venv/bin/python -m cosim sweep cosim/studies/monte_carlo.toml --out results/mc "
+    "--scheduler tcp://SCHEDULER:8786": "likewise",
+    "git worktree add /tmp/base BASE": "sets up another checkout for bench_sweep's "
+    "--baseline (test_engine_timing.py runs --baseline on another checkout)",
+    "PY=$PWD/.venv/bin/python": "likewise",
+    "(cd /tmp/base && PYTHONPATH=fmu_src:. $PY -m fmubuild --out build && PYTHONPATH=fmu_src:. "
+    "$PY -m cosim.ssp --build build)": "likewise",
+    ".venv/bin/python -m cosim.studies.bench_sweep --repeats 5 --skip-study --baseline "
+    "/tmp/base": "likewise",
+}
+#: Long commands of the READMEs run with narrowing options (appended): command -> options.
+#: Each is the same command on fewer points, designs or cases; its full run is the
+#: benchmark or study script it documents (tests/README.md: speed targets are scripts).
+SHORTENED = {
+    ".venv/bin/python -m cosim benchmark --workers 2 --per-point --out results":
+        ["--variants", "dashpot_scheduled", "--studies", "nominal",
+         "--conditions", "h360in_load1500lb"],
+    ".venv/bin/python -m cosim benchmark --workers 2 --out results":
+        ["--variants", "dashpot_scheduled", "--studies", "nominal",
+         "--conditions", "h360in_load1500lb"],
+    ".venv/bin/python -m cosim.studies.observer_tuning --workers 2 --seeds 2 --out "
+    "results/observer_tuning":
+        ["--effort", "0.02", "--sway-noise", "0.04", "--conditions", "h360in_load1500lb"],
+}
 #: Languages of the fenced blocks whose lines are shell commands.
 SHELL_BLOCKS = {"sh", "shell", "bash", "console"}
 
@@ -115,9 +149,9 @@ def clone_after_demo(tmp_path_factory):
                          text=True, check=True).stdout.strip()
     Path(own, "zz_deps.pth").write_text(
         f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    # no venv activated: .venv/bin is not on PATH; a command names .venv/bin/python
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONPATH", "VIRTUAL_ENV", "MAKEFLAGS", "MFLAGS")}
-    env["PATH"] = f"{clone / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     demo = subprocess.run(["make", "demo"], cwd=clone, env=env, capture_output=True, text=True,
                           timeout=1800)
     return clone, env, demo
@@ -131,23 +165,77 @@ def test_make_demo_in_a_plain_clone(clone_after_demo):
     assert (clone / "results" / "deflection.png").exists()
 
 
+def linked_readmes(markdown: str) -> list[str]:
+    """The Markdown files README links to (relative paths, anchors dropped).
+
+    >>> linked_readmes("[a](cosim/README.md#x) [b](https://e/x.md) [c](LICENSE)")
+    ['cosim/README.md']
+    """
+    found = re.findall(r"\]\(\s*<?([^)\s>#]+\.md)(?:#[^)]*)?>?\s*\)", markdown)
+    return list(dict.fromkeys(f for f in found if "://" not in f))
+
+
 @pytest.mark.long
 def test_every_readme_command_runs_in_the_clone(clone_after_demo):
     clone, env, demo = clone_after_demo
     assert demo.returncode == 0
-    commands = shell_commands((clone / "README.md").read_text())
-    assert "make demo" in commands
+    readme = (clone / "README.md").read_text()
+    commands = [("README.md", c) for c in shell_commands(readme)]
+    assert ("README.md", "make demo") in commands
+    for name in linked_readmes(readme):
+        commands += [(name, c) for c in shell_commands((clone / name).read_text())]
     failed = []
-    for command in commands:
+    for where, command in commands:
         if command in NOT_RUN:
             print(f"not run: {command} ({NOT_RUN[command]})")
             continue
-        done = subprocess.run(["bash", "-c", command], cwd=clone, env=env, capture_output=True,
+        ran = command + "".join(f" {a}" for a in SHORTENED.get(command, []))
+        done = subprocess.run(["bash", "-c", ran], cwd=clone, env=env, capture_output=True,
                               text=True, timeout=1800)
         if done.returncode != 0:
             tail = " ".join((done.stderr or done.stdout).split())[-300:]
-            failed.append(f"{command!r} -> exit {done.returncode}: {tail}")
+            failed.append(f"{where}: {ran!r} -> exit {done.returncode}: {tail}")
     assert not failed, "README commands that fail in a plain clone:\n" + "\n".join(failed)
+
+
+def _table(text: str) -> list[str]:
+    """The rows of the demo's table (from the header line to the first line that is not
+    a variant's row), spaces folded."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("variant "))
+    rows = []
+    for line in lines[start:]:
+        if rows and not re.match(r"^[a-z_]+\s+[-0-9.]", line) and not line.startswith(" "):
+            break
+        rows.append(" ".join(line.split()))
+    return rows
+
+
+@pytest.mark.long
+def test_readmes_table_is_what_make_demo_prints(clone_after_demo):
+    clone, _, demo = clone_after_demo
+    readme = (clone / "README.md").read_text()
+    block = readme[readme.index("```\nvariant "):]
+    assert _table(block.split("```")[1]) == _table(demo.stdout)
+
+
+def test_readme_states_the_python_versions_the_project_checks():
+    """One statement: the project on CPython 3.11 to 3.13, its FMUs on 3.10 to 3.13; the
+    numbers are those pyproject.toml, .ci/run and the FMU runtime check, and the ones
+    the relocation test runs the FMUs in."""
+    import tomllib
+
+    text = " ".join(README.read_text().split())
+    assert "Needs CPython 3.11, 3.12 or 3.13" in text
+    assert "run in any CPython 3.10 to 3.13 that has numpy and scipy" in text
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    assert project["requires-python"] == ">=3.11"
+    assert "sys.version_info < (3, 11)" in (REPO / ".ci" / "run").read_text()
+    loader = (REPO / "fmu_src" / "fmi_runtime" / "python_loader.c").read_text()
+    assert re.search(r"#define MIN_MINOR 10\b", loader)
+    from test_relocation import VERSIONS
+
+    assert set(VERSIONS) <= {"3.10", "3.11", "3.12", "3.13"}
 
 
 @pytest.mark.long

@@ -169,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
         description="observer_lqg: the law of the nominal residual the sensors' noise leaves",
     )
     parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    parser.add_argument("--target", type=float, default=TARGET, help="% of a/w^2")
+    parser.add_argument(
+        "--target", type=float, default=TARGET, help="target, %% of a/w^2 (default: %(default)s)"
+    )
     parser.add_argument(
         "--measured", type=Path, help="a noise_floor sweep's --out folder, to compare with"
     )
