@@ -1,9 +1,11 @@
 """The FMI runtime under random call sequences, built with AddressSanitizer and UBSan.
 
 tests/hosts/fmi2_fuzz.c is compiled together with the runtime's sources
-(fmu_src/fmi_runtime) with ``-fsanitize=address,undefined
+(fmu_src/fmi_runtime) and the FMU's own native step (``FmuSource.native``, as
+fmubuild links each FMU's binary) with ``-fsanitize=address,undefined
 -fno-sanitize-recover=all``: any out-of-bounds access, use after free, double
-free or undefined behaviour in the runtime aborts the program with a report.
+free or undefined behaviour in the runtime or the native step aborts the
+program with a report.
 Each sequence instantiates an FMU (sometimes wrongly) and makes random calls
 with random arguments: bad value references, NaN and infinities, steps that
 jump backwards or forwards, states that are bogus, freed twice or
@@ -30,29 +32,47 @@ import pytest
 
 from fmpy import read_model_description
 
-from tiers import sizes
+from fmubuild import FMU_SOURCES, RUNTIME_DIR, RUNTIME_SOURCES
 
-REPO = Path(__file__).resolve().parent.parent
-RUNTIME = REPO / "fmu_src" / "fmi_runtime"
 HARNESS = Path(__file__).parent / "hosts" / "fmi2_fuzz.c"
+#: Fuzzed in make test: every FMU with a native step, and one without (the runtime alone);
+#: in make test-long those with the most C of their own (the plant's, the dashpot's, the
+#: operator's native step) at full size.
+QUICK = [*(s.model_identifier for s in FMU_SOURCES if s.native), "WheelEncoder"]
+LONG = ["LumpedPlant", "Dashpot", "Operator"]
+CASES = ([pytest.param(m, 300, id=f"{m}-quick-300") for m in QUICK] +
+         [pytest.param(m, 10_000, id=f"{m}-long-10000", marks=pytest.mark.long) for m in LONG])
 
 
 @pytest.fixture(scope="module")
-def fuzzer(tmp_path_factory) -> Path:
+def fuzzers(tmp_path_factory) -> dict[str, Path]:
+    """A fuzzer for every FMU (the layout builds for each): the harness with the runtime
+    and the FMU's own native step (``fmubuild.FmuSource.native``), linked as fmubuild
+    links that FMU's binary; every source compiled once."""
     compiler = shutil.which("gcc") or shutil.which("cc")
     assert compiler, "a C compiler is required (the FMU build needs one too)"
-    exe = tmp_path_factory.mktemp("fuzz") / "fmi2_fuzz"
-    subprocess.run([compiler, "-std=c11", "-D_GNU_SOURCE", "-O1", "-g", "-fno-omit-frame-pointer",
-                    "-fsanitize=address,undefined", "-fno-sanitize-recover=all", f"-I{RUNTIME}",
-                    str(HARNESS), str(RUNTIME / "mastsway_fmi2.c"),
-                    str(RUNTIME / "python_loader.c"), "-o", str(exe), "-ldl", "-lpthread", "-lm"],
-                   check=True)
-    return exe
+    folder = tmp_path_factory.mktemp("fuzz")
+    flags = [compiler, "-std=c11", "-D_GNU_SOURCE", "-O1", "-g", "-fno-omit-frame-pointer",
+             "-fsanitize=address,undefined", "-fno-sanitize-recover=all", f"-I{RUNTIME_DIR}"]
+    objects: dict[Path, Path] = {}
+
+    def object_of(source: Path) -> Path:
+        if source not in objects:
+            objects[source] = folder / f"{len(objects)}_{source.stem}.o"
+            subprocess.run([*flags, "-c", str(source), "-o", str(objects[source])], check=True)
+        return objects[source]
+
+    common = [object_of(HARNESS), *map(object_of, RUNTIME_SOURCES)]
+    exes = {}
+    for source in FMU_SOURCES:
+        exe = exes[source.model_identifier] = folder / f"fmi2_fuzz_{source.model_identifier}"
+        subprocess.run([*flags, *map(str, common), *(str(object_of(p)) for p in source.native),
+                        "-o", str(exe), "-ldl", "-lpthread", "-lm"], check=True)
+    return exes
 
 
-@pytest.mark.parametrize("sequences", sizes(300, 10_000))
-@pytest.mark.parametrize("model", ["LumpedPlant", "Dashpot", "Operator"])
-def test_random_call_sequences_give_no_sanitizer_report(fuzzer, fmu_paths, tmp_path, model,
+@pytest.mark.parametrize(("model", "sequences"), CASES)
+def test_random_call_sequences_give_no_sanitizer_report(fuzzers, fmu_paths, tmp_path, model,
                                                         sequences):
     unzip = tmp_path / model
     zipfile.ZipFile(fmu_paths[model]).extractall(unzip)
@@ -62,7 +82,7 @@ def test_random_call_sequences_give_no_sanitizer_report(fuzzer, fmu_paths, tmp_p
            # Python's interpreter keeps its objects at exit by design: not a leak of ours
            "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0:exitcode=23",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1:exitcode=24"}
-    done = subprocess.run([str(fuzzer), (unzip / "resources").as_uri(), md.guid,
+    done = subprocess.run([str(fuzzers[model]), (unzip / "resources").as_uri(), md.guid,
                            str(sequences), "2026", str(len(md.modelVariables))],
                           capture_output=True, text=True, env=env, timeout=3600)
     report = done.stderr[-3000:]

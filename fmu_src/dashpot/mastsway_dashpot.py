@@ -16,7 +16,7 @@ from mastsway.interfaces import dashpot_interface
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite,
                           check_step_size, finite_or_fail, parameter_values,
                           resolved_step, trace)
-from mastsway_fmi.base import MastswaySlave
+from mastsway_fmi.base import MastswaySlave, _shared_scalar
 
 
 class Dashpot(MastswaySlave):
@@ -25,19 +25,8 @@ class Dashpot(MastswaySlave):
     INTERFACE = dashpot_interface()
     RAMPED_INPUTS = ("tractor_velocity", "tip_velocity")
 
-    def __init__(self, **kwargs):
-        # the drive force lives in an array the runtime's native step writes too
-        # (_lag_kernel): never rebound
-        self._force_state = np.zeros(1)
-        super().__init__(**kwargs)
-
-    @property
-    def _force(self) -> float:
-        return self._force_state.item(0)
-
-    @_force.setter
-    def _force(self, value: float) -> None:
-        self._force_state[0] = value
+    # the native step (native_dashpot.c) writes it too
+    _force = _shared_scalar("the drive force [N] the lag holds")
 
     def _getters(self):
         return {"tractor_control_force": self._output_force, "force_command": self._command,
@@ -88,7 +77,7 @@ class Dashpot(MastswaySlave):
         decay = math.exp(-h / tau) if tau != 0.0 else 0.0
         self._kernel_parameters = np.array([law.gain, law.force_limit, tau, h, decay])
         slots = dict(zip(self._output_names, self._output_slots()))
-        return [int(self._kernel_parameters.ctypes.data), int(self._force_state.ctypes.data),
+        return [int(self._kernel_parameters.ctypes.data), _shared_scalar.address(self, "_force"),
                 int(self._input_rates.ctypes.data),
                 self._INPUT_SLOTS["tractor_velocity"], self._INPUT_SLOTS["tip_velocity"],
                 slots["tractor_control_force"], slots["force_command"]]

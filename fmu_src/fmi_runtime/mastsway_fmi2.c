@@ -20,6 +20,7 @@
  *
  * The FMI types below are declared from the FMI 2.0 standard's definitions.
  */
+#include "native_model.h"
 #include "python_api.h"
 
 #include <limits.h>
@@ -79,7 +80,8 @@ enum {
 
 #define MAX_RATES 16
 
-typedef struct {
+/* An instance (native_model.h: MastswayInstance, opaque to a model's native step). */
+typedef struct MastswayInstance {
     char *name;
     char *resources;
     fmi2CallbackFunctions cb;
@@ -113,33 +115,20 @@ typedef struct {
     int32_t *slot;  /* by value reference: index into values, -1 if not there */
     uint8_t *kind;  /* by value reference: K_* bits */
     int stale;      /* an input an output depends on directly was set since publishing */
-    /* A linear slave's step as one mat-vec done here (see linear_kernel), for the
-     * step size kernel_h; kernel_M NULL with kernel_h set: the slave declined it. */
+    /* The native step's kernel (native_model.h) for the step size kernel_h, made by
+     * the model's `kernel` from the slave's answer; NULL with kernel_h set: none (the
+     * FMU has no native step, or the slave or the model declined). */
     double kernel_h;
     double kernel_lo, kernel_hi; /* step sizes that resolve as kernel_h (set_kernel_step) */
-    const double *kernel_M;
-    size_t kernel_rows, kernel_n, kernel_m;
-    double *kernel_state, *kernel_rates, *kernel_rows_out, *kernel_inputs, *kernel_meta;
-    int32_t *kernel_in;   /* slot of each of the m inputs */
-    int32_t *kernel_out;  /* slot of each output row (-1: not published) */
-    double *kernel_z;     /* scratch: z (n + 2m), then the product (rows) */
-    const double *kernel_forms; /* forms of the state to publish (see linear_kernel) */
-    size_t kernel_forms_len;
-    /* Or the dashpot's step (see lag_kernel): [gain, limit, tau, h, exp(-h/tau)], its
-     * force, its two input rates, and the slots of its two inputs and two outputs. */
-    const double *lag_P;
-    double *lag_F, *lag_rates;
-    int32_t lag_slot[4];
-    /* Or the operator's go-stop (see clock_kernel): its parameters, its time and the
-     * slots of its three outputs. */
-    const double *clock_P;
-    double *clock_T;
-    int32_t clock_slot[3];
+    void *kernel;
     int lazy_stale; /* a native step left the outputs only Python computes unpublished */
 } Comp;
 
-enum { K_INPUT = 1, K_FEEDS = 2, K_OUTPUT = 4, K_FED = 8, K_LAZY = 16, K_CONST = 32,
-       K_KEPT = 64 };
+/* This FMU's native step: the model's table if its C is linked into this binary, else
+ * none (a weak reference: NULL). The runtime calls nothing of a model but this. */
+extern const MastswayNativeStep mastsway_native_step __attribute__((weak, visibility("hidden")));
+
+static const MastswayNativeStep *native_model(void) { return &mastsway_native_step; }
 
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready = 0;
@@ -267,13 +256,17 @@ static void log_text(Comp *c, fmi2Status status, const char *category, const cha
     c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", text);
 }
 
-static void log_fmt(Comp *c, fmi2Status status, const char *fmt, ...) {
+static void log_vfmt(Comp *c, fmi2Status status, const char *fmt, va_list ap) {
     char buf[4096];
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    log_text(c, status, status >= fmi2Error ? "logStatusError" : "logAll", buf);
+}
+
+static void log_fmt(Comp *c, fmi2Status status, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    log_vfmt(c, status, fmt, ap);
     va_end(ap);
-    log_text(c, status, status >= fmi2Error ? "logStatusError" : "logAll", buf);
 }
 
 static const char *state_name(int state) {
@@ -514,18 +507,8 @@ static void drop_kept(Comp *c) {
 
 static void drop_kernel(Comp *c) {
     drop_kept(c); /* whatever drops a kernel (a restore, a reset) may change them too */
-    free(c->kernel_in);
-    free(c->kernel_out);
-    free(c->kernel_z);
-    c->kernel_in = c->kernel_out = NULL;
-    c->kernel_z = NULL;
-    c->kernel_M = NULL;
-    c->kernel_forms = NULL;
-    c->kernel_forms_len = 0;
-    c->lag_P = NULL;
-    c->lag_F = c->lag_rates = NULL;
-    c->clock_P = NULL;
-    c->clock_T = NULL;
+    if (c->kernel != NULL && native_model() != NULL) native_model()->drop(c->kernel);
+    c->kernel = NULL;
     c->kernel_h = c->kernel_lo = c->kernel_hi = NAN;
     c->lazy_stale = 0;
 }
@@ -1023,8 +1006,6 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
     return st;
 }
 
-static void native_lag_publish(Comp *c);
-
 /* Whether every reference is in the value buffer with one of the `kinds` bits. */
 static int all_in_buffer(const Comp *c, const fmi2ValueReference vr[], size_t nvr, int kinds) {
     if (c->values == NULL || c->state != ST_STEP || vr == NULL) return 0;
@@ -1038,8 +1019,8 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
     Comp *c = (Comp *)comp;
     if (is_live(c) && value != NULL &&
         all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED | K_CONST)) {
-        if (c->stale && c->lag_P != NULL) { /* the dashpot's outputs, computed here */
-            native_lag_publish(c);
+        if (c->stale && c->kernel != NULL && native_model()->publish != NULL) {
+            native_model()->publish(c->kernel, c->values); /* the model's own, in C */
             c->stale = 0;
         }
         if (c->stale || c->lazy_stale) {
@@ -1271,11 +1252,11 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
     return st;
 }
 
-/* ---- co-simulation ------------------------------------------------------ */
+/* ---- native steps (native_model.h): what the runtime offers a model ------- */
 
 /* Whether `slot` is the value-buffer slot of a variable with one of the `kinds` bits
  * (a kernel's slots must be those of its inputs and outputs). */
-static int slot_has(const Comp *c, long slot, int kinds) {
+int mastsway_slot_has(const Comp *c, long slot, int kinds) {
     if (slot < 0) return 0;
     for (size_t vr = 0; vr < c->n_table; vr++)
         if (c->slot[vr] == slot) return (c->kind[vr] & kinds) != 0;
@@ -1284,11 +1265,42 @@ static int slot_has(const Comp *c, long slot, int kinds) {
 
 /* h to 10 significant digits, correctly rounded: the value of
  * mastsway_fmi.resolved_step, whose map the slaves' kernels are built for. */
-static double resolved_step(double h) {
+double mastsway_resolved_step(double h) {
     char text[40];
     snprintf(text, sizeof text, "%.10g", h);
     return strtod(text, NULL);
 }
+
+/* The one reader of a kernel answer (native_model.h). */
+int mastsway_parse_kernel(const Comp *c, const MastswayAnswer *answer, size_t first,
+                          size_t n_addresses, void **addresses, size_t n_slots, int32_t *slots,
+                          int kinds) {
+    if (answer == NULL || first > answer->n || n_addresses + n_slots > answer->n - first)
+        return 0;
+    const intptr_t *item = answer->item + first;
+    for (size_t i = 0; i < n_addresses; i++) {
+        if (item[i] == 0) return 0;
+        addresses[i] = (void *)item[i];
+    }
+    for (size_t i = 0; i < n_slots; i++) {
+        intptr_t slot = item[n_addresses + i];
+        /* an input's slot must be an input's, an output's an output's */
+        if (!((slot == -1 && (kinds & K_OPTIONAL)) ||
+              mastsway_slot_has(c, (long)slot, kinds & ~K_OPTIONAL)))
+            return 0;
+        slots[i] = (int32_t)slot;
+    }
+    return 1;
+}
+
+void mastsway_native_log(const Comp *c, int status, const char *format, ...) {
+    va_list ap;
+    va_start(ap, format);
+    log_vfmt((Comp *)c, (fmi2Status)status, format, ap);
+    va_end(ap);
+}
+
+/* ---- co-simulation ------------------------------------------------------ */
 
 /* The kernel's step size: h as asked, and the range of step sizes that resolve to
  * the same 10 digits c (a host computing h from its time points passes 1 ms with a
@@ -1298,7 +1310,7 @@ static double resolved_step(double h) {
 static void set_kernel_step(Comp *c, double h) {
     c->kernel_h = h;
     c->kernel_lo = c->kernel_hi = NAN;
-    double r = resolved_step(h);
+    double r = mastsway_resolved_step(h);
     char text[40];
     snprintf(text, sizeof text, "%.9e", r); /* d.ddddddddde[+-]XX */
     const char *e = strchr(text, 'e');
@@ -1316,302 +1328,36 @@ static int step_matches(const Comp *c, double h) {
     return h == c->kernel_h || (h >= c->kernel_lo && h <= c->kernel_hi);
 }
 
-/* A linear slave (the plants) can have its step done here: its
- * `_linear_kernel(h)` returns [address of M (rows x (n + 2m), row-major), rows, n, m,
- * addresses of its state (n), rate (m), step-rows (rows - n - m), step-inputs (m)
- * and meta (3) arrays, the slot of each input (m), the slot of each output row
- * (rows - n - m, -1: not in the buffer)], or [] to decline (e.g. while tracing).
- * The arrays are the slave's for the instance's life; M stays alive until the
- * next call. Asked once per step size, after a step in Python. */
-static void linear_kernel(Comp *c, double h) {
+/* The dispatcher: after a step in Python at a step size h it has not asked about, the
+ * slave's answer to the model's method (native_model.h), read into integers, and the
+ * model's kernel from it, or none. Asked once per step size, whatever the answer. */
+#define MAX_ANSWER 1000000
+_Static_assert(sizeof(long) == sizeof(intptr_t), "linux64: a Python int's long holds an address");
+
+static void native_kernel(Comp *c, double h) {
     drop_kernel(c);
     set_kernel_step(c, h); /* asked for h: no second call for it, whatever the answer */
-    PyObject *r = PyObject_HasAttrString(c->inst, "_linear_kernel")
-                      ? PyObject_CallMethod(c->inst, "_linear_kernel", "d", h)
+    const MastswayNativeStep *model = native_model();
+    if (model == NULL) return; /* every step is Python's */
+    PyObject *r = PyObject_HasAttrString(c->inst, model->method)
+                      ? PyObject_CallMethod(c->inst, model->method, "d", h)
                       : NULL;
     PyObject *seq = r ? PySequence_List(r) : NULL;
-    Py_ssize_t len = seq ? PyList_Size(seq) : -1;
-    long rows = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 1)) : -1;
-    long n = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 2)) : -1;
-    long m = len >= 9 ? PyLong_AsLong(PyList_GetItem(seq, 3)) : -1;
-    if (!PyErr_Occurred() && n > 0 && m > 0 && rows > n + m && rows < 10000 &&
-        len == 11 + m + (rows - n - m)) {
-        void *address[9];
-        int ok = 1;
-        for (int i = 0; i < 9 && ok; i++) {
-            int count = i >= 1 && i <= 3; /* rows, n, m: numbers, not addresses */
-            address[i] = count ? NULL : PyLong_AsVoidPtr(PyList_GetItem(seq, i));
-            ok = !PyErr_Occurred() && (count || address[i] != NULL);
-        }
-        int32_t *in = ok ? malloc((size_t)m * sizeof *in) : NULL;
-        int32_t *out = ok ? malloc((size_t)(rows - n - m) * sizeof *out) : NULL;
-        double *z = ok ? malloc((size_t)(n + 2 * m + rows) * sizeof *z) : NULL;
-        ok = ok && in != NULL && out != NULL && z != NULL;
-        for (long i = 0; ok && i < m + rows - n - m; i++) {
-            long sl = PyLong_AsLong(PyList_GetItem(seq, 9 + i));
-            /* an input slot must be an input's, an output slot an output's */
-            ok = !PyErr_Occurred() && sl >= -1 && (i >= m || sl >= 0);
-            if (ok && sl >= 0)
-                ok = slot_has(c, sl, i < m ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED));
-            if (ok && i < m) in[i] = (int32_t)sl;
-            else if (ok) out[i - m] = (int32_t)sl;
-        }
-        /* the forms: [slot, kind 1 or 2, scale, T, then T x (weight, n coefficients)] */
-        const double *forms = ok ? PyLong_AsVoidPtr(PyList_GetItem(seq, len - 2)) : NULL;
-        long forms_len = ok ? PyLong_AsLong(PyList_GetItem(seq, len - 1)) : -1;
-        ok = ok && !PyErr_Occurred() && forms != NULL && forms_len >= 0 && forms_len < 100000;
-        for (long pos = 0; ok && pos < forms_len;) {
-            ok = pos + 4 <= forms_len && (forms[pos + 1] == 1.0 || forms[pos + 1] == 2.0) &&
-                 forms[pos + 3] >= 1.0 && forms[pos + 3] < 1000.0;
-            long slot = ok ? (long)forms[pos] : -1, terms = ok ? (long)forms[pos + 3] : 0;
-            ok = ok && (double)slot == forms[pos] && slot_has(c, slot, K_OUTPUT | K_FED);
-            pos += 4 + terms * (1 + n);
-            ok = ok && pos <= forms_len;
-        }
-        if (ok) {
-            c->kernel_forms = forms;
-            c->kernel_forms_len = (size_t)forms_len;
-            c->kernel_M = address[0];
-            c->kernel_rows = (size_t)rows;
-            c->kernel_n = (size_t)n;
-            c->kernel_m = (size_t)m;
-            c->kernel_state = address[4];
-            c->kernel_rates = address[5];
-            c->kernel_rows_out = address[6];
-            c->kernel_inputs = address[7];
-            c->kernel_meta = address[8];
-            c->kernel_in = in;
-            c->kernel_out = out;
-            c->kernel_z = z;
-        } else {
-            free(in);
-            free(out);
-            free(z);
-        }
+    Py_ssize_t n = seq ? PyList_Size(seq) : -1;
+    intptr_t *item = n > 0 && n <= MAX_ANSWER ? malloc((size_t)n * sizeof *item) : NULL;
+    int ok = item != NULL; /* [] declines */
+    for (Py_ssize_t i = 0; ok && i < n; i++) {
+        item[i] = (intptr_t)PyLong_AsLong(PyList_GetItem(seq, i));
+        ok = !PyErr_Occurred(); /* not an int: declined */
     }
+    if (ok) {
+        MastswayAnswer answer = {item, (size_t)n};
+        c->kernel = model->kernel(c, &answer, h);
+    }
+    free(item);
     Py_XDECREF(seq);
     Py_XDECREF(r);
     PyErr_Clear();
-}
-
-/* The dashpot's step done here: its `_lag_kernel(h)` returns [address of [gain, limit,
- * tau, h, exp(-h / tau)], address of its force (1), address of its input rates (2),
- * slots of tractor_velocity, tip_velocity, tractor_control_force, force_command], or
- * [] to decline. The arrays are the slave's for the instance's life. */
-static void lag_kernel(Comp *c, double h) {
-    drop_kernel(c);
-    set_kernel_step(c, h);
-    PyObject *r = PyObject_CallMethod(c->inst, "_lag_kernel", "d", h);
-    PyObject *seq = r ? PySequence_List(r) : NULL;
-    if (seq != NULL && PyList_Size(seq) == 7) {
-        void *address[3];
-        int ok = 1;
-        for (int i = 0; i < 3 && ok; i++) {
-            address[i] = PyLong_AsVoidPtr(PyList_GetItem(seq, i));
-            ok = !PyErr_Occurred() && address[i] != NULL;
-        }
-        int32_t slot[4];
-        for (int i = 0; i < 4 && ok; i++) {
-            long sl = PyLong_AsLong(PyList_GetItem(seq, 3 + i));
-            ok = !PyErr_Occurred() &&
-                 slot_has(c, sl, i < 2 ? (K_INPUT | K_FEEDS) : (K_OUTPUT | K_FED));
-            slot[i] = (int32_t)sl;
-        }
-        const double *P = ok ? address[0] : NULL;
-        ok = ok && P[3] == resolved_step(h); /* the parameters are for this step size */
-        if (ok) {
-            c->lag_P = P;
-            c->lag_F = address[1];
-            c->lag_rates = address[2];
-            memcpy(c->lag_slot, slot, sizeof slot);
-        }
-    }
-    Py_XDECREF(seq);
-    Py_XDECREF(r);
-    PyErr_Clear();
-}
-
-/* The command of mastsway.dashpot.Dashpot.command, and 0 where it is not finite
- * (the slave's _command): min(max(g (b - a), -F), F) with Python's min and max. */
-static double lag_command(const double *P, double a, double b) {
-    double raw = P[0] * (b - a);
-    double x = -P[1] > raw ? -P[1] : raw;
-    x = P[1] < x ? P[1] : x;
-    return isfinite(x) ? x : 0.0;
-}
-
-/* The dashpot's do_step without Python (mastsway_dashpot.Dashpot.do_step and
- * mastsway.dashpot.Dashpot.lag_step, the same operations in the same order).
- * Returns 0 without changing anything when an input or the force is not finite:
- * the slave's own step then names it. */
-static int native_lag_step(Comp *c) {
-    const double *P = c->lag_P;
-    double *v = c->values, h = P[3], tau = P[2];
-    double a = v[c->lag_slot[0]], b = v[c->lag_slot[1]];
-    if (!isfinite(a + b)) return 0;
-    double start = lag_command(P, a, b), end = start;
-    double r0 = c->lag_rates[0], r1 = c->lag_rates[1];
-    int ramped = r0 != 0.0 || r1 != 0.0;
-    if (ramped) { /* the inputs at the step's end (advance_ramped_inputs) */
-        a = a + r0 * h;
-        b = b + r1 * h;
-        end = lag_command(P, a, b);
-    }
-    double force = end;
-    if (tau != 0.0) {
-        double rate = (end - start) / h;
-        double value = start + rate * (h - tau) + (*c->lag_F - start + rate * tau) * P[4];
-        double x = -P[1] > value ? -P[1] : value;
-        force = P[1] < x ? P[1] : x;
-    }
-    if (!isfinite(force)) return 0;
-    if (ramped) { /* each input set once, as the slave's properties count it */
-        v[c->lag_slot[0]] = a;
-        v[0] += 1.0;
-        v[c->lag_slot[1]] = b;
-        v[0] += 1.0;
-        c->lag_rates[0] = c->lag_rates[1] = 0.0;
-    }
-    *c->lag_F = force;
-    v[c->lag_slot[2]] = tau == 0.0 ? end : force;
-    v[c->lag_slot[3]] = end;
-    return 1;
-}
-
-/* The operator's step done here: its `_clock_kernel(h)` returns [address of [h,
- * resolution, vehicle_mass, acceleration_start, acceleration_end, acceleration,
- * braking_start, braking_end, -deceleration, deceleration], address of its time,
- * slots of drive_acceleration, drive_force, reference_velocity], or [] to decline. */
-static void clock_kernel(Comp *c, double h) {
-    drop_kernel(c);
-    set_kernel_step(c, h);
-    PyObject *r = PyObject_CallMethod(c->inst, "_clock_kernel", "d", h);
-    PyObject *seq = r ? PySequence_List(r) : NULL;
-    if (seq != NULL && PyList_Size(seq) == 5) {
-        void *address[2];
-        int ok = 1;
-        for (int i = 0; i < 2 && ok; i++) {
-            address[i] = PyLong_AsVoidPtr(PyList_GetItem(seq, i));
-            ok = !PyErr_Occurred() && address[i] != NULL;
-        }
-        int32_t slot[3];
-        for (int i = 0; i < 3 && ok; i++) {
-            long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
-            ok = !PyErr_Occurred() && slot_has(c, sl, K_OUTPUT);
-            slot[i] = (int32_t)sl;
-        }
-        const double *P = ok ? address[0] : NULL;
-        ok = ok && P[0] == h; /* the parameters are for this step size */
-        if (ok) {
-            c->clock_P = P;
-            c->clock_T = address[1];
-            memcpy(c->clock_slot, slot, sizeof slot);
-        }
-    }
-    Py_XDECREF(seq);
-    Py_XDECREF(r);
-    PyErr_Clear();
-}
-
-/* The operator's do_step and its outputs at the step's end without Python
- * (mastsway_operator.Operator, mastsway.manoeuvre.Manoeuvre.acceleration_at and
- * velocity_at: the same operations in the same order). */
-static void native_clock_step(Comp *c, double t) {
-    const double *P = c->clock_P;
-    double *v = c->values;
-    *c->clock_T = t;
-    /* a switch within the resolution, 1e-9 of max(1 s, |t|), counts as reached
-     * (mastsway.manoeuvre.time_slack, the same operations) */
-    double tr = t + P[1] * fmax(1.0, fabs(t));
-    double acc = (P[3] <= tr && tr < P[4]) ? P[5] : (P[6] <= tr && tr < P[7]) ? P[8] : 0.0;
-    double s1 = t - P[3], s2 = t - P[4], s3 = t - P[6], s4 = t - P[7];
-    double a = P[5], d = P[9];
-    v[c->clock_slot[0]] = acc;
-    v[c->clock_slot[1]] = P[2] * acc;
-    v[c->clock_slot[2]] = 0.0 + a * (s1 > 0.0 ? s1 : 0.0) + -a * (s2 > 0.0 ? s2 : 0.0) +
-                          -d * (s3 > 0.0 ? s3 : 0.0) + d * (s4 > 0.0 ? s4 : 0.0);
-}
-
-/* The dashpot's outputs for the inputs as they are now, after an input was set
- * (mastsway_dashpot.Dashpot._output_vector: the command, and the force the lag
- * holds or, with no lag, the command), so that a host setting its inputs and then
- * reading its outputs before the step calls no Python. */
-static void native_lag_publish(Comp *c) {
-    double *v = c->values;
-    double command = lag_command(c->lag_P, v[c->lag_slot[0]], v[c->lag_slot[1]]);
-    v[c->lag_slot[2]] = c->lag_P[2] == 0.0 ? command : *c->lag_F;
-    v[c->lag_slot[3]] = command;
-}
-
-/* A native step for this slave at step size h, if it offers one. */
-static void native_kernel(Comp *c, double h) {
-    if (PyObject_HasAttrString(c->inst, "_linear_kernel")) linear_kernel(c, h);
-    else if (PyObject_HasAttrString(c->inst, "_lag_kernel")) lag_kernel(c, h);
-    else if (PyObject_HasAttrString(c->inst, "_clock_kernel")) clock_kernel(c, h);
-    else {
-        drop_kernel(c);
-        set_kernel_step(c, h); /* asked: none */
-    }
-    PyErr_Clear();
-}
-
-/* The step [x'; u'; y'] = M [x; u; r] without Python, as the slave's do_step computes
- * it (mastsway_fmi.linear_plant). Returns 0 without changing anything when an input
- * or a result is not finite: the slave's own step then names it. */
-static int native_step(Comp *c) {
-    size_t n = c->kernel_n, m = c->kernel_m, rows = c->kernel_rows, cols = n + 2 * m;
-    double *z = c->kernel_z, *y = z + cols, *v = c->values;
-    double total = 0.0;
-    for (size_t i = 0; i < n; i++) z[i] = c->kernel_state[i];
-    for (size_t i = 0; i < m; i++) {
-        z[n + i] = v[c->kernel_in[i]];
-        total += z[n + i];
-        z[n + m + i] = c->kernel_rates[i];
-    }
-    if (!isfinite(total)) return 0;
-    total = 0.0;
-    for (size_t r = 0; r < rows; r++) {
-        const double *row = c->kernel_M + r * cols;
-        double sum = 0.0;
-        for (size_t k = 0; k < cols; k++) sum += row[k] * z[k];
-        y[r] = sum;
-        total += sum;
-    }
-    if (!isfinite(total)) return 0;
-    for (size_t i = 0; i < n; i++) c->kernel_state[i] = y[i];
-    int ramped = 0;
-    for (size_t i = 0; i < m; i++) ramped |= c->kernel_rates[i] != 0.0;
-    if (ramped) { /* the rates are consumed: the inputs are now u + r h */
-        for (size_t i = 0; i < m; i++) {
-            c->kernel_rates[i] = 0.0;
-            v[c->kernel_in[i]] = y[n + i];
-        }
-        v[0] += 1.0;
-    }
-    for (size_t i = 0; i < m; i++) c->kernel_inputs[i] = y[n + i];
-    for (size_t r = n + m; r < rows; r++) {
-        c->kernel_rows_out[r - n - m] = y[r];
-        if (c->kernel_out[r - n - m] >= 0) v[c->kernel_out[r - n - m]] = y[r];
-    }
-    /* the forms of the new state, as mastsway.lumped.StateForm.value sums them */
-    const double *f = c->kernel_forms, *x = c->kernel_state;
-    for (size_t pos = 0; pos < c->kernel_forms_len;) {
-        int quadratic = f[pos + 1] == 2.0;
-        double scale = f[pos + 2], total = 0.0;
-        size_t slot = (size_t)f[pos], terms = (size_t)f[pos + 3];
-        pos += 4;
-        for (size_t t = 0; t < terms; t++, pos += 1 + n) {
-            double s = 0.0;
-            for (size_t k = 0; k < n; k++) s += f[pos + 1 + k] * x[k];
-            double term = f[pos] * (quadratic ? s * s : s);
-            total = t == 0 ? term : total + term;
-        }
-        v[slot] = scale * total;
-    }
-    c->kernel_meta[0] = 1.0;  /* the step rows are valid ... */
-    c->kernel_meta[1] = v[0]; /* ... for the inputs as they are now */
-    c->kernel_meta[2] += 1.0; /* one more step */
-    return 1;
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
@@ -1638,17 +1384,11 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
         return fmi2Error;
     }
     int matches = step_matches(c, communicationStepSize);
-    if (matches && c->clock_P != NULL) {
-        native_clock_step(c, currentCommunicationPoint + communicationStepSize);
+    if (matches && c->kernel != NULL &&
+        native_model()->step(c->kernel, c->values, currentCommunicationPoint,
+                             communicationStepSize)) {
         c->last_time = currentCommunicationPoint + communicationStepSize;
-        c->stale = 0;
-        c->lazy_stale = 1;
-        return fmi2OK;
-    }
-    if (matches &&
-        ((c->kernel_M != NULL && native_step(c)) || (c->lag_P != NULL && native_lag_step(c)))) {
-        c->last_time = currentCommunicationPoint + communicationStepSize;
-        c->stale = 0;      /* every output of the mat-vec is written ... */
+        c->stale = 0;      /* every output the native step computes is written ... */
         c->lazy_stale = 1; /* ... the others are published when read */
         return fmi2OK;
     }

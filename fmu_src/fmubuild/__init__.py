@@ -41,28 +41,57 @@ BUNDLED_PACKAGES = (SRC / "mastsway", SRC / "mastsway_fmi")
 #: and the names, in import order.
 BUNDLE_LOADER = Path(__file__).resolve().parent / "bundle_loader.py"
 BUNDLED_NAMES = ("pythonfmu", "mastsway", "mastsway_fmi")
-#: The FMI runtime (C) that replaces pythonfmu's binary, see fmu_src/fmi_runtime/README.md.
+#: The FMI runtime (C) that replaces pythonfmu's binary, see fmu_src/fmi_runtime/README.md:
+#: the FMI layer, the value buffer and the dispatcher of a model's native step, in every
+#: FMU's binary; ``native_model.h`` there is a native step's contract.
 RUNTIME_DIR = SRC / "fmi_runtime"
 RUNTIME_SOURCES = (RUNTIME_DIR / "mastsway_fmi2.c", RUNTIME_DIR / "python_loader.c")
+#: How every C source of a binary is compiled (the native steps' as the runtime's):
+#: -ffp-contract=off, no fused multiply-add, so that a native step gives the numbers of
+#: the slave's Python to the bit.
+C_FLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-D_GNU_SOURCE", "-Wall", "-Wextra",
+           "-Werror", "-fPIC", "-fvisibility=hidden", f"-I{RUNTIME_DIR}")
 #: The oldest glibc the runtime runs with (manylinux2014's baseline).
 GLIBC_BASELINE = "2.17"
 
 
 @dataclass(frozen=True)
 class FmuSource:
-    """Where one FMU's slave lives."""
+    """Where one FMU's slave lives, and its native step's C if it has one.
+
+    Attributes
+    ----------
+    model_identifier : str
+        The FMU's model identifier.
+    script : Path
+        The slave's module (``fmu_src/<model>/mastsway_<model>.py``).
+    native : tuple of Path
+        The C sources of the model's native step, linked into this FMU's binary
+        alone: one of them defines the table ``mastsway_native_step``
+        (``fmu_src/fmi_runtime/native_model.h``). Empty: the binary is the runtime
+        alone, and every step is Python's.
+    """
 
     model_identifier: str
     script: Path
+    native: tuple[Path, ...] = ()
 
 
-#: Every FMU the project builds: model identifier -> slave script.
+#: The plants' native step, beside the Python it mirrors (LinearPlantSlave), which both
+#: plants share.
+LINEAR_PLANT_NATIVE = SRC / "mastsway_fmi" / "native_linear_plant.c"
+
+#: Every FMU the project builds: model identifier, slave script, native step's C.
 FMU_SOURCES = (
-    FmuSource("LumpedPlant", SRC / "lumped_plant" / "mastsway_lumped_plant.py"),
-    FmuSource("Operator", SRC / "operator" / "mastsway_operator.py"),
-    FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py"),
+    FmuSource("LumpedPlant", SRC / "lumped_plant" / "mastsway_lumped_plant.py",
+              (LINEAR_PLANT_NATIVE,)),
+    FmuSource("Operator", SRC / "operator" / "mastsway_operator.py",
+              (SRC / "operator" / "native_operator.c",)),
+    FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py",
+              (SRC / "dashpot" / "native_dashpot.c",)),
     FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py"),
-    FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py"),
+    FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py",
+              (LINEAR_PLANT_NATIVE,)),
     FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py"),
     FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py"),
     FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),
@@ -79,8 +108,9 @@ def build_all(out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     interfaces = all_interfaces()
     with tempfile.TemporaryDirectory(prefix="fmubuild_runtime_") as tmp:
-        runtime = compile_runtime(Path(tmp) / "mastsway_fmi2.so")
-        return [build_one(source, interfaces[source.model_identifier], out_dir, runtime)
+        binaries = compile_binaries(FMU_SOURCES, Path(tmp))
+        return [build_one(source, interfaces[source.model_identifier], out_dir,
+                          binaries[source.model_identifier])
                 for source in FMU_SOURCES]
 
 
@@ -103,29 +133,52 @@ def runtime_compiler() -> list[str]:
             f"x86_64-linux-gnu.{GLIBC_BASELINE}"]
 
 
-def compile_runtime(target: Path) -> Path:
-    """Compile the FMI runtime into the shared library ``target``.
+def compile_binaries(sources, folder: Path) -> dict[str, Path]:
+    """Compile each FMU's binary into ``folder``: model identifier -> shared library.
 
-    The library links no libpython: it finds and loads a Python when an FMU
-    is instantiated (fmu_src/fmi_runtime/README.md). No Python headers are
-    needed: the C API it uses is declared in ``python_api.h``.
+    A binary is the FMI runtime (:data:`RUNTIME_SOURCES`) and the FMU's own native
+    step (:attr:`FmuSource.native`), no other model's. Every C source is compiled once
+    into an object (the runtime's and a native step two FMUs share), and each FMU's
+    objects are linked into its library. The library links no libpython: it finds
+    and loads a Python when an FMU is instantiated (fmu_src/fmi_runtime/README.md). No
+    Python headers are needed: the C API it uses is declared in ``python_api.h``.
     """
-    command = [*runtime_compiler(), "-O2", "-std=c11", "-ffp-contract=off", "-D_GNU_SOURCE", "-Wall", "-Wextra",
-               "-Werror", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{RUNTIME_DIR}",
-               *map(str, RUNTIME_SOURCES), "-o", str(target), "-ldl", "-lpthread"]
+    folder = Path(folder)
+    objects: dict[Path, Path] = {}
+
+    def object_of(source: Path) -> Path:
+        if source not in objects:
+            target = folder / f"{len(objects)}_{source.stem}.o"
+            _compile([*C_FLAGS, "-c", str(source), "-o", str(target)], f"compiling {source.name}")
+            objects[source] = target
+        return objects[source]
+
+    runtime = [object_of(source) for source in RUNTIME_SOURCES]
+    binaries = {}
+    for fmu in sources:
+        target = folder / f"{fmu.model_identifier}.so"
+        # the compile flags at the link too: Zig then links the libraries it built for them
+        linked = [*runtime, *map(object_of, fmu.native)]
+        _compile([*C_FLAGS, "-shared", *map(str, linked), "-o", str(target), "-ldl", "-lpthread"],
+                 f"linking {fmu.model_identifier}'s binary")
+        binaries[fmu.model_identifier] = target
+    return binaries
+
+
+def _compile(arguments: list[str], what: str) -> None:
+    """Run :func:`runtime_compiler` with ``arguments``; its words on failure."""
+    command = [*runtime_compiler(), *arguments]
     try:
         done = subprocess.run(command, capture_output=True, text=True)
     except OSError as exc:
         raise RuntimeError(f"cannot run the C compiler {command[0]!r}: {exc}") from None
     if done.returncode != 0:
-        raise RuntimeError(f"compiling the FMI runtime failed:\n{' '.join(command)}\n"
-                           f"{done.stderr}")
-    return target
+        raise RuntimeError(f"{what} failed:\n{' '.join(command)}\n{done.stderr}")
 
 
 def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path,
-              runtime: Path) -> Path:
-    """Build one FMU with pythonfmu, put in the runtime, write the model description."""
+              binary: Path) -> Path:
+    """Build one FMU with pythonfmu, put in its binary, write the model description."""
     from pythonfmu import FmuBuilder  # build-time dependency only
 
     with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
@@ -139,12 +192,12 @@ def build_one(source: FmuSource, interface: FmuInterface, out_dir: Path,
             raise RuntimeError(f"{source.script.name} built {raw.name}, expected "
                                f"{interface.model_identifier}.fmu")
         target = out_dir / raw.name
-        _assemble(raw, target, interface, runtime)
+        _assemble(raw, target, interface, binary)
     return target
 
 
-def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -> None:
-    """Copy pythonfmu's FMU, swapping in the runtime and the full model description."""
+def _assemble(raw: Path, target: Path, interface: FmuInterface, binary: Path) -> None:
+    """Copy pythonfmu's FMU, swapping in our binary and the full model description."""
     identifier = interface.model_identifier
     # a fresh exclusive name beside the target (never a planted file or link), renamed
     # into place whole
@@ -157,11 +210,14 @@ def _assemble(raw: Path, target: Path, interface: FmuInterface, runtime: Path) -
             _check_matches_interface(generated, interface)
             xml = model_description_xml(interface, generated)
             for item in zin.infolist():
-                # pythonfmu's binaries are replaced by the runtime (linux64 only).
-                if item.filename == "modelDescription.xml" or item.filename.startswith("binaries/"):
+                # pythonfmu's binaries are replaced by ours (linux64 only); a native
+                # step's C in a bundled package is in the binaries that link it
+                name = item.filename
+                if name == "modelDescription.xml" or name.startswith("binaries/") or \
+                        (name.startswith("resources/") and name.endswith((".c", ".h"))):
                     continue
                 zout.writestr(item, zin.read(item.filename))
-            zout.write(runtime, f"binaries/linux64/{identifier}.so")
+            zout.write(binary, f"binaries/linux64/{identifier}.so")
             zout.writestr("resources/slaveclass.txt", identifier + "\n")
             zout.write(BUNDLE_LOADER, "resources/mastsway_bundle.py")
             zout.writestr("resources/mastsway_bundle.txt", "\n".join(BUNDLED_NAMES) + "\n")

@@ -398,6 +398,52 @@ class MastswaySlave(Fmi2Slave):
         return rates
 
 
+class _shared_scalar:  # noqa: N801 - a descriptor, named like property
+    """A float attribute that a native step (fmu_src/fmi_runtime/README.md) writes too.
+
+    The value lives in a one-element float64 array of the instance, made at the first
+    access and never rebound, so that the runtime may hold its address
+    (:meth:`address`) for the instance's life; the slave reads and sets it as a plain
+    float (a set outside the runtime writes the same memory).
+
+    Parameters
+    ----------
+    doc : str
+        What the value is (its docstring).
+
+    Examples
+    --------
+    ``_force = _shared_scalar("the drive force [N]")`` in a slave's class body; its
+    kernel method passes ``_shared_scalar.address(self, "_force")`` to the runtime.
+    """
+
+    def __init__(self, doc: str = "") -> None:
+        self.__doc__ = doc
+        self._key = ""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self._key = f"_shared_scalar_{name}"
+
+    def _array(self, obj) -> np.ndarray:
+        array = obj.__dict__.get(self._key)
+        if array is None:
+            array = obj.__dict__[self._key] = np.zeros(1)
+        return array
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        return self._array(obj).item(0)
+
+    def __set__(self, obj, value: float) -> None:
+        self._array(obj)[0] = value
+
+    @staticmethod
+    def address(obj, name: str) -> int:
+        """The address of the float64 behind ``obj``'s attribute ``name``."""
+        return int(getattr(type(obj), name)._array(obj).ctypes.data)
+
+
 def _slot_property(slot: int) -> property:
     """An input as a property over slot ``slot`` of the slave's value buffer."""
 

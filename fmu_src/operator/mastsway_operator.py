@@ -14,7 +14,7 @@ from mastsway.configure import operator_from_parameters
 from mastsway.interfaces import operator_interface
 from mastsway.manoeuvre import TIME_RESOLUTION, Manoeuvre
 from mastsway_fmi import check_step_size, parameter_values, trace
-from mastsway_fmi.base import MastswaySlave
+from mastsway_fmi.base import MastswaySlave, _shared_scalar
 
 
 class Operator(MastswaySlave):
@@ -22,20 +22,12 @@ class Operator(MastswaySlave):
 
     INTERFACE = operator_interface()
 
+    # the native step (native_operator.c) moves it too
+    _time = _shared_scalar("the communication time [s] the outputs are for")
+
     def __init__(self, **kwargs):
-        # the time lives in an array the runtime's native step writes too
-        # (_clock_kernel): never rebound
-        self._time_state = np.zeros(1)
         self._values = None
         super().__init__(**kwargs)
-
-    @property
-    def _time(self) -> float:
-        return self._time_state.item(0)
-
-    @_time.setter
-    def _time(self, value: float) -> None:
-        self._time_state[0] = value
 
     def _getters(self):
         return {
@@ -88,7 +80,7 @@ class Operator(MastswaySlave):
             m.acceleration_end, m.acceleration, m.braking_start, m.braking_end,
             -m.deceleration, m.deceleration])
         slots = dict(zip(self._output_names, self._output_slots()))
-        return [int(self._kernel_parameters.ctypes.data), int(self._time_state.ctypes.data),
+        return [int(self._kernel_parameters.ctypes.data), _shared_scalar.address(self, "_time"),
                 slots["drive_acceleration"], slots["drive_force"], slots["reference_velocity"]]
 
     def _dynamic_state(self):
