@@ -78,7 +78,7 @@ typedef struct {
 
 /* What a model's native step gives the runtime. */
 typedef struct {
-    /* The slave's Python method asked for the kernel, e.g. "_lag_kernel". */
+    /* The slave's Python method asked for the kernel ("_<something>_kernel"). */
     const char *method;
     /* The kernel for step size h from the slave's answer (at least one item), or
      * NULL to decline. The values it points to are the slave's. */
