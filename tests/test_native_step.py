@@ -1,8 +1,10 @@
-"""The plants' step done by the C runtime itself (``_linear_kernel``), against Python.
+"""The native steps (the plants', the dashpot's, the operator's) against Python.
 
 A plant's step is one mat-vec, [x'; u'; y'] = M [x; u; r]. After the first step
-at a step size the runtime asks the slave for M and the addresses of its arrays,
-and from then on steps without calling into Python (fmu_src/fmi_runtime/README.md).
+at a step size the runtime asks the slave for M and the addresses of its arrays
+(``_linear_kernel``), and from then on the plants' native step
+(fmu_src/mastsway_fmi/native_linear_plant.c, fmu_src/fmi_runtime/README.md) steps
+without calling into Python; the dashpot's and the operator's likewise.
 Python sums each row in the same order (``sequential_matvec``), so both paths give
 the same numbers to the bit; the random call sequences of ``test_value_buffer.py``
 hold them to that with the native step on one side and the Python path on the

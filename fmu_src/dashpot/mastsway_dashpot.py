@@ -63,8 +63,8 @@ class Dashpot(MastswaySlave):
         return True
 
     def _lag_kernel(self, step_size: float) -> list:
-        """For the C runtime (fmu_src/fmi_runtime/README.md): this step without Python
-        at ``step_size``, the same arithmetic as :meth:`do_step` and
+        """For the native step (native_dashpot.c here, fmu_src/fmi_runtime/README.md):
+        this step without Python at ``step_size``, the same arithmetic as :meth:`do_step` and
         :meth:`mastsway.dashpot.Dashpot.lag_step`. [address of [gain, limit, tau, h,
         exp(-h / tau)], address of the force, address of the input rates, slots of
         tractor_velocity, tip_velocity, tractor_control_force, force_command]; []

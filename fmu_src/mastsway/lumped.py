@@ -370,8 +370,9 @@ class StateForm:
 
     ``value(x) = scale * sum_i w_i * f(a_i . x)``, f(s) = s (``quadratic`` False)
     or s s (True); each a_i . x is summed from the first state up, starting at 0,
-    and the terms from the first. Written so that the FMU runtime can compute it
-    in C with the same operations (fmu_src/fmi_runtime/README.md).
+    and the terms from the first. Written so that the plants' native step can
+    compute it in C with the same operations
+    (fmu_src/mastsway_fmi/native_linear_plant.c).
     """
 
     terms: tuple[tuple[float, tuple[float, ...]], ...]

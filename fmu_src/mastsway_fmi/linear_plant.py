@@ -80,7 +80,7 @@ class LinearPlantSlave(MastswaySlave):
         if any_nonzero(rates):
             rates.fill(0.0)  # consumed: rates apply to one step
             self._store_inputs(self._input_slots, inputs)  # u + r h
-        # what the runtime's native step writes too (_linear_kernel)
+        # what the native step writes too (_linear_kernel)
         self._step_inputs[:] = inputs
         self._step_rows[:] = out[n + m:]
         meta = self._step_meta
@@ -89,11 +89,13 @@ class LinearPlantSlave(MastswaySlave):
         return True
 
     def _linear_kernel(self, step_size: float) -> list[int]:
-        """For the C runtime: this step as its own mat-vec, at ``step_size`` (the
-        fmi_runtime README). [address of M, rows, n, m, addresses of the state, the
-        input rates, the step's output rows, the step's inputs and the meta array
-        (rows valid, inputs version, steps), the slot of each input, the slot of each
-        output row (-1: none)]; [] while a trace is written (the trace is Python's)."""
+        """For the native step (native_linear_plant.c beside this module; the
+        fmi_runtime README): this step as its own mat-vec, at ``step_size``.
+        [address of M, rows, n, m, addresses of the state, the input rates, the
+        step's output rows, the step's inputs and the meta array (rows valid, inputs
+        version, steps), the slot of each input, the slot of each output row (-1:
+        none), address of the forms, their length]; [] while a trace is written (the
+        trace is Python's)."""
         if getattr(self, "_trace", None) is not None:
             return []
         matrix = self._step_matrix(step_size)
@@ -288,10 +290,10 @@ class LinearPlantSlave(MastswaySlave):
 def sequential_matvec(rows: list[list[float]], z: list[float]) -> list[float]:
     """y_r = sum_k M_rk z_k, each sum taken from k = 0 up in double precision.
 
-    The order the C runtime's native step uses (fmu_src/fmi_runtime), so that a
-    step taken in Python and one taken there give the same numbers to the bit;
-    numpy's product (BLAS) sums in an order of its own. Python's ``sum`` is not
-    used: since 3.12 it compensates the rounding of floats.
+    The order the plants' native step uses (native_linear_plant.c beside this
+    module), so that a step taken in Python and one taken there give the same
+    numbers to the bit; numpy's product (BLAS) sums in an order of its own.
+    Python's ``sum`` is not used: since 3.12 it compensates the rounding of floats.
     """
     out = []
     for row in rows:

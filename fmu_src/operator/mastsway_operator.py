@@ -64,8 +64,8 @@ class Operator(MastswaySlave):
         return True
 
     def _clock_kernel(self, step_size: float) -> list:
-        """For the C runtime (fmu_src/fmi_runtime/README.md): this step without Python
-        at ``step_size``, the same arithmetic as :meth:`do_step`,
+        """For the native step (native_operator.c here, fmu_src/fmi_runtime/README.md):
+        this step without Python at ``step_size``, the same arithmetic as :meth:`do_step`,
         :meth:`mastsway.manoeuvre.Manoeuvre.acceleration_at` and
         :meth:`~mastsway.manoeuvre.Manoeuvre.velocity_at`. [address of [h, resolution,
         vehicle_mass, acceleration_start, acceleration_end, acceleration, braking_start,
