@@ -429,3 +429,48 @@ def test_non_real_parameters_read_at_every_step_are_kept_by_the_runtime(fmu_path
         assert c.slave.getInteger(both) == [1, 1] and calls["get_integer"] == 4  # read anew
     finally:
         c.close()
+
+
+#: Answers to ``_lag_kernel`` that the runtime's one reader of a kernel answer
+#: (mastsway_parse_kernel) or the dashpot's own checks refuse: the good answer at the
+#: step size asked (its arrays alive) and what is made wrong in it.
+BAD_ANSWERS = {
+    "empty": lambda good, kernel, h: [],
+    "short": lambda good, kernel, h: good[:-1],
+    "long": lambda good, kernel, h: good + [good[-1]],
+    "null address": lambda good, kernel, h: [0] + good[1:],
+    "an output's slot for an input": lambda good, kernel, h: good[:3] + [good[5]] + good[4:],
+    "an input's slot for an output": lambda good, kernel, h: good[:5] + [good[3], good[6]],
+    "no slot": lambda good, kernel, h: good[:3] + [-1] + good[4:],
+    "a slot outside the buffer": lambda good, kernel, h: good[:6] + [10**6],
+    "not an int": lambda good, kernel, h: good[:6] + [float(good[6])],
+    "parameters for another step size": lambda good, kernel, h: kernel(2.0 * h),
+}
+
+
+def test_a_kernel_answer_the_checks_refuse_keeps_the_steps_in_python(fmu_paths):
+    # the contract's reader of a slave's answer (fmu_src/fmi_runtime/native_model.h):
+    # each bad answer is declined and the steps stay Python's; the good one is taken
+    c = FmuComponent.load(fmu_paths["Dashpot"], "checked dashpot")
+    try:
+        c.initialize(0.0, 10.0, {"lag_time_constant": 0.05})
+        slave = _slave_object(c.name)
+        good_kernel = slave._lag_kernel
+        calls = _counted(c, ("do_step",))
+        inputs = _refs(c, ["tractor_velocity", "tip_velocity"])
+        t, h = 0.0, 1e-3
+        cases = [*BAD_ANSWERS.items(), ("good", lambda good, kernel, h: good)]
+        for label, make in cases:
+            def answer(step_size, _make=make):
+                return _make(good_kernel(step_size), good_kernel, step_size)
+            slave._lag_kernel = answer
+            h = 0.5e-3 if h == 1e-3 else 1e-3  # a new step size: asked again
+            before = calls["do_step"]
+            for _ in range(3):
+                c.set_reals(inputs, [0.01, 0.02])
+                c.do_step(t, h)
+                t += h
+            # declined: every step Python's; taken: only the one that asked
+            assert calls["do_step"] - before == (1 if label == "good" else 3), label
+    finally:
+        c.close()

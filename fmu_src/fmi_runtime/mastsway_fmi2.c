@@ -17,6 +17,10 @@
  *    environment recorded in resources/mastsway_python.txt, python3 on
  *    PATH), loads its libpython into the global symbol scope and resolves
  *    the C API at run time (python_loader.c, python_api.h).
+ *  - During the steps, inputs and outputs pass through the slave's value buffer
+ *    without Python, and a model with a native step has its steps done in C:
+ *    this file knows no model, only the table a model's C gives it
+ *    (native_model.h), linked into that model's FMU's binary alone.
  *
  * The FMI types below are declared from the FMI 2.0 standard's definitions.
  */
