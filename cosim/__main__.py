@@ -67,9 +67,7 @@ by the check of the value, in one line).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import math
 import re
 import sys
 from pathlib import Path
@@ -79,6 +77,8 @@ from mastsway.parameters import ParameterError
 from mastsway.units import parse_decimal
 
 from .fmu import CosimError
+from .helpformat import PlainHelpFormatter as _HelpFormatter
+from .helpformat import plain
 from .studies.benchmark import STOP_TIME as BENCHMARK_STOP
 from .studies.benchmark import STUDIES as BENCHMARK_STUDIES
 from .variants import (
@@ -86,7 +86,6 @@ from .variants import (
     load_variant,
     parse_heights,
     parse_loads,
-    run_variant,
     variant_names,
 )
 
@@ -251,31 +250,6 @@ def _scenario(args):
         getattr(args, "design_payload", None),
         args.manoeuvre,
     )
-
-
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """``--help`` as plain text: every option's default said (appended where its help
-    does not say it already)."""
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        default = action.default
-        if (
-            action.option_strings
-            and "default" not in text
-            and default not in (None, False, [], argparse.SUPPRESS)
-        ):
-            text += " (default: %(default)s)"
-        return text
-
-
-def plain(text: str) -> str:
-    """Text of a docstring as ``--help`` prints it: without RST's double backticks.
-
-    >>> plain("``python -m cosim list``")
-    'python -m cosim list'
-    """
-    return text.replace("``", "")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -551,178 +525,11 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _convergence(args) -> None:
-    import numpy as np
-
-    from .analysis import linear_variant
-
-    print(
-        "max |deflection error| / peak deflection, seed manoeuvre, "
-        f"{args.stop:g} s; order = log10(e(10 ms) / e(1 ms))"
-    )
-    print(f"{'variant':<34} {'master':<22} {'h = 1 ms':>9} {'h = 10 ms':>10} {'order':>6}")
-    cases = [
-        ("open_loop", {}),
-        ("dashpot", {}),
-        ("dashpot", {"controller.lag_time_constant": 0.08}),
-        ("pma_passive", {}),
-        ("pma_active", {}),
-    ]
-    for variant, overrides in cases:
-        label = variant + ("" if not overrides else " (80 ms drive lag)")
-        for ramp, master in ((True, "first-order hold"), (False, "plain Gauss-Seidel")):
-            errors = []
-            for h in (1e-3, 1e-2):
-                run = run_variant(
-                    variant, h, args.stop, args.build, overrides, input_extrapolation=ramp
-                )
-                ref = linear_variant(variant, overrides).response(run.result.time)
-                errors.append(
-                    np.max(np.abs(run.result["plant.deflection"] - ref)) / np.max(np.abs(ref))
-                )
-            order = f"{math.log10(errors[1] / errors[0]):.2f}" if errors[0] > 1e-12 else "exact"
-            print(f"{label:<34} {master:<22} {errors[0]:>9.1e} {errors[1]:>10.1e} {order:>6}")
-
-
 def _overrides(args) -> dict:
     overrides = dict(args.set)
     if args.drive_mode is not None:
         overrides["plant.drive_mode"] = int(args.drive_mode)
     return overrides
-
-
-def _fmt(value, scale=1.0, digits=2) -> str:
-    if value is None:
-        return "-"
-    if math.isinf(value):
-        return "> run"
-    return f"{scale * value:.{digits}f}"
-
-
-def metrics_table(runs, damping: dict | None = None, marked: frozenset = frozenset()) -> str:
-    """The run's and the demo's table: one row per run (cosim.metrics definitions).
-
-    ``damping``: run name -> the sway damping ratio of its linear model (a last
-    column); ``marked``: runs whose linear model is not their loop (a ``*``).
-    """
-    open_loop = next((r.metrics.residual_amplitude for r in runs if r.name == "open_loop"), None)
-    head = (
-        f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
-        f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10} "
-        f"{'delay':>5}"
-    )
-    units = (
-        f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
-        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10} {'[s]':>5}"
-    )
-    if damping is not None:
-        head += f" {'sway':>6}"
-        units += f" {'zeta':>6}"
-    lines = [head, units]
-    for run in runs:
-        m = run.metrics
-        share = (
-            None
-            if open_loop in (None, 0.0) or m.residual_amplitude is None
-            else 100.0 * m.residual_amplitude / open_loop
-        )
-        line = (
-            f"{run.name:<22} {_fmt(m.residual_amplitude, 1e3, 3):>9} "
-            f"{_fmt(m.residual_percent_of_braking, 1, 3):>8} {_fmt(share, 1, 2):>7} "
-            f"{_fmt(m.settling_time):>8} {_fmt(m.peak_deflection, 1e3, 1):>6} "
-            f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
-            f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
-            f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10} "
-            f"{_fmt(m.command_end_delay):>5}"
-        )
-        if damping is not None:
-            line += f" {damping[run.name]:>6.3f}" + ("*" if run.name in marked else "")
-        lines.append(line)
-    return "\n".join(lines)
-
-
-METRICS_NOTE = (
-    "release: the end of the driver's command, for every variant (cosim.metrics); "
-    "residual: free-vibration amplitude of the sway at release + 2 s, in mm, % of the "
-    "braking deflection a/w^2 and % of the open loop; settling: s from release until |y| "
-    "stays within 5% of a/w^2 (a shaper's delay is inside it); 'after rel. max' is max |y| "
-    "from release on; delay: how much later the command the plant received ends than the "
-    "driver's (informational: inside the settling, not added to it)"
-)
-
-
-def _write(
-    run, out: Path, manoeuvre, reference=None, described: str | None = None, stops=None
-) -> tuple[Path, Path]:
-    """``<out>/<name>.csv`` and ``.png``, renamed into place together (cosim.outputs);
-    ``described`` (cosim.run_outputs.describe_run) heads the CSV and the title."""
-    from .outputs import atomic_paths, safe_name
-
-    name = safe_name(run.name)
-    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
-    with atomic_paths(csv_path, png_path) as (csv_part, png_part):
-        run.result.write_csv(csv_part, comment=described)
-        shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
-        title = f"Mast deflection, {shown.name}"
-        if described:
-            import textwrap
-
-            # what ran first (read back from the FMUs), wrapped to the figure's width
-            asked, _, ran = described.partition("; ran: ")
-            text = f"{ran} ({asked})" if ran else asked
-            lines = textwrap.wrap(text, 120)
-            title += "\n" + "\n".join(lines[:3]) + (" ..." if len(lines) > 3 else "")
-        from .plotting import plot_deflection  # matplotlib only when a figure is drawn
-
-        plot_deflection(
-            [shown],
-            png_part,
-            title=title,
-            manoeuvre=manoeuvre,
-            reference=reference,
-            stops=stops,
-        )
-    return csv_path, png_path
-
-
-def _analyze(args) -> dict:
-    import numpy as np
-
-    from mastsway.configure import plant_from_parameters
-
-    from .analysis import best_dashpot_gain, dashpot_root_locus, linear_variant
-
-    report: dict = {"variants": {}}
-    times = np.arange(0, 30001) * 1e-3
-    open_zeta = linear_variant("open_loop").sway_damping()
-    for name in variant_names():
-        lv = linear_variant(name)
-        poles = lv.poles()
-        entry: dict = {
-            "sway_damping_ratio": lv.sway_damping(),
-            "linear_model": lv.note,
-            "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=abs)],
-        }
-        if "stroke" in lv.model.outputs:
-            # Seed manoeuvre, limits inactive: added damping per metre of peak stroke.
-            stroke = float(np.max(np.abs(lv.response(times, "stroke"))))
-            entry["peak_stroke"] = stroke
-            entry["added_damping_per_metre_of_stroke"] = (
-                entry["sway_damping_ratio"] - open_zeta
-            ) / stroke
-        report["variants"][name] = entry
-    mast, mode, _ = plant_from_parameters({})
-    gain, zeta = best_dashpot_gain(mast, mode, args.lag)
-    report["dashpot_best_gain"] = {
-        "lag_time_constant": args.lag,
-        "gain": gain,
-        "sway_damping_ratio": zeta,
-    }
-    report["root_locus"] = [
-        str(dashpot_root_locus(mast, mode, args.out / "root_locus.png")),
-        str(dashpot_root_locus(mast, mode, args.out / "root_locus_lag.png", lag=args.lag)),
-    ]
-    return report
 
 
 def _list(args) -> None:
@@ -745,17 +552,10 @@ def _list(args) -> None:
 
 
 def _run(args) -> None:
-    from .outputs import check_out_dir, output_lock
-    from .run_outputs import claim_run_folder, describe_run, run_folder_name
-
-    check_out_dir(args.out)  # before simulating
     scenario = _scenario(args)
     if args.ssp is not None:
-        _run_ssp(args, scenario)
+        _run_archive(args, scenario)
         return
-    from .api import report, simulate
-    from .scenarios import predicted_tag
-
     if args.system is not None:
         raise CosimError("--system picks a variant SSD inside an archive; give the archive")
     if args.input_ramps:
@@ -763,21 +563,16 @@ def _run(args) -> None:
             "--input-ramps: a --variant run ramps its inputs already (--zero-order-hold "
             "holds them); --input-ramps is for an archive"
         )
-    plant = None if args.plant == "LumpedPlant" else args.plant
-    user = _overrides(args)
-    # refused before simulating: the folder the run will have (named again from what ran)
-    asked = predicted_tag(scenario, args.parameters)
-    label = Path(args.variant).stem
-    folder = claim_run_folder(
-        args.out
-        / run_folder_name(label + (f"-{asked}" if asked else ""), plant=plant, overrides=user),
-        args.force,
-    )
-    sim = simulate(
+    from .api import report, simulate_into
+    from .reports.run_report import run_text
+
+    sim, written = simulate_into(
+        args.out,
         args.variant,
+        force=args.force,
         scenario=scenario,
         parameters=args.parameters,
-        set=user,
+        set=_overrides(args),
         plant=args.plant,
         step=args.step,
         stop=args.stop,
@@ -785,84 +580,13 @@ def _run(args) -> None:
         algorithm=args.algorithm or "gauss-seidel",
         zero_order_hold=args.zero_order_hold,
     )
-    ran_folder = args.out / run_folder_name(sim.name, plant=plant, overrides=user)
-    if ran_folder != folder:  # what ran names the folder
-        folder = claim_run_folder(ran_folder, args.force)
-    described = describe_run(label, None, user, args.step, plant, ran=sim.ran["text"])
-    check_out_dir(folder)
-    with output_lock(folder):
-        csv_path, png_path = _write(
-            sim.run,
-            folder,
-            sim.variant.manoeuvre(sim.overrides),
-            None,
-            described,
-            stops=sim.run.metrics.stops,
-        )
     if args.json:
         print(json.dumps(report(sim), indent=2))
     else:
-        print(f"ran: {sim.ran['text']}")
-        print(metrics_table([sim.run]))
-        if sim.run.metrics.stop_count > 1:
-            print(stops_table(sim.run.metrics))
-        _note_no_stop(sim.run.metrics)
-        print(f"wrote {csv_path} and {png_path}")
+        print(run_text(sim.ran["text"], sim.run, (written.csv, written.png)))
 
 
-def _export(args) -> None:
-    from .api import prepare
-    from .master import step_count
-    from .scenarios import Scenario
-    from .ssp import SCENARIO_SET, write_scenario_archive
-
-    if args.out.suffix != ".ssp":
-        raise CosimError(f"--out {args.out}: the archive's name must end in .ssp")
-    if not args.out.parent.is_dir():
-        raise CosimError(f"--out {args.out}: folder {args.out.parent} does not exist")
-    step_count(0.0, args.stop, args.step)  # a default experiment every engine can run
-    scenario = _scenario(args)
-    if args.parameters is not None:
-        if scenario.gives_point:
-            raise CosimError("--parameters and --fork-height/--payload: give one of them")
-        from dataclasses import replace
-
-        point = Scenario.from_parameter_set(args.parameters)
-        scenario = replace(scenario, fork_height=point.fork_height, payload=point.payload)
-    variant, overrides = prepare(args.variant, scenario, dict(args.set), args.plant)
-    path = write_scenario_archive(
-        args.out, variant, args.build, overrides, step_size=args.step, stop_time=args.stop
-    )
-    print(
-        f"wrote {path}: variant {variant.name}, parameter set {SCENARIO_SET!r} in "
-        f"SystemStructure.ssd, {len(overrides)} values set by the scenario and --set"
-        + _cut_note(variant, overrides, args.stop)
-    )
-
-
-def _cut_note(variant, overrides: dict, stop: float) -> str:
-    """``; its default experiment stops at 30 s, before ...`` when the archive's stop time
-    cuts stops of its manoeuvre (cosim.scenarios.cut_stops), else ''."""
-    from .scenarios import command_stops, cut_stops
-
-    if not any(model == "Operator" for _, model, _ in variant.components):
-        return ""
-    command = variant.manoeuvre(overrides)
-    cut = cut_stops(command, stop)
-    if not cut:
-        return ""
-    return (
-        f"; its default experiment stops at {stop:g} s, before {len(cut)} of the "
-        f"manoeuvre's {len(command_stops(command))} stops, at "
-        f"{', '.join(f'{t:.4g}' for t in cut)} s (--stop)"
-    )
-
-
-def _run_ssp(args, scenario) -> None:
-    from .outputs import check_out_dir, output_lock
-    from .run_outputs import claim_run_folder, describe_run, run_folder_name
-    from .ssp import run_ssp
-
+def _run_archive(args, scenario) -> None:
     if args.set or args.drive_mode is not None:
         raise CosimError(
             "--set and --drive-mode apply to --variant runs; an SSP "
@@ -876,121 +600,72 @@ def _run_ssp(args, scenario) -> None:
         )
     if args.zero_order_hold and args.input_ramps:
         raise CosimError("--zero-order-hold and --input-ramps: choose one")
-    label = args.ssp.stem
-    folder = claim_run_folder(
-        args.out / run_folder_name(label, args.system, args.parameters, None, {}), args.force
-    )
-    # an archive runs as the SSP engines run it (libcosim, ecos: Jacobi, inputs held)
-    # unless told otherwise; the ran line says which coupling ran
-    run = run_ssp(
-        args.ssp,
-        args.system,
-        args.parameters,
-        args.step,
-        args.stop,
-        args.input_ramps,
-        args.algorithm or "jacobi",
-    )
-    from .scenarios import what_ran
-
-    ran = what_ran(
-        _ssp_models(args.ssp, args.system, args.parameters),
-        run.result.parameters,
-        coupling=run.result.coupling,
-        stop_time=float(run.result.time[-1]),
-    )
-    described = describe_run(
-        label if args.system is None else f"{label}/{args.system}",
-        args.parameters,
-        {},
-        args.step,
-        None,
-        ran=ran["text"],
-    )
-    check_out_dir(folder)
-    with output_lock(folder):
-        csv_path, png_path = _write(
-            run, folder, _ssp_manoeuvre(run), None, described, stops=run.metrics.stops
-        )
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "variant": run.name,
-                    "step_size": float(run.result.time[1] - run.result.time[0]),
-                    "stop_time": float(run.result.time[-1]),
-                    **run.metrics.as_dict(),
-                    "stops": [dict(s) for s in run.metrics.stops],
-                    "ran": ran,
-                    "warnings": _warnings(),
-                },
-                indent=2,
-            )
-        )
-    else:
-        print(f"ran: {ran['text']}")
-        print(metrics_table([run]))
-        _note_no_stop(run.metrics)
-        print(f"wrote {csv_path} and {png_path}")
-
-
-def _ssp_models(ssp, system, parameters) -> dict[str, str]:
-    from .ssp import load_system
-
-    loaded = load_system(ssp, system, parameters)
-    loaded.close()
-    return {c.name: c.fmu.stem for c in loaded.system.components}
-
-
-def _ssp_manoeuvre(run):
-    """The Operator's command as the archive's run had it (read back), or None."""
-    from mastsway.configure import operator_from_parameters
-
-    from .scenarios import _OPERATOR_PARAMETERS
-
-    by_instance: dict[str, dict] = {}
-    for key, value in run.result.parameters.items():
-        instance, _, name = key.partition(".")
-        by_instance.setdefault(instance, {})[name] = value
-    for values in by_instance.values():
-        if _OPERATOR_PARAMETERS <= set(values):
-            return operator_from_parameters({k: values[k] for k in _OPERATOR_PARAMETERS})[0]
-    return None
-
-
-def _warnings() -> list[str]:
+    from .api import run_archive
     from .fmu import logged_warnings
+    from .reports.run_report import archive_json, run_text
 
-    return logged_warnings()
+    done = run_archive(
+        args.ssp,
+        args.out,
+        system=args.system,
+        parameters=args.parameters,
+        step=args.step,
+        stop=args.stop,
+        input_ramps=args.input_ramps,
+        algorithm=args.algorithm or "jacobi",
+        force=args.force,
+    )
+    if args.json:
+        print(json.dumps(archive_json(done.run, done.ran, logged_warnings()), indent=2))
+    else:
+        print(run_text(done.ran["text"], done.run, (done.written.csv, done.written.png)))
 
 
-def _note_no_stop(metrics) -> None:
-    """One line when the command never left the truck at rest (an archive's table; a
-    ``--manoeuvre`` or ``--set`` that does so is refused): what was scored instead."""
-    for stop in metrics.stops:
-        if not stop["stopped"]:
-            print(
-                f"note: the command never leaves the truck at rest: no stop to score; the "
-                f"figures are taken from the end of its last command, at "
-                f"{stop['release_time']:g} s, with the truck still moving"
-            )
+def _export(args) -> None:
+    from .api import export
 
-
-def stops_table(metrics) -> str:
-    """One line per stop of the command (cosim.metrics: release, stand, residual, settling)."""
-    lines = [
-        f"{'stop':>4} {'release':>8} {'stand to':>9} {'a [m/s2]':>9} {'residual':>9} "
-        f"{'% a/w2':>8} {'settling':>8}  measured"
-    ]
-    for i, s in enumerate(metrics.stops, 1):
-        lines.append(
-            f"{i:>4} {s['release_time']:>8.3f} {s['stand_end']:>9.3f} "
-            f"{s['braking_acceleration']:>9.3f} {_fmt(s['residual_amplitude'], 1e3, 3):>9} "
-            f"{_fmt(s['residual_percent_of_braking'], 1, 3):>8} "
-            f"{_fmt(s['settling_time']):>8}  "
-            + ("yes" if s["measured"] else "no: the stand is shorter than 2 s")
+    print(
+        export(
+            args.variant,
+            args.out,
+            scenario=_scenario(args),
+            parameters=args.parameters,
+            set=dict(args.set),
+            plant=args.plant,
+            build=args.build,
+            step=args.step,
+            stop=args.stop,
         )
-    return "\n".join(lines)
+    )
+
+
+def _ecos(args) -> None:
+    from .engines import ecos_to_csv
+
+    print(
+        ecos_to_csv(
+            args.ssp, args.out, args.parameters, args.step, args.stop, args.variables, args.system
+        )
+    )
+
+
+def _demo(args) -> None:
+    from .reports.demo import demo
+
+    print(demo(args.out, args.step, args.stop, args.build, _overrides(args)))
+
+
+def _analyze(args) -> None:
+    from .reports.analysis_report import analysis_text, analyze
+
+    report = analyze(args.out, args.lag)
+    print(json.dumps(report, indent=2) if args.json else analysis_text(report))
+
+
+def _convergence(args) -> None:
+    from .reports.analysis_report import convergence_text
+
+    print(convergence_text(args.build, args.stop))
 
 
 def _identify(args) -> None:
@@ -1001,89 +676,40 @@ def _identify(args) -> None:
 
 
 def _identify_benchmark(args) -> None:
-    from .identify import benchmark, benchmark_rows_table, benchmark_table, write_benchmark_csv
+    from .identify import benchmark_report
 
-    rows = benchmark(args.build)
-    print(
-        "free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
-        "noise added; worst relative error over the 12 rows"
-    )
-    print(benchmark_table(rows))
-    if args.per_row:
-        print("\nrelative error at every row (f_n % / zeta %):")
-        print(benchmark_rows_table(rows))
-    if args.out is not None:
-        print(f"wrote {write_benchmark_csv(rows, args.out / 'identify_benchmark.csv')}")
+    print(benchmark_report(args.build, args.per_row, args.out))
 
 
 def _benchmark(args) -> None:
-    from .reports.benchmark_report import (
-        plot_point_map,
-        plot_sensitivity,
-        point_table,
-        summary_table,
-        worst_cases,
-    )
-    from .studies.benchmark import cases, run_cases, summary, verdict, write_csv
+    from .reports.benchmark_report import verdicts_text, write_outputs
+    from .studies.benchmark import run_benchmark
 
-    if args.workers < 1:
-        raise CosimError(f"--workers {args.workers}: must be at least 1")
-    _check_benchmark_stop(args.manoeuvre, args.stop)
-    todo = cases(args.variants, args.conditions, args.studies, args.manoeuvre)
-    try:  # before the runs, so that a bad folder does not waste them
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise CosimError(f"--out {args.out}: {error.strerror}") from None
-    rows = run_cases(
-        todo, args.step, args.stop, args.build, args.workers, args.scheduler, progress=None
+    rows = run_benchmark(
+        args.variants,
+        args.conditions,
+        args.studies,
+        args.manoeuvre,
+        args.step,
+        args.stop,
+        args.build,
+        args.workers,
+        args.scheduler,
+        args.out,
     )
     print(
         f"{args.manoeuvre or 'seed'} manoeuvre at every point, step {args.step:g} s, "
-        f"{args.stop:g} s, {len(todo)} runs"
+        f"{args.stop:g} s, {len(rows)} runs"
     )
-    print(summary_table(rows))
-    stats = summary(rows)
-    meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
-    lumped = [
-        v
-        for v, per in stats.items()
-        if verdict(v, {k: f for k, f in per.items() if k != "continuous"}, skip=("continuous",))[0]
-    ]
-    print("variants that meet every target: " + (", ".join(meeting) or "none"))
-    print("... every target but the continuous plant's: " + (", ".join(lumped) or "none"))
-    for variant in (meeting or lumped or list(stats))[:1]:
-        print(worst_cases(rows, variant))
-    if args.per_point:
-        print(point_table(rows))
-    paths = [write_csv(rows, args.out / "benchmark.csv")]
-    if any(r["study"] == "nominal" for r in rows):
-        paths.append(plot_point_map(rows, args.out / "benchmark_points.png"))
-    if any(r["study"] == "frequency_error" for r in rows):
-        paths.append(plot_sensitivity(rows, args.out / "benchmark_sensitivity.png"))
-    print("wrote " + ", ".join(str(p) for p in paths))
-
-
-def _check_benchmark_stop(manoeuvre: str | None, stop: float) -> None:
-    """Refuse a benchmark ``--stop`` that ends before the manoeuvre's last stop is scored
-    (its residual 2 s after it): every case would leave a stop out, in one line."""
-    from .metrics import RESIDUAL_DELAY
-    from .scenarios import command_stops, manoeuvre_spec
-
-    spec = manoeuvre_spec(manoeuvre or "seed")
-    stops = command_stops(spec.command)
-    if stops and stop + 1e-9 < stops[-1] + RESIDUAL_DELAY:
-        raise CosimError(
-            f"--stop {stop:g} s: manoeuvre {spec.name}'s last stop is at {stops[-1]:.4g} s and "
-            f"its residual {RESIDUAL_DELAY:g} s later; give --stop "
-            f"{stops[-1] + RESIDUAL_DELAY:.4g} or more"
-        )
+    print(verdicts_text(rows, args.per_point))
+    print("wrote " + ", ".join(str(p) for p in write_outputs(rows, args.out)))
 
 
 def _sweep(args) -> None:
     import signal
 
-    from .reports.study_report import plot_axes, plot_point_map, summary_table, worst_cases
-    from .studies.sweep import PATIENCE, run_study
+    from .reports.study_report import study_text
+    from .studies.sweep import PATIENCE, quiet_dask_logs, run_study
 
     if args.batch_size is not None and args.batch_size < 1:
         raise CosimError(f"--batch-size {args.batch_size}: must be at least 1")
@@ -1092,8 +718,6 @@ def _sweep(args) -> None:
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, stop)
-    from .studies.sweep import quiet_dask_logs
-
     quiet_dask_logs()  # for the process: a lost scheduler's client keeps logging as it exits
     try:
         study, result = run_study(
@@ -1108,27 +732,7 @@ def _sweep(args) -> None:
         )
     finally:
         signal.signal(signal.SIGTERM, previous)
-    sample = (
-        ""
-        if args.limit is None or args.limit >= len(study.cases)
-        else f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
-    )
-    print(
-        f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
-        f"{result.workers} worker(s), {result.reused} already in {args.out}), "
-        f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s"
-    )
-    for note in study.notes:
-        print(f"note: {note}")
-    print(summary_table(result.rows, study.swept))
-    print(worst_cases(result.rows, study.swept))
-    title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
-    paths = [
-        args.out / "results.parquet",
-        plot_axes(result.rows, study.swept, args.out / "axes.png", title),
-        plot_point_map(result.rows, args.out / "points.png", title),
-    ]
-    print("wrote " + ", ".join(str(p) for p in paths if p is not None))
+    print(study_text(study, result, args.out, args.limit))
 
 
 def _schedule(args) -> None:
@@ -1153,133 +757,16 @@ def _compare_plants(args) -> None:
     print(f"wrote {png}")
 
 
-def _analyze_command(args) -> None:
-    report = _analyze(args)
-    if args.json:
-        print(json.dumps(report, indent=2))
-        return
-    for name, entry in report["variants"].items():
-        line = f"{name:<12} sway damping ratio {entry['sway_damping_ratio']:.4f}"
-        if "peak_stroke" in entry:
-            line += (
-                f"; peak stroke {1e3 * entry['peak_stroke']:.1f} mm, added "
-                f"damping {entry['added_damping_per_metre_of_stroke']:.3f} "
-                "per metre of stroke"
-            )
-        if entry["linear_model"]:  # a sensor-based variant: the model is not its loop
-            line += f" ({entry['linear_model']})"
-        print(line)
-    best = report["dashpot_best_gain"]
-    print(
-        f"dashpot with a {1e3 * best['lag_time_constant']:g} ms drive lag: best gain "
-        f"{best['gain']:.0f} N s/m gives sway damping ratio "
-        f"{best['sway_damping_ratio']:.3f}"
-    )
-    print("wrote " + " and ".join(report["root_locus"]))
-
-
-#: Variants drawn in the demo's figure (the table has every variant): open loop, the
-#: seed's dashpot, the recommended ones (README), a proof mass and two shapers.
-DEMO_PLOTTED = (
-    "open_loop",
-    "dashpot",
-    "dashpot_scheduled",
-    "observer_lqg",
-    "shaper_zv",
-    "shaper_dashpot",
-    "pma_active_scheduled",
-)
-
-
-def _demo(args) -> None:
-    from .analysis import linear_variant
-    from .outputs import atomic_paths, check_out_dir, output_lock
-    from .run_outputs import describe_run
-
-    check_out_dir(args.out)  # before simulating
-    overrides = _overrides(args)
-    names = sorted(variant_names(), key=lambda v: (v != "open_loop", v))
-    from .progress import progress
-
-    runs = [
-        run_variant(name, args.step, args.stop, args.build, overrides)
-        for name in progress(names, len(names), "demo")
-    ]
-    linear = {run.name: linear_variant(run.name, overrides) for run in runs}
-    damping = {name: lv.sway_damping() for name, lv in linear.items()}
-    marked = frozenset(name for name, lv in linear.items() if lv.note)
-    base = load_variant("open_loop")
-    manoeuvre = base.manoeuvre(overrides)
-    png = args.out / "deflection.png"
-    with (
-        output_lock(args.out),
-        atomic_paths(*[args.out / f"{r.name}.csv" for r in runs], png) as parts,
-    ):
-        for run, part in zip(runs, parts):
-            run.result.write_csv(part, comment=describe_run(run.name, None, overrides, args.step))
-        from .plotting import plot_variants
-
-        plotted = [r for r in runs if r.name in DEMO_PLOTTED]
-        plot_variants(
-            plotted,
-            parts[-1],
-            title=f"Seed manoeuvre at the seed default (360 in, 1500 lb): mast deflection of "
-            f"{len(plotted)} of the {len(runs)} variants (the table has every one)\n"
-            + describe_run(f"{len(runs)} variants run", None, overrides, args.step, kind=""),
-            manoeuvre=manoeuvre,
-            reference=base.reference(overrides),
-        )
-    braking = manoeuvre.phases()[-1]
-    print(
-        f"Seed manoeuvre (0.5 m/s^2 for 2 s, braking {braking[0]:g}-"
-        f"{braking[1]:g} s), seed default point, step {args.step:g} s, "
-        f"{args.stop:g} s"
-    )
-    print(METRICS_NOTE)
-    print(metrics_table(runs, damping, marked))
-    if marked:
-        print(
-            f"* {', '.join(sorted(marked))}: sway zeta of a linear model without the "
-            "sensors, the observer and the drive (`cosim analyze` says what it holds)"
-        )
-    print(f"wrote {len(runs)} CSV files ({', '.join(r.name for r in runs[:2])}, ...) and {png}")
-
-
-def _ecos(args) -> None:
-    from .engines import run_ecos_program
-    from .outputs import atomic_file, check_out_dir, safe_name
-
-    check_out_dir(args.out)
-    rows, header, command, ran = run_ecos_program(
-        args.ssp, args.parameters, args.step, args.stop, args.variables, args.system
-    )
-    path = args.out / f"{safe_name(args.ssp.stem)}-ecos.csv"
-    with atomic_file(path, "w", newline="") as handle:
-        import csv
-
-        writer = csv.writer(handle)
-        writer.writerow(header)
-        writer.writerows(rows.tolist())
-    print(
-        f"ran: ecos {ran['version']} on {args.ssp.name}: {ran['ssd']}, parameter set "
-        f"{ran['parameter_set']}, step {ran['step_size']:g} s, stop {ran['stop_time']:g} s "
-        "(Jacobi, inputs held)"
-    )
-    print(f"  {' '.join(command)}")
-    print(
-        f"wrote {path}: {rows.shape[0]} rows of {', '.join(header[:4])}"
-        f"{', ...' if len(header) > 4 else ''} (ecos's own CSV writer: six decimals)"
-    )
-
-
-#: Sub-command -> the function that carries it out (each prints its own report).
+#: Sub-command -> the function that carries it out: each checks what only the command
+#: line can get wrong (options that go together), calls the layer that does the work
+#: and prints what it returns.
 COMMANDS = {
     "list": _list,
     "run": _run,
     "export": _export,
     "ecos": _ecos,
     "demo": _demo,
-    "analyze": _analyze_command,
+    "analyze": _analyze,
     "identify": _identify,
     "identify-benchmark": _identify_benchmark,
     "benchmark": _benchmark,

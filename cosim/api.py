@@ -8,6 +8,10 @@
 
 :func:`simulate` is what ``cosim run --variant`` calls, so the two give the
 same numbers bit for bit; ``metrics`` has the keys of ``cosim run --json``.
+
+:func:`simulate_into` and :func:`run_archive` are ``cosim run``: a variant or an
+archive run into its own folder under ``--out`` (:mod:`cosim.run_outputs`), the
+CSV and the figure written together; :func:`export` is ``cosim export``.
 """
 
 from __future__ import annotations
@@ -21,7 +25,15 @@ from .fmu import WARNINGS, CosimError
 from .scenarios import Scenario, check_acting, folder_tag, what_ran
 from .variants import DEFAULT_BUILD_DIR, Run, Variant, load_variant, run_variant
 
-__all__ = ["Simulation", "prepare", "simulate"]
+__all__ = [
+    "ArchiveRun",
+    "Simulation",
+    "export",
+    "prepare",
+    "run_archive",
+    "simulate",
+    "simulate_into",
+]
 
 
 @dataclass
@@ -280,3 +292,186 @@ def _new_warnings(before: dict) -> list[str]:
             text = f"{name}: {' '.join(message.split())}"
             lines.append(text + (f" ({count} times)" if count > 1 else ""))
     return lines
+
+
+@dataclass
+class Written:
+    """A run written into its folder: the run, what ran and the files."""
+
+    folder: Path
+    csv: Path
+    png: Path
+
+
+def simulate_into(out: str | Path, variant="dashpot_scheduled", *, force: bool = False, **options):
+    """:func:`simulate` into its own folder under ``out``, as ``cosim run --variant``.
+
+    The folder is named after what ran (:func:`cosim.run_outputs.run_folder_name`) and
+    claimed before the run from what was asked, so that a result already there is
+    refused (unless ``force``) before any time is spent; the CSV and the figure are
+    written together (:func:`cosim.run_outputs.write_run`).
+
+    Returns
+    -------
+    (Simulation, Written)
+    """
+    from .outputs import check_out_dir, output_lock
+    from .run_outputs import claim_run_folder, describe_run, run_folder_name, write_run
+    from .scenarios import predicted_tag
+
+    out = Path(out)
+    check_out_dir(out)  # before simulating
+    scenario = options.pop("scenario", None)
+    if scenario is None:
+        scenario = Scenario.from_options(
+            *(
+                options.pop(k, None)
+                for k in (
+                    "fork_height",
+                    "payload",
+                    "drive_lag",
+                    "design_fork_height",
+                    "design_payload",
+                    "manoeuvre",
+                )
+            )
+        )
+    plant = options.get("plant", "LumpedPlant")
+    shown_plant = None if plant == "LumpedPlant" else plant
+    user = dict(options.get("set") or {})
+    asked = predicted_tag(scenario, options.get("parameters"))
+    label = Path(variant).stem if not isinstance(variant, Variant) else variant.name
+    folder = claim_run_folder(
+        out
+        / run_folder_name(
+            label + (f"-{asked}" if asked else ""), plant=shown_plant, overrides=user
+        ),
+        force,
+    )
+    sim = simulate(variant, scenario=scenario, **options)
+    ran_folder = out / run_folder_name(sim.name, plant=shown_plant, overrides=user)
+    if ran_folder != folder:  # what ran names the folder
+        folder = claim_run_folder(ran_folder, force)
+    described = describe_run(
+        label, None, user, options.get("step", 1e-3), shown_plant, ran=sim.ran["text"]
+    )
+    check_out_dir(folder)
+    with output_lock(folder):
+        csv_path, png_path = write_run(
+            sim.run,
+            folder,
+            sim.variant.manoeuvre(sim.overrides),
+            described,
+            stops=sim.run.metrics.stops,
+        )
+    return sim, Written(folder, csv_path, png_path)
+
+
+@dataclass
+class ArchiveRun:
+    """An SSP archive's run: the run, what ran (read back from its FMUs), its files."""
+
+    run: Run
+    ran: dict
+    written: Written
+
+
+def run_archive(
+    ssp: str | Path,
+    out: str | Path,
+    *,
+    system: str | None = None,
+    parameters: str | None = None,
+    step: float | None = None,
+    stop: float | None = None,
+    input_ramps: bool = False,
+    algorithm: str = "jacobi",
+    force: bool = False,
+) -> ArchiveRun:
+    """Run an SSP archive into its own folder under ``out``, as ``cosim run ARCHIVE``.
+
+    It runs as the SSP engines run it (libcosim, ecos: Jacobi, inputs held) unless told
+    otherwise; what ran, the coupling included, is read back from the FMUs.
+    """
+    from .outputs import check_out_dir, output_lock
+    from .run_outputs import claim_run_folder, describe_run, run_folder_name, write_run
+    from .scenarios import archive_manoeuvre
+    from .ssp import component_models, run_ssp
+
+    ssp, out = Path(ssp), Path(out)
+    check_out_dir(out)  # before simulating
+    label = ssp.stem
+    folder = claim_run_folder(out / run_folder_name(label, system, parameters, None, {}), force)
+    run = run_ssp(ssp, system, parameters, step, stop, input_ramps, algorithm)
+    ran = what_ran(
+        component_models(ssp, system, parameters),
+        run.result.parameters,
+        coupling=run.result.coupling,
+        stop_time=float(run.result.time[-1]),
+    )
+    described = describe_run(
+        label if system is None else f"{label}/{system}",
+        parameters,
+        {},
+        step,
+        None,
+        ran=ran["text"],
+    )
+    check_out_dir(folder)
+    with output_lock(folder):
+        csv_path, png_path = write_run(
+            run,
+            folder,
+            archive_manoeuvre(run.result.parameters),
+            described,
+            stops=run.metrics.stops,
+        )
+    return ArchiveRun(run, ran, Written(folder, csv_path, png_path))
+
+
+def export(
+    variant: str | Path | Variant,
+    out: str | Path,
+    *,
+    scenario: Scenario | None = None,
+    parameters: str | None = None,
+    set: dict | None = None,
+    plant: str = "LumpedPlant",
+    build: str | Path | None = None,
+    step: float = 1e-3,
+    stop: float = 30.0,
+) -> str:
+    """Write an SSP archive of ``variant`` for the scenario, as ``cosim export``: every
+    engine then runs it the same. Returns the line that says what was written."""
+    from dataclasses import replace
+
+    from .master import step_count
+    from .scenarios import cut_note
+    from .ssp import SCENARIO_SET, write_scenario_archive
+
+    out = Path(out)
+    if out.suffix != ".ssp":
+        raise CosimError(f"--out {out}: the archive's name must end in .ssp")
+    if not out.parent.is_dir():
+        raise CosimError(f"--out {out}: folder {out.parent} does not exist")
+    step_count(0.0, stop, step)  # a default experiment every engine can run
+    scenario = Scenario() if scenario is None else scenario
+    if parameters is not None:
+        if scenario.gives_point:
+            raise CosimError("--parameters and --fork-height/--payload: give one of them")
+        point = Scenario.from_parameter_set(parameters)
+        scenario = replace(scenario, fork_height=point.fork_height, payload=point.payload)
+    chosen, overrides = prepare(variant, scenario, dict(set or {}), plant)
+    path = write_scenario_archive(
+        out,
+        chosen,
+        Path(DEFAULT_BUILD_DIR if build is None else build),
+        overrides,
+        step_size=step,
+        stop_time=stop,
+    )
+    return (
+        f"wrote {path}: variant {chosen.name}, parameter set {SCENARIO_SET!r} in "
+        f"SystemStructure.ssd, {len(overrides)} values set by the scenario and --set"
+        + cut_note(chosen, overrides, stop)
+    )

@@ -786,13 +786,51 @@ def write_side_by_side(
     return path
 
 
+def ecos_to_csv(
+    ssp: str | Path,
+    out: Path,
+    parameter_set: str | None = None,
+    step_size: float | None = None,
+    stop_time: float | None = None,
+    variables: list[str] | None = None,
+    system: str | None = None,
+) -> str:
+    """``cosim ecos``: :func:`run_ecos_program`, its rows written to
+    ``out/<archive>-ecos.csv`` (whole or not at all); returns what ran, the command
+    and the file, as the command line prints them."""
+    import csv
+
+    from .outputs import atomic_file, check_out_dir, safe_name
+
+    ssp = Path(ssp)
+    check_out_dir(out)
+    rows, header, command, ran = run_ecos_program(
+        ssp, parameter_set, step_size, stop_time, variables, system
+    )
+    path = out / f"{safe_name(ssp.stem)}-ecos.csv"
+    with atomic_file(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        writer.writerows(rows.tolist())
+    return "\n".join(
+        [
+            f"ran: ecos {ran['version']} on {ssp.name}: {ran['ssd']}, parameter set "
+            f"{ran['parameter_set']}, step {ran['step_size']:g} s, stop {ran['stop_time']:g} s "
+            "(Jacobi, inputs held)",
+            f"  {' '.join(command)}",
+            f"wrote {path}: {rows.shape[0]} rows of {', '.join(header[:4])}"
+            f"{', ...' if len(header) > 4 else ''} (ecos's own CSV writer: six decimals)",
+        ]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    from .__main__ import _HelpFormatter, plain  # the command line's plain help
+    from .helpformat import PlainHelpFormatter, plain
 
     parser = argparse.ArgumentParser(
         prog="python -m cosim.engines",
         description=plain(__doc__ or ""),
-        formatter_class=_HelpFormatter,
+        formatter_class=PlainHelpFormatter,
     )
     parser.add_argument(
         "ssp",

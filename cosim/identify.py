@@ -452,3 +452,19 @@ def write_benchmark_csv(rows, path: Path) -> Path:
                 [r[0], r[1], r[2], "" if r[3] is None else r[3], "" if r[4] is None else r[4]]
             )
     return path
+
+
+def benchmark_report(build_dir: Path, per_row: bool = False, out: Path | None = None) -> str:
+    """``cosim identify-benchmark``: :func:`benchmark`'s worst errors over the rows (every
+    row's too with ``per_row``), and with ``out`` its CSV written there."""
+    rows = benchmark(build_dir)
+    lines = [
+        "free decays of the plant FMU at every Table A2 row (30 s, 10 ms), white "
+        "noise added; worst relative error over the 12 rows",
+        benchmark_table(rows),
+    ]
+    if per_row:
+        lines += ["", "relative error at every row (f_n % / zeta %):", benchmark_rows_table(rows)]
+    if out is not None:
+        lines.append(f"wrote {write_benchmark_csv(rows, out / 'identify_benchmark.csv')}")
+    return "\n".join(lines)

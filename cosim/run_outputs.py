@@ -107,3 +107,36 @@ def _value(value) -> str:
     if isinstance(value, str):
         return repr(value) if len(value) <= 30 else f"<text of {len(value)} characters>"
     return f"{value:g}"
+
+
+def write_run(run, out: Path, manoeuvre, described: str | None = None, stops=None):
+    """``<out>/<name>.csv`` and ``.png`` of ``run``, renamed into place together
+    (cosim.outputs); ``described`` (:func:`describe_run`) heads the CSV and the title.
+
+    Returns
+    -------
+    tuple of Path
+        The CSV and the figure.
+    """
+    import dataclasses
+
+    from .outputs import atomic_paths
+
+    name = safe_name(run.name)
+    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    with atomic_paths(csv_path, png_path) as (csv_part, png_part):
+        run.result.write_csv(csv_part, comment=described)
+        shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses
+        title = f"Mast deflection, {shown.name}"
+        if described:
+            import textwrap
+
+            # what ran first (read back from the FMUs), wrapped to the figure's width
+            asked, _, ran = described.partition("; ran: ")
+            text = f"{ran} ({asked})" if ran else asked
+            lines = textwrap.wrap(text, 120)
+            title += "\n" + "\n".join(lines[:3]) + (" ..." if len(lines) > 3 else "")
+        from .plotting import plot_deflection  # matplotlib only when a figure is drawn
+
+        plot_deflection([shown], png_part, title=title, manoeuvre=manoeuvre, stops=stops)
+    return csv_path, png_path

@@ -980,6 +980,52 @@ def predicted_tag(scenario: Scenario, parameters: str | None = None) -> str:
     return folder_tag(asked, scenario)
 
 
+def cut_note(variant: Variant, overrides: dict, stop: float) -> str:
+    """``; its default experiment stops at 30 s, before ...`` when an archive's stop time
+    cuts stops of its manoeuvre (:func:`cut_stops`), else ''."""
+    if not any(model == "Operator" for _, model, _ in variant.components):
+        return ""
+    command = variant.manoeuvre(overrides)
+    cut = cut_stops(command, stop)
+    if not cut:
+        return ""
+    return (
+        f"; its default experiment stops at {stop:g} s, before {len(cut)} of the "
+        f"manoeuvre's {len(command_stops(command))} stops, at "
+        f"{', '.join(f'{t:.4g}' for t in cut)} s (--stop)"
+    )
+
+
+def check_scores_last_stop(manoeuvre, stop: float, option: str = "--stop") -> None:
+    """Refuse a stop time that ends before the manoeuvre's last stop is scored (its
+    residual :data:`cosim.metrics.RESIDUAL_DELAY` after it), in one line naming it."""
+    from .metrics import RESIDUAL_DELAY
+
+    spec = manoeuvre_spec(manoeuvre or "seed")
+    stops = command_stops(spec.command)
+    if stops and stop + 1e-9 < stops[-1] + RESIDUAL_DELAY:
+        raise CosimError(
+            f"{option} {stop:g} s: manoeuvre {spec.name}'s last stop is at {stops[-1]:.4g} s "
+            f"and its residual {RESIDUAL_DELAY:g} s later; give {option} "
+            f"{stops[-1] + RESIDUAL_DELAY:.4g} or more"
+        )
+
+
+def archive_manoeuvre(parameters: dict):
+    """The Operator's command as an archive's run had it, from the parameter values read
+    back from its FMUs (``instance.name`` -> value), or None without an Operator."""
+    from mastsway.configure import operator_from_parameters
+
+    by_instance: dict[str, dict] = {}
+    for key, value in parameters.items():
+        instance, _, name = key.partition(".")
+        by_instance.setdefault(instance, {})[name] = value
+    for values in by_instance.values():
+        if _OPERATOR_PARAMETERS <= set(values):
+            return operator_from_parameters({k: values[k] for k in _OPERATOR_PARAMETERS})[0]
+    return None
+
+
 # --- shortcuts used by tests ----------------------------------------------------------
 def run_open_loop(
     step_size: float = 1e-3,

@@ -982,6 +982,14 @@ _METRIC_SIGNALS = {
 }
 
 
+def component_models(ssp_path: str | Path, system: str | None, parameters: str | None) -> dict:
+    """Component name -> the model (FMU stem) of the variant SSD that
+    (``system``, ``parameters``) selects in the archive."""
+    loaded = load_system(ssp_path, system, parameters)
+    loaded.close()
+    return {c.name: c.fmu.stem for c in loaded.system.components}
+
+
 def run_ssp(
     ssp_path: str | Path,
     system: str | None = None,
@@ -1071,12 +1079,12 @@ def describe(ssp_path: str | Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .__main__ import _HelpFormatter
+    from .helpformat import PlainHelpFormatter
 
     parser = argparse.ArgumentParser(
         prog="python -m cosim.ssp",
         description="write the SSP archives of every variant",
-        formatter_class=_HelpFormatter,
+        formatter_class=PlainHelpFormatter,
     )
     parser.add_argument(
         "--build",

@@ -226,7 +226,8 @@ def test_analyze_says_what_a_sensor_based_variants_linear_model_is(tmp_path, cap
 
 def test_the_demo_figure_shows_what_its_title_says(build_dir, tmp_path, monkeypatch, capsys):
     import cosim.plotting
-    from cosim.__main__ import DEMO_PLOTTED, main
+    from cosim.__main__ import main
+    from cosim.reports.demo import DEMO_PLOTTED
     from cosim.variants import variant_names
 
     drawn = []

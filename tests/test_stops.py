@@ -211,7 +211,7 @@ def test_a_shaper_rows_settling_includes_its_delay(build_dir):
 
 def test_the_definition_is_stated_once_and_the_tables_follow_it(build_dir, capsys, tmp_path):
     import cosim.metrics
-    from cosim.__main__ import METRICS_NOTE
+    from cosim.reports.run_report import METRICS_NOTE
     from cosim.reports.benchmark_report import summary_table
     from cosim.studies.benchmark import cases, run_cases
 
@@ -230,16 +230,15 @@ def test_the_definition_is_stated_once_and_the_tables_follow_it(build_dir, capsy
 
 def test_a_run_without_a_stop_says_so(build_dir, capsys):
     # what the refusals leave: an archive's own table, or run_variant called directly
-    from cosim.__main__ import _note_no_stop
+    from cosim.reports.run_report import no_stop_notes
     from cosim.variants import run_variant
 
     run = run_variant("open_loop", 1e-2, 10.0, build_dir, {"operator.deceleration": 0.3})
     (only,) = run.metrics.stops
     assert not only["stopped"]
-    _note_no_stop(run.metrics)
-    assert capsys.readouterr().out == (
+    assert no_stop_notes(run.metrics) == [
         "note: the command never leaves the truck at rest: no stop to score; the figures are "
-        "taken from the end of its last command, at 7.49 s, with the truck still moving\n")
+        "taken from the end of its last command, at 7.49 s, with the truck still moving"]
 
 
 def test_an_archive_whose_stop_time_cuts_stops_says_so(build_dir, capsys, tmp_path):

@@ -247,6 +247,41 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     return save(fig, path)
 
 
+def verdicts_text(rows: list[dict], per_point: bool = False) -> str:
+    """The summary table, which variants meet every target (and every one but the
+    continuous plant's), the worst cases of the first that meets them, and with
+    ``per_point`` every point's nominal row: what ``cosim benchmark`` prints."""
+    stats = summary(rows)
+    meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
+    lumped = [
+        v
+        for v, per in stats.items()
+        if verdict(v, {k: f for k, f in per.items() if k != "continuous"}, skip=("continuous",))[0]
+    ]
+    lines = [
+        summary_table(rows),
+        "variants that meet every target: " + (", ".join(meeting) or "none"),
+        "... every target but the continuous plant's: " + (", ".join(lumped) or "none"),
+    ]
+    lines += [worst_cases(rows, variant) for variant in (meeting or lumped or list(stats))[:1]]
+    if per_point:
+        lines.append(point_table(rows))
+    return "\n".join(lines)
+
+
+def write_outputs(rows: list[dict], out: Path) -> list[Path]:
+    """``benchmark.csv`` and the figures its studies have (the point map, the
+    sensitivity to a frequency error) in ``out``."""
+    from ..studies.benchmark import write_csv
+
+    paths = [write_csv(rows, out / "benchmark.csv")]
+    if any(r["study"] == "nominal" for r in rows):
+        paths.append(plot_point_map(rows, out / "benchmark_points.png"))
+    if any(r["study"] == "frequency_error" for r in rows):
+        paths.append(plot_sensitivity(rows, out / "benchmark_sensitivity.png"))
+    return paths
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m cosim.reports.benchmark_report results/benchmark.csv``: the tables again.
 
@@ -270,14 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     manoeuvres = sorted({r["manoeuvre"] for r in rows})
     print(f"{', '.join(manoeuvres)} manoeuvre, {len(rows)} runs from {args.csv}")
-    print(summary_table(rows))
-    stats = summary(rows)
-    meeting = [v for v, per in stats.items() if verdict(v, per)[0]]
-    print("variants that meet every target: " + (", ".join(meeting) or "none"))
-    for variant in meeting[:1]:
-        print(worst_cases(rows, variant))
-    if args.per_point:
-        print(point_table(rows))
+    print(verdicts_text(rows, args.per_point))
     return 0
 
 

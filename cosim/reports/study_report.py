@@ -277,3 +277,30 @@ def plot_point_map(rows: list[dict], path: Path, title: str) -> Path | None:
     )
     fig.suptitle(title)
     return save(fig, path)
+
+
+def study_text(study, result, out: Path, limit: int | None = None) -> str:
+    """What ``cosim sweep`` prints of a finished study (:func:`cosim.studies.sweep.run_study`)
+    and the figures it draws into ``out``: how many cases ran where, the summary, the
+    worst cases and the files written."""
+    sample = (
+        ""
+        if limit is None or limit >= len(study.cases)
+        else f" (the first {len(result.rows)} of {len(study.cases)}: --limit)"
+    )
+    lines = [
+        f"study {study.name}{sample}: {len(result.rows)} cases ({result.ran} run now on "
+        f"{result.workers} worker(s), {result.reused} already in {out}), "
+        f"{result.wall_time:.1f} s, step {study.step_size:g} s, stop {study.stop_time:g} s"
+    ]
+    lines += [f"note: {note}" for note in study.notes]
+    lines.append(summary_table(result.rows, study.swept))
+    lines.append(worst_cases(result.rows, study.swept))
+    title = f"{study.name}: {len(result.rows)} cases (python -m cosim sweep)"
+    paths = [
+        out / "results.parquet",
+        plot_axes(result.rows, study.swept, out / "axes.png", title),
+        plot_point_map(result.rows, out / "points.png", title),
+    ]
+    lines.append("wrote " + ", ".join(str(p) for p in paths if p is not None))
+    return "\n".join(lines)

@@ -419,6 +419,37 @@ def run_cases(
     return add_open_loop_share(rows)
 
 
+def run_benchmark(
+    variants: list[str] | None = None,
+    conditions: list[str] | None = None,
+    studies=STUDIES,
+    manoeuvre: str | None = None,
+    step_size: float = 1e-3,
+    stop_time: float = STOP_TIME,
+    build_dir: str | Path = DEFAULT_BUILD_DIR,
+    workers: int = 1,
+    scheduler: str | None = None,
+    out: Path | None = None,
+) -> list[dict]:
+    """``cosim benchmark``: every case of :func:`cases`, run by :func:`run_cases`.
+
+    Refused before any run, in one line: fewer than one worker, a stop time that cuts
+    the manoeuvre's last stop, an ``out`` folder that cannot be made.
+    """
+    from ..scenarios import check_scores_last_stop
+
+    if workers < 1:
+        raise CosimError(f"--workers {workers}: must be at least 1")
+    check_scores_last_stop(manoeuvre, stop_time)
+    todo = cases(variants, conditions, studies, manoeuvre)
+    if out is not None:
+        try:  # before the runs, so that a bad folder does not waste them
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise CosimError(f"--out {out}: {error.strerror}") from None
+    return run_cases(todo, step_size, stop_time, build_dir, workers, scheduler, progress=None)
+
+
 def write_csv(rows: list[dict], path: Path) -> Path:
     """Every row, every column of :data:`COLUMNS`; empty where None."""
     from ..outputs import atomic_file
