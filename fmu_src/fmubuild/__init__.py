@@ -96,7 +96,8 @@ FMU_SOURCES = (
     FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py"),
     FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),
     FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py"),
-    FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py"),
+    FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py",
+              (SRC / "sway_observer" / "native_sway_observer.c",)),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

@@ -435,6 +435,143 @@ def held_filter_delay(step_size: float, time_constant: float) -> float:
     return step_size / math.expm1(step_size / time_constant)
 
 
+#: The running state of :class:`ObserverState` in one float64 array (its ``memory``),
+#: never rebound, so that the SwayObserver's native step
+#: (fmu_src/sway_observer/native_sway_observer.c) advances it in place: z (6), P (36,
+#: row-major), the reference (5), the scalars at these indices (a flag 1.0 where the
+#: value may be none), then room for ``bias_jump_samples`` outliers.
+M_Z, M_P, M_REF = 0, 6, 42
+M_LAST, M_HAS_LAST = 47, 48  # the last accelerometer value
+M_ACC_TIME, M_HAS_ACC_TIME, M_ENC_TIME, M_HAS_ENC_TIME = 49, 50, 51, 52  # sample times used
+M_ACC_COUNT, M_ENC_COUNT, M_HAS_COUNTS = 53, 54, 55  # the sensors' sample counts
+M_UNCHANGED, M_JUMPS, M_OUTLIER_COUNT, M_OUTLIERS = 56, 57, 58, 59
+
+
+def in_order_dot(a, b) -> float:
+    """sum_k a_k b_k, summed from the first term on (a_0 b_0 + a_1 b_1 + ...) in double
+    precision; ``a`` and ``b`` of one length, at least 1.
+
+    Every sum of the filter's step is taken so, as its native step sums it
+    (native_sway_observer.c), so that both give the same numbers to the bit: numpy's
+    products (BLAS) sum in an order of their own, and Python's ``sum`` compensates the
+    rounding of floats since 3.12.
+    """
+    acc = a[0] * b[0]
+    for k in range(1, len(a)):
+        acc += a[k] * b[k]
+    return acc
+
+
+def _dot6(a, b) -> float:
+    """:func:`in_order_dot` of two sequences of 6, written out (the step's most common)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
+
+
+#: :func:`in_order_dot` written out for 1, 2 and 3 terms (the correction's m measurements).
+_DOTS = {
+    1: lambda a, b: a[0] * b[0],
+    2: lambda a, b: a[0] * b[0] + a[1] * b[1],
+    3: lambda a, b: a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
+}
+
+
+def solve_in_order(s: list[list[float]], b: list[list[float]]) -> list[list[float]]:
+    """X with S X = B for a symmetric positive definite S (m x m, m small), B m x n.
+
+    Gaussian elimination without pivoting (S's pivots are positive), then back
+    substitution, in this order: for each column c, each row r below it
+    S_rj -= (S_rc / S_cc) S_cj (j > c) and B_r -= (S_rc / S_cc) B_c; then from the last
+    row up X_r = (B_r - sum_{c > r} S_rc X_c) / S_rr, the sum from c = r + 1 up.
+    Lists of rows; S and B are not changed.
+    """
+    m = len(s)
+    a = [row[:] for row in s]
+    x = [row[:] for row in b]
+    for col in range(m):
+        pivot, acol, xcol = a[col][col], a[col], x[col]
+        for row in range(col + 1, m):
+            arow, xrow = a[row], x[row]
+            f = arow[col] / pivot
+            for j in range(col + 1, m):
+                arow[j] = arow[j] - f * acol[j]
+            for j in range(len(xrow)):
+                xrow[j] = xrow[j] - f * xcol[j]
+    for row in range(m - 1, -1, -1):
+        arow, xrow = a[row], x[row]
+        for j in range(len(xrow)):
+            value = xrow[j]
+            for col in range(row + 1, m):
+                value = value - arow[col] * x[col][j]
+            xrow[j] = value / arow[row]
+    return x
+
+
+def kalman_correction(z, p, cm, rm, measured):
+    r"""The filter's correction with m measurements (rows ``cm`` of C, noise ``rm``).
+
+    .. math::
+
+        S = (C P) C^T + R, \qquad K^T = S^{-1} (C P), \qquad
+        z^+ = z + K (m - C z), \qquad
+        P^+ = (I - K C) P (I - K C)^T + (K R) K^T
+
+    (the Joseph form: P stays symmetric positive semi-definite), every product's sums
+    in order (:func:`in_order_dot`), S^{-1} by :func:`solve_in_order`. ``z``: 6 floats,
+    ``p``: 36 (row-major); ``cm``: m rows of 6; ``rm``: m rows of m; ``measured``: m.
+
+    Returns
+    -------
+    (z+, P+) as new lists (6 and 36 floats).
+    """
+    m = len(cm)
+    dot = _DOTS.get(m, in_order_dot)
+    cols = [p[j::6] for j in range(6)]  # the columns of P
+    cp = [[_dot6(row, col) for col in cols] for row in cm]
+    s = [[_dot6(cp[a], cm[b]) + rm[a][b] for b in range(m)] for a in range(m)]
+    kt = solve_in_order(s, cp)  # K^T, m x 6
+    innovation = [measured[a] - _dot6(cm[a], z) for a in range(m)]
+    k = [[kt[a][i] for a in range(m)] for i in range(6)]  # the rows of K
+    z_new = [z[i] + dot(k[i], innovation) for i in range(6)]
+    cm_cols = [[cm[a][j] for a in range(m)] for j in range(6)]
+    ikc = [[(1.0 if i == j else 0.0) - dot(k[i], cm_cols[j]) for j in range(6)] for i in range(6)]
+    t = [[_dot6(row, col) for col in cols] for row in ikc]  # (I - K C) P
+    rm_cols = [[rm[a][b] for a in range(m)] for b in range(m)]
+    kr = [[dot(k[i], rm_cols[b]) for b in range(m)] for i in range(6)]  # K R
+    p_new = [_dot6(t[i], ikc[j]) + dot(kr[i], k[j]) for i in range(6) for j in range(6)]
+    return z_new, p_new
+
+
+def kalman_prediction(z, p, phi, gamma, qd, request):
+    r"""The filter's prediction over a step: z' = Phi z + Gamma r,
+    P' = (Phi P) Phi^T + Q_d, then P' = (P' + P'^T) / 2 (symmetric to the bit), every
+    sum in order (:func:`in_order_dot`). ``phi``, ``qd``: lists of 6 rows; ``z``: 6
+    floats, ``p``: 36 (row-major). Returns (z', P') as new lists."""
+    cols = [p[j::6] for j in range(6)]
+    z_new = [_dot6(phi[i], z) + gamma[i] * request for i in range(6)]
+    t = [[_dot6(row, col) for col in cols] for row in phi]  # Phi P
+    pn = [[_dot6(t[i], phi[j]) + qd[i][j] for j in range(6)] for i in range(6)]
+    return z_new, [0.5 * (pn[i][j] + pn[j][i]) for i in range(6) for j in range(6)]
+
+
+def _sign(x: float) -> int:
+    """-1, 0 or 1 (0 for NaN), as the native step compares signs."""
+    return (x > 0.0) - (x < 0.0)
+
+
+class _StepModel:
+    """The filter's models over one step as lists (the step reads them at every step):
+    rows of Phi, Gamma, rows of Q_d and R, the reference's rows of Phi and its Gamma_a,
+    Gamma_u, and the measurement rows C' and offsets o of the design's ages."""
+
+    __slots__ = ("c", "gamma", "gamma_a", "gamma_u", "offset", "phi", "phi_ref", "qd", "r")
+
+    def __init__(self, models):
+        (phi, gamma, qd, _, r), (phi_ref, gamma_a, gamma_u), (c, offset) = models
+        self.phi, self.gamma, self.qd, self.r = (m.tolist() for m in (phi, gamma, qd, r))
+        self.phi_ref, self.gamma_a, self.gamma_u = (m.tolist() for m in (phi_ref, gamma_a, gamma_u))
+        self.c, self.offset = c.tolist(), offset.tolist()
+
+
 class ObserverState:
     """The observer while it runs: estimate, covariance, reference and the stuck check.
 
@@ -448,6 +585,9 @@ class ObserverState:
         estimates through the drive, whose whole request is then the feedforward input.
     initial_bias : float
         Bias the estimate starts from, m/s^2 (with its variance ``bias_variance``).
+
+    Every number of the running state is in :attr:`memory` (its layout: ``M_*`` here);
+    ``z``, ``p`` and ``ref`` are views of it, and setting them writes into it.
     """
 
     def __init__(
@@ -467,31 +607,132 @@ class ObserverState:
         self.stuck_detection_time = check_positive(
             "stuck_detection_time", stuck_detection_time, "s"
         )
-        self.z = np.zeros(6)
-        self.z[5] = initial_bias
-        # a truck at rest and straight: small uncertainty, except the bias
-        self.p = np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, bias_variance])
-        self.ref = np.zeros(5)
-        self.gain = design.checked_feedback_gain()
-        self._step = None
-        self._model = None
-        self.last_acc: float | None = None
-        self.acc_time: float | None = None  # the sample times last used (learnt ages)
-        self.enc_time: float | None = None
-        self.counts: tuple[float, float] | None = None  # and the sensors' sample counts
-        self._filter_step: float | None = None
-        self._filter = 0.0
-        self.unchanged_for = 0.0
-        self.accelerometer_used = True
         self.outlier_threshold = check_positive("outlier_threshold", outlier_threshold)
         if int(bias_jump_samples) != bias_jump_samples or bias_jump_samples < 1:
             raise ParameterError(
                 f"bias_jump_samples = {bias_jump_samples!r}: a whole number of samples >= 1"
             )
         self.bias_jump_samples = int(bias_jump_samples)
-        self.outliers: list[float] = []
-        self.bias_jumps = 0
+        #: The running state (module constants ``M_*``): one array for the state's life.
+        self.memory = np.zeros(M_OUTLIERS + self.bias_jump_samples)
+        self.z[5] = initial_bias
+        # a truck at rest and straight: small uncertainty, except the bias
+        self.p = np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, bias_variance])
+        self.gain = design.checked_feedback_gain()
+        self._gain = self.gain.tolist()
+        self._model: tuple[float, _StepModel] | None = None  # (h, its models)
+        self._measurements: dict[tuple[float, float], tuple[list, list]] = {}
+        self._filter_step: float | None = None
+        self._filter = 0.0
+        #: The (encoder, accelerometer) ages of the last step's samples, resolved, s
+        #: (ages learnt from the sample times), or None.
+        self.last_ages: tuple[float, float] | None = None
 
+    # -- the state, in memory ------------------------------------------------------
+    @property
+    def z(self) -> np.ndarray:
+        """The estimate (:data:`STATES`), a view of :attr:`memory`."""
+        return self.memory[M_Z:M_P]
+
+    @z.setter
+    def z(self, value) -> None:
+        self.memory[M_Z:M_P] = np.asarray(value, dtype=float).ravel()
+
+    @property
+    def p(self) -> np.ndarray:
+        """Its covariance (6 x 6), a view of :attr:`memory`."""
+        return self.memory[M_P:M_REF].reshape(6, 6)
+
+    @p.setter
+    def p(self, value) -> None:
+        self.memory[M_P:M_REF] = np.asarray(value, dtype=float).ravel()
+
+    @property
+    def ref(self) -> np.ndarray:
+        """The reference model's state (x_ref, v_ref, y_ref, y_ref', a_c), a view."""
+        return self.memory[M_REF:M_LAST]
+
+    @ref.setter
+    def ref(self, value) -> None:
+        self.memory[M_REF:M_LAST] = np.asarray(value, dtype=float).ravel()
+
+    def _optional(self, index: int, flag: int) -> float | None:
+        return self.memory.item(index) if self.memory.item(flag) else None
+
+    def _set_optional(self, index: int, flag: int, value: float | None) -> None:
+        self.memory[index] = 0.0 if value is None else float(value)
+        self.memory[flag] = 0.0 if value is None else 1.0
+
+    last_acc = property(
+        lambda self: self._optional(M_LAST, M_HAS_LAST),
+        lambda self, v: self._set_optional(M_LAST, M_HAS_LAST, v),
+        doc="The last accelerometer value used, or None.",
+    )
+    acc_time = property(
+        lambda self: self._optional(M_ACC_TIME, M_HAS_ACC_TIME),
+        lambda self, v: self._set_optional(M_ACC_TIME, M_HAS_ACC_TIME, v),
+        doc="The accelerometer's sample time last used (learnt ages), or None.",
+    )
+    enc_time = property(
+        lambda self: self._optional(M_ENC_TIME, M_HAS_ENC_TIME),
+        lambda self, v: self._set_optional(M_ENC_TIME, M_HAS_ENC_TIME, v),
+        doc="The encoder's sample time last used (learnt ages), or None.",
+    )
+
+    @property
+    def counts(self) -> tuple[float, float] | None:
+        """The sensors' sample counts last seen (accelerometer, encoder), or None."""
+        m = self.memory
+        return (m.item(M_ACC_COUNT), m.item(M_ENC_COUNT)) if m.item(M_HAS_COUNTS) else None
+
+    @counts.setter
+    def counts(self, value) -> None:
+        m = self.memory
+        m[M_ACC_COUNT], m[M_ENC_COUNT] = (0.0, 0.0) if value is None else value
+        m[M_HAS_COUNTS] = 0.0 if value is None else 1.0
+
+    @property
+    def unchanged_for(self) -> float:
+        """How long the accelerometer's value has not changed, s."""
+        return self.memory.item(M_UNCHANGED)
+
+    @unchanged_for.setter
+    def unchanged_for(self, value: float) -> None:
+        self.memory[M_UNCHANGED] = value
+
+    @property
+    def accelerometer_used(self) -> bool:
+        """Whether the accelerometer counts as live: its value changed within
+        ``stuck_detection_time``."""
+        return self.memory.item(M_UNCHANGED) < self.stuck_detection_time
+
+    @property
+    def bias_jumps(self) -> int:
+        """How many jumps of the accelerometer's bias were taken."""
+        return int(self.memory.item(M_JUMPS))
+
+    @bias_jumps.setter
+    def bias_jumps(self, value: int) -> None:
+        self.memory[M_JUMPS] = int(value)
+
+    @property
+    def outliers(self) -> list[float]:
+        """The innovations of the outliers in a row so far (one sign), m/s^2."""
+        n = int(self.memory.item(M_OUTLIER_COUNT))
+        return self.memory[M_OUTLIERS : M_OUTLIERS + n].tolist()
+
+    @outliers.setter
+    def outliers(self, values) -> None:
+        values = [float(v) for v in values]
+        if len(values) >= self.bias_jump_samples:
+            raise ValueError(
+                f"{len(values)} outliers in a row, but a bias jump is taken at "
+                f"bias_jump_samples = {self.bias_jump_samples}"
+            )
+        self.memory[M_OUTLIER_COUNT] = len(values)
+        self.memory[M_OUTLIERS : M_OUTLIERS + len(values)] = values
+
+    # -- the models -----------------------------------------------------------------
     def _filter_delay(self, h: float) -> float:
         """:func:`held_filter_delay` of the accelerometer at step h (cached)."""
         if self._filter_step != h:
@@ -499,12 +740,42 @@ class ObserverState:
             self._filter = held_filter_delay(h, self.design.accelerometer_filter_time_constant)
         return self._filter
 
-    def _models(self, h):
-        if h != self._step:
-            self._model = self.design.checked_models(h)
-            self._step = h
-        return self._model
+    def step_model(self, h: float) -> _StepModel:
+        """The checked models over a step of h (:meth:`ObserverDesign.checked_models`), as
+        lists (cached for the last h)."""
+        if self._model is None or self._model[0] != h:
+            self._model = (h, _StepModel(self.design.checked_models(h)))
+        return self._model[1]
 
+    def measurement_model(self, encoder_age: float, accelerometer_age: float):
+        """(rows of C', offsets o) for samples of these ages, s
+        (:meth:`ObserverDesign.checked_measurement`), as lists (a few cached)."""
+        key = (encoder_age, accelerometer_age)
+        found = self._measurements.get(key)
+        if found is None:
+            c, offset = self.design.checked_measurement(encoder_age, accelerometer_age)
+            if len(self._measurements) >= 16:
+                self._measurements.clear()
+            found = self._measurements[key] = (c.tolist(), offset.tolist())
+        return found
+
+    def sample_ages(
+        self, time: float, accelerometer_time: float, encoder_time: float, step_size: float
+    ) -> tuple[float, float]:
+        """(encoder, accelerometer) age of samples made at these sample times, for a step
+        of ``step_size`` from ``time`` (:meth:`step`), resolved to :data:`AGE_RESOLUTION`."""
+        return (
+            round(time - encoder_time, 9),
+            round(time - accelerometer_time + self._filter_delay(step_size), 9),
+        )
+
+    def nominal_ages(self, step_size: float) -> tuple[float, float]:
+        """:meth:`ObserverDesign.nominal_ages` as :meth:`sample_ages` resolves ages."""
+        if self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES:
+            return round(step_size, 9), round(step_size + self._filter_delay(step_size), 9)
+        return self.design.nominal_ages(step_size)
+
+    # -- the step -------------------------------------------------------------------
     def step(
         self,
         step_size: float,
@@ -533,91 +804,116 @@ class ObserverState:
         which a sensor made more than one (a step longer than its period: the others
         are lost) is refused (ParameterError). Else every step corrects with the fixed
         ages.
+
+        The used measurements (the encoder's, the accelerometer's, the drive's report)
+        correct the estimate (:func:`kalman_correction`), which is then predicted
+        (:func:`kalman_prediction`), the reference with it; every sum in order, as the
+        native step takes it. The state changes only when the step succeeds.
         """
         correction = self.feedback
         request = feedforward + correction
-        (phi, gamma, qd, _, r), (phi_ref, gamma_a, gamma_u), (c, offset) = self._models(step_size)
+        model = self.step_model(step_size)
+        s = self.memory[:M_OUTLIERS].tolist()  # the state's numbers, written back at the end
+        outliers = self.outliers
         if self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES:
             counts = (accelerometer_samples, encoder_samples)
-            if self.counts is not None:
-                for name, now, before in zip(("accelerometer", "encoder"), counts, self.counts):
-                    if now - before > 1.0:
+            if s[M_HAS_COUNTS]:
+                before = (s[M_ACC_COUNT], s[M_ENC_COUNT])
+                for name, now, last in zip(("accelerometer", "encoder"), counts, before):
+                    if now - last > 1.0:
                         raise ParameterError(
-                            f"the {name} made {now - before:g} samples in one step of "
+                            f"the {name} made {now - last:g} samples in one step of "
                             f"{step_size!r} s, and the observer sees only the last: a "
                             "communication step longer than the sensors' sample period "
                             "loses samples; step at most 1 / sample_rate"
                         )
-            new_acc = self.counts is None or counts[0] != self.counts[0]
-            new_enc = self.counts is None or counts[1] != self.counts[1]
-            interval = step_size if self.acc_time is None else accelerometer_time - self.acc_time
-            self.acc_time, self.enc_time, self.counts = accelerometer_time, encoder_time, counts
-            c, offset = self.design.checked_measurement(
-                round(time - encoder_time, 9),
-                round(time - accelerometer_time + self._filter_delay(step_size), 9),
-            )
+            new_acc = not s[M_HAS_COUNTS] or counts[0] != s[M_ACC_COUNT]
+            new_enc = not s[M_HAS_COUNTS] or counts[1] != s[M_ENC_COUNT]
+            interval = accelerometer_time - s[M_ACC_TIME] if s[M_HAS_ACC_TIME] else step_size
+            s[M_ACC_TIME], s[M_HAS_ACC_TIME] = accelerometer_time, 1.0
+            s[M_ENC_TIME], s[M_HAS_ENC_TIME] = encoder_time, 1.0
+            s[M_ACC_COUNT], s[M_ENC_COUNT], s[M_HAS_COUNTS] = counts[0], counts[1], 1.0
+            ages = self.sample_ages(time, accelerometer_time, encoder_time, step_size)
+            c, offset = self.measurement_model(*ages)
         else:
             new_acc = new_enc = True
             interval = step_size
+            ages = None
+            c, offset = model.c, model.offset
         if new_acc:
-            if accelerometer == self.last_acc:
-                self.unchanged_for += interval
+            if s[M_HAS_LAST] and accelerometer == s[M_LAST]:
+                s[M_UNCHANGED] += interval
             else:
-                self.unchanged_for = 0.0
-            self.last_acc = accelerometer
-            self.accelerometer_used = self.unchanged_for < self.stuck_detection_time
+                s[M_UNCHANGED] = 0.0
+            s[M_LAST], s[M_HAS_LAST] = accelerometer, 1.0
+        used = s[M_UNCHANGED] < self.stuck_detection_time
+        z, p = s[M_Z:M_P], s[M_P:M_REF]
         rows = []
         if encoder_valid and new_enc:
             rows.append(0)
-        if (
-            new_acc
-            and self.accelerometer_used
-            and self._accelerometer_plausible(c[1], r[1, 1], accelerometer + offset[1] * request)
-        ):
-            rows.append(1)
+        if new_acc and used:
+            plausible, jumped = self._accelerometer_plausible(
+                z, p, outliers, c[1], model.r[1][1], accelerometer + offset[1] * request
+            )
+            s[M_JUMPS] += 1.0 if jumped else 0.0
+            if plausible:
+                rows.append(1)
         if new_acc or new_enc:  # the drive's report with the samples, once per sample
             rows.append(2)
         if rows:
-            cm, rm = c[rows], r[np.ix_(rows, rows)]
             # the samples are of the truck a delay ago: C z(t - d) = C' z(t) - offset r
-            meas = np.array([encoder, accelerometer, delivered])[rows] + offset[rows] * request
-            s = cm @ self.p @ cm.T + rm
-            k = np.linalg.solve(s, cm @ self.p).T
-            self.z = self.z + k @ (meas - cm @ self.z)
-            ikc = np.eye(6) - k @ cm
-            self.p = ikc @ self.p @ ikc.T + k @ rm @ k.T  # Joseph form: stays symmetric PSD
-        self.z = phi @ self.z + gamma * request
-        self.p = phi @ self.p @ phi.T + qd
-        self.p = 0.5 * (self.p + self.p.T)
+            samples = (encoder, accelerometer, delivered)
+            measured = [samples[i] + offset[i] * request for i in rows]
+            z, p = kalman_correction(
+                z, p, [c[i] for i in rows], [[model.r[i][j] for j in rows] for i in rows], measured
+            )
+        z, p = kalman_prediction(z, p, model.phi, model.gamma, model.qd, request)
         # the reference: what the delivered acceleration less the correction's share does
-        self.ref = phi_ref @ self.ref + gamma_a * delivered + gamma_u * correction
-        if not (np.all(np.isfinite(self.z)) and np.all(np.isfinite(self.p))):
+        ref = s[M_REF:M_LAST]
+        ref = [
+            in_order_dot(model.phi_ref[i], ref)
+            + model.gamma_a[i] * delivered
+            + model.gamma_u[i] * correction
+            for i in range(5)
+        ]
+        if not all(map(math.isfinite, z + p + ref)):
             raise ParameterError("the observer's estimate is not finite (inputs out of range)")
+        s[M_Z:M_LAST] = z + p + ref
+        s[M_OUTLIER_COUNT] = float(len(outliers))
+        self.memory[:M_OUTLIERS] = s
+        self.memory[M_OUTLIERS : M_OUTLIERS + len(outliers)] = outliers
+        self.last_ages = ages
 
-    def _accelerometer_plausible(self, row: np.ndarray, variance: float, sample: float) -> bool:
-        """Whether to use this accelerometer sample; takes a jump of its bias when it persists.
+    def _accelerometer_plausible(self, z, p, outliers, row, variance, sample):
+        """(whether to use this accelerometer sample, whether a jump of its bias was
+        taken): z, p (lists, 6 and 36) and ``outliers`` changed in place.
 
         The tip's acceleration -(k y + c y')/m_tip cannot step: y and y' are continuous.
-        A sample whose innovation exceeds ``outlier_threshold`` standard deviations is not
-        used; ``bias_jump_samples`` of them in a row, of one sign, are a jump of the sensor:
-        their mean innovation is added to the bias estimate (its variance grows by its
+        A sample whose innovation exceeds ``outlier_threshold`` standard deviations
+        (sqrt((c P) c^T + variance), sums in order) is not used; ``bias_jump_samples``
+        of them in a row, of one sign, are a jump of the sensor: their mean innovation
+        (summed in order) is added to the bias estimate (its variance grows by its
         square), and the samples are used again from the next one.
         """
-        innovation = float(sample - row @ self.z)
-        sigma = math.sqrt(row @ self.p @ row + variance)
+        innovation = sample - _dot6(row, z)
+        rp = [_dot6(row, p[j::6]) for j in range(6)]
+        sigma = math.sqrt(_dot6(rp, row) + variance)
         if abs(innovation) <= self.outlier_threshold * sigma:
-            self.outliers = []
-            return True
-        if self.outliers and np.sign(self.outliers[-1]) != np.sign(innovation):
-            self.outliers = []
-        self.outliers.append(float(innovation))
-        if len(self.outliers) >= self.bias_jump_samples:
-            jump = float(np.mean(self.outliers))
-            self.z[5] += jump
-            self.p[5, 5] += jump * jump
-            self.bias_jumps += 1
-            self.outliers = []
-        return False
+            outliers.clear()
+            return True, False
+        if outliers and _sign(outliers[-1]) != _sign(innovation):
+            outliers.clear()
+        outliers.append(innovation)
+        if len(outliers) < self.bias_jump_samples:
+            return False, False
+        total = 0.0
+        for value in outliers:
+            total += value
+        jump = total / len(outliers)
+        z[5] += jump
+        p[35] += jump * jump
+        outliers.clear()
+        return False, True
 
     @property
     def error(self) -> np.ndarray:
@@ -628,15 +924,19 @@ class ObserverState:
 
     @property
     def feedback(self) -> float:
-        """u = -K error, m/s^2; 0 while the accelerometer counts as stuck.
+        """u = -K error, m/s^2 (the sum in order); 0 while the accelerometer counts as
+        stuck.
 
         The sway estimate then coasts on the model, and the model's own error
         (a few % of the deflection during braking) would be fed back as if it
         were sway; the feedforward alone drives the truck until the sensor is back.
         """
-        if not self.own_feedback or self.unchanged_for >= self.stuck_detection_time:
+        m = self.memory
+        if not self.own_feedback or m.item(M_UNCHANGED) >= self.stuck_detection_time:
             return 0.0
-        return float(-self.gain @ self.error)
+        zr = m[M_Z:M_LAST].tolist()
+        error = [zr[i] - zr[M_REF + i] for i in range(4)] + [zr[M_REF + 4]]
+        return -in_order_dot(self._gain, error)
 
     def state(self) -> dict:
         return {
@@ -648,13 +948,16 @@ class ObserverState:
             "enc_time": self.enc_time,
             "counts": None if self.counts is None else list(self.counts),
             "unchanged": self.unchanged_for,
-            "outliers": list(self.outliers),
+            "outliers": self.outliers,
             "jumps": self.bias_jumps,
         }
 
     def restore(self, d: dict) -> None:
-        self.z, self.p = np.array(d["z"], float), np.array(d["p"], float)
-        self.ref = np.array(d["ref"], float)
+        """Put back a :meth:`state` (into :attr:`memory`, in place)."""
+        z, p, ref = (np.array(d[k], float) for k in ("z", "p", "ref"))
+        if z.shape != (6,) or p.shape != (6, 6) or ref.shape != (5,):
+            raise ValueError(f"an observer state of shapes {z.shape}, {p.shape}, {ref.shape}")
+        self.z, self.p, self.ref = z, p, ref
         self.last_acc = None if d["last"] is None else float(d["last"])
         self.acc_time = None if d["acc_time"] is None else float(d["acc_time"])
         self.enc_time = None if d["enc_time"] is None else float(d["enc_time"])
