@@ -256,9 +256,9 @@ class ObserverDesign:
         """:func:`_checked_models` of this design over ``step_size`` (computed once)."""
         return _checked_models(self, step_size)
 
-    def checked_measurement(self, encoder_age: float, accelerometer_age: float):
-        """:meth:`delayed_measurement_at` for these ages, checked (computed once)."""
-        return _checked_measurement(self, encoder_age, accelerometer_age)
+    def checked_row(self, index: int, age: float) -> tuple[np.ndarray, float]:
+        """:meth:`delayed_row` ``index`` for samples of this age, checked (computed once)."""
+        return _checked_row(self, index, age)
 
     def _checked_feedback_gain(self) -> np.ndarray:
         """:meth:`feedback_gain`, refused when its numbers fail: the Riccati equation
@@ -340,18 +340,23 @@ class ObserverDesign:
     def delayed_measurement_at(
         self, encoder_age: float, accelerometer_age: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(C', o) of :meth:`delayed_measurement` for samples of these ages, s."""
+        """(C', o) of :meth:`delayed_measurement` for samples of these ages, s: the rows
+        of :meth:`delayed_row` (the encoder's, the accelerometer's, the drive's report's
+        of age 0)."""
+        rows = [self.delayed_row(i, d) for i, d in enumerate((encoder_age, accelerometer_age, 0.0))]
+        return np.array([row for row, _ in rows]), np.array([offset for _, offset in rows])
+
+    def delayed_row(self, index: int, age: float) -> tuple[np.ndarray, float]:
+        """(row ``index`` of C', its offset o) of :meth:`delayed_measurement` for a sample
+        ``age`` s old: C_i Phi(-d) and C_i Phi(-d) Gamma(d). A row depends on its own
+        sample's age alone."""
         a, b, c, _ = self.continuous()
         n = a.shape[0]
-        rows, offsets = [], []
-        for i, d in enumerate((encoder_age, accelerometer_age, 0.0)):
-            m = np.zeros((n + 1, n + 1))
-            m[:n, :n], m[:n, n] = a * d, b * d
-            e = scipy.linalg.expm(m)
-            back = np.linalg.inv(e[:n, :n])
-            rows.append(c[i] @ back)
-            offsets.append(c[i] @ back @ e[:n, n])
-        return np.array(rows), np.array(offsets)
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n], m[:n, n] = a * age, b * age
+        e = scipy.linalg.expm(m)
+        back = np.linalg.inv(e[:n, :n])
+        return c[index] @ back, float(c[index] @ back @ e[:n, n])
 
     def reference_discrete(self, step_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Phi, Gamma_a, Gamma_u) of the reference model, step ``step_size``.
@@ -392,18 +397,20 @@ def _checked_models(design: ObserverDesign, step_size: float):
     return _read_only(design._checked_models(step_size))
 
 
-@functools.lru_cache(maxsize=16)
-def _checked_measurement(design: ObserverDesign, encoder_age: float, accelerometer_age: float):
-    """The checked (C', o) for samples of these ages, read-only."""
-    return _read_only(
-        numerically(
-            f"the observer's measurement model for samples {encoder_age!r} s and "
-            f"{accelerometer_age!r} s old",
-            design.delayed_measurement_at,
-            encoder_age,
-            accelerometer_age,
-        )
+#: The measurement rows by index, for messages.
+_ROW_NAMES = ("encoder", "accelerometer", "drive report")
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_row(design: ObserverDesign, index: int, age: float):
+    """The checked (row of C', offset) for a sample of this age, the row read-only."""
+    row, offset = numerically(
+        f"the observer's measurement model for {_ROW_NAMES[index]} samples {age!r} s old",
+        design.delayed_row,
+        index,
+        age,
     )
+    return _read_only(row), offset
 
 
 def _read_only(value):
@@ -621,12 +628,12 @@ class ObserverState:
         self.gain = design.checked_feedback_gain()
         self._gain = self.gain.tolist()
         self._model: tuple[float, _StepModel] | None = None  # (h, its models)
-        self._measurements: dict[tuple[float, float], tuple[list, list]] = {}
+        self._rows: dict[tuple[int, float], tuple[list[float], float]] = {}
         self._filter_step: float | None = None
         self._filter = 0.0
-        #: The (encoder, accelerometer) ages of the last step's samples, resolved, s
-        #: (ages learnt from the sample times), or None.
-        self.last_ages: tuple[float, float] | None = None
+        #: The ages of the last samples used, resolved, s (learnt from the sample times):
+        #: [the encoder's, the accelerometer's], None before the first.
+        self.last_ages: list[float | None] = [None, None]
 
     # -- the state, in memory ------------------------------------------------------
     @property
@@ -747,30 +754,30 @@ class ObserverState:
             self._model = (h, _StepModel(self.design.checked_models(h)))
         return self._model[1]
 
-    def measurement_model(self, encoder_age: float, accelerometer_age: float):
-        """(rows of C', offsets o) for samples of these ages, s
-        (:meth:`ObserverDesign.checked_measurement`), as lists (a few cached)."""
-        key = (encoder_age, accelerometer_age)
-        found = self._measurements.get(key)
+    def measurement_row(self, index: int, age: float) -> tuple[list[float], float]:
+        """(row ``index`` of C', its offset) for a sample ``age`` s old
+        (:meth:`ObserverDesign.checked_row`), the row as a list (a few cached)."""
+        key = (index, age)
+        found = self._rows.get(key)
         if found is None:
-            c, offset = self.design.checked_measurement(encoder_age, accelerometer_age)
-            if len(self._measurements) >= 16:
-                self._measurements.clear()
-            found = self._measurements[key] = (c.tolist(), offset.tolist())
+            row, offset = self.design.checked_row(index, age)
+            if len(self._rows) >= 16:
+                self._rows.clear()
+            found = self._rows[key] = (row.tolist(), offset)
         return found
 
-    def sample_ages(
-        self, time: float, accelerometer_time: float, encoder_time: float, step_size: float
-    ) -> tuple[float, float]:
-        """(encoder, accelerometer) age of samples made at these sample times, for a step
-        of ``step_size`` from ``time`` (:meth:`step`), resolved to :data:`AGE_RESOLUTION`."""
-        return (
-            round(time - encoder_time, 9),
-            round(time - accelerometer_time + self._filter_delay(step_size), 9),
-        )
+    def sample_age(self, index: int, time: float, sample_time: float, step_size: float) -> float:
+        """How old a sample of measurement ``index`` (0 the encoder's, 1 the
+        accelerometer's) made at ``sample_time`` is at a step of ``step_size`` from
+        ``time`` (:meth:`step`): time - sample_time, the accelerometer's plus its
+        low-pass's delay, resolved to :data:`AGE_RESOLUTION`."""
+        if index == 0:
+            return round(time - sample_time, 9)
+        return round(time - sample_time + self._filter_delay(step_size), 9)
 
     def nominal_ages(self, step_size: float) -> tuple[float, float]:
-        """:meth:`ObserverDesign.nominal_ages` as :meth:`sample_ages` resolves ages."""
+        """:meth:`ObserverDesign.nominal_ages`, resolved as :meth:`sample_age` resolves
+        them when they are learnt."""
         if self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES:
             return round(step_size, 9), round(step_size + self._filter_delay(step_size), 9)
         return self.design.nominal_ages(step_size)
@@ -815,7 +822,8 @@ class ObserverState:
         model = self.step_model(step_size)
         s = self.memory[:M_OUTLIERS].tolist()  # the state's numbers, written back at the end
         outliers = self.outliers
-        if self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES:
+        learnt = self.design.sample_age_source == AGES_FROM_SAMPLE_TIMES
+        if learnt:
             counts = (accelerometer_samples, encoder_samples)
             if s[M_HAS_COUNTS]:
                 before = (s[M_ACC_COUNT], s[M_ENC_COUNT])
@@ -833,13 +841,9 @@ class ObserverState:
             s[M_ACC_TIME], s[M_HAS_ACC_TIME] = accelerometer_time, 1.0
             s[M_ENC_TIME], s[M_HAS_ENC_TIME] = encoder_time, 1.0
             s[M_ACC_COUNT], s[M_ENC_COUNT], s[M_HAS_COUNTS] = counts[0], counts[1], 1.0
-            ages = self.sample_ages(time, accelerometer_time, encoder_time, step_size)
-            c, offset = self.measurement_model(*ages)
         else:
             new_acc = new_enc = True
             interval = step_size
-            ages = None
-            c, offset = model.c, model.offset
         if new_acc:
             if s[M_HAS_LAST] and accelerometer == s[M_LAST]:
                 s[M_UNCHANGED] += interval
@@ -848,24 +852,33 @@ class ObserverState:
             s[M_LAST], s[M_HAS_LAST] = accelerometer, 1.0
         used = s[M_UNCHANGED] < self.stuck_detection_time
         z, p = s[M_Z:M_P], s[M_P:M_REF]
-        rows = []
+        # the samples used, each with its row of C' and offset: the samples are of the
+        # truck a delay ago, C z(t - d) = C' z(t) - offset r
+        rows, measurements = [], []
         if encoder_valid and new_enc:
             rows.append(0)
+            measurements.append(self._measurement(0, model, time, encoder_time, step_size))
         if new_acc and used:
+            row, offset = self._measurement(1, model, time, accelerometer_time, step_size)
             plausible, jumped = self._accelerometer_plausible(
-                z, p, outliers, c[1], model.r[1][1], accelerometer + offset[1] * request
+                z, p, outliers, row, model.r[1][1], accelerometer + offset * request
             )
             s[M_JUMPS] += 1.0 if jumped else 0.0
             if plausible:
                 rows.append(1)
+                measurements.append((row, offset))
         if new_acc or new_enc:  # the drive's report with the samples, once per sample
             rows.append(2)
+            measurements.append((model.c[2], model.offset[2]))  # of the step's start
         if rows:
-            # the samples are of the truck a delay ago: C z(t - d) = C' z(t) - offset r
             samples = (encoder, accelerometer, delivered)
-            measured = [samples[i] + offset[i] * request for i in rows]
+            measured = [samples[i] + o * request for i, (_, o) in zip(rows, measurements)]
             z, p = kalman_correction(
-                z, p, [c[i] for i in rows], [[model.r[i][j] for j in rows] for i in rows], measured
+                z,
+                p,
+                [row for row, _ in measurements],
+                [[model.r[i][j] for j in rows] for i in rows],
+                measured,
             )
         z, p = kalman_prediction(z, p, model.phi, model.gamma, model.qd, request)
         # the reference: what the delivered acceleration less the correction's share does
@@ -882,7 +895,16 @@ class ObserverState:
         s[M_OUTLIER_COUNT] = float(len(outliers))
         self.memory[:M_OUTLIERS] = s
         self.memory[M_OUTLIERS : M_OUTLIERS + len(outliers)] = outliers
-        self.last_ages = ages
+
+    def _measurement(self, index, model, time, sample_time, step_size):
+        """(row ``index`` of C', its offset) for this step's sample: the fixed ages'
+        (the step's model), or for the sample's age learnt from its sample time (a row
+        depends on its own sample's age alone)."""
+        if self.design.sample_age_source != AGES_FROM_SAMPLE_TIMES:
+            return model.c[index], model.offset[index]
+        age = self.sample_age(index, time, sample_time, step_size)
+        self.last_ages[index] = age
+        return self.measurement_row(index, age)
 
     def _accelerometer_plausible(self, z, p, outliers, row, variance, sample):
         """(whether to use this accelerometer sample, whether a jump of its bias was

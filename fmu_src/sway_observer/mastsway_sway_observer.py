@@ -22,12 +22,13 @@ from mastsway_fmi.base import StateSlave, _shared_scalar
 #: The native step's parameters for a step of h (native_sway_observer.c mirrors the
 #: layout): [h, ages learnt (1) or fixed (0), own feedback (1) or none (0),
 #: stuck_detection_time, outlier_threshold, bias_jump_samples, the accelerometer's
-#: filter delay, the number E of measurement models], Phi (36, row-major), Gamma (6),
-#: Q_d (36), R (9), the reference's Phi (25), Gamma_a (5), Gamma_u (5), the gain K (5),
-#: then E measurement models, each [lowest and highest encoder age before it is
-#: resolved, the same of the accelerometer's, C' (18), o (3)] (ObserverState.step).
-KERNEL_HEADER = 8
-KERNEL_ENTRY = 25
+#: filter delay, the number of the encoder's and of the accelerometer's measurement
+#: rows], Phi (36, row-major), Gamma (6), Q_d (36), R (9), the reference's Phi (25),
+#: Gamma_a (5), Gamma_u (5), the gain K (5), the drive report's row of C' and its offset
+#: (7), then the encoder's and the accelerometer's rows, each [lowest and highest age
+#: before it is resolved, the row of C' (6), its offset] (ObserverState._measurement).
+KERNEL_HEADER = 9
+KERNEL_ROW = 9
 
 
 class SwayObserver(StateSlave):
@@ -87,38 +88,37 @@ class SwayObserver(StateSlave):
         (:attr:`mastsway.observer.ObserverState.memory`), address of the time, the two
         lengths, the slots of the :attr:`INPUTS` and of the outputs in the interface's
         order]; [] while a trace is written. With ages learnt from the sample times, C
-        has the measurement models of the nominal ages and of the last step's: a step
-        whose samples are of another age is Python's."""
+        has each sensor's measurement row for the nominal age and for its last sample's
+        (:meth:`mastsway.observer.ObserverState.nominal_ages`, ``last_ages``): a step
+        that uses a sample of another age is Python's."""
         if getattr(self, "_trace", None) is not None:
             return []
         state = self._state
         h = resolved_step(step_size)
         model = state.step_model(h)
         learnt = state.design.sample_age_source == AGES_FROM_SAMPLE_TIMES
-        head = [h, 1.0 if learnt else 0.0, 1.0 if state.own_feedback else 0.0,
-                state.stuck_detection_time, state.outlier_threshold,
-                float(state.bias_jump_samples), state._filter_delay(h)]
-        body = [v for rows in (model.phi, [model.gamma], model.qd, model.r, model.phi_ref,
-                               [model.gamma_a], [model.gamma_u], [state.gain.tolist()])
-                for row in rows for v in row]
-        entries = []
-        if learnt:
-            for ages in dict.fromkeys([state.nominal_ages(h), state.last_ages]):
-                if ages is None:
+        rows: list[list[list[float]]] = [[], []]  # the encoder's, the accelerometer's
+        for index in (0, 1):
+            if not learnt:  # the fixed ages' row, whatever the sample time
+                rows[index].append([-math.inf, math.inf, *model.c[index], model.offset[index]])
+                continue
+            for age in dict.fromkeys([state.nominal_ages(h)[index], state.last_ages[index]]):
+                if age is None:
                     continue
                 try:
-                    c, offset = state.measurement_model(*ages)
-                except ParameterError:  # no model for these ages: such steps are Python's
+                    row, offset = state.measurement_row(index, age)
+                except ParameterError:  # no model for that age: such steps are Python's
                     continue
-                entries.append([*_resolving_to(ages[0]), *_resolving_to(ages[1]),
-                                *(v for row in c for v in row), *offset])
-        else:
-            entries.append([-math.inf, math.inf, -math.inf, math.inf,
-                            *(v for row in model.c for v in row), *model.offset])
-        if not entries:
-            return []
-        self._kernel_parameters = np.array(
-            head + [float(len(entries))] + body + [v for e in entries for v in e])
+                rows[index].append([*_resolving_to(age), *row, offset])
+        head = [h, 1.0 if learnt else 0.0, 1.0 if state.own_feedback else 0.0,
+                state.stuck_detection_time, state.outlier_threshold,
+                float(state.bias_jump_samples), state._filter_delay(h), float(len(rows[0])),
+                float(len(rows[1]))]
+        body = [v for block in (model.phi, [model.gamma], model.qd, model.r, model.phi_ref,
+                                [model.gamma_a], [model.gamma_u], [state.gain.tolist()],
+                                [model.c[2], [model.offset[2]]], *rows)
+                for row in block for v in row]
+        self._kernel_parameters = np.array(head + body)
         slots = dict(zip(self._output_names, self._output_slots()))
         return [int(self._kernel_parameters.ctypes.data), int(state.memory.ctypes.data),
                 _shared_scalar.address(self, "_time"), self._kernel_parameters.size,

@@ -49,19 +49,21 @@ enum {
     P_THRESHOLD,
     P_JUMP_SAMPLES,
     P_FILTER_DELAY,
-    P_ENTRIES,
-    P_PHI = 8,
-    P_GAMMA = 44,
-    P_QD = 50,
-    P_R = 86,
-    P_PHI_REF = 95,
-    P_GAMMA_A = 120,
-    P_GAMMA_U = 125,
-    P_GAIN = 130,
-    P_FIRST_ENTRY = 135
+    P_ENCODER_ROWS,
+    P_ACCELEROMETER_ROWS,
+    P_PHI = 9,
+    P_GAMMA = 45,
+    P_QD = 51,
+    P_R = 87,
+    P_PHI_REF = 96,
+    P_GAMMA_A = 121,
+    P_GAMMA_U = 126,
+    P_GAIN = 131,
+    P_DRIVE_ROW = 136, /* the drive report's row of C' and its offset (age 0) */
+    P_FIRST_ROW = 143  /* the encoder's rows, then the accelerometer's */
 };
-/* a measurement model: the ages it is for (lowest, highest before rounding), C', o */
-enum { E_ENC_LO = 0, E_ENC_HI, E_ACC_LO, E_ACC_HI, E_C = 4, E_OFFSET = 22, E_SIZE = 25 };
+/* a measurement row: the ages it is for (lowest, highest before rounding), C'_i, o_i */
+enum { R_LO = 0, R_HI, R_C, R_OFFSET = 8, R_SIZE = 9 };
 
 enum { N_INPUTS = 9, N_OUTPUTS = 12 };
 
@@ -69,7 +71,8 @@ typedef struct {
     const double *P;
     double *x; /* the observer's memory */
     double *time;
-    size_t entries, room; /* measurement models; room for outliers (bias_jump_samples) */
+    const double *rows[2]; /* the encoder's and the accelerometer's measurement rows */
+    size_t n_rows[2], room; /* how many of each; room for outliers (bias_jump_samples) */
     int32_t in[N_INPUTS], out[N_OUTPUTS];
 } Observer;
 
@@ -83,13 +86,15 @@ static void *observer_kernel(const MastswayInstance *fmu, const MastswayAnswer *
                                    K_ANY_OUTPUT);
     long n_p = ok ? (long)answer->item[3] : -1, n_x = ok ? (long)answer->item[4] : -1;
     const double *P = ok ? address[0] : NULL;
-    ok = ok && n_p >= P_FIRST_ENTRY + E_SIZE && n_p < 1000000 && n_x > M_OUTLIERS &&
+    ok = ok && n_p >= P_FIRST_ROW && n_p < 1000000 && n_x > M_OUTLIERS &&
          n_x <= M_OUTLIERS + 100000;
     /* the parameters are for this step size, their lengths and flags what they say */
-    ok = ok && P[P_H] == mastsway_resolved_step(h) && (P[P_LEARNT] == 0.0 || P[P_LEARNT] == 1.0) &&
-         (P[P_OWN] == 0.0 || P[P_OWN] == 1.0) && P[P_JUMP_SAMPLES] == (double)(n_x - M_OUTLIERS) &&
-         P[P_ENTRIES] >= 1.0 && P[P_ENTRIES] == (double)((n_p - P_FIRST_ENTRY) / E_SIZE) &&
-         (n_p - P_FIRST_ENTRY) % E_SIZE == 0;
+    ok = ok && P[P_H] == mastsway_resolved_step(h) &&
+         (P[P_LEARNT] == 0.0 || P[P_LEARNT] == 1.0) && (P[P_OWN] == 0.0 || P[P_OWN] == 1.0) &&
+         P[P_JUMP_SAMPLES] == (double)(n_x - M_OUTLIERS) && P[P_ENCODER_ROWS] >= 0.0 &&
+         P[P_ACCELEROMETER_ROWS] >= 0.0 && P[P_ENCODER_ROWS] < 100.0 &&
+         P[P_ACCELEROMETER_ROWS] < 100.0 &&
+         (double)n_p == P_FIRST_ROW + (P[P_ENCODER_ROWS] + P[P_ACCELEROMETER_ROWS]) * R_SIZE;
     if (!ok) {
         free(k);
         return NULL;
@@ -97,7 +102,10 @@ static void *observer_kernel(const MastswayInstance *fmu, const MastswayAnswer *
     k->P = P;
     k->x = address[1];
     k->time = address[2];
-    k->entries = (size_t)P[P_ENTRIES];
+    k->n_rows[0] = (size_t)P[P_ENCODER_ROWS];
+    k->n_rows[1] = (size_t)P[P_ACCELEROMETER_ROWS];
+    k->rows[0] = P + P_FIRST_ROW;
+    k->rows[1] = k->rows[0] + k->n_rows[0] * R_SIZE;
     k->room = (size_t)(n_x - M_OUTLIERS);
     return k;
 }
@@ -110,6 +118,17 @@ static double dot(const double *a, size_t sa, const double *b, size_t sb, size_t
 }
 
 static int sign(double x) { return (x > 0.0) - (x < 0.0); }
+
+/* ObserverState._measurement: the row of C' (and its offset after it) of measurement i
+ * (0 the encoder, 1 the accelerometer) for a sample `age` old before it is resolved,
+ * or NULL when the kernel has none for that age (the step is then Python's). */
+static const double *measurement(const Observer *k, int i, double age) {
+    for (size_t r = 0; r < k->n_rows[i]; r++) {
+        const double *row = k->rows[i] + r * R_SIZE;
+        if (row[R_LO] <= age && age <= row[R_HI]) return row + R_C;
+    }
+    return NULL;
+}
 
 /* ObserverState.feedback: u = -K (z[:4] - ref[:4], ref[4]); 0 without own feedback and
  * while the accelerometer counts as stuck. */
@@ -212,7 +231,6 @@ static int observer_step(void *kernel, double *v, double t, double step_size) {
     if ((double)n_out != n_outliers) return 0;
     double correction = feedback(P, s);
     double request = ff + correction;
-    const double *entry = NULL;
     int new_acc = 1, new_enc = 1;
     double interval = h;
     if (P[P_LEARNT] != 0.0) {
@@ -229,17 +247,6 @@ static int observer_step(void *kernel, double *v, double t, double step_size) {
         s[M_ACC_COUNT] = acc_n;
         s[M_ENC_COUNT] = enc_n;
         s[M_HAS_COUNTS] = 1.0;
-        /* the ages before they are resolved to 1 ns (ObserverState.sample_ages) */
-        double enc_age = t - enc_time, acc_age = t - acc_time + P[P_FILTER_DELAY];
-        for (size_t e = 0; e < k->entries && entry == NULL; e++) {
-            const double *E = P + P_FIRST_ENTRY + e * E_SIZE;
-            if (E[E_ENC_LO] <= enc_age && enc_age <= E[E_ENC_HI] && E[E_ACC_LO] <= acc_age &&
-                acc_age <= E[E_ACC_HI])
-                entry = E;
-        }
-        if (entry == NULL) return 0; /* no model here for samples of this age */
-    } else {
-        entry = P + P_FIRST_ENTRY;
     }
     if (new_acc) { /* the stuck check */
         if (s[M_HAS_LAST] != 0.0 && acc == s[M_LAST])
@@ -251,13 +258,21 @@ static int observer_step(void *kernel, double *v, double t, double step_size) {
     }
     int used = s[M_UNCHANGED] < P[P_STUCK];
     double *z = s + M_Z, *p = s + M_P, *ref = s + M_REF;
-    const double *c = entry + E_C, *offset = entry + E_OFFSET;
-    int rows[3], m = 0, append = 0;
+    /* the samples used, each with its row of C' and offset (rows[a][6]): the ages before
+     * they are resolved to 1 ns (ObserverState.sample_age); the fixed ages' rows match any */
+    const double *rows[3];
+    int used_rows[3], m = 0, append = 0;
     double pending = 0.0;
-    if (valid >= 0.5 && new_enc) rows[m++] = 0;
+    if (valid >= 0.5 && new_enc) {
+        rows[m] = measurement(k, 0, t - enc_time);
+        if (rows[m] == NULL) return 0;
+        used_rows[m++] = 0;
+    }
     if (new_acc && used) { /* ObserverState._accelerometer_plausible */
-        const double *row = c + 6, *outliers = k->x + M_OUTLIERS;
-        double sample = acc + offset[1] * request;
+        const double *row = measurement(k, 1, t - acc_time + P[P_FILTER_DELAY]);
+        if (row == NULL) return 0;
+        const double *outliers = k->x + M_OUTLIERS;
+        double sample = acc + row[6] * request;
         double innovation = sample - dot(row, 1, z, 1, 6), rp[6];
         for (int j = 0; j < 6; j++) rp[j] = dot(row, 1, p + j, 6, 6);
         double variance = dot(rp, 1, row, 1, 6) + P[P_R + 4];
@@ -266,7 +281,8 @@ static int observer_step(void *kernel, double *v, double t, double step_size) {
         if (!isfinite(innovation) || !isfinite(sigma)) return 0;
         if (fabs(innovation) <= P[P_THRESHOLD] * sigma) {
             n_out = 0;
-            rows[m++] = 1;
+            rows[m] = row;
+            used_rows[m++] = 1;
         } else {
             if (n_out > 0 && sign(outliers[n_out - 1]) != sign(innovation)) n_out = 0;
             if (n_out + 1 < k->room) { /* one more outlier in a row */
@@ -285,17 +301,18 @@ static int observer_step(void *kernel, double *v, double t, double step_size) {
             }
         }
     }
-    if (new_acc || new_enc) rows[m++] = 2; /* the drive's report with the samples */
+    if (new_acc || new_enc) { /* the drive's report with the samples */
+        rows[m] = P + P_DRIVE_ROW;
+        used_rows[m++] = 2;
+    }
     if (m > 0) {
         const double samples[3] = {enc, acc, delivered};
-        const double *cm[3];
         double rm[3][3], measured[3];
         for (int a = 0; a < m; a++) {
-            cm[a] = c + 6 * rows[a];
-            measured[a] = samples[rows[a]] + offset[rows[a]] * request;
-            for (int b = 0; b < m; b++) rm[a][b] = P[P_R + 3 * rows[a] + rows[b]];
+            measured[a] = samples[used_rows[a]] + rows[a][6] * request;
+            for (int b = 0; b < m; b++) rm[a][b] = P[P_R + 3 * used_rows[a] + used_rows[b]];
         }
-        correct(z, p, m, cm, rm, measured);
+        correct(z, p, m, rows, rm, measured);
     }
     predict(P, z, p, request);
     double rn[5];
