@@ -10,9 +10,8 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")  # files only; no screen on CI
-import matplotlib.pyplot as plt
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure  # not pyplot: files only, and a third of its import time
 
 from .outputs import Part, atomic_file
 
@@ -31,28 +30,28 @@ STYLE: dict[str, Any] = {
 
 def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (9, 4.5), **kwargs):
     """(figure, axes) in the project's style, constrained layout."""
-    with plt.rc_context(STYLE):  # type: ignore[arg-type]  # rc keys are typed as Literals
-        fig, axes = plt.subplots(nrows, ncols, figsize=size, constrained_layout=True, **kwargs)
+    with matplotlib.rc_context(STYLE):  # type: ignore[arg-type]  # rc keys are typed as Literals
+        fig = Figure(figsize=size, layout="constrained")
+        FigureCanvasAgg(fig)  # drawn off screen, as pyplot's Agg backend would
+        axes = fig.subplots(nrows, ncols, **kwargs)
     for ax in axes.ravel() if hasattr(axes, "ravel") else [axes]:
         ax.grid(True, alpha=STYLE["grid.alpha"])
     return fig, axes
 
 
 def save(fig, path: str | Path | Part) -> Path:
-    """Write ``fig`` as PNG to ``path`` (folders made; whole or not at all) and close it.
+    """Write ``fig`` as PNG to ``path`` (folders made; whole or not at all).
 
     ``path`` may be a :class:`cosim.outputs.Part` of a set of files written together.
     """
-    try:
-        if isinstance(path, Part):
-            with path.open("wb") as handle, plt.rc_context(STYLE):  # type: ignore[arg-type]
-                fig.savefig(handle, format="png")
-            return path.final
-        with atomic_file(path, "wb") as handle, plt.rc_context(STYLE):  # type: ignore[arg-type]
+    # A Figure outside pyplot is freed with its last reference: nothing to close.
+    if isinstance(path, Part):
+        with path.open("wb") as handle, matplotlib.rc_context(STYLE):  # type: ignore[arg-type]
             fig.savefig(handle, format="png")
-        return Path(path)
-    finally:
-        plt.close(fig)
+        return path.final
+    with atomic_file(path, "wb") as handle, matplotlib.rc_context(STYLE):  # type: ignore[arg-type]
+        fig.savefig(handle, format="png")
+    return Path(path)
 
 
 def shade_command(ax, manoeuvre, end: float) -> None:

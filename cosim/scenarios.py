@@ -928,9 +928,7 @@ def extrapolation(fork_height: float, payload: float) -> dict | None:
 
 
 _SOURCES = {0: "natural_frequency, damping_ratio", 1: "stiffness, damping"}
-_OPERATOR_PARAMETERS = set(
-    next(i for m, i in all_interfaces().items() if m == "Operator").names("parameter")
-)
+_OPERATOR_PARAMETERS = set(all_interfaces()["Operator"].names("parameter"))
 
 
 def _of(parameters: dict, instance: str) -> dict:

@@ -49,9 +49,17 @@ from functools import cache
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from .parameters import ParameterError, check_nonnegative, check_positive
+
+
+def _brentq(*args, **kwargs) -> float:
+    """scipy.optimize.brentq, imported on first use: half a second of import (scipy.optimize)
+    that a run of the lumped plant, which imports this module, never needs."""
+    import scipy.optimize
+
+    return scipy.optimize.brentq(*args, **kwargs)
+
 
 MAX_MODES = 8
 
@@ -69,7 +77,7 @@ def cantilever_root(n: int) -> float:
     def f(x):
         return math.cos(x) + 1.0 / math.cosh(x)  # same roots, bounded
 
-    return scipy.optimize.brentq(
+    return _brentq(
         f, (n - 1) * math.pi + 1e-9, n * math.pi, xtol=1e-15, rtol=4 * np.finfo(float).eps
     )
 
@@ -295,7 +303,7 @@ def tip_mass_frequency_root(mass_ratio: float, n: int = 1) -> float:
         if fa == 0.0:
             return a
         if fa * fb < 0.0:
-            return scipy.optimize.brentq(f, a, b, xtol=1e-14)
+            return _brentq(f, a, b, xtol=1e-14)
     raise ValueError(f"no root found for mass_ratio = {mu!r}, n = {n}")
 
 
@@ -399,7 +407,7 @@ def calibrate_root_stiffness(
             f"{point.natural_frequency:.4g} Hz; no root stiffness reaches it (are the mast, "
             "carriage or payload masses, or carriage_rotary_inertia, too large?)"
         )
-    return math.exp(scipy.optimize.brentq(mismatch, math.log(1e2), math.log(1e12), xtol=1e-12))
+    return math.exp(_brentq(mismatch, math.log(1e2), math.log(1e12), xtol=1e-12))
 
 
 # --- state space, in the same signals as the lumped plant --------------------------

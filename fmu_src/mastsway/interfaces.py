@@ -15,6 +15,7 @@ add new variables instead, and keep the old ones working.
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
@@ -1774,30 +1775,56 @@ def sway_observer_interface() -> FmuInterface:
     )
 
 
-def all_interfaces() -> dict[str, FmuInterface]:
-    """Every FMU interface the project builds, by model identifier.
+#: Each FMU's model identifier and the function that describes it, in build order.
+_DESCRIBERS = {
+    "LumpedPlant": lumped_plant_interface,
+    "Operator": operator_interface,
+    "Dashpot": dashpot_interface,
+    "ProofMassActuator": proof_mass_interface,
+    "ContinuousPlant": continuous_plant_interface,
+    "InputShaper": input_shaper_interface,
+    "TractionDrive": traction_drive_interface,
+    "Accelerometer": accelerometer_interface,
+    "WheelEncoder": wheel_encoder_interface,
+    "SwayObserver": sway_observer_interface,
+}
 
-    Made once per process (the defaults include an LQR design): interfaces are
-    frozen, the dict is a fresh copy.
+
+class _Interfaces(Mapping):
+    """Model identifier -> :class:`FmuInterface`, each described on first access.
+
+    A run reads the interfaces of its own components only; the continuous plant's
+    (a root stiffness calibrated by root finding) costs a third of a second, which a
+    run of the lumped plant should not pay.
     """
-    return dict(_all_interfaces())
+
+    def __iter__(self):
+        return iter(_DESCRIBERS)
+
+    def __len__(self) -> int:
+        return len(_DESCRIBERS)
+
+    def __getitem__(self, model: str) -> FmuInterface:
+        if model not in _DESCRIBERS:
+            raise KeyError(model)
+        return _interface(model)
 
 
-@functools.lru_cache(maxsize=1)
-def _all_interfaces() -> dict[str, FmuInterface]:
-    interfaces = (
-        lumped_plant_interface(),
-        operator_interface(),
-        dashpot_interface(),
-        proof_mass_interface(),
-        continuous_plant_interface(),
-        input_shaper_interface(),
-        traction_drive_interface(),
-        accelerometer_interface(),
-        wheel_encoder_interface(),
-        sway_observer_interface(),
-    )
-    return {i.model_identifier: i for i in interfaces}
+@functools.cache
+def _interface(model: str) -> FmuInterface:
+    interface = _DESCRIBERS[model]()
+    if interface.model_identifier != model:  # the table above and the describer disagree
+        raise AssertionError(f"{model}: described as {interface.model_identifier}")
+    return interface
+
+
+def all_interfaces() -> Mapping[str, FmuInterface]:
+    """Every FMU interface the project builds, by model identifier (read-only).
+
+    Each is made once per process, when first read (the defaults include an LQR design
+    and the continuous plant's calibration); interfaces are frozen.
+    """
+    return _Interfaces()
 
 
 _DESIGN = (

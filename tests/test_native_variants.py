@@ -1,0 +1,182 @@
+"""Every shipped variant steps without Python, to the numbers of its Python slaves.
+
+Each model's own native test (``test_native_<model>.py``) holds its C step to its
+Python step through every branch. This file holds the product to it: a case of every
+variant in ``cosim/variants/`` (and the continuous plant under the recommended
+controllers, and the sensors' faults under ``observer_lqg``) calls no method of any
+FMU slave between that slave's first step and its end, in our master and in fmpy, and
+gives the numbers of the Python path (``MASTSWAY_FMU_NO_VALUE_BUFFER=1``, which keeps
+every step in Python) to the bit, in every recorded column.
+
+"Calls no method" is seen from the interpreter itself (:func:`sys.setprofile`): every
+call into a slave from outside it (the runtime's C, or the master) is recorded with the
+slave it enters. After a slave's first ``do_step`` has returned, only ``terminate`` may
+enter it: a step, a getter or a setter in Python is a failure that names the slave and
+the method.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.usefixtures("build_dir")
+
+#: Past the seed manoeuvre's last stop (7.49 s) and settled: every branch a run goes
+#: through (start, acceleration, braking, the rest after it) is in the case.
+STOP_TIME = 9.0
+
+#: Cases: (variant, plant model or None for the variant's own, parameter overrides).
+CASES: dict[str, tuple[str, str | None, dict]] = {
+    name: (name, None, {})
+    for name in (
+        "open_loop", "dashpot", "dashpot_scheduled", "observer_dashpot", "observer_lqg",
+        "pma_active", "pma_active_scheduled", "pma_passive", "pma_passive_scheduled",
+        "shaper_dashpot", "shaper_ei", "shaper_zv", "shaper_zvd",
+    )
+}
+CASES.update({
+    "dashpot_scheduled on the continuous mast": ("dashpot_scheduled", "ContinuousPlant", {}),
+    "observer_lqg on the continuous mast": ("observer_lqg", "ContinuousPlant", {}),
+    "pma_active on the continuous mast": ("pma_active", "ContinuousPlant", {}),
+    # The sensors' faults (tests/test_onboard.py's, at times inside the case).
+    "observer_lqg, stuck accelerometer": (
+        "observer_lqg", None, {"accelerometer.fault": 1, "accelerometer.fault_time": 7.2}),
+    "observer_lqg, bias step": (
+        "observer_lqg", None, {"accelerometer.fault": 2, "accelerometer.fault_time": 7.0}),
+    "observer_lqg, twice the noise": (
+        "observer_lqg", None, {"accelerometer.fault": 3, "accelerometer.fault_time": 0.0}),
+    "observer_lqg, lost encoder": (
+        "observer_lqg", None, {"encoder.fault": 1, "encoder.fault_time": 6.0}),
+})
+
+
+class SlaveEntries:
+    """A profile hook: the calls that enter an FMU slave from outside it.
+
+    ``late`` lists ``(slave class, method)`` of every entry into a slave after its
+    first step (its first Python step or the runtime's question for its
+    native step, whichever comes first) returned, other than ``terminate`` and that
+    question once (the runtime asks at the first step its C can serve); ``stepped`` counts the slaves
+    that stepped at all (so that a run whose slaves were never seen cannot pass).
+    """
+
+    def __init__(self):
+        from pythonfmu.fmi2slave import Fmi2Slave
+
+        self._slave_type = Fmi2Slave
+        self._stepped: set[int] = set()
+        self._ended: set[int] = set()
+        self._asked: set[int] = set()
+        self.late: Counter = Counter()
+
+    @property
+    def stepped(self) -> int:
+        return len(self._stepped)
+
+    def __call__(self, frame, event, arg):
+        slave = frame.f_locals.get("self")
+        if not isinstance(slave, self._slave_type):
+            return
+        caller = frame.f_back.f_locals.get("self") if frame.f_back is not None else None
+        if caller is slave:  # the slave calling itself: inside an entry already seen
+            return
+        key, method = id(slave), frame.f_code.co_name
+        if event == "call":
+            if method == "terminate":
+                self._ended.add(key)
+            elif _asks_kernel(method) and key not in self._asked:
+                self._asked.add(key)  # once, at the first step the C can serve
+            elif key in self._stepped and key not in self._ended:
+                self.late[(type(slave).__name__, method)] += 1
+        elif event == "return" and (method in STEPS or _asks_kernel(method)):
+            self._stepped.add(key)
+
+
+#: A slave's Python step as the runtime calls it (with the outputs' publishing after
+#: it), and as pythonfmu's own runtime would.
+STEPS = ("_step_and_publish", "do_step")
+
+
+def _asks_kernel(method: str) -> bool:
+    """The runtime's question for a native step at a slave's first step: the method its
+    model's table names, ``_<name>_kernel`` (fmu_src/fmi_runtime/README.md)."""
+    return method.startswith("_") and method.endswith("_kernel")
+
+
+def _system(case, build_dir):
+    from cosim.variants import load_variant
+
+    name, plant, overrides = case
+    variant = load_variant(name)
+    if plant is not None:
+        variant = variant.with_plant(plant)
+    return variant, variant.system(build_dir, overrides)
+
+
+@pytest.mark.parametrize("case", CASES.values(), ids=CASES.keys())
+def test_a_case_enters_no_slave_after_its_first_step_and_equals_the_python_path(
+        build_dir, monkeypatch, case):
+    from cosim.master import cosimulate
+
+    variant, system = _system(case, build_dir)
+    hook = SlaveEntries()
+    sys.setprofile(hook)
+    try:
+        native = cosimulate(system, step_size=1e-3, stop_time=STOP_TIME)
+    finally:
+        sys.setprofile(None)
+    assert hook.stepped == len(variant.components)
+    assert not hook.late, f"Python after the first step: {dict(hook.late)}"
+
+    monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    python = cosimulate(_system(case, build_dir)[1], step_size=1e-3, stop_time=STOP_TIME)
+    assert native.columns.keys() == python.columns.keys()
+    assert np.array_equal(native.time, python.time)
+    differ = [c for c in native.columns if not np.array_equal(native[c], python[c])]
+    assert not differ, f"native and Python paths differ in {differ}"
+
+
+def test_the_hook_sees_a_python_step(build_dir, monkeypatch):
+    """The hook above can fail: on the Python path every step enters the slaves."""
+    from cosim.master import cosimulate
+
+    monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    variant, system = _system(CASES["observer_lqg"], build_dir)
+    hook = SlaveEntries()
+    sys.setprofile(hook)
+    try:
+        cosimulate(system, step_size=1e-3, stop_time=0.05)
+    finally:
+        sys.setprofile(None)
+    steps = {cls: n for (cls, method), n in hook.late.items() if method in STEPS}
+    # 50 steps, the first one not counted: 49 late steps into each of the variant's slaves.
+    assert len(steps) == len(variant.components) and set(steps.values()) == {49}, steps
+
+
+FMPY_CASES = ["observer_lqg", "pma_active", "shaper_zv"]
+
+
+@pytest.mark.parametrize("name", FMPY_CASES)
+def test_in_fmpy_each_fmu_of_a_variant_steps_without_python(build_dir, name):
+    """fmpy's own simulate_fmu, one FMU of the variant at a time with its default
+    experiment shortened to 2 s and its inputs at their start values: after the first
+    step, no slave is entered."""
+    import fmpy
+
+    from cosim.variants import load_variant
+
+    variant = load_variant(name)
+    for _, model, _ in variant.components:
+        hook = SlaveEntries()
+        sys.setprofile(hook)
+        try:
+            fmpy.simulate_fmu(str(build_dir / f"{model}.fmu"), stop_time=2.0,
+                              step_size=1e-3, output_interval=1e-3)
+        finally:
+            sys.setprofile(None)
+        assert hook.stepped == 1, model
+        assert not hook.late, f"{model}: Python after the first step: {dict(hook.late)}"
