@@ -15,7 +15,7 @@ add new variables instead, and keep the old ones working.
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
@@ -1776,7 +1776,7 @@ def sway_observer_interface() -> FmuInterface:
 
 
 #: Each FMU's model identifier and the function that describes it, in build order.
-_DESCRIBERS = {
+_DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "LumpedPlant": lumped_plant_interface,
     "Operator": operator_interface,
     "Dashpot": dashpot_interface,
