@@ -12,7 +12,8 @@ shaper after the operator gets the shaped command without delay, a Jacobi
 master (libcosim, ecos) gets every impulse one step late alike, which keeps
 their cancellation. The command before the start is given by the parameters
 ``initial_command_acceleration`` and ``initial_command_force`` (0: the truck
-stood).
+stood). Its native step (native_input_shaper.c here) records into the same
+history and sums the same impulses without Python.
 """
 
 import math
@@ -22,18 +23,26 @@ from pythonfmu.enums import Fmi2Status
 
 from mastsway.configure import input_shaper_from_parameters
 from mastsway.interfaces import input_shaper_interface
+from mastsway.manoeuvre import TIME_RESOLUTION
 from mastsway.parameters import ParameterError
 from mastsway.shaper import CommandHistory, on_grid
 from mastsway_fmi import check_inputs_finite, check_step_size, fail, parameter_values, trace
-from mastsway_fmi.base import MastswaySlave
+from mastsway_fmi.base import MastswaySlave, _shared_scalar
 
 _INPUTS = ("command_acceleration", "command_force")
+_OUTPUTS = ("shaped_acceleration", "shaped_force")
+#: Most rows of command history a native step reserves (1 ms steps need about 2.7
+#: thousand per second of shaper; beyond, at steps below about 1 us, Python steps).
+_MOST_ROWS = 1 << 22
 
 
 class InputShaper(MastswaySlave):
     """ZV, ZVD or EI input shaper between the operator and the plant."""
 
     INTERFACE = input_shaper_interface()
+
+    # the native step (native_input_shaper.c) moves it too
+    _time = _shared_scalar("the communication time [s] the outputs are for")
 
     def __init__(self, **kwargs):
         self._time = 0.0
@@ -82,6 +91,34 @@ class InputShaper(MastswaySlave):
         self._history.record(self._time, values)
         trace(self, self._time)
         return True
+
+    def _shaper_kernel(self, step_size: float) -> list:
+        """For the native step (native_input_shaper.c here, fmu_src/fmi_runtime/README.md):
+        this step without Python at ``step_size``, the same arithmetic as :meth:`do_step`,
+        :meth:`_shaped` and :class:`mastsway.shaper.CommandHistory`. [address of P = [h,
+        the grid's step size, time resolution, horizon, rows of the history buffer,
+        channels (2), n, A_1 .. A_n, t_1 .. t_n], address of the time, address of the history's buffer,
+        slots of command_acceleration, command_force, shaped_acceleration,
+        shaped_force]; [] while a trace is written. The history's buffer gets room for
+        every breakpoint a run at ``step_size`` can hold (one a step over the horizon
+        and 1 s, :meth:`CommandHistory.record`), twice, so that the native step seldom
+        moves its rows and never needs a larger one."""
+        history = self._history
+        if getattr(self, "_trace", None) is not None or history is None:
+            return []
+        held = int(history.buffer[1])
+        rows = 2 * (held + math.ceil((history.horizon + 1.0) / step_size) + 8)
+        if rows > _MOST_ROWS:
+            return []
+        history.reserve(rows)
+        amplitudes, delays = zip(*self._impulses)
+        self._kernel_parameters = np.array([
+            step_size, self._grid_step, TIME_RESOLUTION, history.horizon, history.capacity,
+            history.channels, len(self._impulses), *amplitudes, *delays], dtype=float)
+        slots = dict(zip(self._output_names, self._output_slots()))
+        return [int(self._kernel_parameters.ctypes.data), _shared_scalar.address(self, "_time"),
+                int(history.buffer.ctypes.data), *(self._INPUT_SLOTS[n] for n in _INPUTS),
+                *(slots[n] for n in _OUTPUTS)]
 
     def _grid_for(self, step_size):
         try:

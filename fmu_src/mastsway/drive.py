@@ -163,6 +163,11 @@ class TractionDrive:
 class DriveState:
     """The drive's state while it runs: the delivered and the operator-only response.
 
+    The state is one float64 array ``x`` for the object's life, changed in place
+    (rows: delivered, operator alone; columns: a, da/dt), so that the FMU's native
+    step (fmu_src/traction_drive/native_traction_drive.c) may advance the same
+    memory.
+
     Parameters
     ----------
     drive : TractionDrive
@@ -178,8 +183,16 @@ class DriveState:
         # rows: delivered (total), operator alone; columns: a, da/dt
         self.x = np.array([[a0, 0.0], [a0, 0.0]])
         self._step: float | None = None
-        self._phi, self._gamma = drive.discrete(1e-3)
-        self._step = 1e-3
+        self.coefficients(1e-3)
+
+    def coefficients(self, step_size: float) -> tuple[float, ...]:
+        """(Phi_00, Phi_01, Phi_10, Phi_11, Gamma_0, Gamma_1) over ``step_size``
+        (:meth:`TractionDrive.discrete`), kept until another step size is asked for."""
+        if step_size != self._step:
+            self._phi, self._gamma = self.drive.discrete(step_size)
+            self._step = step_size
+            self._coefficients = (*self._phi.ravel().tolist(), *self._gamma.tolist())
+        return self._coefficients
 
     def request(self, operator: float, corrective: float) -> tuple[float, float]:
         """(r_total, r_operator): the requests after the corrective budget, m/s^2."""
@@ -188,26 +201,38 @@ class DriveState:
         return operator + c, operator
 
     def step(self, operator: float, corrective: float, step_size: float) -> None:
-        """Advance both responses by ``step_size`` with the requests held."""
-        if step_size != self._step:
-            self._phi, self._gamma = self.drive.discrete(step_size)
-            self._step = step_size
+        """Advance both responses by ``step_size`` with the requests held.
+
+        Each row (a, a') becomes Phi (a, a') + Gamma r, each sum taken in the
+        order written (a Phi_00 + a' Phi_01 + r Gamma_0); then the rate limit
+        a' in [a - j h, a + j h] (a rate-limited drive moves at the limit: its
+        rate is +-j) and the acceleration limit |a'| <= a_max (its rate 0). The
+        native step does the same operations in C.
+        """
+        p00, p01, p10, p11, g0, g1 = self.coefficients(step_size)
         r_total, r_op = self.request(operator, corrective)
-        previous = self.x[:, 0].copy()
-        new = self.x @ self._phi.T + np.outer((r_total, r_op), self._gamma)
         d = self.drive
-        if d.rate_limit > 0.0:
-            jump = d.rate_limit * step_size
-            clipped = np.clip(new[:, 0], previous - jump, previous + jump)
-            # a rate-limited drive moves at the limit: its rate is the limit
-            hit = clipped != new[:, 0]
-            new[hit, 1] = np.sign(clipped - previous)[hit] * d.rate_limit
-            new[:, 0] = clipped
+        rate_limit = d.rate_limit
+        jump = rate_limit * step_size
         limit = d.acceleration_limit
-        over = np.abs(new[:, 0]) > limit
-        new[over, 0] = np.sign(new[over, 0]) * limit
-        new[over, 1] = 0.0
-        self.x = new
+        x = self.x
+        rows = x.tolist()
+        for i, r in ((0, r_total), (1, r_op)):
+            a, rate = rows[i]
+            new_a = a * p00 + rate * p01 + r * g0
+            new_rate = a * p10 + rate * p11 + r * g1
+            if rate_limit > 0.0:
+                low, high = a - jump, a + jump
+                clipped = low if low > new_a else new_a
+                clipped = high if high < clipped else clipped
+                if clipped != new_a:
+                    new_rate = rate_limit if clipped > a else -rate_limit if clipped < a else 0.0
+                    new_a = clipped
+            if abs(new_a) > limit:
+                new_a = limit if new_a > 0.0 else -limit
+                new_rate = 0.0
+            x[i, 0] = new_a
+            x[i, 1] = new_rate
 
     @property
     def acceleration(self) -> float:
@@ -235,6 +260,12 @@ class StampedRequests:
     :func:`mastsway.manoeuvre.time_slack`): the same request at the same time under
     either master, so the loop does not depend on the master's algorithm.
 
+    The requests held live in one float64 array, ``buffer``: the number n held,
+    then n pairs (time, value), oldest first (the FMU's native step,
+    fmu_src/traction_drive/native_traction_drive.c, changes the same memory). It is
+    replaced by a larger one only when full (the native step, which cannot grow it,
+    hands such a step back to Python for good).
+
     Parameters
     ----------
     start_time : float
@@ -243,19 +274,35 @@ class StampedRequests:
         m/s^2.
     """
 
+    #: Pairs the buffer holds at first (a Gauss-Seidel master keeps 3, a Jacobi one 2).
+    CAPACITY = 8
+
     def __init__(self, start_time: float, initial: float = 0.0):
-        self.held: list[tuple[float, float]] = [(float(start_time), float(initial))]
+        self.buffer = np.zeros(1 + 2 * self.CAPACITY)
+        self.restore([(start_time, initial)])
+
+    @property
+    def held(self) -> list[tuple[float, float]]:
+        """The requests held, (time, value), oldest first."""
+        b = self.buffer.tolist()
+        return [(b[1 + 2 * i], b[2 + 2 * i]) for i in range(int(b[0]))]
 
     def receive(self, stamp: float, value: float) -> None:
         """Note the request ``value`` for time ``stamp`` (one already held for a time
         within the slack is replaced; an older one than the newest is ignored)."""
         from .manoeuvre import time_slack
 
-        last = self.held[-1][0]
+        b = self.buffer
+        n = int(b[0])
+        last = b.item(2 * n - 1)  # the newest time
         if abs(stamp - last) <= time_slack(last):
-            self.held[-1] = (last, float(value))
+            b[2 * n] = float(value)
         elif stamp > last:
-            self.held.append((float(stamp), float(value)))
+            if 2 * n + 1 == b.size:  # full: a larger buffer
+                b = self.buffer = np.concatenate((b, np.zeros(b.size - 1)))
+            b[2 * n + 1] = float(stamp)
+            b[2 * n + 2] = float(value)
+            b[0] = n + 1
 
     def at(self, time: float) -> float:
         """The request that acts from ``time`` on: the last stamped at or before it.
@@ -264,14 +311,26 @@ class StampedRequests:
         from .manoeuvre import time_slack
 
         reach = time + time_slack(time)
+        b = self.buffer
+        n = int(b[0])
         i = 0
-        while i + 1 < len(self.held) and self.held[i + 1][0] <= reach:
+        while i + 1 < n and b.item(1 + 2 * (i + 1)) <= reach:
             i += 1
-        del self.held[:i]
-        return self.held[0][1]
+        if i:
+            b[1 : 1 + 2 * (n - i)] = b[1 + 2 * i : 1 + 2 * n].copy()
+            b[0] = n - i
+        return b.item(2)
 
     def state(self) -> list[list[float]]:
         return [list(pair) for pair in self.held]
 
     def restore(self, held) -> None:
-        self.held = [(float(t), float(v)) for t, v in held]
+        pairs = [(float(t), float(v)) for t, v in held]
+        if not pairs:
+            raise ValueError("no request held")
+        if 1 + 2 * len(pairs) > self.buffer.size:
+            self.buffer = np.zeros(1 + 4 * len(pairs))
+        self.buffer[0] = len(pairs)
+        for i, (t, v) in enumerate(pairs):
+            self.buffer[1 + 2 * i] = t
+            self.buffer[2 + 2 * i] = v

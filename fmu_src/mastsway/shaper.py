@@ -347,43 +347,133 @@ class CommandHistory:
     keeps time by addition lands on the same breakpoints); before the first
     record, the initial value. Breakpoints older than ``horizon`` before the latest are dropped,
     so memory stays bounded.
+
+    The history lives in one float64 array, ``buffer`` (the InputShaper FMU's native
+    step, fmu_src/input_shaper/native_input_shaper.c, records into the same memory):
+    [f, n, initial (c values), then rows (time, value (c values))], the n breakpoints
+    in rows f to f + n - 1, oldest first. A breakpoint is appended after the last
+    row; when that is the buffer's end the live rows move to its start first, and
+    when they fill it, a buffer twice as large replaces it (:meth:`reserve` makes
+    room ahead).
     """
 
-    def __init__(self, initial, horizon: float):
-        self.initial = np.array(initial, dtype=float)
+    def __init__(self, initial, horizon: float, capacity: int = 16):
+        initial = np.array(initial, dtype=float).ravel()
+        self.channels = initial.size
         self.horizon = float(horizon)
-        self.times: list[float] = []
-        self.values: list[np.ndarray] = []
+        self.buffer = np.zeros(2 + self.channels + max(int(capacity), 1) * (1 + self.channels))
+        self.buffer[2 : 2 + self.channels] = initial
+
+    @property
+    def capacity(self) -> int:
+        """Rows the buffer holds."""
+        return (self.buffer.size - 2 - self.channels) // (1 + self.channels)
+
+    def _row(self, row: int) -> int:
+        """Index in ``buffer`` of row ``row``'s time (its values follow)."""
+        return 2 + self.channels + row * (1 + self.channels)
+
+    @property
+    def initial(self) -> np.ndarray:
+        """The value before the first breakpoint."""
+        return self.buffer[2 : 2 + self.channels].copy()
+
+    @property
+    def times(self) -> list[float]:
+        """The breakpoints' times, oldest first."""
+        f, n = int(self.buffer[0]), int(self.buffer[1])
+        return [self.buffer.item(self._row(r)) for r in range(f, f + n)]
+
+    @property
+    def values(self) -> list[np.ndarray]:
+        """The values from each breakpoint on."""
+        f, n, c = int(self.buffer[0]), int(self.buffer[1]), self.channels
+        return [self.buffer[self._row(r) + 1 : self._row(r) + 1 + c].copy()
+                for r in range(f, f + n)]
+
+    def reserve(self, rows: int) -> None:
+        """Make the buffer hold at least ``rows`` rows (a new array if it must grow)."""
+        if rows > self.capacity:
+            f, n = int(self.buffer[0]), int(self.buffer[1])
+            grown = np.zeros(self._row(rows))
+            grown[: 2 + self.channels] = self.buffer[: 2 + self.channels]
+            grown[self._row(0) : self._row(n)] = self.buffer[self._row(f) : self._row(f + n)]
+            grown[0] = 0.0
+            self.buffer = grown
 
     def record(self, time: float, value) -> None:
-        value = np.array(value, dtype=float)
-        if self.values and np.array_equal(self.values[-1], value):
-            return
-        if self.times and time <= self.times[-1] + time_slack(self.times[-1]):
-            self.times[-1], self.values[-1] = time, value
+        """Note ``value`` (c values) from ``time`` on: nothing if it is the latest value,
+        the latest breakpoint replaced if ``time`` is within the slack of it, else a
+        breakpoint appended; then those no lookup within the horizon can reach dropped
+        (the last one before it kept, as the initial value)."""
+        value = [float(x) for x in value]
+        b, c, w = self.buffer, self.channels, 1 + self.channels
+        f, n = int(b[0]), int(b[1])
+        if n:
+            last = self._row(f + n - 1)
+            if all(b.item(last + 1 + j) == value[j] for j in range(c)):
+                return
+            latest = b.item(last)
+            replace = time <= latest + time_slack(latest)
         else:
-            self.times.append(float(time))
-            self.values.append(value)
+            replace = False
+        if not replace:
+            if f + n == self.capacity:  # at the buffer's end: the live rows to its start
+                if n == self.capacity:
+                    self.reserve(2 * n)
+                    b = self.buffer
+                else:
+                    b[self._row(0) : self._row(n)] = b[self._row(f) : self._row(f + n)].copy()
+                f = 0
+            n += 1
+        row = self._row(f + n - 1)
+        b[row] = float(time)
+        b[row + 1 : row + 1 + c] = value
         # drop breakpoints no lookup can reach (keep the last one before the horizon)
         cut = time - self.horizon - 1.0
-        while len(self.times) > 1 and self.times[1] <= cut:
-            self.times.pop(0)
-            self.initial = self.values.pop(0)
+        while n > 1 and b.item(self._row(f + 1)) <= cut:
+            b[2 : 2 + c] = b[self._row(f) + 1 : self._row(f) + w]
+            f += 1
+            n -= 1
+        b[0] = f
+        b[1] = n
 
     def at(self, time: float) -> np.ndarray:
-        from bisect import bisect_right
-
-        i = bisect_right(self.times, time + time_slack(time))
-        return self.initial if i == 0 else self.values[i - 1]
+        """The value at ``time``: that of the last breakpoint at or before it (to the
+        slack; a bisection, as :func:`bisect.bisect_right`), or the initial value."""
+        b, c = self.buffer, self.channels
+        f, n = int(b[0]), int(b[1])
+        reach = time + time_slack(time)
+        low, high = 0, n
+        while low < high:
+            middle = (low + high) // 2
+            if reach < b.item(self._row(f + middle)):
+                high = middle
+            else:
+                low = middle + 1
+        if low == 0:
+            return b[2 : 2 + c].copy()
+        start = self._row(f + low - 1) + 1
+        return b[start : start + c].copy()
 
     def state(self) -> dict:
         return {
             "initial": self.initial.tolist(),
-            "times": list(self.times),
+            "times": self.times,
             "values": [v.tolist() for v in self.values],
         }
 
     def restore(self, state: dict) -> None:
-        self.initial = np.array(state["initial"], dtype=float)
-        self.times = [float(t) for t in state["times"]]
-        self.values = [np.array(v, dtype=float) for v in state["values"]]
+        initial = np.array(state["initial"], dtype=float).ravel()
+        times = [float(t) for t in state["times"]]
+        values = [np.array(v, dtype=float).ravel() for v in state["values"]]
+        if initial.size != self.channels or len(values) != len(times) or any(
+            v.size != self.channels for v in values
+        ):
+            raise ValueError("a command history of another size")
+        self.buffer = np.zeros(self._row(max(16, 2 * len(times))))
+        self.buffer[1] = len(times)
+        self.buffer[2 : 2 + self.channels] = initial
+        for r, (t, v) in enumerate(zip(times, values)):
+            self.buffer[self._row(r)] = t
+            self.buffer[self._row(r) + 1 : self._row(r + 1)] = v
