@@ -274,8 +274,9 @@ class StampedRequests:
         m/s^2.
     """
 
-    #: Pairs the buffer holds at first (a Gauss-Seidel master keeps 3, a Jacobi one 2).
-    CAPACITY = 8
+    #: Pairs the buffer holds at first (a Gauss-Seidel master keeps 3, a Jacobi one 2;
+    #: a controller stamping 50 ms ahead about 10).
+    CAPACITY = 32
 
     def __init__(self, start_time: float, initial: float = 0.0):
         self.buffer = np.zeros(1 + 2 * self.CAPACITY)

@@ -388,8 +388,9 @@ class CommandHistory:
     def values(self) -> list[np.ndarray]:
         """The values from each breakpoint on."""
         f, n, c = int(self.buffer[0]), int(self.buffer[1]), self.channels
-        return [self.buffer[self._row(r) + 1 : self._row(r) + 1 + c].copy()
-                for r in range(f, f + n)]
+        return [
+            self.buffer[self._row(r) + 1 : self._row(r) + 1 + c].copy() for r in range(f, f + n)
+        ]
 
     def reserve(self, rows: int) -> None:
         """Make the buffer hold at least ``rows`` rows (a new array if it must grow)."""
@@ -467,8 +468,10 @@ class CommandHistory:
         initial = np.array(state["initial"], dtype=float).ravel()
         times = [float(t) for t in state["times"]]
         values = [np.array(v, dtype=float).ravel() for v in state["values"]]
-        if initial.size != self.channels or len(values) != len(times) or any(
-            v.size != self.channels for v in values
+        if (
+            initial.size != self.channels
+            or len(values) != len(times)
+            or any(v.size != self.channels for v in values)
         ):
             raise ValueError("a command history of another size")
         self.buffer = np.zeros(self._row(max(16, 2 * len(times))))
