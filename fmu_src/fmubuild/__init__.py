@@ -94,8 +94,10 @@ FMU_SOURCES = (
               (LINEAR_PLANT_NATIVE,)),
     FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py"),
     FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py"),
-    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),
-    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py"),
+    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py",
+              (SRC / "accelerometer" / "native_accelerometer.c",)),
+    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py",
+              (SRC / "wheel_encoder" / "native_wheel_encoder.c",)),
     FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py"),
 )
 
