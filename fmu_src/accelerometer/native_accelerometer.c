@@ -97,8 +97,8 @@ static int accelerometer_step(void *kernel, double *values, double time, double 
     double end = time + h;
     double last = (end - start + P[13] * fmax(1.0, fabs(end))) * sample_rate;
     double index = M[2];
-    if (!(last - index <= P[14])) return 0;
     last = floor(last);
+    if (!isfinite(last) || last - index > P[14]) return 0;
     double filtered = M[0], bias = M[1], value = M[4], sample_time = M[5], stuck = M[6],
            held = M[7];
     u128 state = ((u128)k->G[0] << 64) | k->G[1];

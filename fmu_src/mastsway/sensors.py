@@ -157,13 +157,14 @@ def samples_due(time: float, step_size: float, start: float, rate: float, index:
     """
     end = time + step_size
     last = (end - start + time_slack(end)) * rate
-    if not last - index <= MAX_SAMPLES_PER_STEP:  # inf and nan too
+    due = math.floor(last) - index if math.isfinite(last) else math.inf
+    if due > MAX_SAMPLES_PER_STEP:
         raise ParameterError(
-            f"communication step size = {step_size!r} s: {last - index:.3g} samples at "
+            f"communication step size = {step_size!r} s: {float(due):.3g} samples at "
             f"sample_rate = {rate!r} Hz in one step, more than the {MAX_SAMPLES_PER_STEP} "
             f"a step may hold ({MAX_SAMPLES_PER_STEP / rate:.6g} s at this rate)"
         )
-    return math.floor(last) - index
+    return int(due)
 
 
 def uniform_deviate(raw: int) -> float:

@@ -66,8 +66,8 @@ static int encoder_step(void *kernel, double *values, double time, double h) {
     double end = time + h;
     double last = (end - start + P[7] * fmax(1.0, fabs(end))) * sample_rate;
     double index = M[0];
-    if (!(last - index <= P[8])) return 0;
     last = floor(last);
+    if (!isfinite(last) || last - index > P[8]) return 0;
     int valid = M[1] != 0.0, counted = 0;
     double count = 0.0;
     if (index < last) {
