@@ -12,8 +12,16 @@ their initialization in the order of their connections. So:
 
 * our master's Gauss-Seidel and Jacobi, and ecos, give the same numbers to the bit;
 * their residual, at 0.5 ms and 1 ms, and with our input ramps, agrees to 0.01% of
-  a/w^2 (the issue's tolerance; measured 0.0038% between the step sizes, 0.0057%
-  with the ramps);
+  a/w^2 (the issue's tolerance) without the accelerometer's noise and drift (its
+  bias, its quantizer and the encoder's counts kept): measured 0.0096% (0.0020%,
+  0.0116% at 1 and 0.5 ms, 0.0067% and 0.0068% with the ramps);
+* with the noise the spread is a property of the noise record, not of the coupling
+  alone: the two step sizes sample the same noise through loops a sample-hold apart,
+  and what that difference makes of the noise depends on the draws. Measured over the
+  accelerometer's seeds 1-5: 0.013%, 0.038%, 0.010%, 0.017%, 0.042% (PCG64 polar
+  stream); with numpy's earlier normal draws 0.0096%, 0.013%, 0.027%, 0.011%, 0.018%,
+  so the 0.01% once held of the noisy run was seed 1's draw. Bound: 0.06%, under
+  the coupling errors above (0.097% and 0.18% from the 0.215% of ``cosim run``);
 * a 2 ms step, which loses every other accelerometer sample, is refused in one line;
 * libcosim gives the same numbers (long tier: it takes about a minute for 10 s).
 
@@ -37,15 +45,29 @@ from cosim.variants import variant_metrics
 STOP = 10.0  # the seed manoeuvre's release at 7.49 s, and its residual at 9.49 s
 #: The issue's tolerance on the residual, % of a/w^2.
 TOLERANCE = 0.01
+#: The spread of the residual with the accelerometer's noise, % of a/w^2 (the docstring:
+#: 0.010-0.042% measured over five seeds).
+NOISY_SPREAD = 0.06
+#: The accelerometer without noise and drift: the coupling alone.
+QUIET = ["accelerometer.noise_psd=0", "accelerometer.bias_drift_psd=0"]
+
+
+def _export(build_dir, folder, name, sets=()):
+    path = folder / name
+    assert main(["export", "--variant", "observer_lqg", "--fork-height", "250in", "--payload",
+                 "1000lb", "--stop", str(STOP), "--build", str(build_dir), "--out",
+                 str(path), *(x for s in sets for x in ("--set", s))]) == 0
+    return path
 
 
 @pytest.fixture(scope="module")
 def archive(build_dir, tmp_path_factory):
-    path = tmp_path_factory.mktemp("coupling") / "mine.ssp"
-    assert main(["export", "--variant", "observer_lqg", "--fork-height", "250in", "--payload",
-                 "1000lb", "--stop", str(STOP), "--build", str(build_dir), "--out",
-                 str(path)]) == 0
-    return path
+    return _export(build_dir, tmp_path_factory.mktemp("coupling"), "mine.ssp")
+
+
+@pytest.fixture(scope="module")
+def quiet_archive(build_dir, tmp_path_factory):
+    return _export(build_dir, tmp_path_factory.mktemp("coupling_quiet"), "quiet.ssp", QUIET)
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +108,21 @@ def test_every_engine_gives_the_same_numbers_and_residual(archive, judged):
         residuals[f"{step:g} s"] = residual(jacobi, step)
         residuals[f"{step:g} s, input ramps"] = residual(_ramped(archive, signals, step), step)
     values = list(residuals.values())
-    assert max(values) - min(values) <= TOLERANCE, residuals
+    assert max(values) - min(values) <= NOISY_SPREAD, residuals
     assert 0.05 < min(values) < 0.5  # the noise floor it has, not a run without sway
+
+
+def test_without_the_noise_the_residual_agrees_at_both_steps_and_with_ramps(quiet_archive,
+                                                                               judged):
+    signals, residual = judged
+    residuals = {}
+    for step in (1e-3, 5e-4):
+        jacobi = run_fmpy(quiet_archive, SCENARIO_SET, step, STOP, signals, algorithm="jacobi")
+        residuals[f"{step:g} s"] = residual(jacobi, step)
+        residuals[f"{step:g} s, input ramps"] = residual(_ramped(quiet_archive, signals, step),
+                                                         step)
+    values = list(residuals.values())
+    assert max(values) - min(values) <= TOLERANCE, residuals
 
 
 def test_a_step_that_loses_samples_is_refused_in_one_line(archive):
