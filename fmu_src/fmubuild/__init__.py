@@ -96,8 +96,10 @@ FMU_SOURCES = (
               (SRC / "input_shaper" / "native_input_shaper.c",)),
     FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py",
               (SRC / "traction_drive" / "native_traction_drive.c",)),
-    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),
-    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py"),
+    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py",
+              (SRC / "accelerometer" / "native_accelerometer.c",)),
+    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py",
+              (SRC / "wheel_encoder" / "native_wheel_encoder.c",)),
     FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py",
               (SRC / "sway_observer" / "native_sway_observer.c",)),
 )
