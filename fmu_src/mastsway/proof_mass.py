@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .lumped import DriveMode, LumpedMast, StateSpace, foh_discretize, state_space, sway_mode
+from .lumped import DriveMode, LumpedMast, StateSpace, state_space, sway_mode
 from .parameters import (
     ParameterError,
     check_finite,
@@ -206,6 +206,132 @@ class ProofMass:
         return -np.asarray(self.state_gains, dtype=float)
 
 
+#: Terms of the Taylor series of phi_2 in :func:`foh_maps` (its argument's 1-norm is
+#: at most :data:`_FOH_NORM`: the first term left out is below 1e-19 of phi_2).
+_FOH_TERMS = 14
+_FOH_NORM = 0.5
+
+
+def _mul2(p, q):
+    """p q of two 2x2 matrices stored by rows, (p00, p01, p10, p11)."""
+    return (
+        p[0] * q[0] + p[1] * q[2],
+        p[0] * q[1] + p[1] * q[3],
+        p[2] * q[0] + p[3] * q[2],
+        p[2] * q[1] + p[3] * q[3],
+    )
+
+
+def foh_maps(a, b, tau: float):
+    r"""Exact maps of a two-state linear system over ``tau``, inputs ramping.
+
+    For :math:`\dot x = A x + B u` with :math:`u(t) = u_0 + u_1 t`,
+
+    .. math::
+
+        x(\tau) = \Phi x(0) + \Gamma_0 u_0 + \Gamma_1 u_1, \qquad
+        \Phi = e^{X}, \quad \Gamma_0 = \tau\, \varphi_1(X) B, \quad
+        \Gamma_1 = \tau^2 \varphi_2(X) B, \quad X = A \tau,
+
+    with :math:`\varphi_1(z) = (e^z - 1)/z` and :math:`\varphi_2(z) = (e^z - 1 - z)/z^2`
+    (the blocks of :func:`mastsway.lumped.foh_discretize`'s exponential). Scaling and
+    squaring: :math:`Y = X / 2^s`, s the least with :math:`\|Y\|_1 \le 1/2`;
+    :math:`\varphi_2(Y) = \sum_{j=0}^{14} Y^j / (j + 2)!` by Horner,
+    :math:`\varphi_1 = I + Y \varphi_2`, :math:`\varphi_0 = I + Y \varphi_1`; then s
+    doublings :math:`\varphi_2(2Y) = (\varphi_1^2 + 2 \varphi_2)/4`,
+    :math:`\varphi_1(2Y) = (\varphi_0 \varphi_1 + \varphi_1)/2`,
+    :math:`\varphi_0(2Y) = \varphi_0^2`.
+
+    Every operation is written out in a fixed order on floats, so that the actuator's
+    native step (fmu_src/proof_mass/native_proof_mass.c) computes the same maps to the
+    bit, at any tau (the end stops' bisection asks for many).
+
+    Parameters
+    ----------
+    a : sequence of 4 float
+        A by rows, (a00, a01, a10, a11).
+    b : sequence of 2 sequences of m float
+        B by rows.
+    tau : float
+        Time, s, finite and > 0.
+
+    Returns
+    -------
+    (Phi, Gamma_0, Gamma_1)
+        Phi as 4 floats by rows; Gamma_0 and Gamma_1 as 2 rows of m floats.
+
+    Raises
+    ------
+    ParameterError
+        If A tau or a map is not finite (a parameter far outside physics).
+    """
+    x = (a[0] * tau, a[1] * tau, a[2] * tau, a[3] * tau)
+    norm = max(abs(x[0]) + abs(x[2]), abs(x[1]) + abs(x[3]))
+    if not math.isfinite(norm):
+        raise ParameterError(
+            f"step_size = {tau!r} s: the model's matrices are not finite "
+            "(a parameter far outside the physical range)"
+        )
+    s = 0
+    while norm > _FOH_NORM:
+        norm *= 0.5
+        s += 1
+    scale = math.ldexp(1.0, -s)
+    y = (x[0] * scale, x[1] * scale, x[2] * scale, x[3] * scale)
+    coefficients = [0.5]  # 1 / (j + 2)!
+    for j in range(1, _FOH_TERMS + 1):
+        coefficients.append(coefficients[-1] / (j + 2))
+    c = coefficients[_FOH_TERMS]
+    phi2 = (c, 0.0, 0.0, c)
+    for j in range(_FOH_TERMS - 1, -1, -1):
+        p = _mul2(y, phi2)
+        c = coefficients[j]
+        phi2 = (p[0] + c, p[1], p[2], p[3] + c)
+    p = _mul2(y, phi2)
+    phi1 = (p[0] + 1.0, p[1], p[2], p[3] + 1.0)
+    p = _mul2(y, phi1)
+    phi0 = (p[0] + 1.0, p[1], p[2], p[3] + 1.0)
+    for _ in range(s):
+        p = _mul2(phi1, phi1)
+        phi2 = tuple((p[i] + 2.0 * phi2[i]) * 0.25 for i in range(4))
+        p = _mul2(phi0, phi1)
+        phi1 = tuple((p[i] + phi1[i]) * 0.5 for i in range(4))
+        phi0 = _mul2(phi0, phi0)
+    t2 = tau * tau
+    w1 = (phi1[0] * tau, phi1[1] * tau, phi1[2] * tau, phi1[3] * tau)
+    w2 = (phi2[0] * t2, phi2[1] * t2, phi2[2] * t2, phi2[3] * t2)
+    b0, b1 = b
+    gamma0 = tuple(
+        [w1[2 * i] * b0[j] + w1[2 * i + 1] * b1[j] for j in range(len(b0))] for i in range(2)
+    )
+    gamma1 = tuple(
+        [w2[2 * i] * b0[j] + w2[2 * i + 1] * b1[j] for j in range(len(b0))] for i in range(2)
+    )
+    if not all(map(math.isfinite, (*phi0, *gamma0[0], *gamma0[1], *gamma1[0], *gamma1[1]))):
+        raise ParameterError(
+            f"step_size = {tau!r} s: the exact discrete map overflows "
+            f"(largest entry of the step's matrix: {max(map(abs, x)):.3g}); "
+            "a parameter is far outside the physical range"
+        )
+    return phi0, gamma0, gamma1
+
+
+def _apply(maps, x, u0, u1) -> list[float]:
+    """Phi x + Gamma_0 u0 + Gamma_1 u1, each product summed from its first column."""
+    phi, gamma0, gamma1 = maps
+    out = []
+    for i in range(2):
+        free = phi[2 * i] * x[0] + phi[2 * i + 1] * x[1]
+        g0, g1 = gamma0[i], gamma1[i]
+        held = g0[0] * u0[0]
+        ramp = g1[0] * u1[0]
+        for j in range(1, len(g0)):
+            held += g0[j] * u0[j]
+            ramp += g1[j] * u1[j]
+        out.append(free + held + ramp)
+    return out
+
+
 class StrokeIntegrator:
     r"""Stroke dynamics over a communication step, with force limit and end stops.
 
@@ -224,6 +350,10 @@ class StrokeIntegrator:
     :attr:`SATURATED_SUBSTEPS` substeps with the saturated force held over
     each. An end-stop impact is located by bisection on the exact solution
     (to 1e-12 of the step) and handled as described in the module docstring.
+
+    The maps are :func:`foh_maps` and every sum is taken in a fixed order on floats:
+    the actuator's native step (fmu_src/proof_mass/native_proof_mass.c) does this
+    step with the same operations, to the bit.
     """
 
     MAX_IMPACTS_PER_STEP = 16
@@ -233,7 +363,7 @@ class StrokeIntegrator:
         self.pma = pma
         m, k, c = pma.mass, pma.stiffness, pma.damping
         fb = pma.feedback_row()  # F_g = fb @ (y, y', s, s') before saturation
-        self._feedback = fb
+        self._feedback = tuple(float(v) for v in fb)
         # Unsaturated law closed inside: inputs (a_tip, y, y').
         self._linear = (
             np.array([[0.0, 1.0], [-(k + fb[2]) / m, -(c + fb[3]) / m]]),
@@ -244,7 +374,12 @@ class StrokeIntegrator:
             np.array([[0.0, 1.0], [-k / m, -c / m]]),
             np.array([[0.0, 0.0], [-1.0, -1.0 / m]]),
         )
-        self._cache: dict[tuple[int, float], tuple[np.ndarray, ...]] = {}
+        # the same as floats, for foh_maps: (A by rows, B's rows)
+        self.systems = {
+            name: (tuple(a.ravel().tolist()), tuple(b.tolist()))
+            for name, (a, b) in (("linear", self._linear), ("held", self._held))
+        }
+        self._cache: dict[tuple[str, float], tuple] = {}
         self.locked = 0  # +1 at the upper stop, -1 at the lower, 0 free
         self.impacts = 0
 
@@ -258,16 +393,20 @@ class StrokeIntegrator:
         limit = self.pma.force_limit
         return min(max(self.raw_force(x, deflection, deflection_rate), -limit), limit)
 
-    def _propagate(self, system, x, u0, u1, tau, cache=True):
-        key = (id(system), tau)
-        maps = self._cache.get(key) if cache else None
+    def maps(self, system: str, tau: float):
+        """:func:`foh_maps` of ``system`` ("linear" or "held") over tau, cached."""
+        key = (system, tau)
+        maps = self._cache.get(key)
         if maps is None:
-            maps = foh_discretize(system[0], system[1], tau)
-            if cache:
-                if len(self._cache) > 64:
-                    self._cache.clear()
-                self._cache[key] = maps
-        return maps[0] @ x + maps[1] @ u0 + maps[2] @ u1
+            maps = foh_maps(*self.systems[system], tau)
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = maps
+        return maps
+
+    def _propagate(self, system, x, u0, u1, tau, cache=True):
+        maps = self.maps(system, tau) if cache else foh_maps(*self.systems[system], tau)
+        return _apply(maps, x, u0, u1)
 
     def stop_reaction(self, stroke: float, a_tip: float, f_g: float) -> float:
         """Force the stop exerts on a locked proof mass, N (R = m_p a_tip + k_p s + F_g)."""
@@ -276,32 +415,30 @@ class StrokeIntegrator:
     def step(self, x, inputs, h: float, rates=None) -> np.ndarray:
         """Advance (s, s') by h; ``inputs`` = (a_tip, y, y') at the start, ``rates`` theirs."""
         limit = self.pma.force_limit
-        x = np.array(x, dtype=float)
-        u0 = np.asarray(inputs, dtype=float)
-        u1 = np.zeros(3) if rates is None else np.asarray(rates, dtype=float)
+        x = [float(x[0]), float(x[1])]
+        u0 = [float(v) for v in inputs]
+        u1 = [0.0, 0.0, 0.0] if rates is None else [float(v) for v in rates]
         if not self.locked and abs(self.raw_force(x, u0[1], u0[2])) <= limit:
             saved = (self.locked, self.impacts)
             try:
-                end = self._advance(self._linear, x, u0, u1, h, h)
+                end = self._advance("linear", x, u0, u1, h, h)
             except ParameterError:
                 # The unsaturated law's map over h overflows (a destabilising gain).
                 # Take the substepped path below instead: it holds the clamped law
                 # over each substep, an approximation that stays finite.
                 end = None
-            u_end = u0 + u1 * h
+            u_end = [u0[i] + u1[i] * h for i in range(3)]
             if end is not None and (
                 self.locked or abs(self.raw_force(end, u_end[1], u_end[2])) <= limit
             ):
-                return end
+                return np.array(end)
             self.locked, self.impacts = saved  # the force saturates within the step: redo
         sub = h / self.SATURATED_SUBSTEPS
         for i in range(self.SATURATED_SUBSTEPS):
-            u = u0 + u1 * (i * sub)
+            u = [u0[j] + u1[j] * (i * sub) for j in range(3)]
             f_g = self.force(x, u[1], u[2])
-            x = self._advance(
-                self._held, x, np.array([u[0], f_g]), np.array([u1[0], 0.0]), sub, h, f_g
-            )
-        return x
+            x = self._advance("held", x, [u[0], f_g], [u1[0], 0.0], sub, h, f_g)
+        return np.array(x)
 
     def _advance(self, system, x, u0, u1, h, full_step, f_g=None):
         """Free motion under ``system`` for h (inputs u0 + u1 t), with end stops."""
@@ -316,7 +453,7 @@ class StrokeIntegrator:
                     a_tip, force = u0[0], f_g
                 # Stay on the stop while it pushes (R has the sign opposite to the stop).
                 if self.locked * self.stop_reaction(s_stop, a_tip, force) <= 0.0:
-                    return np.array([s_stop, 0.0])
+                    return [s_stop, 0.0]
                 self.locked = 0
             end = self._propagate(system, x, u0, u1, remaining, cache=remaining == h)
             if abs(end[0]) <= L:
@@ -335,16 +472,16 @@ class StrokeIntegrator:
             at = self._propagate(system, x, u0, u1, hi, cache=False)
             self.impacts += 1
             rebound = -self.pma.restitution * at[1]
-            x = np.array([side * L, rebound])
-            u0 = u0 + u1 * hi
+            x = [side * L, rebound]
+            u0 = [u0[j] + u1[j] * hi for j in range(len(u0))]
             remaining -= hi
             if side * rebound >= 0.0:
                 self.locked = int(side)
             if remaining <= 1e-12 * full_step:
-                return x if not self.locked else np.array([side * L, 0.0])
+                return x if not self.locked else [side * L, 0.0]
         # Too many impacts in one step (chatter): rest on the stop.
-        self.locked = int(np.sign(x[0])) or 1
-        return np.array([self.locked * L, 0.0])
+        self.locked = -1 if x[0] < 0.0 else 1
+        return [self.locked * L, 0.0]
 
     def tip_force(self, x, a_tip: float, deflection: float, deflection_rate: float) -> float:
         """Force on the mast tip, N: k_p s + c_p s' + F_g, or -m_p a_tip when locked."""
