@@ -1,4 +1,4 @@
-"""The proof-mass actuator's native step, against Python.
+"""The proof-mass actuator's native step and the continuous plant's energy in C, against Python.
 
 The ProofMassActuator steps in C (fmu_src/proof_mass/native_proof_mass.c) after its
 first step at a step size, every branch of ``mastsway.proof_mass.StrokeIntegrator``
@@ -8,7 +8,11 @@ whose map overflows. Its maps are ``mastsway.proof_mass.foh_maps``, written out 
 Python and C alike; these tests hold the C to the Python path
 (``MASTSWAY_FMU_NO_VALUE_BUFFER=1``) bit for bit, with every branch shown to have been
 taken, the shipped ``pma_*`` variants end to end included, and the maps to scipy's
-matrix exponential.
+matrix exponential. The ContinuousPlant's mechanical energy and momentum are computed
+by its native step (fmu_src/continuous_plant/native_continuous_plant.c, after the
+plants' shared linear step) as in-order sums, those of
+``mastsway.continuous.energy_and_momentum``: to the Python path's bit, with no call
+into Python for them, and to numpy's quadratic form within its rounding.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from cosim.fmu import FmuComponent
 from mastsway.parameters import ParameterError
 
 from test_native_step import _counted
+from test_value_buffer import _slave_object
 from tiers import sizes
 
 PMA = "ProofMassActuator"
@@ -283,3 +288,108 @@ def test_the_pma_variants_run_natively_to_the_python_paths_bit(build_dir, monkey
         assert np.max(np.abs(stroke)) == 0.03 and np.max(np.abs(force)) == 80.0
     assert os.environ.get("MASTSWAY_FMU_NO_VALUE_BUFFER") is None
     assert math.isfinite(float(np.max(np.abs(stroke))))
+
+
+# -- the continuous plant: its energy and momentum in C (native_continuous_plant.c) ----
+CP = "ContinuousPlant"
+CP_INPUTS = ["drive_force", "drive_acceleration", "tractor_control_force", "tip_force"]
+#: (n_modes, drive_mode): every size the FMU takes at its ends and between, both drives
+CP_CASES = [(1, 1), (4, 1), (8, 1), (1, 0), (8, 0)]
+
+
+def _cp_run(fmu_paths, monkeypatch, native, n_modes, drive_mode, steps=300):
+    """Every Real output after each step of random inputs, ramped on two steps of
+    three, natively or on the Python path; the state saved at step 100 is set again at
+    step 200 (the run goes on from there)."""
+    if not native:
+        monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    c = FmuComponent.load(fmu_paths[CP], f"cp {'native' if native else 'python'}")
+    try:
+        c.initialize(0.0, 1e3, {"n_modes": n_modes, "drive_mode": drive_mode})
+        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+        calls = _counted(c, ("do_step", "_publish", "_publish_lazy", "_continuous_kernel"))
+        inputs = c.value_references(CP_INPUTS)
+        outputs = [v.valueReference for v in c.model_description.modelVariables
+                   if v.causality == "output" and v.type == "Real"]
+        rng = np.random.default_rng(7 + n_modes)
+        scale = np.array([3000.0, 0.5, 300.0, 200.0])
+        trace, saved, t = [], None, 0.0
+        for k in range(steps):
+            c.set_reals(inputs, (rng.normal(0.0, 1.0, 4) * scale).tolist())
+            if k % 3:
+                c.set_input_derivatives(inputs, (rng.normal(0.0, 10.0, 4) * scale).tolist())
+            if k == 100:
+                saved = (t, c.slave.getFMUstate())
+            if k == 200:
+                t = saved[0]
+                c.slave.setFMUstate(saved[1])
+                c.slave.freeFMUstate(saved[1])
+            c.do_step(t, 1e-3)
+            t += 1e-3
+            trace.append(c.get_reals(outputs))
+        slave = _slave_object(c.name)
+        return np.array(trace), calls, (slave._state.tolist(), slave._mass_rows,
+                                        slave._stiffness_rows)
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize(("n_modes", "drive_mode"), CP_CASES,
+                         ids=[f"{n} modes, drive {d}" for n, d in CP_CASES])
+def test_the_continuous_plants_energy_and_momentum_are_computed_in_c_to_the_python_paths_bit(
+        fmu_paths, monkeypatch, n_modes, drive_mode):
+    native, calls, (state, m_rows, k_rows) = _cp_run(fmu_paths, monkeypatch, True, n_modes,
+                                                     drive_mode)
+    python, python_calls, (python_state, _, _) = _cp_run(fmu_paths, monkeypatch, False,
+                                                         n_modes, drive_mode)
+    assert np.array_equal(native, python)
+    assert state == python_state
+    # one Python step at the start and one after the restore (each asking for the
+    # kernel); nothing published by Python for the energy or the momentum
+    assert calls == {"do_step": 2, "_publish": 3, "_publish_lazy": 0,
+                     "_continuous_kernel": 2}, calls
+    assert python_calls["do_step"] == 300
+    # the last read is the in-order form of the last state, which is numpy's form
+    # within its rounding: E = 1/2 v'Mv + 1/2 r'Kr, p = M[0] v
+    m, k = np.array(m_rows), np.array(k_rows)
+    n = m.shape[0]
+    x = np.array(state)
+    r, v = np.r_[x[0], x[2:1 + n]], np.r_[x[1], x[1 + n:]]
+    energy, momentum = native[-1, -2], native[-1, -1]
+    assert energy == pytest.approx(0.5 * v @ m @ v + 0.5 * r @ k @ r, rel=1e-12)
+    assert abs(momentum - m[0] @ v) <= 1e-12 * (np.abs(m[0]) @ np.abs(v))
+    # the energy moved at every step (the restore's step repeats step 100's)
+    assert energy > 0.0 and len(set(native[:, -2].tolist())) >= 299
+
+
+def test_a_continuous_kernel_answer_the_checks_refuse_keeps_the_steps_in_python(fmu_paths):
+    # the energy's part of the answer (after the linear step's): each bad one declined
+    c = FmuComponent.load(fmu_paths[CP], "checked continuous plant")
+    try:
+        c.initialize(0.0, 10.0, {"n_modes": 4})
+        slave = _slave_object(c.name)
+        good_kernel = slave._continuous_kernel
+        calls = _counted(c, ("do_step",))
+        inputs = c.value_references(["drive_acceleration"])
+        input_slot = slave._INPUT_SLOTS["drive_acceleration"]
+        bad = {
+            "short": lambda good: good[:-1],
+            "null address": lambda good: good[:-4] + [0] + good[-3:],
+            "another n": lambda good: good[:-3] + [good[-3] + 1] + good[-2:],
+            "no n": lambda good: good[:-3] + [0] + good[-2:],
+            "an input's slot for the energy": lambda good: good[:-2] + [input_slot, good[-1]],
+            "no slot": lambda good: good[:-1] + [-1],
+            "the linear step's answer alone": lambda good: good[:-4],
+        }
+        t, h = 0.0, 1e-3
+        for label, make in [*bad.items(), ("good", lambda good: good)]:
+            slave._continuous_kernel = lambda step_size, _make=make: _make(good_kernel(step_size))
+            h = 0.5e-3 if h == 1e-3 else 1e-3  # a new step size: asked again
+            before = calls["do_step"]
+            for _ in range(3):
+                c.set_reals(inputs, [0.3])
+                c.do_step(t, h)
+                t += h
+            assert calls["do_step"] - before == (1 if label == "good" else 3), label
+    finally:
+        c.close()

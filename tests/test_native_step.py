@@ -3,14 +3,16 @@
 A plant's step is one mat-vec, [x'; u'; y'] = M [x; u; r]. After the first step
 at a step size the runtime asks the slave for M and the addresses of its arrays
 (``_linear_kernel``), and from then on the plants' native step
-(fmu_src/mastsway_fmi/native_linear_plant.c, fmu_src/fmi_runtime/README.md) steps
+(fmu_src/mastsway_fmi/linear_plant_step.h, fmu_src/fmi_runtime/README.md) steps
 without calling into Python; the dashpot's and the operator's likewise.
 Python sums each row in the same order (``sequential_matvec``), so both paths give
 the same numbers to the bit; the random call sequences of ``test_value_buffer.py``
 hold them to that with the native step on one side and the Python path on the
 other. These tests check that the step really leaves Python, and each way back
-to it: another step size, an output only Python computes, a restored state, a
-non-finite input or result, a trace.
+to it: another step size, a restored state, a non-finite input or result, a
+trace. (No FMU has an output only Python computes any more, kind 16: the
+continuous plant's energy and momentum are its native step's too,
+tests/test_native_pm.py.)
 """
 
 from __future__ import annotations
@@ -50,36 +52,18 @@ def test_after_the_first_step_a_plant_steps_without_python(fmu_paths, model):
     plant = FmuComponent.load(fmu_paths[model], f"native {model}")
     try:
         plant.initialize(0.0, 10.0)
-        calls = _counted(plant)
+        # the continuous plant's table asks for its own kernel, the linear step's and more
+        kernel = "_continuous_kernel" if model == "ContinuousPlant" else "_linear_kernel"
+        calls = _counted(plant, ("do_step", "_publish", kernel))
         force = _refs(plant, ["drive_force"])
-        read = _refs(plant, ["deflection", "tip_velocity", "tractor_acceleration"])
+        read = _refs(plant, ["deflection", "tip_velocity", "tractor_acceleration",
+                             "mechanical_energy", "momentum"])
         for k in range(50):
             plant.set_reals(force, [1000.0 * math.sin(0.1 * k)])
             plant.do_step(k * 1e-3, 1e-3)
             plant.get_reals(read)
         # one step in Python (which publishes), then the kernel for 1 ms, then none
-        assert calls == {"do_step": 1, "_publish": 1, "_linear_kernel": 1}
-    finally:
-        plant.close()
-
-
-def test_an_output_only_python_computes_is_published_once_when_read(fmu_paths):
-    # the continuous plant's energy and momentum are Python's (modal sums)
-    plant = FmuComponent.load(fmu_paths["ContinuousPlant"], "lazy plant")
-    try:
-        plant.initialize(0.0, 10.0)
-        calls = _counted(plant, ("do_step", "_publish", "_publish_lazy"))
-        energy = _refs(plant, ["mechanical_energy"])
-        plant.set_reals(_refs(plant, ["drive_force", "drive_acceleration"]), [2000.0, 0.5])
-        values = []
-        for k in range(5):
-            plant.do_step(k * 1e-3, 1e-3)
-            values.append(plant.get_reals(energy + energy)[0])
-            plant.get_reals(energy)  # read again: no second publish
-        # the Python step publishes everything; each native one leaves the energy
-        # (and the momentum) to one publish of those only, at the first read
-        assert calls == {"do_step": 1, "_publish": 1, "_publish_lazy": 4}
-        assert all(b > a for a, b in zip(values, values[1:])), values  # pushed: energy grows
+        assert calls == {"do_step": 1, "_publish": 1, kernel: 1}
     finally:
         plant.close()
 

@@ -77,8 +77,8 @@ class FmuSource:
     native: tuple[Path, ...] = ()
 
 
-#: The plants' native step, beside the Python it mirrors (LinearPlantSlave), which both
-#: plants share.
+#: The lumped plant's native step, beside the Python it mirrors (LinearPlantSlave); its
+#: linear step (linear_plant_step.h there) is the continuous plant's too.
 LINEAR_PLANT_NATIVE = SRC / "mastsway_fmi" / "native_linear_plant.c"
 
 #: Every FMU the project builds: model identifier, slave script, native step's C.
@@ -92,7 +92,7 @@ FMU_SOURCES = (
     FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py",
               (SRC / "proof_mass" / "native_proof_mass.c",)),
     FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py",
-              (LINEAR_PLANT_NATIVE,)),
+              (SRC / "continuous_plant" / "native_continuous_plant.c",)),
     FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py"),
     FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py"),
     FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py"),

@@ -538,12 +538,48 @@ def state_space(mast: ContinuousMast, drive_mode):
     return StateSpace(A, B, np.array(rows), np.array(feed), states, INPUTS, continuous_outputs())
 
 
-def energy_and_momentum(mast: ContinuousMast, state: np.ndarray, M=None, K=None):
-    """Mechanical energy (J) and momentum (kg m/s) for a state (x_t, v_t, r_e, r_e')."""
+def in_order_quadratic(rows, v) -> float:
+    r"""v^T Q v as :math:`\sum_i v_i \sum_j Q_{ij} v_j`, every sum from its first term.
+
+    On Python floats, each inner sum starting at 0 and the outer one too, so that the
+    continuous plant's native step (fmu_src/continuous_plant/native_continuous_plant.c)
+    computes it with the same operations, to the bit; numpy's product sums in an order
+    of its own. ``rows`` are Q's rows (sequences of float), ``v`` a sequence of float.
+    """
+    total = 0.0
+    for row, vi in zip(rows, v):
+        s = 0.0
+        for a, b in zip(row, v):
+            s += a * b
+        total += vi * s
+    return total
+
+
+def energy_and_momentum(mast: ContinuousMast, state, M=None, K=None):
+    r"""Mechanical energy (J) and momentum (kg m/s) for a state (x_t, v_t, r_e, r_e').
+
+    With the coordinates :math:`r = (x_t, r_e)` and their rates :math:`v = (v_t, r_e')`,
+
+    .. math::
+
+        E = \tfrac12 v^T M v + \tfrac12 r^T K r, \qquad p = M_{0\cdot} v
+
+    (:math:`M_{0\cdot} v`: the generalized momentum of the tractor coordinate, the
+    truck's total momentum). The sums are taken in order
+    (:func:`in_order_quadratic`; p from its first term), as the plant's native step
+    takes them. ``M`` and ``K`` (arrays, or lists of rows) default to
+    ``mast.matrices()``.
+    """
     if M is None or K is None:
         M, _, K = mast.matrices()
-    n = M.shape[0]
-    ne = n - 1
-    r = np.concatenate([[state[0]], state[2 : 2 + ne]])
-    v = np.concatenate([[state[1]], state[2 + ne :]])
-    return 0.5 * v @ M @ v + 0.5 * r @ K @ r, float(M[0] @ v)
+    m_rows = M.tolist() if isinstance(M, np.ndarray) else M
+    k_rows = K.tolist() if isinstance(K, np.ndarray) else K
+    x = state.tolist() if isinstance(state, np.ndarray) else [float(s) for s in state]
+    ne = len(m_rows) - 1
+    r = [x[0], *x[2 : 2 + ne]]
+    v = [x[1], *x[2 + ne : 2 + 2 * ne]]
+    energy = 0.5 * in_order_quadratic(m_rows, v) + 0.5 * in_order_quadratic(k_rows, r)
+    momentum = 0.0
+    for a, b in zip(m_rows[0], v):
+        momentum += a * b
+    return energy, momentum

@@ -372,7 +372,7 @@ class StateForm:
     or s s (True); each a_i . x is summed from the first state up, starting at 0,
     and the terms from the first. Written so that the plants' native step can
     compute it in C with the same operations
-    (fmu_src/mastsway_fmi/native_linear_plant.c).
+    (fmu_src/mastsway_fmi/linear_plant_step.h).
     """
 
     terms: tuple[tuple[float, tuple[float, ...]], ...]

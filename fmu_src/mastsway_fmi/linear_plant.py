@@ -33,6 +33,8 @@ class LinearPlantSlave(MastswaySlave):
     """Common FMI behaviour of the plant FMUs (see the module docstring)."""
 
     RAMPED_INPUTS = INPUTS
+    #: extra outputs (not rows, not forms) a subclass's native step computes itself
+    NATIVE_EXTRAS: frozenset[str] = frozenset()
 
     def __init__(self, **kwargs):
         self._extra = {}
@@ -250,7 +252,7 @@ class LinearPlantSlave(MastswaySlave):
         slots = self._output_slots()
         # (name, slot, getter) of the outputs only Python computes (_lazy_outputs)
         self._lazy_slots = [(names[k], slots[k], getter) for k, getter in self._publish_others
-                            if names[k] not in self._forms]
+                            if names[k] not in self._forms and names[k] not in self.NATIVE_EXTRAS]
         self._propagator = ZohPropagator(model.A, model.B)
         # The state, the last step's rows and inputs and the meta array (rows valid,
         # the inputs' version they are for, steps taken) are written in place, never
@@ -290,7 +292,7 @@ class LinearPlantSlave(MastswaySlave):
 def sequential_matvec(rows: list[list[float]], z: list[float]) -> list[float]:
     """y_r = sum_k M_rk z_k, each sum taken from k = 0 up in double precision.
 
-    The order the plants' native step uses (native_linear_plant.c beside this
+    The order the plants' native step uses (linear_plant_step.h beside this
     module), so that a step taken in Python and one taken there give the same
     numbers to the bit; numpy's product (BLAS) sums in an order of its own.
     Python's ``sum`` is not used: since 3.12 it compensates the rounding of floats.
