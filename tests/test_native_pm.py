@@ -297,10 +297,12 @@ CP_INPUTS = ["drive_force", "drive_acceleration", "tractor_control_force", "tip_
 CP_CASES = [(1, 1), (4, 1), (8, 1), (1, 0), (8, 0)]
 
 
-def _cp_run(fmu_paths, monkeypatch, native, n_modes, drive_mode, steps=300):
+def _cp_run(fmu_paths, monkeypatch, native, n_modes, drive_mode, steps=300,
+            read_after_set=False):
     """Every Real output after each step of random inputs, ramped on two steps of
     three, natively or on the Python path; the state saved at step 100 is set again at
-    step 200 (the run goes on from there)."""
+    step 200 (the run goes on from there). ``read_after_set``: the inputs are set after
+    each step, then the outputs read (ecos's order), and no state is restored."""
     if not native:
         monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
     c = FmuComponent.load(fmu_paths[CP], f"cp {'native' if native else 'python'}")
@@ -315,17 +317,21 @@ def _cp_run(fmu_paths, monkeypatch, native, n_modes, drive_mode, steps=300):
         scale = np.array([3000.0, 0.5, 300.0, 200.0])
         trace, saved, t = [], None, 0.0
         for k in range(steps):
+            if read_after_set:
+                c.do_step(t, 1e-3)
+                t += 1e-3
             c.set_reals(inputs, (rng.normal(0.0, 1.0, 4) * scale).tolist())
             if k % 3:
                 c.set_input_derivatives(inputs, (rng.normal(0.0, 10.0, 4) * scale).tolist())
-            if k == 100:
-                saved = (t, c.slave.getFMUstate())
-            if k == 200:
-                t = saved[0]
-                c.slave.setFMUstate(saved[1])
-                c.slave.freeFMUstate(saved[1])
-            c.do_step(t, 1e-3)
-            t += 1e-3
+            if not read_after_set:
+                if k == 100:
+                    saved = (t, c.slave.getFMUstate())
+                if k == 200:
+                    t = saved[0]
+                    c.slave.setFMUstate(saved[1])
+                    c.slave.freeFMUstate(saved[1])
+                c.do_step(t, 1e-3)
+                t += 1e-3
             trace.append(c.get_reals(outputs))
         slave = _slave_object(c.name)
         return np.array(trace), calls, (slave._state.tolist(), slave._mass_rows,
@@ -360,6 +366,23 @@ def test_the_continuous_plants_energy_and_momentum_are_computed_in_c_to_the_pyth
     assert abs(momentum - m[0] @ v) <= 1e-12 * (np.abs(m[0]) @ np.abs(v))
     # the energy moved at every step (the restore's step repeats step 100's)
     assert energy > 0.0 and len(set(native[:, -2].tolist())) >= 299
+
+
+@pytest.mark.parametrize("n_modes", [1, 8])
+def test_continuous_outputs_read_after_their_inputs_are_set_call_no_python(
+        fmu_paths, monkeypatch, n_modes):
+    # ecos's order: the outputs that follow the inputs directly (the accelerations, the
+    # applied drive force) are y + D (u - u_step), computed in C when read
+    native, calls, _ = _cp_run(fmu_paths, monkeypatch, True, n_modes, 1, steps=200,
+                               read_after_set=True)
+    python, python_calls, _ = _cp_run(fmu_paths, monkeypatch, False, n_modes, 1, steps=200,
+                                      read_after_set=True)
+    assert np.array_equal(native, python)
+    assert calls == {"do_step": 1, "_publish": 1, "_publish_lazy": 0,
+                     "_continuous_kernel": 1}, calls
+    assert python_calls["do_step"] == 200
+    # the outputs did follow the inputs: reads after a set differ from the step's rows
+    assert len({tuple(r) for r in native[:, 2:3].tolist()}) == 200
 
 
 def test_a_continuous_kernel_answer_the_checks_refuse_keeps_the_steps_in_python(fmu_paths):
