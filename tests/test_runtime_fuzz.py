@@ -36,10 +36,11 @@ from fmubuild import FMU_SOURCES, RUNTIME_DIR, RUNTIME_SOURCES
 
 HARNESS = Path(__file__).parent / "hosts" / "fmi2_fuzz.c"
 #: Fuzzed in make test: every FMU with a native step (the sensors' too: a step of 1e300 s,
-#: which the harness makes, is refused, no longer looped on for ever), and one without (the
-#: runtime alone); in make test-long those with the most C of their own (the plant's, the
-#: dashpot's, the operator's native step) at full size.
-QUICK = [*(s.model_identifier for s in FMU_SOURCES if s.native), "TractionDrive"]
+#: which the harness makes, is refused, no longer looped on for ever), and the first one
+#: without, if any is left (the runtime alone); in make test-long those with the most C of
+#: their own (the plant's, the dashpot's, the operator's native step) at full size.
+QUICK = ([s.model_identifier for s in FMU_SOURCES if s.native] +
+         [s.model_identifier for s in FMU_SOURCES if not s.native][:1])
 LONG = ["LumpedPlant", "Dashpot", "Operator"]
 CASES = ([pytest.param(m, 300, id=f"{m}-quick-300") for m in QUICK] +
          [pytest.param(m, 10_000, id=f"{m}-long-10000", marks=pytest.mark.long) for m in LONG])
