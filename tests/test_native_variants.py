@@ -162,21 +162,84 @@ FMPY_CASES = ["observer_lqg", "pma_active", "shaper_zv"]
 
 @pytest.mark.parametrize("name", FMPY_CASES)
 def test_in_fmpy_each_fmu_of_a_variant_steps_without_python(build_dir, name):
-    """fmpy's own simulate_fmu, one FMU of the variant at a time with its default
-    experiment shortened to 2 s and its inputs at their start values: after the first
-    step, no slave is entered."""
+    """fmpy's own simulate_fmu, one FMU of the variant at a time, 2 s at 1 ms with its
+    inputs at their start values, recording every Real output: after the first step,
+    no slave is entered.
+
+    Real outputs only: the one output of another type, the ProofMassActuator's Integer
+    ``end_stop_impacts``, is read through its slave's Python (the value buffer holds
+    Reals), one call a step for a host that records it."""
     import fmpy
 
     from cosim.variants import load_variant
+    from mastsway.interfaces import all_interfaces
 
     variant = load_variant(name)
     for _, model, _ in variant.components:
+        outputs = [v.name for v in all_interfaces()[model].variables
+                   if v.causality == "output" and v.type == "Real"]
         hook = SlaveEntries()
         sys.setprofile(hook)
         try:
             fmpy.simulate_fmu(str(build_dir / f"{model}.fmu"), stop_time=2.0,
-                              step_size=1e-3, output_interval=1e-3)
+                              step_size=1e-3, output_interval=1e-3, output=outputs)
         finally:
             sys.setprofile(None)
         assert hook.stepped == 1, model
         assert not hook.late, f"{model}: Python after the first step: {dict(hook.late)}"
+
+
+# -- the C++ engines: no Python call that grows with the steps ----------------------------
+#: The slaves' Python entry points the runtime calls (mastsway_fmi): a step with its
+#: publishing, a publishing after a set, the value accessors.
+ENTRY_POINTS = ("_step_and_publish", "_publish", "get_real", "set_real",
+                "set_real_input_derivatives", "_on_set")
+
+
+@pytest.fixture
+def entries(monkeypatch):
+    """Calls of the slaves' entry points by (class, method), from any thread: libcosim
+    and ecos step their FMUs in threads of their own, which a profile hook does not see.
+    The entry points are the process's mastsway_fmi's (an FMU whose bundled copy
+    differs is refused), so counting them there counts every slave's."""
+    import functools
+
+    import mastsway_fmi.base as base
+    import mastsway_fmi.linear_plant as linear_plant
+
+    calls: Counter = Counter()
+    for module in (base, linear_plant):
+        for cls in [c for c in vars(module).values() if isinstance(c, type)]:
+            if cls.__module__ != module.__name__:
+                continue
+            for name in ENTRY_POINTS:
+                if name in cls.__dict__:
+                    def counted(self, *args, _f=cls.__dict__[name], _name=name, **kwargs):
+                        calls[(type(self).__name__, _name)] += 1
+                        return _f(self, *args, **kwargs)
+
+                    monkeypatch.setattr(cls, name, functools.wraps(cls.__dict__[name])(counted))
+    return calls
+
+
+ENGINE_ARCHIVES = ["observer_lqg", "dashpot_scheduled", "shaper_zv", "pma_active_continuous"]
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+@pytest.mark.parametrize("archive", ENGINE_ARCHIVES)
+def test_in_libcosim_and_ecos_no_python_call_grows_with_the_steps(
+        archives, entries, engine, archive):
+    """The archive's seed default set, 0.5 s and 1.5 s at 1 ms: the same calls into the
+    slaves in both (the set-up's), each slave's Python step once (the first)."""
+    from cosim.engines import run_ecos, run_libcosim
+
+    run = run_libcosim if engine == "libcosim" else run_ecos
+    counts = []
+    for stop in (0.5, 1.5):
+        entries.clear()
+        run(archives[archive], "seed_default", 1e-3, stop, ["plant.deflection"])
+        counts.append(dict(entries))
+    short, long = counts
+    assert long == short, {k: (short.get(k), v) for k, v in long.items() if short.get(k) != v}
+    steps = {cls: n for (cls, method), n in long.items() if method == "_step_and_publish"}
+    assert steps and set(steps.values()) == {1}, steps

@@ -43,33 +43,17 @@ class ContinuousPlant(LinearPlantSlave):
             "applied_damping_ratio": lambda x: mast.damping_ratio,
         }
         self._mast = mast
-        # D by rows, for the outputs after an input is set (_output_rows), and for the C
-        self._feed_rows = model.D.tolist()
-        self._kernel_matrices = np.concatenate([M.ravel(), K.ravel(), model.D.ravel()])
+        # for the C: the energy's forms (the outputs after an input set are the base's)
+        self._kernel_matrices = np.concatenate([M.ravel(), K.ravel()])
         return model, initial, extra
 
     def _energy_and_momentum(self, state):
         return energy_and_momentum(self._mast, state, self._mass_rows, self._stiffness_rows)
 
-    def _output_rows(self) -> np.ndarray:
-        """The base's, but y + D (u - u_step) after an input set with D's rows summed in
-        order from the first input, as the native step's publish sums them."""
-        valid, version, _ = self._step_meta.tolist()
-        if not valid or version == self._inputs_version:
-            return super()._output_rows()
-        change = (self._inputs - self._step_inputs).tolist()
-        out = []
-        for y, row in zip(self._step_rows.tolist(), self._feed_rows):
-            acc = 0.0
-            for d, du in zip(row, change):
-                acc += d * du
-            out.append(y + acc)
-        return np.array(out)
-
     def _continuous_kernel(self, step_size: float) -> list[int]:
         """For the native step (native_continuous_plant.c here): the linear step's answer
         (:meth:`_linear_kernel`), then the address of [M by rows, K by rows (n x n
-        each), D by rows], n, and the slots of mechanical_energy and momentum; [] while
+        each)], n, and the slots of mechanical_energy and momentum; [] while
         a trace is written."""
         linear = self._linear_kernel(step_size)
         if not linear:

@@ -9,13 +9,11 @@
  *
  * r = (x_t, r_e), v = (v_t, r_e') from the state (x_t, v_t, r_e, r_e').
  *
- * After an input is set, the outputs y + D (u - u_step) (the slave's _output_rows),
- * each row of D summed in order from the first input.
+ * After an input is set, the outputs y + D (u - u_step): the linear step's publish.
  *
  * The slave's `_continuous_kernel(h)` answers the linear step's answer
- * (linear_plant_step.h), then the address of [M by rows, K by rows (n x n each), D
- * by rows (output rows x inputs)], n, and the slots of mechanical_energy and
- * momentum; or [] while a trace is written.
+ * (linear_plant_step.h), then the address of [M by rows, K by rows (n x n each)], n,
+ * and the slots of mechanical_energy and momentum; or [] while a trace is written.
  */
 #include "native_model.h"
 
@@ -26,7 +24,6 @@ enum { EXTRA_ITEMS = 4 }; /* address of M and K, n, two slots */
 typedef struct {
     Kernel *linear;
     const double *M, *K; /* n x n each, by rows */
-    const double *D;     /* output rows x m, by rows */
     size_t n;
     int32_t slot[2]; /* mechanical_energy, momentum */
     double *rv;      /* scratch: r (n), then v (n) */
@@ -63,7 +60,6 @@ static void *continuous_kernel(const MastswayInstance *fmu, const MastswayAnswer
     k->n = (size_t)n;
     k->M = matrices[0];
     k->K = k->M + k->n * k->n;
-    k->D = k->K + k->n * k->n;
     return k;
 }
 
@@ -100,18 +96,11 @@ static int continuous_step(void *kernel, double *v, double t, double h) {
     return 1;
 }
 
-/* ContinuousPlant._output_rows after an input set: y + D (u - u_step), for every row
- * the step writes (the energy and momentum, of the state, stay). */
+/* After an input set: the linear step's publish (the energy and momentum, of the
+ * state, stay). */
 static void continuous_publish(void *kernel, double *v) {
     Continuous *k = kernel;
-    const Kernel *l = k->linear;
-    size_t m = l->m, n_out = l->rows - l->n - m;
-    for (size_t r = 0; r < n_out; r++) {
-        if (l->out[r] < 0) continue;
-        double acc = 0.0;
-        for (size_t j = 0; j < m; j++) acc += k->D[r * m + j] * (v[l->in[j]] - l->inputs[j]);
-        v[l->out[r]] = l->rows_out[r] + acc;
-    }
+    linear_publish(k->linear, v);
 }
 
 const MastswayNativeStep mastsway_native_step = {

@@ -96,8 +96,9 @@ class LinearPlantSlave(MastswaySlave):
         [address of M, rows, n, m, addresses of the state, the input rates, the
         step's output rows, the step's inputs and the meta array (rows valid, inputs
         version, steps), the slot of each input, the slot of each output row (-1:
-        none), address of the forms, their length]; [] while a trace is written (the
-        trace is Python's)."""
+        none), address of the forms, their length, address of D (output rows x m, by
+        rows: the outputs after an input set)]; [] while a trace is written (the trace
+        is Python's)."""
         if getattr(self, "_trace", None) is not None:
             return []
         matrix = self._step_matrix(step_size)
@@ -124,7 +125,8 @@ class LinearPlantSlave(MastswaySlave):
                 *(int(a.ctypes.data) for a in (self._state, self._input_rates,
                                                self._step_rows, self._step_inputs,
                                                self._step_meta)),
-                *inputs, *rows, int(self._kernel_forms.ctypes.data), len(forms)]
+                *inputs, *rows, int(self._kernel_forms.ctypes.data), len(forms),
+                int(self._kernel_feed.ctypes.data)]
 
     def _lazy_outputs(self) -> frozenset[str]:
         """The outputs neither the mat-vec nor a form of the state gives."""
@@ -180,8 +182,16 @@ class LinearPlantSlave(MastswaySlave):
         if version == self._inputs_version:
             return self._step_rows.copy()
         # an input set since the step: y + D (u - u_step), so that an output no input
-        # feeds keeps its value to the bit (its row of D is zero)
-        return self._step_rows + self._model.D @ (self._inputs - self._step_inputs)
+        # feeds keeps its value to the bit (its row of D is zero); each row of D summed
+        # in order from the first input, as the native step's publish sums it
+        change = (self._inputs - self._step_inputs).tolist()
+        out = []
+        for y, row in zip(self._step_rows.tolist(), self._feed_rows):
+            acc = 0.0
+            for d, du in zip(row, change):
+                acc += d * du
+            out.append(y + acc)
+        return np.array(out)
 
     def _current_outputs(self) -> list[float]:
         """y = C x + D u as floats, computed once per change of the state or an input."""
@@ -225,6 +235,9 @@ class LinearPlantSlave(MastswaySlave):
                 raise ParameterError(f"the parameters give a model matrix {name} that is not "
                                      f"finite (masses, stiffness: {self._extremes(parameters)})")
         self._model = model
+        # D by rows: the outputs after an input set (_output_rows), and for the C
+        self._feed_rows = model.D.tolist()
+        self._kernel_feed = np.ascontiguousarray(model.D, dtype=float)
         self._rows = {name: i for i, name in enumerate(model.outputs)}
         self._extra = extra
         # extra outputs that are forms of the state (StateForm): the runtime's native

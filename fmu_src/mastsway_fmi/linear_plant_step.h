@@ -15,7 +15,8 @@
  * row-major), rows, n, m, addresses of its state (n), rate (m), step-rows
  * (rows - n - m), step-inputs (m) and meta (3: rows valid, inputs version, steps)
  * arrays, the slot of each input (m), the slot of each output row (rows - n - m, -1:
- * not written here), address of the forms, length of the forms]; the forms are
+ * not written here), address of the forms, length of the forms, address of D
+ * ((rows - n - m) x m, by rows)]; the forms are
  * [slot, 1 linear / 2 quadratic, scale, T, then T x (weight, n coefficients)], one
  * after the other. The arrays are the slave's for the instance's life; M and the
  * forms stay alive until its next call.
@@ -37,6 +38,7 @@ typedef struct {
     double *z;    /* scratch: z (n + 2m), then the product (rows) */
     const double *forms;
     size_t forms_len;
+    const double *D; /* output rows x m, by rows */
 } Kernel;
 
 static void linear_drop(void *kernel) {
@@ -55,7 +57,7 @@ static void *linear_kernel(const MastswayInstance *fmu, const MastswayAnswer *an
     long n = answer->n >= 9 ? (long)a[2] : -1;
     long m = answer->n >= 9 ? (long)a[3] : -1;
     if (!(n > 0 && m > 0 && rows > n + m && rows < 10000 &&
-          answer->n == (size_t)(11 + m + (rows - n - m))))
+          answer->n == (size_t)(12 + m + (rows - n - m))))
         return NULL;
     size_t n_out = (size_t)(rows - n - m);
     Kernel *k = calloc(1, sizeof *k);
@@ -63,15 +65,16 @@ static void *linear_kernel(const MastswayInstance *fmu, const MastswayAnswer *an
     k->in = malloc((size_t)m * sizeof *k->in);
     k->out = malloc(n_out * sizeof *k->out);
     k->z = malloc((size_t)(n + 2 * m + rows) * sizeof *k->z);
-    void *matrix[1], *arrays[5], *forms[1];
+    void *matrix[1], *arrays[5], *forms[1], *feed[1];
     /* the inputs' slots must be inputs', the output rows' outputs' (or -1) */
     int ok = k->in != NULL && k->out != NULL && k->z != NULL &&
              mastsway_parse_kernel(fmu, answer, 0, 1, matrix, 0, NULL, 0) &&
              mastsway_parse_kernel(fmu, answer, 4, 5, arrays, (size_t)m, k->in, K_ANY_INPUT) &&
              mastsway_parse_kernel(fmu, answer, 9 + (size_t)m, 0, NULL, n_out, k->out,
                                    K_ANY_OUTPUT | K_OPTIONAL) &&
-             mastsway_parse_kernel(fmu, answer, answer->n - 2, 1, forms, 0, NULL, 0);
-    long forms_len = ok ? (long)a[answer->n - 1] : -1;
+             mastsway_parse_kernel(fmu, answer, answer->n - 3, 1, forms, 0, NULL, 0) &&
+             mastsway_parse_kernel(fmu, answer, answer->n - 1, 1, feed, 0, NULL, 0);
+    long forms_len = ok ? (long)a[answer->n - 2] : -1;
     ok = ok && forms_len >= 0 && forms_len < 100000;
     const double *f = ok ? forms[0] : NULL;
     for (long pos = 0; ok && pos < forms_len;) {
@@ -97,6 +100,7 @@ static void *linear_kernel(const MastswayInstance *fmu, const MastswayAnswer *an
     k->meta = arrays[4];
     k->forms = f;
     k->forms_len = (size_t)forms_len;
+    k->D = feed[0];
     return k;
 }
 
@@ -159,6 +163,20 @@ static int linear_step(void *kernel, double *v, double t, double h) {
     k->meta[1] = v[0]; /* ... for the inputs as they are now */
     k->meta[2] += 1.0; /* one more step */
     return 1;
+}
+
+/* LinearPlantSlave._output_rows after an input set: y + D (u - u_step) for every
+ * row the step writes, each row of D summed in order from the first input (an output
+ * no input feeds keeps its value to the bit). */
+static void linear_publish(void *kernel, double *v) {
+    const Kernel *l = kernel;
+    size_t m = l->m, n_out = l->rows - l->n - l->m;
+    for (size_t r = 0; r < n_out; r++) {
+        if (l->out[r] < 0) continue;
+        double acc = 0.0;
+        for (size_t j = 0; j < m; j++) acc += l->D[r * m + j] * (v[l->in[j]] - l->inputs[j]);
+        v[l->out[r]] = l->rows_out[r] + acc;
+    }
 }
 
 #endif

@@ -12,6 +12,6 @@ const MastswayNativeStep mastsway_native_step = {
     .method = "_linear_kernel",
     .kernel = linear_kernel,
     .step = linear_step,
-    .publish = NULL, /* an input set: the slave's _publish (y + D (u - u_step)) */
+    .publish = linear_publish, /* an input set: y + D (u - u_step) */
     .drop = linear_drop,
 };
