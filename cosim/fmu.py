@@ -11,6 +11,8 @@ from __future__ import annotations
 import itertools
 import os
 import re
+import threading
+import time
 from ctypes import POINTER, byref, c_double, c_int, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,11 +95,68 @@ def use_extracted(path: str | Path, extracted: tuple[Path, Any] | None) -> None:
     leaves such a folder in place.
     """
     key = Path(path).resolve()
+    free_kept_instances(key)  # instances of the folder it named before go with it
     if extracted is None:
         _EXTRACTED.pop(key, None)
     else:
         folder, model_description = extracted
         _EXTRACTED[key] = (Path(folder), model_description)
+
+
+# --- instances kept across runs (a study's worker) -----------------------------------
+#: Instances kept between runs of this process, not in use: (FMU file, the folder
+#: :func:`use_extracted` named for it, instance name) -> instance, oldest first.
+_KEPT: dict[tuple[Path, Path, str], FmuComponent] = {}
+_KEPT_LOCK = threading.Lock()
+#: Whether :meth:`FmuComponent.release` keeps instances (:func:`reuse_instances`).
+_REUSING = [False]
+#: Most instances kept at once in a process (beyond, the oldest is freed).
+MAX_KEPT = 64
+
+
+def reuse_instances(on: bool) -> None:
+    """Keep the instances of the FMUs :func:`use_extracted` named for later runs (on),
+    or free every kept instance and keep none (off).
+
+    On, a run's :meth:`FmuComponent.release` terminates its instance and keeps it,
+    and the next :meth:`FmuComponent.acquire` of the same FMU file, extracted folder
+    and instance name takes it back through fmi2Reset (FMI 2.0: the state after
+    instantiation) instead of loading and instantiating the FMU again. A study's
+    worker (:mod:`cosim.studies.sweep`) turns it on while its FMU cache is in use.
+    """
+    _REUSING[0] = bool(on)
+    if not on:
+        free_kept_instances()
+
+
+def reusing_instances() -> bool:
+    """Whether :meth:`FmuComponent.release` keeps instances (:func:`reuse_instances`)."""
+    return _REUSING[0]
+
+
+def kept_instances() -> int:
+    """How many instances this process keeps for reuse now."""
+    return len(_KEPT)
+
+
+def free_kept_instances(path: str | Path | None = None) -> None:
+    """Free the kept instances (of the FMU file ``path`` only, if given)."""
+    key = None if path is None else Path(path).resolve()
+    with _KEPT_LOCK:
+        gone = [k for k in _KEPT if key is None or k[0] == key]
+        freed = [_KEPT.pop(k) for k in gone]
+    for component in freed:
+        component.close()
+
+
+def _kept_key(path: Path, name: str) -> tuple[Path, Path, str] | None:
+    """The key of ``path``'s instance ``name`` among the kept ones, or None when
+    instances of it are not kept (no reuse, or no folder :func:`use_extracted` named)."""
+    if not _REUSING[0]:
+        return None
+    resolved = path.resolve()
+    known = _EXTRACTED.get(resolved)
+    return None if known is None else (resolved, known[0], name)
 
 
 @dataclass
@@ -142,6 +201,13 @@ class FmuComponent:
     _do_step: Any = None
     _handle: Any = None
     _log_count: Any = None  # see _COUNTS
+    #: Came through fmi2Reset from an earlier run (:meth:`acquire`), not instantiated now.
+    reused: bool = False
+    #: CPU seconds of this run's set-up by :meth:`load` or :meth:`acquire`: "load"
+    #: (extraction or the cached folder's checks, the shared library), "instantiate"
+    #: (fmi2Instantiate, or fmi2Reset for an instance taken back).
+    setup_cpu: dict = field(default_factory=dict)
+    _kept_key: Any = None  # where release() keeps it (see _KEPT), or None
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> FmuComponent:
@@ -153,6 +219,7 @@ class FmuComponent:
         after the same checks of its model description and library.
         """
         path = Path(path)
+        began = time.process_time()
         if not path.is_file():
             raise CosimError(f"{name}: FMU file {path} does not exist (run `make build`)")
         known = _EXTRACTED.get(path.resolve())  # see use_extracted
@@ -176,8 +243,13 @@ class FmuComponent:
                 _owns_unzip_dir=owns,
                 variables={v.name: v for v in model_description.modelVariables},
             )
+            loaded = time.process_time()
             try:
                 component._instantiate()
+                component.setup_cpu = {
+                    "load": loaded - began,
+                    "instantiate": time.process_time() - loaded,
+                }
             except BaseException:
                 component._closed = True
                 _LOGS.pop(component._log_key, None)
@@ -188,6 +260,64 @@ class FmuComponent:
                 remove_folder(unzip_dir)
             raise
         return component
+
+    @classmethod
+    def acquire(cls, path: str | Path, name: str) -> FmuComponent:
+        """An instance of the FMU at ``path`` named ``name``, as after instantiation.
+
+        While instances are kept (:func:`reuse_instances`) and the FMU is one
+        :func:`use_extracted` named, a kept instance of the same file, folder and
+        name is taken back through fmi2Reset (:attr:`reused`); if there is none, or
+        its fmi2Reset fails, the instance is freed and a new one loaded
+        (:meth:`load`), whose failure is the one-line error of a load. Give it back
+        with :meth:`release`.
+        """
+        path = Path(path)
+        key = _kept_key(path, name)
+        if key is not None:
+            with _KEPT_LOCK:
+                kept = _KEPT.pop(key, None)
+            if kept is not None:
+                began = time.process_time()
+                try:
+                    kept.reset()
+                except Exception:  # noqa: BLE001  refused or broken: never used again
+                    kept._failed = True
+                    kept.close()
+                else:
+                    kept.reused = True
+                    kept.setup_cpu = {"load": 0.0, "instantiate": time.process_time() - began}
+                    return kept
+        component = cls.load(path, name)
+        component._kept_key = None if component._owns_unzip_dir else key
+        return component
+
+    def release(self) -> None:
+        """The end of a run: terminate the instance and keep it for the next
+        :meth:`acquire` of its FMU and name while instances are kept and its folder is
+        still the one :func:`use_extracted` names; otherwise :meth:`close` it. An
+        instance whose run failed is kept as it is (its next use begins with
+        fmi2Reset, which FMI allows after an error); one whose fmi2Terminate fails is
+        closed."""
+        key = self._kept_key
+        known = None if key is None else _EXTRACTED.get(key[0])
+        if not _REUSING[0] or self._closed or known is None or known[0] != key[1]:
+            self.close()
+            return
+        if self._initialized and not self._failed:
+            try:
+                self.slave.terminate()
+            except Exception:  # noqa: BLE001  not in a state to keep: freed instead
+                self._failed = True
+                self.close()
+                return
+            self._initialized = False
+        with _KEPT_LOCK:
+            replaced = _KEPT.pop(key, None)
+            _KEPT[key] = self
+            evicted = [_KEPT.pop(k) for k in list(_KEPT)[: max(0, len(_KEPT) - MAX_KEPT)]]
+        for other in ([replaced] if replaced is not None else []) + evicted:
+            other.close()
 
     # -- lifecycle ----------------------------------------------------------
     def _instantiate(self) -> None:

@@ -246,7 +246,12 @@ def cosimulate(
     timings : dict, optional
         Filled with ``setup_cpu``/``setup_wall`` (loading, initialization and the
         initial exchange) and ``steps_cpu``/``steps_wall`` (the stepping loop
-        alone), s: ``time.process_time`` and ``time.perf_counter`` (benchmarks),
+        alone), s: ``time.process_time`` and ``time.perf_counter`` (benchmarks);
+        the set-up's CPU in parts: ``load_cpu`` (extracting or checking the FMUs,
+        loading their libraries), ``instantiate_cpu`` (fmi2Instantiate, or fmi2Reset
+        of a kept instance), ``initialize_cpu`` (the rest: the plan, the parameters,
+        initialization, the initial exchange); ``reused`` (instances taken back
+        through fmi2Reset, :func:`cosim.fmu.reuse_instances`) of ``components``;
         and ``loop``: which loop ran, with the reason when it is not the C one.
     loop : str, optional
         The step loop: ``"c"`` (:mod:`cosim.step_loop`; an error if it cannot
@@ -272,7 +277,8 @@ def cosimulate(
             for spec in system.components:
                 if spec.name in components:
                     raise CosimError(f"component name {spec.name!r} is used twice")
-                components[spec.name] = FmuComponent.load(spec.fmu, spec.name)
+                # a kept instance through fmi2Reset, or a new one (FmuComponent.acquire)
+                components[spec.name] = FmuComponent.acquire(spec.fmu, spec.name)
         plan = _Plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
             components[spec.name].begin_initialization(start_time, stop_time, spec.parameters)
@@ -318,9 +324,17 @@ def cosimulate(
             stepper = CLoop(plan, data, jacobi)
         if timings is not None:
             stepping = (time.process_time(), time.perf_counter())
+            load = sum(c.setup_cpu.get("load", 0.0) for c in components.values())
+            instantiate = sum(c.setup_cpu.get("instantiate", 0.0) for c in components.values())
             timings.update(
                 setup_cpu=stepping[0] - clock[0],
                 setup_wall=stepping[1] - clock[1],
+                load_cpu=load,
+                instantiate_cpu=instantiate,
+                # the rest of the set-up: the plan, every initialization, the first exchange
+                initialize_cpu=stepping[0] - clock[0] - load - instantiate,
+                reused=sum(c.reused for c in components.values()),
+                components=len(components),
                 loop=loop_note,
             )
         if use_c:
@@ -350,7 +364,7 @@ def cosimulate(
             )
     finally:
         for component in components.values():
-            component.close()
+            component.release()  # kept for the next run (cosim.fmu.reuse_instances) or closed
     columns = {f"{c}.{v}": data[:, i + 1] for i, (c, v) in enumerate(plan.recorded)}
     return Result(
         data[:, 0],

@@ -314,12 +314,13 @@ def run_variant(
     name: str | None = None,
     input_extrapolation: bool = True,
     algorithm: str = "gauss-seidel",
+    timings: dict | None = None,
 ) -> Run:
     """Co-simulate a variant and compute its metrics.
 
     ``input_extrapolation`` (default on here) ramps the controller forces
     into the plant over each step (:mod:`cosim.master`); off gives plain
-    Gauss-Seidel.
+    Gauss-Seidel. ``timings``: :func:`cosim.master.cosimulate`'s.
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
     result = cosimulate(
@@ -328,6 +329,7 @@ def run_variant(
         stop_time=stop_time,
         input_extrapolation=input_extrapolation,
         algorithm=algorithm,
+        timings=timings,
     )
     return Run(name or variant.name, result, variant_metrics(variant, result, overrides))
 

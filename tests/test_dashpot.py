@@ -147,3 +147,93 @@ def test_root_locus_labels_overlap_nothing_and_name_the_gains(tmp_path, monkeypa
     for i, (a, box_a) in enumerate(boxes):
         for b, box_b in boxes[i + 1:]:
             assert not box_a.overlaps(box_b), f"{a!r} over {b!r}"
+
+
+# --- the best-gain search: computed at once, and kept per operating point ----------
+def _bits(design):
+    return tuple(float(v).hex() for v in (design.gain, design.damping_ratio,
+                                          design.pole_frequency))
+
+
+def _search_point_by_point(mast, mode, lag):
+    """best_gain's search as its docstring states it, each of the 241 scan points
+    and each step of the refinement on its own (the search before it was batched)."""
+    from scipy.optimize import minimize_scalar
+
+    from mastsway.dashpot import oscillatory_damping
+    from mastsway.lumped import sway_mode
+
+    omega, _ = sway_mode(mast, mode)
+    scale = mast.tractor_mass * omega
+    a0 = closed_loop(mast, mode, Dashpot(0.0, 1e30, lag)).A
+    da = closed_loop(mast, mode, Dashpot(1.0, 1e30, lag)).A - a0
+
+    def damping(x):
+        return oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))[0]
+
+    xs = np.geomspace(1e-3, 1e3, 241)
+    zetas = np.array([damping(x) for x in xs])
+    k = int(np.argmax(zetas))
+    lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
+    found = minimize_scalar(lambda logx: -damping(math.exp(logx)),
+                            bounds=(math.log(lo), math.log(hi)), method="bounded",
+                            options={"xatol": 1e-6})
+    x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
+    zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
+    return x * scale, zeta, w / (2.0 * math.pi)
+
+
+def _designed_masts(n, seed):
+    """n plants a scheduled dashpot designs for, over the schedule, both drive modes,
+    frequency errors of +-25% and design lags of 10-300 ms."""
+    from mastsway.configure import _values, designed_plant
+    from mastsway.interfaces import dashpot_interface
+
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        p = _values("Dashpot", dashpot_interface, {
+            "fork_height": rng.uniform(4.572, 9.144), "payload_mass": rng.uniform(0, 1360.8),
+            "frequency_error": rng.uniform(-0.25, 0.25),
+            "drive_mode": int(rng.integers(0, 2))})
+        yield (*designed_plant(p), float(rng.uniform(0.01, 0.3)))
+
+
+def test_best_gain_batched_is_the_search_point_by_point_to_the_bit():
+    from mastsway.dashpot import search_best_gain
+
+    for mast, mode, lag in _designed_masts(60, 34):
+        want = tuple(float(v).hex() for v in _search_point_by_point(mast, mode, lag))
+        assert _bits(search_best_gain(mast, mode, lag)) == want, (mast, mode, lag)
+
+
+def test_best_gain_kept_per_point_is_the_design_computed_afresh():
+    from mastsway import dashpot
+
+    dashpot._DESIGNS.clear()
+    for mast, mode, lag in _designed_masts(10, 7):
+        first = dashpot.best_gain(mast, mode, lag)
+        assert dashpot.best_gain(mast, mode, lag) is first  # kept: not searched again
+        assert _bits(first) == _bits(dashpot.search_best_gain(mast, mode, lag))
+        # everything the design depends on is in its key: one ulp of any of them is
+        # another design, the one computed afresh for it
+        up = float(np.nextafter(lag, 1.0))
+        for other in (
+            (LumpedMast(mast.tractor_mass, mast.tip_mass, float(np.nextafter(
+                mast.stiffness, np.inf)), mast.damping), mode, lag),
+            (LumpedMast(mast.tractor_mass, mast.tip_mass, mast.stiffness,
+                        mast.damping * 1.5), mode, lag),
+            (LumpedMast(mast.tractor_mass * 1.1, mast.tip_mass, mast.stiffness,
+                        mast.damping), mode, lag),
+            (LumpedMast(mast.tractor_mass, mast.tip_mass * 0.9, mast.stiffness,
+                        mast.damping), mode, lag),
+            (mast, DriveMode(1 - int(mode)), lag),
+            (mast, mode, up),
+        ):
+            key = dashpot._design_key(*other)
+            assert key != dashpot._design_key(mast, mode, lag)
+            assert _bits(dashpot.best_gain(*other)) == _bits(dashpot.search_best_gain(*other))
+            assert dashpot._DESIGNS[key] is dashpot.best_gain(*other)
+    # bounded: the oldest go first
+    assert len(dashpot._DESIGNS) <= dashpot.DESIGN_CACHE_SIZE
+    with pytest.raises(ParameterError, match="design_lag_time_constant"):
+        dashpot.best_gain(MAST, DriveMode.ACCELERATION, 0.0)  # refused, never kept

@@ -175,12 +175,18 @@ def run_study_case(
     stop_time: float,
     build_dir: str | Path = DEFAULT_BUILD_DIR,
     metrics: tuple[str, ...] = METRICS,
+    timings: dict | None = None,
 ) -> dict:
-    """Co-simulate one case: its :meth:`StudyCase.inputs` and the ``metrics`` kept."""
+    """Co-simulate one case: its :meth:`StudyCase.inputs` and the ``metrics`` kept.
+
+    ``timings``: filled as :func:`cosim.master.cosimulate` fills it (benchmarks).
+    """
     from ..scenarios import what_ran
 
     variant = load_variant(case.variant).with_plant(case.plant)
-    run = run_variant(variant, step_size, stop_time, build_dir, case.overrides())
+    run = run_variant(
+        variant, step_size, stop_time, build_dir, case.overrides(), timings=timings
+    )
     values = run.metrics.as_dict()
     models = {name: model for name, model, _ in variant.components}
     return {

@@ -31,8 +31,14 @@ the rows written kept (cosim/studies/README.md).
 
 FMUs. Each process extracts each FMU of the build folder once, checked as
 ``cosim run`` checks it, into a private folder with a random name
-(:func:`cosim.fmu.extract_fmu`), and instantiates every case's FMUs from
-there (:func:`cosim.fmu.use_extracted`); the folders go with the process.
+(:func:`cosim.fmu.extract_fmu`), and instantiates the FMUs from there
+(:func:`cosim.fmu.use_extracted`); the folders go with the process. The
+instances are kept from case to case (``reuse``, default on:
+:func:`cosim.fmu.reuse_instances`): a case takes back the previous case's
+instance of the same FMU and name through fmi2Reset, sets its own parameters
+and initializes it, instead of loading and instantiating the FMU again; an
+instance whose fmi2Reset fails is freed and a new one loaded. A row is the
+same to the bit either way (``tests/test_instance_reuse.py``).
 
 Results (with ``out``). Each finished batch is written at once as one
 Parquet file ``out/rows/part-*.parquet`` (written to a temporary name, then
@@ -118,10 +124,12 @@ def use_fmu_cache(fmu_dir: str | Path | None) -> None:
 
 
 def clear_fmu_cache() -> None:
-    """Forget this process's extracted FMUs and remove their folders."""
+    """Forget this process's extracted FMUs and remove their folders (the instances
+    kept from them freed first)."""
     from ..archive import remove_folder
-    from ..fmu import use_extracted
+    from ..fmu import reuse_instances, use_extracted
 
+    reuse_instances(False)
     for path, (_, _, folder) in list(_CACHE.items()):
         use_extracted(path, None)
         remove_folder(folder)
@@ -148,10 +156,20 @@ def _one_line(error: BaseException) -> str:
 
 
 def run_batch(
-    task: Callable, batch: Sequence[tuple[str, object]], fmu_dir: str | None = None
+    task: Callable,
+    batch: Sequence[tuple[str, object]],
+    fmu_dir: str | None = None,
+    reuse: bool = True,
 ) -> list[dict]:
-    """Rows of ``task`` for each (id, case) of ``batch``; a failure is a row with its error."""
+    """Rows of ``task`` for each (id, case) of ``batch``; a failure is a row with its error.
+
+    With ``fmu_dir`` (the FMU cache) and ``reuse``, the FMU instances are kept from
+    case to case and taken back through fmi2Reset (module docstring).
+    """
+    from ..fmu import reuse_instances
+
     use_fmu_cache(fmu_dir)
+    reuse_instances(reuse and fmu_dir is not None)
     worker = _worker_name()
     rows = []
     for cid, case in batch:
@@ -446,7 +464,9 @@ def _resume_hint(out, done) -> str:
     return f"; the {len(done)} cases done are in {out}, and the same command resumes"
 
 
-def _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience) -> None:
+def _run_on_dask(
+    client, task, batches, fmu_arg, finished, out, done, patience, reuse=True
+) -> None:
     """Submit every batch and record each as it completes.
 
     A batch whose worker died (``KilledWorker``: the case crashed the process,
@@ -470,7 +490,7 @@ def _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience) 
 
     def submit(batch):
         key = f"mastsway-batch-{batch[0][0]}-{len(batch)}-{time.time_ns():x}"
-        return client.submit(run_batch, task, batch, fmu_arg, pure=False, key=key)
+        return client.submit(run_batch, task, batch, fmu_arg, reuse, pure=False, key=key)
 
     def killed_row(one, error):
         cid, case = one
@@ -615,6 +635,7 @@ def run_cases(
     on_batch: Callable | None = None,
     client=None,
     patience: float = PATIENCE,
+    reuse: bool = True,
 ) -> SweepResult:
     """Run ``task`` on every case (module docstring); rows in case order.
 
@@ -645,6 +666,10 @@ def run_cases(
         workers starting included), and at most for the connection to its
         scheduler, each of its answers, a result's fetch and the close, before
         it ends (:data:`PATIENCE`).
+    reuse : bool, optional
+        Keep the FMU instances from case to case in each process (with ``fmu_dir``),
+        taken back through fmi2Reset (module docstring); False loads and
+        instantiates every case's FMUs anew.
 
     Raises
     ------
@@ -762,11 +787,13 @@ def run_cases(
             if in_process:
                 try:
                     for batch in batches:
-                        finished(run_batch(task, batch, fmu_arg))
+                        finished(run_batch(task, batch, fmu_arg, reuse))
                 finally:
                     clear_fmu_cache()
             elif batches:
-                _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience)
+                _run_on_dask(
+                    client, task, batches, fmu_arg, finished, out, done, patience, reuse
+                )
         finally:
             bar.close()
     finally:
@@ -816,12 +843,14 @@ def run_study(
     progress: bool | None = None,
     limit: int | None = None,
     patience: float = PATIENCE,
+    reuse: bool = True,
 ):
     """Check the study file at ``path``, then run it into ``out`` (resuming).
 
     ``limit`` runs only the study's first cases (a sample of a large study
     on a busy machine): their ids are the full study's, so a later run
-    without it goes on from there; ``patience`` is :func:`run_cases`'. Returns
+    without it goes on from there; ``patience`` and ``reuse`` are
+    :func:`run_cases`'. Returns
     (:class:`~cosim.studies.study.Study`, :class:`SweepResult`);
     ``out`` gets ``study.toml`` (the file as run) besides the rows.
     """
@@ -858,5 +887,6 @@ def run_study(
         fmu_dir=build_dir,
         meta={"study": study.name, "study_file": str(Path(path).name)},
         patience=patience,
+        reuse=reuse,
     )
     return study, result

@@ -23,6 +23,8 @@ k_v = 5000 N s/m, with the corrected sign, is this module's default.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,14 +205,53 @@ def oscillatory_damping(poles: np.ndarray) -> tuple[float, float]:
     return float(ratios[i]), float(np.abs(osc[i]))
 
 
+#: The designs :func:`best_gain` found in this process: key (:func:`_design_key`) ->
+#: design, the oldest dropped beyond :data:`DESIGN_CACHE_SIZE`.
+_DESIGNS: OrderedDict[tuple, DashpotDesign] = OrderedDict()
+_DESIGNS_LOCK = threading.Lock()
+#: Designs :func:`best_gain` keeps per process (a study's worker meets each operating
+#: point of a grid or Table A2 again and again; a random point once).
+DESIGN_CACHE_SIZE = 4096
+#: Normalised gains x = g / (m_t omega) :func:`best_gain` scans: 241, logarithmic.
+SCAN = np.geomspace(1e-3, 1e3, 241)
+#: How far below the scan's best damping ratio (computed for all gains at once) a scan
+#: point is computed again on its own before the best is taken (:func:`best_gain`).
+SCAN_MARGIN = 1e-9
+
+
+def _design_key(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> tuple:
+    """Everything :func:`best_gain`'s result depends on, exactly: the bit patterns of
+    the plant's four parameters and of the lag (``float.hex``: -0.0 is not 0.0, each
+    NaN is itself), and the drive mode."""
+    return (
+        *(float(v).hex() for v in (mast.tractor_mass, mast.tip_mass, mast.stiffness)),
+        float(mast.damping).hex(),
+        int(drive_mode),
+        float(lag).hex(),
+        type(mast).__qualname__,
+    )
+
+
 def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
     """The gain that maximises the closed-loop sway damping with drive lag ``lag``.
 
     The damping ratio of the least-damped oscillatory pole is scanned over
     normalised gains x = g / (m_t omega) from 1e-3 to 1e3 (241 points,
-    logarithmic; the ideal drive gives zeta_cl = zeta + x/2), and the best
-    scan point is refined by a bounded scalar search between its neighbours
+    logarithmic, :data:`SCAN`; the ideal drive gives zeta_cl = zeta + x/2), and the
+    best scan point is refined by a bounded scalar search between its neighbours
     (:func:`scipy.optimize.minimize_scalar`, relative gain tolerance 1e-6).
+
+    How it is computed, for speed, without changing the result: the scan's 241
+    closed loops go to one batched :func:`numpy.linalg.eigvals` (LAPACK's geev
+    for each, as one call for each would), their damping ratios computed together;
+    every scan point within :data:`SCAN_MARGIN` of the best is then computed again
+    on its own as the search computes a point, and the first best of those is the
+    scan's best. A design is kept per process (up to :data:`DESIGN_CACHE_SIZE`),
+    keyed by everything it depends on (the plant's k, c, m_t, m_tip and the lag to
+    the bit, and the drive mode: :func:`_design_key`): the design of a point met
+    again is the one computed the first time, the same numbers as computing it
+    afresh (``tests/test_dashpot.py``; :func:`search_best_gain` computes it
+    afresh).
 
     Parameters
     ----------
@@ -228,6 +269,26 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     ParameterError
         If ``lag`` is not finite and > 0.
     """
+    check_positive("design_lag_time_constant", lag, "s")
+    try:
+        key = _design_key(mast, drive_mode, lag)
+    except (TypeError, ValueError, AttributeError, OverflowError):  # not plain numbers
+        return search_best_gain(mast, drive_mode, lag)
+    with _DESIGNS_LOCK:
+        design = _DESIGNS.get(key)
+        if design is not None:
+            _DESIGNS.move_to_end(key)
+            return design
+    design = search_best_gain(mast, drive_mode, lag)
+    with _DESIGNS_LOCK:
+        _DESIGNS[key] = design  # frozen: every caller may share it
+        while len(_DESIGNS) > DESIGN_CACHE_SIZE:
+            _DESIGNS.popitem(last=False)
+    return design
+
+
+def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
+    """:func:`best_gain` computed afresh, without its cache."""
     from scipy.optimize import minimize_scalar
 
     check_positive("design_lag_time_constant", lag, "s")
@@ -240,9 +301,16 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     def damping(x):
         return oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))[0]
 
-    xs = np.geomspace(1e-3, 1e3, 241)
-    zetas = np.array([damping(x) for x in xs])
-    k = int(np.argmax(zetas))
+    xs = SCAN
+    # every scan point's A as damping(x) builds it (x * scale, then times da, plus a0)
+    scanned = _damping_ratios(np.linalg.eigvals(a0 + (xs * scale)[:, None, None] * da))
+    best = np.nanmax(scanned) if np.isfinite(scanned).any() else math.nan
+    near = np.flatnonzero(scanned >= best - SCAN_MARGIN) if math.isfinite(best) else []
+    if len(near) == 0:  # nothing finite to compare: every point on its own
+        near = np.arange(len(xs))
+    exact = [damping(xs[i]) for i in near]
+    j = int(np.argmax(exact))
+    k, zeta_k = int(near[j]), exact[j]
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
     found = minimize_scalar(
         lambda logx: -damping(math.exp(logx)),
@@ -250,6 +318,18 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
         method="bounded",
         options={"xatol": 1e-6},
     )
-    x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
+    x = math.exp(found.x) if -found.fun >= zeta_k else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))
+
+
+def _damping_ratios(poles: np.ndarray) -> np.ndarray:
+    """:func:`oscillatory_damping`'s damping ratio of each row of ``poles`` (n x m),
+    computed for all rows at once (1.0 for a row without an oscillatory pole)."""
+    poles = np.asarray(poles, dtype=complex)
+    size = np.abs(poles)
+    osc = np.abs(poles.imag) > 1e-9 * np.maximum(1.0, size)
+    ratios = np.where(osc, -poles.real / np.where(osc, size, 1.0), np.inf)
+    out = ratios.min(axis=1)
+    out[~osc.any(axis=1)] = 1.0
+    return out

@@ -70,6 +70,12 @@ def _digest(path: str) -> str:
     return _DIGESTS[key]
 
 
+#: What :func:`check_bundled` has accepted in this process: (resources folder, slave
+#: module, each module it compared and its file). The modules are held here, so no
+#: other module can take the identity of one of them.
+_ACCEPTED: set = set()
+
+
 def check_bundled(resources: str | None, slave_module: str) -> None:
     """Refuse to run another copy of the physics than the one this FMU bundles.
 
@@ -79,12 +85,30 @@ def check_bundled(resources: str | None, slave_module: str) -> None:
     that copy is the same code as its own (the same .py files, byte for
     byte); otherwise instantiation fails, naming both copies, so that an FMU
     built by another version can never run this host's physics silently.
+
+    A new instance of an FMU whose check passed, beside the same modules (the
+    same module objects from the same files; fmi2Reset makes such an instance),
+    passes without comparing the files again: their digests are computed once
+    per process anyway (``_digest``).
     """
     import sys
 
     if not resources:
         return
-    for name in ("mastsway", "mastsway_fmi", slave_module):
+    names = ("mastsway", "mastsway_fmi", slave_module)
+    modules = tuple(sys.modules.get(name) for name in names)
+    key = (resources, slave_module, *((m, getattr(m, "__file__", None)) for m in modules))
+    if key in _ACCEPTED:
+        return
+    _check_bundled(resources, names)
+    _ACCEPTED.add(key)
+
+
+def _check_bundled(resources: str, names: tuple[str, ...]) -> None:
+    """:func:`check_bundled`'s comparison of each module of ``names`` with the bundle's."""
+    import sys
+
+    for name in names:
         module = sys.modules.get(name)
         loaded = getattr(module, "__file__", None)
         if loaded is None:
