@@ -184,9 +184,7 @@ def run_study_case(
     from ..scenarios import what_ran
 
     variant = load_variant(case.variant).with_plant(case.plant)
-    run = run_variant(
-        variant, step_size, stop_time, build_dir, case.overrides(), timings=timings
-    )
+    run = run_variant(variant, step_size, stop_time, build_dir, case.overrides(), timings=timings)
     values = run.metrics.as_dict()
     models = {name: model for name, model, _ in variant.components}
     return {

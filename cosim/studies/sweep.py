@@ -464,9 +464,7 @@ def _resume_hint(out, done) -> str:
     return f"; the {len(done)} cases done are in {out}, and the same command resumes"
 
 
-def _run_on_dask(
-    client, task, batches, fmu_arg, finished, out, done, patience, reuse=True
-) -> None:
+def _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience, reuse=True) -> None:
     """Submit every batch and record each as it completes.
 
     A batch whose worker died (``KilledWorker``: the case crashed the process,
@@ -791,9 +789,7 @@ def run_cases(
                 finally:
                     clear_fmu_cache()
             elif batches:
-                _run_on_dask(
-                    client, task, batches, fmu_arg, finished, out, done, patience, reuse
-                )
+                _run_on_dask(client, task, batches, fmu_arg, finished, out, done, patience, reuse)
         finally:
             bar.close()
     finally:

@@ -305,8 +305,8 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
     # every scan point's A as damping(x) builds it (x * scale, then times da, plus a0)
     scanned = _damping_ratios(np.linalg.eigvals(a0 + (xs * scale)[:, None, None] * da))
     best = np.nanmax(scanned) if np.isfinite(scanned).any() else math.nan
-    near = np.flatnonzero(scanned >= best - SCAN_MARGIN) if math.isfinite(best) else []
-    if len(near) == 0:  # nothing finite to compare: every point on its own
+    near = np.flatnonzero(scanned >= best - SCAN_MARGIN) if math.isfinite(best) else None
+    if near is None or len(near) == 0:  # nothing finite to compare: every point on its own
         near = np.arange(len(xs))
     exact = [damping(xs[i]) for i in near]
     j = int(np.argmax(exact))
