@@ -208,6 +208,7 @@ class FmuComponent:
     #: (fmi2Instantiate, or fmi2Reset for an instance taken back).
     setup_cpu: dict = field(default_factory=dict)
     _kept_key: Any = None  # where release() keeps it (see _KEPT), or None
+    _parameter_groups: Any = None  # parameter_values' references by type, made once
 
     @classmethod
     def load(cls, path: str | Path, name: str, limit: int | None = None) -> FmuComponent:
@@ -419,26 +420,31 @@ class FmuComponent:
         After initialization this is what the FMU runs with, whatever was
         asked for: the outputs of a run say what actually ran from these.
         """
-        wanted = [
-            v
-            for v in self.model_description.modelVariables
-            if v.causality in ("parameter", "calculatedParameter")
-        ]
+        if self._parameter_groups is None:  # the model description's: made once
+            wanted = [
+                v
+                for v in self.model_description.modelVariables
+                if v.causality in ("parameter", "calculatedParameter")
+            ]
+            groups = []
+            for kind, getter in (
+                ("Real", "getReal"),
+                ("Integer", "getInteger"),
+                ("Enumeration", "getInteger"),
+                ("Boolean", "getBoolean"),
+                ("String", "getString"),
+            ):
+                chosen = [v for v in wanted if v.type == kind]
+                if chosen:
+                    names = [v.name for v in chosen]
+                    groups.append((kind, getter, names, [v.valueReference for v in chosen]))
+            self._parameter_groups = groups
         values: dict[str, float | int | str] = {}
-        for kind, getter in (
-            ("Real", self.slave.getReal),
-            ("Integer", self.slave.getInteger),
-            ("Enumeration", self.slave.getInteger),
-            ("Boolean", self.slave.getBoolean),
-            ("String", self.slave.getString),
-        ):
-            chosen = [v for v in wanted if v.type == kind]
-            if not chosen:
-                continue
-            refs = [v.valueReference for v in chosen]
-            read = self._call(f"get{kind}(parameters)", lambda g=getter, r=refs: g(r))
-            for v, value in zip(chosen, read):
-                values[v.name] = value.decode() if isinstance(value, bytes) else value
+        for kind, getter, names, refs in self._parameter_groups:
+            call = getattr(self.slave, getter)
+            read = self._call(f"get{kind}(parameters)", lambda g=call, r=refs: g(r))
+            for name, value in zip(names, read):
+                values[name] = value.decode() if isinstance(value, bytes) else value
         return values
 
     def reset(self) -> None:

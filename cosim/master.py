@@ -279,7 +279,7 @@ def cosimulate(
                     raise CosimError(f"component name {spec.name!r} is used twice")
                 # a kept instance through fmi2Reset, or a new one (FmuComponent.acquire)
                 components[spec.name] = FmuComponent.acquire(spec.fmu, spec.name)
-        plan = _Plan(system, components, record, input_extrapolation, jacobi)
+        plan = _plan(system, components, record, input_extrapolation, jacobi)
         for spec in system.components:
             components[spec.name].begin_initialization(start_time, stop_time, spec.parameters)
         _initial_inputs(plan, components)
@@ -321,7 +321,7 @@ def cosimulate(
         times[0] = start_time
         take(recorded, out=rows[0], mode="clip")
         if use_c:
-            stepper = CLoop(plan, data, jacobi)
+            stepper = plan.c_loop(data, jacobi)
         if timings is not None:
             stepping = (time.process_time(), time.perf_counter())
             load = sum(c.setup_cpu.get("load", 0.0) for c in components.values())
@@ -500,6 +500,51 @@ def initialization_order(plan: _Plan, order: list[str]) -> list[str]:
     return out
 
 
+#: Plans of runs whose instances were kept (:func:`cosim.fmu.reuse_instances`), for the
+#: next run on the same instances: (component names, their ids, the connections, what
+#: is recorded, ramps, Jacobi) -> (the instances, the plan).
+_PLANS: dict[tuple, tuple[tuple[FmuComponent, ...], _Plan]] = {}
+#: Most plans kept.
+MAX_PLANS = 16
+
+
+def _plan(system, components, record, input_extrapolation, jacobi) -> _Plan:
+    """The plan of ``system`` on ``components``: a new one, or, when every instance was
+    taken back through fmi2Reset and the last run on these very instances had the same
+    connections, recording and coupling, that run's plan with every value it holds set
+    to zero, as a new plan has them (:meth:`_Plan.clear`): the value references, the
+    checks of the connections and the C loop's tables are those of the same FMUs."""
+    from .fmu import reusing_instances
+
+    if not reusing_instances():
+        _PLANS.clear()
+        return _Plan(system, components, record, input_extrapolation, jacobi)
+    instances = tuple(components.values())
+    key = (
+        tuple(components),
+        tuple(id(c) for c in instances),
+        system.connections,
+        None if record is None else tuple(record),
+        bool(input_extrapolation),
+        bool(jacobi),
+    )
+    kept = _PLANS.get(key)
+    if (
+        kept is not None
+        and all(c.reused and not c._closed for c in instances)
+        and len(kept[0]) == len(instances)
+        and all(a is b for a, b in zip(kept[0], instances))
+    ):
+        kept[1].clear()
+        return kept[1]
+    plan = _Plan(system, components, record, input_extrapolation, jacobi)
+    _PLANS.pop(key, None)
+    _PLANS[key] = (instances, plan)
+    while len(_PLANS) > MAX_PLANS:
+        _PLANS.pop(next(iter(_PLANS)))
+    return plan
+
+
 class _Plan:
     """Value references resolved once: what each component reads and writes."""
 
@@ -626,3 +671,22 @@ class _Plan:
                 _Target(component, read, inputs, ramped_rates if input_extrapolation else [])
             )
         self.recorded_index = np.array([index(c, v) for c, v in recorded], dtype=np.intp)
+        self._c_loop: CLoop | None = None
+
+    def clear(self) -> None:
+        """Every value the plan holds back to zero, as in a new plan: the outputs read,
+        at t_k and t_{k-1}, and each component's inputs and input rates."""
+        for vector in (self.latest, self.start, self.older):
+            vector.fill(0.0)
+        for target in self.targets:
+            for port in (target.port, target.rates):
+                if port is not None:
+                    port.values.fill(0.0)
+
+    def c_loop(self, rows: np.ndarray, jacobi: bool) -> CLoop:
+        """The C loop over this plan recording into ``rows`` (its tables made once)."""
+        if self._c_loop is None or self._c_loop.jacobi != jacobi:
+            self._c_loop = CLoop(self, rows, jacobi)
+        else:
+            self._c_loop.record_into(rows)
+        return self._c_loop

@@ -261,13 +261,12 @@ class CLoop:
         loaded = _load()
         if isinstance(loaded, str):
             raise CosimError(f"the C step loop is not available: {loaded}")
-        if not (rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2):
-            raise CosimError("the C step loop needs C-contiguous float64 rows")
         held, released = loaded
         ours = all(t.component.runs_python for t in plan.targets)
         self._function = held if ours else released
         self._keep: list = []  # every ctypes array the targets point into
-        self._plan, self._rows, self._jacobi = plan, rows, jacobi
+        self._plan, self._jacobi = plan, jacobi
+        self.record_into(rows)
         targets = []
         for target in plan.targets:
             component = target.component
@@ -307,6 +306,17 @@ class CLoop:
         for vector in (plan.latest, plan.start, plan.older):
             if not vector.flags.c_contiguous or vector.dtype != np.float64:
                 raise CosimError("the C step loop needs contiguous float64 value vectors")
+
+    @property
+    def jacobi(self) -> bool:
+        """Whether the loop is Jacobi's (else Gauss-Seidel's)."""
+        return self._jacobi
+
+    def record_into(self, rows: np.ndarray) -> None:
+        """Record the next :meth:`run` into ``rows`` (as the constructor's ``rows``)."""
+        if not (rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2):
+            raise CosimError("the C step loop needs C-contiguous float64 rows")
+        self._rows = rows
 
     def run(self, n_steps: int, start_time: float, step_size: float) -> None:
         """Steps 0 .. n_steps-1, in chunks; a failure is the Python loop's CosimError."""

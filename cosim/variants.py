@@ -264,6 +264,27 @@ def variant_names() -> list[str]:
     return sorted(p.stem for p in VARIANT_DIR.glob("*.toml"))
 
 
+#: Variant files parsed in this process: their text -> the parsed TOML (a study's
+#: worker reads the same file for every case). The file is read again each time and
+#: only its very text finds its entry; each caller gets its own copy.
+_PARSED: dict[str, dict] = {}
+#: Texts :data:`_PARSED` keeps (the oldest dropped beyond).
+MAX_PARSED = 64
+
+
+def _parsed(text: str) -> dict:
+    """``tomllib.loads(text)``, a copy of the one parsed before for the same text."""
+    import copy
+
+    data = _PARSED.get(text)
+    if data is None:
+        data = tomllib.loads(text)
+        _PARSED[text] = data
+        while len(_PARSED) > MAX_PARSED:
+            _PARSED.pop(next(iter(_PARSED)))
+    return copy.deepcopy(data)
+
+
 def load_variant(name_or_path: str | Path) -> Variant:
     """Read a variant by name (``dashpot``) or from a TOML file path."""
     path = Path(name_or_path)
@@ -274,7 +295,7 @@ def load_variant(name_or_path: str | Path) -> Variant:
                 f"unknown variant {name_or_path!r}; known: {', '.join(variant_names())}"
             )
     try:
-        data = tomllib.loads(path.read_text())
+        data = _parsed(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as error:
         raise CosimError(f"variant file {path}: {error}") from None
     try:

@@ -2,6 +2,8 @@
 
     python -m cosim.studies.bench_sweep [--repeats 7] [--stop 10] [--cases 48]
                                         [--skip-engines] [--skip-study] [--no-instructions]
+                                        [--skip-setup] [--setup-cases 40]
+                                        [--skip-monte-carlo] [--monte-carlo-runs 1]
                                         [--baseline CHECKOUT]
 
 Measured in one run:
@@ -35,6 +37,29 @@ Measured in one run:
    the per-case overhead of the machinery against the bare loop, and the
    cases per second. Also the CPU of a case in a dask worker against the
    same case in this process, paired case by case.
+4. A study case's set-up against its stepping: the first ``--setup-cases`` cases
+   of ``monte_carlo.toml`` run as a study's worker runs them (its FMU cache,
+   :func:`cosim.studies.study.run_study_case`), each configuration in a child
+   process pinned to one core, ``--repeats`` rounds with the order rotated
+   (after two cases of their own, which are not counted: the imports, and the
+   instances to reuse). Per case, CPU: loading (extracting or checking the
+   FMUs, loading their libraries), instantiation (fmi2Instantiate, or fmi2Reset
+   of a kept instance), initialization (the rest of the set-up: the parameters,
+   the initialization, the scheduled dashpot's design, the first exchange),
+   stepping, and the whole case (its metrics and what ran included), read from
+   the master's timings, with how many instances each case took back
+   (``cosim.fmu.reuse_instances``). Configurations: these FMUs with their
+   instances reused (as a study runs now) and with new instances for every
+   case; with ``--baseline``, the baseline checkout's FMUs (and its
+   ``mastsway``) with new instances: the study case as it was, the ratios of
+   now to it within a round printed. Target: set-up <= stepping.
+5. The Monte Carlo study (``monte_carlo.toml``, 1000 cases) on a LocalCluster
+   of 2 workers, as ``cosim sweep cosim/studies/monte_carlo.toml --workers 2``
+   runs it (:func:`cosim.studies.sweep.run_study`, the cluster's start
+   included), ``--monte-carlo-runs`` times; with ``--baseline``, also on the
+   baseline's FMUs with new instances for every case, alternating; and whether
+   every row (each metric and what ran) is the same in all of them. Target:
+   within 15 s.
 
 Interleaved, because a virtual machine's speed drifts from minute to minute
 (the same case repeated in one process varied 1.2-2.9 s here): the engines
@@ -378,6 +403,92 @@ def machinery(build_dir: Path, cases: int, block: int = 8) -> dict[str, float]:
     return out
 
 
+#: The study of parts 4 and 5 (module docstring).
+MONTE_CARLO = Path(__file__).with_name("monte_carlo.toml")
+#: Cases each set-up child runs first, not counted (the imports; instances to reuse).
+WARM_CASES = 2
+#: The set-up configurations: name -> whether a case reuses its FMU instances.
+SETUPS = {"reused": True, "new": False}
+#: What a set-up child reports per case: the master's timings, and the case's CPU.
+SETUP_KEYS = ("load_cpu", "instantiate_cpu", "initialize_cpu", "setup_cpu", "steps_cpu")
+#: The Monte Carlo's target, s (2 workers).
+MONTE_CARLO_TARGET = 15.0
+
+
+def measure_setup(reuse: bool, build_dir: Path, cases: int) -> dict:
+    """Part 4 in this process: ``cases`` cases of :data:`MONTE_CARLO` as a study's
+    worker runs them, each case's timings (module docstring)."""
+    from ..fmu import reuse_instances
+    from .study import load_study, run_study_case
+    from .sweep import clear_fmu_cache, use_fmu_cache
+
+    study = load_study(MONTE_CARLO)
+    warm = study.cases[cases : cases + WARM_CASES]  # other points: no design is reused
+    use_fmu_cache(build_dir)
+    reuse_instances(reuse)
+    rows, loops = [], set()
+    try:
+        for i, case in enumerate([*warm, *study.cases[:cases]]):
+            timings: dict = {}
+            start = time.process_time()
+            run_study_case(
+                case, study.step_size, study.stop_time, build_dir, study.metrics, timings
+            )
+            spent = time.process_time() - start
+            if i >= len(warm):
+                rows.append(
+                    {
+                        **{k: timings[k] for k in SETUP_KEYS},
+                        "case_cpu": spent,
+                        "reused": timings["reused"],
+                        "components": timings["components"],
+                    }
+                )
+                loops.add(timings["loop"])
+    finally:
+        clear_fmu_cache()
+    return {"cases": rows, "loop": sorted(loops)}
+
+
+def measure_monte_carlo(reuse: bool, build_dir: Path, workers: int = 2) -> dict:
+    """Part 5 in this process: the Monte Carlo on a LocalCluster of ``workers``; its
+    wall time, its cases and errors, and a digest of its rows (every column but the
+    engine's: ``wall_time``, ``worker``)."""
+    import hashlib
+    import json
+    import resource
+
+    from .sweep import run_study
+
+    def cpu() -> float:  # this process and its waited-for children (the workers)
+        own, children = (
+            resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        )
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start, start_cpu = time.perf_counter(), cpu()
+        _, result = run_study(
+            MONTE_CARLO,
+            Path(tmp) / "mc",
+            workers=workers,
+            build_dir=build_dir,
+            progress=False,
+            reuse=reuse,
+        )
+        wall, spent = time.perf_counter() - start, cpu() - start_cpu
+    rows = [{k: v for k, v in r.items() if k not in ("wall_time", "worker")} for r in result.rows]
+    digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=repr).encode()).hexdigest()
+    return {
+        "wall": wall,
+        "cpu": spent,
+        "cases": len(rows),
+        "errors": len(result.errors),
+        "digest": digest[:16],
+        "workers": result.workers,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m cosim.studies.bench_sweep",
@@ -399,12 +510,32 @@ def main(argv: list[str] | None = None) -> int:
         help="cases per block of the bare loop / in-process alternation, and "
         "pairs of the worker / in-process comparison",
     )
-    parser.add_argument("--skip-engines", action="store_true", help="only the study part")
-    parser.add_argument("--skip-study", action="store_true", help="only the engine part")
+    parser.add_argument("--skip-engines", action="store_true", help="skip the engine part")
+    parser.add_argument("--skip-study", action="store_true", help="skip the study part")
+    parser.add_argument(
+        "--skip-setup", action="store_true", help="skip the set-up per case (part 4)"
+    )
+    parser.add_argument(
+        "--setup-cases",
+        type=int,
+        default=40,
+        help="cases of each set-up child (part 4; default %(default)s)",
+    )
+    parser.add_argument(
+        "--skip-monte-carlo", action="store_true", help="skip the Monte Carlo (part 5)"
+    )
+    parser.add_argument(
+        "--monte-carlo-runs",
+        type=int,
+        default=1,
+        help="runs of the Monte Carlo in each configuration (part 5; default %(default)s)",
+    )
     parser.add_argument(
         "--no-instructions", action="store_true", help="skip the instruction counts (valgrind)"
     )
     parser.add_argument("--measure", choices=ENGINES, help=argparse.SUPPRESS)
+    parser.add_argument("--measure-setup", choices=list(SETUPS), help=argparse.SUPPRESS)
+    parser.add_argument("--measure-monte-carlo", choices=list(SETUPS), help=argparse.SUPPRESS)
     parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     parser.add_argument(
@@ -418,13 +549,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.baseline is not None and not (args.baseline / "build" / "dashpot.ssp").is_file():
         parser.error(f"--baseline {args.baseline}: no build/dashpot.ssp in it (build it first)")
-    if args.measure:  # one engine once, in this process (what the rounds and valgrind run)
+    if args.measure or args.measure_setup or args.measure_monte_carlo:
+        # one measurement in this process (what the rounds and valgrind run)
         import json
 
         if args.core is not None:
             os.sched_setaffinity(0, {args.core})
-        print(json.dumps(measure(args.measure, Path(args.build) / "dashpot.ssp", args.stop)))
+        if args.measure_setup:
+            got = measure_setup(SETUPS[args.measure_setup], Path(args.build), args.setup_cases)
+        elif args.measure_monte_carlo:
+            got = measure_monte_carlo(SETUPS[args.measure_monte_carlo], Path(args.build))
+        else:
+            got = measure(args.measure, Path(args.build) / "dashpot.ssp", args.stop)
+        print(json.dumps(got))
         return 0
+    if args.setup_cases < 1 or args.monte_carlo_runs < 1:
+        parser.error("--setup-cases and --monte-carlo-runs: at least 1")
     print(
         f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
@@ -434,6 +574,10 @@ def main(argv: list[str] | None = None) -> int:
         engines(args)
     if not args.skip_study:
         study(args)
+    if not args.skip_setup:
+        setup(args)
+    if not args.skip_monte_carlo:
+        monte_carlo(args)
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     return 0
 
@@ -579,6 +723,165 @@ def study(args) -> None:
     print(
         f"  speed-up 2 workers over 1: {t['dask_1'] / t['dask_2']:.2f} (LocalCluster), "
         f"{t['bare'] / t['dask_2']:.2f} (over the bare loop); target >= 1.8"
+    )
+
+
+def _child(kind: str, config: str, args, core: int | None = None) -> dict:
+    """One ``--measure-setup`` or ``--measure-monte-carlo`` child (``config`` with
+    :data:`BASELINE` on the baseline's FMUs and ``mastsway``), its JSON answer."""
+    import json
+    import subprocess
+
+    name, other_build, env = _child_environment(config, args.baseline)
+    command = [
+        sys.executable,
+        "-m",
+        "cosim.studies.bench_sweep",
+        f"--measure-{kind}",
+        name,
+        "--setup-cases",
+        str(args.setup_cases),
+        "--build",
+        str(Path(other_build or args.build).resolve()),
+    ]
+    if core is not None:
+        command += ["--core", str(core)]
+    out = subprocess.run(
+        command,
+        cwd=Path(__file__).resolve().parents[2],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=env,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"{kind} {config}: {out.stderr.strip().splitlines()[-3:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+_SETUP_LABELS = {
+    "reused": "these FMUs, instances reused",
+    "new": "these FMUs, new instances",
+    "new" + BASELINE: "baseline FMUs, new instances",
+}
+
+
+def setup(args) -> None:
+    """Part 4 (module docstring)."""
+    configs = ["reused", "new"] + (["new" + BASELINE] if args.baseline is not None else [])
+    rounds: list[dict[str, list[dict]]] = []
+    loops: set = set()
+    for r in range(args.repeats):
+        got = {}
+        for config in configs[r % len(configs) :] + configs[: r % len(configs)]:
+            answer = _child("setup", config, args, core=0)
+            got[config] = answer["cases"]
+            loops.update(answer["loop"])
+        rounds.append(got)
+
+    def every(config, key):
+        return [c[key] for one in rounds for c in one[config]]
+
+    def med(config, key):
+        return statistics.median(every(config, key))
+
+    def ratio(config, key, other, other_key):
+        # case by case within a round (the same case in both), then the median
+        return statistics.median(
+            a[key] / b[other_key]
+            for one in rounds
+            for a, b in zip(one[config], one[other])
+            if b[other_key] > 0
+        )
+
+    n = args.setup_cases
+    print(
+        f"set-up per case: the first {n} cases of {MONTE_CARLO.name} (dashpot_scheduled, random "
+        "points, 13 s at 1 ms) as a study's worker runs them (FMU cache, run_study_case), "
+        f"after {WARM_CASES} of its own; each configuration a child process pinned to one core, "
+        f"{args.repeats} interleaved rounds; CPU ms per case, medians; ratios: median over the "
+        "cases of the ratio within a round:"
+    )
+    header = ("loading", "instantiation", "initialization", "set-up", "stepping", "whole case")
+    print(f"  {'':<34}" + "".join(f"{h:>15}" for h in header) + f"{'set-up/stepping':>17}")
+    for config in configs:
+        values = [med(config, k) for k in (*SETUP_KEYS, "case_cpu")]
+        print(
+            f"  {_SETUP_LABELS[config]:<34}"
+            + "".join(f"{1e3 * v:15.2f}" for v in values)
+            + f"{ratio(config, 'setup_cpu', config, 'steps_cpu'):17.2f}"
+        )
+    for config in configs:
+        reused, parts = every(config, "reused"), every(config, "components")
+        print(
+            f"  {_SETUP_LABELS[config]}: {sum(reused)} of {sum(parts)} instances taken back "
+            "through fmi2Reset (read from each run)"
+        )
+    print(f"  step loop: {', '.join(sorted(loops))} (cosim.step_loop)")
+    print(
+        f"  target: set-up <= stepping; set-up / stepping of a case, instances reused: "
+        f"{ratio('reused', 'setup_cpu', 'reused', 'steps_cpu'):.2f}"
+    )
+    print(
+        "  reused / new instances, these FMUs: set-up "
+        f"{ratio('reused', 'setup_cpu', 'new', 'setup_cpu'):.2f}, whole case "
+        f"{ratio('reused', 'case_cpu', 'new', 'case_cpu'):.2f}"
+    )
+    if args.baseline is not None:
+        base = "new" + BASELINE
+        print(f"  baseline: the FMUs and mastsway of {args.baseline} ({_commit(args.baseline)})")
+        print(
+            "  these FMUs reused / baseline FMUs new: set-up "
+            f"{ratio('reused', 'setup_cpu', base, 'setup_cpu'):.2f}, initialization "
+            f"{ratio('reused', 'initialize_cpu', base, 'initialize_cpu'):.2f}, stepping "
+            f"{ratio('reused', 'steps_cpu', base, 'steps_cpu'):.2f}, whole case "
+            f"{ratio('reused', 'case_cpu', base, 'case_cpu'):.2f}"
+        )
+
+
+def monte_carlo(args) -> None:
+    """Part 5 (module docstring)."""
+    configs = ["reused"] + (["new" + BASELINE] if args.baseline is not None else [])
+    runs: dict[str, list[dict]] = {c: [] for c in configs}
+    for r in range(args.monte_carlo_runs):
+        for config in configs[r % len(configs) :] + configs[: r % len(configs)]:
+            runs[config].append(_child("monte-carlo", config, args))
+    first = runs["reused"][0]
+    print(
+        f"Monte Carlo: {MONTE_CARLO.name}, {first['cases']} cases on a LocalCluster of "
+        f"{first['workers']} workers (run_study, as `cosim sweep {MONTE_CARLO.name} --workers "
+        f"2`; the cluster's start included), {args.monte_carlo_runs} run(s) each, wall s:"
+    )
+    for config in configs:
+        walls = [one["wall"] for one in runs[config]]
+        cpus = [one["cpu"] for one in runs[config]]
+        errors = {one["errors"] for one in runs[config]}
+        print(
+            f"  {_SETUP_LABELS[config]:<34} wall {statistics.median(walls):6.1f} s "
+            f"(runs: {', '.join(f'{w:.1f}' for w in walls)}), "
+            f"{first['cases'] / statistics.median(walls):5.1f} cases/s; CPU "
+            f"{statistics.median(cpus):6.1f} s (/ {first['workers']} cores: "
+            f"{statistics.median(cpus) / first['workers']:5.1f} s)  errors {sorted(errors)}"
+        )
+    digests = {one["digest"] for config in configs for one in runs[config]}
+    print(
+        "  every row the same in every run (each metric and what ran; a digest of the rows): "
+        + ("yes" if len(digests) == 1 else f"no ({len(digests)} different)")
+    )
+    best = statistics.median(one["wall"] for one in runs["reused"])
+    best_cpu = statistics.median(one["cpu"] for one in runs["reused"])
+    against = ""
+    if args.baseline is not None:
+        before = statistics.median(one["wall"] for one in runs["new" + BASELINE])
+        before_cpu = statistics.median(one["cpu"] for one in runs["new" + BASELINE])
+        against = f"; now / baseline: wall {best / before:.2f}, CPU {best_cpu / before_cpu:.2f}"
+    print(
+        f"  target: within {MONTE_CARLO_TARGET:g} s on 2 workers: wall {best:.1f} s, CPU / "
+        f"{first['workers']} cores {best_cpu / first['workers']:.1f} s{against}"
+    )
+    print(
+        "  (CPU: this process and its workers, getrusage SELF + CHILDREN; on a loaded "
+        "machine the wall time is the share it got, the CPU what it needed)"
     )
 
 

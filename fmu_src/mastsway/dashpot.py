@@ -214,9 +214,10 @@ _DESIGNS_LOCK = threading.Lock()
 DESIGN_CACHE_SIZE = 4096
 #: Normalised gains x = g / (m_t omega) :func:`best_gain` scans: 241, logarithmic.
 SCAN = np.geomspace(1e-3, 1e3, 241)
-#: How far below the scan's best damping ratio (computed for all gains at once) a scan
-#: point is computed again on its own before the best is taken (:func:`best_gain`).
-SCAN_MARGIN = 1e-9
+#: How far below the scan's best damping ratio (computed for all gains at once, to
+#: about 1e-12) a scan point is computed again on its own before the best is taken
+#: (:func:`best_gain`).
+SCAN_MARGIN = 1e-6
 
 
 def _design_key(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> tuple:
@@ -302,11 +303,11 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
         return oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))[0]
 
     xs = SCAN
-    # every scan point's A as damping(x) builds it (x * scale, then times da, plus a0)
-    scanned = _damping_ratios(np.linalg.eigvals(a0 + (xs * scale)[:, None, None] * da))
+    scanned, doubtful = _scan_damping(a0, da, xs * scale)
     best = np.nanmax(scanned) if np.isfinite(scanned).any() else math.nan
-    near = np.flatnonzero(scanned >= best - SCAN_MARGIN) if math.isfinite(best) else None
-    if near is None or len(near) == 0:  # nothing finite to compare: every point on its own
+    if math.isfinite(best):
+        near = np.flatnonzero((scanned >= best - SCAN_MARGIN) | doubtful)
+    else:  # nothing finite to compare: every point on its own
         near = np.arange(len(xs))
     exact = [damping(xs[i]) for i in near]
     j = int(np.argmax(exact))
@@ -321,6 +322,67 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
     x = math.exp(found.x) if -found.fun >= zeta_k else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))
+
+
+def _scan_damping(a0: np.ndarray, da: np.ndarray, gains: np.ndarray):
+    """The damping ratio of :func:`oscillatory_damping` of A = a0 + g da for each gain
+    g of ``gains``, computed for all of them at once, to within about 1e-12 (not to
+    the bit); and which of them that cannot be trusted to hold (a double root near,
+    or a pole on the edge of being oscillatory).
+
+    The states of A whose column or row holds only their diagonal entry, in a0 and
+    da alike (the truck's position and velocity: the dashpot reads neither), give
+    real poles, which no damping ratio counts; they are set aside in turn, as
+    LAPACK's balancing isolates them. When three states are left (the sway, its
+    rate and the drive's force), their characteristic cubic is solved in closed
+    form (Cardano's formula, its smaller root from the product of the roots); any
+    other shape takes every A through one batched :func:`numpy.linalg.eigvals`.
+    """
+    keep = list(range(a0.shape[0]))
+    fixed = (a0 != 0.0) | (da != 0.0)
+    while True:
+        for j in keep:
+            others = [i for i in keep if i != j]
+            if not fixed[others, j].any() or not fixed[j, others].any():
+                keep.remove(j)
+                break
+        else:
+            break
+    if len(keep) != 3:
+        stack = a0 + gains[:, None, None] * da
+        return _damping_ratios(np.linalg.eigvals(stack)), np.zeros(len(gains), dtype=bool)
+    b = a0[np.ix_(keep, keep)] + gains[:, None, None] * da[np.ix_(keep, keep)]
+    # s^3 + p2 s^2 + p1 s + p0: the trace, the principal minors, the determinant
+    p2 = -(b[:, 0, 0] + b[:, 1, 1] + b[:, 2, 2])
+    p1 = (
+        b[:, 0, 0] * b[:, 1, 1]
+        - b[:, 0, 1] * b[:, 1, 0]
+        + b[:, 0, 0] * b[:, 2, 2]
+        - b[:, 0, 2] * b[:, 2, 0]
+        + b[:, 1, 1] * b[:, 2, 2]
+        - b[:, 1, 2] * b[:, 2, 1]
+    )
+    p0 = -np.linalg.det(b)
+    # s = t - p2/3: t^3 + p t + q = 0
+    p = p1 - p2 * p2 / 3.0
+    q = 2.0 * p2**3 / 27.0 - p2 * p1 / 3.0 + p0
+    disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
+    size = (q / 2.0) ** 2 + np.abs(p / 3.0) ** 3
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        u = np.cbrt(-q / 2.0 - np.copysign(root, q))  # the larger: no cancellation
+        v = np.where(u != 0.0, -p / (3.0 * u), 0.0)  # u v = -p/3
+        real = -(u + v) / 2.0 - p2 / 3.0
+        imag = np.sqrt(3.0) / 2.0 * np.abs(u - v)
+        modulus = np.hypot(real, imag)
+        oscillating = (disc > 0.0) & (imag > 1e-9 * np.maximum(1.0, modulus))
+        ratios = np.where(oscillating, -real / np.where(oscillating, modulus, 1.0), 1.0)
+    doubtful = (
+        (np.abs(disc) <= 1e-6 * size)  # near a double root: the pair about to part
+        | (np.abs(imag - 1e-9 * np.maximum(1.0, modulus)) <= 1e-6 * np.maximum(1.0, modulus))
+        | ~np.isfinite(ratios)
+    )
+    return ratios, doubtful
 
 
 def _damping_ratios(poles: np.ndarray) -> np.ndarray:
