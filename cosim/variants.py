@@ -274,15 +274,23 @@ MAX_PARSED = 64
 
 def _parsed(text: str) -> dict:
     """``tomllib.loads(text)``, a copy of the one parsed before for the same text."""
-    import copy
-
     data = _PARSED.get(text)
     if data is None:
         data = tomllib.loads(text)
         _PARSED[text] = data
         while len(_PARSED) > MAX_PARSED:
             _PARSED.pop(next(iter(_PARSED)))
-    return copy.deepcopy(data)
+    return _copied(data)
+
+
+def _copied(value):
+    """A copy of parsed TOML: its tables and arrays new, its leaves (strings, numbers,
+    booleans, dates: immutable) shared."""
+    if isinstance(value, dict):
+        return {k: _copied(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copied(v) for v in value]
+    return value
 
 
 def load_variant(name_or_path: str | Path) -> Variant:

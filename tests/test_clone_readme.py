@@ -46,6 +46,8 @@ NOT_RUN = {
     "$PY -m cosim.ssp --build build)": "likewise",
     ".venv/bin/python -m cosim.studies.bench_sweep --repeats 5 --skip-study --baseline "
     "/tmp/base": "likewise",
+    ".venv/bin/python -m cosim.studies.bench_sweep --skip-engines --skip-study --setup-cases 30 "
+    "--repeats 3 --monte-carlo-runs 1 --baseline /tmp/base": "likewise",
 }
 #: Long commands of the READMEs run with narrowing options (appended): command -> options.
 #: Each is the same command on fewer points, designs or cases; its full run is the

@@ -248,3 +248,17 @@ def test_a_study_gives_the_same_rows_with_and_without_reuse(build_dir):
     assert errors and all("frequency_error = 5.0" in e for e in errors)
     assert all(r["ran_fork_height"] == r["fork_height"] for r in new if not r["error"])
     assert fmu.kept_instances() == 0 and not fmu.reusing_instances()
+
+
+def test_the_benchmark_reads_each_cases_set_up_from_its_run(build_dir):
+    # bench_sweep's part 4: what it prints per case is the master's timings of that case
+    from cosim.studies.bench_sweep import measure_setup
+
+    kept, new = measure_setup(True, build_dir, 2), measure_setup(False, build_dir, 2)
+    assert [c["reused"] for c in kept["cases"]] == [3, 3]  # the three FMUs taken back
+    assert [c["reused"] for c in new["cases"]] == [0, 0]
+    for case in kept["cases"]:
+        assert case["load_cpu"] == 0.0 and case["steps_cpu"] > 0.0
+        assert case["setup_cpu"] >= case["instantiate_cpu"] + case["initialize_cpu"] - 1e-9
+    assert all(c["load_cpu"] > 0.0 for c in new["cases"])
+    assert kept["loop"] == ["c"] and fmu.kept_instances() == 0 and not fmu.reusing_instances()
