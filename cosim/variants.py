@@ -264,6 +264,35 @@ def variant_names() -> list[str]:
     return sorted(p.stem for p in VARIANT_DIR.glob("*.toml"))
 
 
+#: Variant files parsed in this process: their text -> the parsed TOML (a study's
+#: worker reads the same file for every case). The file is read again each time and
+#: only its very text finds its entry; each caller gets its own copy.
+_PARSED: dict[str, dict] = {}
+#: Texts :data:`_PARSED` keeps (the oldest dropped beyond).
+MAX_PARSED = 64
+
+
+def _parsed(text: str) -> dict:
+    """``tomllib.loads(text)``, a copy of the one parsed before for the same text."""
+    data = _PARSED.get(text)
+    if data is None:
+        data = tomllib.loads(text)
+        _PARSED[text] = data
+        while len(_PARSED) > MAX_PARSED:
+            _PARSED.pop(next(iter(_PARSED)))
+    return _copied(data)
+
+
+def _copied(value):
+    """A copy of parsed TOML: its tables and arrays new, its leaves (strings, numbers,
+    booleans, dates: immutable) shared."""
+    if isinstance(value, dict):
+        return {k: _copied(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copied(v) for v in value]
+    return value
+
+
 def load_variant(name_or_path: str | Path) -> Variant:
     """Read a variant by name (``dashpot``) or from a TOML file path."""
     path = Path(name_or_path)
@@ -274,7 +303,7 @@ def load_variant(name_or_path: str | Path) -> Variant:
                 f"unknown variant {name_or_path!r}; known: {', '.join(variant_names())}"
             )
     try:
-        data = tomllib.loads(path.read_text())
+        data = _parsed(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as error:
         raise CosimError(f"variant file {path}: {error}") from None
     try:
@@ -314,12 +343,13 @@ def run_variant(
     name: str | None = None,
     input_extrapolation: bool = True,
     algorithm: str = "gauss-seidel",
+    timings: dict | None = None,
 ) -> Run:
     """Co-simulate a variant and compute its metrics.
 
     ``input_extrapolation`` (default on here) ramps the controller forces
     into the plant over each step (:mod:`cosim.master`); off gives plain
-    Gauss-Seidel.
+    Gauss-Seidel. ``timings``: :func:`cosim.master.cosimulate`'s.
     """
     variant = load_variant(variant) if not isinstance(variant, Variant) else variant
     result = cosimulate(
@@ -328,6 +358,7 @@ def run_variant(
         stop_time=stop_time,
         input_extrapolation=input_extrapolation,
         algorithm=algorithm,
+        timings=timings,
     )
     return Run(name or variant.name, result, variant_metrics(variant, result, overrides))
 

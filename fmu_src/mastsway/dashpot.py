@@ -23,6 +23,8 @@ k_v = 5000 N s/m, with the corrected sign, is this module's default.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,14 +205,54 @@ def oscillatory_damping(poles: np.ndarray) -> tuple[float, float]:
     return float(ratios[i]), float(np.abs(osc[i]))
 
 
+#: The designs :func:`best_gain` found in this process: key (:func:`_design_key`) ->
+#: design, the oldest dropped beyond :data:`DESIGN_CACHE_SIZE`.
+_DESIGNS: OrderedDict[tuple, DashpotDesign] = OrderedDict()
+_DESIGNS_LOCK = threading.Lock()
+#: Designs :func:`best_gain` keeps per process (a study's worker meets each operating
+#: point of a grid or Table A2 again and again; a random point once).
+DESIGN_CACHE_SIZE = 4096
+#: Normalised gains x = g / (m_t omega) :func:`best_gain` scans: 241, logarithmic.
+SCAN = np.geomspace(1e-3, 1e3, 241)
+#: How far below the scan's best damping ratio (computed for all gains at once, to
+#: about 1e-12) a scan point is computed again on its own before the best is taken
+#: (:func:`best_gain`).
+SCAN_MARGIN = 1e-6
+
+
+def _design_key(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> tuple:
+    """Everything :func:`best_gain`'s result depends on, exactly: the bit patterns of
+    the plant's four parameters and of the lag (``float.hex``: -0.0 is not 0.0, each
+    NaN is itself), and the drive mode."""
+    return (
+        *(float(v).hex() for v in (mast.tractor_mass, mast.tip_mass, mast.stiffness)),
+        float(mast.damping).hex(),
+        int(drive_mode),
+        float(lag).hex(),
+        type(mast).__qualname__,
+    )
+
+
 def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
     """The gain that maximises the closed-loop sway damping with drive lag ``lag``.
 
     The damping ratio of the least-damped oscillatory pole is scanned over
     normalised gains x = g / (m_t omega) from 1e-3 to 1e3 (241 points,
-    logarithmic; the ideal drive gives zeta_cl = zeta + x/2), and the best
-    scan point is refined by a bounded scalar search between its neighbours
+    logarithmic, :data:`SCAN`; the ideal drive gives zeta_cl = zeta + x/2), and the
+    best scan point is refined by a bounded scalar search between its neighbours
     (:func:`scipy.optimize.minimize_scalar`, relative gain tolerance 1e-6).
+
+    How it is computed, for speed, without changing the result: the scan's 241
+    closed loops go to one batched :func:`numpy.linalg.eigvals` (LAPACK's geev
+    for each, as one call for each would), their damping ratios computed together;
+    every scan point within :data:`SCAN_MARGIN` of the best is then computed again
+    on its own as the search computes a point, and the first best of those is the
+    scan's best. A design is kept per process (up to :data:`DESIGN_CACHE_SIZE`),
+    keyed by everything it depends on (the plant's k, c, m_t, m_tip and the lag to
+    the bit, and the drive mode: :func:`_design_key`): the design of a point met
+    again is the one computed the first time, the same numbers as computing it
+    afresh (``tests/test_dashpot.py``; :func:`search_best_gain` computes it
+    afresh).
 
     Parameters
     ----------
@@ -228,6 +270,26 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     ParameterError
         If ``lag`` is not finite and > 0.
     """
+    check_positive("design_lag_time_constant", lag, "s")
+    try:
+        key = _design_key(mast, drive_mode, lag)
+    except (TypeError, ValueError, AttributeError, OverflowError):  # not plain numbers
+        return search_best_gain(mast, drive_mode, lag)
+    with _DESIGNS_LOCK:
+        design = _DESIGNS.get(key)
+        if design is not None:
+            _DESIGNS.move_to_end(key)
+            return design
+    design = search_best_gain(mast, drive_mode, lag)
+    with _DESIGNS_LOCK:
+        _DESIGNS[key] = design  # frozen: every caller may share it
+        while len(_DESIGNS) > DESIGN_CACHE_SIZE:
+            _DESIGNS.popitem(last=False)
+    return design
+
+
+def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
+    """:func:`best_gain` computed afresh, without its cache."""
     from scipy.optimize import minimize_scalar
 
     check_positive("design_lag_time_constant", lag, "s")
@@ -240,9 +302,16 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     def damping(x):
         return oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))[0]
 
-    xs = np.geomspace(1e-3, 1e3, 241)
-    zetas = np.array([damping(x) for x in xs])
-    k = int(np.argmax(zetas))
+    xs = SCAN
+    scanned, doubtful = _scan_damping(a0, da, xs * scale)
+    best = np.nanmax(scanned) if np.isfinite(scanned).any() else math.nan
+    if math.isfinite(best):
+        near = np.flatnonzero((scanned >= best - SCAN_MARGIN) | doubtful)
+    else:  # nothing finite to compare: every point on its own
+        near = np.arange(len(xs))
+    exact = [damping(xs[i]) for i in near]
+    j = int(np.argmax(exact))
+    k, zeta_k = int(near[j]), exact[j]
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
     found = minimize_scalar(
         lambda logx: -damping(math.exp(logx)),
@@ -250,6 +319,79 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
         method="bounded",
         options={"xatol": 1e-6},
     )
-    x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
+    x = math.exp(found.x) if -found.fun >= zeta_k else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))
+
+
+def _scan_damping(a0: np.ndarray, da: np.ndarray, gains: np.ndarray):
+    """The damping ratio of :func:`oscillatory_damping` of A = a0 + g da for each gain
+    g of ``gains``, computed for all of them at once, to within about 1e-12 (not to
+    the bit); and which of them that cannot be trusted to hold (a double root near,
+    or a pole on the edge of being oscillatory).
+
+    The states of A whose column or row holds only their diagonal entry, in a0 and
+    da alike (the truck's position and velocity: the dashpot reads neither), give
+    real poles, which no damping ratio counts; they are set aside in turn, as
+    LAPACK's balancing isolates them. When three states are left (the sway, its
+    rate and the drive's force), their characteristic cubic is solved in closed
+    form (Cardano's formula, its smaller root from the product of the roots); any
+    other shape takes every A through one batched :func:`numpy.linalg.eigvals`.
+    """
+    keep = list(range(a0.shape[0]))
+    fixed = (a0 != 0.0) | (da != 0.0)
+    while True:
+        for j in keep:
+            others = [i for i in keep if i != j]
+            if not fixed[others, j].any() or not fixed[j, others].any():
+                keep.remove(j)
+                break
+        else:
+            break
+    if len(keep) != 3:
+        stack = a0 + gains[:, None, None] * da
+        return _damping_ratios(np.linalg.eigvals(stack)), np.zeros(len(gains), dtype=bool)
+    b = a0[np.ix_(keep, keep)] + gains[:, None, None] * da[np.ix_(keep, keep)]
+    # s^3 + p2 s^2 + p1 s + p0: the trace, the principal minors, the determinant
+    p2 = -(b[:, 0, 0] + b[:, 1, 1] + b[:, 2, 2])
+    p1 = (
+        b[:, 0, 0] * b[:, 1, 1]
+        - b[:, 0, 1] * b[:, 1, 0]
+        + b[:, 0, 0] * b[:, 2, 2]
+        - b[:, 0, 2] * b[:, 2, 0]
+        + b[:, 1, 1] * b[:, 2, 2]
+        - b[:, 1, 2] * b[:, 2, 1]
+    )
+    p0 = -np.linalg.det(b)
+    # s = t - p2/3: t^3 + p t + q = 0
+    p = p1 - p2 * p2 / 3.0
+    q = 2.0 * p2**3 / 27.0 - p2 * p1 / 3.0 + p0
+    disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
+    size = (q / 2.0) ** 2 + np.abs(p / 3.0) ** 3
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        u = np.cbrt(-q / 2.0 - np.copysign(root, q))  # the larger: no cancellation
+        v = np.where(u != 0.0, -p / (3.0 * u), 0.0)  # u v = -p/3
+        real = -(u + v) / 2.0 - p2 / 3.0
+        imag = np.sqrt(3.0) / 2.0 * np.abs(u - v)
+        modulus = np.hypot(real, imag)
+        oscillating = (disc > 0.0) & (imag > 1e-9 * np.maximum(1.0, modulus))
+        ratios = np.where(oscillating, -real / np.where(oscillating, modulus, 1.0), 1.0)
+    doubtful = (
+        (np.abs(disc) <= 1e-6 * size)  # near a double root: the pair about to part
+        | (np.abs(imag - 1e-9 * np.maximum(1.0, modulus)) <= 1e-6 * np.maximum(1.0, modulus))
+        | ~np.isfinite(ratios)
+    )
+    return ratios, doubtful
+
+
+def _damping_ratios(poles: np.ndarray) -> np.ndarray:
+    """:func:`oscillatory_damping`'s damping ratio of each row of ``poles`` (n x m),
+    computed for all rows at once (1.0 for a row without an oscillatory pole)."""
+    poles = np.asarray(poles, dtype=complex)
+    size = np.abs(poles)
+    osc = np.abs(poles.imag) > 1e-9 * np.maximum(1.0, size)
+    ratios = np.where(osc, -poles.real / np.where(osc, size, 1.0), np.inf)
+    out = ratios.min(axis=1)
+    out[~osc.any(axis=1)] = 1.0
+    return out
