@@ -57,9 +57,11 @@ Measured in one run:
    of 2 workers, as ``cosim sweep cosim/studies/monte_carlo.toml --workers 2``
    runs it (:func:`cosim.studies.sweep.run_study`, the cluster's start
    included), ``--monte-carlo-runs`` times; with ``--baseline``, also on the
-   baseline's FMUs with new instances for every case, alternating; and whether
-   every row (each metric and what ran) is the same in all of them. Target:
-   within 15 s.
+   baseline's FMUs with new instances for every case, alternating: the wall
+   time, and the CPU of this process and its workers (getrusage of itself and
+   its children: on a busy machine the wall time is the share of the cores
+   the study got, the CPU what it needed); and whether every row (each metric
+   and what ran) is the same in all of them. Target: within 15 s.
 
 Interleaved, because a virtual machine's speed drifts from minute to minute
 (the same case repeated in one process varied 1.2-2.9 s here): the engines
