@@ -121,3 +121,30 @@ def test_the_instructions_inside_the_fmus_are_read_from_callgrinds_annotation():
     ])
     assert fmu_call_instructions(annotated) == 7_351_114 + 87_660_904 + 615_395
     assert fmu_call_instructions("") == 0
+
+
+def test_every_timed_archive_records_four_signals_and_another_is_refused():
+    """Like for like across archives (cosim.studies.bench_sweep --archives): the same
+    three plant signals and the archive's correction; an archive without a list is
+    refused naming it, as is the numpy floor of another archive than the dashpot's."""
+    from cosim.studies.engine_timing import OTHER_SIGNALS, recorded_signals
+
+    for archive in ("dashpot", *OTHER_SIGNALS):
+        signals = recorded_signals(archive)
+        assert len(signals) == 4 and signals[:3] == SIGNALS[:3], archive
+    with pytest.raises(ValueError, match="'shaper_zv'"):
+        recorded_signals("shaper_zv")
+    with pytest.raises(ValueError, match="observer_lqg"):
+        measure("numpy", "build/observer_lqg.ssp", 0.01)
+
+
+def test_the_sensor_archive_records_the_same_signals_in_every_engine(build_dir, archives):
+    """observer_lqg.ssp, 0.2 s: our master in SSP mode and libcosim find and record
+    the four signals at every step, finite."""
+    from cosim.studies.engine_timing import recorded_signals
+
+    got = {e: measure(e, archives["observer_lqg"], 0.2, with_data=True)["data"]
+           for e in ("master_ssp", "libcosim")}
+    assert got["master_ssp"].shape == got["libcosim"].shape == (200, 4)
+    assert len(recorded_signals("observer_lqg")) == 4
+    assert all(np.all(np.isfinite(data)) for data in got.values())

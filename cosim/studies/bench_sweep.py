@@ -4,7 +4,7 @@
                                         [--skip-engines] [--skip-study] [--no-instructions]
                                         [--skip-setup] [--setup-cases 40]
                                         [--skip-monte-carlo] [--monte-carlo-runs 1]
-                                        [--baseline CHECKOUT]
+                                        [--baseline CHECKOUT] [--archives A,B,...]
 
 Measured in one run:
 
@@ -23,6 +23,13 @@ Measured in one run:
    ``--repeats`` rounds with the order rotated; a ratio is the median of the
    ratios within a round. Targets (issue 24): master / numpy <= 9 (stepping
    CPU), master / ecos <= 1.1.
+   With ``--archives dashpot_scheduled,observer_lqg`` (any of
+   :data:`cosim.studies.engine_timing.OTHER_SIGNALS`, ``dashpot`` included) the
+   same engines run on each archive, all interleaved in the same rounds, each
+   recording four signals (the plant's three and the archive's correction), and
+   ``observer_lqg / dashpot_scheduled`` is printed per engine: stepping CPU and
+   the whole run's (loading included). Target (issue 34): <= 4 in our master and
+   in ecos, stepping. The numpy floor is the dashpot's only.
 2. Instructions per step of each engine (valgrind's callgrind, two runs of
    different length differenced, so loading and start-up drop out), when
    valgrind is installed: the figure the machine's load does not move. Of
@@ -94,13 +101,16 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 from ..variants import DEFAULT_BUILD_DIR  # noqa: E402
-from .engine_timing import ENGINES, SIGNALS, measure  # noqa: E402
+from .engine_timing import ENGINES, measure, recorded_signals  # noqa: E402
 
 STEP, STOP = 1e-3, 10.0
 
 
-def _measure_command(engine: str, build_dir: Path, stop: float) -> list[str]:
-    """The command line of one ``--measure`` child: ``engine`` once, ``stop`` s."""
+def _measure_command(
+    engine: str, build_dir: Path, stop: float, archive: str = "dashpot"
+) -> list[str]:
+    """The command line of one ``--measure`` child: ``engine`` once, ``stop`` s, on
+    ``build_dir/<archive>.ssp``."""
     return [
         sys.executable,
         "-m",
@@ -111,6 +121,8 @@ def _measure_command(engine: str, build_dir: Path, stop: float) -> list[str]:
         repr(stop),
         "--build",
         str(Path(build_dir).resolve()),
+        "--archives",
+        archive,
     ]
 
 
@@ -137,7 +149,12 @@ def _child_environment(engine: str, baseline: Path | None) -> tuple[str, Path | 
 
 
 def pinned(
-    engine: str, build_dir: Path, stop: float, core: int = 0, baseline: Path | None = None
+    engine: str,
+    build_dir: Path,
+    stop: float,
+    core: int = 0,
+    baseline: Path | None = None,
+    archive: str = "dashpot",
 ) -> dict:
     """:func:`cosim.studies.engine_timing.measure` in a child process pinned to ``core``."""
     import json
@@ -145,7 +162,7 @@ def pinned(
 
     name, other_build, env = _child_environment(engine, baseline)
     out = subprocess.run(
-        [*_measure_command(name, other_build or build_dir, stop), "--core", str(core)],
+        [*_measure_command(name, other_build or build_dir, stop, archive), "--core", str(core)],
         cwd=Path(__file__).resolve().parents[2],
         capture_output=True,
         text=True,
@@ -215,7 +232,11 @@ def fmu_call_instructions(annotated: str) -> int:
 
 
 def instruction_counts(
-    engine: str, build_dir: Path, stops=(0.5, 2.5), baseline: Path | None = None
+    engine: str,
+    build_dir: Path,
+    stops=(0.5, 2.5),
+    baseline: Path | None = None,
+    archive: str = "dashpot",
 ) -> dict[str, float]:
     """Instructions per step of ``engine`` (of :data:`engine_timing.ENGINES`), by valgrind:
     {"total": all of them, "fmus": those inside the FMUs' FMI calls
@@ -240,7 +261,7 @@ def instruction_counts(
                     "valgrind",
                     "--tool=callgrind",
                     f"--callgrind-out-file={tmp}/{i}.out",
-                    *_measure_command(name, other_build or build_dir, stop),
+                    *_measure_command(name, other_build or build_dir, stop, archive),
                 ],
                 cwd=root,
                 env=env,
@@ -273,13 +294,21 @@ def instruction_counts(
 
 
 def interleaved(
-    engines, repeats: int, build_dir: Path, stop: float, baseline: Path | None = None
-) -> dict[str, list[dict]]:
-    """:func:`pinned` runs of each engine, ``repeats`` rounds, the order rotated."""
-    runs: dict[str, list[dict]] = {name: [] for name in engines}
+    engines,
+    repeats: int,
+    build_dir: Path,
+    stop: float,
+    baseline: Path | None = None,
+    archive: str = "dashpot",
+) -> dict:
+    """:func:`pinned` runs of each engine, ``repeats`` rounds, the order rotated.
+
+    ``engines`` may name ``(engine, archive)`` pairs instead, to interleave archives."""
+    runs: dict = {name: [] for name in engines}
     for r in range(repeats):
         for name in engines[r % len(engines) :] + engines[: r % len(engines)]:
-            runs[name].append(pinned(name, build_dir, stop, baseline=baseline))
+            engine, on = name if isinstance(name, tuple) else (name, archive)
+            runs[name].append(pinned(engine, build_dir, stop, baseline=baseline, archive=on))
     return runs
 
 
@@ -541,6 +570,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     parser.add_argument(
+        "--archives",
+        default="dashpot",
+        help="the engine part's archives, comma-separated, of build/ (default: dashpot; "
+        f"with {REFERENCE_ARCHIVE} and {SENSOR_ARCHIVE}: their ratio per engine)",
+    )
+    parser.add_argument(
         "--baseline",
         type=Path,
         default=None,
@@ -562,7 +597,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.measure_monte_carlo:
             got = measure_monte_carlo(SETUPS[args.measure_monte_carlo], Path(args.build))
         else:
-            got = measure(args.measure, Path(args.build) / "dashpot.ssp", args.stop)
+            got = measure(args.measure, Path(args.build) / f"{args.archives}.ssp", args.stop)
         print(json.dumps(got))
         return 0
     if args.setup_cases < 1 or args.monte_carlo_runs < 1:
@@ -584,72 +619,110 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+#: The variants compared per step (``--archives``): target (issue 34) observer_lqg /
+#: dashpot_scheduled <= 4 in our master and in ecos.
+REFERENCE_ARCHIVE, SENSOR_ARCHIVE, SENSOR_TARGET = "dashpot_scheduled", "observer_lqg", 4.0
+
+_LABELS = {
+    "master": "our master, as cosim run (ramps)",
+    "master_ssp": "our master, SSP mode (zero-order hold)",
+    "fmpy": "bare fmpy loop (zero-order hold)",
+    "ecos": "ecos (signals read in Python)",
+    "ecos_csv": "ecos (its CSV writer, one step(n))",
+    "libcosim": "libcosim",
+    "numpy": "numpy floor (one mat-vec a step)",
+}
+
+
+def _label(engine: str) -> str:
+    if engine.endswith(BASELINE):
+        return f"{_LABELS[engine[: -len(BASELINE)]]}, baseline FMUs"
+    return _LABELS[engine]
+
+
 def engines(args) -> None:
-    """The engine part of :func:`main` (module docstring, items 1 and 2)."""
-    names = list(ENGINES)
+    """The engine part of :func:`main` (module docstring, items 1 and 2), on each of
+    ``--archives``, interleaved."""
+    archives = args.archives.split(",")
+    installed = [e for e in ENGINES if e != "numpy"]
     notes = []
     for optional in ("ecos", "ecos_csv", "libcosim"):
         try:
             pinned(optional, args.build, 0.01)
         except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
-            names.remove(optional)
+            installed.remove(optional)
             notes.append(f"{optional} not run: {error}")
-    compared: list[str] = [n for n in ("master", "ecos", "ecos_csv") if n in names]
-    if args.baseline is not None:
-        names += [n + BASELINE for n in compared]
-    runs = interleaved(names, args.repeats, args.build, args.stop, args.baseline)
+    compared = [n for n in ("master", "ecos", "ecos_csv") if n in installed]
+    per_archive: dict[str, list[str]] = {}
+    for archive in archives:
+        # the numpy floor is the dashpot's closed loop (engine_timing._numpy)
+        names = [*installed, "numpy"] if archive == "dashpot" else list(installed)
+        if args.baseline is not None:
+            names += [n + BASELINE for n in compared]
+        per_archive[archive] = names
+    keys = [(name, archive) for archive, names in per_archive.items() for name in names]
+    runs = interleaved(keys, args.repeats, args.build, args.stop, args.baseline)
 
-    def med(name, key, which):
-        return statistics.median(r[key][which] for r in runs[name])
+    def med(key, figure, which):
+        return statistics.median(r[figure][which] for r in runs[key])
 
-    print(
-        f"per step, dashpot.ssp, {args.stop:g} s at {STEP:g} s, every engine recording "
-        f"{len(SIGNALS)} signals ({', '.join(SIGNALS)}) at every step; each run a child "
-        f"process pinned to one core; {args.repeats} interleaved rounds (medians; ratios: "
-        "median of the ratios within a round):"
-    )
-    labels = {
-        "master": "our master, as cosim run (ramps)",
-        "master_ssp": "our master, SSP mode (zero-order hold)",
-        "fmpy": "bare fmpy loop (zero-order hold)",
-        "ecos": "ecos (signals read in Python)",
-        "ecos_csv": "ecos (its CSV writer, one step(n))",
-        "libcosim": "libcosim",
-        "numpy": "numpy floor (one mat-vec a step)",
-    }
-    for name in compared:
-        labels[name + BASELINE] = f"{labels[name]}, baseline FMUs"
-    print(f"  {'':<52} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
-    print(f"  {'':<52} {'CPU us':>10} {'wall us':>10} {'CPU us':>13} {'wall us':>13} {'CPU':>8}")
-    for name in names:
-        floor = median_ratio(runs[name], runs["numpy"]) if name != "numpy" else 1.0
+    for archive, names in per_archive.items():
+        signals = recorded_signals(archive)
         print(
-            f"  {labels[name]:<52} {1e6 * med(name, 'stepping', 0):10.1f} "
-            f"{1e6 * med(name, 'stepping', 1):10.1f} {1e6 * med(name, 'whole', 0):13.1f} "
-            f"{1e6 * med(name, 'whole', 1):13.1f} {floor:8.1f}"
+            f"per step, {archive}.ssp, {args.stop:g} s at {STEP:g} s, every engine recording "
+            f"{len(signals)} signals ({', '.join(signals)}) at every step; each run a child "
+            f"process pinned to one core; {args.repeats} interleaved rounds (medians; ratios: "
+            "median of the ratios within a round):"
         )
-    for name in ("master", "master_ssp"):
-        if name in names:  # what ran, read back from each run
-            loops = sorted({r["loop"] for r in runs[name]})
-            print(f"  {labels[name]}: step loop {', '.join(loops)} (cosim.step_loop)")
-    print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
-    for ecos in ("ecos", "ecos_csv"):
-        if ecos not in names:
-            continue
-        for name in ("master", "master_ssp", "fmpy"):
+        floor_key = ("numpy", archive) if "numpy" in names else None
+        print(f"  {'':<52} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
+        heads = ("CPU us", "wall us")
+        print(f"  {'':<52} {heads[0]:>10} {heads[1]:>10} {heads[0]:>13} {heads[1]:>13} {'CPU':>8}")
+        for name in names:
+            key = (name, archive)
+            shown = f"{median_ratio(runs[key], runs[floor_key]):8.1f}" if floor_key else f"{'-':>8}"
             print(
-                f"  {name} / {ecos}: stepping CPU {median_ratio(runs[name], runs[ecos]):.2f}, "
-                f"wall {median_ratio(runs[name], runs[ecos], which=1):.2f}; whole run CPU "
-                f"{median_ratio(runs[name], runs[ecos], 'whole'):.2f}"
-                + ("  (target <= 1.1)" if name == "master" else "")
+                f"  {_label(name):<52} {1e6 * med(key, 'stepping', 0):10.1f} "
+                f"{1e6 * med(key, 'stepping', 1):10.1f} {1e6 * med(key, 'whole', 0):13.1f} "
+                f"{1e6 * med(key, 'whole', 1):13.1f} {shown}"
             )
-    if args.baseline is not None:
-        print(f"  baseline: the FMUs of {args.baseline} ({_commit(args.baseline)})")
-        for name in compared:
+        for name in ("master", "master_ssp"):
+            if name in names:  # what ran, read back from each run
+                loops = sorted({r["loop"] for r in runs[(name, archive)]})
+                print(f"  {_label(name)}: step loop {', '.join(loops)} (cosim.step_loop)")
+        if floor_key:
+            print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
+        for ecos in ("ecos", "ecos_csv"):
+            if ecos not in names:
+                continue
+            for name in ("master", "master_ssp", "fmpy"):
+                a, b = runs[(name, archive)], runs[(ecos, archive)]
+                print(
+                    f"  {name} / {ecos}: stepping CPU {median_ratio(a, b):.2f}, "
+                    f"wall {median_ratio(a, b, which=1):.2f}; whole run CPU "
+                    f"{median_ratio(a, b, 'whole'):.2f}"
+                    + ("  (target <= 1.1)" if name == "master" and archive == "dashpot" else "")
+                )
+        if args.baseline is not None:
+            print(f"  baseline: the FMUs of {args.baseline} ({_commit(args.baseline)})")
+            for name in compared:
+                a, b = runs[(name, archive)], runs[(name + BASELINE, archive)]
+                print(
+                    f"  {name}, these FMUs / baseline FMUs: stepping CPU "
+                    f"{median_ratio(a, b):.2f}, whole run CPU {median_ratio(a, b, 'whole'):.2f}"
+                )
+    if REFERENCE_ARCHIVE in per_archive and SENSOR_ARCHIVE in per_archive:
+        print(
+            f"{SENSOR_ARCHIVE} / {REFERENCE_ARCHIVE}, the same engine and recorded signals, "
+            f"interleaved (target <= {SENSOR_TARGET:g} in our master and in ecos, stepping CPU):"
+        )
+        for name in per_archive[SENSOR_ARCHIVE]:
+            if name not in per_archive[REFERENCE_ARCHIVE]:
+                continue
+            a, b = runs[(name, SENSOR_ARCHIVE)], runs[(name, REFERENCE_ARCHIVE)]
             print(
-                f"  {name}, these FMUs / baseline FMUs: stepping CPU "
-                f"{median_ratio(runs[name], runs[name + BASELINE]):.2f}, whole run CPU "
-                f"{median_ratio(runs[name], runs[name + BASELINE], 'whole'):.2f}"
+                f"  {_label(name):<52} stepping CPU {median_ratio(a, b):6.2f}, whole run "
+                f"(loading incl.) CPU {median_ratio(a, b, 'whole'):6.2f}"
             )
     for note in notes:
         print("  " + note)
@@ -661,30 +734,45 @@ def engines(args) -> None:
         print("instructions: valgrind not found (apt-get install valgrind); not counted")
         return
     measured = {
-        name: instruction_counts(name, args.build, baseline=args.baseline) for name in names
+        key: instruction_counts(key[0], args.build, baseline=args.baseline, archive=key[1])
+        for key in keys
     }
-    counts = {name: m["total"] for name, m in measured.items()}
     print(
         "instructions per step (valgrind callgrind, runs of 2.5 s and 0.5 s differenced, so "
         "start-up and loading drop out; the load does not move them); in the FMUs: inside "
         "their fmi2 calls, the slaves' Python included (callgrind_annotate --inclusive):"
     )
-    for name in names:
-        ratio = "" if name == "numpy" else f"   / numpy = {counts[name] / counts['numpy']:.1f}"
-        fmus = measured[name].get("fmus")
+    floor: float | None = measured.get(("numpy", "dashpot"), {}).get("total")
+    for (name, archive), m in measured.items():
+        total = m["total"]
+        ratio = "" if name == "numpy" or floor is None else f"   / numpy = {total / floor:.1f}"
+        fmus = m.get("fmus")
         if name == "numpy":
             share = ""
         elif fmus is None:  # seen with fmpy's ctypes calls: callgrind names them otherwise
             share = "   in the FMUs: not named in the profile"
         else:
-            share = f"   in the FMUs {fmus / 1e3:6.1f} k ({fmus / counts[name]:.0%})"
-        print(f"  {labels[name]:<52} {counts[name] / 1e3:9.1f} k{ratio}{share}")
+            share = f"   in the FMUs {fmus / 1e3:6.1f} k ({fmus / total:.0%})"
+        print(f"  {archive + ': ' + _label(name):<72} {total / 1e3:9.1f} k{ratio}{share}")
     if args.baseline is not None:
-        for name in compared:
-            print(
-                f"  {name}, these FMUs / baseline FMUs: "
-                f"{counts[name] / counts[name + BASELINE]:.2f} of the instructions"
-            )
+        for archive in archives:
+            for name in compared:
+                now, then = measured[(name, archive)], measured[(name + BASELINE, archive)]
+                print(
+                    f"  {archive}: {name}, these FMUs / baseline FMUs: "
+                    f"{now['total'] / then['total']:.2f} of the instructions"
+                )
+    if REFERENCE_ARCHIVE in per_archive and SENSOR_ARCHIVE in per_archive:
+        for name in per_archive[SENSOR_ARCHIVE]:
+            if (name, REFERENCE_ARCHIVE) in measured:
+                part = (
+                    measured[(name, SENSOR_ARCHIVE)]["total"]
+                    / measured[(name, REFERENCE_ARCHIVE)]["total"]
+                )
+                print(
+                    f"  {SENSOR_ARCHIVE} / {REFERENCE_ARCHIVE}, {_label(name)}: "
+                    f"{part:.2f} of the instructions"
+                )
 
 
 def _commit(checkout: Path) -> str:

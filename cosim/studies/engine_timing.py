@@ -1,8 +1,9 @@
-"""One run of one engine on the dashpot archive, timed like for like (issue 24).
+"""One run of one engine on an archive, timed like for like (issue 24).
 
-Every engine runs the same work: ``build/dashpot.ssp`` at its default
-parameter set, ``STOP`` s at 1 ms, recording the same signals (:data:`SIGNALS`)
-at every step, and reports two figures, per communication step:
+Every engine runs the same work: ``build/dashpot.ssp`` (or another archive of
+:data:`OTHER_SIGNALS`) at its default parameter set, ``STOP`` s at 1 ms, recording
+the same signals (:func:`recorded_signals`) at every step, and reports two figures,
+per communication step:
 
 - **stepping**: the step loop alone, the signals read and stored (loading,
   instantiation, initialization and the first exchange excluded);
@@ -58,6 +59,23 @@ SIGNALS = (
 )
 ENGINES = ("master", "master_ssp", "fmpy", "ecos", "ecos_csv", "libcosim", "numpy")
 
+#: What every engine records on another archive than the dashpot's: the same three
+#: plant signals and the archive's correction (four signals, as on the dashpot's).
+OTHER_SIGNALS = {
+    "dashpot_scheduled": SIGNALS,
+    "observer_lqg": (*SIGNALS[:3], "drive.corrective_acceleration"),
+    "observer_dashpot": (*SIGNALS[:3], "drive.corrective_acceleration"),
+}
+
+
+def recorded_signals(archive: str) -> tuple[str, ...]:
+    """The signals every engine records on ``archive`` (an archive's stem)."""
+    if archive == "dashpot":
+        return SIGNALS
+    if archive not in OTHER_SIGNALS:
+        raise ValueError(f"archive {archive!r}: timed on dashpot, {', '.join(OTHER_SIGNALS)} only")
+    return OTHER_SIGNALS[archive]
+
 
 def _master(ssp: Path, stop: float, ramps: bool) -> dict:
     from ..master import cosimulate
@@ -71,13 +89,13 @@ def _master(ssp: Path, stop: float, ramps: bool) -> dict:
             system.system,
             STEP,
             stop,
-            record=list(SIGNALS),
+            record=list(recorded_signals(ssp.stem)),
             input_extrapolation=ramps,
             timings=timings,
         )
     finally:
         system.close()
-    data = np.column_stack([result[s] for s in SIGNALS])
+    data = np.column_stack([result[s] for s in recorded_signals(ssp.stem)])
     return {
         "stepping": (timings["steps_cpu"], timings["steps_wall"]),
         "whole": _since(whole),
@@ -106,7 +124,8 @@ def _fmpy(ssp: Path, stop: float) -> dict:
             refs[0].append(comps[src].variable(out).valueReference)
             refs[1].append(comps[dst].variable(inp).valueReference)
         recorded: dict[str, list[int]] = {}
-        for signal in SIGNALS:
+        signals = recorded_signals(ssp.stem)
+        for signal in signals:
             name, var = signal.split(".", 1)
             recorded.setdefault(name, []).append(comps[name].variable(var).valueReference)
         plan = [
@@ -118,7 +137,7 @@ def _fmpy(ssp: Path, stop: float) -> dict:
             for name in comps
         ]
         n = round(stop / STEP)
-        data = np.empty((n + 1, len(SIGNALS)))
+        data = np.empty((n + 1, len(signals)))
         stepping = _clock()
         for k in range(n):
             t = k * STEP
@@ -144,7 +163,7 @@ def _engine(run, ssp: Path, stop: float) -> dict:
     from ..ssp import DEFAULT_SET
 
     timings: dict = {}
-    data = run(ssp, DEFAULT_SET, STEP, stop, list(SIGNALS), timings=timings)
+    data = run(ssp, DEFAULT_SET, STEP, stop, list(recorded_signals(ssp.stem)), timings=timings)
     return {**timings, "data": data}
 
 
@@ -152,6 +171,9 @@ def _numpy(ssp: Path, stop: float) -> dict:
     import scipy.linalg
 
     from ..analysis import linear_variant
+
+    if ssp.stem != "dashpot":
+        raise ValueError(f"the numpy floor is the dashpot's closed loop, not {ssp.stem}'s")
 
     whole = _clock()
     lv = linear_variant("dashpot")
