@@ -302,7 +302,42 @@ BAD = {
                        "'metrics': unknown metric 'residual'"),
     "not whole steps": ('variants = ["dashpot"]\nstep_size = 0.03\nstop_time = 1.0',
                         "'stop_time': 1.0 s is not a whole number of steps"),
+    "integers of floats": ('variants = ["observer_lqg"]\n[sweep]\n"accelerometer.seed" = '
+                           '{ distribution = "integers", low = 1.5, high = 9 }',
+                           "integers distribution low = 1.5: must be an integer"),
+    "integers reversed": ('variants = ["observer_lqg"]\n[sweep]\n"accelerometer.seed" = '
+                          '{ distribution = "integers", low = 9, high = 1 }', "needs low <= high"),
+    "tied, one instance missing": ('variants = ["observer_lqg"]\n[sweep]\n'
+                                   '"controller+shaperr.frequency_error" = [0.1]',
+                                   "variant observer_lqg has no instance 'shaperr'"),
+    "tied twice the same": ('variants = ["observer_lqg"]\n[sweep]\n'
+                            '"shaper+shaper.frequency_error" = [0.1]', "distinct instance names"),
 }
+
+
+def test_a_tied_key_sets_one_draw_on_each_instance_and_seeds_are_whole_numbers():
+    """``a+b.parameter`` gives both instances the same value in every case (the
+    schedule's frequency error on the observer and the shaper, as the benchmark sets
+    it); an ``integers`` draw gives Python ints from low to high inclusive."""
+    study = parse_study("""
+name = "tied"
+variants = ["observer_lqg"]
+seed = 3
+[points]
+kind = "random"
+count = 50
+[sweep]
+"controller+shaper.frequency_error" = { distribution = "uniform", low = -0.25, high = 0.25 }
+"accelerometer.seed" = { distribution = "integers", low = 1, high = 3 }
+""")
+    assert len(study.cases) == 50
+    for case in study.cases:
+        p = dict(case.parameters)
+        assert p["controller.frequency_error"] == p["shaper.frequency_error"]
+        assert -0.25 <= p["controller.frequency_error"] <= 0.25
+        assert type(p["accelerometer.seed"]) is int and 1 <= p["accelerometer.seed"] <= 3
+    assert {dict(c.parameters)["accelerometer.seed"] for c in study.cases} == {1, 2, 3}
+    assert "controller.frequency_error" in study.swept and "shaper.frequency_error" in study.swept
 
 
 @pytest.mark.parametrize("name", BAD)
@@ -345,3 +380,20 @@ def test_benchmark_runs_through_the_engine_unchanged(build_dir):
     by_hand = benchmark.add_open_loop_share(
         [benchmark.run_case(c, 1e-2, 4.0, build_dir) for c in todo])
     assert benchmark.run_cases(todo, 1e-2, 4.0, build_dir, workers=2) == by_hand
+
+
+def test_the_summary_quantiles_of_cases_not_settled_are_not_settled():
+    """A 95% quantile at or past a case that never settled (settling inf) is '> run',
+    without numpy's warning of inf - inf (it printed 'invalid value' to the user)."""
+    import warnings
+
+    from cosim.reports.study_report import summary_table
+
+    rows = [{"variant": "v", "plant": "p", "error": None, "residual_percent_of_braking": 0.1,
+             "settling_time": s} for s in [0.5] * 18 + [float("inf")] * 2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        text = summary_table(rows)
+    # settling: worst, 95%, median, then the count not settled
+    settling = text.splitlines()[-1].split("0.1")[-1].split()
+    assert settling == [">", "run", ">", "run", "0.5", "2"], text

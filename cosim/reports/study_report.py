@@ -35,12 +35,17 @@ def describe(row: dict, swept: tuple[str, ...] = ()) -> str:
     where = row["point"] or (
         f"h {m_to_in(row['fork_height']):.0f} in, {kg_to_lb(row['payload_mass']):.0f} lb"
     )
-    parts = [where] + [
-        f"{k} {row[k] if isinstance(row[k], str) else format(row[k], '.4g')}"
-        for k in swept
-        if row.get(k) is not None
-    ]
+    parts = [where] + [f"{k} {_value(row[k])}" for k in swept if row.get(k) is not None]
     return ", ".join(parts)
+
+
+def _value(value) -> str:
+    """A swept value: text as it is, a whole number in full (a noise seed), else 4 digits."""
+    if isinstance(value, str):
+        return value
+    if float(value).is_integer() and abs(value) < 2**53:
+        return str(int(value))
+    return format(value, ".4g")
 
 
 def _fmt(value, digits=3) -> str:
@@ -77,7 +82,13 @@ def summary_table(rows: list[dict], swept: tuple[str, ...] = ()) -> str:
         st = _finite([r.get(SETTLING) for r in ok])
 
         def q(values, p):
-            return float(np.percentile(values, p)) if values else None
+            if not values:
+                return None
+            ordered = sorted(values)
+            position = (len(ordered) - 1) * p / 100.0
+            if math.isinf(ordered[math.ceil(position)]):
+                return math.inf  # at or past a case not settled (numpy would give nan)
+            return float(np.percentile(ordered, p))
 
         lines.append(
             f"{variant:<22} {plant:<15} {len(mine):>6} {len(mine) - len(ok):>6} "

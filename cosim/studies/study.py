@@ -29,6 +29,8 @@ A study file (examples in this folder: ``monte_carlo.toml``, ``gain_sweep.toml``
     "controller.gain_source" = [0]            # a list of values
     "controller.gain" = { start = 2000, stop = 8000, num = 4 }      # a range (linspace)
     "controller.frequency_error" = { distribution = "uniform", low = -0.25, high = 0.25 }
+    "controller+shaper.frequency_error" = [0.1]                   # one value, two instances
+    "accelerometer.seed" = { distribution = "integers", low = 1, high = 1000 }  # inclusive
 
 The cases are the product of the variants, plants, points, scenario lists and
 every list or range sweep (in that order, the last sweep varying fastest),
@@ -76,6 +78,7 @@ DISTRIBUTIONS = {
     "uniform": ("low", "high"),
     "normal": ("mean", "std"),
     "loguniform": ("low", "high"),
+    "integers": ("low", "high"),  # every integer from low to high alike (noise seeds)
     "choice": ("values",),
 }
 _TOP_KEYS = {
@@ -322,6 +325,14 @@ def _distribution(key: str, spec: dict) -> dict:
         if not isinstance(values, list) or not values:
             _fail(key, "choice distribution needs a non-empty list of values")
         return {"distribution": kind, "values": [_number(key, v) for v in values]}
+    if kind == "integers":
+        low, high = spec["low"], spec["high"]
+        for name, value in (("low", low), ("high", high)):
+            if isinstance(value, bool) or not isinstance(value, int):
+                _fail(key, f"integers distribution {name} = {value!r}: must be an integer")
+        if not low <= high:
+            _fail(key, f"integers distribution low = {low!r}, high = {high!r}: needs low <= high")
+        return {"distribution": kind, "low": low, "high": high}
     a, b = (_number(key, spec[k]) for k in needed)
     if kind == "normal" and b <= 0:
         _fail(key, f"normal distribution std = {b!r}: must be > 0")
@@ -340,6 +351,8 @@ def _draw(rng: np.random.Generator, spec: dict, n: int) -> np.ndarray:
         return rng.normal(spec["mean"], spec["std"], n)
     if kind == "loguniform":
         return np.exp(rng.uniform(math.log(spec["low"]), math.log(spec["high"]), n))
+    if kind == "integers":
+        return rng.integers(spec["low"], spec["high"], n, endpoint=True)
     return rng.choice(np.asarray(spec["values"]), n)
 
 
@@ -375,11 +388,39 @@ def _values(key: str, spec) -> list[float] | dict:
     return [start + i * step for i in range(n)]
 
 
+def _tied(name: str) -> list[str]:
+    """The parameters a sweep key sets: ``instance.parameter``, or one value on several
+    instances, ``a+b.parameter`` (e.g. the schedule's frequency error on the observer and
+    the shaper alike, as the benchmark sets it)."""
+    instances, _, parameter = name.partition(".")
+    return [f"{i}.{parameter}" for i in instances.split("+")]
+
+
 def _check_parameter(name: str, variants, plants, notes: list[str]) -> set:
     """The (variant, plant) pairs a sweep key applies to; a note for each it does not.
 
-    Raises for a key that applies to none, or that a scenario field owns.
+    Raises for a key that applies to none, or that a scenario field owns. A tied key
+    (:func:`_tied`) applies where every one of its instances has the parameter.
     """
+    instance, dot, parameter = name.partition(".")
+    if "+" in instance:
+        parts = instance.split("+")
+        if len(set(parts)) != len(parts) or not all(parts):
+            _fail(f"sweep.{name}", "expected a+b.parameter: distinct instance names")
+        if not dot or not parameter:
+            _fail(f"sweep.{name}", "expected a+b.parameter, e.g. controller+shaper.frequency_error")
+        where = None
+        for tied in _tied(name):
+            here = _check_parameter(tied, variants, plants, notes)
+            where = here if where is None else where & here
+        if not where:
+            _fail(f"sweep.{name}", "no variant has every one of these instances with it")
+        return where
+    return _check_single(name, variants, plants, notes)
+
+
+def _check_single(name: str, variants, plants, notes: list[str]) -> set:
+    """:func:`_check_parameter` of one ``instance.parameter``."""
     from mastsway.interfaces import all_interfaces
 
     interfaces = all_interfaces()
@@ -750,8 +791,13 @@ def parse_study(text: str, name: str = "study") -> Study:
                         for _ in range(samples):
                             i += 1
                             params = {
-                                **{k: v for k, v in zip(grids, combo) if k in mine},
-                                **{k: float(v[i]) for k, v in draws.items() if k in mine},
+                                t: v
+                                for k, v in [
+                                    *((k, v) for k, v in zip(grids, combo) if k in mine),
+                                    # .item(): an int of an integers draw, else a float
+                                    *((k, v[i].item()) for k, v in draws.items() if k in mine),
+                                ]
+                                for t in _tied(k)
                             }
                             given = {
                                 k: v
@@ -785,7 +831,7 @@ def parse_study(text: str, name: str = "study") -> Study:
         step_size=step,
         stop_time=stop,
         metrics=tuple(metrics),
-        swept=tuple(sweep) + tuple(scenario),
+        swept=tuple(t for k in sweep for t in _tied(k)) + tuple(scenario),
         source=text,
         notes=tuple(notes),
     )
