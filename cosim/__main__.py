@@ -235,7 +235,8 @@ def _scenario_options(p: argparse.ArgumentParser, design: bool = True) -> None:
     g.add_argument(
         "--manoeuvre",
         metavar="NAME|FILE.csv",
-        help="seed (default), harsh, double, warehouse, or a CSV of time [s], acceleration [m/s2]",
+        help="seed (default), harsh, double, warehouse, jerk_limited, joystick, inching, or a CSV of "
+        "time [s], acceleration [m/s2]",
     )
 
 
@@ -435,7 +436,8 @@ def _parser() -> argparse.ArgumentParser:
         "--manoeuvre",
         metavar="NAME|FILE.csv",
         default=None,
-        help="seed (default), harsh, double, warehouse, or a CSV table, for every case",
+        help="seed (default), harsh, double, warehouse, jerk_limited, joystick, inching, or a CSV "
+        "table, for every case",
     )
     bench_all.add_argument(
         "--per-point",

@@ -175,7 +175,8 @@ def simulate(
         ``"100ms"``, ``"0.1s"``. The design point is what the scheduled
         components are told (default: the truck's).
     manoeuvre : str, path, Manoeuvre or CommandTable
-        ``seed`` (default), ``harsh``, ``double``, ``warehouse``, or a CSV
+        ``seed`` (default), ``harsh``, ``double``, ``warehouse``, ``jerk_limited``,
+        ``joystick``, ``inching``, or a CSV
         table of time [s], acceleration [m/s2].
     parameters : str
         A named parameter set (``h180in_load0lb``): its fork height and load.

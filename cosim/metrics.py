@@ -80,6 +80,17 @@ command end delay
     than the driver's command, s (inside the settling, never added to it).
 peak command change
     max |a_shaped - a_command|: the largest change a shaper makes, m/s^2.
+truck at rest (``rest_speed``, ``rest_position_error``, ``at_rest``)
+    A sway controller must never move the truck on its own. At the end of each
+    stop's stand (its scoring window) the tractor's own velocity v_t and its
+    position error against the driver's command integrated twice,
+
+    .. math:: e_x = x_t - \left(x_t(0) + v_t(0)\, t + \int_0^t\!\int_0^s a(u)\,du\,ds\right)
+
+    (the command held over each step, as played), are reported; the stop is at
+    rest when |v_t| <= :data:`REST_SPEED` and |e_x| <= :data:`REST_POSITION`.
+    The run's verdict is over the stops whose stand lasts at least
+    :data:`RESIDUAL_DELAY` (the scored ones), and its figures the worst there.
 """
 
 from __future__ import annotations
@@ -93,6 +104,10 @@ import numpy as np
 RESIDUAL_DELAY = 2.0
 #: Settling band as a fraction of the braking deflection.
 SETTLING_BAND = 0.05
+#: Largest |tractor velocity| at the end of a stand of a truck at rest, m/s.
+REST_SPEED = 1e-3
+#: Largest |tractor position - the command's| there, m.
+REST_POSITION = 0.01
 
 
 @dataclass(frozen=True)
@@ -165,8 +180,14 @@ class Metrics:
     stops : tuple of dict
         Per stop: release_time, stand_end, braking_acceleration,
         braking_deflection, residual_amplitude, residual_percent_of_braking,
-        settling_time, max_deflection_after_release, measured (not in
-        :meth:`as_dict`, whose values are scalars).
+        settling_time, max_deflection_after_release, measured, stopped and,
+        with the tractor's record, rest_speed (m/s), rest_position_error (m)
+        and at_rest (not in :meth:`as_dict`, whose values are scalars).
+    rest_speed, rest_position_error : float or None
+        The largest |v_t| and |e_x| at the ends of the scored stands, m/s and m
+        (module docstring, "truck at rest"); None without the tractor's record.
+    at_rest : bool or None
+        Whether every scored stop ends with the truck at rest.
     """
 
     residual_amplitude: float | None
@@ -184,6 +205,9 @@ class Metrics:
     stop_count: int = 1
     measured_stops: int = 1
     stops: tuple = ()
+    rest_speed: float | None = None
+    rest_position_error: float | None = None
+    at_rest: bool | None = None
 
     def as_dict(self) -> dict:
         """The scalar figures (a benchmark row, ``--json``'s top level)."""
@@ -352,6 +376,37 @@ def stops(time, command) -> list[Stop]:
     return out
 
 
+def command_position(time, command, position0: float = 0.0, velocity0: float = 0.0):
+    """Where the command alone puts the truck, m: x_0 + v_0 t plus the command
+    integrated twice, each a_k held from t_k to t_{k+1} (exact for that hold).
+
+    >>> import numpy as np
+    >>> [float(x) for x in command_position(np.array([0.0, 1.0, 2.0]), np.array([1.0, 0.0, 0.0]))]
+    [0.0, 0.5, 1.5]
+    """
+    time = np.asarray(time, dtype=float)
+    a = np.asarray(command, dtype=float)
+    h = np.diff(time)
+    velocity = np.concatenate(([velocity0], velocity0 + np.cumsum(a[:-1] * h)))
+    steps = velocity[:-1] * h + 0.5 * a[:-1] * h * h
+    return np.concatenate(([position0], position0 + np.cumsum(steps)))
+
+
+def _rest_figures(time, truck, stop: Stop) -> dict:
+    """The tractor's velocity and position error at the end of ``stop``'s stand."""
+    if truck is None:
+        return {}
+    velocity, error = truck
+    end = int(np.searchsorted(time, stop.stand_end - 1e-9))
+    end = min(end, time.size - 1)
+    speed, offset = float(velocity[end]), float(error[end])
+    return {
+        "rest_speed": speed,
+        "rest_position_error": offset,
+        "at_rest": abs(speed) <= REST_SPEED and abs(offset) <= REST_POSITION,
+    }
+
+
 def _stop_figures(time, y, v, applied, reference: SwayReference, stop: Stop, w_n2: float):
     """Residual, settling and the largest deflection of one stop (module docstring)."""
     deflection = stop.acceleration / w_n2 if w_n2 > 0 else 0.0
@@ -383,6 +438,18 @@ def _stop_figures(time, y, v, applied, reference: SwayReference, stop: Stop, w_n
     }
 
 
+def _truck(time, tractor_velocity, tractor_position, command):
+    """(v_t, e_x) arrays, or None without the tractor's record or a command."""
+    if tractor_velocity is None or tractor_position is None or command is None:
+        return None
+    v_t = np.asarray(tractor_velocity, dtype=float)
+    x_t = np.asarray(tractor_position, dtype=float)
+    if v_t.shape != time.shape or x_t.shape != time.shape:
+        raise ValueError("tractor_velocity and tractor_position must have the length of time")
+    expected = command_position(time, command, float(x_t[0]), float(v_t[0]))
+    return v_t, x_t - expected
+
+
 def compute_metrics(
     time,
     deflection,
@@ -396,6 +463,8 @@ def compute_metrics(
     shaped_command=None,
     plant_command=None,
     driver_command=None,
+    tractor_velocity=None,
+    tractor_position=None,
 ) -> Metrics:
     """Compute :class:`Metrics` for one run.
 
@@ -426,6 +495,10 @@ def compute_metrics(
         m/s^2: the driver's command (before any shaper: module docstring,
         "release"). Its stops (:func:`stops`) are the releases, stands and
         braking deflections.
+    tractor_velocity, tractor_position : array, optional
+        m/s and m, the plant's tractor: whether each stop leaves the truck at
+        rest where the driver's command puts it (module docstring, "truck at
+        rest").
 
     Raises
     ------
@@ -469,7 +542,14 @@ def compute_metrics(
             else reference.braking_acceleration / reference.braking_deflection
         )
         applied = np.asarray(releasing if plant_command is None else plant_command, float)
-        per = [_stop_figures(time, y, v, applied, reference, s, w_n2) for s in found]
+        truck = _truck(time, tractor_velocity, tractor_position, releasing)
+        per = [
+            {
+                **_stop_figures(time, y, v, applied, reference, s, w_n2),
+                **_rest_figures(time, truck, s),
+            }
+            for s in found
+        ]
         chosen = [p for p in per if p["measured"]] or per
         worst = max(
             chosen,
@@ -490,6 +570,11 @@ def compute_metrics(
             stop_count=len(per),
             measured_stops=sum(p["measured"] for p in per),
             stops=tuple(per),
+            rest_speed=None if truck is None else max(abs(p["rest_speed"]) for p in chosen),
+            rest_position_error=None
+            if truck is None
+            else max(abs(p["rest_position_error"]) for p in chosen),
+            at_rest=None if truck is None else all(p["at_rest"] for p in chosen),
             **common,
         )
     applied = shaped_command if shaped_command is not None else command

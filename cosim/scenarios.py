@@ -292,7 +292,8 @@ def read_manoeuvre_csv(path: str | Path) -> CommandTable:
 
 
 def manoeuvre_spec(spec: str | Path | Manoeuvre | CommandTable | ManoeuvreSpec) -> ManoeuvreSpec:
-    """A named manoeuvre (``seed``, ``harsh``, ``double``, ``warehouse``), a ``.csv``
+    """A named manoeuvre (``seed``, ``harsh``, ``double``, ``warehouse``, ``jerk_limited``,
+    ``joystick``, ``inching``), a ``.csv``
     table file, or a command object.
 
     >>> manoeuvre_spec("harsh").command.acceleration

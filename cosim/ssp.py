@@ -1010,7 +1010,14 @@ def run_ssp(
     from mastsway.configure import operator_from_parameters
 
     from .metrics import compute_metrics
-    from .variants import PLANTS, Run, driver_command, plant_command, sway_reference
+    from .variants import (
+        PLANTS,
+        Run,
+        driver_command,
+        plant_command,
+        sway_reference,
+        tractor_record,
+    )
 
     with extraction_budget():  # the archive and every component's FMU: one limit
         loaded = load_system(ssp_path, system, parameter_set)
@@ -1049,6 +1056,7 @@ def run_ssp(
         sway_reference(plant[0], plant[1], manoeuvre),
         plant_command=plant_command(models, loaded.system.connections, result),
         driver_command=driver_command(models, loaded.system.connections, result),
+        **tractor_record(models, result),
         **signals,
     )
     return Run(loaded.name, result, metrics)

@@ -361,7 +361,19 @@ def variant_metrics(
         shaped_command=signal("shaped_command"),
         plant_command=plant_command(models, variant.connections, result),
         driver_command=driver_command(models, variant.connections, result),
+        **tractor_record(models, result),
     )
+
+
+def tractor_record(models: dict[str, str], result: Result) -> dict:
+    """The plant's tractor velocity and position as recorded (``compute_metrics``'s
+    tractor_velocity and tractor_position: whether the truck ends each stop at rest),
+    or {} where the run has no plant or did not record them."""
+    plant = next((name for name, model in models.items() if model in PLANTS), None)
+    names = {key: f"{plant}.{key}" for key in ("tractor_velocity", "tractor_position")}
+    if plant is None or any(name not in result.columns for name in names.values()):
+        return {}
+    return {key: result[name] for key, name in names.items()}
 
 
 # --- operating points named on a command line (inches and pounds, as Table A2) ------

@@ -241,6 +241,19 @@ def test_named_manoeuvres_are_what_they_say():
     warehouse = manoeuvre_spec("warehouse").command
     assert 50.0 < warehouse.duration < 60.0 and len(warehouse.phases()) == 10
     assert warehouse.velocity_at(60.0) == pytest.approx(0.0, abs=1e-12)  # ends at rest
+    jerk = manoeuvre_spec("jerk_limited").command
+    assert {0.8, -0.8, 1.2, -1.2} <= set(jerk.accelerations)  # out and back
+    assert max(map(abs, jerk.accelerations)) == 1.2
+    assert jerk.velocity_at(30.0) == pytest.approx(0, abs=1e-12)
+    steps = np.diff(jerk.accelerations)
+    assert np.max(np.abs(steps)) <= 0.125 * 1.2 + 1e-12  # no jump: 0.5 s ramps of 10 stairs
+    inching = manoeuvre_spec("inching").command
+    assert inching.phases()[:2] == ((1.0, 1.15, 0.6), (1.15, 1.3, -0.6))
+    assert len(inching.phases()) == 6 and inching.velocity_at(10.0) == pytest.approx(0, abs=1e-12)
+    joystick = manoeuvre_spec("joystick").command
+    assert max(abs(a) for a in joystick.accelerations) <= 1.0
+    assert joystick.accelerations[-1] == 0.0
+    assert joystick.velocity_at(joystick.duration) == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.parametrize("text,message", [

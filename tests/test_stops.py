@@ -6,7 +6,11 @@ References:
   ``mastsway.manoeuvre``: seed 5.49 + 2 = 7.49 s; harsh 5.49 + 1 = 6.49 s; double
   7.49 and 7.49 + 0.2 + 7.49 = 15.18 s; warehouse (from 1 s, 7 s stands, each move's
   braking end) 1 + 5.5 = 6.5, 6.5 + 7 + 7.2 = 20.7, 20.7 + 7 + 2.25 = 29.95,
-  29.95 + 7 + 5 + 5/3 = 43.617 and 43.617 + 7 + 2.8 = 53.417 s; a sampled run has each
+  29.95 + 7 + 5 + 5/3 = 43.617 and 43.617 + 7 + 2.8 = 53.417 s; jerk_limited (from
+  1 s: a 0.5 s ramp, 1.75 s at 0.8 m/s^2, a ramp, 2 s cruising, a ramp, 1 s at
+  1.2 m/s^2, a ramp) 1 + 6.75 = 7.75 and 7.75 + 6 + 6.75 = 20.5 s; inching (from 1 s,
+  0.3 s moves, 1.5 s stands) 1.3, 3.1 and 4.9 s; joystick (``mastsway.manoeuvre.joystick_walk``: 3 s walks, braking rounded up to
+  10 ms, 6 s stands) 4.56, 14.55 and 23.96 s, read from its rows; a sampled run has each
   at the first communication point at or after it (the Operator's right-continuous
   command), so within one step;
 - the tolerance on "at rest" (``cosim.metrics.rest_tolerance``): each switch of the
@@ -45,7 +49,13 @@ EXACT = {
     "harsh": (6.49,),
     "double": (7.49, 15.18),
     "warehouse": (6.5, 20.7, 29.95, 43.6 + 1 / 60, 53.4 + 1 / 60),
+    "jerk_limited": (7.75, 20.5),
+    "inching": (1.3, 3.1, 4.9),
+    "joystick": (4.56, 14.55, 23.96),
 }
+#: Stops whose stand is shorter than 2 s (not measured): the double's 0.2 s stand and
+#: the inching's 1.5 s ones.
+SHORT_STANDS = {"double": 1, "inching": 2}
 
 
 def sampled(command, step: float, end: float):
@@ -103,7 +113,7 @@ def test_a_run_scores_every_stop_of_every_manoeuvre(build_dir, name, step):
     m = sim.run.metrics
     assert m.stop_count == len(EXACT[name])
     # every stand long enough is measured (the double's first stand is 0.2 s)
-    assert m.measured_stops == len(EXACT[name]) - (name == "double")
+    assert m.measured_stops == len(EXACT[name]) - SHORT_STANDS.get(name, 0)
     for s, exact in zip(m.stops, EXACT[name]):
         assert exact - 1e-9 <= s["release_time"] < exact + step + 1e-9
     assert "cut" not in sim.ran["text"]

@@ -18,6 +18,18 @@ def _num(value, digits=3, scale=1.0) -> str:
     return f"{scale * value:.{digits}g}" if abs(scale * value) < 1e4 else f"{scale * value:.0f}"
 
 
+def _rest_target() -> str:
+    limits = TARGETS["all"]
+    return f"<= {1e3 * limits['rest_speed']:g}/{1e3 * limits['rest_position_error']:g}"
+
+
+def _rest_cell(figures: dict) -> str:
+    speed, error = figures.get("rest_speed"), figures.get("rest_position_error")
+    if speed is None or speed.worst is None or error is None or error.worst is None:
+        return "-"
+    return f"{_num(speed.worst, 2, 1e3)}/{_num(error.worst, 2, 1e3)}"
+
+
 def summary_table(rows: list[dict]) -> str:
     """One line per variant: worst (and median) of the figures each target is set on."""
     stats = summary(rows)
@@ -28,12 +40,14 @@ def summary_table(rows: list[dict]) -> str:
         "release into 5% of a/w^2; worst over the runs (median in brackets)",
         "release: the end of the driver's command, for every variant; a shaper's 'delay' "
         "(how much later the command the plant received ends) is inside its settling",
+        "at rest: the worst tractor speed (mm/s) and position error against the driver's "
+        "command integrated twice (mm) at the end of a scored stand, over every run",
         f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
         f"{'lag 40-120':^10} "
-        f"{'continuous':^10} {'faults':^8} {'all runs':^21}",
+        f"{'continuous':^10} {'faults':^8} {'all runs':^21} {'':>7} {'at rest':>13}",
         f"{'variant':<22} {'residual':>16} {'settling':>10} {'residual':>9} {'settling':>9} "
         f"{'residual':>10} {'residual':>10} {'residual':>8} {'acc. m/s2':>10} {'peak/(a/w2)':>11} "
-        f"{'delay s':>7}  target",
+        f"{'delay s':>7} {'mm/s / mm':>13}  target",
         f"{'target':<22} {'<= ' + str(t['nominal']['residual_percent_of_braking']):>16} "
         f"{'<= ' + str(t['nominal']['settling_time']):>10} "
         f"{'<= ' + str(t['frequency_error']['residual_percent_of_braking']):>9} "
@@ -41,7 +55,8 @@ def summary_table(rows: list[dict]) -> str:
         f"{'<= ' + str(t['drive_lag']['residual_percent_of_braking']):>10} "
         f"{'<= ' + str(t['continuous']['residual_percent_of_braking']):>10} "
         f"{'<= ' + str(t['faults']['residual_percent_of_braking']):>8} "
-        f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10}",
+        f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10} {'':>11} {'':>7} "
+        f"{_rest_target():>13}",
     ]
     lines = list(head)
     for variant, per in stats.items():
@@ -69,8 +84,8 @@ def summary_table(rows: list[dict]) -> str:
             f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
             f"{cell('continuous', 'residual_percent_of_braking', 10)} "
             f"{cell('faults', 'residual_percent_of_braking', 8)} "
-            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {delay:>7}  "
-            f"{'meets' if ok else 'misses'}"
+            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {delay:>7} "
+            f"{_rest_cell(per.get('all', {})):>13}  {'meets' if ok else 'misses'}"
         )
     return "\n".join(lines)
 
@@ -247,6 +262,11 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     return save(fig, path)
 
 
+def _stands(rows: list[dict], variant: str) -> bool:
+    """Whether every run of ``variant`` ended each scored stop at rest (or did not say)."""
+    return all(r.get("at_rest") is not False for r in rows if r["variant"] == variant)
+
+
 def verdicts_text(rows: list[dict], per_point: bool = False) -> str:
     """The summary table, which variants meet every target (and every one but the
     continuous plant's), the worst cases of the first that meets them, and with
@@ -262,6 +282,8 @@ def verdicts_text(rows: list[dict], per_point: bool = False) -> str:
         summary_table(rows),
         "variants that meet every target: " + (", ".join(meeting) or "none"),
         "... every target but the continuous plant's: " + (", ".join(lumped) or "none"),
+        "trucks not at rest after a stop (1 mm/s, 10 mm against the driver's command): "
+        + (", ".join(v for v in stats if not _stands(rows, v)) or "none"),
     ]
     lines += [worst_cases(rows, variant) for variant in (meeting or lumped or list(stats))[:1]]
     if per_point:

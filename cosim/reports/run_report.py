@@ -24,8 +24,15 @@ METRICS_NOTE = (
     "braking deflection a/w^2 and % of the open loop; settling: s from release until |y| "
     "stays within 5% of a/w^2 (a shaper's delay is inside it); 'after rel. max' is max |y| "
     "from release on; delay: how much later the command the plant received ends than the "
-    "driver's (informational: inside the settling, not added to it)"
+    "driver's (informational: inside the settling, not added to it); v end, x err: the "
+    "tractor's speed and its position against the driver's command integrated twice at "
+    "the end of the worst stand, 'at rest' whether every scored stop ends within 1 mm/s "
+    "and 10 mm"
 )
+
+
+def _rest(value) -> str:
+    return "-" if value is None else ("yes" if value else "NO")
 
 
 def _fmt(value, scale=1.0, digits=2) -> str:
@@ -46,11 +53,12 @@ def metrics_table(runs, damping: dict | None = None, marked: frozenset = frozens
     head = (
         f"{'variant':<22} {'residual':>9} {'% a/w2':>8} {'% open':>7} {'settling':>8} "
         f"{'peak':>6} {'peak acc.':>9} {'peak force':>10} {'stroke':>7} {'after rel.':>10} "
-        f"{'delay':>5}"
+        f"{'delay':>5} {'v end':>7} {'x err':>7} {'at rest':>7}"
     )
     units = (
         f"{'':<22} {'[mm]':>9} {'':>8} {'loop':>7} {'[s]':>8} {'[mm]':>6} "
-        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10} {'[s]':>5}"
+        f"{'[m/s2]':>9} {'[N]':>10} {'[mm]':>7} {'max [mm]':>10} {'[s]':>5} "
+        f"{'[mm/s]':>7} {'[mm]':>7} {'':>7}"
     )
     if damping is not None:
         head += f" {'sway':>6}"
@@ -70,7 +78,8 @@ def metrics_table(runs, damping: dict | None = None, marked: frozenset = frozens
             f"{_fmt(m.peak_corrective_acceleration, 1, 3):>9} "
             f"{_fmt(m.peak_controller_force, 1, 0):>10} {_fmt(m.peak_stroke, 1e3, 1):>7} "
             f"{_fmt(m.max_deflection_after_release, 1e3, 1):>10} "
-            f"{_fmt(m.command_end_delay):>5}"
+            f"{_fmt(m.command_end_delay):>5} {_fmt(m.rest_speed, 1e3, 3):>7} "
+            f"{_fmt(m.rest_position_error, 1e3, 2):>7} {_rest(m.at_rest):>7}"
         )
         if damping is not None:
             line += f" {damping[run.name]:>6.3f}" + ("*" if run.name in marked else "")
@@ -82,14 +91,15 @@ def stops_table(metrics) -> str:
     """One line per stop of the command (cosim.metrics: release, stand, residual, settling)."""
     lines = [
         f"{'stop':>4} {'release':>8} {'stand to':>9} {'a [m/s2]':>9} {'residual':>9} "
-        f"{'% a/w2':>8} {'settling':>8}  measured"
+        f"{'% a/w2':>8} {'settling':>8} {'v [mm/s]':>8} {'x [mm]':>7} {'at rest':>7}  measured"
     ]
     for i, s in enumerate(metrics.stops, 1):
         lines.append(
             f"{i:>4} {s['release_time']:>8.3f} {s['stand_end']:>9.3f} "
             f"{s['braking_acceleration']:>9.3f} {_fmt(s['residual_amplitude'], 1e3, 3):>9} "
             f"{_fmt(s['residual_percent_of_braking'], 1, 3):>8} "
-            f"{_fmt(s['settling_time']):>8}  "
+            f"{_fmt(s['settling_time']):>8} {_fmt(s.get('rest_speed'), 1e3, 3):>8} "
+            f"{_fmt(s.get('rest_position_error'), 1e3, 2):>7} {_rest(s.get('at_rest')):>7}  "
             + ("yes" if s["measured"] else "no: the stand is shorter than 2 s")
         )
     return "\n".join(lines)

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fmu import CosimError
-from ..metrics import Metrics
+from ..metrics import REST_POSITION, REST_SPEED, Metrics
 from ..variants import (
     DEFAULT_BUILD_DIR,
     Variant,
@@ -71,7 +71,13 @@ TARGETS = {
     "drive_lag": {"residual_percent_of_braking": 2.0},
     "continuous": {"residual_percent_of_braking": 1.0},
     "faults": {"residual_percent_of_braking": 0.5},
-    "all": {"peak_corrective_acceleration": 0.45},
+    # and in every run the truck stands where the driver's command puts it after each
+    # scored stop (cosim.metrics, "truck at rest"): a sway controller never moves it
+    "all": {
+        "peak_corrective_acceleration": 0.45,
+        "rest_speed": REST_SPEED,
+        "rest_position_error": REST_POSITION,
+    },
 }
 #: Models whose design follows the schedule, and their source parameter.
 _SCHEDULED_SOURCES = {
@@ -465,6 +471,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
 
 _TEXT_COLUMNS = {"variant", "study", "condition", "plant", "manoeuvre", "fault"}
 _INT_COLUMNS = {"stop_count", "measured_stops"}
+_BOOL_COLUMNS = {"at_rest"}
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -491,6 +498,10 @@ def read_csv(path: Path) -> list[dict]:
                         row[key] = text
                     elif key in _INT_COLUMNS:
                         row[key] = int(text)
+                    elif key in _BOOL_COLUMNS:
+                        if text not in ("True", "False"):
+                            raise ValueError(f"{key} = {text!r}: expected True or False")
+                        row[key] = text == "True"
                     else:
                         row[key] = float(text)
                 rows.append(row)
@@ -544,6 +555,7 @@ def summary(rows: list[dict]) -> dict[str, dict[str, dict[str, Figure]]]:
                 per[study] = {
                     key: reduce(chosen, key)
                     for key in METRIC_COLUMNS + ("residual_percent_of_open_loop",)
+                    if key not in _BOOL_COLUMNS  # a verdict, not a figure: rest_* are
                 }
         out[variant] = per
     return out

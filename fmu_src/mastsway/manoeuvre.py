@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import random
 from dataclasses import dataclass, field
 
 from .parameters import ParameterError, check_finite, check_nonnegative
@@ -346,13 +347,14 @@ class CommandTable:
 def go_stops(moves, stand: float, start: float = 0.0) -> CommandTable:
     """Go-stops one after the other, ``stand`` s at rest between them.
 
-    ``moves``: :class:`Manoeuvre` objects each starting at its own t = 0; each
-    is shifted to start ``stand`` after the previous one's braking ends.
+    ``moves``: :class:`Manoeuvre` objects or :class:`CommandTable` objects, each
+    starting at its own t = 0; each is shifted to start ``stand`` after the
+    previous one's last row.
     """
     rows: list[tuple[float, float]] = []
     offset = start
     for move in moves:
-        table = move.table()
+        table = move if isinstance(move, CommandTable) else move.table()
         for t, a in zip(table.times, table.accelerations):
             if rows and abs(rows[-1][0] - (offset + t)) <= TIME_RESOLUTION:
                 rows[-1] = (rows[-1][0], a)
@@ -360,6 +362,113 @@ def go_stops(moves, stand: float, start: float = 0.0) -> CommandTable:
                 rows.append((offset + t, a))
         offset += table.duration + stand
     return CommandTable(tuple(t for t, _ in rows), tuple(a for _, a in rows))
+
+
+def ramped_move(
+    acceleration: float,
+    ramp: float,
+    braking: float,
+    braking_hold: float,
+    cruise: float,
+    stairs: int = 10,
+) -> CommandTable:
+    """A jerk-limited go-stop: each change of acceleration a ramp of ``ramp`` s.
+
+    The ramps are staircases of ``stairs`` steps (the command is piecewise
+    constant), step i of a ramp from 0 to a at a (i + 1/2) / N: the same
+    velocity change a T_r / 2 as the ramp. The move ramps to a, holds it, ramps
+    to 0, cruises ``cruise`` s, ramps to -a_b, holds it ``braking_hold`` s and
+    ramps to 0; the acceleration's hold T_a makes it stop:
+
+    .. math:: a (T_r + T_a) = a_b (T_r + T_b)
+
+    Parameters
+    ----------
+    acceleration, braking : float
+        a and a_b > 0, m/s^2 (a negative a reverses).
+    ramp, braking_hold, cruise : float
+        T_r > 0, T_b >= 0, cruise >= 0, s.
+    stairs : int
+        N >= 1, steps per ramp.
+
+    >>> move = ramped_move(0.8, 0.5, 1.2, 1.0, 2.0)
+    >>> abs(move.velocity_at(move.duration)) < 1e-12
+    True
+    """
+    check_finite("acceleration", acceleration, "m/s2")
+    check_finite("braking", braking, "m/s2")
+    if acceleration == 0.0 or braking <= 0.0 or ramp <= 0.0 or stairs < 1:
+        raise ParameterError(
+            f"ramped_move: acceleration = {acceleration!r} m/s2 and braking = {braking!r} m/s2 "
+            f"must be non-zero and > 0, ramp = {ramp!r} s > 0, stairs = {stairs!r} >= 1"
+        )
+    check_nonnegative("braking_hold", braking_hold, "s")
+    check_nonnegative("cruise", cruise, "s")
+    sign = 1.0 if acceleration > 0.0 else -1.0
+    a, b = abs(acceleration), braking
+    hold = b * (ramp + braking_hold) / a - ramp  # T_a from the equation above
+    if hold < 0.0:
+        raise ParameterError(
+            f"ramped_move: braking {b!r} m/s2 for {braking_hold!r} s stops the truck before "
+            f"the ramps to {a!r} m/s2 end: brake longer"
+        )
+    dt = ramp / stairs
+    up = [(i + 0.5) / stairs for i in range(stairs)]
+    rows: list[tuple[float, float]] = []
+    start = 0.0
+    for level, duration in ((a, hold), (-b, braking_hold)):
+        # times from the phase's start (rounded to 1e-12 s), not a running sum
+        rows += [(round(start + i * dt, 12), sign * level * f) for i, f in enumerate(up)]
+        rows.append((round(start + ramp, 12), sign * level))
+        down = start + ramp + duration
+        if rows[-1][0] == round(down, 12):  # a hold of 0 s: the ramp down follows at once
+            rows.pop()
+        rows += [(round(down + i * dt, 12), sign * level * f) for i, f in enumerate(up[::-1])]
+        rows.append((round(down + ramp, 12), 0.0))
+        start = down + ramp + cruise
+    return CommandTable(tuple(r[0] for r in rows), tuple(r[1] for r in rows))
+
+
+#: The joystick's braking lasts a whole number of this, s (:func:`joystick_walk`).
+BRAKE_GRID = 0.01
+
+
+def joystick_walk(
+    seed: int, moves: int, walk: float, stand: float, step: float = 0.1, jump: float = 0.25
+) -> CommandTable:
+    """A noisy joystick: ``moves`` random walks of the acceleration, each braked to rest.
+
+    Each move holds a_k for ``step`` s, a_{k+1} = clip(a_k + u_k, -1, 1) m/s^2 with
+    u_k uniform in [-jump, jump] (Python's :class:`random.Random` of ``seed``: the
+    same numbers on every machine), for ``walk`` s from a_0 = 0; then the driver
+    brakes for T_b = |v| / 0.8 s rounded up to :data:`BRAKE_GRID`, at -v / T_b
+    (at most 0.8 m/s^2), which brings the velocity v the walk left to zero, and
+    stands ``stand`` s. Every value lies within +-1 m/s^2.
+
+    >>> table = joystick_walk(7, 2, 2.0, 3.0)
+    >>> abs(table.velocity_at(table.duration)) < 1e-9, max(map(abs, table.accelerations)) <= 1
+    (True, True)
+    """
+    draw = random.Random(seed)
+    rows: list[tuple[float, float]] = []
+    start, brake, count = 0.0, 0.8, round(walk / step)
+    for _ in range(moves):
+        a, v = 0.0, 0.0
+        times = [round(start + i * step, 12) for i in range(count + 1)]
+        for i in range(count):
+            a = min(max(a + draw.uniform(-jump, jump), -1.0), 1.0)
+            rows.append((times[i], a))
+            v += a * (times[i + 1] - times[i])  # the table's own durations
+        t = times[-1]
+        if v != 0.0:
+            # at most ``brake``, for a whole number of 10 ms: every row stays on the
+            # grids of 0.5, 1 and 2 ms steps, so a run's command stops exactly
+            duration = math.ceil(abs(v) / brake / BRAKE_GRID) * BRAKE_GRID
+            rows.append((t, -v / duration))
+            t = round(t + duration, 12)
+        rows.append((t, 0.0))
+        start = t + stand
+    return CommandTable(tuple(r[0] for r in rows), tuple(r[1] for r in rows))
 
 
 #: The seed's go-stop (module docstring): 0.5 m/s^2 for 2 s, braking 5.49-7.49 s.
@@ -386,10 +495,28 @@ WAREHOUSE = go_stops(
     stand=7.0,
     start=1.0,
 )
+#: A jerk-limited warehouse cycle: out at 0.8 m/s^2 and back, every change of
+#: acceleration a 0.5 s ramp (:func:`ramped_move`), braking at 1.2 m/s^2 held 1 s,
+#: 2 s cruising, 6 s at rest between the two moves; stops at 7.75 and 20.5 s.
+JERK_LIMITED = go_stops(
+    (ramped_move(0.8, 0.5, 1.2, 1.0, 2.0), ramped_move(-0.8, 0.5, 1.2, 1.0, 2.0)),
+    stand=6.0,
+    start=1.0,
+)
+#: Inching: three moves of 0.6 m/s^2 for 0.15 s braked at 0.6 m/s^2 for 0.15 s
+#: (13.5 mm each), 1.5 s at rest between them; stops at 1.3, 3.1 and 4.9 s.
+INCHING = go_stops((Manoeuvre(0.6, 0.0, 0.15, 0.6, 0.15, 0.15),) * 3, stand=1.5, start=1.0)
+#: A noisy joystick (:func:`joystick_walk`, seed 2024): three 3 s random walks of
+#: the acceleration within +-1 m/s^2 (0.1 s holds, jumps of up to 0.25 m/s^2),
+#: each braked to rest at 0.8 m/s^2, 6 s at rest after each.
+JOYSTICK = joystick_walk(2024, moves=3, walk=3.0, stand=6.0)
 #: Manoeuvres by name (``--manoeuvre NAME``).
 NAMED: dict[str, Manoeuvre | CommandTable] = {
     "seed": SEED,
     "harsh": HARSH,
     "double": DOUBLE,
     "warehouse": WAREHOUSE,
+    "jerk_limited": JERK_LIMITED,
+    "joystick": JOYSTICK,
+    "inching": INCHING,
 }
