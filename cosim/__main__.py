@@ -235,8 +235,8 @@ def _scenario_options(p: argparse.ArgumentParser, design: bool = True) -> None:
     g.add_argument(
         "--manoeuvre",
         metavar="NAME|FILE.csv",
-        help="seed (default), harsh, double, warehouse, jerk_limited, joystick, inching, or a CSV of "
-        "time [s], acceleration [m/s2]",
+        help="seed (default), harsh, double, warehouse, jerk_limited, joystick, inching, or a "
+        "CSV of time [s], acceleration [m/s2]",
     )
 
 

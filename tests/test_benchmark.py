@@ -161,7 +161,12 @@ def test_the_report_prints_the_tables_again_from_the_csv(build_dir, tmp_path, ca
     out = capsys.readouterr().out
     assert summary_table(rows) in out
     shaper = next(line for line in out.splitlines() if line.startswith("shaper_zv"))
-    assert shaper.split()[-2] == f"{rows[1]['command_end_delay']:.2g}"  # the delay column
+    assert shaper.split()[-3] == f"{rows[1]['command_end_delay']:.2g}"  # the delay column
+    # the truck at rest: worst speed (mm/s) / position error (mm), then the verdict
+    assert shaper.split()[-2] == (f"{1e3 * rows[1]['rest_speed']:.2g}/"
+                                  f"{1e3 * rows[1]['rest_position_error']:.2g}")
+    assert rows[1]["at_rest"] is True and read_csv(path)[1]["at_rest"] is True
+    assert "trucks not at rest after a stop (1 mm/s, 10 mm against the driver's command): none" in out
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     assert report_main([str(tmp_path / "other.csv")]) == 1
     assert "not a benchmark CSV" in capsys.readouterr().err

@@ -63,6 +63,7 @@ def metrics_table(runs, damping: dict | None = None, marked: frozenset = frozens
     if damping is not None:
         head += f" {'sway':>6}"
         units += f" {'zeta':>6}"
+    units = units.rstrip()
     lines = [head, units]
     for run in runs:
         m = run.metrics
