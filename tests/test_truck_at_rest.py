@@ -44,8 +44,10 @@ NEW = ("jerk_limited", "joystick", "inching")
 
 
 def run_at_rest(variant: str, manoeuvre: str, point, build_dir):
-    """The run's metrics, its last stand at least 3 s long (every stand scored)."""
-    stop = math.ceil(command_stops(NAMED[manoeuvre])[-1] + 3.0)
+    """The run's metrics, its last stand 6 s long, as the new profiles' stands: 3 s after
+    the harsh stop the plain dashpot's sway (zeta 0.36) still swings the tractor at
+    (g/m_t) y, 1.2-1.9 mm/s at 360 in, which is sway being damped, not creep."""
+    stop = math.ceil(command_stops(NAMED[manoeuvre])[-1] + 6.0)
     height, payload = point if point else (None, None)
     sim = simulate(variant, manoeuvre=manoeuvre, fork_height=height, payload=payload,
                    stop=stop, build=build_dir)
