@@ -5,6 +5,7 @@
                                         [--skip-setup] [--setup-cases 40]
                                         [--skip-monte-carlo] [--monte-carlo-runs 1]
                                         [--baseline CHECKOUT] [--archives A,B,...]
+                                        [--engines E,E,...]
 
 Measured in one run:
 
@@ -570,6 +571,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--build", type=Path, default=DEFAULT_BUILD_DIR)
     parser.add_argument(
+        "--engines",
+        default=None,
+        help=f"the engine part's engines, comma-separated (default: all of {', '.join(ENGINES)})",
+    )
+    parser.add_argument(
         "--archives",
         default="dashpot",
         help="the engine part's archives, comma-separated, of build/ (default: dashpot; "
@@ -584,6 +590,11 @@ def main(argv: list[str] | None = None) -> int:
         "interleaved, and their ratio is printed",
     )
     args = parser.parse_args(argv)
+    unknown = [e for e in (args.engines or "").split(",") if args.engines and e not in ENGINES]
+    if unknown:
+        parser.error(
+            f"--engines {args.engines}: unknown {', '.join(unknown)}; known: {', '.join(ENGINES)}"
+        )
     if args.baseline is not None and not (args.baseline / "build" / "dashpot.ssp").is_file():
         parser.error(f"--baseline {args.baseline}: no build/dashpot.ssp in it (build it first)")
     if args.measure or args.measure_setup or args.measure_monte_carlo:
@@ -644,9 +655,10 @@ def engines(args) -> None:
     """The engine part of :func:`main` (module docstring, items 1 and 2), on each of
     ``--archives``, interleaved."""
     archives = args.archives.split(",")
-    installed = [e for e in ENGINES if e != "numpy"]
+    chosen = args.engines.split(",") if args.engines else list(ENGINES)
+    installed = [e for e in ENGINES if e != "numpy" and e in chosen]
     notes = []
-    for optional in ("ecos", "ecos_csv", "libcosim"):
+    for optional in [e for e in ("ecos", "ecos_csv", "libcosim") if e in installed]:
         try:
             pinned(optional, args.build, 0.01)
         except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
@@ -656,7 +668,8 @@ def engines(args) -> None:
     per_archive: dict[str, list[str]] = {}
     for archive in archives:
         # the numpy floor is the dashpot's closed loop (engine_timing._numpy)
-        names = [*installed, "numpy"] if archive == "dashpot" else list(installed)
+        with_floor = archive == "dashpot" and "numpy" in chosen
+        names = [*installed, "numpy"] if with_floor else list(installed)
         if args.baseline is not None:
             names += [n + BASELINE for n in compared]
         per_archive[archive] = names
@@ -695,7 +708,7 @@ def engines(args) -> None:
         for ecos in ("ecos", "ecos_csv"):
             if ecos not in names:
                 continue
-            for name in ("master", "master_ssp", "fmpy"):
+            for name in [n for n in ("master", "master_ssp", "fmpy") if n in names]:
                 a, b = runs[(name, archive)], runs[(ecos, archive)]
                 print(
                     f"  {name} / {ecos}: stepping CPU {median_ratio(a, b):.2f}, "
