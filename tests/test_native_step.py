@@ -155,11 +155,7 @@ def test_sequential_matvec_sums_in_order():
     ("Dashpot", {"lag_time_constant": 0.08}),
     ("Dashpot", {"lag_time_constant": 0.0}),
     ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0}),  # the limit acts
-    # the impulse held to the deflection input (observer_dashpot), the limit acting
-    ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0, "impulse_reference": 1}),
-    ("Dashpot", {"lag_time_constant": 0.0, "force_limit": 300.0, "impulse_reference": 1}),
-], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited", "dashpot deflection",
-        "dashpot deflection ideal"])
+], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited"])
 def test_ramped_native_steps_match_the_python_path_to_the_bit(fmu_paths, monkeypatch, model,
                                                               parameters):
     runs, calls = [], []
@@ -428,12 +424,10 @@ BAD_ANSWERS = {
     "long": lambda good, kernel, h: good + [good[-1]],
     "null address": lambda good, kernel, h: [0] + good[1:],
     "an output's slot for an input": lambda good, kernel, h: good[:3] + [good[5]] + good[4:],
-    "an input's slot for an output": lambda good, kernel, h: good[:5] + [good[3]] + good[6:],
+    "an input's slot for an output": lambda good, kernel, h: good[:5] + [good[3], good[6]],
     "no slot": lambda good, kernel, h: good[:3] + [-1] + good[4:],
-    "a slot outside the buffer": lambda good, kernel, h: good[:6] + [10**6] + good[7:],
-    "not an int": lambda good, kernel, h: good[:6] + [float(good[6])] + good[7:],
-    "an output's slot for the deflection": lambda good, kernel, h: good[:10] + [good[5]],
-    "null owed impulse": lambda good, kernel, h: good[:7] + [0] + good[8:],
+    "a slot outside the buffer": lambda good, kernel, h: good[:6] + [10**6],
+    "not an int": lambda good, kernel, h: good[:6] + [float(good[6])],
     "parameters for another step size": lambda good, kernel, h: kernel(2.0 * h),
 }
 

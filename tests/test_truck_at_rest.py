@@ -10,9 +10,8 @@ References:
   :data:`cosim.metrics.REST_POSITION` (10 mm): well above what a settled sway leaves
   (g/m_t times a residual deflection of a few micrometres) and the grid's rounding of
   the command's switches (h sum |delta a|, 1 ms), well below the creep a force limit
-  that keeps its clipped impulse leaves (the scheduled dashpot before it gave it back:
-  0.9 mm/s and 121 mm after the jerk-limited cycle, 217 mm/s and 2.8 m after the
-  joystick profile);
+  that keeps its clipped impulse leaves (the scheduled dashpot: 123 mm/s after the
+  jerk-limited cycle, 215 mm/s after the joystick profile, 180 mm/s after harsh);
 - a creeping truck, constructed: a rigid truck driven by the seed's command plus a
   bias of 2 mm/s^2 over its first second (2 mm/s left after the stop): the metric
   marks it not at rest, and the same truck without the bias at rest.
@@ -71,21 +70,33 @@ def test_every_variant_stands_after_inching(build_dir, variant):
     check_at_rest(run_at_rest(variant, "inching", None, build_dir), variant)
 
 
-#: What is left (the report of this change): observer_dashpot holds its impulse to the
-#: observer's deflection estimate, which is off by 0.03-0.1 mm for seconds after a stop;
-#: g/m_t (about 40/s) turns that into a creep of a few tenths of a mm/s that adds up
-#: over a long run: 12.9 mm after the double's second stop, 18 mm after the warehouse's,
-#: 1 mm/s and 18.5 mm after the joystick's last (the default point; the 360 in corners
-#: alike, the 180 in ones within 10 mm). observer_lqg's state feedback through the drive
-#: keeps a net impulse of its own (the SwayObserver's LQG, not changed here): 12.7 mm and
-#: 1.3 mm/s after the harsh stop, 11-12 mm after the double's, at every point.
-LEFT = {("observer_dashpot", m) for m in ("double", "warehouse", "joystick")}
-LEFT_LONG = LEFT | {("observer_lqg", m) for m in ("harsh", "double")}
+#: What is left, strict expected failures: the findings the tests hold until a fix lands.
+#:
+#: The scheduled dashpot clips its force command before its lag; where the limit acts
+#: (every manoeuvre but the seed's and the inching moves) the clipped force keeps a net
+#: impulse and the truck rolls on after the stop: 180 mm/s after harsh, 123 mm/s after
+#: the jerk-limited cycle, 215 mm/s after the joystick's first stop, 44 mm/s after the
+#: double's, 24 mm/s after the warehouse's (the default point). Giving the withheld
+#: impulse back through the drive (a critically damped return loop, tried) stopped the
+#: truck but re-excited the sway it had damped: at harsh, 360 in / 3000 lb, the residual
+#: went from 0.068% to 9.4% of a/w^2 with a 0.25 s return, 1.7% with 4 s (and the truck
+#: still at 1.5 mm/s), so it is not shipped. observer_dashpot, the same dashpot on the
+#: observer's estimates, creeps too (1.2-1.8 mm/s after harsh and jerk-limited; after
+#: double, warehouse and joystick its velocity estimates do not integrate to the
+#: deflection). observer_lqg's state feedback through the drive keeps a net impulse of
+#: its own: 12.7 mm and 1.3 mm/s after the harsh stop, 11-12 mm after the double's.
+LEFT = {("dashpot_scheduled", m) for m in ("harsh", "double", "jerk_limited", "joystick",
+                                           "warehouse")} | {
+    ("observer_dashpot", m) for m in ("harsh", "double", "jerk_limited", "warehouse",
+                                      "joystick")}
+LEFT_LONG = LEFT | {("observer_lqg", m) for m in ("harsh", "double")} | {
+    (v, m) for v in ("dashpot", "shaper_dashpot")
+    for m in ("harsh", "double", "jerk_limited", "joystick", "warehouse")}
 
 
 def cases(variants, manoeuvres, left=LEFT, strict=True):
     return [pytest.param(v, m, marks=pytest.mark.xfail(
-                strict=strict, reason="an observer's estimate leaves a creep (LEFT)"))
+                strict=strict, reason="a net impulse of the controller leaves a creep (LEFT)"))
             if (v, m) in left else (v, m) for v in variants for m in manoeuvres]
 
 

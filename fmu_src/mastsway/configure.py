@@ -218,7 +218,7 @@ def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign
         )
     else:
         limit = p["force_limit"]
-    dashpot = Dashpot(gain, limit, p["lag_time_constant"], p["impulse_return_time"])
+    dashpot = Dashpot(gain, limit, p["lag_time_constant"])
     f0 = check_finite("initial_force", p["initial_force"], "N")
     return dashpot, min(max(f0, -dashpot.force_limit), dashpot.force_limit), design
 

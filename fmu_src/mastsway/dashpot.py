@@ -8,29 +8,6 @@ drive to add the force
 on the tractor, limited to |F_c| <= F_max and delayed by the drive's
 first-order lag tau (tau F_c' + F_c = F_cmd).
 
-The limit gives back what it withholds. Unlimited, the force's impulse is
-g (y(t) - y(0)), zero once the mast stands straight again, and the truck ends
-where the driver's command puts it; a clipped force would leave a net impulse
-and the truck rolling. So the dashpot keeps the impulse it owes, D = g y -
-int F_cmd dt, and its integral P, and returns them through a critically
-damped loop of time T (``impulse_return_time``) within the limit:
-
-.. math:: F_{cmd} = \\mathrm{clip}(g\\,\\dot y + k_1 D + k_2 P,\\ \\pm F_{max}),
-          \\quad k_1 = 2/T,\\ k_2 = 1/T^2
-
-.. math:: \\dot D = g\\,\\dot y - F_{cmd} = s - k_1 D - k_2 P, \\quad \\dot P = D
-
-with s the withheld excess (demand minus F_cmd, zero while the limit does
-not act: D and P then stay 0 and the force is g y'). D and P go to zero, so
-the limited force's impulse and its integral (the truck's speed and position
-against the command's) cancel as the unlimited one's do.
-
-Estimated velocities (an observer's) need not integrate to the deflection:
-the impulse g int y' dt of the estimate then differs from g y and the truck
-creeps. With a measured or estimated deflection y_m, D is taken from it
-instead (``impulse_reference`` 1): D = g y_m - J, J = int F_cmd dt, the same
-loop then returns the impulse to g y_m, which is 0 once the mast stands.
-
 Sign (physics notes, item 1): in the relative coordinate of
 :mod:`mastsway.lumped`, ``y'' = ... - a_t``, and F_c raises a_t by F_c / m_t in
 both drive modes, so the ideal closed loop is
@@ -60,10 +37,6 @@ DEFAULT_GAIN = 5000.0
 #: Default force limit, N: 5 kN, about 0.15 g on the 3.45 t truck, a drive's
 #: short-time traction reserve; the seed's manoeuvre needs at most about 1 kN.
 DEFAULT_FORCE_LIMIT = 5000.0
-#: Default time of the loop that gives back what the limit withheld, s: slower than
-#: the sway (0.3-1 s periods) so that the returned push excites little of it, fast
-#: enough that the impulse is back within a 2 s stand.
-DEFAULT_IMPULSE_RETURN_TIME = 0.25
 
 
 @dataclass(frozen=True)
@@ -78,104 +51,21 @@ class Dashpot:
         F_max > 0, N: the drive's force is limited to +-F_max.
     lag_time_constant : float
         tau >= 0, s: first-order drive lag; 0 is an ideal drive.
-    impulse_return_time : float
-        T > 0, s: the loop that gives back the impulse the limit withheld
-        (module docstring).
     """
 
     gain: float = DEFAULT_GAIN
     force_limit: float = DEFAULT_FORCE_LIMIT
     lag_time_constant: float = 0.0
-    impulse_return_time: float = DEFAULT_IMPULSE_RETURN_TIME
 
     def __post_init__(self):
         check_finite("gain", self.gain, "N.s/m")
         check_positive("force_limit", self.force_limit, "N")
         check_nonnegative("lag_time_constant", self.lag_time_constant, "s")
-        check_positive("impulse_return_time", self.impulse_return_time, "s")
 
-    def demand(
-        self,
-        tractor_velocity: float,
-        tip_velocity: float,
-        owed: float = 0.0,
-        owed_integral: float = 0.0,
-    ) -> float:
-        """The force asked for before the limit, g (v_tip - v_t) + k_1 D + k_2 P, N.
-
-        ``owed`` D (N s) and ``owed_integral`` P (N s^2): what the limit withheld
-        (module docstring); both 0 (the limit has not acted) give g (v_tip - v_t).
-        """
+    def command(self, tractor_velocity: float, tip_velocity: float) -> float:
+        """Saturated force command g (v_tip - v_t), N."""
         raw = self.gain * (tip_velocity - tractor_velocity)
-        if owed != 0.0 or owed_integral != 0.0:
-            t = self.impulse_return_time
-            raw = raw + ((2.0 / t) * owed + (1.0 / (t * t)) * owed_integral)
-        return raw
-
-    def command(
-        self,
-        tractor_velocity: float,
-        tip_velocity: float,
-        owed: float = 0.0,
-        owed_integral: float = 0.0,
-    ) -> float:
-        """Saturated force command clip(:meth:`demand`, +-F_max), N."""
-        raw = self.demand(tractor_velocity, tip_velocity, owed, owed_integral)
         return min(max(raw, -self.force_limit), self.force_limit)
-
-    def return_matrices(self, step_size: float) -> tuple[float, ...]:
-        """(Phi_00, Phi_01, Phi_10, Phi_11, Gamma_0, Gamma_1) of the owed impulse over h.
-
-        The exact step of x = (D, P), x' = A x + (1, 0) s with the excess s held:
-        A = [[-k_1, -k_2], [1, 0]] has the double eigenvalue -1/T, so with
-        e = e^{-h/T}
-
-        .. math:: \\Phi = e \begin{pmatrix} 1 - h/T & -h/T^2 \\ h & 1 + h/T \\end{pmatrix},
-                  \\quad \\Gamma = \begin{pmatrix} h e \\ T^2 (1 - e) - T h e \\end{pmatrix}
-        """
-        t, h = self.impulse_return_time, step_size
-        e = math.exp(-h / t)
-        return (
-            e * (1.0 - h / t),
-            -e * h / (t * t),
-            e * h,
-            e * (1.0 + h / t),
-            h * e,
-            t * t * (1.0 - e) - t * h * e,
-        )
-
-    @staticmethod
-    def delivered_step(
-        delivered: float,
-        owed_integral: float,
-        commands: tuple[float, float],
-        owed: tuple[float, float],
-        step_size: float,
-    ) -> tuple[float, float]:
-        """(J, P) after one step with the deflection as reference, by the trapezoid rule:
-
-        .. math:: J' = J + h (c_0 + c_1) / 2, \\quad P' = P + h (D_0 + D_1) / 2
-
-        ``commands`` the command at the step's start and end (N), ``owed`` D = g y_m - J
-        there (N s; at the end with J').
-        """
-        h = step_size
-        return (
-            delivered + h * (0.5 * (commands[0] + commands[1])),
-            owed_integral + h * (0.5 * (owed[0] + owed[1])),
-        )
-
-    @staticmethod
-    def owed_step(
-        owed: float, owed_integral: float, excess: float, matrices: tuple[float, ...]
-    ) -> tuple[float, float]:
-        """(D, P) after one step of :meth:`return_matrices` with the withheld ``excess``
-        s (N, demand minus command, the mean over the step) held."""
-        p00, p01, p10, p11, g0, g1 = matrices
-        return (
-            p00 * owed + p01 * owed_integral + g0 * excess,
-            p10 * owed + p11 * owed_integral + g1 * excess,
-        )
 
     def lag_step(
         self, force: float, command: float, step_size: float, command_end: float | None = None

@@ -643,32 +643,6 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
             "Undamped frequency of that closed-loop sway pole "
             "(what an input shaper in the same loop is tuned to)",
         ),
-        # appended: what the limit withholds is given back (mastsway.dashpot)
-        _p(
-            "impulse_return_time",
-            "s",
-            "Time T of the critically damped loop that gives back the impulse the force "
-            "limit withheld (and its integral), so that the truck ends where the driver's "
-            "command puts it",
-            d.impulse_return_time,
-            min=0.0,
-        ),
-        _p(
-            "impulse_reference",
-            "1",
-            "What the impulse owed is measured against: 0 = the integral of g (tip_velocity - "
-            "tractor_velocity), 1 = g times the input deflection (an observer's estimate, whose "
-            "velocities need not integrate to it)",
-            0,
-            type="Integer",
-            min=0,
-            max=1,
-        ),
-        _in(
-            "deflection",
-            "m",
-            "Measured or estimated mast deflection y (impulse_reference = 1)",
-        ),
     )
     return FmuInterface(
         model_identifier="Dashpot",
@@ -676,8 +650,8 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
         "limit and drive lag",
         variables=variables,
         feedthrough={
-            "tractor_control_force": ("tractor_velocity", "tip_velocity", "deflection"),
-            "force_command": ("tractor_velocity", "tip_velocity", "deflection"),
+            "tractor_control_force": ("tractor_velocity", "tip_velocity"),
+            "force_command": ("tractor_velocity", "tip_velocity"),
         },
         default_experiment=(0.0, 20.0, 1e-3),
         can_interpolate_inputs=True,
