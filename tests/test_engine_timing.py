@@ -148,3 +148,17 @@ def test_the_sensor_archive_records_the_same_signals_in_every_engine(build_dir, 
     assert got["master_ssp"].shape == got["libcosim"].shape == (200, 4)
     assert len(recorded_signals("observer_lqg")) == 4
     assert all(np.all(np.isfinite(data)) for data in got.values())
+
+
+def test_the_modes_benchmark_runs_the_continuous_plant_with_its_modes(build_dir):
+    """cosim.studies.bench_modes: a run per plant, its stepping CPU positive and the C
+    loop's; the n_modes it sets is the one that ran (read back from the FMU)."""
+    from cosim.master import cosimulate
+    from cosim.studies.bench_modes import measure
+    from cosim.variants import load_variant
+
+    got = measure(build_dir, "open_loop", 2, 0.05)
+    assert got["cpu"] > 0 and got["loop"] == "c"
+    v = load_variant("open_loop").with_plant("ContinuousPlant")
+    result = cosimulate(v.system(build_dir, {"plant.n_modes": 2}), 1e-3, 0.01)
+    assert result.parameters["plant.n_modes"] == 2
