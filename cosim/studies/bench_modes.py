@@ -40,8 +40,9 @@ def measure(build_dir: Path, variant: str, n_modes: int | None, stop: float) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench_modes",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.studies.bench_modes", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--stop", type=float, default=13.0, help="s of each run")
     parser.add_argument("--variant", default="dashpot_scheduled", help="the variant")
     parser.add_argument("--repeats", type=int, default=5, help="rounds (median)")
@@ -52,10 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     cases = [("LumpedPlant", None)] + [("ContinuousPlant", n) for n in MODES]
     runs: dict = {case: [] for case in cases}
     for r in range(args.repeats):
-        for case in cases[r % len(cases):] + cases[: r % len(cases)]:
+        for case in cases[r % len(cases) :] + cases[: r % len(cases)]:
             runs[case].append(measure(args.build, args.variant, case[1], args.stop))
-    print(f"{args.variant} per step, stepping only (our master's C loop, every signal "
-          f"recorded), {args.stop:g} s at {STEP:g} s, median of {args.repeats} rounds:")
+    print(
+        f"{args.variant} per step, stepping only (our master's C loop, every signal "
+        f"recorded), {args.stop:g} s at {STEP:g} s, median of {args.repeats} rounds:"
+    )
     print(f"  {'plant':<28} {'CPU us':>8} {'/ lumped':>9}  step loop")
     lumped = statistics.median(r["cpu"] for r in runs[cases[0]])
     for model, n in cases:
