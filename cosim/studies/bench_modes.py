@@ -30,7 +30,7 @@ def measure(build_dir: Path, variant: str, n_modes: int | None, stop: float) -> 
     from ..variants import load_variant
 
     v = load_variant(variant)
-    overrides = {}
+    overrides: dict = {}
     if n_modes is not None:
         v = v.with_plant("ContinuousPlant")
         overrides = {"plant.n_modes": n_modes}
