@@ -4,8 +4,8 @@ fmi2Reset give the numbers of new instances, bit for bit.
 Reference: every case run on new instances (``reuse_instances`` off, no FMU
 cache: each FMU extracted, loaded and instantiated for its case, as ``cosim
 run`` does). With reuse on, the same cases run on instances kept from the
-cases before them, in two orders, with a case that fails mid-run (the dashpot
-refuses a non-finite force) and one refused at initialization
+cases before them, in two orders, with a case that fails mid-run (the plant
+refuses an infinite input derivative) and one refused at initialization
 between them; each is compared with its reference column by column (the bytes
 of every recorded signal) and parameter by parameter (what ran, read back from
 the FMUs). That the instances were taken back is asserted too (the master's
@@ -36,9 +36,7 @@ CASES = [
     ("pma_active", "LumpedPlant", 9.0, 1000.0, {}),
     ("dashpot_scheduled", "ContinuousPlant", 7.5, 800.0, {}),
 ]
-#: Fails mid-run: the force grows without limit, the dashpot refuses its non-finite force
-#: and withheld impulse (before the dashpot gave the impulse back, the plant refused the
-#: force's infinite rate).
+#: Fails mid-run: the force grows without limit, the plant refuses its infinite rate.
 MID_RUN_FAILURE = (
     "dashpot",
     "LumpedPlant",
@@ -101,8 +99,7 @@ def reusing(build_dir):
 
 
 def test_fresh_reference_has_its_failures(fresh):
-    assert "the drive force and the withheld impulse became non-finite" in fresh[
-        _key(MID_RUN_FAILURE)]
+    assert "input derivative of tractor_control_force = inf" in fresh[_key(MID_RUN_FAILURE)]
     assert "frequency_error = 5.0: must lie in" in fresh[_key(INIT_FAILURE)]
     assert all(not isinstance(fresh[_key(c)], str) for c in CASES)
 
