@@ -89,9 +89,14 @@ LEFT = {("dashpot_scheduled", m) for m in ("harsh", "double", "jerk_limited", "j
                                            "warehouse")} | {
     ("observer_dashpot", m) for m in ("harsh", "double", "jerk_limited", "warehouse",
                                       "joystick")}
+#: At the schedule's corners (the long tier, not strict: the corners differ) also the
+#: inching moves at 180 in, where the stiffer mast's dashpot hits its limit too, and
+#: observer_dashpot after the seed's stop at 180 in / 3000 lb.
 LEFT_LONG = LEFT | {("observer_lqg", m) for m in ("harsh", "double")} | {
     (v, m) for v in ("dashpot", "shaper_dashpot")
-    for m in ("harsh", "double", "jerk_limited", "joystick", "warehouse")}
+    for m in ("harsh", "double", "jerk_limited", "joystick", "warehouse")} | {
+    (v, "inching") for v in ("dashpot", "dashpot_scheduled", "shaper_dashpot",
+                             "observer_dashpot")} | {("observer_dashpot", "seed")}
 
 
 def cases(variants, manoeuvres, left=LEFT, strict=True):
