@@ -399,10 +399,11 @@ def test_a_killed_scheduler_is_one_line(build_dir, tmp_path):
         address = json.loads(file.read_text())["address"]
         worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", address,
                                    "--nthreads", "1", "--no-dashboard"], **quiet)
-        # long enough that the study is still running when the scheduler dies: 16
-        # cases of 120 s (about 0.5 s each since issue 24's faster steps)
-        heights = ", ".join(str(h) for h in range(180, 361, 12))
-        study = _study_file(tmp_path, SMALL_STUDY.replace("stop_time = 1.0", "stop_time = 120.0")
+        # long enough that the study is still running when the scheduler dies: 61
+        # cases of 3000 s at 10 ms (16 cases of 120 s ended within a second once the
+        # cases reused their instances: the study was done before the kill)
+        heights = ", ".join(str(h) for h in range(180, 361, 3))
+        study = _study_file(tmp_path, SMALL_STUDY.replace("stop_time = 1.0", "stop_time = 3000.0")
                             .replace("[180, 360]", f"[{heights}]"))
         sweep = subprocess.Popen([sys.executable, "-m", "cosim", "sweep", str(study), "--out",
                                   str(tmp_path / "out"), "--scheduler", address,
