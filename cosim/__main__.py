@@ -12,8 +12,8 @@ Examples
     holding several); ``--parameters`` picks the SSD of that operating point
     (default: the variant's default SSD, seed_default).
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
-    Co-simulate one variant; write ``results/<run>/<variant>.csv`` and ``.png``,
-    ``<run>`` named after the variant or archive, the parameter set and a hash
+    Co-simulate one variant; write ``results/<run>/<variant>.csv`` (and with
+    ``--figure`` its ``.png``), ``<run>`` named after the variant or archive, the parameter set and a hash
     of the overrides (cosim.run_outputs; the same again needs ``--force``);
     print the metrics (``--json`` for scripts). ``--set plant.damping_ratio=0.03``
     overrides a parameter (the truck's height and load are ``--fork-height`` and
@@ -315,6 +315,11 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="replace the result of the same configuration under --out",
     )
+    run.add_argument(
+        "--figure",
+        action="store_true",
+        help="also draw <variant>.png (matplotlib: about as much CPU as a 15 s run)",
+    )
     _common(run)
     _scenario_options(run)
     export = sub.add_parser(
@@ -572,6 +577,7 @@ def _run(args) -> None:
         args.out,
         args.variant,
         force=args.force,
+        figure=args.figure,
         scenario=scenario,
         parameters=args.parameters,
         set=_overrides(args),
@@ -616,6 +622,7 @@ def _run_archive(args, scenario) -> None:
         input_ramps=args.input_ramps,
         algorithm=args.algorithm or "jacobi",
         force=args.force,
+        figure=args.figure,
     )
     if args.json:
         print(json.dumps(archive_json(done.run, done.ran, logged_warnings()), indent=2))

@@ -301,16 +301,24 @@ class Written:
 
     folder: Path
     csv: Path
-    png: Path
+    png: Path | None  # None unless a figure was asked for
 
 
-def simulate_into(out: str | Path, variant="dashpot_scheduled", *, force: bool = False, **options):
+def simulate_into(
+    out: str | Path,
+    variant="dashpot_scheduled",
+    *,
+    force: bool = False,
+    figure: bool = False,
+    **options,
+):
     """:func:`simulate` into its own folder under ``out``, as ``cosim run --variant``.
 
     The folder is named after what ran (:func:`cosim.run_outputs.run_folder_name`) and
     claimed before the run from what was asked, so that a result already there is
-    refused (unless ``force``) before any time is spent; the CSV and the figure are
-    written together (:func:`cosim.run_outputs.write_run`).
+    refused (unless ``force``) before any time is spent; the CSV and, with
+    ``figure``, the figure are written together (:func:`cosim.run_outputs.write_run`;
+    the figure costs about as much CPU as a 15 s run: matplotlib's import and the PNG).
 
     Returns
     -------
@@ -364,6 +372,7 @@ def simulate_into(out: str | Path, variant="dashpot_scheduled", *, force: bool =
             sim.variant.manoeuvre(sim.overrides),
             described,
             stops=sim.run.metrics.stops,
+            figure=figure,
         )
     return sim, Written(folder, csv_path, png_path)
 
@@ -388,11 +397,13 @@ def run_archive(
     input_ramps: bool = False,
     algorithm: str = "jacobi",
     force: bool = False,
+    figure: bool = False,
 ) -> ArchiveRun:
     """Run an SSP archive into its own folder under ``out``, as ``cosim run ARCHIVE``.
 
     It runs as the SSP engines run it (libcosim, ecos: Jacobi, inputs held) unless told
-    otherwise; what ran, the coupling included, is read back from the FMUs.
+    otherwise; what ran, the coupling included, is read back from the FMUs. The
+    figure is drawn only with ``figure`` (as :func:`simulate_into`).
     """
     from .outputs import check_out_dir, output_lock
     from .run_outputs import claim_run_folder, describe_run, run_folder_name, write_run
@@ -426,6 +437,7 @@ def run_archive(
             archive_manoeuvre(run.result.parameters),
             described,
             stops=run.metrics.stops,
+            figure=figure,
         )
     return ArchiveRun(run, ran, Written(folder, csv_path, png_path))
 

@@ -159,17 +159,47 @@ class Result:
         lines that start with ``#``).
         """
         names = list(self.columns) if columns is None else list(columns)
-        with part.open("w", newline="") as f:
+        header = ["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names]
+        with part.open("wb") as f:
             if comment is not None:
-                f.write("# " + " ".join(str(comment).split()) + "\n")
-            writer = csv.writer(f)
-            writer.writerow(["time [s]"] + [f"{n} [{self.units.get(n, '')}]" for n in names])
+                f.write(("# " + " ".join(str(comment).split()) + "\r\n").encode())
+            f.write(_csv_line(header))
             for first in range(0, len(self.time), chunk):
                 block = np.column_stack(
                     [self.time[first : first + chunk]]
                     + [self.columns[n][first : first + chunk] for n in names]
                 )
-                writer.writerows([repr(float(x)) for x in row] for row in block.tolist())
+                f.write(csv_rows(block))
+
+
+def _csv_line(cells) -> bytes:
+    """One CSV line as :mod:`csv` writes it (quoted where it must be, CRLF)."""
+    import io
+
+    text = io.StringIO()
+    csv.writer(text).writerow(cells)
+    return text.getvalue().encode()
+
+
+def csv_rows(block: np.ndarray) -> bytes:
+    """The rows of a 2-D float array as CSV lines (comma-separated, CRLF as :mod:`csv`).
+
+    Each number is written as the shortest text that reads back as the same
+    double (Python's ``repr``; orjson's Ryu formatter where every number of the
+    block is finite: ten times as fast, the same digits, ``0.00001`` for
+    ``1e-05``); a block with NaN or infinity is written through ``repr``
+    (``nan``, ``inf``, which JSON cannot hold).
+    """
+    block = np.ascontiguousarray(block, dtype=np.float64)
+    if block.size == 0:
+        return b""
+    if np.isfinite(block).all():
+        import orjson
+
+        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
+        # [[a,b],[c,d]] -> a,b CRLF c,d CRLF
+        return text[2:-2].replace(b"],[", b"\r\n") + b"\r\n"
+    return "".join(",".join(map(repr, row)) + "\r\n" for row in block.tolist()).encode()
 
 
 #: Most communication steps of one run (beyond, the step count is not even exact in a double).

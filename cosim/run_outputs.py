@@ -109,14 +109,19 @@ def _value(value) -> str:
     return f"{value:g}"
 
 
-def write_run(run, out: Path, manoeuvre, described: str | None = None, stops=None):
-    """``<out>/<name>.csv`` and ``.png`` of ``run``, renamed into place together
-    (cosim.outputs); ``described`` (:func:`describe_run`) heads the CSV and the title.
+def write_run(run, out: Path, manoeuvre, described: str | None = None, stops=None,
+              figure: bool = True):
+    """``<out>/<name>.csv`` and, with ``figure``, ``.png`` of ``run``, renamed into
+    place together (cosim.outputs); ``described`` (:func:`describe_run`) heads the
+    CSV and the title.
+
+    Without ``figure`` a figure an earlier run left under that name is removed, so
+    that the folder never shows a figure of another run beside this CSV.
 
     Returns
     -------
     tuple of Path
-        The CSV and the figure.
+        The CSV and the figure (None without ``figure``).
     """
     import dataclasses
 
@@ -124,6 +129,12 @@ def write_run(run, out: Path, manoeuvre, described: str | None = None, stops=Non
 
     name = safe_name(run.name)
     csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    if not figure:
+        with atomic_paths(csv_path) as (csv_part,):
+            run.result.write_csv(csv_part, comment=described)
+        if png_path.is_symlink() or png_path.is_file():
+            png_path.unlink()
+        return csv_path, None
     with atomic_paths(csv_path, png_path) as (csv_part, png_part):
         run.result.write_csv(csv_part, comment=described)
         shown = dataclasses.replace(run, name=name[:60])  # a legend of 5000 characters collapses

@@ -19,7 +19,8 @@ def run_cli(*args, cwd=None):
 
 def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
     done = run_cli("run", "--variant", "open_loop", "--drive-mode", "force", "--step", "1e-2",
-                   "--stop", "20", "--build", str(build_dir), "--out", str(tmp_path), "--json")
+                   "--stop", "20", "--build", str(build_dir), "--out", str(tmp_path), "--json",
+                   "--figure")
     assert done.returncode == 0, done.stderr
     metrics = json.loads(done.stdout)
     assert metrics["variant"] == "open_loop"
@@ -42,6 +43,24 @@ def test_run_json_prints_metrics_and_writes_files(build_dir, tmp_path):
     assert len(rows) == 2001
     peak = max(abs(float(r[header.index("plant.deflection [m]")])) for r in rows)
     assert peak == pytest.approx(metrics["peak_deflection"], rel=1e-15)
+
+
+def test_run_draws_its_figure_only_when_asked(build_dir, tmp_path):
+    # The figure is as much CPU as a 15 s run (matplotlib's import and the PNG), so
+    # `cosim run` draws it with --figure only; without it a figure an earlier run of
+    # the same configuration left is removed, never shown beside another run's CSV.
+    common = ["run", "--variant", "open_loop", "--step", "1e-2", "--stop", "2",
+              "--build", str(build_dir), "--out", str(tmp_path)]
+    done = run_cli(*common, "--figure")
+    assert done.returncode == 0, done.stderr
+    (folder,) = tmp_path.iterdir()
+    assert (folder / "open_loop.png").stat().st_size > 10_000
+    assert done.stdout.splitlines()[-1].endswith("open_loop.png")
+    done = run_cli(*common, "--force")
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in folder.iterdir() if not p.name.startswith(".")) == [
+        "open_loop.csv"]
+    assert done.stdout.splitlines()[-1] == f"wrote {folder / 'open_loop.csv'}"
 
 
 def test_demo_prints_figures_and_writes_csv_and_png(build_dir, tmp_path):

@@ -155,13 +155,17 @@ def _bits(design):
                                           design.pole_frequency))
 
 
-def _search_point_by_point(mast, mode, lag):
+def _search_point_by_point(mast, mode, lag, refine=None):
     """best_gain's search as its docstring states it, each of the 241 scan points
-    and each step of the refinement on its own (the search before it was batched)."""
-    from scipy.optimize import minimize_scalar
-
-    from mastsway.dashpot import oscillatory_damping
+    and each step of the refinement on its own (the search before it was batched);
+    ``refine(f, a, b)`` -> (x, f(x)) maximises over log gain (default: the search's
+    own golden section)."""
+    from mastsway.dashpot import _golden_section_max, oscillatory_damping
     from mastsway.lumped import sway_mode
+
+    if refine is None:
+        def refine(f, a, b):
+            return _golden_section_max(f, a, b, 1e-6)
 
     omega, _ = sway_mode(mast, mode)
     scale = mast.tractor_mass * omega
@@ -175,12 +179,38 @@ def _search_point_by_point(mast, mode, lag):
     zetas = np.array([damping(x) for x in xs])
     k = int(np.argmax(zetas))
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
-    found = minimize_scalar(lambda logx: -damping(math.exp(logx)),
-                            bounds=(math.log(lo), math.log(hi)), method="bounded",
-                            options={"xatol": 1e-6})
-    x = math.exp(found.x) if -found.fun >= zetas[k] else xs[k]
+    logx, found = refine(lambda logx: damping(math.exp(logx)), math.log(lo), math.log(hi))
+    x = math.exp(logx) if found >= zetas[k] else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return x * scale, zeta, w / (2.0 * math.pi)
+
+
+def _scipy_bounded(f, a, b):
+    """scipy's bounded Brent search (minimize_scalar), the independent reference."""
+    from scipy.optimize import minimize_scalar
+
+    found = minimize_scalar(lambda x: -f(x), bounds=(a, b), method="bounded",
+                            options={"xatol": 1e-6})
+    return found.x, -found.fun
+
+
+def test_the_gain_refinement_agrees_with_scipys_bounded_search():
+    # The golden section replaced minimize_scalar (its import is 0.3 s of a run's
+    # CPU); both stop at 1e-6 in log gain, so the damping, flat at its maximum,
+    # agrees to 1e-9 and the gains to a few 1e-6 -- except where the best damping
+    # is a plateau (the least-damped pole does not move with the gain over a
+    # stretch of gains: 2 of these 60 plants), where any gain on it is the best and
+    # the two searches stop at different ones with the same damping to the bit.
+    plateaus = 0
+    for mast, mode, lag in _designed_masts(60, 34):
+        ours = _search_point_by_point(mast, mode, lag)
+        scipys = _search_point_by_point(mast, mode, lag, refine=_scipy_bounded)
+        assert ours[1] == pytest.approx(scipys[1], abs=1e-9), (mast, mode, lag)
+        assert ours[1] >= scipys[1] - 1e-12  # never a worse design
+        if ours[0] != pytest.approx(scipys[0], rel=5e-6):
+            assert ours[1] == scipys[1], (mast, mode, lag)
+            plateaus += 1
+    assert plateaus <= 5
 
 
 def _designed_masts(n, seed):

@@ -109,7 +109,7 @@ def test_system_name_cannot_write_outside_out(ssps, tmp_path, capsys, hostile):
         (outside / p).write_bytes(data)
     evil = edit_ssd(ssps["dashpot"], tmp_path / "evil.ssp", lambda r: r.set("name", name))
     out = tmp_path / "a" / "b" / "results"
-    assert main(["run", str(evil), "--out", str(out), *SHORT]) == 0
+    assert main(["run", str(evil), "--out", str(out), *SHORT, "--figure"]) == 0
     capsys.readouterr()
     for p, data in sentinel.items():
         assert (outside / p).read_bytes() == data  # byte-identical
@@ -131,7 +131,7 @@ def test_very_long_system_name_is_shortened(ssps, tmp_path, capsys):
             "name", "n" * 5000)
 
     evil = edit_ssd(ssps["dashpot"], tmp_path / "long.ssp", lengthen)
-    assert main(["run", str(evil), "--out", str(tmp_path / "out"), *SHORT]) == 0
+    assert main(["run", str(evil), "--out", str(tmp_path / "out"), *SHORT, "--figure"]) == 0
     names = [p.name for p in (tmp_path / "out" / "long").iterdir()
              if p.suffix in (".csv", ".png")]
     assert sorted(names) == ["n" * 100 + ".csv", "n" * 100 + ".png"]

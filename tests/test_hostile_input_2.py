@@ -161,7 +161,7 @@ def test_a_link_planted_at_a_temporary_name_is_never_followed(build_dir, tmp_pat
     for suffix in ("csv", "png"):
         (folder / f".open_loop.{suffix}.{os.getpid()}.part.{suffix}").symlink_to(target)
     assert main(["run", "--variant", "open_loop", *SHORT, "--build", str(build_dir),
-                 "--out", str(tmp_path / "out")]) == 0
+                 "--out", str(tmp_path / "out"), "--figure"]) == 0
     capsys.readouterr()
     assert target.read_text() == "keep me"
     for name in ("open_loop.csv", "open_loop.png"):

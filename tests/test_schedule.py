@@ -102,6 +102,41 @@ def test_the_fit_at_360_in_is_the_best_k_over_m_plus_load():
     assert fits()[-1].effective_mass == pytest.approx(best.x, rel=1e-3)
 
 
+def test_the_exact_feasibility_step_agrees_with_an_lp_solver():
+    # The fit's feasibility step is solved in closed form (no scipy.optimize in a
+    # run); scipy's HiGHS LP is the independent reference: at every height and
+    # at error bounds around the fitted one, both say feasible or not alike, and
+    # the fitted law's worst error is within 1e-7 of the least error the LP
+    # bisection finds (HiGHS's feasibility tolerance is about 1e-8).
+    from scipy.optimize import linprog
+
+    from mastsway.schedule import _feasible, _rows_by_height
+
+    def lp_feasible(w2, loads, error, exact):
+        A = np.column_stack([w2, w2 * loads])
+        b_ub = np.concatenate([np.full(len(loads), (1 - error) ** -2),
+                               np.full(len(loads), -((1 + error) ** -2))])
+        eq = {} if exact is None else {"A_eq": A[exact:exact + 1], "b_eq": [1.0]}
+        res = linprog(np.zeros(2), A_ub=np.vstack([A, -A]), b_ub=b_ub,
+                      bounds=[(0, None), (1e-12, None)], method="highs", **eq)
+        return res.status == 0
+
+    for fit, (h, rows) in zip(fits(), _rows_by_height().items()):
+        loads = np.array([p.load for p in rows])
+        w2 = np.array([(2 * math.pi * p.natural_frequency) ** 2 for p in rows])
+        for exact in ([rows.index(SEED_DEFAULT_CONDITION)]
+                      if SEED_DEFAULT_CONDITION in rows else []) + [None]:
+            lo, hi = 0.0, 0.5
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if lp_feasible(w2, loads, mid, exact) else (mid, hi)
+            for error in (0.5 * hi, 0.99 * hi, 1.01 * hi, 2 * hi, 0.2):
+                assert (_feasible(w2, loads, error, exact) is not None) == \
+                    lp_feasible(w2, loads, error, exact), (h, exact, error)
+            if exact is not None or SEED_DEFAULT_CONDITION not in rows:
+                assert fit.max_error == pytest.approx(hi, abs=1e-7)
+
+
 def test_fitted_parameters_are_physical():
     for f in fits():
         assert f.stiffness > 0 and f.effective_mass >= 0

@@ -120,12 +120,12 @@ def no_stop_notes(metrics) -> list[str]:
 
 def run_text(ran_text: str, run, written: tuple) -> str:
     """``cosim run``'s report: what ran, the metrics, each stop when there are several,
-    the notes, and the files ``written`` (CSV, PNG)."""
+    the notes, and the files ``written`` (CSV, PNG or None)."""
     lines = [f"ran: {ran_text}", metrics_table([run])]
     if run.metrics.stop_count > 1:
         lines.append(stops_table(run.metrics))
     lines += no_stop_notes(run.metrics)
-    lines.append("wrote " + " and ".join(str(p) for p in written))
+    lines.append("wrote " + " and ".join(str(p) for p in written if p is not None))
     return "\n".join(lines)
 
 

@@ -239,8 +239,12 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     The damping ratio of the least-damped oscillatory pole is scanned over
     normalised gains x = g / (m_t omega) from 1e-3 to 1e3 (241 points,
     logarithmic, :data:`SCAN`; the ideal drive gives zeta_cl = zeta + x/2), and the
-    best scan point is refined by a bounded scalar search between its neighbours
-    (:func:`scipy.optimize.minimize_scalar`, relative gain tolerance 1e-6).
+    best scan point is refined by a golden-section search between its neighbours
+    (:func:`_golden_section_max`, relative gain tolerance 1e-6; written here rather
+    than taken from :func:`scipy.optimize.minimize_scalar` because importing
+    scipy.optimize costs 0.3 s of CPU in every process that designs a dashpot,
+    a third of a ``cosim run``'s budget; ``tests/test_dashpot.py`` holds it to
+    minimize_scalar's answer).
 
     How it is computed, for speed, without changing the result: the scan's 241
     closed loops go to one batched :func:`numpy.linalg.eigvals` (LAPACK's geev
@@ -290,8 +294,6 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
 
 def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDesign:
     """:func:`best_gain` computed afresh, without its cache."""
-    from scipy.optimize import minimize_scalar
-
     check_positive("design_lag_time_constant", lag, "s")
     omega, _ = sway_mode(mast, drive_mode)
     scale = mast.tractor_mass * omega
@@ -313,15 +315,47 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
     j = int(np.argmax(exact))
     k, zeta_k = int(near[j]), exact[j]
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
-    found = minimize_scalar(
-        lambda logx: -damping(math.exp(logx)),
-        bounds=(math.log(lo), math.log(hi)),
-        method="bounded",
-        options={"xatol": 1e-6},
+    logx, zeta_found = _golden_section_max(
+        lambda logx: damping(math.exp(logx)), math.log(lo), math.log(hi), 1e-6
     )
-    x = math.exp(found.x) if -found.fun >= zeta_k else xs[k]
+    x = math.exp(logx) if zeta_found >= zeta_k else xs[k]
     zeta, w = oscillatory_damping(np.linalg.eigvals(a0 + (x * scale) * da))
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))
+
+
+#: 1/phi, the golden section's shrink per step.
+_INVERSE_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _golden_section_max(f, a: float, b: float, tol: float) -> tuple[float, float]:
+    """(x, f(x)): the largest f found by golden-section search on [a, b].
+
+    Each step keeps the sub-interval holding the larger of two interior values and
+    shrinks the interval by 1/phi = 0.618, reusing one value, until it is shorter
+    than ``tol``; a unimodal f is maximised to within ``tol`` in x. Values that
+    are not numbers (NaN) count as smallest. The best point evaluated is
+    returned, the ends included.
+    """
+
+    def value(x):
+        y = f(x)
+        return y if y == y else -math.inf
+
+    best = max(((a, value(a)), (b, value(b))), key=lambda p: p[1])
+    c, d = b - _INVERSE_PHI * (b - a), a + _INVERSE_PHI * (b - a)
+    fc, fd = value(c), value(d)
+    while b - a > tol:
+        if fc >= fd:
+            best = max(best, (c, fc), key=lambda p: p[1])
+            b, d, fd = d, c, fc
+            c = b - _INVERSE_PHI * (b - a)
+            fc = value(c)
+        else:
+            best = max(best, (d, fd), key=lambda p: p[1])
+            a, c, fc = c, d, fd
+            d = a + _INVERSE_PHI * (b - a)
+            fd = value(d)
+    return max(best, (c, fc), (d, fd), key=lambda p: p[1])
 
 
 def _scan_damping(a0: np.ndarray, da: np.ndarray, gains: np.ndarray):

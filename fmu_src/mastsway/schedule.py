@@ -16,7 +16,7 @@ effective tip mass m_i plus the load L,
 i.e. 1/omega^2 = (m_i + L)/k_i is affine in the load. k_i and m_i minimise
 the largest relative error of f_n over the rows at that height (a minimax
 fit: bisection on the error bound, each step a linear feasibility problem in
-(m/k, 1/k) solved by :func:`scipy.optimize.linprog`), with the seed's default
+(m/k, 1/k) in two unknowns, solved exactly), with the seed's default
 row (360 in, 1500 lb) held exact. Between heights k and m are interpolated
 linearly in h.
 
@@ -124,31 +124,69 @@ def _rows_by_height() -> dict[float, list[OperatingPoint]]:
     return {h: sorted(rows, key=lambda p: p.load) for h, rows in sorted(heights.items())}
 
 
+#: Least 1/k of a fit, m/N (the lower bound keeps k finite).
+_LEAST_COMPLIANCE = 1e-12
+
+
 def _feasible(w2: np.ndarray, loads: np.ndarray, error: float, exact: int | None):
-    """(a, b) with |f_model/f_i - 1| <= error at every row, or None.
+    """(a, b) = (m/k, 1/k) with |f_model/f_i - 1| <= error at every row, or None.
 
     f_model/f_i = u_i^{-1/2} with u_i = w_i^2 (a + b L_i), linear in (a, b);
-    the error bound is (1 + error)^{-2} <= u_i <= (1 - error)^{-2}.
-    """
-    from scipy.optimize import linprog
+    the error bound is (1 + error)^{-2} <= u_i <= (1 - error)^{-2}, with
+    a >= 0 and b >= 1e-12. A linear feasibility problem in two unknowns,
+    solved exactly here (no LP solver, so a run does not import
+    scipy.optimize; ``tests/test_schedule.py`` checks it against
+    :func:`scipy.optimize.linprog`):
 
-    A = np.column_stack([w2, w2 * loads])
-    A_ub = np.vstack([A, -A])
-    b_ub = np.concatenate(
-        [np.full(len(loads), (1.0 - error) ** -2), np.full(len(loads), -((1.0 + error) ** -2))]
-    )
-    A_eq, b_eq = (None, None) if exact is None else (A[exact : exact + 1], [1.0])
-    # a = m/k >= 0, b = 1/k > 0 (the lower bound keeps k finite).
-    res = linprog(
-        np.zeros(2),
-        A_ub=A_ub,
-        b_ub=b_ub,
-        A_eq=A_eq,
-        b_eq=b_eq,
-        bounds=[(0.0, None), (1e-12, None)],
-        method="highs",
-    )
-    return tuple(res.x) if res.status == 0 else None
+    - with row j held exact, a = 1/w_j^2 - b L_j and every bound is an
+      interval on b alone: feasible when the intervals meet (their midpoint);
+    - otherwise the feasible set is a bounded convex polygon (u_i <= bound
+      with a, b >= 0 and some L_i > 0), non-empty exactly when one of the
+      pairwise intersections of its edge lines satisfies every bound (the
+      mean of those vertices).
+    """
+    low, high = (1.0 + error) ** -2, (1.0 - error) ** -2
+    w2, loads = [float(x) for x in w2], [float(x) for x in loads]
+    if exact is not None:
+        wj, lj = w2[exact], loads[exact]
+        b_low, b_high = _LEAST_COMPLIANCE, math.inf
+        if lj > 0.0:
+            b_high = 1.0 / (wj * lj)  # a >= 0
+        for wi, li in zip(w2, loads):
+            c0, c1 = wi / wj, wi * (li - lj)  # u_i = c0 + c1 b
+            if c1 == 0.0:
+                if not low * (1 - 1e-12) <= c0 <= high * (1 + 1e-12):
+                    return None
+            elif c1 > 0.0:
+                b_low, b_high = max(b_low, (low - c0) / c1), min(b_high, (high - c0) / c1)
+            else:
+                b_low, b_high = max(b_low, (high - c0) / c1), min(b_high, (low - c0) / c1)
+        if not b_low <= b_high * (1 + 1e-12):
+            return None
+        b = b_low if math.isinf(b_high) else 0.5 * (b_low + b_high)
+        return (1.0 / wj - b * lj, b)
+    # edges p a + q b <= r
+    edges = [(-1.0, 0.0, 0.0), (0.0, -1.0, -_LEAST_COMPLIANCE)]
+    for wi, li in zip(w2, loads):
+        edges += [(wi, wi * li, high), (-wi, -wi * li, -low)]
+
+    def inside(a: float, b: float) -> bool:
+        return all(p * a + q * b <= r + 1e-12 * (abs(p * a) + abs(q * b) + abs(r))
+                   for p, q, r in edges)
+
+    vertices = []
+    for i, (p1, q1, r1) in enumerate(edges):
+        for p2, q2, r2 in edges[i + 1 :]:
+            det = p1 * q2 - p2 * q1
+            if det != 0.0:
+                a, b = (r1 * q2 - r2 * q1) / det, (p1 * r2 - p2 * r1) / det
+                if inside(a, b):
+                    vertices.append((a, b))
+    if not vertices:
+        return None
+    a = sum(v[0] for v in vertices) / len(vertices)
+    b = sum(v[1] for v in vertices) / len(vertices)
+    return (max(a, 0.0), max(b, _LEAST_COMPLIANCE))
 
 
 def _minimax_fit(rows: list[OperatingPoint], exact: int | None) -> tuple[float, float, float]:
@@ -159,8 +197,7 @@ def _minimax_fit(rows: list[OperatingPoint], exact: int | None) -> tuple[float, 
     best = _feasible(w2, loads, hi, exact)
     if best is None:
         raise ParameterError("no k / (m + L) law fits the rows within 50 %")
-    # Bisection: 30 halvings of 0.5 reach 5e-10, below what the LP solver's
-    # feasibility tolerance (about 1e-8) resolves; the error reported below is
+    # Bisection: 30 halvings of 0.5 reach 5e-10; the error reported below is
     # recomputed from the fitted law, not taken from the bisection.
     for _ in range(30):
         mid = 0.5 * (lo + hi)
