@@ -159,13 +159,13 @@ def _search_point_by_point(mast, mode, lag, refine=None):
     """best_gain's search as its docstring states it, each of the 241 scan points
     and each step of the refinement on its own (the search before it was batched);
     ``refine(f, a, b)`` -> (x, f(x)) maximises over log gain (default: the search's
-    own golden section)."""
-    from mastsway.dashpot import _golden_section_max, oscillatory_damping
+    own Brent search)."""
+    from mastsway.dashpot import _brent_max, oscillatory_damping
     from mastsway.lumped import sway_mode
 
     if refine is None:
         def refine(f, a, b):
-            return _golden_section_max(f, a, b, 1e-6)
+            return _brent_max(f, a, b, 1e-6)
 
     omega, _ = sway_mode(mast, mode)
     scale = mast.tractor_mass * omega
@@ -195,12 +195,13 @@ def _scipy_bounded(f, a, b):
 
 
 def test_the_gain_refinement_agrees_with_scipys_bounded_search():
-    # The golden section replaced minimize_scalar (its import is 0.3 s of a run's
+    # Our Brent search replaced minimize_scalar (its import is 0.3 s of a run's
     # CPU); both stop at 1e-6 in log gain, so the damping, flat at its maximum,
     # agrees to 1e-9 and the gains to a few 1e-6 -- except where the best damping
     # is a plateau (the least-damped pole does not move with the gain over a
-    # stretch of gains: 2 of these 60 plants), where any gain on it is the best and
-    # the two searches stop at different ones with the same damping to the bit.
+    # stretch of gains), where any gain on it is the best and the two searches may
+    # stop at different ones with the same damping to the bit (none of these 60
+    # plants; a golden-section search met 2).
     plateaus = 0
     for mast, mode, lag in _designed_masts(60, 34):
         ours = _search_point_by_point(mast, mode, lag)

@@ -239,8 +239,8 @@ def best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> DashpotDes
     The damping ratio of the least-damped oscillatory pole is scanned over
     normalised gains x = g / (m_t omega) from 1e-3 to 1e3 (241 points,
     logarithmic, :data:`SCAN`; the ideal drive gives zeta_cl = zeta + x/2), and the
-    best scan point is refined by a golden-section search between its neighbours
-    (:func:`_golden_section_max`, relative gain tolerance 1e-6; written here rather
+    best scan point is refined by Brent's method between its neighbours
+    (:func:`_brent_max`, relative gain tolerance 1e-6; written here rather
     than taken from :func:`scipy.optimize.minimize_scalar` because importing
     scipy.optimize costs 0.3 s of CPU in every process that designs a dashpot,
     a third of a ``cosim run``'s budget; ``tests/test_dashpot.py`` holds it to
@@ -315,7 +315,7 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
     j = int(np.argmax(exact))
     k, zeta_k = int(near[j]), exact[j]
     lo, hi = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
-    logx, zeta_found = _golden_section_max(
+    logx, zeta_found = _brent_max(
         lambda logx: damping(math.exp(logx)), math.log(lo), math.log(hi), 1e-6
     )
     x = math.exp(logx) if zeta_found >= zeta_k else xs[k]
@@ -323,39 +323,69 @@ def search_best_gain(mast: LumpedMast, drive_mode: DriveMode, lag: float) -> Das
     return DashpotDesign(float(x * scale), zeta, w / (2.0 * math.pi))
 
 
-#: 1/phi, the golden section's shrink per step.
-_INVERSE_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+#: (3 - sqrt 5) / 2 = 0.382, the golden section's step as a share of the interval.
+_GOLDEN = (3.0 - math.sqrt(5.0)) / 2.0
 
 
-def _golden_section_max(f, a: float, b: float, tol: float) -> tuple[float, float]:
-    """(x, f(x)): the largest f found by golden-section search on [a, b].
+def _brent_max(f, a: float, b: float, tol: float) -> tuple[float, float]:
+    """(x, f(x)): a local maximum of f on [a, b] by Brent's method, to ``tol`` in x.
 
-    Each step keeps the sub-interval holding the larger of two interior values and
-    shrinks the interval by 1/phi = 0.618, reusing one value, until it is shorter
-    than ``tol``; a unimodal f is maximised to within ``tol`` in x. Values that
-    are not numbers (NaN) count as smallest. The best point evaluated is
-    returned, the ends included.
+    Brent (1973), *Algorithms for Minimization without Derivatives*, ch. 5: a
+    parabola through the three best points so far proposes the next point when
+    it falls well inside the interval and moves less than half the step before
+    last; otherwise a golden-section step into the larger part. It stops when
+    the best point is within ``tol`` (plus 1.5e-8 relative) of the interval's
+    middle and half the interval; about 10 values of f for a smooth maximum,
+    against 30 for golden sections alone. Values that are not numbers (NaN)
+    count as smallest.
     """
+    small = math.sqrt(2.220446049250313e-16)
 
-    def value(x):
+    def cost(x):
         y = f(x)
-        return y if y == y else -math.inf
+        return -y if y == y else math.inf
 
-    best = max(((a, value(a)), (b, value(b))), key=lambda p: p[1])
-    c, d = b - _INVERSE_PHI * (b - a), a + _INVERSE_PHI * (b - a)
-    fc, fd = value(c), value(d)
-    while b - a > tol:
-        if fc >= fd:
-            best = max(best, (c, fc), key=lambda p: p[1])
-            b, d, fd = d, c, fc
-            c = b - _INVERSE_PHI * (b - a)
-            fc = value(c)
+    x = w = v = a + _GOLDEN * (b - a)
+    fx = fw = fv = cost(x)
+    step = before = 0.0  # the last step and the one before it
+    while True:
+        middle = 0.5 * (a + b)
+        near = small * abs(x) + tol / 3.0
+        if abs(x - middle) <= 2.0 * near - 0.5 * (b - a):
+            return x, -fx
+        parabolic = False
+        if abs(before) > near:
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            p, q = (-p, q) if q > 0.0 else (p, -q)
+            if abs(p) < abs(0.5 * q * before) and q * (a - x) < p < q * (b - x):
+                before, step = step, p / q
+                u = x + step
+                if u - a < 2.0 * near or b - u < 2.0 * near:
+                    step = near if x < middle else -near
+                parabolic = True
+        if not parabolic:
+            before = (b - x) if x < middle else (a - x)
+            step = _GOLDEN * before
+        u = x + (step if abs(step) >= near else math.copysign(near, step))
+        fu = cost(u)
+        if fu <= fx:
+            if u < x:
+                b = x
+            else:
+                a = x
+            v, fv, w, fw, x, fx = w, fw, x, fx, u, fu
         else:
-            best = max(best, (d, fd), key=lambda p: p[1])
-            a, c, fc = c, d, fd
-            d = a + _INVERSE_PHI * (b - a)
-            fd = value(d)
-    return max(best, (c, fc), (d, fd), key=lambda p: p[1])
+            if u < x:
+                a = u
+            else:
+                b = u
+            if fu <= fw or w == x:
+                v, fv, w, fw = w, fw, u, fu
+            elif fu <= fv or v in (x, w):
+                v, fv = u, fu
 
 
 def _scan_damping(a0: np.ndarray, da: np.ndarray, gains: np.ndarray):
