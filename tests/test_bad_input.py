@@ -48,7 +48,7 @@ ACTUATOR_CASES = [
 
 
 CONTINUOUS_CASES = [
-    ("n_modes", 0), ("n_modes", 9), ("fork_height", 0.0), ("fork_height", 20.0),
+    ("n_modes", 0), ("n_modes", 33), ("fork_height", 0.0), ("fork_height", 20.0),
     ("fork_height", NAN), ("root_stiffness", 0.0), ("root_stiffness", NAN),
     ("damping_ratio", -0.1), ("tractor_mass", -1.0), ("mast_mass", INF),
     ("carriage_rotary_inertia", -1.0), ("initial_deflection", NAN), ("drive_mode", 3),

@@ -27,7 +27,7 @@ def test_cantilever_roots_are_the_textbook_values():
     # physics notes, item 7: 1.8751, 4.6941, 7.8548, 10.9955
     assert [round(cantilever_root(n), 4) for n in range(1, 5)] == [1.8751, 4.6941, 7.8548,
                                                                    10.9955]
-    for n in range(1, 9):
+    for n in range(1, 33):
         x = cantilever_root(n)
         assert abs(math.cosh(x) * math.cos(x) + 1.0) < 1e-9 * math.cosh(x)
 
@@ -49,6 +49,23 @@ def test_uniform_cantilever_first_four_frequencies():
     exact = [cantilever_root(n) ** 2 * omega_scale() / (2 * math.pi) for n in range(1, 5)]
     assert f == pytest.approx(exact, rel=1e-3)
     assert f == pytest.approx(exact, rel=1e-9)  # in fact to rounding
+
+
+@pytest.mark.parametrize("n_modes", [8, 16, 32])
+def test_up_to_32_modes_stay_exact_and_orthonormal(n_modes):
+    # The same exactness with the largest bases the FMU takes: every frequency of
+    # the uniform cantilever to 1e-10 (measured 1.5e-13 at 16, 4.5e-13 at 32), the
+    # modes orthonormal under the mass matrix and decoupled in the stiffness matrix
+    # to 1e-12 (measured 1e-14), with the default quadrature (4 N points per section).
+    mast = uniform_cantilever(L, EI, RHO_A, n_modes=n_modes)
+    M, _, K = mast.matrices()
+    exact = [cantilever_root(n) ** 2 * omega_scale() / (2 * math.pi)
+             for n in range(1, n_modes + 1)]
+    assert mast.clamped_frequencies() == pytest.approx(exact, rel=1e-10)
+    assert np.abs(M[1:, 1:] / (RHO_A * L) - np.eye(n_modes)).max() < 1e-12
+    beta4 = np.array([cantilever_root(n) ** 4 for n in range(1, n_modes + 1)])
+    stiffness = K[1:, 1:] * L**3 / EI
+    assert np.abs(stiffness - np.diag(beta4)).max() < 1e-12 * beta4[-1]
 
 
 def exact_tip_mass_root(mu):
@@ -137,8 +154,8 @@ def test_every_table_a2_row_calibrates():
 
 
 def test_bad_beams_are_refused():
-    with pytest.raises(ParameterError, match="n_modes = 9"):
-        uniform_cantilever(L, EI, RHO_A, n_modes=9)
+    with pytest.raises(ParameterError, match="n_modes = 33"):
+        uniform_cantilever(L, EI, RHO_A, n_modes=33)
     with pytest.raises(ParameterError, match="fork_height"):
         ContinuousMast((BeamSection(0.0, L, EI, RHO_A),), 1000.0, 100.0, fork_height=L + 1.0)
     with pytest.raises(ParameterError, match="bending_stiffness"):

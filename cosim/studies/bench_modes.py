@@ -2,7 +2,7 @@
 
     python -m cosim.studies.bench_modes [--stop 13] [--repeats 5] [--variant dashpot_scheduled]
 
-For n = 1, 2, 4 and 8 modes (the FMU takes 1 to 8: ``mastsway.continuous.MAX_MODES``)
+For n = 1, 2, 4, 8, 16 and 32 modes (the FMU takes 1 to 32: ``mastsway.continuous.MAX_MODES``)
 and for the lumped plant beside them: ``--variant`` with that plant, run by our master
 as ``cosim run`` runs it (its C step loop, Gauss-Seidel with input ramps, every signal
 recorded), ``--stop`` s at 1 ms at the seed default point. Per step, the median of
@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..variants import DEFAULT_BUILD_DIR
 
-MODES = (1, 2, 4, 8)
+MODES = (1, 2, 4, 8, 16, 32)
 STEP = 1e-3
 
 
@@ -59,13 +59,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.variant} per step, stepping only (our master's C loop, every signal "
         f"recorded), {args.stop:g} s at {STEP:g} s, median of {args.repeats} rounds:"
     )
-    print(f"  {'plant':<28} {'CPU us':>8} {'/ lumped':>9}  step loop")
+    print(f"  {'plant':<30} {'CPU us':>8} {'/ lumped':>9}  step loop")
     lumped = statistics.median(r["cpu"] for r in runs[cases[0]])
     for model, n in cases:
         cpu = statistics.median(r["cpu"] for r in runs[(model, n)])
         loops = ", ".join(sorted({r["loop"] for r in runs[(model, n)]}))
         name = model if n is None else f"{model}, n_modes = {n}"
-        print(f"  {name:<28} {1e6 * cpu:8.2f} {cpu / lumped:9.2f}  {loops}")
+        print(f"  {name:<30} {1e6 * cpu:8.2f} {cpu / lumped:9.2f}  {loops}")
     return 0
 
 

@@ -61,7 +61,9 @@ def _brentq(*args, **kwargs) -> float:
     return scipy.optimize.brentq(*args, **kwargs)
 
 
-MAX_MODES = 8
+#: Most modes of the Ritz basis: up to 32 the modes stay orthonormal to 1e-14 and a
+#: uniform cantilever's frequencies exact to 1e-12 (tests/test_continuous.py).
+MAX_MODES = 32
 
 
 @cache
@@ -89,7 +91,7 @@ def cantilever_modes(n_modes: int, xi: np.ndarray) -> tuple[np.ndarray, np.ndarr
     s = (cosh b + cos b) / (sinh b + sin b), normalized so that the integral
     of phi^2 over [0, 1] is 1 (then |phi(1)| = 2). The hyperbolic parts are
     evaluated as exponentials with 1 - s computed without cancellation, which
-    keeps full precision up to n = 8 (b about 23.6).
+    keeps full precision up to n = 32 (b about 99; orthonormal to 1e-14).
     """
     xi = np.asarray(xi, dtype=float)
     phis, d1s, d2s = [], [], []
@@ -149,7 +151,7 @@ class ContinuousMast:
     damping_ratio : float
         zeta of every elastic mode.
     n_modes : int
-        N, 1 to 8.
+        N, 1 to 32.
     control_mass : float, optional
         m_c, kg: in acceleration drive mode the controller force F_c reaches
         the tractor through the drive as the added acceleration F_c / m_c.
@@ -218,9 +220,19 @@ class ContinuousMast:
             drows.append(np.ones_like(z))
         return np.vstack(rows + list(phi)), np.vstack(drows + list(d1 / L))
 
-    def matrices(self, quadrature_points: int = 32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """M, C, K in the coordinates (x_t, [theta], q_1..q_N)."""
+    def matrices(
+        self, quadrature_points: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M, C, K in the coordinates (x_t, [theta], q_1..q_N).
+
+        ``quadrature_points``: Gauss-Legendre points per beam section (default
+        max(32, 4 N): mode N has about N/2 waves over the mast, and products of two
+        such modes need about four points per wave; 32 points at 32 modes leave
+        the mass matrix indefinite).
+        """
         L, N = self.length, self.n_modes
+        if quadrature_points is None:
+            quadrature_points = max(32, 4 * N)
         nodes, weights = np.polynomial.legendre.leggauss(quadrature_points)
         n_rigid = 1 if self.clamped_root else 2
         size = n_rigid + N
