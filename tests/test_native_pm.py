@@ -72,9 +72,10 @@ def _pma_run(fmu_paths, monkeypatch, native, parameters, scale, h, steps=300, se
     try:
         c.initialize(0.0, 1e3, parameters)  # the switch is read when it ends
         monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
-        calls = _counted(c, ("do_step", "_publish", "_stroke_kernel"))
+        calls = _counted(c, ("do_step", "_publish", "_stroke_kernel", "get_integer"))
         inputs = c.value_references(PMA_INPUTS)
         outputs = c.value_references(PMA_OUTPUTS)
+        impacts_vr = c.variable("end_stop_impacts").valueReference
         rng = np.random.default_rng(seed)
         trace, saved, t, k = [], None, 0.0, 0
         phase = rng.uniform(0.0, 2.0 * math.pi, 3)
@@ -98,7 +99,9 @@ def _pma_run(fmu_paths, monkeypatch, native, parameters, scale, h, steps=300, se
             k += 1
             if read_after_set:  # a host that sets the inputs after the step (ecos)
                 c.set_reals(inputs, values)
-            trace.append(c.get_reals(inputs + outputs))
+            # the Integer output after every step too, as a host recording it reads it
+            trace.append(c.get_reals(inputs + outputs)
+                         + list(c.slave.getInteger([impacts_vr])))
         impacts = c.get("end_stop_impacts")
         return np.array(trace), impacts, calls
     finally:
@@ -112,11 +115,12 @@ def test_every_branch_of_the_stroke_step_runs_in_c_to_the_python_paths_bit(
     native, impacts, calls = _pma_run(fmu_paths, monkeypatch, True, parameters, scale, h)
     python, python_impacts, python_calls = _pma_run(fmu_paths, monkeypatch, False,
                                                     parameters, scale, h)
-    assert np.array_equal(native, python)
-    assert impacts == python_impacts
+    assert np.array_equal(native, python)  # the impact count after each step included
+    assert impacts == python_impacts == native[-1, -1]
     # one step in Python at the start and one after the restore, each asking for the
-    # kernel (and publishing, as the restore does); every other step the C's
-    assert calls == {"do_step": 2, "_publish": 3, "_stroke_kernel": 2}, calls
+    # kernel (and publishing, as the restore does); every other step the C's, and the
+    # Integer output read from the value buffer, never through Python
+    assert calls == {"do_step": 2, "_publish": 3, "_stroke_kernel": 2, "get_integer": 0}, calls
     assert python_calls["do_step"] == 300
     # the branch really was taken
     stroke, stroke_rate, force = native[:, 4], native[:, 5], native[:, 6]
@@ -157,7 +161,7 @@ def test_a_proof_mass_read_after_its_inputs_are_set_calls_no_python(fmu_paths, m
         impacts.append(count)
         calls.append(counted)
     assert np.array_equal(runs[0], runs[1]) and impacts[0] == impacts[1] > 0
-    assert calls[0] == {"do_step": 1, "_publish": 1, "_stroke_kernel": 1}
+    assert calls[0] == {"do_step": 1, "_publish": 1, "_stroke_kernel": 1, "get_integer": 0}
     assert calls[1]["do_step"] == 200
     assert len({tuple(r) for r in runs[0][:, 3:4].tolist()}) > 150  # tip_force followed
 
@@ -414,5 +418,26 @@ def test_a_continuous_kernel_answer_the_checks_refuse_keeps_the_steps_in_python(
                 c.do_step(t, h)
                 t += h
             assert calls["do_step"] - before == (1 if label == "good" else 3), label
+    finally:
+        c.close()
+
+
+def test_the_integer_output_is_read_from_the_buffer_only_as_an_integer(fmu_paths):
+    # The value buffer holds the impact count as a double beside the Real outputs: a
+    # getReal of it, or a getInteger of a Real output, still takes the Python path and
+    # is refused there with the slave's message (FMI 2.0: a variable is read by its type).
+    from fmpy.fmi1 import FMICallException
+
+    c = FmuComponent.load(fmu_paths[PMA], "pma types")
+    try:
+        c.initialize(0.0, 1.0, {})
+        c.do_step(0.0, 1e-3)
+        impacts = c.variable("end_stop_impacts").valueReference
+        (force,) = c.value_references(["tip_force"])
+        assert c.slave.getInteger([impacts]) == [0]
+        with pytest.raises(FMICallException):
+            c.slave.getReal([impacts])
+        with pytest.raises(FMICallException):
+            c.slave.getInteger([force])
     finally:
         c.close()

@@ -163,12 +163,9 @@ FMPY_CASES = ["observer_lqg", "pma_active", "shaper_zv"]
 @pytest.mark.parametrize("name", FMPY_CASES)
 def test_in_fmpy_each_fmu_of_a_variant_steps_without_python(build_dir, name):
     """fmpy's own simulate_fmu, one FMU of the variant at a time, 2 s at 1 ms with its
-    inputs at their start values, recording every Real output: after the first step,
-    no slave is entered.
-
-    Real outputs only: the one output of another type, the ProofMassActuator's Integer
-    ``end_stop_impacts``, is read through its slave's Python (the value buffer holds
-    Reals), one call a step for a host that records it."""
+    inputs at their start values, recording every output (the ProofMassActuator's
+    Integer ``end_stop_impacts`` among them, held in the value buffer as a double):
+    after the first step, no slave is entered."""
     import fmpy
 
     from cosim.variants import load_variant
@@ -177,7 +174,7 @@ def test_in_fmpy_each_fmu_of_a_variant_steps_without_python(build_dir, name):
     variant = load_variant(name)
     for _, model, _ in variant.components:
         outputs = [v.name for v in all_interfaces()[model].variables
-                   if v.causality == "output" and v.type == "Real"]
+                   if v.causality == "output"]
         hook = SlaveEntries()
         sys.setprofile(hook)
         try:

@@ -760,8 +760,9 @@ static void value_table(Comp *c) {
         for (long i = 0; ok && i < n; i++) {
             long sl = PyLong_AsLong(PyList_GetItem(seq, 2 + i));
             long k = PyLong_AsLong(PyList_GetItem(seq, 2 + n + i));
-            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 128 &&
-                 (sl >= 0) == ((k & 63) != 0) && (k < 64 || k == K_KEPT);
+            ok = !PyErr_Occurred() && sl >= -1 && sl < 1000000 && k >= 0 && k < 256 &&
+                 (sl >= 0) == ((k & 63) != 0) && (!(k & K_KEPT) || k == K_KEPT) &&
+                 (!(k & K_INTEGER) || (k & K_ANY_OUTPUT) != 0);
             if (ok) {
                 slot[i] = (int32_t)sl;
                 kind[i] = (uint8_t)k;
@@ -1010,12 +1011,39 @@ static fmi2Status set_values(Comp *c, const char *function, VarType type,
     return st;
 }
 
-/* Whether every reference is in the value buffer with one of the `kinds` bits. */
+/* Whether every reference is in the value buffer with one of the `kinds` bits, and
+ * an Integer output (K_INTEGER) exactly when `kinds` has that bit. */
 static int all_in_buffer(const Comp *c, const fmi2ValueReference vr[], size_t nvr, int kinds) {
     if (c->values == NULL || c->state != ST_STEP || vr == NULL) return 0;
-    for (size_t i = 0; i < nvr; i++)
-        if (vr[i] >= c->n_table || !(c->kind[vr[i]] & kinds)) return 0;
+    int integer = kinds & K_INTEGER;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= c->n_table) return 0;
+        int k = c->kind[vr[i]];
+        if (!(k & kinds & ~K_INTEGER) || (k & K_INTEGER) != integer) return 0;
+    }
     return 1;
+}
+
+/* Before outputs are read from the buffer: an output may depend on an input set
+ * since publishing, or a native step left it to Python; publish it first (in C when
+ * the model can, else through Python: only the lazy ones if no input was set). */
+static fmi2Status fresh_outputs(Comp *c, const fmi2ValueReference vr[], size_t nvr,
+                                const char *function) {
+    if (c->stale && c->kernel != NULL && native_model()->publish != NULL) {
+        native_model()->publish(c->kernel, c->values); /* the model's own, in C */
+        c->stale = 0;
+    }
+    if (c->stale || c->lazy_stale) {
+        int need = (c->stale ? K_FED : 0) | (c->lazy_stale ? K_LAZY : 0), publish = 0;
+        for (size_t i = 0; i < nvr && !publish; i++) publish = (c->kind[vr[i]] & need) != 0;
+        if (publish) {
+            fmi2Status st = call_method(c, c->stale ? "_publish" : "_publish_lazy", function);
+            if (st != fmi2OK) return st;
+            c->stale = 0;
+            c->lazy_stale = 0;
+        }
+    }
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
@@ -1023,32 +1051,31 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
     Comp *c = (Comp *)comp;
     if (is_live(c) && value != NULL &&
         all_in_buffer(c, vr, nvr, K_INPUT | K_FEEDS | K_OUTPUT | K_FED | K_CONST)) {
-        if (c->stale && c->kernel != NULL && native_model()->publish != NULL) {
-            native_model()->publish(c->kernel, c->values); /* the model's own, in C */
-            c->stale = 0;
-        }
-        if (c->stale || c->lazy_stale) {
-            /* an output may depend on an input set since, or a native step left it to
-             * Python: publish first */
-            int need = (c->stale ? K_FED : 0) | (c->lazy_stale ? K_LAZY : 0), publish = 0;
-            for (size_t i = 0; i < nvr && !publish; i++) publish = (c->kind[vr[i]] & need) != 0;
-            if (publish) { /* only the lazy ones if no input feeds an output since */
-                fmi2Status st = call_method(c, c->stale ? "_publish" : "_publish_lazy",
-                                            "fmi2GetReal");
-                if (st != fmi2OK) return st;
-                c->stale = 0;
-                c->lazy_stale = 0;
-            }
-        }
+        fmi2Status st = fresh_outputs(c, vr, nvr, "fmi2GetReal");
+        if (st != fmi2OK) return st;
         const double *v = c->values;
         for (size_t i = 0; i < nvr; i++) value[i] = v[c->slot[vr[i]]];
         return fmi2OK;
     }
     return get_values(c, "fmi2GetReal", T_REAL, vr, nvr, value);
 }
-EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+EXPORT fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                  fmi2Integer value[]) {
-    return get_values((Comp *)c, "fmi2GetInteger", T_INTEGER, vr, nvr, value);
+    Comp *c = (Comp *)comp;
+    /* Integer outputs during the steps: from the buffer, where they are held as doubles */
+    if (is_live(c) && value != NULL && all_in_buffer(c, vr, nvr, K_ANY_OUTPUT | K_INTEGER)) {
+        fmi2Status st = fresh_outputs(c, vr, nvr, "fmi2GetInteger");
+        if (st != fmi2OK) return st;
+        const double *v = c->values;
+        for (size_t i = 0; i < nvr; i++) {
+            double x = v[c->slot[vr[i]]];
+            if (!(x >= -2147483648.0 && x <= 2147483647.0)) /* never written so */
+                return get_values(c, "fmi2GetInteger", T_INTEGER, vr, nvr, value);
+        }
+        for (size_t i = 0; i < nvr; i++) value[i] = (fmi2Integer)v[c->slot[vr[i]]];
+        return fmi2OK;
+    }
+    return get_values(c, "fmi2GetInteger", T_INTEGER, vr, nvr, value);
 }
 EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  fmi2Boolean value[]) {
@@ -1263,7 +1290,9 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte ser
 int mastsway_slot_has(const Comp *c, long slot, int kinds) {
     if (slot < 0) return 0;
     for (size_t vr = 0; vr < c->n_table; vr++)
-        if (c->slot[vr] == slot) return (c->kind[vr] & kinds) != 0;
+        if (c->slot[vr] == slot) /* an Integer output's slot only where one is asked for */
+            return (c->kind[vr] & kinds & ~K_INTEGER) != 0 &&
+                   (c->kind[vr] & K_INTEGER) == (kinds & K_INTEGER);
     return 0;
 }
 

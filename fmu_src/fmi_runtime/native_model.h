@@ -55,6 +55,7 @@ enum {
     K_LAZY = 16,     /* (with an output bit) an output only Python publishes */
     K_CONST = 32,    /* a Real parameter or calculated parameter */
     K_KEPT = 64,     /* a non-Real parameter: no slot */
+    K_INTEGER = 128, /* (with an output bit) an Integer output: its value as a double */
     K_OPTIONAL = 256 /* for mastsway_parse_kernel: a slot may also be -1 (none) */
 };
 #define K_ANY_INPUT (K_INPUT | K_FEEDS)

@@ -89,8 +89,13 @@ class MastswaySlave(Fmi2Slave):
         # where a set or a restore goes through Python, which publishes them again
         constants = [v.name for v in self.INTERFACE.variables
                      if v.causality in ("parameter", "calculatedParameter") and v.type == "Real"]
+        # Integer outputs: their values as doubles (exact below 2**53), after the constants
+        integers = [v.name for v in self.INTERFACE.variables
+                    if v.causality == "output" and v.type == "Integer"]
         first = 1 + len(self._INPUT_SLOTS)
-        self.__values = np.zeros(first + len(outputs) + len(constants))
+        self.__values = np.zeros(first + len(outputs) + len(constants) + len(integers))
+        self.__integer_first = first + len(outputs) + len(constants)
+        self.__integer_names = integers
         self.__view = memoryview(self.__values)  # the same memory, for item writes
         self.__outputs = (first, first + len(outputs))
         self.__constant_names = constants
@@ -115,6 +120,8 @@ class MastswaySlave(Fmi2Slave):
                             for vr, var in self.vars.items() if var.name in self.RAMPED_INPUTS}
         by_name = {var.name: vr for vr, var in reals.items()}
         self.__output_getters = [self._real_getters[by_name[n]] for n in outputs]
+        integer_vrs = {var.name: vr for vr, var in self.vars.items() if var.name in integers}
+        self.__integer_getters = [self.vars[integer_vrs[n]].getter for n in integers]
         self.__constant_getters = [self._real_getters[by_name[n]] for n in constants]
         self._configure()
         self._configuration_stale = False
@@ -241,7 +248,8 @@ class MastswaySlave(Fmi2Slave):
 
     # -- the value buffer the C runtime reads and writes (module docstring) ------
     def _publish(self):
-        """Write every Real output into its slot (once initialization has ended)."""
+        """Write every Real and Integer output into its slot (once initialization has
+        ended)."""
         if self.__publishing:
             first, end = self.__outputs
             vector = self._output_vector()
@@ -251,6 +259,10 @@ class MastswaySlave(Fmi2Slave):
                 view = self.__view  # cheaper than numpy's slice assignment of a sequence
                 for k, value in enumerate(vector, first):
                     view[k] = value
+            if self.__integer_getters:
+                view = self.__view
+                for k, getter in enumerate(self.__integer_getters, self.__integer_first):
+                    view[k] = float(int(getter()))
 
     def _publish_everything(self):
         """The outputs and the parameters: after initialization, a restore or a set
@@ -286,6 +298,10 @@ class MastswaySlave(Fmi2Slave):
         """The value-buffer slot of each of :attr:`_output_names`."""
         return range(*self.__outputs)
 
+    def _integer_output_slots(self) -> dict[str, int]:
+        """The value-buffer slot of each Integer output, by name."""
+        return {name: self.__integer_first + k for k, name in enumerate(self.__integer_names)}
+
     @property
     def _output_names(self) -> list[str]:
         """The Real outputs, in the interface's order: the order of their slots."""
@@ -306,7 +322,8 @@ class MastswaySlave(Fmi2Slave):
         parameter, read there and set through Python; 64, an Integer, Boolean or String
         parameter or calculated parameter: not in the buffer, but constant during the
         steps except where a set or a restore goes through Python, so the runtime keeps
-        the values it last read)]."""
+        the values it last read; 128 with an output bit, an Integer output, its value
+        as a double in its slot)]."""
         names = {var.name: vr for vr, var in self.vars.items()}
         n = max(self.vars) + 1 if self.vars else 0
         slot, kind = [-1] * n, [0] * n
@@ -323,6 +340,9 @@ class MastswaySlave(Fmi2Slave):
         for k, name in enumerate(self.__constant_names, self.__outputs[1]):
             slot[names[name]] = k
             kind[names[name]] = 32  # read there; set through Python
+        for name, k in self._integer_output_slots().items():
+            slot[names[name]] = k
+            kind[names[name]] = 128 + (8 if fed.get(name) else 4) + (16 if name in lazy else 0)
         for v in self.INTERFACE.variables:  # no slot: the runtime keeps what it read
             if v.causality in ("parameter", "calculatedParameter") and v.type != "Real":
                 kind[names[v.name]] = 64

@@ -77,7 +77,8 @@ class ProofMassActuator(MastswaySlave):
         over h / 16, NaN where they overflow), their number, addresses of the stroke, of
         the contact and of the impact count, of the input rates, the slots of
         tip_acceleration, deflection, deflection_rate, tip_force, stroke, stroke_rate,
-        generator_force]; [] while a trace is written."""
+        generator_force, and of the Integer output end_stop_impacts]; [] while a trace
+        is written."""
         if getattr(self, "_trace", None) is not None:
             return []
         integrator, pma = self._integrator, self._pma
@@ -103,7 +104,8 @@ class ProofMassActuator(MastswaySlave):
                 int(self._input_rates.ctypes.data),
                 *(self._INPUT_SLOTS[name] for name in self.RAMPED_INPUTS),
                 *(slots[name] for name in ("tip_force", "stroke", "stroke_rate",
-                                           "generator_force"))]
+                                           "generator_force")),
+                self._integer_output_slots()["end_stop_impacts"]]
 
     def _dynamic_state(self):
         return {"x": [float(v) for v in self._x], "locked": int(self._integrator.locked),

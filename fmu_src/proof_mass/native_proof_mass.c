@@ -9,7 +9,8 @@
  * The slave's `_stroke_kernel(h)` answers [address of P, length of P, addresses of
  * the stroke (2), the contact (1: +1, -1, 0), the impact count (1) and the input
  * rates (3), slots of tip_acceleration, deflection, deflection_rate, tip_force,
- * stroke, stroke_rate, generator_force], or [] while a trace is written. P is
+ * stroke, stroke_rate, generator_force, end_stop_impacts (an Integer output, held as
+ * a double)], or [] while a trace is written. P is
  * [h, m_p, k_p, c_p, the feedback row (4), F_max, L, e, the linear system's A (4,
  * by rows) and B (2 x 3), the held system's A (4) and B (2 x 2), the linear maps over
  * h (Phi 4, Gamma0 2 x 3, Gamma1 2 x 3), the held maps over h / 16 (Phi 4, Gamma0
@@ -40,8 +41,8 @@ typedef struct {
 typedef struct {
     double *x, *locked, *impacts, *rates;
     /* tip_acceleration, deflection, deflection_rate, tip_force, stroke, stroke_rate,
-     * generator_force */
-    int32_t slot[7];
+     * generator_force, end_stop_impacts (an Integer output: the count as a double) */
+    int32_t slot[8];
     double h, m, k, c, fb[4], limit, L, e;
     System system[2]; /* LINEAR: inputs (a_tip, y, y'); HELD: (a_tip, F_g) */
     Maps cached[2];   /* over h and h / 16: StrokeIntegrator.maps */
@@ -246,6 +247,7 @@ static void stroke_publish(void *kernel, double *v) {
     double g = locked != 0.0 ? clamped_force(k, locked * k->L, 0.0, y, y_rate)
                              : clamped_force(k, s, s_rate, y, y_rate);
     v[k->slot[6]] = isfinite(g) ? g : 0.0;
+    v[k->slot[7]] = *k->impacts;
 }
 
 /* ProofMassActuator.do_step with StrokeIntegrator.step. Returns 0 without changing
@@ -323,10 +325,12 @@ static int all_nan(const double *p, int n) {
 
 static void *stroke_kernel(const MastswayInstance *fmu, const MastswayAnswer *answer, double h) {
     void *parameters[1], *arrays[4];
-    Stroke *k = answer->n == 13 && answer->item[1] == N_PARAMETERS ? malloc(sizeof *k) : NULL;
+    Stroke *k = answer->n == 14 && answer->item[1] == N_PARAMETERS ? malloc(sizeof *k) : NULL;
     int ok = k != NULL && mastsway_parse_kernel(fmu, answer, 0, 1, parameters, 0, NULL, 0) &&
              mastsway_parse_kernel(fmu, answer, 2, 4, arrays, 3, k->slot, K_ANY_INPUT) &&
-             mastsway_parse_kernel(fmu, answer, 9, 0, NULL, 4, k->slot + 3, K_ANY_OUTPUT);
+             mastsway_parse_kernel(fmu, answer, 9, 0, NULL, 4, k->slot + 3, K_ANY_OUTPUT) &&
+             mastsway_parse_kernel(fmu, answer, 13, 0, NULL, 1, k->slot + 7,
+                                   K_ANY_OUTPUT | K_INTEGER);
     const double *P = ok ? parameters[0] : NULL;
     /* the parameters are for this step size */
     ok = ok && P[0] == mastsway_resolved_step(h);
