@@ -451,6 +451,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench_all.add_argument("--step", type=_seconds, default=1e-3, help="communication step, s")
     bench_all.add_argument("--stop", type=_seconds, default=BENCHMARK_STOP, help="stop time, s")
+    bench_all.add_argument(
+        "--noise-seeds",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run each nominal, frequency-error and fault case of a variant that reads the "
+        "accelerometer with N noise seeds of its own, and report the distribution "
+        "(default 1: the accelerometer's default seed)",
+    )
     bench_all.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     bench_all.add_argument(
         "--scheduler",
@@ -705,6 +714,7 @@ def _benchmark(args) -> None:
         args.workers,
         args.scheduler,
         args.out,
+        args.noise_seeds,
     )
     print(
         f"{args.manoeuvre or 'seed'} manoeuvre at every point, step {args.step:g} s, "

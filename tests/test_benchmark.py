@@ -188,6 +188,54 @@ def test_the_faults_study_times_each_fault_against_the_release():
                                                 "accelerometer.fault_time": pytest.approx(
                                                     release - 0.3, abs=1e-12)}
         assert times["twice the noise"]["accelerometer.fault_time"] == 0.0
+        assert times["three times the noise"] == {"accelerometer.fault": 3,
+                                                  "accelerometer.fault_time": 0.0,
+                                                  "accelerometer.fault_noise_factor": 3.0}
         assert times["lost encoder"] == {"encoder.fault": 1,
                                          "encoder.fault_time": pytest.approx(release - 1.5,
                                                                               abs=1e-12)}
+
+
+# --- the noise as a distribution (issue 35) ------------------------------------------
+def test_noise_seeds_multiply_the_sensor_cases_of_the_noise_studies_only():
+    from cosim.studies.benchmark import FAULTS, NOISE_STUDIES, noise_seed
+
+    points = ["h360in_load0lb", "h180in_load3000lb"]
+    once = cases(["observer_lqg", "dashpot_scheduled"], points)
+    many = cases(["observer_lqg", "dashpot_scheduled"], points, noise_seeds=20)
+    noisy = [c for c in once if c.variant == "observer_lqg" and c.study in NOISE_STUDIES]
+    assert len(many) == len(once) + 19 * len(noisy)
+    assert all(c.noise_seed is None for c in many
+               if c.variant == "dashpot_scheduled" or c.study not in NOISE_STUDIES)
+    assert {c.study for c in noisy} == set(NOISE_STUDIES)
+    assert sum(c.study == "faults" for c in noisy) == 2 * len(FAULTS)
+    seeds = [c.noise_seed for c in many if c.noise_seed is not None]
+    # independent streams: no seed twice over 20 draws of 2 x (1 + 4 + 5) cases
+    assert len(seeds) == 20 * len(noisy) and len(set(seeds)) == len(seeds)
+    assert all(1 <= s <= 2**31 - 1 for s in seeds)
+    # the same seeds in every run of the benchmark, the case's own
+    assert [c.noise_seed for c in cases(["observer_lqg"], points, noise_seeds=20)] == \
+        [c.noise_seed for c in many if c.variant == "observer_lqg"]
+    first = noisy[0]
+    assert noise_seed(first, 0) != noise_seed(first, 1)
+    with pytest.raises(CosimError, match="--noise-seeds 0"):
+        cases(["observer_lqg"], points, noise_seeds=0)
+
+
+def test_each_draw_runs_its_own_seed_and_the_summary_gives_the_distribution(build_dir):
+    from cosim.reports.benchmark_report import noise_table
+
+    found = cases(["observer_lqg"], ["h360in_load1500lb"], ["nominal"], noise_seeds=4)
+    rows = [run_case(c, 1e-3, 11.0, build_dir) for c in found]
+    # the seed each row names is the one the accelerometer reported after initialization
+    assert [r["noise_seed"] for r in rows] == [c.noise_seed for c in found]
+    residuals = [r["residual_percent_of_braking"] for r in rows]
+    assert len(set(residuals)) == 4  # four draws, four different runs
+    figure = summary(rows)["observer_lqg"]["nominal"]["residual_percent_of_braking"]
+    assert figure.runs == 4 and figure.worst == max(residuals)
+    assert figure.median == pytest.approx(float(np.median(residuals)), rel=1e-15)
+    assert figure.p95 == max(residuals)  # of 4 runs the 95 % order statistic is the 4th
+    assert f"noise seed {rows[int(np.argmax(residuals))]['noise_seed']}" in figure.where
+    text = noise_table(rows)
+    assert "4 accelerometer seeds per case" in text and "observer_lqg" in text
+    assert noise_table([dict(r, noise_seed=None) for r in rows]) == ""

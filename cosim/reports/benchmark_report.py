@@ -267,6 +267,43 @@ def _stands(rows: list[dict], variant: str) -> bool:
     return all(r.get("at_rest") is not False for r in rows if r["variant"] == variant)
 
 
+def noise_table(rows: list[dict]) -> str:
+    """The noise as a distribution: for each variant run at several accelerometer
+    seeds, per study, the residual and the settling time over every run (each case
+    at each of its seeds): median, 95th percentile, worst and where."""
+    from ..studies.benchmark import NOISE_STUDIES
+
+    noisy = [r for r in rows if r.get("noise_seed") is not None]
+    if not noisy:
+        return ""
+    seeds = {}
+    for r in noisy:  # draws per case: the case's rows without their seed
+        key = (r["variant"], r["study"], r["condition"], r["frequency_error"], r["fault"])
+        seeds[key] = seeds.get(key, 0) + 1
+    per_case = sorted(set(seeds.values()))
+    stats = summary(noisy)
+    lines = [
+        f"noise as a distribution: {'/'.join(map(str, per_case))} accelerometer seeds per "
+        "case (independent streams), residual % of a/w^2 and settling s over every run",
+        f"  {'variant':<18} {'study':<16} {'runs':>5} {'residual median':>15} {'p95':>7} "
+        f"{'worst':>7} {'target':>7} {'settling median':>15} {'p95':>6} {'worst':>6}  "
+        "worst residual at",
+    ]
+    for variant, per in stats.items():
+        for study in NOISE_STUDIES:
+            if study not in per:
+                continue
+            res, settle = per[study]["residual_percent_of_braking"], per[study]["settling_time"]
+            limit = TARGETS[study]["residual_percent_of_braking"]
+            lines.append(
+                f"  {variant:<18} {study:<16} {res.runs:>5} {_num(res.median):>15} "
+                f"{_num(res.p95):>7} {_num(res.worst):>7} {'<= ' + str(limit):>7} "
+                f"{_num(settle.median):>15} {_num(settle.p95):>6} {_num(settle.worst):>6}  "
+                f"{res.where}"
+            )
+    return "\n".join(lines)
+
+
 def verdicts_text(rows: list[dict], per_point: bool = False) -> str:
     """The summary table, which variants meet every target (and every one but the
     continuous plant's), the worst cases of the first that meets them, and with
@@ -286,6 +323,9 @@ def verdicts_text(rows: list[dict], per_point: bool = False) -> str:
         + (", ".join(v for v in stats if not _stands(rows, v)) or "none"),
     ]
     lines += [worst_cases(rows, variant) for variant in (meeting or lumped or list(stats))[:1]]
+    noise = noise_table(rows)
+    if noise:
+        lines.append(noise)
     if per_point:
         lines.append(point_table(rows))
     return "\n".join(lines)

@@ -17,8 +17,15 @@ schedule's :func:`mastsway.schedule.table_a2_points`) in four studies:
     controllers designed on the schedule as before.
 ``faults``
     Variants whose controller reads sensors: each sensor fault of
-    :data:`FAULTS` (a stuck accelerometer, a bias step, twice the noise, a lost
-    encoder), timed against the manoeuvre's release.
+    :data:`FAULTS` (a stuck accelerometer, a bias step, twice and three times
+    the noise, a lost encoder), timed against the manoeuvre's release.
+
+With ``noise_seeds`` N > 1 (``cosim benchmark --noise-seeds 20``) every case of a
+variant that reads the accelerometer in the nominal, frequency-error and fault
+studies runs N times, each with an accelerometer noise seed of its own
+(:func:`noise_seed`: independent streams per case and per draw), so that the
+summary judges the noise as a distribution: its median, 95th percentile and
+worst (:class:`Figure`).
 
 A row holds the case, the operating point, every metric of
 :mod:`cosim.metrics` and the residual in % of the open loop at the same point
@@ -35,6 +42,7 @@ A benchmark is a list of :class:`Case` values and one pure function,
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
@@ -99,6 +107,10 @@ FAULTS: dict[str, dict[str, dict[str, float | None]]] = {
     "stuck accelerometer": {"Accelerometer": {"fault": 1, "fault_time": 0.3}},
     "bias step 0.05 m/s2": {"Accelerometer": {"fault": 2, "fault_time": 0.5}},
     "twice the noise": {"Accelerometer": {"fault": 3, "fault_time": None}},
+    # the noise's standard deviation three times (its amplitude density; issue 35)
+    "three times the noise": {
+        "Accelerometer": {"fault": 3, "fault_time": None, "fault_noise_factor": 3.0}
+    },
     "lost encoder": {"WheelEncoder": {"fault": 1, "fault_time": 1.5}},
 }
 #: Models a ``faults`` study needs in a variant (sensors).
@@ -122,8 +134,12 @@ COLUMNS = (
         "linear_sway_damping",
     )
     + METRIC_COLUMNS
-    + ("residual_percent_of_open_loop", "fault")
+    + ("residual_percent_of_open_loop", "fault", "noise_seed")
 )
+#: The studies whose cases of a sensor-based variant run once per noise seed.
+NOISE_STUDIES = ("nominal", "frequency_error", "faults")
+#: Entropy of the benchmark's noise seeds (:func:`noise_seed`).
+NOISE_ENTROPY = 35
 
 
 @dataclass(frozen=True)
@@ -147,6 +163,8 @@ class Case:
     #: Further parameter values, ("instance.parameter", value) pairs, set last (a
     #: design tried by a tuning study such as :mod:`cosim.studies.observer_tuning`).
     parameters: tuple[tuple[str, float], ...] = ()
+    #: The accelerometer's noise seed; None: its default (one draw for every case).
+    noise_seed: int | None = None
 
     @property
     def study(self) -> str:
@@ -179,6 +197,8 @@ class Case:
                         else given
                     )
                     out[f"{name}.{key}"] = timed
+            if self.noise_seed is not None and model == "Accelerometer":
+                out[f"{name}.seed"] = int(self.noise_seed)
             if self.manoeuvre is not None and model == "Operator":
                 from ..scenarios import manoeuvre_spec
 
@@ -255,22 +275,48 @@ def default_conditions() -> list[str]:
     return [p.name for p in table_a2_points()]
 
 
+def noise_seed(case: Case, draw: int) -> int:
+    """The accelerometer seed of draw ``draw`` (0, 1, ...) of ``case``: 1 to 2^31 - 1.
+
+    numpy's SeedSequence of :data:`NOISE_ENTROPY` spawned by the case (variant,
+    point, study, frequency error, fault, manoeuvre: a CRC-32 of their text) and the
+    draw: every case and every draw an independent stream, the same in every run of
+    the benchmark.
+    """
+    import zlib
+
+    key = "|".join(
+        str(v)
+        for v in (case.variant, case.condition, case.study, case.frequency_error, case.fault,
+                  case.manoeuvre, case.plant)
+    )
+    sequence = np.random.SeedSequence(NOISE_ENTROPY, spawn_key=(zlib.crc32(key.encode()), draw))
+    return 1 + int(sequence.generate_state(1, dtype=np.uint32)[0]) % (2**31 - 2)
+
+
 def cases(
     variants: Iterable[str] | None = None,
     conditions: Iterable[str] | None = None,
     studies: Iterable[str] = STUDIES,
     manoeuvre: str | None = None,
+    noise_seeds: int = 1,
 ) -> list[Case]:
     """Every case of the studies, study-major, then condition, then variant.
 
     Defaults: every variant (open loop first), the 12 Table A2 points, the
     seed manoeuvre (``manoeuvre``: a named one or a CSV table instead).
+    ``noise_seeds`` N > 1: each case of a variant that reads the accelerometer, in
+    the studies of :data:`NOISE_STUDIES`, N times with the seeds of
+    :func:`noise_seed` (1: every case once, with the accelerometer's default seed).
 
     Raises
     ------
     CosimError
-        Naming an unknown or missing variant, condition or study.
+        Naming an unknown or missing variant, condition or study, or a count of
+        noise seeds below 1.
     """
+    if not (isinstance(noise_seeds, int) and noise_seeds >= 1):
+        raise CosimError(f"--noise-seeds {noise_seeds!r}: must be an integer >= 1")
     from mastsway.configure import parameter_sets
 
     known_sets = list(parameter_sets())
@@ -319,7 +365,19 @@ def cases(
                         for f, parts in FAULTS.items()
                         if set(parts) <= models
                     ]
-    return out
+    if noise_seeds == 1:
+        return out
+    noisy = {v for v in variants if "Accelerometer" in {m for _, m, _ in loaded[v].components}}
+    expanded: list[Case] = []
+    for case in out:
+        if case.variant in noisy and case.study in NOISE_STUDIES:
+            expanded += [
+                dataclasses.replace(case, noise_seed=noise_seed(case, k))
+                for k in range(noise_seeds)
+            ]
+        else:
+            expanded.append(case)
+    return expanded
 
 
 def run_case(
@@ -367,7 +425,19 @@ def run_case(
         **run.metrics.as_dict(),
         "residual_percent_of_open_loop": None,
         "fault": case.fault,
+        # read back from the accelerometer: the seed that ran (None: the default's)
+        "noise_seed": (
+            None
+            if case.noise_seed is None
+            else int(_read_back_seed(run.result.parameters, variant))
+        ),
     }
+
+
+def _read_back_seed(parameters: dict, variant: Variant) -> int:
+    """The accelerometer's ``seed`` as its FMU reported it after initialization."""
+    (name,) = [n for n, model, _ in variant.components if model == "Accelerometer"]
+    return parameters[f"{name}.seed"]
 
 
 def add_open_loop_share(rows: list[dict]) -> list[dict]:
@@ -436,6 +506,7 @@ def run_benchmark(
     workers: int = 1,
     scheduler: str | None = None,
     out: Path | None = None,
+    noise_seeds: int = 1,
 ) -> list[dict]:
     """``cosim benchmark``: every case of :func:`cases`, run by :func:`run_cases`.
 
@@ -447,7 +518,7 @@ def run_benchmark(
     if workers < 1:
         raise CosimError(f"--workers {workers}: must be at least 1")
     check_scores_last_stop(manoeuvre, stop_time)
-    todo = cases(variants, conditions, studies, manoeuvre)
+    todo = cases(variants, conditions, studies, manoeuvre, noise_seeds)
     if out is not None:
         try:  # before the runs, so that a bad folder does not waste them
             out.mkdir(parents=True, exist_ok=True)
@@ -470,7 +541,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
 
 
 _TEXT_COLUMNS = {"variant", "study", "condition", "plant", "manoeuvre", "fault"}
-_INT_COLUMNS = {"stop_count", "measured_stops"}
+_INT_COLUMNS = {"stop_count", "measured_stops", "noise_seed"}
 _BOOL_COLUMNS = {"at_rest"}
 
 
@@ -513,11 +584,14 @@ def read_csv(path: Path) -> list[dict]:
 # --- summary -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Figure:
-    """Worst and median of one metric over a variant's runs in one study."""
+    """Worst, median and 95th percentile of one metric over a variant's runs in one
+    study (every noise draw of every case among them)."""
 
     worst: float | None
     median: float | None
     where: str | None  # the case of the worst value
+    p95: float | None = None
+    runs: int = 0
 
 
 def _describe(row: dict) -> str:
@@ -528,16 +602,28 @@ def _describe(row: dict) -> str:
         where += f" lag {1e3 * row['drive_lag']:.0f} ms"
     if row.get("fault"):
         where += f" {row['fault']}"
+    if row.get("noise_seed") is not None:
+        where += f", noise seed {row['noise_seed']}"
     return where
 
 
 def reduce(rows: list[dict], key: str) -> Figure:
-    """Largest and median value of ``key`` over ``rows`` (None values skipped)."""
+    """Largest, median and 95th-percentile value of ``key`` over ``rows`` (None values
+    skipped; an unsettled run's infinite settling time counts as the largest)."""
     values = [(r[key], r) for r in rows if r[key] is not None and not math.isnan(r[key])]
     if not values:
         return Figure(None, None, None)
     value, row = max(values, key=lambda item: item[0])
-    return Figure(value, float(np.median([v for v, _ in values])), _describe(row))
+    numbers = np.sort([v for v, _ in values])
+    # the order statistic at 95 % (no interpolation: inf stays inf, no warning)
+    p95 = float(numbers[min(len(numbers) - 1, math.ceil(0.95 * len(numbers)) - 1)])
+    middle = len(numbers) // 2
+    median = (
+        float(numbers[middle])
+        if len(numbers) % 2 or not math.isfinite(numbers[middle])
+        else float(0.5 * (numbers[middle - 1] + numbers[middle]))
+    )
+    return Figure(value, median, _describe(row), p95, len(numbers))
 
 
 def summary(rows: list[dict]) -> dict[str, dict[str, dict[str, Figure]]]:
