@@ -81,28 +81,28 @@ class FmuSource:
 #: linear step (linear_plant_step.h there) is the continuous plant's too.
 LINEAR_PLANT_NATIVE = SRC / "mastsway_fmi" / "native_linear_plant.c"
 
-#: Every FMU the project builds: model identifier, slave script, native step's C.
+def model_folder(model_identifier: str, folder: str,
+                 native: tuple[Path, ...] | None = None) -> FmuSource:
+    """The FMU whose slave and native step live in ``fmu_src/<folder>/`` by the
+    convention: ``mastsway_<folder>.py`` and ``native_<folder>.c`` (``native``: other
+    C instead). Adding a model means adding such a folder and a line here."""
+    here = SRC / folder
+    return FmuSource(model_identifier, here / f"mastsway_{folder}.py",
+                     (here / f"native_{folder}.c",) if native is None else native)
+
+
+#: Every FMU the project builds: model identifier and its folder.
 FMU_SOURCES = (
-    FmuSource("LumpedPlant", SRC / "lumped_plant" / "mastsway_lumped_plant.py",
-              (LINEAR_PLANT_NATIVE,)),
-    FmuSource("Operator", SRC / "operator" / "mastsway_operator.py",
-              (SRC / "operator" / "native_operator.c",)),
-    FmuSource("Dashpot", SRC / "dashpot" / "mastsway_dashpot.py",
-              (SRC / "dashpot" / "native_dashpot.c",)),
-    FmuSource("ProofMassActuator", SRC / "proof_mass" / "mastsway_proof_mass.py",
-              (SRC / "proof_mass" / "native_proof_mass.c",)),
-    FmuSource("ContinuousPlant", SRC / "continuous_plant" / "mastsway_continuous_plant.py",
-              (SRC / "continuous_plant" / "native_continuous_plant.c",)),
-    FmuSource("InputShaper", SRC / "input_shaper" / "mastsway_input_shaper.py",
-              (SRC / "input_shaper" / "native_input_shaper.c",)),
-    FmuSource("TractionDrive", SRC / "traction_drive" / "mastsway_traction_drive.py",
-              (SRC / "traction_drive" / "native_traction_drive.c",)),
-    FmuSource("Accelerometer", SRC / "accelerometer" / "mastsway_accelerometer.py",
-              (SRC / "accelerometer" / "native_accelerometer.c",)),
-    FmuSource("WheelEncoder", SRC / "wheel_encoder" / "mastsway_wheel_encoder.py",
-              (SRC / "wheel_encoder" / "native_wheel_encoder.c",)),
-    FmuSource("SwayObserver", SRC / "sway_observer" / "mastsway_sway_observer.py",
-              (SRC / "sway_observer" / "native_sway_observer.c",)),
+    model_folder("LumpedPlant", "lumped_plant", native=(LINEAR_PLANT_NATIVE,)),
+    model_folder("Operator", "operator"),
+    model_folder("Dashpot", "dashpot"),
+    model_folder("ProofMassActuator", "proof_mass"),
+    model_folder("ContinuousPlant", "continuous_plant"),
+    model_folder("InputShaper", "input_shaper"),
+    model_folder("TractionDrive", "traction_drive"),
+    model_folder("Accelerometer", "accelerometer"),
+    model_folder("WheelEncoder", "wheel_encoder"),
+    model_folder("SwayObserver", "sway_observer"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
