@@ -258,19 +258,21 @@ def test_the_sweep_cache_is_private_and_never_a_planted_folder(evil_library, fmu
 
 def test_the_sweep_cache_has_the_extraction_budget(fmu_paths, tmp_path, capsys, monkeypatch):
     # 6. The sweep's cache extracted an FMU in full whatever its size (a 1.2 MB FMU with a
-    # 700 MiB member); `cosim run` refuses it. Here the budget is lowered to 2 MiB and
-    # one FMU holds a member of 5 MiB of zeros (a few kB compressed).
+    # 700 MiB member); `cosim run` refuses it. Here the budget is lowered to 4 MiB (the
+    # FMUs extracted before the Dashpot's, in name order, take about 1.4 MiB, the
+    # Dashpot's own 0.7) and one FMU holds a member of 5 MiB of zeros (a few kB
+    # compressed): that member is the one refused.
     from test_hostile_input import rewrite
 
     build = tmp_path / "build"
     shutil.copytree(fmu_paths["Dashpot"].parent, build)
     rewrite(fmu_paths["Dashpot"], build / "Dashpot.fmu",
             add={"resources/padding.bin": b"\0" * (5 * 2**20)})
-    monkeypatch.setenv("MASTSWAY_MAX_EXTRACT_MB", "2")
+    monkeypatch.setenv("MASTSWAY_MAX_EXTRACT_MB", "4")
     line = one_line_error(capsys, ["sweep", str(_study(tmp_path)), "--out",
                                    str(tmp_path / "out"), "--workers", "1",
                                    "--build", str(build)])
-    assert "over the limit of 2 MiB" in line and "padding.bin" in line
+    assert "over the limit of 4 MiB" in line and "padding.bin" in line
 
 
 # --- files the masters write: never through a planted link ----------------------------

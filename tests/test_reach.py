@@ -1,0 +1,143 @@
+"""The reach model (mastsway.reach): the lumped plant's tip split by the reach ram.
+
+References, each independent of the model's relative-coordinate equations:
+- the lumped plant (mastsway.lumped.state_space) for the locked ram, at every Table A2
+  point and both drive modes: the same matrices to rounding (1e-12 relative: the tip
+  mass is summed from its two parts, one rounding);
+- the three masses' free-body equations in absolute coordinates (M q'' + C q' + K q =
+  forces), discretized by python-control's c2d (zero-order hold) at 1, 5 and 37 ms,
+  against scipy's matrix exponential of the relative model, mapped by the coordinate
+  change: 1e-10 relative (both exact; what is left is the two exponentials' rounding);
+- a ram held by a spring k_r: as k_r grows the sway frequency tends to the locked
+  plant's (the locked ram is the stiff limit), within 1e-6 at k_r = 1e12 N/m.
+"""
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+from mastsway.lumped import DriveMode, LumpedMast, zoh_discretize
+from mastsway.lumped import state_space as lumped_state_space
+from mastsway.parameters import ParameterError, TruckParameters
+from mastsway.reach import (INPUTS, OUTPUTS, REACH_CARRIAGE_MASS, ReachMast, reach_mast,
+                            reach_split, state_space)
+from mastsway.schedule import table_a2_points
+from mastsway.units import lb_to_kg
+
+
+def _truck(point) -> TruckParameters:
+    return TruckParameters(payload_mass=point.load, natural_frequency=point.natural_frequency,
+                           damping_ratio=point.damping_ratio)
+
+
+def test_the_split_keeps_the_tip_mass_and_puts_the_payload_on_the_reach_carriage():
+    for point in table_a2_points():
+        truck = _truck(point)
+        top, reach = reach_split(truck)
+        assert reach == REACH_CARRIAGE_MASS + point.load
+        assert top + reach == pytest.approx(truck.tip_mass, rel=1e-15)
+        assert top > 0.0
+    # the seed default: 1500 lb on the forks
+    top, reach = reach_split(TruckParameters())
+    assert reach == pytest.approx(115.0 + lb_to_kg(1500.0), rel=1e-15)  # the units' pound
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+def test_the_locked_ram_is_the_lumped_plant_at_every_table_a2_point(drive_mode):
+    lumped_rows = [OUTPUTS.index(n) for n in (
+        "tractor_position", "tractor_velocity", "tractor_acceleration", "tip_position",
+        "tip_velocity", "tip_acceleration", "deflection", "deflection_rate",
+        "drive_force_applied")]
+    for point in table_a2_points():
+        truck = _truck(point)
+        reach = reach_mast(truck)
+        lumped = lumped_state_space(LumpedMast.from_truck(truck), drive_mode)
+        locked = state_space(reach, drive_mode, locked=True)
+        cols = [INPUTS.index(n) for n in lumped.inputs]
+        np.testing.assert_allclose(locked.A, lumped.A, rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(locked.B[:, cols], lumped.B, rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(locked.C[lumped_rows], lumped.C[:9], rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(locked.D[np.ix_(lumped_rows, cols)], lumped.D[:9],
+                                   rtol=1e-12, atol=0.0)
+        # the locked ram takes no command: its force input acts on nothing
+        assert not locked.B[:, INPUTS.index("ram_force")].any()
+        # and carries the reach carriage with the mast top: F_r = m_r x_m''
+        ram, tip = OUTPUTS.index("ram_force_applied"), OUTPUTS.index("tip_acceleration")
+        np.testing.assert_allclose(locked.C[ram], reach.reach_mass * locked.C[tip], rtol=1e-15)
+
+
+def _absolute_model(mast: ReachMast, drive_mode: DriveMode):
+    """The free-body equations in absolute coordinates q = (x_t, x_m, x_r), written
+    out on their own: M q'' + C q' + K q = G u, as a python-control state space of
+    (q, q') with inputs INPUTS (acceleration mode: x_t'' prescribed)."""
+    m_t, m_m, m_r, k, c = (mast.tractor_mass, mast.mast_top_mass, mast.reach_mass,
+                           mast.stiffness, mast.damping)
+    A = np.zeros((6, 6))
+    B = np.zeros((6, 5))
+    A[0:3, 3:6] = np.eye(3)
+    # mast top: m_m x_m'' = -k (x_m - x_t) - c (v_m - v_t) - F_r + F_tip
+    A[4, [0, 1, 3, 4]] = [k / m_m, -k / m_m, c / m_m, -c / m_m]
+    B[4, 3], B[4, 4] = 1.0 / m_m, -1.0 / m_m
+    # reach carriage: m_r x_r'' = F_r
+    B[5, 4] = 1.0 / m_r
+    if drive_mode is DriveMode.FORCE:
+        # tractor: m_t x_t'' = k (x_m - x_t) + c (v_m - v_t) + F_d + F_c
+        A[3, [0, 1, 3, 4]] = [-k / m_t, k / m_t, -c / m_t, c / m_t]
+        B[3, 0], B[3, 2] = 1.0 / m_t, 1.0 / m_t
+    else:
+        B[3, 1], B[3, 2] = 1.0, 1.0 / m_t  # x_t'' = a_d + F_c / m_t
+    return control.ss(A, B, np.eye(6), np.zeros((6, 5)))
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+@pytest.mark.parametrize("step", [1e-3, 5e-3, 37e-3])
+def test_the_free_ram_matches_the_absolute_free_body_model_discretized_by_python_control(
+        drive_mode, step):
+    # relative z = (x_t, v_t, y, y', s, s') from absolute (x_t, x_m, x_r, v_t, v_m, v_r)
+    T = np.zeros((6, 6))
+    T[0, 0] = T[1, 3] = 1.0
+    T[2, 1], T[2, 0] = 1.0, -1.0
+    T[3, 4], T[3, 3] = 1.0, -1.0
+    T[4, 2], T[4, 1] = 1.0, -1.0
+    T[5, 5], T[5, 4] = 1.0, -1.0
+    for point in table_a2_points()[::3]:
+        mast = reach_mast(_truck(point))
+        ours = state_space(mast, drive_mode)
+        phi, gamma = zoh_discretize(ours.A, ours.B, step)
+        reference = control.c2d(_absolute_model(mast, drive_mode), step, method="zoh")
+        want_phi = T @ reference.A @ np.linalg.inv(T)
+        want_gamma = T @ reference.B
+        np.testing.assert_allclose(phi, want_phi, rtol=1e-10, atol=1e-10 * np.abs(phi).max())
+        np.testing.assert_allclose(gamma, want_gamma, rtol=1e-10,
+                                   atol=1e-10 * np.abs(gamma).max())
+
+
+def test_a_stiff_ram_tends_to_the_locked_plant():
+    # The ram as a spring k_r and damper between mast top and reach carriage: the sway
+    # mode of the free model with F_r = -k_r s - c_r s' tends to the locked plant's.
+    mast = reach_mast(TruckParameters())
+    free = state_space(mast, DriveMode.ACCELERATION)
+    locked_w = math.sqrt(mast.stiffness / mast.tip_mass)
+    ram = INPUTS.index("ram_force")
+    gaps = []
+    for k_r in (1e8, 1e10, 1e12):
+        A = free.A.copy()
+        feedback = np.zeros(6)
+        feedback[4] = -k_r
+        A += np.outer(free.B[:, ram], feedback)
+        poles = np.linalg.eigvals(A)
+        slow = min((p for p in poles if p.imag > 1e-9), key=lambda p: abs(p))
+        gaps.append(abs(abs(slow) / locked_w - 1.0))
+    assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 1e-6
+
+
+def test_bad_splits_are_refused_naming_the_value():
+    lumped = LumpedMast.from_truck(TruckParameters())
+    with pytest.raises(ParameterError, match="reach_mass = 2000"):
+        ReachMast.from_lumped(lumped, 2000.0)
+    with pytest.raises(ParameterError, match="reach_mass"):
+        ReachMast.from_lumped(lumped, -1.0)
+    with pytest.raises(ParameterError, match="mast_top_mass"):
+        ReachMast(1000.0, 0.0, 100.0, 1e4, 10.0)
