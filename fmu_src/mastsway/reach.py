@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import lumped
 from .lumped import DriveMode, LumpedMast, StateSpace
 from .parameters import ParameterError, TruckParameters, check_positive
 
@@ -61,23 +62,13 @@ from .parameters import ParameterError, TruckParameters, check_positive
 REACH_CARRIAGE_MASS = 115.0
 
 #: Inputs, in the column order of B: the lumped plant's, then the ram force.
-INPUTS = ("drive_force", "drive_acceleration", "tractor_control_force", "tip_force",
-          "ram_force")
-#: States of the free ram, in order (the locked ram has the first four).
-STATES = ("tractor_position", "tractor_velocity", "deflection", "deflection_rate",
-          "stroke", "stroke_rate")
-#: Outputs, in the row order of C: those the lumped plant has (the tip is the mast
-#: top), the reach carriage's motion, the stroke and the ram's force.
-OUTPUTS = (
-    "tractor_position",
-    "tractor_velocity",
-    "tractor_acceleration",
-    "tip_position",
-    "tip_velocity",
-    "tip_acceleration",
-    "deflection",
-    "deflection_rate",
-    "drive_force_applied",
+INPUTS = lumped.INPUTS + ("ram_force",)
+#: States of the free ram, in order (the locked ram has the lumped plant's four).
+STATES = lumped.STATES + ("stroke", "stroke_rate")
+#: Outputs, in the row order of C: the lumped plant's own nine (its tip is the mast
+#: top; not its carriage's four, the carriage being the mast top's here), the reach
+#: carriage's motion, the stroke and the ram's force.
+OUTPUTS = lumped.OUTPUTS[: lumped.OUTPUTS.index("drive_force_applied") + 1] + (
     "reach_position",
     "reach_velocity",
     "reach_acceleration",
