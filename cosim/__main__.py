@@ -13,8 +13,9 @@ Examples
     (default: the variant's default SSD, seed_default).
 ``python -m cosim run --variant dashpot --step 1e-3 --stop 30 --out results [--json]``
     Co-simulate one variant; write ``results/<run>/<variant>.csv`` (and with
-    ``--figure`` its ``.png``), ``<run>`` named after the variant or archive, the parameter set and a hash
-    of the overrides (cosim.run_outputs; the same again needs ``--force``);
+    ``--figure`` its ``.png``), ``<run>`` named after the variant or archive, the
+    parameter set and a hash of the overrides (cosim.run_outputs; the same again
+    needs ``--force``);
     print the metrics (``--json`` for scripts). ``--set plant.damping_ratio=0.03``
     overrides a parameter (the truck's height and load are ``--fork-height`` and
     ``--payload``, which move its sway frequency too: ``--set plant.payload_mass``

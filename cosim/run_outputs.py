@@ -109,8 +109,9 @@ def _value(value) -> str:
     return f"{value:g}"
 
 
-def write_run(run, out: Path, manoeuvre, described: str | None = None, stops=None,
-              figure: bool = True):
+def write_run(
+    run, out: Path, manoeuvre, described: str | None = None, stops=None, figure: bool = True
+):
     """``<out>/<name>.csv`` and, with ``figure``, ``.png`` of ``run``, renamed into
     place together (cosim.outputs); ``described`` (:func:`describe_run`) heads the
     CSV and the title.

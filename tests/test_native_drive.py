@@ -32,26 +32,11 @@ from cosim.fmu import FmuComponent
 from cosim.variants import run_variant
 
 from test_host_clock import _run as host_clock_run
-from test_value_buffer import _slave_object
+from native_checks import counted as _counted
+from native_checks import real_refs as _reals
+from native_checks import slave_object as _slave_object
 
 OFF = "MASTSWAY_FMU_NO_VALUE_BUFFER"
-
-
-def _counted(component, methods):
-    """Count the calls into the slave's ``methods`` (wrapped on the instance)."""
-    slave = _slave_object(component.name)
-    calls = dict.fromkeys(methods, 0)
-    for method in methods:
-        def counted(*args, _method=getattr(slave, method), _name=method):
-            calls[_name] += 1
-            return _method(*args)
-        setattr(slave, method, counted)
-    return calls
-
-
-def _reals(component, causality):
-    return [v.valueReference for v in component.model_description.modelVariables
-            if v.causality == causality and v.type == "Real"]
 
 
 def _load(fmu_paths, model, label, native, parameters, monkeypatch):

@@ -31,7 +31,8 @@ from mastsway.observer import (
     solve_in_order,
 )
 
-from test_value_buffer import _slave_object
+from native_checks import counted
+from native_checks import slave_object as _slave_object
 
 INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
           "feedforward_acceleration", "delivered_acceleration", "accelerometer_sample_time",
@@ -39,15 +40,7 @@ INPUTS = ("measured_acceleration", "encoder_position", "encoder_valid",
 
 
 def _counted(component, methods=("do_step", "_observer_kernel")):
-    """Count the calls into the slave's ``methods`` (wrapped on the instance)."""
-    slave = _slave_object(component.name)
-    calls = dict.fromkeys(methods, 0)
-    for method in methods:
-        def counted(*args, _method=getattr(slave, method), _name=method):
-            calls[_name] += 1
-            return _method(*args)
-        setattr(slave, method, counted)
-    return calls
+    return counted(component, methods)
 
 
 class Sensors:

@@ -26,21 +26,14 @@ from cosim.errors import CosimError
 from cosim.fmu import FmuComponent
 from mastsway_fmi.linear_plant import sequential_matvec
 
-from test_value_buffer import _slave_object
+from native_checks import counted
+from native_checks import slave_object as _slave_object
 
 PLANTS = ("LumpedPlant", "ContinuousPlant")
 
 
 def _counted(component, methods=("do_step", "_publish", "_linear_kernel")):
-    """Count the calls into the slave's ``methods`` (wrapped on the instance)."""
-    slave = _slave_object(component.name)
-    calls = dict.fromkeys(methods, 0)
-    for method in methods:
-        def counted(*args, _method=getattr(slave, method), _name=method):
-            calls[_name] += 1
-            return _method(*args)
-        setattr(slave, method, counted)
-    return calls
+    return counted(component, methods)
 
 
 def _refs(component, names):

@@ -23,6 +23,8 @@ import pytest
 
 from cosim.fmu import CosimError, FmuComponent
 
+from native_checks import slave_object as _slave_object
+
 MODELS = (
     "LumpedPlant",
     "ContinuousPlant",
@@ -156,20 +158,6 @@ def test_parameters_are_read_through_python_as_before(fmu_paths, monkeypatch):
     finally:
         fast.close()
         slow.close()
-
-
-def _slave_object(instance_name):
-    """The Python slave object behind an instance of this process (fmpy loads the FMU
-    here, so its slave lives in this interpreter)."""
-    import gc
-
-    from pythonfmu import Fmi2Slave
-
-    gc.collect()  # instances freed before: their slaves may wait in reference cycles
-    found = [o for o in gc.get_objects()
-             if isinstance(o, Fmi2Slave) and o.instance_name == instance_name]
-    assert len(found) == 1, found
-    return found[0]
 
 
 def test_only_the_step_calls_into_python_and_the_switch_restores_the_python_path(

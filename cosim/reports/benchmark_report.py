@@ -276,7 +276,7 @@ def noise_table(rows: list[dict]) -> str:
     noisy = [r for r in rows if r.get("noise_seed") is not None]
     if not noisy:
         return ""
-    seeds = {}
+    seeds: dict[tuple, int] = {}
     for r in noisy:  # draws per case: the case's rows without their seed
         key = (r["variant"], r["study"], r["condition"], r["frequency_error"], r["fault"])
         seeds[key] = seeds.get(key, 0) + 1

@@ -38,8 +38,9 @@ def measure(command: list[str], env: dict, timeout: float = 300.0) -> float:
     import resource
 
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    process = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE)
+    process = subprocess.Popen(
+        command, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     try:
         _, error = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -74,15 +75,26 @@ def main(argv: list[str] | None = None) -> int:
         "imports: numpy, scipy.linalg, fmpy": [python, "-c", "import numpy, scipy.linalg, fmpy"],
     }
     for variant in variants:
-        run = [python, "-m", "cosim", "run", "--variant", variant, "--stop", f"{args.stop:g}",
-               "--out", str(out), "--force"]
+        run = [
+            python,
+            "-m",
+            "cosim",
+            "run",
+            "--variant",
+            variant,
+            "--stop",
+            f"{args.stop:g}",
+            "--out",
+            str(out),
+            "--force",
+        ]
         if args.build:
             run += ["--build", args.build]
         jobs[f"cosim run --variant {variant}"] = run
         jobs[f"cosim run --variant {variant} --figure"] = run + ["--figure"]
     times: dict[str, list[float]] = {name: [] for name in jobs}
     try:
-        for name, command in jobs.items():  # once each first: bytecode caches written
+        for command in jobs.values():  # once each first: bytecode caches written
             measure(command, env)
         names = list(jobs)
         for r in range(args.repeats):
@@ -92,11 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         shutil.rmtree(out, ignore_errors=True)
     load = os.getloadavg()[0]
-    bytecode = "off (PYTHONDONTWRITEBYTECODE set)" if env.get("PYTHONDONTWRITEBYTECODE") \
-        else "on"
-    print(f"CPU of whole commands (user + system, with children), {args.stop:g} s runs, "
-          f"{args.repeats} rounds after one warm-up each; bytecode caches {bytecode}; "
-          f"load average {load:.2f} on {os.cpu_count()} cores")
+    bytecode = "off (PYTHONDONTWRITEBYTECODE set)" if env.get("PYTHONDONTWRITEBYTECODE") else "on"
+    print(
+        f"CPU of whole commands (user + system, with children), {args.stop:g} s runs, "
+        f"{args.repeats} rounds after one warm-up each; bytecode caches {bytecode}; "
+        f"load average {load:.2f} on {os.cpu_count()} cores"
+    )
     print(f"  {'command':58s} {'median s':>9s} {'least s':>8s}")
     for name, values in times.items():
         print(f"  {name:58s} {statistics.median(values):9.2f} {min(values):8.2f}")

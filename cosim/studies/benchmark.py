@@ -287,8 +287,15 @@ def noise_seed(case: Case, draw: int) -> int:
 
     key = "|".join(
         str(v)
-        for v in (case.variant, case.condition, case.study, case.frequency_error, case.fault,
-                  case.manoeuvre, case.plant)
+        for v in (
+            case.variant,
+            case.condition,
+            case.study,
+            case.frequency_error,
+            case.fault,
+            case.manoeuvre,
+            case.plant,
+        )
     )
     sequence = np.random.SeedSequence(NOISE_ENTROPY, spawn_key=(zlib.crc32(key.encode()), draw))
     return 1 + int(sequence.generate_state(1, dtype=np.uint32)[0]) % (2**31 - 2)

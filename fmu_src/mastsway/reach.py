@@ -129,8 +129,9 @@ class ReachMast:
                 f"reach_mass = {reach_mass!r} kg: must be below the tip mass "
                 f"{mast.tip_mass!r} kg (the mast top keeps the rest)"
             )
-        return cls(mast.tractor_mass, mast.tip_mass - reach_mass, reach_mass,
-                   mast.stiffness, mast.damping)
+        return cls(
+            mast.tractor_mass, mast.tip_mass - reach_mass, reach_mass, mast.stiffness, mast.damping
+        )
 
     def locked(self) -> LumpedMast:
         """The lumped plant the locked ram makes: m_tip = m_m + m_r."""

@@ -146,13 +146,13 @@ def _feasible(w2: np.ndarray, loads: np.ndarray, error: float, exact: int | None
       mean of those vertices).
     """
     low, high = (1.0 + error) ** -2, (1.0 - error) ** -2
-    w2, loads = [float(x) for x in w2], [float(x) for x in loads]
+    w2s, loads_ = [float(x) for x in w2], [float(x) for x in loads]
     if exact is not None:
-        wj, lj = w2[exact], loads[exact]
+        wj, lj = w2s[exact], loads_[exact]
         b_low, b_high = _LEAST_COMPLIANCE, math.inf
         if lj > 0.0:
             b_high = 1.0 / (wj * lj)  # a >= 0
-        for wi, li in zip(w2, loads):
+        for wi, li in zip(w2s, loads_):
             c0, c1 = wi / wj, wi * (li - lj)  # u_i = c0 + c1 b
             if c1 == 0.0:
                 if not low * (1 - 1e-12) <= c0 <= high * (1 + 1e-12):
@@ -167,12 +167,13 @@ def _feasible(w2: np.ndarray, loads: np.ndarray, error: float, exact: int | None
         return (1.0 / wj - b * lj, b)
     # edges p a + q b <= r
     edges = [(-1.0, 0.0, 0.0), (0.0, -1.0, -_LEAST_COMPLIANCE)]
-    for wi, li in zip(w2, loads):
+    for wi, li in zip(w2s, loads_):
         edges += [(wi, wi * li, high), (-wi, -wi * li, -low)]
 
     def inside(a: float, b: float) -> bool:
-        return all(p * a + q * b <= r + 1e-12 * (abs(p * a) + abs(q * b) + abs(r))
-                   for p, q, r in edges)
+        return all(
+            p * a + q * b <= r + 1e-12 * (abs(p * a) + abs(q * b) + abs(r)) for p, q, r in edges
+        )
 
     vertices = []
     for i, (p1, q1, r1) in enumerate(edges):
