@@ -10,8 +10,8 @@ References:
   :data:`cosim.metrics.REST_POSITION` (10 mm): well above what a settled sway leaves
   (g/m_t times a residual deflection of a few micrometres) and the grid's rounding of
   the command's switches (h sum |delta a|, 1 ms), well below the creep a force limit
-  that keeps its clipped impulse leaves (the scheduled dashpot: 123 mm/s after the
-  jerk-limited cycle, 215 mm/s after the joystick profile, 180 mm/s after harsh);
+  that keeps its clipped impulse leaves (the scheduled dashpot: 123 mm off after the
+  jerk-limited cycle and 180 mm after harsh, 215 mm/s after the joystick profile);
 - a creeping truck, constructed: a rigid truck driven by the seed's command plus a
   bias of 2 mm/s^2 over its first second (2 mm/s left after the stop): the metric
   marks it not at rest, and the same truck without the bias at rest.
@@ -74,9 +74,11 @@ def test_every_variant_stands_after_inching(build_dir, variant):
 #:
 #: The scheduled dashpot clips its force command before its lag; where the limit acts
 #: (every manoeuvre but the seed's and the inching moves) the clipped force keeps a net
-#: impulse and the truck rolls on after the stop: 180 mm/s after harsh, 123 mm/s after
-#: the jerk-limited cycle, 215 mm/s after the joystick's first stop, 44 mm/s after the
-#: double's, 24 mm/s after the warehouse's (the default point). Giving the withheld
+#: impulse and the truck ends displaced or rolls on after the stop: 180 mm off after
+#: harsh and 123 mm after the jerk-limited cycle (at rest: the withheld impulse came
+#: back as the sway died), rolling at 215 mm/s after the joystick's first stop, 44 mm/s
+#: after the double's, 9 mm/s after the warehouse's last (the default point, `cosim run
+#: --manoeuvre ...`'s stop table). Giving the withheld
 #: impulse back through the drive (a critically damped return loop, tried) stopped the
 #: truck but re-excited the sway it had damped: at harsh, 360 in / 3000 lb, the residual
 #: went from 0.068% to 9.4% of a/w^2 with a 0.25 s return, 1.7% with 4 s (and the truck
