@@ -653,18 +653,12 @@ def _label(engine: str) -> str:
 
 def engines(args) -> None:
     """The engine part of :func:`main` (module docstring, items 1 and 2), on each of
-    ``--archives``, interleaved."""
+    ``--archives``, interleaved: the per-archive tables, the sensor-based variant's
+    ratio to the dashpot's, then the instruction counts."""
     archives = args.archives.split(",")
-    chosen = args.engines.split(",") if args.engines else list(ENGINES)
-    installed = [e for e in ENGINES if e != "numpy" and e in chosen]
-    notes = []
-    for optional in [e for e in ("ecos", "ecos_csv", "libcosim") if e in installed]:
-        try:
-            pinned(optional, args.build, 0.01)
-        except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
-            installed.remove(optional)
-            notes.append(f"{optional} not run: {error}")
+    installed, notes = _installed_engines(args)
     compared = [n for n in ("master", "ecos", "ecos_csv") if n in installed]
+    chosen = args.engines.split(",") if args.engines else list(ENGINES)
     per_archive: dict[str, list[str]] = {}
     for archive in archives:
         # the numpy floor is the dashpot's closed loop (engine_timing._numpy)
@@ -675,72 +669,102 @@ def engines(args) -> None:
         per_archive[archive] = names
     keys = [(name, archive) for archive, names in per_archive.items() for name in names]
     runs = interleaved(keys, args.repeats, args.build, args.stop, args.baseline)
+    for archive, names in per_archive.items():
+        _print_archive(archive, names, runs, compared, args)
+    _print_sensor_ratio(per_archive, runs)
+    for note in notes:
+        print("  " + note)
+    if not args.no_instructions:
+        _print_instructions(keys, per_archive, archives, compared, args)
+
+
+def _installed_engines(args) -> tuple[list[str], list[str]]:
+    """The chosen engines this machine can run (numpy apart), and a note per one it cannot."""
+    chosen = args.engines.split(",") if args.engines else list(ENGINES)
+    installed = [e for e in ENGINES if e != "numpy" and e in chosen]
+    notes = []
+    for optional in [e for e in ("ecos", "ecos_csv", "libcosim") if e in installed]:
+        try:
+            pinned(optional, args.build, 0.01)
+        except RuntimeError as error:  # not installed here (ecos: Debian's libtbb12)
+            installed.remove(optional)
+            notes.append(f"{optional} not run: {error}")
+    return installed, notes
+
+
+def _print_archive(archive: str, names: list[str], runs: dict, compared: list[str], args):
+    """One archive's table: each engine's stepping and whole run per step, its ratio to
+    the numpy floor, which step loop ran, and the ratios to ecos and to the baseline."""
 
     def med(key, figure, which):
         return statistics.median(r[figure][which] for r in runs[key])
 
-    for archive, names in per_archive.items():
-        signals = recorded_signals(archive)
+    signals = recorded_signals(archive)
+    print(
+        f"per step, {archive}.ssp, {args.stop:g} s at {STEP:g} s, every engine recording "
+        f"{len(signals)} signals ({', '.join(signals)}) at every step; each run a child "
+        f"process pinned to one core; {args.repeats} interleaved rounds (medians; ratios: "
+        "median of the ratios within a round):"
+    )
+    floor_key = ("numpy", archive) if "numpy" in names else None
+    print(f"  {'':<52} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
+    heads = ("CPU us", "wall us")
+    print(f"  {'':<52} {heads[0]:>10} {heads[1]:>10} {heads[0]:>13} {heads[1]:>13} {'CPU':>8}")
+    for name in names:
+        key = (name, archive)
+        shown = f"{median_ratio(runs[key], runs[floor_key]):8.1f}" if floor_key else f"{'-':>8}"
         print(
-            f"per step, {archive}.ssp, {args.stop:g} s at {STEP:g} s, every engine recording "
-            f"{len(signals)} signals ({', '.join(signals)}) at every step; each run a child "
-            f"process pinned to one core; {args.repeats} interleaved rounds (medians; ratios: "
-            "median of the ratios within a round):"
+            f"  {_label(name):<52} {1e6 * med(key, 'stepping', 0):10.1f} "
+            f"{1e6 * med(key, 'stepping', 1):10.1f} {1e6 * med(key, 'whole', 0):13.1f} "
+            f"{1e6 * med(key, 'whole', 1):13.1f} {shown}"
         )
-        floor_key = ("numpy", archive) if "numpy" in names else None
-        print(f"  {'':<52} {'stepping only':>21} {'whole run (loading incl.)':>27} {'/ numpy':>8}")
-        heads = ("CPU us", "wall us")
-        print(f"  {'':<52} {heads[0]:>10} {heads[1]:>10} {heads[0]:>13} {heads[1]:>13} {'CPU':>8}")
-        for name in names:
-            key = (name, archive)
-            shown = f"{median_ratio(runs[key], runs[floor_key]):8.1f}" if floor_key else f"{'-':>8}"
+    for name in ("master", "master_ssp"):
+        if name in names:  # what ran, read back from each run
+            loops = sorted({r["loop"] for r in runs[(name, archive)]})
+            print(f"  {_label(name)}: step loop {', '.join(loops)} (cosim.step_loop)")
+    if floor_key:
+        print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
+    for ecos in ("ecos", "ecos_csv"):
+        if ecos not in names:
+            continue
+        for name in [n for n in ("master", "master_ssp", "fmpy") if n in names]:
+            a, b = runs[(name, archive)], runs[(ecos, archive)]
             print(
-                f"  {_label(name):<52} {1e6 * med(key, 'stepping', 0):10.1f} "
-                f"{1e6 * med(key, 'stepping', 1):10.1f} {1e6 * med(key, 'whole', 0):13.1f} "
-                f"{1e6 * med(key, 'whole', 1):13.1f} {shown}"
+                f"  {name} / {ecos}: stepping CPU {median_ratio(a, b):.2f}, "
+                f"wall {median_ratio(a, b, which=1):.2f}; whole run CPU "
+                f"{median_ratio(a, b, 'whole'):.2f}"
+                + ("  (target <= 1.1)" if name == "master" and archive == "dashpot" else "")
             )
-        for name in ("master", "master_ssp"):
-            if name in names:  # what ran, read back from each run
-                loops = sorted({r["loop"] for r in runs[(name, archive)]})
-                print(f"  {_label(name)}: step loop {', '.join(loops)} (cosim.step_loop)")
-        if floor_key:
-            print("  target (issue 24): master / numpy <= 9 (stepping CPU)")
-        for ecos in ("ecos", "ecos_csv"):
-            if ecos not in names:
-                continue
-            for name in [n for n in ("master", "master_ssp", "fmpy") if n in names]:
-                a, b = runs[(name, archive)], runs[(ecos, archive)]
-                print(
-                    f"  {name} / {ecos}: stepping CPU {median_ratio(a, b):.2f}, "
-                    f"wall {median_ratio(a, b, which=1):.2f}; whole run CPU "
-                    f"{median_ratio(a, b, 'whole'):.2f}"
-                    + ("  (target <= 1.1)" if name == "master" and archive == "dashpot" else "")
-                )
-        if args.baseline is not None:
-            print(f"  baseline: the FMUs of {args.baseline} ({_commit(args.baseline)})")
-            for name in compared:
-                a, b = runs[(name, archive)], runs[(name + BASELINE, archive)]
-                print(
-                    f"  {name}, these FMUs / baseline FMUs: stepping CPU "
-                    f"{median_ratio(a, b):.2f}, whole run CPU {median_ratio(a, b, 'whole'):.2f}"
-                )
-    if REFERENCE_ARCHIVE in per_archive and SENSOR_ARCHIVE in per_archive:
-        print(
-            f"{SENSOR_ARCHIVE} / {REFERENCE_ARCHIVE}, the same engine and recorded signals, "
-            f"interleaved (target <= {SENSOR_TARGET:g} in our master and in ecos, stepping CPU):"
-        )
-        for name in per_archive[SENSOR_ARCHIVE]:
-            if name not in per_archive[REFERENCE_ARCHIVE]:
-                continue
-            a, b = runs[(name, SENSOR_ARCHIVE)], runs[(name, REFERENCE_ARCHIVE)]
+    if args.baseline is not None:
+        print(f"  baseline: the FMUs of {args.baseline} ({_commit(args.baseline)})")
+        for name in compared:
+            a, b = runs[(name, archive)], runs[(name + BASELINE, archive)]
             print(
-                f"  {_label(name):<52} stepping CPU {median_ratio(a, b):6.2f}, whole run "
-                f"(loading incl.) CPU {median_ratio(a, b, 'whole'):6.2f}"
+                f"  {name}, these FMUs / baseline FMUs: stepping CPU "
+                f"{median_ratio(a, b):.2f}, whole run CPU {median_ratio(a, b, 'whole'):.2f}"
             )
-    for note in notes:
-        print("  " + note)
-    if args.no_instructions:
+
+
+def _print_sensor_ratio(per_archive: dict[str, list[str]], runs: dict) -> None:
+    """observer_lqg / dashpot_scheduled per engine, when both archives ran."""
+    if REFERENCE_ARCHIVE not in per_archive or SENSOR_ARCHIVE not in per_archive:
         return
+    print(
+        f"{SENSOR_ARCHIVE} / {REFERENCE_ARCHIVE}, the same engine and recorded signals, "
+        f"interleaved (target <= {SENSOR_TARGET:g} in our master and in ecos, stepping CPU):"
+    )
+    for name in per_archive[SENSOR_ARCHIVE]:
+        if name not in per_archive[REFERENCE_ARCHIVE]:
+            continue
+        a, b = runs[(name, SENSOR_ARCHIVE)], runs[(name, REFERENCE_ARCHIVE)]
+        print(
+            f"  {_label(name):<52} stepping CPU {median_ratio(a, b):6.2f}, whole run "
+            f"(loading incl.) CPU {median_ratio(a, b, 'whole'):6.2f}"
+        )
+
+
+def _print_instructions(keys, per_archive, archives, compared, args) -> None:
+    """Instructions per step of every run (valgrind), and their ratios."""
     import shutil
 
     if shutil.which("valgrind") is None:
