@@ -103,6 +103,7 @@ FMU_SOURCES = (
     model_folder("Accelerometer", "accelerometer"),
     model_folder("WheelEncoder", "wheel_encoder"),
     model_folder("SwayObserver", "sway_observer"),
+    model_folder("ReachPlant", "reach_plant", native=(LINEAR_PLANT_NATIVE,)),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

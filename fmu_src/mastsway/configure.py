@@ -124,6 +124,36 @@ def plant_from_parameters(given: Mapping) -> tuple[LumpedMast, DriveMode, np.nda
     return mast, drive_mode, initial
 
 
+def reach_plant_from_parameters(given: Mapping):
+    """(model, drive mode, locked, initial state) of ``ReachPlant``.
+
+    The lumped plant of the same parameters (:func:`plant_from_parameters`), its tip
+    split by :meth:`mastsway.reach.ReachMast.from_lumped` with the reach mass
+    ``reach_carriage_mass + payload_mass``; the initial state (x_t, v_t, y, y', s, s'),
+    the last two 0 when the ram is locked.
+    """
+    from .interfaces import reach_plant_interface
+    from .reach import ReachMast
+
+    p = _values("ReachPlant", reach_plant_interface, given)
+    lumped_names = set(_values("LumpedPlant", lumped_plant_interface, {}))
+    mast, drive_mode, initial = plant_from_parameters(
+        {k: v for k, v in p.items() if k in lumped_names}
+    )
+    locked = _source("ram_locked", p["ram_locked"], (0, 1)) == 1
+    reach_mass = check_nonnegative("reach_carriage_mass", p["reach_carriage_mass"], "kg")
+    model = ReachMast.from_lumped(mast, reach_mass + p["payload_mass"])
+    stroke = (
+        [0.0, 0.0]
+        if locked
+        else [
+            check_finite("initial_stroke", p["initial_stroke"], "m"),
+            check_finite("initial_stroke_rate", p["initial_stroke_rate"], "m/s"),
+        ]
+    )
+    return model, drive_mode, locked, np.concatenate([initial, stroke])
+
+
 def operator_from_parameters(given: Mapping) -> tuple[Manoeuvre | CommandTable, float]:
     """(command, vehicle mass kg) of ``Operator``.
 

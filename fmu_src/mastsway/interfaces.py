@@ -443,6 +443,122 @@ def lumped_plant_interface(truck: TruckParameters | None = None) -> FmuInterface
     )
 
 
+def reach_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
+    """Interface of the reach plant FMU ``ReachPlant`` (:mod:`mastsway.reach`): the
+    lumped plant's parameters, inputs and first nine outputs (its tip the mast top),
+    the reach carriage's mass, the ram force as a fifth input, and the reach
+    carriage's motion, the stroke and the ram's force as outputs."""
+    from .reach import REACH_CARRIAGE_MASS
+
+    lumped = lumped_plant_interface(truck)
+    keep = [v for v in lumped.variables if v.causality in ("parameter", "input")]
+    rename = {
+        "tip_position": ("m", "Mast-top position x_m (the mast's own top and lift carriage)"),
+        "tip_velocity": ("m/s", "Mast-top velocity"),
+        "tip_acceleration": ("m/s2", "Mast-top acceleration (with the inputs now held)"),
+        "deflection": ("m", "Mast deflection y = x_m - x_tractor (negative: top behind)"),
+    }
+    outputs = []
+    for v in lumped.variables:
+        if v.causality == "output" and v.name in rename:
+            outputs.append(_out(v.name, *rename[v.name]))
+        elif v.causality == "output" and v.name in (
+            "tractor_position", "tractor_velocity", "tractor_acceleration",
+            "deflection_rate", "drive_force_applied",
+        ):
+            outputs.append(v)
+    variables = (
+        *keep,
+        _p(
+            "reach_carriage_mass",
+            "kg",
+            "Reach carriage and forks without the load, moved by the ram (the 115 kg the "
+            "seed's script adds to the carriage: an assumption); the payload rides on it",
+            REACH_CARRIAGE_MASS,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "ram_locked",
+            "1",
+            "1: the ram holds the reach carriage on the mast top (the lumped plant); "
+            "0: it moves under ram_force",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "initial_stroke",
+            "m",
+            "Stroke of the ram from its working position at the start time",
+            0.0,
+            min=-MAX_DEFLECTION,
+            max=MAX_DEFLECTION,
+        ),
+        _p(
+            "initial_stroke_rate",
+            "m/s",
+            "Stroke rate at the start time",
+            0.0,
+            min=-MAX_SPEED,
+            max=MAX_SPEED,
+        ),
+        _in(
+            "ram_force",
+            "N",
+            "Reach ram force on the reach carriage, forward positive (its reaction on the mast "
+            "top); acts only when ram_locked = 0",
+        ),
+        *outputs,
+        _out("reach_position", "m", "Reach carriage position x_r = x_m + stroke"),
+        _out("reach_velocity", "m/s", "Reach carriage velocity"),
+        _out(
+            "reach_acceleration", "m/s2", "Reach carriage acceleration (with the inputs now held)"
+        ),
+        _out("stroke", "m", "Ram stroke x_r - x_m from its working position"),
+        _out("stroke_rate", "m/s", "Ram stroke rate"),
+        _out(
+            "ram_force_applied",
+            "N",
+            "Force the ram applies to the reach carriage (locked: the force that carries it "
+            "with the mast top)",
+        ),
+        _cp("mast_top_mass", "kg", "m_m: the lumped tip mass less the reach mass"),
+        _cp("reach_mass", "kg", "m_r: reach carriage, forks and payload"),
+        _cp("mast_stiffness", "N/m", "Mast stiffness k in use (the lumped plant's)"),
+        _cp("mast_damping", "N.s/m", "Mast damping c in use (the lumped plant's)"),
+    )
+    return FmuInterface(
+        model_identifier="ReachPlant",
+        description="Reach-truck mast sway with the reach ram: tractor, mast top and reach "
+        "carriage (the lumped plant's tip split), exact integration (inputs held, or ramped)",
+        variables=variables,
+        feedthrough=_reach_feedthrough(truck),
+        default_experiment=(0.0, 20.0, 1e-3),
+        can_interpolate_inputs=True,
+    )
+
+
+def _reach_feedthrough(truck: TruckParameters | None) -> dict[str, tuple[str, ...]]:
+    """Direct input-to-output dependencies of the reach plant: its D matrix's nonzero
+    entries in both drive modes, free and locked."""
+    from .reach import reach_mast
+    from .reach import state_space as reach_state_space
+
+    mast = reach_mast(TruckParameters() if truck is None else truck)
+    feed: dict[str, set[str]] = {}
+    for mode in DriveMode:
+        for locked in (False, True):
+            ss = reach_state_space(mast, mode, locked)
+            for i, out in enumerate(ss.outputs):
+                for j, inp in enumerate(ss.inputs):
+                    if ss.D[i, j] != 0.0:
+                        feed.setdefault(out, set()).add(inp)
+    inputs = ss.inputs
+    return {out: tuple(i for i in inputs if i in deps) for out, deps in feed.items()}
+
+
 def _carriage_outputs() -> tuple[Variable, ...]:
     return (
         _out("carriage_position", "m", "Position of the carriage (with the payload)"),
@@ -1787,6 +1903,7 @@ _DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "Accelerometer": accelerometer_interface,
     "WheelEncoder": wheel_encoder_interface,
     "SwayObserver": sway_observer_interface,
+    "ReachPlant": reach_plant_interface,
 }
 
 
@@ -1857,6 +1974,15 @@ ACTS_WHEN: dict[str, dict[str, str]] = {
         "stiffness": "mast_parameter_source = 1",
         "damping": "mast_parameter_source = 1",
         "fork_height": "mast_parameter_source = 2",
+    },
+    "ReachPlant": {
+        "natural_frequency": "mast_parameter_source = 0",
+        "damping_ratio": "mast_parameter_source = 0",
+        "stiffness": "mast_parameter_source = 1",
+        "damping": "mast_parameter_source = 1",
+        "fork_height": "mast_parameter_source = 2",
+        "initial_stroke": "ram_locked = 0",
+        "initial_stroke_rate": "ram_locked = 0",
     },
     "ContinuousPlant": {
         "root_stiffness": "mast_parameter_source in (0, 1)",

@@ -32,6 +32,8 @@ from .base import MastswaySlave
 class LinearPlantSlave(MastswaySlave):
     """Common FMI behaviour of the plant FMUs (see the module docstring)."""
 
+    #: the plant's inputs, in the column order of its model's B (every one ramped); a
+    #: plant with other inputs (the reach plant's ram force) names its own
     RAMPED_INPUTS = INPUTS
     #: extra outputs (not rows, not forms) a subclass's native step computes itself
     NATIVE_EXTRAS: frozenset[str] = frozenset()
@@ -42,7 +44,7 @@ class LinearPlantSlave(MastswaySlave):
         # the plant inputs' slots in the value buffer, in the order of INPUTS: a slice
         # when they are contiguous (the interface declares them in that order), so
         # that reading u is a view, not a gather
-        slots = [self._INPUT_SLOTS[name] for name in INPUTS]
+        slots = [self._INPUT_SLOTS[name] for name in self.RAMPED_INPUTS]
         first = slots[0]
         self._input_slots = (slice(first, first + len(slots))
                              if slots == list(range(first, first + len(slots)))
@@ -64,10 +66,10 @@ class LinearPlantSlave(MastswaySlave):
         # overflows takes the full check, which names what is not finite, if anything)
         if not 0.0 < step_size < math.inf:
             check_step_size(self, step_size)
-        n, m = self._n_states, len(INPUTS)
+        n, m = self._n_states, len(self.RAMPED_INPUTS)
         u = self._inputs
         if not math.isfinite(sum(u.tolist())):
-            check_inputs_finite(self, INPUTS, u)
+            check_inputs_finite(self, self.RAMPED_INPUTS, u)
         rates = self._input_rates
         h = resolved_step(step_size)  # the map of h to 10 digits (resolved_step)
         self._step_matrix(h)
@@ -110,7 +112,7 @@ class LinearPlantSlave(MastswaySlave):
         lazy = self._lazy_outputs()
         rows = [published[name] if name in published and name not in lazy
                 and name not in self._forms else -1 for name in self._model.outputs]
-        n, m = self._n_states, len(INPUTS)
+        n, m = self._n_states, len(self.RAMPED_INPUTS)
         # the published forms of the state: [slot, 1 linear / 2 quadratic, scale, terms,
         # then per term its weight and its n coefficients], one after the other
         forms = []
@@ -275,7 +277,7 @@ class LinearPlantSlave(MastswaySlave):
         self._step_matrices: dict[float, np.ndarray] = {}
         self._step_lists: dict[float, list[list[float]]] = {}
         self._step_rows = np.zeros(len(model.outputs))
-        self._step_inputs = np.zeros(len(INPUTS))
+        self._step_inputs = np.zeros(len(self.RAMPED_INPUTS))
         self._step_meta = np.zeros(3)
         self._outputs = None
 
