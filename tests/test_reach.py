@@ -141,3 +141,121 @@ def test_bad_splits_are_refused_naming_the_value():
         ReachMast.from_lumped(lumped, -1.0)
     with pytest.raises(ParameterError, match="mast_top_mass"):
         ReachMast(1000.0, 0.0, 100.0, 1e4, 10.0)
+
+
+# --- the FMU --------------------------------------------------------------------------
+LUMPED_OUTPUTS = ["tractor_position", "tractor_velocity", "tractor_acceleration",
+                  "tip_position", "tip_velocity", "tip_acceleration", "deflection",
+                  "deflection_rate", "drive_force_applied"]
+PLANT_INPUTS = ["drive_force", "drive_acceleration", "tractor_control_force", "tip_force"]
+
+
+def _drive(component, inputs, outputs, steps, step, seed=3):
+    """Outputs after each of ``steps`` steps of random inputs held over each step."""
+    rng = np.random.default_rng(seed)
+    ins, outs = component.value_references(inputs), component.value_references(outputs)
+    scale = {"drive_force": 2000.0, "drive_acceleration": 0.5, "tractor_control_force": 500.0,
+             "tip_force": 300.0, "ram_force": 400.0}
+    trace = []
+    for k in range(steps):
+        component.set_reals(ins, [scale[n] * rng.standard_normal() for n in inputs])
+        component.do_step(k * step, step)
+        trace.append(component.get_reals(outs))
+    return np.array(trace)
+
+
+def _point_parameters(point, drive_mode):
+    return {"drive_mode": int(drive_mode), "mast_parameter_source": 2,
+            "fork_height": point.fork_height, "payload_mass": point.load}
+
+
+@pytest.mark.parametrize("drive_mode", list(DriveMode))
+def test_the_locked_fmu_is_the_lumped_plant_fmu(fmu_paths, drive_mode):
+    # the same random inputs into ReachPlant (ram locked) and LumpedPlant, 2 s at 1 ms:
+    # every output they share agrees to 1e-9 of its largest value (the locked matrices
+    # are the lumped ones to 1e-12; their exponentials and 2000 steps keep the rest)
+    from cosim.fmu import FmuComponent
+
+    for point in table_a2_points()[::4]:
+        runs = []
+        for model, extra in (("ReachPlant", {"ram_locked": 1}), ("LumpedPlant", {})):
+            c = FmuComponent.load(fmu_paths[model], f"{model} locked {point.name}")
+            try:
+                c.initialize(0.0, 2.0, {**_point_parameters(point, drive_mode), **extra})
+                runs.append(_drive(c, PLANT_INPUTS, LUMPED_OUTPUTS, 2000, 1e-3))
+            finally:
+                c.close()
+        reach, lumped = runs
+        scale = np.abs(lumped).max(axis=0)
+        assert np.all(np.abs(reach - lumped) <= 1e-9 * scale), point.name
+
+
+@pytest.mark.parametrize("step", [1e-3, 5e-3, 37e-3])
+def test_the_free_fmu_matches_python_controls_exact_discretization(fmu_paths, step):
+    # the FMU's deflection, stroke and reach carriage after each held step, against the
+    # absolute free-body model discretized by python-control (zoh), stepped by hand
+    from cosim.fmu import FmuComponent
+
+    point = table_a2_points()[2]
+    mast = reach_mast(_truck(point))
+    for drive_mode in DriveMode:
+        reference = control.c2d(_absolute_model(mast, drive_mode), step, method="zoh")
+        rng = np.random.default_rng(11)
+        u = rng.standard_normal((200, 5)) * [2000.0, 0.5, 500.0, 300.0, 400.0]
+        q = np.zeros(6)
+        want = []
+        for row in u:
+            q = reference.A @ q + reference.B @ row
+            # deflection y = x_m - x_t, stroke s = x_r - x_m, reach position x_r
+            want.append([q[1] - q[0], q[2] - q[1], q[2]])
+        c = FmuComponent.load(fmu_paths["ReachPlant"], f"free reach {step} {drive_mode}")
+        try:
+            c.initialize(0.0, 200 * step, {"drive_mode": int(drive_mode),
+                                           "mast_parameter_source": 0,
+                                           "natural_frequency": point.natural_frequency,
+                                           "damping_ratio": point.damping_ratio,
+                                           "payload_mass": point.load})
+            ins = c.value_references(INPUTS)
+            outs = c.value_references(["deflection", "stroke", "reach_position"])
+            got = []
+            for k, row in enumerate(u):
+                c.set_reals(ins, row.tolist())
+                c.do_step(k * step, step)
+                got.append(c.get_reals(outs))
+        finally:
+            c.close()
+        got, want = np.array(got), np.array(want)
+        assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max(axis=0)), drive_mode
+
+
+def test_the_fmu_steps_without_python_after_its_first_step(fmu_paths):
+    from cosim.fmu import FmuComponent
+    from native_checks import counted
+
+    c = FmuComponent.load(fmu_paths["ReachPlant"], "native reach")
+    try:
+        c.initialize(0.0, 10.0, {})
+        calls = counted(c, ("do_step", "_linear_kernel"))
+        _drive(c, INPUTS, ["stroke", "deflection"], 100, 1e-3)
+        assert calls == {"do_step": 1, "_linear_kernel": 1}, calls
+        assert c.get("reach_mass") == pytest.approx(REACH_CARRIAGE_MASS + lb_to_kg(1500.0))
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize(("name", "value", "message"), [
+    ("ram_locked", 2, "ram_locked = 2"),
+    ("reach_carriage_mass", -1.0, "reach_carriage_mass"),
+    ("reach_carriage_mass", 5000.0, "reach_mass = "),
+    ("initial_stroke", math.nan, "initial_stroke"),
+])
+def test_bad_reach_parameters_are_refused_in_one_line(fmu_paths, name, value, message):
+    from cosim.fmu import CosimError, FmuComponent
+
+    c = FmuComponent.load(fmu_paths["ReachPlant"], f"bad reach {name}")
+    try:
+        with pytest.raises(CosimError) as error:
+            c.initialize(0.0, 1.0, {name: value})
+        assert message in str(error.value) and "\n" not in str(error.value)
+    finally:
+        c.close()
