@@ -463,8 +463,11 @@ def reach_plant_interface(truck: TruckParameters | None = None) -> FmuInterface:
         if v.causality == "output" and v.name in rename:
             outputs.append(_out(v.name, *rename[v.name]))
         elif v.causality == "output" and v.name in (
-            "tractor_position", "tractor_velocity", "tractor_acceleration",
-            "deflection_rate", "drive_force_applied",
+            "tractor_position",
+            "tractor_velocity",
+            "tractor_acceleration",
+            "deflection_rate",
+            "drive_force_applied",
         ):
             outputs.append(v)
     variables = (
