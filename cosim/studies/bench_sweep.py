@@ -657,7 +657,7 @@ def engines(args) -> None:
     ratio to the dashpot's, then the instruction counts."""
     archives = args.archives.split(",")
     installed, notes = _installed_engines(args)
-    compared = [n for n in ("master", "ecos", "ecos_csv") if n in installed]
+    compared: list[str] = [n for n in ("master", "ecos", "ecos_csv") if n in installed]
     chosen = args.engines.split(",") if args.engines else list(ENGINES)
     per_archive: dict[str, list[str]] = {}
     for archive in archives:
