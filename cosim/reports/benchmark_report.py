@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -153,7 +154,17 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
 
     from ..plotting import new_figure, save
 
-    chosen = [r for r in rows if r["study"] == "nominal"]
+    nominal = [r for r in rows if r["study"] == "nominal"]
+    # one square per variant and point: the worst of its noise draws (--noise-seeds)
+    worst: dict[tuple[str, str], dict] = {}
+    for r in nominal:
+        key = (r["variant"], r["condition"])
+        if key not in worst or (
+            r["residual_percent_of_braking"] > worst[key]["residual_percent_of_braking"]
+        ):
+            worst[key] = r
+    chosen = list(worst.values())
+    draws = max(Counter((r["variant"], r["condition"]) for r in nominal).values())
     variants = list(dict.fromkeys(r["variant"] for r in chosen))
     cols = min(4, len(variants))
     nrows = math.ceil(len(variants) / cols)
@@ -198,8 +209,9 @@ def plot_point_map(rows: list[dict], path: Path) -> Path:
     )
     points = len({r["condition"] for r in chosen})
     # two lines: a figure of one panel is narrower than the title on one line
+    drawn = f", the worst of {draws} noise draws" if draws > 1 else ""
     fig.suptitle(
-        f"Residual sway at {points} operating points\n(lumped plant, nominal design; "
+        f"Residual sway at {points} operating points{drawn}\n(lumped plant, nominal design; "
         "python -m cosim benchmark)"
     )
     return save(fig, path)
@@ -254,8 +266,10 @@ def plot_sensitivity(rows: list[dict], path: Path) -> Path:
     ax.set_xlabel("error of the design's sway frequency [%] (schedule off, plant not)")
     ax.set_ylabel("residual at release + 2 s [% of a/w²]")
     points = len({r["condition"] for r in rows})
+    seeds = {r.get("noise_seed") for r in rows if r["study"] == "frequency_error"} - {None}
+    over = f"{points} points" if not seeds else f"{points} points x their noise draws"
     ax.set_title(
-        f"Sensitivity to the frequency estimate (solid: worst of {points} points, dashed: median)",
+        f"Sensitivity to the frequency estimate (solid: worst of {over}, dashed: median)",
         fontsize=10,
     )
     ax.legend(fontsize=7, ncol=2, loc="lower right")
