@@ -268,3 +268,58 @@ def test_best_gain_kept_per_point_is_the_design_computed_afresh():
     assert len(dashpot._DESIGNS) <= dashpot.DESIGN_CACHE_SIZE
     with pytest.raises(ParameterError, match="design_lag_time_constant"):
         dashpot.best_gain(MAST, DriveMode.ACCELERATION, 0.0)  # refused, never kept
+
+
+# --- the impulse return (mastsway.dashpot.ImpulseReturn) ------------------------------
+# References: scipy's solve_ivp of z' = A z + b d(t) with d ramping over the step
+# (an integration independent of the matrix exponential, rtol 1e-12: the step's
+# exactness to 1e-9); the binomial (s + w)^4 = s^4 + 4 w s^3 + 6 w^2 s^2 + 4 w^3 s
+# + w^4 the unclipped loop must have (its characteristic polynomial to 1e-12 of
+# each coefficient: numpy's poly of a 4x4 companion matrix).
+
+
+@pytest.mark.parametrize("h", [1e-3, 5e-3, 0.037])
+def test_the_return_step_is_exact_for_a_ramped_excess(h):
+    from scipy.integrate import solve_ivp
+
+    from mastsway.dashpot import ImpulseReturn, return_step
+
+    ret = ImpulseReturn(0.5)
+    A, b = ret.system()
+    z0, d0, d1 = np.array([0.3, -2.0, 40.0, -150.0]), 700.0, -250.0
+    ref = solve_ivp(lambda t, z: A @ z + b * (d0 + (d1 - d0) * t / h), (0.0, h), z0,
+                    rtol=1e-12, atol=1e-12, method="DOP853").y[:, -1]
+    phi, g0, g1 = ret.matrices(h)
+    np.testing.assert_allclose(return_step(z0.tolist(), d0, d1, phi.tolist(), g0, g1), ref,
+                               rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("frequency", [0.1, 0.5, 2.0])
+def test_unclipped_the_return_has_four_poles_at_minus_omega(frequency):
+    from mastsway.dashpot import ImpulseReturn
+
+    A, b = ImpulseReturn(frequency).system()
+    closed = A + np.outer(b, [0.0, 0.0, 1.0, 0.0])  # unclipped the excess d is r
+    w = 2.0 * math.pi * frequency
+    np.testing.assert_allclose(np.poly(closed), [1.0, 4 * w, 6 * w**2, 4 * w**3, w**4],
+                               rtol=1e-12)
+
+
+def test_the_return_adds_nothing_while_the_limit_never_acts(build_dir):
+    # the seed's manoeuvre at the default point stays inside the scheduled limit:
+    # the return's outputs are exactly 0 and the run's numbers those without it
+    runs = [run_variant("dashpot_scheduled", 1e-3, 12.0, build_dir,
+                        {"controller.return_frequency": f}) for f in (0.5, 0.0)]
+    on, off = (r.result for r in runs)
+    assert np.all(on["controller.return_force"] == 0.0)
+    assert np.all(on["controller.excess_impulse"] == 0.0)
+    assert np.array_equal(on["plant.deflection"], off["plant.deflection"])
+
+
+@pytest.mark.parametrize("value", [-0.1, math.nan, math.inf])
+def test_a_bad_return_frequency_is_refused_naming_it(value):
+    from mastsway.configure import dashpot_return
+
+    with pytest.raises(ParameterError, match="return_frequency"):
+        dashpot_return({"return_frequency": value})
+    assert dashpot_return({"return_frequency": 0.0}) is None

@@ -148,7 +148,11 @@ def test_sequential_matvec_sums_in_order():
     ("Dashpot", {"lag_time_constant": 0.08}),
     ("Dashpot", {"lag_time_constant": 0.0}),
     ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0}),  # the limit acts
-], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited"])
+    # the limit acts and the impulse return gives it back, without a lag; and with none
+    ("Dashpot", {"lag_time_constant": 0.0, "force_limit": 300.0, "return_frequency": 2.0}),
+    ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0, "return_frequency": 0.0}),
+], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited", "dashpot ideal returning",
+        "dashpot limited, no return"])
 def test_ramped_native_steps_match_the_python_path_to_the_bit(fmu_paths, monkeypatch, model,
                                                               parameters):
     runs, calls = [], []
@@ -416,11 +420,12 @@ BAD_ANSWERS = {
     "short": lambda good, kernel, h: good[:-1],
     "long": lambda good, kernel, h: good + [good[-1]],
     "null address": lambda good, kernel, h: [0] + good[1:],
-    "an output's slot for an input": lambda good, kernel, h: good[:3] + [good[5]] + good[4:],
-    "an input's slot for an output": lambda good, kernel, h: good[:5] + [good[3], good[6]],
-    "no slot": lambda good, kernel, h: good[:3] + [-1] + good[4:],
-    "a slot outside the buffer": lambda good, kernel, h: good[:6] + [10**6],
-    "not an int": lambda good, kernel, h: good[:6] + [float(good[6])],
+    # the Dashpot's answer: 4 addresses, 2 input slots, 4 output slots (native_dashpot.c)
+    "an output's slot for an input": lambda good, kernel, h: good[:4] + [good[6]] + good[5:],
+    "an input's slot for an output": lambda good, kernel, h: good[:6] + [good[4]] + good[7:],
+    "no slot": lambda good, kernel, h: good[:4] + [-1] + good[5:],
+    "a slot outside the buffer": lambda good, kernel, h: good[:9] + [10**6],
+    "not an int": lambda good, kernel, h: good[:9] + [float(good[9])],
     "parameters for another step size": lambda good, kernel, h: kernel(2.0 * h),
 }
 

@@ -10,8 +10,10 @@ References:
   :data:`cosim.metrics.REST_POSITION` (10 mm): well above what a settled sway leaves
   (g/m_t times a residual deflection of a few micrometres) and the grid's rounding of
   the command's switches (h sum |delta a|, 1 ms), well below the creep a force limit
-  that keeps its clipped impulse leaves (the scheduled dashpot: 123 mm off after the
-  jerk-limited cycle and 180 mm after harsh, 215 mm/s after the joystick profile);
+  that keeps its clipped impulse leaves (the scheduled dashpot without its impulse
+  return, ``return_frequency = 0``: 123 mm off after the jerk-limited cycle and 180 mm
+  after harsh, 215 mm/s after the joystick profile, measured with ``cosim run
+  --manoeuvre ... --set controller.return_frequency=0``; test below);
 - a creeping truck, constructed: a rigid truck driven by the seed's command plus a
   bias of 2 mm/s^2 over its first second (2 mm/s left after the stop): the metric
   marks it not at rest, and the same truck without the bias at rest.
@@ -72,33 +74,20 @@ def test_every_variant_stands_after_inching(build_dir, variant):
 
 #: What is left, strict expected failures: the findings the tests hold until a fix lands.
 #:
-#: The scheduled dashpot clips its force command before its lag; where the limit acts
-#: (every manoeuvre but the seed's and the inching moves) the clipped force keeps a net
-#: impulse and the truck ends displaced or rolls on after the stop: 180 mm off after
-#: harsh and 123 mm after the jerk-limited cycle (at rest: the withheld impulse came
-#: back as the sway died), rolling at 215 mm/s after the joystick's first stop, 44 mm/s
-#: after the double's, 9 mm/s after the warehouse's last (the default point, `cosim run
-#: --manoeuvre ...`'s stop table). Giving the withheld
-#: impulse back through the drive (a critically damped return loop, tried) stopped the
-#: truck but re-excited the sway it had damped: at harsh, 360 in / 3000 lb, the residual
-#: went from 0.068% to 9.4% of a/w^2 with a 0.25 s return, 1.7% with 4 s (and the truck
-#: still at 1.5 mm/s), so it is not shipped. observer_dashpot, the same dashpot on the
-#: observer's estimates, creeps too (1.2-1.8 mm/s after harsh and jerk-limited; after
-#: double, warehouse and joystick its velocity estimates do not integrate to the
-#: deflection). observer_lqg's state feedback through the drive keeps a net impulse of
-#: its own: 12.7 mm and 1.3 mm/s after the harsh stop, 11-12 mm after the double's.
-LEFT = {("dashpot_scheduled", m) for m in ("harsh", "double", "jerk_limited", "joystick",
-                                           "warehouse")} | {
-    ("observer_dashpot", m) for m in ("harsh", "double", "jerk_limited", "warehouse",
-                                      "joystick")}
-#: At the schedule's corners (the long tier, not strict: the corners differ) also the
-#: inching moves at 180 in, where the stiffer mast's dashpot hits its limit too, and
-#: observer_dashpot after the seed's stop at 180 in / 3000 lb.
+#: The dashpot gives back what its force limit withheld (its impulse return,
+#: ``mastsway.dashpot.ImpulseReturn``): every dashpot on the exact velocities stands.
+#: observer_dashpot, the same dashpot on the observer's estimates, still creeps after
+#: double, warehouse, jerk-limited and joystick: its velocity estimates do not integrate
+#: to the deflection, so even its linear law keeps a net impulse, which the return (it
+#: counts only what the limit withheld) does not see. observer_lqg's state feedback
+#: through the drive keeps a net impulse of its own: 12.7 mm and 1.3 mm/s after the
+#: harsh stop, 11-12 mm after the double's (the long tier's corners).
+LEFT = {("observer_dashpot", m) for m in ("double", "jerk_limited", "warehouse", "joystick")}
+#: At the schedule's corners (the long tier, not strict: the corners differ) also
+#: observer_lqg after harsh and double, observer_dashpot after harsh and after the
+#: seed's stop at 180 in / 3000 lb.
 LEFT_LONG = LEFT | {("observer_lqg", m) for m in ("harsh", "double")} | {
-    (v, m) for v in ("dashpot", "shaper_dashpot")
-    for m in ("harsh", "double", "jerk_limited", "joystick", "warehouse")} | {
-    (v, "inching") for v in ("dashpot", "dashpot_scheduled", "shaper_dashpot",
-                             "observer_dashpot")} | {("observer_dashpot", "seed")}
+    ("observer_dashpot", m) for m in ("harsh", "seed", "inching")}
 
 
 def cases(variants, manoeuvres, left=LEFT, strict=True):
@@ -122,6 +111,22 @@ def test_every_variant_stands_after_every_manoeuvre_at_every_corner(build_dir, v
                                                                     manoeuvre, point):
     check_at_rest(run_at_rest(variant, manoeuvre, point, build_dir),
                   f"{variant}, {manoeuvre}, {point or 'default'}")
+
+
+@pytest.mark.parametrize("manoeuvre", ["harsh", "joystick"])
+def test_without_its_impulse_return_the_limited_dashpot_leaves_the_truck_off(build_dir,
+                                                                             manoeuvre):
+    # the finding the return fixes, so that the test above is seen to be able to fail:
+    # at the default point the clipped impulse leaves the truck 180 mm off after harsh
+    # and rolling at 215 mm/s after the joystick profile
+    stop = math.ceil(command_stops(NAMED[manoeuvre])[-1] + 6.0)
+    off = simulate("dashpot_scheduled", manoeuvre=manoeuvre, stop=stop, build=build_dir,
+                   set={"controller.return_frequency": 0.0}).run.metrics
+    assert off.at_rest is False
+    speed, position = (0.0, 0.180) if manoeuvre == "harsh" else (0.215, None)
+    assert abs(off.rest_speed) == pytest.approx(speed, abs=2e-3)
+    if position is not None:
+        assert abs(off.rest_position_error) == pytest.approx(position, abs=2e-3)
 
 
 def rigid_truck(bias: float):

@@ -1,9 +1,10 @@
 """FMU slave ``Dashpot``: the electronic dashpot acting through the drive.
 
-Force law, limit and lag: :class:`mastsway.dashpot.Dashpot` (README.md here).
-With an ideal drive (lag 0) the output follows the inputs directly; with a
-lag, the drive force is a state integrated exactly over each step, with the
-command held or, with input derivatives, ramping.
+Force law, limit and lag: :class:`mastsway.dashpot.Dashpot`; the impulse return:
+:class:`mastsway.dashpot.ImpulseReturn` (README.md here). With an ideal drive (lag 0)
+the output follows the inputs directly; with a lag, the drive force is a state
+integrated exactly over each step, with the command held or, with input derivatives,
+ramping. The return's state (S, J, r, r') advances once per step, r held over it.
 """
 
 import math
@@ -11,7 +12,8 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from mastsway.configure import dashpot_configuration
+from mastsway.configure import dashpot_configuration, dashpot_return
+from mastsway.dashpot import return_step
 from mastsway.interfaces import dashpot_interface
 from mastsway_fmi import (advance_ramped_inputs, check_inputs_finite,
                           check_step_size, finite_or_fail, parameter_values,
@@ -33,7 +35,9 @@ class Dashpot(MastswaySlave):
                 "applied_gain": lambda: self._law.gain,
                 "applied_force_limit": lambda: self._law.force_limit,
                 "design_damping_ratio": lambda: self._design.damping_ratio,
-                "design_pole_frequency": lambda: self._design.pole_frequency}
+                "design_pole_frequency": lambda: self._design.pole_frequency,
+                "return_force": lambda: self._return_state.item(2),
+                "excess_impulse": lambda: self._return_state.item(1)}
 
     def _initialized(self):
         if self._law.gain < 0.0:
@@ -50,7 +54,8 @@ class Dashpot(MastswaySlave):
         start = end = self._command()
         h = resolved_step(step_size)  # to 10 digits, as the runtime's native step
         rates = self._input_rates.tolist()
-        if rates[0] or rates[1]:
+        ramped = bool(rates[0] or rates[1])
+        if ramped:
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, h)
             self._input_rates.fill(0.0)  # consumed: rates apply to one step
             end = self._command()
@@ -58,57 +63,102 @@ class Dashpot(MastswaySlave):
         force = self._law.lag_step(self._force, start, h, end)
         if not math.isfinite(force):
             finite_or_fail(self, "the drive force", [force])
+        state = None
+        if self._return is not None:
+            # the excess over the linear law at the step's start and end (the
+            # ImpulseReturn's d), from the inputs at each
+            gain = self._law.gain
+            d0 = start - gain * (inputs[1] - inputs[0])
+            d1 = end - gain * (self.tip_velocity - self.tractor_velocity)
+            phi, g0, g1 = self._return_matrices(h)
+            state = return_step(self._return_state.tolist(), d0, d1, phi, g0, g1)
+            if not math.isfinite(sum(state)):
+                finite_or_fail(self, "the impulse return's state (S, J, r, r')", state)
         self._force = force
+        if state is not None:
+            self._return_state[:] = state
         trace(self, current_time + step_size)
         return True
 
+    def _return_matrices(self, h: float):
+        """(Phi rows, G0, G1) of the impulse return for step h, as plain floats, kept
+        for the last h."""
+        cached = self._return_cache
+        if cached is None or cached[0] != h:
+            phi, g0, g1 = self._return.matrices(h)
+            cached = (h, phi.tolist(), g0.tolist(), g1.tolist())
+            self._return_cache = cached
+        return cached[1:]
+
     def _lag_kernel(self, step_size: float) -> list:
         """For the native step (native_dashpot.c here, fmu_src/fmi_runtime/README.md):
-        this step without Python at ``step_size``, the same arithmetic as :meth:`do_step` and
-        :meth:`mastsway.dashpot.Dashpot.lag_step`. [address of [gain, limit, tau, h,
-        exp(-h / tau)], address of the force, address of the input rates, slots of
-        tractor_velocity, tip_velocity, tractor_control_force, force_command]; []
-        while a trace is written."""
+        this step without Python at ``step_size``, the same arithmetic as :meth:`do_step`,
+        :meth:`mastsway.dashpot.Dashpot.lag_step` and :func:`mastsway.dashpot.return_step`.
+        [address of P = [gain, limit, tau, h, exp(-h / tau), return on (1) or off (0),
+        Phi (16, by rows), G0 (4), G1 (4)], address of the force, address of the input
+        rates, address of the return's state (S, J, r, r'), slots of tractor_velocity,
+        tip_velocity, tractor_control_force, force_command, return_force,
+        excess_impulse]; [] while a trace is written."""
         if getattr(self, "_trace", None) is not None:
             return []
         law = self._law
         tau = law.lag_time_constant
         h = resolved_step(step_size)
         decay = math.exp(-h / tau) if tau != 0.0 else 0.0
-        self._kernel_parameters = np.array([law.gain, law.force_limit, tau, h, decay])
+        if self._return is not None:
+            phi, g0, g1 = self._return_matrices(h)
+            matrices = [x for row in phi for x in row] + list(g0) + list(g1)
+        else:
+            matrices = [0.0] * 24
+        self._kernel_parameters = np.array(
+            [law.gain, law.force_limit, tau, h, decay, float(self._return is not None),
+             *matrices])
         slots = dict(zip(self._output_names, self._output_slots()))
         return [int(self._kernel_parameters.ctypes.data), _shared_scalar.address(self, "_force"),
-                int(self._input_rates.ctypes.data),
+                int(self._input_rates.ctypes.data), int(self._return_state.ctypes.data),
                 self._INPUT_SLOTS["tractor_velocity"], self._INPUT_SLOTS["tip_velocity"],
-                slots["tractor_control_force"], slots["force_command"]]
+                slots["tractor_control_force"], slots["force_command"],
+                slots["return_force"], slots["excess_impulse"]]
 
     def _dynamic_state(self):
-        return {"force": self._force, "rates": self._input_rates.tolist()}
+        return {"force": self._force, "rates": self._input_rates.tolist(),
+                "return": self._return_state.tolist()}
 
     def _restore_dynamic(self, dynamic):
         self._force = float(dynamic["force"])
         self._input_rates[:] = np.array(dynamic["rates"], dtype=float)
+        self._return_state[:] = np.array(dynamic["return"], dtype=float)
+        self._cached_command = None
 
     def _configure(self):
         self._cached_command = None
-        self._law, self._force, self._design = dashpot_configuration(
-            parameter_values(self, self.INTERFACE))
+        values = parameter_values(self, self.INTERFACE)
+        self._law, self._force, self._design = dashpot_configuration(values)
+        self._return = dashpot_return(values)
+        self._return_cache = None
+        # one array for the instance's life: the native step holds its address
+        if getattr(self, "_return_state", None) is None:
+            self._return_state = np.zeros(4)
+        self._return_state.fill(0.0)
 
     def _command(self):
         cached = self._cached_command
-        # no set of an input since (the runtime's or Python's): the same command
+        # no set of an input and the same return term since: the same command
         version = self._inputs_version
-        if cached is not None and cached[0] == version:
-            return cached[1]
-        value = self._law.command(self.tractor_velocity, self.tip_velocity)
+        offset = self._return_state.item(2)
+        if cached is not None and cached[0] == version and cached[1] == offset:
+            return cached[2]
+        value = self._law.command(self.tractor_velocity, self.tip_velocity, offset)
         value = value if math.isfinite(value) else 0.0
-        self._cached_command = (version, value)
+        self._cached_command = (version, offset, value)
         return value
 
     def _output_vector(self):
-        # the two outputs of the interface's order from one command (the getters' values)
+        # the outputs of the interface's order from one command (the getters' values)
         command = self._command()
-        return [command if self._law.lag_time_constant == 0.0 else self._force, command]
+        z = self._return_state
+        return [command if self._law.lag_time_constant == 0.0 else self._force, command,
+                z.item(2), z.item(1)]
 
     def _output_force(self):
         # Ideal drive: the force follows the measured velocities at once.

@@ -14,7 +14,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from .dashpot import Dashpot, DashpotDesign, best_gain, oscillatory_damping, sway_poles
+from .dashpot import (
+    Dashpot,
+    DashpotDesign,
+    ImpulseReturn,
+    best_gain,
+    oscillatory_damping,
+    sway_poles,
+)
 from .interfaces import (
     FREQUENCY_ERROR_RANGE,
     GIVEN,
@@ -251,6 +258,20 @@ def dashpot_configuration(given: Mapping) -> tuple[Dashpot, float, DashpotDesign
     dashpot = Dashpot(gain, limit, p["lag_time_constant"])
     f0 = check_finite("initial_force", p["initial_force"], "N")
     return dashpot, min(max(f0, -dashpot.force_limit), dashpot.force_limit), design
+
+
+def dashpot_return(given: Mapping) -> ImpulseReturn | None:
+    """The impulse return of ``Dashpot`` (:class:`mastsway.dashpot.ImpulseReturn`), or
+    None for ``return_frequency`` = 0 (off).
+
+    Raises
+    ------
+    ParameterError
+        For a ``return_frequency`` that is negative or not finite, naming it.
+    """
+    p = _values("Dashpot", dashpot_interface, given)
+    frequency = check_nonnegative("return_frequency", p["return_frequency"], "Hz")
+    return None if frequency == 0.0 else ImpulseReturn(frequency)
 
 
 def dashpot_from_parameters(given: Mapping) -> tuple[Dashpot, float]:

@@ -62,10 +62,11 @@ class Dashpot:
         check_positive("force_limit", self.force_limit, "N")
         check_nonnegative("lag_time_constant", self.lag_time_constant, "s")
 
-    def command(self, tractor_velocity: float, tip_velocity: float) -> float:
-        """Saturated force command g (v_tip - v_t), N."""
+    def command(self, tractor_velocity: float, tip_velocity: float, offset: float = 0.0) -> float:
+        """Saturated force command clip(g (v_tip - v_t) + r, -F_max, F_max), N; r is
+        the impulse return's ``offset`` (:class:`ImpulseReturn`; 0 without it)."""
         raw = self.gain * (tip_velocity - tractor_velocity)
-        return min(max(raw, -self.force_limit), self.force_limit)
+        return min(max(raw + offset, -self.force_limit), self.force_limit)
 
     def lag_step(
         self, force: float, command: float, step_size: float, command_end: float | None = None
@@ -92,6 +93,101 @@ class Dashpot:
         rate = (end - command) / h
         value = command + rate * (h - tau) + (force - command + rate * tau) * decay
         return min(max(value, -self.force_limit), self.force_limit)
+
+
+#: Default frequency of the impulse return, Hz (:class:`ImpulseReturn`): its four
+#: poles at -2 pi 0.5 rad/s give back a clipped impulse within about 3 s, with a return
+#: force of 0.1-0.2 m/s^2 times m_t after the harsh manoeuvre (the FMU's README).
+DEFAULT_RETURN_FREQUENCY = 0.5
+
+
+@dataclass(frozen=True)
+class ImpulseReturn:
+    """The dashpot's impulse return: what the force limit withheld, given back smoothly.
+
+    Unclipped, the linear law F = g y' has no net effect on a truck that ends at
+    rest: its impulse is g (y_end - y_0) = 0 and the position it adds is
+    (g/m_t) int y dt = 0 (the sway's DC gain). The limit breaks both: the truck
+    would roll on, or stand displaced, after a stop. The return keeps the excess
+    J = int (F_cmd - g y') dt (N s: the impulse the limit and the return have
+    added beyond the linear law) and its integral S = int J dt (N s^2), J/m_t and
+    S/m_t being the velocity and the position they gave a rigid truck, and adds r
+    to the command, F_cmd = clip(g y' + r, -F_max, F_max), with
+
+    .. math:: \\ddot r = -(\\omega^4 S + 4 \\omega^3 J + 6 \\omega^2 r + 4 \\omega \\dot r),
+        \\qquad \\dot J = F_{cmd} - g \\dot y, \\quad \\dot S = J
+
+    Unclipped, F_cmd - g y' = r = S'', so S obeys (s + omega)^4 S = 0: J and S
+    return to zero on four poles at -omega (omega = 2 pi ``frequency``), and r,
+    the output of a double integrator, starts with zero slope: a smooth force,
+    which the damped sway hardly notices. Clipped, J and S count what the limit
+    withheld (the loop is the controller's own: the plant is not in it). While
+    the limit never acts nothing is added: J, S and r stay exactly 0.
+
+    Discrete form (the FMU): r is held over each step (r at the step's start
+    enters the command at its start and at its end), and the state
+    z = (S, J, r, r') is advanced exactly for the excess d = F_cmd - g y' ramping
+    from its value at the step's start, d0, to the end's, d1:
+    z(t + h) = Phi z + G0 d0 + G1 d1 (:meth:`matrices`, :func:`return_step`).
+
+    Parameters
+    ----------
+    frequency : float
+        omega / (2 pi) > 0, Hz.
+    """
+
+    frequency: float = DEFAULT_RETURN_FREQUENCY
+
+    def __post_init__(self):
+        check_positive("return_frequency", self.frequency, "Hz")
+
+    def system(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) of z' = A z + b d, z = (S, J, r, r')."""
+        w = 2.0 * math.pi * self.frequency
+        A = np.zeros((4, 4))
+        A[0, 1] = 1.0
+        A[2, 3] = 1.0
+        A[3] = [-(w**4), -4.0 * w**3, -6.0 * w**2, -4.0 * w]
+        return A, np.array([0.0, 1.0, 0.0, 0.0])
+
+    def matrices(self, step_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, G0, G1) for a step of ``step_size`` s with d ramping from d0 to d1.
+
+        The blocks of expm(M h), M = [[A, b, 0], [0, 0, 1], [0, 0, 0]] (the ramp's
+        value and slope as two more states): z(h) = Phi z + Gv d0 + Gs (d1 - d0) / h,
+        so G0 = Gv - Gs / h and G1 = Gs / h (scipy's matrix exponential).
+        """
+        from scipy.linalg import expm
+
+        A, b = self.system()
+        h = step_size
+        M = np.zeros((6, 6))
+        M[:4, :4] = A
+        M[:4, 4] = b
+        M[4, 5] = 1.0
+        E = expm(M * h)
+        phi, gv, gs = E[:4, :4], E[:4, 4], E[:4, 5]
+        return phi, gv - gs / h, gs / h
+
+
+def return_step(z, d0: float, d1: float, phi, g0, g1) -> list[float]:
+    """z(t + h) = Phi z + G0 d0 + G1 d1 in plain floats, each row summed left to right.
+
+    The native step (``fmu_src/dashpot/native_dashpot.c``) sums in this order, so
+    that both give the same bits. ``phi`` is indexable as phi[i][j] (rows of
+    floats), ``g0`` and ``g1`` as sequences of 4.
+    """
+    out = []
+    for i in range(4):
+        row = phi[i]
+        v = row[0] * z[0]
+        v = v + row[1] * z[1]
+        v = v + row[2] * z[2]
+        v = v + row[3] * z[3]
+        v = v + g0[i] * d0
+        v = v + g1[i] * d1
+        out.append(v)
+    return out
 
 
 def ideal_sway_damping(mast: LumpedMast, drive_mode: DriveMode, gain: float) -> float:

@@ -18,7 +18,12 @@ import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from .dashpot import DEFAULT_ACCELERATION_LIMIT, DEFAULT_DESIGN_LAG, Dashpot
+from .dashpot import (
+    DEFAULT_ACCELERATION_LIMIT,
+    DEFAULT_DESIGN_LAG,
+    DEFAULT_RETURN_FREQUENCY,
+    Dashpot,
+)
 from .lumped import DriveMode, LumpedMast, state_space
 from .manoeuvre import Manoeuvre
 from .parameters import TruckParameters
@@ -761,6 +766,29 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
             "Hz",
             "Undamped frequency of that closed-loop sway pole "
             "(what an input shaper in the same loop is tuned to)",
+        ),
+        # appended: the impulse return (issue 35: the truck ends at rest)
+        _p(
+            "return_frequency",
+            "Hz",
+            "Impulse return: the impulse the force limit withheld is given back through the "
+            "command on four poles at -2 pi return_frequency, so that the truck ends at rest "
+            "where the driver's command puts it; 0 = off (the limit keeps it)",
+            DEFAULT_RETURN_FREQUENCY,
+            min=0.0,
+            max=100.0,
+        ),
+        _out(
+            "return_force",
+            "N",
+            "Impulse-return term r in the command clip(g (v_tip - v_tractor) + r), held over "
+            "each step; 0 while the limit has never acted",
+        ),
+        _out(
+            "excess_impulse",
+            "kg.m/s",
+            "J: integral of the command minus g (v_tip - v_tractor), what the limit and the "
+            "return have added beyond the linear law (0 once given back)",
         ),
     )
     return FmuInterface(
