@@ -148,6 +148,37 @@ def test_shaped_manoeuvre_leaves_no_sway_off_the_grid_and_in_jacobi(build_dir, v
     assert np.max(np.abs(shaped[first:] - expected[first:])) < 1e-12
 
 
+@pytest.mark.parametrize("timing", [0, 1])
+def test_a_shaper_read_a_step_late_holds_no_command_longer(build_dir, timing):
+    # Jacobi: the shaper reads the operator a step late. With input_timing 0 its output
+    # at t = 0 is the command initialization ended with, and the next one the same
+    # command again (read late): the first command held one step longer, a h of
+    # velocity the driver never asked for (0.5 m/s^2 x 1 ms after the seed manoeuvre).
+    # With input_timing 1 the output at t = 0 is the command before it (0), every
+    # impulse one step late: the shaped command's sum is the driver's, to rounding.
+    h = 1e-3
+    run = run_variant("shaper_zv", h, 14.0, build_dir, {"shaper.input_timing": timing},
+                      algorithm="jacobi")
+    command = run.result["operator.drive_acceleration"]
+    shaped = run.result["shaper.shaped_acceleration"]
+    extra = (np.sum(shaped) - np.sum(command)) * h  # the velocity the truck is left with
+    if timing == 1:
+        assert abs(extra) < 1e-12
+        grid = S.on_grid(S.ShaperType.ZV, S.design(S.ShaperType.ZV, F0, Z0), F0, Z0, h)
+        t = run.result.time
+
+        def late(time):  # the command a step before, 0 before the start
+            i = int(round((time - h) / h))
+            return command[i] if i >= 0 else 0.0
+
+        expected = np.array([sum(a * late(x - ti) for a, ti in zip(grid.amplitudes,
+                                                                    grid.times)) for x in t])
+        assert np.max(np.abs(shaped - expected)) < 1e-12
+        assert abs(run.metrics.rest_speed) < 1e-9
+    else:
+        assert extra == pytest.approx(command[0] * h, rel=1e-9)
+
+
 @pytest.mark.parametrize("variant,kind", [("shaper_zv", S.ShaperType.ZV),
                                           ("shaper_zvd", S.ShaperType.ZVD),
                                           ("shaper_ei", S.ShaperType.EI)])
@@ -202,6 +233,7 @@ def test_shaper_alone_meets_its_target_at_every_table_a2_point(build_dir, points
     ({"shaper.tuning_source": 0, "shaper.damping_ratio": 1.0}, "damping_ratio = 1.0"),
     ({"shaper.shaper_type": 3, "shaper.tuning_source": 2}, "no EI shaper"),
     ({"shaper.frequency_error": -0.9}, "frequency_error = -0.9"),
+    ({"shaper.input_timing": 2}, "input_timing = 2"),
 ])
 def test_bad_parameters_are_one_line_errors(build_dir, override, message):
     with pytest.raises(CosimError, match=message):

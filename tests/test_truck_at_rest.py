@@ -79,15 +79,13 @@ def test_every_variant_stands_after_inching(build_dir, variant):
 #: observer_dashpot, the same dashpot on the observer's estimates, still creeps after
 #: double, warehouse, jerk-limited and joystick: its velocity estimates do not integrate
 #: to the deflection, so even its linear law keeps a net impulse, which the return (it
-#: counts only what the limit withheld) does not see. observer_lqg's state feedback
-#: through the drive keeps a net impulse of its own: 12.7 mm and 1.3 mm/s after the
-#: harsh stop, 11-12 mm after the double's (the long tier's corners).
+#: counts only what the limit withheld) does not see. (observer_lqg crept 1 mm/s, 12 mm
+#: after harsh: its shaper, read a step late, held the first command a step longer;
+#: fixed with the shaper's input_timing = 1.)
 LEFT = {("observer_dashpot", m) for m in ("double", "jerk_limited", "warehouse", "joystick")}
 #: At the schedule's corners (the long tier, not strict: the corners differ) also
-#: observer_lqg after harsh and double, observer_dashpot after harsh and after the
-#: seed's stop at 180 in / 3000 lb.
-LEFT_LONG = LEFT | {("observer_lqg", m) for m in ("harsh", "double")} | {
-    ("observer_dashpot", m) for m in ("harsh", "seed", "inching")}
+#: observer_dashpot after harsh, inching and the seed's stop.
+LEFT_LONG = LEFT | {("observer_dashpot", m) for m in ("harsh", "seed", "inching")}
 
 
 def cases(variants, manoeuvres, left=LEFT, strict=True):

@@ -21,8 +21,8 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from mastsway.configure import input_shaper_from_parameters
-from mastsway.interfaces import input_shaper_interface
+from mastsway.configure import input_shaper_from_parameters, input_shaper_timing
+from mastsway.interfaces import INPUT_AT_STEP_END, input_shaper_interface
 from mastsway.manoeuvre import TIME_RESOLUTION
 from mastsway.parameters import ParameterError
 from mastsway.shaper import CommandHistory, on_grid
@@ -66,8 +66,10 @@ class InputShaper(MastswaySlave):
         # the start time on, the inputs as initialization ends
         self._history = CommandHistory(self._before_start(), self._shaper.duration)
         inputs = self._inputs()
-        if np.all(np.isfinite(inputs)):  # else the first step refuses them, naming one
-            self._history.record(self._time, inputs)
+        # input_timing 1: the inputs reach the shaper a step late, so the command at
+        # the start time is the one before it (README.md here, "Timing in a master")
+        if self._timing == INPUT_AT_STEP_END and np.all(np.isfinite(inputs)):
+            self._history.record(self._time, inputs)  # else the first step names it
         self._grid_for(self.INTERFACE.default_experiment[2])
 
     def _before_start(self):
@@ -133,7 +135,10 @@ class InputShaper(MastswaySlave):
         return np.array([self.command_acceleration, self.command_force], dtype=float)
 
     def _shaped(self, channel):
-        if self._history is None:  # before initialization ends: the command itself
+        if self._history is None:  # before initialization ends: the command itself, or
+            # read a step late (input_timing 1), the command before the start
+            if self._timing != INPUT_AT_STEP_END:
+                return float(self._before_start()[channel])
             return float(self._inputs()[channel])
         value = 0.0
         for amplitude, delay in self._impulses:
@@ -154,8 +159,10 @@ class InputShaper(MastswaySlave):
         self._stepped = bool(dynamic["stepped"])
 
     def _configure(self):
+        values = parameter_values(self, self.INTERFACE)
         self._kind, self._shaper, self._frequency, self._zeta = input_shaper_from_parameters(
-            parameter_values(self, self.INTERFACE))
+            values)
+        self._timing = input_shaper_timing(values)
         self._history = None
         self._stepped = False
         self._grid_step = self.INTERFACE.default_experiment[2]

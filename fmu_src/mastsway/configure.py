@@ -25,6 +25,8 @@ from .dashpot import (
 from .interfaces import (
     FREQUENCY_ERROR_RANGE,
     GIVEN,
+    INPUT_AT_STEP_END,
+    INPUT_AT_STEP_START,
     MAST_FROM_MEASURED_FREQUENCY,
     MAST_FROM_OPERATING_POINT,
     MAST_FROM_STIFFNESS_AND_DAMPING,
@@ -334,6 +336,13 @@ def proof_mass_design(given: Mapping) -> tuple[float, float]:
     if _source("design_source", p["design_source"], (GIVEN, SCHEDULED)) == SCHEDULED:
         return target_mode(*designed_plant(p))
     return p["target_frequency"], p["target_modal_mass"]
+
+
+def input_shaper_timing(given: Mapping) -> int:
+    """``input_timing`` of ``InputShaper`` (:data:`mastsway.interfaces.INPUT_AT_STEP_END`
+    or ``INPUT_AT_STEP_START``), refused in one line naming it otherwise."""
+    p = _values("InputShaper", input_shaper_interface, given)
+    return _source("input_timing", p["input_timing"], (INPUT_AT_STEP_END, INPUT_AT_STEP_START))
 
 
 def input_shaper_from_parameters(given: Mapping) -> tuple[ShaperType, Shaper, float, float]:

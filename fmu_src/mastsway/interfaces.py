@@ -185,6 +185,9 @@ def _out(name, unit, description):
     return Variable(name, "output", unit, description)
 
 
+#: Values of the InputShaper's ``input_timing``.
+INPUT_AT_STEP_END, INPUT_AT_STEP_START = 0, 1
+
 #: Values of the plant parameter ``mast_parameter_source``.
 MAST_FROM_MEASURED_FREQUENCY = 0
 MAST_FROM_STIFFNESS_AND_DAMPING = 1
@@ -1240,6 +1243,21 @@ def input_shaper_interface(truck: TruckParameters | None = None) -> FmuInterface
             "shaper_duration",
             "s",
             "Time of the last impulse: how much later the shaped command ends",
+        ),
+        # appended (issue 35): a Jacobi-read shaper must not lengthen its first segment
+        _p(
+            "input_timing",
+            "1",
+            f"When the input reaches the shaper: {INPUT_AT_STEP_END} = the value the input "
+            "has at the end of a step is the command from then on, and at the start time "
+            "the value it has when initialization ends (a master that steps the shaper after "
+            f"its source: no delay); {INPUT_AT_STEP_START} = the input reaches it one step "
+            "late (a Jacobi master, or the observer_lqg order): the output at the start time "
+            "is the command before it, so that the first command is not held one step longer",
+            INPUT_AT_STEP_END,
+            type="Integer",
+            min=0,
+            max=1,
         ),
     )
     return FmuInterface(
