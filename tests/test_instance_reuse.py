@@ -36,7 +36,9 @@ CASES = [
     ("pma_active", "LumpedPlant", 9.0, 1000.0, {}),
     ("dashpot_scheduled", "ContinuousPlant", 7.5, 800.0, {}),
 ]
-#: Fails mid-run: the force grows without limit, the plant refuses its infinite rate.
+#: Fails mid-run: the force grows without limit; the dashpot's command overflows and its
+#: impulse return refuses the state that leaves (without the return, the plant refused
+#: the force's infinite rate a step later).
 MID_RUN_FAILURE = (
     "dashpot",
     "LumpedPlant",
@@ -99,7 +101,8 @@ def reusing(build_dir):
 
 
 def test_fresh_reference_has_its_failures(fresh):
-    assert "input derivative of tractor_control_force = inf" in fresh[_key(MID_RUN_FAILURE)]
+    assert "the impulse return's state (S, J, r, r') became non-finite" in fresh[
+        _key(MID_RUN_FAILURE)]
     assert "frequency_error = 5.0: must lie in" in fresh[_key(INIT_FAILURE)]
     assert all(not isinstance(fresh[_key(c)], str) for c in CASES)
 

@@ -61,6 +61,10 @@ UNITS: dict[str, dict[str, int]] = {
     # power spectral densities: of an acceleration (m/s2)^2/Hz, of its rate (m/s2)^2/(1/s)
     "m2/s3": {"m": 2, "s": -3},
     "m2/s5": {"m": 2, "s": -5},
+    # the reach ram's hydraulics
+    "m2": {"m": 2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "m3/s": {"m": 3, "s": -1},
 }
 
 
@@ -1940,6 +1944,76 @@ def sway_observer_interface() -> FmuInterface:
     )
 
 
+def reach_ram_interface() -> FmuInterface:
+    """Interface of the reach ram FMU ``ReachRam`` (:mod:`mastsway.reach_ram`): a
+    valve-controlled cylinder between the mast top and the reach carriage."""
+    from .reach_ram import ReachRam
+
+    r = ReachRam()
+    variables = (
+        _p("piston_area", "m2", "Piston area A (a 50 mm bore: an assumption)", r.piston_area,
+           min=0.0, max=1.0),
+        _p("supply_pressure", "Pa", "Supply pressure p_s, the relief valve's: the ram's force "
+           "limit is p_s A", r.supply_pressure, min=0.0, max=1.0e9),
+        _p("max_flow", "m3/s", "Most flow the valve passes, Q_max: the ram's speed limit is "
+           "Q_max / A", r.max_flow, min=0.0, max=1.0),
+        _p("valve_order", "1", "Valve dynamics: 1 = first order (valve_time_constant), 2 = "
+           "second order (valve_frequency, valve_damping)", r.valve_order, type="Integer",
+           min=1, max=2),
+        _p("valve_time_constant", "s", "First-order valve: time constant tau_v",
+           r.valve_time_constant, min=0.0, max=10.0),
+        _p("valve_frequency", "Hz", "Second-order valve: natural frequency", r.valve_frequency,
+           min=0.0, max=1.0e4),
+        _p("valve_damping", "1", "Second-order valve: damping ratio", r.valve_damping,
+           min=0.0, max=10.0),
+        _p("oil_stiffness", "N/m", "Oil column's stiffness k_h = 4 beta A^2 / V_t (beta 1 GPa, "
+           "V_t 1 litre: an assumption)", r.oil_stiffness, min=0.0, max=1.0e12),
+        _p("ram_damping", "N.s/m", "Viscous friction of the seals and the oil, c_r",
+           r.ram_damping, min=0.0, max=1.0e9),
+        _p("stroke_limit", "m", "End stops at +-stroke_limit around the working position",
+           r.stroke_limit, min=0.0, max=10.0),
+        _p("end_stop_stiffness", "N/m", "End stops' stiffness k_s", r.end_stop_stiffness,
+           min=0.0, max=1.0e12),
+        _p("end_stop_damping", "N.s/m", "End stops' damping c_s (they only push back)",
+           r.end_stop_damping, min=0.0, max=1.0e9),
+        _p("position_resolution", "m", "The ram's stroke sensor: resolution; 0 = none",
+           r.position_resolution, min=0.0, max=1.0),
+        _p("position_noise", "m", "The ram's stroke sensor: noise, standard deviation",
+           r.position_noise, min=0.0, max=1.0),
+        _p("seed", "1", "Seed of the stroke sensor's noise (numpy PCG64)", 1, type="Integer",
+           min=0, max=2**31 - 1),
+        _in("speed_command", "m/s", "Ram speed asked of the valve (its flow per piston area)"),
+        _in("stroke", "m", "Stroke from the working position (the reach plant's stroke)"),
+        _in("stroke_rate", "m/s", "Stroke rate (the reach plant's stroke_rate)"),
+        _out("ram_force", "N", "Force on the reach carriage, its reaction on the mast top "
+             "(connect to the reach plant's ram_force)"),
+        _out("hydraulic_force", "N", "Oil column's force F_h, within +-p_s A"),
+        _out("flow_speed", "m/s", "The valve's mean flow over the last step as a ram speed, "
+             "within the flow limit"),
+        _out("measured_stroke", "m", "The ram's stroke sensor: the stroke at the last step's "
+             "start, with noise, rounded to the resolution"),
+        _out("flow_limited", "1", "1 when the flow limit cut the last step's flow"),
+        _out("pressure_limited", "1", "1 when the relief valve spilled in the last step or "
+             "holds the force at p_s A now"),
+        _out("end_stop_contact", "1", "1 while the stroke is beyond an end stop"),
+        _cp("force_limit", "N", "p_s A"),
+        _cp("speed_limit", "m/s", "Q_max / A"),
+    )
+    return FmuInterface(
+        model_identifier="ReachRam",
+        description="Reach ram: a valve-controlled hydraulic cylinder with valve dynamics, "
+        "flow and pressure limits, oil column, end stops and a stroke sensor",
+        variables=variables,
+        feedthrough={
+            "ram_force": ("stroke", "stroke_rate"),
+            "hydraulic_force": ("stroke",),
+            "pressure_limited": ("stroke",),
+            "end_stop_contact": ("stroke",),
+        },
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
 #: Each FMU's model identifier and the function that describes it, in build order.
 _DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "LumpedPlant": lumped_plant_interface,
@@ -1953,6 +2027,7 @@ _DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "WheelEncoder": wheel_encoder_interface,
     "SwayObserver": sway_observer_interface,
     "ReachPlant": reach_plant_interface,
+    "ReachRam": reach_ram_interface,
 }
 
 
