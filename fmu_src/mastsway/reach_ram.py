@@ -1,4 +1,4 @@
-r"""The reach ram: a valve-controlled hydraulic cylinder between the mast top and the reach carriage.
+r"""The reach ram: a valve-controlled hydraulic cylinder between mast top and reach carriage.
 
 The ram drives the stroke s of :mod:`mastsway.reach` (the reach carriage relative
 to the mast top, from its working position). A controller asks for a ram speed u
@@ -155,11 +155,15 @@ class ReachRam:
         """F_stop, N (module docstring): 0 between the stops."""
         s_max = self.stroke_limit
         if stroke > s_max:
-            return -max(0.0, self.end_stop_stiffness * (stroke - s_max)
-                        + self.end_stop_damping * stroke_rate)
+            return -max(
+                0.0,
+                self.end_stop_stiffness * (stroke - s_max) + self.end_stop_damping * stroke_rate,
+            )
         if stroke < -s_max:
-            return max(0.0, self.end_stop_stiffness * (-s_max - stroke)
-                       - self.end_stop_damping * stroke_rate)
+            return max(
+                0.0,
+                self.end_stop_stiffness * (-s_max - stroke) - self.end_stop_damping * stroke_rate,
+            )
         return 0.0
 
 
@@ -230,8 +234,11 @@ class RamState:
     def output_force(self, stroke: float, stroke_rate: float) -> float:
         """F_ram = F_h - c_r s' + F_stop, N, at the stroke and rate now."""
         ram = self.ram
-        return (self.hydraulic_force(stroke) - ram.ram_damping * stroke_rate
-                + ram.end_stop_force(stroke, stroke_rate))
+        return (
+            self.hydraulic_force(stroke)
+            - ram.ram_damping * stroke_rate
+            + ram.end_stop_force(stroke, stroke_rate)
+        )
 
     def state(self) -> dict:
         return {
