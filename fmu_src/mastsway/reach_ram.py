@@ -35,8 +35,11 @@ stiff springs with dampers that only push back:
           \quad \max(0,\; k_s (-s_{max} - s) - c_s \dot s) \quad (s < -s_{max})
 
 **Position sensor.** The ram's own stroke sensor reports s + n rounded to its
-resolution, n Gaussian (std ``position_noise``, a seeded PCG64 stream), one sample
-per communication step, of the stroke at the step's start.
+resolution, n Gaussian (std ``position_noise``), one sample per communication step,
+of the stroke at the step's start. The noise is the sensors' stream
+(:class:`mastsway.sensors.NoiseGenerator`, numpy's PCG64 by its raw outputs, and
+:func:`mastsway.sensors.normal_pair`, the polar method, one pair a sample, its first
+used): operations a native step can repeat to the bit.
 
 Discrete form (the FMU, inputs held over a step of h): the valve advances exactly
 (the matrix exponential of its dynamics with the integral of q as one more state,
@@ -64,6 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .parameters import ParameterError, check_nonnegative, check_positive
+from .sensors import NoiseGenerator, normal_pair
 
 PISTON_AREA = math.pi * 0.05**2 / 4.0  # m^2, a 50 mm bore
 SUPPLY_PRESSURE = 16e6  # Pa
@@ -187,13 +191,15 @@ class RamState:
         self.mean_flow = 0.0  # the last step's q_bar, flow-limited
         self.flow_limited = False
         self.spilled = False
-        self._rng = np.random.Generator(np.random.PCG64(int(seed)))
+        self.noise = NoiseGenerator(seed)
         self.measured = self._measure(initial_stroke)
         self._steps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _measure(self, stroke: float) -> float:
         ram = self.ram
-        value = stroke + ram.position_noise * float(self._rng.standard_normal())
+        n, _ = normal_pair(self.noise.draws())
+        self.noise.keep()
+        value = stroke + ram.position_noise * n
         d = ram.position_resolution
         return d * round(value / d) if d > 0.0 else value
 
@@ -248,7 +254,7 @@ class RamState:
             "flow_limited": self.flow_limited,
             "spilled": self.spilled,
             "measured": self.measured,
-            "rng": self._rng.bit_generator.state,
+            "noise": self.noise.state(),
         }
 
     def restore(self, d: dict) -> None:
@@ -261,4 +267,4 @@ class RamState:
         self.flow_limited = bool(d["flow_limited"])
         self.spilled = bool(d["spilled"])
         self.measured = float(d["measured"])
-        self._rng.bit_generator.state = d["rng"]
+        self.noise.restore(d["noise"])
