@@ -259,3 +259,21 @@ def test_bad_reach_parameters_are_refused_in_one_line(fmu_paths, name, value, me
         assert message in str(error.value) and "\n" not in str(error.value)
     finally:
         c.close()
+
+
+def test_the_payload_as_a_tuned_absorber_damps_the_sway_but_not_to_the_targets():
+    # cosim.studies.reach_absorber: Den Hartog's absorber on a virtual spring and damper
+    # through an ideal ram. References: the open loop's damping (Table A2's zeta, 0.02-
+    # 0.05) and the targets of issue 36 (settled within 0.5 s, within +-100 mm of stroke).
+    from cosim.studies.reach_absorber import absorber_run, den_hartog
+    from mastsway.manoeuvre import SEED
+
+    # the rule itself: mu = 1 gives w_a = w_p / 2 and zeta_a = sqrt(3 / 64)
+    k_a, c_a = den_hartog(100.0, 100.0, 4.0e4)
+    assert k_a == pytest.approx(100.0 * (20.0 / 2.0) ** 2, rel=1e-12)
+    assert c_a == pytest.approx(2.0 * math.sqrt(3.0 / 64.0) * 100.0 * 10.0, rel=1e-12)
+    point = next(p for p in table_a2_points() if p.name == "h360in_load1500lb")
+    run = absorber_run(point, SEED)
+    assert run["least_damping"] > 5 * point.damping_ratio  # measured 0.136 against 0.024
+    assert run["settling"] > 0.5  # measured: it never settles within the 5.5 s stand
+    assert run["stroke"] > 0.1  # measured 164.5 mm
