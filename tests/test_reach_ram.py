@@ -51,7 +51,7 @@ def test_the_oil_column_stops_at_the_pressure_limit():
     # the piston blocked (the stroke held at 0), the valve open: the oil column's force
     # k_h (X - s) grows at k_h v until the relief valve holds it at p_s A
     ram = ReachRam()
-    state = RamState(ram, 1, 0.0)
+    state = RamState(ram, 0.0)
     for _ in range(200):
         state.step(H, 0.1, 0.0, 0.0)
     assert state.hydraulic_force(0.0) == pytest.approx(ram.force_limit, rel=1e-12)
@@ -66,7 +66,7 @@ def test_the_oil_column_stops_at_the_pressure_limit():
 
 def test_the_flow_limit_cuts_the_mean_flow():
     ram = ReachRam()
-    state = RamState(ram, 1, 0.0)
+    state = RamState(ram, 0.0)
     for _ in range(100):
         state.step(H, 1.0, 0.0, 0.0)
     assert state.mean_flow == ram.speed_limit and state.flow_limited
@@ -86,8 +86,8 @@ def test_the_end_stops_only_push_back():
 
 @pytest.mark.parametrize(("noise", "resolution"), [(0.0, 1e-4), (1e-3, 0.0)])
 def test_the_stroke_sensor_rounds_and_adds_its_noise(noise, resolution):
-    ram = ReachRam(position_noise=noise, position_resolution=resolution)
-    state = RamState(ram, 7, 0.0)
+    ram = ReachRam(position_noise=noise, position_resolution=resolution, seed=7)
+    state = RamState(ram, 0.0)
     true = np.linspace(-0.1, 0.1, 4000)
     measured = []
     for s in true:

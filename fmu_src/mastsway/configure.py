@@ -721,12 +721,8 @@ def sway_observer_from_parameters(given: Mapping):
 
 
 def reach_ram_from_parameters(given: Mapping):
-    """(:class:`mastsway.reach_ram.ReachRam`, noise seed) of ``ReachRam``."""
+    """The :class:`mastsway.reach_ram.ReachRam` of ``ReachRam``."""
     from .interfaces import reach_ram_interface
     from .reach_ram import ReachRam
 
-    p = _values("ReachRam", reach_ram_interface, given)
-    seed = p["seed"]
-    if isinstance(seed, bool) or seed != int(seed) or not 0 <= seed <= 2**31 - 1:
-        raise ParameterError(f"seed = {seed!r}: must be an integer from 0 to 2^31 - 1")
-    return _fields(ReachRam, p), int(seed)
+    return _fields(ReachRam, _values("ReachRam", reach_ram_interface, given))

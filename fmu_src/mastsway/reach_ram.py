@@ -103,6 +103,7 @@ class ReachRam:
     end_stop_damping: float = END_STOP_DAMPING
     position_resolution: float = POSITION_RESOLUTION
     position_noise: float = POSITION_NOISE
+    seed: int = 1
 
     def __post_init__(self):
         check_positive("piston_area", self.piston_area, "m2")
@@ -120,6 +121,12 @@ class ReachRam:
         check_nonnegative("end_stop_damping", self.end_stop_damping, "N.s/m")
         check_nonnegative("position_resolution", self.position_resolution, "m")
         check_nonnegative("position_noise", self.position_noise, "m")
+        if (
+            isinstance(self.seed, bool)
+            or not 0 <= int(self.seed) < 2**31
+            or (int(self.seed) != self.seed)
+        ):
+            raise ParameterError(f"seed = {self.seed!r}: an integer from 0 to 2^31 - 1")
 
     @property
     def force_limit(self) -> float:
@@ -177,23 +184,22 @@ class RamState:
     Parameters
     ----------
     ram : ReachRam
-    seed : int
-        The position sensor's noise stream (numpy's PCG64).
+        Its ``seed`` starts the position sensor's noise stream.
     initial_stroke : float
         The stroke at the start, m: X starts there (no force), and the sensor's first
         sample is of it.
     """
 
-    def __init__(self, ram: ReachRam, seed: int, initial_stroke: float):
+    def __init__(self, ram: ReachRam, initial_stroke: float):
         self.ram = ram
         self.valve = np.zeros(ram.valve_order)  # q[, q']
         self.flow_position = float(initial_stroke)  # X
         self.mean_flow = 0.0  # the last step's q_bar, flow-limited
         self.flow_limited = False
         self.spilled = False
-        self.noise = NoiseGenerator(seed)
+        self.noise = NoiseGenerator(int(ram.seed))
         self.measured = self._measure(initial_stroke)
-        self._steps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._step: tuple[float, np.ndarray, np.ndarray] | None = None  # h, Phi, Gamma
 
     def _measure(self, stroke: float) -> float:
         ram = self.ram
@@ -206,10 +212,9 @@ class RamState:
     def step(self, step_size: float, command: float, stroke: float, stroke_rate: float) -> None:
         """Advance over ``step_size`` with the inputs held (module docstring)."""
         ram = self.ram
-        matrices = self._steps.get(step_size)
-        if matrices is None:
-            matrices = self._steps[step_size] = ram.valve_step(step_size)
-        phi, gamma = matrices
+        if self._step is None or self._step[0] != step_size:  # the valve over this h, once
+            self._step = (step_size, *ram.valve_step(step_size))
+        _, phi, gamma = self._step
         n = ram.valve_order
         z = phi @ np.concatenate([self.valve, [0.0]]) + gamma * command
         mean = float(z[n]) / step_size

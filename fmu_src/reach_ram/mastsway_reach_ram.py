@@ -10,7 +10,7 @@ the sensor advance once a step with the inputs held. Every step is Python's (no 
 from mastsway.configure import reach_ram_from_parameters
 from mastsway.interfaces import reach_ram_interface
 from mastsway.reach_ram import RamState
-from mastsway_fmi import parameter_values
+from mastsway_fmi import parameter_values, resolved_step
 from mastsway_fmi.base import StateSlave
 
 
@@ -34,12 +34,13 @@ class ReachRam(StateSlave):
         }
 
     def _configure(self):
-        self._ram, self._seed = reach_ram_from_parameters(parameter_values(self, self.INTERFACE))
-        self._state = RamState(self._ram, self._seed, 0.0)
+        self._ram = reach_ram_from_parameters(parameter_values(self, self.INTERFACE))
+        self._state = RamState(self._ram, 0.0)
 
     def _start_run(self):
         # the sensor's first sample: the stroke as initialization ends
-        self._state = RamState(self._ram, self._seed, self.stroke)
+        self._state = RamState(self._ram, self.stroke)
 
     def _advance(self, time, step_size, values):
-        self._state.step(step_size, *values)
+        # h to 10 digits, as every model: a host keeping time as t += h steps alike
+        self._state.step(resolved_step(step_size), *values)
