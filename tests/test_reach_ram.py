@@ -193,3 +193,19 @@ def test_at_1_ms_the_loop_is_the_loop_at_a_quarter_of_it(fmu_paths, monkeypatch)
     assert abs(coarse[-1, 0] - fine[-1, 0]) < 2e-3 * abs(fine[-1, 0])
     tail = slice(-100, None)
     assert np.std(coarse[tail, 1]) < 0.02 * 0.05
+
+
+def test_a_valve_parameter_of_the_other_order_is_known_not_to_act():
+    # mastsway.interfaces.ACTS_WHEN: what a --set or a study key is refused by, in one line
+    from mastsway.interfaces import acts
+
+    first, second = {"valve_order": 1}, {"valve_order": 2}
+    assert acts("ReachRam", "valve_time_constant", first)
+    assert not acts("ReachRam", "valve_time_constant", second)
+    assert acts("ReachRam", "valve_frequency", second) and acts("ReachRam", "valve_damping", second)
+    assert not acts("ReachRam", "valve_frequency", first)
+    # and each acts where it is said to: the valve steps differ
+    assert not np.allclose(ReachRam(valve_time_constant=0.02).valve_step(H)[1],
+                           ReachRam().valve_step(H)[1])
+    assert not np.allclose(ReachRam(valve_order=2, valve_damping=0.3).valve_step(H)[1],
+                           ReachRam(valve_order=2).valve_step(H)[1])

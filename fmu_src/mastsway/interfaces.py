@@ -2261,6 +2261,11 @@ ACTS_WHEN: dict[str, dict[str, str]] = {
         "fault_noise_factor": "fault = 3",
     },
     "WheelEncoder": {"fault_time": "fault = 1"},
+    "ReachRam": {
+        "valve_time_constant": "valve_order = 1",
+        "valve_frequency": "valve_order = 2",
+        "valve_damping": "valve_order = 2",
+    },
     "SwayObserver": {
         "accelerometer_delay": "sample_age_source = 0",
         "encoder_delay": "sample_age_source = 0",
