@@ -323,3 +323,60 @@ def test_a_bad_return_frequency_is_refused_naming_it(value):
     with pytest.raises(ParameterError, match="return_frequency"):
         dashpot_return({"return_frequency": value})
     assert dashpot_return({"return_frequency": 0.0}) is None
+
+
+def _driven_dashpot(fmu_paths, reference: int, stop: float = 15.0, h: float = 1e-3):
+    """A Dashpot FMU (ideal drive, no limit in reach) fed velocities whose difference
+    integrates to 1 mm while its deflection input goes to 0.3 mm: estimates that do
+    not integrate to the estimated deflection. Returns (int F dt, int int F dt, J at
+    the end, gain)."""
+    from cosim.fmu import FmuComponent
+
+    c = FmuComponent.load(fmu_paths["Dashpot"], f"driven dashpot {reference}")
+    try:
+        c.initialize(0.0, stop, {"lag_time_constant": 0.0, "force_limit": 1e5,
+                                 "return_frequency": 0.5,
+                                 "impulse_reference_source": reference})
+        refs = {v.name: v.valueReference for v in c.model_description.modelVariables}
+        inputs = [refs["tip_velocity"], refs["deflection"]]
+        outputs = [refs["tractor_control_force"], refs["excess_impulse"]]
+        impulse = position = 0.0
+        for k in range(round(stop / h)):
+            t = k * h
+            bump = 1.0 - math.cos(2.0 * math.pi * t) if t < 1.0 else 0.0  # integral 1 s
+            c.set_reals(inputs, [1e-3 * bump, 0.3e-3 * min(t, 1.0)])
+            force, _ = c.get_reals(outputs)
+            c.do_step(t, h)
+            impulse += force * h  # the force is held over the step (no lag)
+            position += impulse * h
+        excess = c.get_reals(outputs)[1]
+        gain = c.get_reals([refs["applied_gain"]])[0]
+    finally:
+        c.close()
+    return impulse, position, excess, gain
+
+
+def test_on_its_deflection_input_the_return_brings_the_impulse_to_g_times_its_change(
+        fmu_paths):
+    # impulse_reference_source = 1 (observer_dashpot): whatever the velocities
+    # integrate to, the return drives the commanded impulse to g (y_end - y_0), here
+    # g 0.3 mm, and its own J to 0; with source 0 the law keeps g times the velocities'
+    # integral (1 mm) and the return never acts. Tolerance: the return's four poles at
+    # -pi rad/s leave e^(-pi 14 s) (1 + ...) of it after 14 s, and the counts lag the
+    # force by a step (1e-3 of the 0.7 mm difference); 1% of g 0.3 mm holds both.
+    impulse, _, excess, gain = _driven_dashpot(fmu_paths, 1)
+    assert impulse == pytest.approx(gain * 0.3e-3, rel=1e-2)
+    assert abs(excess) < 1e-2 * gain * 0.3e-3
+    impulse, _, excess, gain = _driven_dashpot(fmu_paths, 0)
+    assert impulse == pytest.approx(gain * 1e-3, rel=1e-3)
+    assert excess == 0.0
+
+
+def test_a_deflection_reference_without_a_return_is_refused_in_one_line():
+    from mastsway.configure import dashpot_return
+
+    with pytest.raises(ParameterError, match="impulse_reference_source = 1 with "
+                                             "return_frequency = 0"):
+        dashpot_return({"return_frequency": 0.0, "impulse_reference_source": 1})
+    assert dashpot_return({"return_frequency": 0.5,
+                           "impulse_reference_source": 1}).deflection_reference

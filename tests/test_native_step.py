@@ -151,8 +151,11 @@ def test_sequential_matvec_sums_in_order():
     # the limit acts and the impulse return gives it back, without a lag; and with none
     ("Dashpot", {"lag_time_constant": 0.0, "force_limit": 300.0, "return_frequency": 2.0}),
     ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0, "return_frequency": 0.0}),
+    # the return counting the law's impulse from the deflection input (observer_dashpot)
+    ("Dashpot", {"lag_time_constant": 0.05, "force_limit": 300.0, "return_frequency": 1.0,
+                 "impulse_reference_source": 1}),
 ], ids=["plant", "dashpot lag", "dashpot ideal", "dashpot limited", "dashpot ideal returning",
-        "dashpot limited, no return"])
+        "dashpot limited, no return", "dashpot returning on its deflection input"])
 def test_ramped_native_steps_match_the_python_path_to_the_bit(fmu_paths, monkeypatch, model,
                                                               parameters):
     runs, calls = [], []
@@ -420,12 +423,14 @@ BAD_ANSWERS = {
     "short": lambda good, kernel, h: good[:-1],
     "long": lambda good, kernel, h: good + [good[-1]],
     "null address": lambda good, kernel, h: [0] + good[1:],
-    # the Dashpot's answer: 4 addresses, 2 input slots, 4 output slots (native_dashpot.c)
+    # the Dashpot's answer: 4 addresses, 2 input slots, 4 output slots, 1 input slot
+    # (native_dashpot.c)
     "an output's slot for an input": lambda good, kernel, h: good[:4] + [good[6]] + good[5:],
     "an input's slot for an output": lambda good, kernel, h: good[:6] + [good[4]] + good[7:],
     "no slot": lambda good, kernel, h: good[:4] + [-1] + good[5:],
-    "a slot outside the buffer": lambda good, kernel, h: good[:9] + [10**6],
-    "not an int": lambda good, kernel, h: good[:9] + [float(good[9])],
+    "a slot outside the buffer": lambda good, kernel, h: good[:-1] + [10**6],
+    "not an int": lambda good, kernel, h: good[:-1] + [float(good[-1])],
+    "an output's slot for the deflection": lambda good, kernel, h: good[:-1] + [good[6]],
     "parameters for another step size": lambda good, kernel, h: kernel(2.0 * h),
 }
 

@@ -76,16 +76,19 @@ def test_every_variant_stands_after_inching(build_dir, variant):
 #:
 #: The dashpot gives back what its force limit withheld (its impulse return,
 #: ``mastsway.dashpot.ImpulseReturn``): every dashpot on the exact velocities stands.
-#: observer_dashpot, the same dashpot on the observer's estimates, still creeps after
-#: double, warehouse, jerk-limited and joystick: its velocity estimates do not integrate
-#: to the deflection, so even its linear law keeps a net impulse, which the return (it
-#: counts only what the limit withheld) does not see. (observer_lqg crept 1 mm/s, 12 mm
-#: after harsh: its shaper, read a step late, held the first command a step longer;
-#: fixed with the shaper's input_timing = 1.)
-LEFT = {("observer_dashpot", m) for m in ("double", "jerk_limited", "warehouse", "joystick")}
-#: At the schedule's corners (the long tier, not strict: the corners differ) also
-#: observer_dashpot after harsh, inching and the seed's stop.
-LEFT_LONG = LEFT | {("observer_dashpot", m) for m in ("harsh", "seed", "inching")}
+#: observer_dashpot, the same dashpot on the observer's estimates, counts its law's
+#: impulse from the estimated deflection (``impulse_reference_source = 1``: the velocity
+#: estimates' difference does not integrate to it, and it crept 1-1.3 mm/s, up to 57 mm
+#: after the warehouse cycle). What it leaves is the estimate's own offset at rest (the
+#: accelerometer's bias still being learnt, 20-100 um of deflection): 0.1-0.7 mm/s, and
+#: a position error that grows over a run, 3-12 mm; over the joystick profile's 30 s
+#: it passes 10 mm (10.8 mm at the default point; 10.1 and 12.1 mm at 360 in, measured
+#: over the corners of the long test). (observer_lqg crept 1 mm/s, 12 mm after harsh:
+#: its shaper, read a step late, held the first command a step longer; fixed with the
+#: shaper's input_timing = 1.)
+LEFT = {("observer_dashpot", "joystick")}
+#: At the schedule's corners (the long tier, not strict: the corners differ).
+LEFT_LONG = LEFT
 
 
 def cases(variants, manoeuvres, left=LEFT, strict=True):

@@ -4,7 +4,10 @@ Force law, limit and lag: :class:`mastsway.dashpot.Dashpot`; the impulse return:
 :class:`mastsway.dashpot.ImpulseReturn` (README.md here). With an ideal drive (lag 0)
 the output follows the inputs directly; with a lag, the drive force is a state
 integrated exactly over each step, with the command held or, with input derivatives,
-ramping. The return's state (S, J, r, r') advances once per step, r held over it.
+ramping. The return's state (S, J, r, r') advances once per step, r held over it;
+with ``impulse_reference_source`` = 1 it counts the law's impulse from the deflection
+input's change over the step before (kept with the state: y_{k-1} and whether it is
+known yet).
 """
 
 import math
@@ -25,7 +28,9 @@ class Dashpot(MastswaySlave):
     """Electronic dashpot: F = g (v_tip - v_tractor) on the tractor."""
 
     INTERFACE = dashpot_interface()
-    RAMPED_INPUTS = ("tractor_velocity", "tip_velocity")
+    # the deflection ramps as FMI asks of an input; the return counts from its values
+    # at the steps' starts
+    RAMPED_INPUTS = ("tractor_velocity", "tip_velocity", "deflection")
 
     # the native step (native_dashpot.c) writes it too
     _force = _shared_scalar("the drive force [N] the lag holds")
@@ -48,13 +53,13 @@ class Dashpot(MastswaySlave):
         # the checks screen with one comparison or sum; the full ones name what is wrong
         if not 0.0 < step_size < math.inf:
             check_step_size(self, step_size)
-        inputs = [self.tractor_velocity, self.tip_velocity]
-        if not math.isfinite(inputs[0] + inputs[1]):
+        inputs = [self.tractor_velocity, self.tip_velocity, self.deflection]
+        if not math.isfinite(inputs[0] + inputs[1] + inputs[2]):
             check_inputs_finite(self, self.RAMPED_INPUTS, inputs)
         start = end = self._command()
         h = resolved_step(step_size)  # to 10 digits, as the runtime's native step
         rates = self._input_rates.tolist()
-        ramped = bool(rates[0] or rates[1])
+        ramped = bool(rates[0] or rates[1] or rates[2])
         if ramped:
             advance_ramped_inputs(self, self.RAMPED_INPUTS, inputs, rates, h)
             self._input_rates.fill(0.0)  # consumed: rates apply to one step
@@ -68,15 +73,25 @@ class Dashpot(MastswaySlave):
             # the excess over the linear law at the step's start and end (the
             # ImpulseReturn's d), from the inputs at each
             gain = self._law.gain
-            d0 = start - gain * (inputs[1] - inputs[0])
-            d1 = end - gain * (self.tip_velocity - self.tractor_velocity)
+            kept = self._return_state.tolist()
+            if self._return.deflection_reference:
+                y = inputs[2]
+                # the law's share: the deflection's change over the step before
+                law0 = law1 = gain * (y - kept[4] if kept[5] else 0.0) / h
+            else:
+                law0 = gain * (inputs[1] - inputs[0])
+                law1 = gain * (self.tip_velocity - self.tractor_velocity)
+            d0 = start - law0
+            d1 = end - law1
             phi, g0, g1 = self._return_matrices(h)
-            state = return_step(self._return_state.tolist(), d0, d1, phi, g0, g1)
+            state = return_step(kept, d0, d1, phi, g0, g1)
             if not math.isfinite(sum(state)):
                 finite_or_fail(self, "the impulse return's state (S, J, r, r')", state)
+            if self._return.deflection_reference:
+                state += [y, 1.0]
         self._force = force
         if state is not None:
-            self._return_state[:] = state
+            self._return_state[: len(state)] = state
         trace(self, current_time + step_size)
         return True
 
@@ -95,10 +110,11 @@ class Dashpot(MastswaySlave):
         this step without Python at ``step_size``, the same arithmetic as :meth:`do_step`,
         :meth:`mastsway.dashpot.Dashpot.lag_step` and :func:`mastsway.dashpot.return_step`.
         [address of P = [gain, limit, tau, h, exp(-h / tau), return on (1) or off (0),
-        Phi (16, by rows), G0 (4), G1 (4)], address of the force, address of the input
-        rates, address of the return's state (S, J, r, r'), slots of tractor_velocity,
+        Phi (16, by rows), G0 (4), G1 (4), deflection reference on (1) or off (0)],
+        address of the force, address of the input rates, address of the return's state
+        (S, J, r, r', y_{k-1}, y_{k-1} known (1) or not (0)), slots of tractor_velocity,
         tip_velocity, tractor_control_force, force_command, return_force,
-        excess_impulse]; [] while a trace is written."""
+        excess_impulse, deflection]; [] while a trace is written."""
         if getattr(self, "_trace", None) is not None:
             return []
         law = self._law
@@ -110,15 +126,17 @@ class Dashpot(MastswaySlave):
             matrices = [x for row in phi for x in row] + list(g0) + list(g1)
         else:
             matrices = [0.0] * 24
+        reference = self._return is not None and self._return.deflection_reference
         self._kernel_parameters = np.array(
             [law.gain, law.force_limit, tau, h, decay, float(self._return is not None),
-             *matrices])
+             *matrices, float(reference)])
         slots = dict(zip(self._output_names, self._output_slots()))
         return [int(self._kernel_parameters.ctypes.data), _shared_scalar.address(self, "_force"),
                 int(self._input_rates.ctypes.data), int(self._return_state.ctypes.data),
                 self._INPUT_SLOTS["tractor_velocity"], self._INPUT_SLOTS["tip_velocity"],
                 slots["tractor_control_force"], slots["force_command"],
-                slots["return_force"], slots["excess_impulse"]]
+                slots["return_force"], slots["excess_impulse"],
+                self._INPUT_SLOTS["deflection"]]
 
     def _dynamic_state(self):
         return {"force": self._force, "rates": self._input_rates.tolist(),
@@ -138,7 +156,7 @@ class Dashpot(MastswaySlave):
         self._return_cache = None
         # one array for the instance's life: the native step holds its address
         if getattr(self, "_return_state", None) is None:
-            self._return_state = np.zeros(4)
+            self._return_state = np.zeros(6)  # S, J, r, r', y_{k-1}, known
         self._return_state.fill(0.0)
 
     def _command(self):

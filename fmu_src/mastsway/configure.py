@@ -269,11 +269,26 @@ def dashpot_return(given: Mapping) -> ImpulseReturn | None:
     Raises
     ------
     ParameterError
-        For a ``return_frequency`` that is negative or not finite, naming it.
+        For a ``return_frequency`` that is negative or not finite, naming it, and
+        for an ``impulse_reference_source`` other than 0 or 1 or of 1 without a
+        return.
     """
     p = _values("Dashpot", dashpot_interface, given)
     frequency = check_nonnegative("return_frequency", p["return_frequency"], "Hz")
-    return None if frequency == 0.0 else ImpulseReturn(frequency)
+    reference = p["impulse_reference_source"]
+    if reference not in (0, 1):
+        raise ParameterError(
+            f"impulse_reference_source = {reference!r}: 0 (the velocity inputs) or 1 (the "
+            "deflection input)"
+        )
+    if frequency == 0.0:
+        if reference == 1:
+            raise ParameterError(
+                "impulse_reference_source = 1 with return_frequency = 0: there is no impulse "
+                "return to count for (set return_frequency > 0, or the source to 0)"
+            )
+        return None
+    return ImpulseReturn(frequency, deflection_reference=reference == 1)
 
 
 def dashpot_from_parameters(given: Mapping) -> tuple[Dashpot, float]:

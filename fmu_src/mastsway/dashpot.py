@@ -130,13 +130,33 @@ class ImpulseReturn:
     from its value at the step's start, d0, to the end's, d1:
     z(t + h) = Phi z + G0 d0 + G1 d1 (:meth:`matrices`, :func:`return_step`).
 
+    On estimated velocities (an observer's) the linear law's own impulse
+    g int (v_tip - v_t) dt need not vanish: the estimates' difference does not
+    integrate to the estimated deflection, whose corrections jump y and y'
+    apart. With ``deflection_reference`` the linear law's impulse is counted as
+    g times the change of a deflection signal y (the observer's estimate), so
+
+    .. math:: J = \\int F_{cmd}\\,dt - g\\,(y - y_0)
+
+    and the return drives the whole commanded impulse to g (y_end - y_0), about
+    0 at rest, whatever the estimates' integral: the truck ends at rest. Over a
+    step the law's share is g (y_k - y_{k-1}) / h, the deflection's change over
+    the step before (y known at the steps' starts only; the sum telescopes), so
+    d0 = F_cmd(t) - g (y_k - y_{k-1}) / h and likewise d1 with F_cmd(t + h).
+    The return then acts also while the limit does not, by what the estimates
+    leave (about 1e-4 m of deflection over a manoeuvre, a few newtons).
+
     Parameters
     ----------
     frequency : float
         omega / (2 pi) > 0, Hz.
+    deflection_reference : bool
+        Count the linear law's impulse from a deflection signal (above) instead
+        of from the velocities the law acts on.
     """
 
     frequency: float = DEFAULT_RETURN_FREQUENCY
+    deflection_reference: bool = False
 
     def __post_init__(self):
         check_positive("return_frequency", self.frequency, "Hz")

@@ -797,6 +797,25 @@ def dashpot_interface(dashpot: Dashpot | None = None) -> FmuInterface:
             "J: integral of the command minus g (v_tip - v_tractor), what the limit and the "
             "return have added beyond the linear law (0 once given back)",
         ),
+        # appended: the return on estimated velocities (issue 35: observer_dashpot at rest)
+        _p(
+            "impulse_reference_source",
+            "1",
+            "How the impulse return counts the linear law's impulse: 0 = g times the integral "
+            "of tip_velocity - tractor_velocity; 1 = g times the change of the deflection "
+            "input since the start (for estimated velocities, whose difference need not "
+            "integrate to the estimated deflection); 1 needs return_frequency > 0",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _in(
+            "deflection",
+            "m",
+            "Deflection y the impulse return counts the linear law's impulse from "
+            "(impulse_reference_source = 1; an observer's deflection_estimate)",
+        ),
     )
     return FmuInterface(
         model_identifier="Dashpot",
