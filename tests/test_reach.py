@@ -277,3 +277,39 @@ def test_the_payload_as_a_tuned_absorber_damps_the_sway_but_not_to_the_targets()
     assert run["least_damping"] > 5 * point.damping_ratio  # measured 0.136 against 0.024
     assert run["settling"] > 0.5  # measured: it never settles within the 5.5 s stand
     assert run["stroke"] > 0.1  # measured 164.5 mm
+
+
+def test_an_ideal_ram_under_lqr_about_the_commands_equilibrium_holds_it_and_settles():
+    # cosim.studies.reach_lqr: full-state LQR on the reach plant, an ideal ram.
+    # References: the equilibrium a constant command a_d holds, from the free bodies
+    # (mastsway.reach): y_eq = -(m_m + m_r) a_d / k, the stroke at rest, the ram force
+    # m_r a_d (it carries the reach carriage along); the targets of issue 36 and the
+    # reach ram's default limits (mastsway.reach_ram).
+    from cosim.studies.reach_absorber import state_feedback_run
+    from cosim.studies.reach_lqr import lqr_gain
+    from mastsway.manoeuvre import SEED
+    from mastsway.reach_ram import ReachRam
+
+    point = next(p for p in table_a2_points() if p.name == "h180in_load0lb")
+    mast = reach_mast(point.truck())
+    row, feedforward = lqr_gain(mast, 1.0, 0.01)
+    model = state_space(mast, DriveMode.ACCELERATION)
+    ram, drive = INPUTS.index("ram_force"), INPUTS.index("drive_acceleration")
+    a = model.A + np.outer(model.B[:, ram], row)
+    b = model.B[:, drive] + feedforward * model.B[:, ram]
+    # under a_d = 1 m/s^2 the mast-top and stroke states rest at the equilibrium
+    # (y, y', s, s') = (y_eq, 0, 0, 0): their derivatives vanish there (1e-12 of the
+    # terms' size: rounding)
+    k = mast.stiffness
+    z = np.array([0.0, 0.0, -(mast.mast_top_mass + mast.reach_mass) / k, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose((a @ z + b)[2:], 0.0, atol=1e-12)
+    assert row @ z + feedforward == pytest.approx(mast.reach_mass, rel=1e-12)
+    # and the closed loop is stable
+    poles = np.linalg.eigvals(a[2:, 2:])
+    assert np.all(poles.real < 0.0)
+    run = state_feedback_run(mast, row, feedforward=feedforward, manoeuvre=SEED)
+    limits = ReachRam()
+    # measured: settled 0.42 s, 0.005% of a/w^2, 6.2 mm, 334 N, 0.075 m/s
+    assert run["settling"] <= 0.5 and run["residual"] <= 0.2
+    assert run["stroke"] <= 0.1 and run["force"] <= limits.force_limit
+    assert run["rate"] <= limits.speed_limit

@@ -44,22 +44,46 @@ def den_hartog(top_mass: float, reach_mass: float, stiffness: float) -> tuple[fl
 
 def absorber_run(point, manoeuvre, step: float = 1e-3, stop: float = 13.0) -> dict:
     """The tuned absorber at ``point`` (an :class:`mastsway.parameters.OperatingPoint`)."""
-    from mastsway.lumped import DriveMode, sway_mode, zoh_discretize
-    from mastsway.reach import INPUTS, OUTPUTS, reach_mast, state_space
+    from mastsway.reach import reach_mast
 
     mast = reach_mast(point.truck())
     k_a, c_a = den_hartog(mast.mast_top_mass, mast.reach_mass, mast.stiffness)
+    gain = np.zeros(6)
+    gain[4], gain[5] = -k_a, -c_a  # F_ram = -(k_a s + c_a s')
+    result = state_feedback_run(mast, gain, manoeuvre, step, stop)
+    result["f_a"] = math.sqrt(k_a / mast.reach_mass) / (2 * math.pi)
+    return result
+
+
+def state_feedback_run(
+    mast,
+    gain: np.ndarray,
+    manoeuvre,
+    step: float = 1e-3,
+    stop: float = 13.0,
+    feedforward: float = 0.0,
+) -> dict:
+    """The reach plant ``mast`` (acceleration mode) with an ideal ram force
+    F_ram = gain . z + feedforward a_d, z = (x_t, v_t, y, y', s, s'), a_d the
+    driver's command (kg: ``feedforward``), driven by ``manoeuvre``: exact
+    steps of the linear closed loop (the command held over each step). Returns the
+    mass ratio, the least damping ratio of its oscillatory poles, the residual and
+    settling by :mod:`cosim.metrics`, and the largest stroke, ram force and stroke
+    rate it asks."""
+    from mastsway.lumped import DriveMode, sway_mode, zoh_discretize
+    from mastsway.reach import INPUTS, OUTPUTS, state_space
+
     model = state_space(mast, DriveMode.ACCELERATION)
     ram = INPUTS.index("ram_force")
     drive = INPUTS.index("drive_acceleration")
-    gain = np.zeros(6)
-    gain[4], gain[5] = -k_a, -c_a  # F_ram = -(k_a s + c_a s')
     a = model.A + np.outer(model.B[:, ram], gain)
     c = model.C + np.outer(model.D[:, ram], gain)
+    b_drive = model.B[:, drive] + feedforward * model.B[:, ram]
+    d_drive = model.D[:, drive] + feedforward * model.D[:, ram]
     poles = np.linalg.eigvals(a)
     oscillatory = poles[np.abs(poles.imag) > 1e-9]
     least = float(np.min(-oscillatory.real / np.abs(oscillatory))) if oscillatory.size else 1.0
-    phi, gamma = zoh_discretize(a, model.B[:, [drive]], step)
+    phi, gamma = zoh_discretize(a, b_drive[:, None], step)
     n = round(stop / step)
     t = np.arange(n + 1) * step
     command = np.array([manoeuvre.acceleration_at(x) for x in t])
@@ -68,7 +92,7 @@ def absorber_run(point, manoeuvre, step: float = 1e-3, stop: float = 13.0) -> di
     for k in range(n + 1):
         states[k] = x
         x = phi @ x + gamma[:, 0] * command[k]
-    out = states @ c.T + np.outer(command, model.D[:, drive])
+    out = states @ c.T + np.outer(command, d_drive)
     y = out[:, OUTPUTS.index("deflection")]
     yd = out[:, OUTPUTS.index("deflection_rate")]
     stroke = out[:, OUTPUTS.index("stroke")]
@@ -82,7 +106,6 @@ def absorber_run(point, manoeuvre, step: float = 1e-3, stop: float = 13.0) -> di
     m = compute_metrics(t, y, yd, reference, driver_command=command)
     return {
         "mu": mast.reach_mass / mast.mast_top_mass,
-        "f_a": math.sqrt(k_a / mast.reach_mass) / (2 * math.pi),
         "least_damping": least,
         "residual": m.residual_percent_of_braking,
         "settling": m.settling_time,
