@@ -209,3 +209,60 @@ def test_a_valve_parameter_of_the_other_order_is_known_not_to_act():
                            ReachRam().valve_step(H)[1])
     assert not np.allclose(ReachRam(valve_order=2, valve_damping=0.3).valve_step(H)[1],
                            ReachRam(valve_order=2).valve_step(H)[1])
+
+
+#: Parameters that drive each branch: the flow limit and the relief valve within a few
+#: steps (a small ram), the end stops (a short stroke), the second-order valve, no
+#: resolution (the noise unrounded).
+NATIVE_CASES = {
+    "defaults": {},
+    "limits": {"max_flow": 2e-5, "supply_pressure": 2e5, "stroke_limit": 0.01},
+    "second order": {"valve_order": 2, "valve_frequency": 15.0, "stroke_limit": 0.01},
+    "unrounded": {"position_resolution": 0.0, "position_noise": 1e-3},
+}
+
+
+def _native_run(fmu_paths, monkeypatch, parameters, native: bool, steps: int = 600):
+    """Every output after each of ``steps`` 1 ms steps under random inputs (a stroke
+    up to +-20 mm, so past a 10 mm end stop, commands up to +-0.3 m/s), natively or on
+    the Python path, the calls of the slave's do_step and the outputs' names."""
+    from native_checks import counted
+
+    if not native:
+        monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    c = FmuComponent.load(fmu_paths["ReachRam"], f"ram {native} {sorted(parameters)}")
+    try:
+        c.initialize(0.0, 10.0, parameters)
+        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+        calls = counted(c, ("do_step",))
+        variables = c.model_description.modelVariables
+        inputs = c.value_references(["speed_command", "stroke", "stroke_rate"])
+        outputs = [v.valueReference for v in variables if v.causality == "output"]
+        names = [v.name for v in variables if v.causality == "output"]
+        rng = np.random.default_rng(3)
+        trace = []
+        for k in range(steps):
+            c.set_reals(inputs, [rng.uniform(-0.3, 0.3), rng.uniform(-0.02, 0.02),
+                                 rng.uniform(-0.2, 0.2)])
+            trace.append(c.get_reals(outputs))  # the feedthrough before the step
+            c.do_step(k * H, H)
+            trace.append(c.get_reals(outputs))
+        return np.array(trace), calls["do_step"], names
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize("parameters", NATIVE_CASES.values(), ids=NATIVE_CASES.keys())
+def test_the_native_step_gives_the_python_steps_numbers_to_the_bit(fmu_paths, monkeypatch,
+                                                                   parameters):
+    # native_reach_ram.c against the slave's Python (MASTSWAY_FMU_NO_VALUE_BUFFER=1):
+    # every output, before and after each step; after its first step no Python step
+    native, native_calls, names = _native_run(fmu_paths, monkeypatch, parameters, True)
+    python, python_calls, _ = _native_run(fmu_paths, monkeypatch, parameters, False)
+    assert np.array_equal(native, python)
+    assert native_calls == 1 and python_calls == 600
+    column = {name: native[:, i] for i, name in enumerate(names)}
+    if parameters.get("stroke_limit"):  # the branches were driven
+        assert column["end_stop_contact"].any()
+    if "max_flow" in parameters:
+        assert column["flow_limited"].any() and column["pressure_limited"].any()

@@ -2,7 +2,8 @@
  * The Accelerometer's native step (fmu_src/fmi_runtime/native_model.h is the contract):
  * the C of mastsway.sensors.AccelerometerState.step, accelerometer_sample, samples_due
  * and normal_pair, and of PCG64's random_raw (numpy's bit generator), the same
- * operations in the same order (README.md here, "Native step").
+ * operations in the same order (README.md here, "Native step"); the generator and the
+ * polar method are ../mastsway_fmi/normal_pair.h.
  *
  * The slave's `_accelerometer_kernel(h)` answers [address of P = [15, start,
  * sample_rate, filter_rate, noise_std, drift_per_sample, fault, fault_time, fault_end,
@@ -18,7 +19,9 @@
 #include <math.h>
 #include <stdlib.h>
 
-__extension__ typedef unsigned __int128 u128;
+#include "../mastsway_fmi/normal_pair.h"
+
+typedef mastsway_u128 u128;
 
 enum { NONE = 0, STUCK = 1, BIAS_STEP = 2, NOISE = 3 }; /* mastsway.sensors.AccelerometerFault */
 enum { N_P = 15 };
@@ -47,34 +50,6 @@ static void *accelerometer_kernel(const MastswayInstance *fmu, const MastswayAns
     k->M = address[1];
     k->G = address[2];
     return k;
-}
-
-/* PCG64 (XSL-RR 128/64): the LCG step s <- s a + c mod 2^128, then the output
- * rotr64(high(s) xor low(s), high(s) >> 58): numpy's random_raw. */
-static uint64_t pcg64_next(u128 *state, u128 increment) {
-    const u128 multiplier = ((u128)0x2360ED051FC65DA4ULL << 64) | 0x4385DF649FCCF645ULL;
-    *state = *state * multiplier + increment;
-    uint64_t high = (uint64_t)(*state >> 64), x = high ^ (uint64_t)*state;
-    unsigned rotation = (unsigned)(high >> 58);
-    return (x >> rotation) | (x << ((64u - rotation) & 63u));
-}
-
-/* uniform_deviate: floor(r / 2^11) 2^-52 - 1, on [-1, 1) */
-static double uniform_deviate(uint64_t raw) { return (double)(raw >> 11) * 0x1p-52 - 1.0; }
-
-/* normal_pair: Marsaglia's polar method, two outputs a try, taken if 0 < s < 1 */
-static void normal_pair(u128 *state, u128 increment, double *w, double *v) {
-    for (;;) { /* taken with probability pi / 4 at each try */
-        double x = uniform_deviate(pcg64_next(state, increment));
-        double y = uniform_deviate(pcg64_next(state, increment));
-        double s = x * x + y * y;
-        if (0.0 < s && s < 1.0) {
-            double f = sqrt(-2.0 * log(s) / s);
-            *w = x * f;
-            *v = y * f;
-            return;
-        }
-    }
 }
 
 /* The filter a_f <- a + (a_f - a) exp(-rate max(dt, 0)), with Python's max. */

@@ -104,7 +104,7 @@ FMU_SOURCES = (
     model_folder("WheelEncoder", "wheel_encoder"),
     model_folder("SwayObserver", "sway_observer"),
     model_folder("ReachPlant", "reach_plant", native=(LINEAR_PLANT_NATIVE,)),
-    model_folder("ReachRam", "reach_ram", native=()),  # Python steps (no native step yet)
+    model_folder("ReachRam", "reach_ram"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

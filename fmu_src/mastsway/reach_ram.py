@@ -178,8 +178,18 @@ class ReachRam:
         return 0.0
 
 
+#: The slots of :attr:`RamState.memory`: the valve's q and q' (q' 0 in first order),
+#: the flow integral X, the last step's flow-limited mean flow q_bar, whether the flow
+#: limit cut it and the relief valve spilled (1/0), and the sensor's last sample.
+MEMORY = ("flow", "flow_rate", "flow_position", "mean_flow", "flow_limited", "spilled", "measured")
+
+
 class RamState:
     """The ram while it runs: the valve's state, the oil's flow integral X, the sensor.
+
+    The state is one float64 array, :attr:`memory` (slots :data:`MEMORY`), for the
+    state's life (never rebound: a native step advances it), and the sensor's
+    :class:`mastsway.sensors.NoiseGenerator`.
 
     Parameters
     ----------
@@ -192,14 +202,36 @@ class RamState:
 
     def __init__(self, ram: ReachRam, initial_stroke: float):
         self.ram = ram
-        self.valve = np.zeros(ram.valve_order)  # q[, q']
-        self.flow_position = float(initial_stroke)  # X
-        self.mean_flow = 0.0  # the last step's q_bar, flow-limited
-        self.flow_limited = False
-        self.spilled = False
+        self.memory = np.zeros(len(MEMORY))
+        self.memory[2] = float(initial_stroke)  # X
         self.noise = NoiseGenerator(int(ram.seed))
-        self.measured = self._measure(initial_stroke)
-        self._step: tuple[float, np.ndarray, np.ndarray] | None = None  # h, Phi, Gamma
+        self.memory[6] = self._measure(initial_stroke)
+        self._step: tuple[float, list, list] | None = None  # h, Phi rows, Gamma
+
+    @property
+    def valve(self) -> np.ndarray:
+        """(q[, q']), the valve's state (a copy)."""
+        return self.memory[: self.ram.valve_order].copy()
+
+    @property
+    def flow_position(self) -> float:
+        return self.memory.item(2)
+
+    @property
+    def mean_flow(self) -> float:
+        return self.memory.item(3)
+
+    @property
+    def flow_limited(self) -> bool:
+        return self.memory.item(4) != 0.0
+
+    @property
+    def spilled(self) -> bool:
+        return self.memory.item(5) != 0.0
+
+    @property
+    def measured(self) -> float:
+        return self.memory.item(6)
 
     def _measure(self, stroke: float) -> float:
         ram = self.ram
@@ -209,29 +241,46 @@ class RamState:
         d = ram.position_resolution
         return d * round(value / d) if d > 0.0 else value
 
+    def valve_matrices(self, step_size: float) -> tuple[list, list]:
+        """(Phi rows, Gamma) of the valve over ``step_size`` as plain floats, kept for
+        the last step size (:meth:`ReachRam.valve_step`)."""
+        if self._step is None or self._step[0] != step_size:
+            phi, gamma = self.ram.valve_step(step_size)
+            self._step = (step_size, phi.tolist(), gamma.tolist())
+        return self._step[1], self._step[2]
+
     def step(self, step_size: float, command: float, stroke: float, stroke_rate: float) -> None:
-        """Advance over ``step_size`` with the inputs held (module docstring)."""
+        """Advance over ``step_size`` with the inputs held (module docstring).
+
+        The valve's rows are summed left to right in plain floats, the order of the
+        native step (``fmu_src/reach_ram/native_reach_ram.c``), so both give the same
+        bits."""
         ram = self.ram
-        if self._step is None or self._step[0] != step_size:  # the valve over this h, once
-            self._step = (step_size, *ram.valve_step(step_size))
-        _, phi, gamma = self._step
+        phi, gamma = self.valve_matrices(step_size)
         n = ram.valve_order
-        z = phi @ np.concatenate([self.valve, [0.0]]) + gamma * command
-        mean = float(z[n]) / step_size
+        m = self.memory
+        start = m.tolist()[:n] + [0.0]  # (q[, q'], int q from 0)
+        z = []
+        for row, g in zip(phi, gamma):
+            v = row[0] * start[0]
+            for j in range(1, n + 1):
+                v = v + row[j] * start[j]
+            z.append(v + g * command)
+        mean = z[n] / step_size
         limit = ram.speed_limit
         flow = min(max(mean, -limit), limit)
-        x = self.flow_position + flow * step_size
+        x = m.item(2) + flow * step_size
         # the relief valve: no more than F_max in the oil column
         reach = ram.force_limit / ram.oil_stiffness
         held = min(max(x, stroke - reach), stroke + reach)
-        if not (math.isfinite(held) and np.all(np.isfinite(z))):
+        if not (math.isfinite(held) and math.isfinite(sum(z))):
             raise ParameterError("the ram's state is not finite (inputs out of range)")
-        self.valve = z[:n]
-        self.flow_position = held
-        self.mean_flow = flow
-        self.flow_limited = flow != mean
-        self.spilled = held != x
-        self.measured = self._measure(stroke)
+        m[:n] = z[:n]
+        m[2] = held
+        m[3] = flow
+        m[4] = float(flow != mean)
+        m[5] = float(held != x)
+        m[6] = self._measure(stroke)
 
     def hydraulic_force(self, stroke: float) -> float:
         """F_h = k_h (X - s) within +-F_max, N, at the stroke now."""
@@ -266,10 +315,12 @@ class RamState:
         valve = np.array(d["valve"], dtype=float)
         if valve.shape != (self.ram.valve_order,):
             raise ValueError(f"a ram state of valve shape {valve.shape}")
-        self.valve = valve
-        self.flow_position = float(d["flow_position"])
-        self.mean_flow = float(d["mean_flow"])
-        self.flow_limited = bool(d["flow_limited"])
-        self.spilled = bool(d["spilled"])
-        self.measured = float(d["measured"])
+        m = self.memory
+        m[:] = 0.0
+        m[: valve.size] = valve
+        m[2] = float(d["flow_position"])
+        m[3] = float(d["mean_flow"])
+        m[4] = float(bool(d["flow_limited"]))
+        m[5] = float(bool(d["spilled"]))
+        m[6] = float(d["measured"])
         self.noise.restore(d["noise"])
