@@ -313,3 +313,88 @@ def test_an_ideal_ram_under_lqr_about_the_commands_equilibrium_holds_it_and_sett
     assert run["settling"] <= 0.5 and run["residual"] <= 0.2
     assert run["stroke"] <= 0.1 and run["force"] <= limits.force_limit
     assert run["rate"] <= limits.speed_limit
+
+
+# -- control through the ram (mastsway.reach_control) and the actuator study ----------
+def _ram_and_mast(name="h360in_load1500lb"):
+    from mastsway.reach_ram import ReachRam
+
+    point = next(p for p in table_a2_points() if p.name == name)
+    return reach_mast(point.truck()), ReachRam()
+
+
+def test_the_design_model_is_the_reach_plant_with_the_rams_linear_part():
+    # reference: the reach plant's free-body model (mastsway.reach.state_space, the ram
+    # force an input) driven by the ram's equations written here from
+    # mastsway.reach_ram's docstring: F = k_h (X - s) - c_r s', q' = (u - q) / tau_v,
+    # X' = q; random states and inputs
+    from mastsway.reach_control import ram_model
+
+    mast, ram = _ram_and_mast()
+    a, b_u, b_a = ram_model(mast, ram)
+    plant = state_space(mast, DriveMode.ACCELERATION)
+    i_ram, i_drive = INPUTS.index("ram_force"), INPUTS.index("drive_acceleration")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        y, yd, s, sd, q, w = rng.normal(0.0, [0.01, 0.1, 0.05, 0.1, 0.1, 1e-4])
+        u, acc = rng.normal(0.0, 0.1), rng.normal(0.0, 1.0)
+        force = ram.oil_stiffness * w - ram.ram_damping * sd
+        rates = plant.A @ [0.0, 0.0, y, yd, s, sd] + plant.B[:, i_ram] * force \
+            + plant.B[:, i_drive] * acc
+        expected = [yd, rates[3], sd, rates[5], (u - q) / ram.valve_time_constant, q - sd]
+        got = a @ [y, yd, s, sd, q, w] + b_u * u + b_a * acc
+        np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-9)
+
+
+def test_the_ram_lqr_is_python_controls_and_holds_the_commands_equilibrium():
+    # references: python-control's lqr with the weights of the module docstring; the
+    # equilibrium of a constant command, y = -(m_m + m_r) a / k, the oil column
+    # carrying the reach carriage along (w = m_r a / k_h), the ram still
+    import control
+
+    from mastsway.reach_control import equilibrium, ram_lqr, ram_model
+    from mastsway.reach_ram import ReachRam
+
+    ram = ReachRam()
+    for point in table_a2_points():
+        mast = reach_mast(point.truck())
+        law = ram_lqr(mast, ram, 1.0, 0.1)
+        a, b_u, b_a = ram_model(mast, ram)
+        k, tip, m_r, k_h = mast.stiffness, mast.tip_mass, mast.reach_mass, ram.oil_stiffness
+        q = np.diag([k, tip, 0.1 * k, 0.1 * m_r, 0.0, k_h])
+        gain, _, _ = control.lqr(a, b_u[:, None], q, [[m_r]])
+        np.testing.assert_allclose(law.gain, -np.asarray(gain)[0], rtol=1e-8)
+        assert np.all(np.linalg.eigvals(a + np.outer(b_u, law.gain)).real < 0.0)
+        z_eq = equilibrium(mast, ram)
+        np.testing.assert_allclose(z_eq[[0, 5]], [-tip / k, m_r / k_h], rtol=1e-15)
+        # at rest there under a = 1 m/s^2: every rate 0 (the terms' rounding, 1e-9 of
+        # k_h w / m_r), and the command 0
+        np.testing.assert_allclose(a @ z_eq + b_a, 0.0, atol=1e-9)
+        assert law.command(z_eq, 1.0) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_second_order_valve_is_refused_by_the_design_model():
+    from mastsway.reach_control import ram_model
+    from mastsway.reach_ram import ReachRam
+
+    mast, _ = _ram_and_mast()
+    with pytest.raises(ParameterError, match="valve_order = 2"):
+        ram_model(mast, ReachRam(valve_order=2))
+
+
+def test_through_the_real_ram_the_lqr_settles_the_short_mast_in_half_a_second(build_dir):
+    # cosim.studies.reach_actuator: ReachRam.fmu (the default ram) driving
+    # ReachPlant.fmu under the LQR on known states, at 180 in unladen, seed
+    # manoeuvre. References: the targets of issue 36 (0.5 s, 0.2%, 100 mm) and the
+    # ram's own limit flags; measured settled 0.45 s, 0.006%, 8.1 mm
+    from cosim.studies.reach_actuator import actuator_parameters, reach_run
+    from mastsway.reach_ram import ReachRam
+
+    default = actuator_parameters(20.0, 0.01, 16.0, 150.0)
+    r = reach_run("h180in_load0lb", "seed", default, 0.1, 0.01, build_dir)
+    assert r["settling"] <= 0.5 and r["residual"] <= 0.2 and r["stroke"] <= 0.1
+    assert not (r["flow_limited"] or r["pressure_limited"] or r["end_stop"])
+    assert r["force"] < ReachRam().force_limit
+    # and at 360 in / 1500 lb the default ram's flow limit binds and it misses
+    r = reach_run("h360in_load1500lb", "seed", default, 0.1, 0.01, build_dir)
+    assert r["flow_limited"] and r["settling"] > 0.5
