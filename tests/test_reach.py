@@ -398,3 +398,30 @@ def test_through_the_real_ram_the_lqr_settles_the_short_mast_in_half_a_second(bu
     # and at 360 in / 1500 lb the default ram's flow limit binds and it misses
     r = reach_run("h360in_load1500lb", "seed", default, 0.1, 0.01, build_dir)
     assert r["flow_limited"] and r["settling"] > 0.5
+
+
+def test_the_settling_bound_is_feasible_and_tight_and_falls_as_the_limits_grow():
+    # cosim.studies.reach_bound: the least settling time a ram's limits allow (a
+    # linear feasibility problem, scipy's linprog, bisected). References: the problem's
+    # own constraints, checked on the profile it returns (stroke, speed and force
+    # within the limits); the bisection's tolerance (a T one tolerance shorter is
+    # infeasible, so the bound is tight); more speed and stroke cannot make it longer;
+    # without any ram (a force limit of 1 N) the open loop's own decay (zeta 0.02-0.05)
+    # takes longer than 6 s
+    from cosim.studies.reach_bound import settling_bound
+    from mastsway.reach_ram import ReachRam
+
+    ram = ReachRam()
+    point, limits = "h360in_load1500lb", (ram.force_limit, ram.speed_limit, 0.1)
+    r = settling_bound(point, "seed", *limits, tolerance=0.02)
+    assert 0.0 < r["settling"] < 6.0
+    assert r["stroke"] <= 0.1 + 1e-9 and r["speed"] <= ram.speed_limit + 1e-9
+    assert r["force"] <= ram.force_limit + 1e-6
+    shorter = settling_bound(point, "seed", *limits, tolerance=0.02,
+                             longest=max(r["settling"] - 0.02, 1e-3))
+    assert math.isinf(shorter["settling"])
+    larger = settling_bound(point, "seed", ram.force_limit, 2 * ram.speed_limit, 0.2,
+                            tolerance=0.02)
+    assert larger["settling"] <= r["settling"] + 0.02
+    none = settling_bound(point, "seed", 1.0, ram.speed_limit, 0.1, tolerance=0.02)
+    assert math.isinf(none["settling"])
