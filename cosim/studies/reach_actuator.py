@@ -187,16 +187,17 @@ def main(argv: list[str] | None = None) -> int:
         help="settling against the flow, per corner and manoeuvre",
     )
     args = parser.parse_args(argv)
-    from mastsway.manoeuvre import NAMED
+    from mastsway.manoeuvre import NAMED, Manoeuvre
 
     flows = _floats(args.flows, "--flows")
     valves = _floats(args.valves, "--valves")
     pressures = _floats(args.pressures, "--pressures")
     strokes = _floats(args.strokes, "--strokes")
     manoeuvres = args.manoeuvres.split(",")
+    go_stops = sorted(k for k, v in NAMED.items() if isinstance(v, Manoeuvre))
     for name in manoeuvres:
-        if name not in NAMED:
-            parser.error(f"--manoeuvres {name!r}: one of {', '.join(sorted(NAMED))}")
+        if name not in go_stops:
+            parser.error(f"--manoeuvres {name!r}: one of {', '.join(go_stops)} (a go-stop)")
     if args.workers < 1:
         parser.error(f"--workers {args.workers}: at least 1")
     build = args.build or Path(__file__).resolve().parents[2] / "build"

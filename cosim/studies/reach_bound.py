@@ -173,7 +173,7 @@ def settling_bound(
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mastsway.manoeuvre import NAMED
+    from mastsway.manoeuvre import NAMED, Manoeuvre
     from mastsway.reach_ram import ReachRam
 
     parser = argparse.ArgumentParser(
@@ -222,9 +222,10 @@ def main(argv: list[str] | None = None) -> int:
         if not 0.0 < value < math.inf:
             parser.error(f"--{name} {value!r}: must be positive and finite")
     manoeuvres = args.manoeuvres.split(",")
+    go_stops = sorted(k for k, v in NAMED.items() if isinstance(v, Manoeuvre))
     for name in manoeuvres:
-        if name not in NAMED or name not in ("seed", "harsh", "double", "inching"):
-            parser.error(f"--manoeuvres {name!r}: seed or harsh (a go-stop)")
+        if name not in go_stops:
+            parser.error(f"--manoeuvres {name!r}: one of {', '.join(go_stops)} (a go-stop)")
     speed = args.flow * 1e-3 / 60.0 / ram.piston_area
     force = args.pressure * 1e6 * ram.piston_area
     stroke = args.stroke * 1e-3

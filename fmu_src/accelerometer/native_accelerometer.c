@@ -76,8 +76,8 @@ static int accelerometer_step(void *kernel, double *values, double time, double 
     if (!isfinite(last) || last - index > P[14]) return 0;
     double filtered = M[0], bias = M[1], value = M[4], sample_time = M[5], stuck = M[6],
            held = M[7];
-    u128 state = ((u128)k->G[0] << 64) | k->G[1];
-    u128 increment = ((u128)k->G[2] << 64) | k->G[3];
+    u128 state, increment;
+    noise_load(k->G, &state, &increment);
     double t = time;
     while (index < last) {
         double t_n = start + (index + 1.0) / sample_rate;
@@ -109,8 +109,7 @@ static int accelerometer_step(void *kernel, double *values, double time, double 
     }
     filtered = filter(a, filtered, rate, end - t);
     if (!isfinite(filtered)) return 0;
-    k->G[0] = (uint64_t)(state >> 64);
-    k->G[1] = (uint64_t)state;
+    noise_keep(k->G, state);
     M[0] = filtered;
     M[1] = bias;
     M[2] = index;

@@ -101,18 +101,19 @@ class RamLqr:
 
     Attributes
     ----------
-    gain : numpy.ndarray
-        -K on z = :data:`STATES`, (m/s) per unit of each state.
+    gain : tuple of float
+        -K on z = :data:`STATES`, (m/s) per unit of each state (plain floats: the
+        command is evaluated every step).
     feedforward : float
         -gain . z_eq, s: the equilibrium's share per m/s^2 of the driver's command.
     """
 
-    gain: np.ndarray
+    gain: tuple[float, ...]
     feedforward: float
 
     def command(self, z, drive_acceleration: float) -> float:
         """u, m/s: the row summed left to right, then the feedforward."""
-        g = self.gain.tolist()
+        g = self.gain
         u = g[0] * z[0]
         for i in range(1, 6):
             u = u + g[i] * z[i]
@@ -151,4 +152,4 @@ def ram_lqr(
     b = b_u[:, None]
     p = solve_continuous_are(a, b, q, r)
     gain = -np.linalg.solve(r, b.T @ p)[0]
-    return RamLqr(gain, float(-gain @ equilibrium(mast, ram)))
+    return RamLqr(tuple(gain.tolist()), float(-gain @ equilibrium(mast, ram)))
