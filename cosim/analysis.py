@@ -178,7 +178,8 @@ def _parameters(variant: Variant, model: str, overrides: dict | None) -> dict:
 
 
 #: Components the linear model of a variant does not hold (:attr:`LinearVariant.note`):
-#: the sensors, the observer and the traction drive of a sensor-based variant.
+#: the sensors, the observer and the traction drive of a sensor-based variant (a reach
+#: variant's model holds its ram's linear part and its LQR, not its filter).
 NOT_IN_THE_LINEAR_MODEL = ("TractionDrive", "Accelerometer", "WheelEncoder", "SwayObserver")
 
 
@@ -203,6 +204,26 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         )
         model = pma_physics.closed_loop(mast, drive_mode, pma)
         initial = np.concatenate([initial, stroke0])
+    elif "ReachLqg" in identifiers:
+        from mastsway.configure import (
+            reach_lqg_from_parameters,
+            reach_plant_from_parameters,
+            reach_ram_from_parameters,
+        )
+        from mastsway.reach_lqg import closed_loop
+
+        reach, drive_mode, _, start = reach_plant_from_parameters(
+            _parameters(variant, "ReachPlant", overrides)
+        )
+        ram = reach_ram_from_parameters(_parameters(variant, "ReachRam", overrides))
+        design = reach_lqg_from_parameters(_parameters(variant, "ReachLqg", overrides))[0]
+        model = closed_loop(reach, ram, design)
+        mast = reach.locked()
+        initial = np.concatenate([start, [0.0, 0.0]])  # the valve's flow, the oil column
+        holds = (
+            "the reach plant with its ram's valve and oil column (no limits) under the "
+            "ReachLqg's LQR on the exact states (not its filter)"
+        )
     else:
         model = state_space(mast, drive_mode)
     shaper = None

@@ -37,7 +37,7 @@ from mastsway.parameters import SEED_DEFAULT_CONDITION, ParameterError, TruckPar
 from mastsway.units import KG_PER_LB, M_PER_IN, parse_decimal
 
 from .fmu import CosimError
-from .variants import DEFAULT_BUILD_DIR, PLANTS, Run, Variant, drive_lag_models, run_variant
+from .variants import DEFAULT_BUILD_DIR, PLANT_MODELS, Run, Variant, drive_lag_models, run_variant
 
 __all__ = [
     "DEFAULT_BUILD_DIR",
@@ -497,7 +497,7 @@ class Scenario:
                 out[f"{name}.{parameter}"] = value
                 values[parameter] = value
 
-            if model in PLANTS and self.gives_point:
+            if model in PLANT_MODELS and self.gives_point:
                 put("mast_parameter_source", 2)
                 put("fork_height", h)
                 put("payload_mass", L)
@@ -520,7 +520,7 @@ class Scenario:
                 if self.drive_lag is not None and acts(model, "lag_time_constant", values):
                     put("lag_time_constant", self.drive_lag.si)
                     acted["drive_lag"] = True
-            elif model == "SwayObserver":
+            elif model in ("SwayObserver", "ReachLqg"):
                 if point_given:  # always scheduled: it designs itself at the point it is told
                     put("fork_height", dh)
                     put("payload_mass", dL)
@@ -776,7 +776,7 @@ def what_ran(
     scenario = Scenario() if scenario is None else scenario
     out: dict = {}
     parts: list[str] = []
-    plant = next((n for n, m in models.items() if m in PLANTS), None)
+    plant = next((n for n, m in models.items() if m in PLANT_MODELS), None)
     if plant is not None:
         p = _of(parameters, plant)
         source = int(p.get("mast_parameter_source", 0))

@@ -71,6 +71,7 @@ from .fmu import CosimError, check_model_description
 from .master import ComponentSpec, Connection, System, cosimulate
 from .variants import (
     DEFAULT_BUILD_DIR,
+    PLANTS,
     Variant,
     grid_points,
     load_variant,
@@ -440,7 +441,9 @@ def write_all(
     variants = [load_variant(n) for n in variant_names()]
     variants.sort(key=lambda v: (v.name != "open_loop", v.name))
     # Every variant also with the continuous plant swapped in (same controllers).
-    variants += [v.with_plant("ContinuousPlant") for v in list(variants)]
+    variants += [
+        v.with_plant("ContinuousPlant") for v in list(variants) if v.plant_model() in PLANTS
+    ]
     points = None if points is None else tuple(points)
     paths = [write_archive(build_dir / f"{v.name}.ssp", [v], build_dir, points) for v in variants]
     paths.append(write_archive(build_dir / "variants.ssp", variants, build_dir, points))
@@ -1011,7 +1014,7 @@ def run_ssp(
 
     from .metrics import compute_metrics
     from .variants import (
-        PLANTS,
+        PLANT_MODELS,
         Run,
         driver_command,
         plant_command,
@@ -1040,7 +1043,7 @@ def run_ssp(
         model = spec.fmu.stem
         if model == "Operator":
             manoeuvre, _ = operator_from_parameters(spec.parameters)
-        if model in PLANTS:
+        if model in PLANT_MODELS:
             plant = (model, spec.parameters)
         for key, variable in _METRIC_SIGNALS.get(model, {}).items():
             signals[key] = result[f"{spec.name}.{variable}"]

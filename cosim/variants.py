@@ -31,6 +31,9 @@ from .metrics import Metrics, SwayReference, compute_metrics
 VARIANT_DIR = Path(__file__).resolve().parent / "variants"
 #: Plant FMUs that can stand in for one another, with a short name for variants.
 PLANTS = {"LumpedPlant": "lumped", "ContinuousPlant": "continuous"}
+#: Every plant FMU: those and the reach plant, whose ram input no other plant has (a
+#: variant's plant is its component of one of these models).
+PLANT_MODELS = {**PLANTS, "ReachPlant": "reach"}
 #: Where ``make build`` puts the FMUs.
 DEFAULT_BUILD_DIR = Path(__file__).resolve().parent.parent / "build"
 
@@ -49,10 +52,18 @@ class Variant:
         """The same variant with its plant FMU swapped (e.g. ``ContinuousPlant``).
 
         Plants share their inputs and outputs, so the controllers and the
-        connections stay as they are.
+        connections stay as they are. A variant on the reach plant (a lumped mast with
+        the ram's input) stays as it is for ``LumpedPlant`` and refuses another.
         """
         if model not in PLANTS:
             raise CosimError(f"plant {model!r}: choose from {', '.join(PLANTS)}")
+        if self.plant_model() not in PLANTS:
+            if model == "LumpedPlant":  # the reach plant's mast is the lumped one
+                return self
+            raise CosimError(
+                f"variant {self.name}: its plant {self.plant_model()} has inputs no "
+                f"{model} has (the reach ram's): it cannot be swapped"
+            )
         components = tuple((n, model if m in PLANTS else m, p) for n, m, p in self.components)
         suffix = "" if model == "LumpedPlant" else "_" + PLANTS[model]
         return Variant(
@@ -106,7 +117,7 @@ class Variant:
 
     def plant_model(self) -> str:
         """Model identifier of the plant component."""
-        return next(m for _, m, _ in self.components if m in PLANTS)
+        return next(m for _, m, _ in self.components if m in PLANT_MODELS)
 
     def reference(self, overrides: dict[str, float] | None = None) -> SwayReference:
         """What this variant's metrics are measured against (:mod:`cosim.metrics`)."""
@@ -136,7 +147,11 @@ def sway_reference(
     """
     import numpy as np
 
-    from mastsway.configure import continuous_plant_from_parameters, plant_from_parameters
+    from mastsway.configure import (
+        continuous_plant_from_parameters,
+        plant_from_parameters,
+        reach_plant_from_parameters,
+    )
     from mastsway.lumped import sway_mode
 
     if plant_model == "ContinuousPlant":
@@ -152,7 +167,11 @@ def sway_reference(
             float(mast.matrices()[0][0, 0]) if mast.control_mass is None else mast.control_mass
         )
     else:
-        mast, mode, _ = plant_from_parameters(plant_parameters)
+        if plant_model == "ReachPlant":  # its sway as with the ram locked: the lumped plant's
+            reach, mode, _, _ = reach_plant_from_parameters(plant_parameters)
+            mast = reach.locked()
+        else:
+            mast, mode, _ = plant_from_parameters(plant_parameters)
         omega, zeta = sway_mode(mast, mode)
         omega_n = float(np.sqrt(mast.stiffness / mast.tip_mass))
         control_mass = mast.tractor_mass
@@ -208,7 +227,7 @@ def driver_command(models: dict[str, str], connections, result: Result):
 
 
 def _command(models: dict[str, str], connections, result: Result, through: tuple[str, ...]):
-    plant = next((name for name, model in models.items() if model in PLANTS), None)
+    plant = next((name for name, model in models.items() if model in PLANT_MODELS), None)
     if plant is None:
         return None
     mode = int(result.parameters.get(f"{plant}.drive_mode", 1))
@@ -400,7 +419,7 @@ def tractor_record(models: dict[str, str], result: Result) -> dict:
     """The plant's tractor velocity and position as recorded (``compute_metrics``'s
     tractor_velocity and tractor_position: whether the truck ends each stop at rest),
     or {} where the run has no plant or did not record them."""
-    plant = next((name for name, model in models.items() if model in PLANTS), None)
+    plant = next((name for name, model in models.items() if model in PLANT_MODELS), None)
     names = {key: f"{plant}.{key}" for key in ("tractor_velocity", "tractor_position")}
     if plant is None or any(name not in result.columns for name in names.values()):
         return {}

@@ -35,10 +35,13 @@ def test_the_studies_are_built_from_the_variants():
     scheduled = {c.variant for c in all_cases if c.study == "frequency_error"}
     assert scheduled == {"dashpot_scheduled", "pma_passive_scheduled", "pma_active_scheduled",
                          "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot",
-                         "observer_lqg", "observer_dashpot"}
+                         "observer_lqg", "observer_dashpot", "reach_lqg"}
     lagged = {c.variant for c in all_cases if c.study == "drive_lag"}
     assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot", "observer_lqg",
-                      "observer_dashpot"}
+                      "observer_dashpot", "reach_lqg"}
+    # the reach plant has no continuous mast beneath it (yet): not in that study
+    continuous = {c.variant for c in all_cases if c.study == "continuous"}
+    assert continuous == set(variant_names()) - {"reach_lqg"}
     mine = cases([RECOMMENDED])
     assert len(mine) == 12 * (1 + len(FREQUENCY_ERRORS) + len(DRIVE_LAGS) + 1)
     assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"], ["nominal"]) == \
@@ -177,7 +180,11 @@ def test_the_faults_study_times_each_fault_against_the_release():
     manoeuvre's release (seed 7.49 s, harsh 6.49 s: Manoeuvre and NAMED['harsh'])."""
     from cosim.studies.benchmark import FAULTS
 
-    assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg", "observer_dashpot"}
+    assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg", "observer_dashpot",
+                                                              "reach_lqg"}
+    # the reach variant has no wheel encoder: its faults are the accelerometer's
+    reach = {c.fault for c in cases(["reach_lqg"], ["seed_default"], ["faults"])}
+    assert reach == set(FAULTS) - {"lost encoder"}
     for manoeuvre, release in ((None, 7.49), ("harsh", 6.49)):
         found = cases(["observer_lqg"], ["h360in_load0lb"], ["faults"], manoeuvre=manoeuvre)
         assert [c.fault for c in found] == list(FAULTS)

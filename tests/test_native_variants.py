@@ -35,7 +35,7 @@ CASES: dict[str, tuple[str, str | None, dict]] = {
     for name in (
         "open_loop", "dashpot", "dashpot_scheduled", "observer_dashpot", "observer_lqg",
         "pma_active", "pma_active_scheduled", "pma_passive", "pma_passive_scheduled",
-        "shaper_dashpot", "shaper_ei", "shaper_zv", "shaper_zvd",
+        "shaper_dashpot", "shaper_ei", "shaper_zv", "shaper_zvd", "reach_lqg",
     )
 }
 CASES.update({

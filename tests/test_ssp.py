@@ -35,7 +35,10 @@ SIGNALS = ["plant.deflection", "plant.tractor_velocity", "plant.tip_velocity",
            "plant.tip_acceleration", "plant.deflection_rate"]
 
 
-CONTINUOUS = [f"{v}_continuous" for v in variant_names()]
+#: Every variant on the continuous mast too, but those on the reach plant (its ram's
+#: input no other plant has: Variant.with_plant refuses them).
+CONTINUOUS = [f"{v}_continuous" for v in variant_names()
+              if load_variant(v).plant_model() != "ReachPlant"]
 
 
 def test_an_archive_per_variant_and_one_with_all(archives):
@@ -170,6 +173,8 @@ def test_a_parameter_set_changes_the_plant(archives):
 
 #: Variants whose controller reads sensors (tests/test_onboard.py).
 WITH_SENSORS = {"observer_lqg", "observer_dashpot"}
+#: Variants that damp the sway through the reach ram (their own sensors, ReachRam.fmu).
+REACH = {"reach_lqg"}
 ENGINE_VARIANTS = sorted(variant_names()) + ["dashpot_continuous", "pma_active_continuous"]
 #: make test: every variant at one of the three sets in turn (so every set runs), 2.5 s
 #: (the acceleration and its end: every component's outputs change, every coupling acts);
@@ -199,6 +204,15 @@ def test_three_engines_agree(archives, variant, parameter_set, stop):
         # peak deflection at 1 ms (seed default and 180 in / 3000 lb, 2.5 and 10 s)
         gs = run_fmpy(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
         assert np.max(np.abs(gs - jacobi)) <= 0.01 * np.max(np.abs(jacobi))
+        return
+    if variant in REACH:
+        # likewise seeded noise and time-varying gains; the reach LQG takes its samples
+        # to be of the step's start and the ram to apply its command in the same step
+        # (sample_delay 0, command_timing 0: the Gauss-Seidel order of its variant), a
+        # step early under Jacobi: measured 0.5% of the peak deflection at the seed
+        # default, 1.8% at 180 in / 3000 lb (1 ms, 2.5 and 10 s)
+        gs = run_fmpy(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
+        assert np.max(np.abs(gs - jacobi)) <= 0.025 * np.max(np.abs(jacobi))
         return
     difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop, jacobi)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")

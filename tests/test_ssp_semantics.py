@@ -84,7 +84,9 @@ def standard_reading(z: zipfile.ZipFile, member: str) -> dict[str, dict]:
 def expected_ssds(archive: str) -> dict[str, tuple[str, str]]:
     """SSD file -> (variant, parameter set) that our archives promise (README_ssp.md)."""
     if archive == "variants":
-        held = sorted(variant_names()) + [f"{v}_continuous" for v in variant_names()]
+        held = sorted(variant_names()) + [
+            f"{v}_continuous" for v in variant_names()
+            if load_variant(v).plant_model() != "ReachPlant"]  # the reach plant stays
         first = "open_loop"
     else:
         held, first = [archive], archive

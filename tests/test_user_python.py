@@ -87,7 +87,7 @@ def test_every_fmu_runs_one_after_another_in_a_users_python(build_dir, user_site
     # LumpedPlant first (the interfaces' order): it imports the fewest of mastsway's
     # modules (the failure: the TractionDrive's mastsway.drive, the observer's
     # mastsway.observer were then missing)
-    assert MODELS[0] == "LumpedPlant" and len(MODELS) == 12
+    assert MODELS[0] == "LumpedPlant" and len(MODELS) == 13
     forward, reverse = ",".join(MODELS), ",".join(reversed(MODELS))
     user, ours = _both(user_site, tmp_path, build_dir, f"simulate:{forward}",
                        f"simulate:{reverse}")

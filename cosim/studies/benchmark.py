@@ -55,6 +55,7 @@ from ..fmu import CosimError
 from ..metrics import REST_POSITION, REST_SPEED, Metrics
 from ..variants import (
     DEFAULT_BUILD_DIR,
+    PLANTS,
     Variant,
     drive_lag_models,
     load_variant,
@@ -94,7 +95,7 @@ _SCHEDULED_SOURCES = {
     "InputShaper": "tuning_source",
 }
 #: Models that always design themselves from the schedule (no source switch).
-_SELF_SCHEDULED = {"SwayObserver"}
+_SELF_SCHEDULED = {"SwayObserver", "ReachLqg"}
 #: Models that simulate the drive's lag (``lag_time_constant``).
 _DRIVE_MODELS = {"Dashpot", "TractionDrive"}
 
@@ -357,7 +358,8 @@ def cases(
             for v in variants:
                 if study == "nominal":
                     out.append(Case(v, c, manoeuvre=manoeuvre))
-                elif study == "continuous":
+                elif study == "continuous" and loaded[v].plant_model() in PLANTS:
+                    # (a reach variant's plant has the ram: no continuous mast beneath it)
                     out.append(Case(v, c, "ContinuousPlant", manoeuvre=manoeuvre))
                 elif study == "frequency_error" and is_scheduled(loaded[v]):
                     out += [

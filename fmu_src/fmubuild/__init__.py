@@ -105,6 +105,7 @@ FMU_SOURCES = (
     model_folder("SwayObserver", "sway_observer"),
     model_folder("ReachPlant", "reach_plant", native=(LINEAR_PLANT_NATIVE,)),
     model_folder("ReachRam", "reach_ram"),
+    model_folder("ReachLqg", "reach_lqg"),
 )
 
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

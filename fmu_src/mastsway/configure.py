@@ -405,7 +405,8 @@ def operating_point_parameters(point: OperatingPoint | None = None) -> dict[str,
     clamped sway mode it is tuned to and LQR gains designed for that plant
     (:func:`mastsway.interfaces.default_proof_mass`); the fork height and
     load for the controllers and the shaper that follow the schedule
-    themselves (``gain_source``, ``design_source``, ``tuning_source`` = 1).
+    themselves (``gain_source``, ``design_source``, ``tuning_source`` = 1), and the
+    reach plant's as the lumped plant's (its tip split by the same load).
     """
     # Copies: the values are cached (a root-spring calibration and an LQR
     # design per point) and callers may change what they get.
@@ -448,6 +449,13 @@ def _point_parameters(point: OperatingPoint | None) -> dict[str, dict]:
         },
         "InputShaper": dict(follow),
         "SwayObserver": dict(follow),
+        # the reach plant: the lumped plant's mast, its tip split by the load
+        "ReachPlant": {
+            "payload_mass": truck.payload_mass,
+            "natural_frequency": truck.natural_frequency,
+            "damping_ratio": truck.damping_ratio,
+        },
+        "ReachLqg": dict(follow),
     }
 
 
@@ -741,3 +749,81 @@ def reach_ram_from_parameters(given: Mapping):
     from .reach_ram import ReachRam
 
     return _fields(ReachRam, _values("ReachRam", reach_ram_interface, given))
+
+
+def reach_lqg_from_parameters(given: Mapping):
+    """(design, initial bias m/s^2, sample_delay, command_timing, f_n Hz, zeta) of
+    ``ReachLqg``.
+
+    The plant designed for: the lumped plant of :func:`designed_plant` (the schedule at
+    ``fork_height`` and ``payload_mass``, f_n times 1 + ``frequency_error``) split as the
+    ReachPlant splits it (``reach_carriage_mass`` + ``payload_mass`` on the reach
+    carriage); the ram from its parameters of the ReachRam's names (valve order 1). The
+    design's filter and feedback are computed here at the default step, so that values
+    that fail in floating point are refused now, naming them.
+    """
+    from .interfaces import reach_lqg_interface
+    from .reach import ReachMast
+    from .reach_lqg import ReachLqgDesign, check_design
+    from .reach_ram import ReachRam
+
+    p = _values("ReachLqg", reach_lqg_interface, given)
+    mast, mode = designed_plant(p)
+    if mode != DriveMode.ACCELERATION:
+        raise ParameterError(
+            f"drive_mode = {p['drive_mode']!r}: the design takes the tractor's acceleration "
+            "from the drive (TractionDrive): drive_mode must be 1"
+        )
+    reach_mass = check_nonnegative("reach_carriage_mass", p["reach_carriage_mass"], "kg")
+    reach = ReachMast.from_lumped(mast, reach_mass + p["payload_mass"])
+    ram = ReachRam(
+        piston_area=p["piston_area"],
+        max_flow=p["max_flow"],
+        valve_time_constant=p["valve_time_constant"],
+        oil_stiffness=p["oil_stiffness"],
+        ram_damping=p["ram_damping"],
+    )
+    resolution = check_nonnegative("position_resolution", p["position_resolution"], "m")
+    stroke_std = math.sqrt(
+        check_nonnegative("position_noise", p["position_noise"], "m") ** 2 + resolution**2 / 12.0
+    )
+    if not stroke_std >= MIN_NOISE:
+        raise ParameterError(
+            f"position_noise = {p['position_noise']!r} m, position_resolution = "
+            f"{p['position_resolution']!r} m: a stroke sensor without noise or rounding "
+            "makes the filter singular"
+        )
+    design = ReachLqgDesign(
+        mast=reach,
+        ram=ram,
+        effort_weight=check_positive("effort_weight", p["effort_weight"]),
+        stroke_weight=check_positive("stroke_weight", p["stroke_weight"]),
+        accelerometer_noise=_noise("accelerometer_noise", p["accelerometer_noise"], "m/s2"),
+        bias_drift=math.sqrt(
+            _noise(
+                "accelerometer_bias_drift_psd",
+                p["accelerometer_bias_drift_psd"],
+                "m2/s5",
+                psd=True,
+                zero=True,
+            )
+        ),
+        stroke_noise=stroke_std,
+        sway_noise=math.sqrt(_noise("sway_noise_psd", p["sway_noise_psd"], "m2/s3", psd=True)),
+        flow_noise=math.sqrt(_noise("flow_noise_psd", p["flow_noise_psd"], "m2/s3", psd=True)),
+        initial_bias_std=_noise("initial_bias_std", p["initial_bias_std"], "m/s2", zero=True),
+        force_hold=_source("force_hold", p["force_hold"], (0, 1)) == 1,
+        accelerometer_bandwidth=check_positive(
+            "accelerometer_bandwidth", p["accelerometer_bandwidth"], "Hz"
+        ),
+    )
+    check_design(design, reach_lqg_interface().default_experiment[2])
+    omega, zeta = sway_mode(reach.locked(), mode)
+    return (
+        design,
+        check_finite("initial_bias", p["initial_bias"], "m/s2"),
+        _source("sample_delay", p["sample_delay"], (0, 1)),
+        _source("command_timing", p["command_timing"], (0, 1)),
+        omega / (2.0 * math.pi),
+        zeta,
+    )

@@ -2140,6 +2140,216 @@ def reach_ram_interface() -> FmuInterface:
     )
 
 
+def reach_lqg_interface() -> FmuInterface:
+    """Interface of the scheduled LQG through the reach ram, FMU ``ReachLqg``
+    (:mod:`mastsway.reach_lqg`): the mast-head accelerometer, the ram's stroke sensor and
+    the drive's report in, the ram's speed out."""
+    from .reach import REACH_CARRIAGE_MASS
+    from .reach_lqg import (
+        DEFAULT_EFFORT_WEIGHT,
+        DEFAULT_FLOW_NOISE,
+        DEFAULT_STROKE_WEIGHT,
+        DEFAULT_SWAY_NOISE,
+    )
+    from .reach_ram import ReachRam
+    from .sensors import Accelerometer
+
+    a, r = Accelerometer(), ReachRam()
+    variables = (
+        *_operating_point_variables(),
+        _p(
+            "reach_carriage_mass",
+            "kg",
+            "Reach carriage and forks without the load in the plant designed for "
+            "(the ReachPlant's)",
+            REACH_CARRIAGE_MASS,
+            min=0.0,
+            max=MAX_MASS,
+        ),
+        _p(
+            "piston_area",
+            "m2",
+            "The ram's piston area (the ReachRam's)",
+            r.piston_area,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "max_flow",
+            "m3/s",
+            "The ram's valve flow limit (the ReachRam's): the command "
+            "is kept within max_flow / piston_area",
+            r.max_flow,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "valve_time_constant",
+            "s",
+            "The ram's first-order valve (the ReachRam's)",
+            r.valve_time_constant,
+            min=0.0,
+            max=10.0,
+        ),
+        _p(
+            "oil_stiffness",
+            "N/m",
+            "The ram's oil column (the ReachRam's)",
+            r.oil_stiffness,
+            min=0.0,
+            max=1.0e12,
+        ),
+        _p(
+            "ram_damping",
+            "N.s/m",
+            "The ram's seal damping (the ReachRam's)",
+            r.ram_damping,
+            min=0.0,
+            max=1.0e9,
+        ),
+        _p(
+            "position_noise",
+            "m",
+            "Standard deviation of the ram's stroke sensor (the ReachRam's)",
+            r.position_noise,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "position_resolution",
+            "m",
+            "Resolution of the ram's stroke sensor (the ReachRam's)",
+            r.position_resolution,
+            min=0.0,
+            max=1.0,
+        ),
+        _p(
+            "accelerometer_noise",
+            "m/s2",
+            "Standard deviation of one accelerometer sample (the Accelerometer's noise_std)",
+            a.noise_std,
+            min=0.0,
+            max=100.0,
+        ),
+        _p(
+            "accelerometer_bias_drift_psd",
+            "m2/s5",
+            "Power spectral density of its bias rate (the Accelerometer's bias_drift squared)",
+            a.bias_drift**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p(
+            "accelerometer_bandwidth",
+            "Hz",
+            "Bandwidth of its first-order low-pass (the Accelerometer's bandwidth)",
+            a.bandwidth,
+            min=0.0,
+            max=1.0e6,
+        ),
+        _p(
+            "sway_noise_psd",
+            "m2/s3",
+            "Filter: white sway acceleration the model misses",
+            DEFAULT_SWAY_NOISE**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p(
+            "flow_noise_psd",
+            "m2/s3",
+            "Filter: white rate of the valve's flow mismatch, as a ram speed",
+            DEFAULT_FLOW_NOISE**2,
+            min=0.0,
+            max=1.0e4,
+        ),
+        _p("initial_bias", "m/s2", "Bias estimate at the start time", 0.0, min=-100.0, max=100.0),
+        _p("initial_bias_std", "m/s2", "Its standard deviation", 0.05, min=0.0, max=100.0),
+        _p(
+            "effort_weight",
+            "1",
+            "LQR weight rho on the ram's speed and the oil column's "
+            "compression (mastsway.reach_control)",
+            DEFAULT_EFFORT_WEIGHT,
+            min=0.0,
+        ),
+        _p(
+            "stroke_weight",
+            "1",
+            "LQR weight q_s on the stroke's return to the working position",
+            DEFAULT_STROKE_WEIGHT,
+            min=0.0,
+        ),
+        _p(
+            "sample_delay",
+            "1",
+            "Steps the samples read at a step's start are old: 0 = "
+            "of the step's start (the sensors stepped after the plant, before this FMU, in "
+            "a Gauss-Seidel loop), 1 = of the step before (a Jacobi master)",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "force_hold",
+            "1",
+            "1 = the accelerometer's sample has the ram's force of the "
+            "step's start, as a plant that holds its ram_force input over a step reports it "
+            "(co-simulation); 0 = the force of the sample's instant (a truck, or a plant "
+            "coupled to its ram continuously)",
+            1,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "command_timing",
+            "1",
+            "0 = the ram applies the command a step publishes over "
+            "that step (stepped after this FMU, Gauss-Seidel); 1 = over the next step "
+            "(Jacobi)",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _in("measured_acceleration", "m/s2", "The mast-head accelerometer's output"),
+        _in("measured_stroke", "m", "The ReachRam's measured_stroke"),
+        _in(
+            "delivered_acceleration",
+            "m/s2",
+            "The acceleration the traction drive reports it delivers (its tractor_acceleration)",
+        ),
+        _out(
+            "speed_command",
+            "m/s",
+            "The ram speed asked of the valve (connect to the "
+            "ReachRam's speed_command): for this step or the next (command_timing)",
+        ),
+        _out("deflection_estimate", "m", "Estimated deflection y"),
+        _out("deflection_rate_estimate", "m/s", "Estimated deflection rate"),
+        _out("stroke_estimate", "m", "Estimated stroke"),
+        _out("stroke_rate_estimate", "m/s", "Estimated stroke rate"),
+        _out("bias_estimate", "m/s2", "Estimated accelerometer bias"),
+        _cp(
+            "design_frequency",
+            "Hz",
+            "f_n the design uses (the schedule's, times 1 + frequency_error)",
+        ),
+        _cp("design_damping_ratio", "1", "zeta the design uses"),
+        _cp("speed_limit", "m/s", "max_flow / piston_area: the command's bound"),
+    )
+    return FmuInterface(
+        model_identifier="ReachLqg",
+        description="Scheduled LQG through the reach ram: a Kalman filter on the mast-head "
+        "accelerometer, the ram's stroke sensor and the drive's report, and LQR on the reach "
+        "plant with the ram's valve and oil column, scheduled by fork height and load",
+        variables=variables,
+        default_experiment=(0.0, 20.0, 1e-3),
+    )
+
+
 #: Each FMU's model identifier and the function that describes it, in build order.
 _DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "LumpedPlant": lumped_plant_interface,
@@ -2154,6 +2364,7 @@ _DESCRIBERS: dict[str, Callable[[], FmuInterface]] = {
     "SwayObserver": sway_observer_interface,
     "ReachPlant": reach_plant_interface,
     "ReachRam": reach_ram_interface,
+    "ReachLqg": reach_lqg_interface,
 }
 
 

@@ -1,0 +1,159 @@
+"""The scheduled LQG through the reach ram (mastsway.reach_lqg, ReachLqg.fmu).
+
+References:
+- the filter's model against the co-simulated loop itself: ``reach_lqg``'s plant, ram
+  and accelerometer, run with the controller's commands, are the model's open-loop
+  prediction from rest to rounding (1e-12 m) in the states, and to the accelerometer's
+  resolution (20 bit over +-2 g: 3.7e-5 m/s^2) in its samples;
+- the gain sequence ends at scipy's steady-state Kalman gain (solve_discrete_are);
+- the feedback is mastsway.reach_control.ram_lqr's (held to python-control in
+  tests/test_reach.py);
+- the native step: the slave's Python step (MASTSWAY_FMU_NO_VALUE_BUFFER=1), to the bit.
+"""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from cosim.errors import CosimError
+from cosim.fmu import FmuComponent
+from cosim.variants import load_variant, run_variant
+from mastsway.configure import reach_lqg_from_parameters
+from mastsway.parameters import ParameterError
+from mastsway.reach_lqg import GAIN_TOLERANCE, N
+
+H = 1e-3
+#: The sensors without noise or bias: the model's own error is what is left.
+QUIET = {"accelerometer.noise_psd": 0.0, "accelerometer.bias": 0.0,
+         "accelerometer.bias_drift_psd": 0.0, "ram.position_noise": 0.0}
+
+
+def test_the_filters_model_is_the_co_simulated_loop(build_dir):
+    # the plant holds the ram's force of the step's start, the accelerometer low-passes
+    # what the plant reports: the model takes both (force_hold = 1), so its prediction
+    # from rest under the recorded commands is the run
+    run = run_variant("reach_lqg", step_size=H, stop_time=8.0, build_dir=build_dir,
+                      overrides=QUIET, input_extrapolation=False)
+    r = run.result
+    design = reach_lqg_from_parameters({})[0]
+    phi, gamma, _, c, _ = design.discrete(H)
+    u = r["controller.speed_command"]  # recorded at the end of the step it is applied in
+    a = r["drive.tractor_acceleration"]
+    x = np.zeros(N)
+    states = np.empty((len(u), N))
+    for k in range(len(u)):
+        states[k] = x
+        x = phi @ x + gamma[:, 0] * (u[k + 1] if k + 1 < len(u) else 0.0) + gamma[:, 1] * a[k]
+    for name, i in (("plant.deflection", 0), ("plant.deflection_rate", 1),
+                    ("plant.stroke", 2), ("plant.stroke_rate", 3)):
+        assert np.max(np.abs(r[name] - states[:, i])) < 1e-12, name
+    w = r["ram.hydraulic_force"] / design.ram.oil_stiffness
+    assert np.max(np.abs(w - states[:, 5])) < 1e-12
+    measured = r["accelerometer.measured_acceleration"]
+    assert np.max(np.abs(measured - states @ c[0])) < 4e-5
+    # the continuous loop's model (force_hold 0) misses the samples by 10 noise sigmas
+    phi, gamma, _, c, _ = reach_lqg_from_parameters({"force_hold": 0})[0].discrete(H)
+    x = np.zeros(N)
+    for k in range(len(u)):
+        states[k] = x
+        x = phi @ x + gamma[:, 0] * (u[k + 1] if k + 1 < len(u) else 0.0) + gamma[:, 1] * a[k]
+    assert np.max(np.abs(measured - states @ c[0])) > 0.05
+
+
+def test_the_gains_end_at_the_steady_state_kalman_gain():
+    design = reach_lqg_from_parameters({})[0]
+    gains = design.gains(H)
+    phi, _, qd, c, r = design.discrete(H)
+    p = scipy.linalg.solve_discrete_are(phi.T, c.T, qd, r)
+    steady = p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+    np.testing.assert_allclose(gains[-1], steady, rtol=1e-9, atol=1e-12)
+    scale = np.max(np.abs(steady), axis=0)
+    # the first gain within the tolerance is where the sequence ends
+    assert np.any(np.abs(gains[-2] - steady) > GAIN_TOLERANCE * scale)
+    assert 1 < len(gains) < 2000  # the bias is learnt in the first seconds
+    assert np.all(gains[0, :6] == 0.0)  # the states at rest known: the bias alone moves
+
+
+def test_the_estimate_follows_the_plant_on_the_seed_manoeuvre(build_dir):
+    # with the sensors' noise and the accelerometer's 2 mg bias (the defaults): the
+    # deflection estimate within 3 mm of the plant's (the peak is 45 mm), the stroke's
+    # within 0.1 mm (the sensor's resolution), the bias learnt within 10 mm/s^2
+    run = run_variant("reach_lqg", step_size=H, stop_time=13.0, build_dir=build_dir)
+    r = run.result
+    assert np.max(np.abs(r["controller.deflection_estimate"] - r["plant.deflection"])) < 3e-3
+    assert np.max(np.abs(r["controller.stroke_estimate"] - r["plant.stroke"])) < 1e-4
+    bias = r.parameters["accelerometer.bias"]
+    assert abs(r["controller.bias_estimate"][-1] - bias) < 0.01
+    # the ram does the work: it moves, the drive is the operator's command
+    assert np.max(np.abs(r["plant.stroke"])) > 0.02
+    limit = reach_lqg_from_parameters({})[0].ram.speed_limit
+    assert np.max(np.abs(r["controller.speed_command"])) <= limit
+    m = run.metrics
+    assert m.at_rest  # nothing acts through the drive
+    assert m.residual_percent_of_braking < 10.0  # open loop: 60-100 %
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"drive_mode": 0}, "drive_mode = 0"),
+    ({"force_hold": 2}, "force_hold = 2"),
+    ({"sample_delay": 3}, "sample_delay = 3"),
+    ({"effort_weight": 0.0}, "effort_weight"),
+    ({"accelerometer_bandwidth": 0.0}, "accelerometer_bandwidth"),
+    ({"position_noise": 0.0, "position_resolution": 0.0}, "position_noise = 0.0"),
+])
+def test_bad_parameters_are_refused_in_one_line(bad, message):
+    with pytest.raises(ParameterError, match=message):
+        reach_lqg_from_parameters(bad)
+
+
+def test_the_fmu_refuses_a_bad_parameter_naming_it(fmu_paths):
+    c = FmuComponent.load(fmu_paths["ReachLqg"], "bad reach lqg")
+    try:
+        with pytest.raises(CosimError, match="effort_weight"):
+            c.initialize(0.0, 1.0, {"effort_weight": -1.0})
+    finally:
+        c.close()
+
+
+def _run(fmu_paths, monkeypatch, parameters, native: bool, steps: int = 400):
+    from native_checks import counted
+
+    if not native:
+        monkeypatch.setenv("MASTSWAY_FMU_NO_VALUE_BUFFER", "1")
+    c = FmuComponent.load(fmu_paths["ReachLqg"], f"reach lqg {native} {sorted(parameters)}")
+    try:
+        c.initialize(0.0, 10.0, parameters)
+        monkeypatch.delenv("MASTSWAY_FMU_NO_VALUE_BUFFER", raising=False)
+        calls = counted(c, ("do_step",))
+        variables = c.model_description.modelVariables
+        inputs = c.value_references(
+            ["measured_acceleration", "measured_stroke", "delivered_acceleration"])
+        outputs = [v.valueReference for v in variables if v.causality == "output"]
+        rng = np.random.default_rng(5)
+        trace = []
+        for k in range(steps):
+            c.set_reals(inputs, [rng.uniform(-1, 1), rng.uniform(-0.02, 0.02),
+                                 rng.uniform(-1, 1)])
+            c.do_step(k * H, H)
+            trace.append(c.get_reals(outputs))
+        return np.array(trace), calls["do_step"]
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize("parameters", [
+    {}, {"sample_delay": 1, "command_timing": 1}, {"force_hold": 0, "max_flow": 1e-5}],
+    ids=["defaults", "jacobi timing", "continuous force, small ram"])
+def test_the_native_step_gives_the_python_steps_numbers_to_the_bit(fmu_paths, monkeypatch,
+                                                                   parameters):
+    native, native_calls = _run(fmu_paths, monkeypatch, parameters, True)
+    python, python_calls = _run(fmu_paths, monkeypatch, parameters, False)
+    assert np.array_equal(native, python)
+    assert native_calls == 1 and python_calls == 400
+    assert np.any(native[:, 0] != 0.0)
+
+
+def test_the_variant_cannot_be_put_on_another_plant():
+    with pytest.raises(CosimError, match="cannot be swapped"):
+        load_variant("reach_lqg").with_plant("ContinuousPlant")
+    assert load_variant("reach_lqg").with_plant("LumpedPlant").name == "reach_lqg"
