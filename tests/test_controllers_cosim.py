@@ -53,8 +53,9 @@ def relative_error(build_dir, variant, overrides, step, stop, extrapolate=True):
 
 #: Variants with sensors: their loop holds seeded noise and a time-varying Kalman filter,
 #: no linear monolithic model; tests/test_onboard.py checks them noise-free against the
-#: shaped command through the drive, solved exactly.
-WITH_SENSORS = {"observer_lqg", "observer_dashpot"}
+#: shaped command through the drive, solved exactly (reach_lqg: tests/test_reach_lqg.py,
+#: its filter's model against the co-simulated loop to rounding).
+WITH_SENSORS = {"observer_lqg", "observer_dashpot", "reach_lqg"}
 
 
 def test_every_shipped_variant_is_covered():

@@ -26,7 +26,7 @@ import pytest
 from cosim.engines import ecos_path, run_fmpy
 from cosim.ssp import find_ssd
 from cosim.tbb_runtime import tbb_environment
-from cosim.variants import variant_names
+from cosim.variants import load_variant, variant_names
 
 from tiers import sizes
 
@@ -73,8 +73,9 @@ def test_variant_runs_under_the_ecos_program(ecos_program, archives, tmp_path, v
     assert np.allclose(rows[:, header.index("time")], np.arange(n + 1) * 1e-3, atol=1e-9)
     assert np.max(np.abs(rows[:, header.index("plant::deflection[REAL]")] - ours)) <= 5.1e-7
     # The plant's full-precision trace under ecos: after each of the n steps.
-    # ecos names instances by their FMU's path: the trace file name says LumpedPlant.
-    (trace_file,) = (tmp_path / "trace").glob("*LumpedPlant*.csv")
+    # ecos names instances by their FMU's path: the trace file name says the plant's model.
+    plant = load_variant(variant).plant_model()
+    (trace_file,) = (tmp_path / "trace").glob(f"*{plant}*.csv")
     with trace_file.open() as f:
         reader = csv.reader(f)
         names = next(reader)

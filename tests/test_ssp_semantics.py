@@ -84,9 +84,7 @@ def standard_reading(z: zipfile.ZipFile, member: str) -> dict[str, dict]:
 def expected_ssds(archive: str) -> dict[str, tuple[str, str]]:
     """SSD file -> (variant, parameter set) that our archives promise (README_ssp.md)."""
     if archive == "variants":
-        held = sorted(variant_names()) + [
-            f"{v}_continuous" for v in variant_names()
-            if load_variant(v).plant_model() != "ReachPlant"]  # the reach plant stays
+        held = sorted(variant_names()) + CONTINUOUS
         first = "open_loop"
     else:
         held, first = [archive], archive
@@ -100,8 +98,12 @@ def expected_ssds(archive: str) -> dict[str, tuple[str, str]]:
     return out
 
 
-@pytest.mark.parametrize("archive", sorted(variant_names()) + [
-    f"{v}_continuous" for v in sorted(variant_names())] + ["variants"])
+#: The continuous twins the archives hold: every variant's but the reach plant's.
+CONTINUOUS = [f"{v}_continuous" for v in sorted(variant_names())
+              if load_variant(v).plant_model() != "ReachPlant"]
+
+
+@pytest.mark.parametrize("archive", sorted(variant_names()) + CONTINUOUS + ["variants"])
 def test_every_operating_point_reads_the_same_in_document_order(archives, archive):
     with zipfile.ZipFile(archives[archive]) as z:
         ssds = {n for n in z.namelist() if n.endswith(".ssd") and "/" not in n}
@@ -223,8 +225,8 @@ def test_every_system_carries_omsimulators_fixed_step_master(archives):
                 checked += 1
             # OMSimulator keys the SSDs of an archive (its variants) by name
             assert len(names) == len(set(names)), path.name
-    n = len(variant_names())  # each with a continuous twin: 2 n archives, 2 n in variants.ssp
-    assert checked == 2 * n * 13 + 2 * n * 13  # per-variant archives, and variants.ssp again
+    n = len(variant_names()) + len(CONTINUOUS)  # the variants and their continuous twins
+    assert checked == n * 13 + n * 13  # per-variant archives, and variants.ssp again
 
 
 def test_ecos_route_makes_the_chosen_ssd_the_default_of_a_copy(archives, tmp_path):
