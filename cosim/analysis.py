@@ -220,9 +220,12 @@ def linear_variant(variant: str | Variant, overrides: dict | None = None) -> Lin
         model = closed_loop(reach, ram, design)
         mast = reach.locked()
         initial = np.concatenate([start, [0.0, 0.0]])  # the valve's flow, the oil column
+        from mastsway.reach_lqg import TUNED_ABSORBER
+
+        law = "tuned-absorber law" if design.feedback_law == TUNED_ABSORBER else "LQR"
         holds = (
             "the reach plant with its ram's valve and oil column (no limits) under the "
-            "ReachLqg's LQR on the exact states (not its filter)"
+            f"ReachLqg's {law} on the exact states (not its filter)"
         )
     else:
         model = state_space(mast, drive_mode)

@@ -35,13 +35,13 @@ def test_the_studies_are_built_from_the_variants():
     scheduled = {c.variant for c in all_cases if c.study == "frequency_error"}
     assert scheduled == {"dashpot_scheduled", "pma_passive_scheduled", "pma_active_scheduled",
                          "shaper_zv", "shaper_zvd", "shaper_ei", "shaper_dashpot",
-                         "observer_lqg", "observer_dashpot", "reach_lqg"}
+                         "observer_lqg", "observer_dashpot", "reach_lqg", "reach_absorber"}
     lagged = {c.variant for c in all_cases if c.study == "drive_lag"}
     assert lagged == {"dashpot", "dashpot_scheduled", "shaper_dashpot", "observer_lqg",
-                      "observer_dashpot", "reach_lqg"}
+                      "observer_dashpot", "reach_lqg", "reach_absorber"}
     # the reach plant has no continuous mast beneath it (yet): not in that study
     continuous = {c.variant for c in all_cases if c.study == "continuous"}
-    assert continuous == set(variant_names()) - {"reach_lqg"}
+    assert continuous == set(variant_names()) - {"reach_lqg", "reach_absorber"}
     mine = cases([RECOMMENDED])
     assert len(mine) == 12 * (1 + len(FREQUENCY_ERRORS) + len(DRIVE_LAGS) + 1)
     assert cases(["dashpot", "dashpot"], ["seed_default", "seed_default"], ["nominal"]) == \
@@ -181,7 +181,7 @@ def test_the_faults_study_times_each_fault_against_the_release():
     from cosim.studies.benchmark import FAULTS
 
     assert {c.variant for c in cases(studies=["faults"])} == {"observer_lqg", "observer_dashpot",
-                                                              "reach_lqg"}
+                                                              "reach_absorber", "reach_lqg"}
     # the reach variant has no wheel encoder: its faults are the accelerometer's
     reach = {c.fault for c in cases(["reach_lqg"], ["seed_default"], ["faults"])}
     assert reach == set(FAULTS) - {"lost encoder"}

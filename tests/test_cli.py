@@ -262,7 +262,8 @@ def test_the_demo_figure_shows_what_its_title_says(build_dir, tmp_path, monkeypa
     assert main(["demo", "--step", "1e-3", "--stop", "10", "--build", str(build_dir),
                  "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "* observer_dashpot, observer_lqg, reach_lqg: sway zeta of a linear model without" \
+    assert ("* observer_dashpot, observer_lqg, reach_absorber, reach_lqg: sway zeta of a "
+            "linear model without") \
         in out
     (fig,) = drawn
     top, low = fig.axes

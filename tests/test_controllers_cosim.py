@@ -55,7 +55,7 @@ def relative_error(build_dir, variant, overrides, step, stop, extrapolate=True):
 #: no linear monolithic model; tests/test_onboard.py checks them noise-free against the
 #: shaped command through the drive, solved exactly (reach_lqg: tests/test_reach_lqg.py,
 #: its filter's model against the co-simulated loop to rounding).
-WITH_SENSORS = {"observer_lqg", "observer_dashpot", "reach_lqg"}
+WITH_SENSORS = {"observer_lqg", "observer_dashpot", "reach_lqg", "reach_absorber"}
 
 
 def test_every_shipped_variant_is_covered():

@@ -36,6 +36,7 @@ CASES: dict[str, tuple[str, str | None, dict]] = {
         "open_loop", "dashpot", "dashpot_scheduled", "observer_dashpot", "observer_lqg",
         "pma_active", "pma_active_scheduled", "pma_passive", "pma_passive_scheduled",
         "shaper_dashpot", "shaper_ei", "shaper_zv", "shaper_zvd", "reach_lqg",
+        "reach_absorber",
     )
 }
 CASES.update({

@@ -265,7 +265,8 @@ def test_the_payload_as_a_tuned_absorber_damps_the_sway_but_not_to_the_targets()
     # cosim.studies.reach_absorber: Den Hartog's absorber on a virtual spring and damper
     # through an ideal ram. References: the open loop's damping (Table A2's zeta, 0.02-
     # 0.05) and the targets of issue 36 (settled within 0.5 s, within +-100 mm of stroke).
-    from cosim.studies.reach_absorber import absorber_run, den_hartog
+    from cosim.studies.reach_absorber import absorber_run
+    from mastsway.reach_control import den_hartog
     from mastsway.manoeuvre import SEED
 
     # the rule itself: mu = 1 gives w_a = w_p / 2 and zeta_a = sqrt(3 / 64)

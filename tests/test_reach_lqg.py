@@ -157,3 +157,50 @@ def test_the_variant_cannot_be_put_on_another_plant():
     with pytest.raises(CosimError, match="cannot be swapped"):
         load_variant("reach_lqg").with_plant("ContinuousPlant")
     assert load_variant("reach_lqg").with_plant("LumpedPlant").name == "reach_lqg"
+
+
+def test_the_tuned_absorber_law_makes_the_ram_the_den_hartog_absorber():
+    # with a fast valve and a fast force loop the loop through the ram's linear part is
+    # the ideal absorber's: F_ram = -(k_a s + c_a s') on the reach plant (its poles)
+    import dataclasses
+
+    from mastsway.lumped import DriveMode
+    from mastsway.reach import INPUTS, state_space
+    from mastsway.reach_control import absorber_law, den_hartog, ram_model
+    from mastsway.units import in_to_m, lb_to_kg
+
+    for height, load in ((360, 0), (360, 1500), (180, 3000)):
+        design = reach_lqg_from_parameters({"feedback_law": 1, "fork_height": in_to_m(height),
+                                            "payload_mass": lb_to_kg(load)})[0]
+        mast = design.mast
+        k_a, c_a = den_hartog(mast.mast_top_mass, mast.reach_mass, mast.stiffness)
+        ideal = state_space(mast, DriveMode.ACCELERATION)
+        force = INPUTS.index("ram_force")
+        row = np.zeros(6)
+        row[4], row[5] = -k_a, -c_a
+        expected = np.linalg.eigvals(ideal.A + np.outer(ideal.B[:, force], row))
+        expected = np.sort_complex(expected[np.abs(expected.imag) > 1e-9])
+        fast = dataclasses.replace(design.ram, valve_time_constant=1e-4)
+        a, b_u, _ = ram_model(mast, fast)
+        law = absorber_law(mast, fast, 1000.0)
+        poles = np.linalg.eigvals(a + np.outer(b_u, law.gain))
+        slow = np.sort_complex(poles[(np.abs(poles.imag) > 1e-9) & (np.abs(poles) < 100.0)])
+        np.testing.assert_allclose(slow, expected, rtol=2e-3)
+        # the default valve (10 ms) inverted at the default 100 Hz: damped, if less
+        a, b_u, _ = ram_model(mast, design.ram)
+        poles = np.linalg.eigvals(a + np.outer(b_u, design.feedback().gain))
+        sway = poles[(np.abs(poles.imag) > 1e-9) & (np.abs(poles) < 100.0)]
+        assert np.all(poles.real < 0.0) and np.min(-sway.real / np.abs(sway)) > 0.08
+
+
+def test_each_laws_parameters_act_only_under_it():
+    from mastsway.interfaces import acts
+
+    lqr, absorber = {"feedback_law": 0}, {"feedback_law": 1}
+    assert acts("ReachLqg", "effort_weight", lqr) and not acts("ReachLqg", "effort_weight",
+                                                               absorber)
+    assert acts("ReachLqg", "force_loop_bandwidth", absorber)
+    assert not acts("ReachLqg", "force_loop_bandwidth", lqr)
+    one = reach_lqg_from_parameters({"feedback_law": 1})[0].feedback()
+    two = reach_lqg_from_parameters({"feedback_law": 1, "force_loop_bandwidth": 50.0})[0]
+    assert one.gain != two.feedback().gain

@@ -131,7 +131,7 @@ def test_a_dataframe_when_pandas_is_there(build_dir):
     # what --drive-lag sets in today's variants (cosim.variants.drive_lag_models)
     (["--variant", "open_loop", "--drive-lag", "100ms"],
      "--drive-lag sets the TractionDrive's lag_time_constant in observer_dashpot, "
-     "observer_lqg, reach_lqg and the Dashpot's lag_time_constant in dashpot, "
+     "observer_lqg, reach_absorber, reach_lqg and the Dashpot's lag_time_constant in dashpot, "
      "dashpot_scheduled, shaper_dashpot"),
     # a switch given by hand that stops a scenario option from acting
     (["--variant", "observer_lqg", "--drive-lag", "100ms", "--set", "drive.drive_order=2"],

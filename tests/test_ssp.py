@@ -174,7 +174,7 @@ def test_a_parameter_set_changes_the_plant(archives):
 #: Variants whose controller reads sensors (tests/test_onboard.py).
 WITH_SENSORS = {"observer_lqg", "observer_dashpot"}
 #: Variants that damp the sway through the reach ram (their own sensors, ReachRam.fmu).
-REACH = {"reach_lqg"}
+REACH = {"reach_lqg", "reach_absorber"}
 ENGINE_VARIANTS = sorted(variant_names()) + ["dashpot_continuous", "pma_active_continuous"]
 #: make test: every variant at one of the three sets in turn (so every set runs), 2.5 s
 #: (the acceleration and its end: every component's outputs change, every coupling acts);

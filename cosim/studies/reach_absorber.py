@@ -34,17 +34,10 @@ from ..helpformat import PlainHelpFormatter, plain
 from ..metrics import SwayReference, compute_metrics
 
 
-def den_hartog(top_mass: float, reach_mass: float, stiffness: float) -> tuple[float, float]:
-    """(k_a N/m, c_a N s/m) of the tuned absorber (module docstring)."""
-    mu = reach_mass / top_mass
-    w_a = math.sqrt(stiffness / top_mass) / (1.0 + mu)
-    zeta = math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) ** 3))
-    return reach_mass * w_a * w_a, 2.0 * zeta * reach_mass * w_a
-
-
 def absorber_run(point, manoeuvre, step: float = 1e-3, stop: float = 13.0) -> dict:
     """The tuned absorber at ``point`` (an :class:`mastsway.parameters.OperatingPoint`)."""
     from mastsway.reach import reach_mast
+    from mastsway.reach_control import den_hartog
 
     mast = reach_mast(point.truck())
     k_a, c_a = den_hartog(mast.mast_top_mass, mast.reach_mass, mast.stiffness)

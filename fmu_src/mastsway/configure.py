@@ -816,6 +816,8 @@ def reach_lqg_from_parameters(given: Mapping):
         accelerometer_bandwidth=check_positive(
             "accelerometer_bandwidth", p["accelerometer_bandwidth"], "Hz"
         ),
+        feedback_law=_source("feedback_law", p["feedback_law"], (0, 1)),
+        force_bandwidth=check_positive("force_loop_bandwidth", p["force_loop_bandwidth"], "Hz"),
     )
     check_design(design, reach_lqg_interface().default_experiment[2])
     omega, zeta = sway_mode(reach.locked(), mode)

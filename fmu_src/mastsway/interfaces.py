@@ -2145,6 +2145,7 @@ def reach_lqg_interface() -> FmuInterface:
     (:mod:`mastsway.reach_lqg`): the mast-head accelerometer, the ram's stroke sensor and
     the drive's report in, the ram's speed out."""
     from .reach import REACH_CARRIAGE_MASS
+    from .reach_control import DEFAULT_FORCE_BANDWIDTH
     from .reach_lqg import (
         DEFAULT_EFFORT_WEIGHT,
         DEFAULT_FLOW_NOISE,
@@ -2279,6 +2280,26 @@ def reach_lqg_interface() -> FmuInterface:
             "LQR weight q_s on the stroke's return to the working position",
             DEFAULT_STROKE_WEIGHT,
             min=0.0,
+        ),
+        _p(
+            "feedback_law",
+            "1",
+            "0 = LQR on the reach plant with the ram (effort_weight, stroke_weight); 1 = the "
+            "payload as a tuned absorber: the ram's force follows a Den Hartog spring and "
+            "damper against the mast top (force_loop_bandwidth)",
+            0,
+            type="Integer",
+            min=0,
+            max=1,
+        ),
+        _p(
+            "force_loop_bandwidth",
+            "Hz",
+            "Tuned absorber: bandwidth of the loop that makes the ram's force follow the "
+            "virtual spring and damper",
+            DEFAULT_FORCE_BANDWIDTH,
+            min=0.0,
+            max=1.0e4,
         ),
         _p(
             "sample_delay",
@@ -2495,6 +2516,11 @@ ACTS_WHEN: dict[str, dict[str, str]] = {
         "valve_time_constant": "valve_order = 1",
         "valve_frequency": "valve_order = 2",
         "valve_damping": "valve_order = 2",
+    },
+    "ReachLqg": {
+        "effort_weight": "feedback_law = 0",
+        "stroke_weight": "feedback_law = 0",
+        "force_loop_bandwidth": "feedback_law = 1",
     },
     "SwayObserver": {
         "accelerometer_delay": "sample_age_source = 0",

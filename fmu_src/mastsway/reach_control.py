@@ -43,6 +43,7 @@ Pure functions of numpy and scipy, SI units.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,3 +154,74 @@ def ram_lqr(
     p = solve_continuous_are(a, b, q, r)
     gain = -np.linalg.solve(r, b.T @ p)[0]
     return RamLqr(tuple(gain.tolist()), float(-gain @ equilibrium(mast, ram)))
+
+
+def den_hartog(top_mass: float, reach_mass: float, stiffness: float) -> tuple[float, float]:
+    r"""(k_a N/m, c_a N s/m): Den Hartog's tuned absorber of the reach carriage on the
+    mast top, for an undamped primary (the mast top on its spring k).
+
+    .. math:: \mu = m_r / m_m, \quad \omega_a = \frac{\sqrt{k / m_m}}{1 + \mu}, \quad
+              \zeta_a = \sqrt{\frac{3 \mu}{8 (1 + \mu)^3}}, \quad
+              k_a = m_r \omega_a^2, \quad c_a = 2 \zeta_a m_r \omega_a
+    """
+    mu = reach_mass / top_mass
+    w_a = math.sqrt(stiffness / top_mass) / (1.0 + mu)
+    zeta = math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) ** 3))
+    return reach_mass * w_a * w_a, 2.0 * zeta * reach_mass * w_a
+
+
+#: Default bandwidth of the absorber's force loop, Hz. The loop must cancel the seals'
+#: damping (c_r 2e4 N s/m, 26 times the absorber's c_a at 360 in / 1500 lb) to make the
+#: virtual damper: at 10 Hz the linear loop's sway modes are damped to 0.03-0.09, at
+#: 100 Hz to 0.10-0.14 (the ideal force's 0.136-0.164), its oil-column mode then at
+#: 54 Hz, damping 0.23, with the default 10 ms valve.
+DEFAULT_FORCE_BANDWIDTH = 100.0
+
+
+def absorber_law(mast: ReachMast, ram, bandwidth: float = DEFAULT_FORCE_BANDWIDTH) -> RamLqr:
+    r"""The payload as a tuned absorber through the ram: the ram's speed command that
+    makes its force follow a virtual spring and damper (:func:`den_hartog`) against the
+    mast top, carrying the reach carriage along with the tractor's acceleration.
+
+    The ram's force F = F_h - c_r s' is its oil column's, F_h = k_h w, less the seals'
+    damping; the desired F_h is what makes F the absorber's:
+
+    .. math:: F_{h,des} = -k_a s - (c_a - c_r) \dot s + m_r a_d
+
+    and with the valve fast, F_h' = k_h (u - s'), so the command
+
+    .. math:: u = \dot s + \frac{\dot F_{h,des} + g (F_{h,des} - F_h)}{k_h}, \qquad
+              \dot F_{h,des} = -k_a \dot s - (c_a - c_r) \ddot s
+
+    (s'' from the model's row, :func:`ram_model`; the command's rate left out) tracks
+    it with a first-order error of bandwidth g = 2 pi ``bandwidth``. That is the flow
+    q_des the valve must pass; its lag is inverted to the same bandwidth,
+    u = q + tau_v g (q_des - q), so that q' = g (q_des - q). Without that the valve's
+    lag left the ram as stiff as its oil column for tau_v k_h (1.5e5 N s/m, 1000 times
+    c_a), and the absorber did nothing at 360 in unladen (the sway's damping ratio 0.04
+    instead of 0.12). Linear in z = :data:`STATES` and a_d, so it is a
+    :class:`RamLqr` (the gain and the feedforward).
+
+    Raises
+    ------
+    ParameterError
+        For a bandwidth that is not positive and finite.
+    """
+    g = 2.0 * math.pi * check_positive("force_bandwidth", bandwidth, "Hz")
+    k_a, c_a = den_hartog(mast.mast_top_mass, mast.reach_mass, mast.stiffness)
+    k_h, c_r = ram.oil_stiffness, ram.ram_damping
+    a, _, b_a = ram_model(mast, ram)
+    n = len(STATES)
+    stroke, rate, compression = (
+        np.eye(n)[STATES.index(x)] for x in ("stroke", "stroke_rate", "compression")
+    )
+    flow = np.eye(n)[STATES.index("flow")]
+    desired = -k_a * stroke - (c_a - c_r) * rate  # F_h,des on z (and m_r a_d)
+    desired_rate = -k_a * rate - (c_a - c_r) * a[3]  # its rate on z (and b_a[3] a_d)
+    # the flow that tracks F_h,des, on z and a_d
+    flow_gain = rate + (desired_rate + g * (desired - k_h * compression)) / k_h
+    flow_feedforward = (-(c_a - c_r) * b_a[3] + g * mast.reach_mass) / k_h
+    # the valve's lag inverted to the same bandwidth: q' = g (q_des - q)
+    tau_g = ram.valve_time_constant * g
+    gain = flow + tau_g * (flow_gain - flow)
+    return RamLqr(tuple(float(x) for x in gain), float(tau_g * flow_feedforward))

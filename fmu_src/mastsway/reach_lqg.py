@@ -92,7 +92,7 @@ import scipy.linalg
 from .observer import in_order_dot
 from .parameters import NumericalError, ParameterError, check_nonnegative, check_positive
 from .reach import ReachMast
-from .reach_control import ram_lqr, ram_model
+from .reach_control import DEFAULT_FORCE_BANDWIDTH, absorber_law, ram_lqr, ram_model
 from .reach_ram import ReachRam
 
 #: The filter's states, in order: :data:`mastsway.reach_control.STATES`, the bias, the
@@ -109,6 +109,8 @@ STATES = (
     "filtered_acceleration",
 )
 N = len(STATES)
+#: The values of ``feedback_law``: the LQR, or the payload as a tuned absorber.
+LQR, TUNED_ABSORBER = 0, 1
 #: The gain sequence ends where each gain is within this of the steady-state gain's
 #: (relative to the largest entry of each column): the steady-state gain then. At the
 #: default design the sequence is within 0.3% by 0.5 s and then nears the steady state
@@ -167,6 +169,10 @@ class ReachLqgDesign:
         (module docstring).
     accelerometer_bandwidth : float
         Its first-order low-pass, Hz (the Accelerometer's bandwidth).
+    feedback_law : int
+        :data:`LQR` (:func:`mastsway.reach_control.ram_lqr`, the weights) or
+        :data:`TUNED_ABSORBER` (:func:`mastsway.reach_control.absorber_law`,
+        ``force_bandwidth`` Hz).
     """
 
     mast: ReachMast
@@ -181,6 +187,8 @@ class ReachLqgDesign:
     initial_bias_std: float = 0.05
     force_hold: bool = True
     accelerometer_bandwidth: float = 250.0
+    feedback_law: int = LQR
+    force_bandwidth: float = DEFAULT_FORCE_BANDWIDTH
 
     def __post_init__(self):
         check_positive("accelerometer_noise", self.accelerometer_noise, "m/s2")
@@ -190,6 +198,10 @@ class ReachLqgDesign:
         check_positive("flow_noise", self.flow_noise, "m/s2/sqrt(Hz)")
         check_nonnegative("initial_bias_std", self.initial_bias_std, "m/s2")
         check_positive("accelerometer_bandwidth", self.accelerometer_bandwidth, "Hz")
+        if self.feedback_law not in (LQR, TUNED_ABSORBER):
+            raise ParameterError(
+                f"feedback_law = {self.feedback_law!r}: 0 (LQR) or 1 (tuned absorber)"
+            )
 
     def continuous(self):
         """(A, B = [b_u, b_a], C, G) of the module docstring's model without the held
@@ -256,8 +268,12 @@ class ReachLqgDesign:
         return phi, gamma, qd, c, r
 
     def feedback(self):
-        """The LQR of :func:`mastsway.reach_control.ram_lqr` (gain on the first six
-        states, feedforward on a_t)."""
+        """The law on the first six states and a_t (a
+        :class:`mastsway.reach_control.RamLqr`): the LQR of
+        :func:`mastsway.reach_control.ram_lqr` or the tuned absorber of
+        :func:`mastsway.reach_control.absorber_law` (``feedback_law``)."""
+        if self.feedback_law == TUNED_ABSORBER:
+            return absorber_law(self.mast, self.ram, self.force_bandwidth)
         return ram_lqr(self.mast, self.ram, self.effort_weight, self.stroke_weight)
 
     def gains(self, step_size: float) -> np.ndarray:
