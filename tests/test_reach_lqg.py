@@ -77,11 +77,13 @@ def test_the_gains_end_at_the_steady_state_kalman_gain():
 def test_the_estimate_follows_the_plant_on_the_seed_manoeuvre(build_dir):
     # with the sensors' noise and the accelerometer's 2 mg bias (the defaults): the
     # deflection estimate within 3 mm of the plant's (the peak is 45 mm), the stroke's
-    # within 0.1 mm (the sensor's resolution), the bias learnt within 10 mm/s^2
+    # within 0.2 mm (the sensor's 0.1 mm resolution, and a step of the ram's 0.17 m/s:
+    # the filter takes the Jacobi timing, a step staler than this Gauss-Seidel loop),
+    # the bias learnt within 10 mm/s^2
     run = run_variant("reach_lqg", step_size=H, stop_time=13.0, build_dir=build_dir)
     r = run.result
     assert np.max(np.abs(r["controller.deflection_estimate"] - r["plant.deflection"])) < 3e-3
-    assert np.max(np.abs(r["controller.stroke_estimate"] - r["plant.stroke"])) < 1e-4
+    assert np.max(np.abs(r["controller.stroke_estimate"] - r["plant.stroke"])) < 2e-4
     bias = r.parameters["accelerometer.bias"]
     assert abs(r["controller.bias_estimate"][-1] - bias) < 0.01
     # the ram does the work: it moves, the drive is the operator's command
@@ -142,8 +144,9 @@ def _run(fmu_paths, monkeypatch, parameters, native: bool, steps: int = 400):
 
 
 @pytest.mark.parametrize("parameters", [
-    {}, {"sample_delay": 1, "command_timing": 1}, {"force_hold": 0, "max_flow": 1e-5}],
-    ids=["defaults", "jacobi timing", "continuous force, small ram"])
+    {}, {"sample_delay": 0, "command_timing": 0}, {"force_hold": 0, "max_flow": 1e-5},
+    {"feedback_law": 1}],
+    ids=["defaults", "gauss-seidel timing", "continuous force, small ram", "tuned absorber"])
 def test_the_native_step_gives_the_python_steps_numbers_to_the_bit(fmu_paths, monkeypatch,
                                                                    parameters):
     native, native_calls = _run(fmu_paths, monkeypatch, parameters, True)
@@ -186,11 +189,15 @@ def test_the_tuned_absorber_law_makes_the_ram_the_den_hartog_absorber():
         poles = np.linalg.eigvals(a + np.outer(b_u, law.gain))
         slow = np.sort_complex(poles[(np.abs(poles.imag) > 1e-9) & (np.abs(poles) < 100.0)])
         np.testing.assert_allclose(slow, expected, rtol=2e-3)
-        # the default valve (10 ms) inverted at the default 100 Hz: damped, if less
+        # the default valve (10 ms) inverted: damped, if less; the more the faster the
+        # force loop (mastsway.reach_control.DEFAULT_FORCE_BANDWIDTH: 0.045 and 0.084 at
+        # 360 in unladen, the lightest absorber)
         a, b_u, _ = ram_model(mast, design.ram)
-        poles = np.linalg.eigvals(a + np.outer(b_u, design.feedback().gain))
-        sway = poles[(np.abs(poles.imag) > 1e-9) & (np.abs(poles) < 100.0)]
-        assert np.all(poles.real < 0.0) and np.min(-sway.real / np.abs(sway)) > 0.08
+        for bandwidth, least in ((50.0, 0.04), (100.0, 0.08)):
+            poles = np.linalg.eigvals(a + np.outer(b_u, absorber_law(mast, design.ram,
+                                                                     bandwidth).gain))
+            sway = poles[(np.abs(poles.imag) > 1e-9) & (np.abs(poles) < 100.0)]
+            assert np.all(poles.real < 0.0) and np.min(-sway.real / np.abs(sway)) > least
 
 
 def test_each_laws_parameters_act_only_under_it():
@@ -202,5 +209,5 @@ def test_each_laws_parameters_act_only_under_it():
     assert acts("ReachLqg", "force_loop_bandwidth", absorber)
     assert not acts("ReachLqg", "force_loop_bandwidth", lqr)
     one = reach_lqg_from_parameters({"feedback_law": 1})[0].feedback()
-    two = reach_lqg_from_parameters({"feedback_law": 1, "force_loop_bandwidth": 50.0})[0]
+    two = reach_lqg_from_parameters({"feedback_law": 1, "force_loop_bandwidth": 100.0})[0]
     assert one.gain != two.feedback().gain

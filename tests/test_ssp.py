@@ -206,13 +206,14 @@ def test_three_engines_agree(archives, variant, parameter_set, stop):
         assert np.max(np.abs(gs - jacobi)) <= 0.01 * np.max(np.abs(jacobi))
         return
     if variant in REACH:
-        # likewise seeded noise and time-varying gains; the reach LQG takes its samples
-        # to be of the step's start and the ram to apply its command in the same step
-        # (sample_delay 0, command_timing 0: the Gauss-Seidel order of its variant), a
-        # step early under Jacobi: measured 0.5% of the peak deflection at the seed
-        # default, 1.8% at 180 in / 3000 lb (1 ms, 2.5 and 10 s)
+        # likewise seeded noise and time-varying gains; the reach controller takes the
+        # Jacobi timing (samples a step old, its command applied a step later: its
+        # defaults), which the Gauss-Seidel loop beats by a step: measured 0.4-1.5% of
+        # the peak deflection for reach_lqg, 2.4-4.1% for reach_absorber (its 50 Hz
+        # force loop), at the three sets, 1 ms, 2.5 and 10 s
         gs = run_fmpy(ssp, parameter_set, h, stop, ["plant.deflection"])[:, 0]
-        assert np.max(np.abs(gs - jacobi)) <= 0.025 * np.max(np.abs(jacobi))
+        bound = 0.02 if variant == "reach_lqg" else 0.05
+        assert np.max(np.abs(gs - jacobi)) <= bound * np.max(np.abs(jacobi))
         return
     difference, bound = gauss_seidel_against_jacobi(ssp, parameter_set, h, stop, jacobi)
     print(f"{variant} {parameter_set}: GS - Jacobi {difference:.2e} m, bound {bound:.2e} m")

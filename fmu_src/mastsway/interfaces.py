@@ -2306,8 +2306,10 @@ def reach_lqg_interface() -> FmuInterface:
             "1",
             "Steps the samples read at a step's start are old: 0 = "
             "of the step's start (the sensors stepped after the plant, before this FMU, in "
-            "a Gauss-Seidel loop), 1 = of the step before (a Jacobi master)",
-            0,
+            "a Gauss-Seidel loop), 1 = of the step before (a Jacobi master; the default: "
+            "a loop that is fresher than the filter assumes costs little, a staler one "
+            "makes it unstable)",
+            1,
             type="Integer",
             min=0,
             max=1,
@@ -2329,8 +2331,8 @@ def reach_lqg_interface() -> FmuInterface:
             "1",
             "0 = the ram applies the command a step publishes over "
             "that step (stepped after this FMU, Gauss-Seidel); 1 = over the next step "
-            "(Jacobi)",
-            0,
+            "(Jacobi; the default, as sample_delay)",
+            1,
             type="Integer",
             min=0,
             max=1,

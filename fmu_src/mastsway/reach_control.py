@@ -170,12 +170,16 @@ def den_hartog(top_mass: float, reach_mass: float, stiffness: float) -> tuple[fl
     return reach_mass * w_a * w_a, 2.0 * zeta * reach_mass * w_a
 
 
-#: Default bandwidth of the absorber's force loop, Hz. The loop must cancel the seals'
-#: damping (c_r 2e4 N s/m, 26 times the absorber's c_a at 360 in / 1500 lb) to make the
-#: virtual damper: at 10 Hz the linear loop's sway modes are damped to 0.03-0.09, at
-#: 100 Hz to 0.10-0.14 (the ideal force's 0.136-0.164), its oil-column mode then at
-#: 54 Hz, damping 0.23, with the default 10 ms valve.
-DEFAULT_FORCE_BANDWIDTH = 100.0
+#: Default bandwidth of the absorber's force loop, Hz. The loop makes the virtual
+#: damper by cancelling the seals' damping (c_r 2e4 N s/m, 26-130 times the absorber's
+#: c_a) and the valve's lag: with the default 10 ms valve the linear loop's sway modes
+#: are damped to 0.045-0.16 at 50 Hz (its oil-column mode at 58-81 Hz, 0.49-0.51), to
+#: 0.084-0.19 at 100 Hz, against the ideal force's 0.12-0.16. 50 Hz, because at 100 Hz
+#: one step of timing the filter does not know of (either master run with the other's
+#: timing) takes the residual from 12-28% to 60-196%; at 50 Hz both masters give 21-39%
+#: with the ReachLqg's default (Jacobi) timing (seed default and 300 in / 750 lb, seed
+#: manoeuvre, 1 ms).
+DEFAULT_FORCE_BANDWIDTH = 50.0
 
 
 def absorber_law(mast: ReachMast, ram, bandwidth: float = DEFAULT_FORCE_BANDWIDTH) -> RamLqr:

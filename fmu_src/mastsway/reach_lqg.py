@@ -48,7 +48,11 @@ d = ``sample_delay`` (0: the sensors stepped after the plant and before this
 controller in a Gauss-Seidel loop, as ``cosim/variants/reach_lqg.toml`` orders them;
 1: a Jacobi master, every sensor's output a step old). The ram applies the command
 this step publishes over this step (``command_timing`` 0: the ram stepped after it)
-or over the next one (1: Jacobi). Per step, with a_k the drive's report read at t_k
+or over the next one (1: Jacobi). The defaults are Jacobi's (1, 1): the archives run
+so in libcosim, ecos and ours, and a loop fresher than the filter assumes costs the
+LQR little (Gauss-Seidel with (1, 1): 3.3% of a/w^2 at the seed default, against
+3.5% with (0, 0)), where a staler one makes it unstable (Jacobi with (0, 0): 152% at
+300 in / 750 lb, against 2.3% with (1, 1)). Per step, with a_k the drive's report read at t_k
 (the acceleration the plant holds over the step) and U_j the command the ram applies
 over step j:
 
@@ -368,8 +372,8 @@ class ReachLqgState:
         self,
         design: ReachLqgDesign,
         initial_bias: float = 0.0,
-        sample_delay: int = 0,
-        command_timing: int = 0,
+        sample_delay: int = 1,
+        command_timing: int = 1,
     ):
         if sample_delay not in (0, 1) or command_timing not in (0, 1):
             raise ParameterError(
