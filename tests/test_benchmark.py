@@ -246,3 +246,23 @@ def test_each_draw_runs_its_own_seed_and_the_summary_gives_the_distribution(buil
     text = noise_table(rows)
     assert "4 accelerometer seeds per case" in text and "observer_lqg" in text
     assert noise_table([dict(r, noise_seed=None) for r in rows]) == ""
+
+
+def test_the_reach_variants_run_beside_the_others_with_the_payloads_travel(build_dir):
+    # issue 36: the reach variants in the benchmark, the operator's wait (settling from
+    # their release) and the payload's travel relative to the mast top in the table; no
+    # continuous mast beneath the reach plant, so that study is not applicable, not
+    # "not run" (1 ms: the ram's oil column and the accelerometer's 1 kHz need it)
+    assert "continuous" not in applicable("reach_lqg")
+    rows = run_cases(cases(["dashpot_scheduled", "reach_lqg"], ["h180in_load0lb"],
+                           ["nominal", "continuous"]), 1e-3, 11.0, build_dir)
+    assert [(r["variant"], r["study"]) for r in rows] == [
+        ("dashpot_scheduled", "nominal"), ("reach_lqg", "nominal"),
+        ("dashpot_scheduled", "continuous")]
+    reach = rows[1]
+    assert 1e-3 < reach["peak_stroke"] < 0.1  # the payload moved on the ram, within 100 mm
+    line = next(x for x in summary_table(rows).splitlines() if x.startswith("reach_lqg "))
+    assert f"{1e3 * reach['peak_stroke']:.3g}" in line.split() and "n/a" in line.split()
+    _, missed = verdict("reach_lqg", summary(rows)["reach_lqg"], skip=("frequency_error",
+                                                                     "drive_lag", "faults"))
+    assert not any("continuous" in m for m in missed)

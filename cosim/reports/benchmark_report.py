@@ -43,12 +43,14 @@ def summary_table(rows: list[dict]) -> str:
         "(how much later the command the plant received ends) is inside its settling",
         "at rest: the worst tractor speed (mm/s) and position error against the driver's "
         "command integrated twice (mm) at the end of a scored stand, over every run",
+        "settling is the operator's wait from their own release; stroke: the proof mass's, "
+        "or the payload's travel on the reach ram relative to the mast top (worst run)",
         f"{'':<22} {f'nominal, {len(points)} points':^27} {'freq. error +-25%':^19} "
         f"{'lag 40-120':^10} "
-        f"{'continuous':^10} {'faults':^8} {'all runs':^21} {'':>7} {'at rest':>13}",
+        f"{'continuous':^10} {'faults':^8} {'all runs':^31} {'':>7} {'at rest':>13}",
         f"{'variant':<22} {'residual':>16} {'settling':>10} {'residual':>9} {'settling':>9} "
         f"{'residual':>10} {'residual':>10} {'residual':>8} {'acc. m/s2':>10} {'peak/(a/w2)':>11} "
-        f"{'delay s':>7} {'mm/s / mm':>13}  target",
+        f"{'stroke mm':>9} {'delay s':>7} {'mm/s / mm':>13}  target",
         f"{'target':<22} {'<= ' + str(t['nominal']['residual_percent_of_braking']):>16} "
         f"{'<= ' + str(t['nominal']['settling_time']):>10} "
         f"{'<= ' + str(t['frequency_error']['residual_percent_of_braking']):>9} "
@@ -56,8 +58,8 @@ def summary_table(rows: list[dict]) -> str:
         f"{'<= ' + str(t['drive_lag']['residual_percent_of_braking']):>10} "
         f"{'<= ' + str(t['continuous']['residual_percent_of_braking']):>10} "
         f"{'<= ' + str(t['faults']['residual_percent_of_braking']):>8} "
-        f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10} {'':>11} {'':>7} "
-        f"{_rest_target():>13}",
+        f"{'<= ' + str(t['all']['peak_corrective_acceleration']):>10} {'':>11} {'':>9} "
+        f"{'':>7} {_rest_target():>13}",
     ]
     lines = list(head)
     for variant, per in stats.items():
@@ -77,6 +79,10 @@ def summary_table(rows: list[dict]) -> str:
         peak = max(r["peak_deflection"] / r["braking_deflection"] for r in mine)
         delays = [r["command_end_delay"] for r in mine if r.get("command_end_delay") is not None]
         delay = _num(max(delays), 2) if delays else "-"
+        # the proof mass's stroke, or the payload's travel on the reach ram relative to
+        # the mast top (the reach variants' metrics stroke, cosim/variants/reach_*.toml)
+        strokes = [r["peak_stroke"] for r in mine if r.get("peak_stroke") is not None]
+        stroke = _num(max(strokes), 3, 1e3) if strokes else "-"
         lines.append(
             f"{variant:<22} {cell('nominal', 'residual_percent_of_braking', 16, True)} "
             f"{cell('nominal', 'settling_time', 10)} "
@@ -85,7 +91,8 @@ def summary_table(rows: list[dict]) -> str:
             f"{cell('drive_lag', 'residual_percent_of_braking', 10)} "
             f"{cell('continuous', 'residual_percent_of_braking', 10)} "
             f"{cell('faults', 'residual_percent_of_braking', 8)} "
-            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {delay:>7} "
+            f"{cell('all', 'peak_corrective_acceleration', 10)} {peak:>11.2f} {stroke:>9} "
+            f"{delay:>7} "
             f"{_rest_cell(per.get('all', {})):>13}  {'meets' if ok else 'misses'}"
         )
     return "\n".join(lines)

@@ -660,7 +660,8 @@ def applicable(variant: str) -> set[str]:
     """The studies that perturb something ``variant`` has (the others cannot change it)."""
     v = load_variant(variant)
     return (
-        {"nominal", "continuous", "all"}
+        {"nominal", "all"}
+        | ({"continuous"} if v.plant_model() in PLANTS else set())  # the reach plant: none
         | ({"frequency_error"} if is_scheduled(v) else set())
         | ({"drive_lag"} if has_dashpot(v) else set())
         | ({"faults"} if has_sensors(v) else set())
