@@ -5,7 +5,9 @@ References:
   and accelerometer, run with the controller's commands, are the model's open-loop
   prediction from rest to rounding (1e-12 m) in the states, and to the accelerometer's
   resolution (20 bit over +-2 g: 3.7e-5 m/s^2) in its samples;
-- the gain sequence ends at scipy's steady-state Kalman gain (solve_discrete_are);
+- the gain sequence ends at the steady-state Kalman gain: its doubling solution against
+  scipy's solve_discrete_are (1e-10 of the covariance, 1e-8 of the gains) and its own
+  Riccati residual (1e-13);
 - the feedback is mastsway.reach_control.ram_lqr's (held to python-control in
   tests/test_reach.py);
 - the native step: the slave's Python step (MASTSWAY_FMU_NO_VALUE_BUFFER=1), to the bit.
@@ -20,7 +22,7 @@ from cosim.fmu import FmuComponent
 from cosim.variants import load_variant, run_variant
 from mastsway.configure import reach_lqg_from_parameters
 from mastsway.parameters import ParameterError
-from mastsway.reach_lqg import GAIN_TOLERANCE, N
+from mastsway.reach_lqg import GAIN_TOLERANCE, N, stationary_covariance
 
 H = 1e-3
 #: The sensors without noise or bias: the model's own error is what is left.
@@ -64,10 +66,20 @@ def test_the_gains_end_at_the_steady_state_kalman_gain():
     design = reach_lqg_from_parameters({})[0]
     gains = design.gains(H)
     phi, _, qd, c, r = design.discrete(H)
+    # the steady state by doubling (stationary_covariance), against scipy's QZ: the
+    # covariances to 1e-10 of the largest, the gains to 1e-8 of each column's largest
+    # (the bias's gain on the stroke is the most sensitive: 2e-9 apart), and the
+    # doubling's Riccati residual at rounding (4e-14; scipy's 1.4e-13)
     p = scipy.linalg.solve_discrete_are(phi.T, c.T, qd, r)
+    mine = stationary_covariance(phi, c, qd, r)
+    assert np.max(np.abs(mine - p)) <= 1e-10 * np.max(np.abs(p))
+    s = c @ mine @ c.T + r
+    residual = phi @ mine @ phi.T - phi @ mine @ c.T @ np.linalg.solve(s, c @ mine @ phi.T) \
+        + qd - mine
+    assert np.max(np.abs(residual)) <= 1e-13 * np.max(np.abs(mine))
     steady = p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
-    np.testing.assert_allclose(gains[-1], steady, rtol=1e-9, atol=1e-12)
     scale = np.max(np.abs(steady), axis=0)
+    assert np.all(np.abs(gains[-1] - steady) <= 1e-8 * scale)
     # the first gain within the tolerance is where the sequence ends
     assert np.any(np.abs(gains[-2] - steady) > GAIN_TOLERANCE * scale)
     assert 1 < len(gains) < 2000  # the bias is learnt in the first seconds

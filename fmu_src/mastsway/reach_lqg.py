@@ -73,9 +73,9 @@ never reaches the flow limit the linear model leaves out. The gains L_j are thos
 the Riccati recursion from the initial covariance (the states at rest known, the bias
 within ``initial_bias_std``): with every sample used, the sequence does not depend on
 the data, so it is computed once per step size, up to the step where it is within
-:data:`GAIN_TOLERANCE` of the steady-state gain (scipy's discrete algebraic Riccati
-equation), which the steps after it keep. The first steps learn the bias fast, the
-later ones filter the noise.
+:data:`GAIN_TOLERANCE` of the steady-state gain (the discrete algebraic Riccati
+equation's, :func:`stationary_covariance`), which the steps after it keep. The first
+steps learn the bias fast, the later ones filter the noise.
 
 Everything the step sums is summed left to right
 (:func:`mastsway.observer.in_order_dot`), as the native step
@@ -329,12 +329,53 @@ def _held_force_step(mast: ReachMast, ram: ReachRam, force: np.ndarray, h: float
     return phi, gamma
 
 
+def stationary_covariance(phi, c, qd, r, iterations: int = 60) -> np.ndarray:
+    r"""The filter's stationary prior covariance P, the solution of the discrete
+    algebraic Riccati equation
+
+    .. math:: P = \Phi P \Phi^T - \Phi P C^T (C P C^T + R)^{-1} C P \Phi^T + Q_d
+
+    by the structure-preserving doubling algorithm (Chu, Fan and Lin 2005): with
+    A_0 = Phi^T, G_0 = C^T R^-1 C, H_0 = Q_d,
+
+    .. math:: W = (I + G_k H_k)^{-1}, \quad A_{k+1} = A_k W A_k, \quad
+              G_{k+1} = G_k + A_k W G_k A_k^T, \quad H_{k+1} = H_k + A_k^T H_k W A_k
+
+    H_k -> P, each iteration doubling the horizon (the filter's slowest mode, the bias,
+    near 0.9997 a step at 1 ms, is within rounding after about 20). Matrix products only,
+    not scipy's ``solve_discrete_are``: its QZ step gave gains 3e-11 apart under
+    scipy 1.17 and 1.18, and the controller's outputs 2e-11 m apart in two Pythons
+    (tests/test_relocation.py); the products agree to rounding. The tests hold it to
+    scipy's to 1e-9.
+
+    Raises
+    ------
+    NumericalError
+        If it does not converge to a finite, symmetric solution.
+    """
+    n = phi.shape[0]
+    a = phi.T.copy()
+    g = c.T @ np.linalg.solve(r, c)
+    h = qd.copy()
+    eye = np.eye(n)
+    for _ in range(iterations):
+        w = np.linalg.inv(eye + g @ h)
+        a, g, h_next = a @ w @ a, g + a @ w @ g @ a.T, h + a.T @ h @ w @ a
+        if not np.all(np.isfinite(h_next)):
+            break
+        done = np.max(np.abs(h_next - h)) <= 1e-15 * np.max(np.abs(h_next))
+        h = h_next
+        if done:
+            return 0.5 * (h + h.T)
+    raise NumericalError("the filter's Riccati equation did not converge (doubling)")
+
+
 @functools.lru_cache(maxsize=16)
 def _gains(design: ReachLqgDesign, h: float) -> np.ndarray:
     phi, _, qd, c, r = design.discrete(h)
     try:
-        p_inf = scipy.linalg.solve_discrete_are(phi.T, c.T, qd, r)
-    except (np.linalg.LinAlgError, ValueError) as error:
+        p_inf = stationary_covariance(phi, c, qd, r)
+    except np.linalg.LinAlgError as error:
         raise NumericalError(f"the filter's Riccati equation has no solution ({error})") from None
     l_inf = p_inf @ c.T @ np.linalg.inv(c @ p_inf @ c.T + r)
     scale = np.max(np.abs(l_inf), axis=0)
