@@ -117,8 +117,9 @@ N = len(STATES)
 LQR, TUNED_ABSORBER = 0, 1
 #: The gain sequence ends where each gain is within this of the steady-state gain's
 #: (relative to the largest entry of each column): the steady-state gain then. At the
-#: default design the sequence is within 0.3% by 0.5 s and then nears the steady state
-#: over minutes (the bias's variance, below its steady value, grows back by the drift).
+#: default design and 1 ms the sequence ends after 156 steps; the gains then near the
+#: steady state's over minutes (the bias's variance, below its steady value, grows back
+#: by the drift).
 GAIN_TOLERANCE = 1e-2
 #: ... or after this many seconds of steps, whichever is sooner.
 GAIN_HORIZON = 30.0
@@ -127,9 +128,9 @@ GAIN_HORIZON = 30.0
 #: the effort and stroke weights 0.1-1 x 0.01-0.1), the one with the least worst
 #: residual over the corners of Table A2 and 250 in / 1000 lb, seed and harsh
 #: manoeuvres, but 360 in unladen, where the law, not the filter, limits
-#: (``python -m cosim.studies.reach_lqg --grid``: 4.2%, cosim/studies/README.md). The
+#: (``python -m cosim.studies.reach_lqg --grid``: 4.5%, cosim/studies/README.md). The
 #: SwayObserver's 0.04 let the sensors' noise through the ram at 8 Hz (a 150 N force);
-#: the smaller flow noise 0.003 made some points ring (31%).
+#: the smaller flow noise 0.003 made some settings ring (83-194%).
 DEFAULT_SWAY_NOISE = 0.01
 DEFAULT_FLOW_NOISE = 0.02
 #: Default LQR weights: the design of reach_actuator's grid that settles soonest at three
