@@ -595,6 +595,20 @@ def wheel_encoder_from_parameters(given: Mapping):
 MIN_NOISE = 1e-12
 
 
+def _bias_drift(p: Mapping) -> float:
+    """The accelerometer's bias drift density, m/s^2/sqrt(s), from a filter's
+    ``accelerometer_bias_drift_psd`` (0: a constant bias)."""
+    return math.sqrt(
+        _noise(
+            "accelerometer_bias_drift_psd",
+            p["accelerometer_bias_drift_psd"],
+            "m2/s5",
+            psd=True,
+            zero=True,
+        )
+    )
+
+
 def _noise(name: str, value, unit: str, psd: bool = False, zero: bool = False) -> float:
     """A noise parameter of the SwayObserver (a standard deviation, or with ``psd`` a
     power spectral density): > 0 (or 0 with ``zero``), and not below
@@ -671,15 +685,7 @@ def sway_observer_from_parameters(given: Mapping):
         lag=p["design_lag_time_constant"],
         accelerometer_noise=_noise("accelerometer_noise", p["accelerometer_noise"], "m/s2"),
         encoder_resolution=p["encoder_resolution"],
-        bias_drift=math.sqrt(
-            _noise(
-                "accelerometer_bias_drift_psd",
-                p["accelerometer_bias_drift_psd"],
-                "m2/s5",
-                psd=True,
-                zero=True,
-            )
-        ),
+        bias_drift=_bias_drift(p),
         # > 0: the filter's process noise (named as the parameter, not its root)
         drive_noise=math.sqrt(_noise("drive_noise_psd", p["drive_noise_psd"], "m2/s5", psd=True)),
         sway_noise=math.sqrt(_noise("sway_noise_psd", p["sway_noise_psd"], "m2/s3", psd=True)),
@@ -799,15 +805,7 @@ def reach_lqg_from_parameters(given: Mapping):
         effort_weight=check_positive("effort_weight", p["effort_weight"]),
         stroke_weight=check_positive("stroke_weight", p["stroke_weight"]),
         accelerometer_noise=_noise("accelerometer_noise", p["accelerometer_noise"], "m/s2"),
-        bias_drift=math.sqrt(
-            _noise(
-                "accelerometer_bias_drift_psd",
-                p["accelerometer_bias_drift_psd"],
-                "m2/s5",
-                psd=True,
-                zero=True,
-            )
-        ),
+        bias_drift=_bias_drift(p),
         stroke_noise=stroke_std,
         sway_noise=math.sqrt(_noise("sway_noise_psd", p["sway_noise_psd"], "m2/s3", psd=True)),
         flow_noise=math.sqrt(_noise("flow_noise_psd", p["flow_noise_psd"], "m2/s3", psd=True)),

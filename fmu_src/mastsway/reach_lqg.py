@@ -441,16 +441,6 @@ class ReachLqgState:
             self._models[h] = got
         return got
 
-    @property
-    def command(self) -> float:
-        """The ram speed asked over the next step, m/s."""
-        return float(self.memory[PUBLISHED])
-
-    @property
-    def estimate(self) -> np.ndarray:
-        """The state estimate for the next step's start, x = :data:`STATES`."""
-        return self.memory[AHEAD : AHEAD + N].copy()
-
     def step(
         self,
         h: float,
